@@ -1,0 +1,53 @@
+// Progress reporting for long jobs: a bar with ETA on a terminal, plain lines otherwise, or
+// JSON lines (one object per line on stdout) for other programs. advance() is thread-safe and
+// cheap enough to call once per brick from worker threads.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <mutex>
+#include <string>
+
+namespace kinvis {
+
+enum class ProgressStyle { kAuto, kBar, kPlain, kJson, kQuiet };
+
+class Progress {
+ public:
+  // kAuto picks kBar when `out` is a terminal and kPlain otherwise.
+  explicit Progress(ProgressStyle style = ProgressStyle::kAuto, std::FILE* out = stderr);
+  ~Progress();
+  Progress(const Progress&) = delete;
+  Progress& operator=(const Progress&) = delete;
+
+  // Starts a named stage of `total` work units (voxels, bytes, bricks).
+  void beginStage(const std::string& name, std::uint64_t total, const char* unit = "voxels");
+  void advance(std::uint64_t units);
+  void endStage();
+  // One informational line (a JSON "message" event in JSON mode).
+  void note(const std::string& text);
+  ProgressStyle style() const { return style_; }
+
+ private:
+  void report(bool final);
+  using Clock = std::chrono::steady_clock;
+  ProgressStyle style_;
+  std::FILE* out_;
+  std::mutex mutex_;
+  std::string stage_;
+  const char* unit_ = "voxels";
+  std::uint64_t total_ = 0;
+  std::atomic<std::uint64_t> done_{0};
+  std::atomic<std::int64_t> nextReportNs_{0};
+  Clock::time_point stageStart_;
+  double lastPlainFraction_ = -1.0;
+  bool barDrawn_ = false;
+};
+
+// Human-readable quantities for messages and `kinvis info`.
+std::string formatBytes(double bytes);
+std::string formatDuration(double seconds);
+
+}  // namespace kinvis

@@ -1,0 +1,1 @@
+# Benchmarks live in benchmarks/ and record their figures in benchmarks/README.md.

@@ -1,0 +1,28 @@
+# kinvis_warnings: the warning set every kinvis target links (STYLE.md practice 8).
+add_library(kinvis_warnings INTERFACE)
+target_compile_options(kinvis_warnings INTERFACE
+  $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
+    -Wold-style-cast -Wcast-align -Wunused -Woverloaded-virtual -Wnull-dereference
+    -Wimplicit-fallthrough -Wno-missing-field-initializers>)
+if(KINVIS_STRICT)
+  target_compile_options(kinvis_warnings INTERFACE -Werror)
+endif()
+
+# kinvis_options: language level and sanitizers for kinvis's own targets.
+add_library(kinvis_options INTERFACE)
+target_compile_features(kinvis_options INTERFACE cxx_std_20)
+if(KINVIS_SANITIZE)
+  string(REPLACE ";" "," _kinvis_sanitizers "${KINVIS_SANITIZE}")
+  target_compile_options(kinvis_options INTERFACE -fsanitize=${_kinvis_sanitizers}
+                         -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  target_link_options(kinvis_options INTERFACE -fsanitize=${_kinvis_sanitizers})
+endif()
+
+# Adds a kinvis library with the project's options and warnings.
+function(kinvis_library name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC;PRIVATE" ${ARGN})
+  add_library(${name} STATIC ${ARG_SOURCES})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${name} PUBLIC kinvis_options ${ARG_PUBLIC}
+                        PRIVATE kinvis_warnings ${ARG_PRIVATE})
+endfunction()

@@ -1,0 +1,8 @@
+# formats/: bytes on disk <-> typed data. OpenVDB is confined to vdb_volume.cpp.
+file(GLOB KINVIS_FORMATS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+kinvis_library(kinvis_formats
+  SOURCES ${KINVIS_FORMATS_SOURCES}
+  PUBLIC kinvis_base
+  PRIVATE HDF5::HDF5 PkgConfig::BLOSC ZLIB::ZLIB OpenVDB::openvdb TBB::tbb
+          nlohmann_json::nlohmann_json)
+target_include_directories(kinvis_formats PRIVATE ${HDF5_INCLUDE_DIRS})

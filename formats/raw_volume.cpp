@@ -1,0 +1,332 @@
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include "base/check.h"
+#include "base/error.h"
+#include "formats/volume.h"
+
+namespace kinvis {
+
+namespace {
+constexpr std::array<std::string_view, 8> kTypeNames = {"u8",  "i8",  "u16", "i16",
+                                                         "u32", "i32", "f32", "f64"};
+constexpr std::array<std::size_t, 8> kTypeSizes = {1, 1, 2, 2, 4, 4, 4, 8};
+}  // namespace
+
+std::size_t scalarTypeSize(ScalarType type) { return kTypeSizes[static_cast<int>(type)]; }
+std::string_view scalarTypeName(ScalarType type) { return kTypeNames[static_cast<int>(type)]; }
+bool isFloatType(ScalarType type) { return type == ScalarType::kF32 || type == ScalarType::kF64; }
+
+std::optional<ScalarType> parseScalarType(std::string_view name) {
+  for (std::size_t i = 0; i < kTypeNames.size(); ++i)
+    if (kTypeNames[i] == name) return static_cast<ScalarType>(i);
+  return std::nullopt;
+}
+
+std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& where) {
+  // 2^40 voxels a side is far beyond any real scan but keeps every product below 2^63.
+  constexpr std::int64_t kMaxDim = std::int64_t(1) << 40;
+  std::uint64_t voxels = 1;
+  for (int axis = 0; axis < 3; ++axis) {
+    const std::int64_t n = info.dims[axis];
+    if (n < 1 || n > kMaxDim)
+      throw InputError("dimension " + std::to_string(n) + " along axis " + "xyz"[axis] +
+                           " is out of range [1, 2^40]",
+                       where);
+    if (__builtin_mul_overflow(voxels, static_cast<std::uint64_t>(n), &voxels))
+      throw InputError("the product of the dimensions overflows 64 bits", where);
+    const double h = info.spacing[axis];
+    if (!std::isfinite(h) || h <= 0.0)
+      throw InputError(std::string("spacing along ") + "xyz"[axis] + " must be positive and finite",
+                       where);
+    if (!std::isfinite(info.origin[axis]))
+      throw InputError("origin must be finite", where);
+  }
+  std::uint64_t bytes = 0;
+  if (__builtin_mul_overflow(voxels, scalarTypeSize(info.type), &bytes) ||
+      bytes > (std::uint64_t(1) << 62))
+    throw InputError("the volume's byte size overflows 64 bits", where);
+  return voxels;
+}
+
+namespace {
+
+template <typename T>
+void convertVoxels(const unsigned char* src, std::size_t count, bool swap, float* out) {
+  for (std::size_t i = 0; i < count; ++i) {
+    T value;
+    std::memcpy(&value, src + i * sizeof(T), sizeof(T));
+    if (swap) {
+      if constexpr (sizeof(T) == 2) {
+        auto bits = std::bit_cast<std::uint16_t>(value);
+        value = std::bit_cast<T>(static_cast<std::uint16_t>(__builtin_bswap16(bits)));
+      } else if constexpr (sizeof(T) == 4) {
+        value = std::bit_cast<T>(__builtin_bswap32(std::bit_cast<std::uint32_t>(value)));
+      } else if constexpr (sizeof(T) == 8) {
+        value = std::bit_cast<T>(__builtin_bswap64(std::bit_cast<std::uint64_t>(value)));
+      }
+    }
+    out[i] = static_cast<float>(value);
+  }
+}
+
+// Converts `count` voxels of `type` to float; returns the index of the first non-finite
+// result, or count when all are finite.
+std::size_t convert(ScalarType type, const unsigned char* src, std::size_t count, bool swap,
+                    float* out) {
+  switch (type) {
+    case ScalarType::kU8: convertVoxels<std::uint8_t>(src, count, false, out); return count;
+    case ScalarType::kI8: convertVoxels<std::int8_t>(src, count, false, out); return count;
+    case ScalarType::kU16: convertVoxels<std::uint16_t>(src, count, swap, out); return count;
+    case ScalarType::kI16: convertVoxels<std::int16_t>(src, count, swap, out); return count;
+    case ScalarType::kU32: convertVoxels<std::uint32_t>(src, count, swap, out); return count;
+    case ScalarType::kI32: convertVoxels<std::int32_t>(src, count, swap, out); return count;
+    case ScalarType::kF32: convertVoxels<float>(src, count, swap, out); break;
+    case ScalarType::kF64: convertVoxels<double>(src, count, swap, out); break;
+  }
+  for (std::size_t i = 0; i < count; ++i)
+    if (!std::isfinite(out[i])) return i;
+  return count;
+}
+
+constexpr bool kHostLittle = std::endian::native == std::endian::little;
+
+class RawFileVolume final : public VolumeSource {
+ public:
+  // Takes ownership of `fd`.
+  RawFileVolume(RawLayout layout, int fd, std::string where)
+      : layout_(std::move(layout)), fd_(fd), where_(std::move(where)) {
+    swap_ = (layout_.endian == Endian::kLittle) != kHostLittle;
+  }
+  ~RawFileVolume() override { ::close(fd_); }
+  const VolumeInfo& info() const override { return layout_.info; }
+  bool threadSafe() const override { return true; }
+
+  void read(Index3 begin, Index3 count, float* out) override {
+    const Index3 dims = layout_.info.dims;
+    for (int axis = 0; axis < 3; ++axis) {
+      KINVIS_CHECK(begin[axis] >= 0 && count[axis] >= 0);
+      KINVIS_CHECK_LE(begin[axis] + count[axis], dims[axis]);
+    }
+    const std::size_t typeSize = scalarTypeSize(layout_.info.type);
+    // Merge rows into one contiguous run where the box spans whole rows or planes.
+    std::int64_t runVoxels = count.x, rowsPerRun = 1, runsPerZ = count.y;
+    if (count.x == dims.x) {
+      rowsPerRun = count.y;
+      runVoxels = count.x * count.y;
+      runsPerZ = 1;
+    }
+    thread_local std::vector<unsigned char> buffer;
+    buffer.resize(static_cast<std::size_t>(runVoxels) * typeSize);
+    float* target = out;
+    for (std::int64_t z = 0; z < count.z; ++z) {
+      for (std::int64_t run = 0; run < runsPerZ; ++run) {
+        const std::int64_t y = begin.y + run * rowsPerRun;
+        const std::uint64_t voxelIndex =
+            (static_cast<std::uint64_t>(begin.z + z) * dims.y + y) * dims.x + begin.x;
+        readExactly(buffer.data(), buffer.size(), layout_.offset + voxelIndex * typeSize);
+        const std::size_t bad =
+            convert(layout_.info.type, buffer.data(), runVoxels, swap_, target);
+        if (bad != static_cast<std::size_t>(runVoxels)) {
+          const std::uint64_t at = voxelIndex + bad;
+          throw InputError(
+              std::string(std::isnan(target[bad]) ? "NaN" : "infinite") + " voxel at (" +
+                  std::to_string(at % dims.x) + ", " + std::to_string(at / dims.x % dims.y) +
+                  ", " + std::to_string(at / dims.x / dims.y) + ")",
+              where_, "kinvis needs finite values; replace or mask them before preprocessing");
+        }
+        target += runVoxels;
+      }
+    }
+    (void)rowsPerRun;
+  }
+
+ private:
+  void readExactly(unsigned char* data, std::size_t bytes, std::uint64_t offset) const {
+    while (bytes > 0) {
+      const ssize_t got = ::pread(fd_, data, bytes, static_cast<off_t>(offset));
+      if (got < 0) {
+        if (errno == EINTR) continue;
+        throw InputError("read failed at byte " + std::to_string(offset) + ": " +
+                             systemErrorText(errno),
+                         where_);
+      }
+      if (got == 0)
+        throw InputError("file is truncated at byte " + std::to_string(offset), where_);
+      data += got;
+      bytes -= static_cast<std::size_t>(got);
+      offset += static_cast<std::uint64_t>(got);
+    }
+  }
+
+  RawLayout layout_;
+  int fd_;
+  std::string where_;
+  bool swap_ = false;
+};
+
+// A temporary file that disappears with its descriptor: it is unlinked as soon as it is made,
+// so nothing is left behind even when the process is killed.
+int makeSpoolFile(const std::string& spoolDir) {
+  std::string pattern = (spoolDir.empty() ? std::string(".") : spoolDir) + "/.kinvis-spool-XXXXXX";
+  std::vector<char> name(pattern.begin(), pattern.end());
+  name.push_back('\0');
+  const int fd = ::mkstemp(name.data());
+  if (fd < 0)
+    throw OutputError("cannot create a spool file: " + systemErrorText(errno), spoolDir,
+                      "pass a writable --temp-dir");
+  ::unlink(name.data());
+  return fd;
+}
+
+void writeAll(int fd, const unsigned char* data, std::size_t bytes, const std::string& where) {
+  while (bytes > 0) {
+    const ssize_t put = ::write(fd, data, bytes);
+    if (put < 0) {
+      if (errno == EINTR) continue;
+      throw ResourceError("cannot write the spool file: " + systemErrorText(errno), where);
+    }
+    data += put;
+    bytes -= static_cast<std::size_t>(put);
+  }
+}
+
+// Copies exactly `bytes` bytes from a stream (stdin or gzip) into a spool file.
+template <typename ReadFn>
+int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::string& where,
+          const std::string& spoolDir) {
+  const int fd = makeSpoolFile(spoolDir);
+  std::vector<unsigned char> block(std::size_t(4) << 20);
+  std::uint64_t copied = 0;
+  try {
+    while (copied < bytes) {
+      const std::size_t want =
+          static_cast<std::size_t>(std::min<std::uint64_t>(block.size(), bytes - copied));
+      const long got = readSome(block.data(), want);
+      if (got <= 0)
+        throw InputError("data is truncated: got " + std::to_string(copied) + " of " +
+                             std::to_string(bytes) + " bytes",
+                         where, "check --dims and --type");
+      writeAll(fd, block.data(), static_cast<std::size_t>(got), where);
+      copied += static_cast<std::uint64_t>(got);
+    }
+    if (exactSize && readSome(block.data(), 1) > 0)
+      throw InputError("there is more data than the dimensions describe (" +
+                           std::to_string(bytes) + " bytes expected)",
+                       where, "check --dims, --type and --header-bytes");
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  return fd;
+}
+
+}  // namespace
+
+std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::string& spoolDir) {
+  const bool fromStdin = layout.dataPath == "-";
+  const std::string where = fromStdin ? std::string("<stdin>") : layout.dataPath;
+  const std::uint64_t voxels = validateVolumeInfo(layout.info, where);
+  const std::uint64_t bytes = voxels * scalarTypeSize(layout.info.type);
+
+  RawLayout spooled = layout;
+  if (fromStdin) {
+    auto skip = layout.offset;
+    std::vector<unsigned char> header(4096);
+    while (skip > 0) {
+      const auto want = static_cast<std::size_t>(std::min<std::uint64_t>(skip, header.size()));
+      const ssize_t got = ::read(STDIN_FILENO, header.data(), want);
+      if (got <= 0) throw InputError("standard input ended inside the header", where);
+      skip -= static_cast<std::uint64_t>(got);
+    }
+    const int fd = spool(
+        [](unsigned char* data, std::size_t n) -> long {
+          for (;;) {
+            const ssize_t got = ::read(STDIN_FILENO, data, n);
+            if (got < 0 && errno == EINTR) continue;
+            return got;
+          }
+        },
+        bytes, layout.exactSize, where, spoolDir);
+    spooled.offset = 0;
+    return std::make_unique<RawFileVolume>(spooled, fd, where);
+  }
+
+  if (layout.gzip) {
+    gzFile file = gzopen(layout.dataPath.c_str(), "rb");
+    if (!file) throw InputError("cannot open: " + systemErrorText(errno), where);
+    int fd = -1;
+    try {
+      if (layout.offset > 0 && gzseek(file, static_cast<z_off_t>(layout.offset), SEEK_SET) < 0)
+        throw InputError("gzip data ends inside the header", where);
+      fd = spool(
+          [&](unsigned char* data, std::size_t n) -> long {
+            const int got = gzread(file, data, static_cast<unsigned>(n));
+            if (got < 0) {
+              int code = 0;
+              throw InputError(std::string("corrupt gzip data: ") + gzerror(file, &code), where);
+            }
+            return got;
+          },
+          bytes, layout.exactSize, where, spoolDir);
+    } catch (...) {
+      gzclose(file);
+      throw;
+    }
+    gzclose(file);
+    spooled.offset = 0;
+    spooled.gzip = false;
+    return std::make_unique<RawFileVolume>(spooled, fd, where);
+  }
+
+  const int fd = ::open(layout.dataPath.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw InputError("cannot open: " + systemErrorText(errno), where);
+  struct stat status = {};
+  if (::fstat(fd, &status) != 0 || !S_ISREG(status.st_mode)) {
+    ::close(fd);
+    throw InputError("not a regular file", where);
+  }
+  const auto fileBytes = static_cast<std::uint64_t>(status.st_size);
+  const std::uint64_t needed = layout.offset + bytes;
+  if (fileBytes < needed) {
+    ::close(fd);
+    throw InputError("file is truncated: it has " + std::to_string(fileBytes) +
+                         " bytes but the header and dimensions need " + std::to_string(needed),
+                     where, "check --dims, --type and --header-bytes");
+  }
+  if (layout.exactSize && fileBytes != needed) {
+    ::close(fd);
+    throw InputError("file size " + std::to_string(fileBytes) +
+                         " bytes does not match the dimensions (" + std::to_string(needed) +
+                         " bytes expected)",
+                     where, "check --dims, --type and --header-bytes");
+  }
+  return std::make_unique<RawFileVolume>(layout, fd, where);
+}
+
+MemoryVolume::MemoryVolume(VolumeInfo info, std::vector<float> voxels)
+    : info_(std::move(info)), voxels_(std::move(voxels)) {
+  KINVIS_CHECK_EQ(static_cast<std::int64_t>(voxels_.size()), info_.dims.volume());
+}
+
+void MemoryVolume::read(Index3 begin, Index3 count, float* out) {
+  for (int axis = 0; axis < 3; ++axis) KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
+  for (std::int64_t z = 0; z < count.z; ++z)
+    for (std::int64_t y = 0; y < count.y; ++y) {
+      const float* row =
+          voxels_.data() + ((begin.z + z) * info_.dims.y + (begin.y + y)) * info_.dims.x + begin.x;
+      std::memcpy(out, row, static_cast<std::size_t>(count.x) * sizeof(float));
+      out += count.x;
+    }
+}
+
+}  // namespace kinvis

@@ -1,0 +1,83 @@
+// Scalar volumes on disk, seen as random-access sources of float voxels.
+//
+// Every input format (raw, NRRD, MetaImage, INR, OpenVDB, HDF5) ends up as a VolumeSource, so
+// preprocessing reads any of them the same way: one box of voxels at a time, never the whole
+// volume. Formats whose bytes cannot be read at random (gzip, standard input) are first spooled
+// to a temporary raw file.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "base/vec.h"
+
+namespace kinvis {
+
+enum class ScalarType { kU8, kI8, kU16, kI16, kU32, kI32, kF32, kF64 };
+enum class Endian { kLittle, kBig };
+
+std::size_t scalarTypeSize(ScalarType type);
+// "u8", "i8", "u16", "i16", "u32", "i32", "f32", "f64".
+std::string_view scalarTypeName(ScalarType type);
+std::optional<ScalarType> parseScalarType(std::string_view name);
+bool isFloatType(ScalarType type);
+
+// Geometry and type of a volume. World position of voxel i is origin + spacing * i (per axis).
+struct VolumeInfo {
+  Index3 dims;
+  ScalarType type = ScalarType::kF32;
+  Vec3d spacing{1.0, 1.0, 1.0};
+  Vec3d origin{0.0, 0.0, 0.0};
+  std::string description;  // the file (and dataset or grid) it came from
+};
+
+// Checks dims, spacing and the byte size for overflow and absurd values; throws InputError
+// naming `where`. Returns the number of voxels.
+std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& where);
+
+class VolumeSource {
+ public:
+  virtual ~VolumeSource() = default;
+  virtual const VolumeInfo& info() const = 0;
+  // Reads the box [begin, begin + count) into `out` (x fastest, then y, then z) as float.
+  // The box must lie inside the volume. Throws InputError on I/O failure or NaN/Inf voxels.
+  virtual void read(Index3 begin, Index3 count, float* out) = 0;
+  // True when read() may be called from several threads at once.
+  virtual bool threadSafe() const { return false; }
+};
+
+// How the voxels of a raw-layout volume sit in a file.
+struct RawLayout {
+  VolumeInfo info;
+  std::string dataPath;  // file holding the voxels; "-" means standard input
+  std::uint64_t offset = 0;
+  Endian endian = Endian::kLittle;
+  bool gzip = false;
+  // Require the file to end exactly where the voxels end (true for raw files, so a wrong
+  // --dims or --header-bytes is caught).
+  bool exactSize = false;
+};
+
+// Opens a raw-layout volume. Gzip data and standard input are spooled into `spoolDir`
+// (a temporary file, removed when the source is destroyed).
+std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::string& spoolDir);
+
+// A volume held in memory (tests, small coarse levels).
+class MemoryVolume final : public VolumeSource {
+ public:
+  MemoryVolume(VolumeInfo info, std::vector<float> voxels);
+  const VolumeInfo& info() const override { return info_; }
+  void read(Index3 begin, Index3 count, float* out) override;
+  bool threadSafe() const override { return true; }
+  const std::vector<float>& voxels() const { return voxels_; }
+
+ private:
+  VolumeInfo info_;
+  std::vector<float> voxels_;
+};
+
+}  // namespace kinvis

@@ -1,0 +1,6 @@
+# preprocess/: volume -> store.
+file(GLOB KINVIS_PREPROCESS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+kinvis_library(kinvis_preprocess
+  SOURCES ${KINVIS_PREPROCESS_SOURCES}
+  PUBLIC kinvis_formats kinvis_base
+  PRIVATE TBB::tbb nlohmann_json::nlohmann_json)

@@ -1,0 +1,203 @@
+#include "preprocess/procedural.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "base/check.h"
+
+namespace kinvis {
+
+std::optional<ProceduralShape> parseProceduralShape(const std::string& name) {
+  if (name == "sphere") return ProceduralShape::kSphere;
+  if (name == "cylinder") return ProceduralShape::kCylinder;
+  if (name == "torus") return ProceduralShape::kTorus;
+  if (name == "blobs") return ProceduralShape::kBlobs;
+  return std::nullopt;
+}
+
+std::string proceduralShapeNames() { return "sphere, cylinder, torus, blobs"; }
+
+namespace {
+double peakForType(ScalarType type) {
+  switch (type) {
+    case ScalarType::kU8: return 255.0;
+    case ScalarType::kI8: return 127.0;
+    case ScalarType::kU16: return 65535.0;
+    case ScalarType::kI16: return 32767.0;
+    case ScalarType::kU32:
+    case ScalarType::kI32: return 1.0e6;
+    case ScalarType::kF32:
+    case ScalarType::kF64: return 1.0;
+  }
+  return 1.0;
+}
+
+// Smooth value noise in [-1, 1] from a hashed integer lattice.
+double latticeValue(std::int64_t x, std::int64_t y, std::int64_t z, std::uint64_t seed) {
+  std::uint64_t h = seed * 0x9E3779B97F4A7C15ull;
+  h ^= static_cast<std::uint64_t>(x) * 0xBF58476D1CE4E5B9ull;
+  h ^= static_cast<std::uint64_t>(y) * 0x94D049BB133111EBull;
+  h ^= static_cast<std::uint64_t>(z) * 0xD6E8FEB86659FD93ull;
+  h ^= h >> 31;
+  h *= 0x9E3779B97F4A7C15ull;
+  h ^= h >> 29;
+  return double(h >> 11) / double(1ull << 53) * 2.0 - 1.0;
+}
+
+double valueNoise(Vec3d p, std::uint64_t seed) {
+  const double fx = std::floor(p.x), fy = std::floor(p.y), fz = std::floor(p.z);
+  const auto ix = static_cast<std::int64_t>(fx), iy = static_cast<std::int64_t>(fy),
+             iz = static_cast<std::int64_t>(fz);
+  auto smooth = [](double t) { return t * t * (3.0 - 2.0 * t); };
+  const double tx = smooth(p.x - fx), ty = smooth(p.y - fy), tz = smooth(p.z - fz);
+  double result = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const int cx = corner & 1, cy = (corner >> 1) & 1, cz = corner >> 2;
+    const double weight = (cx ? tx : 1 - tx) * (cy ? ty : 1 - ty) * (cz ? tz : 1 - tz);
+    result += weight * latticeValue(ix + cx, iy + cy, iz + cz, seed);
+  }
+  return result;
+}
+}  // namespace
+
+ProceduralVolume::ProceduralVolume(const ProceduralParams& params) : params_(params) {
+  info_.dims = params.dims;
+  info_.type = params.type;
+  info_.spacing = params.spacing;
+  info_.origin = params.origin;
+  const char* names[] = {"sphere", "cylinder", "torus", "blobs"};
+  info_.description = std::string("generated ") + names[static_cast<int>(params.shape)];
+  peak_ = peakForType(params.type);
+  Vec3d extent;
+  for (int axis = 0; axis < 3; ++axis) {
+    extent[axis] = double(params.dims[axis] - 1) * params.spacing[axis];
+    center_[axis] = params.origin[axis] + 0.5 * extent[axis];
+  }
+  const double minExtent = std::min({extent.x, extent.y, extent.z});
+  const double maxSpacing = std::max({params.spacing.x, params.spacing.y, params.spacing.z});
+  edgeWidth_ = params.edgeWidth > 0 ? params.edgeWidth : 1.5 * maxSpacing;
+  switch (params.shape) {
+    case ProceduralShape::kSphere:
+      radius_ = (params.radius > 0 ? params.radius : 0.35) * minExtent;
+      break;
+    case ProceduralShape::kCylinder:
+      radius_ = (params.radius > 0 ? params.radius : 0.3) * std::min(extent.x, extent.y);
+      break;
+    case ProceduralShape::kTorus:
+      radius_ = (params.radius > 0 ? params.radius : 0.3) * minExtent;
+      minorRadius_ = (params.minorRadius > 0 ? params.minorRadius : 0.12) * minExtent;
+      break;
+    case ProceduralShape::kBlobs: {
+      std::mt19937_64 random(params.seed);
+      std::uniform_real_distribution<double> unit(0.0, 1.0);
+      for (int i = 0; i < 24; ++i) {
+        Blob blob;
+        for (int axis = 0; axis < 3; ++axis)
+          blob.center[axis] = params.origin[axis] + (0.15 + 0.7 * unit(random)) * extent[axis];
+        blob.sigma = (0.04 + 0.08 * unit(random)) * minExtent;
+        blob.amplitude = 0.6 + 0.8 * unit(random);
+        blobs_.push_back(blob);
+      }
+      break;
+    }
+  }
+}
+
+double ProceduralVolume::signedDistance(Vec3d p) const {
+  const Vec3d q = p - center_;
+  switch (params_.shape) {
+    case ProceduralShape::kSphere: return length(q) - radius_;
+    case ProceduralShape::kCylinder: return std::hypot(q.x, q.y) - radius_;
+    case ProceduralShape::kTorus:
+      return std::hypot(std::hypot(q.x, q.y) - radius_, q.z) - minorRadius_;
+    case ProceduralShape::kBlobs: break;
+  }
+  return 0;
+}
+
+double ProceduralVolume::blobField(Vec3d p) const {
+  double sum = 0;
+  for (const Blob& blob : blobs_) {
+    const Vec3d d = p - blob.center;
+    const double r2 = dot(d, d);
+    const double s2 = blob.sigma * blob.sigma;
+    if (r2 < 25.0 * s2) sum += blob.amplitude * std::exp(-0.5 * r2 / s2);
+  }
+  const double minExtent = std::min({double(info_.dims.x - 1) * info_.spacing.x,
+                                     double(info_.dims.y - 1) * info_.spacing.y,
+                                     double(info_.dims.z - 1) * info_.spacing.z});
+  const double frequency = 12.0 / std::max(minExtent, 1e-9);
+  const double noise = 0.6 * valueNoise(p * frequency, params_.seed) +
+                       0.3 * valueNoise(p * (2.7 * frequency), params_.seed + 1);
+  // Noise modulates the blobs rather than the background, so empty space stays empty.
+  return sum * (1.0 + 0.35 * noise);
+}
+
+double ProceduralVolume::valueAt(Vec3d world) const {
+  if (params_.shape == ProceduralShape::kBlobs) {
+    const double field = blobField(world);
+    return peak_ * 0.5 * (1.0 + std::tanh((field - 0.5) / 0.12));
+  }
+  return peak_ * 0.5 * (1.0 - std::tanh(signedDistance(world) / edgeWidth_));
+}
+
+float ProceduralVolume::quantize(double value) const {
+  if (isFloatType(info_.type)) return static_cast<float>(value);
+  return static_cast<float>(std::round(value));
+}
+
+void ProceduralVolume::read(Index3 begin, Index3 count, float* out) {
+  for (int axis = 0; axis < 3; ++axis) KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
+  for (std::int64_t z = 0; z < count.z; ++z)
+    for (std::int64_t y = 0; y < count.y; ++y)
+      for (std::int64_t x = 0; x < count.x; ++x) {
+        const Vec3d world{info_.origin.x + double(begin.x + x) * info_.spacing.x,
+                          info_.origin.y + double(begin.y + y) * info_.spacing.y,
+                          info_.origin.z + double(begin.z + z) * info_.spacing.z};
+        *out++ = quantize(valueAt(world));
+      }
+}
+
+AnalyticCurvature ProceduralVolume::analyticCurvature(Vec3d world) const {
+  AnalyticCurvature result;
+  const Vec3d q = world - center_;
+  switch (params_.shape) {
+    case ProceduralShape::kSphere: {
+      const double r = length(q);
+      result.k1 = result.k2 = 1.0 / r;
+      result.normal = q / r;
+      break;
+    }
+    case ProceduralShape::kCylinder: {
+      const double rho = std::hypot(q.x, q.y);
+      result.k1 = 1.0 / rho;
+      result.k2 = 0.0;
+      result.normal = Vec3d{q.x / rho, q.y / rho, 0};
+      result.direction1 = Vec3d{-q.y / rho, q.x / rho, 0};
+      break;
+    }
+    case ProceduralShape::kTorus: {
+      // Level set: a torus of the same major radius and tube radius rho through `world`.
+      const double s = std::hypot(q.x, q.y);
+      const double rho = std::hypot(s - radius_, q.z);
+      const double cosTheta = (s - radius_) / rho;
+      const double kTube = 1.0 / rho;
+      const double kRing = cosTheta / s;  // = cos(theta) / (R + rho cos(theta))
+      const Vec3d radial{q.x / s, q.y / s, 0};
+      result.normal = normalize(radial * (s - radius_) + Vec3d{0, 0, q.z});
+      const Vec3d aroundTube = normalize(cross(Vec3d{-radial.y, radial.x, 0}, result.normal));
+      const Vec3d aroundRing{-radial.y, radial.x, 0};
+      if (std::abs(kTube) >= std::abs(kRing)) {
+        result.k1 = kTube, result.k2 = kRing, result.direction1 = aroundTube;
+      } else {
+        result.k1 = kRing, result.k2 = kTube, result.direction1 = aroundRing;
+      }
+      break;
+    }
+    case ProceduralShape::kBlobs: break;
+  }
+  return result;
+}
+
+}  // namespace kinvis

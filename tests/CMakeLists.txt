@@ -1,0 +1,42 @@
+# One GoogleTest binary per source folder; tests/<folder>/<module>_test.cpp mirrors
+# <folder>/<module>.{h,cpp}. Run a subset with `ctest -R formats` or `--gtest_filter`.
+find_package(GTest CONFIG REQUIRED)
+include(GoogleTest)
+
+if(EXISTS ${KINVIS_CGAL_DATA_ARCHIVE} AND NOT EXISTS ${KINVIS_TEST_DATA_DIR}/data/images)
+  file(MAKE_DIRECTORY ${KINVIS_TEST_DATA_DIR})
+  file(ARCHIVE_EXTRACT INPUT ${KINVIS_CGAL_DATA_ARCHIVE} DESTINATION ${KINVIS_TEST_DATA_DIR}
+       PATTERNS data/images data/meshes)
+endif()
+
+add_library(kinvis_test_support STATIC support/test_support.cpp)
+target_include_directories(kinvis_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(kinvis_test_support PUBLIC kinvis_options kinvis_formats GTest::gtest
+                      PRIVATE kinvis_warnings)
+target_compile_definitions(kinvis_test_support PUBLIC
+  KINVIS_TEST_DATA_DIR="${KINVIS_TEST_DATA_DIR}/data"
+  KINVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  KINVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+
+function(kinvis_test_binary folder)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  set(target kinvis_${folder}_tests)
+  add_executable(${target} ${sources})
+  target_link_libraries(${target} PRIVATE kinvis_test_support ${ARGN} GTest::gtest_main
+                        kinvis_warnings)
+  gtest_discover_tests(${target} DISCOVERY_MODE PRE_TEST TEST_PREFIX "${folder}."
+                       PROPERTIES TIMEOUT 600)
+endfunction()
+
+kinvis_test_binary(base kinvis_base)
+kinvis_test_binary(formats kinvis_formats HDF5::HDF5)
+kinvis_test_binary(preprocess kinvis_preprocess kinvis_formats TBB::tbb)
+kinvis_test_binary(app kinvis_preprocess)
+foreach(target kinvis_app_tests)
+  if(TARGET ${target})
+    add_dependencies(${target} kinvis)
+  endif()
+endforeach()

@@ -1,0 +1,60 @@
+#include "tests/support/test_support.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace kinvis::testing {
+
+ScratchDir::ScratchDir(const std::string& name) {
+  path_ = std::filesystem::path(KINVIS_BINARY_DIR) / "test-scratch" /
+          (name + "-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(path_);
+  std::filesystem::create_directories(path_);
+}
+
+ScratchDir::~ScratchDir() {
+  std::error_code ignored;
+  std::filesystem::remove_all(path_, ignored);
+}
+
+std::string cgalDataFile(const std::string& relative) {
+  const auto path = std::filesystem::path(KINVIS_TEST_DATA_DIR) / relative;
+  return std::filesystem::exists(path) ? path.string() : std::string();
+}
+
+std::string kinvisExecutable() { return std::string(KINVIS_BINARY_DIR) + "/app/kinvis"; }
+
+CommandResult runCommand(const std::string& commandLine) {
+  CommandResult result;
+  const std::string full = commandLine + " 2>&1";
+  FILE* pipe = ::popen(full.c_str(), "r");
+  if (!pipe) throw std::runtime_error("popen failed for: " + commandLine);
+  std::array<char, 4096> buffer;
+  std::size_t got;
+  while ((got = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0)
+    result.output.append(buffer.data(), got);
+  const int status = ::pclose(pipe);
+  result.exitCode = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return result;
+}
+
+void writeFile(const std::string& path, const std::string& bytes) {
+  std::ofstream out(path, std::ios::binary);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  if (!out) throw std::runtime_error("cannot write " + path);
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream content;
+  content << in.rdbuf();
+  return content.str();
+}
+
+}  // namespace kinvis::testing

@@ -1,0 +1,40 @@
+// Helpers shared by the test binaries: scratch folders, CGAL's sample data, running kinvis.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace kinvis::testing {
+
+// A fresh empty folder under the build tree, removed when the object goes away.
+class ScratchDir {
+ public:
+  explicit ScratchDir(const std::string& name);
+  ~ScratchDir();
+  ScratchDir(const ScratchDir&) = delete;
+  ScratchDir& operator=(const ScratchDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// Path of a file in CGAL's sample data (Debian libcgal-demo), e.g. "images/skull_2.9.inr".
+// Empty when the data is not installed.
+std::string cgalDataFile(const std::string& relative);
+
+// The kinvis executable in the build tree.
+std::string kinvisExecutable();
+
+struct CommandResult {
+  int exitCode = -1;
+  std::string output;  // stdout and stderr together
+};
+// Runs a shell command line and captures its output and exit code.
+CommandResult runCommand(const std::string& commandLine);
+
+void writeFile(const std::string& path, const std::string& bytes);
+std::string readFile(const std::string& path);
+
+}  // namespace kinvis::testing
