@@ -1,1 +1,207 @@
-int main() { return 0; }
+// kinvis: one executable, one subcommand per job. CLI11 lives in this file only; the
+// subcommands themselves are in app/*_command.cpp.
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <new>
+
+#include <CLI/CLI.hpp>
+
+#include "app/commands.h"
+#include "base/error.h"
+#include "base/interrupt.h"
+#include "formats/library_versions.h"
+
+namespace kinvis::app {
+
+std::uint64_t parseByteSize(const std::string& text) {
+  std::size_t end = 0;
+  double value = 0;
+  try {
+    value = std::stod(text, &end);
+  } catch (const std::exception&) {
+    throw UsageError("not a byte size: '" + text + "'", "for example 512M or 2G");
+  }
+  std::string unit = text.substr(end);
+  for (char& c : unit) c = static_cast<char>(std::toupper(c));
+  double scale = 1;
+  if (unit == "" || unit == "B") scale = 1;
+  else if (unit == "K" || unit == "KB" || unit == "KIB") scale = 1024.0;
+  else if (unit == "M" || unit == "MB" || unit == "MIB") scale = 1024.0 * 1024;
+  else if (unit == "G" || unit == "GB" || unit == "GIB") scale = 1024.0 * 1024 * 1024;
+  else if (unit == "T" || unit == "TB" || unit == "TIB") scale = 1024.0 * 1024 * 1024 * 1024;
+  else throw UsageError("unknown size unit in '" + text + "'", "use K, M, G or T");
+  if (!(value > 0) || value * scale > 1e18) throw UsageError("byte size out of range: '" + text + "'");
+  return static_cast<std::uint64_t>(value * scale);
+}
+
+Index3 parseSize(const std::string& text) {
+  Index3 dims;
+  long long x = 0, y = 0, z = 0;
+  char tail = 0;
+  if (std::sscanf(text.c_str(), "%lldx%lldx%lld%c", &x, &y, &z, &tail) != 3 || x < 1 || y < 1 ||
+      z < 1)
+    throw UsageError("not a size: '" + text + "'", "write it as XxYxZ, for example 256x256x128");
+  dims = {x, y, z};
+  return dims;
+}
+
+namespace {
+
+ProgressStyle styleFor(bool quiet, bool plain) {
+  if (quiet) return ProgressStyle::kQuiet;
+  return plain ? ProgressStyle::kPlain : ProgressStyle::kAuto;
+}
+
+std::string versionText() {
+  return std::string("kinvis ") + KINVIS_VERSION_STRING + " (store format " +
+         std::to_string(store::kFormatVersion) + ")\n" + libraryVersions() + ", CLI11 " +
+         CLI11_VERSION;
+}
+
+int run(int argc, char** argv) {
+  CLI::App app{"kinvis: kinetic visualization of 3D shape at any data size"};
+  app.set_version_flag("--version", versionText());
+  app.require_subcommand(1);
+  app.footer(
+      "Examples:\n"
+      "  kinvis generate --shape blobs --size 256x256x256 --type u16 -o blobs.raw\n"
+      "  kinvis preprocess blobs.raw --dims 256 256 256 --type u16 -o blobs.kvs\n"
+      "  kinvis preprocess skull_2.9.inr -o skull.kvs --tf skull.json\n"
+      "  kinvis generate --size 512x512x512 -o - | kinvis preprocess - --dims 512 512 512 "
+      "--type u16 -o s.kvs\n"
+      "  kinvis info blobs.kvs --verify\n"
+      "Exit codes: 0 ok, 1 internal error, 2 bad command line, 3 bad input, 4 output problem,\n"
+      "  5 memory limit or disk too small, 130 cancelled.");
+
+  // --- preprocess ---
+  PreprocessCommand preprocess;
+  std::vector<std::int64_t> dims;
+  std::vector<double> spacing, origin, range;
+  std::string type, endian = "little", memoryLimit = "2G", compressor = "lz4";
+  bool quiet = false, plain = false, noSmooth = false;
+  auto* pre = app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
+  pre->add_option("input", preprocess.volume.input,
+                  std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin")
+      ->required();
+  pre->add_option("-o,--output", preprocess.options.outputPath, "Store to write (e.g. data.kvs)")
+      ->required();
+  pre->add_option("--dims", dims, "Raw input: dimensions X Y Z")->expected(3);
+  pre->add_option("--type", type, "Raw input: u8|i8|u16|i16|u32|i32|f32|f64");
+  pre->add_option("--spacing", spacing, "Voxel spacing X Y Z (overrides the file's)")->expected(3);
+  pre->add_option("--origin", origin, "World position of voxel 0 (overrides the file's)")
+      ->expected(3);
+  pre->add_option("--endian", endian, "Raw input: little|big")->check(CLI::IsMember({"little", "big"}));
+  pre->add_option("--header-bytes", preprocess.volume.raw.headerBytes, "Raw input: bytes to skip");
+  pre->add_option("--grid", preprocess.volume.gridName, "OpenVDB input: grid name");
+  pre->add_option("--tf", preprocess.transferFunctionPath,
+                  "Transfer function: ParaView JSON preset or 'value opacity' lines");
+  pre->add_option("--range", range, "Data range MIN MAX (skips the range scan)")->expected(2);
+  pre->add_option("--brick-size", preprocess.options.brickSize, "Brick edge in samples")
+      ->capture_default_str();
+  pre->add_option("--memory-limit", memoryLimit, "Peak memory bound, e.g. 512M, 2G")
+      ->capture_default_str();
+  pre->add_option("--temp-dir", preprocess.options.tempDir, "Folder for scratch files");
+  pre->add_option("--compressor", compressor, "Blosc compressor")
+      ->check(CLI::IsMember({"blosclz", "lz4", "lz4hc", "zlib", "zstd"}))
+      ->capture_default_str();
+  pre->add_option("--clevel", preprocess.options.compression.level, "Blosc level 0-9")
+      ->check(CLI::Range(0, 9))
+      ->capture_default_str();
+  pre->add_flag("--no-smooth", noSmooth, "Differentiate the raw data without pre-smoothing");
+  pre->add_flag("--force", preprocess.options.force, "Replace an existing store");
+  pre->add_flag("--resume", preprocess.options.resume, "Continue an interrupted run");
+  pre->add_flag("--json", preprocess.json, "Progress and result as JSON lines on stdout");
+  pre->add_flag("--plain", plain, "Plain progress lines even on a terminal");
+  pre->add_flag("-q,--quiet", quiet, "No progress output");
+  pre->add_option("--stop-after-tiles", preprocess.options.stopAfterTiles,
+                  "Testing: stop as if interrupted after N tiles")
+      ->group("");
+
+  // --- info ---
+  InfoCommand info;
+  auto* infoCommand = app.add_subcommand("info", "Describe a store; --verify checks every brick");
+  infoCommand->add_option("store", info.store, "Store file")->required();
+  infoCommand->add_flag("--json", info.json, "One JSON object on stdout");
+  infoCommand->add_flag("--verify", info.verify, "Verify every chunk's checksum and decoding");
+
+  // --- generate ---
+  GenerateCommand generate;
+  std::string size = "128x128x128", shape = "blobs", generateType = "u16";
+  std::vector<double> generateSpacing;
+  auto* gen = app.add_subcommand("generate", "Stream a procedural test volume to a raw file");
+  gen->add_option("-o,--output", generate.output, "Raw file to write, - for stdout")->required();
+  gen->add_option("--size", size, "Dimensions XxYxZ")->capture_default_str();
+  gen->add_option("--shape", shape, "sphere|cylinder|torus|blobs")
+      ->check(CLI::IsMember({"sphere", "cylinder", "torus", "blobs"}))
+      ->capture_default_str();
+  gen->add_option("--type", generateType, "u8|i8|u16|i16|u32|i32|f32|f64")->capture_default_str();
+  gen->add_option("--spacing", generateSpacing, "Voxel spacing X Y Z")->expected(3);
+  gen->add_option("--seed", generate.params.seed, "Seed for blobs")->capture_default_str();
+  gen->add_flag("--force", generate.force, "Replace an existing file");
+
+  for (auto* command : {infoCommand, gen}) command->add_flag("--plain", plain, "Plain progress lines");
+  gen->add_flag("-q,--quiet", quiet, "No progress output");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    const int code = app.exit(error);
+    return code == 0 ? 0 : static_cast<int>(ExitCode::kUsage);
+  }
+  installInterruptHandlers();
+
+  if (pre->parsed()) {
+    if (!dims.empty()) preprocess.volume.raw.dims = Index3{dims[0], dims[1], dims[2]};
+    if (!type.empty()) {
+      preprocess.volume.raw.type = parseScalarType(type);
+      if (!preprocess.volume.raw.type) throw UsageError("unknown --type '" + type + "'");
+    }
+    if (!spacing.empty()) preprocess.volume.spacing = Vec3d{spacing[0], spacing[1], spacing[2]};
+    if (!origin.empty()) preprocess.volume.origin = Vec3d{origin[0], origin[1], origin[2]};
+    if (!range.empty()) {
+      if (!(range[0] < range[1])) throw UsageError("--range needs MIN < MAX");
+      preprocess.options.valueRange = std::make_pair(range[0], range[1]);
+    }
+    preprocess.volume.raw.endian = endian == "big" ? Endian::kBig : Endian::kLittle;
+    preprocess.options.memoryLimit = parseByteSize(memoryLimit);
+    const char* names[] = {"blosclz", "lz4", "lz4hc", "snappy", "zlib", "zstd"};
+    for (int code = 0; code < 6; ++code)
+      if (compressor == names[code]) preprocess.options.compression.compressor = code;
+    preprocess.options.fields.smooth = !noSmooth;
+    preprocess.progressStyle = styleFor(quiet, plain);
+    return runPreprocess(preprocess);
+  }
+  if (infoCommand->parsed()) {
+    info.progressStyle = styleFor(false, plain);
+    return runInfo(info);
+  }
+  generate.params.dims = parseSize(size);
+  generate.params.shape = *parseProceduralShape(shape);
+  const auto parsedType = parseScalarType(generateType);
+  if (!parsedType) throw UsageError("unknown --type '" + generateType + "'");
+  generate.params.type = *parsedType;
+  if (!generateSpacing.empty())
+    generate.params.spacing = Vec3d{generateSpacing[0], generateSpacing[1], generateSpacing[2]};
+  generate.progressStyle = styleFor(quiet, plain);
+  return runGenerate(generate);
+}
+
+}  // namespace
+}  // namespace kinvis::app
+
+int main(int argc, char** argv) {
+  using kinvis::ExitCode;
+  try {
+    return kinvis::app::run(argc, argv);
+  } catch (const kinvis::Error& error) {
+    std::fprintf(stderr, "kinvis: %s\n", error.what());
+    return static_cast<int>(error.code());
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "kinvis: out of memory (try a smaller --memory-limit or --brick-size)\n");
+    return static_cast<int>(ExitCode::kResources);
+  } catch (const std::exception& error) {
+    std::fprintf(stderr, "kinvis: internal error: %s\n", error.what());
+    return static_cast<int>(ExitCode::kInternal);
+  }
+}

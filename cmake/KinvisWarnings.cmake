@@ -11,6 +11,7 @@ endif()
 # kinvis_options: language level and sanitizers for kinvis's own targets.
 add_library(kinvis_options INTERFACE)
 target_compile_features(kinvis_options INTERFACE cxx_std_20)
+target_compile_definitions(kinvis_options INTERFACE KINVIS_VERSION_STRING="${PROJECT_VERSION}")
 if(KINVIS_SANITIZE)
   string(REPLACE ";" "," _kinvis_sanitizers "${KINVIS_SANITIZE}")
   target_compile_options(kinvis_options INTERFACE -fsanitize=${_kinvis_sanitizers}

@@ -230,6 +230,83 @@ int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::str
   return fd;
 }
 
+// Opens the file holding a compressed stream, positioned at the byte where the stream begins.
+int openCompressedStream(const RawLayout& layout, const std::string& where) {
+  const int fd = ::open(layout.dataPath.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw InputError("cannot open: " + systemErrorText(errno), where);
+  if (::lseek(fd, static_cast<off_t>(layout.compressedOffset), SEEK_SET) < 0) {
+    const int error = errno;
+    ::close(fd);
+    throw InputError("cannot seek to the compressed data: " + systemErrorText(error), where);
+  }
+  return fd;
+}
+
+// Decompresses a zlib stream (MetaImage's CompressedData) read from a file descriptor, which it
+// owns. gzread cannot do this: it reads only gzip and uncompressed files. The automatic header
+// detection (MAX_WBITS + 32) also accepts gzip, which some writers produce instead.
+class InflateStream {
+ public:
+  InflateStream(int fd, std::string where) : fd_(fd), where_(std::move(where)) {
+    if (inflateInit2(&stream_, MAX_WBITS + 32) != Z_OK) {
+      ::close(fd_);
+      throw ResourceError("cannot start zlib decompression", where_);
+    }
+  }
+  ~InflateStream() {
+    inflateEnd(&stream_);
+    ::close(fd_);
+  }
+  InflateStream(const InflateStream&) = delete;
+  InflateStream& operator=(const InflateStream&) = delete;
+
+  // Returns the number of bytes decompressed into `data` (at most n); 0 at the stream's end.
+  long readSome(unsigned char* data, std::size_t n) {
+    stream_.next_out = data;
+    stream_.avail_out = static_cast<uInt>(std::min<std::size_t>(n, std::size_t(1) << 30));
+    const uInt wanted = stream_.avail_out;
+    while (stream_.avail_out > 0 && !finished_) {
+      if (stream_.avail_in == 0) {
+        const ssize_t got = ::read(fd_, input_.data(), input_.size());
+        if (got < 0) {
+          if (errno == EINTR) continue;
+          throw InputError("read failed: " + systemErrorText(errno), where_);
+        }
+        if (got == 0) break;  // the file ends inside the stream; spool() reports the truncation
+        stream_.next_in = input_.data();
+        stream_.avail_in = static_cast<uInt>(got);
+      }
+      const int status = inflate(&stream_, Z_NO_FLUSH);
+      if (status == Z_STREAM_END) {
+        finished_ = true;
+      } else if (status != Z_OK && status != Z_BUF_ERROR) {
+        throw InputError(std::string("corrupt zlib data: ") +
+                             (stream_.msg ? stream_.msg : "inflate failed"),
+                         where_);
+      }
+    }
+    return static_cast<long>(wanted - stream_.avail_out);
+  }
+
+  // Discards the first `bytes` decompressed bytes.
+  void skip(std::uint64_t bytes) {
+    std::vector<unsigned char> discard(64 << 10);
+    while (bytes > 0) {
+      const auto want = static_cast<std::size_t>(std::min<std::uint64_t>(bytes, discard.size()));
+      const long got = readSome(discard.data(), want);
+      if (got <= 0) throw InputError("compressed data ends inside the header", where_);
+      bytes -= static_cast<std::uint64_t>(got);
+    }
+  }
+
+ private:
+  int fd_;
+  std::string where_;
+  z_stream stream_ = {};
+  std::array<unsigned char, 256 << 10> input_;
+  bool finished_ = false;
+};
+
 }  // namespace
 
 std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::string& spoolDir) {
@@ -261,9 +338,26 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
     return std::make_unique<RawFileVolume>(spooled, fd, where);
   }
 
+  KINVIS_CHECK(!(layout.gzip && layout.zlib));
+  if (layout.zlib) {
+    auto stream = std::make_unique<InflateStream>(openCompressedStream(layout, where), where);
+    stream->skip(layout.offset);
+    const int fd = spool(
+        [&](unsigned char* data, std::size_t n) { return stream->readSome(data, n); }, bytes,
+        layout.exactSize, where, spoolDir);
+    spooled.offset = 0;
+    spooled.zlib = false;
+    spooled.compressedOffset = 0;
+    return std::make_unique<RawFileVolume>(spooled, fd, where);
+  }
+
   if (layout.gzip) {
-    gzFile file = gzopen(layout.dataPath.c_str(), "rb");
-    if (!file) throw InputError("cannot open: " + systemErrorText(errno), where);
+    const int compressedFd = openCompressedStream(layout, where);
+    gzFile file = gzdopen(compressedFd, "rb");
+    if (!file) {
+      ::close(compressedFd);
+      throw ResourceError("cannot start gzip decompression", where);
+    }
     int fd = -1;
     try {
       if (layout.offset > 0 && gzseek(file, static_cast<z_off_t>(layout.offset), SEEK_SET) < 0)
@@ -285,6 +379,7 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
     gzclose(file);
     spooled.offset = 0;
     spooled.gzip = false;
+    spooled.compressedOffset = 0;
     return std::make_unique<RawFileVolume>(spooled, fd, where);
   }
 

@@ -56,7 +56,13 @@ struct RawLayout {
   std::string dataPath;  // file holding the voxels; "-" means standard input
   std::uint64_t offset = 0;
   Endian endian = Endian::kLittle;
+  // Compressed voxels: a gzip stream (.gz files, NRRD "encoding: gzip") or a bare zlib stream
+  // (MetaImage "CompressedData = True"). Then `offset` counts bytes of the decompressed stream,
+  // and the compressed stream starts at byte `compressedOffset` of the file (after an attached
+  // NRRD or MetaImage header; 0 for a whole gzip file).
   bool gzip = false;
+  bool zlib = false;
+  std::uint64_t compressedOffset = 0;
   // Require the file to end exactly where the voxels end (true for raw files, so a wrong
   // --dims or --header-bytes is caught).
   bool exactSize = false;

@@ -32,7 +32,7 @@ function(kinvis_test_binary folder)
 endfunction()
 
 kinvis_test_binary(base kinvis_base)
-kinvis_test_binary(formats kinvis_formats HDF5::HDF5)
+kinvis_test_binary(formats kinvis_formats HDF5::HDF5 OpenVDB::openvdb)
 kinvis_test_binary(preprocess kinvis_preprocess kinvis_formats TBB::tbb)
 kinvis_test_binary(app kinvis_preprocess)
 foreach(target kinvis_app_tests)

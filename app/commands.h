@@ -1,0 +1,46 @@
+// The subcommands of `kinvis`, free of CLI11: main.cpp parses the command line into these
+// structs and calls the run functions, which return the process exit code.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "base/progress.h"
+#include "formats/open_volume.h"
+#include "preprocess/preprocess.h"
+#include "preprocess/procedural.h"
+
+namespace kinvis::app {
+
+struct PreprocessCommand {
+  VolumeRequest volume;
+  PreprocessOptions options;
+  std::string transferFunctionPath;
+  ProgressStyle progressStyle = ProgressStyle::kAuto;
+  bool json = false;
+};
+int runPreprocess(PreprocessCommand& command);
+
+struct InfoCommand {
+  std::string store;
+  bool json = false;
+  bool verify = false;
+  ProgressStyle progressStyle = ProgressStyle::kAuto;
+};
+int runInfo(const InfoCommand& command);
+
+struct GenerateCommand {
+  ProceduralParams params;
+  std::string output;  // "-" is standard output
+  bool force = false;
+  ProgressStyle progressStyle = ProgressStyle::kAuto;
+};
+int runGenerate(const GenerateCommand& command);
+
+// "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError.
+std::uint64_t parseByteSize(const std::string& text);
+// "256x256x128" -> dims; throws UsageError.
+Index3 parseSize(const std::string& text);
+
+}  // namespace kinvis::app

@@ -1,0 +1,53 @@
+#include <cstdio>
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "app/commands.h"
+#include "base/error.h"
+#include "formats/transfer_function.h"
+
+namespace kinvis::app {
+
+int runPreprocess(PreprocessCommand& command) {
+  if (!command.transferFunctionPath.empty())
+    command.options.transfer = readTransferFunction(command.transferFunctionPath);
+  if (command.volume.spoolDir.empty()) {
+    const auto folder = std::filesystem::path(command.options.outputPath).parent_path();
+    command.volume.spoolDir = command.options.tempDir.empty()
+                                  ? (folder.empty() ? std::string(".") : folder.string())
+                                  : command.options.tempDir;
+  }
+  const auto source = openVolume(command.volume);
+  Progress progress(command.json ? ProgressStyle::kJson : command.progressStyle, stderr);
+  const PreprocessReport report = preprocessVolume(*source, command.options, progress);
+  const double rate = report.seconds > 0 ? double(report.voxels) / report.seconds : 0.0;
+  if (command.json) {
+    std::printf("%s\n", nlohmann::json{{"event", "done"},
+                                       {"store", command.options.outputPath},
+                                       {"levels", report.levels},
+                                       {"bricks_stored", report.bricksStored},
+                                       {"bricks_empty", report.bricksEmpty},
+                                       {"stored_bytes", report.storedBytes},
+                                       {"voxels", report.voxels},
+                                       {"seconds", report.seconds},
+                                       {"voxels_per_second", rate},
+                                       {"tiles_resumed", report.tilesResumed},
+                                       {"bricks_per_tile", report.bricksPerTile},
+                                       {"peak_rss_bytes", report.peakRssBytes}}
+                            .dump()
+                            .c_str());
+  } else if (command.progressStyle != ProgressStyle::kQuiet) {
+    std::fprintf(stderr,
+                 "preprocessed %s -> %s: %d levels, %lld bricks stored, %lld empty, %s in %.2f s "
+                 "(%.1f M voxels/s, peak RSS %s)\n",
+                 source->info().description.c_str(), command.options.outputPath.c_str(),
+                 report.levels, static_cast<long long>(report.bricksStored),
+                 static_cast<long long>(report.bricksEmpty),
+                 formatBytes(double(report.storedBytes)).c_str(), report.seconds, rate / 1e6,
+                 formatBytes(double(report.peakRssBytes)).c_str());
+  }
+  return 0;
+}
+
+}  // namespace kinvis::app

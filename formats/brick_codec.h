@@ -1,0 +1,42 @@
+// Encoding of brick fields into the store's chunks and back (formats/STORE.md, "Encodings").
+// Pure functions, safe to call from many threads at once: preprocessing encodes bricks in
+// TBB workers, readers decode them in theirs.
+#pragma once
+
+#include <cstddef>
+#include <span>
+#include <vector>
+
+#include "formats/store.h"
+
+namespace kinvis::store {
+
+// Quantises and compresses every field of `fields` (brickSize^3 samples each) and fills the
+// index record (min/max scalar, max opacity, gradient scale, byte sizes, CRCs).
+EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMetadata& meta,
+                         int level);
+
+// True when a brick's opacity is zero everywhere after quantisation, so it is not stored.
+bool brickIsEmpty(std::span<const float> opacity);
+std::uint8_t quantizeOpacity(float opacity);
+
+// Decompresses one field's chunk and converts it to floats in `fields`. Returns kCorrupt when
+// the chunk is not a valid Blosc buffer of the expected size.
+ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
+                        const BrickRecord& record, const StoreMetadata& meta, int level,
+                        BrickFields& fields);
+
+std::uint32_t crc32Of(std::span<const unsigned char> bytes);
+
+// Blosc with the store's settings; `typeSize` is the shuffle element size.
+std::vector<unsigned char> bloscCompress(std::span<const unsigned char> raw, std::size_t typeSize,
+                                         const Compression& compression);
+// Returns false when `compressed` is not a Blosc buffer of exactly `expectedBytes` bytes.
+bool bloscDecompress(std::span<const unsigned char> compressed, std::size_t expectedBytes,
+                     std::vector<unsigned char>& raw);
+
+// IEEE 754 binary16 conversion (round to nearest even).
+std::uint16_t floatToHalf(float value);
+float halfToFloat(std::uint16_t bits);
+
+}  // namespace kinvis::store

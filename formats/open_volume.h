@@ -1,0 +1,37 @@
+// Picks the reader for an input volume by its name and the command line's raw options.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "formats/volume.h"
+
+namespace kinvis {
+
+struct RawOptions {
+  std::optional<Index3> dims;
+  std::optional<ScalarType> type;
+  Endian endian = Endian::kLittle;
+  std::uint64_t headerBytes = 0;
+};
+
+struct VolumeRequest {
+  // A file, "-" for standard input, or "file.h5:/path/to/dataset".
+  std::string input;
+  RawOptions raw;
+  std::string gridName;  // OpenVDB grid
+  // Override the file's geometry (and give it to raw input).
+  std::optional<Vec3d> spacing, origin;
+  std::string spoolDir;  // for gzip data and standard input
+};
+
+// Formats: raw (with --dims and --type; also from standard input), NRRD (.nrrd, .nhdr),
+// MetaImage (.mhd, .mha), INR (.inr, .inr.gz), OpenVDB (.vdb), HDF5 (file.h5:/dataset).
+// Throws InputError for an unknown format or a bad file, UsageError for missing raw options.
+std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request);
+
+// The list of accepted formats, for --help and error messages.
+const char* supportedVolumeFormats();
+
+}  // namespace kinvis

@@ -1,0 +1,169 @@
+// The kinvis store: a multiresolution, bricked HDF5 file of scalar, gradient, curvature,
+// first-principal-direction and opacity fields. formats/STORE.md is the specification; this
+// header is its C++ face. Writing happens in preprocess/, reading in runtime/ and `kinvis info`.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "base/vec.h"
+#include "formats/volume.h"
+
+namespace kinvis::store {
+
+inline constexpr int kFormatVersion = 1;
+inline constexpr const char* kFormatName = "kinvis-store";
+
+enum class Field : int { kScalar = 0, kGradient, kCurvature, kDirection, kOpacity };
+inline constexpr int kFieldCount = 5;
+inline constexpr std::array<Field, kFieldCount> kAllFields = {
+    Field::kScalar, Field::kGradient, Field::kCurvature, Field::kDirection, Field::kOpacity};
+const char* fieldName(Field field);
+int fieldComponents(Field field);
+// Bytes of one stored component of `field` (the scalar's depends on the level's scalar type).
+std::size_t fieldComponentBytes(Field field, ScalarType storedScalar);
+
+// The scalar type a store keeps for a source type: 8- and 16-bit integers and f32 as they are,
+// everything else as f32.
+ScalarType storedScalarType(ScalarType sourceType);
+
+// One resolution level. Bricks hold brickSize^3 samples and start every brickSize - 1 voxels,
+// so neighbouring bricks share one plane of samples and a trilinear sample anywhere in the
+// level reads exactly one brick.
+struct LevelGeometry {
+  Index3 dims;
+  Vec3d spacing;
+  Vec3d origin;
+  Index3 bricks;
+  // Curvatures are stored multiplied by this length (the level's smallest spacing) so that
+  // float16 keeps them in range whatever the world units.
+  double curvatureLength = 1.0;
+};
+// Bricks needed along each axis to cover `dims` with stride brickSize - 1.
+Index3 bricksForDims(Index3 dims, int brickSize);
+// Dimensions of the next coarser level: every axis halved, rounded up.
+Index3 coarserDims(Index3 dims);
+// Levels from full resolution down to the first that fits in one brick.
+std::vector<LevelGeometry> levelPyramid(const VolumeInfo& info, int brickSize);
+
+inline std::uint64_t brickKey(Index3 brick, Index3 bricks) {
+  return (static_cast<std::uint64_t>(brick.z) * bricks.y + brick.y) * bricks.x + brick.x;
+}
+inline Index3 brickFromKey(std::uint64_t key, Index3 bricks) {
+  const auto nx = static_cast<std::uint64_t>(bricks.x), ny = static_cast<std::uint64_t>(bricks.y);
+  return {static_cast<std::int64_t>(key % nx), static_cast<std::int64_t>(key / nx % ny),
+          static_cast<std::int64_t>(key / nx / ny)};
+}
+
+// One row of a level's brick index: a stored (non-empty) brick.
+struct BrickRecord {
+  std::uint64_t key = 0;
+  float scalarMin = 0, scalarMax = 0;
+  float opacityMax = 0;
+  float gradientScale = 0;  // gradient = stored / 32767 * gradientScale
+  std::array<std::uint32_t, kFieldCount> bytes{};  // compressed chunk sizes
+  std::array<std::uint32_t, kFieldCount> crc32{};  // CRC-32 (zlib) of the compressed chunks
+};
+
+// A run of consecutive bricks (in key order) whose opacity is zero everywhere; not stored.
+struct EmptyRun {
+  std::uint64_t firstKey = 0;
+  std::uint64_t count = 0;
+  float scalarMin = 0, scalarMax = 0;
+};
+
+// Compression settings, written into the chunks' Blosc headers and the filter's cd_values.
+struct Compression {
+  int level = 5;          // Blosc clevel 0..9
+  int compressor = 1;     // Blosc compressor code: 0 blosclz, 1 lz4, 2 lz4hc, 4 zlib, 5 zstd
+  bool shuffle = true;    // byte shuffle
+};
+
+struct StoreMetadata {
+  VolumeInfo source;             // dims, spacing and origin of level 0; type of the input
+  ScalarType scalarType = ScalarType::kF32;  // as stored
+  int brickSize = 32;
+  std::vector<LevelGeometry> levels;
+  double valueMin = 0, valueMax = 1;  // range of the source data
+  std::string transferFunction;       // JSON (formats/transfer_function.h)
+  std::string parameters;             // JSON: how the fields were computed
+  std::string kinvisVersion;
+  Compression compression;
+};
+
+
+// A brick's five compressed chunks and its index record.
+struct EncodedBrick {
+  Index3 brick;
+  BrickRecord record;
+  std::array<std::vector<unsigned char>, kFieldCount> chunks;
+};
+
+// How far an interrupted write got, per level.
+struct LevelProgress {
+  std::int64_t tilesDone = 0;
+  std::int64_t indexRows = 0;
+  std::int64_t emptyRows = 0;
+};
+
+// Writes a store. Single-threaded: call it from one thread (the preprocess writer stage).
+// The file is written in HDF5's SWMR mode, so a killed writer leaves a file that can still be
+// read for --resume.
+class StoreWriter {
+ public:
+  // Creates `path`, which must not exist.
+  static std::unique_ptr<StoreWriter> create(const std::string& path, const StoreMetadata& meta);
+  virtual ~StoreWriter() = default;
+  virtual void writeBrick(int level, const EncodedBrick& brick) = 0;
+  virtual void appendEmptyRun(int level, const EmptyRun& run) = 0;
+  // Makes everything written so far durable and records `tilesDone` for `level`.
+  virtual void commit(int level, std::int64_t tilesDone) = 0;
+  virtual LevelProgress progress(int level) const = 0;
+  // Copies the committed bricks of an interrupted store (opened read-only) into this one and
+  // returns how far it got; work after the last commit is dropped.
+  virtual std::vector<LevelProgress> salvage(const std::string& interruptedPath) = 0;
+  // Records the data's value range, marks the store complete and closes it.
+  virtual void finish(double valueMin, double valueMax) = 0;
+};
+
+// A brick's fields as floats, one array per field (struct of arrays), brickSize^3 samples each,
+// x fastest: what preprocessing computes and what reading decodes.
+struct BrickFields {
+  std::vector<float> scalar;
+  std::vector<Vec3f> gradient;   // world units
+  std::vector<float> k1, k2;     // world units (1/length)
+  std::vector<Vec3f> direction;  // unit, or zero where undefined
+  std::vector<float> opacity;    // [0, 1]
+};
+
+enum class ChunkStatus { kOk, kEmpty, kChecksumMismatch, kCorrupt };
+
+class StoreReader {
+ public:
+  // Opens a complete store; throws InputError for anything that is not one.
+  static std::unique_ptr<StoreReader> open(const std::string& path);
+  // Opens a store whose writer may have been killed (for --resume), read-only.
+  static std::unique_ptr<StoreReader> openInterrupted(const std::string& path);
+  virtual ~StoreReader() = default;
+  virtual const StoreMetadata& metadata() const = 0;
+  virtual bool complete() const = 0;
+  virtual LevelProgress progress(int level) const = 0;
+  virtual std::int64_t indexRows(int level) const = 0;
+  virtual std::vector<BrickRecord> readIndex(int level, std::int64_t firstRow,
+                                             std::int64_t rowCount) const = 0;
+  virtual std::vector<EmptyRun> readEmptyRuns(int level) const = 0;
+  // The index row of a brick, by binary search over the index dataset; nullopt if empty.
+  virtual std::optional<BrickRecord> findBrick(int level, Index3 brick) const = 0;
+  // The stored (compressed) bytes of one field of a brick.
+  virtual std::vector<unsigned char> readChunk(int level, Field field, Index3 brick) const = 0;
+  // Reads, verifies and decodes all fields of a stored brick.
+  virtual ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const = 0;
+  // Verifies one field's checksum and that it decompresses.
+  virtual ChunkStatus verifyChunk(int level, const BrickRecord& record, Field field) const = 0;
+};
+
+}  // namespace kinvis::store

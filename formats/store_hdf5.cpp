@@ -1,0 +1,841 @@
+// The store's HDF5 container (formats/STORE.md). Every HDF5 call holds hdf5Mutex().
+#include <hdf5.h>
+#include <blosc.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+
+#include <nlohmann/json.hpp>
+
+#include "base/check.h"
+#include "base/error.h"
+#include "formats/brick_codec.h"
+#include "formats/hdf5_lock.h"
+#include "formats/store.h"
+
+namespace kinvis::store {
+namespace {
+
+constexpr H5Z_filter_t kBloscFilter = 32001;
+constexpr hsize_t kIndexChunkRows = 4096;
+
+// Owns one HDF5 identifier and closes it with the matching H5*close.
+class Handle {
+ public:
+  using Closer = herr_t (*)(hid_t);
+  Handle() = default;
+  Handle(hid_t id, Closer closer) : id_(id), closer_(closer) {}
+  Handle(Handle&& other) noexcept : id_(other.id_), closer_(other.closer_) { other.id_ = -1; }
+  Handle& operator=(Handle&& other) noexcept {
+    if (this != &other) {
+      reset();
+      id_ = other.id_;
+      closer_ = other.closer_;
+      other.id_ = -1;
+    }
+    return *this;
+  }
+  ~Handle() { reset(); }
+  void reset() {
+    if (id_ >= 0 && closer_) closer_(id_);
+    id_ = -1;
+  }
+  hid_t get() const { return id_; }
+  bool valid() const { return id_ >= 0; }
+
+ private:
+  hid_t id_ = -1;
+  Closer closer_ = nullptr;
+};
+
+// The Blosc filter, registered in-process under its standard id so that datasets can be created
+// (and read through H5Dread in tests) without the plugin; h5dump and h5py use the plugin.
+size_t bloscFilter(unsigned flags, size_t cdNelmts, const unsigned cdValues[], size_t nbytes,
+                   size_t* bufSize, void** buf) {
+  if (flags & H5Z_FLAG_REVERSE) {
+    std::size_t outBytes = 0, cbytes = 0, blocksize = 0;
+    blosc_cbuffer_sizes(*buf, &outBytes, &cbytes, &blocksize);
+    if (cbytes != nbytes || outBytes == 0) return 0;
+    void* out = std::malloc(outBytes);
+    if (!out) return 0;
+    if (blosc_decompress_ctx(*buf, out, outBytes, 1) <= 0) {
+      std::free(out);
+      return 0;
+    }
+    std::free(*buf);
+    *buf = out;
+    *bufSize = outBytes;
+    return outBytes;
+  }
+  const int typeSize = cdNelmts > 2 ? static_cast<int>(cdValues[2]) : 1;
+  const int level = cdNelmts > 4 ? static_cast<int>(cdValues[4]) : 5;
+  const int shuffle = cdNelmts > 5 ? static_cast<int>(cdValues[5]) : 1;
+  const char* compressor = "lz4";
+  if (cdNelmts > 6) blosc_compcode_to_compname(static_cast<int>(cdValues[6]), &compressor);
+  const std::size_t outBytes = nbytes + BLOSC_MAX_OVERHEAD;
+  void* out = std::malloc(outBytes);
+  if (!out) return 0;
+  const int written = blosc_compress_ctx(level, shuffle, static_cast<std::size_t>(typeSize),
+                                         nbytes, *buf, out, outBytes, compressor, 0, 1);
+  if (written <= 0) {
+    std::free(out);
+    return 0;
+  }
+  std::free(*buf);
+  *buf = out;
+  *bufSize = outBytes;
+  return static_cast<size_t>(written);
+}
+
+void initializeHdf5() {
+  static bool done = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    if (H5Zfilter_avail(kBloscFilter) <= 0) {
+      static const H5Z_class2_t kClass = {H5Z_CLASS_T_VERS, kBloscFilter, 1, 1, "blosc",
+                                          nullptr, nullptr, bloscFilter};
+      H5Zregister(&kClass);
+    }
+    return true;
+  }();
+  (void)done;
+}
+
+hid_t halfFloatType() {
+  // The layout h5py maps to numpy.float16.
+  static hid_t type = [] {
+    const hid_t t = H5Tcopy(H5T_IEEE_F32LE);
+    H5Tset_fields(t, 15, 10, 5, 0, 10);
+    H5Tset_size(t, 2);
+    H5Tset_ebias(t, 15);
+    H5Tlock(t);
+    return t;
+  }();
+  return type;
+}
+
+hid_t fileTypeOfScalar(ScalarType type) {
+  switch (type) {
+    case ScalarType::kU8: return H5T_STD_U8LE;
+    case ScalarType::kI8: return H5T_STD_I8LE;
+    case ScalarType::kU16: return H5T_STD_U16LE;
+    case ScalarType::kI16: return H5T_STD_I16LE;
+    case ScalarType::kF32: return H5T_IEEE_F32LE;
+    default: break;
+  }
+  KINVIS_CHECK(false && "unsupported stored scalar type");
+  return -1;
+}
+
+hid_t fileTypeOfField(Field field, ScalarType scalar) {
+  switch (field) {
+    case Field::kScalar: return fileTypeOfScalar(scalar);
+    case Field::kGradient: return H5T_STD_I16LE;
+    case Field::kCurvature: return halfFloatType();
+    case Field::kDirection: return H5T_STD_I8LE;
+    case Field::kOpacity: return H5T_STD_U8LE;
+  }
+  return -1;
+}
+
+// In-memory layouts of the index tables, matched by name to the file's compound types.
+struct IndexRow {
+  std::uint64_t key;
+  float scalarMin, scalarMax, opacityMax, gradientScale;
+  std::uint32_t bytes[kFieldCount];
+  std::uint32_t crc32[kFieldCount];
+};
+struct EmptyRow {
+  std::uint64_t firstKey, count;
+  float scalarMin, scalarMax;
+};
+
+Handle indexRowType() {
+  Handle type(H5Tcreate(H5T_COMPOUND, sizeof(IndexRow)), H5Tclose);
+  const hsize_t five = kFieldCount;
+  Handle u32x5(H5Tarray_create2(H5T_NATIVE_UINT32, 1, &five), H5Tclose);
+  H5Tinsert(type.get(), "key", HOFFSET(IndexRow, key), H5T_NATIVE_UINT64);
+  H5Tinsert(type.get(), "scalar_min", HOFFSET(IndexRow, scalarMin), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "scalar_max", HOFFSET(IndexRow, scalarMax), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "opacity_max", HOFFSET(IndexRow, opacityMax), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "gradient_scale", HOFFSET(IndexRow, gradientScale), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "bytes", HOFFSET(IndexRow, bytes), u32x5.get());
+  H5Tinsert(type.get(), "crc32", HOFFSET(IndexRow, crc32), u32x5.get());
+  return type;
+}
+
+Handle emptyRowType() {
+  Handle type(H5Tcreate(H5T_COMPOUND, sizeof(EmptyRow)), H5Tclose);
+  H5Tinsert(type.get(), "first_key", HOFFSET(EmptyRow, firstKey), H5T_NATIVE_UINT64);
+  H5Tinsert(type.get(), "count", HOFFSET(EmptyRow, count), H5T_NATIVE_UINT64);
+  H5Tinsert(type.get(), "scalar_min", HOFFSET(EmptyRow, scalarMin), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "scalar_max", HOFFSET(EmptyRow, scalarMax), H5T_NATIVE_FLOAT);
+  return type;
+}
+
+IndexRow toRow(const BrickRecord& record) {
+  IndexRow row{};
+  row.key = record.key;
+  row.scalarMin = record.scalarMin;
+  row.scalarMax = record.scalarMax;
+  row.opacityMax = record.opacityMax;
+  row.gradientScale = record.gradientScale;
+  for (int f = 0; f < kFieldCount; ++f) {
+    row.bytes[f] = record.bytes[f];
+    row.crc32[f] = record.crc32[f];
+  }
+  return row;
+}
+
+BrickRecord fromRow(const IndexRow& row) {
+  BrickRecord record;
+  record.key = row.key;
+  record.scalarMin = row.scalarMin;
+  record.scalarMax = row.scalarMax;
+  record.opacityMax = row.opacityMax;
+  record.gradientScale = row.gradientScale;
+  for (int f = 0; f < kFieldCount; ++f) {
+    record.bytes[f] = row.bytes[f];
+    record.crc32[f] = row.crc32[f];
+  }
+  return record;
+}
+
+// --- attributes -----------------------------------------------------------------------------
+
+void writeStringAttribute(hid_t object, const char* name, const std::string& value) {
+  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(type.get(), std::max<std::size_t>(value.size(), 1));
+  H5Tset_strpad(type.get(), H5T_STR_NULLPAD);
+  H5Tset_cset(type.get(), H5T_CSET_UTF8);
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Handle attribute(H5Acreate2(object, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                   H5Aclose);
+  const std::string padded = value.empty() ? std::string(1, '\0') : value;
+  H5Awrite(attribute.get(), type.get(), padded.data());
+}
+
+template <typename T>
+void writeArrayAttribute(hid_t object, const char* name, hid_t fileType, hid_t memType,
+                         const T* values, hsize_t count) {
+  Handle space(count == 0 ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &count, nullptr), H5Sclose);
+  Handle attribute(H5Acreate2(object, name, fileType, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                   H5Aclose);
+  H5Awrite(attribute.get(), memType, values);
+}
+
+void writeIntAttribute(hid_t object, const char* name, std::int64_t value) {
+  writeArrayAttribute(object, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value, 0);
+}
+
+void writeIndex3Attribute(hid_t object, const char* name, Index3 value) {
+  const std::int64_t values[3] = {value.x, value.y, value.z};
+  writeArrayAttribute(object, name, H5T_STD_I64LE, H5T_NATIVE_INT64, values, 3);
+}
+
+void writeVec3Attribute(hid_t object, const char* name, Vec3d value) {
+  const double values[3] = {value.x, value.y, value.z};
+  writeArrayAttribute(object, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, values, 3);
+}
+
+struct AttributeReader {
+  hid_t object;
+  std::string where;
+
+  Handle openAttribute(const char* name) const {
+    if (H5Aexists(object, name) <= 0)
+      throw InputError(std::string("missing attribute '") + name + "'", where,
+                       "is this a kinvis store?");
+    return Handle(H5Aopen(object, name, H5P_DEFAULT), H5Aclose);
+  }
+  std::string string(const char* name) const {
+    Handle attribute = openAttribute(name);
+    Handle type(H5Aget_type(attribute.get()), H5Tclose);
+    if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0)
+      throw InputError(std::string("attribute '") + name + "' is not a fixed-length string",
+                       where);
+    std::string value(H5Tget_size(type.get()), '\0');
+    Handle memType(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(memType.get(), value.size());
+    H5Tset_strpad(memType.get(), H5T_STR_NULLPAD);
+    H5Tset_cset(memType.get(), H5Tget_cset(type.get()));
+    if (H5Aread(attribute.get(), memType.get(), value.data()) < 0)
+      throw InputError(std::string("cannot read attribute '") + name + "'", where);
+    value.resize(std::strlen(value.c_str()));
+    return value;
+  }
+  template <typename T>
+  std::vector<T> array(const char* name, hid_t memType, std::size_t expected) const {
+    Handle attribute = openAttribute(name);
+    Handle space(H5Aget_space(attribute.get()), H5Sclose);
+    const auto count = static_cast<std::size_t>(H5Sget_simple_extent_npoints(space.get()));
+    if (count != expected)
+      throw InputError(std::string("attribute '") + name + "' has " + std::to_string(count) +
+                           " values, expected " + std::to_string(expected),
+                       where);
+    std::vector<T> values(count);
+    if (H5Aread(attribute.get(), memType, values.data()) < 0)
+      throw InputError(std::string("cannot read attribute '") + name + "'", where);
+    return values;
+  }
+  std::int64_t integer(const char* name) const {
+    return array<std::int64_t>(name, H5T_NATIVE_INT64, 1)[0];
+  }
+  Index3 index3(const char* name) const {
+    const auto v = array<std::int64_t>(name, H5T_NATIVE_INT64, 3);
+    return {v[0], v[1], v[2]};
+  }
+  Vec3d vec3(const char* name) const {
+    const auto v = array<double>(name, H5T_NATIVE_DOUBLE, 3);
+    return {v[0], v[1], v[2]};
+  }
+};
+
+std::string levelGroupName(int level) { return "/levels/" + std::to_string(level); }
+
+// HDF5 chunk offsets are in dataset elements, slowest axis first.
+std::vector<hsize_t> chunkOffset(Index3 brick, int brickSize, Field field) {
+  std::vector<hsize_t> offset = {static_cast<hsize_t>(brick.z * brickSize),
+                                 static_cast<hsize_t>(brick.y * brickSize),
+                                 static_cast<hsize_t>(brick.x * brickSize)};
+  if (fieldComponents(field) > 1) offset.push_back(0);
+  return offset;
+}
+
+std::string metadataJsonOfCompression(const Compression& compression) {
+  return nlohmann::json{{"codec", "blosc"},
+                        {"compressor", compression.compressor},
+                        {"clevel", compression.level},
+                        {"shuffle", compression.shuffle}}
+      .dump();
+}
+
+// --- writer ---------------------------------------------------------------------------------
+
+class Hdf5StoreWriter final : public StoreWriter {
+ public:
+  Hdf5StoreWriter(const std::string& path, const StoreMetadata& meta) : path_(path), meta_(meta) {
+    Hdf5Lock lock(hdf5Mutex());
+    initializeHdf5();
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST);
+    file_ = Handle(H5Fcreate(path.c_str(), H5F_ACC_EXCL, H5P_DEFAULT, fapl.get()), H5Fclose);
+    if (!file_.valid())
+      throw OutputError("cannot create the store file", path,
+                        "check that the folder exists and is writable");
+    writeRootAttributes();
+    Handle levelsGroup(H5Gcreate2(file_.get(), "/levels", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                       H5Gclose);
+    levels_.resize(meta_.levels.size());
+    for (std::size_t level = 0; level < meta_.levels.size(); ++level)
+      createLevel(static_cast<int>(level));
+    const hsize_t progressDims[2] = {meta_.levels.size(), 3};
+    Handle space(H5Screate_simple(2, progressDims, nullptr), H5Sclose);
+    progressSet_ = Handle(H5Dcreate2(file_.get(), "/progress", H5T_STD_I64LE, space.get(),
+                                     H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                          H5Dclose);
+    progress_.assign(meta_.levels.size(), LevelProgress{});
+    writeProgress();
+    check(H5Fstart_swmr_write(file_.get()), "cannot start SWMR writing");
+  }
+
+  ~Hdf5StoreWriter() override {
+    Hdf5Lock lock(hdf5Mutex());
+    for (auto& level : levels_) {
+      for (auto& set : level.fields) set.reset();
+      level.index.reset();
+      level.empty.reset();
+    }
+    progressSet_.reset();
+    file_.reset();
+  }
+
+  void writeBrick(int level, const EncodedBrick& brick) override {
+    Hdf5Lock lock(hdf5Mutex());
+    Level& target = levels_.at(static_cast<std::size_t>(level));
+    for (Field field : kAllFields) {
+      const auto& chunk = brick.chunks[static_cast<int>(field)];
+      const auto offset = chunkOffset(brick.brick, meta_.brickSize, field);
+      check(H5Dwrite_chunk(target.fields[static_cast<int>(field)].get(), H5P_DEFAULT, 0,
+                           offset.data(), chunk.size(), chunk.data()),
+            "cannot write a brick");
+    }
+    target.pendingIndex.push_back(toRow(brick.record));
+  }
+
+  void appendEmptyRun(int level, const EmptyRun& run) override {
+    Level& target = levels_.at(static_cast<std::size_t>(level));
+    // Consecutive runs coalesce, so a large empty region costs one row.
+    auto& pending = target.pendingEmpty;
+    if (!pending.empty() && pending.back().firstKey + pending.back().count == run.firstKey) {
+      pending.back().count += run.count;
+      pending.back().scalarMin = std::min(pending.back().scalarMin, run.scalarMin);
+      pending.back().scalarMax = std::max(pending.back().scalarMax, run.scalarMax);
+      return;
+    }
+    pending.push_back({run.firstKey, run.count, run.scalarMin, run.scalarMax});
+  }
+
+  void commit(int level, std::int64_t tilesDone) override {
+    Hdf5Lock lock(hdf5Mutex());
+    Level& target = levels_.at(static_cast<std::size_t>(level));
+    LevelProgress& progress = progress_.at(static_cast<std::size_t>(level));
+    progress.indexRows += appendRows(target.index.get(), indexRowType().get(),
+                                     target.pendingIndex.data(), target.pendingIndex.size(),
+                                     progress.indexRows);
+    progress.emptyRows += appendRows(target.empty.get(), emptyRowType().get(),
+                                     target.pendingEmpty.data(), target.pendingEmpty.size(),
+                                     progress.emptyRows);
+    target.pendingIndex.clear();
+    target.pendingEmpty.clear();
+    // Data and tables first, then the progress record that vouches for them.
+    check(H5Fflush(file_.get(), H5F_SCOPE_GLOBAL), "cannot flush the store");
+    progress.tilesDone = tilesDone;
+    writeProgress();
+    check(H5Fflush(file_.get(), H5F_SCOPE_GLOBAL), "cannot flush the store");
+  }
+
+  LevelProgress progress(int level) const override {
+    return progress_.at(static_cast<std::size_t>(level));
+  }
+
+  std::vector<LevelProgress> salvage(const std::string& interruptedPath) override;
+
+  void finish(double valueMin, double valueMax) override {
+    Hdf5Lock lock(hdf5Mutex());
+    for (std::size_t level = 0; level < levels_.size(); ++level)
+      KINVIS_CHECK(levels_[level].pendingIndex.empty() && levels_[level].pendingEmpty.empty());
+    for (auto& level : levels_) {
+      for (auto& set : level.fields) set.reset();
+      level.index.reset();
+      level.empty.reset();
+    }
+    progressSet_.reset();
+    check(H5Fclose(file_.get()), "cannot close the store");
+    file_ = Handle();
+    // Attributes cannot change under SWMR, so the completion mark is set after reopening.
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST);
+    Handle file(H5Fopen(path_.c_str(), H5F_ACC_RDWR, fapl.get()), H5Fclose);
+    if (!file.valid()) throw OutputError("cannot reopen the store to finish it", path_);
+    Handle attribute(H5Aopen(file.get(), "complete", H5P_DEFAULT), H5Aclose);
+    const std::int64_t one = 1;
+    Handle rangeAttribute(H5Aopen(file.get(), "value_range", H5P_DEFAULT), H5Aclose);
+    const double range[2] = {valueMin, valueMax};
+    check(H5Awrite(rangeAttribute.get(), H5T_NATIVE_DOUBLE, range), "cannot record the range");
+    check(H5Awrite(attribute.get(), H5T_NATIVE_INT64, &one), "cannot mark the store complete");
+  }
+
+ private:
+  struct Level {
+    std::array<Handle, kFieldCount> fields;
+    Handle index, empty;
+    std::vector<IndexRow> pendingIndex;
+    std::vector<EmptyRow> pendingEmpty;
+  };
+
+  void check(herr_t status, const char* what) const {
+    if (status < 0) throw OutputError(what, path_, "is the disk full?");
+  }
+
+  void writeRootAttributes() {
+    const hid_t root = file_.get();
+    writeStringAttribute(root, "format", kFormatName);
+    writeIntAttribute(root, "format_version", kFormatVersion);
+    writeStringAttribute(root, "kinvis_version", meta_.kinvisVersion);
+    writeStringAttribute(root, "source", meta_.source.description);
+    writeStringAttribute(root, "source_type", std::string(scalarTypeName(meta_.source.type)));
+    writeStringAttribute(root, "scalar_type", std::string(scalarTypeName(meta_.scalarType)));
+    writeIndex3Attribute(root, "dims", meta_.source.dims);
+    writeVec3Attribute(root, "spacing", meta_.source.spacing);
+    writeVec3Attribute(root, "origin", meta_.source.origin);
+    writeIntAttribute(root, "brick_size", meta_.brickSize);
+    writeIntAttribute(root, "level_count", static_cast<std::int64_t>(meta_.levels.size()));
+    const double range[2] = {meta_.valueMin, meta_.valueMax};
+    writeArrayAttribute(root, "value_range", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, range, 2);
+    writeStringAttribute(root, "transfer_function", meta_.transferFunction);
+    writeStringAttribute(root, "parameters", meta_.parameters);
+    writeStringAttribute(root, "compression", metadataJsonOfCompression(meta_.compression));
+    writeIntAttribute(root, "complete", 0);
+  }
+
+  void createLevel(int level) {
+    const LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
+    Handle group(H5Gcreate2(file_.get(), levelGroupName(level).c_str(), H5P_DEFAULT, H5P_DEFAULT,
+                            H5P_DEFAULT),
+                 H5Gclose);
+    writeIndex3Attribute(group.get(), "dims", geometry.dims);
+    writeVec3Attribute(group.get(), "spacing", geometry.spacing);
+    writeVec3Attribute(group.get(), "origin", geometry.origin);
+    writeIndex3Attribute(group.get(), "bricks", geometry.bricks);
+    writeArrayAttribute(group.get(), "curvature_length", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                        &geometry.curvatureLength, 0);
+    Level& target = levels_[static_cast<std::size_t>(level)];
+    const auto b = static_cast<hsize_t>(meta_.brickSize);
+    for (Field field : kAllFields) {
+      const int components = fieldComponents(field);
+      std::vector<hsize_t> dims = {static_cast<hsize_t>(geometry.bricks.z) * b,
+                                   static_cast<hsize_t>(geometry.bricks.y) * b,
+                                   static_cast<hsize_t>(geometry.bricks.x) * b};
+      std::vector<hsize_t> chunk = {b, b, b};
+      if (components > 1) {
+        dims.push_back(static_cast<hsize_t>(components));
+        chunk.push_back(static_cast<hsize_t>(components));
+      }
+      Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
+                   H5Sclose);
+      Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+      H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data());
+      H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER);
+      const std::size_t componentBytes = fieldComponentBytes(field, meta_.scalarType);
+      // The standard cd_values of the Blosc filter: filter revision, Blosc format version,
+      // type size, chunk bytes, clevel, shuffle, compressor.
+      const unsigned cdValues[7] = {
+          2u,
+          static_cast<unsigned>(BLOSC_VERSION_FORMAT),
+          static_cast<unsigned>(componentBytes),
+          static_cast<unsigned>(b * b * b * static_cast<hsize_t>(components) * componentBytes),
+          static_cast<unsigned>(meta_.compression.level),
+          meta_.compression.shuffle ? 1u : 0u,
+          static_cast<unsigned>(meta_.compression.compressor)};
+      check(H5Pset_filter(dcpl.get(), kBloscFilter, H5Z_FLAG_MANDATORY, 7, cdValues),
+            "cannot set the Blosc filter");
+      Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
+      H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0);
+      target.fields[static_cast<int>(field)] =
+          Handle(H5Dcreate2(group.get(), fieldName(field), fileTypeOfField(field, meta_.scalarType),
+                            space.get(), H5P_DEFAULT, dcpl.get(), dapl.get()),
+                 H5Dclose);
+      if (!target.fields[static_cast<int>(field)].valid())
+        throw OutputError(std::string("cannot create dataset ") + fieldName(field), path_);
+    }
+    target.index = createTable(group.get(), "index", indexRowType().get());
+    target.empty = createTable(group.get(), "empty", emptyRowType().get());
+  }
+
+  Handle createTable(hid_t group, const char* name, hid_t rowType) {
+    const hsize_t zero = 0, unlimited = H5S_UNLIMITED, chunkRows = kIndexChunkRows;
+    Handle space(H5Screate_simple(1, &zero, &unlimited), H5Sclose);
+    Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    H5Pset_chunk(dcpl.get(), 1, &chunkRows);
+    Handle set(H5Dcreate2(group, name, rowType, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
+               H5Dclose);
+    if (!set.valid()) throw OutputError(std::string("cannot create table ") + name, path_);
+    return set;
+  }
+
+  std::int64_t appendRows(hid_t set, hid_t rowType, const void* rows, std::size_t count,
+                          std::int64_t existing) {
+    if (count == 0) return 0;
+    const hsize_t newSize = static_cast<hsize_t>(existing) + count;
+    check(H5Dset_extent(set, &newSize), "cannot grow the brick index");
+    Handle fileSpace(H5Dget_space(set), H5Sclose);
+    const hsize_t start = static_cast<hsize_t>(existing), rowCount = count;
+    H5Sselect_hyperslab(fileSpace.get(), H5S_SELECT_SET, &start, nullptr, &rowCount, nullptr);
+    Handle memSpace(H5Screate_simple(1, &rowCount, nullptr), H5Sclose);
+    check(H5Dwrite(set, rowType, memSpace.get(), fileSpace.get(), H5P_DEFAULT, rows),
+          "cannot write the brick index");
+    return static_cast<std::int64_t>(count);
+  }
+
+  void writeProgress() {
+    std::vector<std::int64_t> values;
+    for (const LevelProgress& p : progress_) {
+      values.push_back(p.tilesDone);
+      values.push_back(p.indexRows);
+      values.push_back(p.emptyRows);
+    }
+    check(H5Dwrite(progressSet_.get(), H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT,
+                   values.data()),
+          "cannot record progress");
+  }
+
+  std::string path_;
+  StoreMetadata meta_;
+  Handle file_;
+  Handle progressSet_;
+  std::vector<Level> levels_;
+  std::vector<LevelProgress> progress_;
+};
+
+// --- reader ---------------------------------------------------------------------------------
+
+class Hdf5StoreReader final : public StoreReader {
+ public:
+  Hdf5StoreReader(const std::string& path, bool interrupted) : path_(path) {
+    Hdf5Lock lock(hdf5Mutex());
+    initializeHdf5();
+    if (!std::filesystem::exists(path)) throw InputError("no such file", path);
+    if (H5Fis_hdf5(path.c_str()) <= 0)
+      throw InputError("not an HDF5 file, so not a kinvis store", path);
+    Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    const unsigned flags = interrupted ? (H5F_ACC_RDONLY | H5F_ACC_SWMR_READ) : H5F_ACC_RDONLY;
+    file_ = Handle(H5Fopen(path.c_str(), flags, fapl.get()), H5Fclose);
+    if (!file_.valid()) throw InputError("cannot open the store (damaged HDF5 file?)", path);
+    readMetadata();
+  }
+
+  ~Hdf5StoreReader() override {
+    Hdf5Lock lock(hdf5Mutex());
+    levels_.clear();
+    file_.reset();
+  }
+
+  const StoreMetadata& metadata() const override { return meta_; }
+  bool complete() const override { return complete_; }
+  LevelProgress progress(int level) const override {
+    return progress_.at(static_cast<std::size_t>(level));
+  }
+
+  std::int64_t indexRows(int level) const override {
+    Hdf5Lock lock(hdf5Mutex());
+    return rowsOf(levelAt(level).index.get());
+  }
+
+  std::vector<BrickRecord> readIndex(int level, std::int64_t firstRow,
+                                     std::int64_t rowCount) const override {
+    Hdf5Lock lock(hdf5Mutex());
+    std::vector<IndexRow> rows(static_cast<std::size_t>(rowCount));
+    readRows(levelAt(level).index.get(), indexRowType().get(), firstRow, rowCount, rows.data());
+    std::vector<BrickRecord> records;
+    records.reserve(rows.size());
+    for (const IndexRow& row : rows) records.push_back(fromRow(row));
+    return records;
+  }
+
+  std::vector<EmptyRun> readEmptyRuns(int level) const override {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t set = levelAt(level).empty.get();
+    std::vector<EmptyRow> rows(static_cast<std::size_t>(rowsOf(set)));
+    readRows(set, emptyRowType().get(), 0, static_cast<std::int64_t>(rows.size()), rows.data());
+    std::vector<EmptyRun> runs;
+    for (const EmptyRow& row : rows)
+      runs.push_back({row.firstKey, row.count, row.scalarMin, row.scalarMax});
+    return runs;
+  }
+
+  std::optional<BrickRecord> findBrick(int level, Index3 brick) const override {
+    const std::uint64_t key = brickKey(brick, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    std::int64_t low = 0, high = indexRows(level);
+    while (low < high) {
+      const std::int64_t middle = low + (high - low) / 2;
+      const BrickRecord record = readIndex(level, middle, 1)[0];
+      if (record.key == key) return record;
+      if (record.key < key)
+        low = middle + 1;
+      else
+        high = middle;
+    }
+    return std::nullopt;
+  }
+
+  std::vector<unsigned char> readChunk(int level, Field field, Index3 brick) const override {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t set = levelAt(level).fields[static_cast<int>(field)].get();
+    const auto offset = chunkOffset(brick, meta_.brickSize, field);
+    hsize_t bytes = 0;
+    if (H5Dget_chunk_storage_size(set, offset.data(), &bytes) < 0 || bytes == 0) return {};
+    std::vector<unsigned char> chunk(bytes);
+    std::uint32_t filters = 0;
+    if (H5Dread_chunk(set, H5P_DEFAULT, offset.data(), &filters, chunk.data()) < 0) return {};
+    return chunk;
+  }
+
+  ChunkStatus verifyChunk(int level, const BrickRecord& record, Field field) const override {
+    const Index3 brick = brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    const auto chunk = readChunk(level, field, brick);
+    if (chunk.empty()) return ChunkStatus::kCorrupt;
+    const int f = static_cast<int>(field);
+    if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
+      return ChunkStatus::kChecksumMismatch;
+    BrickFields scratch;
+    return decodeField(field, chunk, record, meta_, level, scratch);
+  }
+
+  ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+    const Index3 brick = brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    for (Field field : kAllFields) {
+      const auto chunk = readChunk(level, field, brick);
+      if (chunk.empty()) return ChunkStatus::kCorrupt;
+      const int f = static_cast<int>(field);
+      if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
+        return ChunkStatus::kChecksumMismatch;
+      const ChunkStatus status = decodeField(field, chunk, record, meta_, level, out);
+      if (status != ChunkStatus::kOk) return status;
+    }
+    return ChunkStatus::kOk;
+  }
+
+ private:
+  struct Level {
+    std::array<Handle, kFieldCount> fields;
+    Handle index, empty;
+  };
+
+  const Level& levelAt(int level) const {
+    KINVIS_CHECK(level >= 0 && level < static_cast<int>(levels_.size()));
+    return levels_[static_cast<std::size_t>(level)];
+  }
+
+  static std::int64_t rowsOf(hid_t set) {
+    Handle space(H5Dget_space(set), H5Sclose);
+    hsize_t rows = 0;
+    H5Sget_simple_extent_dims(space.get(), &rows, nullptr);
+    return static_cast<std::int64_t>(rows);
+  }
+
+  void readRows(hid_t set, hid_t rowType, std::int64_t firstRow, std::int64_t rowCount,
+                void* out) const {
+    if (rowCount == 0) return;
+    Handle fileSpace(H5Dget_space(set), H5Sclose);
+    const hsize_t start = static_cast<hsize_t>(firstRow), count = static_cast<hsize_t>(rowCount);
+    if (H5Sselect_hyperslab(fileSpace.get(), H5S_SELECT_SET, &start, nullptr, &count, nullptr) < 0)
+      throw InputError("index rows out of range", path_);
+    Handle memSpace(H5Screate_simple(1, &count, nullptr), H5Sclose);
+    if (H5Dread(set, rowType, memSpace.get(), fileSpace.get(), H5P_DEFAULT, out) < 0)
+      throw InputError("cannot read the brick index", path_);
+  }
+
+  void readMetadata() {
+    const AttributeReader root{file_.get(), path_};
+    if (H5Aexists(file_.get(), "format") <= 0 || root.string("format") != kFormatName)
+      throw InputError("not a kinvis store (no 'format' attribute of \"kinvis-store\")", path_);
+    const std::int64_t version = root.integer("format_version");
+    if (version != kFormatVersion)
+      throw InputError("store format version " + std::to_string(version) +
+                           " is not supported (this kinvis reads version " +
+                           std::to_string(kFormatVersion) + ")",
+                       path_, "preprocess the volume again with this kinvis");
+    meta_.kinvisVersion = root.string("kinvis_version");
+    meta_.source.description = root.string("source");
+    const auto sourceType = parseScalarType(root.string("source_type"));
+    const auto scalarType = parseScalarType(root.string("scalar_type"));
+    if (!sourceType || !scalarType) throw InputError("unknown scalar type in the store", path_);
+    meta_.source.type = *sourceType;
+    meta_.scalarType = *scalarType;
+    meta_.source.dims = root.index3("dims");
+    meta_.source.spacing = root.vec3("spacing");
+    meta_.source.origin = root.vec3("origin");
+    meta_.brickSize = static_cast<int>(root.integer("brick_size"));
+    const auto range = root.array<double>("value_range", H5T_NATIVE_DOUBLE, 2);
+    meta_.valueMin = range[0];
+    meta_.valueMax = range[1];
+    meta_.transferFunction = root.string("transfer_function");
+    meta_.parameters = root.string("parameters");
+    const auto compression = nlohmann::json::parse(root.string("compression"), nullptr, false);
+    if (compression.is_object()) {
+      meta_.compression.compressor = compression.value("compressor", 1);
+      meta_.compression.level = compression.value("clevel", 5);
+      meta_.compression.shuffle = compression.value("shuffle", true);
+    }
+    complete_ = root.integer("complete") == 1;
+    const std::int64_t levelCount = root.integer("level_count");
+    if (meta_.brickSize < 4 || meta_.brickSize > 512 || levelCount < 1 || levelCount > 64)
+      throw InputError("implausible brick size or level count", path_);
+    validateVolumeInfo(meta_.source, path_);
+    for (std::int64_t level = 0; level < levelCount; ++level) {
+      const std::string name = levelGroupName(static_cast<int>(level));
+      Handle group(H5Gopen2(file_.get(), name.c_str(), H5P_DEFAULT), H5Gclose);
+      if (!group.valid()) throw InputError("missing group " + name, path_);
+      const AttributeReader attributes{group.get(), path_ + ":" + name};
+      LevelGeometry geometry;
+      geometry.dims = attributes.index3("dims");
+      geometry.spacing = attributes.vec3("spacing");
+      geometry.origin = attributes.vec3("origin");
+      geometry.bricks = attributes.index3("bricks");
+      geometry.curvatureLength =
+          attributes.array<double>("curvature_length", H5T_NATIVE_DOUBLE, 1)[0];
+      if (!(geometry.bricks == bricksForDims(geometry.dims, meta_.brickSize)))
+        throw InputError("brick grid does not match the level's dimensions", path_ + ":" + name);
+      meta_.levels.push_back(geometry);
+      Level opened;
+      Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
+      H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0);
+      for (Field field : kAllFields) {
+        opened.fields[static_cast<int>(field)] =
+            Handle(H5Dopen2(group.get(), fieldName(field), dapl.get()), H5Dclose);
+        if (!opened.fields[static_cast<int>(field)].valid())
+          throw InputError(std::string("missing dataset ") + fieldName(field), path_ + ":" + name);
+      }
+      opened.index = Handle(H5Dopen2(group.get(), "index", H5P_DEFAULT), H5Dclose);
+      opened.empty = Handle(H5Dopen2(group.get(), "empty", H5P_DEFAULT), H5Dclose);
+      if (!opened.index.valid() || !opened.empty.valid())
+        throw InputError("missing brick index", path_ + ":" + name);
+      levels_.push_back(std::move(opened));
+    }
+    Handle progressSet(H5Dopen2(file_.get(), "/progress", H5P_DEFAULT), H5Dclose);
+    std::vector<std::int64_t> values(static_cast<std::size_t>(levelCount) * 3);
+    if (!progressSet.valid() || H5Dread(progressSet.get(), H5T_NATIVE_INT64, H5S_ALL, H5S_ALL,
+                                        H5P_DEFAULT, values.data()) < 0)
+      throw InputError("cannot read the progress table", path_);
+    for (std::int64_t level = 0; level < levelCount; ++level)
+      progress_.push_back({values[level * 3], values[level * 3 + 1], values[level * 3 + 2]});
+  }
+
+  std::string path_;
+  Handle file_;
+  StoreMetadata meta_;
+  bool complete_ = false;
+  std::vector<Level> levels_;
+  std::vector<LevelProgress> progress_;
+};
+
+std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interruptedPath) {
+  Hdf5StoreReader old(interruptedPath, true);
+  const StoreMetadata& oldMeta = old.metadata();
+  if (oldMeta.levels.size() != meta_.levels.size() || oldMeta.brickSize != meta_.brickSize ||
+      !(oldMeta.source.dims == meta_.source.dims) || oldMeta.parameters != meta_.parameters ||
+      oldMeta.transferFunction != meta_.transferFunction)
+    throw InputError("the interrupted store was made with other settings", interruptedPath,
+                     "run again with the same options, or without --resume");
+  for (std::size_t level = 0; level < meta_.levels.size(); ++level) {
+    const LevelProgress done = old.progress(static_cast<int>(level));
+    constexpr std::int64_t kBatch = 1024;
+    for (std::int64_t row = 0; row < done.indexRows; row += kBatch) {
+      const auto records =
+          old.readIndex(static_cast<int>(level), row, std::min(kBatch, done.indexRows - row));
+      for (const BrickRecord& record : records) {
+        EncodedBrick brick;
+        brick.brick = brickFromKey(record.key, meta_.levels[level].bricks);
+        brick.record = record;
+        for (Field field : kAllFields) {
+          brick.chunks[static_cast<int>(field)] =
+              old.readChunk(static_cast<int>(level), field, brick.brick);
+          if (brick.chunks[static_cast<int>(field)].size() != record.bytes[static_cast<int>(field)])
+            throw InputError("a committed brick is missing from the interrupted store",
+                             interruptedPath, "run again without --resume");
+        }
+        writeBrick(static_cast<int>(level), brick);
+      }
+    }
+    const auto runs = old.readEmptyRuns(static_cast<int>(level));
+    for (std::int64_t i = 0; i < std::min<std::int64_t>(done.emptyRows, std::ssize(runs)); ++i)
+      levels_[level].pendingEmpty.push_back({runs[static_cast<std::size_t>(i)].firstKey,
+                                             runs[static_cast<std::size_t>(i)].count,
+                                             runs[static_cast<std::size_t>(i)].scalarMin,
+                                             runs[static_cast<std::size_t>(i)].scalarMax});
+    commit(static_cast<int>(level), done.tilesDone);
+  }
+  return progress_;
+}
+
+}  // namespace
+
+std::unique_ptr<StoreWriter> StoreWriter::create(const std::string& path,
+                                                 const StoreMetadata& meta) {
+  return std::make_unique<Hdf5StoreWriter>(path, meta);
+}
+
+std::unique_ptr<StoreReader> StoreReader::open(const std::string& path) {
+  auto reader = std::make_unique<Hdf5StoreReader>(path, false);
+  if (!reader->complete())
+    throw InputError("the store is incomplete (its preprocessing was interrupted)", path,
+                     "finish it with kinvis preprocess --resume");
+  return reader;
+}
+
+std::unique_ptr<StoreReader> StoreReader::openInterrupted(const std::string& path) {
+  return std::make_unique<Hdf5StoreReader>(path, true);
+}
+
+}  // namespace kinvis::store

@@ -1,0 +1,52 @@
+// What `kinvis info` reports about a store, and `--verify`'s checksum pass.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "base/progress.h"
+#include "formats/store.h"
+
+namespace kinvis::store {
+
+struct LevelSummary {
+  LevelGeometry geometry;
+  std::int64_t bricksTotal = 0, bricksStored = 0, bricksEmpty = 0;
+  std::uint64_t storedBytes = 0;        // compressed, all fields
+  std::uint64_t uncompressedBytes = 0;  // of the stored bricks, all fields
+  std::uint64_t fieldBytes[kFieldCount] = {};
+};
+
+struct StoreSummary {
+  std::string path;
+  std::uint64_t fileBytes = 0;
+  std::vector<LevelSummary> levels;
+  std::uint64_t storedBytes = 0, uncompressedBytes = 0;
+  // Raw size of the source at level 0, in its own type.
+  std::uint64_t sourceBytes = 0;
+};
+
+// Reads the brick tables level by level in batches, never all at once.
+StoreSummary summarizeStore(const StoreReader& reader, const std::string& path);
+
+struct VerifyProblem {
+  int level;
+  Index3 brick;
+  Field field;
+  ChunkStatus status;
+};
+struct VerifyReport {
+  std::int64_t chunksChecked = 0;
+  std::vector<VerifyProblem> problems;  // the first 100
+  std::int64_t problemCount = 0;
+  std::vector<std::string> structural;  // index/empty tables inconsistent with the brick grid
+};
+
+// Checks every stored chunk's size and CRC-32 and that it decodes, and that stored and empty
+// bricks together cover every brick of every level exactly once.
+VerifyReport verifyStore(const StoreReader& reader, Progress& progress);
+
+const char* chunkStatusName(ChunkStatus status);
+
+}  // namespace kinvis::store

@@ -1,0 +1,66 @@
+// Per-voxel fields of a scalar volume: gradient, principal curvatures and the first principal
+// direction of the isosurface through each voxel, and opacity (formats/STORE.md, "Fields").
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+
+#include "base/vec.h"
+#include "formats/store.h"
+#include "formats/transfer_function.h"
+
+namespace kinvis {
+
+struct FieldParams {
+  // Pre-smooth with the binomial kernel [1 2 1]/4 along each axis (a Gaussian of variance
+  // 1/2 voxel^2) before differencing; second differences of raw data are too noisy for
+  // curvature.
+  bool smooth = true;
+  // Below this gradient magnitude (times the smallest spacing, relative to the value range)
+  // the isosurface normal is undefined: curvature is set to zero and the direction flagged.
+  double gradientEpsilon = 1e-4;
+  // Direction is undefined where |k1 - k2| <= umbilicTolerance * (|k1| + |k2|) (near-umbilic,
+  // e.g. a sphere) ...
+  double umbilicTolerance = 0.05;
+  // ... or where the surface is flat: max(|k1|, |k2|) * spacing < flatTolerance.
+  double flatTolerance = 1e-3;
+
+  std::string toJson() const;
+};
+
+// A box of scalar voxels with a halo, as read for one tile; x fastest.
+struct ScalarRegion {
+  Index3 begin;  // level voxel coordinates of element 0
+  Index3 dims;
+  std::span<const float> values;
+  float at(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    return values[static_cast<std::size_t>(((z - begin.z) * dims.y + (y - begin.y)) * dims.x +
+                                           (x - begin.x))];
+  }
+};
+
+// Smooths `raw` into `smoothed` (same box) with [1 2 1]/4 per axis, replicating the edge
+// voxels. At the level's border that is the boundary rule; elsewhere the caller reads a halo
+// wide enough that replicated edges never reach the voxels it uses.
+void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed);
+
+// Isosurface curvature from a gradient g and Hessian H, as in Kindlmann et al. 2003:
+// n = -g/|g|, P = I - n n^T, G = -P H P / |g|, k1,2 = (T +- sqrt(2|G|_F^2 - T^2)) / 2 with
+// T = trace G, directions from G's eigenvectors. G is evaluated in an orthonormal basis of the
+// tangent plane, where it is a symmetric 2x2 matrix whose eigenvalues are exactly these k1,2.
+struct CurvatureSample {
+  float k1 = 0, k2 = 0;  // |k1| >= |k2|
+  Vec3f direction1;      // zero when undefined
+};
+CurvatureSample isosurfaceCurvature(Vec3d gradient, const double hessian[6], double lengthScale,
+                                    double gradientThreshold, const FieldParams& params);
+
+// Fills one brick's fields. `smoothed` supplies derivatives, `raw` the stored scalar and the
+// opacity. Samples outside the level replicate its border voxels.
+void computeBrickFields(const ScalarRegion& raw, const ScalarRegion& smoothed, Index3 brick,
+                        const store::LevelGeometry& level, int brickSize,
+                        const TransferFunction& transfer, double valueRange,
+                        const FieldParams& params, store::BrickFields& out);
+
+}  // namespace kinvis

@@ -1,0 +1,548 @@
+#include "preprocess/preprocess.h"
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/info.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_pipeline.h>
+
+#include "base/check.h"
+#include "base/error.h"
+#include "base/interrupt.h"
+#include "formats/brick_codec.h"
+#include "preprocess/downsample.h"
+#include "preprocess/scratch_volume.h"
+
+namespace kinvis {
+
+std::uint64_t peakRssBytes() {
+  struct rusage usage = {};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<std::uint64_t>(usage.ru_maxrss) * 1024;
+}
+
+namespace {
+
+constexpr int kHalo = 2;      // smoothing (1) + differencing (1)
+constexpr int kTokens = 3;    // tiles in flight: one read ahead, two computing
+constexpr double kBudgetShare = 0.75;  // the rest of --memory-limit is for HDF5 and tables
+
+struct TileSpec {
+  std::int64_t index = 0;
+  Index3 firstBrick;
+  std::int64_t brickCount = 0;
+};
+
+struct BrickOutcome {
+  bool empty = true;
+  store::EncodedBrick encoded;
+  float scalarMin = 0, scalarMax = 0;
+};
+
+struct TileWork {
+  TileSpec tile;
+  Index3 regionBegin, regionDims;
+  std::vector<float> raw, smoothed;
+  std::vector<BrickOutcome> bricks;
+  std::vector<float> coarse;
+  float valueMin = 0, valueMax = 0;
+};
+
+struct Paths {
+  std::string output, partial, salvaged;
+  std::string scratch(int level) const { return scratchBase + ".level" + std::to_string(level) + ".f32"; }
+  std::string scratchBase;
+};
+
+Paths pathsFor(const PreprocessOptions& options) {
+  Paths paths;
+  paths.output = options.outputPath;
+  paths.partial = options.outputPath + ".partial";
+  paths.salvaged = options.outputPath + ".partial.old";
+  if (options.tempDir.empty()) {
+    paths.scratchBase = paths.partial;
+  } else {
+    paths.scratchBase = (std::filesystem::path(options.tempDir) /
+                         std::filesystem::path(paths.partial).filename())
+                            .string();
+  }
+  return paths;
+}
+
+std::int64_t tileCount(const store::LevelGeometry& level, std::int64_t tileBricks) {
+  const std::int64_t alongX = (level.bricks.x + tileBricks - 1) / tileBricks;
+  return level.bricks.z * level.bricks.y * alongX;
+}
+
+TileSpec tileAt(const store::LevelGeometry& level, std::int64_t tileBricks, std::int64_t index) {
+  const std::int64_t alongX = (level.bricks.x + tileBricks - 1) / tileBricks;
+  TileSpec tile;
+  tile.index = index;
+  tile.firstBrick = {(index % alongX) * tileBricks, index / alongX % level.bricks.y,
+                     index / alongX / level.bricks.y};
+  tile.brickCount = std::min(tileBricks, level.bricks.x - tile.firstBrick.x);
+  return tile;
+}
+
+// Coarse voxels J with 2J in [stride*first, stride*(first+count)) belong to these bricks; the
+// last brick along an axis also takes any beyond.
+std::pair<std::int64_t, std::int64_t> ownedCoarseRange(std::int64_t firstBrick, std::int64_t count,
+                                                       std::int64_t bricks, std::int64_t stride,
+                                                       std::int64_t coarseDim) {
+  const std::int64_t begin = (stride * firstBrick + 1) / 2;
+  std::int64_t end = (stride * (firstBrick + count) + 1) / 2;
+  if (firstBrick + count == bricks) end = coarseDim;
+  return {std::min(begin, coarseDim), std::min(end, coarseDim)};
+}
+
+struct LevelJob {
+  int level = 0;
+  const store::StoreMetadata* meta = nullptr;
+  const TransferFunction* transfer = nullptr;
+  const FieldParams* fieldParams = nullptr;
+  double valueRange = 1;
+  std::int64_t tileBricks = 1;
+  VolumeSource* input = nullptr;
+  ScratchVolume* coarser = nullptr;  // next level's scalar, or null at the coarsest
+  store::StoreWriter* writer = nullptr;
+  Progress* progress = nullptr;
+  std::int64_t firstTile = 0;
+  std::int64_t stopAfterTiles = -1;  // absolute committed-tile budget across the run
+  std::int64_t* tilesCommitted = nullptr;
+  PreprocessReport* report = nullptr;
+  float valueMin = std::numeric_limits<float>::infinity();
+  float valueMax = -std::numeric_limits<float>::infinity();
+};
+
+void readTile(const LevelJob& job, TileWork& work) {
+  const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
+  const std::int64_t stride = job.meta->brickSize - 1;
+  const TileSpec& tile = work.tile;
+  Index3 firstSample = {tile.firstBrick.x * stride, tile.firstBrick.y * stride,
+                        tile.firstBrick.z * stride};
+  Index3 endSample = {(tile.firstBrick.x + tile.brickCount) * stride + 1,
+                      (tile.firstBrick.y + 1) * stride + 1, (tile.firstBrick.z + 1) * stride + 1};
+  for (int axis = 0; axis < 3; ++axis) {
+    work.regionBegin[axis] = std::max<std::int64_t>(0, firstSample[axis] - kHalo);
+    const std::int64_t end = std::min(level.dims[axis], endSample[axis] + kHalo);
+    work.regionDims[axis] = end - work.regionBegin[axis];
+  }
+  work.raw.resize(static_cast<std::size_t>(work.regionDims.volume()));
+  job.input->read(work.regionBegin, work.regionDims, work.raw.data());
+}
+
+void computeTile(const LevelJob& job, TileWork& work,
+                 tbb::enumerable_thread_specific<store::BrickFields>& scratch) {
+  const store::StoreMetadata& meta = *job.meta;
+  const store::LevelGeometry& level = meta.levels[static_cast<std::size_t>(job.level)];
+  const int brickSize = meta.brickSize;
+  const std::int64_t stride = brickSize - 1;
+  const auto [minIt, maxIt] = std::minmax_element(work.raw.begin(), work.raw.end());
+  work.valueMin = *minIt;
+  work.valueMax = *maxIt;
+  const ScalarRegion raw{work.regionBegin, work.regionDims, work.raw};
+  work.bricks.assign(static_cast<std::size_t>(work.tile.brickCount), BrickOutcome{});
+
+  // Opacity comes from the raw scalar, so empty bricks are found before any derivative.
+  std::atomic<bool> anyVisible{false};
+  tbb::parallel_for(std::int64_t(0), work.tile.brickCount, [&](std::int64_t i) {
+    const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y, work.tile.firstBrick.z};
+    BrickOutcome& outcome = work.bricks[static_cast<std::size_t>(i)];
+    float low = std::numeric_limits<float>::infinity(), high = -low;
+    bool visible = false;
+    for (std::int64_t k = 0; k < brickSize; ++k) {
+      const std::int64_t z = std::min(brick.z * stride + k, level.dims.z - 1);
+      for (std::int64_t j = 0; j < brickSize; ++j) {
+        const std::int64_t y = std::min(brick.y * stride + j, level.dims.y - 1);
+        for (std::int64_t s = 0; s < brickSize; ++s) {
+          const std::int64_t x = std::min(brick.x * stride + s, level.dims.x - 1);
+          const float value = raw.at(x, y, z);
+          low = std::min(low, value);
+          high = std::max(high, value);
+          if (!visible && store::quantizeOpacity(
+                              static_cast<float>(job.transfer->opacityAt(value))) != 0)
+            visible = true;
+        }
+      }
+    }
+    outcome.empty = !visible;
+    outcome.scalarMin = low;
+    outcome.scalarMax = high;
+    if (visible) anyVisible = true;
+  });
+
+  if (anyVisible) {
+    work.smoothed.resize(work.raw.size());
+    if (job.fieldParams->smooth)
+      smoothRegion(raw, work.smoothed);
+    else
+      std::copy(work.raw.begin(), work.raw.end(), work.smoothed.begin());
+    const ScalarRegion smoothed{work.regionBegin, work.regionDims, work.smoothed};
+    tbb::parallel_for(std::int64_t(0), work.tile.brickCount, [&](std::int64_t i) {
+      BrickOutcome& outcome = work.bricks[static_cast<std::size_t>(i)];
+      if (outcome.empty) return;
+      const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y,
+                         work.tile.firstBrick.z};
+      store::BrickFields& fields = scratch.local();
+      computeBrickFields(raw, smoothed, brick, level, brickSize, *job.transfer, job.valueRange,
+                         *job.fieldParams, fields);
+      outcome.encoded = store::encodeBrick(fields, brick, meta, job.level);
+    });
+  }
+
+  if (job.coarser) {
+    const Index3 coarseDims = job.coarser->info().dims;
+    Index3 begin, count;
+    const std::int64_t firstBricks[3] = {work.tile.firstBrick.x, work.tile.firstBrick.y,
+                                         work.tile.firstBrick.z};
+    const std::int64_t counts[3] = {work.tile.brickCount, 1, 1};
+    for (int axis = 0; axis < 3; ++axis) {
+      const auto [low, high] = ownedCoarseRange(firstBricks[axis], counts[axis],
+                                                level.bricks[axis], stride, coarseDims[axis]);
+      begin[axis] = low;
+      count[axis] = high - low;
+    }
+    if (count.volume() > 0) {
+      work.coarse.resize(static_cast<std::size_t>(count.volume()));
+      downsampleBox(raw, level.dims, begin, count, work.coarse);
+      job.coarser->write(begin, count, work.coarse.data());
+    }
+  }
+}
+
+void writeTile(LevelJob& job, TileWork& work) {
+  const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
+  for (const BrickOutcome& outcome : work.bricks) {
+    if (outcome.empty) {
+      const Index3 brick{work.tile.firstBrick.x + (&outcome - work.bricks.data()),
+                         work.tile.firstBrick.y, work.tile.firstBrick.z};
+      job.writer->appendEmptyRun(
+          job.level, {store::brickKey(brick, level.bricks), 1, outcome.scalarMin, outcome.scalarMax});
+      ++job.report->bricksEmpty;
+    } else {
+      job.writer->writeBrick(job.level, outcome.encoded);
+      ++job.report->bricksStored;
+      for (std::uint32_t bytes : outcome.encoded.record.bytes) job.report->storedBytes += bytes;
+    }
+  }
+  job.writer->commit(job.level, work.tile.index + 1);
+  ++*job.tilesCommitted;
+  job.valueMin = std::min(job.valueMin, work.valueMin);
+  job.valueMax = std::max(job.valueMax, work.valueMax);
+  const std::int64_t stride = job.meta->brickSize - 1;
+  job.progress->advance(static_cast<std::uint64_t>(work.tile.brickCount * stride * stride * stride));
+}
+
+void runLevel(LevelJob& job) {
+  const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
+  const std::int64_t tiles = tileCount(level, job.tileBricks);
+  std::vector<TileWork> pool(kTokens);
+  tbb::enumerable_thread_specific<store::BrickFields> scratch;
+  std::int64_t nextTile = job.firstTile;
+  bool stopped = false;
+  const bool parallelReads = job.input->threadSafe();
+  (void)parallelReads;
+  tbb::parallel_pipeline(
+      kTokens,
+      tbb::make_filter<void, TileWork*>(
+          tbb::filter_mode::serial_in_order,
+          [&](tbb::flow_control& control) -> TileWork* {
+            const bool budgetSpent =
+                job.stopAfterTiles >= 0 &&
+                *job.tilesCommitted + (nextTile - job.firstTile) >= job.stopAfterTiles;
+            if (nextTile >= tiles || interruptRequested() || budgetSpent) {
+              stopped = nextTile < tiles;
+              control.stop();
+              return nullptr;
+            }
+            TileWork& work = pool[static_cast<std::size_t>(nextTile % kTokens)];
+            work.tile = tileAt(level, job.tileBricks, nextTile);
+            readTile(job, work);
+            ++nextTile;
+            return &work;
+          }) &
+          tbb::make_filter<TileWork*, TileWork*>(tbb::filter_mode::parallel,
+                                                 [&](TileWork* work) {
+                                                   computeTile(job, *work, scratch);
+                                                   return work;
+                                                 }) &
+          tbb::make_filter<TileWork*, void>(tbb::filter_mode::serial_in_order,
+                                            [&](TileWork* work) { writeTile(job, *work); }));
+  if (stopped) throw CancelledError(job.meta->levels.empty() ? "" : "preprocess");
+}
+
+struct RangeScan {
+  double low, high;
+};
+
+RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& progress) {
+  const Index3 dims = source.info().dims;
+  // Boxes of whole rows, as many as fit a quarter of the budget per thread.
+  const std::int64_t rowBytes = dims.x * 4;
+  const std::int64_t rowsPerBox = std::clamp<std::int64_t>(
+      static_cast<std::int64_t>(budgetBytes / 8) / std::max<std::int64_t>(rowBytes, 1), 1, dims.y);
+  const std::int64_t boxesPerZ = (dims.y + rowsPerBox - 1) / rowsPerBox;
+  const std::int64_t boxes = boxesPerZ * dims.z;
+  progress.beginStage("scan", static_cast<std::uint64_t>(dims.volume()));
+  std::mutex mutex;
+  double low = std::numeric_limits<double>::infinity(), high = -low;
+  auto scanBox = [&](std::int64_t box, std::vector<float>& buffer) {
+    throwIfInterrupted("preprocess");
+    const std::int64_t z = box / boxesPerZ, y = box % boxesPerZ * rowsPerBox;
+    const Index3 count{dims.x, std::min(rowsPerBox, dims.y - y), 1};
+    buffer.resize(static_cast<std::size_t>(count.volume()));
+    source.read({0, y, z}, count, buffer.data());
+    const auto [minIt, maxIt] = std::minmax_element(buffer.begin(), buffer.end());
+    {
+      std::lock_guard lock(mutex);
+      low = std::min<double>(low, *minIt);
+      high = std::max<double>(high, *maxIt);
+    }
+    progress.advance(static_cast<std::uint64_t>(count.volume()));
+  };
+  if (source.threadSafe()) {
+    tbb::enumerable_thread_specific<std::vector<float>> buffers;
+    tbb::parallel_for(std::int64_t(0), boxes, [&](std::int64_t box) { scanBox(box, buffers.local()); });
+  } else {
+    std::vector<float> buffer;
+    for (std::int64_t box = 0; box < boxes; ++box) scanBox(box, buffer);
+  }
+  progress.endStage();
+  return {low, high};
+}
+
+void removeQuietly(const std::string& path) {
+  std::error_code ignored;
+  std::filesystem::remove(path, ignored);
+}
+
+// Fails early, with the output's name, when the output cannot be written.
+void checkOutput(const PreprocessOptions& options, const Paths& paths) {
+  namespace fs = std::filesystem;
+  std::error_code error;
+  if (fs::exists(paths.output, error) && !options.force)
+    throw OutputError("the store already exists", paths.output,
+                      "pass --force to replace it, or choose another name");
+  if (fs::is_directory(paths.output, error))
+    throw OutputError("the output is a folder", paths.output, "give a file name for the store");
+  fs::path folder = fs::path(paths.output).parent_path();
+  if (folder.empty()) folder = ".";
+  if (!fs::is_directory(folder, error))
+    throw OutputError("the output folder does not exist", paths.output);
+  if (::access(folder.c_str(), W_OK) != 0)
+    throw OutputError("the output folder is not writable", paths.output);
+}
+
+}  // namespace
+
+std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens, int threads) {
+  const std::uint64_t b = static_cast<std::uint64_t>(brickSize);
+  const std::uint64_t stride = b - 1;
+  const std::uint64_t side = b + 2 * kHalo;
+  const std::uint64_t regionBytes =
+      side * side * (static_cast<std::uint64_t>(bricksAlongX) * stride + 1 + 2 * kHalo) * 4;
+  const std::uint64_t encodedBytes = static_cast<std::uint64_t>(bricksAlongX) * b * b * b * 16;
+  const std::uint64_t coarseBytes =
+      (b / 2 + 1) * (b / 2 + 1) * (static_cast<std::uint64_t>(bricksAlongX) * stride / 2 + 2) * 4;
+  // raw + smoothed + the smoothing pass's working copy
+  const std::uint64_t perToken = 3 * regionBytes + encodedBytes + coarseBytes;
+  // Per worker: a BrickFields (40 bytes a sample) and encoder/decoder buffers (~10).
+  const std::uint64_t perThread = b * b * b * 50;
+  return static_cast<std::uint64_t>(tokens) * perToken + static_cast<std::uint64_t>(threads) * perThread;
+}
+
+PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions& options,
+                                  Progress& progress) {
+  const auto start = std::chrono::steady_clock::now();
+  const VolumeInfo& info = source.info();
+  const std::uint64_t voxels = validateVolumeInfo(info, info.description);
+  if (options.brickSize < 8 || options.brickSize > 256)
+    throw UsageError("--brick-size must be between 8 and 256");
+  const Paths paths = pathsFor(options);
+  checkOutput(options, paths);
+
+  // Pick the tile width: the widest that fits the memory budget.
+  const int threads = tbb::info::default_concurrency();
+  const auto levels = store::levelPyramid(info, options.brickSize);
+  const std::uint64_t budget = static_cast<std::uint64_t>(double(options.memoryLimit) * kBudgetShare);
+  std::int64_t tileBricks = levels[0].bricks.x;
+  while (tileBricks > 1 && pipelineBytes(options.brickSize, tileBricks, kTokens, threads) > budget)
+    tileBricks = std::max<std::int64_t>(1, tileBricks * 3 / 4);
+  if (pipelineBytes(options.brickSize, 1, kTokens, threads) > budget)
+    throw ResourceError("--memory-limit " + formatBytes(double(options.memoryLimit)) +
+                            " is too small for --brick-size " + std::to_string(options.brickSize),
+                        info.description,
+                        "allow at least " +
+                            formatBytes(double(pipelineBytes(options.brickSize, 1, kTokens,
+                                                             threads)) / kBudgetShare));
+
+  store::StoreMetadata meta;
+  meta.source = info;
+  meta.scalarType = store::storedScalarType(info.type);
+  meta.brickSize = options.brickSize;
+  meta.levels = levels;
+  meta.compression = options.compression;
+  meta.kinvisVersion = KINVIS_VERSION_STRING;
+
+  // The value range sets the default transfer function and the gradient threshold.
+  double valueMin = 0, valueMax = 1;
+  bool rangeKnown = false;
+  if (options.valueRange) {
+    std::tie(valueMin, valueMax) = *options.valueRange;
+    rangeKnown = true;
+  } else if (!options.transfer) {
+    const RangeScan scan = scanRange(source, budget, progress);
+    valueMin = scan.low;
+    valueMax = scan.high;
+    rangeKnown = true;
+  }
+  const TransferFunction transfer =
+      options.transfer ? *options.transfer : TransferFunction::defaultForRange(valueMin, valueMax);
+  if (!rangeKnown) {
+    valueMin = transfer.opacity.front().value;
+    valueMax = transfer.opacity.back().value;
+  }
+  meta.valueMin = valueMin;
+  meta.valueMax = valueMax;
+  meta.transferFunction = transfer.toJson();
+  nlohmann::json parameters = nlohmann::json::parse(options.fields.toJson());
+  parameters["downsample"] = "cubic B-spline [1 3 3 1]/8 per axis, coarse voxel j at fine 2j+1/2";
+  parameters["tile_bricks"] = tileBricks;
+  parameters["gradient_threshold_range"] = valueMax - valueMin;
+  meta.parameters = parameters.dump();
+
+  PreprocessReport report;
+  report.levels = static_cast<int>(levels.size());
+  report.voxels = voxels;
+  report.bricksPerTile = static_cast<int>(tileBricks);
+
+  std::vector<store::LevelProgress> done(levels.size());
+  std::unique_ptr<store::StoreWriter> writer;
+  const bool salvage = options.resume && (std::filesystem::exists(paths.partial) ||
+                                          std::filesystem::exists(paths.salvaged));
+  if (options.resume && !salvage)
+    progress.note("nothing to resume for " + paths.output + "; starting from the beginning");
+  try {
+    if (salvage) {
+      // The interrupted file is read, never written: its committed bricks are copied into a
+      // fresh partial store. A crash during the copy leaves .partial.old for the next try.
+      if (!std::filesystem::exists(paths.salvaged))
+        std::filesystem::rename(paths.partial, paths.salvaged);
+      removeQuietly(paths.partial);
+      writer = store::StoreWriter::create(paths.partial, meta);
+      done = writer->salvage(paths.salvaged);
+      removeQuietly(paths.salvaged);
+      for (const auto& level : done) report.tilesResumed += level.tilesDone;
+      progress.note("resuming: " + std::to_string(report.tilesResumed) +
+                    " committed tiles recovered");
+    } else {
+      removeQuietly(paths.partial);
+      removeQuietly(paths.salvaged);
+      writer = store::StoreWriter::create(paths.partial, meta);
+    }
+  } catch (const Error&) {
+    throw;
+  }
+
+  std::int64_t tilesCommitted = 0;
+  float levelZeroMin = std::numeric_limits<float>::infinity(), levelZeroMax = -levelZeroMin;
+  bool levelZeroSeen = false;
+  try {
+    std::unique_ptr<ScratchVolume> input;
+    for (std::size_t l = 0; l < levels.size(); ++l) {
+      const int level = static_cast<int>(l);
+      const std::int64_t tiles = tileCount(levels[l], tileBricks);
+      const bool levelDone = done[l].tilesDone >= tiles;
+      std::unique_ptr<ScratchVolume> coarser;
+      if (!levelDone && l + 1 < levels.size()) {
+        VolumeInfo coarseInfo;
+        coarseInfo.dims = levels[l + 1].dims;
+        coarseInfo.spacing = levels[l + 1].spacing;
+        coarseInfo.origin = levels[l + 1].origin;
+        coarseInfo.description = "level " + std::to_string(l + 1);
+        coarser = std::make_unique<ScratchVolume>(paths.scratch(level + 1), coarseInfo,
+                                                  done[l].tilesDone > 0);
+      }
+      if (!levelDone) {
+        if (l > 0 && !input) {
+          VolumeInfo levelInfo;
+          levelInfo.dims = levels[l].dims;
+          levelInfo.spacing = levels[l].spacing;
+          levelInfo.origin = levels[l].origin;
+          levelInfo.description = "level " + std::to_string(l);
+          input = std::make_unique<ScratchVolume>(paths.scratch(level), levelInfo, true);
+        }
+        LevelJob job;
+        job.level = level;
+        job.meta = &meta;
+        job.transfer = &transfer;
+        job.fieldParams = &options.fields;
+        job.valueRange = valueMax - valueMin;
+        job.tileBricks = tileBricks;
+        job.input = l == 0 ? &source : input.get();
+        job.coarser = coarser.get();
+        job.writer = writer.get();
+        job.progress = &progress;
+        job.firstTile = done[l].tilesDone;
+        job.stopAfterTiles = options.stopAfterTiles;
+        job.tilesCommitted = &tilesCommitted;
+        job.report = &report;
+        const std::uint64_t stride = static_cast<std::uint64_t>(options.brickSize - 1);
+        progress.beginStage("level " + std::to_string(l),
+                            static_cast<std::uint64_t>(tiles - done[l].tilesDone) *
+                                static_cast<std::uint64_t>(tileBricks) * stride * stride * stride);
+        runLevel(job);
+        progress.endStage();
+        if (l == 0) {
+          levelZeroMin = job.valueMin;
+          levelZeroMax = job.valueMax;
+          levelZeroSeen = done[0].tilesDone == 0;
+        }
+      }
+      if (input) input->discard();
+      input = std::move(coarser);
+    }
+  } catch (const CancelledError&) {
+    writer.reset();
+    progress.note("interrupted: run the same command with --resume to continue");
+    throw;
+  } catch (...) {
+    writer.reset();
+    removeQuietly(paths.partial);
+    for (std::size_t l = 1; l < levels.size(); ++l) removeQuietly(paths.scratch(static_cast<int>(l)));
+    throw;
+  }
+
+  // Without a scan, the recorded range is the one the data showed (resumed runs keep the
+  // transfer function's, since part of level 0 was not seen again).
+  if (!options.valueRange && options.transfer && levelZeroSeen) {
+    valueMin = levelZeroMin;
+    valueMax = levelZeroMax;
+  }
+  writer->finish(valueMin, valueMax);
+  writer.reset();
+  std::error_code error;
+  std::filesystem::rename(paths.partial, paths.output, error);
+  if (error)
+    throw OutputError("cannot move the finished store into place: " + error.message(),
+                      paths.output);
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report.peakRssBytes = peakRssBytes();
+  return report;
+}
+
+}  // namespace kinvis

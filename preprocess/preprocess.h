@@ -1,0 +1,60 @@
+// Volume -> store: the out-of-core pipeline behind `kinvis preprocess`.
+//
+// The volume is processed one tile at a time (one brick row in z and y, as many bricks along x
+// as the memory limit allows) through a three-stage TBB pipeline: read the tile's voxels with
+// a halo (serial, so I/O overlaps compute), compute and encode the bricks and the tile's share
+// of the next coarser level (parallel), write and commit (serial, in order). Each level's
+// downsampled scalar goes to a scratch file that feeds the next level's pass.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "base/progress.h"
+#include "formats/store.h"
+#include "formats/transfer_function.h"
+#include "formats/volume.h"
+#include "preprocess/fields.h"
+
+namespace kinvis {
+
+struct PreprocessOptions {
+  std::string outputPath;
+  bool force = false;   // replace an existing store
+  bool resume = false;  // continue an interrupted run with the same options
+  int brickSize = 32;
+  std::uint64_t memoryLimit = std::uint64_t(2) << 30;
+  std::optional<TransferFunction> transfer;               // --tf; default over the data range
+  std::optional<std::pair<double, double>> valueRange;    // --range; skips the range scan
+  FieldParams fields;
+  store::Compression compression;
+  // Where scratch files go; empty means beside the output.
+  std::string tempDir;
+  // For tests of interruption: stop (as if killed) after this many committed tiles.
+  std::int64_t stopAfterTiles = -1;
+};
+
+struct PreprocessReport {
+  int levels = 0;
+  std::int64_t bricksStored = 0, bricksEmpty = 0;
+  std::uint64_t storedBytes = 0;
+  std::uint64_t voxels = 0;  // of level 0
+  double seconds = 0;
+  std::int64_t tilesResumed = 0;
+  int bricksPerTile = 0;
+  std::uint64_t peakRssBytes = 0;
+};
+
+// Bytes the pipeline holds at once for a tile of `bricksAlongX` bricks (all tokens), used to
+// pick the tile width under --memory-limit.
+std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens, int threads);
+
+PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions& options,
+                                  Progress& progress);
+
+// Peak resident set size of this process so far (getrusage), in bytes.
+std::uint64_t peakRssBytes();
+
+}  // namespace kinvis

@@ -1,0 +1,433 @@
+#include "formats/nrrd.h"
+
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "base/error.h"
+#include "formats/volume.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+using testing::ScratchDir;
+using testing::writeFile;
+
+constexpr Index3 kDims{3, 4, 5};  // not a cube, so a swapped axis shows
+
+// Voxel values that `type` and float both hold exactly, covering each type's range.
+std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
+  std::vector<double> values;
+  for (std::int64_t i = 0; i < count; ++i) {
+    switch (type) {
+      case ScalarType::kU8: values.push_back(static_cast<double>((i * 37 + 5) % 256)); break;
+      case ScalarType::kI8: values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128)); break;
+      case ScalarType::kU16: values.push_back(static_cast<double>((i * 1237 + 11) % 65536)); break;
+      case ScalarType::kI16:
+        values.push_back(static_cast<double>((i * 1237 + 11) % 65536 - 32768));
+        break;
+      case ScalarType::kU32:
+        values.push_back(i % 2 ? static_cast<double>(i)
+                               : 2147483648.0 + static_cast<double>(i % 1000) * 1048576.0);
+        break;
+      case ScalarType::kI32:
+        values.push_back(i % 2 ? static_cast<double>(-i)
+                               : -1073741824.0 + static_cast<double>(i % 1000) * 1048576.0);
+        break;
+      case ScalarType::kF32: values.push_back(static_cast<double>(i - 30) * 0.375); break;
+      case ScalarType::kF64: values.push_back(static_cast<double>(i - 30) * 0.0625); break;
+    }
+  }
+  return values;
+}
+
+template <typename T>
+void appendValue(std::string& out, double value, bool swap) {
+  const T typed = static_cast<T>(value);
+  unsigned char bytes[sizeof(T)];
+  std::memcpy(bytes, &typed, sizeof(T));
+  if (swap) std::reverse(bytes, bytes + sizeof(T));
+  out.append(reinterpret_cast<const char*>(bytes), sizeof(T));
+}
+
+std::string encodeVoxels(const std::vector<double>& values, ScalarType type, Endian endian) {
+  const bool swap = (endian == Endian::kLittle) != (std::endian::native == std::endian::little);
+  std::string out;
+  for (double value : values) {
+    switch (type) {
+      case ScalarType::kU8: appendValue<std::uint8_t>(out, value, swap); break;
+      case ScalarType::kI8: appendValue<std::int8_t>(out, value, swap); break;
+      case ScalarType::kU16: appendValue<std::uint16_t>(out, value, swap); break;
+      case ScalarType::kI16: appendValue<std::int16_t>(out, value, swap); break;
+      case ScalarType::kU32: appendValue<std::uint32_t>(out, value, swap); break;
+      case ScalarType::kI32: appendValue<std::int32_t>(out, value, swap); break;
+      case ScalarType::kF32: appendValue<float>(out, value, swap); break;
+      case ScalarType::kF64: appendValue<double>(out, value, swap); break;
+    }
+  }
+  return out;
+}
+
+// A gzip stream (windowBits 15 + 16), as written by gzip(1) and Teem.
+std::string gzipBytes(const std::string& bytes) {
+  z_stream stream = {};
+  EXPECT_EQ(deflateInit2(&stream, Z_BEST_SPEED, Z_DEFLATED, MAX_WBITS + 16, 8, Z_DEFAULT_STRATEGY),
+            Z_OK);
+  std::string out(deflateBound(&stream, bytes.size()) + 64, '\0');
+  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
+  stream.avail_in = static_cast<uInt>(bytes.size());
+  stream.next_out = reinterpret_cast<Bytef*>(out.data());
+  stream.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&stream, Z_FINISH), Z_STREAM_END);
+  out.resize(stream.total_out);
+  deflateEnd(&stream);
+  return out;
+}
+
+::testing::AssertionResult voxelsEqual(VolumeSource& volume, const std::vector<double>& expected) {
+  const Index3 dims = volume.info().dims;
+  std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
+  volume.read({0, 0, 0}, dims, voxels.data());
+  if (voxels.size() != expected.size())
+    return ::testing::AssertionFailure() << voxels.size() << " voxels, expected " << expected.size();
+  for (std::size_t i = 0; i < voxels.size(); ++i)
+    if (static_cast<double>(voxels[i]) != expected[i])
+      return ::testing::AssertionFailure()
+             << "voxel " << i << " is " << voxels[i] << ", expected " << expected[i];
+  return ::testing::AssertionSuccess();
+}
+
+// Passes when `read` throws InputError whose message holds every one of `parts`.
+template <typename Read>
+::testing::AssertionResult throwsInputError(Read&& read, const std::vector<std::string>& parts) {
+  try {
+    read();
+  } catch (const InputError& error) {
+    const std::string message = error.what();
+    for (const std::string& part : parts)
+      if (message.find(part) == std::string::npos)
+        return ::testing::AssertionFailure()
+               << "the message \"" << message << "\" does not mention \"" << part << "\"";
+    return ::testing::AssertionSuccess() << message;
+  } catch (const std::exception& error) {
+    return ::testing::AssertionFailure() << "threw something other than InputError: " << error.what();
+  }
+  return ::testing::AssertionFailure() << "did not throw";
+}
+
+std::string scratchName(const char* prefix) {
+  std::string name = std::string(prefix) + "-" +
+                     ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  std::replace(name.begin(), name.end(), '/', '_');
+  return name;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Round trips: every type, both byte orders, attached and detached, raw and gzip.
+
+struct NrrdRoundTripCase {
+  const char* name;
+  const char* typeSpelling;
+  ScalarType type;
+  Endian endian;
+  const char* encoding;
+  bool detached;
+};
+
+const NrrdRoundTripCase kRoundTrips[] = {
+    {"uchar_attached_raw", "uchar", ScalarType::kU8, Endian::kLittle, "raw", false},
+    {"unsigned_char_detached_gzip", "unsigned char", ScalarType::kU8, Endian::kBig, "gzip", true},
+    {"uint8_t_attached_gz", "uint8_t", ScalarType::kU8, Endian::kLittle, "gz", false},
+    {"signed_char_detached_raw", "signed char", ScalarType::kI8, Endian::kLittle, "raw", true},
+    {"int8_attached_gzip", "int8", ScalarType::kI8, Endian::kBig, "gzip", false},
+    {"ushort_big_attached_raw", "ushort", ScalarType::kU16, Endian::kBig, "raw", false},
+    {"uint16_t_little_detached_gzip", "uint16_t", ScalarType::kU16, Endian::kLittle, "gzip", true},
+    {"unsigned_short_int_big_detached_raw", "unsigned short int", ScalarType::kU16, Endian::kBig,
+     "raw", true},
+    {"short_big_detached_raw", "short", ScalarType::kI16, Endian::kBig, "raw", true},
+    {"signed_short_int_little_attached_gzip", "signed short int", ScalarType::kI16,
+     Endian::kLittle, "gzip", false},
+    {"int16_little_attached_raw", "int16", ScalarType::kI16, Endian::kLittle, "raw", false},
+    {"int_little_attached_raw", "int", ScalarType::kI32, Endian::kLittle, "raw", false},
+    {"int32_t_big_attached_gzip", "int32_t", ScalarType::kI32, Endian::kBig, "gzip", false},
+    {"uint_big_detached_raw", "uint", ScalarType::kU32, Endian::kBig, "raw", true},
+    {"unsigned_int_little_attached_raw", "unsigned int", ScalarType::kU32, Endian::kLittle, "raw",
+     false},
+    {"float_little_attached_raw", "float", ScalarType::kF32, Endian::kLittle, "raw", false},
+    {"float_big_attached_gzip", "float", ScalarType::kF32, Endian::kBig, "gzip", false},
+    {"float_big_detached_raw", "float", ScalarType::kF32, Endian::kBig, "raw", true},
+    {"double_big_detached_raw", "double", ScalarType::kF64, Endian::kBig, "raw", true},
+    {"double_little_detached_gz", "double", ScalarType::kF64, Endian::kLittle, "gz", true},
+};
+
+class NrrdRoundTrip : public ::testing::TestWithParam<NrrdRoundTripCase> {};
+
+TEST_P(NrrdRoundTrip, ReadsEveryVoxel) {
+  const NrrdRoundTripCase& c = GetParam();
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(c.type, kDims.volume());
+  std::string data = encodeVoxels(values, c.type, c.endian);
+  const bool gzip = std::string(c.encoding) != "raw";
+  if (gzip) data = gzipBytes(data);
+
+  std::string header = "NRRD0005\n# written by nrrd_test\ntype: " + std::string(c.typeSpelling) +
+                       "\ndimension: 3\nsizes: 3 4 5\nendian: " +
+                       (c.endian == Endian::kBig ? "big" : "little") +
+                       "\nencoding: " + c.encoding +
+                       "\nspacings: 0.5 1.25 2\nspace origin: (1.5,-2,3)\nkinds: domain domain "
+                       "domain\nmodality:=synthetic\n";
+  const std::string headerPath = scratch.file(c.detached ? "volume.nhdr" : "volume.nrrd");
+  const std::string dataName = gzip ? "volume.raw.gz" : "volume.raw";
+  if (c.detached) {
+    writeFile(headerPath, header + "data file: " + dataName + "\n");
+    writeFile(scratch.file(dataName), data);
+  } else {
+    header += "\n";
+    writeFile(headerPath, header + data);
+  }
+
+  const RawLayout layout = readNrrdHeader(headerPath);
+  EXPECT_EQ(layout.info.dims, kDims);
+  EXPECT_EQ(layout.info.type, c.type);
+  EXPECT_EQ(layout.info.spacing, (Vec3d{0.5, 1.25, 2.0}));
+  EXPECT_EQ(layout.info.origin, (Vec3d{1.5, -2.0, 3.0}));
+  EXPECT_EQ(layout.info.description, headerPath);
+  EXPECT_EQ(layout.endian, c.endian);
+  EXPECT_EQ(layout.gzip, gzip);
+  EXPECT_FALSE(layout.zlib);
+  EXPECT_EQ(layout.dataPath, c.detached ? scratch.file(dataName) : headerPath);
+  if (!c.detached) {
+    EXPECT_EQ(gzip ? layout.compressedOffset : layout.offset, header.size());
+  }
+
+  auto volume = openRawVolume(layout, scratch.path().string());
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
+INSTANTIATE_TEST_SUITE_P(Nrrd, NrrdRoundTrip, ::testing::ValuesIn(kRoundTrips),
+                         [](const auto& testParam) { return std::string(testParam.param.name); });
+
+// ---------------------------------------------------------------------------------------------
+// Other accepted headers.
+
+TEST(NrrdHeader, AxisAlignedSpaceDirectionsGiveSpacings) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(ScalarType::kU8, kDims.volume());
+  const std::string path = scratch.file("directions.nrrd");
+  // The flipped x axis (as in LPS files) reads with its length; 1e-12 is rounding, not rotation.
+  writeFile(path,
+            "NRRD0004\ntype: uint8\ndimension: 3\nspace: left-posterior-superior\n"
+            "sizes: 3 4 5\nspace directions: (-0.75,0,0) (0, 1.5, 1e-12) (0,0,2.5)\n"
+            "space origin: (10,20,30)\nencoding: raw\n\n" +
+                encodeVoxels(values, ScalarType::kU8, Endian::kLittle));
+  const RawLayout layout = readNrrdHeader(path);
+  EXPECT_EQ(layout.info.spacing, (Vec3d{0.75, 1.5, 2.5}));
+  EXPECT_EQ(layout.info.origin, (Vec3d{10, 20, 30}));
+  auto volume = openRawVolume(layout, scratch.path().string());
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
+TEST(NrrdHeader, FourDimensionsWithALeadingAxisOfOne) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(ScalarType::kI16, kDims.volume());
+  const std::string path = scratch.file("four.nrrd");
+  writeFile(path,
+            "NRRD0004\ntype: int16_t\ndimension: 4\nsizes: 1 3 4 5\nendian: little\n"
+            "space dimension: 3\nspace directions: none (2,0,0) (0,3,0) (0,0,4)\nencoding: raw\n\n" +
+                encodeVoxels(values, ScalarType::kI16, Endian::kLittle));
+  const RawLayout layout = readNrrdHeader(path);
+  EXPECT_EQ(layout.info.dims, kDims);
+  EXPECT_EQ(layout.info.spacing, (Vec3d{2, 3, 4}));
+  auto volume = openRawVolume(layout, scratch.path().string());
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
+TEST(NrrdHeader, ByteSkipMinusOneFindsTheDataAtTheEnd) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(ScalarType::kF32, kDims.volume());
+  const std::string data = encodeVoxels(values, ScalarType::kF32, Endian::kBig);
+  writeFile(scratch.file("scan.dat"), std::string(123, 'x') + data);
+  const std::string path = scratch.file("scan.nhdr");
+  writeFile(path,
+            "NRRD0003\ntype: float\ndimension: 3\nsizes: 3 4 5\nendian: big\nencoding: raw\n"
+            "byte skip: -1\ndata file: scan.dat");  // a detached header may end with the file
+  const RawLayout layout = readNrrdHeader(path);
+  EXPECT_EQ(layout.offset, 123u);
+  auto volume = openRawVolume(layout, scratch.path().string());
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
+TEST(NrrdHeader, LineSkipThenByteSkip) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(ScalarType::kU16, kDims.volume());
+  const std::string data = encodeVoxels(values, ScalarType::kU16, Endian::kLittle);
+  writeFile(scratch.file("scan.dat"), "first text line\nsecond\n" + std::string(7, '\0') + data);
+  const std::string path = scratch.file("scan.nhdr");
+  writeFile(path,
+            "NRRD0004\r\ntype: ushort\r\ndimension: 3\r\nsizes: 3 4 5\r\nendian: little\r\n"
+            "encoding: raw\r\nline skip: 2\r\nbyte skip: 7\r\ndatafile: ./scan.dat\r\n");
+  const RawLayout layout = readNrrdHeader(path);
+  EXPECT_EQ(layout.offset, 16u + 7u + 7u);
+  auto volume = openRawVolume(layout, scratch.path().string());
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
+TEST(NrrdHeader, GzipByteSkipCountsDecompressedBytes) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(ScalarType::kI32, kDims.volume());
+  const std::string data = std::string(10, '\x7f') + encodeVoxels(values, ScalarType::kI32, Endian::kBig);
+  const std::string path = scratch.file("skip.nrrd");
+  const std::string header =
+      "NRRD0004\ntype: int32\ndimension: 3\nsizes: 3 4 5\nendian: big\nencoding: gzip\n"
+      "byte skip: 10\n\n";
+  writeFile(path, header + gzipBytes(data));
+  const RawLayout layout = readNrrdHeader(path);
+  EXPECT_EQ(layout.compressedOffset, header.size());
+  EXPECT_EQ(layout.offset, 10u);
+  auto volume = openRawVolume(layout, scratch.path().string());
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
+TEST(NrrdHeader, NanSpacingMeansUnknown) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::string path = scratch.file("nan.nrrd");
+  writeFile(path, "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 1 1 1\nspacings: nan 2 NaN\n"
+                  "encoding: raw\n\nx");
+  EXPECT_EQ(readNrrdHeader(path).info.spacing, (Vec3d{1, 2, 1}));
+}
+
+TEST(NrrdHeader, TruncatedAttachedDataIsCaughtWhenOpening) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::string path = scratch.file("short.nrrd");
+  writeFile(path, "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 4 5\nencoding: raw\n\n" +
+                      std::string(59, 'a'));
+  const RawLayout layout = readNrrdHeader(path);
+  EXPECT_TRUE(throwsInputError([&] { openRawVolume(layout, scratch.path().string()); },
+                               {path, "truncated"}));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Malformed headers: each throws InputError naming the file and the problem.
+
+struct NrrdMalformedCase {
+  const char* name;
+  std::string content;
+  std::string expected;  // part of the message, besides the file name
+};
+
+const std::string kGood = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n";
+
+std::string randomBytes(std::size_t count, unsigned seed) {
+  std::mt19937 generator(seed);
+  std::string bytes(count, '\0');
+  for (char& byte : bytes) byte = static_cast<char>(generator() & 0xff);
+  return bytes;
+}
+
+std::string withField(const std::string& replaced, const std::string& replacement) {
+  std::string header = kGood;
+  const std::size_t at = header.find(replaced);
+  EXPECT_NE(at, std::string::npos) << replaced;
+  header.replace(at, replaced.size(), replacement);
+  return header + "\n" + std::string(8, 'v');
+}
+
+const NrrdMalformedCase kMalformed[] = {
+    {"BinaryFile", randomBytes(3 << 20, 1), "does not start with \"NRRD000N\""},
+    {"EmptyFile", "", "does not start with \"NRRD000N\""},
+    {"UnknownVersion", "NRRD0009\n" + kGood.substr(9) + "\n", "unsupported NRRD magic \"NRRD0009\""},
+    {"BinaryAfterMagic", "NRRD0004\n" + randomBytes(3 << 20, 2), "expected \"field: value\""},
+    {"HeaderNeverEnds", "NRRD0004\n" + std::string(3 << 20, '#'), "does not end within its first 1 MiB"},
+    {"NoBlankLineAndNoDataFile", kGood, "no 'data file' field"},
+    {"LineWithoutColon", withField("encoding: raw", "encoding raw"), "line 5: expected \"field: value\""},
+    {"DuplicateField", withField("encoding: raw", "encoding: raw\nencoding: raw"),
+     "field 'encoding' appears twice (lines 5 and 6)"},
+    {"MissingType", withField("type: uchar\n", ""), "required field 'type' is missing"},
+    {"UnknownType", withField("type: uchar", "type: quaternion"), "unknown type \"quaternion\""},
+    {"Int64Type", withField("type: uchar", "type: long long int"), "64-bit integer voxels"},
+    {"UInt64Type", withField("type: uchar", "type: uint64_t"), "64-bit integer voxels"},
+    {"MissingDimension", withField("dimension: 3\n", ""), "required field 'dimension' is missing"},
+    {"NonNumericDimension", withField("dimension: 3", "dimension: three"),
+     "field 'dimension' (line 3): expected an integer, got \"three\""},
+    {"TwoDimensions", withField("dimension: 3\nsizes: 2 2 2", "dimension: 2\nsizes: 2 2"), "not 2-D"},
+    {"FourDimensionsWithAVector", withField("dimension: 3\nsizes: 2 2 2", "dimension: 4\nsizes: 3 2 2 2"),
+     "the first of 4 axes has size 3"},
+    {"MissingSizes", withField("sizes: 2 2 2\n", ""), "required field 'sizes' is missing"},
+    {"TooFewSizes", withField("sizes: 2 2 2", "sizes: 2 2"), "field 'sizes' (line 4): expected 3 sizes"},
+    {"NonNumericSize", withField("sizes: 2 2 2", "sizes: 2 x 2"), "\"x\" is not a positive integer"},
+    {"ZeroSize", withField("sizes: 2 2 2", "sizes: 2 0 2"), "\"0\" is not a positive integer"},
+    {"AbsurdSize", withField("sizes: 2 2 2", "sizes: 2 2 99999999999999"), "out of range"},
+    {"OverflowingSizes",
+     withField("sizes: 2 2 2", "sizes: 1099511627776 1099511627776 1099511627776"), "overflows"},
+    {"MissingEncoding", withField("encoding: raw\n", ""), "required field 'encoding' is missing"},
+    {"AsciiEncoding", withField("encoding: raw", "encoding: ascii"),
+     "encoding \"ascii\" is not supported"},
+    {"Bzip2Encoding", withField("encoding: raw", "encoding: bzip2"),
+     "encoding \"bzip2\" is not supported"},
+    {"MissingEndian", withField("type: uchar", "type: short"), "field 'endian' is missing"},
+    {"BadEndian", withField("encoding: raw", "encoding: raw\nendian: middle"),
+     "expected \"little\" or \"big\", got \"middle\""},
+    {"NonNumericSpacing", withField("encoding: raw", "encoding: raw\nspacings: 1 abc 1"),
+     "\"abc\" is not a number"},
+    {"ZeroSpacing", withField("encoding: raw", "encoding: raw\nspacings: 1 0 1"), "must be finite and non-zero"},
+    {"RotatedDirections",
+     withField("encoding: raw", "encoding: raw\nspace directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)"),
+     "only axis-aligned volumes"},
+    {"PermutedDirections",
+     withField("encoding: raw", "encoding: raw\nspace directions: (0,1,0) (1,0,0) (0,0,1)"),
+     "axis x points along \"(0,1,0)\""},
+    {"TwoDimensionalDirection",
+     withField("encoding: raw", "encoding: raw\nspace directions: (1,0) (0,1) (0,0)"),
+     "is not a 3-D vector"},
+    {"SpacingsAndDirections",
+     withField("encoding: raw",
+               "encoding: raw\nspacings: 1 1 1\nspace directions: (1,0,0) (0,1,0) (0,0,1)"),
+     "both 'spacings' (line 6) and 'space directions' (line 7)"},
+    {"FourDimensionalSpace", withField("encoding: raw", "encoding: raw\nspace dimension: 4"),
+     "kinvis needs a 3-D space, not 4-D"},
+    {"BadOrigin", withField("encoding: raw", "encoding: raw\nspace origin: (1,2)"),
+     "field 'space origin' (line 6): expected \"(x,y,z)\""},
+    {"NonNumericByteSkip", withField("encoding: raw", "encoding: raw\nbyte skip: lots"),
+     "field 'byte skip' (line 6): expected an integer"},
+    {"NegativeByteSkip", withField("encoding: raw", "encoding: raw\nbyte skip: -2"), "must be -1 or more"},
+    {"ByteSkipMinusOneWithGzip", withField("encoding: raw", "encoding: gzip\nbyte skip: -1"),
+     "valid only with raw encoding"},
+    {"LineSkipPastTheEnd", withField("encoding: raw", "encoding: raw\nline skip: 1"),
+     "field 'line skip' (line 6): the data file ends before the lines to skip do"},
+    {"DataEndsBeforeByteSkipMinusOne",
+     "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 9 9 9\nencoding: raw\nbyte skip: -1\n\nabc",
+     "fewer than the 729 bytes"},
+    {"MissingDataFile", withField("encoding: raw", "encoding: raw\ndata file: nowhere.raw"),
+     "nowhere.raw\" does not exist"},
+    {"DataFileList", withField("encoding: raw", "encoding: raw\ndata file: LIST\na.raw\nb.raw"),
+     "list of data files"},
+    {"NumberedDataFiles", withField("encoding: raw", "encoding: raw\ndata file: slice%03d.raw 1 10 1"),
+     "numbered lists of data files"},
+};
+
+class NrrdMalformed : public ::testing::TestWithParam<NrrdMalformedCase> {};
+
+TEST_P(NrrdMalformed, ThrowsInputErrorNamingFileAndProblem) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::string path = scratch.file("bad.nrrd");
+  writeFile(path, GetParam().content);
+  EXPECT_TRUE(throwsInputError([&] { readNrrdHeader(path); }, {path, GetParam().expected}));
+}
+
+INSTANTIATE_TEST_SUITE_P(Nrrd, NrrdMalformed, ::testing::ValuesIn(kMalformed),
+                         [](const auto& testParam) { return std::string(testParam.param.name); });
+
+TEST(NrrdHeader, MissingFileThrowsInputError) {
+  EXPECT_TRUE(throwsInputError([] { readNrrdHeader("/nonexistent/volume.nrrd"); },
+                               {"/nonexistent/volume.nrrd", "cannot open"}));
+}
+
+}  // namespace
+}  // namespace kinvis

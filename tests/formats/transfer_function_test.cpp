@@ -1,0 +1,269 @@
+#include "formats/transfer_function.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "base/error.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+::testing::AssertionResult contains(const std::string& text, const std::string& part) {
+  if (text.find(part) != std::string::npos) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "\"" << text << "\" lacks \"" << part << "\"";
+}
+
+TransferFunction threePoints() {
+  TransferFunction function;
+  function.opacity = {{0.0, 0.0}, {10.0, 0.5}, {30.0, 1.0}};
+  return function;
+}
+
+struct OpacityCase {
+  double value, expected;
+};
+
+class TransferOpacityAt : public ::testing::TestWithParam<OpacityCase> {};
+
+TEST_P(TransferOpacityAt, InterpolatesLinearlyAndClamps) {
+  EXPECT_NEAR(threePoints().opacityAt(GetParam().value), GetParam().expected, 1e-12)
+      << "at value " << GetParam().value;
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, TransferOpacityAt,
+                         ::testing::Values(OpacityCase{-5.0, 0.0}, OpacityCase{0.0, 0.0},
+                                           OpacityCase{5.0, 0.25}, OpacityCase{10.0, 0.5},
+                                           OpacityCase{20.0, 0.75}, OpacityCase{30.0, 1.0},
+                                           OpacityCase{1e9, 1.0}));
+
+TEST(TransferFunction, SinglePointIsConstant) {
+  TransferFunction function;
+  function.opacity = {{3.0, 0.4}};
+  EXPECT_DOUBLE_EQ(function.opacityAt(-100.0), 0.4);
+  EXPECT_DOUBLE_EQ(function.opacityAt(3.0), 0.4);
+  EXPECT_DOUBLE_EQ(function.opacityAt(100.0), 0.4);
+}
+
+TEST(TransferFunction, RepeatedValueIsAStepContinuousFromTheRight) {
+  TransferFunction function;
+  function.opacity = {{0.0, 0.0}, {1.0, 0.2}, {1.0, 0.8}, {2.0, 1.0}};
+  EXPECT_DOUBLE_EQ(function.opacityAt(0.5), 0.1);
+  EXPECT_DOUBLE_EQ(function.opacityAt(1.0), 0.8);
+  EXPECT_DOUBLE_EQ(function.opacityAt(1.5), 0.9);
+}
+
+TEST(TransferFunction, DefaultForRangeRampsFromFivePercentToTheTop) {
+  const TransferFunction function = TransferFunction::defaultForRange(100.0, 300.0);
+  EXPECT_DOUBLE_EQ(function.opacityAt(100.0), 0.0);  // the background is transparent
+  EXPECT_DOUBLE_EQ(function.opacityAt(110.0), 0.0);
+  EXPECT_DOUBLE_EQ(function.opacityAt(205.0), 0.5);
+  EXPECT_DOUBLE_EQ(function.opacityAt(300.0), 1.0);
+  ASSERT_EQ(function.color.size(), 3u);
+  EXPECT_DOUBLE_EQ(function.color[0].value, 100.0);
+  EXPECT_DOUBLE_EQ(function.color[1].value, 200.0);
+  EXPECT_DOUBLE_EQ(function.color[2].value, 300.0);
+  EXPECT_EQ(function.color[0].rgb, (std::array<double, 3>{0.23, 0.299, 0.754}));
+  EXPECT_EQ(function.color[1].rgb, (std::array<double, 3>{0.865, 0.865, 0.865}));
+  EXPECT_EQ(function.color[2].rgb, (std::array<double, 3>{0.706, 0.016, 0.150}));
+}
+
+TEST(TransferFunction, DefaultForConstantRangeIsWellFormed) {
+  const TransferFunction function = TransferFunction::defaultForRange(7.0, 7.0);
+  ASSERT_EQ(function.opacity.size(), 2u);
+  EXPECT_LT(function.opacity[0].value, function.opacity[1].value);
+  EXPECT_DOUBLE_EQ(function.opacityAt(7.0), 0.0);
+  // It survives its own validation.
+  EXPECT_NO_THROW(TransferFunction::fromJson(function.toJson(), "default"));
+}
+
+TEST(TransferFunction, JsonRoundTripIsExact) {
+  TransferFunction function;
+  function.name = "bone \"CT\" \\ preset";
+  function.opacity = {{-1024.0, 0.0}, {1.0 / 3.0, 0.1}, {3071.5, 1.0}};
+  function.color = {{-1024.0, {0.1, 0.2, 0.3}}, {3071.5, {1.0, 2.0 / 3.0, 0.0}}};
+  const TransferFunction back = TransferFunction::fromJson(function.toJson(), "attr");
+  EXPECT_EQ(back.name, function.name);
+  ASSERT_EQ(back.opacity.size(), function.opacity.size());
+  for (std::size_t i = 0; i < back.opacity.size(); ++i) {
+    EXPECT_EQ(back.opacity[i].value, function.opacity[i].value);
+    EXPECT_EQ(back.opacity[i].opacity, function.opacity[i].opacity);
+  }
+  ASSERT_EQ(back.color.size(), function.color.size());
+  for (std::size_t i = 0; i < back.color.size(); ++i) {
+    EXPECT_EQ(back.color[i].value, function.color[i].value);
+    EXPECT_EQ(back.color[i].rgb, function.color[i].rgb);
+  }
+}
+
+TEST(TransferFunction, JsonFormIsKinvisOwn) {
+  TransferFunction function;
+  function.name = "n";
+  function.opacity = {{0.0, 0.5}};
+  function.color = {{1.0, {0.0, 0.5, 1.0}}};
+  EXPECT_EQ(function.toJson(), R"({"color":[[1.0,0.0,0.5,1.0]],"name":"n","opacity":[[0.0,0.5]]})");
+}
+
+struct BadText {
+  const char* name;
+  std::string text;
+  std::string problem;  // must appear in the message, next to the file name
+};
+
+class TransferFromJsonRejects : public ::testing::TestWithParam<BadText> {};
+
+TEST_P(TransferFromJsonRejects, WithWhereAndProblem) {
+  try {
+    TransferFunction::fromJson(GetParam().text, "store.h5:/attr");
+    FAIL() << "accepted " << GetParam().text;
+  } catch (const InputError& e) {
+    EXPECT_TRUE(contains(e.what(), "store.h5:/attr"));
+    EXPECT_TRUE(contains(e.what(), GetParam().problem));
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, TransferFromJsonRejects,
+    ::testing::Values(
+        BadText{"Syntax", R"({"opacity": [[0, 1]})", "invalid transfer function JSON"},
+        BadText{"NotObject", "[1, 2]", "not an object"},
+        BadText{"NoOpacity", R"({"name": "x"})", "\"opacity\" is missing"},
+        BadText{"EmptyOpacity", R"({"opacity": []})", "has no points"},
+        BadText{"OpacityNotList", R"({"opacity": 3})", "\"opacity\" is not a list"},
+        BadText{"WrongWidth", R"({"opacity": [[0, 1, 2]]})",
+                "\"opacity\" point 0 is not a list of 2"},
+        BadText{"NotNumber", R"({"opacity": [[0, "a"]]})", "not a number"},
+        BadText{"OutOfRange", R"({"opacity": [[0, 0], [1, 1.5]]})", "\"opacity\" point 1"},
+        BadText{"Unsorted", R"({"opacity": [[1, 0], [0, 1]]})", "not sorted"},
+        BadText{"Overflow", R"({"opacity": [[1e999, 0]]})", "number overflow"},
+        BadText{"BadColor", R"({"opacity": [[0, 0]], "color": [[0, 0, 2, 0]]})",
+                "colour component 2"},
+        BadText{"NameNotString", R"({"name": 3, "opacity": [[0, 0]]})", "\"name\""}),
+    [](const auto& testCase) { return std::string(testCase.param.name); });
+
+TEST(TransferFunction, ReadsFirstParaviewPresetWithPoints) {
+  testing::ScratchDir dir("transfer-paraview");
+  const std::string path = dir.file("presets.json");
+  testing::writeFile(path, R"([
+    {"Name": "Categories", "IndexedColors": [1, 0, 0, 0, 1, 0]},
+    {"Name": "Ramp", "ColorSpace": "Diverging", "NanColor": [1, 1, 0],
+     "Points": [0, 0, 0.5, 0,  10, 0.5, 0.5, 0,  20, 1, 0.5, 0],
+     "RGBPoints": [0, 0, 0, 1,  20, 1, 0, 0]},
+    {"Name": "Later", "Points": [0, 1, 0.5, 0]}
+  ])");
+  const TransferFunction function = readTransferFunction(path);
+  EXPECT_EQ(function.name, "Ramp");
+  ASSERT_EQ(function.opacity.size(), 3u);
+  EXPECT_DOUBLE_EQ(function.opacityAt(5.0), 0.25);
+  EXPECT_DOUBLE_EQ(function.opacityAt(15.0), 0.75);
+  ASSERT_EQ(function.color.size(), 2u);
+  EXPECT_EQ(function.color[1].rgb, (std::array<double, 3>{1.0, 0.0, 0.0}));
+}
+
+TEST(TransferFunction, ColourOnlyParaviewPresetRampsOpacityOverItsRange) {
+  testing::ScratchDir dir("transfer-rgb-only");
+  const std::string path = dir.file("cool.json");
+  testing::writeFile(path, R"({"RGBPoints": [-1, 0, 0, 1,  0, 0.5, 0.5, 0.5,  3, 1, 0, 0]})");
+  const TransferFunction function = readTransferFunction(path);
+  EXPECT_EQ(function.name, "cool");  // no "Name": the file's stem
+  EXPECT_DOUBLE_EQ(function.opacityAt(-2.0), 0.0);
+  EXPECT_DOUBLE_EQ(function.opacityAt(1.0), 0.5);
+  EXPECT_DOUBLE_EQ(function.opacityAt(3.0), 1.0);
+  EXPECT_EQ(function.color.size(), 3u);
+}
+
+TEST(TransferFunction, ReadsTextListWithCommentsAndBlankLines) {
+  testing::ScratchDir dir("transfer-text");
+  const std::string path = dir.file("bone.txt");
+  testing::writeFile(path,
+                     "# CT bone\n"
+                     "\n"
+                     "  -1000   0.0   # air\n"
+                     "+200 +0.1\r\n"
+                     "\t1200, 1.0\n"
+                     "# end\n");
+  const TransferFunction function = readTransferFunction(path);
+  EXPECT_EQ(function.name, "bone");
+  ASSERT_EQ(function.opacity.size(), 3u);
+  EXPECT_TRUE(function.color.empty());
+  EXPECT_DOUBLE_EQ(function.opacityAt(-400.0), 0.05);
+  EXPECT_DOUBLE_EQ(function.opacityAt(700.0), 0.55);
+}
+
+class TransferFileRejects : public ::testing::TestWithParam<BadText> {};
+
+TEST_P(TransferFileRejects, WithFileAndProblem) {
+  testing::ScratchDir dir("transfer-bad");
+  const std::string path = dir.file("tf.txt");
+  testing::writeFile(path, GetParam().text);
+  try {
+    readTransferFunction(path);
+    FAIL() << "accepted " << GetParam().text;
+  } catch (const InputError& e) {
+    EXPECT_TRUE(contains(e.what(), path));
+    EXPECT_TRUE(contains(e.what(), GetParam().problem));
+    EXPECT_EQ(e.code(), ExitCode::kBadInput);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, TransferFileRejects,
+    ::testing::Values(
+        BadText{"Empty", "", "empty"}, BadText{"Blank", " \n\t\n", "empty"},
+        BadText{"OnlyComments", "# nothing\n\n# here\n", "no points"},
+        BadText{"TextNotNumber", "0 0\nabc 0.5\n", "\"abc\" on line 2 is not a number"},
+        BadText{"TextPlusMinus", "+-1 0\n", "\"+-1\" on line 1 is not a number"},
+        BadText{"TextTrailingJunk", "0 0.5x\n", "\"0.5x\" on line 1 is not a number"},
+        BadText{"TextThreeFields", "0 0 1\n", "expected two numbers \"value opacity\" on line 1"},
+        BadText{"TextOneField", "\n\n5\n", "on line 3"},
+        BadText{"TextOpacityAbove", "0 1.5\n", "opacity 1.5 at line 1 is outside [0, 1]"},
+        BadText{"TextOpacityBelow", "0 0\n1 -0.1\n", "at line 2 is outside [0, 1]"},
+        BadText{"TextNaN", "nan 0.5\n", "value is NaN at line 1"},
+        BadText{"TextInf", "0 0\ninf 1\n", "value is infinite at line 2"},
+        BadText{"TextUnsorted", "1 0\n0 1\n", "values are not sorted: 0 at line 2 comes after 1"},
+        BadText{"JsonSyntax", "[{\"Points\": [0, 0, 0.5, 0]", "invalid JSON"},
+        BadText{"JsonNoPreset", R"([{"Name": "x"}])", "no preset in the list"},
+        BadText{"JsonObjectWithoutPoints", R"({"Name": "x"})", "no \"Points\" or \"RGBPoints\""},
+        BadText{"JsonNotMultipleOf4", R"({"Points": [0, 0, 0.5, 0, 1]})",
+                "\"Points\" has 5 numbers, not a multiple of 4"},
+        BadText{"JsonEmptyPoints", R"({"Points": []})", "\"Points\" has no points"},
+        BadText{"JsonPointsNotList", R"({"Points": "0 0"})", "not a list of numbers"},
+        BadText{"JsonNotNumber", R"({"Points": [0, "a", 0.5, 0]})",
+                "\"Points\" element 1 is not a number"},
+        BadText{"JsonOpacityOutOfRange", R"({"Name": "P", "Points": [0, 2, 0.5, 0]})",
+                "preset \"P\": opacity 2 at \"Points\" element 1 is outside [0, 1]"},
+        BadText{"JsonOverflow", R"({"Points": [1e999, 0, 0.5, 0]})", "number overflow"},
+        BadText{"JsonUnsorted", R"({"Points": [5, 0, 0.5, 0, 4, 1, 0.5, 0]})",
+                "values are not sorted: 4 at \"Points\" element 4 comes after 5"},
+        BadText{"JsonRgbNotMultipleOf4", R"({"RGBPoints": [0, 1, 1]})", "not a multiple of 4"},
+        BadText{"JsonRgbOutOfRange", R"({"RGBPoints": [0, 0, 1.5, 0]})",
+                "colour component 1.5 at \"RGBPoints\" element 2"},
+        BadText{"JsonRgbUnsorted", R"({"RGBPoints": [1, 0, 0, 0, 0, 1, 1, 1]})", "not sorted"}),
+    [](const auto& testCase) { return std::string(testCase.param.name); });
+
+TEST(TransferFunction, MissingFileIsAnInputError) {
+  testing::ScratchDir dir("transfer-missing");
+  const std::string path = dir.file("absent.json");
+  try {
+    readTransferFunction(path);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_TRUE(contains(e.what(), path));
+    EXPECT_TRUE(contains(e.what(), "cannot open"));
+  }
+}
+
+TEST(TransferFunction, DirectoryIsAnInputError) {
+  testing::ScratchDir dir("transfer-dir");
+  try {
+    readTransferFunction(dir.path().string());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_TRUE(contains(e.what(), dir.path().string()));
+    EXPECT_TRUE(contains(e.what(), "directory"));
+  }
+}
+
+}  // namespace
+}  // namespace kinvis
