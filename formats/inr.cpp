@@ -25,7 +25,9 @@ constexpr std::size_t kHeaderBlock = 256;
 constexpr std::string_view kMagic = "#INRIMAGE-4#{";
 constexpr std::string_view kEndMarker = "\n##}\n";
 
-bool isBlank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
+bool isBlank(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
+}
 
 std::string_view trim(std::string_view text) {
   while (!text.empty() && isBlank(text.front())) text.remove_prefix(1);
@@ -146,7 +148,7 @@ class InrKeys {
 };
 
 struct GzipHeader {
-  std::string text;  // from the magic up to and including the end marker
+  std::string text;         // from the magic up to and including the end marker
   std::uint64_t bytes = 0;  // the header's padded length: where the voxels begin
   bool compressed = false;
 };
@@ -208,9 +210,9 @@ void parseInrLines(std::string_view text, InrKeys& keys) {
     if (line.empty() || line.front() == '#') continue;
     const std::size_t equals = line.find('=');
     if (equals == std::string_view::npos || equals == 0)
-      throw InputError("line " + std::to_string(lineNumber) + ": expected \"KEY=VALUE\", got " +
-                           quote(line),
-                       keys.path());
+      throw InputError(
+          "line " + std::to_string(lineNumber) + ": expected \"KEY=VALUE\", got " + quote(line),
+          keys.path());
     keys.add(uppercase(trim(line.substr(0, equals))), trim(line.substr(equals + 1)), lineNumber);
   }
 }
@@ -232,15 +234,18 @@ ScalarType inrType(const InrKeys& keys) {
   if (type == "unsigned fixed" || type == "signed fixed") {
     const bool isSigned = type == "signed fixed";
     switch (*bits) {
-      case 8: return isSigned ? ScalarType::kI8 : ScalarType::kU8;
-      case 16: return isSigned ? ScalarType::kI16 : ScalarType::kU16;
-      case 32: return isSigned ? ScalarType::kI32 : ScalarType::kU32;
+      case 8:
+        return isSigned ? ScalarType::kI8 : ScalarType::kU8;
+      case 16:
+        return isSigned ? ScalarType::kI16 : ScalarType::kU16;
+      case 32:
+        return isSigned ? ScalarType::kI32 : ScalarType::kU32;
       case 64:
         keys.fail("PIXSIZE", "64-bit integer voxels are not supported",
                   "convert the volume to 32-bit integers or float");
       default:
-        keys.fail("PIXSIZE", "integer voxels must have 8, 16 or 32 bits, not " +
-                                 std::to_string(*bits));
+        keys.fail("PIXSIZE",
+                  "integer voxels must have 8, 16 or 32 bits, not " + std::to_string(*bits));
     }
   }
   keys.fail("TYPE", "unknown voxel type " + quote(type),
@@ -278,8 +283,7 @@ RawLayout readInrHeader(const std::string& path) {
   for (int axis = 0; axis < 3; ++axis) {
     const auto index = static_cast<std::size_t>(axis);
     info.spacing[axis] = keys.real(spacingKeys[index], 1.0);
-    if (!(info.spacing[axis] > 0.0))
-      keys.fail(spacingKeys[index], "the spacing must be positive");
+    if (!(info.spacing[axis] > 0.0)) keys.fail(spacingKeys[index], "the spacing must be positive");
     info.origin[axis] = keys.real(originKeys[index], 0.0);
   }
   layout.endian = inrEndian(keys);

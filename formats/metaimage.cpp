@@ -21,7 +21,9 @@ namespace {
 // Far beyond any real header, small enough that a binary file given by mistake fails fast.
 constexpr std::size_t kMaxHeaderBytes = std::size_t(1) << 20;
 
-bool isBlank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
+bool isBlank(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
+}
 
 std::string_view trim(std::string_view text) {
   while (!text.empty() && isBlank(text.front())) text.remove_prefix(1);
@@ -146,8 +148,9 @@ class MetaKeys {
   }
   [[noreturn]] void fail(const Entry& entry, const std::string& problem,
                          const std::string& hint = {}) const {
-    throw InputError("key '" + entry.key + "' (line " + std::to_string(entry.line) + "): " + problem,
-                     path_, hint);
+    throw InputError(
+        "key '" + entry.key + "' (line " + std::to_string(entry.line) + "): " + problem, path_,
+        hint);
   }
   std::int64_t integer(const Entry& entry) const {
     const auto value = parseInteger(entry.value);
@@ -203,9 +206,9 @@ std::uint64_t parseMetaLines(const std::string& text, MetaKeys& keys) {
     const std::size_t equals = line.find('=');
     const std::string_view key = trim(line.substr(0, equals));
     if (equals == std::string_view::npos || !isKeyName(key))
-      throw InputError("line " + std::to_string(lineNumber) + ": expected \"Key = Value\", got " +
-                           quote(line),
-                       path, "is this a MetaImage header?");
+      throw InputError(
+          "line " + std::to_string(lineNumber) + ": expected \"Key = Value\", got " + quote(line),
+          path, "is this a MetaImage header?");
     keys.add(key, trim(line.substr(equals + 1)), lineNumber);
     if (lowercase(key) == "elementdatafile") return std::min(pos, text.size());
   }
@@ -265,8 +268,8 @@ RawLayout readMetaImageHeader(const std::string& path) {
   VolumeInfo& info = layout.info;
   info.description = path;
 
-  if (const Entry* objectType = keys.find({"ObjectType"}); objectType &&
-                                                           lowercase(objectType->value) != "image")
+  if (const Entry* objectType = keys.find({"ObjectType"});
+      objectType && lowercase(objectType->value) != "image")
     keys.fail(*objectType, "object type " + quote(objectType->value) +
                                " is not an image; kinvis reads ObjectType = Image");
   const Entry& ndims = keys.require("NDims");
@@ -278,13 +281,13 @@ RawLayout readMetaImageHeader(const std::string& path) {
   for (int axis = 0; axis < 3; ++axis) {
     const auto value = parseInteger(sizeWords[static_cast<std::size_t>(axis)]);
     if (!value || *value < 1)
-      keys.fail(dimSize, quote(sizeWords[static_cast<std::size_t>(axis)]) +
-                             " is not a positive integer");
+      keys.fail(dimSize,
+                quote(sizeWords[static_cast<std::size_t>(axis)]) + " is not a positive integer");
     info.dims[axis] = *value;
   }
   info.type = elementType(keys);
-  if (const Entry* channels = keys.find({"ElementNumberOfChannels"}); channels &&
-                                                                       keys.integer(*channels) != 1)
+  if (const Entry* channels = keys.find({"ElementNumberOfChannels"});
+      channels && keys.integer(*channels) != 1)
     keys.fail(*channels, "kinvis reads scalar volumes (1 channel), not " + quote(channels->value));
   if (const Entry* binary = keys.find({"BinaryData"}); binary && !keys.boolean(*binary))
     keys.fail(*binary, "ASCII voxel data is not supported", "save the volume as binary data");
@@ -331,8 +334,9 @@ RawLayout readMetaImageHeader(const std::string& path) {
     const std::uintmax_t fileBytes = std::filesystem::file_size(layout.dataPath, error);
     if (error) throw InputError("cannot get the size: " + error.message(), layout.dataPath);
     if (fileBytes < dataStart + dataBytes)
-      throw InputError("the data file has " + std::to_string(fileBytes) + " bytes, fewer than the " +
-                           std::to_string(dataBytes) + " bytes of voxels the header describes",
+      throw InputError("the data file has " + std::to_string(fileBytes) +
+                           " bytes, fewer than the " + std::to_string(dataBytes) +
+                           " bytes of voxels the header describes",
                        layout.dataPath);
     layout.offset = fileBytes - dataBytes;
   } else if (layout.zlib) {

@@ -22,7 +22,9 @@ namespace {
 // Far beyond any real header, small enough that a binary file given by mistake fails fast.
 constexpr std::size_t kMaxHeaderBytes = std::size_t(1) << 20;
 
-bool isBlank(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
+bool isBlank(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
+}
 
 std::string_view trim(std::string_view text) {
   while (!text.empty() && isBlank(text.front())) text.remove_prefix(1);
@@ -48,7 +50,8 @@ std::vector<std::string_view> splitWords(std::string_view text) {
   return words;
 }
 
-// The words of a type name joined by single spaces, lowercase: "unsigned   Short" -> "unsigned short".
+// The words of a type name joined by single spaces, lowercase: "unsigned   Short" -> "unsigned
+// short".
 std::string normalizedWords(std::string_view text) {
   std::string out;
   for (std::string_view word : splitWords(text)) {
@@ -105,25 +108,39 @@ struct ScalarTypeSpelling {
   ScalarType type;
 };
 constexpr std::array<ScalarTypeSpelling, 28> kTypeSpellings = {{
-    {"signed char", ScalarType::kI8},        {"int8", ScalarType::kI8},
-    {"int8_t", ScalarType::kI8},             {"uchar", ScalarType::kU8},
-    {"unsigned char", ScalarType::kU8},      {"uint8", ScalarType::kU8},
-    {"uint8_t", ScalarType::kU8},            {"short", ScalarType::kI16},
-    {"short int", ScalarType::kI16},         {"signed short", ScalarType::kI16},
-    {"signed short int", ScalarType::kI16},  {"int16", ScalarType::kI16},
-    {"int16_t", ScalarType::kI16},           {"ushort", ScalarType::kU16},
-    {"unsigned short", ScalarType::kU16},    {"unsigned short int", ScalarType::kU16},
-    {"uint16", ScalarType::kU16},            {"uint16_t", ScalarType::kU16},
-    {"int", ScalarType::kI32},               {"signed int", ScalarType::kI32},
-    {"int32", ScalarType::kI32},             {"int32_t", ScalarType::kI32},
-    {"uint", ScalarType::kU32},              {"unsigned int", ScalarType::kU32},
-    {"uint32", ScalarType::kU32},            {"uint32_t", ScalarType::kU32},
-    {"float", ScalarType::kF32},             {"double", ScalarType::kF64},
+    {"signed char", ScalarType::kI8},
+    {"int8", ScalarType::kI8},
+    {"int8_t", ScalarType::kI8},
+    {"uchar", ScalarType::kU8},
+    {"unsigned char", ScalarType::kU8},
+    {"uint8", ScalarType::kU8},
+    {"uint8_t", ScalarType::kU8},
+    {"short", ScalarType::kI16},
+    {"short int", ScalarType::kI16},
+    {"signed short", ScalarType::kI16},
+    {"signed short int", ScalarType::kI16},
+    {"int16", ScalarType::kI16},
+    {"int16_t", ScalarType::kI16},
+    {"ushort", ScalarType::kU16},
+    {"unsigned short", ScalarType::kU16},
+    {"unsigned short int", ScalarType::kU16},
+    {"uint16", ScalarType::kU16},
+    {"uint16_t", ScalarType::kU16},
+    {"int", ScalarType::kI32},
+    {"signed int", ScalarType::kI32},
+    {"int32", ScalarType::kI32},
+    {"int32_t", ScalarType::kI32},
+    {"uint", ScalarType::kU32},
+    {"unsigned int", ScalarType::kU32},
+    {"uint32", ScalarType::kU32},
+    {"uint32_t", ScalarType::kU32},
+    {"float", ScalarType::kF32},
+    {"double", ScalarType::kF64},
 }};
 constexpr std::array<std::string_view, 12> k64BitIntegerSpellings = {
-    "longlong",  "long long",          "long long int",          "signed long long",
-    "signed long long int", "int64",   "int64_t",                "ulonglong",
-    "unsigned long long",   "unsigned long long int", "uint64",  "uint64_t"};
+    "longlong", "long long", "long long int", "signed long long",   "signed long long int",
+    "int64",    "int64_t",   "ulonglong",     "unsigned long long", "unsigned long long int",
+    "uint64",   "uint64_t"};
 
 struct Field {
   std::string value;
@@ -138,8 +155,8 @@ class NrrdFields {
   void add(std::string name, std::string value, int line) {
     const auto [at, added] = fields_.emplace(name, Field{std::move(value), line});
     if (!added)
-      throw InputError("field '" + name + "' appears twice (lines " + std::to_string(at->second.line) +
-                           " and " + std::to_string(line) + ")",
+      throw InputError("field '" + name + "' appears twice (lines " +
+                           std::to_string(at->second.line) + " and " + std::to_string(line) + ")",
                        path_);
   }
   const Field* find(const std::string& name) const {
@@ -244,9 +261,9 @@ std::optional<std::uint64_t> parseNrrdLines(const std::string& text, NrrdFields&
         (separator == std::string_view::npos || keyValue < separator))
       continue;  // key/value pairs are free-form metadata
     if (separator == std::string_view::npos)
-      throw InputError("line " + std::to_string(lineNumber) + ": expected \"field: value\", got " +
-                           quote(line),
-                       path);
+      throw InputError(
+          "line " + std::to_string(lineNumber) + ": expected \"field: value\", got " + quote(line),
+          path);
     std::string name = normalizedWords(line.substr(0, separator));
     if (name == "datafile") name = "data file";  // the NRRD0001 spelling
     const std::string value(trim(line.substr(separator + 1)));
@@ -283,8 +300,8 @@ void readGeometry(const NrrdFields& fields, int axes, VolumeInfo& info) {
   if (spacings) {
     const auto words = splitWords(spacings->value);
     if (static_cast<int>(words.size()) != axes)
-      fields.fail("spacings", "expected " + std::to_string(axes) + " numbers, got " +
-                                  quote(spacings->value));
+      fields.fail("spacings",
+                  "expected " + std::to_string(axes) + " numbers, got " + quote(spacings->value));
     for (int axis = 0; axis < 3; ++axis) {
       const std::string_view word = words[static_cast<std::size_t>(firstSpatial + axis)];
       const auto value = parseReal(word);
@@ -297,15 +314,17 @@ void readGeometry(const NrrdFields& fields, int axes, VolumeInfo& info) {
   }
   if (const Field* dimension = fields.find("space dimension")) {
     const auto value = parseInteger(dimension->value);
-    if (!value) fields.fail("space dimension", "expected an integer, got " + quote(dimension->value));
+    if (!value)
+      fields.fail("space dimension", "expected an integer, got " + quote(dimension->value));
     if (*value != 3)
-      fields.fail("space dimension", "kinvis needs a 3-D space, not " + std::to_string(*value) + "-D");
+      fields.fail("space dimension",
+                  "kinvis needs a 3-D space, not " + std::to_string(*value) + "-D");
   }
   if (directions) {
     const auto tokens = splitVectors(directions->value);
     if (static_cast<int>(tokens.size()) != axes)
-      fields.fail("space directions", "expected " + std::to_string(axes) +
-                                          " entries, got " + quote(directions->value));
+      fields.fail("space directions",
+                  "expected " + std::to_string(axes) + " entries, got " + quote(directions->value));
     if (axes == 4 && tokens[0] != "none")
       fields.fail("space directions", "the first of 4 axes must have direction \"none\"");
     for (int axis = 0; axis < 3; ++axis) {
@@ -382,8 +401,10 @@ RawLayout readNrrdHeader(const std::string& path) {
 
   const std::int64_t axes = fields.integer("dimension");
   if (axes != 3 && axes != 4)
-    fields.fail("dimension", "kinvis reads 3-D volumes (or 4-D ones whose first axis has size 1), "
-                             "not " + std::to_string(axes) + "-D");
+    fields.fail("dimension",
+                "kinvis reads 3-D volumes (or 4-D ones whose first axis has size 1), "
+                "not " +
+                    std::to_string(axes) + "-D");
   const Field& sizes = fields.require("sizes");
   const auto sizeWords = splitWords(sizes.value);
   if (static_cast<std::int64_t>(sizeWords.size()) != axes)
@@ -398,16 +419,18 @@ RawLayout readNrrdHeader(const std::string& path) {
     fields.fail("sizes", "the first of 4 axes has size " + std::to_string(sizeValues[0]) +
                              "; kinvis reads scalar volumes, so it must be 1");
   const auto firstSpatial = static_cast<std::size_t>(axes - 3);
-  info.dims = {sizeValues[firstSpatial], sizeValues[firstSpatial + 1], sizeValues[firstSpatial + 2]};
+  info.dims = {sizeValues[firstSpatial], sizeValues[firstSpatial + 1],
+               sizeValues[firstSpatial + 2]};
   info.type = nrrdType(fields);
 
   const std::string encoding = lowercase(trim(fields.require("encoding").value));
   if (encoding == "gzip" || encoding == "gz") {
     layout.gzip = true;
   } else if (encoding != "raw") {
-    fields.fail("encoding", "encoding " + quote(encoding) +
-                                " is not supported; kinvis reads raw and gzip NRRD data",
-                "convert it, e.g. with \"unu save -e gzip\"");
+    fields.fail(
+        "encoding",
+        "encoding " + quote(encoding) + " is not supported; kinvis reads raw and gzip NRRD data",
+        "convert it, e.g. with \"unu save -e gzip\"");
   }
 
   if (const Field* endian = fields.find("endian")) {
@@ -441,15 +464,17 @@ RawLayout readNrrdHeader(const std::string& path) {
     layout.dataPath = path;
     dataStart = *attachedStart;
   } else {
-    throw InputError("the header has no 'data file' field and no empty line after which "
-                     "attached data would begin",
-                     path);
+    throw InputError(
+        "the header has no 'data file' field and no empty line after which "
+        "attached data would begin",
+        path);
   }
   if (lineSkip > 0) dataStart = skipLines(layout.dataPath, dataStart, lineSkip, fields);
 
   if (layout.gzip) {
     // Teem applies the byte skip to the decompressed stream.
-    if (byteSkip < 0) fields.fail("byte skip", "-1 (data at the end) is valid only with raw encoding");
+    if (byteSkip < 0)
+      fields.fail("byte skip", "-1 (data at the end) is valid only with raw encoding");
     layout.compressedOffset = dataStart;
     layout.offset = static_cast<std::uint64_t>(byteSkip);
   } else if (byteSkip == -1) {
@@ -457,8 +482,9 @@ RawLayout readNrrdHeader(const std::string& path) {
     const std::uintmax_t fileBytes = std::filesystem::file_size(layout.dataPath, error);
     if (error) throw InputError("cannot get the size: " + error.message(), layout.dataPath);
     if (fileBytes < dataStart + dataBytes)
-      throw InputError("the data file has " + std::to_string(fileBytes) + " bytes, fewer than the " +
-                           std::to_string(dataBytes) + " bytes of voxels the header describes",
+      throw InputError("the data file has " + std::to_string(fileBytes) +
+                           " bytes, fewer than the " + std::to_string(dataBytes) +
+                           " bytes of voxels the header describes",
                        layout.dataPath);
     layout.offset = fileBytes - dataBytes;
   } else {

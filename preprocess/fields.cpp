@@ -11,7 +11,7 @@ namespace kinvis {
 
 std::string FieldParams::toJson() const {
   return nlohmann::json{{"smooth", smooth ? "binomial [1 2 1]/4 per axis" : "none"},
-                        {"derivatives", "central differences"},
+                        {"derivatives", "fourth-order central differences"},
                         {"gradient_epsilon", gradientEpsilon},
                         {"umbilic_tolerance", umbilicTolerance},
                         {"flat_tolerance", flatTolerance}}
@@ -21,7 +21,8 @@ std::string FieldParams::toJson() const {
 void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
   const Index3 d = raw.dims;
   KINVIS_CHECK_EQ(smoothed.size(), raw.values.size());
-  std::vector<float> scratch(raw.values.begin(), raw.values.end());
+  std::copy(raw.values.begin(), raw.values.end(), smoothed.begin());
+  std::span<float> scratch = smoothed;
   std::vector<float> line;
   // Separable passes: x, then y, then z; each reads `scratch` and writes back into it.
   for (int axis = 0; axis < 3; ++axis) {
@@ -47,7 +48,6 @@ void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
       }
     }
   }
-  std::copy(scratch.begin(), scratch.end(), smoothed.begin());
 }
 
 CurvatureSample isosurfaceCurvature(Vec3d g, const double h[6], double lengthScale,
@@ -93,26 +93,79 @@ CurvatureSample isosurfaceCurvature(Vec3d g, const double h[6], double lengthSca
 }
 
 namespace {
-// Indices and divisor of a first difference along one axis: central inside, one-sided at
-// the level's border.
-struct Difference {
-  std::int64_t low, high;
-  double inverseDenominator;
-};
-Difference firstDifference(std::int64_t v, std::int64_t n, double spacing) {
-  if (n < 2) return {v, v, 0.0};
-  if (v == 0) return {0, 1, 1.0 / spacing};
-  if (v == n - 1) return {n - 2, n - 1, 1.0 / spacing};
-  return {v - 1, v + 1, 0.5 / spacing};
+
+// Applies a derivative operator along one axis of `in` (a region) into `out`.
+// order 1: first derivative, order 2: second derivative; divided by spacing^order.
+void differentiateAxis(const std::vector<float>& in, Index3 begin, Index3 dims, int axis,
+                       std::int64_t levelDim, double spacing, int order, std::vector<float>& out) {
+  out.resize(in.size());
+  const std::int64_t n = dims[axis];
+  const std::int64_t stride = axis == 0 ? 1 : (axis == 1 ? dims.x : dims.x * dims.y);
+  const std::int64_t lines = dims.volume() / n;
+  const std::int64_t first = begin[axis];
+  const double inverse1 = 1.0 / spacing, inverse2 = 1.0 / (spacing * spacing);
+  std::vector<double> line(static_cast<std::size_t>(n));
+  for (std::int64_t l = 0; l < lines; ++l) {
+    std::int64_t base;
+    if (axis == 0) base = l * dims.x;
+    else if (axis == 1) base = (l / dims.x) * dims.x * dims.y + l % dims.x;
+    else base = l;
+    for (std::int64_t i = 0; i < n; ++i) line[static_cast<std::size_t>(i)] = in[static_cast<std::size_t>(base + i * stride)];
+    // Region-local access, clamped to the region (edge values are never used).
+    auto at = [&](std::int64_t i) {
+      return line[static_cast<std::size_t>(std::clamp<std::int64_t>(i, 0, n - 1))];
+    };
+    for (std::int64_t i = 0; i < n; ++i) {
+      const std::int64_t v = first + i;  // level coordinate
+      double value = 0;
+      if (levelDim < 2) {
+        value = 0;
+      } else if (order == 1) {
+        if (v >= 2 && v <= levelDim - 3)
+          value = (-at(i + 2) + 8.0 * at(i + 1) - 8.0 * at(i - 1) + at(i - 2)) / 12.0 * inverse1;
+        else if (v >= 1 && v <= levelDim - 2)
+          value = 0.5 * (at(i + 1) - at(i - 1)) * inverse1;
+        else if (v == 0)
+          value = (at(i + 1) - at(i)) * inverse1;
+        else
+          value = (at(i) - at(i - 1)) * inverse1;
+      } else {
+        if (levelDim < 3) {
+          value = 0;
+        } else if (v >= 2 && v <= levelDim - 3) {
+          value = (-at(i + 2) + 16.0 * at(i + 1) - 30.0 * at(i) + 16.0 * at(i - 1) - at(i - 2)) /
+                  12.0 * inverse2;
+        } else {
+          // Second-order stencil, centred one voxel inwards at the border itself.
+          const std::int64_t c = std::clamp<std::int64_t>(v, 1, levelDim - 2) - v + i;
+          value = (at(c + 1) - 2.0 * at(c) + at(c - 1)) * inverse2;
+        }
+      }
+      out[static_cast<std::size_t>(base + i * stride)] = static_cast<float>(value);
+    }
+  }
 }
-// Centre of a second difference: the voxel itself, moved one voxel inwards at the border.
-std::int64_t secondDifferenceCentre(std::int64_t v, std::int64_t n) {
-  return n < 3 ? -1 : std::clamp<std::int64_t>(v, 1, n - 2);
-}
+
 }  // namespace
 
-void computeBrickFields(const ScalarRegion& raw, const ScalarRegion& smoothed, Index3 brick,
-                        const store::LevelGeometry& level, int brickSize,
+void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d spacing,
+                        DerivativeRegion& out) {
+  out.begin = smoothed.begin;
+  out.dims = smoothed.dims;
+  const std::vector<float> source(smoothed.values.begin(), smoothed.values.end());
+  auto& c = out.component;
+  for (int axis = 0; axis < 3; ++axis) {
+    differentiateAxis(source, out.begin, out.dims, axis, levelDims[axis], spacing[axis], 1, c[axis]);
+    differentiateAxis(source, out.begin, out.dims, axis, levelDims[axis], spacing[axis], 2,
+                      c[3 + axis]);
+  }
+  differentiateAxis(c[0], out.begin, out.dims, 1, levelDims.y, spacing.y, 1, c[6]);  // hxy
+  differentiateAxis(c[0], out.begin, out.dims, 2, levelDims.z, spacing.z, 1, c[7]);  // hxz
+  differentiateAxis(c[1], out.begin, out.dims, 2, levelDims.z, spacing.z, 1, c[8]);  // hyz
+}
+
+void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
+                        Index3 brick, const store::LevelGeometry& level, int brickSize,
                         const TransferFunction& transfer, double valueRange,
                         const FieldParams& params, store::BrickFields& out) {
   const std::int64_t b = brickSize, stride = brickSize - 1;
@@ -124,46 +177,20 @@ void computeBrickFields(const ScalarRegion& raw, const ScalarRegion& smoothed, I
   out.direction.resize(count);
   out.opacity.resize(count);
   const Index3 n = level.dims;
-  const Vec3d h = level.spacing;
   const double lengthScale = level.curvatureLength;
   const double gradientThreshold =
       params.gradientEpsilon * std::max(valueRange, 1e-30) / lengthScale;
+  const auto& c = derivatives.component;
   std::size_t sample = 0;
   for (std::int64_t k = 0; k < b; ++k) {
     const std::int64_t z = std::min(brick.z * stride + k, n.z - 1);
-    const Difference dz = firstDifference(z, n.z, h.z);
-    const std::int64_t cz = secondDifferenceCentre(z, n.z);
     for (std::int64_t j = 0; j < b; ++j) {
       const std::int64_t y = std::min(brick.y * stride + j, n.y - 1);
-      const Difference dy = firstDifference(y, n.y, h.y);
-      const std::int64_t cy = secondDifferenceCentre(y, n.y);
       for (std::int64_t i = 0; i < b; ++i, ++sample) {
         const std::int64_t x = std::min(brick.x * stride + i, n.x - 1);
-        const Difference dx = firstDifference(x, n.x, h.x);
-        const std::int64_t cx = secondDifferenceCentre(x, n.x);
-        const ScalarRegion& s = smoothed;
-        const Vec3d g{(s.at(dx.high, y, z) - s.at(dx.low, y, z)) * dx.inverseDenominator,
-                      (s.at(x, dy.high, z) - s.at(x, dy.low, z)) * dy.inverseDenominator,
-                      (s.at(x, y, dz.high) - s.at(x, y, dz.low)) * dz.inverseDenominator};
-        double hessian[6] = {0, 0, 0, 0, 0, 0};
-        if (cx >= 0)
-          hessian[0] = (double(s.at(cx + 1, y, z)) - 2.0 * s.at(cx, y, z) + s.at(cx - 1, y, z)) /
-                       (h.x * h.x);
-        if (cy >= 0)
-          hessian[1] = (double(s.at(x, cy + 1, z)) - 2.0 * s.at(x, cy, z) + s.at(x, cy - 1, z)) /
-                       (h.y * h.y);
-        if (cz >= 0)
-          hessian[2] = (double(s.at(x, y, cz + 1)) - 2.0 * s.at(x, y, cz) + s.at(x, y, cz - 1)) /
-                       (h.z * h.z);
-        hessian[3] = (double(s.at(dx.high, dy.high, z)) - s.at(dx.high, dy.low, z) -
-                      s.at(dx.low, dy.high, z) + s.at(dx.low, dy.low, z)) *
-                     dx.inverseDenominator * dy.inverseDenominator;
-        hessian[4] = (double(s.at(dx.high, y, dz.high)) - s.at(dx.high, y, dz.low) -
-                      s.at(dx.low, y, dz.high) + s.at(dx.low, y, dz.low)) *
-                     dx.inverseDenominator * dz.inverseDenominator;
-        hessian[5] = (double(s.at(x, dy.high, dz.high)) - s.at(x, dy.high, dz.low) -
-                      s.at(x, dy.low, dz.high) + s.at(x, dy.low, dz.low)) *
-                     dy.inverseDenominator * dz.inverseDenominator;
+        const std::size_t at = derivatives.indexOf(x, y, z);
+        const Vec3d g{c[0][at], c[1][at], c[2][at]};
+        const double hessian[6] = {c[3][at], c[4][at], c[5][at], c[6][at], c[7][at], c[8][at]};
         const CurvatureSample curvature =
             isosurfaceCurvature(g, hessian, lengthScale, gradientThreshold, params);
         const float value = raw.at(x, y, z);

@@ -2,7 +2,9 @@
 // direction of the isosurface through each voxel, and opacity (formats/STORE.md, "Fields").
 #pragma once
 
+#include <array>
 #include <cstdint>
+#include <vector>
 #include <span>
 #include <string>
 
@@ -56,10 +58,34 @@ struct CurvatureSample {
 CurvatureSample isosurfaceCurvature(Vec3d gradient, const double hessian[6], double lengthScale,
                                     double gradientThreshold, const FieldParams& params);
 
-// Fills one brick's fields. `smoothed` supplies derivatives, `raw` the stored scalar and the
-// opacity. Samples outside the level replicate its border voxels.
-void computeBrickFields(const ScalarRegion& raw, const ScalarRegion& smoothed, Index3 brick,
-                        const store::LevelGeometry& level, int brickSize,
+// Gradient and Hessian of the smoothed scalar over a region, one array per component
+// (struct of arrays, x fastest), in world units. Inside the level, derivatives are fourth-order
+// central differences: f' = (-f[+2] + 8f[+1] - 8f[-1] + f[-2]) / 12h and
+// f'' = (-f[+2] + 16f[+1] - 30f + 16f[-1] - f[-2]) / 12h^2, mixed terms by applying f' twice.
+// Their truncation error is O(h^4), where second-order stencils leave errors of order
+// h^2 r / w^3 in the curvature of an edge of width w and radius r (10 % for w = 3, r = 33
+// voxels). Within two voxels of the level's border they fall back to second-order and then
+// one-sided differences. Values within three voxels of a region edge that is not a level
+// border are not valid; callers read a halo of kDerivativeHalo voxels.
+inline constexpr int kDerivativeHalo = 3;
+
+struct DerivativeRegion {
+  Index3 begin, dims;
+  // gx gy gz hxx hyy hzz hxy hxz hyz
+  std::array<std::vector<float>, 9> component;
+  std::size_t indexOf(std::int64_t x, std::int64_t y, std::int64_t z) const {
+    return static_cast<std::size_t>(((z - begin.z) * dims.y + (y - begin.y)) * dims.x + (x - begin.x));
+  }
+};
+
+// Fills `out` from `smoothed`; levelDims and spacing set the border rules and units.
+void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d spacing,
+                        DerivativeRegion& out);
+
+// Fills one brick's fields from the region's derivatives and raw scalar (which also gives the
+// opacity). Samples outside the level replicate its border voxels.
+void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
+                        Index3 brick, const store::LevelGeometry& level, int brickSize,
                         const TransferFunction& transfer, double valueRange,
                         const FieldParams& params, store::BrickFields& out);
 

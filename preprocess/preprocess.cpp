@@ -37,7 +37,7 @@ std::uint64_t peakRssBytes() {
 
 namespace {
 
-constexpr int kHalo = 2;      // smoothing (1) + differencing (1)
+constexpr int kHalo = kDerivativeHalo;  // smoothing (1) + fourth-order differences (2)
 constexpr int kTokens = 3;    // tiles in flight: one read ahead, two computing
 constexpr double kBudgetShare = 0.75;  // the rest of --memory-limit is for HDF5 and tables
 
@@ -57,6 +57,7 @@ struct TileWork {
   TileSpec tile;
   Index3 regionBegin, regionDims;
   std::vector<float> raw, smoothed;
+  DerivativeRegion derivatives;
   std::vector<BrickOutcome> bricks;
   std::vector<float> coarse;
   float valueMin = 0, valueMax = 0;
@@ -123,6 +124,7 @@ struct LevelJob {
   std::int64_t firstTile = 0;
   std::int64_t stopAfterTiles = -1;  // absolute committed-tile budget across the run
   std::int64_t* tilesCommitted = nullptr;
+  std::int64_t* tilesStarted = nullptr;
   PreprocessReport* report = nullptr;
   float valueMin = std::numeric_limits<float>::infinity();
   float valueMax = -std::numeric_limits<float>::infinity();
@@ -192,13 +194,14 @@ void computeTile(const LevelJob& job, TileWork& work,
     else
       std::copy(work.raw.begin(), work.raw.end(), work.smoothed.begin());
     const ScalarRegion smoothed{work.regionBegin, work.regionDims, work.smoothed};
+    computeDerivatives(smoothed, level.dims, level.spacing, work.derivatives);
     tbb::parallel_for(std::int64_t(0), work.tile.brickCount, [&](std::int64_t i) {
       BrickOutcome& outcome = work.bricks[static_cast<std::size_t>(i)];
       if (outcome.empty) return;
       const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y,
                          work.tile.firstBrick.z};
       store::BrickFields& fields = scratch.local();
-      computeBrickFields(raw, smoothed, brick, level, brickSize, *job.transfer, job.valueRange,
+      computeBrickFields(raw, work.derivatives, brick, level, brickSize, *job.transfer, job.valueRange,
                          *job.fieldParams, fields);
       outcome.encoded = store::encodeBrick(fields, brick, meta, job.level);
     });
@@ -261,9 +264,10 @@ void runLevel(LevelJob& job) {
       tbb::make_filter<void, TileWork*>(
           tbb::filter_mode::serial_in_order,
           [&](tbb::flow_control& control) -> TileWork* {
+            // Every tile that is read is committed, so counting reads stops after exactly
+            // stopAfterTiles commits.
             const bool budgetSpent =
-                job.stopAfterTiles >= 0 &&
-                *job.tilesCommitted + (nextTile - job.firstTile) >= job.stopAfterTiles;
+                job.stopAfterTiles >= 0 && *job.tilesStarted >= job.stopAfterTiles;
             if (nextTile >= tiles || interruptRequested() || budgetSpent) {
               stopped = nextTile < tiles;
               control.stop();
@@ -273,6 +277,7 @@ void runLevel(LevelJob& job) {
             work.tile = tileAt(level, job.tileBricks, nextTile);
             readTile(job, work);
             ++nextTile;
+            ++*job.tilesStarted;
             return &work;
           }) &
           tbb::make_filter<TileWork*, TileWork*>(tbb::filter_mode::parallel,
@@ -358,8 +363,8 @@ std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens
   const std::uint64_t encodedBytes = static_cast<std::uint64_t>(bricksAlongX) * b * b * b * 16;
   const std::uint64_t coarseBytes =
       (b / 2 + 1) * (b / 2 + 1) * (static_cast<std::uint64_t>(bricksAlongX) * stride / 2 + 2) * 4;
-  // raw + smoothed + the smoothing pass's working copy
-  const std::uint64_t perToken = 3 * regionBytes + encodedBytes + coarseBytes;
+  // raw, smoothed, a copy of it and nine derivative arrays
+  const std::uint64_t perToken = 12 * regionBytes + encodedBytes + coarseBytes;
   // Per worker: a BrickFields (40 bytes a sample) and encoder/decoder buffers (~10).
   const std::uint64_t perThread = b * b * b * 50;
   return static_cast<std::uint64_t>(tokens) * perToken + static_cast<std::uint64_t>(threads) * perThread;
@@ -458,7 +463,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     throw;
   }
 
-  std::int64_t tilesCommitted = 0;
+  std::int64_t tilesCommitted = 0, tilesStarted = 0;
   float levelZeroMin = std::numeric_limits<float>::infinity(), levelZeroMax = -levelZeroMin;
   bool levelZeroSeen = false;
   try {
@@ -500,6 +505,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         job.firstTile = done[l].tilesDone;
         job.stopAfterTiles = options.stopAfterTiles;
         job.tilesCommitted = &tilesCommitted;
+        job.tilesStarted = &tilesStarted;
         job.report = &report;
         const std::uint64_t stride = static_cast<std::uint64_t>(options.brickSize - 1);
         progress.beginStage("level " + std::to_string(l),

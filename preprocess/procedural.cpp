@@ -76,7 +76,7 @@ ProceduralVolume::ProceduralVolume(const ProceduralParams& params) : params_(par
   }
   const double minExtent = std::min({extent.x, extent.y, extent.z});
   const double maxSpacing = std::max({params.spacing.x, params.spacing.y, params.spacing.z});
-  edgeWidth_ = params.edgeWidth > 0 ? params.edgeWidth : 1.5 * maxSpacing;
+  edgeWidth_ = params.edgeWidth > 0 ? params.edgeWidth : 3.0 * maxSpacing;
   switch (params.shape) {
     case ProceduralShape::kSphere:
       radius_ = (params.radius > 0 ? params.radius : 0.35) * minExtent;

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstring>
+#include <ostream>
 #include <random>
 #include <string>
 #include <vector>
@@ -27,9 +28,15 @@ std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
   std::vector<double> values;
   for (std::int64_t i = 0; i < count; ++i) {
     switch (type) {
-      case ScalarType::kU8: values.push_back(static_cast<double>((i * 37 + 5) % 256)); break;
-      case ScalarType::kI8: values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128)); break;
-      case ScalarType::kU16: values.push_back(static_cast<double>((i * 1237 + 11) % 65536)); break;
+      case ScalarType::kU8:
+        values.push_back(static_cast<double>((i * 37 + 5) % 256));
+        break;
+      case ScalarType::kI8:
+        values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128));
+        break;
+      case ScalarType::kU16:
+        values.push_back(static_cast<double>((i * 1237 + 11) % 65536));
+        break;
       case ScalarType::kI16:
         values.push_back(static_cast<double>((i * 1237 + 11) % 65536 - 32768));
         break;
@@ -41,8 +48,12 @@ std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
         values.push_back(i % 2 ? static_cast<double>(-i)
                                : -1073741824.0 + static_cast<double>(i % 1000) * 1048576.0);
         break;
-      case ScalarType::kF32: values.push_back(static_cast<double>(i - 30) * 0.375); break;
-      case ScalarType::kF64: values.push_back(static_cast<double>(i - 30) * 0.0625); break;
+      case ScalarType::kF32:
+        values.push_back(static_cast<double>(i - 30) * 0.375);
+        break;
+      case ScalarType::kF64:
+        values.push_back(static_cast<double>(i - 30) * 0.0625);
+        break;
     }
   }
   return values;
@@ -62,14 +73,30 @@ std::string encodeVoxels(const std::vector<double>& values, ScalarType type, End
   std::string out;
   for (double value : values) {
     switch (type) {
-      case ScalarType::kU8: appendValue<std::uint8_t>(out, value, swap); break;
-      case ScalarType::kI8: appendValue<std::int8_t>(out, value, swap); break;
-      case ScalarType::kU16: appendValue<std::uint16_t>(out, value, swap); break;
-      case ScalarType::kI16: appendValue<std::int16_t>(out, value, swap); break;
-      case ScalarType::kU32: appendValue<std::uint32_t>(out, value, swap); break;
-      case ScalarType::kI32: appendValue<std::int32_t>(out, value, swap); break;
-      case ScalarType::kF32: appendValue<float>(out, value, swap); break;
-      case ScalarType::kF64: appendValue<double>(out, value, swap); break;
+      case ScalarType::kU8:
+        appendValue<std::uint8_t>(out, value, swap);
+        break;
+      case ScalarType::kI8:
+        appendValue<std::int8_t>(out, value, swap);
+        break;
+      case ScalarType::kU16:
+        appendValue<std::uint16_t>(out, value, swap);
+        break;
+      case ScalarType::kI16:
+        appendValue<std::int16_t>(out, value, swap);
+        break;
+      case ScalarType::kU32:
+        appendValue<std::uint32_t>(out, value, swap);
+        break;
+      case ScalarType::kI32:
+        appendValue<std::int32_t>(out, value, swap);
+        break;
+      case ScalarType::kF32:
+        appendValue<float>(out, value, swap);
+        break;
+      case ScalarType::kF64:
+        appendValue<double>(out, value, swap);
+        break;
     }
   }
   return out;
@@ -97,7 +124,8 @@ std::string compressBytes(const std::string& bytes, int windowBits) {
   std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
   volume.read({0, 0, 0}, dims, voxels.data());
   if (voxels.size() != expected.size())
-    return ::testing::AssertionFailure() << voxels.size() << " voxels, expected " << expected.size();
+    return ::testing::AssertionFailure()
+           << voxels.size() << " voxels, expected " << expected.size();
   for (std::size_t i = 0; i < voxels.size(); ++i)
     if (static_cast<double>(voxels[i]) != expected[i])
       return ::testing::AssertionFailure()
@@ -118,14 +146,15 @@ template <typename Read>
                << "the message \"" << message << "\" does not mention \"" << part << "\"";
     return ::testing::AssertionSuccess() << message;
   } catch (const std::exception& error) {
-    return ::testing::AssertionFailure() << "threw something other than InputError: " << error.what();
+    return ::testing::AssertionFailure()
+           << "threw something other than InputError: " << error.what();
   }
   return ::testing::AssertionFailure() << "did not throw";
 }
 
 std::string scratchName(const char* prefix) {
-  std::string name = std::string(prefix) + "-" +
-                     ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  std::string name =
+      std::string(prefix) + "-" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
   std::replace(name.begin(), name.end(), '/', '_');
   return name;
 }
@@ -144,6 +173,10 @@ struct MetaImageRoundTripCase {
   const char* spacingKey;
   const char* originKey;
 };
+// Names the case in gtest output instead of dumping its bytes.
+void PrintTo(const MetaImageRoundTripCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const MetaImageRoundTripCase kRoundTrips[] = {
     {"uchar_local_raw", "MET_UCHAR", ScalarType::kU8, Endian::kLittle, true, false,
@@ -192,9 +225,9 @@ TEST_P(MetaImageRoundTrip, ReadsEveryVoxel) {
   std::string header = "ObjectType = Image\nNDims = 3\nDimSize = 3 4 5\nElementType = " +
                        std::string(c.elementType) + "\n" + c.spacingKey + " = 0.5 1.25 2\n" +
                        c.originKey + " = 1.5 -2 3\nBinaryData = True\n" + c.byteOrderKey + " = " +
-                       (c.endian == Endian::kBig ? "True" : "False") + "\nCompressedData = " +
-                       (c.compressed ? "True" : "False") + "\nCompressedDataSize = " +
-                       std::to_string(data.size()) +
+                       (c.endian == Endian::kBig ? "True" : "False") +
+                       "\nCompressedData = " + (c.compressed ? "True" : "False") +
+                       "\nCompressedDataSize = " + std::to_string(data.size()) +
                        "\nTransformMatrix = 1 0 0 0 1 0 0 0 1\nElementNumberOfChannels = 1\n"
                        "AnatomicalOrientation = RAI\n";
   const std::string headerPath = scratch.file(c.local ? "volume.mha" : "volume.mhd");
@@ -233,11 +266,13 @@ INSTANTIATE_TEST_SUITE_P(MetaImage, MetaImageRoundTrip, ::testing::ValuesIn(kRou
 TEST(MetaImageHeader, HeaderSizeSkipsBytesOfTheDataFile) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::vector<double> values = sampleValues(ScalarType::kI16, kDims.volume());
-  writeFile(scratch.file("scan.raw"),
-            std::string(40, 'h') + encodeVoxels(values, ScalarType::kI16, Endian::kLittle) + "tail");
+  writeFile(
+      scratch.file("scan.raw"),
+      std::string(40, 'h') + encodeVoxels(values, ScalarType::kI16, Endian::kLittle) + "tail");
   const std::string path = scratch.file("scan.mhd");
-  writeFile(path, "NDims = 3\r\nDimSize = 3 4 5\r\nElementType = MET_SHORT\r\nHeaderSize = 40\r\n"
-                  "ElementDataFile = scan.raw\r\n");
+  writeFile(path,
+            "NDims = 3\r\nDimSize = 3 4 5\r\nElementType = MET_SHORT\r\nHeaderSize = 40\r\n"
+            "ElementDataFile = scan.raw\r\n");
   const RawLayout layout = readMetaImageHeader(path);
   EXPECT_EQ(layout.offset, 40u);
   EXPECT_EQ(layout.info.spacing, (Vec3d{1, 1, 1}));
@@ -252,8 +287,9 @@ TEST(MetaImageHeader, HeaderSizeMinusOneFindsTheDataAtTheEnd) {
   writeFile(scratch.file("scan.raw"),
             std::string(77, 'h') + encodeVoxels(values, ScalarType::kF32, Endian::kBig));
   const std::string path = scratch.file("scan.mhd");
-  writeFile(path, "NDims = 3\nDimSize = 3 4 5\nElementType = MET_FLOAT\nElementByteOrderMSB = True\n"
-                  "HeaderSize = -1\nElementDataFile = scan.raw");  // no final newline
+  writeFile(path,
+            "NDims = 3\nDimSize = 3 4 5\nElementType = MET_FLOAT\nElementByteOrderMSB = True\n"
+            "HeaderSize = -1\nElementDataFile = scan.raw");  // no final newline
   const RawLayout layout = readMetaImageHeader(path);
   EXPECT_EQ(layout.offset, 77u);
   auto volume = openRawVolume(layout, scratch.path().string());
@@ -263,8 +299,9 @@ TEST(MetaImageHeader, HeaderSizeMinusOneFindsTheDataAtTheEnd) {
 TEST(MetaImageHeader, FlippedAxesAreAccepted) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::string path = scratch.file("flip.mha");
-  writeFile(path, "NDims = 3\nDimSize = 1 1 1\nElementType = MET_UCHAR\n"
-                  "TransformMatrix = -1 0 0 0 1 1e-9 0 0 -1\nElementDataFile = LOCAL\nx");
+  writeFile(path,
+            "NDims = 3\nDimSize = 1 1 1\nElementType = MET_UCHAR\n"
+            "TransformMatrix = -1 0 0 0 1 1e-9 0 0 -1\nElementDataFile = LOCAL\nx");
   EXPECT_EQ(readMetaImageHeader(path).info.dims, (Index3{1, 1, 1}));
 }
 
@@ -272,10 +309,11 @@ TEST(MetaImageHeader, CorruptZlibDataIsCaughtWhenOpening) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::string path = scratch.file("corrupt.mha");
   std::string data = compressBytes(std::string(1000, 'a'), MAX_WBITS);
-  data[data.size() / 2] = static_cast<char>(data[data.size() / 2] ^ 0x5a);
-  data[2] = '\xff';
-  writeFile(path, "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
-                  "ElementDataFile = LOCAL\n" + data);
+  data[1] = static_cast<char>(data[1] ^ 1);  // breaks the zlib header's check bits
+  writeFile(path,
+            "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
+            "ElementDataFile = LOCAL\n" +
+                data);
   const RawLayout layout = readMetaImageHeader(path);
   EXPECT_TRUE(throwsInputError([&] { openRawVolume(layout, scratch.path().string()); },
                                {path, "corrupt zlib data"}));
@@ -285,8 +323,10 @@ TEST(MetaImageHeader, TruncatedZlibDataIsCaughtWhenOpening) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::string path = scratch.file("short.mha");
   const std::string data = compressBytes(std::string(999, 'a'), MAX_WBITS);
-  writeFile(path, "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
-                  "ElementDataFile = LOCAL\n" + data);
+  writeFile(path,
+            "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
+            "ElementDataFile = LOCAL\n" +
+                data);
   const RawLayout layout = readMetaImageHeader(path);
   EXPECT_TRUE(throwsInputError([&] { openRawVolume(layout, scratch.path().string()); },
                                {path, "truncated: got 999 of 1000 bytes"}));
@@ -300,6 +340,10 @@ struct MetaImageMalformedCase {
   std::string content;
   std::string expected;  // part of the message, besides the file name
 };
+// Names the case in gtest output instead of dumping its bytes.
+void PrintTo(const MetaImageMalformedCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const std::string kGood =
     "ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\n"
@@ -334,8 +378,7 @@ const MetaImageMalformedCase kMalformed[] = {
     {"MissingNDims", withKey("NDims = 3\n", ""), "required key 'NDims' is missing"},
     {"NonNumericNDims", withKey("NDims = 3", "NDims = three"),
      "key 'NDims' (line 2): expected an integer, got \"three\""},
-    {"TwoDimensions", withKey("NDims = 3\nDimSize = 2 2 2", "NDims = 2\nDimSize = 2 2"),
-     "not 2-D"},
+    {"TwoDimensions", withKey("NDims = 3\nDimSize = 2 2 2", "NDims = 2\nDimSize = 2 2"), "not 2-D"},
     {"MissingDimSize", withKey("DimSize = 2 2 2\n", ""), "required key 'DimSize' is missing"},
     {"TooFewSizes", withKey("DimSize = 2 2 2", "DimSize = 2 2"),
      "key 'DimSize' (line 3): expected 3 sizes"},
@@ -344,7 +387,8 @@ const MetaImageMalformedCase kMalformed[] = {
     {"NegativeSize", withKey("DimSize = 2 2 2", "DimSize = 2 -2 2"),
      "\"-2\" is not a positive integer"},
     {"AbsurdSize", withKey("DimSize = 2 2 2", "DimSize = 2 2 99999999999999"), "out of range"},
-    {"OverflowingSizes", withKey("DimSize = 2 2 2", "DimSize = 1099511627776 1099511627776 1099511627776"),
+    {"OverflowingSizes",
+     withKey("DimSize = 2 2 2", "DimSize = 1099511627776 1099511627776 1099511627776"),
      "overflows"},
     {"MissingElementType", withKey("ElementType = MET_UCHAR\n", ""),
      "required key 'ElementType' is missing"},

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstring>
+#include <ostream>
 #include <random>
 #include <string>
 #include <vector>
@@ -27,9 +28,15 @@ std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
   std::vector<double> values;
   for (std::int64_t i = 0; i < count; ++i) {
     switch (type) {
-      case ScalarType::kU8: values.push_back(static_cast<double>((i * 37 + 5) % 256)); break;
-      case ScalarType::kI8: values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128)); break;
-      case ScalarType::kU16: values.push_back(static_cast<double>((i * 1237 + 11) % 65536)); break;
+      case ScalarType::kU8:
+        values.push_back(static_cast<double>((i * 37 + 5) % 256));
+        break;
+      case ScalarType::kI8:
+        values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128));
+        break;
+      case ScalarType::kU16:
+        values.push_back(static_cast<double>((i * 1237 + 11) % 65536));
+        break;
       case ScalarType::kI16:
         values.push_back(static_cast<double>((i * 1237 + 11) % 65536 - 32768));
         break;
@@ -41,8 +48,12 @@ std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
         values.push_back(i % 2 ? static_cast<double>(-i)
                                : -1073741824.0 + static_cast<double>(i % 1000) * 1048576.0);
         break;
-      case ScalarType::kF32: values.push_back(static_cast<double>(i - 30) * 0.375); break;
-      case ScalarType::kF64: values.push_back(static_cast<double>(i - 30) * 0.0625); break;
+      case ScalarType::kF32:
+        values.push_back(static_cast<double>(i - 30) * 0.375);
+        break;
+      case ScalarType::kF64:
+        values.push_back(static_cast<double>(i - 30) * 0.0625);
+        break;
     }
   }
   return values;
@@ -62,14 +73,30 @@ std::string encodeVoxels(const std::vector<double>& values, ScalarType type, End
   std::string out;
   for (double value : values) {
     switch (type) {
-      case ScalarType::kU8: appendValue<std::uint8_t>(out, value, swap); break;
-      case ScalarType::kI8: appendValue<std::int8_t>(out, value, swap); break;
-      case ScalarType::kU16: appendValue<std::uint16_t>(out, value, swap); break;
-      case ScalarType::kI16: appendValue<std::int16_t>(out, value, swap); break;
-      case ScalarType::kU32: appendValue<std::uint32_t>(out, value, swap); break;
-      case ScalarType::kI32: appendValue<std::int32_t>(out, value, swap); break;
-      case ScalarType::kF32: appendValue<float>(out, value, swap); break;
-      case ScalarType::kF64: appendValue<double>(out, value, swap); break;
+      case ScalarType::kU8:
+        appendValue<std::uint8_t>(out, value, swap);
+        break;
+      case ScalarType::kI8:
+        appendValue<std::int8_t>(out, value, swap);
+        break;
+      case ScalarType::kU16:
+        appendValue<std::uint16_t>(out, value, swap);
+        break;
+      case ScalarType::kI16:
+        appendValue<std::int16_t>(out, value, swap);
+        break;
+      case ScalarType::kU32:
+        appendValue<std::uint32_t>(out, value, swap);
+        break;
+      case ScalarType::kI32:
+        appendValue<std::int32_t>(out, value, swap);
+        break;
+      case ScalarType::kF32:
+        appendValue<float>(out, value, swap);
+        break;
+      case ScalarType::kF64:
+        appendValue<double>(out, value, swap);
+        break;
     }
   }
   return out;
@@ -96,7 +123,8 @@ std::string gzipBytes(const std::string& bytes) {
   std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
   volume.read({0, 0, 0}, dims, voxels.data());
   if (voxels.size() != expected.size())
-    return ::testing::AssertionFailure() << voxels.size() << " voxels, expected " << expected.size();
+    return ::testing::AssertionFailure()
+           << voxels.size() << " voxels, expected " << expected.size();
   for (std::size_t i = 0; i < voxels.size(); ++i)
     if (static_cast<double>(voxels[i]) != expected[i])
       return ::testing::AssertionFailure()
@@ -117,14 +145,15 @@ template <typename Read>
                << "the message \"" << message << "\" does not mention \"" << part << "\"";
     return ::testing::AssertionSuccess() << message;
   } catch (const std::exception& error) {
-    return ::testing::AssertionFailure() << "threw something other than InputError: " << error.what();
+    return ::testing::AssertionFailure()
+           << "threw something other than InputError: " << error.what();
   }
   return ::testing::AssertionFailure() << "did not throw";
 }
 
 std::string scratchName(const char* prefix) {
-  std::string name = std::string(prefix) + "-" +
-                     ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  std::string name =
+      std::string(prefix) + "-" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
   std::replace(name.begin(), name.end(), '/', '_');
   return name;
 }
@@ -140,6 +169,10 @@ struct NrrdRoundTripCase {
   const char* encoding;
   bool detached;
 };
+// Names the case in gtest output instead of dumping its bytes.
+void PrintTo(const NrrdRoundTripCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const NrrdRoundTripCase kRoundTrips[] = {
     {"uchar_attached_raw", "uchar", ScalarType::kU8, Endian::kLittle, "raw", false},
@@ -152,8 +185,8 @@ const NrrdRoundTripCase kRoundTrips[] = {
     {"unsigned_short_int_big_detached_raw", "unsigned short int", ScalarType::kU16, Endian::kBig,
      "raw", true},
     {"short_big_detached_raw", "short", ScalarType::kI16, Endian::kBig, "raw", true},
-    {"signed_short_int_little_attached_gzip", "signed short int", ScalarType::kI16,
-     Endian::kLittle, "gzip", false},
+    {"signed_short_int_little_attached_gzip", "signed short int", ScalarType::kI16, Endian::kLittle,
+     "gzip", false},
     {"int16_little_attached_raw", "int16", ScalarType::kI16, Endian::kLittle, "raw", false},
     {"int_little_attached_raw", "int", ScalarType::kI32, Endian::kLittle, "raw", false},
     {"int32_t_big_attached_gzip", "int32_t", ScalarType::kI32, Endian::kBig, "gzip", false},
@@ -177,12 +210,12 @@ TEST_P(NrrdRoundTrip, ReadsEveryVoxel) {
   const bool gzip = std::string(c.encoding) != "raw";
   if (gzip) data = gzipBytes(data);
 
-  std::string header = "NRRD0005\n# written by nrrd_test\ntype: " + std::string(c.typeSpelling) +
-                       "\ndimension: 3\nsizes: 3 4 5\nendian: " +
-                       (c.endian == Endian::kBig ? "big" : "little") +
-                       "\nencoding: " + c.encoding +
-                       "\nspacings: 0.5 1.25 2\nspace origin: (1.5,-2,3)\nkinds: domain domain "
-                       "domain\nmodality:=synthetic\n";
+  std::string header =
+      "NRRD0005\n# written by nrrd_test\ntype: " + std::string(c.typeSpelling) +
+      "\ndimension: 3\nsizes: 3 4 5\nendian: " + (c.endian == Endian::kBig ? "big" : "little") +
+      "\nencoding: " + c.encoding +
+      "\nspacings: 0.5 1.25 2\nspace origin: (1.5,-2,3)\nkinds: domain domain "
+      "domain\nmodality:=synthetic\n";
   const std::string headerPath = scratch.file(c.detached ? "volume.nhdr" : "volume.nrrd");
   const std::string dataName = gzip ? "volume.raw.gz" : "volume.raw";
   if (c.detached) {
@@ -238,10 +271,11 @@ TEST(NrrdHeader, FourDimensionsWithALeadingAxisOfOne) {
   ScratchDir scratch(scratchName("nrrd"));
   const std::vector<double> values = sampleValues(ScalarType::kI16, kDims.volume());
   const std::string path = scratch.file("four.nrrd");
-  writeFile(path,
-            "NRRD0004\ntype: int16_t\ndimension: 4\nsizes: 1 3 4 5\nendian: little\n"
-            "space dimension: 3\nspace directions: none (2,0,0) (0,3,0) (0,0,4)\nencoding: raw\n\n" +
-                encodeVoxels(values, ScalarType::kI16, Endian::kLittle));
+  writeFile(
+      path,
+      "NRRD0004\ntype: int16_t\ndimension: 4\nsizes: 1 3 4 5\nendian: little\n"
+      "space dimension: 3\nspace directions: none (2,0,0) (0,3,0) (0,0,4)\nencoding: raw\n\n" +
+          encodeVoxels(values, ScalarType::kI16, Endian::kLittle));
   const RawLayout layout = readNrrdHeader(path);
   EXPECT_EQ(layout.info.dims, kDims);
   EXPECT_EQ(layout.info.spacing, (Vec3d{2, 3, 4}));
@@ -282,7 +316,8 @@ TEST(NrrdHeader, LineSkipThenByteSkip) {
 TEST(NrrdHeader, GzipByteSkipCountsDecompressedBytes) {
   ScratchDir scratch(scratchName("nrrd"));
   const std::vector<double> values = sampleValues(ScalarType::kI32, kDims.volume());
-  const std::string data = std::string(10, '\x7f') + encodeVoxels(values, ScalarType::kI32, Endian::kBig);
+  const std::string data =
+      std::string(10, '\x7f') + encodeVoxels(values, ScalarType::kI32, Endian::kBig);
   const std::string path = scratch.file("skip.nrrd");
   const std::string header =
       "NRRD0004\ntype: int32\ndimension: 3\nsizes: 3 4 5\nendian: big\nencoding: gzip\n"
@@ -298,8 +333,9 @@ TEST(NrrdHeader, GzipByteSkipCountsDecompressedBytes) {
 TEST(NrrdHeader, NanSpacingMeansUnknown) {
   ScratchDir scratch(scratchName("nrrd"));
   const std::string path = scratch.file("nan.nrrd");
-  writeFile(path, "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 1 1 1\nspacings: nan 2 NaN\n"
-                  "encoding: raw\n\nx");
+  writeFile(path,
+            "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 1 1 1\nspacings: nan 2 NaN\n"
+            "encoding: raw\n\nx");
   EXPECT_EQ(readNrrdHeader(path).info.spacing, (Vec3d{1, 2, 1}));
 }
 
@@ -321,6 +357,10 @@ struct NrrdMalformedCase {
   std::string content;
   std::string expected;  // part of the message, besides the file name
 };
+// Names the case in gtest output instead of dumping its bytes.
+void PrintTo(const NrrdMalformedCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const std::string kGood = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n";
 
@@ -342,11 +382,14 @@ std::string withField(const std::string& replaced, const std::string& replacemen
 const NrrdMalformedCase kMalformed[] = {
     {"BinaryFile", randomBytes(3 << 20, 1), "does not start with \"NRRD000N\""},
     {"EmptyFile", "", "does not start with \"NRRD000N\""},
-    {"UnknownVersion", "NRRD0009\n" + kGood.substr(9) + "\n", "unsupported NRRD magic \"NRRD0009\""},
+    {"UnknownVersion", "NRRD0009\n" + kGood.substr(9) + "\n",
+     "unsupported NRRD magic \"NRRD0009\""},
     {"BinaryAfterMagic", "NRRD0004\n" + randomBytes(3 << 20, 2), "expected \"field: value\""},
-    {"HeaderNeverEnds", "NRRD0004\n" + std::string(3 << 20, '#'), "does not end within its first 1 MiB"},
+    {"HeaderNeverEnds", "NRRD0004\n" + std::string(3 << 20, '#'),
+     "does not end within its first 1 MiB"},
     {"NoBlankLineAndNoDataFile", kGood, "no 'data file' field"},
-    {"LineWithoutColon", withField("encoding: raw", "encoding raw"), "line 5: expected \"field: value\""},
+    {"LineWithoutColon", withField("encoding: raw", "encoding raw"),
+     "line 5: expected \"field: value\""},
     {"DuplicateField", withField("encoding: raw", "encoding: raw\nencoding: raw"),
      "field 'encoding' appears twice (lines 5 and 6)"},
     {"MissingType", withField("type: uchar\n", ""), "required field 'type' is missing"},
@@ -356,12 +399,16 @@ const NrrdMalformedCase kMalformed[] = {
     {"MissingDimension", withField("dimension: 3\n", ""), "required field 'dimension' is missing"},
     {"NonNumericDimension", withField("dimension: 3", "dimension: three"),
      "field 'dimension' (line 3): expected an integer, got \"three\""},
-    {"TwoDimensions", withField("dimension: 3\nsizes: 2 2 2", "dimension: 2\nsizes: 2 2"), "not 2-D"},
-    {"FourDimensionsWithAVector", withField("dimension: 3\nsizes: 2 2 2", "dimension: 4\nsizes: 3 2 2 2"),
+    {"TwoDimensions", withField("dimension: 3\nsizes: 2 2 2", "dimension: 2\nsizes: 2 2"),
+     "not 2-D"},
+    {"FourDimensionsWithAVector",
+     withField("dimension: 3\nsizes: 2 2 2", "dimension: 4\nsizes: 3 2 2 2"),
      "the first of 4 axes has size 3"},
     {"MissingSizes", withField("sizes: 2 2 2\n", ""), "required field 'sizes' is missing"},
-    {"TooFewSizes", withField("sizes: 2 2 2", "sizes: 2 2"), "field 'sizes' (line 4): expected 3 sizes"},
-    {"NonNumericSize", withField("sizes: 2 2 2", "sizes: 2 x 2"), "\"x\" is not a positive integer"},
+    {"TooFewSizes", withField("sizes: 2 2 2", "sizes: 2 2"),
+     "field 'sizes' (line 4): expected 3 sizes"},
+    {"NonNumericSize", withField("sizes: 2 2 2", "sizes: 2 x 2"),
+     "\"x\" is not a positive integer"},
     {"ZeroSize", withField("sizes: 2 2 2", "sizes: 2 0 2"), "\"0\" is not a positive integer"},
     {"AbsurdSize", withField("sizes: 2 2 2", "sizes: 2 2 99999999999999"), "out of range"},
     {"OverflowingSizes",
@@ -376,9 +423,11 @@ const NrrdMalformedCase kMalformed[] = {
      "expected \"little\" or \"big\", got \"middle\""},
     {"NonNumericSpacing", withField("encoding: raw", "encoding: raw\nspacings: 1 abc 1"),
      "\"abc\" is not a number"},
-    {"ZeroSpacing", withField("encoding: raw", "encoding: raw\nspacings: 1 0 1"), "must be finite and non-zero"},
+    {"ZeroSpacing", withField("encoding: raw", "encoding: raw\nspacings: 1 0 1"),
+     "must be finite and non-zero"},
     {"RotatedDirections",
-     withField("encoding: raw", "encoding: raw\nspace directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)"),
+     withField("encoding: raw",
+               "encoding: raw\nspace directions: (0.7,0.7,0) (-0.7,0.7,0) (0,0,1)"),
      "only axis-aligned volumes"},
     {"PermutedDirections",
      withField("encoding: raw", "encoding: raw\nspace directions: (0,1,0) (1,0,0) (0,0,1)"),
@@ -396,7 +445,8 @@ const NrrdMalformedCase kMalformed[] = {
      "field 'space origin' (line 6): expected \"(x,y,z)\""},
     {"NonNumericByteSkip", withField("encoding: raw", "encoding: raw\nbyte skip: lots"),
      "field 'byte skip' (line 6): expected an integer"},
-    {"NegativeByteSkip", withField("encoding: raw", "encoding: raw\nbyte skip: -2"), "must be -1 or more"},
+    {"NegativeByteSkip", withField("encoding: raw", "encoding: raw\nbyte skip: -2"),
+     "must be -1 or more"},
     {"ByteSkipMinusOneWithGzip", withField("encoding: raw", "encoding: gzip\nbyte skip: -1"),
      "valid only with raw encoding"},
     {"LineSkipPastTheEnd", withField("encoding: raw", "encoding: raw\nline skip: 1"),
@@ -408,7 +458,8 @@ const NrrdMalformedCase kMalformed[] = {
      "nowhere.raw\" does not exist"},
     {"DataFileList", withField("encoding: raw", "encoding: raw\ndata file: LIST\na.raw\nb.raw"),
      "list of data files"},
-    {"NumberedDataFiles", withField("encoding: raw", "encoding: raw\ndata file: slice%03d.raw 1 10 1"),
+    {"NumberedDataFiles",
+     withField("encoding: raw", "encoding: raw\ndata file: slice%03d.raw 1 10 1"),
      "numbered lists of data files"},
 };
 

@@ -1,0 +1,141 @@
+// Curvature from gradient and Hessian, smoothing and downsampling, on cases with known answers.
+#include "preprocess/fields.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "preprocess/downsample.h"
+
+namespace kinvis {
+namespace {
+
+// Gradient and Hessian of f(x) = phi(|x - c|) at x, for phi(r) = -r (a bright ball).
+void ballDerivatives(Vec3d q, Vec3d& g, double h[6]) {
+  const double r = length(q);
+  const Vec3d n = q / r;
+  g = -1.0 * n;
+  // H = -(I - n n^T) / r
+  h[0] = -(1 - n.x * n.x) / r;
+  h[1] = -(1 - n.y * n.y) / r;
+  h[2] = -(1 - n.z * n.z) / r;
+  h[3] = n.x * n.y / r;
+  h[4] = n.x * n.z / r;
+  h[5] = n.y * n.z / r;
+}
+
+TEST(IsosurfaceCurvature, BallIsUmbilicWithCurvatureOneOverRadius) {
+  const FieldParams params;
+  for (const Vec3d q : {Vec3d{5, 0, 0}, Vec3d{0, -3, 4}, Vec3d{1, 2, 2}, Vec3d{-7, 1, 0.5}}) {
+    Vec3d g;
+    double h[6];
+    ballDerivatives(q, g, h);
+    const CurvatureSample sample = isosurfaceCurvature(g, h, 1.0, 1e-9, params);
+    EXPECT_NEAR(sample.k1, 1.0 / length(q), 1e-6);
+    EXPECT_NEAR(sample.k2, 1.0 / length(q), 1e-6);
+    EXPECT_EQ(sample.direction1, (Vec3f{0, 0, 0})) << "umbilic: direction must be undefined";
+  }
+}
+
+TEST(IsosurfaceCurvature, CylinderFirstDirectionIsCircumferential) {
+  // f = -sqrt(x^2 + y^2): level sets are cylinders about z.
+  const FieldParams params;
+  for (const Vec3d q : {Vec3d{4, 0, 1}, Vec3d{3, 4, -2}, Vec3d{-1, 2, 0}}) {
+    const double rho = std::hypot(q.x, q.y);
+    const Vec3d n{q.x / rho, q.y / rho, 0};
+    const Vec3d g = -1.0 * n;
+    const double h[6] = {-(1 - n.x * n.x) / rho, -(1 - n.y * n.y) / rho, 0, n.x * n.y / rho, 0, 0};
+    const CurvatureSample sample = isosurfaceCurvature(g, h, 1.0, 1e-9, params);
+    EXPECT_NEAR(sample.k1, 1.0 / rho, 1e-6);
+    EXPECT_NEAR(sample.k2, 0.0, 1e-6);
+    const Vec3d around{-n.y, n.x, 0};
+    EXPECT_NEAR(std::abs(dot(Vec3d{sample.direction1.x, sample.direction1.y, sample.direction1.z},
+                             around)),
+                1.0, 1e-5);
+  }
+}
+
+TEST(IsosurfaceCurvature, SaddleHasOppositeCurvaturesAndLargerMagnitudeFirst) {
+  // f = z - (a x^2 - b y^2)/2 at the origin: normal -z... g = (0,0,1), H = diag(-a, b, 0).
+  const FieldParams params;
+  const double a = 0.5, b = 0.2;
+  const double h[6] = {-a, b, 0, 0, 0, 0};
+  const CurvatureSample sample = isosurfaceCurvature(Vec3d{0, 0, 1}, h, 1.0, 1e-9, params);
+  // n = -g = -z; G = -P H P / |g| = diag(a, -b): k1 = a (x direction), k2 = -b.
+  EXPECT_NEAR(sample.k1, a, 1e-6);
+  EXPECT_NEAR(sample.k2, -b, 1e-6);
+  EXPECT_NEAR(std::abs(sample.direction1.x), 1.0, 1e-6);
+  // Swap magnitudes: first direction follows the larger |k|.
+  const double swapped[6] = {-b, a, 0, 0, 0, 0};
+  const CurvatureSample other = isosurfaceCurvature(Vec3d{0, 0, 1}, swapped, 1.0, 1e-9, params);
+  EXPECT_NEAR(other.k1, -a, 1e-6);
+  EXPECT_NEAR(std::abs(other.direction1.y), 1.0, 1e-6);
+}
+
+TEST(IsosurfaceCurvature, VanishingGradientAndFlatSurfacesAreFlagged) {
+  const FieldParams params;
+  const double h[6] = {1, 2, 3, 0, 0, 0};
+  const CurvatureSample tiny = isosurfaceCurvature(Vec3d{1e-12, 0, 0}, h, 1.0, 1e-6, params);
+  EXPECT_EQ(tiny.k1, 0.0f);
+  EXPECT_EQ(tiny.direction1, (Vec3f{0, 0, 0}));
+  const double flat[6] = {0, 0, 0, 0, 0, 0};
+  const CurvatureSample plane = isosurfaceCurvature(Vec3d{0, 0, 1}, flat, 1.0, 1e-6, params);
+  EXPECT_EQ(plane.direction1, (Vec3f{0, 0, 0}));
+}
+
+ScalarRegion regionOf(const std::vector<float>& values, Index3 dims) {
+  return ScalarRegion{{0, 0, 0}, dims, values};
+}
+
+TEST(SmoothRegion, KeepsLinearFunctionsInsideAndConstantsEverywhere) {
+  const Index3 dims{9, 7, 5};
+  std::vector<float> linear, constant(static_cast<std::size_t>(dims.volume()), 3.5f);
+  for (std::int64_t z = 0; z < dims.z; ++z)
+    for (std::int64_t y = 0; y < dims.y; ++y)
+      for (std::int64_t x = 0; x < dims.x; ++x) linear.push_back(float(2 * x - 3 * y + z));
+  std::vector<float> smoothed(linear.size());
+  smoothRegion(regionOf(linear, dims), smoothed);
+  const ScalarRegion result = regionOf(smoothed, dims);
+  for (std::int64_t z = 1; z < dims.z - 1; ++z)
+    for (std::int64_t y = 1; y < dims.y - 1; ++y)
+      for (std::int64_t x = 1; x < dims.x - 1; ++x)
+        EXPECT_FLOAT_EQ(result.at(x, y, z), float(2 * x - 3 * y + z));
+  smoothRegion(regionOf(constant, dims), smoothed);
+  for (float value : smoothed) EXPECT_FLOAT_EQ(value, 3.5f);
+}
+
+TEST(SmoothRegion, AttenuatesTheNyquistFrequencyCompletely) {
+  const Index3 dims{8, 3, 3};
+  std::vector<float> checker;
+  for (std::int64_t z = 0; z < dims.z; ++z)
+    for (std::int64_t y = 0; y < dims.y; ++y)
+      for (std::int64_t x = 0; x < dims.x; ++x) checker.push_back(x % 2 ? 1.0f : -1.0f);
+  std::vector<float> smoothed(checker.size());
+  smoothRegion(regionOf(checker, dims), smoothed);
+  const ScalarRegion result = regionOf(smoothed, dims);
+  for (std::int64_t x = 1; x < dims.x - 1; ++x) EXPECT_NEAR(result.at(x, 1, 1), 0.0f, 1e-6);
+}
+
+TEST(Downsample, ReproducesLinearRampsAtTheCoarseSampleCentres) {
+  const Index3 fine{16, 12, 10};
+  std::vector<float> ramp;
+  for (std::int64_t z = 0; z < fine.z; ++z)
+    for (std::int64_t y = 0; y < fine.y; ++y)
+      for (std::int64_t x = 0; x < fine.x; ++x) ramp.push_back(float(x + 2 * y - z));
+  const Index3 begin{1, 1, 1}, count{6, 4, 3};  // away from the clamped border
+  std::vector<float> coarse(static_cast<std::size_t>(count.volume()));
+  downsampleBox(regionOf(ramp, fine), fine, begin, count, coarse);
+  std::size_t i = 0;
+  for (std::int64_t z = 0; z < count.z; ++z)
+    for (std::int64_t y = 0; y < count.y; ++y)
+      for (std::int64_t x = 0; x < count.x; ++x, ++i) {
+        // Coarse voxel J sits at fine coordinate 2J + 1/2.
+        const double fx = 2.0 * (begin.x + x) + 0.5, fy = 2.0 * (begin.y + y) + 0.5,
+                     fz = 2.0 * (begin.z + z) + 0.5;
+        EXPECT_NEAR(coarse[i], fx + 2 * fy - fz, 1e-4);
+      }
+}
+
+}  // namespace
+}  // namespace kinvis

@@ -1,0 +1,254 @@
+// The whole pipeline on analytic volumes: curvature, gradient and direction against the exact
+// answers at level 0 and coarser levels, with isotropic and anisotropic spacing; and the
+// pipeline's contract (empty bricks, existing outputs, memory limits, interruption).
+#include "preprocess/preprocess.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+#include "base/error.h"
+#include "formats/store.h"
+#include "preprocess/procedural.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+using testing::ScratchDir;
+
+struct ErrorStats {
+  std::vector<double> k1, k2, normal, direction;
+  std::int64_t samples = 0, directionDefined = 0;
+  static double quantile(std::vector<double> values, double q) {
+    if (values.empty()) return NAN;
+    std::sort(values.begin(), values.end());
+    return values[static_cast<std::size_t>(q * double(values.size() - 1))];
+  }
+};
+
+// Compares every stored sample near the isosurface (value in 20..80 % of the peak) with the
+// analytic answer.
+ErrorStats compareWithAnalytic(const store::StoreReader& reader, const ProceduralVolume& volume,
+                               int level) {
+  const store::StoreMetadata& meta = reader.metadata();
+  const store::LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
+  const std::int64_t b = meta.brickSize, stride = b - 1;
+  ErrorStats stats;
+  const std::int64_t rows = reader.indexRows(level);
+  for (const store::BrickRecord& record : reader.readIndex(level, 0, rows)) {
+    store::BrickFields fields;
+    EXPECT_EQ(reader.readBrick(level, record, fields), store::ChunkStatus::kOk);
+    const Index3 brick = store::brickFromKey(record.key, geometry.bricks);
+    for (std::int64_t k = 0; k < b; ++k)
+      for (std::int64_t j = 0; j < b; ++j)
+        for (std::int64_t i = 0; i < b; ++i) {
+          const Index3 voxel{brick.x * stride + i, brick.y * stride + j, brick.z * stride + k};
+          if (voxel.x < 2 || voxel.y < 2 || voxel.z < 2 || voxel.x >= geometry.dims.x - 2 ||
+              voxel.y >= geometry.dims.y - 2 || voxel.z >= geometry.dims.z - 2)
+            continue;
+          const std::size_t s = static_cast<std::size_t>((k * b + j) * b + i);
+          const double fraction = fields.scalar[s] / volume.peakValue();
+          if (fraction < 0.2 || fraction > 0.8) continue;
+          Vec3d world;
+          for (int axis = 0; axis < 3; ++axis)
+            world[axis] = geometry.origin[axis] + geometry.spacing[axis] * double(voxel[axis]);
+          const AnalyticCurvature truth = volume.analyticCurvature(world);
+          ++stats.samples;
+          const double scale = std::max(std::abs(truth.k1), 1e-12);
+          stats.k1.push_back(std::abs(fields.k1[s] - truth.k1) / scale);
+          stats.k2.push_back(std::abs(fields.k2[s] - truth.k2) / scale);
+          const Vec3f g = fields.gradient[s];
+          const Vec3d n = normalize(Vec3d{-g.x, -g.y, -g.z});
+          stats.normal.push_back(std::acos(std::clamp(dot(n, truth.normal), -1.0, 1.0)));
+          const Vec3f d = fields.direction[s];
+          if (d.x != 0 || d.y != 0 || d.z != 0) {
+            ++stats.directionDefined;
+            if (length(truth.direction1) > 0)
+              stats.direction.push_back(
+                  std::acos(std::clamp(std::abs(dot(normalize(Vec3d{d.x, d.y, d.z}), truth.direction1)),
+                                       0.0, 1.0)));
+          }
+        }
+  }
+  return stats;
+}
+
+struct AnalyticCase {
+  const char* name;
+  ProceduralShape shape;
+  Index3 dims;
+  Vec3d spacing;
+  int level;
+  double k1Median, k1P90;   // relative error bounds
+  double k2Median;          // relative to |k1|
+  double normalP90;         // radians
+  double directionP90;      // radians; negative: direction must be mostly undefined
+};
+
+constexpr double kDegree = 3.14159265358979 / 180.0;
+
+class AnalyticVolumes : public ::testing::TestWithParam<AnalyticCase> {};
+
+TEST_P(AnalyticVolumes, FieldsMatchTheExactIsosurfaceGeometry) {
+  const AnalyticCase& c = GetParam();
+  ScratchDir dir(std::string("analytic-") + c.name);
+  ProceduralParams params;
+  params.shape = c.shape;
+  params.dims = c.dims;
+  params.spacing = c.spacing;
+  params.type = ScalarType::kU16;
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("store.kvs");
+  Progress quiet(ProgressStyle::kQuiet);
+  preprocessVolume(volume, options, quiet);
+  const auto reader = store::StoreReader::open(options.outputPath);
+  ASSERT_GT(reader->metadata().levels.size(), static_cast<std::size_t>(c.level));
+  const ErrorStats stats = compareWithAnalytic(*reader, volume, c.level);
+  ASSERT_GT(stats.samples, 200) << "too few samples near the surface to judge";
+  std::printf("%s: %lld samples, k1 error median %.4f p90 %.4f, k2 median %.4f, normal p90 "
+              "%.2f deg, direction defined %.1f %%, direction p90 %.2f deg\n",
+              c.name, static_cast<long long>(stats.samples), ErrorStats::quantile(stats.k1, 0.5),
+              ErrorStats::quantile(stats.k1, 0.9), ErrorStats::quantile(stats.k2, 0.5),
+              ErrorStats::quantile(stats.normal, 0.9) / kDegree,
+              100.0 * double(stats.directionDefined) / double(stats.samples),
+              ErrorStats::quantile(stats.direction, 0.9) / kDegree);
+  EXPECT_LT(ErrorStats::quantile(stats.k1, 0.5), c.k1Median);
+  EXPECT_LT(ErrorStats::quantile(stats.k1, 0.9), c.k1P90);
+  EXPECT_LT(ErrorStats::quantile(stats.k2, 0.5), c.k2Median);
+  EXPECT_LT(ErrorStats::quantile(stats.normal, 0.9), c.normalP90);
+  if (c.directionP90 < 0) {
+    EXPECT_LT(double(stats.directionDefined), 0.2 * double(stats.samples))
+        << "a sphere is umbilic: its first direction must be flagged undefined";
+  } else {
+    EXPECT_GT(double(stats.directionDefined), 0.8 * double(stats.samples));
+    EXPECT_LT(ErrorStats::quantile(stats.direction, 0.9), c.directionP90);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shapes, AnalyticVolumes,
+    ::testing::Values(
+        // Bounds are about twice the errors measured when they were set (2026-12-13).
+        AnalyticCase{"sphere_level0", ProceduralShape::kSphere, {96, 96, 96}, {1, 1, 1}, 0, 0.01, 0.04, 0.01, 1 * kDegree, -1},
+        AnalyticCase{"sphere_anisotropic", ProceduralShape::kSphere, {96, 96, 48}, {1, 1, 2}, 0, 0.01, 0.02, 0.01, 1 * kDegree, -1},
+        AnalyticCase{"sphere_level1", ProceduralShape::kSphere, {96, 96, 96}, {1, 1, 1}, 1, 0.03, 0.15, 0.03, 1 * kDegree, -1},
+        AnalyticCase{"cylinder_level0", ProceduralShape::kCylinder, {80, 80, 40}, {1, 1, 1}, 0, 0.02, 0.04, 0.01, 1 * kDegree, 1 * kDegree},
+        AnalyticCase{"cylinder_anisotropic", ProceduralShape::kCylinder, {40, 80, 40}, {2, 1, 1}, 0, 0.01, 0.02, 0.01, 1 * kDegree, 1 * kDegree},
+        AnalyticCase{"cylinder_level1", ProceduralShape::kCylinder, {96, 96, 48}, {1, 1, 1}, 1, 0.05, 0.15, 0.01, 1 * kDegree, 1 * kDegree},
+        AnalyticCase{"torus_level0", ProceduralShape::kTorus, {120, 120, 60}, {1, 1, 1}, 0, 0.01, 0.02, 0.01, 1 * kDegree, 1 * kDegree},
+        AnalyticCase{"torus_level1", ProceduralShape::kTorus, {160, 160, 80}, {1, 1, 1}, 1, 0.03, 0.06, 0.01, 2 * kDegree, 2 * kDegree}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+TEST(Preprocess, EmptyBricksAreMarkedAndNotStored) {
+  ScratchDir dir("empty-bricks");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kSphere;
+  params.dims = {100, 100, 100};
+  params.radius = 0.15;  // a small ball leaves most bricks empty
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("store.kvs");
+  Progress quiet(ProgressStyle::kQuiet);
+  const PreprocessReport report = preprocessVolume(volume, options, quiet);
+  const auto reader = store::StoreReader::open(options.outputPath);
+  const auto& level0 = reader->metadata().levels[0];
+  std::int64_t empty = 0;
+  for (const auto& run : reader->readEmptyRuns(0)) {
+    empty += static_cast<std::int64_t>(run.count);
+    // Empty bricks have no chunk on disk.
+    const Index3 brick = store::brickFromKey(run.firstKey, level0.bricks);
+    EXPECT_TRUE(reader->readChunk(0, store::Field::kOpacity, brick).empty());
+  }
+  EXPECT_GT(empty, 0);
+  EXPECT_EQ(empty + reader->indexRows(0), level0.bricks.volume());
+  EXPECT_GT(report.bricksEmpty, 0);
+  for (const auto& record : reader->readIndex(0, 0, reader->indexRows(0)))
+    EXPECT_GT(record.opacityMax, 0.0f);
+}
+
+TEST(Preprocess, RefusesToOverwriteWithoutForce) {
+  ScratchDir dir("no-overwrite");
+  testing::writeFile(dir.file("store.kvs"), "precious");
+  ProceduralParams params;
+  params.dims = {20, 20, 20};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("store.kvs");
+  Progress quiet(ProgressStyle::kQuiet);
+  EXPECT_THROW(preprocessVolume(volume, options, quiet), OutputError);
+  EXPECT_EQ(testing::readFile(options.outputPath), "precious");
+  options.force = true;
+  preprocessVolume(volume, options, quiet);
+  EXPECT_NO_THROW(store::StoreReader::open(options.outputPath));
+}
+
+TEST(Preprocess, TooSmallMemoryLimitIsAResourceError) {
+  ScratchDir dir("memory-limit");
+  ProceduralParams params;
+  params.dims = {40, 40, 40};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("store.kvs");
+  options.memoryLimit = 1 << 20;
+  Progress quiet(ProgressStyle::kQuiet);
+  try {
+    preprocessVolume(volume, options, quiet);
+    FAIL() << "expected a ResourceError";
+  } catch (const ResourceError& error) {
+    EXPECT_NE(std::string(error.what()).find("--memory-limit"), std::string::npos) << error.what();
+  }
+  EXPECT_FALSE(std::filesystem::exists(options.outputPath + ".partial"));
+}
+
+std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
+  std::vector<store::BrickRecord> records;
+  for (std::size_t level = 0; level < reader.metadata().levels.size(); ++level) {
+    const auto rows = reader.readIndex(static_cast<int>(level), 0,
+                                       reader.indexRows(static_cast<int>(level)));
+    records.insert(records.end(), rows.begin(), rows.end());
+  }
+  return records;
+}
+
+TEST(Preprocess, ResumeAfterInterruptionEqualsAnUninterruptedRun) {
+  ScratchDir dir("resume");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kBlobs;
+  params.dims = {130, 100, 90};
+  ProceduralVolume volume(params);
+  Progress quiet(ProgressStyle::kQuiet);
+  PreprocessOptions reference;
+  reference.outputPath = dir.file("reference.kvs");
+  reference.memoryLimit = 24 << 20;  // several tiles per level
+  preprocessVolume(volume, reference, quiet);
+
+  PreprocessOptions interrupted = reference;
+  interrupted.outputPath = dir.file("resumed.kvs");
+  // Stop in level 0, then in level 1, then finish.
+  for (const std::int64_t stopAfter : {7, 9}) {
+    interrupted.stopAfterTiles = stopAfter;
+    EXPECT_THROW(preprocessVolume(volume, interrupted, quiet), CancelledError);
+    EXPECT_FALSE(std::filesystem::exists(interrupted.outputPath));
+    EXPECT_TRUE(std::filesystem::exists(interrupted.outputPath + ".partial"));
+    interrupted.resume = true;
+  }
+  interrupted.stopAfterTiles = -1;
+  const PreprocessReport report = preprocessVolume(volume, interrupted, quiet);
+  EXPECT_EQ(report.tilesResumed, 16);
+
+  const auto expected = store::StoreReader::open(reference.outputPath);
+  const auto actual = store::StoreReader::open(interrupted.outputPath);
+  const auto expectedRecords = allRecords(*expected), actualRecords = allRecords(*actual);
+  ASSERT_EQ(expectedRecords.size(), actualRecords.size());
+  for (std::size_t i = 0; i < expectedRecords.size(); ++i) {
+    EXPECT_EQ(expectedRecords[i].key, actualRecords[i].key);
+    EXPECT_EQ(expectedRecords[i].crc32, actualRecords[i].crc32) << "record " << i;
+  }
+}
+
+}  // namespace
+}  // namespace kinvis
