@@ -1,6 +1,7 @@
 #include "formats/brick_codec.h"
 
 #include <blosc.h>
+#include <immintrin.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -11,6 +12,39 @@
 #include "base/check.h"
 
 namespace kinvis::store {
+
+namespace {
+
+// Rounds half away from zero, as lround does, without the libm call.
+inline std::int32_t roundToInt(float value) {
+  return static_cast<std::int32_t>(value + std::copysign(0.5f, value));
+}
+
+// Batch float -> binary16 with the F16C instructions where the CPU has them.
+__attribute__((target("avx,f16c"))) void floatsToHalvesF16c(const float* in, std::uint16_t* out,
+                                                            std::size_t count) {
+  std::size_t i = 0;
+  for (; i + 8 <= count; i += 8) {
+    const __m256 values = _mm256_loadu_ps(in + i);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i),
+                     _mm256_cvtps_ph(values, _MM_FROUND_TO_NEAREST_INT));
+  }
+  for (; i < count; ++i) {
+    const __m128 value = _mm_set_ss(in[i]);
+    out[i] = static_cast<std::uint16_t>(_mm_extract_epi16(_mm_cvtps_ph(value, _MM_FROUND_TO_NEAREST_INT), 0));
+  }
+}
+
+void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
+  static const bool hasF16c = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+  if (hasF16c) {
+    floatsToHalvesF16c(in, out, count);
+    return;
+  }
+  for (std::size_t i = 0; i < count; ++i) out[i] = floatToHalf(in[i]);
+}
+
+}  // namespace
 
 std::uint16_t floatToHalf(float value) {
   const _Float16 half = static_cast<_Float16>(value);
@@ -40,14 +74,17 @@ std::vector<unsigned char> bloscCompress(std::span<const unsigned char> raw, std
                                          const Compression& compression) {
   static const char* const kNames[] = {"blosclz", "lz4", "lz4hc", "snappy", "zlib", "zstd"};
   KINVIS_CHECK(compression.compressor >= 0 && compression.compressor <= 5);
-  std::vector<unsigned char> out(raw.size() + BLOSC_MAX_OVERHEAD);
+  // Compress into a per-thread buffer and copy out only the compressed bytes, so no large
+  // block is allocated (and faulted in) per chunk.
+  thread_local std::vector<unsigned char> buffer;
+  if (buffer.size() < raw.size() + BLOSC_MAX_OVERHEAD) buffer.resize(raw.size() + BLOSC_MAX_OVERHEAD);
   // The _ctx call keeps no global state, so TBB workers compress bricks concurrently.
   const int written = blosc_compress_ctx(
       compression.level, compression.shuffle ? BLOSC_SHUFFLE : BLOSC_NOSHUFFLE, typeSize,
-      raw.size(), raw.data(), out.data(), out.size(), kNames[compression.compressor], 0, 1);
+      raw.size(), raw.data(), buffer.data(), raw.size() + BLOSC_MAX_OVERHEAD,
+      kNames[compression.compressor], 0, 1);
   KINVIS_CHECK(written > 0);
-  out.resize(static_cast<std::size_t>(written));
-  return out;
+  return std::vector<unsigned char>(buffer.begin(), buffer.begin() + written);
 }
 
 bool bloscDecompress(std::span<const unsigned char> compressed, std::size_t expectedBytes,
@@ -62,7 +99,7 @@ bool bloscDecompress(std::span<const unsigned char> compressed, std::size_t expe
 }
 
 std::uint8_t quantizeOpacity(float opacity) {
-  return static_cast<std::uint8_t>(std::lround(std::clamp(opacity, 0.0f, 1.0f) * 255.0f));
+  return static_cast<std::uint8_t>(std::clamp(opacity, 0.0f, 1.0f) * 255.0f + 0.5f);
 }
 
 bool brickIsEmpty(std::span<const float> opacity) {
@@ -80,10 +117,9 @@ void encodeScalarAs(std::span<const float> values, std::vector<unsigned char>& r
     if constexpr (std::is_floating_point_v<T>) {
       stored = values[i];
     } else {
-      const double clamped = std::clamp<double>(std::nearbyint(values[i]),
-                                                std::numeric_limits<T>::lowest(),
-                                                std::numeric_limits<T>::max());
-      stored = static_cast<T>(clamped);
+      const float clamped = std::clamp<float>(values[i], float(std::numeric_limits<T>::lowest()),
+                                              float(std::numeric_limits<T>::max()));
+      stored = static_cast<T>(roundToInt(clamped));
     }
     std::memcpy(raw.data() + i * sizeof(T), &stored, sizeof(T));
   }
@@ -111,10 +147,6 @@ void decodeScalarAs(const unsigned char* raw, std::size_t count, std::vector<flo
   }
 }
 
-template <typename T>
-void appendValue(std::vector<unsigned char>& raw, std::size_t index, T value) {
-  std::memcpy(raw.data() + index * sizeof(T), &value, sizeof(T));
-}
 
 template <typename T>
 T loadValue(const unsigned char* raw, std::size_t index) {
@@ -144,7 +176,7 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   record.scalarMin = *minIt;
   record.scalarMax = *maxIt;
 
-  std::vector<unsigned char> raw;
+  thread_local std::vector<unsigned char> raw;
   auto finishField = [&](Field field, std::size_t typeSize) {
     const int index = static_cast<int>(field);
     encoded.chunks[index] = bloscCompress(raw, typeSize, meta.compression);
@@ -161,30 +193,44 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   record.gradientScale = gradientScale;
   raw.resize(count * 3 * sizeof(std::int16_t));
   const float toStored = gradientScale > 0 ? 32767.0f / gradientScale : 0.0f;
-  for (std::size_t i = 0; i < count; ++i)
-    for (int axis = 0; axis < 3; ++axis)
-      appendValue(raw, i * 3 + axis,
-                  static_cast<std::int16_t>(std::lround(fields.gradient[i][axis] * toStored)));
+  {
+    auto* stored = reinterpret_cast<std::int16_t*>(raw.data());
+    for (std::size_t i = 0; i < count; ++i) {
+      const Vec3f g = fields.gradient[i];
+      stored[3 * i] = static_cast<std::int16_t>(roundToInt(g.x * toStored));
+      stored[3 * i + 1] = static_cast<std::int16_t>(roundToInt(g.y * toStored));
+      stored[3 * i + 2] = static_cast<std::int16_t>(roundToInt(g.z * toStored));
+    }
+  }
   finishField(Field::kGradient, sizeof(std::int16_t));
 
   raw.resize(count * 2 * sizeof(std::uint16_t));
   const auto length = static_cast<float>(geometry.curvatureLength);
-  for (std::size_t i = 0; i < count; ++i) {
-    const float scaled1 =
-        std::clamp(fields.k1[i] * length, -kMaxScaledCurvature, kMaxScaledCurvature);
-    const float scaled2 =
-        std::clamp(fields.k2[i] * length, -kMaxScaledCurvature, kMaxScaledCurvature);
-    appendValue(raw, i * 2, floatToHalf(scaled1));
-    appendValue(raw, i * 2 + 1, floatToHalf(scaled2));
+  {
+    thread_local std::vector<float> scaled;
+    scaled.resize(count * 2);
+    for (std::size_t i = 0; i < count; ++i) {
+      scaled[2 * i] = std::clamp(fields.k1[i] * length, -kMaxScaledCurvature, kMaxScaledCurvature);
+      scaled[2 * i + 1] =
+          std::clamp(fields.k2[i] * length, -kMaxScaledCurvature, kMaxScaledCurvature);
+    }
+    floatsToHalves(scaled.data(), reinterpret_cast<std::uint16_t*>(raw.data()), count * 2);
   }
   finishField(Field::kCurvature, sizeof(std::uint16_t));
 
   raw.resize(count * 3);
-  for (std::size_t i = 0; i < count; ++i)
-    for (int axis = 0; axis < 3; ++axis)
-      appendValue(raw, i * 3 + axis,
-                  static_cast<std::int8_t>(std::lround(
-                      std::clamp(fields.direction[i][axis], -1.0f, 1.0f) * 127.0f)));
+  {
+    auto* stored = reinterpret_cast<std::int8_t*>(raw.data());
+    auto toSnorm = [](float v) {
+      return static_cast<std::int8_t>(roundToInt(std::clamp(v, -1.0f, 1.0f) * 127.0f));
+    };
+    for (std::size_t i = 0; i < count; ++i) {
+      const Vec3f d = fields.direction[i];
+      stored[3 * i] = toSnorm(d.x);
+      stored[3 * i + 1] = toSnorm(d.y);
+      stored[3 * i + 2] = toSnorm(d.z);
+    }
+  }
   finishField(Field::kDirection, 1);
 
   raw.resize(count);

@@ -2,96 +2,34 @@
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <array>
-#include <cctype>
 #include <cerrno>
-#include <charconv>
-#include <cmath>
 #include <map>
 #include <optional>
 #include <string_view>
 #include <vector>
 
 #include "base/error.h"
+#include "formats/header_text.h"
 
 namespace kinvis {
 
 namespace {
 
-// Real INR headers are 256 bytes; the bound keeps a binary file given by mistake from being
-// read to its end.
-constexpr std::size_t kMaxHeaderBytes = std::size_t(1) << 20;
+// Real INR headers are 256 bytes; kMaxHeaderBytes keeps a binary file given by mistake from
+// being read to its end.
 constexpr std::size_t kHeaderBlock = 256;
 constexpr std::string_view kMagic = "#INRIMAGE-4#{";
 constexpr std::string_view kEndMarker = "\n##}\n";
 
-bool isBlank(char c) {
-  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
-}
-
-std::string_view trim(std::string_view text) {
-  while (!text.empty() && isBlank(text.front())) text.remove_prefix(1);
-  while (!text.empty() && isBlank(text.back())) text.remove_suffix(1);
-  return text;
-}
-
-std::string lowercase(std::string_view text) {
-  std::string out(text);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
-
-std::string uppercase(std::string_view text) {
-  std::string out(text);
-  for (char& c : out) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-  return out;
-}
-
-// The words joined by single spaces, lowercase: "unsigned  Fixed" -> "unsigned fixed".
-std::string normalizedWords(std::string_view text) {
-  std::string out;
-  std::size_t pos = 0;
-  while (pos < text.size()) {
-    while (pos < text.size() && isBlank(text[pos])) ++pos;
-    const std::size_t begin = pos;
-    while (pos < text.size() && !isBlank(text[pos])) ++pos;
-    if (pos == begin) break;
-    if (!out.empty()) out += ' ';
-    out += lowercase(text.substr(begin, pos - begin));
-  }
-  return out;
-}
-
-// For messages: quoted, non-printable bytes shown as '?', cut short so that a binary file
-// cannot flood the terminal.
-std::string quote(std::string_view text) {
-  constexpr std::size_t kShown = 60;
-  std::string out = "\"";
-  for (char c : text.substr(0, kShown))
-    out += std::isprint(static_cast<unsigned char>(c)) ? c : '?';
-  if (text.size() > kShown) out += "...";
-  return out + "\"";
-}
-
-std::optional<std::int64_t> parseInteger(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  std::int64_t value = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size()) return std::nullopt;
-  return value;
-}
-
-std::optional<double> parseReal(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  double value = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size() ||
-      !std::isfinite(value))
-    return std::nullopt;
-  return value;
-}
+using header_text::kMaxHeaderBytes;
+using header_text::lowercase;
+using header_text::normalizedWords;
+using header_text::parseInteger;
+using header_text::quote;
+using header_text::trim;
+using header_text::uppercase;
 
 struct Entry {
   std::string value;
@@ -136,7 +74,7 @@ class InrKeys {
   double real(const std::string& key, double fallback) const {
     const Entry* entry = find(key);
     if (!entry) return fallback;
-    const auto value = parseReal(entry->value);
+    const auto value = header_text::parseFiniteReal(entry->value);
     if (!value) fail(key, "expected a finite number, got " + quote(entry->value));
     return *value;
   }

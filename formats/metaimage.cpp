@@ -1,97 +1,27 @@
 #include "formats/metaimage.h"
 
+#include <algorithm>
 #include <array>
 #include <cctype>
-#include <cerrno>
-#include <charconv>
 #include <cmath>
-#include <cstdio>
-#include <filesystem>
 #include <map>
 #include <optional>
 #include <string_view>
 #include <vector>
 
 #include "base/error.h"
+#include "formats/header_text.h"
 
 namespace kinvis {
 
 namespace {
 
-// Far beyond any real header, small enough that a binary file given by mistake fails fast.
-constexpr std::size_t kMaxHeaderBytes = std::size_t(1) << 20;
-
-bool isBlank(char c) {
-  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
-}
-
-std::string_view trim(std::string_view text) {
-  while (!text.empty() && isBlank(text.front())) text.remove_prefix(1);
-  while (!text.empty() && isBlank(text.back())) text.remove_suffix(1);
-  return text;
-}
-
-std::string lowercase(std::string_view text) {
-  std::string out(text);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
-
-std::vector<std::string_view> splitWords(std::string_view text) {
-  std::vector<std::string_view> words;
-  std::size_t pos = 0;
-  while (pos < text.size()) {
-    while (pos < text.size() && isBlank(text[pos])) ++pos;
-    const std::size_t begin = pos;
-    while (pos < text.size() && !isBlank(text[pos])) ++pos;
-    if (pos > begin) words.push_back(text.substr(begin, pos - begin));
-  }
-  return words;
-}
-
-// For messages: quoted, non-printable bytes shown as '?', cut short so that a binary file
-// cannot flood the terminal.
-std::string quote(std::string_view text) {
-  constexpr std::size_t kShown = 60;
-  std::string out = "\"";
-  for (char c : text.substr(0, kShown))
-    out += std::isprint(static_cast<unsigned char>(c)) ? c : '?';
-  if (text.size() > kShown) out += "...";
-  return out + "\"";
-}
-
-std::optional<std::int64_t> parseInteger(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  std::int64_t value = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size()) return std::nullopt;
-  return value;
-}
-
-// Finite numbers only: MetaImage has no "unknown" spacing.
-std::optional<double> parseReal(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  double value = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size() ||
-      !std::isfinite(value))
-    return std::nullopt;
-  return value;
-}
-
-std::string readFilePrefix(const std::string& path, std::size_t limit) {
-  std::FILE* file = std::fopen(path.c_str(), "rb");
-  if (!file) throw InputError("cannot open: " + systemErrorText(errno), path);
-  std::string bytes(limit, '\0');
-  const std::size_t got = std::fread(bytes.data(), 1, limit, file);
-  const bool failed = std::ferror(file) != 0;
-  std::fclose(file);
-  if (failed) throw InputError("cannot read the header", path);
-  bytes.resize(got);
-  return bytes;
-}
+using header_text::kMaxHeaderBytes;
+using header_text::lowercase;
+using header_text::parseInteger;
+using header_text::quote;
+using header_text::splitWords;
+using header_text::trim;
 
 bool isKeyName(std::string_view key) {
   if (key.empty()) return false;
@@ -170,7 +100,8 @@ class MetaKeys {
       fail(entry, "expected " + std::to_string(count) + " numbers, got " + quote(entry.value));
     std::vector<double> values;
     for (std::string_view word : words) {
-      const auto value = parseReal(word);
+      // MetaImage has no "unknown" spacing, so NaN and infinities are errors.
+      const auto value = header_text::parseFiniteReal(word);
       if (!value) fail(entry, quote(word) + " is not a finite number");
       values.push_back(*value);
     }
@@ -248,19 +179,16 @@ std::string resolveDataFile(const MetaKeys& keys, const Entry& entry) {
   if (lowercase(entry.value) == "list" ||
       (words.size() >= 3 && words[0].find('%') != std::string_view::npos))
     keys.fail(entry, "lists of data files are not supported", "join the slices into one data file");
-  const std::filesystem::path name(entry.value);
-  const std::filesystem::path resolved =
-      name.is_absolute() ? name : std::filesystem::path(keys.path()).parent_path() / name;
-  std::error_code error;
-  if (!std::filesystem::is_regular_file(resolved, error))
-    keys.fail(entry, "the data file \"" + resolved.string() + "\" does not exist");
-  return resolved.string();
+  const std::string resolved = header_text::besideHeader(keys.path(), entry.value);
+  if (!header_text::isRegularFile(resolved))
+    keys.fail(entry, "the data file \"" + resolved + "\" does not exist");
+  return resolved;
 }
 
 }  // namespace
 
 RawLayout readMetaImageHeader(const std::string& path) {
-  const std::string text = readFilePrefix(path, kMaxHeaderBytes + 1);
+  const std::string text = header_text::readFilePrefix(path, kMaxHeaderBytes + 1);
   MetaKeys keys(path);
   const std::uint64_t headerEnd = parseMetaLines(text, keys);
 
@@ -330,15 +258,7 @@ RawLayout readMetaImageHeader(const std::string& path) {
   if (headerSize == -1) {
     if (layout.zlib)
       keys.fail(*headerSizeEntry, "-1 (data at the end) is valid only for uncompressed data");
-    std::error_code error;
-    const std::uintmax_t fileBytes = std::filesystem::file_size(layout.dataPath, error);
-    if (error) throw InputError("cannot get the size: " + error.message(), layout.dataPath);
-    if (fileBytes < dataStart + dataBytes)
-      throw InputError("the data file has " + std::to_string(fileBytes) +
-                           " bytes, fewer than the " + std::to_string(dataBytes) +
-                           " bytes of voxels the header describes",
-                       layout.dataPath);
-    layout.offset = fileBytes - dataBytes;
+    layout.offset = header_text::trailingDataOffset(layout.dataPath, dataStart, dataBytes);
   } else if (layout.zlib) {
     layout.compressedOffset = dataStart + static_cast<std::uint64_t>(headerSize);
   } else {

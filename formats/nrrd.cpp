@@ -2,106 +2,30 @@
 
 #include <algorithm>
 #include <array>
-#include <cctype>
 #include <cerrno>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <map>
 #include <optional>
 #include <string_view>
 #include <vector>
 
 #include "base/error.h"
+#include "formats/header_text.h"
 
 namespace kinvis {
 
 namespace {
 
-// Far beyond any real header, small enough that a binary file given by mistake fails fast.
-constexpr std::size_t kMaxHeaderBytes = std::size_t(1) << 20;
-
-bool isBlank(char c) {
-  return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v';
-}
-
-std::string_view trim(std::string_view text) {
-  while (!text.empty() && isBlank(text.front())) text.remove_prefix(1);
-  while (!text.empty() && isBlank(text.back())) text.remove_suffix(1);
-  return text;
-}
-
-std::string lowercase(std::string_view text) {
-  std::string out(text);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
-
-std::vector<std::string_view> splitWords(std::string_view text) {
-  std::vector<std::string_view> words;
-  std::size_t pos = 0;
-  while (pos < text.size()) {
-    while (pos < text.size() && isBlank(text[pos])) ++pos;
-    const std::size_t begin = pos;
-    while (pos < text.size() && !isBlank(text[pos])) ++pos;
-    if (pos > begin) words.push_back(text.substr(begin, pos - begin));
-  }
-  return words;
-}
-
-// The words of a type name joined by single spaces, lowercase: "unsigned   Short" -> "unsigned
-// short".
-std::string normalizedWords(std::string_view text) {
-  std::string out;
-  for (std::string_view word : splitWords(text)) {
-    if (!out.empty()) out += ' ';
-    out += lowercase(word);
-  }
-  return out;
-}
-
-// For messages: quoted, non-printable bytes shown as '?', cut short so that a binary file
-// cannot flood the terminal.
-std::string quote(std::string_view text) {
-  constexpr std::size_t kShown = 60;
-  std::string out = "\"";
-  for (char c : text.substr(0, kShown))
-    out += std::isprint(static_cast<unsigned char>(c)) ? c : '?';
-  if (text.size() > kShown) out += "...";
-  return out + "\"";
-}
-
-std::optional<std::int64_t> parseInteger(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  std::int64_t value = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size()) return std::nullopt;
-  return value;
-}
-
-// Accepts "nan" and "inf" too; callers decide what those mean.
-std::optional<double> parseReal(std::string_view text) {
-  text = trim(text);
-  if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-  double value = 0;
-  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || error != std::errc() || end != text.data() + text.size()) return std::nullopt;
-  return value;
-}
-
-std::string readFilePrefix(const std::string& path, std::size_t limit) {
-  std::FILE* file = std::fopen(path.c_str(), "rb");
-  if (!file) throw InputError("cannot open: " + systemErrorText(errno), path);
-  std::string bytes(limit, '\0');
-  const std::size_t got = std::fread(bytes.data(), 1, limit, file);
-  const bool failed = std::ferror(file) != 0;
-  std::fclose(file);
-  if (failed) throw InputError("cannot read the header", path);
-  bytes.resize(got);
-  return bytes;
-}
+using header_text::isBlank;
+using header_text::kMaxHeaderBytes;
+using header_text::lowercase;
+using header_text::normalizedWords;
+using header_text::parseInteger;
+using header_text::parseReal;
+using header_text::quote;
+using header_text::splitWords;
+using header_text::trim;
 
 struct ScalarTypeSpelling {
   std::string_view name;
@@ -379,19 +303,16 @@ std::string resolveDataFile(const NrrdFields& fields) {
   if (words.size() >= 4 && words[0].find('%') != std::string_view::npos)
     fields.fail("data file", "numbered lists of data files are not supported",
                 "join the slices into one data file");
-  const std::filesystem::path name(field.value);
-  const std::filesystem::path resolved =
-      name.is_absolute() ? name : std::filesystem::path(fields.path()).parent_path() / name;
-  std::error_code error;
-  if (!std::filesystem::is_regular_file(resolved, error))
-    fields.fail("data file", "the data file \"" + resolved.string() + "\" does not exist");
-  return resolved.string();
+  const std::string resolved = header_text::besideHeader(fields.path(), field.value);
+  if (!header_text::isRegularFile(resolved))
+    fields.fail("data file", "the data file \"" + resolved + "\" does not exist");
+  return resolved;
 }
 
 }  // namespace
 
 RawLayout readNrrdHeader(const std::string& path) {
-  const std::string text = readFilePrefix(path, kMaxHeaderBytes + 1);
+  const std::string text = header_text::readFilePrefix(path, kMaxHeaderBytes + 1);
   NrrdFields fields(path);
   const std::optional<std::uint64_t> attachedStart = parseNrrdLines(text, fields);
 
@@ -478,15 +399,7 @@ RawLayout readNrrdHeader(const std::string& path) {
     layout.compressedOffset = dataStart;
     layout.offset = static_cast<std::uint64_t>(byteSkip);
   } else if (byteSkip == -1) {
-    std::error_code error;
-    const std::uintmax_t fileBytes = std::filesystem::file_size(layout.dataPath, error);
-    if (error) throw InputError("cannot get the size: " + error.message(), layout.dataPath);
-    if (fileBytes < dataStart + dataBytes)
-      throw InputError("the data file has " + std::to_string(fileBytes) +
-                           " bytes, fewer than the " + std::to_string(dataBytes) +
-                           " bytes of voxels the header describes",
-                       layout.dataPath);
-    layout.offset = fileBytes - dataBytes;
+    layout.offset = header_text::trailingDataOffset(layout.dataPath, dataStart, dataBytes);
   } else {
     layout.offset = dataStart + static_cast<std::uint64_t>(byteSkip);
   }

@@ -4,3 +4,5 @@ kinvis_library(kinvis_preprocess
   SOURCES ${KINVIS_PREPROCESS_SOURCES}
   PUBLIC kinvis_formats kinvis_base
   PRIVATE TBB::tbb nlohmann_json::nlohmann_json)
+# Field computation is the preprocessing hot path; -O3 lets GCC vectorise the stencils.
+set_source_files_properties(fields.cpp downsample.cpp PROPERTIES COMPILE_OPTIONS "-O3")

@@ -18,157 +18,289 @@ std::string FieldParams::toJson() const {
       .dump();
 }
 
-void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
-  const Index3 d = raw.dims;
-  KINVIS_CHECK_EQ(smoothed.size(), raw.values.size());
-  std::copy(raw.values.begin(), raw.values.end(), smoothed.begin());
-  std::span<float> scratch = smoothed;
-  std::vector<float> line;
-  // Separable passes: x, then y, then z; each reads `scratch` and writes back into it.
-  for (int axis = 0; axis < 3; ++axis) {
-    const std::int64_t n = d[axis];
-    const std::int64_t stride = axis == 0 ? 1 : (axis == 1 ? d.x : d.x * d.y);
-    line.resize(static_cast<std::size_t>(n));
-    const std::int64_t lines = d.volume() / n;
-    for (std::int64_t l = 0; l < lines; ++l) {
-      std::int64_t base;
-      if (axis == 0) {
-        base = l * d.x;
-      } else if (axis == 1) {
-        base = (l / d.x) * d.x * d.y + l % d.x;
-      } else {
-        base = l;
-      }
-      for (std::int64_t i = 0; i < n; ++i) line[static_cast<std::size_t>(i)] = scratch[static_cast<std::size_t>(base + i * stride)];
-      for (std::int64_t i = 0; i < n; ++i) {
-        const float left = line[static_cast<std::size_t>(std::max<std::int64_t>(i - 1, 0))];
-        const float right = line[static_cast<std::size_t>(std::min<std::int64_t>(i + 1, n - 1))];
-        scratch[static_cast<std::size_t>(base + i * stride)] =
-            0.25f * left + 0.5f * line[static_cast<std::size_t>(i)] + 0.25f * right;
-      }
-    }
-  }
+namespace {
+
+using Taps = std::array<float, 5>;  // weights of offsets -2 .. +2 along one axis
+
+// Taps whose neighbours fall outside the region are dropped (the output is zero there); such
+// outputs lie within the halo that callers never read.
+bool tapsInside(const Taps& taps, std::int64_t p, std::int64_t n) {
+  for (int t = 0; t < 5; ++t)
+    if (taps[static_cast<std::size_t>(t)] != 0.0f && (p + t - 2 < 0 || p + t - 2 >= n)) return false;
+  return true;
 }
 
-CurvatureSample isosurfaceCurvature(Vec3d g, const double h[6], double lengthScale,
-                                    double gradientThreshold, const FieldParams& params) {
+// out = sum_t taps(p)[t] * in[p + t - 2] along `axis`, for every element of the region.
+// The loops run along contiguous x, so they vectorise.
+template <typename TapsFor>
+void applyAxisStencil(std::span<const float> in, std::span<float> out, Index3 dims, int axis,
+                      TapsFor&& tapsFor) {
+  const std::int64_t n = dims[axis];
+  std::vector<Taps> taps(static_cast<std::size_t>(n));
+  std::vector<char> valid(static_cast<std::size_t>(n));
+  for (std::int64_t p = 0; p < n; ++p) {
+    taps[static_cast<std::size_t>(p)] = tapsFor(p);
+    valid[static_cast<std::size_t>(p)] = tapsInside(taps[static_cast<std::size_t>(p)], p, n);
+  }
+  const float* source = in.data();
+  float* target = out.data();
+  if (axis == 0) {
+    // Struct-of-arrays weights so the interior loop vectorises across x.
+    std::array<std::vector<float>, 5> w;
+    for (int t = 0; t < 5; ++t) {
+      w[static_cast<std::size_t>(t)].resize(static_cast<std::size_t>(n));
+      for (std::int64_t p = 0; p < n; ++p)
+        w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] =
+            valid[static_cast<std::size_t>(p)] ? taps[static_cast<std::size_t>(p)][static_cast<std::size_t>(t)] : 0.0f;
+    }
+    const float *w0 = w[0].data(), *w1 = w[1].data(), *w2 = w[2].data(), *w3 = w[3].data(),
+                *w4 = w[4].data();
+    const std::int64_t rows = dims.y * dims.z;
+    for (std::int64_t row = 0; row < rows; ++row) {
+      const float* a = source + row * n;
+      float* o = target + row * n;
+      for (std::int64_t p = 0; p < n; ++p) {
+        if (p >= 2 && p + 2 < n) {
+          const std::int64_t end = n - 2;
+          for (std::int64_t q = p; q < end; ++q)
+            o[q] = w0[q] * a[q - 2] + w1[q] * a[q - 1] + w2[q] * a[q] + w3[q] * a[q + 1] +
+                   w4[q] * a[q + 2];
+          p = end - 1;
+          continue;
+        }
+        float sum = 0.0f;
+        for (int t = 0; t < 5; ++t) {
+          const std::int64_t q = p + t - 2;
+          if (q >= 0 && q < n) sum += w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] * a[q];
+        }
+        o[p] = sum;
+      }
+    }
+    return;
+  }
+  const std::int64_t runLength = dims.x;
+  const std::int64_t stride = axis == 1 ? dims.x : dims.x * dims.y;
+  const std::int64_t outer = axis == 1 ? dims.z : 1;
+  const std::int64_t inner = axis == 1 ? 1 : dims.y;  // runs per position p
+  for (std::int64_t o = 0; o < outer; ++o)
+    for (std::int64_t p = 0; p < n; ++p)
+      for (std::int64_t r = 0; r < inner; ++r) {
+        const std::int64_t base =
+            axis == 1 ? (o * dims.y + p) * dims.x : (p * dims.y + r) * dims.x;
+        float* result = target + base;
+        if (!valid[static_cast<std::size_t>(p)]) {
+          std::fill(result, result + runLength, 0.0f);
+          continue;
+        }
+        const Taps& k = taps[static_cast<std::size_t>(p)];
+        // Offsets that leave the region carry zero weight; point them at the centre row.
+        const float* rowAt[5];
+        for (int t = 0; t < 5; ++t) {
+          const std::int64_t q = p + t - 2;
+          rowAt[t] = (q >= 0 && q < n) ? source + base + (t - 2) * stride : source + base;
+        }
+        const float *r0 = rowAt[0], *r1 = rowAt[1], *r2 = rowAt[2], *r3 = rowAt[3], *r4 = rowAt[4];
+        for (std::int64_t x = 0; x < runLength; ++x)
+          result[x] = k[0] * r0[x] + k[1] * r1[x] + k[2] * r2[x] + k[3] * r3[x] + k[4] * r4[x];
+      }
+}
+
+// Fourth-order first and second differences inside the level, lower order near its border
+// (see computeDerivatives in fields.h), as taps at offsets -2..2, divided by h or h^2.
+Taps firstDerivativeTaps(std::int64_t v, std::int64_t levelDim, float h) {
+  if (levelDim < 2) return {0, 0, 0, 0, 0};
+  if (v >= 2 && v <= levelDim - 3) return {1 / (12 * h), -8 / (12 * h), 0, 8 / (12 * h), -1 / (12 * h)};
+  if (v >= 1 && v <= levelDim - 2) return {0, -0.5f / h, 0, 0.5f / h, 0};
+  if (v == 0) return {0, 0, -1 / h, 1 / h, 0};
+  return {0, -1 / h, 1 / h, 0, 0};
+}
+
+Taps secondDerivativeTaps(std::int64_t v, std::int64_t levelDim, float h) {
+  const float h2 = h * h;
+  if (levelDim < 3) return {0, 0, 0, 0, 0};
+  if (v >= 2 && v <= levelDim - 3)
+    return {-1 / (12 * h2), 16 / (12 * h2), -30 / (12 * h2), 16 / (12 * h2), -1 / (12 * h2)};
+  if (v >= 1 && v <= levelDim - 2) return {0, 1 / h2, -2 / h2, 1 / h2, 0};
+  if (v == 0) return {0, 0, 1 / h2, -2 / h2, 1 / h2};  // centred one voxel inwards
+  return {1 / h2, -2 / h2, 1 / h2, 0, 0};
+}
+
+}  // namespace
+
+void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
+  KINVIS_CHECK_EQ(smoothed.size(), raw.values.size());
+  thread_local std::vector<float> scratchBuffer;
+  scratchBuffer.resize(raw.values.size());
+  std::span<float> scratch(scratchBuffer.data(), raw.values.size());
+  std::span<const float> source = raw.values;
+  // x into scratch, y into smoothed, z into scratch, copied back: three separable passes.
+  for (int axis = 0; axis < 3; ++axis) {
+    const std::int64_t n = raw.dims[axis];
+    std::span<float> target = axis == 1 ? smoothed : scratch;
+    applyAxisStencil(source, target, raw.dims, axis, [n](std::int64_t p) -> Taps {
+      if (n == 1) return {0, 0, 1, 0, 0};
+      if (p == 0) return {0, 0, 0.75f, 0.25f, 0};  // replicate the edge voxel
+      if (p == n - 1) return {0, 0.25f, 0.75f, 0, 0};
+      return {0, 0.25f, 0.5f, 0.25f, 0};
+    });
+    source = target;
+  }
+  std::copy(scratch.begin(), scratch.end(), smoothed.begin());
+}
+
+CurvatureSample isosurfaceCurvature(Vec3f g, const float h[6], float lengthScale,
+                                    float gradientThreshold, const FieldParams& params) {
   // h = {xx, yy, zz, xy, xz, yz}
   CurvatureSample result;
-  const double magnitude = length(g);
+  const float magnitude = length(g);
   if (!(magnitude > gradientThreshold)) return result;
-  const Vec3d n = g * (-1.0 / magnitude);
+  const Vec3f n = g * (-1.0f / magnitude);
   // A tangent basis (u, v): u is perpendicular to n and to the axis least aligned with it.
-  const Vec3d a = std::abs(n.x) <= std::abs(n.y) && std::abs(n.x) <= std::abs(n.z)
-                      ? Vec3d{1, 0, 0}
-                      : (std::abs(n.y) <= std::abs(n.z) ? Vec3d{0, 1, 0} : Vec3d{0, 0, 1});
-  const Vec3d u = normalize(cross(n, a));
-  const Vec3d v = cross(n, u);
-  auto hessianTimes = [&](Vec3d w) {
-    return Vec3d{h[0] * w.x + h[3] * w.y + h[4] * w.z, h[3] * w.x + h[1] * w.y + h[5] * w.z,
+  const Vec3f a = std::abs(n.x) <= std::abs(n.y) && std::abs(n.x) <= std::abs(n.z)
+                      ? Vec3f{1, 0, 0}
+                      : (std::abs(n.y) <= std::abs(n.z) ? Vec3f{0, 1, 0} : Vec3f{0, 0, 1});
+  const Vec3f u = normalize(cross(n, a));
+  const Vec3f v = cross(n, u);
+  auto hessianTimes = [&](Vec3f w) {
+    return Vec3f{h[0] * w.x + h[3] * w.y + h[4] * w.z, h[3] * w.x + h[1] * w.y + h[5] * w.z,
                  h[4] * w.x + h[5] * w.y + h[2] * w.z};
   };
-  const Vec3d hu = hessianTimes(u), hv = hessianTimes(v);
-  const double scale = -1.0 / magnitude;
-  const double g11 = scale * dot(u, hu), g12 = scale * dot(u, hv), g22 = scale * dot(v, hv);
-  const double mean = 0.5 * (g11 + g22);
-  const double half = std::sqrt(0.25 * (g11 - g22) * (g11 - g22) + g12 * g12);
-  const double plus = mean + half, minus = mean - half;
+  const Vec3f hu = hessianTimes(u), hv = hessianTimes(v);
+  const float scale = -1.0f / magnitude;
+  const float g11 = scale * dot(u, hu), g12 = scale * dot(u, hv), g22 = scale * dot(v, hv);
+  const float mean = 0.5f * (g11 + g22);
+  const float half = std::sqrt(0.25f * (g11 - g22) * (g11 - g22) + g12 * g12);
+  const float plus = mean + half, minus = mean - half;
   // "First" is the larger magnitude, everywhere in kinvis.
   const bool plusFirst = std::abs(plus) >= std::abs(minus);
-  const double k1 = plusFirst ? plus : minus, k2 = plusFirst ? minus : plus;
-  result.k1 = static_cast<float>(k1);
-  result.k2 = static_cast<float>(k2);
-  const double spread = std::abs(k1 - k2);
+  const float k1 = plusFirst ? plus : minus, k2 = plusFirst ? minus : plus;
+  result.k1 = k1;
+  result.k2 = k2;
+  const float spread = std::abs(k1 - k2);
   if (spread <= params.umbilicTolerance * (std::abs(k1) + std::abs(k2)) ||
       std::abs(k1) * lengthScale < params.flatTolerance)
     return result;
   // Eigenvector of [[g11, g12], [g12, g22]] for k1: the better conditioned of two forms.
-  double ex = g12, ey = k1 - g11;
-  const double fx = k1 - g22, fy = g12;
+  float ex = g12, ey = k1 - g11;
+  const float fx = k1 - g22, fy = g12;
   if (fx * fx + fy * fy > ex * ex + ey * ey) ex = fx, ey = fy;
-  const Vec3d direction = normalize(u * ex + v * ey);
-  result.direction1 = Vec3f{static_cast<float>(direction.x), static_cast<float>(direction.y),
-                            static_cast<float>(direction.z)};
+  result.direction1 = normalize(u * ex + v * ey);
   return result;
 }
-
-namespace {
-
-// Applies a derivative operator along one axis of `in` (a region) into `out`.
-// order 1: first derivative, order 2: second derivative; divided by spacing^order.
-void differentiateAxis(const std::vector<float>& in, Index3 begin, Index3 dims, int axis,
-                       std::int64_t levelDim, double spacing, int order, std::vector<float>& out) {
-  out.resize(in.size());
-  const std::int64_t n = dims[axis];
-  const std::int64_t stride = axis == 0 ? 1 : (axis == 1 ? dims.x : dims.x * dims.y);
-  const std::int64_t lines = dims.volume() / n;
-  const std::int64_t first = begin[axis];
-  const double inverse1 = 1.0 / spacing, inverse2 = 1.0 / (spacing * spacing);
-  std::vector<double> line(static_cast<std::size_t>(n));
-  for (std::int64_t l = 0; l < lines; ++l) {
-    std::int64_t base;
-    if (axis == 0) base = l * dims.x;
-    else if (axis == 1) base = (l / dims.x) * dims.x * dims.y + l % dims.x;
-    else base = l;
-    for (std::int64_t i = 0; i < n; ++i) line[static_cast<std::size_t>(i)] = in[static_cast<std::size_t>(base + i * stride)];
-    // Region-local access, clamped to the region (edge values are never used).
-    auto at = [&](std::int64_t i) {
-      return line[static_cast<std::size_t>(std::clamp<std::int64_t>(i, 0, n - 1))];
-    };
-    for (std::int64_t i = 0; i < n; ++i) {
-      const std::int64_t v = first + i;  // level coordinate
-      double value = 0;
-      if (levelDim < 2) {
-        value = 0;
-      } else if (order == 1) {
-        if (v >= 2 && v <= levelDim - 3)
-          value = (-at(i + 2) + 8.0 * at(i + 1) - 8.0 * at(i - 1) + at(i - 2)) / 12.0 * inverse1;
-        else if (v >= 1 && v <= levelDim - 2)
-          value = 0.5 * (at(i + 1) - at(i - 1)) * inverse1;
-        else if (v == 0)
-          value = (at(i + 1) - at(i)) * inverse1;
-        else
-          value = (at(i) - at(i - 1)) * inverse1;
-      } else {
-        if (levelDim < 3) {
-          value = 0;
-        } else if (v >= 2 && v <= levelDim - 3) {
-          value = (-at(i + 2) + 16.0 * at(i + 1) - 30.0 * at(i) + 16.0 * at(i - 1) - at(i - 2)) /
-                  12.0 * inverse2;
-        } else {
-          // Second-order stencil, centred one voxel inwards at the border itself.
-          const std::int64_t c = std::clamp<std::int64_t>(v, 1, levelDim - 2) - v + i;
-          value = (at(c + 1) - 2.0 * at(c) + at(c - 1)) * inverse2;
-        }
-      }
-      out[static_cast<std::size_t>(base + i * stride)] = static_cast<float>(value);
-    }
-  }
-}
-
-}  // namespace
 
 void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d spacing,
                         DerivativeRegion& out) {
   out.begin = smoothed.begin;
   out.dims = smoothed.dims;
-  const std::vector<float> source(smoothed.values.begin(), smoothed.values.end());
   auto& c = out.component;
+  for (auto& component : c) component.resize(smoothed.values.size());
   for (int axis = 0; axis < 3; ++axis) {
-    differentiateAxis(source, out.begin, out.dims, axis, levelDims[axis], spacing[axis], 1, c[axis]);
-    differentiateAxis(source, out.begin, out.dims, axis, levelDims[axis], spacing[axis], 2,
-                      c[3 + axis]);
+    const std::int64_t first = smoothed.begin[axis], n = levelDims[axis];
+    const auto h = static_cast<float>(spacing[axis]);
+    applyAxisStencil(smoothed.values, c[static_cast<std::size_t>(axis)], out.dims, axis,
+                     [=](std::int64_t p) { return firstDerivativeTaps(first + p, n, h); });
+    applyAxisStencil(smoothed.values, c[static_cast<std::size_t>(3 + axis)], out.dims, axis,
+                     [=](std::int64_t p) { return secondDerivativeTaps(first + p, n, h); });
   }
-  differentiateAxis(c[0], out.begin, out.dims, 1, levelDims.y, spacing.y, 1, c[6]);  // hxy
-  differentiateAxis(c[0], out.begin, out.dims, 2, levelDims.z, spacing.z, 1, c[7]);  // hxz
-  differentiateAxis(c[1], out.begin, out.dims, 2, levelDims.z, spacing.z, 1, c[8]);  // hyz
+  // Mixed second derivatives: a first derivative of a first derivative.
+  auto mixed = [&](std::size_t from, int axis, std::size_t into) {
+    const std::int64_t first = out.begin[axis], n = levelDims[axis];
+    const auto h = static_cast<float>(spacing[axis]);
+    applyAxisStencil(c[from], c[into], out.dims, axis,
+                     [=](std::int64_t p) { return firstDerivativeTaps(first + p, n, h); });
+  };
+  mixed(0, 1, 6);  // hxy
+  mixed(0, 2, 7);  // hxz
+  mixed(1, 2, 8);  // hyz
 }
+
+OpacityLookup::OpacityLookup(const TransferFunction& transfer, ScalarType storedType)
+    : transfer_(&transfer) {
+  double lowest = 0, highest = 0;
+  switch (storedType) {
+    case ScalarType::kU8: lowest = 0, highest = 255; break;
+    case ScalarType::kI8: lowest = -128, highest = 127; break;
+    case ScalarType::kU16: lowest = 0, highest = 65535; break;
+    case ScalarType::kI16: lowest = -32768, highest = 32767; break;
+    default: return;  // float: evaluate the function
+  }
+  lowest_ = static_cast<float>(lowest);
+  highest_ = static_cast<float>(highest);
+  table_.resize(static_cast<std::size_t>(highest - lowest + 1));
+  for (std::size_t i = 0; i < table_.size(); ++i)
+    table_[i] = store::quantizeOpacity(static_cast<float>(transfer.opacityAt(lowest + double(i))));
+}
+
+namespace {
+
+// isosurfaceCurvature for a row of samples, written without branches over struct-of-arrays
+// inputs so that the compiler vectorises it. Same results as the scalar function (tested).
+struct CurvatureRow {
+  static constexpr int kMax = 256;
+  float g[3][kMax], h[6][kMax];
+  float k1[kMax], k2[kMax], d[3][kMax];
+};
+
+void curvatureOfRow(CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
+                    float umbilicTolerance, float flatTolerance) {
+  for (int i = 0; i < count; ++i) {
+    const float gx = row.g[0][i], gy = row.g[1][i], gz = row.g[2][i];
+    const float magnitude = std::sqrt(gx * gx + gy * gy + gz * gz);
+    const bool valid = magnitude > gradientThreshold;
+    const float inverse = valid ? 1.0f / magnitude : 0.0f;
+    const float nx = -gx * inverse, ny = -gy * inverse, nz = -gz * inverse;
+    const float ax = std::abs(nx), ay = std::abs(ny), az = std::abs(nz);
+    const bool useX = ax <= ay && ax <= az;
+    const bool useY = !useX && ay <= az;
+    // u = n x (the axis least aligned with n), normalised; v = n x u.
+    float ux = useX ? 0.0f : (useY ? -nz : ny);
+    float uy = useX ? nz : (useY ? 0.0f : -nx);
+    float uz = useX ? -ny : (useY ? nx : 0.0f);
+    const float uInverse = 1.0f / std::sqrt(std::max(ux * ux + uy * uy + uz * uz, 1e-30f));
+    ux *= uInverse, uy *= uInverse, uz *= uInverse;
+    const float vx = ny * uz - nz * uy, vy = nz * ux - nx * uz, vz = nx * uy - ny * ux;
+    const float hxx = row.h[0][i], hyy = row.h[1][i], hzz = row.h[2][i], hxy = row.h[3][i],
+                hxz = row.h[4][i], hyz = row.h[5][i];
+    const float hux = hxx * ux + hxy * uy + hxz * uz, huy = hxy * ux + hyy * uy + hyz * uz,
+                huz = hxz * ux + hyz * uy + hzz * uz;
+    const float hvx = hxx * vx + hxy * vy + hxz * vz, hvy = hxy * vx + hyy * vy + hyz * vz,
+                hvz = hxz * vx + hyz * vy + hzz * vz;
+    const float scale = -inverse;
+    const float g11 = scale * (ux * hux + uy * huy + uz * huz);
+    const float g12 = scale * (ux * hvx + uy * hvy + uz * hvz);
+    const float g22 = scale * (vx * hvx + vy * hvy + vz * hvz);
+    const float mean = 0.5f * (g11 + g22);
+    const float half = std::sqrt(0.25f * (g11 - g22) * (g11 - g22) + g12 * g12);
+    const float plus = mean + half, minus = mean - half;
+    const bool plusFirst = std::abs(plus) >= std::abs(minus);
+    const float k1 = plusFirst ? plus : minus, k2 = plusFirst ? minus : plus;
+    const bool undefined = !valid ||
+                           std::abs(k1 - k2) <= umbilicTolerance * (std::abs(k1) + std::abs(k2)) ||
+                           std::abs(k1) * lengthScale < flatTolerance;
+    float ex = g12, ey = k1 - g11;
+    const float fx = k1 - g22, fy = g12;
+    const bool useF = fx * fx + fy * fy > ex * ex + ey * ey;
+    ex = useF ? fx : ex;
+    ey = useF ? fy : ey;
+    const float dx = ux * ex + vx * ey, dy = uy * ex + vy * ey, dz = uz * ex + vz * ey;
+    const float length2 = dx * dx + dy * dy + dz * dz;
+    const float dInverse = (undefined || !(length2 > 0.0f)) ? 0.0f : 1.0f / std::sqrt(std::max(length2, 1e-30f));
+    row.k1[i] = valid ? k1 : 0.0f;
+    row.k2[i] = valid ? k2 : 0.0f;
+    row.d[0][i] = dx * dInverse;
+    row.d[1][i] = dy * dInverse;
+    row.d[2][i] = dz * dInverse;
+  }
+}
+
+}  // namespace
 
 void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
                         Index3 brick, const store::LevelGeometry& level, int brickSize,
-                        const TransferFunction& transfer, double valueRange,
+                        const OpacityLookup& opacity, double valueRange,
                         const FieldParams& params, store::BrickFields& out) {
   const std::int64_t b = brickSize, stride = brickSize - 1;
+  KINVIS_CHECK_LE(b, CurvatureRow::kMax);
   const std::size_t count = static_cast<std::size_t>(b * b * b);
   out.scalar.resize(count);
   out.gradient.resize(count);
@@ -177,30 +309,36 @@ void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivat
   out.direction.resize(count);
   out.opacity.resize(count);
   const Index3 n = level.dims;
-  const double lengthScale = level.curvatureLength;
-  const double gradientThreshold =
-      params.gradientEpsilon * std::max(valueRange, 1e-30) / lengthScale;
+  const auto lengthScale = static_cast<float>(level.curvatureLength);
+  const auto gradientThreshold = static_cast<float>(
+      params.gradientEpsilon * std::max(valueRange, 1e-30) / level.curvatureLength);
   const auto& c = derivatives.component;
+  thread_local CurvatureRow row;
+  std::int64_t xs[CurvatureRow::kMax];
+  for (std::int64_t i = 0; i < b; ++i) xs[i] = std::min(brick.x * stride + i, n.x - 1);
   std::size_t sample = 0;
   for (std::int64_t k = 0; k < b; ++k) {
     const std::int64_t z = std::min(brick.z * stride + k, n.z - 1);
-    for (std::int64_t j = 0; j < b; ++j) {
+    for (std::int64_t j = 0; j < b; ++j, sample += static_cast<std::size_t>(b)) {
       const std::int64_t y = std::min(brick.y * stride + j, n.y - 1);
-      for (std::int64_t i = 0; i < b; ++i, ++sample) {
-        const std::int64_t x = std::min(brick.x * stride + i, n.x - 1);
-        const std::size_t at = derivatives.indexOf(x, y, z);
-        const Vec3d g{c[0][at], c[1][at], c[2][at]};
-        const double hessian[6] = {c[3][at], c[4][at], c[5][at], c[6][at], c[7][at], c[8][at]};
-        const CurvatureSample curvature =
-            isosurfaceCurvature(g, hessian, lengthScale, gradientThreshold, params);
-        const float value = raw.at(x, y, z);
-        out.scalar[sample] = value;
-        out.gradient[sample] = Vec3f{static_cast<float>(g.x), static_cast<float>(g.y),
-                                     static_cast<float>(g.z)};
-        out.k1[sample] = curvature.k1;
-        out.k2[sample] = curvature.k2;
-        out.direction[sample] = curvature.direction1;
-        out.opacity[sample] = static_cast<float>(transfer.opacityAt(value));
+      const std::size_t rowStart = derivatives.indexOf(derivatives.begin.x, y, z);
+      for (std::int64_t i = 0; i < b; ++i) {
+        const std::size_t at = rowStart + static_cast<std::size_t>(xs[i] - derivatives.begin.x);
+        for (int a = 0; a < 3; ++a) row.g[a][i] = c[static_cast<std::size_t>(a)][at];
+        for (int a = 0; a < 6; ++a) row.h[a][i] = c[static_cast<std::size_t>(3 + a)][at];
+      }
+      curvatureOfRow(row, static_cast<int>(b), lengthScale, gradientThreshold,
+                     static_cast<float>(params.umbilicTolerance),
+                     static_cast<float>(params.flatTolerance));
+      for (std::int64_t i = 0; i < b; ++i) {
+        const std::size_t s = sample + static_cast<std::size_t>(i);
+        const float value = raw.at(xs[i], y, z);
+        out.scalar[s] = value;
+        out.gradient[s] = Vec3f{row.g[0][i], row.g[1][i], row.g[2][i]};
+        out.k1[s] = row.k1[i];
+        out.k2[s] = row.k2[i];
+        out.direction[s] = Vec3f{row.d[0][i], row.d[1][i], row.d[2][i]};
+        out.opacity[s] = opacity(value) * (1.0f / 255.0f);
       }
     }
   }

@@ -2,6 +2,7 @@
 // direction of the isosurface through each voxel, and opacity (formats/STORE.md, "Fields").
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -9,6 +10,7 @@
 #include <string>
 
 #include "base/vec.h"
+#include "formats/brick_codec.h"
 #include "formats/store.h"
 #include "formats/transfer_function.h"
 
@@ -55,8 +57,9 @@ struct CurvatureSample {
   float k1 = 0, k2 = 0;  // |k1| >= |k2|
   Vec3f direction1;      // zero when undefined
 };
-CurvatureSample isosurfaceCurvature(Vec3d gradient, const double hessian[6], double lengthScale,
-                                    double gradientThreshold, const FieldParams& params);
+// hessian = {xx, yy, zz, xy, xz, yz}.
+CurvatureSample isosurfaceCurvature(Vec3f gradient, const float hessian[6], float lengthScale,
+                                    float gradientThreshold, const FieldParams& params);
 
 // Gradient and Hessian of the smoothed scalar over a region, one array per component
 // (struct of arrays, x fastest), in world units. Inside the level, derivatives are fourth-order
@@ -82,11 +85,30 @@ struct DerivativeRegion {
 void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d spacing,
                         DerivativeRegion& out);
 
+// Opacity by scalar value, already quantised to the store's 8 bits. For integer stored types
+// it is a table over every value of the type, applied to the value as it will be stored
+// (rounded), so opacity is exactly the transfer function of the stored scalar; for float
+// types it evaluates the transfer function.
+class OpacityLookup {
+ public:
+  OpacityLookup(const TransferFunction& transfer, ScalarType storedType);
+  std::uint8_t operator()(float value) const {
+    if (table_.empty()) return store::quantizeOpacity(static_cast<float>(transfer_->opacityAt(value)));
+    const float clamped = std::clamp(value, lowest_, highest_);
+    return table_[static_cast<std::size_t>(static_cast<std::int64_t>(clamped - lowest_ + 0.5f))];
+  }
+
+ private:
+  const TransferFunction* transfer_;
+  std::vector<std::uint8_t> table_;
+  float lowest_ = 0, highest_ = 0;
+};
+
 // Fills one brick's fields from the region's derivatives and raw scalar (which also gives the
 // opacity). Samples outside the level replicate its border voxels.
 void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
                         Index3 brick, const store::LevelGeometry& level, int brickSize,
-                        const TransferFunction& transfer, double valueRange,
+                        const OpacityLookup& opacity, double valueRange,
                         const FieldParams& params, store::BrickFields& out);
 
 }  // namespace kinvis

@@ -113,7 +113,7 @@ std::pair<std::int64_t, std::int64_t> ownedCoarseRange(std::int64_t firstBrick, 
 struct LevelJob {
   int level = 0;
   const store::StoreMetadata* meta = nullptr;
-  const TransferFunction* transfer = nullptr;
+  const OpacityLookup* opacity = nullptr;
   const FieldParams* fieldParams = nullptr;
   double valueRange = 1;
   std::int64_t tileBricks = 1;
@@ -175,9 +175,7 @@ void computeTile(const LevelJob& job, TileWork& work,
           const float value = raw.at(x, y, z);
           low = std::min(low, value);
           high = std::max(high, value);
-          if (!visible && store::quantizeOpacity(
-                              static_cast<float>(job.transfer->opacityAt(value))) != 0)
-            visible = true;
+          visible = visible || (*job.opacity)(value) != 0;
         }
       }
     }
@@ -201,7 +199,7 @@ void computeTile(const LevelJob& job, TileWork& work,
       const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y,
                          work.tile.firstBrick.z};
       store::BrickFields& fields = scratch.local();
-      computeBrickFields(raw, work.derivatives, brick, level, brickSize, *job.transfer, job.valueRange,
+      computeBrickFields(raw, work.derivatives, brick, level, brickSize, *job.opacity, job.valueRange,
                          *job.fieldParams, fields);
       outcome.encoded = store::encodeBrick(fields, brick, meta, job.level);
     });
@@ -424,6 +422,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   meta.valueMin = valueMin;
   meta.valueMax = valueMax;
   meta.transferFunction = transfer.toJson();
+  const OpacityLookup opacityLookup(transfer, meta.scalarType);
   nlohmann::json parameters = nlohmann::json::parse(options.fields.toJson());
   parameters["downsample"] = "cubic B-spline [1 3 3 1]/8 per axis, coarse voxel j at fine 2j+1/2";
   parameters["tile_bricks"] = tileBricks;
@@ -494,7 +493,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         LevelJob job;
         job.level = level;
         job.meta = &meta;
-        job.transfer = &transfer;
+        job.opacity = &opacityLookup;
         job.fieldParams = &options.fields;
         job.valueRange = valueMax - valueMin;
         job.tileBricks = tileBricks;

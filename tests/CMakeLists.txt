@@ -9,7 +9,7 @@ if(EXISTS ${KINVIS_CGAL_DATA_ARCHIVE} AND NOT EXISTS ${KINVIS_TEST_DATA_DIR}/dat
        PATTERNS data/images data/meshes)
 endif()
 
-add_library(kinvis_test_support STATIC support/test_support.cpp)
+add_library(kinvis_test_support STATIC support/test_support.cpp support/child_process.cpp)
 target_include_directories(kinvis_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(kinvis_test_support PUBLIC kinvis_options kinvis_formats GTest::gtest
                       PRIVATE kinvis_warnings)
@@ -27,8 +27,13 @@ function(kinvis_test_binary folder)
   add_executable(${target} ${sources})
   target_link_libraries(${target} PRIVATE kinvis_test_support ${ARGN} GTest::gtest_main
                         kinvis_warnings)
+  # The app tests run whole preprocessing jobs (memory_test preprocesses 512^3 twice).
+  set(timeout 600)
+  if(folder STREQUAL "app")
+    set(timeout 900)
+  endif()
   gtest_discover_tests(${target} DISCOVERY_MODE PRE_TEST TEST_PREFIX "${folder}."
-                       PROPERTIES TIMEOUT 600)
+                       PROPERTIES TIMEOUT ${timeout})
 endfunction()
 
 kinvis_test_binary(base kinvis_base)

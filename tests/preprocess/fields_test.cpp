@@ -12,10 +12,10 @@ namespace kinvis {
 namespace {
 
 // Gradient and Hessian of f(x) = phi(|x - c|) at x, for phi(r) = -r (a bright ball).
-void ballDerivatives(Vec3d q, Vec3d& g, double h[6]) {
-  const double r = length(q);
-  const Vec3d n = q / r;
-  g = -1.0 * n;
+void ballDerivatives(Vec3f q, Vec3f& g, float h[6]) {
+  const float r = length(q);
+  const Vec3f n = q / r;
+  g = -1.0f * n;
   // H = -(I - n n^T) / r
   h[0] = -(1 - n.x * n.x) / r;
   h[1] = -(1 - n.y * n.y) / r;
@@ -27,9 +27,9 @@ void ballDerivatives(Vec3d q, Vec3d& g, double h[6]) {
 
 TEST(IsosurfaceCurvature, BallIsUmbilicWithCurvatureOneOverRadius) {
   const FieldParams params;
-  for (const Vec3d q : {Vec3d{5, 0, 0}, Vec3d{0, -3, 4}, Vec3d{1, 2, 2}, Vec3d{-7, 1, 0.5}}) {
-    Vec3d g;
-    double h[6];
+  for (const Vec3f q : {Vec3f{5, 0, 0}, Vec3f{0, -3, 4}, Vec3f{1, 2, 2}, Vec3f{-7, 1, 0.5}}) {
+    Vec3f g;
+    float h[6];
     ballDerivatives(q, g, h);
     const CurvatureSample sample = isosurfaceCurvature(g, h, 1.0, 1e-9, params);
     EXPECT_NEAR(sample.k1, 1.0 / length(q), 1e-6);
@@ -41,46 +41,44 @@ TEST(IsosurfaceCurvature, BallIsUmbilicWithCurvatureOneOverRadius) {
 TEST(IsosurfaceCurvature, CylinderFirstDirectionIsCircumferential) {
   // f = -sqrt(x^2 + y^2): level sets are cylinders about z.
   const FieldParams params;
-  for (const Vec3d q : {Vec3d{4, 0, 1}, Vec3d{3, 4, -2}, Vec3d{-1, 2, 0}}) {
-    const double rho = std::hypot(q.x, q.y);
-    const Vec3d n{q.x / rho, q.y / rho, 0};
-    const Vec3d g = -1.0 * n;
-    const double h[6] = {-(1 - n.x * n.x) / rho, -(1 - n.y * n.y) / rho, 0, n.x * n.y / rho, 0, 0};
+  for (const Vec3f q : {Vec3f{4, 0, 1}, Vec3f{3, 4, -2}, Vec3f{-1, 2, 0}}) {
+    const float rho = std::hypot(q.x, q.y);
+    const Vec3f n{q.x / rho, q.y / rho, 0};
+    const Vec3f g = -1.0f * n;
+    const float h[6] = {-(1 - n.x * n.x) / rho, -(1 - n.y * n.y) / rho, 0, n.x * n.y / rho, 0, 0};
     const CurvatureSample sample = isosurfaceCurvature(g, h, 1.0, 1e-9, params);
     EXPECT_NEAR(sample.k1, 1.0 / rho, 1e-6);
     EXPECT_NEAR(sample.k2, 0.0, 1e-6);
-    const Vec3d around{-n.y, n.x, 0};
-    EXPECT_NEAR(std::abs(dot(Vec3d{sample.direction1.x, sample.direction1.y, sample.direction1.z},
-                             around)),
-                1.0, 1e-5);
+    const Vec3f around{-n.y, n.x, 0};
+    EXPECT_NEAR(std::abs(dot(sample.direction1, around)), 1.0, 1e-5);
   }
 }
 
 TEST(IsosurfaceCurvature, SaddleHasOppositeCurvaturesAndLargerMagnitudeFirst) {
   // f = z - (a x^2 - b y^2)/2 at the origin: normal -z... g = (0,0,1), H = diag(-a, b, 0).
   const FieldParams params;
-  const double a = 0.5, b = 0.2;
-  const double h[6] = {-a, b, 0, 0, 0, 0};
-  const CurvatureSample sample = isosurfaceCurvature(Vec3d{0, 0, 1}, h, 1.0, 1e-9, params);
+  const float a = 0.5f, b = 0.2f;
+  const float h[6] = {-a, b, 0, 0, 0, 0};
+  const CurvatureSample sample = isosurfaceCurvature(Vec3f{0, 0, 1}, h, 1.0, 1e-9, params);
   // n = -g = -z; G = -P H P / |g| = diag(a, -b): k1 = a (x direction), k2 = -b.
   EXPECT_NEAR(sample.k1, a, 1e-6);
   EXPECT_NEAR(sample.k2, -b, 1e-6);
   EXPECT_NEAR(std::abs(sample.direction1.x), 1.0, 1e-6);
   // Swap magnitudes: first direction follows the larger |k|.
-  const double swapped[6] = {-b, a, 0, 0, 0, 0};
-  const CurvatureSample other = isosurfaceCurvature(Vec3d{0, 0, 1}, swapped, 1.0, 1e-9, params);
+  const float swapped[6] = {-b, a, 0, 0, 0, 0};
+  const CurvatureSample other = isosurfaceCurvature(Vec3f{0, 0, 1}, swapped, 1.0, 1e-9, params);
   EXPECT_NEAR(other.k1, -a, 1e-6);
   EXPECT_NEAR(std::abs(other.direction1.y), 1.0, 1e-6);
 }
 
 TEST(IsosurfaceCurvature, VanishingGradientAndFlatSurfacesAreFlagged) {
   const FieldParams params;
-  const double h[6] = {1, 2, 3, 0, 0, 0};
-  const CurvatureSample tiny = isosurfaceCurvature(Vec3d{1e-12, 0, 0}, h, 1.0, 1e-6, params);
+  const float h[6] = {1, 2, 3, 0, 0, 0};
+  const CurvatureSample tiny = isosurfaceCurvature(Vec3f{1e-12f, 0, 0}, h, 1.0, 1e-6, params);
   EXPECT_EQ(tiny.k1, 0.0f);
   EXPECT_EQ(tiny.direction1, (Vec3f{0, 0, 0}));
-  const double flat[6] = {0, 0, 0, 0, 0, 0};
-  const CurvatureSample plane = isosurfaceCurvature(Vec3d{0, 0, 1}, flat, 1.0, 1e-6, params);
+  const float flat[6] = {0, 0, 0, 0, 0, 0};
+  const CurvatureSample plane = isosurfaceCurvature(Vec3f{0, 0, 1}, flat, 1.0, 1e-6, params);
   EXPECT_EQ(plane.direction1, (Vec3f{0, 0, 0}));
 }
 
