@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <malloc.h>
 #include <new>
 
 #include <CLI/CLI.hpp>
@@ -192,6 +193,10 @@ int run(int argc, char** argv) {
 
 int main(int argc, char** argv) {
   using kinvis::ExitCode;
+  // Brick buffers of 50-400 KiB are made and freed thousands of times a second; keeping them
+  // on the heap instead of fresh mmaps saves the page faults (about 10 % of preprocessing).
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   try {
     return kinvis::app::run(argc, argv);
   } catch (const kinvis::Error& error) {

@@ -125,6 +125,7 @@ void Progress::report(bool final) {
     case ProgressStyle::kPlain: {
       // A line at most every 10 % (and at the end), so logs stay short.
       if (!final && fraction - lastPlainFraction_ < 0.1) return;
+      if (final && lastPlainFraction_ >= 1.0) return;
       lastPlainFraction_ = fraction;
       std::fprintf(out_, "%s: %.0f%% (%s elapsed, ETA %s)\n", stage_.c_str(), fraction * 100.0,
                    formatDuration(elapsed).c_str(),

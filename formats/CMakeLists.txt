@@ -7,4 +7,5 @@ kinvis_library(kinvis_formats
           nlohmann_json::nlohmann_json)
 target_include_directories(kinvis_formats PRIVATE ${HDF5_INCLUDE_DIRS})
 # The brick codec is on the preprocessing hot path; -O3 lets GCC vectorise its loops.
-set_source_files_properties(brick_codec.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+set_source_files_properties(brick_codec.cpp PROPERTIES COMPILE_OPTIONS
+  "-O3;-fno-math-errno;-fno-trapping-math")

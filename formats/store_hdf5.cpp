@@ -18,6 +18,8 @@ namespace kinvis::store {
 namespace {
 
 constexpr H5Z_filter_t kBloscFilter = 32001;
+// Rows per chunk of the index and empty tables. HDF5 allocates whole chunks, so a level with
+// few bricks gets a chunk of its brick count rather than 4096 rows (256 KiB of index).
 constexpr hsize_t kIndexChunkRows = 4096;
 
 // Owns one HDF5 identifier and closes it with the matching H5*close.
@@ -509,12 +511,14 @@ class Hdf5StoreWriter final : public StoreWriter {
       if (!target.fields[static_cast<int>(field)].valid())
         throw OutputError(std::string("cannot create dataset ") + fieldName(field), path_);
     }
-    target.index = createTable(group.get(), "index", indexRowType().get());
-    target.empty = createTable(group.get(), "empty", emptyRowType().get());
+    const hsize_t chunkRows =
+        std::min<hsize_t>(kIndexChunkRows, static_cast<hsize_t>(geometry.bricks.volume()));
+    target.index = createTable(group.get(), "index", indexRowType().get(), chunkRows);
+    target.empty = createTable(group.get(), "empty", emptyRowType().get(), chunkRows);
   }
 
-  Handle createTable(hid_t group, const char* name, hid_t rowType) {
-    const hsize_t zero = 0, unlimited = H5S_UNLIMITED, chunkRows = kIndexChunkRows;
+  Handle createTable(hid_t group, const char* name, hid_t rowType, hsize_t chunkRows) {
+    const hsize_t zero = 0, unlimited = H5S_UNLIMITED;
     Handle space(H5Screate_simple(1, &zero, &unlimited), H5Sclose);
     Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
     H5Pset_chunk(dcpl.get(), 1, &chunkRows);

@@ -243,15 +243,17 @@ struct CurvatureRow {
 
 void curvatureOfRow(CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
                     float umbilicTolerance, float flatTolerance) {
+  // Bitwise & and | instead of && and ||, and selects between computed values, keep the loop
+  // free of branches so it vectorises.
   for (int i = 0; i < count; ++i) {
     const float gx = row.g[0][i], gy = row.g[1][i], gz = row.g[2][i];
     const float magnitude = std::sqrt(gx * gx + gy * gy + gz * gz);
     const bool valid = magnitude > gradientThreshold;
-    const float inverse = valid ? 1.0f / magnitude : 0.0f;
+    const float inverse = valid ? 1.0f / std::max(magnitude, 1e-30f) : 0.0f;
     const float nx = -gx * inverse, ny = -gy * inverse, nz = -gz * inverse;
     const float ax = std::abs(nx), ay = std::abs(ny), az = std::abs(nz);
-    const bool useX = ax <= ay && ax <= az;
-    const bool useY = !useX && ay <= az;
+    const bool useX = (ax <= ay) & (ax <= az);
+    const bool useY = (!useX) & (ay <= az);
     // u = n x (the axis least aligned with n), normalised; v = n x u.
     float ux = useX ? 0.0f : (useY ? -nz : ny);
     float uy = useX ? nz : (useY ? 0.0f : -nx);
@@ -274,17 +276,17 @@ void curvatureOfRow(CurvatureRow& row, int count, float lengthScale, float gradi
     const float plus = mean + half, minus = mean - half;
     const bool plusFirst = std::abs(plus) >= std::abs(minus);
     const float k1 = plusFirst ? plus : minus, k2 = plusFirst ? minus : plus;
-    const bool undefined = !valid ||
-                           std::abs(k1 - k2) <= umbilicTolerance * (std::abs(k1) + std::abs(k2)) ||
-                           std::abs(k1) * lengthScale < flatTolerance;
-    float ex = g12, ey = k1 - g11;
+    const bool undefined =
+        (!valid) | (std::abs(k1 - k2) <= umbilicTolerance * (std::abs(k1) + std::abs(k2))) |
+        (std::abs(k1) * lengthScale < flatTolerance);
+    const float ex0 = g12, ey0 = k1 - g11;
     const float fx = k1 - g22, fy = g12;
-    const bool useF = fx * fx + fy * fy > ex * ex + ey * ey;
-    ex = useF ? fx : ex;
-    ey = useF ? fy : ey;
+    const bool useF = fx * fx + fy * fy > ex0 * ex0 + ey0 * ey0;
+    const float ex = useF ? fx : ex0, ey = useF ? fy : ey0;
     const float dx = ux * ex + vx * ey, dy = uy * ex + vy * ey, dz = uz * ex + vz * ey;
     const float length2 = dx * dx + dy * dy + dz * dz;
-    const float dInverse = (undefined || !(length2 > 0.0f)) ? 0.0f : 1.0f / std::sqrt(std::max(length2, 1e-30f));
+    const bool zero = undefined | !(length2 > 0.0f);
+    const float dInverse = zero ? 0.0f : 1.0f / std::sqrt(std::max(length2, 1e-30f));
     row.k1[i] = valid ? k1 : 0.0f;
     row.k2[i] = valid ? k2 : 0.0f;
     row.d[0][i] = dx * dInverse;

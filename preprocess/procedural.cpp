@@ -117,13 +117,19 @@ double ProceduralVolume::signedDistance(Vec3d p) const {
 }
 
 double ProceduralVolume::blobField(Vec3d p) const {
+  return blobFieldOf(p, blobs_);
+}
+
+double ProceduralVolume::blobFieldOf(Vec3d p, const std::vector<Blob>& blobs) const {
   double sum = 0;
-  for (const Blob& blob : blobs_) {
+  for (const Blob& blob : blobs) {
     const Vec3d d = p - blob.center;
     const double r2 = dot(d, d);
     const double s2 = blob.sigma * blob.sigma;
     if (r2 < 25.0 * s2) sum += blob.amplitude * std::exp(-0.5 * r2 / s2);
   }
+  // Far from every blob the value is exactly background: skip the noise there.
+  if (sum < 1e-4) return sum;
   const double minExtent = std::min({double(info_.dims.x - 1) * info_.spacing.x,
                                      double(info_.dims.y - 1) * info_.spacing.y,
                                      double(info_.dims.z - 1) * info_.spacing.z});
@@ -134,11 +140,21 @@ double ProceduralVolume::blobField(Vec3d p) const {
   return sum * (1.0 + 0.35 * noise);
 }
 
-double ProceduralVolume::valueAt(Vec3d world) const {
-  if (params_.shape == ProceduralShape::kBlobs) {
-    const double field = blobField(world);
-    return peak_ * 0.5 * (1.0 + std::tanh((field - 0.5) / 0.12));
+double ProceduralVolume::blobValue(double field) const {
+  // The background (field 0) is the common case; its value is computed once.
+  static thread_local double backgroundPeak = -1, background = 0;
+  if (field == 0.0) {
+    if (backgroundPeak != peak_) {
+      backgroundPeak = peak_;
+      background = peak_ * 0.5 * (1.0 + std::tanh(-0.5 / 0.12));
+    }
+    return background;
   }
+  return peak_ * 0.5 * (1.0 + std::tanh((field - 0.5) / 0.12));
+}
+
+double ProceduralVolume::valueAt(Vec3d world) const {
+  if (params_.shape == ProceduralShape::kBlobs) return blobValue(blobField(world));
   return peak_ * 0.5 * (1.0 - std::tanh(signedDistance(world) / edgeWidth_));
 }
 
@@ -149,14 +165,26 @@ float ProceduralVolume::quantize(double value) const {
 
 void ProceduralVolume::read(Index3 begin, Index3 count, float* out) {
   for (int axis = 0; axis < 3; ++axis) KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
+  std::vector<Blob> nearRow;
   for (std::int64_t z = 0; z < count.z; ++z)
-    for (std::int64_t y = 0; y < count.y; ++y)
-      for (std::int64_t x = 0; x < count.x; ++x) {
-        const Vec3d world{info_.origin.x + double(begin.x + x) * info_.spacing.x,
-                          info_.origin.y + double(begin.y + y) * info_.spacing.y,
-                          info_.origin.z + double(begin.z + z) * info_.spacing.z};
-        *out++ = quantize(valueAt(world));
+    for (std::int64_t y = 0; y < count.y; ++y) {
+      const double wy = info_.origin.y + double(begin.y + y) * info_.spacing.y;
+      const double wz = info_.origin.z + double(begin.z + z) * info_.spacing.z;
+      if (params_.shape == ProceduralShape::kBlobs) {
+        // Only blobs within their 5-sigma cut-off of this row can contribute to it.
+        nearRow.clear();
+        for (const Blob& blob : blobs_) {
+          const double dy = wy - blob.center.y, dz = wz - blob.center.z;
+          if (dy * dy + dz * dz < 25.0 * blob.sigma * blob.sigma) nearRow.push_back(blob);
+        }
       }
+      for (std::int64_t x = 0; x < count.x; ++x) {
+        const Vec3d world{info_.origin.x + double(begin.x + x) * info_.spacing.x, wy, wz};
+        *out++ = quantize(params_.shape == ProceduralShape::kBlobs
+                              ? blobValue(blobFieldOf(world, nearRow))
+                              : valueAt(world));
+      }
+    }
 }
 
 AnalyticCurvature ProceduralVolume::analyticCurvature(Vec3d world) const {

@@ -63,6 +63,7 @@ class ProceduralVolume final : public VolumeSource {
  private:
   double signedDistance(Vec3d world) const;
   double blobField(Vec3d world) const;
+  double blobValue(double field) const;
   float quantize(double value) const;
 
   ProceduralParams params_;
@@ -74,6 +75,7 @@ class ProceduralVolume final : public VolumeSource {
     double sigma, amplitude;
   };
   std::vector<Blob> blobs_;
+  double blobFieldOf(Vec3d world, const std::vector<Blob>& blobs) const;
 };
 
 }  // namespace kinvis

@@ -141,7 +141,7 @@ INSTANTIATE_TEST_SUITE_P(
         AnalyticCase{"cylinder_level1", ProceduralShape::kCylinder, {96, 96, 48}, {1, 1, 1}, 1, 0.05, 0.15, 0.01, 1 * kDegree, 1 * kDegree},
         AnalyticCase{"torus_level0", ProceduralShape::kTorus, {120, 120, 60}, {1, 1, 1}, 0, 0.01, 0.02, 0.01, 1 * kDegree, 1 * kDegree},
         AnalyticCase{"torus_level1", ProceduralShape::kTorus, {160, 160, 80}, {1, 1, 1}, 1, 0.03, 0.06, 0.01, 2 * kDegree, 2 * kDegree}),
-    [](const auto& info) { return std::string(info.param.name); });
+    [](const auto& testCase) { return std::string(testCase.param.name); });
 
 TEST(Preprocess, EmptyBricksAreMarkedAndNotStored) {
   ScratchDir dir("empty-bricks");

@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace kinvis::testing {
 
@@ -33,6 +34,11 @@ struct CommandResult {
 };
 // Runs a shell command line and captures its output and exit code.
 CommandResult runCommand(const std::string& commandLine);
+
+// `text` in single quotes for a shell command line.
+std::string shellQuote(const std::string& text);
+// The lines of a command's output that start with "kinvis:": the one-line error messages.
+std::vector<std::string> kinvisMessageLines(const std::string& output);
 
 void writeFile(const std::string& path, const std::string& bytes);
 std::string readFile(const std::string& path);

@@ -1,0 +1,260 @@
+// Bad inputs, bad outputs and bad options, run through the real `kinvis` binary. The contract
+// (STYLE.md practice 5, base/error.h): the documented exit code, exactly one "kinvis: ..." line
+// that names the file and the problem, no crash, and nothing left behind in the output folder.
+#include <gtest/gtest.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "base/error.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::kinvisExecutable;
+using testing::ScratchDir;
+using testing::writeFile;
+
+// Every case gets a scratch folder with in/ (inputs) and out/ (outputs).
+void writeZeros(const fs::path& dir) { writeFile((dir / "in/a.raw").string(), std::string(1000, '\0')); }
+
+std::string floatBytes(const std::vector<float>& values) {
+  std::string bytes(values.size() * sizeof(float), '\0');
+  std::memcpy(bytes.data(), values.data(), bytes.size());
+  return bytes;
+}
+
+// 10^3 floats, all 0.5 except one: voxel (7, 3, 5), (9, 9, 9) or (3, 0, 0).
+void writeWithNan(const fs::path& dir) {
+  std::vector<float> values(1000, 0.5f);
+  values[(5 * 10 + 3) * 10 + 7] = std::numeric_limits<float>::quiet_NaN();
+  writeFile((dir / "in/nan.raw").string(), floatBytes(values));
+}
+void writeWithInf(const fs::path& dir) {
+  std::vector<float> values(1000, 0.5f);
+  values[999] = std::numeric_limits<float>::infinity();
+  writeFile((dir / "in/inf.raw").string(), floatBytes(values));
+}
+void writeWithNegativeInf(const fs::path& dir) {
+  std::vector<float> values(1000, 0.5f);
+  values[3] = -std::numeric_limits<float>::infinity();
+  writeFile((dir / "in/ninf.raw").string(), floatBytes(values));
+}
+// 40^3 floats with a NaN at (38, 37, 36), far from the first tile, for a run that skips the
+// range scan (--range) and so meets the NaN while bricking level 0, with a partial store open.
+void writeLateNan(const fs::path& dir) {
+  std::vector<float> values(40 * 40 * 40);
+  for (std::size_t i = 0; i < values.size(); ++i) values[i] = float(i % 97) / 97.0f;
+  values[(36 * 40 + 37) * 40 + 38] = std::numeric_limits<float>::quiet_NaN();
+  writeFile((dir / "in/late_nan.raw").string(), floatBytes(values));
+}
+
+// A 10^3 float NRRD with attached data, cut 1000 bytes short.
+void writeTruncatedNrrd(const fs::path& dir) {
+  const std::string header =
+      "NRRD0004\ntype: float\ndimension: 3\nsizes: 10 10 10\nencoding: raw\nendian: little\n\n";
+  writeFile((dir / "in/t.nrrd").string(), header + std::string(3000, '\0'));
+}
+
+// An INRIMAGE-4 header for 16^3 floats: 256 bytes, padded with newlines before "##}".
+std::string inrHeader() {
+  std::string header =
+      "#INRIMAGE-4#{\nXDIM=16\nYDIM=16\nZDIM=16\nVDIM=1\nTYPE=float\nPIXSIZE=32 bits\nCPU=decm\n";
+  header.resize(256 - 4, '\n');
+  return header + "##}\n";
+}
+constexpr std::size_t kInrDataBytes = 16 * 16 * 16 * 4;
+
+void writeTruncatedInr(const fs::path& dir) {
+  writeFile((dir / "in/t.inr").string(), inrHeader() + std::string(kInrDataBytes / 2, '\0'));
+}
+void writeInrWithoutEndMarker(const fs::path& dir) {
+  writeFile((dir / "in/h.inr").string(), inrHeader().substr(0, 200));
+}
+// A complete gzip stream whose content, an INR file, lacks half its voxels.
+void writeTruncatedGzipInr(const fs::path& dir) {
+  const std::string content = inrHeader() + std::string(kInrDataBytes / 2, '\0');
+  const std::string path = (dir / "in/t.inr.gz").string();
+  gzFile file = gzopen(path.c_str(), "wb");
+  ASSERT_NE(file, nullptr) << path;
+  ASSERT_EQ(gzwrite(file, content.data(), static_cast<unsigned>(content.size())),
+            static_cast<int>(content.size()));
+  ASSERT_EQ(gzclose(file), Z_OK);
+}
+void writeUnknownFormat(const fs::path& dir) {
+  writeFile((dir / "in/volume.xyz").string(), std::string(1000, '\0'));
+}
+void writeNothing(const fs::path&) {}
+void makeFolderOutput(const fs::path& dir) {
+  writeZeros(dir);
+  fs::create_directories(dir / "in/folder");
+}
+
+struct BadInputCase {
+  const char* name;
+  void (*prepare)(const fs::path& dir);
+  // After "kinvis"; {in} and {out} stand for the case's input and output folders.
+  const char* arguments;
+  ExitCode exitCode;
+  // Substrings of the one "kinvis:" line, with {in} and {out} as in `arguments`.
+  std::vector<const char*> messageParts;
+  // A file (relative to the scratch folder) made before the run that must be unchanged after.
+  const char* preExisting = nullptr;
+  bool unwritableOutput = false;
+};
+void PrintTo(const BadInputCase& c, std::ostream* out) { *out << c.name; }
+
+const std::vector<BadInputCase> kCases = {
+    {"UnknownFormat", writeUnknownFormat, "preprocess {in}/volume.xyz -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/volume.xyz", "unknown volume format"}},
+    {"RawSmallerThanDims", writeZeros, "preprocess {in}/a.raw --dims 10 10 11 --type u8 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/a.raw", "truncated", "1000 bytes", "1100"}},
+    {"RawSmallerThanType", writeZeros, "preprocess {in}/a.raw --dims 10 10 10 --type u16 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/a.raw", "truncated", "1000 bytes", "2000"}},
+    {"RawLargerThanDims", writeZeros, "preprocess {in}/a.raw --dims 10 10 9 --type u8 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/a.raw", "1000 bytes does not match", "900 bytes expected"}},
+    {"DimensionProductOverflows", writeZeros,
+     "preprocess {in}/a.raw --dims 4294967296 4294967296 4294967296 --type u8 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/a.raw", "product of the dimensions overflows"}},
+    {"ZeroDimension", writeZeros, "preprocess {in}/a.raw --dims 0 10 10 --type u8 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/a.raw", "dimension 0 along axis x"}},
+    {"NanVoxel", writeWithNan, "preprocess {in}/nan.raw --dims 10 10 10 --type f32 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/nan.raw", "NaN voxel at (7, 3, 5)"}},
+    {"InfVoxel", writeWithInf, "preprocess {in}/inf.raw --dims 10 10 10 --type f32 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/inf.raw", "infinite voxel at (9, 9, 9)"}},
+    {"NegativeInfVoxel", writeWithNegativeInf,
+     "preprocess {in}/ninf.raw --dims 10 10 10 --type f32 -o {out}/v.kvs", ExitCode::kBadInput,
+     {"{in}/ninf.raw", "infinite voxel at (3, 0, 0)"}},
+    {"NanVoxelMetWhileBricking", writeLateNan,
+     "preprocess {in}/late_nan.raw --dims 40 40 40 --type f32 --range 0 1 -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/late_nan.raw", "NaN voxel at (38, 37, 36)"}},
+    {"TruncatedNrrd", writeTruncatedNrrd, "preprocess {in}/t.nrrd -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/t.nrrd", "truncated"}},
+    {"TruncatedInr", writeTruncatedInr, "preprocess {in}/t.inr -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/t.inr", "truncated"}},
+    {"InrHeaderCutShort", writeInrWithoutEndMarker, "preprocess {in}/h.inr -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/h.inr", "without its \"##}\" end marker"}},
+    {"TruncatedGzipInr", writeTruncatedGzipInr, "preprocess {in}/t.inr.gz -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/t.inr.gz", "truncated"}},
+    {"MissingRawFile", writeNothing,
+     "preprocess {in}/missing.raw --dims 10 10 10 --type u8 -o {out}/v.kvs", ExitCode::kBadInput,
+     {"{in}/missing.raw", "cannot open", "No such file"}},
+    {"MissingNrrdFile", writeNothing, "preprocess {in}/missing.nrrd -o {out}/v.kvs",
+     ExitCode::kBadInput, {"{in}/missing.nrrd", "no such file"}},
+    {"OutputFolderMissing", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/missing/v.kvs", ExitCode::kOutput,
+     {"{out}/missing/v.kvs", "the output folder does not exist"}},
+    {"OutputFolderUnwritable", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs", ExitCode::kOutput,
+     {"{out}/v.kvs", "the output folder is not writable"}, nullptr, true},
+    {"OutputExistsWithoutForce", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs", ExitCode::kOutput,
+     {"{out}/v.kvs", "already exists", "--force"}, "out/v.kvs"},
+    // --force must not remove a folder that stands where the store should go.
+    {"OutputIsAFolderEvenWithForce", makeFolderOutput,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {in}/folder --force", ExitCode::kOutput,
+     {"{in}/folder", "the output is a folder"}, "in/folder/keep.txt"},
+    {"MemoryLimitNotANumber", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs --memory-limit lots",
+     ExitCode::kUsage, {"not a byte size", "'lots'"}},
+    {"MemoryLimitUnknownUnit", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs --memory-limit 12Q",
+     ExitCode::kUsage, {"unknown size unit", "'12Q'"}},
+    {"MemoryLimitZero", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs --memory-limit 0",
+     ExitCode::kUsage, {"out of range", "'0'"}},
+    {"MemoryLimitTooSmall", writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs --memory-limit 1K",
+     ExitCode::kResources, {"{in}/a.raw", "--memory-limit", "too small", "allow at least"}},
+    {"InfoOnANonStore", writeZeros, "info {in}/a.raw", ExitCode::kBadInput,
+     {"{in}/a.raw", "not an HDF5 file"}},
+    {"InfoOnAMissingStore", writeNothing, "info {out}/missing.kvs", ExitCode::kBadInput,
+     {"{out}/missing.kvs", "no such file"}},
+};
+
+std::string substitute(std::string text, const fs::path& dir) {
+  for (const auto& [name, folder] : {std::pair{"{in}", "in"}, std::pair{"{out}", "out"}})
+    for (std::size_t at; (at = text.find(name)) != std::string::npos;)
+      text.replace(at, std::strlen(name), (dir / folder).string());
+  return text;
+}
+
+// Files and folders under `dir`, relative to it.
+std::vector<std::string> entriesUnder(const fs::path& dir) {
+  std::vector<std::string> entries;
+  for (const auto& entry : fs::recursive_directory_iterator(dir))
+    entries.push_back(fs::relative(entry.path(), dir).string());
+  return entries;
+}
+
+class BadInput : public ::testing::TestWithParam<BadInputCase> {};
+
+TEST_P(BadInput, FailsWithItsExitCodeAndOneLineAndLeavesNothing) {
+  const BadInputCase& c = GetParam();
+  const ScratchDir scratch(std::string("bad-input-") + c.name);
+  const fs::path dir = scratch.path();
+  fs::create_directories(dir / "in");
+  fs::create_directories(dir / "out");
+  c.prepare(dir);
+  if (::testing::Test::HasFatalFailure()) return;
+
+  const std::string preExistingContent = "not a kinvis store\n";
+  if (c.preExisting) writeFile((dir / c.preExisting).string(), preExistingContent);
+  if (c.unwritableOutput) {
+    ASSERT_EQ(::chmod((dir / "out").c_str(), 0555), 0);
+    const std::string probe = (dir / "out/probe").string();
+    if (std::FILE* file = std::fopen(probe.c_str(), "w")) {
+      std::fclose(file);
+      fs::remove(probe);
+      ::chmod((dir / "out").c_str(), 0755);
+      GTEST_SKIP() << "permission bits do not stop this process from writing (it runs as root "
+                      "or with CAP_DAC_OVERRIDE), so an unwritable folder cannot be made here";
+    }
+  }
+
+  const std::string command = kinvisExecutable() + " " + substitute(c.arguments, dir);
+  const testing::CommandResult result = testing::runCommand(command);
+  if (c.unwritableOutput) ::chmod((dir / "out").c_str(), 0755);
+  SCOPED_TRACE(command + "\n" + result.output);
+
+  EXPECT_LT(result.exitCode, 128) << "killed by a signal";
+  EXPECT_EQ(result.exitCode, static_cast<int>(c.exitCode));
+  const std::vector<std::string> messages = testing::kinvisMessageLines(result.output);
+  ASSERT_EQ(messages.size(), 1u) << "expected exactly one line starting with \"kinvis:\"";
+  for (const char* part : c.messageParts)
+    EXPECT_NE(messages[0].find(substitute(part, dir)), std::string::npos)
+        << "the message lacks \"" << substitute(part, dir) << "\"";
+
+  if (c.preExisting) {
+    ASSERT_TRUE(fs::is_regular_file(dir / c.preExisting)) << c.preExisting << " was removed";
+    EXPECT_EQ(testing::readFile((dir / c.preExisting).string()), preExistingContent)
+        << c.preExisting << " was changed";
+  }
+  // Nothing is left behind: no store, no .partial, no spool or scratch file.
+  for (const char* folder : {"in", "out"})
+    for (const std::string& entry : entriesUnder(dir / folder)) {
+      const std::string path = std::string(folder) + "/" + entry;
+      if (c.preExisting && (path == c.preExisting || fs::path(c.preExisting).parent_path() == path))
+        continue;
+      EXPECT_EQ(entry.find(".partial"), std::string::npos) << path << " was left behind";
+      EXPECT_FALSE(entry.ends_with(".kvs")) << path << " was left behind";
+      if (std::string(folder) == "out") ADD_FAILURE() << path << " was left in the output folder";
+    }
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, BadInput, ::testing::ValuesIn(kCases),
+                         [](const auto& testCase) { return std::string(testCase.param.name); });
+
+}  // namespace
+}  // namespace kinvis

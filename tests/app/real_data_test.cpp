@@ -1,0 +1,129 @@
+// Real volumes nobody here wrote (CGAL's sample images) through `kinvis preprocess` and
+// `kinvis info`: the store verifies, and it reports the dimensions, spacing, type and value
+// range that the file itself holds, read here independently of kinvis's readers.
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <ostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+using testing::kinvisExecutable;
+using testing::runCommand;
+using testing::shellQuote;
+
+// What an INRIMAGE-4 file says about itself: the KEY=VALUE lines of its 256-byte header and its
+// voxels as doubles. zlib reads plain and gzip files alike.
+struct InrFile {
+  std::map<std::string, std::string> keys;
+  std::vector<double> voxels;
+};
+
+InrFile readInr(const std::string& path) {
+  InrFile inr;
+  gzFile file = gzopen(path.c_str(), "rb");
+  if (!file) return inr;
+  std::string header(256, '\0');
+  gzread(file, header.data(), 256);
+  std::istringstream lines(header);
+  for (std::string line; std::getline(lines, line);)
+    if (const auto equals = line.find('='); equals != std::string::npos)
+      inr.keys[line.substr(0, equals)] = line.substr(equals + 1);
+  const std::int64_t count = std::atoll(inr.keys["XDIM"].c_str()) *
+                             std::atoll(inr.keys["YDIM"].c_str()) *
+                             std::atoll(inr.keys["ZDIM"].c_str());
+  const bool isFloat = inr.keys["TYPE"] == "float";
+  const std::size_t voxelBytes = isFloat ? 4 : 1;  // the two files used here: f32 and u8
+  std::vector<unsigned char> bytes(static_cast<std::size_t>(count) * voxelBytes);
+  const int got = gzread(file, bytes.data(), static_cast<unsigned>(bytes.size()));
+  gzclose(file);
+  if (got != static_cast<int>(bytes.size())) return inr;
+  inr.voxels.resize(static_cast<std::size_t>(count));
+  for (std::size_t i = 0; i < inr.voxels.size(); ++i) {
+    if (isFloat) {
+      float value;
+      std::memcpy(&value, &bytes[i * 4], 4);  // CPU=decm: little endian, as this machine
+      inr.voxels[i] = value;
+    } else {
+      inr.voxels[i] = bytes[i];
+    }
+  }
+  return inr;
+}
+
+struct RealDataCase {
+  const char* name;
+  const char* file;  // in CGAL's data
+  const char* sourceType;
+};
+void PrintTo(const RealDataCase& c, std::ostream* out) { *out << c.file; }
+
+class RealData : public ::testing::TestWithParam<RealDataCase> {};
+
+TEST_P(RealData, PreprocessesVerifiesAndReportsTheFilesGeometry) {
+  const RealDataCase& c = GetParam();
+  const std::string input = testing::cgalDataFile(c.file);
+  if (input.empty())
+    GTEST_SKIP() << c.file << " is not installed (Debian package libcgal-demo)";
+  const InrFile inr = readInr(input);
+  ASSERT_FALSE(inr.voxels.empty()) << "cannot read " << input << " here";
+
+  const testing::ScratchDir dir(std::string("real-data-") + c.name);
+  const std::string store = dir.file("store.kvs");
+  const auto preprocessed =
+      runCommand(kinvisExecutable() + " preprocess " + shellQuote(input) + " -o " +
+                 shellQuote(store) + " --quiet");
+  ASSERT_EQ(preprocessed.exitCode, 0) << preprocessed.output;
+
+  const auto verified = runCommand(kinvisExecutable() + " info --verify " + shellQuote(store));
+  EXPECT_EQ(verified.exitCode, 0) << verified.output;
+  EXPECT_NE(verified.output.find(", 0 bad"), std::string::npos) << verified.output;
+
+  // Only stdout: the JSON object.
+  const auto described =
+      runCommand("(" + kinvisExecutable() + " info --json " + shellQuote(store) + " 2>/dev/null)");
+  ASSERT_EQ(described.exitCode, 0) << described.output;
+  const nlohmann::json info = nlohmann::json::parse(described.output, nullptr, false);
+  ASSERT_FALSE(info.is_discarded()) << "not JSON: " << described.output;
+
+  const std::array<const char*, 3> dimKeys = {"XDIM", "YDIM", "ZDIM"};
+  const std::array<const char*, 3> spacingKeys = {"VX", "VY", "VZ"};
+  for (std::size_t axis = 0; axis < 3; ++axis) {
+    SCOPED_TRACE("axis " + std::to_string(axis));
+    EXPECT_EQ(info.at("dims").at(axis).get<std::int64_t>(),
+              std::atoll(inr.keys.at(dimKeys[axis]).c_str()));
+    EXPECT_EQ(info.at("levels").at(0).at("dims").at(axis).get<std::int64_t>(),
+              std::atoll(inr.keys.at(dimKeys[axis]).c_str()));
+    EXPECT_DOUBLE_EQ(info.at("spacing").at(axis).get<double>(),
+                     std::strtod(inr.keys.at(spacingKeys[axis]).c_str(), nullptr));
+    EXPECT_DOUBLE_EQ(info.at("origin").at(axis).get<double>(), 0.0);
+  }
+  EXPECT_EQ(info.at("source_type").get<std::string>(), c.sourceType);
+  const auto [low, high] = std::minmax_element(inr.voxels.begin(), inr.voxels.end());
+  EXPECT_DOUBLE_EQ(info.at("value_range").at(0).get<double>(), *low);
+  EXPECT_DOUBLE_EQ(info.at("value_range").at(1).get<double>(), *high);
+  EXPECT_GT(info.at("levels").at(0).at("bricks_stored").get<std::int64_t>(), 0)
+      << "the default transfer function shows nothing of " << c.file;
+}
+
+INSTANTIATE_TEST_SUITE_P(Cgal, RealData,
+                         ::testing::Values(RealDataCase{"Skull", "images/skull_2.9.inr", "f32"},
+                                           RealDataCase{"Liver", "images/liver.inr.gz", "u8"}),
+                         [](const auto& testCase) { return std::string(testCase.param.name); });
+
+}  // namespace
+}  // namespace kinvis
