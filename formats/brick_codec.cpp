@@ -15,9 +15,14 @@ namespace kinvis::store {
 
 namespace {
 
-// Rounds half away from zero, as lround does, without the libm call.
+// Rounds half away from zero, exactly as lround does, without the libm call. x - trunc(x) is
+// exact in float for |x| < 2^23, so the comparison with 1/2 is too (adding 0.5f first is not:
+// 0.49999997f + 0.5f rounds up to 1).
 inline std::int32_t roundToInt(float value) {
-  return static_cast<std::int32_t>(value + std::copysign(0.5f, value));
+  const auto truncated = static_cast<std::int32_t>(value);
+  const float fraction = value - static_cast<float>(truncated);
+  return truncated + static_cast<std::int32_t>(fraction >= 0.5f) -
+         static_cast<std::int32_t>(fraction <= -0.5f);
 }
 
 // Batch float -> binary16 with the F16C instructions where the CPU has them.
@@ -99,7 +104,7 @@ bool bloscDecompress(std::span<const unsigned char> compressed, std::size_t expe
 }
 
 std::uint8_t quantizeOpacity(float opacity) {
-  return static_cast<std::uint8_t>(std::clamp(opacity, 0.0f, 1.0f) * 255.0f + 0.5f);
+  return static_cast<std::uint8_t>(roundToInt(std::clamp(opacity, 0.0f, 1.0f) * 255.0f));
 }
 
 bool brickIsEmpty(std::span<const float> opacity) {

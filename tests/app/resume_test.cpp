@@ -1,0 +1,222 @@
+// A real `kinvis preprocess` process interrupted part-way through level 0, by SIGKILL (a crash,
+// the OOM killer, a power cut) and by SIGINT (Ctrl-C): no store appears under the final name,
+// and `--resume` finishes the job into a store whose every brick record equals an uninterrupted
+// run's.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <array>
+#include <chrono>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "formats/store.h"
+#include "tests/support/child_process.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ChildExit;
+using testing::ChildProcess;
+using testing::kinvisExecutable;
+using testing::runCommand;
+using testing::shellQuote;
+
+// Big enough that level 0 takes many tiles (63 of 9 bricks), small enough for a quick test.
+constexpr const char* kSize = "256x256x192";
+const std::vector<std::string> kRawArguments = {"--dims", "256", "256", "192", "--type", "u16"};
+
+// Waits are for output, never fixed sleeps; this only bounds a hung child.
+constexpr auto kPatience = std::chrono::seconds(300);
+
+std::string joined(const std::vector<std::string>& words) {
+  std::string line;
+  for (const std::string& word : words) line += (line.empty() ? "" : " ") + shellQuote(word);
+  return line;
+}
+
+// The JSON events of a --json run's output; other lines ("kinvis: ...") are skipped.
+std::vector<nlohmann::json> jsonEvents(const std::string& output) {
+  std::vector<nlohmann::json> events;
+  std::size_t begin = 0;
+  while (begin < output.size()) {
+    std::size_t end = output.find('\n', begin);
+    if (end == std::string::npos) end = output.size();
+    const nlohmann::json event = nlohmann::json::parse(output.substr(begin, end - begin), nullptr,
+                                                       false);
+    if (event.is_object() && event.contains("event")) events.push_back(event);
+    begin = end + 1;
+  }
+  return events;
+}
+
+std::optional<nlohmann::json> doneEvent(const std::string& output) {
+  for (const nlohmann::json& event : jsonEvents(output))
+    if (event.at("event") == "done") return event;
+  return std::nullopt;
+}
+
+// Every stored brick's key and checksums, and the empty runs, level by level.
+struct StoreRecords {
+  std::vector<std::vector<std::pair<std::uint64_t, std::array<std::uint32_t, store::kFieldCount>>>>
+      bricks;
+  std::vector<std::vector<std::pair<std::uint64_t, std::uint64_t>>> emptyRuns;
+};
+
+StoreRecords recordsOf(const std::string& path) {
+  StoreRecords records;
+  const auto reader = store::StoreReader::open(path);
+  for (std::size_t level = 0; level < reader->metadata().levels.size(); ++level) {
+    const int l = static_cast<int>(level);
+    records.bricks.emplace_back();
+    for (const store::BrickRecord& record : reader->readIndex(l, 0, reader->indexRows(l)))
+      records.bricks.back().emplace_back(record.key, record.crc32);
+    records.emptyRuns.emplace_back();
+    for (const store::EmptyRun& run : reader->readEmptyRuns(l))
+      records.emptyRuns.back().emplace_back(run.firstKey, run.count);
+  }
+  return records;
+}
+
+// Empty runs may be split differently by where a run stopped; compare the empty keys they cover.
+std::vector<std::uint64_t> emptyKeys(const std::vector<std::pair<std::uint64_t, std::uint64_t>>& runs) {
+  std::vector<std::uint64_t> keys;
+  for (const auto& [first, count] : runs)
+    for (std::uint64_t key = first; key < first + count; ++key) keys.push_back(key);
+  return keys;
+}
+
+class Resume : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = std::make_unique<testing::ScratchDir>("resume");
+    raw_ = dir_->file("blobs.raw");
+    const auto generated = runCommand(kinvisExecutable() + " generate --shape blobs --size " +
+                                      kSize + " --type u16 -q -o " + shellQuote(raw_));
+    ASSERT_EQ(generated.exitCode, 0) << generated.output;
+    reference_ = dir_->file("reference.kvs");
+    const auto reference = runCommand(preprocessLine(reference_, {"-q"}));
+    ASSERT_EQ(reference.exitCode, 0) << reference.output;
+  }
+  static void TearDownTestSuite() { dir_.reset(); }
+  void SetUp() override {
+    ASSERT_TRUE(fs::exists(reference_)) << "the uninterrupted reference run failed";
+  }
+
+  static std::vector<std::string> preprocessArguments(const std::string& output,
+                                                      const std::vector<std::string>& extra) {
+    std::vector<std::string> arguments = {kinvisExecutable(), "preprocess", raw_};
+    arguments.insert(arguments.end(), kRawArguments.begin(), kRawArguments.end());
+    arguments.insert(arguments.end(), {"-o", output});
+    arguments.insert(arguments.end(), extra.begin(), extra.end());
+    return arguments;
+  }
+  static std::string preprocessLine(const std::string& output,
+                                    const std::vector<std::string>& extra) {
+    return joined(preprocessArguments(output, extra));
+  }
+
+  // Runs `kinvis preprocess --json` into `store` and sends `signal` as soon as it reports
+  // progress in level 0 (after its first committed tile); returns how it ended.
+  static ChildExit interruptInLevelZero(const std::string& store, int signal) {
+    ChildProcess child(preprocessArguments(store, {"--json"}));
+    const auto deadline = std::chrono::steady_clock::now() + kPatience;
+    bool signalled = false;
+    while (const auto line = child.readLine(deadline)) {
+      const nlohmann::json event = nlohmann::json::parse(*line, nullptr, false);
+      if (event.is_object() && event.value("event", "") == "progress" &&
+          event.value("stage", "") == "level 0" && event.value("done", 0) > 0) {
+        child.sendSignal(signal);
+        signalled = true;
+        break;
+      }
+    }
+    const ChildExit exit = child.wait();
+    EXPECT_TRUE(signalled) << "no level 0 progress came before the output ended:\n"
+                           << child.output();
+    lastOutput_ = child.output();
+    return exit;
+  }
+
+  // Resumes into `store` and checks the finished store against the uninterrupted one.
+  static void resumeAndCompare(const std::string& store) {
+    const auto resumed = runCommand(preprocessLine(store, {"--resume", "--json"}));
+    ASSERT_EQ(resumed.exitCode, 0) << resumed.output;
+    const auto done = doneEvent(resumed.output);
+    ASSERT_TRUE(done) << "no \"done\" event:\n" << resumed.output;
+    EXPECT_GT(done->at("tiles_resumed").get<std::int64_t>(), 0)
+        << "the resumed run started over instead of keeping the committed tiles";
+    EXPECT_FALSE(fs::exists(store + ".partial")) << "the partial store was not moved into place";
+
+    const auto verified = runCommand(kinvisExecutable() + " info --verify " + shellQuote(store));
+    EXPECT_EQ(verified.exitCode, 0) << verified.output;
+
+    const StoreRecords expected = recordsOf(reference_);
+    const StoreRecords actual = recordsOf(store);
+    ASSERT_EQ(actual.bricks.size(), expected.bricks.size()) << "level count";
+    for (std::size_t level = 0; level < expected.bricks.size(); ++level) {
+      SCOPED_TRACE("level " + std::to_string(level));
+      ASSERT_EQ(actual.bricks[level].size(), expected.bricks[level].size()) << "stored bricks";
+      for (std::size_t row = 0; row < expected.bricks[level].size(); ++row) {
+        EXPECT_EQ(actual.bricks[level][row].first, expected.bricks[level][row].first)
+            << "key of index row " << row;
+        EXPECT_EQ(actual.bricks[level][row].second, expected.bricks[level][row].second)
+            << "crc32 of brick " << expected.bricks[level][row].first;
+      }
+      EXPECT_EQ(emptyKeys(actual.emptyRuns[level]), emptyKeys(expected.emptyRuns[level]));
+    }
+  }
+
+  static std::unique_ptr<testing::ScratchDir> dir_;
+  static std::string raw_, reference_, lastOutput_;
+};
+std::unique_ptr<testing::ScratchDir> Resume::dir_;
+std::string Resume::raw_, Resume::reference_, Resume::lastOutput_;
+
+TEST_F(Resume, AfterSigkillNoStoreExistsAndResumeEqualsAnUninterruptedRun) {
+  const std::string store = dir_->file("killed.kvs");
+  const ChildExit exit = interruptInLevelZero(store, SIGKILL);
+  ASSERT_EQ(exit.signal, SIGKILL) << "exit code " << exit.exitCode
+                                  << ": it finished before the kill; use a larger volume\n"
+                                  << lastOutput_;
+
+  EXPECT_FALSE(fs::exists(store)) << "a killed run left a file under the final name";
+  EXPECT_TRUE(fs::exists(store + ".partial")) << "nothing was kept to resume from";
+  const auto info = runCommand(kinvisExecutable() + " info " + shellQuote(store));
+  EXPECT_EQ(info.exitCode, 3) << info.output;
+  EXPECT_EQ(testing::kinvisMessageLines(info.output).size(), 1u) << info.output;
+
+  resumeAndCompare(store);
+}
+
+TEST_F(Resume, SigintExits130WithOneLineKeepsThePartialStoreAndResumes) {
+  const std::string store = dir_->file("interrupted.kvs");
+  const ChildExit exit = interruptInLevelZero(store, SIGINT);
+  EXPECT_EQ(exit.signal, 0) << "SIGINT should be handled, not fatal";
+  EXPECT_EQ(exit.exitCode, 130) << lastOutput_;
+  const std::vector<std::string> messages = testing::kinvisMessageLines(lastOutput_);
+  ASSERT_EQ(messages.size(), 1u) << lastOutput_;
+  EXPECT_NE(messages[0].find("cancelled"), std::string::npos) << messages[0];
+  bool toldToResume = false;
+  for (const nlohmann::json& event : jsonEvents(lastOutput_))
+    if (event.at("event") == "message" &&
+        event.value("text", "").find("--resume") != std::string::npos)
+      toldToResume = true;
+  EXPECT_TRUE(toldToResume) << "no message says how to continue:\n" << lastOutput_;
+  EXPECT_FALSE(doneEvent(lastOutput_)) << "an interrupted run reported \"done\"";
+
+  EXPECT_FALSE(fs::exists(store)) << "an interrupted run left a file under the final name";
+  ASSERT_TRUE(fs::exists(store + ".partial")) << "the partial store was not kept";
+
+  resumeAndCompare(store);
+}
+
+}  // namespace
+}  // namespace kinvis
