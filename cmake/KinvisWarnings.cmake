@@ -11,6 +11,8 @@ endif()
 # kinvis_options: language level and sanitizers for kinvis's own targets.
 add_library(kinvis_options INTERFACE)
 target_compile_features(kinvis_options INTERFACE cxx_std_20)
+# No fused multiply-adds behind our back: stores must be bit-identical on every x86-64 CPU.
+target_compile_options(kinvis_options INTERFACE -ffp-contract=off)
 target_compile_definitions(kinvis_options INTERFACE KINVIS_VERSION_STRING="${PROJECT_VERSION}")
 if(KINVIS_SANITIZE)
   string(REPLACE ";" "," _kinvis_sanitizers "${KINVIS_SANITIZE}")

@@ -227,8 +227,11 @@ OpacityLookup::OpacityLookup(const TransferFunction& transfer, ScalarType stored
   lowest_ = static_cast<float>(lowest);
   highest_ = static_cast<float>(highest);
   table_.resize(static_cast<std::size_t>(highest - lowest + 1));
-  for (std::size_t i = 0; i < table_.size(); ++i)
+  visibleBefore_.assign(table_.size() + 1, 0);
+  for (std::size_t i = 0; i < table_.size(); ++i) {
     table_[i] = store::quantizeOpacity(static_cast<float>(transfer.opacityAt(lowest + double(i))));
+    visibleBefore_[i + 1] = visibleBefore_[i] + (table_[i] != 0 ? 1 : 0);
+  }
 }
 
 namespace {
@@ -241,8 +244,11 @@ struct CurvatureRow {
   float k1[kMax], k2[kMax], d[3][kMax];
 };
 
-void curvatureOfRow(CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
-                    float umbilicTolerance, float flatTolerance) {
+// Cloned for AVX2 (8 lanes) and the x86-64 baseline (SSE2, 4 lanes), picked at load time. No
+// FMA: contraction would make results depend on the CPU.
+__attribute__((target_clones("avx2", "default"))) void curvatureOfRow(
+    CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
+    float umbilicTolerance, float flatTolerance) {
   // Bitwise & and | instead of && and ||, and selects between computed values, keep the loop
   // free of branches so it vectorises.
   for (int i = 0; i < count; ++i) {

@@ -97,10 +97,21 @@ class OpacityLookup {
     const float clamped = std::clamp(value, lowest_, highest_);
     return table_[static_cast<std::size_t>(static_cast<std::int64_t>(clamped - lowest_ + 0.5f))];
   }
+  // False only when no value in [low, high] has non-zero opacity (exact for integer types, whose
+  // table keeps a running count of visible values; always true for float types).
+  bool mayBeVisible(float low, float high) const {
+    if (table_.empty()) return true;
+    const auto index = [&](float v) {
+      return static_cast<std::size_t>(static_cast<std::int64_t>(std::clamp(v, lowest_, highest_) - lowest_ + 0.5f));
+    };
+    const std::size_t first = index(low), last = index(high);
+    return visibleBefore_[last + 1] - visibleBefore_[first] > 0;
+  }
 
  private:
   const TransferFunction* transfer_;
   std::vector<std::uint8_t> table_;
+  std::vector<std::uint32_t> visibleBefore_;  // visible values below each table index
   float lowest_ = 0, highest_ = 0;
 };
 

@@ -164,18 +164,35 @@ void computeTile(const LevelJob& job, TileWork& work,
   tbb::parallel_for(std::int64_t(0), work.tile.brickCount, [&](std::int64_t i) {
     const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y, work.tile.firstBrick.z};
     BrickOutcome& outcome = work.bricks[static_cast<std::size_t>(i)];
+    // Samples past the level's end replicate its last voxel, so each row's unclamped voxels
+    // give the same minimum, maximum and visibility.
+    const std::int64_t x0 = brick.x * stride;
+    const std::int64_t rowLength = std::min<std::int64_t>(brickSize, level.dims.x - x0);
     float low = std::numeric_limits<float>::infinity(), high = -low;
-    bool visible = false;
     for (std::int64_t k = 0; k < brickSize; ++k) {
       const std::int64_t z = std::min(brick.z * stride + k, level.dims.z - 1);
       for (std::int64_t j = 0; j < brickSize; ++j) {
         const std::int64_t y = std::min(brick.y * stride + j, level.dims.y - 1);
-        for (std::int64_t s = 0; s < brickSize; ++s) {
-          const std::int64_t x = std::min(brick.x * stride + s, level.dims.x - 1);
-          const float value = raw.at(x, y, z);
-          low = std::min(low, value);
-          high = std::max(high, value);
-          visible = visible || (*job.opacity)(value) != 0;
+        const float* row = &raw.values[static_cast<std::size_t>(
+            ((z - raw.begin.z) * raw.dims.y + (y - raw.begin.y)) * raw.dims.x + (x0 - raw.begin.x))];
+        for (std::int64_t s = 0; s < rowLength; ++s) {
+          low = row[s] < low ? row[s] : low;
+          high = row[s] > high ? row[s] : high;
+        }
+      }
+    }
+    // No visible value in [low, high] settles it at once; otherwise look for a visible sample.
+    bool visible = false;
+    if (job.opacity->mayBeVisible(low, high)) {
+      for (std::int64_t k = 0; k < brickSize && !visible; ++k) {
+        const std::int64_t z = std::min(brick.z * stride + k, level.dims.z - 1);
+        for (std::int64_t j = 0; j < brickSize && !visible; ++j) {
+          const std::int64_t y = std::min(brick.y * stride + j, level.dims.y - 1);
+          for (std::int64_t s = 0; s < rowLength; ++s)
+            if ((*job.opacity)(raw.at(x0 + s, y, z)) != 0) {
+              visible = true;
+              break;
+            }
         }
       }
     }

@@ -61,7 +61,8 @@ Vec3f randomUnit(std::mt19937& rng) {
 }
 
 // Encodes and decodes every field; fails the test if any field does not decode.
-BrickFields roundTrip(const BrickFields& fields, const StoreMetadata& meta, EncodedBrick* out = nullptr) {
+BrickFields roundTrip(const BrickFields& fields, const StoreMetadata& meta,
+                      EncodedBrick* out = nullptr) {
   const EncodedBrick encoded = encodeBrick(fields, {0, 0, 0}, meta, 0);
   BrickFields decoded;
   for (Field field : kAllFields)
@@ -81,10 +82,8 @@ struct ScalarCase {
   double lowest, highest;  // the stored type's range
 };
 const ScalarCase kScalarCases[] = {
-    {"u8", ScalarType::kU8, 0, 255},
-    {"i8", ScalarType::kI8, -128, 127},
-    {"u16", ScalarType::kU16, 0, 65535},
-    {"i16", ScalarType::kI16, -32768, 32767},
+    {"u8", ScalarType::kU8, 0, 255},        {"i8", ScalarType::kI8, -128, 127},
+    {"u16", ScalarType::kU16, 0, 65535},    {"i16", ScalarType::kI16, -32768, 32767},
     {"f32", ScalarType::kF32, -1e30, 1e30},
 };
 
@@ -148,26 +147,48 @@ TEST_P(BrickCodecScalar, ClampsToTheTypeAndRoundsHalfAwayFromZero) {
   EXPECT_EQ(decoded.scalar[6], c.highest >= 101 ? 101.0f : static_cast<float>(c.highest));
 }
 
-// The documented bound |stored - value| <= 0.5 also holds for the float just below 1/2, where
-// value + 0.5f rounds up to 1 in float arithmetic. Disabled: kinvis 0.1.0's codec stores 1.
-TEST_P(BrickCodecScalar, DISABLED_RoundsTheFloatJustBelowOneHalfDown) {
+// The documented bound |stored - value| <= 0.5 also holds next to one half, where rounding by
+// value + 0.5f would not (0.49999997f + 0.5f is 1 in float arithmetic); the same rounding
+// serves gradient, direction and opacity.
+TEST_P(BrickCodecScalar, RoundsTheFloatsNextToOneHalfCorrectly) {
   const ScalarCase& c = GetParam();
   if (c.type == ScalarType::kF32) GTEST_SKIP() << "f32 stores every float as it is";
   const StoreMetadata meta = oneBrickStore(8, c.type);
   BrickFields fields = zeroFields(samplesOf(meta));
   fields.scalar[0] = std::nextafter(0.5f, 0.0f);
+  fields.scalar[1] = std::nextafter(0.5f, 1.0f);
+  fields.scalar[2] = std::nextafter(1.5f, 0.0f);
+  fields.scalar[3] = -std::nextafter(0.5f, 0.0f);
   const BrickFields decoded = roundTrip(fields, meta);
   EXPECT_EQ(decoded.scalar[0], 0.0f);
+  EXPECT_EQ(decoded.scalar[1], 1.0f);
+  EXPECT_EQ(decoded.scalar[2], 1.0f);
+  EXPECT_EQ(decoded.scalar[3], 0.0f);
+}
+
+TEST(BrickCodecOpacity, RoundsTheFloatJustBelowOneHalfStepDown) {
+  // An opacity whose float product with 255 is the float just below 1/2 must store 0.
+  const float belowHalf = std::nextafter(0.5f, 0.0f);
+  float opacity = 0.5f / 255.0f;
+  for (int step = 0; step < 64 && opacity * 255.0f != belowHalf; ++step)
+    opacity = std::nextafter(opacity, opacity * 255.0f > belowHalf ? 0.0f : 1.0f);
+  ASSERT_EQ(opacity * 255.0f, belowHalf);
+  EXPECT_EQ(quantizeOpacity(opacity), 0);
+  EXPECT_EQ(quantizeOpacity(std::nextafter(opacity, 1.0f) + 1e-9f), 1);
 }
 
 INSTANTIATE_TEST_SUITE_P(Types, BrickCodecScalar, ::testing::ValuesIn(kScalarCases),
-                         [](const ::testing::TestParamInfo<ScalarCase>& test) { return std::string(test.param.name); });
+                         [](const ::testing::TestParamInfo<ScalarCase>& test) {
+                           return std::string(test.param.name);
+                         });
 
 // --- gradient -----------------------------------------------------------------------------
 
 // STORE.md: |g' - g| <= gradient_scale * (1/65534 + 2^-22) per component; the 2^-22 is float32
 // arithmetic in the quantiser and the decoder, measured at up to 1 % of the 1/65534 term.
-double gradientBound(float gradientScale) { return gradientScale * (1.0 / 65534 + std::ldexp(1.0, -22)); }
+double gradientBound(float gradientScale) {
+  return gradientScale * (1.0 / 65534 + std::ldexp(1.0, -22));
+}
 
 class BrickCodecGradient : public ::testing::TestWithParam<float> {};
 
@@ -189,7 +210,8 @@ TEST_P(BrickCodecGradient, RandomRoundTripsWithinTheStatedBound) {
   double worst = 0;
   for (std::size_t i = 0; i < count; ++i)
     for (int axis = 0; axis < 3; ++axis)
-      worst = std::max(worst, std::abs(double(decoded.gradient[i][axis]) - fields.gradient[i][axis]));
+      worst =
+          std::max(worst, std::abs(double(decoded.gradient[i][axis]) - fields.gradient[i][axis]));
   EXPECT_LE(worst, bound);
   // The bound is tight: random data comes within 1 % of the quantisation step's half.
   EXPECT_GT(worst, 0.99 * expectedScale / 65534);
@@ -211,7 +233,8 @@ TEST(BrickCodecGradient, AnalyticFieldAndZeroGradient) {
   EXPECT_EQ(encoded.record.gradientScale, 14.0f);
   for (std::size_t i = 0; i < count; ++i)
     for (int axis = 0; axis < 3; ++axis)
-      ASSERT_LE(std::abs(decoded.gradient[i][axis] - fields.gradient[i][axis]), gradientBound(14.0f));
+      ASSERT_LE(std::abs(decoded.gradient[i][axis] - fields.gradient[i][axis]),
+                gradientBound(14.0f));
   // The largest component is stored as +-32767 and so comes back (almost) exactly.
   EXPECT_NEAR(decoded.gradient[7].x, 14.0f, 14.0f * std::ldexp(1.0f, -23));
 
@@ -228,7 +251,8 @@ TEST(BrickCodecGradient, AnalyticFieldAndZeroGradient) {
 // <= 2^-11 (+ 2^-22 float32 arithmetic) where |k L| >= 2^-14, absolute error <= 2^-25 / L
 // below that (float16's subnormals), and |k L| is clamped to 1000.
 double curvatureBound(double k, double length) {
-  return (std::ldexp(1.0, -11) + std::ldexp(1.0, -22)) * std::abs(k) + std::ldexp(1.0, -25) / length;
+  return (std::ldexp(1.0, -11) + std::ldexp(1.0, -22)) * std::abs(k) +
+         std::ldexp(1.0, -25) / length;
 }
 
 class BrickCodecCurvature : public ::testing::TestWithParam<double> {};
@@ -469,7 +493,9 @@ class BrickCodecDamage : public ::testing::Test {
     BrickFields out;
     return decodeField(field, chunk, encoded_.record, meta_, 0, out);
   }
-  const std::vector<unsigned char>& chunk(Field field) { return encoded_.chunks[static_cast<int>(field)]; }
+  const std::vector<unsigned char>& chunk(Field field) {
+    return encoded_.chunks[static_cast<int>(field)];
+  }
 
   StoreMetadata meta_ = oneBrickStore(8, ScalarType::kU8);
   EncodedBrick encoded_;
@@ -493,7 +519,8 @@ TEST_F(BrickCodecDamage, GarbageIsCorrupt) {
   std::uniform_int_distribution<int> byte(0, 255);
   std::vector<unsigned char> garbage(chunk(Field::kScalar).size());
   for (auto& b : garbage) b = static_cast<unsigned char>(byte(rng));
-  for (Field field : kAllFields) EXPECT_EQ(decode(field, garbage), ChunkStatus::kCorrupt) << fieldName(field);
+  for (Field field : kAllFields)
+    EXPECT_EQ(decode(field, garbage), ChunkStatus::kCorrupt) << fieldName(field);
   // A valid header with a body of zeros that is too short for the sizes it claims.
   auto hollow = chunk(Field::kGradient);
   hollow.resize(hollow.size() + 7, 0);
@@ -527,21 +554,21 @@ const HalfCase kHalfCases[] = {
     {1.0f, 0x3C00},
     {-2.0f, 0xC000},
     {0.5f, 0x3800},
-    {65504.0f, 0x7BFF},                                  // largest finite
-    {65519.0f, 0x7BFF},                                  // below the tie: rounds down
-    {65520.0f, 0x7C00},                                  // the tie rounds to even: infinity
+    {65504.0f, 0x7BFF},  // largest finite
+    {65519.0f, 0x7BFF},  // below the tie: rounds down
+    {65520.0f, 0x7C00},  // the tie rounds to even: infinity
     {std::numeric_limits<float>::infinity(), 0x7C00},
     {-std::numeric_limits<float>::infinity(), 0xFC00},
-    {0x1p-14f, 0x0400},                                  // smallest normal
-    {0x1p-24f, 0x0001},                                  // smallest subnormal
-    {0x3FFp-24f, 0x03FF},                                // largest subnormal
+    {0x1p-14f, 0x0400},    // smallest normal
+    {0x1p-24f, 0x0001},    // smallest subnormal
+    {0x3FFp-24f, 0x03FF},  // largest subnormal
     {-0x1p-24f, 0x8001},
-    {0x1p-25f, 0x0000},                                  // tie between 0 and 2^-24: even
-    {0x1.8p-24f, 0x0002},                                // tie between 1 and 2 ulps: even
-    {0x1.000002p-25f, 0x0001},                           // just above the tie
-    {1.0f + 0x1p-11f, 0x3C00},                           // tie between 0x3C00 and 0x3C01
-    {1.0f + 0x3p-11f, 0x3C02},                           // tie between 0x3C01 and 0x3C02
-    {1.0f + 0x1p-11f + 0x1p-20f, 0x3C01},                // just above a tie
+    {0x1p-25f, 0x0000},                    // tie between 0 and 2^-24: even
+    {0x1.8p-24f, 0x0002},                  // tie between 1 and 2 ulps: even
+    {0x1.000002p-25f, 0x0001},             // just above the tie
+    {1.0f + 0x1p-11f, 0x3C00},             // tie between 0x3C00 and 0x3C01
+    {1.0f + 0x3p-11f, 0x3C02},             // tie between 0x3C01 and 0x3C02
+    {1.0f + 0x1p-11f + 0x1p-20f, 0x3C01},  // just above a tie
     {1000.0f, 0x63D0},
 };
 

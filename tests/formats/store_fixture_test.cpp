@@ -157,20 +157,62 @@ struct SampleCase {
 };
 const SampleCase kSamples[] = {
     // On the torus's outer equator: k1 ~ 1/r (tube), k2 ~ 1/(R + r), k1's direction along z.
-    {0, {1, 1, 0}, {29, 19, 11}, 132, {-38.075413f, 2.0807655f, 7.160004f}, 0.3713379f,
-     0.10668945f, {23, -2, 125}, 24},
-    {0, {1, 1, 0}, {26, 19, 11}, 205, {8.345474f, -0.75020796f, 12.249859f}, 1.65625f,
-     -0.10003662f, {105, -8, -72}, 167},
+    {0,
+     {1, 1, 0},
+     {29, 19, 11},
+     132,
+     {-38.075413f, 2.0807655f, 7.160004f},
+     0.3713379f,
+     0.10668945f,
+     {23, -2, 125},
+     24},
+    {0,
+     {1, 1, 0},
+     {26, 19, 11},
+     205,
+     {8.345474f, -0.75020796f, 12.249859f},
+     1.65625f,
+     -0.10003662f,
+     {105, -8, -72},
+     167},
     // The same point mirrored in x = y: the fields mirror too.
-    {0, {1, 1, 0}, {19, 26, 11}, 205, {-0.75020796f, 8.345474f, 12.249859f}, 1.65625f,
-     -0.10003662f, {8, -105, 72}, 167},
-    {0, {1, 1, 0}, {24, 24, 13}, 175, {7.0821524f, 7.0821524f, -30.74909f}, 0.6298828f,
-     -0.0435791f, {85, 85, 39}, 108},
+    {0,
+     {1, 1, 0},
+     {19, 26, 11},
+     205,
+     {-0.75020796f, 8.345474f, 12.249859f},
+     1.65625f,
+     -0.10003662f,
+     {8, -105, 72},
+     167},
+    {0,
+     {1, 1, 0},
+     {24, 24, 13},
+     175,
+     {7.0821524f, 7.0821524f, -30.74909f},
+     0.6298828f,
+     -0.0435791f,
+     {85, 85, 39},
+     108},
     // Level 1 (spacing 2, curvature length 2): k = stored half / 2.
-    {1, {0, 0, 0}, {13, 9, 5}, 178, {-4.6635756f, 0.8278583f, 12.327042f}, 0.92089844f,
-     0.05718994f, {117, -17, 46}, 114},
-    {1, {0, 0, 0}, {5, 5, 5}, 29, {10.788452f, 10.788452f, 2.4477198f}, 0.16259766f,
-     0.0748291f, {14, 14, -125}, 0},
+    {1,
+     {0, 0, 0},
+     {13, 9, 5},
+     178,
+     {-4.6635756f, 0.8278583f, 12.327042f},
+     0.92089844f,
+     0.05718994f,
+     {117, -17, 46},
+     114},
+    {1,
+     {0, 0, 0},
+     {5, 5, 5},
+     29,
+     {10.788452f, 10.788452f, 2.4477198f},
+     0.16259766f,
+     0.0748291f,
+     {14, 14, -125},
+     0},
 };
 
 TEST_F(StoreFixture, DecodedValues) {
@@ -183,7 +225,8 @@ TEST_F(StoreFixture, DecodedValues) {
                        c.voxel.z - c.brick.z * (b - 1)};
     const std::size_t s = sampleIndex(local, b);
     EXPECT_EQ(fields.scalar[s], c.scalar);
-    for (int axis = 0; axis < 3; ++axis) EXPECT_FLOAT_EQ(fields.gradient[s][axis], c.gradient[axis]);
+    for (int axis = 0; axis < 3; ++axis)
+      EXPECT_FLOAT_EQ(fields.gradient[s][axis], c.gradient[axis]);
     EXPECT_FLOAT_EQ(fields.k1[s], c.k1);
     EXPECT_FLOAT_EQ(fields.k2[s], c.k2);
     for (int axis = 0; axis < 3; ++axis)
@@ -201,8 +244,9 @@ TEST_F(StoreFixture, OpacityIsTheTransferFunctionOfTheScalar) {
       BrickFields fields;
       ASSERT_EQ(reader_->readBrick(level, record, fields), ChunkStatus::kOk);
       for (std::size_t s = 0; s < fields.scalar.size(); ++s)
-        ASSERT_EQ(fields.opacity[s],
-                  quantizeOpacity(static_cast<float>(transfer.opacityAt(fields.scalar[s]))) / 255.0f)
+        ASSERT_EQ(
+            fields.opacity[s],
+            quantizeOpacity(static_cast<float>(transfer.opacityAt(fields.scalar[s]))) / 255.0f)
             << "level " << level << " key " << record.key << " sample " << s;
     }
 }
@@ -213,7 +257,8 @@ TEST_F(StoreFixture, CoarseScalarIsTheDownsampledFineScalar) {
   const int b = reader_->metadata().brickSize, stride = b - 1;
   // Level-0 bricks 0, 1, 3, 4 cover fine voxels x, y in [0, 30], z in [0, 15].
   std::vector<float> fine(31 * 31 * 16, NAN);
-  for (const Index3 brickCoord : {Index3{0, 0, 0}, Index3{1, 0, 0}, Index3{0, 1, 0}, Index3{1, 1, 0}}) {
+  for (const Index3 brickCoord :
+       {Index3{0, 0, 0}, Index3{1, 0, 0}, Index3{0, 1, 0}, Index3{1, 1, 0}}) {
     const BrickFields fields = brick(0, brickCoord);
     for (int z = 0; z < b; ++z)
       for (int y = 0; y < b; ++y)
@@ -237,7 +282,8 @@ TEST_F(StoreFixture, CoarseScalarIsTheDownsampledFineScalar) {
                                                    2 * x - 1 + a)];
         ties += sum - std::floor(sum) == 0.5;
         // kinvis 0.1.0 rounded half up (away from zero) when it wrote the fixture.
-        ASSERT_EQ(coarse.scalar[sampleIndex({x, y, z}, b)], static_cast<float>(std::floor(sum + 0.5)))
+        ASSERT_EQ(coarse.scalar[sampleIndex({x, y, z}, b)],
+                  static_cast<float>(std::floor(sum + 0.5)))
             << x << " " << y << " " << z << ": " << sum;
         ++checked;
       }
@@ -254,8 +300,10 @@ TEST_F(StoreFixture, NeighboursShareAPlane) {
     Index3 low, high;
     int axis;
   };
-  const Pair pairs[] = {{{0, 0, 0}, {1, 0, 0}, 0}, {{0, 1, 0}, {1, 1, 0}, 0},
-                        {{0, 0, 0}, {0, 1, 0}, 1}, {{1, 0, 0}, {1, 1, 0}, 1}};
+  const Pair pairs[] = {{{0, 0, 0}, {1, 0, 0}, 0},
+                        {{0, 1, 0}, {1, 1, 0}, 0},
+                        {{0, 0, 0}, {0, 1, 0}, 1},
+                        {{1, 0, 0}, {1, 1, 0}, 1}};
   for (const Pair& pair : pairs) {
     SCOPED_TRACE(::testing::Message() << pair.low << " and " << pair.high);
     const BrickFields low = brick(0, pair.low), high = brick(0, pair.high);

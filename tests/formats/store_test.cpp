@@ -65,7 +65,9 @@ StoreMetadata handMadeMetadata() {
 
 // Some of every level's bricks are stored, in runs of three, and the rest empty in runs of
 // two; a level whose only brick is empty is also covered.
-bool isStored(int level, std::uint64_t key) { return (key + static_cast<std::uint64_t>(level)) % 5 < 3; }
+bool isStored(int level, std::uint64_t key) {
+  return (key + static_cast<std::uint64_t>(level)) % 5 < 3;
+}
 
 // Fields that differ at every sample, level and brick, so a brick read from the wrong place
 // cannot pass.
@@ -274,14 +276,17 @@ TEST_F(StoreRoundTrip, ReadBrickGivesTheEncodedValues) {
     for (const auto& [key, encoded] : expected_->stored[l]) {
       SCOPED_TRACE(::testing::Message() << "level " << l << " key " << key);
       for (Field field : kAllFields)
-        EXPECT_EQ(reader->readChunk(level, field, encoded.brick), encoded.chunks[static_cast<int>(field)]);
+        EXPECT_EQ(reader->readChunk(level, field, encoded.brick),
+                  encoded.chunks[static_cast<int>(field)]);
       BrickFields got;
       ASSERT_EQ(reader->readBrick(level, encoded.record, got), ChunkStatus::kOk);
       const BrickFields original = fieldsOf(meta, level, encoded.brick);
       EXPECT_EQ(got.scalar, original.scalar);  // integers below 65536: exact
       for (std::size_t i = 0; i < got.scalar.size(); i += 37) {
-        ASSERT_NEAR(got.gradient[i].x, original.gradient[i].x, encoded.record.gradientScale / 30000);
-        ASSERT_NEAR(got.gradient[i].z, original.gradient[i].z, encoded.record.gradientScale / 30000);
+        ASSERT_NEAR(got.gradient[i].x, original.gradient[i].x,
+                    encoded.record.gradientScale / 30000);
+        ASSERT_NEAR(got.gradient[i].z, original.gradient[i].z,
+                    encoded.record.gradientScale / 30000);
         ASSERT_NEAR(got.k1[i], original.k1[i], 1e-3 * std::abs(original.k1[i]));
         ASSERT_NEAR(got.direction[i].y, original.direction[i].y, 1.0 / 250);
         ASSERT_NEAR(got.opacity[i], original.opacity[i], 1.0 / 500);
@@ -296,7 +301,8 @@ TEST_F(StoreRoundTrip, VerifyChunkAndVerifyStorePass) {
   for (std::size_t l = 0; l < expected_->stored.size(); ++l)
     for (const auto& [key, encoded] : expected_->stored[l])
       for (Field field : kAllFields) {
-        EXPECT_EQ(reader->verifyChunk(static_cast<int>(l), encoded.record, field), ChunkStatus::kOk);
+        EXPECT_EQ(reader->verifyChunk(static_cast<int>(l), encoded.record, field),
+                  ChunkStatus::kOk);
         ++chunks;
       }
   Progress quiet(ProgressStyle::kQuiet);
@@ -314,7 +320,8 @@ struct ChunkPlace {
   haddr_t address = HADDR_UNDEF;
   hsize_t size = 0;
 };
-ChunkPlace chunkPlace(const std::string& path, int level, Field field, Index3 brick, int brickSize) {
+ChunkPlace chunkPlace(const std::string& path, int level, Field field, Index3 brick,
+                      int brickSize) {
   Hdf5Lock lock(hdf5Mutex());
   ChunkPlace place;
   const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
@@ -355,7 +362,8 @@ TEST(StoreDamage, FlippedByteIsAChecksumMismatchOfThatChunkOnly) {
   ASSERT_EQ(place.size, victim.record.bytes[static_cast<int>(field)]);
   // An absent (empty) brick has no chunk.
   const Index3 emptyBrick = brickFromKey(expected.empty[1].front(), expected.meta.levels[1].bricks);
-  EXPECT_EQ(chunkPlace(path, level, field, emptyBrick, expected.meta.brickSize).address, HADDR_UNDEF);
+  EXPECT_EQ(chunkPlace(path, level, field, emptyBrick, expected.meta.brickSize).address,
+            HADDR_UNDEF);
   flipByte(path, place.address + place.size / 2);
 
   const auto reader = StoreReader::open(path);
@@ -487,7 +495,8 @@ TEST(StoreInterrupted, IncompleteStoreNeedsResumeAndOpensInterrupted) {
     const LevelProgress progress = reader->progress(level);
     const Index3 bricks = expected.meta.levels[static_cast<std::size_t>(level)].bricks;
     EXPECT_EQ(progress.tilesDone, level < 2 ? bricks.y * bricks.z : 0);
-    EXPECT_EQ(progress.indexRows, static_cast<std::int64_t>(expected.stored[static_cast<std::size_t>(level)].size()));
+    EXPECT_EQ(progress.indexRows,
+              static_cast<std::int64_t>(expected.stored[static_cast<std::size_t>(level)].size()));
     EXPECT_EQ(reader->indexRows(level), progress.indexRows);
     EXPECT_EQ(static_cast<std::int64_t>(reader->readEmptyRuns(level).size()), progress.emptyRows);
   }
@@ -564,7 +573,8 @@ TEST(StoreInterrupted, SalvageCopiesExactlyTheCommittedBricks) {
     ASSERT_EQ(progress.size(), meta.levels.size());
     for (std::size_t l = 0; l < meta.levels.size(); ++l) {
       SCOPED_TRACE(l);
-      EXPECT_EQ(progress[l].tilesDone, l < 2 ? meta.levels[l].bricks.y * meta.levels[l].bricks.z : 0);
+      EXPECT_EQ(progress[l].tilesDone,
+                l < 2 ? meta.levels[l].bricks.y * meta.levels[l].bricks.z : 0);
       EXPECT_EQ(progress[l].indexRows, static_cast<std::int64_t>(expected.stored[l].size()));
       const LevelProgress recorded = writer->progress(static_cast<int>(l));
       EXPECT_EQ(recorded.tilesDone, progress[l].tilesDone);
