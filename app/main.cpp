@@ -2,6 +2,7 @@
 // subcommands themselves are in app/*_command.cpp.
 #include <cstdio>
 #include <cstring>
+#include <algorithm>
 #include <exception>
 #include <malloc.h>
 #include <new>
@@ -166,6 +167,14 @@ int run(int argc, char** argv) {
     }
     preprocess.volume.raw.endian = endian == "big" ? Endian::kBig : Endian::kLittle;
     preprocess.options.memoryLimit = parseByteSize(memoryLimit);
+    // Brick buffers of 50-400 KiB are made and freed thousands of times a second; keeping them
+    // on the heap instead of fresh mmaps saves page faults (about 10 % of preprocessing). The
+    // thresholds scale with the memory limit so that retained free memory stays a small part
+    // of it.
+    const auto threshold = static_cast<int>(
+        std::clamp<std::uint64_t>(preprocess.options.memoryLimit / 32, 128 << 10, 64 << 20));
+    mallopt(M_MMAP_THRESHOLD, threshold);
+    mallopt(M_TRIM_THRESHOLD, 2 * threshold);
     const char* names[] = {"blosclz", "lz4", "lz4hc", "snappy", "zlib", "zstd"};
     for (int code = 0; code < 6; ++code)
       if (compressor == names[code]) preprocess.options.compression.compressor = code;
@@ -193,10 +202,6 @@ int run(int argc, char** argv) {
 
 int main(int argc, char** argv) {
   using kinvis::ExitCode;
-  // Brick buffers of 50-400 KiB are made and freed thousands of times a second; keeping them
-  // on the heap instead of fresh mmaps saves the page faults (about 10 % of preprocessing).
-  mallopt(M_MMAP_THRESHOLD, 64 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   try {
     return kinvis::app::run(argc, argv);
   } catch (const kinvis::Error& error) {

@@ -15,16 +15,6 @@ namespace kinvis::store {
 
 namespace {
 
-// Rounds half away from zero, exactly as lround does, without the libm call. x - trunc(x) is
-// exact in float for |x| < 2^23, so the comparison with 1/2 is too (adding 0.5f first is not:
-// 0.49999997f + 0.5f rounds up to 1).
-inline std::int32_t roundToInt(float value) {
-  const auto truncated = static_cast<std::int32_t>(value);
-  const float fraction = value - static_cast<float>(truncated);
-  return truncated + static_cast<std::int32_t>(fraction >= 0.5f) -
-         static_cast<std::int32_t>(fraction <= -0.5f);
-}
-
 // Batch float -> binary16 with the F16C instructions where the CPU has them.
 __attribute__((target("avx,f16c"))) void floatsToHalvesF16c(const float* in, std::uint16_t* out,
                                                             std::size_t count) {
@@ -104,7 +94,7 @@ bool bloscDecompress(std::span<const unsigned char> compressed, std::size_t expe
 }
 
 std::uint8_t quantizeOpacity(float opacity) {
-  return static_cast<std::uint8_t>(roundToInt(std::clamp(opacity, 0.0f, 1.0f) * 255.0f));
+  return static_cast<std::uint8_t>(roundHalfAwayFromZero(std::clamp(opacity, 0.0f, 1.0f) * 255.0f));
 }
 
 bool brickIsEmpty(std::span<const float> opacity) {
@@ -124,7 +114,7 @@ void encodeScalarAs(std::span<const float> values, std::vector<unsigned char>& r
     } else {
       const float clamped = std::clamp<float>(values[i], float(std::numeric_limits<T>::lowest()),
                                               float(std::numeric_limits<T>::max()));
-      stored = static_cast<T>(roundToInt(clamped));
+      stored = static_cast<T>(roundHalfAwayFromZero(clamped));
     }
     std::memcpy(raw.data() + i * sizeof(T), &stored, sizeof(T));
   }
@@ -172,6 +162,9 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   KINVIS_CHECK_EQ(fields.scalar.size(), count);
   KINVIS_CHECK_EQ(fields.gradient.size(), count);
   KINVIS_CHECK_EQ(fields.opacity.size(), count);
+  KINVIS_CHECK_EQ(fields.k1.size(), count);
+  KINVIS_CHECK_EQ(fields.k2.size(), count);
+  KINVIS_CHECK_EQ(fields.direction.size(), count);
   const LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
   EncodedBrick encoded;
   encoded.brick = brick;
@@ -202,9 +195,9 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
     auto* stored = reinterpret_cast<std::int16_t*>(raw.data());
     for (std::size_t i = 0; i < count; ++i) {
       const Vec3f g = fields.gradient[i];
-      stored[3 * i] = static_cast<std::int16_t>(roundToInt(g.x * toStored));
-      stored[3 * i + 1] = static_cast<std::int16_t>(roundToInt(g.y * toStored));
-      stored[3 * i + 2] = static_cast<std::int16_t>(roundToInt(g.z * toStored));
+      stored[3 * i] = static_cast<std::int16_t>(roundHalfAwayFromZero(g.x * toStored));
+      stored[3 * i + 1] = static_cast<std::int16_t>(roundHalfAwayFromZero(g.y * toStored));
+      stored[3 * i + 2] = static_cast<std::int16_t>(roundHalfAwayFromZero(g.z * toStored));
     }
   }
   finishField(Field::kGradient, sizeof(std::int16_t));
@@ -227,7 +220,7 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   {
     auto* stored = reinterpret_cast<std::int8_t*>(raw.data());
     auto toSnorm = [](float v) {
-      return static_cast<std::int8_t>(roundToInt(std::clamp(v, -1.0f, 1.0f) * 127.0f));
+      return static_cast<std::int8_t>(roundHalfAwayFromZero(std::clamp(v, -1.0f, 1.0f) * 127.0f));
     };
     for (std::size_t i = 0; i < count; ++i) {
       const Vec3f d = fields.direction[i];

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <vector>
 
@@ -15,6 +16,16 @@ namespace kinvis::store {
 // index record (min/max scalar, max opacity, gradient scale, byte sizes, CRCs).
 EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMetadata& meta,
                          int level);
+
+// Rounds half away from zero, exactly as lround does, without the libm call. x - trunc(x) is
+// exact in float for |x| < 2^23, so the comparison with 1/2 is too (adding 0.5f first is not:
+// 0.49999997f + 0.5f rounds up to 1).
+inline std::int32_t roundHalfAwayFromZero(float value) {
+  const auto truncated = static_cast<std::int32_t>(value);
+  const float fraction = value - static_cast<float>(truncated);
+  return truncated + static_cast<std::int32_t>(fraction >= 0.5f) -
+         static_cast<std::int32_t>(fraction <= -0.5f);
+}
 
 // True when a brick's opacity is zero everywhere after quantisation, so it is not stored.
 bool brickIsEmpty(std::span<const float> opacity);

@@ -310,25 +310,39 @@ class InflateStream {
 }  // namespace
 
 std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::string& spoolDir) {
-  const bool fromStdin = layout.dataPath == "-";
-  const std::string where = fromStdin ? std::string("<stdin>") : layout.dataPath;
+  // Standard input, pipes and FIFOs (e.g. `<(zcat v.raw.gz)`) cannot be read at random: they
+  // are spooled like standard input.
+  struct stat inputStatus = {};
+  const bool fromStdin =
+      layout.dataPath == "-" || (::stat(layout.dataPath.c_str(), &inputStatus) == 0 &&
+                                 !S_ISREG(inputStatus.st_mode) && !S_ISDIR(inputStatus.st_mode));
+  const std::string where = layout.dataPath == "-" ? std::string("<stdin>") : layout.dataPath;
   const std::uint64_t voxels = validateVolumeInfo(layout.info, where);
   const std::uint64_t bytes = voxels * scalarTypeSize(layout.info.type);
 
   RawLayout spooled = layout;
-  if (fromStdin) {
+  if (fromStdin && !layout.gzip && !layout.zlib) {
+    const int inputFd = layout.dataPath == "-" ? STDIN_FILENO
+                                               : ::open(layout.dataPath.c_str(), O_RDONLY | O_CLOEXEC);
+    if (inputFd < 0) throw InputError("cannot open: " + systemErrorText(errno), where);
+    struct CloseInput {
+      int fd;
+      ~CloseInput() {
+        if (fd != STDIN_FILENO) ::close(fd);
+      }
+    } closeInput{inputFd};
     auto skip = layout.offset;
     std::vector<unsigned char> header(4096);
     while (skip > 0) {
       const auto want = static_cast<std::size_t>(std::min<std::uint64_t>(skip, header.size()));
-      const ssize_t got = ::read(STDIN_FILENO, header.data(), want);
-      if (got <= 0) throw InputError("standard input ended inside the header", where);
+      const ssize_t got = ::read(inputFd, header.data(), want);
+      if (got <= 0) throw InputError("the input ended inside the header", where);
       skip -= static_cast<std::uint64_t>(got);
     }
     const int fd = spool(
-        [](unsigned char* data, std::size_t n) -> long {
+        [inputFd](unsigned char* data, std::size_t n) -> long {
           for (;;) {
-            const ssize_t got = ::read(STDIN_FILENO, data, n);
+            const ssize_t got = ::read(inputFd, data, n);
             if (got < 0 && errno == EINTR) continue;
             return got;
           }

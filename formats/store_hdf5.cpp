@@ -20,7 +20,7 @@ namespace {
 constexpr H5Z_filter_t kBloscFilter = 32001;
 // Rows per chunk of the index and empty tables. HDF5 allocates whole chunks, so a level with
 // few bricks gets a chunk of its brick count rather than 4096 rows (256 KiB of index).
-constexpr hsize_t kIndexChunkRows = 4096;
+constexpr hsize_t kIndexChunkRows = 1024;  // 64 KiB of index rows per HDF5 chunk
 
 // Owns one HDF5 identifier and closes it with the matching H5*close.
 class Handle {
@@ -314,6 +314,19 @@ std::string metadataJsonOfCompression(const Compression& compression) {
 
 // --- writer ---------------------------------------------------------------------------------
 
+// HDF5's metadata cache may grow to 32 MiB by default; 4 MiB holds a store's chunk indexes
+// comfortably and keeps --memory-limit meaningful for small limits.
+void limitMetadataCache(hid_t fapl) {
+  H5AC_cache_config_t config = {};
+  config.version = H5AC__CURR_CACHE_CONFIG_VERSION;
+  if (H5Pget_mdc_config(fapl, &config) < 0) return;
+  config.set_initial_size = true;
+  config.initial_size = 1 << 20;
+  config.min_size = 1 << 20;
+  config.max_size = 4 << 20;
+  H5Pset_mdc_config(fapl, &config);
+}
+
 class Hdf5StoreWriter final : public StoreWriter {
  public:
   Hdf5StoreWriter(const std::string& path, const StoreMetadata& meta) : path_(path), meta_(meta) {
@@ -321,6 +334,7 @@ class Hdf5StoreWriter final : public StoreWriter {
     initializeHdf5();
     Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
     H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST);
+    limitMetadataCache(fapl.get());
     file_ = Handle(H5Fcreate(path.c_str(), H5F_ACC_EXCL, H5P_DEFAULT, fapl.get()), H5Fclose);
     if (!file_.valid())
       throw OutputError("cannot create the store file", path,
@@ -522,7 +536,10 @@ class Hdf5StoreWriter final : public StoreWriter {
     Handle space(H5Screate_simple(1, &zero, &unlimited), H5Sclose);
     Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
     H5Pset_chunk(dcpl.get(), 1, &chunkRows);
-    Handle set(H5Dcreate2(group, name, rowType, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
+    // Rows are appended, never reread: a cache of two chunks is all the writer needs.
+    Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
+    H5Pset_chunk_cache(dapl.get(), 11, 2 * kIndexChunkRows * sizeof(IndexRow), 1.0);
+    Handle set(H5Dcreate2(group, name, rowType, space.get(), H5P_DEFAULT, dcpl.get(), dapl.get()),
                H5Dclose);
     if (!set.valid()) throw OutputError(std::string("cannot create table ") + name, path_);
     return set;
@@ -575,6 +592,10 @@ class Hdf5StoreReader final : public StoreReader {
     Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
     const unsigned flags = interrupted ? (H5F_ACC_RDONLY | H5F_ACC_SWMR_READ) : H5F_ACC_RDONLY;
     file_ = Handle(H5Fopen(path.c_str(), flags, fapl.get()), H5Fclose);
+    // HDF5 refuses a plain open of a file whose SWMR writer died; opened as a SWMR reader it
+    // reads, and its `complete` attribute then says it is unfinished.
+    if (!file_.valid() && !interrupted)
+      file_ = Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, fapl.get()), H5Fclose);
     if (!file_.valid()) throw InputError("cannot open the store (damaged HDF5 file?)", path);
     readMetadata();
   }
@@ -789,7 +810,10 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
   const StoreMetadata& oldMeta = old.metadata();
   if (oldMeta.levels.size() != meta_.levels.size() || oldMeta.brickSize != meta_.brickSize ||
       !(oldMeta.source.dims == meta_.source.dims) || oldMeta.parameters != meta_.parameters ||
-      oldMeta.transferFunction != meta_.transferFunction)
+      oldMeta.transferFunction != meta_.transferFunction ||
+      oldMeta.compression.compressor != meta_.compression.compressor ||
+      oldMeta.compression.level != meta_.compression.level ||
+      oldMeta.compression.shuffle != meta_.compression.shuffle || oldMeta.scalarType != meta_.scalarType)
     throw InputError("the interrupted store was made with other settings", interruptedPath,
                      "run again with the same options, or without --resume");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {

@@ -94,21 +94,24 @@ class OpacityLookup {
   OpacityLookup(const TransferFunction& transfer, ScalarType storedType);
   std::uint8_t operator()(float value) const {
     if (table_.empty()) return store::quantizeOpacity(static_cast<float>(transfer_->opacityAt(value)));
-    const float clamped = std::clamp(value, lowest_, highest_);
-    return table_[static_cast<std::size_t>(static_cast<std::int64_t>(clamped - lowest_ + 0.5f))];
+    return table_[indexOf(value)];
   }
   // False only when no value in [low, high] has non-zero opacity (exact for integer types, whose
   // table keeps a running count of visible values; always true for float types).
   bool mayBeVisible(float low, float high) const {
     if (table_.empty()) return true;
-    const auto index = [&](float v) {
-      return static_cast<std::size_t>(static_cast<std::int64_t>(std::clamp(v, lowest_, highest_) - lowest_ + 0.5f));
-    };
-    const std::size_t first = index(low), last = index(high);
+    const std::size_t first = indexOf(low), last = indexOf(high);
     return visibleBefore_[last + 1] - visibleBefore_[first] > 0;
   }
 
  private:
+  // The table entry of the value as the store will keep it: clamped, then rounded half away
+  // from zero like the brick codec rounds the scalar.
+  std::size_t indexOf(float value) const {
+    const float clamped = std::clamp(value, lowest_, highest_);
+    return static_cast<std::size_t>(store::roundHalfAwayFromZero(clamped) -
+                                    static_cast<std::int32_t>(lowest_));
+  }
   const TransferFunction* transfer_;
   std::vector<std::uint8_t> table_;
   std::vector<std::uint32_t> visibleBefore_;  // visible values below each table index

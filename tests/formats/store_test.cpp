@@ -548,7 +548,7 @@ TEST(StoreInterrupted, KilledWriterLeavesAStoreThatOpensInterrupted) {
 // HDF5 refuses a plain read-only open of a file whose SWMR writer died ("file is already open
 // for write"), so StoreReader::open() reports "damaged HDF5 file?" where it should say the
 // store is incomplete and point at --resume. Disabled until open() falls back to SWMR read.
-TEST(StoreInterrupted, DISABLED_KilledWriterStoreOpenedAsCompleteAsksForResume) {
+TEST(StoreInterrupted, KilledWriterStoreOpenedAsCompleteAsksForResume) {
   ScratchDir directory("store-killed-open");
   const std::string path = directory.file("killed.kvs");
   const pid_t child = ::fork();
