@@ -86,7 +86,9 @@ std::optional<std::int64_t> parseInteger(std::string_view text) {
   return parseWhole<std::int64_t>(text);
 }
 
-std::optional<double> parseReal(std::string_view text) { return parseWhole<double>(text); }
+std::optional<double> parseReal(std::string_view text) {
+  return parseWhole<double>(text);
+}
 
 std::optional<double> parseFiniteReal(std::string_view text) {
   const auto value = parseReal(text);

@@ -119,6 +119,7 @@ class StoreWriter {
   static std::unique_ptr<StoreWriter> create(const std::string& path, const StoreMetadata& meta);
   virtual ~StoreWriter() = default;
   virtual void writeBrick(int level, const EncodedBrick& brick) = 0;
+  // Runs are stored as given, in key order; callers merge neighbours.
   virtual void appendEmptyRun(int level, const EmptyRun& run) = 0;
   // Makes everything written so far durable and records `tilesDone` for `level`.
   virtual void commit(int level, std::int64_t tilesDone) = 0;

@@ -380,16 +380,8 @@ class Hdf5StoreWriter final : public StoreWriter {
   }
 
   void appendEmptyRun(int level, const EmptyRun& run) override {
-    Level& target = levels_.at(static_cast<std::size_t>(level));
-    // Consecutive runs coalesce, so a large empty region costs one row.
-    auto& pending = target.pendingEmpty;
-    if (!pending.empty() && pending.back().firstKey + pending.back().count == run.firstKey) {
-      pending.back().count += run.count;
-      pending.back().scalarMin = std::min(pending.back().scalarMin, run.scalarMin);
-      pending.back().scalarMax = std::max(pending.back().scalarMax, run.scalarMax);
-      return;
-    }
-    pending.push_back({run.firstKey, run.count, run.scalarMin, run.scalarMax});
+    levels_.at(static_cast<std::size_t>(level))
+        .pendingEmpty.push_back({run.firstKey, run.count, run.scalarMin, run.scalarMax});
   }
 
   void commit(int level, std::int64_t tilesDone) override {

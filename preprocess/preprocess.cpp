@@ -11,6 +11,7 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -40,6 +41,7 @@ namespace {
 constexpr int kHalo = kDerivativeHalo;  // smoothing (1) + fourth-order differences (2)
 constexpr int kTokens = 3;    // tiles in flight: one read ahead, two computing
 constexpr double kBudgetShare = 0.75;  // the rest of --memory-limit is for HDF5 and tables
+constexpr std::chrono::milliseconds kCommitInterval{1000};
 
 struct TileSpec {
   std::int64_t index = 0;
@@ -123,8 +125,9 @@ struct LevelJob {
   Progress* progress = nullptr;
   std::int64_t firstTile = 0;
   std::int64_t stopAfterTiles = -1;  // absolute committed-tile budget across the run
-  std::int64_t* tilesCommitted = nullptr;
   std::int64_t* tilesStarted = nullptr;
+  std::int64_t tilesWritten = 0;  // of this level, in order
+  std::chrono::steady_clock::time_point lastCommit = std::chrono::steady_clock::now();
   PreprocessReport* report = nullptr;
   float valueMin = std::numeric_limits<float>::infinity();
   float valueMax = -std::numeric_limits<float>::infinity();
@@ -244,21 +247,43 @@ void computeTile(const LevelJob& job, TileWork& work,
 
 void writeTile(LevelJob& job, TileWork& work) {
   const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
-  for (const BrickOutcome& outcome : work.bricks) {
+  // Consecutive empty bricks of the tile become one run. Runs never span tiles, so the table
+  // does not depend on when commits happen.
+  std::optional<store::EmptyRun> run;
+  auto flushRun = [&] {
+    if (run) job.writer->appendEmptyRun(job.level, *run);
+    run.reset();
+  };
+  for (std::size_t i = 0; i < work.bricks.size(); ++i) {
+    const BrickOutcome& outcome = work.bricks[i];
     if (outcome.empty) {
-      const Index3 brick{work.tile.firstBrick.x + (&outcome - work.bricks.data()),
+      const Index3 brick{work.tile.firstBrick.x + static_cast<std::int64_t>(i),
                          work.tile.firstBrick.y, work.tile.firstBrick.z};
-      job.writer->appendEmptyRun(
-          job.level, {store::brickKey(brick, level.bricks), 1, outcome.scalarMin, outcome.scalarMax});
+      if (run) {
+        ++run->count;
+        run->scalarMin = std::min(run->scalarMin, outcome.scalarMin);
+        run->scalarMax = std::max(run->scalarMax, outcome.scalarMax);
+      } else {
+        run = store::EmptyRun{store::brickKey(brick, level.bricks), 1, outcome.scalarMin,
+                              outcome.scalarMax};
+      }
       ++job.report->bricksEmpty;
     } else {
+      flushRun();
       job.writer->writeBrick(job.level, outcome.encoded);
       ++job.report->bricksStored;
       for (std::uint32_t bytes : outcome.encoded.record.bytes) job.report->storedBytes += bytes;
     }
   }
-  job.writer->commit(job.level, work.tile.index + 1);
-  ++*job.tilesCommitted;
+  flushRun();
+  job.tilesWritten = work.tile.index + 1;
+  // Each commit flushes HDF5 twice, which costs milliseconds; once a second bounds both that
+  // cost and the work a killed run has to redo.
+  const auto now = std::chrono::steady_clock::now();
+  if (now - job.lastCommit >= kCommitInterval) {
+    job.writer->commit(job.level, job.tilesWritten);
+    job.lastCommit = now;
+  }
   job.valueMin = std::min(job.valueMin, work.valueMin);
   job.valueMax = std::max(job.valueMax, work.valueMax);
   const std::int64_t stride = job.meta->brickSize - 1;
@@ -302,6 +327,8 @@ void runLevel(LevelJob& job) {
                                                  }) &
           tbb::make_filter<TileWork*, void>(tbb::filter_mode::serial_in_order,
                                             [&](TileWork* work) { writeTile(job, *work); }));
+  // Everything written is committed at the end of a level and on a clean stop.
+  job.writer->commit(job.level, job.tilesWritten);
   if (stopped) throw CancelledError(job.meta->levels.empty() ? "" : "preprocess");
 }
 
@@ -479,7 +506,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     throw;
   }
 
-  std::int64_t tilesCommitted = 0, tilesStarted = 0;
+  std::int64_t tilesStarted = 0;
   float levelZeroMin = std::numeric_limits<float>::infinity(), levelZeroMax = -levelZeroMin;
   bool levelZeroSeen = false;
   try {
@@ -520,7 +547,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         job.progress = &progress;
         job.firstTile = done[l].tilesDone;
         job.stopAfterTiles = options.stopAfterTiles;
-        job.tilesCommitted = &tilesCommitted;
+        job.tilesWritten = done[l].tilesDone;
         job.tilesStarted = &tilesStarted;
         job.report = &report;
         const std::uint64_t stride = static_cast<std::uint64_t>(options.brickSize - 1);

@@ -45,3 +45,13 @@ foreach(target kinvis_app_tests)
     add_dependencies(${target} kinvis)
   endif()
 endforeach()
+
+# The spec's Python example (formats/STORE.md), run with Debian's python3 (h5py, hdf5plugin)
+# on the checked-in version-1 fixture.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME formats.StoreSpecPythonExample
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/store_example.py
+                   ${CMAKE_CURRENT_SOURCE_DIR}/data/store-v1-torus.kvs 29 19 11)
+  set_tests_properties(formats.StoreSpecPythonExample PROPERTIES
+                       PASS_REGULAR_EXPRESSION "k1, k2 +0\\.371338, 0\\.106689")
+endif()

@@ -50,7 +50,9 @@ std::vector<float> flatten(const store::BrickFields& fields, store::Field field)
   const std::size_t count = fields.opacity.size();
   for (std::size_t i = 0; i < count; ++i) {
     switch (field) {
-      case store::Field::kScalar: out.push_back(fields.scalar[i]); break;
+      case store::Field::kScalar:
+        out.push_back(fields.scalar[i]);
+        break;
       case store::Field::kGradient:
         for (int axis = 0; axis < 3; ++axis) out.push_back(fields.gradient[i][axis]);
         break;
@@ -61,7 +63,9 @@ std::vector<float> flatten(const store::BrickFields& fields, store::Field field)
       case store::Field::kDirection:
         for (int axis = 0; axis < 3; ++axis) out.push_back(fields.direction[i][axis]);
         break;
-      case store::Field::kOpacity: out.push_back(fields.opacity[i]); break;
+      case store::Field::kOpacity:
+        out.push_back(fields.opacity[i]);
+        break;
     }
   }
   return out;
@@ -81,13 +85,12 @@ class H5pyInterop : public ::testing::Test {
       GTEST_SKIP() << "no python3 with h5py, hdf5plugin and numpy (Debian python3-h5py, "
                       "python3-hdf5plugin)";
     const std::string raw = dir_.file("torus.raw");
-    const auto generated = runCommand(kinvisExecutable() +
-                                      " generate --shape torus --size 80x70x60 --type u16 -q -o " +
-                                      shellQuote(raw));
+    const auto generated =
+        runCommand(kinvisExecutable() +
+                   " generate --shape torus --size 80x70x60 --type u16 -q -o " + shellQuote(raw));
     ASSERT_EQ(generated.exitCode, 0) << generated.output;
-    const auto preprocessed =
-        runCommand(kinvisExecutable() + " preprocess " + shellQuote(raw) +
-                   " --dims 80 70 60 --type u16 -q -o " + shellQuote(store_));
+    const auto preprocessed = runCommand(kinvisExecutable() + " preprocess " + shellQuote(raw) +
+                                         " --dims 80 70 60 --type u16 -q -o " + shellQuote(store_));
     ASSERT_EQ(preprocessed.exitCode, 0) << preprocessed.output;
   }
 
@@ -113,13 +116,13 @@ TEST_F(H5pyInterop, SlicedBricksDecodeToWhatStoreReaderReads) {
 
     const std::string prefix = dir_.file("level" + std::to_string(level));
     const auto read = runCommand(python_ + " " + shellQuote(script) + " " + shellQuote(store_) +
-                                 " " + std::to_string(level) + " " + std::to_string(brick.x) +
-                                 " " + std::to_string(brick.y) + " " + std::to_string(brick.z) +
-                                 " " + shellQuote(prefix));
+                                 " " + std::to_string(level) + " " + std::to_string(brick.x) + " " +
+                                 std::to_string(brick.y) + " " + std::to_string(brick.z) + " " +
+                                 shellQuote(prefix));
     ASSERT_EQ(read.exitCode, 0) << read.output;
     // The script's last line is its JSON report (warnings, if any, come before it).
-    const std::string lastLine = read.output.substr(
-        read.output.find_last_of('\n', read.output.size() - 2) + 1);
+    const std::string lastLine =
+        read.output.substr(read.output.find_last_of('\n', read.output.size() - 2) + 1);
     const nlohmann::json described = nlohmann::json::parse(lastLine, nullptr, false);
     ASSERT_FALSE(described.is_discarded()) << read.output;
     EXPECT_EQ(described.at("brick_size").get<int>(), b);
@@ -167,9 +170,9 @@ TEST_F(H5pyInterop, Hdf5ToolsReadTheStore) {
 
   const auto listing = runCommand(tools + "h5ls -r " + shellQuote(store_));
   ASSERT_EQ(listing.exitCode, 0) << listing.output;
-  for (const char* name : {"/levels/0/scalar", "/levels/0/gradient", "/levels/0/curvature",
-                           "/levels/0/direction", "/levels/0/opacity", "/levels/0/index",
-                           "/levels/0/empty"})
+  for (const char* name :
+       {"/levels/0/scalar", "/levels/0/gradient", "/levels/0/curvature", "/levels/0/direction",
+        "/levels/0/opacity", "/levels/0/index", "/levels/0/empty"})
     EXPECT_NE(listing.output.find(name), std::string::npos) << name << " missing:\n"
                                                             << listing.output;
 
@@ -186,15 +189,16 @@ TEST_F(H5pyInterop, Hdf5ToolsReadTheStore) {
   const Index3 brick = store::brickFromKey(record.key, reader->metadata().levels[0].bricks);
   store::BrickFields fields;
   ASSERT_EQ(reader->readBrick(0, record, fields), store::ChunkStatus::kOk);
-  const std::string start = std::to_string(brick.z * b) + "," + std::to_string(brick.y * b) +
-                            "," + std::to_string(brick.x * b);
+  const std::string start = std::to_string(brick.z * b) + "," + std::to_string(brick.y * b) + "," +
+                            std::to_string(brick.x * b);
   const std::string count = std::to_string(b) + "," + std::to_string(b) + "," + std::to_string(b);
   const auto dumped = runCommand("(" + tools + "h5dump -y -w 0 -d /levels/0/opacity -s " + start +
                                  " -c " + count + " " + shellQuote(store_) + " 2>/dev/null)");
   ASSERT_EQ(dumped.exitCode, 0) << dumped.output.substr(0, 2000);
   const std::size_t data = dumped.output.find("DATA {");
   ASSERT_NE(data, std::string::npos) << dumped.output.substr(0, 2000);
-  const std::string values = dumped.output.substr(data + 6, dumped.output.find('}', data) - data - 6);
+  const std::string values =
+      dumped.output.substr(data + 6, dumped.output.find('}', data) - data - 6);
   std::vector<int> bytes;
   const std::regex number("[0-9]+");
   for (auto it = std::sregex_iterator(values.begin(), values.end(), number);

@@ -33,7 +33,9 @@ constexpr std::int64_t kMiB = std::int64_t(1) << 20;
 constexpr std::int64_t kFixedOverhead = 64 * kMiB;
 constexpr std::int64_t kLimit = 32 * kMiB;
 
-double mib(std::int64_t bytes) { return double(bytes) / double(kMiB); }
+double mib(std::int64_t bytes) {
+  return double(bytes) / double(kMiB);
+}
 
 // The test process's own resident size: a forked child starts with it, and Linux keeps that
 // in ru_maxrss across exec, so it must stay below what is measured.
@@ -83,8 +85,8 @@ TEST(MemoryLimit, BoundsThePeakResidentSizeOfAReal512CubedRun) {
   EXPECT_LT(baseline.peakRssBytes, kFixedOverhead)
       << "the fixed cost grew to " << mib(baseline.peakRssBytes) << " MiB; re-measure it";
 
-  const std::vector<std::string> job = {"preprocess", large, "--dims", "512", "512", "512",
-                                        "--type", "u16", "-q"};
+  const std::vector<std::string> job = {"preprocess", large,    "--dims", "512", "512",
+                                        "512",        "--type", "u16",    "-q"};
   auto withLimit = [&](const std::string& limit, const std::string& output) {
     std::vector<std::string> arguments = job;
     arguments.insert(arguments.end(), {"--memory-limit", limit, "-o", output});

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <ostream>
 #include <sstream>
@@ -26,11 +27,12 @@ using testing::kinvisExecutable;
 using testing::runCommand;
 using testing::shellQuote;
 
-// What an INRIMAGE-4 file says about itself: the KEY=VALUE lines of its 256-byte header and its
-// voxels as doubles. zlib reads plain and gzip files alike.
+// What an INRIMAGE-4 file says about itself: the KEY=VALUE lines of its 256-byte header and the
+// range of its voxels. zlib reads plain and gzip files alike.
 struct InrFile {
   std::map<std::string, std::string> keys;
-  std::vector<double> voxels;
+  bool voxelsRead = false;
+  double low = 0, high = 0;
 };
 
 InrFile readInr(const std::string& path) {
@@ -51,17 +53,20 @@ InrFile readInr(const std::string& path) {
   std::vector<unsigned char> bytes(static_cast<std::size_t>(count) * voxelBytes);
   const int got = gzread(file, bytes.data(), static_cast<unsigned>(bytes.size()));
   gzclose(file);
-  if (got != static_cast<int>(bytes.size())) return inr;
-  inr.voxels.resize(static_cast<std::size_t>(count));
-  for (std::size_t i = 0; i < inr.voxels.size(); ++i) {
+  if (count <= 0 || got != static_cast<int>(bytes.size())) return inr;
+  inr.low = std::numeric_limits<double>::infinity();
+  inr.high = -inr.low;
+  for (std::size_t i = 0; i < static_cast<std::size_t>(count); ++i) {
+    double value = bytes[i];
     if (isFloat) {
-      float value;
-      std::memcpy(&value, &bytes[i * 4], 4);  // CPU=decm: little endian, as this machine
-      inr.voxels[i] = value;
-    } else {
-      inr.voxels[i] = bytes[i];
+      float voxel;
+      std::memcpy(&voxel, &bytes[i * 4], 4);  // CPU=decm: little endian, as this machine
+      value = voxel;
     }
+    inr.low = std::min(inr.low, value);
+    inr.high = std::max(inr.high, value);
   }
+  inr.voxelsRead = true;
   return inr;
 }
 
@@ -70,23 +75,23 @@ struct RealDataCase {
   const char* file;  // in CGAL's data
   const char* sourceType;
 };
-void PrintTo(const RealDataCase& c, std::ostream* out) { *out << c.file; }
+void PrintTo(const RealDataCase& c, std::ostream* out) {
+  *out << c.file;
+}
 
 class RealData : public ::testing::TestWithParam<RealDataCase> {};
 
 TEST_P(RealData, PreprocessesVerifiesAndReportsTheFilesGeometry) {
   const RealDataCase& c = GetParam();
   const std::string input = testing::cgalDataFile(c.file);
-  if (input.empty())
-    GTEST_SKIP() << c.file << " is not installed (Debian package libcgal-demo)";
+  if (input.empty()) GTEST_SKIP() << c.file << " is not installed (Debian package libcgal-demo)";
   const InrFile inr = readInr(input);
-  ASSERT_FALSE(inr.voxels.empty()) << "cannot read " << input << " here";
+  ASSERT_TRUE(inr.voxelsRead) << "cannot read " << input << " here";
 
   const testing::ScratchDir dir(std::string("real-data-") + c.name);
   const std::string store = dir.file("store.kvs");
-  const auto preprocessed =
-      runCommand(kinvisExecutable() + " preprocess " + shellQuote(input) + " -o " +
-                 shellQuote(store) + " --quiet");
+  const auto preprocessed = runCommand(kinvisExecutable() + " preprocess " + shellQuote(input) +
+                                       " -o " + shellQuote(store) + " --quiet");
   ASSERT_EQ(preprocessed.exitCode, 0) << preprocessed.output;
 
   const auto verified = runCommand(kinvisExecutable() + " info --verify " + shellQuote(store));
@@ -113,9 +118,8 @@ TEST_P(RealData, PreprocessesVerifiesAndReportsTheFilesGeometry) {
     EXPECT_DOUBLE_EQ(info.at("origin").at(axis).get<double>(), 0.0);
   }
   EXPECT_EQ(info.at("source_type").get<std::string>(), c.sourceType);
-  const auto [low, high] = std::minmax_element(inr.voxels.begin(), inr.voxels.end());
-  EXPECT_DOUBLE_EQ(info.at("value_range").at(0).get<double>(), *low);
-  EXPECT_DOUBLE_EQ(info.at("value_range").at(1).get<double>(), *high);
+  EXPECT_DOUBLE_EQ(info.at("value_range").at(0).get<double>(), inr.low);
+  EXPECT_DOUBLE_EQ(info.at("value_range").at(1).get<double>(), inr.high);
   EXPECT_GT(info.at("levels").at(0).at("bricks_stored").get<std::int64_t>(), 0)
       << "the default transfer function shows nothing of " << c.file;
 }

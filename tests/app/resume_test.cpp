@@ -49,8 +49,8 @@ std::vector<nlohmann::json> jsonEvents(const std::string& output) {
   while (begin < output.size()) {
     std::size_t end = output.find('\n', begin);
     if (end == std::string::npos) end = output.size();
-    const nlohmann::json event = nlohmann::json::parse(output.substr(begin, end - begin), nullptr,
-                                                       false);
+    const nlohmann::json event =
+        nlohmann::json::parse(output.substr(begin, end - begin), nullptr, false);
     if (event.is_object() && event.contains("event")) events.push_back(event);
     begin = end + 1;
   }
@@ -86,7 +86,8 @@ StoreRecords recordsOf(const std::string& path) {
 }
 
 // Empty runs may be split differently by where a run stopped; compare the empty keys they cover.
-std::vector<std::uint64_t> emptyKeys(const std::vector<std::pair<std::uint64_t, std::uint64_t>>& runs) {
+std::vector<std::uint64_t> emptyKeys(
+    const std::vector<std::pair<std::uint64_t, std::uint64_t>>& runs) {
   std::vector<std::uint64_t> keys;
   for (const auto& [first, count] : runs)
     for (std::uint64_t key = first; key < first + count; ++key) keys.push_back(key);

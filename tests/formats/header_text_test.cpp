@@ -18,7 +18,9 @@ struct IntegerCase {
   const char* text;
   std::optional<std::int64_t> expected;
 };
-void PrintTo(const IntegerCase& c, std::ostream* out) { *out << '"' << c.text << '"'; }
+void PrintTo(const IntegerCase& c, std::ostream* out) {
+  *out << '"' << c.text << '"';
+}
 
 class ParseIntegerTest : public ::testing::TestWithParam<IntegerCase> {};
 
@@ -40,7 +42,9 @@ struct RealCase {
   std::optional<double> real;        // parseReal; NaN compares by isnan
   std::optional<double> finiteReal;  // parseFiniteReal
 };
-void PrintTo(const RealCase& c, std::ostream* out) { *out << '"' << c.text << '"'; }
+void PrintTo(const RealCase& c, std::ostream* out) {
+  *out << '"' << c.text << '"';
+}
 
 class ParseRealTest : public ::testing::TestWithParam<RealCase> {};
 
@@ -56,15 +60,16 @@ TEST_P(ParseRealTest, AcceptsNonFiniteOnlyWhereAsked) {
   EXPECT_EQ(parseFiniteReal(c.text), c.finiteReal);
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Cases, ParseRealTest,
-    ::testing::Values(RealCase{"1.5", 1.5, 1.5}, RealCase{" +2e3 ", 2000.0, 2000.0},
-                      RealCase{"-0.25", -0.25, -0.25}, RealCase{"nan", NAN, std::nullopt},
-                      RealCase{"inf", INFINITY, std::nullopt},
-                      RealCase{"-inf", -INFINITY, std::nullopt},
-                      RealCase{"1e999", std::nullopt, std::nullopt},
-                      RealCase{"1.5mm", std::nullopt, std::nullopt},
-                      RealCase{"", std::nullopt, std::nullopt}));
+INSTANTIATE_TEST_SUITE_P(Cases, ParseRealTest,
+                         ::testing::Values(RealCase{"1.5", 1.5, 1.5},
+                                           RealCase{" +2e3 ", 2000.0, 2000.0},
+                                           RealCase{"-0.25", -0.25, -0.25},
+                                           RealCase{"nan", NAN, std::nullopt},
+                                           RealCase{"inf", INFINITY, std::nullopt},
+                                           RealCase{"-inf", -INFINITY, std::nullopt},
+                                           RealCase{"1e999", std::nullopt, std::nullopt},
+                                           RealCase{"1.5mm", std::nullopt, std::nullopt},
+                                           RealCase{"", std::nullopt, std::nullopt}));
 
 TEST(HeaderTextTest, TrimsAndSplitsOnEveryBlank) {
   EXPECT_EQ(trim(" \t\r\n\f\va b\v\f\n\r\t "), "a b");

@@ -138,16 +138,6 @@ Expected writeHandMadeStore(const std::string& path, int levelsToFinish = -1,
   return expected;
 }
 
-std::int64_t emptyRunsOf(const std::vector<std::uint64_t>& keys, std::int64_t bricksAlongX) {
-  // Runs coalesce within one commit (one brick row) only.
-  std::int64_t runs = 0;
-  for (std::size_t i = 0; i < keys.size(); ++i)
-    if (i == 0 || keys[i] != keys[i - 1] + 1 ||
-        static_cast<std::int64_t>(keys[i]) % bricksAlongX == 0)
-      ++runs;
-  return runs;
-}
-
 void expectSameRecord(const BrickRecord& got, const BrickRecord& want) {
   EXPECT_EQ(got.key, want.key);
   EXPECT_EQ(got.scalarMin, want.scalarMin);
@@ -235,15 +225,15 @@ TEST_F(StoreRoundTrip, IndexAndEmptyRuns) {
 
     const auto runs = reader->readEmptyRuns(level);
     const auto& emptyKeys = expected_->empty[l];
-    EXPECT_EQ(static_cast<std::int64_t>(runs.size()),
-              emptyRunsOf(emptyKeys, expected_->meta.levels[l].bricks.x));
+    // The writer stores runs as given (callers merge neighbours): one row per appended run.
+    EXPECT_EQ(runs.size(), emptyKeys.size());
     EXPECT_EQ(reader->progress(level).emptyRows, static_cast<std::int64_t>(runs.size()));
     std::vector<std::uint64_t> covered;
     for (const EmptyRun& run : runs) {
       for (std::uint64_t k = 0; k < run.count; ++k) covered.push_back(run.firstKey + k);
-      // Coalesced runs keep the lowest minimum and the highest maximum.
+      EXPECT_EQ(run.count, 1u);
       EXPECT_EQ(run.scalarMin, float(run.firstKey));
-      EXPECT_EQ(run.scalarMax, float(run.firstKey + run.count - 1) + 0.5f);
+      EXPECT_EQ(run.scalarMax, float(run.firstKey) + 0.5f);
     }
     EXPECT_EQ(covered, emptyKeys);
   }

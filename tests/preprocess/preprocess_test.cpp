@@ -165,6 +165,21 @@ TEST(Preprocess, EmptyBricksAreMarkedAndNotStored) {
   }
   EXPECT_GT(empty, 0);
   EXPECT_EQ(empty + reader->indexRows(0), level0.bricks.volume());
+  // The pipeline merges neighbouring empty bricks of one tile (here a whole brick row) into a
+  // run, and never across rows: a row with no stored brick is exactly one run.
+  const auto runs = reader->readEmptyRuns(0);
+  std::int64_t fullRows = 0;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const std::uint64_t rowOfFirst = runs[i].firstKey / static_cast<std::uint64_t>(level0.bricks.x);
+    const std::uint64_t rowOfLast =
+        (runs[i].firstKey + runs[i].count - 1) / static_cast<std::uint64_t>(level0.bricks.x);
+    EXPECT_EQ(rowOfFirst, rowOfLast) << "run " << i << " spans brick rows";
+    if (i > 0) {
+      EXPECT_GT(runs[i].firstKey, runs[i - 1].firstKey + runs[i - 1].count - 1);
+    }
+    if (runs[i].count == static_cast<std::uint64_t>(level0.bricks.x)) ++fullRows;
+  }
+  EXPECT_GT(fullRows, 0) << "a small ball leaves whole brick rows empty";
   EXPECT_GT(report.bricksEmpty, 0);
   for (const auto& record : reader->readIndex(0, 0, reader->indexRows(0)))
     EXPECT_GT(record.opacityMax, 0.0f);
