@@ -297,8 +297,6 @@ void runLevel(LevelJob& job) {
   tbb::enumerable_thread_specific<store::BrickFields> scratch;
   std::int64_t nextTile = job.firstTile;
   bool stopped = false;
-  const bool parallelReads = job.input->threadSafe();
-  (void)parallelReads;
   tbb::parallel_pipeline(
       kTokens,
       tbb::make_filter<void, TileWork*>(
@@ -484,27 +482,26 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
                                           std::filesystem::exists(paths.salvaged));
   if (options.resume && !salvage)
     progress.note("nothing to resume for " + paths.output + "; starting from the beginning");
-  try {
-    if (salvage) {
-      // The interrupted file is read, never written: its committed bricks are copied into a
-      // fresh partial store. A crash during the copy leaves .partial.old for the next try.
-      if (!std::filesystem::exists(paths.salvaged))
-        std::filesystem::rename(paths.partial, paths.salvaged);
-      removeQuietly(paths.partial);
-      writer = store::StoreWriter::create(paths.partial, meta);
-      done = writer->salvage(paths.salvaged);
-      removeQuietly(paths.salvaged);
-      for (const auto& level : done) report.tilesResumed += level.tilesDone;
-      progress.note("resuming: " + std::to_string(report.tilesResumed) +
-                    " committed tiles recovered");
-    } else {
-      removeQuietly(paths.partial);
-      removeQuietly(paths.salvaged);
-      writer = store::StoreWriter::create(paths.partial, meta);
-    }
-  } catch (const Error&) {
-    throw;
+  if (salvage) {
+    // The interrupted file is read, never written: its committed bricks are copied into a
+    // fresh partial store. A crash during the copy leaves .partial.old for the next try.
+    if (!std::filesystem::exists(paths.salvaged))
+      std::filesystem::rename(paths.partial, paths.salvaged);
+    removeQuietly(paths.partial);
+    writer = store::StoreWriter::create(paths.partial, meta);
+    done = writer->salvage(paths.salvaged);
+    removeQuietly(paths.salvaged);
+    for (const auto& level : done) report.tilesResumed += level.tilesDone;
+    progress.note("resuming: " + std::to_string(report.tilesResumed) +
+                  " committed tiles recovered");
+  } else {
+    if (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged))
+      progress.note("replacing the partial store of an interrupted run (--resume continues one)");
+    removeQuietly(paths.partial);
+    removeQuietly(paths.salvaged);
+    writer = store::StoreWriter::create(paths.partial, meta);
   }
+
 
   std::int64_t tilesStarted = 0;
   float levelZeroMin = std::numeric_limits<float>::infinity(), levelZeroMax = -levelZeroMin;
