@@ -38,8 +38,8 @@ struct GenerateCommand {
 };
 int runGenerate(const GenerateCommand& command);
 
-// "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError.
-std::uint64_t parseByteSize(const std::string& text);
+// "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError naming `option`.
+std::uint64_t parseByteSize(const std::string& text, const std::string& option);
 // "256x256x128" -> dims; throws UsageError.
 Index3 parseSize(const std::string& text);
 

@@ -16,13 +16,13 @@
 
 namespace kinvis::app {
 
-std::uint64_t parseByteSize(const std::string& text) {
+std::uint64_t parseByteSize(const std::string& text, const std::string& option) {
   std::size_t end = 0;
   double value = 0;
   try {
     value = std::stod(text, &end);
   } catch (const std::exception&) {
-    throw UsageError("not a byte size: '" + text + "'", "for example 512M or 2G");
+    throw UsageError(option + ": not a byte size: '" + text + "'", "for example 512M or 2G");
   }
   std::string unit = text.substr(end);
   for (char& c : unit) c = static_cast<char>(std::toupper(c));
@@ -32,8 +32,9 @@ std::uint64_t parseByteSize(const std::string& text) {
   else if (unit == "M" || unit == "MB" || unit == "MIB") scale = 1024.0 * 1024;
   else if (unit == "G" || unit == "GB" || unit == "GIB") scale = 1024.0 * 1024 * 1024;
   else if (unit == "T" || unit == "TB" || unit == "TIB") scale = 1024.0 * 1024 * 1024 * 1024;
-  else throw UsageError("unknown size unit in '" + text + "'", "use K, M, G or T");
-  if (!(value > 0) || value * scale > 1e18) throw UsageError("byte size out of range: '" + text + "'");
+  else throw UsageError(option + ": unknown size unit in '" + text + "'", "use K, M, G or T");
+  if (!(value > 0) || value * scale > 1e18)
+    throw UsageError(option + ": byte size out of range: '" + text + "'");
   return static_cast<std::uint64_t>(value * scale);
 }
 
@@ -166,7 +167,7 @@ int run(int argc, char** argv) {
       preprocess.options.valueRange = std::make_pair(range[0], range[1]);
     }
     preprocess.volume.raw.endian = endian == "big" ? Endian::kBig : Endian::kLittle;
-    preprocess.options.memoryLimit = parseByteSize(memoryLimit);
+    preprocess.options.memoryLimit = parseByteSize(memoryLimit, "--memory-limit");
     // Brick buffers of 50-400 KiB are made and freed thousands of times a second; keeping them
     // on the heap instead of fresh mmaps saves page faults (about 10 % of preprocessing). The
     // thresholds scale with the memory limit so that retained free memory stays a small part

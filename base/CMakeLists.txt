@@ -1,3 +1,7 @@
 kinvis_library(kinvis_base
-  SOURCES error.cpp check.cpp interrupt.cpp progress.cpp
+  SOURCES error.cpp check.cpp interrupt.cpp progress.cpp min_max.cpp
   PRIVATE nlohmann_json::nlohmann_json)
+# minMaxOf runs over every voxel; -O3 and no trapping semantics let GCC turn its lanes into
+# packed min/max instructions.
+set_source_files_properties(min_max.cpp PROPERTIES COMPILE_OPTIONS
+  "-O3;-fno-math-errno;-fno-trapping-math")

@@ -50,8 +50,8 @@ struct UsageError : Error {
       : Error(ExitCode::kUsage, std::move(what), {}, std::move(hint)) {}
 };
 struct CancelledError : Error {
-  explicit CancelledError(std::string where = {})
-      : Error(ExitCode::kCancelled, "cancelled", std::move(where)) {}
+  explicit CancelledError(std::string where = {}, std::string hint = {})
+      : Error(ExitCode::kCancelled, "cancelled", std::move(where), std::move(hint)) {}
 };
 
 // errno as text, for messages about system calls.

@@ -39,8 +39,13 @@ Progress::Progress(ProgressStyle style, std::FILE* out) : style_(style), out_(ou
   if (style_ == ProgressStyle::kJson) out_ = stdout;
 }
 
-Progress::~Progress() {
-  if (!stage_.empty()) endStage();
+Progress::~Progress() { abandonStage(); }
+
+void Progress::abandonStage() {
+  std::lock_guard lock(mutex_);
+  if (barDrawn_) std::fputc('\n', out_);
+  barDrawn_ = false;
+  stage_.clear();
 }
 
 void Progress::beginStage(const std::string& name, std::uint64_t total, const char* unit) {

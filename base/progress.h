@@ -26,6 +26,8 @@ class Progress {
   void beginStage(const std::string& name, std::uint64_t total, const char* unit = "voxels");
   void advance(std::uint64_t units);
   void endStage();
+  // Ends a stage that did not finish (an error or a cancel) without reporting it complete.
+  void abandonStage();
   // One informational line (a JSON "message" event in JSON mode).
   void note(const std::string& text);
   ProgressStyle style() const { return style_; }

@@ -10,6 +10,7 @@
 #include <limits>
 
 #include "base/check.h"
+#include "base/min_max.h"
 
 namespace kinvis::store {
 
@@ -104,19 +105,31 @@ bool brickIsEmpty(std::span<const float> opacity) {
 
 namespace {
 
+// out[i] = T(roundHalfAwayFromZero(transform(in[i]))): every quantised field is this loop, which
+// GCC vectorises when it is written once over plain arrays like this.
+template <typename T, typename Transform>
+void quantizeInto(std::span<const float> in, T* out, Transform transform) {
+  for (std::size_t i = 0; i < in.size(); ++i)
+    out[i] = static_cast<T>(roundHalfAwayFromZero(transform(in[i])));
+}
+
+// The components of vectors in order x0 y0 z0 x1 ..., which is how the store interleaves them,
+// so vector fields quantise in one flat loop.
+std::span<const float> componentsOf(std::span<const Vec3f> vectors) {
+  static_assert(sizeof(Vec3f) == 3 * sizeof(float) && alignof(Vec3f) == alignof(float));
+  return {reinterpret_cast<const float*>(vectors.data()), vectors.size() * 3};
+}
+
 template <typename T>
 void encodeScalarAs(std::span<const float> values, std::vector<unsigned char>& raw) {
   raw.resize(values.size() * sizeof(T));
-  for (std::size_t i = 0; i < values.size(); ++i) {
-    T stored;
-    if constexpr (std::is_floating_point_v<T>) {
-      stored = values[i];
-    } else {
-      const float clamped = std::clamp<float>(values[i], float(std::numeric_limits<T>::lowest()),
-                                              float(std::numeric_limits<T>::max()));
-      stored = static_cast<T>(roundHalfAwayFromZero(clamped));
-    }
-    std::memcpy(raw.data() + i * sizeof(T), &stored, sizeof(T));
+  if constexpr (std::is_floating_point_v<T>) {
+    std::memcpy(raw.data(), values.data(), values.size_bytes());
+  } else {
+    const auto lowest = float(std::numeric_limits<T>::lowest());
+    const auto highest = float(std::numeric_limits<T>::max());
+    quantizeInto(values, reinterpret_cast<T*>(raw.data()),
+                 [=](float v) { return std::clamp(v, lowest, highest); });
   }
 }
 
@@ -170,9 +183,9 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   encoded.brick = brick;
   BrickRecord& record = encoded.record;
   record.key = brickKey(brick, geometry.bricks);
-  const auto [minIt, maxIt] = std::minmax_element(fields.scalar.begin(), fields.scalar.end());
-  record.scalarMin = *minIt;
-  record.scalarMax = *maxIt;
+  const FloatRange scalarRange = minMaxOf(fields.scalar, Ties::kLast);
+  record.scalarMin = scalarRange.min;
+  record.scalarMax = scalarRange.max;
 
   thread_local std::vector<unsigned char> raw;
   auto finishField = [&](Field field, std::size_t typeSize) {
@@ -185,21 +198,13 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   encodeScalar(meta.scalarType, fields.scalar, raw);
   finishField(Field::kScalar, scalarTypeSize(meta.scalarType));
 
-  float gradientScale = 0;
-  for (const Vec3f& g : fields.gradient)
-    gradientScale = std::max({gradientScale, std::abs(g.x), std::abs(g.y), std::abs(g.z)});
+  const std::span<const float> gradient = componentsOf(fields.gradient);
+  const float gradientScale = maxMagnitudeOf(gradient);
   record.gradientScale = gradientScale;
   raw.resize(count * 3 * sizeof(std::int16_t));
   const float toStored = gradientScale > 0 ? 32767.0f / gradientScale : 0.0f;
-  {
-    auto* stored = reinterpret_cast<std::int16_t*>(raw.data());
-    for (std::size_t i = 0; i < count; ++i) {
-      const Vec3f g = fields.gradient[i];
-      stored[3 * i] = static_cast<std::int16_t>(roundHalfAwayFromZero(g.x * toStored));
-      stored[3 * i + 1] = static_cast<std::int16_t>(roundHalfAwayFromZero(g.y * toStored));
-      stored[3 * i + 2] = static_cast<std::int16_t>(roundHalfAwayFromZero(g.z * toStored));
-    }
-  }
+  quantizeInto(gradient, reinterpret_cast<std::int16_t*>(raw.data()),
+               [=](float g) { return g * toStored; });
   finishField(Field::kGradient, sizeof(std::int16_t));
 
   raw.resize(count * 2 * sizeof(std::uint16_t));
@@ -217,28 +222,18 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   finishField(Field::kCurvature, sizeof(std::uint16_t));
 
   raw.resize(count * 3);
-  {
-    auto* stored = reinterpret_cast<std::int8_t*>(raw.data());
-    auto toSnorm = [](float v) {
-      return static_cast<std::int8_t>(roundHalfAwayFromZero(std::clamp(v, -1.0f, 1.0f) * 127.0f));
-    };
-    for (std::size_t i = 0; i < count; ++i) {
-      const Vec3f d = fields.direction[i];
-      stored[3 * i] = toSnorm(d.x);
-      stored[3 * i + 1] = toSnorm(d.y);
-      stored[3 * i + 2] = toSnorm(d.z);
-    }
-  }
+  quantizeInto(componentsOf(fields.direction), reinterpret_cast<std::int8_t*>(raw.data()),
+               [](float d) { return std::clamp(d, -1.0f, 1.0f) * 127.0f; });
   finishField(Field::kDirection, 1);
 
   raw.resize(count);
-  float opacityMax = 0;
-  for (std::size_t i = 0; i < count; ++i) {
-    const std::uint8_t stored = quantizeOpacity(fields.opacity[i]);
-    raw[i] = stored;
-    opacityMax = std::max(opacityMax, stored / 255.0f);
-  }
-  record.opacityMax = opacityMax;
+  // quantizeOpacity, in the vectorised loop.
+  quantizeInto(fields.opacity, raw.data(),
+               [](float a) { return std::clamp(a, 0.0f, 1.0f) * 255.0f; });
+  // The largest stored byte gives the largest decoded opacity, since division is monotonic.
+  std::uint8_t opacityMax = 0;
+  for (const std::uint8_t stored : raw) opacityMax = std::max(opacityMax, stored);
+  record.opacityMax = opacityMax / 255.0f;
   finishField(Field::kOpacity, 1);
   return encoded;
 }

@@ -59,6 +59,7 @@ std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
   layout.offset = request.raw.headerBytes;
   layout.endian = request.raw.endian;
   layout.exactSize = true;
+  layout.sizeHint = "check --dims, --type and --header-bytes";
   return openRawVolume(layout, request.spoolDir);
 }
 

@@ -203,7 +203,7 @@ void writeAll(int fd, const unsigned char* data, std::size_t bytes, const std::s
 // Copies exactly `bytes` bytes from a stream (stdin or gzip) into a spool file.
 template <typename ReadFn>
 int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::string& where,
-          const std::string& spoolDir) {
+          const std::string& spoolDir, const std::string& hint) {
   const int fd = makeSpoolFile(spoolDir);
   std::vector<unsigned char> block(std::size_t(4) << 20);
   std::uint64_t copied = 0;
@@ -215,14 +215,14 @@ int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::str
       if (got <= 0)
         throw InputError("data is truncated: got " + std::to_string(copied) + " of " +
                              std::to_string(bytes) + " bytes",
-                         where, "check --dims and --type");
+                         where, hint);
       writeAll(fd, block.data(), static_cast<std::size_t>(got), where);
       copied += static_cast<std::uint64_t>(got);
     }
     if (exactSize && readSome(block.data(), 1) > 0)
       throw InputError("there is more data than the dimensions describe (" +
                            std::to_string(bytes) + " bytes expected)",
-                       where, "check --dims, --type and --header-bytes");
+                       where, hint);
   } catch (...) {
     ::close(fd);
     throw;
@@ -319,6 +319,8 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
   const std::string where = layout.dataPath == "-" ? std::string("<stdin>") : layout.dataPath;
   const std::uint64_t voxels = validateVolumeInfo(layout.info, where);
   const std::uint64_t bytes = voxels * scalarTypeSize(layout.info.type);
+  const std::string sizeHint =
+      layout.sizeHint.empty() ? std::string("the file or its header is damaged") : layout.sizeHint;
 
   RawLayout spooled = layout;
   if (fromStdin && !layout.gzip && !layout.zlib) {
@@ -347,7 +349,7 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
             return got;
           }
         },
-        bytes, layout.exactSize, where, spoolDir);
+        bytes, layout.exactSize, where, spoolDir, sizeHint);
     spooled.offset = 0;
     return std::make_unique<RawFileVolume>(spooled, fd, where);
   }
@@ -358,7 +360,7 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
     stream->skip(layout.offset);
     const int fd = spool(
         [&](unsigned char* data, std::size_t n) { return stream->readSome(data, n); }, bytes,
-        layout.exactSize, where, spoolDir);
+        layout.exactSize, where, spoolDir, sizeHint);
     spooled.offset = 0;
     spooled.zlib = false;
     spooled.compressedOffset = 0;
@@ -385,7 +387,7 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
             }
             return got;
           },
-          bytes, layout.exactSize, where, spoolDir);
+          bytes, layout.exactSize, where, spoolDir, sizeHint);
     } catch (...) {
       gzclose(file);
       throw;
@@ -410,14 +412,14 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
     ::close(fd);
     throw InputError("file is truncated: it has " + std::to_string(fileBytes) +
                          " bytes but the header and dimensions need " + std::to_string(needed),
-                     where, "check --dims, --type and --header-bytes");
+                     where, sizeHint);
   }
   if (layout.exactSize && fileBytes != needed) {
     ::close(fd);
     throw InputError("file size " + std::to_string(fileBytes) +
                          " bytes does not match the dimensions (" + std::to_string(needed) +
                          " bytes expected)",
-                     where, "check --dims, --type and --header-bytes");
+                     where, sizeHint);
   }
   return std::make_unique<RawFileVolume>(layout, fd, where);
 }

@@ -66,6 +66,8 @@ struct RawLayout {
   // Require the file to end exactly where the voxels end (true for raw files, so a wrong
   // --dims or --header-bytes is caught).
   bool exactSize = false;
+  // What to check when the size is wrong (e.g. the raw options); empty means the header.
+  std::string sizeHint;
 };
 
 // Opens a raw-layout volume. Gzip data and standard input are spooled into `spoolDir`

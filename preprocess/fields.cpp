@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 
 #include <nlohmann/json.hpp>
 
@@ -30,11 +31,19 @@ bool tapsInside(const Taps& taps, std::int64_t p, std::int64_t n) {
   return true;
 }
 
-// out = sum_t taps(p)[t] * in[p + t - 2] along `axis`, for every element of the region.
+// Elements [begin, end) of a region, per axis, in the region's own coordinates.
+struct RegionBox {
+  Index3 begin, end;
+};
+
+RegionBox wholeRegion(Index3 dims) { return {{0, 0, 0}, dims}; }
+
+// out = sum_t taps(p)[t] * in[p + t - 2] along `axis`, for the elements of `outputs`; the rest
+// of `out` is left as it was. Each output is the same expression whichever box is asked for.
 // The loops run along contiguous x, so they vectorise.
 template <typename TapsFor>
 void applyAxisStencil(std::span<const float> in, std::span<float> out, Index3 dims, int axis,
-                      TapsFor&& tapsFor) {
+                      const RegionBox& outputs, TapsFor&& tapsFor) {
   const std::int64_t n = dims[axis];
   std::vector<Taps> taps(static_cast<std::size_t>(n));
   std::vector<char> valid(static_cast<std::size_t>(n));
@@ -55,54 +64,53 @@ void applyAxisStencil(std::span<const float> in, std::span<float> out, Index3 di
     }
     const float *w0 = w[0].data(), *w1 = w[1].data(), *w2 = w[2].data(), *w3 = w[3].data(),
                 *w4 = w[4].data();
-    const std::int64_t rows = dims.y * dims.z;
-    for (std::int64_t row = 0; row < rows; ++row) {
-      const float* a = source + row * n;
-      float* o = target + row * n;
-      for (std::int64_t p = 0; p < n; ++p) {
-        if (p >= 2 && p + 2 < n) {
-          const std::int64_t end = n - 2;
-          for (std::int64_t q = p; q < end; ++q)
-            o[q] = w0[q] * a[q - 2] + w1[q] * a[q - 1] + w2[q] * a[q] + w3[q] * a[q + 1] +
-                   w4[q] * a[q + 2];
-          p = end - 1;
-          continue;
+    const std::int64_t first = outputs.begin.x, last = outputs.end.x;
+    for (std::int64_t z = outputs.begin.z; z < outputs.end.z; ++z)
+      for (std::int64_t y = outputs.begin.y; y < outputs.end.y; ++y) {
+        const std::int64_t row = z * dims.y + y;
+        const float* a = source + row * n;
+        float* o = target + row * n;
+        for (std::int64_t p = first; p < last; ++p) {
+          if (p >= 2 && p + 2 < n) {
+            const std::int64_t end = std::min(last, n - 2);
+            for (std::int64_t q = p; q < end; ++q)
+              o[q] = w0[q] * a[q - 2] + w1[q] * a[q - 1] + w2[q] * a[q] + w3[q] * a[q + 1] +
+                     w4[q] * a[q + 2];
+            p = end - 1;
+            continue;
+          }
+          float sum = 0.0f;
+          for (int t = 0; t < 5; ++t) {
+            const std::int64_t q = p + t - 2;
+            if (q >= 0 && q < n) sum += w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] * a[q];
+          }
+          o[p] = sum;
         }
-        float sum = 0.0f;
-        for (int t = 0; t < 5; ++t) {
-          const std::int64_t q = p + t - 2;
-          if (q >= 0 && q < n) sum += w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] * a[q];
-        }
-        o[p] = sum;
       }
-    }
     return;
   }
-  const std::int64_t runLength = dims.x;
   const std::int64_t stride = axis == 1 ? dims.x : dims.x * dims.y;
-  const std::int64_t outer = axis == 1 ? dims.z : 1;
-  const std::int64_t inner = axis == 1 ? 1 : dims.y;  // runs per position p
-  for (std::int64_t o = 0; o < outer; ++o)
-    for (std::int64_t p = 0; p < n; ++p)
-      for (std::int64_t r = 0; r < inner; ++r) {
-        const std::int64_t base =
-            axis == 1 ? (o * dims.y + p) * dims.x : (p * dims.y + r) * dims.x;
-        float* result = target + base;
-        if (!valid[static_cast<std::size_t>(p)]) {
-          std::fill(result, result + runLength, 0.0f);
-          continue;
-        }
-        const Taps& k = taps[static_cast<std::size_t>(p)];
-        // Offsets that leave the region carry zero weight; point them at the centre row.
-        const float* rowAt[5];
-        for (int t = 0; t < 5; ++t) {
-          const std::int64_t q = p + t - 2;
-          rowAt[t] = (q >= 0 && q < n) ? source + base + (t - 2) * stride : source + base;
-        }
-        const float *r0 = rowAt[0], *r1 = rowAt[1], *r2 = rowAt[2], *r3 = rowAt[3], *r4 = rowAt[4];
-        for (std::int64_t x = 0; x < runLength; ++x)
-          result[x] = k[0] * r0[x] + k[1] * r1[x] + k[2] * r2[x] + k[3] * r3[x] + k[4] * r4[x];
+  const std::int64_t firstX = outputs.begin.x, lastX = outputs.end.x;
+  for (std::int64_t z = outputs.begin.z; z < outputs.end.z; ++z)
+    for (std::int64_t y = outputs.begin.y; y < outputs.end.y; ++y) {
+      const std::int64_t p = axis == 1 ? y : z;
+      const std::int64_t base = (z * dims.y + y) * dims.x;
+      float* result = target + base;
+      if (!valid[static_cast<std::size_t>(p)]) {
+        std::fill(result + firstX, result + lastX, 0.0f);
+        continue;
       }
+      const Taps& k = taps[static_cast<std::size_t>(p)];
+      // Offsets that leave the region carry zero weight; point them at the centre row.
+      const float* rowAt[5];
+      for (int t = 0; t < 5; ++t) {
+        const std::int64_t q = p + t - 2;
+        rowAt[t] = (q >= 0 && q < n) ? source + base + (t - 2) * stride : source + base;
+      }
+      const float *r0 = rowAt[0], *r1 = rowAt[1], *r2 = rowAt[2], *r3 = rowAt[3], *r4 = rowAt[4];
+      for (std::int64_t x = firstX; x < lastX; ++x)
+        result[x] = k[0] * r0[x] + k[1] * r1[x] + k[2] * r2[x] + k[3] * r3[x] + k[4] * r4[x];
+    }
 }
 
 // Fourth-order first and second differences inside the level, lower order near its border
@@ -133,11 +141,11 @@ void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
   scratchBuffer.resize(raw.values.size());
   std::span<float> scratch(scratchBuffer.data(), raw.values.size());
   std::span<const float> source = raw.values;
-  // x into scratch, y into smoothed, z into scratch, copied back: three separable passes.
+  // x into smoothed, y into scratch, z back into smoothed: three separable passes.
   for (int axis = 0; axis < 3; ++axis) {
     const std::int64_t n = raw.dims[axis];
-    std::span<float> target = axis == 1 ? smoothed : scratch;
-    applyAxisStencil(source, target, raw.dims, axis, [n](std::int64_t p) -> Taps {
+    std::span<float> target = axis == 1 ? scratch : smoothed;
+    applyAxisStencil(source, target, raw.dims, axis, wholeRegion(raw.dims), [n](std::int64_t p) -> Taps {
       if (n == 1) return {0, 0, 1, 0, 0};
       if (p == 0) return {0, 0, 0.75f, 0.25f, 0};  // replicate the edge voxel
       if (p == n - 1) return {0, 0.25f, 0.75f, 0, 0};
@@ -145,7 +153,6 @@ void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
     });
     source = target;
   }
-  std::copy(scratch.begin(), scratch.end(), smoothed.begin());
 }
 
 CurvatureSample isosurfaceCurvature(Vec3f g, const float h[6], float lengthScale,
@@ -188,25 +195,53 @@ CurvatureSample isosurfaceCurvature(Vec3f g, const float h[6], float lengthScale
   return result;
 }
 
+VoxelBox brickVoxels(Index3 brick, int brickSize, Index3 levelDims) {
+  VoxelBox box;
+  for (int axis = 0; axis < 3; ++axis) {
+    box.begin[axis] = brick[axis] * (brickSize - 1);
+    box.end[axis] = std::min(box.begin[axis] + brickSize, levelDims[axis]);
+  }
+  return box;
+}
+
 void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d spacing,
-                        DerivativeRegion& out) {
+                        const VoxelBox& needed, DerivativeRegion& out) {
   out.begin = smoothed.begin;
   out.dims = smoothed.dims;
   auto& c = out.component;
   for (auto& component : c) component.resize(smoothed.values.size());
+  // The needed voxels in region coordinates; gx is also read two voxels beyond them along y
+  // and z (by hxy and hxz), and gy two beyond along z (by hyz).
+  RegionBox inner;
+  for (int axis = 0; axis < 3; ++axis) {
+    inner.begin[axis] = needed.begin[axis] - out.begin[axis];
+    inner.end[axis] = needed.end[axis] - out.begin[axis];
+    KINVIS_CHECK(inner.begin[axis] >= 0 && inner.begin[axis] < inner.end[axis] &&
+                 inner.end[axis] <= out.dims[axis]);
+  }
+  auto widened = [&](std::initializer_list<int> axes) {
+    RegionBox box = inner;
+    for (const int axis : axes) {
+      box.begin[axis] = std::max<std::int64_t>(0, box.begin[axis] - 2);
+      box.end[axis] = std::min(out.dims[axis], box.end[axis] + 2);
+    }
+    return box;
+  };
+  const RegionBox firstOutputs[3] = {widened({1, 2}), widened({2}), inner};
   for (int axis = 0; axis < 3; ++axis) {
     const std::int64_t first = smoothed.begin[axis], n = levelDims[axis];
     const auto h = static_cast<float>(spacing[axis]);
     applyAxisStencil(smoothed.values, c[static_cast<std::size_t>(axis)], out.dims, axis,
+                     firstOutputs[axis],
                      [=](std::int64_t p) { return firstDerivativeTaps(first + p, n, h); });
-    applyAxisStencil(smoothed.values, c[static_cast<std::size_t>(3 + axis)], out.dims, axis,
+    applyAxisStencil(smoothed.values, c[static_cast<std::size_t>(3 + axis)], out.dims, axis, inner,
                      [=](std::int64_t p) { return secondDerivativeTaps(first + p, n, h); });
   }
   // Mixed second derivatives: a first derivative of a first derivative.
   auto mixed = [&](std::size_t from, int axis, std::size_t into) {
     const std::int64_t first = out.begin[axis], n = levelDims[axis];
     const auto h = static_cast<float>(spacing[axis]);
-    applyAxisStencil(c[from], c[into], out.dims, axis,
+    applyAxisStencil(c[from], c[into], out.dims, axis, inner,
                      [=](std::int64_t p) { return firstDerivativeTaps(first + p, n, h); });
   };
   mixed(0, 1, 6);  // hxy
@@ -303,6 +338,22 @@ __attribute__((target_clones("avx2", "default"))) void curvatureOfRow(
 
 }  // namespace
 
+void OpacityLookup::toUnitRange(std::span<const float> values, float* out) const {
+  if (table_.empty()) {
+    for (std::size_t i = 0; i < values.size(); ++i) out[i] = (*this)(values[i]) * (1.0f / 255.0f);
+    return;
+  }
+  // The table indices first, in a loop that vectorises, then the lookups, which do not.
+  thread_local std::vector<std::int32_t> indices;
+  indices.resize(values.size());
+  const float lowest = lowest_, highest = highest_;
+  const auto offset = static_cast<std::int32_t>(lowest_);
+  for (std::size_t i = 0; i < values.size(); ++i)
+    indices[i] = store::roundHalfAwayFromZero(std::clamp(values[i], lowest, highest)) - offset;
+  for (std::size_t i = 0; i < values.size(); ++i)
+    out[i] = table_[static_cast<std::size_t>(indices[i])] * (1.0f / 255.0f);
+}
+
 void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
                         Index3 brick, const store::LevelGeometry& level, int brickSize,
                         const OpacityLookup& opacity, double valueRange,
@@ -322,31 +373,38 @@ void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivat
       params.gradientEpsilon * std::max(valueRange, 1e-30) / level.curvatureLength);
   const auto& c = derivatives.component;
   thread_local CurvatureRow row;
-  std::int64_t xs[CurvatureRow::kMax];
-  for (std::int64_t i = 0; i < b; ++i) xs[i] = std::min(brick.x * stride + i, n.x - 1);
+  // Sample i of a row is voxel x0 + i, clamped to the level: the first `inside` samples are a
+  // contiguous run of each array and the rest (in the last brick along x only) repeat the
+  // level's last voxel.
+  const std::int64_t x0 = brick.x * stride;
+  const std::int64_t inside = std::min(b, n.x - x0);
+  auto copyRow = [&](const float* rowAtFirstX, std::int64_t firstX, float* target) {
+    std::copy_n(rowAtFirstX + (x0 - firstX), inside, target);
+    std::fill(target + inside, target + b, rowAtFirstX[n.x - 1 - firstX]);
+  };
   std::size_t sample = 0;
   for (std::int64_t k = 0; k < b; ++k) {
     const std::int64_t z = std::min(brick.z * stride + k, n.z - 1);
     for (std::int64_t j = 0; j < b; ++j, sample += static_cast<std::size_t>(b)) {
       const std::int64_t y = std::min(brick.y * stride + j, n.y - 1);
       const std::size_t rowStart = derivatives.indexOf(derivatives.begin.x, y, z);
-      for (std::int64_t i = 0; i < b; ++i) {
-        const std::size_t at = rowStart + static_cast<std::size_t>(xs[i] - derivatives.begin.x);
-        for (int a = 0; a < 3; ++a) row.g[a][i] = c[static_cast<std::size_t>(a)][at];
-        for (int a = 0; a < 6; ++a) row.h[a][i] = c[static_cast<std::size_t>(3 + a)][at];
-      }
+      for (std::size_t a = 0; a < 3; ++a) copyRow(&c[a][rowStart], derivatives.begin.x, row.g[a]);
+      for (std::size_t a = 0; a < 6; ++a)
+        copyRow(&c[3 + a][rowStart], derivatives.begin.x, row.h[a]);
       curvatureOfRow(row, static_cast<int>(b), lengthScale, gradientThreshold,
                      static_cast<float>(params.umbilicTolerance),
                      static_cast<float>(params.flatTolerance));
+      float* scalar = &out.scalar[sample];
+      copyRow(&raw.values[static_cast<std::size_t>(((z - raw.begin.z) * raw.dims.y +
+                                                     (y - raw.begin.y)) * raw.dims.x)],
+              raw.begin.x, scalar);
+      opacity.toUnitRange({scalar, static_cast<std::size_t>(b)}, &out.opacity[sample]);
       for (std::int64_t i = 0; i < b; ++i) {
         const std::size_t s = sample + static_cast<std::size_t>(i);
-        const float value = raw.at(xs[i], y, z);
-        out.scalar[s] = value;
         out.gradient[s] = Vec3f{row.g[0][i], row.g[1][i], row.g[2][i]};
         out.k1[s] = row.k1[i];
         out.k2[s] = row.k2[i];
         out.direction[s] = Vec3f{row.d[0][i], row.d[1][i], row.d[2][i]};
-        out.opacity[s] = opacity(value) * (1.0f / 255.0f);
       }
     }
   }

@@ -81,9 +81,20 @@ struct DerivativeRegion {
   }
 };
 
-// Fills `out` from `smoothed`; levelDims and spacing set the border rules and units.
+// Voxels [begin, end) per axis, in level coordinates.
+struct VoxelBox {
+  Index3 begin, end;
+};
+
+// The level voxels that brick `brick`'s samples are (the samples past the level's end repeat
+// its last voxel).
+VoxelBox brickVoxels(Index3 brick, int brickSize, Index3 levelDims);
+
+// Fills `out` from `smoothed` at the voxels of `needed`, which must lie in the region (and
+// kDerivativeHalo voxels inside its edges that are not level borders); other elements of
+// `out` are not computed. levelDims and spacing set the border rules and units.
 void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d spacing,
-                        DerivativeRegion& out);
+                        const VoxelBox& needed, DerivativeRegion& out);
 
 // Opacity by scalar value, already quantised to the store's 8 bits. For integer stored types
 // it is a table over every value of the type, applied to the value as it will be stored
@@ -96,6 +107,8 @@ class OpacityLookup {
     if (table_.empty()) return store::quantizeOpacity(static_cast<float>(transfer_->opacityAt(value)));
     return table_[indexOf(value)];
   }
+  // out[i] = (*this)(values[i]) / 255 (as float), for many values at once.
+  void toUnitRange(std::span<const float> values, float* out) const;
   // False only when no value in [low, high] has non-zero opacity (exact for integer types, whose
   // table keeps a running count of visible values; always true for float types).
   bool mayBeVisible(float low, float high) const {

@@ -24,7 +24,9 @@
 #include "base/check.h"
 #include "base/error.h"
 #include "base/interrupt.h"
+#include "base/min_max.h"
 #include "formats/brick_codec.h"
+#include "formats/store_inspect.h"
 #include "preprocess/downsample.h"
 #include "preprocess/scratch_volume.h"
 
@@ -42,6 +44,7 @@ constexpr int kHalo = kDerivativeHalo;  // smoothing (1) + fourth-order differen
 constexpr int kTokens = 3;    // tiles in flight: one read ahead, two computing
 constexpr double kBudgetShare = 0.75;  // the rest of --memory-limit is for HDF5 and tables
 constexpr std::chrono::milliseconds kCommitInterval{1000};
+constexpr const char* kResumeHint = "run the same command with --resume to continue";
 
 struct TileSpec {
   std::int64_t index = 0;
@@ -58,11 +61,21 @@ struct BrickOutcome {
 struct TileWork {
   TileSpec tile;
   Index3 regionBegin, regionDims;
-  std::vector<float> raw, smoothed;
-  DerivativeRegion derivatives;
+  std::vector<float> raw;
   std::vector<BrickOutcome> bricks;
   std::vector<float> coarse;
   float valueMin = 0, valueMax = 0;
+};
+
+// One worker's buffers for the brick it is computing: the brick's voxels with their halo and
+// everything derived from them. Bricks are computed one at a time in these small boxes rather
+// than over the whole tile so that the nine derivative arrays stay in cache between being
+// written and being read, and so that no work is spent on empty bricks; they are kept from
+// brick to brick so that they are not allocated (and page-faulted) again.
+struct BrickScratch {
+  std::vector<float> raw, smoothed;
+  DerivativeRegion derivatives;
+  store::BrickFields fields;
 };
 
 struct Paths {
@@ -123,12 +136,16 @@ struct LevelJob {
   ScratchVolume* coarser = nullptr;  // next level's scalar, or null at the coarsest
   store::StoreWriter* writer = nullptr;
   Progress* progress = nullptr;
+  std::string outputPath;  // for messages
   std::int64_t firstTile = 0;
   std::int64_t stopAfterTiles = -1;  // absolute committed-tile budget across the run
   std::int64_t* tilesStarted = nullptr;
   std::int64_t tilesWritten = 0;  // of this level, in order
   std::chrono::steady_clock::time_point lastCommit = std::chrono::steady_clock::now();
   PreprocessReport* report = nullptr;
+  // Whether to find the range of the values read (level 0 under --tf without --range, where
+  // it becomes the store's value_range); valueMin and valueMax are set only then.
+  bool findValueRange = false;
   float valueMin = std::numeric_limits<float>::infinity();
   float valueMax = -std::numeric_limits<float>::infinity();
 };
@@ -150,15 +167,35 @@ void readTile(const LevelJob& job, TileWork& work) {
   job.input->read(work.regionBegin, work.regionDims, work.raw.data());
 }
 
+// Copies the voxels of `brick` and their halo out of the tile's region into `buffer` and
+// returns them as a region. The box is the tile's region cut to the brick's halo along x; the
+// derivatives at the brick's samples see the same voxels through the same stencils as in the
+// whole region, so they are bit for bit the same.
+ScalarRegion brickBox(const ScalarRegion& tile, Index3 brick, std::int64_t stride,
+                      std::int64_t levelDimX, std::vector<float>& buffer) {
+  const std::int64_t first = std::max<std::int64_t>(tile.begin.x, brick.x * stride - kHalo);
+  const std::int64_t end =
+      std::min({tile.begin.x + tile.dims.x, levelDimX, (brick.x + 1) * stride + 1 + kHalo});
+  const Index3 dims{end - first, tile.dims.y, tile.dims.z};
+  buffer.resize(static_cast<std::size_t>(dims.volume()));
+  const std::int64_t rows = dims.y * dims.z;
+  for (std::int64_t row = 0; row < rows; ++row)
+    std::copy_n(tile.values.data() + row * tile.dims.x + (first - tile.begin.x), dims.x,
+                buffer.data() + row * dims.x);
+  return {{first, tile.begin.y, tile.begin.z}, dims, buffer};
+}
+
 void computeTile(const LevelJob& job, TileWork& work,
-                 tbb::enumerable_thread_specific<store::BrickFields>& scratch) {
+                 tbb::enumerable_thread_specific<BrickScratch>& scratch) {
   const store::StoreMetadata& meta = *job.meta;
   const store::LevelGeometry& level = meta.levels[static_cast<std::size_t>(job.level)];
   const int brickSize = meta.brickSize;
   const std::int64_t stride = brickSize - 1;
-  const auto [minIt, maxIt] = std::minmax_element(work.raw.begin(), work.raw.end());
-  work.valueMin = *minIt;
-  work.valueMax = *maxIt;
+  if (job.findValueRange) {
+    const FloatRange range = minMaxOf(work.raw, Ties::kLast);
+    work.valueMin = range.min;
+    work.valueMax = range.max;
+  }
   const ScalarRegion raw{work.regionBegin, work.regionDims, work.raw};
   work.bricks.assign(static_cast<std::size_t>(work.tile.brickCount), BrickOutcome{});
 
@@ -178,10 +215,11 @@ void computeTile(const LevelJob& job, TileWork& work,
         const std::int64_t y = std::min(brick.y * stride + j, level.dims.y - 1);
         const float* row = &raw.values[static_cast<std::size_t>(
             ((z - raw.begin.z) * raw.dims.y + (y - raw.begin.y)) * raw.dims.x + (x0 - raw.begin.x))];
-        for (std::int64_t s = 0; s < rowLength; ++s) {
-          low = row[s] < low ? row[s] : low;
-          high = row[s] > high ? row[s] : high;
-        }
+        // Row by row, the first of equal extremes, as one pass over the brick would find.
+        const FloatRange rowRange =
+            minMaxOf({row, static_cast<std::size_t>(rowLength)}, Ties::kFirst);
+        low = rowRange.min < low ? rowRange.min : low;
+        high = rowRange.max > high ? rowRange.max : high;
       }
     }
     // No visible value in [low, high] settles it at once; otherwise look for a visible sample.
@@ -206,22 +244,24 @@ void computeTile(const LevelJob& job, TileWork& work,
   });
 
   if (anyVisible) {
-    work.smoothed.resize(work.raw.size());
-    if (job.fieldParams->smooth)
-      smoothRegion(raw, work.smoothed);
-    else
-      std::copy(work.raw.begin(), work.raw.end(), work.smoothed.begin());
-    const ScalarRegion smoothed{work.regionBegin, work.regionDims, work.smoothed};
-    computeDerivatives(smoothed, level.dims, level.spacing, work.derivatives);
     tbb::parallel_for(std::int64_t(0), work.tile.brickCount, [&](std::int64_t i) {
       BrickOutcome& outcome = work.bricks[static_cast<std::size_t>(i)];
       if (outcome.empty) return;
       const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y,
                          work.tile.firstBrick.z};
-      store::BrickFields& fields = scratch.local();
-      computeBrickFields(raw, work.derivatives, brick, level, brickSize, *job.opacity, job.valueRange,
-                         *job.fieldParams, fields);
-      outcome.encoded = store::encodeBrick(fields, brick, meta, job.level);
+      BrickScratch& local = scratch.local();
+      const ScalarRegion box = brickBox(raw, brick, stride, level.dims.x, local.raw);
+      ScalarRegion smoothed = box;
+      if (job.fieldParams->smooth) {
+        local.smoothed.resize(local.raw.size());
+        smoothRegion(box, local.smoothed);
+        smoothed.values = local.smoothed;
+      }
+      computeDerivatives(smoothed, level.dims, level.spacing,
+                         brickVoxels(brick, brickSize, level.dims), local.derivatives);
+      computeBrickFields(box, local.derivatives, brick, level, brickSize, *job.opacity,
+                         job.valueRange, *job.fieldParams, local.fields);
+      outcome.encoded = store::encodeBrick(local.fields, brick, meta, job.level);
     });
   }
 
@@ -284,8 +324,10 @@ void writeTile(LevelJob& job, TileWork& work) {
     job.writer->commit(job.level, job.tilesWritten);
     job.lastCommit = now;
   }
-  job.valueMin = std::min(job.valueMin, work.valueMin);
-  job.valueMax = std::max(job.valueMax, work.valueMax);
+  if (job.findValueRange) {
+    job.valueMin = std::min(job.valueMin, work.valueMin);
+    job.valueMax = std::max(job.valueMax, work.valueMax);
+  }
   const std::int64_t stride = job.meta->brickSize - 1;
   job.progress->advance(static_cast<std::uint64_t>(work.tile.brickCount * stride * stride * stride));
 }
@@ -294,7 +336,7 @@ void runLevel(LevelJob& job) {
   const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
   const std::int64_t tiles = tileCount(level, job.tileBricks);
   std::vector<TileWork> pool(kTokens);
-  tbb::enumerable_thread_specific<store::BrickFields> scratch;
+  tbb::enumerable_thread_specific<BrickScratch> scratch;
   std::int64_t nextTile = job.firstTile;
   bool stopped = false;
   tbb::parallel_pipeline(
@@ -327,14 +369,15 @@ void runLevel(LevelJob& job) {
                                             [&](TileWork* work) { writeTile(job, *work); }));
   // Everything written is committed at the end of a level and on a clean stop.
   job.writer->commit(job.level, job.tilesWritten);
-  if (stopped) throw CancelledError(job.meta->levels.empty() ? "" : "preprocess");
+  if (stopped) throw CancelledError(job.outputPath, kResumeHint);
 }
 
 struct RangeScan {
   double low, high;
 };
 
-RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& progress) {
+RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& progress,
+                    const std::string& outputPath) {
   const Index3 dims = source.info().dims;
   // Boxes of whole rows, as many as fit a quarter of the budget per thread.
   const std::int64_t rowBytes = dims.x * 4;
@@ -346,16 +389,16 @@ RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& p
   std::mutex mutex;
   double low = std::numeric_limits<double>::infinity(), high = -low;
   auto scanBox = [&](std::int64_t box, std::vector<float>& buffer) {
-    throwIfInterrupted("preprocess");
+    if (interruptRequested()) throw CancelledError(outputPath);
     const std::int64_t z = box / boxesPerZ, y = box % boxesPerZ * rowsPerBox;
     const Index3 count{dims.x, std::min(rowsPerBox, dims.y - y), 1};
     buffer.resize(static_cast<std::size_t>(count.volume()));
     source.read({0, y, z}, count, buffer.data());
-    const auto [minIt, maxIt] = std::minmax_element(buffer.begin(), buffer.end());
+    const FloatRange range = minMaxOf(buffer, Ties::kLast);
     {
       std::lock_guard lock(mutex);
-      low = std::min<double>(low, *minIt);
-      high = std::max<double>(high, *maxIt);
+      low = std::min<double>(low, range.min);
+      high = std::max<double>(high, range.max);
     }
     progress.advance(static_cast<std::uint64_t>(count.volume()));
   };
@@ -379,11 +422,11 @@ void removeQuietly(const std::string& path) {
 void checkOutput(const PreprocessOptions& options, const Paths& paths) {
   namespace fs = std::filesystem;
   std::error_code error;
+  if (fs::is_directory(paths.output, error))
+    throw OutputError("the output is a folder", paths.output, "give a file name for the store");
   if (fs::exists(paths.output, error) && !options.force)
     throw OutputError("the store already exists", paths.output,
                       "pass --force to replace it, or choose another name");
-  if (fs::is_directory(paths.output, error))
-    throw OutputError("the output is a folder", paths.output, "give a file name for the store");
   fs::path folder = fs::path(paths.output).parent_path();
   if (folder.empty()) folder = ".";
   if (!fs::is_directory(folder, error))
@@ -450,7 +493,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     std::tie(valueMin, valueMax) = *options.valueRange;
     rangeKnown = true;
   } else if (!options.transfer) {
-    const RangeScan scan = scanRange(source, budget, progress);
+    const RangeScan scan = scanRange(source, budget, progress, options.outputPath);
     valueMin = scan.low;
     valueMax = scan.high;
     rangeKnown = true;
@@ -542,11 +585,13 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         job.coarser = coarser.get();
         job.writer = writer.get();
         job.progress = &progress;
+        job.outputPath = options.outputPath;
         job.firstTile = done[l].tilesDone;
         job.stopAfterTiles = options.stopAfterTiles;
         job.tilesWritten = done[l].tilesDone;
         job.tilesStarted = &tilesStarted;
         job.report = &report;
+        job.findValueRange = l == 0 && !options.valueRange && options.transfer;
         const std::uint64_t stride = static_cast<std::uint64_t>(options.brickSize - 1);
         progress.beginStage("level " + std::to_string(l),
                             static_cast<std::uint64_t>(tiles - done[l].tilesDone) *
@@ -564,10 +609,11 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     }
   } catch (const CancelledError&) {
     writer.reset();
-    progress.note("interrupted: run the same command with --resume to continue");
+    progress.abandonStage();
     throw;
   } catch (...) {
     writer.reset();
+    progress.abandonStage();
     removeQuietly(paths.partial);
     for (std::size_t l = 1; l < levels.size(); ++l) removeQuietly(paths.scratch(static_cast<int>(l)));
     throw;
@@ -586,6 +632,17 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   if (error)
     throw OutputError("cannot move the finished store into place: " + error.message(),
                       paths.output);
+  if (report.tilesResumed > 0) {
+    // Count what the store holds, salvaged bricks included, not only this run's.
+    const auto reader = store::StoreReader::open(paths.output);
+    const store::StoreSummary summary = store::summarizeStore(*reader, paths.output);
+    report.bricksStored = report.bricksEmpty = 0;
+    for (const auto& level : summary.levels) {
+      report.bricksStored += level.bricksStored;
+      report.bricksEmpty += level.bricksEmpty;
+    }
+    report.storedBytes = summary.storedBytes;
+  }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   report.peakRssBytes = peakRssBytes();
   return report;

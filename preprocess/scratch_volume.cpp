@@ -42,43 +42,60 @@ void ScratchVolume::discard() {
   ::unlink(path_.c_str());
 }
 
+namespace {
+
+// Calls visit(fileVoxel, boxVoxel, voxels) for each run of the box that is contiguous in the
+// file: rows merge into planes when the box spans the full width, planes into one run when it
+// also spans the full height. A tile then costs a few system calls rather than one per row,
+// and system calls are expensive on virtual machines.
+template <typename Visit>
+void forEachRun(Index3 dims, Index3 begin, Index3 count, Visit&& visit) {
+  std::int64_t rowsPerRun = 1, planesPerRun = 1;
+  if (count.x == dims.x) {
+    rowsPerRun = count.y;
+    if (count.y == dims.y) planesPerRun = count.z;
+  }
+  for (std::int64_t z = 0; z < count.z; z += planesPerRun)
+    for (std::int64_t y = 0; y < count.y; y += rowsPerRun)
+      visit(((begin.z + z) * dims.y + (begin.y + y)) * dims.x + begin.x,
+            (z * count.y + y) * count.x, count.x * rowsPerRun * planesPerRun);
+}
+
+}  // namespace
+
 void ScratchVolume::read(Index3 begin, Index3 count, float* out) {
-  for (std::int64_t z = 0; z < count.z; ++z)
-    for (std::int64_t y = 0; y < count.y; ++y) {
-      const auto offset = static_cast<off_t>(
-          (((begin.z + z) * info_.dims.y + (begin.y + y)) * info_.dims.x + begin.x) * 4);
-      auto* target = reinterpret_cast<char*>(out + (z * count.y + y) * count.x);
-      std::size_t left = static_cast<std::size_t>(count.x) * 4;
-      off_t at = offset;
-      while (left > 0) {
-        const ssize_t got = ::pread(fd_, target, left, at);
-        if (got <= 0) {
-          if (got < 0 && errno == EINTR) continue;
-          throw InputError("cannot read a scratch file", path_);
-        }
-        target += got, left -= static_cast<std::size_t>(got), at += got;
+  forEachRun(info_.dims, begin, count, [&](std::int64_t fileVoxel, std::int64_t boxVoxel,
+                                           std::int64_t voxels) {
+    auto* target = reinterpret_cast<char*>(out + boxVoxel);
+    std::size_t left = static_cast<std::size_t>(voxels) * 4;
+    auto at = static_cast<off_t>(fileVoxel * 4);
+    while (left > 0) {
+      const ssize_t got = ::pread(fd_, target, left, at);
+      if (got <= 0) {
+        if (got < 0 && errno == EINTR) continue;
+        throw InputError("cannot read a scratch file", path_);
       }
+      target += got, left -= static_cast<std::size_t>(got), at += got;
     }
+  });
 }
 
 void ScratchVolume::write(Index3 begin, Index3 count, const float* values) {
-  for (std::int64_t z = 0; z < count.z; ++z)
-    for (std::int64_t y = 0; y < count.y; ++y) {
-      const auto offset = static_cast<off_t>(
-          (((begin.z + z) * info_.dims.y + (begin.y + y)) * info_.dims.x + begin.x) * 4);
-      const auto* source = reinterpret_cast<const char*>(values + (z * count.y + y) * count.x);
-      std::size_t left = static_cast<std::size_t>(count.x) * 4;
-      off_t at = offset;
-      while (left > 0) {
-        const ssize_t put = ::pwrite(fd_, source, left, at);
-        if (put <= 0) {
-          if (put < 0 && errno == EINTR) continue;
-          throw ResourceError("cannot write a scratch file: " + systemErrorText(errno), path_,
-                              "is the disk full?");
-        }
-        source += put, left -= static_cast<std::size_t>(put), at += put;
+  forEachRun(info_.dims, begin, count, [&](std::int64_t fileVoxel, std::int64_t boxVoxel,
+                                           std::int64_t voxels) {
+    const auto* source = reinterpret_cast<const char*>(values + boxVoxel);
+    std::size_t left = static_cast<std::size_t>(voxels) * 4;
+    auto at = static_cast<off_t>(fileVoxel * 4);
+    while (left > 0) {
+      const ssize_t put = ::pwrite(fd_, source, left, at);
+      if (put <= 0) {
+        if (put < 0 && errno == EINTR) continue;
+        throw ResourceError("cannot write a scratch file: " + systemErrorText(errno), path_,
+                            "is the disk full?");
       }
+      source += put, left -= static_cast<std::size_t>(put), at += put;
     }
+  });
 }
 
 }  // namespace kinvis

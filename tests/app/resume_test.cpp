@@ -1,7 +1,6 @@
-// A real `kinvis preprocess` process interrupted part-way through level 0, by SIGKILL (a crash,
-// the OOM killer, a power cut) and by SIGINT (Ctrl-C): no store appears under the final name,
-// and `--resume` finishes the job into a store whose every brick record equals an uninterrupted
-// run's.
+// A real `kinvis preprocess` process interrupted part-way, by SIGKILL (a crash, the OOM killer,
+// a power cut) and by SIGINT (Ctrl-C): no store appears under the final name, and `--resume`
+// finishes the job into a store whose every brick record equals an uninterrupted run's.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -29,9 +28,13 @@ using testing::kinvisExecutable;
 using testing::runCommand;
 using testing::shellQuote;
 
-// Big enough that level 0 takes many tiles (63 of 9 bricks), small enough for a quick test.
-constexpr const char* kSize = "256x256x192";
-const std::vector<std::string> kRawArguments = {"--dims", "256", "256", "192", "--type", "u16"};
+// Big enough that level 0 outlasts one commit interval (1.7 s on the 2-core development
+// machine), small enough for a quick test.
+constexpr const char* kSize = "384x384x256";
+const std::vector<std::string> kRawArguments = {"--dims", "384", "384", "256", "--type", "u16"};
+// The writer commits at most once a second (kCommitInterval in preprocess/preprocess.cpp) and at
+// the end of every level; a killed run keeps only what was committed.
+constexpr double kCommitIntervalSeconds = 1.0;
 
 // Waits are for output, never fixed sleeps; this only bounds a hung child.
 constexpr auto kPatience = std::chrono::seconds(300);
@@ -124,23 +127,42 @@ class Resume : public ::testing::Test {
     return joined(preprocessArguments(output, extra));
   }
 
-  // Runs `kinvis preprocess --json` into `store` and sends `signal` as soon as it reports
-  // progress in level 0 (after its first committed tile); returns how it ended.
-  static ChildExit interruptInLevelZero(const std::string& store, int signal) {
+  enum class When {
+    kFirstProgress,  // at the first progress in level 0: a tile is done, maybe not committed
+    kAfterACommit,   // once something is surely committed (see below)
+  };
+
+  // Runs `kinvis preprocess --json` into `store`, sends `signal` at `when`, and returns how the
+  // process ended.
+  static ChildExit interrupt(const std::string& store, int signal, When when) {
     ChildProcess child(preprocessArguments(store, {"--json"}));
     const auto deadline = std::chrono::steady_clock::now() + kPatience;
-    bool signalled = false;
+    bool signalled = false, levelZeroDone = false;
     while (const auto line = child.readLine(deadline)) {
       const nlohmann::json event = nlohmann::json::parse(*line, nullptr, false);
-      if (event.is_object() && event.value("event", "") == "progress" &&
-          event.value("stage", "") == "level 0" && event.value("done", 0) > 0) {
+      if (!event.is_object()) continue;
+      const std::string kind = event.value("event", ""), stage = event.value("stage", "");
+      const bool inLevelZero = kind == "progress" && stage == "level 0";
+      bool now = false;
+      if (when == When::kFirstProgress) {
+        now = inLevelZero && event.value("done", 0.0) > 0;
+      } else {
+        // Progress comes after the tile's commit check, so level 0 progress later than one
+        // commit interval into the level follows a commit. Where level 0 is quicker than that,
+        // its end is committed: stop in a later level instead.
+        now = (inLevelZero && event.value("elapsed_s", 0.0) > kCommitIntervalSeconds) ||
+              (levelZeroDone && kind == "progress");
+        if (now) stoppedIn_ = stage;
+      }
+      if (kind == "stage_done" && stage == "level 0") levelZeroDone = true;
+      if (now) {
         child.sendSignal(signal);
         signalled = true;
         break;
       }
     }
     const ChildExit exit = child.wait();
-    EXPECT_TRUE(signalled) << "no level 0 progress came before the output ended:\n"
+    EXPECT_TRUE(signalled) << "the output ended before the moment to interrupt:\n"
                            << child.output();
     lastOutput_ = child.output();
     return exit;
@@ -152,6 +174,7 @@ class Resume : public ::testing::Test {
     ASSERT_EQ(resumed.exitCode, 0) << resumed.output;
     const auto done = doneEvent(resumed.output);
     ASSERT_TRUE(done) << "no \"done\" event:\n" << resumed.output;
+    RecordProperty("tiles_resumed", std::to_string(done->at("tiles_resumed").get<std::int64_t>()));
     EXPECT_GT(done->at("tiles_resumed").get<std::int64_t>(), 0)
         << "the resumed run started over instead of keeping the committed tiles";
     EXPECT_FALSE(fs::exists(store + ".partial")) << "the partial store was not moved into place";
@@ -176,17 +199,18 @@ class Resume : public ::testing::Test {
   }
 
   static std::unique_ptr<testing::ScratchDir> dir_;
-  static std::string raw_, reference_, lastOutput_;
+  static std::string raw_, reference_, lastOutput_, stoppedIn_;
 };
 std::unique_ptr<testing::ScratchDir> Resume::dir_;
-std::string Resume::raw_, Resume::reference_, Resume::lastOutput_;
+std::string Resume::raw_, Resume::reference_, Resume::lastOutput_, Resume::stoppedIn_;
 
 TEST_F(Resume, AfterSigkillNoStoreExistsAndResumeEqualsAnUninterruptedRun) {
   const std::string store = dir_->file("killed.kvs");
-  const ChildExit exit = interruptInLevelZero(store, SIGKILL);
+  const ChildExit exit = interrupt(store, SIGKILL, When::kAfterACommit);
   ASSERT_EQ(exit.signal, SIGKILL) << "exit code " << exit.exitCode
                                   << ": it finished before the kill; use a larger volume\n"
                                   << lastOutput_;
+  RecordProperty("killed_in", stoppedIn_);
 
   EXPECT_FALSE(fs::exists(store)) << "a killed run left a file under the final name";
   EXPECT_TRUE(fs::exists(store + ".partial")) << "nothing was kept to resume from";
@@ -199,18 +223,24 @@ TEST_F(Resume, AfterSigkillNoStoreExistsAndResumeEqualsAnUninterruptedRun) {
 
 TEST_F(Resume, SigintExits130WithOneLineKeepsThePartialStoreAndResumes) {
   const std::string store = dir_->file("interrupted.kvs");
-  const ChildExit exit = interruptInLevelZero(store, SIGINT);
+  // As early as possible: a clean stop commits what it has written.
+  const ChildExit exit = interrupt(store, SIGINT, When::kFirstProgress);
   EXPECT_EQ(exit.signal, 0) << "SIGINT should be handled, not fatal";
   EXPECT_EQ(exit.exitCode, 130) << lastOutput_;
   const std::vector<std::string> messages = testing::kinvisMessageLines(lastOutput_);
   ASSERT_EQ(messages.size(), 1u) << lastOutput_;
+  // The one line names the store and says how to continue.
   EXPECT_NE(messages[0].find("cancelled"), std::string::npos) << messages[0];
-  bool toldToResume = false;
-  for (const nlohmann::json& event : jsonEvents(lastOutput_))
-    if (event.at("event") == "message" &&
-        event.value("text", "").find("--resume") != std::string::npos)
-      toldToResume = true;
-  EXPECT_TRUE(toldToResume) << "no message says how to continue:\n" << lastOutput_;
+  EXPECT_NE(messages[0].find(store), std::string::npos) << messages[0];
+  EXPECT_NE(messages[0].find("--resume"), std::string::npos) << messages[0];
+  // The stage that was running when the signal came must not be reported complete.
+  std::string running;
+  for (const nlohmann::json& event : jsonEvents(lastOutput_)) {
+    if (event.at("event") == "progress") running = event.value("stage", "");
+    if (event.at("event") == "stage_done" && event.value("stage", "") == running)
+      running.clear();
+  }
+  EXPECT_FALSE(running.empty()) << "the interrupted stage was reported complete:\n" << lastOutput_;
   EXPECT_FALSE(doneEvent(lastOutput_)) << "an interrupted run reported \"done\"";
 
   EXPECT_FALSE(fs::exists(store)) << "an interrupted run left a file under the final name";

@@ -114,6 +114,7 @@ struct TypeCase {
   hid_t fileType;
   ScalarType expected;
 };
+void PrintTo(const TypeCase& c, std::ostream* out) { *out << c.name; }
 
 class Hdf5VolumeTypes : public ::testing::TestWithParam<TypeCase> {};
 
@@ -177,6 +178,7 @@ struct SpecCase {
   bool ok;
   std::string file, dataset;
 };
+void PrintTo(const SpecCase& c, std::ostream* out) { *out << '"' << c.spec << '"'; }
 
 class Hdf5VolumeSpec : public ::testing::TestWithParam<SpecCase> {};
 

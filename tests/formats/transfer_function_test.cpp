@@ -24,6 +24,9 @@ TransferFunction threePoints() {
 struct OpacityCase {
   double value, expected;
 };
+void PrintTo(const OpacityCase& c, std::ostream* out) {
+  *out << "opacityAt(" << c.value << ") = " << c.expected;
+}
 
 class TransferOpacityAt : public ::testing::TestWithParam<OpacityCase> {};
 
@@ -110,6 +113,7 @@ struct BadText {
   std::string text;
   std::string problem;  // must appear in the message, next to the file name
 };
+void PrintTo(const BadText& c, std::ostream* out) { *out << c.name; }
 
 class TransferFromJsonRejects : public ::testing::TestWithParam<BadText> {};
 

@@ -87,6 +87,7 @@ struct AnalyticCase {
   double normalP90;         // radians
   double directionP90;      // radians; negative: direction must be mostly undefined
 };
+void PrintTo(const AnalyticCase& c, std::ostream* out) { *out << c.name; }
 
 constexpr double kDegree = 3.14159265358979 / 180.0;
 
