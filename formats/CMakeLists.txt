@@ -6,6 +6,7 @@ kinvis_library(kinvis_formats
   PRIVATE HDF5::HDF5 PkgConfig::BLOSC ZLIB::ZLIB OpenVDB::openvdb TBB::tbb
           nlohmann_json::nlohmann_json)
 target_include_directories(kinvis_formats PRIVATE ${HDF5_INCLUDE_DIRS})
-# The brick codec is on the preprocessing hot path; -O3 lets GCC vectorise its loops.
-set_source_files_properties(brick_codec.cpp PROPERTIES COMPILE_OPTIONS
+# The brick codec and the raw reader's voxel conversion (every voxel, twice with the range
+# scan) are on the preprocessing hot path; -O3 lets GCC vectorise their loops.
+set_source_files_properties(brick_codec.cpp raw_volume.cpp PROPERTIES COMPILE_OPTIONS
   "-O3;-fno-math-errno;-fno-trapping-math")

@@ -106,9 +106,12 @@ bool brickIsEmpty(std::span<const float> opacity) {
 namespace {
 
 // out[i] = T(roundHalfAwayFromZero(transform(in[i]))): every quantised field is this loop, which
-// GCC vectorises when it is written once over plain arrays like this.
+// GCC vectorises when it is written once over plain arrays like this. Cloned for AVX2 and the
+// x86-64 baseline like the curvature loop (no FMA, so both give the same bytes); narrowing
+// 32-bit integers to 16 or 8 bits takes many more shuffles in SSE2.
 template <typename T, typename Transform>
-void quantizeInto(std::span<const float> in, T* out, Transform transform) {
+__attribute__((target_clones("avx2", "default"))) void quantizeInto(
+    std::span<const float> in, T* out, Transform transform) {
   for (std::size_t i = 0; i < in.size(); ++i)
     out[i] = static_cast<T>(roundHalfAwayFromZero(transform(in[i])));
 }

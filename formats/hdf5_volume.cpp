@@ -159,10 +159,7 @@ class Hdf5Volume final : public VolumeSource {
   bool threadSafe() const override { return true; }
 
   void read(Index3 begin, Index3 count, float* out) override {
-    for (int axis = 0; axis < 3; ++axis) {
-      KINVIS_CHECK(begin[axis] >= 0 && count[axis] >= 0);
-      KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
-    }
+    checkBoxInside(begin, count, info_.dims);
     if (count.volume() == 0) return;
     {
       Hdf5Lock lock(hdf5Mutex());
@@ -181,17 +178,7 @@ class Hdf5Volume final : public VolumeSource {
             "cannot read HDF5 dataset " + datasetPath_ + ": " + hdf5ErrorText("read failed"),
             path_);
     }
-    const std::int64_t voxels = count.volume();
-    for (std::int64_t i = 0; i < voxels; ++i) {
-      if (std::isfinite(out[i])) continue;
-      const Index3 at{begin.x + i % count.x, begin.y + i / count.x % count.y,
-                      begin.z + i / count.x / count.y};
-      throw InputError(std::string(std::isnan(out[i]) ? "NaN" : "infinite") + " voxel at (" +
-                           std::to_string(at.x) + ", " + std::to_string(at.y) + ", " +
-                           std::to_string(at.z) + ")",
-                       info_.description,
-                       "kinvis needs finite values; replace or mask them before preprocessing");
-    }
+    checkFiniteBox(out, begin, count, info_.description);
   }
 
  private:

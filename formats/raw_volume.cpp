@@ -58,6 +58,30 @@ std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& wher
   return voxels;
 }
 
+void checkBoxInside(Index3 begin, Index3 count, Index3 dims) {
+  for (int axis = 0; axis < 3; ++axis) {
+    KINVIS_CHECK(begin[axis] >= 0 && count[axis] >= 0);
+    KINVIS_CHECK_LE(begin[axis] + count[axis], dims[axis]);
+  }
+}
+
+void throwNonFiniteVoxel(float value, Index3 voxel, const std::string& where) {
+  throw InputError(std::string(std::isnan(value) ? "NaN" : "infinite") + " voxel at (" +
+                       std::to_string(voxel.x) + ", " + std::to_string(voxel.y) + ", " +
+                       std::to_string(voxel.z) + ")",
+                   where, "kinvis needs finite values; replace or mask them before preprocessing");
+}
+
+void checkFiniteBox(const float* values, Index3 begin, Index3 count, const std::string& where) {
+  const std::int64_t voxels = count.volume();
+  for (std::int64_t i = 0; i < voxels; ++i)
+    if (!std::isfinite(values[i]))
+      throwNonFiniteVoxel(values[i],
+                          {begin.x + i % count.x, begin.y + i / count.x % count.y,
+                           begin.z + i / count.x / count.y},
+                          where);
+}
+
 namespace {
 
 template <typename T>
@@ -113,10 +137,7 @@ class RawFileVolume final : public VolumeSource {
 
   void read(Index3 begin, Index3 count, float* out) override {
     const Index3 dims = layout_.info.dims;
-    for (int axis = 0; axis < 3; ++axis) {
-      KINVIS_CHECK(begin[axis] >= 0 && count[axis] >= 0);
-      KINVIS_CHECK_LE(begin[axis] + count[axis], dims[axis]);
-    }
+    checkBoxInside(begin, count, dims);
     const std::size_t typeSize = scalarTypeSize(layout_.info.type);
     // Merge rows into one contiguous run where the box spans whole rows or planes.
     std::int64_t runVoxels = count.x, rowsPerRun = 1, runsPerZ = count.y;
@@ -138,11 +159,11 @@ class RawFileVolume final : public VolumeSource {
             convert(layout_.info.type, buffer.data(), runVoxels, swap_, target);
         if (bad != static_cast<std::size_t>(runVoxels)) {
           const std::uint64_t at = voxelIndex + bad;
-          throw InputError(
-              std::string(std::isnan(target[bad]) ? "NaN" : "infinite") + " voxel at (" +
-                  std::to_string(at % dims.x) + ", " + std::to_string(at / dims.x % dims.y) +
-                  ", " + std::to_string(at / dims.x / dims.y) + ")",
-              where_, "kinvis needs finite values; replace or mask them before preprocessing");
+          const auto nx = static_cast<std::uint64_t>(dims.x), ny = static_cast<std::uint64_t>(dims.y);
+          throwNonFiniteVoxel(target[bad],
+                              {static_cast<std::int64_t>(at % nx), static_cast<std::int64_t>(at / nx % ny),
+                               static_cast<std::int64_t>(at / nx / ny)},
+                              where_);
         }
         target += runVoxels;
       }
@@ -430,7 +451,7 @@ MemoryVolume::MemoryVolume(VolumeInfo info, std::vector<float> voxels)
 }
 
 void MemoryVolume::read(Index3 begin, Index3 count, float* out) {
-  for (int axis = 0; axis < 3; ++axis) KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
+  checkBoxInside(begin, count, info_.dims);
   for (std::int64_t z = 0; z < count.z; ++z)
     for (std::int64_t y = 0; y < count.y; ++y) {
       const float* row =

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstring>
 #include <filesystem>
+#include <type_traits>
 
 #include <nlohmann/json.hpp>
 
@@ -140,67 +141,31 @@ hid_t fileTypeOfField(Field field, ScalarType scalar) {
   return -1;
 }
 
-// In-memory layouts of the index tables, matched by name to the file's compound types.
-struct IndexRow {
-  std::uint64_t key;
-  float scalarMin, scalarMax, opacityMax, gradientScale;
-  std::uint32_t bytes[kFieldCount];
-  std::uint32_t crc32[kFieldCount];
-};
-struct EmptyRow {
-  std::uint64_t firstKey, count;
-  float scalarMin, scalarMax;
-};
+// The index tables' rows are BrickRecord and EmptyRun themselves, described to HDF5 member by
+// member (matched by name to the file's compound types).
+static_assert(std::is_standard_layout_v<BrickRecord> && std::is_standard_layout_v<EmptyRun>);
 
 Handle indexRowType() {
-  Handle type(H5Tcreate(H5T_COMPOUND, sizeof(IndexRow)), H5Tclose);
+  Handle type(H5Tcreate(H5T_COMPOUND, sizeof(BrickRecord)), H5Tclose);
   const hsize_t five = kFieldCount;
   Handle u32x5(H5Tarray_create2(H5T_NATIVE_UINT32, 1, &five), H5Tclose);
-  H5Tinsert(type.get(), "key", HOFFSET(IndexRow, key), H5T_NATIVE_UINT64);
-  H5Tinsert(type.get(), "scalar_min", HOFFSET(IndexRow, scalarMin), H5T_NATIVE_FLOAT);
-  H5Tinsert(type.get(), "scalar_max", HOFFSET(IndexRow, scalarMax), H5T_NATIVE_FLOAT);
-  H5Tinsert(type.get(), "opacity_max", HOFFSET(IndexRow, opacityMax), H5T_NATIVE_FLOAT);
-  H5Tinsert(type.get(), "gradient_scale", HOFFSET(IndexRow, gradientScale), H5T_NATIVE_FLOAT);
-  H5Tinsert(type.get(), "bytes", HOFFSET(IndexRow, bytes), u32x5.get());
-  H5Tinsert(type.get(), "crc32", HOFFSET(IndexRow, crc32), u32x5.get());
+  H5Tinsert(type.get(), "key", HOFFSET(BrickRecord, key), H5T_NATIVE_UINT64);
+  H5Tinsert(type.get(), "scalar_min", HOFFSET(BrickRecord, scalarMin), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "scalar_max", HOFFSET(BrickRecord, scalarMax), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "opacity_max", HOFFSET(BrickRecord, opacityMax), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "gradient_scale", HOFFSET(BrickRecord, gradientScale), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "bytes", HOFFSET(BrickRecord, bytes), u32x5.get());
+  H5Tinsert(type.get(), "crc32", HOFFSET(BrickRecord, crc32), u32x5.get());
   return type;
 }
 
 Handle emptyRowType() {
-  Handle type(H5Tcreate(H5T_COMPOUND, sizeof(EmptyRow)), H5Tclose);
-  H5Tinsert(type.get(), "first_key", HOFFSET(EmptyRow, firstKey), H5T_NATIVE_UINT64);
-  H5Tinsert(type.get(), "count", HOFFSET(EmptyRow, count), H5T_NATIVE_UINT64);
-  H5Tinsert(type.get(), "scalar_min", HOFFSET(EmptyRow, scalarMin), H5T_NATIVE_FLOAT);
-  H5Tinsert(type.get(), "scalar_max", HOFFSET(EmptyRow, scalarMax), H5T_NATIVE_FLOAT);
+  Handle type(H5Tcreate(H5T_COMPOUND, sizeof(EmptyRun)), H5Tclose);
+  H5Tinsert(type.get(), "first_key", HOFFSET(EmptyRun, firstKey), H5T_NATIVE_UINT64);
+  H5Tinsert(type.get(), "count", HOFFSET(EmptyRun, count), H5T_NATIVE_UINT64);
+  H5Tinsert(type.get(), "scalar_min", HOFFSET(EmptyRun, scalarMin), H5T_NATIVE_FLOAT);
+  H5Tinsert(type.get(), "scalar_max", HOFFSET(EmptyRun, scalarMax), H5T_NATIVE_FLOAT);
   return type;
-}
-
-IndexRow toRow(const BrickRecord& record) {
-  IndexRow row{};
-  row.key = record.key;
-  row.scalarMin = record.scalarMin;
-  row.scalarMax = record.scalarMax;
-  row.opacityMax = record.opacityMax;
-  row.gradientScale = record.gradientScale;
-  for (int f = 0; f < kFieldCount; ++f) {
-    row.bytes[f] = record.bytes[f];
-    row.crc32[f] = record.crc32[f];
-  }
-  return row;
-}
-
-BrickRecord fromRow(const IndexRow& row) {
-  BrickRecord record;
-  record.key = row.key;
-  record.scalarMin = row.scalarMin;
-  record.scalarMax = row.scalarMax;
-  record.opacityMax = row.opacityMax;
-  record.gradientScale = row.gradientScale;
-  for (int f = 0; f < kFieldCount; ++f) {
-    record.bytes[f] = row.bytes[f];
-    record.crc32[f] = row.crc32[f];
-  }
-  return record;
 }
 
 // --- attributes -----------------------------------------------------------------------------
@@ -376,12 +341,11 @@ class Hdf5StoreWriter final : public StoreWriter {
                            offset.data(), chunk.size(), chunk.data()),
             "cannot write a brick");
     }
-    target.pendingIndex.push_back(toRow(brick.record));
+    target.pendingIndex.push_back(brick.record);
   }
 
   void appendEmptyRun(int level, const EmptyRun& run) override {
-    levels_.at(static_cast<std::size_t>(level))
-        .pendingEmpty.push_back({run.firstKey, run.count, run.scalarMin, run.scalarMax});
+    levels_.at(static_cast<std::size_t>(level)).pendingEmpty.push_back(run);
   }
 
   void commit(int level, std::int64_t tilesDone) override {
@@ -438,8 +402,8 @@ class Hdf5StoreWriter final : public StoreWriter {
   struct Level {
     std::array<Handle, kFieldCount> fields;
     Handle index, empty;
-    std::vector<IndexRow> pendingIndex;
-    std::vector<EmptyRow> pendingEmpty;
+    std::vector<BrickRecord> pendingIndex;
+    std::vector<EmptyRun> pendingEmpty;
   };
 
   void check(herr_t status, const char* what) const {
@@ -530,7 +494,7 @@ class Hdf5StoreWriter final : public StoreWriter {
     H5Pset_chunk(dcpl.get(), 1, &chunkRows);
     // Rows are appended, never reread: a cache of two chunks is all the writer needs.
     Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
-    H5Pset_chunk_cache(dapl.get(), 11, 2 * kIndexChunkRows * sizeof(IndexRow), 1.0);
+    H5Pset_chunk_cache(dapl.get(), 11, 2 * kIndexChunkRows * sizeof(BrickRecord), 1.0);
     Handle set(H5Dcreate2(group, name, rowType, space.get(), H5P_DEFAULT, dcpl.get(), dapl.get()),
                H5Dclose);
     if (!set.valid()) throw OutputError(std::string("cannot create table ") + name, path_);
@@ -612,22 +576,16 @@ class Hdf5StoreReader final : public StoreReader {
   std::vector<BrickRecord> readIndex(int level, std::int64_t firstRow,
                                      std::int64_t rowCount) const override {
     Hdf5Lock lock(hdf5Mutex());
-    std::vector<IndexRow> rows(static_cast<std::size_t>(rowCount));
-    readRows(levelAt(level).index.get(), indexRowType().get(), firstRow, rowCount, rows.data());
-    std::vector<BrickRecord> records;
-    records.reserve(rows.size());
-    for (const IndexRow& row : rows) records.push_back(fromRow(row));
+    std::vector<BrickRecord> records(static_cast<std::size_t>(rowCount));
+    readRows(levelAt(level).index.get(), indexRowType().get(), firstRow, rowCount, records.data());
     return records;
   }
 
   std::vector<EmptyRun> readEmptyRuns(int level) const override {
     Hdf5Lock lock(hdf5Mutex());
     const hid_t set = levelAt(level).empty.get();
-    std::vector<EmptyRow> rows(static_cast<std::size_t>(rowsOf(set)));
-    readRows(set, emptyRowType().get(), 0, static_cast<std::int64_t>(rows.size()), rows.data());
-    std::vector<EmptyRun> runs;
-    for (const EmptyRow& row : rows)
-      runs.push_back({row.firstKey, row.count, row.scalarMin, row.scalarMax});
+    std::vector<EmptyRun> runs(static_cast<std::size_t>(rowsOf(set)));
+    readRows(set, emptyRowType().get(), 0, static_cast<std::int64_t>(runs.size()), runs.data());
     return runs;
   }
 
@@ -829,11 +787,9 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       }
     }
     const auto runs = old.readEmptyRuns(static_cast<int>(level));
-    for (std::int64_t i = 0; i < std::min<std::int64_t>(done.emptyRows, std::ssize(runs)); ++i)
-      levels_[level].pendingEmpty.push_back({runs[static_cast<std::size_t>(i)].firstKey,
-                                             runs[static_cast<std::size_t>(i)].count,
-                                             runs[static_cast<std::size_t>(i)].scalarMin,
-                                             runs[static_cast<std::size_t>(i)].scalarMax});
+    const auto committedRuns = static_cast<std::size_t>(std::min<std::int64_t>(done.emptyRows, std::ssize(runs)));
+    levels_[level].pendingEmpty.insert(levels_[level].pendingEmpty.end(), runs.begin(),
+                                       runs.begin() + static_cast<std::ptrdiff_t>(committedRuns));
     commit(static_cast<int>(level), done.tilesDone);
   }
   return progress_;

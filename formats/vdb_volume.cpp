@@ -67,10 +67,7 @@ class VdbGridVolume final : public VolumeSource {
   bool threadSafe() const override { return true; }
 
   void read(Index3 begin, Index3 count, float* out) override {
-    for (int axis = 0; axis < 3; ++axis) {
-      KINVIS_CHECK(begin[axis] >= 0 && count[axis] >= 0);
-      KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
-    }
+    checkBoxInside(begin, count, info_.dims);
     // getValue() returns the stored value whether the voxel is active or not: the background
     // away from any data, and e.g. -background inside a narrow-band level set, whose sign
     // carries the inside/outside information.
@@ -83,13 +80,7 @@ class VdbGridVolume final : public VolumeSource {
                                      minVoxel_.y() + static_cast<openvdb::Int32>(voxel.y),
                                      minVoxel_.z() + static_cast<openvdb::Int32>(voxel.z));
           const float value = static_cast<float>(accessor.getValue(coord));
-          if (!std::isfinite(value))
-            throw InputError(std::string(std::isnan(value) ? "NaN" : "infinite") + " voxel at (" +
-                                 std::to_string(voxel.x) + ", " + std::to_string(voxel.y) + ", " +
-                                 std::to_string(voxel.z) + ")",
-                             info_.description,
-                             "kinvis needs finite values; replace or mask them before "
-                             "preprocessing");
+          if (!std::isfinite(value)) throwNonFiniteVoxel(value, voxel, info_.description);
           *out++ = value;
         }
   }

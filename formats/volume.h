@@ -39,6 +39,13 @@ struct VolumeInfo {
 // naming `where`. Returns the number of voxels.
 std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& where);
 
+// The invariant of VolumeSource::read: the box [begin, begin + count) lies inside `dims`.
+void checkBoxInside(Index3 begin, Index3 count, Index3 dims);
+// Throws the InputError every reader gives for a NaN or infinite voxel.
+[[noreturn]] void throwNonFiniteVoxel(float value, Index3 voxel, const std::string& where);
+// Calls throwNonFiniteVoxel for the first non-finite value of a box read at `begin`.
+void checkFiniteBox(const float* values, Index3 begin, Index3 count, const std::string& where);
+
 class VolumeSource {
  public:
   virtual ~VolumeSource() = default;

@@ -164,7 +164,7 @@ float ProceduralVolume::quantize(double value) const {
 }
 
 void ProceduralVolume::read(Index3 begin, Index3 count, float* out) {
-  for (int axis = 0; axis < 3; ++axis) KINVIS_CHECK_LE(begin[axis] + count[axis], info_.dims[axis]);
+  checkBoxInside(begin, count, info_.dims);
   std::vector<Blob> nearRow;
   for (std::int64_t z = 0; z < count.z; ++z)
     for (std::int64_t y = 0; y < count.y; ++y) {
