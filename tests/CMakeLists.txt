@@ -9,10 +9,11 @@ if(EXISTS ${KINVIS_CGAL_DATA_ARCHIVE} AND NOT EXISTS ${KINVIS_TEST_DATA_DIR}/dat
        PATTERNS data/images data/meshes)
 endif()
 
-add_library(kinvis_test_support STATIC support/test_support.cpp support/child_process.cpp)
+add_library(kinvis_test_support STATIC support/test_support.cpp support/child_process.cpp
+                                       support/volume_bytes.cpp)
 target_include_directories(kinvis_test_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(kinvis_test_support PUBLIC kinvis_options kinvis_formats GTest::gtest
-                      PRIVATE kinvis_warnings)
+                      PRIVATE kinvis_warnings ZLIB::ZLIB)
 target_compile_definitions(kinvis_test_support PUBLIC
   KINVIS_TEST_DATA_DIR="${KINVIS_TEST_DATA_DIR}/data"
   KINVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -5,12 +5,12 @@
 
 #include <cstdint>
 #include <limits>
-#include <thread>
 #include <vector>
 
 #include "base/error.h"
 #include "formats/hdf5_lock.h"
 #include "tests/support/test_support.h"
+#include "tests/support/volume_bytes.h"
 
 namespace kinvis {
 namespace {
@@ -161,16 +161,10 @@ TEST_F(Hdf5Volume, ConcurrentReadsAgree) {
   const Index3 dims{16, 8, 8};
   writeDataset(path_, "v", H5T_IEEE_F32LE, zyx(dims), volumeValues(dims));
   const auto volume = openHdf5Volume(path_, "/v");
-  std::vector<float> reference(static_cast<std::size_t>(dims.volume()));
-  volume->read({0, 0, 0}, dims, reference.data());
-  std::vector<std::vector<float>> results(4, std::vector<float>(reference.size()));
-  std::vector<std::thread> threads;
-  for (auto& result : results)
-    threads.emplace_back([&] {
-      for (int repeat = 0; repeat < 20; ++repeat) volume->read({0, 0, 0}, dims, result.data());
-    });
-  for (auto& thread : threads) thread.join();
-  for (const auto& result : results) EXPECT_EQ(result, reference);
+  const std::vector<float> reference = testing::readAllVoxels(*volume);
+  for (const auto& result :
+       testing::readAllVoxelsConcurrently(*volume, /*threadCount=*/4, /*repeats=*/20))
+    EXPECT_EQ(result, reference);
 }
 
 struct SpecCase {

@@ -3,163 +3,35 @@
 #include <gtest/gtest.h>
 #include <zlib.h>
 
-#include <algorithm>
-#include <bit>
+#include <cstdint>
 #include <cstring>
 #include <ostream>
-#include <random>
 #include <string>
 #include <vector>
 
-#include "base/error.h"
 #include "formats/volume.h"
 #include "tests/support/test_support.h"
+#include "tests/support/volume_bytes.h"
 
 namespace kinvis {
 namespace {
 
 using testing::cgalDataFile;
+using testing::encodeVoxels;
+using testing::gzipBytes;
+using testing::MalformedFileCase;
+using testing::NameOfCase;
+using testing::randomBytes;
+using testing::readAllVoxels;
 using testing::readFile;
+using testing::sampleValues;
 using testing::ScratchDir;
+using testing::scratchName;
+using testing::throwsInputError;
+using testing::voxelsEqual;
 using testing::writeFile;
 
 constexpr Index3 kDims{3, 4, 5};  // not a cube, so a swapped axis shows
-
-// Voxel values that `type` and float both hold exactly, covering each type's range.
-std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
-  std::vector<double> values;
-  for (std::int64_t i = 0; i < count; ++i) {
-    switch (type) {
-      case ScalarType::kU8:
-        values.push_back(static_cast<double>((i * 37 + 5) % 256));
-        break;
-      case ScalarType::kI8:
-        values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128));
-        break;
-      case ScalarType::kU16:
-        values.push_back(static_cast<double>((i * 1237 + 11) % 65536));
-        break;
-      case ScalarType::kI16:
-        values.push_back(static_cast<double>((i * 1237 + 11) % 65536 - 32768));
-        break;
-      case ScalarType::kU32:
-        values.push_back(i % 2 ? static_cast<double>(i)
-                               : 2147483648.0 + static_cast<double>(i % 1000) * 1048576.0);
-        break;
-      case ScalarType::kI32:
-        values.push_back(i % 2 ? static_cast<double>(-i)
-                               : -1073741824.0 + static_cast<double>(i % 1000) * 1048576.0);
-        break;
-      case ScalarType::kF32:
-        values.push_back(static_cast<double>(i - 30) * 0.375);
-        break;
-      case ScalarType::kF64:
-        values.push_back(static_cast<double>(i - 30) * 0.0625);
-        break;
-    }
-  }
-  return values;
-}
-
-template <typename T>
-void appendValue(std::string& out, double value, bool swap) {
-  const T typed = static_cast<T>(value);
-  unsigned char bytes[sizeof(T)];
-  std::memcpy(bytes, &typed, sizeof(T));
-  if (swap) std::reverse(bytes, bytes + sizeof(T));
-  out.append(reinterpret_cast<const char*>(bytes), sizeof(T));
-}
-
-std::string encodeVoxels(const std::vector<double>& values, ScalarType type, Endian endian) {
-  const bool swap = (endian == Endian::kLittle) != (std::endian::native == std::endian::little);
-  std::string out;
-  for (double value : values) {
-    switch (type) {
-      case ScalarType::kU8:
-        appendValue<std::uint8_t>(out, value, swap);
-        break;
-      case ScalarType::kI8:
-        appendValue<std::int8_t>(out, value, swap);
-        break;
-      case ScalarType::kU16:
-        appendValue<std::uint16_t>(out, value, swap);
-        break;
-      case ScalarType::kI16:
-        appendValue<std::int16_t>(out, value, swap);
-        break;
-      case ScalarType::kU32:
-        appendValue<std::uint32_t>(out, value, swap);
-        break;
-      case ScalarType::kI32:
-        appendValue<std::int32_t>(out, value, swap);
-        break;
-      case ScalarType::kF32:
-        appendValue<float>(out, value, swap);
-        break;
-      case ScalarType::kF64:
-        appendValue<double>(out, value, swap);
-        break;
-    }
-  }
-  return out;
-}
-
-// A deflate stream with the wrapper `windowBits` selects: MAX_WBITS for zlib (MetaImage's
-// CompressedData), MAX_WBITS + 16 for gzip.
-std::string compressBytes(const std::string& bytes, int windowBits) {
-  z_stream stream = {};
-  EXPECT_EQ(deflateInit2(&stream, Z_BEST_SPEED, Z_DEFLATED, windowBits, 8, Z_DEFAULT_STRATEGY),
-            Z_OK);
-  std::string out(deflateBound(&stream, bytes.size()) + 64, '\0');
-  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
-  stream.avail_in = static_cast<uInt>(bytes.size());
-  stream.next_out = reinterpret_cast<Bytef*>(out.data());
-  stream.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&stream, Z_FINISH), Z_STREAM_END);
-  out.resize(stream.total_out);
-  deflateEnd(&stream);
-  return out;
-}
-
-::testing::AssertionResult voxelsEqual(VolumeSource& volume, const std::vector<double>& expected) {
-  const Index3 dims = volume.info().dims;
-  std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
-  volume.read({0, 0, 0}, dims, voxels.data());
-  if (voxels.size() != expected.size())
-    return ::testing::AssertionFailure()
-           << voxels.size() << " voxels, expected " << expected.size();
-  for (std::size_t i = 0; i < voxels.size(); ++i)
-    if (static_cast<double>(voxels[i]) != expected[i])
-      return ::testing::AssertionFailure()
-             << "voxel " << i << " is " << voxels[i] << ", expected " << expected[i];
-  return ::testing::AssertionSuccess();
-}
-
-// Passes when `read` throws InputError whose message holds every one of `parts`.
-template <typename Read>
-::testing::AssertionResult throwsInputError(Read&& read, const std::vector<std::string>& parts) {
-  try {
-    read();
-  } catch (const InputError& error) {
-    const std::string message = error.what();
-    for (const std::string& part : parts)
-      if (message.find(part) == std::string::npos)
-        return ::testing::AssertionFailure()
-               << "the message \"" << message << "\" does not mention \"" << part << "\"";
-    return ::testing::AssertionSuccess() << message;
-  } catch (const std::exception& error) {
-    return ::testing::AssertionFailure()
-           << "threw something other than InputError: " << error.what();
-  }
-  return ::testing::AssertionFailure() << "did not throw";
-}
-
-std::string scratchName(const char* prefix) {
-  std::string name =
-      std::string(prefix) + "-" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
-  std::replace(name.begin(), name.end(), '/', '_');
-  return name;
-}
 
 // An INRIMAGE-4 header holding `lines`, padded with newlines to a multiple of 256 bytes.
 std::string inrHeader(const std::string& lines) {
@@ -221,7 +93,7 @@ TEST_P(InrRoundTrip, ReadsEveryVoxel) {
       "XDIM=3\nYDIM=004\nZDIM=5\nVDIM=1\n" + std::string(c.typeLines) + "SCALE=2**0\nCPU=" + c.cpu +
       "\nVX=0.5\nVY=1.25\nVZ=2\nTX=1.5\nTY=-2\nTZ=3\n#GEOMETRY=CARTESIAN\n");
   std::string bytes = header + encodeVoxels(values, c.type, c.endian);
-  if (c.gzip) bytes = compressBytes(bytes, MAX_WBITS + 16);
+  if (c.gzip) bytes = gzipBytes(bytes);
   const std::string path = scratch.file(c.gzip ? "volume.inr.gz" : "volume.inr");
   writeFile(path, bytes);
 
@@ -242,8 +114,7 @@ TEST_P(InrRoundTrip, ReadsEveryVoxel) {
   EXPECT_TRUE(voxelsEqual(*volume, values));
 }
 
-INSTANTIATE_TEST_SUITE_P(Inr, InrRoundTrip, ::testing::ValuesIn(kRoundTrips),
-                         [](const auto& testParam) { return std::string(testParam.param.name); });
+INSTANTIATE_TEST_SUITE_P(Inr, InrRoundTrip, ::testing::ValuesIn(kRoundTrips), NameOfCase());
 
 TEST(InrHeader, HeaderLongerThanOneBlock) {
   ScratchDir scratch(scratchName("inr"));
@@ -275,10 +146,9 @@ TEST(InrHeader, ExtraDataIsCaughtWhenOpening) {
 TEST(InrHeader, TruncatedGzipDataIsCaughtWhenOpening) {
   ScratchDir scratch(scratchName("inr"));
   const std::string path = scratch.file("short.inr.gz");
-  writeFile(path, compressBytes(inrHeader("XDIM=2\nYDIM=2\nZDIM=2\nTYPE=unsigned fixed\n"
-                                          "PIXSIZE=8 bits\n") +
-                                    std::string(7, 'x'),
-                                MAX_WBITS + 16));
+  writeFile(path, gzipBytes(inrHeader("XDIM=2\nYDIM=2\nZDIM=2\nTYPE=unsigned fixed\n"
+                                      "PIXSIZE=8 bits\n") +
+                            std::string(7, 'x')));
   const RawLayout layout = readInrHeader(path);
   EXPECT_TRUE(layout.gzip);
   EXPECT_TRUE(throwsInputError([&] { openRawVolume(layout, scratch.path().string()); },
@@ -346,10 +216,8 @@ TEST(InrCgalData, LiverReadsFullyAndSumsLikeZlib) {
 
   ScratchDir scratch(scratchName("inr"));
   auto volume = openRawVolume(layout, scratch.path().string());
-  std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
-  volume->read({0, 0, 0}, dims, voxels.data());
   std::uint64_t sum = 0;
-  for (float voxel : voxels) sum += static_cast<std::uint64_t>(voxel);
+  for (float voxel : readAllVoxels(*volume)) sum += static_cast<std::uint64_t>(voxel);
   EXPECT_GT(expectedSum, 0u);
   EXPECT_EQ(sum, expectedSum);
 }
@@ -368,25 +236,8 @@ TEST(InrCgalData, TinyImageHoldsItsKnownVoxels) {
 // ---------------------------------------------------------------------------------------------
 // Malformed headers: each throws InputError naming the file and the problem.
 
-struct InrMalformedCase {
-  const char* name;
-  std::string content;
-  std::string expected;  // part of the message, besides the file name
-};
-// Names the case in gtest output instead of dumping its bytes.
-void PrintTo(const InrMalformedCase& c, std::ostream* out) {
-  *out << c.name;
-}
-
 const std::string kGoodLines =
     "XDIM=2\nYDIM=2\nZDIM=2\nVDIM=1\nTYPE=unsigned fixed\nPIXSIZE=8 bits\n";
-
-std::string randomBytes(std::size_t count, unsigned seed) {
-  std::mt19937 generator(seed);
-  std::string bytes(count, '\0');
-  for (char& byte : bytes) byte = static_cast<char>(generator() & 0xff);
-  return bytes;
-}
 
 std::string withLine(const std::string& replaced, const std::string& replacement) {
   std::string lines = kGoodLines;
@@ -396,7 +247,7 @@ std::string withLine(const std::string& replaced, const std::string& replacement
   return inrHeader(lines) + std::string(8, 'v');
 }
 
-const InrMalformedCase kMalformed[] = {
+const MalformedFileCase kMalformed[] = {
     {"BinaryFile", randomBytes(3 << 20, 1), "not an INRIMAGE-4 file"},
     {"EmptyFile", "", "not an INRIMAGE-4 file"},
     {"OtherMagic", "#INRIMAGE-5#{\n" + kGoodLines + "##}\n", "not an INRIMAGE-4 file"},
@@ -440,7 +291,7 @@ const InrMalformedCase kMalformed[] = {
      "key 'TX' (line 6): expected a finite number"},
 };
 
-class InrMalformed : public ::testing::TestWithParam<InrMalformedCase> {};
+class InrMalformed : public ::testing::TestWithParam<MalformedFileCase> {};
 
 TEST_P(InrMalformed, ThrowsInputErrorNamingFileAndProblem) {
   ScratchDir scratch(scratchName("inr"));
@@ -449,8 +300,7 @@ TEST_P(InrMalformed, ThrowsInputErrorNamingFileAndProblem) {
   EXPECT_TRUE(throwsInputError([&] { readInrHeader(path); }, {path, GetParam().expected}));
 }
 
-INSTANTIATE_TEST_SUITE_P(Inr, InrMalformed, ::testing::ValuesIn(kMalformed),
-                         [](const auto& testParam) { return std::string(testParam.param.name); });
+INSTANTIATE_TEST_SUITE_P(Inr, InrMalformed, ::testing::ValuesIn(kMalformed), NameOfCase());
 
 TEST(InrHeader, MissingFileThrowsInputError) {
   EXPECT_TRUE(throwsInputError([] { readInrHeader("/nonexistent/volume.inr"); },

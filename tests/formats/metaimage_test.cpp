@@ -1,163 +1,32 @@
 #include "formats/metaimage.h"
 
 #include <gtest/gtest.h>
-#include <zlib.h>
 
-#include <algorithm>
-#include <bit>
-#include <cstring>
+#include <cstdint>
 #include <ostream>
-#include <random>
 #include <string>
 #include <vector>
 
-#include "base/error.h"
 #include "formats/volume.h"
 #include "tests/support/test_support.h"
+#include "tests/support/volume_bytes.h"
 
 namespace kinvis {
 namespace {
 
+using testing::encodeVoxels;
+using testing::MalformedFileCase;
+using testing::NameOfCase;
+using testing::randomBytes;
+using testing::sampleValues;
 using testing::ScratchDir;
+using testing::scratchName;
+using testing::throwsInputError;
+using testing::voxelsEqual;
 using testing::writeFile;
+using testing::zlibBytes;
 
 constexpr Index3 kDims{3, 4, 5};  // not a cube, so a swapped axis shows
-
-// Voxel values that `type` and float both hold exactly, covering each type's range.
-std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
-  std::vector<double> values;
-  for (std::int64_t i = 0; i < count; ++i) {
-    switch (type) {
-      case ScalarType::kU8:
-        values.push_back(static_cast<double>((i * 37 + 5) % 256));
-        break;
-      case ScalarType::kI8:
-        values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128));
-        break;
-      case ScalarType::kU16:
-        values.push_back(static_cast<double>((i * 1237 + 11) % 65536));
-        break;
-      case ScalarType::kI16:
-        values.push_back(static_cast<double>((i * 1237 + 11) % 65536 - 32768));
-        break;
-      case ScalarType::kU32:
-        values.push_back(i % 2 ? static_cast<double>(i)
-                               : 2147483648.0 + static_cast<double>(i % 1000) * 1048576.0);
-        break;
-      case ScalarType::kI32:
-        values.push_back(i % 2 ? static_cast<double>(-i)
-                               : -1073741824.0 + static_cast<double>(i % 1000) * 1048576.0);
-        break;
-      case ScalarType::kF32:
-        values.push_back(static_cast<double>(i - 30) * 0.375);
-        break;
-      case ScalarType::kF64:
-        values.push_back(static_cast<double>(i - 30) * 0.0625);
-        break;
-    }
-  }
-  return values;
-}
-
-template <typename T>
-void appendValue(std::string& out, double value, bool swap) {
-  const T typed = static_cast<T>(value);
-  unsigned char bytes[sizeof(T)];
-  std::memcpy(bytes, &typed, sizeof(T));
-  if (swap) std::reverse(bytes, bytes + sizeof(T));
-  out.append(reinterpret_cast<const char*>(bytes), sizeof(T));
-}
-
-std::string encodeVoxels(const std::vector<double>& values, ScalarType type, Endian endian) {
-  const bool swap = (endian == Endian::kLittle) != (std::endian::native == std::endian::little);
-  std::string out;
-  for (double value : values) {
-    switch (type) {
-      case ScalarType::kU8:
-        appendValue<std::uint8_t>(out, value, swap);
-        break;
-      case ScalarType::kI8:
-        appendValue<std::int8_t>(out, value, swap);
-        break;
-      case ScalarType::kU16:
-        appendValue<std::uint16_t>(out, value, swap);
-        break;
-      case ScalarType::kI16:
-        appendValue<std::int16_t>(out, value, swap);
-        break;
-      case ScalarType::kU32:
-        appendValue<std::uint32_t>(out, value, swap);
-        break;
-      case ScalarType::kI32:
-        appendValue<std::int32_t>(out, value, swap);
-        break;
-      case ScalarType::kF32:
-        appendValue<float>(out, value, swap);
-        break;
-      case ScalarType::kF64:
-        appendValue<double>(out, value, swap);
-        break;
-    }
-  }
-  return out;
-}
-
-// A deflate stream with the wrapper `windowBits` selects: MAX_WBITS for zlib (MetaImage's
-// CompressedData), MAX_WBITS + 16 for gzip.
-std::string compressBytes(const std::string& bytes, int windowBits) {
-  z_stream stream = {};
-  EXPECT_EQ(deflateInit2(&stream, Z_BEST_SPEED, Z_DEFLATED, windowBits, 8, Z_DEFAULT_STRATEGY),
-            Z_OK);
-  std::string out(deflateBound(&stream, bytes.size()) + 64, '\0');
-  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
-  stream.avail_in = static_cast<uInt>(bytes.size());
-  stream.next_out = reinterpret_cast<Bytef*>(out.data());
-  stream.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&stream, Z_FINISH), Z_STREAM_END);
-  out.resize(stream.total_out);
-  deflateEnd(&stream);
-  return out;
-}
-
-::testing::AssertionResult voxelsEqual(VolumeSource& volume, const std::vector<double>& expected) {
-  const Index3 dims = volume.info().dims;
-  std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
-  volume.read({0, 0, 0}, dims, voxels.data());
-  if (voxels.size() != expected.size())
-    return ::testing::AssertionFailure()
-           << voxels.size() << " voxels, expected " << expected.size();
-  for (std::size_t i = 0; i < voxels.size(); ++i)
-    if (static_cast<double>(voxels[i]) != expected[i])
-      return ::testing::AssertionFailure()
-             << "voxel " << i << " is " << voxels[i] << ", expected " << expected[i];
-  return ::testing::AssertionSuccess();
-}
-
-// Passes when `read` throws InputError whose message holds every one of `parts`.
-template <typename Read>
-::testing::AssertionResult throwsInputError(Read&& read, const std::vector<std::string>& parts) {
-  try {
-    read();
-  } catch (const InputError& error) {
-    const std::string message = error.what();
-    for (const std::string& part : parts)
-      if (message.find(part) == std::string::npos)
-        return ::testing::AssertionFailure()
-               << "the message \"" << message << "\" does not mention \"" << part << "\"";
-    return ::testing::AssertionSuccess() << message;
-  } catch (const std::exception& error) {
-    return ::testing::AssertionFailure()
-           << "threw something other than InputError: " << error.what();
-  }
-  return ::testing::AssertionFailure() << "did not throw";
-}
-
-std::string scratchName(const char* prefix) {
-  std::string name =
-      std::string(prefix) + "-" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
-  std::replace(name.begin(), name.end(), '/', '_');
-  return name;
-}
 
 // ---------------------------------------------------------------------------------------------
 // Round trips: every element type, both byte orders, LOCAL and detached, raw and zlib.
@@ -220,7 +89,7 @@ TEST_P(MetaImageRoundTrip, ReadsEveryVoxel) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::vector<double> values = sampleValues(c.type, kDims.volume());
   std::string data = encodeVoxels(values, c.type, c.endian);
-  if (c.compressed) data = compressBytes(data, MAX_WBITS);
+  if (c.compressed) data = zlibBytes(data);
 
   std::string header = "ObjectType = Image\nNDims = 3\nDimSize = 3 4 5\nElementType = " +
                        std::string(c.elementType) + "\n" + c.spacingKey + " = 0.5 1.25 2\n" +
@@ -258,7 +127,7 @@ TEST_P(MetaImageRoundTrip, ReadsEveryVoxel) {
 }
 
 INSTANTIATE_TEST_SUITE_P(MetaImage, MetaImageRoundTrip, ::testing::ValuesIn(kRoundTrips),
-                         [](const auto& testParam) { return std::string(testParam.param.name); });
+                         NameOfCase());
 
 // ---------------------------------------------------------------------------------------------
 // Other accepted headers.
@@ -305,15 +174,17 @@ TEST(MetaImageHeader, FlippedAxesAreAccepted) {
   EXPECT_EQ(readMetaImageHeader(path).info.dims, (Index3{1, 1, 1}));
 }
 
+// A header for 10 x 10 x 10 bytes stored as a zlib stream right after it.
+const std::string kZlibCubeHeader =
+    "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
+    "ElementDataFile = LOCAL\n";
+
 TEST(MetaImageHeader, CorruptZlibDataIsCaughtWhenOpening) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::string path = scratch.file("corrupt.mha");
-  std::string data = compressBytes(std::string(1000, 'a'), MAX_WBITS);
+  std::string data = zlibBytes(std::string(1000, 'a'));
   data[1] = static_cast<char>(data[1] ^ 1);  // breaks the zlib header's check bits
-  writeFile(path,
-            "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
-            "ElementDataFile = LOCAL\n" +
-                data);
+  writeFile(path, kZlibCubeHeader + data);
   const RawLayout layout = readMetaImageHeader(path);
   EXPECT_TRUE(throwsInputError([&] { openRawVolume(layout, scratch.path().string()); },
                                {path, "corrupt zlib data"}));
@@ -322,11 +193,8 @@ TEST(MetaImageHeader, CorruptZlibDataIsCaughtWhenOpening) {
 TEST(MetaImageHeader, TruncatedZlibDataIsCaughtWhenOpening) {
   ScratchDir scratch(scratchName("metaimage"));
   const std::string path = scratch.file("short.mha");
-  const std::string data = compressBytes(std::string(999, 'a'), MAX_WBITS);
-  writeFile(path,
-            "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"
-            "ElementDataFile = LOCAL\n" +
-                data);
+  const std::string data = zlibBytes(std::string(999, 'a'));
+  writeFile(path, kZlibCubeHeader + data);
   const RawLayout layout = readMetaImageHeader(path);
   EXPECT_TRUE(throwsInputError([&] { openRawVolume(layout, scratch.path().string()); },
                                {path, "truncated: got 999 of 1000 bytes"}));
@@ -335,26 +203,9 @@ TEST(MetaImageHeader, TruncatedZlibDataIsCaughtWhenOpening) {
 // ---------------------------------------------------------------------------------------------
 // Malformed headers: each throws InputError naming the file and the problem.
 
-struct MetaImageMalformedCase {
-  const char* name;
-  std::string content;
-  std::string expected;  // part of the message, besides the file name
-};
-// Names the case in gtest output instead of dumping its bytes.
-void PrintTo(const MetaImageMalformedCase& c, std::ostream* out) {
-  *out << c.name;
-}
-
 const std::string kGood =
     "ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\n"
     "ElementDataFile = LOCAL\n";
-
-std::string randomBytes(std::size_t count, unsigned seed) {
-  std::mt19937 generator(seed);
-  std::string bytes(count, '\0');
-  for (char& byte : bytes) byte = static_cast<char>(generator() & 0xff);
-  return bytes;
-}
 
 std::string withKey(const std::string& replaced, const std::string& replacement) {
   std::string header = kGood;
@@ -364,7 +215,7 @@ std::string withKey(const std::string& replaced, const std::string& replacement)
   return header + std::string(8, 'v');
 }
 
-const MetaImageMalformedCase kMalformed[] = {
+const MalformedFileCase kMalformed[] = {
     {"BinaryFile", randomBytes(3 << 20, 1), "line 1: expected \"Key = Value\""},
     {"EmptyFile", "", "ends without an ElementDataFile line"},
     {"NoElementDataFile", kGood.substr(0, kGood.find("ElementDataFile")),
@@ -429,7 +280,7 @@ const MetaImageMalformedCase kMalformed[] = {
      "lists of data files are not supported"},
 };
 
-class MetaImageMalformed : public ::testing::TestWithParam<MetaImageMalformedCase> {};
+class MetaImageMalformed : public ::testing::TestWithParam<MalformedFileCase> {};
 
 TEST_P(MetaImageMalformed, ThrowsInputErrorNamingFileAndProblem) {
   ScratchDir scratch(scratchName("metaimage"));
@@ -439,7 +290,7 @@ TEST_P(MetaImageMalformed, ThrowsInputErrorNamingFileAndProblem) {
 }
 
 INSTANTIATE_TEST_SUITE_P(MetaImage, MetaImageMalformed, ::testing::ValuesIn(kMalformed),
-                         [](const auto& testParam) { return std::string(testParam.param.name); });
+                         NameOfCase());
 
 TEST(MetaImageHeader, MissingFileThrowsInputError) {
   EXPECT_TRUE(throwsInputError([] { readMetaImageHeader("/nonexistent/volume.mhd"); },

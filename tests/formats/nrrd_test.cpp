@@ -1,162 +1,31 @@
 #include "formats/nrrd.h"
 
 #include <gtest/gtest.h>
-#include <zlib.h>
 
-#include <algorithm>
-#include <bit>
-#include <cstring>
 #include <ostream>
-#include <random>
 #include <string>
 #include <vector>
 
-#include "base/error.h"
 #include "formats/volume.h"
 #include "tests/support/test_support.h"
+#include "tests/support/volume_bytes.h"
 
 namespace kinvis {
 namespace {
 
+using testing::encodeVoxels;
+using testing::gzipBytes;
+using testing::MalformedFileCase;
+using testing::NameOfCase;
+using testing::randomBytes;
+using testing::sampleValues;
 using testing::ScratchDir;
+using testing::scratchName;
+using testing::throwsInputError;
+using testing::voxelsEqual;
 using testing::writeFile;
 
 constexpr Index3 kDims{3, 4, 5};  // not a cube, so a swapped axis shows
-
-// Voxel values that `type` and float both hold exactly, covering each type's range.
-std::vector<double> sampleValues(ScalarType type, std::int64_t count) {
-  std::vector<double> values;
-  for (std::int64_t i = 0; i < count; ++i) {
-    switch (type) {
-      case ScalarType::kU8:
-        values.push_back(static_cast<double>((i * 37 + 5) % 256));
-        break;
-      case ScalarType::kI8:
-        values.push_back(static_cast<double>((i * 37 + 5) % 256 - 128));
-        break;
-      case ScalarType::kU16:
-        values.push_back(static_cast<double>((i * 1237 + 11) % 65536));
-        break;
-      case ScalarType::kI16:
-        values.push_back(static_cast<double>((i * 1237 + 11) % 65536 - 32768));
-        break;
-      case ScalarType::kU32:
-        values.push_back(i % 2 ? static_cast<double>(i)
-                               : 2147483648.0 + static_cast<double>(i % 1000) * 1048576.0);
-        break;
-      case ScalarType::kI32:
-        values.push_back(i % 2 ? static_cast<double>(-i)
-                               : -1073741824.0 + static_cast<double>(i % 1000) * 1048576.0);
-        break;
-      case ScalarType::kF32:
-        values.push_back(static_cast<double>(i - 30) * 0.375);
-        break;
-      case ScalarType::kF64:
-        values.push_back(static_cast<double>(i - 30) * 0.0625);
-        break;
-    }
-  }
-  return values;
-}
-
-template <typename T>
-void appendValue(std::string& out, double value, bool swap) {
-  const T typed = static_cast<T>(value);
-  unsigned char bytes[sizeof(T)];
-  std::memcpy(bytes, &typed, sizeof(T));
-  if (swap) std::reverse(bytes, bytes + sizeof(T));
-  out.append(reinterpret_cast<const char*>(bytes), sizeof(T));
-}
-
-std::string encodeVoxels(const std::vector<double>& values, ScalarType type, Endian endian) {
-  const bool swap = (endian == Endian::kLittle) != (std::endian::native == std::endian::little);
-  std::string out;
-  for (double value : values) {
-    switch (type) {
-      case ScalarType::kU8:
-        appendValue<std::uint8_t>(out, value, swap);
-        break;
-      case ScalarType::kI8:
-        appendValue<std::int8_t>(out, value, swap);
-        break;
-      case ScalarType::kU16:
-        appendValue<std::uint16_t>(out, value, swap);
-        break;
-      case ScalarType::kI16:
-        appendValue<std::int16_t>(out, value, swap);
-        break;
-      case ScalarType::kU32:
-        appendValue<std::uint32_t>(out, value, swap);
-        break;
-      case ScalarType::kI32:
-        appendValue<std::int32_t>(out, value, swap);
-        break;
-      case ScalarType::kF32:
-        appendValue<float>(out, value, swap);
-        break;
-      case ScalarType::kF64:
-        appendValue<double>(out, value, swap);
-        break;
-    }
-  }
-  return out;
-}
-
-// A gzip stream (windowBits 15 + 16), as written by gzip(1) and Teem.
-std::string gzipBytes(const std::string& bytes) {
-  z_stream stream = {};
-  EXPECT_EQ(deflateInit2(&stream, Z_BEST_SPEED, Z_DEFLATED, MAX_WBITS + 16, 8, Z_DEFAULT_STRATEGY),
-            Z_OK);
-  std::string out(deflateBound(&stream, bytes.size()) + 64, '\0');
-  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
-  stream.avail_in = static_cast<uInt>(bytes.size());
-  stream.next_out = reinterpret_cast<Bytef*>(out.data());
-  stream.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&stream, Z_FINISH), Z_STREAM_END);
-  out.resize(stream.total_out);
-  deflateEnd(&stream);
-  return out;
-}
-
-::testing::AssertionResult voxelsEqual(VolumeSource& volume, const std::vector<double>& expected) {
-  const Index3 dims = volume.info().dims;
-  std::vector<float> voxels(static_cast<std::size_t>(dims.volume()));
-  volume.read({0, 0, 0}, dims, voxels.data());
-  if (voxels.size() != expected.size())
-    return ::testing::AssertionFailure()
-           << voxels.size() << " voxels, expected " << expected.size();
-  for (std::size_t i = 0; i < voxels.size(); ++i)
-    if (static_cast<double>(voxels[i]) != expected[i])
-      return ::testing::AssertionFailure()
-             << "voxel " << i << " is " << voxels[i] << ", expected " << expected[i];
-  return ::testing::AssertionSuccess();
-}
-
-// Passes when `read` throws InputError whose message holds every one of `parts`.
-template <typename Read>
-::testing::AssertionResult throwsInputError(Read&& read, const std::vector<std::string>& parts) {
-  try {
-    read();
-  } catch (const InputError& error) {
-    const std::string message = error.what();
-    for (const std::string& part : parts)
-      if (message.find(part) == std::string::npos)
-        return ::testing::AssertionFailure()
-               << "the message \"" << message << "\" does not mention \"" << part << "\"";
-    return ::testing::AssertionSuccess() << message;
-  } catch (const std::exception& error) {
-    return ::testing::AssertionFailure()
-           << "threw something other than InputError: " << error.what();
-  }
-  return ::testing::AssertionFailure() << "did not throw";
-}
-
-std::string scratchName(const char* prefix) {
-  std::string name =
-      std::string(prefix) + "-" + ::testing::UnitTest::GetInstance()->current_test_info()->name();
-  std::replace(name.begin(), name.end(), '/', '_');
-  return name;
-}
 
 // ---------------------------------------------------------------------------------------------
 // Round trips: every type, both byte orders, attached and detached, raw and gzip.
@@ -244,8 +113,7 @@ TEST_P(NrrdRoundTrip, ReadsEveryVoxel) {
   EXPECT_TRUE(voxelsEqual(*volume, values));
 }
 
-INSTANTIATE_TEST_SUITE_P(Nrrd, NrrdRoundTrip, ::testing::ValuesIn(kRoundTrips),
-                         [](const auto& testParam) { return std::string(testParam.param.name); });
+INSTANTIATE_TEST_SUITE_P(Nrrd, NrrdRoundTrip, ::testing::ValuesIn(kRoundTrips), NameOfCase());
 
 // ---------------------------------------------------------------------------------------------
 // Other accepted headers.
@@ -352,24 +220,7 @@ TEST(NrrdHeader, TruncatedAttachedDataIsCaughtWhenOpening) {
 // ---------------------------------------------------------------------------------------------
 // Malformed headers: each throws InputError naming the file and the problem.
 
-struct NrrdMalformedCase {
-  const char* name;
-  std::string content;
-  std::string expected;  // part of the message, besides the file name
-};
-// Names the case in gtest output instead of dumping its bytes.
-void PrintTo(const NrrdMalformedCase& c, std::ostream* out) {
-  *out << c.name;
-}
-
 const std::string kGood = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n";
-
-std::string randomBytes(std::size_t count, unsigned seed) {
-  std::mt19937 generator(seed);
-  std::string bytes(count, '\0');
-  for (char& byte : bytes) byte = static_cast<char>(generator() & 0xff);
-  return bytes;
-}
 
 std::string withField(const std::string& replaced, const std::string& replacement) {
   std::string header = kGood;
@@ -379,7 +230,7 @@ std::string withField(const std::string& replaced, const std::string& replacemen
   return header + "\n" + std::string(8, 'v');
 }
 
-const NrrdMalformedCase kMalformed[] = {
+const MalformedFileCase kMalformed[] = {
     {"BinaryFile", randomBytes(3 << 20, 1), "does not start with \"NRRD000N\""},
     {"EmptyFile", "", "does not start with \"NRRD000N\""},
     {"UnknownVersion", "NRRD0009\n" + kGood.substr(9) + "\n",
@@ -463,7 +314,7 @@ const NrrdMalformedCase kMalformed[] = {
      "numbered lists of data files"},
 };
 
-class NrrdMalformed : public ::testing::TestWithParam<NrrdMalformedCase> {};
+class NrrdMalformed : public ::testing::TestWithParam<MalformedFileCase> {};
 
 TEST_P(NrrdMalformed, ThrowsInputErrorNamingFileAndProblem) {
   ScratchDir scratch(scratchName("nrrd"));
@@ -472,8 +323,7 @@ TEST_P(NrrdMalformed, ThrowsInputErrorNamingFileAndProblem) {
   EXPECT_TRUE(throwsInputError([&] { readNrrdHeader(path); }, {path, GetParam().expected}));
 }
 
-INSTANTIATE_TEST_SUITE_P(Nrrd, NrrdMalformed, ::testing::ValuesIn(kMalformed),
-                         [](const auto& testParam) { return std::string(testParam.param.name); });
+INSTANTIATE_TEST_SUITE_P(Nrrd, NrrdMalformed, ::testing::ValuesIn(kMalformed), NameOfCase());
 
 TEST(NrrdHeader, MissingFileThrowsInputError) {
   EXPECT_TRUE(throwsInputError([] { readNrrdHeader("/nonexistent/volume.nrrd"); },

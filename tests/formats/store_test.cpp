@@ -514,14 +514,20 @@ void writeAndDie(const std::string& path) {
   ::_exit(0);
 }
 
-TEST(StoreInterrupted, KilledWriterLeavesAStoreThatOpensInterrupted) {
-  ScratchDir directory("store-killed");
-  const std::string path = directory.file("killed.kvs");
+// Runs writeAndDie(path) in a forked child and waits for it; `status` is what waitpid reports.
+// Call it through ASSERT_NO_FATAL_FAILURE, so a failed fork or wait stops the test.
+void writeAndDieInAChild(const std::string& path, int& status) {
   const pid_t child = ::fork();
   ASSERT_GE(child, 0);
   if (child == 0) writeAndDie(path);
-  int status = 0;
   ASSERT_EQ(::waitpid(child, &status, 0), child);
+}
+
+TEST(StoreInterrupted, KilledWriterLeavesAStoreThatOpensInterrupted) {
+  ScratchDir directory("store-killed");
+  const std::string path = directory.file("killed.kvs");
+  int status = 0;
+  ASSERT_NO_FATAL_FAILURE(writeAndDieInAChild(path, status));
   ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
 
   const auto reader = StoreReader::openInterrupted(path);
@@ -541,11 +547,8 @@ TEST(StoreInterrupted, KilledWriterLeavesAStoreThatOpensInterrupted) {
 TEST(StoreInterrupted, KilledWriterStoreOpenedAsCompleteAsksForResume) {
   ScratchDir directory("store-killed-open");
   const std::string path = directory.file("killed.kvs");
-  const pid_t child = ::fork();
-  ASSERT_GE(child, 0);
-  if (child == 0) writeAndDie(path);
   int status = 0;
-  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_NO_FATAL_FAILURE(writeAndDieInAChild(path, status));
   // No reader of this file may be open in this process: HDF5 would share it and skip the check.
   const std::string message = openError(path);
   EXPECT_TRUE(contains(message, "incomplete"));

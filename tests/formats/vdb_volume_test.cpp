@@ -6,11 +6,11 @@
 
 #include <cmath>
 #include <limits>
-#include <thread>
 #include <vector>
 
 #include "base/error.h"
 #include "tests/support/test_support.h"
+#include "tests/support/volume_bytes.h"
 
 namespace kinvis {
 namespace {
@@ -110,17 +110,10 @@ TEST_F(VdbVolume, EmptyNamePicksTheFirstScalarGridInNameOrder) {
 TEST_F(VdbVolume, ConcurrentReadsAgree) {
   const std::string path = writeGrids(dir_, {makeBoxGrid<openvdb::FloatGrid>("density")});
   const auto volume = openVdbVolume(path, "");
-  const Index3 dims = volume->info().dims;
-  std::vector<float> reference(static_cast<std::size_t>(dims.volume()));
-  volume->read({0, 0, 0}, dims, reference.data());
-  std::vector<std::vector<float>> results(4, std::vector<float>(reference.size()));
-  std::vector<std::thread> threads;
-  for (auto& result : results)
-    threads.emplace_back([&] {
-      for (int repeat = 0; repeat < 20; ++repeat) volume->read({0, 0, 0}, dims, result.data());
-    });
-  for (auto& thread : threads) thread.join();
-  for (const auto& result : results) EXPECT_EQ(result, reference);
+  const std::vector<float> reference = testing::readAllVoxels(*volume);
+  for (const auto& result :
+       testing::readAllVoxelsConcurrently(*volume, /*threadCount=*/4, /*repeats=*/20))
+    EXPECT_EQ(result, reference);
 }
 
 void expectInputError(const std::string& path, const std::string& grid,

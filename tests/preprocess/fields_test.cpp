@@ -3,7 +3,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <random>
 #include <vector>
 
 #include "preprocess/downsample.h"
@@ -133,6 +137,103 @@ TEST(Downsample, ReproducesLinearRampsAtTheCoarseSampleCentres) {
                      fz = 2.0 * (begin.z + z) + 0.5;
         EXPECT_NEAR(coarse[i], fx + 2 * fy - fz, 1e-4);
       }
+}
+
+// Preprocessing smooths and differentiates each brick in a box cut from its tile, with a halo of
+// kDerivativeHalo voxels, and only at the brick's voxels; that must give the whole region's
+// values to the bit, or stores would depend on how the volume was cut up.
+TEST(ComputeDerivatives, BoxesWithAHaloMatchTheWholeRegionBitForBit) {
+  const Index3 dims{41, 14, 13};  // the level, and the whole region
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> value(0.0f, 100.0f);
+  std::vector<float> raw(static_cast<std::size_t>(dims.volume()));
+  for (float& v : raw) v = value(rng);
+  const Vec3d spacing{1.0, 0.5, 2.0};
+  std::vector<float> smoothed(raw.size());
+  smoothRegion(regionOf(raw, dims), smoothed);
+  DerivativeRegion whole;
+  computeDerivatives(regionOf(smoothed, dims), dims, spacing, {{0, 0, 0}, dims}, whole);
+
+  const VoxelBox boxes[] = {{{0, 0, 0}, {9, 14, 13}},   // at the level's start
+                            {{15, 4, 3}, {23, 9, 10}},  // inside: halo on every side
+                            {{35, 9, 0}, {41, 14, 6}}};  // at its end
+  const int h = kDerivativeHalo;
+  for (const VoxelBox& needed : boxes) {
+    SCOPED_TRACE(::testing::Message() << needed.begin << " to " << needed.end);
+    Index3 begin, count;
+    for (int axis = 0; axis < 3; ++axis) {
+      begin[axis] = std::max<std::int64_t>(0, needed.begin[axis] - h);
+      count[axis] = std::min(dims[axis], needed.end[axis] + h) - begin[axis];
+    }
+    std::vector<float> boxRaw;
+    for (std::int64_t z = begin.z; z < begin.z + count.z; ++z)
+      for (std::int64_t y = begin.y; y < begin.y + count.y; ++y)
+        for (std::int64_t x = begin.x; x < begin.x + count.x; ++x)
+          boxRaw.push_back(raw[static_cast<std::size_t>((z * dims.y + y) * dims.x + x)]);
+    std::vector<float> boxSmoothed(boxRaw.size());
+    smoothRegion({begin, count, boxRaw}, boxSmoothed);
+    DerivativeRegion box;
+    computeDerivatives({begin, count, boxSmoothed}, dims, spacing, needed, box);
+    for (std::size_t c = 0; c < 9; ++c)
+      for (std::int64_t z = needed.begin.z; z < needed.end.z; ++z)
+        for (std::int64_t y = needed.begin.y; y < needed.end.y; ++y)
+          for (std::int64_t x = needed.begin.x; x < needed.end.x; ++x)
+            ASSERT_EQ(std::bit_cast<std::uint32_t>(box.component[c][box.indexOf(x, y, z)]),
+                      std::bit_cast<std::uint32_t>(whole.component[c][whole.indexOf(x, y, z)]))
+                << "component " << c << " at " << Index3{x, y, z};
+  }
+}
+
+// The spec's formula (formats/STORE.md, "Levels") summed directly, in its order: the two-pass
+// downsampleBox must give these floats to the bit, or every coarse brick's checksum changes.
+float directDownsample(const ScalarRegion& fine, Index3 fineDims, Index3 coarse) {
+  constexpr float w[4] = {1.0f / 8, 3.0f / 8, 3.0f / 8, 1.0f / 8};
+  auto clampTo = [](std::int64_t v, std::int64_t n) { return std::clamp<std::int64_t>(v, 0, n - 1); };
+  float sum = 0;
+  for (int c = 0; c < 4; ++c)
+    for (int b = 0; b < 4; ++b) {
+      float row = 0;
+      for (int a = 0; a < 4; ++a)
+        row += w[a] * fine.at(clampTo(2 * coarse.x - 1 + a, fineDims.x),
+                              clampTo(2 * coarse.y - 1 + b, fineDims.y),
+                              clampTo(2 * coarse.z - 1 + c, fineDims.z));
+      sum += w[b] * w[c] * row;
+    }
+  return sum;
+}
+
+struct DownsampleCase {
+  const char* name;
+  Index3 fine, begin, count;
+};
+const DownsampleCase kDownsampleCases[] = {
+    {"whole odd volume", {17, 11, 9}, {0, 0, 0}, {9, 6, 5}},
+    {"whole even volume", {16, 12, 10}, {0, 0, 0}, {8, 6, 5}},
+    {"inner box", {40, 13, 12}, {3, 2, 1}, {13, 3, 4}},
+    {"far corner", {23, 9, 7}, {5, 2, 1}, {7, 3, 3}},
+    {"thin volume", {2, 1, 3}, {0, 0, 0}, {1, 1, 2}},
+};
+
+TEST(Downsample, MatchesTheDirectSumBitForBit) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> value(-1000.0f, 1000.0f);
+  for (const DownsampleCase& c : kDownsampleCases) {
+    SCOPED_TRACE(c.name);
+    std::vector<float> values(static_cast<std::size_t>(c.fine.volume()));
+    for (float& v : values) v = value(rng);
+    const ScalarRegion fine = regionOf(values, c.fine);
+    std::vector<float> coarse(static_cast<std::size_t>(c.count.volume()));
+    downsampleBox(fine, c.fine, c.begin, c.count, coarse);
+    std::size_t i = 0;
+    for (std::int64_t z = 0; z < c.count.z; ++z)
+      for (std::int64_t y = 0; y < c.count.y; ++y)
+        for (std::int64_t x = 0; x < c.count.x; ++x, ++i) {
+          const Index3 at{c.begin.x + x, c.begin.y + y, c.begin.z + z};
+          EXPECT_EQ(std::bit_cast<std::uint32_t>(coarse[i]),
+                    std::bit_cast<std::uint32_t>(directDownsample(fine, c.fine, at)))
+              << "coarse voxel " << at;
+        }
+  }
 }
 
 }  // namespace

@@ -21,6 +21,19 @@ class ScratchDir {
   std::filesystem::path path_;
 };
 
+// A ScratchDir name for the running test, "<prefix>-<test name>", so each test writes in its own
+// folder; the '/' of a parameterized test's name becomes '_', keeping the name one folder.
+std::string scratchName(const std::string& prefix);
+
+// Names each test of an INSTANTIATE_TEST_SUITE_P after the `name` of its case, instead of a
+// number: INSTANTIATE_TEST_SUITE_P(Prefix, Suite, ::testing::ValuesIn(kCases), NameOfCase()).
+struct NameOfCase {
+  template <typename TestParamInfo>
+  std::string operator()(const TestParamInfo& info) const {
+    return std::string(info.param.name);
+  }
+};
+
 // Path of a file in CGAL's sample data (Debian libcgal-demo), e.g. "images/skull_2.9.inr".
 // Empty when the data is not installed.
 std::string cgalDataFile(const std::string& relative);
