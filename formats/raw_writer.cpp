@@ -67,7 +67,8 @@ void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
   const VolumeInfo& info = source.info();
   validateVolumeInfo(info, info.description);
   const bool toStdout = path == "-";
-  const std::string temporary = path + ".partial";
+  // The process id keeps two writers of the same name from clobbering each other's halves.
+  const std::string temporary = path + ".partial." + std::to_string(::getpid());
   int fd = STDOUT_FILENO;
   if (!toStdout) {
     if (std::filesystem::exists(path) && !force)

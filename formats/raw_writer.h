@@ -10,7 +10,7 @@
 
 namespace kinvis {
 
-// `path` "-" writes to standard output. A file is written to "<path>.partial" and renamed when
+// `path` "-" writes to standard output. A file is written to "<path>.partial.<pid>" and renamed when
 // complete; an existing `path` is replaced only with `force`. Memory use stays below
 // `bufferBytes` (two slabs), whatever the volume's size.
 void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
