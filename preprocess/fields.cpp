@@ -40,10 +40,12 @@ RegionBox wholeRegion(Index3 dims) { return {{0, 0, 0}, dims}; }
 
 // out = sum_t taps(p)[t] * in[p + t - 2] along `axis`, for the elements of `outputs`; the rest
 // of `out` is left as it was. Each output is the same expression whichever box is asked for.
-// The loops run along contiguous x, so they vectorise.
+// The loops run along contiguous x, so they vectorise; cloned for AVX2 like curvatureOfRow
+// (below), which doubles their width without changing a result.
 template <typename TapsFor>
-void applyAxisStencil(std::span<const float> in, std::span<float> out, Index3 dims, int axis,
-                      const RegionBox& outputs, TapsFor&& tapsFor) {
+__attribute__((target_clones("avx2", "default"))) void applyAxisStencil(
+    std::span<const float> in, std::span<float> out, Index3 dims, int axis,
+    const RegionBox& outputs, TapsFor&& tapsFor) {
   const std::int64_t n = dims[axis];
   std::vector<Taps> taps(static_cast<std::size_t>(n));
   std::vector<char> valid(static_cast<std::size_t>(n));
@@ -145,12 +147,13 @@ void smoothRegion(const ScalarRegion& raw, std::span<float> smoothed) {
   for (int axis = 0; axis < 3; ++axis) {
     const std::int64_t n = raw.dims[axis];
     std::span<float> target = axis == 1 ? scratch : smoothed;
-    applyAxisStencil(source, target, raw.dims, axis, wholeRegion(raw.dims), [n](std::int64_t p) -> Taps {
-      if (n == 1) return {0, 0, 1, 0, 0};
-      if (p == 0) return {0, 0, 0.75f, 0.25f, 0};  // replicate the edge voxel
-      if (p == n - 1) return {0, 0.25f, 0.75f, 0, 0};
-      return {0, 0.25f, 0.5f, 0.25f, 0};
-    });
+    applyAxisStencil(source, target, raw.dims, axis, wholeRegion(raw.dims),
+                     [n](std::int64_t p) -> Taps {
+                       if (n == 1) return {0, 0, 1, 0, 0};
+                       if (p == 0) return {0, 0, 0.75f, 0.25f, 0};  // replicate the edge voxel
+                       if (p == n - 1) return {0, 0.25f, 0.75f, 0, 0};
+                       return {0, 0.25f, 0.5f, 0.25f, 0};
+                     });
     source = target;
   }
 }
@@ -275,7 +278,11 @@ namespace {
 // inputs so that the compiler vectorises it. Same results as the scalar function (tested).
 struct CurvatureRow {
   static constexpr int kMax = 256;
-  float g[3][kMax], h[6][kMax];
+  // The inputs, `count` samples each: a row of the derivative arrays, read where it lies, or
+  // its copy in `gathered` when the row runs past the level's end.
+  const float* g[3];
+  const float* h[6];
+  float gathered[9][kMax];
   float k1[kMax], k2[kMax], d[3][kMax];
 };
 
@@ -285,7 +292,9 @@ __attribute__((target_clones("avx2", "default"))) void curvatureOfRow(
     CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
     float umbilicTolerance, float flatTolerance) {
   // Bitwise & and | instead of && and ||, and selects between computed values, keep the loop
-  // free of branches so it vectorises.
+  // free of branches so it vectorises. The inputs never overlap the outputs, which the
+  // compiler cannot prove through the pointers; ivdep says so.
+#pragma GCC ivdep
   for (int i = 0; i < count; ++i) {
     const float gx = row.g[0][i], gy = row.g[1][i], gz = row.g[2][i];
     const float magnitude = std::sqrt(gx * gx + gy * gy + gz * gz);
@@ -378,9 +387,10 @@ void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivat
   // level's last voxel.
   const std::int64_t x0 = brick.x * stride;
   const std::int64_t inside = std::min(b, n.x - x0);
+  const bool clamped = inside < b;
   auto copyRow = [&](const float* rowAtFirstX, std::int64_t firstX, float* target) {
     std::copy_n(rowAtFirstX + (x0 - firstX), inside, target);
-    std::fill(target + inside, target + b, rowAtFirstX[n.x - 1 - firstX]);
+    if (inside < b) std::fill(target + inside, target + b, rowAtFirstX[n.x - 1 - firstX]);
   };
   std::size_t sample = 0;
   for (std::int64_t k = 0; k < b; ++k) {
@@ -388,9 +398,16 @@ void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivat
     for (std::int64_t j = 0; j < b; ++j, sample += static_cast<std::size_t>(b)) {
       const std::int64_t y = std::min(brick.y * stride + j, n.y - 1);
       const std::size_t rowStart = derivatives.indexOf(derivatives.begin.x, y, z);
-      for (std::size_t a = 0; a < 3; ++a) copyRow(&c[a][rowStart], derivatives.begin.x, row.g[a]);
-      for (std::size_t a = 0; a < 6; ++a)
-        copyRow(&c[3 + a][rowStart], derivatives.begin.x, row.h[a]);
+      const float* inputs[9];
+      for (std::size_t a = 0; a < 9; ++a) {
+        inputs[a] = &c[a][rowStart + static_cast<std::size_t>(x0 - derivatives.begin.x)];
+        if (clamped) {
+          copyRow(&c[a][rowStart], derivatives.begin.x, row.gathered[a]);
+          inputs[a] = row.gathered[a];
+        }
+      }
+      std::copy_n(inputs, 3, row.g);
+      std::copy_n(inputs + 3, 6, row.h);
       curvatureOfRow(row, static_cast<int>(b), lengthScale, gradientThreshold,
                      static_cast<float>(params.umbilicTolerance),
                      static_cast<float>(params.flatTolerance));

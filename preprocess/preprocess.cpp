@@ -204,24 +204,19 @@ void computeTile(const LevelJob& job, TileWork& work,
   tbb::parallel_for(std::int64_t(0), work.tile.brickCount, [&](std::int64_t i) {
     const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y, work.tile.firstBrick.z};
     BrickOutcome& outcome = work.bricks[static_cast<std::size_t>(i)];
-    // Samples past the level's end replicate its last voxel, so each row's unclamped voxels
-    // give the same minimum, maximum and visibility.
-    const std::int64_t x0 = brick.x * stride;
+    // Samples past the level's end replicate its last voxel, so the brick's unclamped voxels
+    // give the same minimum, maximum and visibility; for ties, in the order of the samples.
+    const std::int64_t x0 = brick.x * stride, y0 = brick.y * stride, z0 = brick.z * stride;
     const std::int64_t rowLength = std::min<std::int64_t>(brickSize, level.dims.x - x0);
-    float low = std::numeric_limits<float>::infinity(), high = -low;
-    for (std::int64_t k = 0; k < brickSize; ++k) {
-      const std::int64_t z = std::min(brick.z * stride + k, level.dims.z - 1);
-      for (std::int64_t j = 0; j < brickSize; ++j) {
-        const std::int64_t y = std::min(brick.y * stride + j, level.dims.y - 1);
-        const float* row = &raw.values[static_cast<std::size_t>(
-            ((z - raw.begin.z) * raw.dims.y + (y - raw.begin.y)) * raw.dims.x + (x0 - raw.begin.x))];
-        // Row by row, the first of equal extremes, as one pass over the brick would find.
-        const FloatRange rowRange =
-            minMaxOf({row, static_cast<std::size_t>(rowLength)}, Ties::kFirst);
-        low = rowRange.min < low ? rowRange.min : low;
-        high = rowRange.max > high ? rowRange.max : high;
-      }
-    }
+    FloatRows voxels;
+    voxels.first = &raw.values[static_cast<std::size_t>(
+        ((z0 - raw.begin.z) * raw.dims.y + (y0 - raw.begin.y)) * raw.dims.x + (x0 - raw.begin.x))];
+    voxels.rowLength = static_cast<std::size_t>(rowLength);
+    voxels.rows = static_cast<std::size_t>(std::min<std::int64_t>(brickSize, level.dims.y - y0));
+    voxels.planes = static_cast<std::size_t>(std::min<std::int64_t>(brickSize, level.dims.z - z0));
+    voxels.rowStride = raw.dims.x;
+    voxels.planeStride = raw.dims.x * raw.dims.y;
+    const auto [low, high] = minMaxOf(voxels, Ties::kFirst);
     // No visible value in [low, high] settles it at once; otherwise look for a visible sample.
     bool visible = false;
     if (job.opacity->mayBeVisible(low, high)) {
