@@ -11,6 +11,7 @@
 
 #include "base/check.h"
 #include "base/min_max.h"
+#include "base/target_clones.h"
 
 namespace kinvis::store {
 
@@ -110,7 +111,7 @@ namespace {
 // x86-64 baseline like the curvature loop (no FMA, so both give the same bytes); narrowing
 // 32-bit integers to 16 or 8 bits takes many more shuffles in SSE2.
 template <typename T, typename Transform>
-__attribute__((target_clones("avx2", "default"))) void quantizeInto(
+KINVIS_CLONE_FOR_AVX2 void quantizeInto(
     std::span<const float> in, T* out, Transform transform) {
   for (std::size_t i = 0; i < in.size(); ++i)
     out[i] = static_cast<T>(roundHalfAwayFromZero(transform(in[i])));

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "base/check.h"
+#include "base/target_clones.h"
 
 namespace kinvis {
 
@@ -16,7 +17,7 @@ namespace kinvis {
 // each sum starting from 0, so the result is the same to the bit (the spec fixes the filter,
 // and stores must not change with the implementation). Cloned for AVX2 like the field loops
 // (preprocess/fields.cpp); without FMA both clones give the same floats.
-__attribute__((target_clones("avx2", "default"))) void downsampleBox(
+KINVIS_CLONE_FOR_AVX2 void downsampleBox(
     const ScalarRegion& fine, Index3 fineDims, Index3 begin, Index3 count, std::span<float> out) {
   KINVIS_CHECK_EQ(static_cast<std::int64_t>(out.size()), count.volume());
   if (count.volume() == 0) return;

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
+#include "base/target_clones.h"
 
 namespace kinvis {
 
@@ -43,7 +44,7 @@ RegionBox wholeRegion(Index3 dims) { return {{0, 0, 0}, dims}; }
 // The loops run along contiguous x, so they vectorise; cloned for AVX2 like curvatureOfRow
 // (below), which doubles their width without changing a result.
 template <typename TapsFor>
-__attribute__((target_clones("avx2", "default"))) void applyAxisStencil(
+KINVIS_CLONE_FOR_AVX2 void applyAxisStencil(
     std::span<const float> in, std::span<float> out, Index3 dims, int axis,
     const RegionBox& outputs, TapsFor&& tapsFor) {
   const std::int64_t n = dims[axis];
@@ -288,7 +289,7 @@ struct CurvatureRow {
 
 // Cloned for AVX2 (8 lanes) and the x86-64 baseline (SSE2, 4 lanes), picked at load time. No
 // FMA: contraction would make results depend on the CPU.
-__attribute__((target_clones("avx2", "default"))) void curvatureOfRow(
+KINVIS_CLONE_FOR_AVX2 void curvatureOfRow(
     CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
     float umbilicTolerance, float flatTolerance) {
   // Bitwise & and | instead of && and ||, and selects between computed values, keep the loop

@@ -1,0 +1,14 @@
+// KINVIS_CLONE_FOR_AVX2: compile a hot function twice, for AVX2 and for the x86-64 baseline,
+// and pick one at load time (GCC target_clones). No FMA: contraction would make results
+// depend on the CPU.
+//
+// Under ThreadSanitizer the attribute is dropped: GCC instruments the clones' resolvers, which
+// run during relocation, before the TSan runtime has started, and the program crashes before
+// main.
+#pragma once
+
+#if defined(__SANITIZE_THREAD__)
+#define KINVIS_CLONE_FOR_AVX2
+#else
+#define KINVIS_CLONE_FOR_AVX2 __attribute__((target_clones("avx2", "default")))
+#endif
