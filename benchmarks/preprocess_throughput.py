@@ -80,6 +80,9 @@ def main():
     store = os.path.join(args.dir, f"{args.shape}-{n}.kvs")
     results, digests = [], set()
     for run in range(args.runs):
+        # Start from no store, so a run does not also pay for unlinking the previous one.
+        if os.path.exists(store):
+            os.remove(store)
         done = subprocess.run(
             [args.kinvis, "preprocess", raw, "--dims", str(n), str(n), str(n), "--type", "u16",
              "-o", store, "--force", "--json", "--memory-limit", args.memory_limit],
