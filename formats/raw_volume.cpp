@@ -168,7 +168,6 @@ class RawFileVolume final : public VolumeSource {
         target += runVoxels;
       }
     }
-    (void)rowsPerRun;
   }
 
  private:
