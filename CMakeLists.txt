@@ -31,6 +31,11 @@ pkg_check_modules(BLOSC REQUIRED IMPORTED_TARGET blosc)
 find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json CONFIG REQUIRED)
 find_package(OpenVDB REQUIRED COMPONENTS openvdb)
+find_package(assimp CONFIG REQUIRED)
+find_package(PNG REQUIRED)
+# OpenGL through libepoxy; headless contexts through EGL (Mesa's surfaceless platform).
+pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
+pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
 
 # Where CTest finds CGAL's sample data (Debian libcgal-demo); extracted once at configure time.
 set(KINVIS_CGAL_DATA_ARCHIVE "/usr/share/doc/libcgal-dev/data.tar.gz")

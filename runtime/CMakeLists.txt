@@ -1,2 +1,10 @@
-# runtime/: store or mesh -> particles -> pixels. The brick cache, field sampling, particle
-# system and renderers arrive with issues 3 and 4; nothing is built here yet.
+# runtime/: store or mesh -> particles -> pixels. kinvis_runtime is the CPU part (meshes,
+# curvature, particles, their rules and colours) and never includes GL, so it tests anywhere;
+# runtime/gl/ holds the OpenGL renderer and the headless context.
+file(GLOB runtime_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+kinvis_library(kinvis_runtime
+  SOURCES ${runtime_sources}
+  PUBLIC kinvis_base TBB::tbb)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/gl/CMakeLists.txt)
+  add_subdirectory(gl)
+endif()

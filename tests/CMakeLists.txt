@@ -19,12 +19,14 @@ target_compile_definitions(kinvis_test_support PUBLIC
   KINVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   KINVIS_BINARY_DIR="${PROJECT_BINARY_DIR}")
 
+# tests/<folder>/*_test.cpp -> kinvis_<folder>_tests (a '/' in folder becomes '_').
 function(kinvis_test_binary folder)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cpp)
   if(NOT sources)
     return()
   endif()
-  set(target kinvis_${folder}_tests)
+  string(REPLACE "/" "_" name ${folder})
+  set(target kinvis_${name}_tests)
   add_executable(${target} ${sources})
   target_link_libraries(${target} PRIVATE kinvis_test_support ${ARGN} GTest::gtest_main
                         kinvis_warnings)
@@ -40,6 +42,10 @@ endfunction()
 kinvis_test_binary(base kinvis_base)
 kinvis_test_binary(formats kinvis_formats HDF5::HDF5 OpenVDB::openvdb)
 kinvis_test_binary(preprocess kinvis_preprocess kinvis_formats TBB::tbb)
+kinvis_test_binary(runtime kinvis_runtime)
+if(TARGET kinvis_gl)
+  kinvis_test_binary(runtime/gl kinvis_gl)
+endif()
 kinvis_test_binary(app kinvis_preprocess)
 foreach(target kinvis_app_tests)
   if(TARGET ${target})
