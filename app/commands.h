@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "base/progress.h"
 #include "formats/open_volume.h"
@@ -37,6 +39,17 @@ struct GenerateCommand {
   ProgressStyle progressStyle = ProgressStyle::kAuto;
 };
 int runGenerate(const GenerateCommand& command);
+
+struct RenderCommand {
+  std::string input;   // a mesh file; empty renders the built-in distorted ball
+  std::string output;  // a folder of PNG frames, or a .mp4 / .webm movie
+  std::string preset;  // a built-in preset name or a JSON file; empty keeps the defaults
+  // Settings from the command line, by key ("curvature.s"), applied after the preset in order.
+  std::vector<std::pair<std::string, std::string>> settings;
+  bool force = false;
+  ProgressStyle progressStyle = ProgressStyle::kAuto;
+};
+int runRender(const RenderCommand& command);
 
 // "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError naming `option`.
 std::uint64_t parseByteSize(const std::string& text, const std::string& option);

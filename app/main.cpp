@@ -13,6 +13,7 @@
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "formats/library_versions.h"
+#include "runtime/render_settings.h"
 
 namespace kinvis::app {
 
@@ -56,6 +57,80 @@ ProgressStyle styleFor(bool quiet, bool plain) {
   return plain ? ProgressStyle::kPlain : ProgressStyle::kAuto;
 }
 
+// "curvature.enabled" -> "--curvature", "density.min_age" -> "--density-min-age".
+// The most used settings also have a short name.
+std::string flagFor(std::string_view key) {
+  for (std::string_view shortName : {"frames", "fps", "particles", "seed"})
+    if (key == "output." + std::string(shortName))
+      return "--" + std::string(shortName) + ",--output-" + std::string(shortName);
+  std::string flag(key);
+  if (flag.ends_with(".enabled")) flag.resize(flag.size() - 8);
+  for (char& c : flag)
+    if (c == '.' || c == '_') c = '-';
+  return "--" + flag;
+}
+
+// Adds one option per render setting (runtime/render_settings.h), so every rule parameter is a
+// flag without a second list of them here.
+class SettingFlags final : public SettingsVisitor {
+ public:
+  explicit SettingFlags(CLI::App* command) : command_(command) {}
+
+  void visit(const SettingInfo& info, float& value) override { add(info, text(value)); }
+  void visit(const SettingInfo& info, int& value) override { add(info, std::to_string(value)); }
+  void visit(const SettingInfo& info, bool& value) override {
+    add(info, value ? "on" : "off", "on|off");
+  }
+  void visit(const SettingInfo& info, std::array<float, 3>& value) override {
+    add(info, text(value[0]) + "," + text(value[1]) + "," + text(value[2]), "X,Y,Z");
+  }
+  void visitChoice(const SettingInfo& info, int& index,
+                   std::span<const std::string_view> names) override {
+    std::string options;
+    for (std::string_view n : names) options += (options.empty() ? "" : "|") + std::string(n);
+    add(info, std::string(names[static_cast<std::size_t>(index)]), options);
+  }
+
+  // The settings given on the command line, as (key, text), in the order of the settings.
+  std::vector<std::pair<std::string, std::string>> given() const {
+    std::vector<std::pair<std::string, std::string>> result;
+    for (const Entry& e : entries_)
+      if (e.option->count() > 0) result.emplace_back(e.key, *e.value);
+    return result;
+  }
+
+ private:
+  struct Entry {
+    std::string key;
+    std::unique_ptr<std::string> value;
+    CLI::Option* option;
+  };
+  static std::string text(float v) {
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%g", static_cast<double>(v));
+    return buffer;
+  }
+  void add(const SettingInfo& info, const std::string& defaultText, std::string type = {}) {
+    auto value = std::make_unique<std::string>();
+    std::string help(info.help);
+    if (!info.unit.empty()) help += " [" + std::string(info.unit) + "]";
+    help += " (default " + defaultText + ")";
+    const std::string key(info.key);
+    const std::string section = key.substr(0, key.find('.'));
+    CLI::Option* option = command_->add_option(flagFor(key), *value, help);
+    option->group(section == "output" || section == "camera" ? "Output and camera"
+                  : section == "particles" || section == "surface" || section == "color" ||
+                          section == "background"
+                      ? "Appearance (paper 3.5, 3.6)"
+                      : "Motion rules (paper 3)");
+    if (!type.empty()) option->type_name(type);
+    entries_.push_back({key, std::move(value), option});
+  }
+
+  CLI::App* command_;
+  std::vector<Entry> entries_;
+};
+
 std::string versionText() {
   return std::string("kinvis ") + KINVIS_VERSION_STRING + " (store format " +
          std::to_string(store::kFormatVersion) + ")\n" + libraryVersions() + ", CLI11 " +
@@ -74,6 +149,8 @@ int run(int argc, char** argv) {
       "  kinvis generate --size 512x512x512 -o - | kinvis preprocess - --dims 512 512 512 "
       "--type u16 -o s.kvs\n"
       "  kinvis info blobs.kvs --verify\n"
+      "  kinvis render -o ball.mp4\n"
+      "  kinvis render bunny.off --preset flock --turntable -o bunny.mp4\n"
       "Exit codes: 0 ok, 1 internal error, 2 bad command line, 3 bad input, 4 output problem,\n"
       "  5 memory limit or disk too small, 130 cancelled.");
 
@@ -143,7 +220,33 @@ int run(int argc, char** argv) {
   gen->add_option("--seed", generate.params.seed, "Seed for blobs")->capture_default_str();
   gen->add_flag("--force", generate.force, "Replace an existing file");
 
-  for (auto* command : {infoCommand, gen}) command->add_flag("--plain", plain, "Plain progress lines");
+  // --- render ---
+  RenderCommand render;
+  std::string renderSize, camera;
+  float turntable = 0;
+  std::string presetNames;
+  for (std::string_view name : builtInPresetNames())
+    presetNames += (presetNames.empty() ? "" : ", ") + std::string(name);
+  auto* ren = app.add_subcommand(
+      "render", "Kinetic visualization of a mesh: particles flowing over it, to frames or a movie");
+  ren->add_option("input", render.input,
+                  "Mesh: OBJ, PLY, OFF or STL; omitted: the built-in distorted ball");
+  ren->add_option("-o,--output", render.output,
+                  "A folder of PNG frames, or a .mp4 / .webm movie (needs ffmpeg)")
+      ->required();
+  ren->add_option("--preset", render.preset, "A built-in preset (" + presetNames +
+                                                 ") or a JSON file, e.g. one written by a run");
+  ren->add_option("--size", renderSize, "Image size WxH (output.width, output.height)");
+  ren->add_option("--camera", camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees");
+  ren->add_flag("--turntable", turntable,
+                "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
+  ren->add_flag("--force", render.force, "Replace an existing output and preset file");
+  ren->add_flag("-q,--quiet", quiet, "No progress output");
+  SettingFlags settingFlags(ren);
+  RenderSettings defaults;
+  visitSettings(defaults, settingFlags);
+
+  for (auto* command : {infoCommand, gen, ren}) command->add_flag("--plain", plain, "Plain progress lines");
   gen->add_flag("-q,--quiet", quiet, "No progress output");
 
   try {
@@ -182,6 +285,30 @@ int run(int argc, char** argv) {
     preprocess.options.fields.smooth = !noSmooth;
     preprocess.progressStyle = styleFor(quiet, plain);
     return runPreprocess(preprocess);
+  }
+  if (ren->parsed()) {
+    if (!renderSize.empty()) {
+      int width = 0, height = 0;
+      char tail = 0;
+      if (std::sscanf(renderSize.c_str(), "%dx%d%c", &width, &height, &tail) != 2)
+        throw UsageError("--size: not a size: '" + renderSize + "'", "write it as WxH, e.g. 1280x720");
+      render.settings.emplace_back("output.width", std::to_string(width));
+      render.settings.emplace_back("output.height", std::to_string(height));
+    }
+    if (!camera.empty()) {
+      const char* keys[] = {"camera.azimuth", "camera.elevation", "camera.margin"};
+      std::size_t begin = 0;
+      for (int part = 0; part < 3 && begin <= camera.size(); ++part) {
+        const std::size_t comma = camera.find(',', begin);
+        render.settings.emplace_back(keys[part], camera.substr(begin, comma - begin));
+        if (comma == std::string::npos) break;
+        begin = comma + 1;
+      }
+    }
+    if (ren->count("--turntable") > 0) render.settings.emplace_back("camera.turntable", std::to_string(turntable));
+    for (auto& entry : settingFlags.given()) render.settings.push_back(std::move(entry));
+    render.progressStyle = styleFor(quiet, plain);
+    return runRender(render);
   }
   if (infoCommand->parsed()) {
     info.progressStyle = styleFor(false, plain);

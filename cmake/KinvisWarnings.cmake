@@ -29,3 +29,18 @@ function(kinvis_library name)
   target_link_libraries(${name} PUBLIC kinvis_options ${ARG_PUBLIC}
                         PRIVATE kinvis_warnings ${ARG_PRIVATE})
 endfunction()
+
+# Embeds text files into a generated source added to `target` (cmake/embed_files.cmake).
+function(kinvis_embed_files target)
+  cmake_parse_arguments(ARG "" "OUTPUT;HEADER;LOOKUP;NAMES" "FILES" ${ARGN})
+  string(REPLACE ";" "|" file_list "${ARG_FILES}")
+  add_custom_command(
+    OUTPUT ${ARG_OUTPUT}
+    COMMAND ${CMAKE_COMMAND} -DOUTPUT=${ARG_OUTPUT} -DFILES=${file_list} -DHEADER=${ARG_HEADER}
+            -DLOOKUP=${ARG_LOOKUP} -DNAMES=${ARG_NAMES}
+            -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+    DEPENDS ${ARG_FILES} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+    COMMENT "Embedding ${ARG_HEADER} files"
+    VERBATIM)
+  target_sources(${target} PRIVATE ${ARG_OUTPUT})
+endfunction()

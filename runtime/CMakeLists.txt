@@ -4,7 +4,12 @@
 file(GLOB runtime_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 kinvis_library(kinvis_runtime
   SOURCES ${runtime_sources}
-  PUBLIC kinvis_base TBB::tbb)
+  PUBLIC kinvis_base kinvis_formats TBB::tbb
+  PRIVATE nlohmann_json::nlohmann_json)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/gl/CMakeLists.txt)
   add_subdirectory(gl)
 endif()
+file(GLOB preset_files CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/presets/*.json)
+kinvis_embed_files(kinvis_runtime OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/embedded_presets.cpp
+                   HEADER runtime/embedded_presets.h LOOKUP embeddedPresetFile
+                   NAMES embeddedPresetFiles FILES ${preset_files})

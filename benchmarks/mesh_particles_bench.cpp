@@ -1,0 +1,116 @@
+// Simulation step time per rule set and frame time (simulate + render) against the particle
+// count, on the built-in distorted ball (issue 3's benchmark; figures in benchmarks/README.md).
+// Each benchmark checks its result: every particle must still sit on a face with valid
+// barycentrics and the set's speed, or the run reports an error instead of a time.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string>
+
+#include <tbb/info.h>
+
+#include "runtime/gl/headless_context.h"
+#include "runtime/gl/renderer.h"
+#include "runtime/mesh_animation.h"
+#include "runtime/mesh_curvature.h"
+#include "runtime/mesh_particles.h"
+#include "runtime/procedural_mesh.h"
+#include "runtime/surface_walk.h"
+
+namespace kinvis {
+namespace {
+
+struct Ball {
+  SurfaceMesh mesh = SurfaceMesh::build(distortedBall());
+  VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
+};
+const Ball& ball() {
+  static const Ball instance;
+  return instance;
+}
+
+enum RuleChoice { kRandom, kCurvature, kFlock, kRepulsion, kDensity, kAll };
+const char* const kRuleNames[] = {"random", "curvature", "flock", "repulsion", "density", "all"};
+
+RuleSet rulesFor(int choice) {
+  RuleSet rules;
+  rules.random.enabled = choice == kRandom || choice == kAll;
+  rules.curvature.enabled = choice == kCurvature || choice == kAll;
+  rules.flock.enabled = choice == kFlock || choice == kAll;
+  rules.preferred.enabled = choice == kAll;
+  rules.repulsion.enabled = choice == kRepulsion || choice == kAll;
+  rules.density.enabled = choice == kDensity || choice == kAll;
+  return rules;
+}
+
+bool particlesValid(const MeshParticleSystem& system, const SurfaceMesh& mesh) {
+  const MeshParticles& p = system.particles();
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.face[i] >= mesh.faceCount() || !validBarycentric(p.barycentric[i])) return false;
+    if (std::abs(length(p.velocity[i]) / system.speed() - 1) > 1e-3f) return false;
+  }
+  return true;
+}
+
+void stepBenchmark(benchmark::State& state) {
+  const auto count = static_cast<std::size_t>(state.range(0));
+  const int choice = static_cast<int>(state.range(1));
+  state.SetLabel(kRuleNames[choice]);
+  MeshParticleSystem system(ball().mesh, &ball().curvature, rulesFor(choice), count, 1);
+  for (int warm = 0; warm < 5; ++warm) system.step(1.0f / 60);
+  for (auto _ : state) system.step(1.0f / 60);
+  if (!particlesValid(system, ball().mesh)) state.SkipWithError("a particle left its face");
+  state.counters["steps/s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["particles"] = static_cast<double>(count);
+}
+
+void frameBenchmark(benchmark::State& state) {
+  static std::unique_ptr<HeadlessContext> context;
+  if (!context) context = std::make_unique<HeadlessContext>();
+  RenderSettings settings;
+  settings.output.width = 1280;
+  settings.output.height = 720;
+  settings.output.particles = static_cast<int>(state.range(0));
+  settings.rules = rulesFor(kAll);
+  Renderer renderer(1280, 720);
+  renderer.setSurface(ball().mesh);
+  MeshAnimation animation(ball().mesh, ball().curvature, settings);
+  Image image;
+  animation.advanceFrame();
+  renderer.render(animation.scene(), image);
+  for (auto _ : state) {
+    animation.advanceFrame();
+    renderer.render(animation.scene(), image);
+  }
+  if (!particlesValid(animation.system(), ball().mesh))
+    state.SkipWithError("a particle left its face");
+  state.counters["frames/s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["particles"] = static_cast<double>(settings.output.particles);
+  state.SetLabel(context->info().renderer);
+}
+
+BENCHMARK(stepBenchmark)
+    ->ArgsProduct({{10000, 100000, 1000000}, {kRandom, kCurvature, kFlock, kRepulsion, kDensity, kAll}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(frameBenchmark)
+    ->Arg(1000)->Arg(10000)->Arg(30000)->Arg(100000)->Arg(300000)->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+}  // namespace
+}  // namespace kinvis
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  std::printf("machine: %d TBB threads; LP_NUM_THREADS=%s\n",
+              tbb::info::default_concurrency(),
+              std::getenv("LP_NUM_THREADS") ? std::getenv("LP_NUM_THREADS") : "(unset)");
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+}

@@ -1,0 +1,42 @@
+// Triangle meshes from OBJ, PLY (ascii and binary), OFF and STL (ascii and binary) files, read
+// through assimp (the only file that includes it is mesh_reader.cpp).
+//
+// The reader keeps what the file says: assimp only triangulates polygons, joins identical
+// vertices (STL repeats every corner per facet), applies the node transforms of formats that
+// have them and merges every mesh of the scene into one. It generates no normals and fixes no
+// topology; SurfaceMesh::build (runtime/surface_mesh.h) does the documented repair and reports
+// it. Points and lines in the file are dropped: particles need faces. Normals, colours and
+// texture coordinates are dropped too, so corners are joined by position alone. Note that
+// assimp 5.2's join treats positions less than about 1e-5 apart (absolute, in file units) as
+// identical, so a mesh modelled at a scale where distinct vertices are that close must be
+// scaled up before export.
+//
+// Before assimp sees a file, the reader checks the counts its header declares (OFF, PLY,
+// binary STL) against the file's size, so a truncated or corrupt file is an InputError rather
+// than a huge allocation or a read past the end; while assimp reads, its log is captured
+// (never printed) and an error it logs while patching the data (an OFF vertex index out of
+// range, which assimp would clamp) fails the read.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "formats/mesh.h"
+
+namespace kinvis {
+
+// The most vertices or triangles a mesh may have (2^31): indices stay valid as int32 face ids.
+inline constexpr std::uint64_t kMaxMeshElements = std::uint64_t{1} << 31;
+
+// Reads the mesh in `path`, chosen by its extension (case-insensitive). Throws InputError,
+// naming the file, when it is missing or unreadable, empty, of an unsupported format,
+// malformed or truncated, holds no triangle (a point cloud), more than kMaxMeshElements
+// vertices or triangles, or a NaN or infinite coordinate (naming the vertex). Safe to call
+// from several threads; the calls are serialised, since assimp's logger is global.
+TriangleMesh readMesh(const std::filesystem::path& path);
+
+// The extensions readMesh accepts, lower case with the dot: ".obj", ".off", ".ply", ".stl".
+std::vector<std::string> supportedMeshExtensions();
+
+}  // namespace kinvis

@@ -1,0 +1,51 @@
+// Draws a FrameScene (runtime/frame_scene.h) into an offscreen multisampled framebuffer and
+// reads the picture back: the surface with two-sided Phong shading, then the particles as lit
+// soft discs, comets or trails, depth-tested against the surface and blended by their alpha.
+// Needs a current OpenGL 3.3+ core context (HeadlessContext, or a window's) for its whole life.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <span>
+
+#include "base/vec.h"
+#include "formats/image.h"
+#include "runtime/frame_scene.h"
+#include "runtime/surface_mesh.h"
+
+namespace kinvis {
+
+class Renderer {
+ public:
+  // A width x height target with `msaaSamples` samples per pixel (clamped to what the driver
+  // allows; 0 or 1 means no multisampling). Throws GraphicsError when the framebuffer cannot be
+  // made, e.g. a size beyond GL_MAX_RENDERBUFFER_SIZE.
+  Renderer(int width, int height, int msaaSamples = 4);
+  ~Renderer();
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  int width() const;
+  int height() const;
+  int samples() const;  // what the framebuffer got, after clamping
+
+  // Uploads the mesh once; frames then draw it without copying. Replaces any earlier surface.
+  void setSurface(const SurfaceMesh& mesh);
+  void setSurface(std::span<const Vec3f> positions, std::span<const Vec3f> vertexNormals,
+                  std::span<const std::array<std::uint32_t, 3>> triangles);
+  void clearSurface();
+
+  // Renders one frame into `image` (resized to width x height; RGBA8, top row first, alpha 255).
+  // The particle spans are uploaded afresh each call (orphaning the previous buffers, so the
+  // driver need not wait for the last frame), which keeps 1M particles a frame workable.
+  // Throws GraphicsError when the driver runs out of memory.
+  void render(const FrameScene& scene, Image& image);
+  Image render(const FrameScene& scene);
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace kinvis

@@ -1,0 +1,342 @@
+#include "runtime/mesh_particles.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include "base/check.h"
+#include "base/random.h"
+#include "runtime/mesh_curvature.h"
+
+namespace kinvis {
+namespace {
+
+// Particles per TBB task: enough to amortise scheduling, small enough to balance two cores
+// and keep a chunk's arrays in cache.
+constexpr std::size_t kGrain = 2048;
+
+// Random streams, so that placement, rebirth candidates and headings never share draws.
+enum Stream : std::uint64_t { kWander = 1, kPlacement = 2, kRebirth = 16 };
+
+template <typename T>
+std::span<T> slice(std::vector<T>& v, std::size_t begin, std::size_t end) {
+  return std::span<T>(v).subspan(begin, end - begin);
+}
+template <typename T>
+std::span<const T> slice(const std::vector<T>& v, std::size_t begin, std::size_t end) {
+  return std::span<const T>(v).subspan(begin, end - begin);
+}
+
+}  // namespace
+
+void MeshParticles::resize(std::size_t n) {
+  face.resize(n);
+  barycentric.resize(n);
+  position.resize(n);
+  velocity.resize(n);
+  normal.resize(n);
+  age.resize(n);
+  deathAge.resize(n);
+  density.resize(n);
+  curvature.resize(n);
+  id.resize(n);
+  generation.resize(n);
+}
+
+MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurvature* curvature,
+                                       const RuleSet& rules, std::size_t count,
+                                       std::uint64_t seed)
+    : mesh_(&mesh), curvature_(curvature), walker_(mesh), rules_(rules), seed_(seed) {
+  KINVIS_CHECK(count > 0);
+  KINVIS_CHECK(count < (std::size_t{1} << 32));
+  faceAreaPrefix_.resize(mesh.faceCount());
+  double sum = 0;
+  for (std::size_t f = 0; f < mesh.faceCount(); ++f) {
+    sum += mesh.faceAreas()[f];
+    faceAreaPrefix_[f] = static_cast<float>(sum);
+  }
+  spacing_ = std::sqrt(mesh.totalArea() / static_cast<float>(count));
+  if (curvature_) {
+    std::vector<float> magnitudes(curvature_->k1.size());
+    for (std::size_t v = 0; v < magnitudes.size(); ++v) magnitudes[v] = std::abs(curvature_->k1[v]);
+    if (!magnitudes.empty()) {
+      auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
+      std::nth_element(magnitudes.begin(), middle, magnitudes.end());
+      medianCurvature_ = std::max(*middle, 1e-12f);
+    }
+  }
+  updateScales();
+  particles_.resize(count);
+  direction_.resize(count);
+  flockVelocity_.resize(count);
+  repulsion_.resize(count);
+  previousVelocity_.resize(count);
+  confidence_.resize(count);
+  reportedDensity_.resize(count);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      particles_.id[i] = static_cast<std::uint32_t>(i);
+      particles_.generation[i] = 0;
+      placeRandomly(i, kPlacement);
+    }
+    sampleFields(range.begin(), range.end());
+  });
+}
+
+void MeshParticleSystem::updateScales() {
+  const MotionParams& motion = rules_.motion;
+  speed_ = motion.speed * length(mesh_->boundsMax() - mesh_->boundsMin());
+  const float radiusInSpacings = std::max(motion.neighborRadius, 0.1f);
+  radius_ = radiusInSpacings * spacing_;
+  // A uniform distribution of N particles over area A has N/A per unit area; the kernel
+  // (1 - d²/R²)² integrates to πR²/3, so this normaliser makes uniform density read 1.
+  densityNormalizer_ = 3.0f / (std::numbers::pi_v<float> * radiusInSpacings * radiusInSpacings);
+}
+
+void MeshParticleSystem::placeRandomly(std::size_t i, std::uint64_t stream) {
+  MeshParticles& p = particles_;
+  CounterRandom random(seed_, (stream << 32) | p.id[i], p.generation[i]);
+  // Area-uniform: a face by its area, then a uniform point of the triangle.
+  const float target = random.uniform() * faceAreaPrefix_.back();
+  const auto it = std::upper_bound(faceAreaPrefix_.begin(), faceAreaPrefix_.end(), target);
+  const auto face = static_cast<std::uint32_t>(
+      std::min<std::ptrdiff_t>(it - faceAreaPrefix_.begin(),
+                               static_cast<std::ptrdiff_t>(faceAreaPrefix_.size()) - 1));
+  float u = random.uniform(), v = random.uniform();
+  if (u + v > 1) {
+    u = 1 - u;
+    v = 1 - v;
+  }
+  p.face[i] = face;
+  p.barycentric[i] = {1 - u - v, u, v};
+  p.position[i] = mesh_->pointAt(face, p.barycentric[i]);
+  // A random heading in the face's plane.
+  const Vec3f n = mesh_->faceNormals()[face];
+  const Vec3f axis = std::abs(n.x) < 0.9f ? Vec3f{1, 0, 0} : Vec3f{0, 1, 0};
+  const Vec3f t1 = normalize(cross(n, axis));
+  const Vec3f t2 = cross(n, t1);
+  const float angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
+  const float speed = rules_.motion.speed * length(mesh_->boundsMax() - mesh_->boundsMin());
+  p.velocity[i] = (t1 * std::cos(angle) + t2 * std::sin(angle)) * speed;
+  p.age[i] = 0;
+  p.deathAge[i] = -1;
+  p.density[i] = 1;
+}
+
+void MeshParticleSystem::sampleFields(std::size_t begin, std::size_t end) {
+  MeshParticles& p = particles_;
+  const auto normals = mesh_->vertexNormals();
+  for (std::size_t i = begin; i < end; ++i) {
+    const auto& corners = mesh_->triangles()[p.face[i]];
+    const Vec3f b = p.barycentric[i];
+    p.normal[i] =
+        normalize(normals[corners[0]] * b.x + normals[corners[1]] * b.y + normals[corners[2]] * b.z);
+    if (curvature_) {
+      const FaceCurvatureSample sample = sampleCurvature(*mesh_, *curvature_, p.face[i], b);
+      direction_[i] = sample.direction1;
+      confidence_[i] = sample.anisotropy;
+      p.curvature[i] = std::abs(sample.k1);
+    } else {
+      direction_[i] = {};
+      confidence_[i] = 0;
+      p.curvature[i] = 0;
+    }
+  }
+}
+
+float MeshParticleSystem::densityAt(Vec3f point) const {
+  const float inverseR2 = 1.0f / (radius_ * radius_);
+  float sum = 0;
+  grid_.forEachNeighbor(point, [&](std::uint32_t, Vec3f, float d2) {
+    const float w = 1 - d2 * inverseR2;
+    sum += w * w;
+  });
+  return sum * densityNormalizer_;
+}
+
+StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
+  KINVIS_CHECK(dt > 0);
+  MeshParticles& p = particles_;
+  const std::size_t n = p.size();
+  const RuleSet& rules = rules_;
+  ++stepCount_;
+  updateScales();
+  const bool needNeighbors = rules.flock.enabled || rules.repulsion.enabled || rules.density.enabled;
+  if (needNeighbors) grid_.build(p.position, radius_);
+
+  // Neighbour sums: flock velocity, repulsion force, density, in one pass over neighbours.
+  if (needNeighbors) {
+    const float inverseR = 1.0f / radius_;
+    const float inverseR2 = inverseR * inverseR;
+    const float h2 = spacing_ * spacing_;
+    const float minD2 = 1e-6f * h2;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+      for (std::size_t i = range.begin(); i < range.end(); ++i) {
+        Vec3f flock{}, force{};
+        float flockWeight = 0, density = 0;
+        grid_.forEachNeighbor(p.position[i], [&](std::uint32_t j, Vec3f offset, float d2) {
+          if (j == i) return;
+          const float kernel = 1 - d2 * inverseR2;
+          density += kernel * kernel;
+          const float d = std::sqrt(d2);
+          const float w = (1 - d * inverseR) * (1 - d * inverseR);
+          flock = flock + p.velocity[j] * w;
+          flockWeight += w;
+          if (d2 > minD2) force = force + offset * (h2 / (d2 * d));
+        });
+        const Vec3f faceNormal = mesh_->faceNormals()[p.face[i]];
+        flock = flockWeight > 0 ? flock / flockWeight : Vec3f{};
+        flockVelocity_[i] = flock - faceNormal * dot(faceNormal, flock);
+        const float magnitude = length(force);
+        const float maxForce = rules.repulsion.maxForce;
+        repulsion_[i] = magnitude > maxForce ? force * (maxForce / magnitude) : force;
+        p.density[i] = density * densityNormalizer_;
+      }
+    });
+  }
+
+  // Velocity rules, in the order: random, curvature (§3.2), flock and preferred direction
+  // (§3.3), then the speed renormalisation of §3.1.
+  const float wanderAngle = rules.random.wander * std::sqrt(dt);
+  const float curvatureWeight = stepWeight(rules.curvature.s, dt);
+  const float flockWeight = stepWeight(rules.flock.k, dt);
+  const float preferredWeight = stepWeight(rules.preferred.k, dt);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+    const std::size_t b = range.begin(), e = range.end();
+    std::copy(p.velocity.begin() + static_cast<std::ptrdiff_t>(b),
+              p.velocity.begin() + static_cast<std::ptrdiff_t>(e),
+              previousVelocity_.begin() + static_cast<std::ptrdiff_t>(b));
+    // Rules project with the face normal, the plane the velocity lives in.
+    std::vector<Vec3f> faceNormal(e - b);
+    for (std::size_t i = b; i < e; ++i) faceNormal[i - b] = mesh_->faceNormals()[p.face[i]];
+    auto velocity = slice(p.velocity, b, e);
+    if (rules.random.enabled)
+      applyRandomMotion(velocity, faceNormal, slice(p.id, b, e), wanderAngle,
+                        mix64(seed_ ^ kWander), stepCount_);
+    if (rules.curvature.enabled && curvature_)
+      applyCurvatureFollowing(velocity, slice(direction_, b, e), slice(confidence_, b, e),
+                              curvatureWeight);
+    if (rules.flock.enabled) applyFlocking(velocity, slice(flockVelocity_, b, e), flockWeight);
+    if (rules.preferred.enabled)
+      applyPreferredDirection(velocity, faceNormal, rules.preferred.direction, preferredWeight);
+    renormalizeSpeed(velocity, slice(previousVelocity_, b, e), faceNormal, speed_);
+  });
+
+  // Move along the surface, then the repulsion displacement P += c·F·h·dt (§3.4).
+  const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      SurfacePoint point{p.face[i], p.barycentric[i]};
+      Vec3f carried[1] = {p.velocity[i]};
+      walker_.walk(point, p.velocity[i] * dt, carried);
+      if (repulsionScale > 0) walker_.walk(point, repulsion_[i] * repulsionScale, carried);
+      p.face[i] = point.face;
+      p.barycentric[i] = point.barycentric;
+      p.position[i] = mesh_->pointAt(point.face, point.barycentric);
+      const Vec3f n0 = mesh_->faceNormals()[point.face];
+      Vec3f v = carried[0] - n0 * dot(n0, carried[0]);
+      const float len = length(v);
+      p.velocity[i] = len > 0 ? v * (speed_ / len) : p.velocity[i];
+      p.age[i] += dt;
+    }
+    sampleFields(range.begin(), range.end());
+  });
+
+  StepStatistics stats;
+  if (!rules.density.enabled) {
+    // Particles already fading out finish dying and are reborn even after the rule is turned
+    // off, so none is left invisible.
+    for (std::size_t i = 0; i < n; ++i) {
+      if (p.deathAge[i] >= 0 && p.age[i] - p.deathAge[i] >= rules.density.fadeTime) {
+        ++p.generation[i];
+        placeRandomly(i, kRebirth);
+        ++stats.births;
+      }
+    }
+    return stats;
+  }
+
+  // Density lifetimes (§3.4), on the densities measured at the start of the step.
+  const DensityRule& rule = rules.density;
+  Vec3f eye = view.eye;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      float divisor = 1;
+      if (rule.curvatureBias > 0) divisor += rule.curvatureBias * p.curvature[i] / medianCurvature_;
+      if (rule.frontBias > 0) {
+        const float facing = dot(p.normal[i], normalize(eye - p.position[i]));
+        divisor += rule.frontBias * std::max(facing, 0.0f);
+      }
+      reportedDensity_[i] = p.density[i] / divisor;
+    }
+  });
+  const double reportedSum = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, kGrain), 0.0,
+      [&](const auto& range, double sum) {
+        for (std::size_t i = range.begin(); i < range.end(); ++i) sum += reportedDensity_[i];
+        return sum;
+      },
+      [](double a, double b) { return a + b; });
+  const auto meanReported = static_cast<float>(reportedSum / static_cast<double>(n));
+  stats.meanDensity = meanReported;
+  const float deathThreshold = rule.deathFactor * meanReported;
+  const float fadeTime = std::max(rule.fadeTime, 0.0f);
+  const int candidates = std::max(rule.candidates, 1);
+  std::size_t deaths = 0, births = 0;
+  // Sequential over slots but cheap; rebirth positions are drawn from per-slot counters, so
+  // the result does not depend on the order.
+  for (std::size_t i = 0; i < n; ++i) {
+    if (p.deathAge[i] < 0) {
+      if (p.age[i] >= rule.minAge && reportedDensity_[i] > deathThreshold) {
+        p.deathAge[i] = p.age[i];
+        ++deaths;
+      }
+      continue;
+    }
+    if (p.age[i] - p.deathAge[i] < fadeTime) continue;
+    // Reborn where density is below the mean: the first of `candidates` random points that
+    // is, or the sparsest of them.
+    ++p.generation[i];
+    SurfacePoint best;
+    float bestDensity = 0;
+    for (int c = 0; c < candidates; ++c) {
+      placeRandomly(i, kRebirth + static_cast<std::uint64_t>(c));
+      const float d = densityAt(p.position[i]);
+      if (c == 0 || d < bestDensity) {
+        best = {p.face[i], p.barycentric[i]};
+        bestDensity = d;
+      }
+      if (d < meanReported) break;
+    }
+    p.face[i] = best.face;
+    p.barycentric[i] = best.barycentric;
+    p.position[i] = mesh_->pointAt(best.face, best.barycentric);
+    const Vec3f faceNormal = mesh_->faceNormals()[best.face];
+    const Vec3f v = p.velocity[i] - faceNormal * dot(faceNormal, p.velocity[i]);
+    const float len = length(v);
+    if (len > 0) p.velocity[i] = v * (speed_ / len);
+    p.density[i] = bestDensity;
+    sampleFields(i, i + 1);
+    ++births;
+  }
+  stats.deathsStarted = deaths;
+  stats.births = births;
+  return stats;
+}
+
+void MeshParticleSystem::fadeAlpha(std::span<float> alpha) const {
+  const MeshParticles& p = particles_;
+  KINVIS_CHECK_EQ(alpha.size(), p.size());
+  const float fade = std::max(rules_.density.fadeTime, 1e-6f);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    float a = std::min(p.age[i] / fade, 1.0f);
+    if (p.deathAge[i] >= 0) a *= std::max(0.0f, 1 - (p.age[i] - p.deathAge[i]) / fade);
+    alpha[i] = a;
+  }
+}
+
+}  // namespace kinvis

@@ -1,0 +1,96 @@
+// Particles flowing over a triangle mesh (Lum et al. 2002, §3): the particle set as a struct of
+// arrays and the system that advances it one step at a time under a RuleSet.
+//
+// The number of particle slots never changes. A particle chosen to die by the density rule
+// fades out, then its slot is reborn elsewhere and fades in, so births and deaths never pop
+// and no step allocates.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "base/vec.h"
+#include "runtime/neighbor_grid.h"
+#include "runtime/particle_rules.h"
+#include "runtime/surface_mesh.h"
+#include "runtime/surface_walk.h"
+
+namespace kinvis {
+
+struct VertexCurvature;  // runtime/mesh_curvature.h
+
+struct MeshParticles {
+  std::vector<std::uint32_t> face;
+  std::vector<Vec3f> barycentric;
+  std::vector<Vec3f> position;   // world space, kept equal to the face point
+  std::vector<Vec3f> velocity;   // world space, tangent to the face, |v| = the rule set's speed
+  std::vector<Vec3f> normal;     // the surface normal at the particle (interpolated)
+  std::vector<float> age;        // seconds since (re)birth
+  std::vector<float> deathAge;   // age at which fading out began; negative while alive
+  std::vector<float> density;    // last reported density (1 = uniform)
+  std::vector<float> curvature;  // |k1| at the particle, for colour and density bias
+  std::vector<std::uint32_t> id; // slot number, the key of every random draw for this slot
+  std::vector<std::uint32_t> generation;  // births of this slot so far
+
+  std::size_t size() const { return face.size(); }
+  void resize(std::size_t n);
+};
+
+struct StepStatistics {
+  double meanDensity = 0;
+  std::size_t deathsStarted = 0;  // particles that began fading out this step
+  std::size_t births = 0;         // slots reborn this step
+};
+
+// The context of a step that is not part of the rules: where the viewer is, for the front-
+// facing density bias.
+struct StepView {
+  Vec3f eye{0, 0, 10};
+};
+
+class MeshParticleSystem {
+ public:
+  // `curvature` may be null when the curvature rule and bias are off. mesh and curvature must
+  // outlive the system.
+  MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurvature* curvature,
+                     const RuleSet& rules, std::size_t count, std::uint64_t seed);
+
+  void setRules(const RuleSet& rules) { rules_ = rules; }
+  const RuleSet& rules() const { return rules_; }
+
+  // Advances every particle by dt seconds.
+  StepStatistics step(float dt, const StepView& view = {});
+
+  const MeshParticles& particles() const { return particles_; }
+  // Opacity of each particle from its birth and death fades, in [0, 1].
+  void fadeAlpha(std::span<float> alpha) const;
+
+  float spacing() const { return spacing_; }            // h, world units
+  float speed() const { return speed_; }                // world units per second
+  float neighborRadius() const { return radius_; }      // world units
+  std::uint64_t stepCount() const { return stepCount_; }
+  const NeighborGrid& grid() const { return grid_; }
+
+ private:
+  void updateScales();
+  void placeRandomly(std::size_t i, std::uint64_t stream);
+  void sampleFields(std::size_t begin, std::size_t end);
+  float densityAt(Vec3f point) const;
+
+  const SurfaceMesh* mesh_;
+  const VertexCurvature* curvature_;
+  SurfaceWalker walker_;
+  RuleSet rules_;
+  std::uint64_t seed_;
+  std::uint64_t stepCount_ = 0;
+  std::vector<float> faceAreaPrefix_;  // cumulative face areas, for area-uniform placement
+  float spacing_ = 0, speed_ = 0, radius_ = 0, densityNormalizer_ = 1, medianCurvature_ = 1;
+  MeshParticles particles_;
+  NeighborGrid grid_;
+  // Per-step scratch, one entry per particle.
+  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previousVelocity_;
+  std::vector<float> confidence_, reportedDensity_;
+};
+
+}  // namespace kinvis

@@ -1,0 +1,115 @@
+// The motion rules of Lum et al. 2002, §3, as parameter structs and small functions over
+// spans of a struct-of-arrays particle set. Every function touches only the particles in the
+// spans it is given, so the caller chooses the threading (the simulation runs them on TBB
+// chunks). Velocities are world-space vectors tangent to the particle's face.
+//
+// Units. Lengths are relative so that a preset means the same on any mesh and at any particle
+// count: speed is in bounding-box diagonals per second, radii in mean particle spacings
+// h = sqrt(surface area / particle count). Mixing weights (s, k) are fractions per reference
+// step of 1/60 s and are converted for the actual step (stepWeight), so a result does not
+// depend on the frame rate.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "base/vec.h"
+
+namespace kinvis {
+
+inline constexpr float kReferenceStep = 1.0f / 60.0f;
+
+// A weight w per reference step, applied over dt: 1 - (1 - w)^(dt / reference step).
+float stepWeight(float weightPerReferenceStep, float dt);
+
+// §3.1: constant speed. The surface constraint itself is structural on meshes (particles live
+// on faces, see surface_walk.h); speed and the neighbourhood size are common to all rules.
+struct MotionParams {
+  float speed = 0.06f;          // bounding-box diagonals per second
+  float neighborRadius = 2.5f;  // mean particle spacings h
+};
+
+// §4's baseline, "the random motion of the particles": the heading turns by a random angle.
+struct RandomRule {
+  bool enabled = false;
+  float wander = 3.0f;  // heading diffusion, radians per sqrt(second)
+};
+
+// §3.2: v' = v(1 - s·cm) + vc·s·cm, vc the first principal direction with its sign chosen to
+// agree with v. cm is the direction's confidence, (|k1| - |k2|) / (|k1| + |k2|) in [0, 1]: 1 on
+// a cylinder, 0 at umbilics and flat points where the direction is undefined (the paper's
+// §6 limitation), so particles there keep their heading.
+struct CurvatureRule {
+  bool enabled = true;
+  float s = 0.25f;  // scale factor per reference step, in [0, 1]
+};
+
+// §3.3 flocking: v' = (1 - k)v + k·vf, vf the neighbours' velocities averaged with weights
+// (1 - d/R)², projected into the particle's tangent plane.
+struct FlockRule {
+  bool enabled = false;
+  float k = 0.15f;  // per reference step, in [0, 1]
+};
+
+// §3.3 preferred direction ("water"): v' = (1 - k)v + k·d, d projected onto the surface.
+struct PreferredDirectionRule {
+  bool enabled = false;
+  float k = 0.1f;                // per reference step, in [0, 1]
+  Vec3f direction{0, -1, 0};     // world space; normalised when used
+};
+
+// §3.4 magnetic repulsion: F = Σ (p - pj)/|p - pj| · (h/|p - pj|)² over neighbours within the
+// radius, |F| clamped to maxForce, then P += c·F·h·dt along the surface.
+struct RepulsionRule {
+  bool enabled = true;
+  float c = 4.0f;          // mean particle spacings per second at unit force
+  float maxForce = 6.0f;   // clamp on |F| (dimensionless)
+};
+
+// §3.4 density lifetimes: density is a kernel sum (1 - d²/R²)² normalised so that a uniform
+// distribution reads 1. Particles reporting more than deathFactor × the mean and older than
+// minAge fade out and are reborn, as many as died, where density is below the mean.
+struct DensityRule {
+  bool enabled = true;
+  float deathFactor = 2.0f;    // × mean density ("about twice", §3.4)
+  float minAge = 0.5f;         // seconds; Treue et al.: ≥ 125 ms for structure from motion
+  float fadeTime = 0.15f;      // seconds of fade-in at birth and fade-out at death (≥ 120 ms)
+  float curvatureBias = 0.0f;  // density reported lower at high curvature: ÷ (1 + b·|k1|/median)
+  float frontBias = 0.0f;      // density reported lower where the surface faces the viewer
+  int candidates = 8;          // rebirth positions tried; the sparsest is kept
+};
+
+struct RuleSet {
+  MotionParams motion;
+  RandomRule random;
+  CurvatureRule curvature;
+  FlockRule flock;
+  PreferredDirectionRule preferred;
+  RepulsionRule repulsion;
+  DensityRule density;
+};
+
+// Turns each heading within its tangent plane by a normal-ish random angle of standard
+// deviation `angle` (radians), from a counter-based generator keyed by particle id and step.
+void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
+                       std::span<const std::uint32_t> ids, float angle, std::uint64_t seed,
+                       std::uint64_t step);
+
+// §3.2. direction: unit principal directions in the tangent plane (any sign); confidence in
+// [0, 1]; weight = stepWeight(s, dt). vc is scaled to the particle's speed before mixing.
+void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
+                             std::span<const float> confidence, float weight);
+
+// §3.3. flockVelocity: the neighbours' weighted mean velocity (zero when alone).
+void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity, float weight);
+
+// §3.3. d is projected onto each tangent plane and scaled to the particle's speed.
+void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
+                             Vec3f direction, float weight);
+
+// §3.1: "after every iteration, velocities are normalized to have constant magnitude". A
+// velocity that the rules cancelled to zero keeps its previous heading.
+void renormalizeSpeed(std::span<Vec3f> velocity, std::span<const Vec3f> previous,
+                      std::span<const Vec3f> normal, float speed);
+
+}  // namespace kinvis

@@ -1,0 +1,133 @@
+#include "runtime/surface_walk.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "base/check.h"
+
+namespace kinvis {
+namespace {
+
+// A crossing lands this far inside the new face so that rounding cannot put it back outside.
+constexpr float kInset = 1e-6f;
+
+void renormalize(Vec3f& b) {
+  b.x = std::max(b.x, 0.0f);
+  b.y = std::max(b.y, 0.0f);
+  b.z = std::max(b.z, 0.0f);
+  const float sum = b.x + b.y + b.z;
+  b = sum > 0 ? b / sum : Vec3f{1.0f / 3, 1.0f / 3, 1.0f / 3};
+}
+
+}  // namespace
+
+bool validBarycentric(Vec3f b, float tolerance) {
+  for (int i = 0; i < 3; ++i)
+    if (!(b[i] >= -tolerance && b[i] <= 1 + tolerance)) return false;
+  return std::abs(b.x + b.y + b.z - 1) <= tolerance;
+}
+
+SurfaceWalker::SurfaceWalker(const SurfaceMesh& mesh) : mesh_(&mesh) {
+  gradients_.resize(mesh.faceCount() * 3);
+  for (std::uint32_t f = 0; f < mesh.faceCount(); ++f) {
+    const Vec3f n = mesh.faceNormals()[f];
+    const float twiceArea = 2 * mesh.faceAreas()[f];
+    for (int i = 0; i < 3; ++i) {
+      // grad b_i = (n x e_i) / (2A), e_i the edge opposite corner i, oriented counter-clockwise.
+      const Vec3f edge = mesh.corner(f, (i + 2) % 3) - mesh.corner(f, (i + 1) % 3);
+      gradients_[3 * f + i] = cross(n, edge) / twiceArea;
+    }
+  }
+}
+
+float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
+                          std::span<Vec3f> carried) const {
+  const SurfaceMesh& mesh = *mesh_;
+  Vec3f d = projectToFace(point.face, displacement);
+  float remaining = length(d);
+  const float total = remaining;
+  if (!(remaining > 0)) return 0;
+  Vec3f direction = d / remaining;
+  for (Vec3f& v : carried) v = projectToFace(point.face, v);
+
+  for (int crossing = 0; crossing <= kMaxCrossings; ++crossing) {
+    const std::uint32_t f = point.face;
+    const Vec3f* g = &gradients_[3 * f];
+    const Vec3f rate{dot(g[0], direction), dot(g[1], direction), dot(g[2], direction)};
+    // Distance along `direction` until each decreasing barycentric reaches zero.
+    float exitDistance = remaining;
+    int exitCorner = -1;
+    for (int i = 0; i < 3; ++i) {
+      if (rate[i] < 0) {
+        const float t = -point.barycentric[i] / rate[i];
+        if (t < exitDistance) {
+          exitDistance = std::max(t, 0.0f);
+          exitCorner = i;
+        }
+      }
+    }
+    point.barycentric = point.barycentric + rate * exitDistance;
+    remaining -= exitDistance;
+    if (exitCorner < 0) {
+      renormalize(point.barycentric);
+      return total;
+    }
+    // The path leaves through the edge opposite exitCorner: edge index (exitCorner + 1) % 3,
+    // from corner e to corner (e + 1) % 3.
+    const int e = (exitCorner + 1) % 3;
+    point.barycentric[exitCorner] = 0;
+    renormalize(point.barycentric);
+    const auto& corners = mesh.triangles()[f];
+    const std::uint32_t a = corners[e], b = corners[(e + 1) % 3];
+    const Vec3f edgeDirection = normalize(mesh.positions()[b] - mesh.positions()[a]);
+    const Vec3f n = mesh.faceNormals()[f];
+    // In-plane normal of the edge pointing out of f.
+    const Vec3f outOfF = cross(edgeDirection, n);
+    const std::int32_t next = mesh.neighbor(f, e);
+    if (next == kNoFace) {
+      // Open boundary: mirror the direction (and carried vectors) about the edge.
+      auto reflect = [&](Vec3f v) { return v - outOfF * (2 * dot(v, outOfF)); };
+      direction = reflect(direction);
+      for (Vec3f& v : carried) v = reflect(v);
+      point.barycentric[exitCorner] = kInset;
+      renormalize(point.barycentric);
+      continue;
+    }
+    const auto nextFace = static_cast<std::uint32_t>(next);
+    const Vec3f nextNormal = mesh.faceNormals()[nextFace];
+    // The same edge seen from the neighbour, pointing into it: unfolding keeps the component
+    // along the edge and turns the out-of-f component into the into-next component.
+    Vec3f intoNext = cross(nextNormal, edgeDirection);
+    const Vec3f nextCentroid = (mesh.corner(nextFace, 0) + mesh.corner(nextFace, 1) +
+                                mesh.corner(nextFace, 2)) / 3.0f;
+    if (dot(intoNext, nextCentroid - mesh.positions()[a]) < 0) intoNext = -intoNext;
+    auto unfold = [&](Vec3f v) {
+      const float along = dot(v, edgeDirection);
+      const float across = dot(v, outOfF);
+      return edgeDirection * along + intoNext * across;
+    };
+    direction = normalize(unfold(direction));
+    for (Vec3f& v : carried) v = unfold(v);
+
+    // Position on the shared edge, as barycentrics of the neighbour.
+    const float s = point.barycentric[(e + 1) % 3];  // weight of corner b on the edge
+    const auto& nextCorners = mesh.triangles()[nextFace];
+    Vec3f nb{0, 0, 0};
+    int third = -1;
+    for (int c = 0; c < 3; ++c) {
+      if (nextCorners[c] == a) nb[c] = 1 - s;
+      else if (nextCorners[c] == b) nb[c] = s;
+      else third = c;
+    }
+    KINVIS_DCHECK(third >= 0);
+    nb[third] = kInset;
+    renormalize(nb);
+    point.face = nextFace;
+    point.barycentric = nb;
+    if (!(remaining > 0)) return total;
+  }
+  renormalize(point.barycentric);
+  return total - remaining;
+}
+
+}  // namespace kinvis

@@ -1,0 +1,136 @@
+// `kinvis render` end to end through the real binary: headless EGL on llvmpipe, frames and
+// movies, reproducibility from --seed and from the preset file written beside the output, and
+// the one-line contract for bad input.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "base/error.h"
+#include "formats/png_image.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::kinvisExecutable;
+using testing::runCommand;
+using testing::ScratchDir;
+using testing::scratchName;
+using testing::shellQuote;
+
+// A small, quick render: 96x64, 400 particles, little warm-up.
+std::string render(const std::string& arguments) {
+  return kinvisExecutable() + " render --plain --size 96x64 --particles 400 --output-warmup 0.2 " +
+         arguments + " 2>&1";
+}
+
+std::vector<std::string> framesIn(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+TEST(Render, DefaultDatasetToAFolderOfFramesWithItsPreset) {
+  ScratchDir dir(scratchName("render"));
+  const auto result = runCommand(render("--frames 3 -o " + shellQuote(dir.file("frames"))));
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  EXPECT_EQ(framesIn(dir.file("frames")),
+            (std::vector<std::string>{"frame_00000.png", "frame_00001.png", "frame_00002.png"}));
+  const Image frame = readPng(dir.file("frames/frame_00002.png"));
+  EXPECT_EQ(frame.width, 96);
+  EXPECT_EQ(frame.height, 64);
+  EXPECT_TRUE(fs::exists(dir.file("frames.preset.json")));
+  // Not a blank image: the ball and its particles cover part of the frame.
+  std::size_t differing = 0;
+  for (std::size_t i = 0; i < frame.rgba.size(); i += 4)
+    if (frame.rgba[i] != frame.rgba[0] || frame.rgba[i + 1] != frame.rgba[1]) ++differing;
+  EXPECT_GT(differing, frame.rgba.size() / 4 / 10);
+}
+
+TEST(Render, TheSameSeedGivesTheSameFramesAndThePresetReproducesThem) {
+  ScratchDir dir(scratchName("render"));
+  const std::string common = "--frames 2 --preset flock --particles-shape comets ";
+  ASSERT_EQ(runCommand(render(common + "--seed 5 -o " + shellQuote(dir.file("a")))).exitCode, 0);
+  ASSERT_EQ(runCommand(render(common + "--seed 5 -o " + shellQuote(dir.file("b")))).exitCode, 0);
+  ASSERT_EQ(runCommand(render(common + "--seed 6 -o " + shellQuote(dir.file("c")))).exitCode, 0);
+  // The written preset alone (no other flags) reproduces run a.
+  const auto again = runCommand(kinvisExecutable() + " render --plain --preset " +
+                                shellQuote(dir.file("a.preset.json")) + " -o " +
+                                shellQuote(dir.file("d")) + " 2>&1");
+  ASSERT_EQ(again.exitCode, 0) << again.output;
+  const std::string a = testing::readFile(dir.file("a/frame_00001.png"));
+  EXPECT_EQ(a, testing::readFile(dir.file("b/frame_00001.png")));
+  EXPECT_NE(a, testing::readFile(dir.file("c/frame_00001.png")));
+  EXPECT_EQ(a, testing::readFile(dir.file("d/frame_00001.png")));
+}
+
+TEST(Render, MovieWithAnOddSizeHasEveryFrame) {
+  ScratchDir dir(scratchName("render"));
+  const std::string movie = dir.file("ball.mp4");
+  const auto result = runCommand(kinvisExecutable() +
+                                 " render --plain --size 161x121 --particles 300 --frames 12 "
+                                 "--turntable -o " + shellQuote(movie) + " 2>&1");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const auto probe = runCommand(
+      "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+      "stream=nb_read_frames,width,height -of csv=p=0 " + shellQuote(movie));
+  ASSERT_EQ(probe.exitCode, 0) << probe.output;
+  EXPECT_EQ(probe.output, "162,122,12\n");
+  EXPECT_TRUE(fs::exists(dir.file("ball.preset.json")));
+}
+
+TEST(Render, RealMeshFromCgal) {
+  const std::string bunny = testing::cgalDataFile("meshes/bunny00.off");
+  if (bunny.empty()) GTEST_SKIP() << "CGAL sample data not installed";
+  ScratchDir dir(scratchName("render"));
+  const auto result =
+      runCommand(render(shellQuote(bunny) + " --frames 2 -o " + shellQuote(dir.file("bunny"))));
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  EXPECT_EQ(framesIn(dir.file("bunny")).size(), 2u);
+}
+
+struct BadRender {
+  const char* name;
+  const char* setup;      // shell commands run in the scratch folder first
+  const char* arguments;  // after `kinvis render`, in the scratch folder
+  ExitCode code;
+  const char* message;
+};
+class BadRenders : public ::testing::TestWithParam<BadRender> {};
+
+TEST_P(BadRenders, OneLineAndTheExitCode) {
+  const BadRender& c = GetParam();
+  ScratchDir dir(scratchName("render"));
+  const std::string cd = "cd " + shellQuote(dir.path().string()) + " && ";
+  if (*c.setup) ASSERT_EQ(runCommand(cd + c.setup).exitCode, 0);
+  const auto result = runCommand(cd + render(std::string("--frames 1 ") + c.arguments));
+  EXPECT_EQ(result.exitCode, static_cast<int>(c.code)) << result.output;
+  const auto lines = testing::kinvisMessageLines(result.output);
+  ASSERT_EQ(lines.size(), 1u) << result.output;
+  EXPECT_NE(lines[0].find(c.message), std::string::npos) << lines[0];
+}
+
+const BadRender kBadRenders[] = {
+    {"MissingMesh", "", "nope.off -o out", ExitCode::kBadInput, "nope.off"},
+    {"EmptyMesh", ": > empty.obj", "empty.obj -o out", ExitCode::kBadInput, "empty.obj"},
+    {"NanVertex", "printf 'OFF\\n3 1 0\\n0 0 0\\nnan 0 0\\n0 1 0\\n3 0 1 2\\n' > nan.off",
+     "nan.off -o out", ExitCode::kBadInput, "nan.off"},
+    {"UnknownPreset", "", "--preset glitter -o out", ExitCode::kUsage, "glitter"},
+    {"BadPresetFile", "echo '{\"flock\": {\"kk\": 1}}' > p.json", "--preset p.json -o out",
+     ExitCode::kUsage, "flock.kk"},
+    {"OutOfRange", "", "--density-min-age 0.01 -o out", ExitCode::kUsage, "density.min_age"},
+    {"BadSize", "", "--size 12by9 -o out", ExitCode::kUsage, "--size"},
+    {"ExistingOutput", "mkdir out && touch out/frame_00000.png", "-o out", ExitCode::kOutput,
+     "out"},
+    // A folder that cannot be made: its parent is a file (chmod does not stop root).
+    {"UnwritableOutput", "touch afile", "-o afile/movie.mp4", ExitCode::kOutput, "afile"},
+};
+INSTANTIATE_TEST_SUITE_P(Cases, BadRenders, ::testing::ValuesIn(kBadRenders),
+                         testing::NameOfCase());
+
+}  // namespace
+}  // namespace kinvis
