@@ -1,11 +1,11 @@
 #include "formats/mesh_reader.h"
 
-#include <assimp/DefaultLogger.hpp>
-#include <assimp/Importer.hpp>
-#include <assimp/Logger.hpp>
 #include <assimp/config.h>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
+#include <assimp/DefaultLogger.hpp>
+#include <assimp/Importer.hpp>
+#include <assimp/Logger.hpp>
 
 #include <algorithm>
 #include <cctype>
@@ -14,7 +14,6 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
-#include <limits>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -48,7 +47,8 @@ std::string lowerCase(std::string text) {
 
 std::string supportedList() {
   std::string list;
-  for (const FormatName& f : kFormats) list += (list.empty() ? "" : ", ") + std::string(f.extension);
+  for (const FormatName& f : kFormats)
+    list += (list.empty() ? "" : ", ") + std::string(f.extension);
   return list;
 }
 
@@ -79,12 +79,13 @@ std::string readPrefix(const fs::path& path, std::size_t maxBytes) {
   return bytes;
 }
 
-const char* kTruncatedHint = "the file looks truncated or corrupt; re-export or re-download it";
+constexpr const char* kTruncatedHint =
+    "the file looks truncated or corrupt; re-export or re-download it";
 
 [[noreturn]] void throwTooLarge(const std::string& where, std::uint64_t count, const char* what) {
-  throw InputError("declares " + std::to_string(count) + " " + what + ", more than the 2^31 " +
-                       "kinvis reads",
-                   where, "the count is corrupt, or the mesh must be split or decimated");
+  throw InputError(
+      "declares " + std::to_string(count) + " " + what + ", more than the 2^31 " + "kinvis reads",
+      where, "the count is corrupt, or the mesh must be split or decimated");
 }
 
 [[noreturn]] void throwTruncated(const std::string& where, const std::string& declared,
@@ -121,7 +122,8 @@ std::vector<std::string_view> splitWords(std::string_view line) {
 // vertex or face, so a comment or blank line there shifts the faces and it silently drops the
 // last ones (CGAL's cube_poly.off, mpi.off), an inline comment fails a vertex
 // (mesh_with_colors.off), and a short face line reads missing corners as vertex 0. So the
-// reader checks the faces here and hands assimp the same file without comments and blank lines.
+// reader checks every line here and hands assimp only the coordinates and corners, one vertex
+// or face per line, in the file's order (vertex and face numbers stay the file's).
 std::string prepareOff(const std::string& where, std::string_view bytes) {
   std::vector<std::string_view> lines;
   for (std::size_t pos = 0; pos < bytes.size();) {
@@ -138,8 +140,8 @@ std::string prepareOff(const std::string& where, std::string_view bytes) {
 
   // The header's words, in order, possibly spread over lines.
   std::size_t lineIndex = 0, wordIndex = 0;
-  std::vector<std::string_view> words = lines.empty() ? std::vector<std::string_view>{}
-                                                       : splitWords(lines[0]);
+  std::vector<std::string_view> words =
+      lines.empty() ? std::vector<std::string_view>{} : splitWords(lines[0]);
   auto nextWord = [&]() -> std::optional<std::string_view> {
     while (wordIndex >= words.size()) {
       if (++lineIndex >= lines.size()) return std::nullopt;
@@ -175,8 +177,10 @@ std::string prepareOff(const std::string& where, std::string_view bytes) {
     word = nextWord();
   }
   std::string header = homogeneous ? "4" : "";
-  if (dimension != 3) header += "nOFF\n" + std::to_string(dimension);
-  else header += "OFF";
+  if (dimension != 3)
+    header += "nOFF\n" + std::to_string(dimension);
+  else
+    header += "OFF";
   header += '\n';
   const std::optional<std::uint64_t> vertices = parseCount(word);
   const std::optional<std::uint64_t> faces = parseCount(nextWord());
@@ -192,8 +196,8 @@ std::string prepareOff(const std::string& where, std::string_view bytes) {
   // coordinates).
   std::size_t dataBegin = lineIndex + 1;
   if (wordIndex >= words.size() && dimension + (homogeneous ? 1 : 0) > 1 &&
-      dataBegin < lines.size() &&
-      splitWords(lines[dataBegin]).size() == 1 && parseCount(lines[dataBegin]))
+      dataBegin < lines.size() && splitWords(lines[dataBegin]).size() == 1 &&
+      parseCount(lines[dataBegin]))
     ++dataBegin;
   const std::uint64_t available = lines.size() - std::min(dataBegin, lines.size());
   if (available < *vertices + *faces)
@@ -220,9 +224,9 @@ std::string prepareOff(const std::string& where, std::string_view bytes) {
     const std::string which = "face " + std::to_string(f);
     // assimp's limit: it drops a face with more corners, logging an error.
     if (!corners || *corners == 0 || *corners > 9)
-      throw InputError(which + " has \"" + std::string(face[0]) +
-                           "\" corners; the OFF reader takes 1 to 9",
-                       where, "triangulate the mesh before exporting it");
+      throw InputError(
+          which + " has \"" + std::string(face[0]) + "\" corners; the OFF reader takes 1 to 9",
+          where, "triangulate the mesh before exporting it");
     if (face.size() < *corners + 1)
       throw InputError(which + " lists " + std::to_string(face.size() - 1) + " of its " +
                            std::to_string(*corners) + " corners",
@@ -317,10 +321,6 @@ bool startsWithSolid(std::string_view bytes) {
   return first != std::string_view::npos && bytes.substr(first, 5) == "solid";
 }
 
-// STL: assimp takes a file as binary when 84 + 50 × (the triangle count at byte 80) equals its
-// size, computed in 32 bits, and as ascii when it starts with "solid". The 32-bit sum wraps, so
-// a corrupt count can pass that test and make assimp read far past the buffer; the exact sum
-// is checked here first.
 // An ascii STL must end with its "endsolid" line; assimp only warns when it is missing, and
 // keeps the facets read so far.
 void checkStlAsciiEnd(const std::string& where, const fs::path& path, std::uint64_t fileSize) {
@@ -334,11 +334,16 @@ void checkStlAsciiEnd(const std::string& where, const fs::path& path, std::uint6
   const std::size_t lineBegin =
       last == std::string::npos ? 0 : tail.find_last_of('\n', last) + 1;  // npos + 1 == 0
   const std::string_view lastLine = std::string_view(tail).substr(lineBegin);
-  if (lastLine.substr(std::min(lastLine.find_first_not_of(" \t"), lastLine.size()), 8) != "endsolid")
+  if (lastLine.substr(std::min(lastLine.find_first_not_of(" \t"), lastLine.size()), 8) !=
+      "endsolid")
     throw InputError("truncated: the ascii STL does not end with an \"endsolid\" line", where,
                      kTruncatedHint);
 }
 
+// STL: assimp takes a file as binary when 84 + 50 × (the triangle count at byte 80) equals its
+// size, computed in 32 bits, and else as ascii when it starts with "solid". The 32-bit sum
+// wraps, so a corrupt count can pass that test and make assimp read far past the buffer; the
+// exact sum is checked here first.
 void checkStlHeader(const std::string& where, const fs::path& path, std::string_view prefix,
                     std::uint64_t fileSize) {
   if (prefix.size() < 84) {
@@ -446,9 +451,12 @@ void checkImportedScene(const aiScene& scene, const std::string& where) {
                        kTruncatedHint);
     for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
       const aiFace& face = mesh.mFaces[f];
-      if (face.mNumIndices >= 3) ++polygons;
-      else if (face.mNumIndices == 2) ++lines;
-      else if (face.mNumIndices == 1) ++points;
+      if (face.mNumIndices >= 3)
+        ++polygons;
+      else if (face.mNumIndices == 2)
+        ++lines;
+      else if (face.mNumIndices == 1)
+        ++points;
       for (unsigned i = 0; i < face.mNumIndices; ++i)
         if (face.mIndices[i] >= mesh.mNumVertices)
           throw InputError("face " + std::to_string(f) + ": vertex index " +
@@ -497,8 +505,8 @@ TriangleMesh mergeTriangles(const aiScene& scene, const std::string& where) {
     for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
       const aiFace& face = mesh.mFaces[f];
       if (face.mNumIndices != 3) continue;  // SortByPType keeps meshes pure; be safe anyway
-      out.triangles.push_back({base + face.mIndices[0], base + face.mIndices[1],
-                               base + face.mIndices[2]});
+      out.triangles.push_back(
+          {base + face.mIndices[0], base + face.mIndices[1], base + face.mIndices[2]});
     }
   }
   if (out.triangles.empty())
@@ -524,6 +532,9 @@ TriangleMesh readMesh(const fs::path& path) {
   if (!fs::exists(status)) throw InputError("no such mesh file", where, "check the path");
   if (fs::is_directory(status))
     throw InputError("is a directory, not a mesh file", where, "give the mesh file itself");
+  // A pipe or device could block the reads below forever.
+  if (!fs::is_regular_file(status))
+    throw InputError("is not a regular file", where, "give a mesh file on disk");
 
   const std::string extension = lowerCase(path.extension().string());
   const auto format = std::find_if(std::begin(kFormats), std::end(kFormats),
@@ -567,13 +578,15 @@ TriangleMesh readMesh(const fs::path& path) {
   const LogCapture log;
   Assimp::Importer importer;
   // Points and lines are no surface for particles: SortByPType drops them entirely.
-  importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_POINT | aiPrimitiveType_LINE);
+  importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE,
+                              aiPrimitiveType_POINT | aiPrimitiveType_LINE);
   // No post-processing yet: the file's own data is checked first (checkImportedScene), so that
   // an error names a vertex as the file numbers it.
   const aiScene* scene =
       offText.empty() ? importer.ReadFile(path.string(), 0)
                       : importer.ReadFileFromMemory(offText.data(), offText.size(), 0, "off");
-  if (scene == nullptr) throw InputError(parseProblem + oneLine(importer.GetErrorString()), where, parseHint);
+  if (scene == nullptr)
+    throw InputError(parseProblem + oneLine(importer.GetErrorString()), where, parseHint);
   if (!log.errors().empty())
     throw InputError(parseProblem + oneLine(log.errors().front()), where, parseHint);
   checkImportedScene(*scene, where);
@@ -592,7 +605,8 @@ TriangleMesh readMesh(const fs::path& path) {
   scene = importer.ApplyPostProcessing(aiProcess_ValidateDataStructure | aiProcess_RemoveComponent |
                                        aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
                                        aiProcess_PreTransformVertices | aiProcess_SortByPType);
-  if (scene == nullptr) throw InputError(parseProblem + oneLine(importer.GetErrorString()), where, parseHint);
+  if (scene == nullptr)
+    throw InputError(parseProblem + oneLine(importer.GetErrorString()), where, parseHint);
   if (!log.errors().empty())
     throw InputError(parseProblem + oneLine(log.errors().front()), where, parseHint);
   checkFinite(*scene, where, " after applying the file's node transforms");

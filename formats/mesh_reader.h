@@ -11,11 +11,14 @@
 // identical, so a mesh modelled at a scale where distinct vertices are that close must be
 // scaled up before export.
 //
-// Before assimp sees a file, the reader checks the counts its header declares (OFF, PLY,
-// binary STL) against the file's size, so a truncated or corrupt file is an InputError rather
-// than a huge allocation or a read past the end; while assimp reads, its log is captured
-// (never printed) and an error it logs while patching the data (an OFF vertex index out of
-// range, which assimp would clamp) fails the read.
+// Before assimp sees a file, the reader checks the counts its header declares (PLY, binary
+// STL) against the file's size and that an ascii STL ends with "endsolid", so a truncated or
+// corrupt file is an InputError rather than a huge allocation, a read past the end or a
+// silently shortened mesh. OFF files are checked line by line and handed to assimp as plain
+// coordinates and corners, since its OFF reader mis-reads the comments and blank lines the
+// format allows (it reads faces of at most 9 corners; a larger one is refused). While assimp
+// reads, its log is captured, never printed, and an error it logs while patching the data
+// (e.g. an STL facet with four vertices) fails the read.
 #pragma once
 
 #include <filesystem>

@@ -12,8 +12,9 @@
 
 namespace kinvis {
 
-using Rgb = std::array<float, 3>;   // linear 0..1
-using Rgba = std::array<float, 4>;  // linear 0..1, alpha 1 opaque
+// Display values 0..1, written to the image as they are (no gamma curve is applied).
+using Rgb = std::array<float, 3>;
+using Rgba = std::array<float, 4>;  // alpha 1 is opaque
 
 // A light at infinity. `towardLight` is given in VIEW space (the camera looks down -z), pointing
 // from the lit point towards the light, so the light stays put on screen while a turntable
@@ -42,6 +43,8 @@ struct SurfaceStyle {
   DirectionalLight light;
 };
 
+// Heads are GL points: a disc is at most the driver's largest point size (255 pixels on
+// llvmpipe), and one whose centre leaves the frame may vanish whole rather than be cut.
 enum class ParticleShape {
   kPoints,  // round lit sprites: screen-aligned discs with a soft edge
   kComets,  // a disc with a tail through the last tailLength positions, narrowing and fading to 0
@@ -71,14 +74,19 @@ struct ParticleStyle {
   float depthOffsetRadii = 1.5f;
 };
 
-// One frame's particles as parallel spans, all of positions.size() elements except tail.
+// One frame's particles as parallel spans, all of positions.size() elements except tail. They
+// are drawn after the surface, depth-tested against it but not writing depth, and blended in
+// array order (they are small and rarely overlap, §3.6).
 struct ParticleFrame {
   std::span<const Vec3f> positions;  // world space
-  std::span<const Vec3f> normals;    // unit surface normal at each particle, for its lighting
-  std::span<const Rgba> colors;      // alpha carries the birth and death fade
-  std::span<const float> sizes;      // world radii; read only with ParticleSizeMode::kPerParticle
+  // Unit surface normal at each particle, for its lighting. Empty, or a zero normal, leaves
+  // the colour unlit (as given).
+  std::span<const Vec3f> normals;
+  std::span<const Rgba> colors;  // alpha carries the birth and death fade
+  std::span<const float> sizes;  // world radii; read only with ParticleSizeMode::kPerParticle
   // Comets and trails: tail[i * tailLength + j] is particle i's position j frames ago (j = 0 is
-  // the newest, normally positions[i]). A particle younger than tailLength frames repeats its
+  // the newest, normally positions[i]); tails need tailLength >= 2, else comets are plain
+  // points and trails draw nothing. A particle younger than tailLength frames repeats its
   // birth position; zero-length segments draw nothing.
   std::span<const Vec3f> tail;
   std::size_t tailLength = 0;
@@ -86,8 +94,10 @@ struct ParticleFrame {
 };
 
 struct FrameScene {
-  Mat4 view = Mat4::identity();        // world -> view
-  Mat4 projection = Mat4::identity();  // view -> clip (Camera::projectionMatrix)
+  Mat4 view = Mat4::identity();  // world -> view
+  // view -> clip: a perspective projection (Camera::projectionMatrix); the particles' sizes
+  // and depth offsets are worked out along rays through the eye.
+  Mat4 projection = Mat4::identity();
   Rgb background{0.08f, 0.09f, 0.11f};
   SurfaceStyle surface;
   ParticleFrame particles;

@@ -67,7 +67,26 @@ MeshAnimation::MeshAnimation(const SurfaceMesh& mesh, const VertexCurvature& cur
   camera_ = baseCamera_;
 }
 
-void MeshAnimation::step() { system_.step(dt_, StepView{camera_.position}); }
+void MeshAnimation::step() {
+  system_.step(dt_, StepView{camera_.position});
+  // The system moved particles between slots: move their colours and trails with them.
+  const std::span<const std::uint32_t> order = system_.reordered();
+  if (order.empty()) return;
+  std::vector<Rgba> colors(colors_.size());
+  for (std::size_t k = 0; k < order.size(); ++k) colors[k] = colors_[order[k]];
+  colors_.swap(colors);
+  if (history_.empty()) return;
+  const std::size_t length = history_.size() / order.size();
+  std::vector<Vec3f> history(history_.size());
+  std::vector<std::uint32_t> generation(order.size());
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    std::copy_n(history_.begin() + static_cast<std::ptrdiff_t>(order[k] * length), length,
+                history.begin() + static_cast<std::ptrdiff_t>(k * length));
+    generation[k] = historyGeneration_[order[k]];
+  }
+  history_.swap(history);
+  historyGeneration_.swap(generation);
+}
 
 void MeshAnimation::warmUp() {
   const auto steps = static_cast<int>(std::lround(settings_.output.warmupSeconds / dt_));

@@ -346,20 +346,85 @@ FaceCurvatureSample sampleCurvature(const SurfaceMesh& mesh, const VertexCurvatu
     cos2 += w * (du * du - dv * dv) / squared;
     sin2 += w * (2 * du * dv) / squared;
   }
-  double angle;
-  if (std::hypot(cos2, sin2) > 1e-6) {
-    angle = 0.5 * std::atan2(sin2, cos2);
+  float ca, sa;
+  const double magnitude = std::sqrt(cos2 * cos2 + sin2 * sin2);
+  if (magnitude > 1e-6) {
+    // Half the doubled angle 2α = atan2(sin2, cos2) by the half-angle formulas, without trig
+    // (this runs for every particle every step): α in (-90°, 90°], so cos α >= 0 and sin α
+    // has the sign of sin 2α.
+    const double c = cos2 / magnitude;
+    ca = static_cast<float>(std::sqrt(std::max(0.0, 0.5 * (1 + c))));
+    sa = static_cast<float>(std::copysign(std::sqrt(std::max(0.0, 0.5 * (1 - c))), sin2));
   } else {
     // The corners cancel out (e.g. two at 90° with equal weights): use the nearest corner's.
     // atan of the ratio, not atan2: d and −d give the same angle.
     const Vec3f d = curvature.direction1[t[heaviest]];
     const float du = dot(d, u), dv = dot(d, v);
-    angle = du != 0 ? std::atan(static_cast<double>(dv) / du) : 0.5 * std::numbers::pi;
+    const double angle = du != 0 ? std::atan(static_cast<double>(dv) / du) : 0.5 * std::numbers::pi;
+    ca = static_cast<float>(std::cos(angle));
+    sa = static_cast<float>(std::sin(angle));
   }
-  const auto ca = static_cast<float>(std::cos(angle)), sa = static_cast<float>(std::sin(angle));
   sample.direction1 = normalize(u * ca + v * sa);
   sample.direction2 = cross(normal, sample.direction1);
   return sample;
+}
+
+FaceCurvatureTable::FaceCurvatureTable(const SurfaceMesh& mesh, const VertexCurvature& curvature) {
+  KINVIS_CHECK_EQ(curvature.size(), mesh.vertexCount());
+  faces_.resize(mesh.faceCount());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mesh.faceCount(), 4096),
+                    [&](const auto& range) {
+    for (std::size_t f = range.begin(); f < range.end(); ++f) {
+      const auto face = static_cast<std::uint32_t>(f);
+      Face& out = faces_[f];
+      const Vec3f normal = mesh.faceNormals()[face];
+      out.u = normalize(mesh.corner(face, 1) - mesh.corner(face, 0));
+      out.v = cross(normal, out.u);
+      const auto& t = mesh.triangles()[face];
+      for (int c = 0; c < 3; ++c) {
+        const Vec3f d = curvature.direction1[t[c]];
+        const float du = dot(d, out.u), dv = dot(d, out.v);
+        const float squared = du * du + dv * dv;
+        out.cos2[c] = squared > 0 ? (du * du - dv * dv) / squared : 0;
+        out.sin2[c] = squared > 0 ? 2 * du * dv / squared : 0;
+        out.anisotropy[c] = curvature.anisotropy[t[c]];
+        out.k1[c] = curvature.k1[t[c]];
+      }
+    }
+  });
+}
+
+FaceCurvatureTable::Sample FaceCurvatureTable::sample(std::uint32_t face, Vec3f b) const {
+  const Face& f = faces_[face];
+  Sample s;
+  float cos2 = 0, sin2 = 0, k1 = 0;
+  int heaviest = 0;
+  for (int c = 0; c < 3; ++c) {
+    const float w = b[c];
+    if (w > b[heaviest]) heaviest = c;
+    cos2 += w * f.cos2[c];
+    sin2 += w * f.sin2[c];
+    s.anisotropy += w * f.anisotropy[c];
+    k1 += w * f.k1[c];
+  }
+  s.absK1 = std::abs(k1);
+  float magnitude = std::sqrt(cos2 * cos2 + sin2 * sin2);
+  if (!(magnitude > 1e-6f)) {
+    // The corners cancel out: the nearest corner's direction, as sampleCurvature does.
+    cos2 = f.cos2[heaviest];
+    sin2 = f.sin2[heaviest];
+    magnitude = std::sqrt(cos2 * cos2 + sin2 * sin2);
+    if (!(magnitude > 0)) {
+      s.direction1 = f.u;
+      return s;
+    }
+  }
+  // Half the doubled angle, as in sampleCurvature.
+  const float c = cos2 / magnitude;
+  const float ca = std::sqrt(std::max(0.0f, 0.5f * (1 + c)));
+  const float sa = std::copysign(std::sqrt(std::max(0.0f, 0.5f * (1 - c))), sin2);
+  s.direction1 = normalize(f.u * ca + f.v * sa);
+  return s;
 }
 
 }  // namespace kinvis

@@ -78,4 +78,28 @@ struct FaceCurvatureSample {
 FaceCurvatureSample sampleCurvature(const SurfaceMesh& mesh, const VertexCurvature& curvature,
                                     std::uint32_t face, Vec3f barycentric);
 
+// sampleCurvature's result for many samples a step (every particle): the corners' doubled-angle
+// directions in each face's basis are computed once, so a sample is a few multiply-adds and
+// two square roots. 72 bytes a face. Agrees with sampleCurvature to rounding (float here).
+class FaceCurvatureTable {
+ public:
+  FaceCurvatureTable() = default;
+  FaceCurvatureTable(const SurfaceMesh& mesh, const VertexCurvature& curvature);
+
+  struct Sample {
+    Vec3f direction1;      // unit, in the face plane
+    float anisotropy = 0;  // blended linearly
+    float absK1 = 0;       // |k1 blended linearly|
+  };
+  Sample sample(std::uint32_t face, Vec3f barycentric) const;
+  bool empty() const { return faces_.empty(); }
+
+ private:
+  struct Face {
+    Vec3f u, v;  // the face's basis, as sampleCurvature's
+    float cos2[3], sin2[3], anisotropy[3], k1[3];
+  };
+  std::vector<Face> faces_;
+};
+
 }  // namespace kinvis

@@ -11,6 +11,7 @@
 #include "base/check.h"
 #include "base/random.h"
 #include "runtime/mesh_curvature.h"
+#include "runtime/neighbor_sums.h"
 
 namespace kinvis {
 namespace {
@@ -18,6 +19,9 @@ namespace {
 // Particles per TBB task: enough to amortise scheduling, small enough to balance two cores
 // and keep a chunk's arrays in cache.
 constexpr std::size_t kGrain = 2048;
+
+// Steps between two reorderings of the particle slots into grid order.
+constexpr std::uint64_t kReorderInterval = 16;
 
 // Random streams, so that placement, rebirth candidates and headings never share draws.
 enum Stream : std::uint64_t { kWander = 1, kPlacement = 2, kRebirth = 16 };
@@ -61,6 +65,7 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   }
   spacing_ = std::sqrt(mesh.totalArea() / static_cast<float>(count));
   if (curvature_) {
+    curvatureTable_ = FaceCurvatureTable(mesh, *curvature_);
     std::vector<float> magnitudes(curvature_->k1.size());
     for (std::size_t v = 0; v < magnitudes.size(); ++v) magnitudes[v] = std::abs(curvature_->k1[v]);
     if (!magnitudes.empty()) {
@@ -75,6 +80,7 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   flockVelocity_.resize(count);
   repulsion_.resize(count);
   previousVelocity_.resize(count);
+  faceNormal_.resize(count);
   confidence_.resize(count);
   reportedDensity_.resize(count);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kGrain), [&](const auto& range) {
@@ -85,6 +91,34 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
     }
     sampleFields(range.begin(), range.end());
   });
+}
+
+namespace {
+
+template <typename T>
+void permute(std::vector<T>& values, std::span<const std::uint32_t> order, std::vector<T>& scratch) {
+  scratch.resize(values.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), kGrain), [&](const auto& r) {
+    for (std::size_t k = r.begin(); k < r.end(); ++k) scratch[k] = values[order[k]];
+  });
+  values.swap(scratch);
+}
+
+}  // namespace
+
+void MeshParticleSystem::reorderSlots() {
+  MeshParticles& p = particles_;
+  reordered_.resize(p.size());
+  for (std::uint32_t k = 0; k < p.size(); ++k) reordered_[k] = grid_.particleAt(k);
+  const std::span<const std::uint32_t> order(reordered_);
+  std::vector<Vec3f> vectors;
+  std::vector<float> floats;
+  std::vector<std::uint32_t> integers;
+  for (auto* v : {&p.barycentric, &p.position, &p.velocity, &p.normal, &direction_})
+    permute(*v, order, vectors);
+  for (auto* v : {&p.age, &p.deathAge, &p.density, &p.curvature, &confidence_})
+    permute(*v, order, floats);
+  for (auto* v : {&p.face, &p.id, &p.generation}) permute(*v, order, integers);
 }
 
 void MeshParticleSystem::updateScales() {
@@ -136,10 +170,10 @@ void MeshParticleSystem::sampleFields(std::size_t begin, std::size_t end) {
     p.normal[i] =
         normalize(normals[corners[0]] * b.x + normals[corners[1]] * b.y + normals[corners[2]] * b.z);
     if (curvature_) {
-      const FaceCurvatureSample sample = sampleCurvature(*mesh_, *curvature_, p.face[i], b);
+      const FaceCurvatureTable::Sample sample = curvatureTable_.sample(p.face[i], b);
       direction_[i] = sample.direction1;
       confidence_[i] = sample.anisotropy;
-      p.curvature[i] = std::abs(sample.k1);
+      p.curvature[i] = sample.absK1;
     } else {
       direction_[i] = {};
       confidence_[i] = 0;
@@ -166,35 +200,37 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   ++stepCount_;
   updateScales();
   const bool needNeighbors = rules.flock.enabled || rules.repulsion.enabled || rules.density.enabled;
-  if (needNeighbors) grid_.build(p.position, radius_);
-
-  // Neighbour sums: flock velocity, repulsion force, density, in one pass over neighbours.
+  reordered_.clear();
   if (needNeighbors) {
-    const float inverseR = 1.0f / radius_;
-    const float inverseR2 = inverseR * inverseR;
-    const float h2 = spacing_ * spacing_;
-    const float minD2 = 1e-6f * h2;
+    grid_.build(p.position, radius_);
+    // Particles drift apart in memory as they move; putting the slots back in grid order now
+    // and then keeps every pass over them cache-friendly (neighbours, faces, fields).
+    if (stepCount_ % kReorderInterval == 1) {
+      reorderSlots();
+      grid_.build(p.position, radius_);
+    }
+  }
+
+  // Neighbour sums: flock velocity, repulsion force, density, in one pass over neighbours
+  // (grid order), then scattered back to the particles' slots.
+  if (needNeighbors) {
+    grid_.gatherSorted(std::span<const Vec3f>(p.velocity), sortedVelocity_);
+    sortedFlock_.resize(n);
+    sortedRepulsion_.resize(n);
+    sortedDensity_.resize(n);
+    neighborSums_.compute(grid_, sortedVelocity_, {radius_, spacing_},
+                          {sortedFlock_, sortedRepulsion_, sortedDensity_});
+    const float maxForce = rules.repulsion.maxForce;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
-      for (std::size_t i = range.begin(); i < range.end(); ++i) {
-        Vec3f flock{}, force{};
-        float flockWeight = 0, density = 0;
-        grid_.forEachNeighbor(p.position[i], [&](std::uint32_t j, Vec3f offset, float d2) {
-          if (j == i) return;
-          const float kernel = 1 - d2 * inverseR2;
-          density += kernel * kernel;
-          const float d = std::sqrt(d2);
-          const float w = (1 - d * inverseR) * (1 - d * inverseR);
-          flock = flock + p.velocity[j] * w;
-          flockWeight += w;
-          if (d2 > minD2) force = force + offset * (h2 / (d2 * d));
-        });
+      for (std::size_t k = range.begin(); k < range.end(); ++k) {
+        const std::uint32_t i = grid_.particleAt(static_cast<std::uint32_t>(k));
         const Vec3f faceNormal = mesh_->faceNormals()[p.face[i]];
-        flock = flockWeight > 0 ? flock / flockWeight : Vec3f{};
+        const Vec3f flock = sortedFlock_[k];
         flockVelocity_[i] = flock - faceNormal * dot(faceNormal, flock);
+        const Vec3f force = sortedRepulsion_[k];
         const float magnitude = length(force);
-        const float maxForce = rules.repulsion.maxForce;
         repulsion_[i] = magnitude > maxForce ? force * (maxForce / magnitude) : force;
-        p.density[i] = density * densityNormalizer_;
+        p.density[i] = sortedDensity_[k] * densityNormalizer_;
       }
     });
   }
@@ -211,8 +247,8 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
               p.velocity.begin() + static_cast<std::ptrdiff_t>(e),
               previousVelocity_.begin() + static_cast<std::ptrdiff_t>(b));
     // Rules project with the face normal, the plane the velocity lives in.
-    std::vector<Vec3f> faceNormal(e - b);
-    for (std::size_t i = b; i < e; ++i) faceNormal[i - b] = mesh_->faceNormals()[p.face[i]];
+    const auto faceNormal = slice(faceNormal_, b, e);
+    for (std::size_t i = b; i < e; ++i) faceNormal_[i] = mesh_->faceNormals()[p.face[i]];
     auto velocity = slice(p.velocity, b, e);
     if (rules.random.enabled)
       applyRandomMotion(velocity, faceNormal, slice(p.id, b, e), wanderAngle,
@@ -232,8 +268,10 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       SurfacePoint point{p.face[i], p.barycentric[i]};
       Vec3f carried[1] = {p.velocity[i]};
-      walker_.walk(point, p.velocity[i] * dt, carried);
-      if (repulsionScale > 0) walker_.walk(point, repulsion_[i] * repulsionScale, carried);
+      // One walk for both displacements: they lie in the same tangent plane.
+      Vec3f displacement = p.velocity[i] * dt;
+      if (repulsionScale > 0) displacement = displacement + repulsion_[i] * repulsionScale;
+      walker_.walk(point, displacement, carried);
       p.face[i] = point.face;
       p.barycentric[i] = point.barycentric;
       p.position[i] = mesh_->pointAt(point.face, point.barycentric);

@@ -11,14 +11,15 @@
 #include <vector>
 
 #include "base/vec.h"
+#include "runtime/mesh_curvature.h"
 #include "runtime/neighbor_grid.h"
+#include "runtime/neighbor_sums.h"
 #include "runtime/particle_rules.h"
 #include "runtime/surface_mesh.h"
 #include "runtime/surface_walk.h"
 
 namespace kinvis {
 
-struct VertexCurvature;  // runtime/mesh_curvature.h
 
 struct MeshParticles {
   std::vector<std::uint32_t> face;
@@ -66,6 +67,11 @@ class MeshParticleSystem {
   // Opacity of each particle from its birth and death fades, in [0, 1].
   void fadeAlpha(std::span<float> alpha) const;
 
+  // When the last step moved particles to other slots (it does now and then, to keep memory
+  // access local), the permutation: slot k now holds what slot reordered()[k] held. Empty
+  // otherwise. Callers that keep per-slot data (colours, trails) apply it too.
+  std::span<const std::uint32_t> reordered() const { return reordered_; }
+
   float spacing() const { return spacing_; }            // h, world units
   float speed() const { return speed_; }                // world units per second
   float neighborRadius() const { return radius_; }      // world units
@@ -74,6 +80,7 @@ class MeshParticleSystem {
 
  private:
   void updateScales();
+  void reorderSlots();
   void placeRandomly(std::size_t i, std::uint64_t stream);
   void sampleFields(std::size_t begin, std::size_t end);
   float densityAt(Vec3f point) const;
@@ -81,6 +88,7 @@ class MeshParticleSystem {
   const SurfaceMesh* mesh_;
   const VertexCurvature* curvature_;
   SurfaceWalker walker_;
+  FaceCurvatureTable curvatureTable_;
   RuleSet rules_;
   std::uint64_t seed_;
   std::uint64_t stepCount_ = 0;
@@ -88,9 +96,14 @@ class MeshParticleSystem {
   float spacing_ = 0, speed_ = 0, radius_ = 0, densityNormalizer_ = 1, medianCurvature_ = 1;
   MeshParticles particles_;
   NeighborGrid grid_;
+  NeighborSums neighborSums_;
   // Per-step scratch, one entry per particle.
-  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previousVelocity_;
+  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previousVelocity_, sortedVelocity_,
+      faceNormal_;
   std::vector<float> confidence_, reportedDensity_;
+  std::vector<Vec3f> sortedFlock_, sortedRepulsion_;  // neighbour sums in grid order
+  std::vector<float> sortedDensity_;
+  std::vector<std::uint32_t> reordered_;
 };
 
 }  // namespace kinvis

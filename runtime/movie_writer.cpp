@@ -106,7 +106,7 @@ class MovieSink final : public FrameSink {
                             ? "cannot encode a movie: " + options.ffmpeg + " was not found on PATH"
                             : "cannot encode a movie: no ffmpeg program at " + options.ffmpeg,
                         path_.string(),
-                        "install ffmpeg (apt-get install ffmpeg), or give a folder name to "
+                        "install ffmpeg with apt-get install ffmpeg, or give a folder name to "
                         "write PNG frames instead");
     }
     ffmpegPath_ = *ffmpeg;
@@ -131,8 +131,11 @@ class MovieSink final : public FrameSink {
   }
 
   void write(const Image& frame) override {
+    KINVIS_CHECK(!finished_);
     checkFrameSize(frame, width_, height_);
-    if (childPid_ <= 0) start(frame.width, frame.height);
+    // A dead encoder is not restarted halfway through a movie.
+    if (failed_) throw OutputError("ffmpeg has already failed on this movie", path_.string());
+    if (frames_ == 0) start(frame.width, frame.height);
     const std::uint8_t* bytes = frame.rgba.data();
     if (paddedWidth_ != width_ || paddedHeight_ != height_) {
       padFrame(frame);
@@ -144,7 +147,9 @@ class MovieSink final : public FrameSink {
   }
 
   void finish() override {
+    KINVIS_CHECK(!finished_);
     if (frames_ == 0) throw OutputError("no frames to encode", path_.string());
+    if (failed_) throw OutputError("ffmpeg has already failed on this movie", path_.string());
     closeInput();
     const int status = reap();
     if (!(WIFEXITED(status) && WEXITSTATUS(status) == 0)) throw encoderFailure(status);
@@ -245,7 +250,7 @@ class MovieSink final : public FrameSink {
     if (spawnError != 0) {
       ::close(sockets[0]);
       throw OutputError("cannot start " + ffmpegPath_.string() + ": " + systemErrorText(spawnError),
-                        path_.string(), "install ffmpeg (apt-get install ffmpeg)");
+                        path_.string(), "install ffmpeg: apt-get install ffmpeg");
     }
     childPid_ = pid;
     inputFd_ = sockets[0];
@@ -290,6 +295,7 @@ class MovieSink final : public FrameSink {
   }
 
   int reap() {
+    KINVIS_CHECK(childPid_ > 0);
     int status = 0;
     while (::waitpid(childPid_, &status, 0) < 0) {
       if (errno != EINTR) {
@@ -301,7 +307,8 @@ class MovieSink final : public FrameSink {
     return status;
   }
 
-  OutputError encoderFailure(int status) const {
+  OutputError encoderFailure(int status) {
+    failed_ = true;
     std::string what = "ffmpeg failed";
     if (WIFEXITED(status))
       what += " (exit status " + std::to_string(WEXITSTATUS(status)) + ")";
@@ -320,6 +327,7 @@ class MovieSink final : public FrameSink {
   int width_ = 0, height_ = 0, paddedWidth_ = 0, paddedHeight_ = 0;
   std::size_t frames_ = 0;
   bool finished_ = false;
+  bool failed_ = false;  // ffmpeg exited with an error; the movie cannot be completed
   std::vector<std::uint8_t> padded_;
 };
 

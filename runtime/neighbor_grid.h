@@ -1,7 +1,10 @@
-// Fixed-radius neighbour queries for particles, rebuilt every step: a hashed uniform grid with
-// cells one query radius wide, filled by a counting sort. Hashing keeps memory proportional to
-// the particle count however small the radius is against the data's extent. A query visits the
-// 27 cells around a point, so its cost is set by the local density, never by N (no O(N²)).
+// Fixed-radius neighbour queries for particles, rebuilt every step: a uniform grid with cells
+// one query radius wide over the particles' bounding box, filled by a counting sort. A cell's
+// number is its linear index in the box (x fastest) and its bucket that number modulo a table
+// of about two buckets per particle, so memory stays proportional to the particle count however
+// small the radius is against the data's extent, while cells near each other in space stay
+// near each other in memory (rows of x are consecutive buckets). A query visits the 27 cells
+// around a point, so its cost is set by the local density, never by N (no O(N²)).
 #pragma once
 
 #include <cmath>
@@ -15,7 +18,7 @@ namespace kinvis {
 
 class NeighborGrid {
  public:
-  // Rebuilds the grid over `positions` for queries of radius `radius` (> 0).
+  // Rebuilds the grid over `positions` (finite) for queries of radius `radius` (> 0).
   void build(std::span<const Vec3f> positions, float radius);
 
   float radius() const { return radius_; }
@@ -24,56 +27,132 @@ class NeighborGrid {
   // `point` (offset = point - positions[j]), the query particle itself included when it is
   // one of them. Read-only, so many threads may query at once.
   template <typename Visit>
-  void forEachNeighbor(Vec3f point, Visit&& visit) const;
+  void forEachNeighbor(Vec3f point, Visit&& visit) const {
+    forEachSortedNeighbor(point, [&](std::uint32_t k, Vec3f offset, float d2) {
+      visit(sorted_[k], offset, d2);
+    });
+  }
+
+  // The particles in grid order: the same cell's particles are adjacent. Looping over queries
+  // in this order, and reading per-particle data copied into it (gatherSorted), keeps a
+  // neighbour pass in cache; slot order would make every query a cache miss.
+  std::size_t size() const { return sorted_.size(); }
+  std::uint32_t particleAt(std::uint32_t k) const { return sorted_[k]; }
+  Vec3f sortedPosition(std::uint32_t k) const { return sortedPositions_[k]; }
+  // The same positions as three coordinate arrays, for vectorised loops.
+  std::span<const float> sortedX() const { return sortedX_; }
+  std::span<const float> sortedY() const { return sortedY_; }
+  std::span<const float> sortedZ() const { return sortedZ_; }
+  template <typename T>
+  void gatherSorted(std::span<const T> values, std::vector<T>& sortedValues) const {
+    sortedValues.resize(sorted_.size());
+    for (std::size_t k = 0; k < sorted_.size(); ++k) sortedValues[k] = values[sorted_[k]];
+  }
+  // The cell number of grid-order entry k; entries of one cell are adjacent.
+  std::uint64_t sortedCell(std::uint32_t k) const { return sortedCells_[k]; }
+
+  // Calls visit(begin, end) for ranges of grid-order entries that together are exactly the
+  // entries of the 27 cells around `point`'s cell, in a fixed order, without a distance test:
+  // for callers that test many points against one cell's neighbourhood at once.
+  template <typename Visit>
+  void forEachCandidate(Vec3f point, Visit&& visit) const;
+  // Like forEachNeighbor, but visit(k, offset, distanceSquared) gets grid-order indices k.
+  template <typename Visit>
+  void forEachSortedNeighbor(Vec3f point, Visit&& visit) const;
 
  private:
-  // A cell's coordinates packed 21 bits each. Far-apart cells can share a key only when they
-  // are 2^21 cells apart, never two of the 27 cells of one query.
-  static std::uint64_t cellKey(std::int64_t x, std::int64_t y, std::int64_t z) {
-    constexpr std::uint64_t mask = (1u << 21) - 1;
-    return (static_cast<std::uint64_t>(x) & mask) | ((static_cast<std::uint64_t>(y) & mask) << 21) |
-           ((static_cast<std::uint64_t>(z) & mask) << 42);
+  std::uint32_t bucketOf(std::uint64_t cell) const {
+    return static_cast<std::uint32_t>(cell & bucketMask_);
   }
-  std::uint32_t bucketOf(std::uint64_t key) const {
-    const std::uint64_t h = (key ^ (key >> 31)) * 0x9E3779B97F4A7C15ull;
-    return static_cast<std::uint32_t>((h >> 24) & bucketMask_);
+  // The cell coordinates of a point, relative to the box's first cell.
+  void cellCoordinates(Vec3f p, std::int64_t c[3]) const {
+    for (int a = 0; a < 3; ++a)
+      c[a] = static_cast<std::int64_t>(std::floor((p[a] - origin_[a]) * inverseCell_));
   }
-  std::uint64_t cellOf(Vec3f p) const {
-    return cellKey(static_cast<std::int64_t>(std::floor(p.x * inverseCell_)),
-                   static_cast<std::int64_t>(std::floor(p.y * inverseCell_)),
-                   static_cast<std::int64_t>(std::floor(p.z * inverseCell_)));
+  std::uint64_t cellNumber(const std::int64_t c[3]) const {
+    return static_cast<std::uint64_t>(c[0] + cells_[0] * (c[1] + cells_[1] * c[2]));
+  }
+  // Entries of `cell` within its bucket, as [first, last); empty when the cell has none.
+  void cellRange(std::uint64_t cell, std::uint32_t& first, std::uint32_t& last) const {
+    const std::uint32_t bucket = bucketOf(cell);
+    const std::uint32_t end = bucketStart_[bucket + 1];
+    first = bucketStart_[bucket];
+    while (first < end && sortedCells_[first] != cell) ++first;
+    last = first;
+    while (last < end && sortedCells_[last] == cell) ++last;
   }
 
   float radius_ = 1, inverseCell_ = 1;
+  Vec3f origin_;
+  std::int64_t cells_[3] = {1, 1, 1};
   std::uint64_t bucketMask_ = 0;
-  std::vector<std::uint32_t> bucketStart_;  // bucketMask_ + 2 entries
-  std::vector<std::uint32_t> sorted_;       // particle indices grouped by bucket
+  std::vector<std::uint32_t> bucketStart_;  // one more entry than there are buckets
+  std::vector<std::uint32_t> sorted_;       // particle indices grouped by bucket, then cell
   std::vector<Vec3f> sortedPositions_;      // positions in the same order, for locality
-  std::vector<std::uint64_t> sortedCells_;  // and their cell keys: a bucket holds many cells
+  std::vector<float> sortedX_, sortedY_, sortedZ_;
+  std::vector<std::uint64_t> sortedCells_;  // and their cell numbers: a bucket holds many cells
   std::vector<std::uint64_t> cellOfParticle_;  // build scratch, kept to avoid reallocating
   std::vector<std::uint32_t> cursor_;
 };
 
 template <typename Visit>
-void NeighborGrid::forEachNeighbor(Vec3f point, Visit&& visit) const {
-  const float r2 = radius_ * radius_;
-  const auto cx = static_cast<std::int64_t>(std::floor(point.x * inverseCell_));
-  const auto cy = static_cast<std::int64_t>(std::floor(point.y * inverseCell_));
-  const auto cz = static_cast<std::int64_t>(std::floor(point.z * inverseCell_));
-  // Distinct cells can share a bucket, so each entry's own cell is checked: a particle is
-  // visited once, from the one cell it lies in.
-  for (std::int64_t dz = -1; dz <= 1; ++dz)
-    for (std::int64_t dy = -1; dy <= 1; ++dy)
-      for (std::int64_t dx = -1; dx <= 1; ++dx) {
-        const std::uint64_t key = cellKey(cx + dx, cy + dy, cz + dz);
-        const std::uint32_t bucket = bucketOf(key);
-        for (std::uint32_t k = bucketStart_[bucket]; k < bucketStart_[bucket + 1]; ++k) {
-          if (sortedCells_[k] != key) continue;
-          const Vec3f offset = point - sortedPositions_[k];
-          const float d2 = dot(offset, offset);
-          if (d2 <= r2) visit(sorted_[k], offset, d2);
+void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
+  std::int64_t c[3];
+  cellCoordinates(point, c);
+  std::uint32_t pendingBegin = 0, pendingEnd = 0;
+  auto add = [&](std::uint32_t first, std::uint32_t last) {
+    if (first == last) return;
+    // Neighbouring rows often sit back to back: hand them over as one range.
+    if (first == pendingEnd && pendingEnd > pendingBegin) {
+      pendingEnd = last;
+      return;
+    }
+    if (pendingEnd > pendingBegin) visit(pendingBegin, pendingEnd);
+    pendingBegin = first;
+    pendingEnd = last;
+  };
+  // Cells outside the box hold no particle. The three cells of a row have consecutive
+  // numbers, so consecutive buckets: their entries form one range unless a far-away cell shares
+  // one of the buckets (checked) or the row wraps around the table.
+  const std::int64_t x0 = std::max<std::int64_t>(c[0] - 1, 0);
+  const std::int64_t x1 = std::min<std::int64_t>(c[0] + 1, cells_[0] - 1);
+  for (std::int64_t z = c[2] - 1; z <= c[2] + 1; ++z) {
+    if (z < 0 || z >= cells_[2]) continue;
+    for (std::int64_t y = c[1] - 1; y <= c[1] + 1; ++y) {
+      if (y < 0 || y >= cells_[1]) continue;
+      const std::int64_t rowStart[3] = {x0, y, z}, rowEnd[3] = {x1, y, z};
+      const std::uint64_t lo = cellNumber(rowStart), hi = cellNumber(rowEnd);
+      const std::uint32_t bucketLo = bucketOf(lo), bucketHi = bucketOf(hi);
+      if (bucketLo <= bucketHi) {
+        const std::uint32_t first = bucketStart_[bucketLo], last = bucketStart_[bucketHi + 1];
+        bool clean = true;
+        for (std::uint32_t k = first; k < last && clean; ++k)
+          clean = sortedCells_[k] >= lo && sortedCells_[k] <= hi;
+        if (clean) {
+          add(first, last);
+          continue;
         }
       }
+      for (std::uint64_t cell = lo; cell <= hi; ++cell) {
+        std::uint32_t first, last;
+        cellRange(cell, first, last);
+        add(first, last);
+      }
+    }
+  }
+  if (pendingEnd > pendingBegin) visit(pendingBegin, pendingEnd);
+}
+
+template <typename Visit>
+void NeighborGrid::forEachSortedNeighbor(Vec3f point, Visit&& visit) const {
+  const float r2 = radius_ * radius_;
+  forEachCandidate(point, [&](std::uint32_t begin, std::uint32_t end) {
+    for (std::uint32_t k = begin; k < end; ++k) {
+      const Vec3f offset = point - sortedPositions_[k];
+      const float d2 = dot(offset, offset);
+      if (d2 <= r2) visit(k, offset, d2);
+    }
+  });
 }
 
 }  // namespace kinvis

@@ -18,7 +18,9 @@ Vec3f clamp01(Vec3f c) {
   return {std::clamp(c.x, 0.0f, 1.0f), std::clamp(c.y, 0.0f, 1.0f), std::clamp(c.z, 0.0f, 1.0f)};
 }
 
-Vec3f mix(Vec3f a, Vec3f b, float t) { return a * (1.0f - t) + b * t; }
+Vec3f mix(Vec3f a, Vec3f b, float t) {
+  return a * (1.0f - t) + b * t;
+}
 
 // t in [0, 1] (NaN reads as 0) to a position in a table of `size` samples, linearly
 // interpolated.
@@ -47,11 +49,30 @@ double srgbToLinear(double c) {
 double linearToSrgb(double c) {
   return c <= 0.0031308 ? 12.92 * c : 1.055 * std::pow(c, 1.0 / 2.4) - 0.055;
 }
-double labF(double t) { return t > 0.008856 ? std::cbrt(t) : 7.787 * t + 16.0 / 116.0; }
-double labFInverse(double t) { return t > 0.206893 ? t * t * t : (t - 16.0 / 116.0) / 7.787; }
+double labF(double t) {
+  return t > 0.008856 ? std::cbrt(t) : 7.787 * t + 16.0 / 116.0;
+}
+double labFInverse(double t) {
+  return t > 0.206893 ? t * t * t : (t - 16.0 / 116.0) / 7.787;
+}
+
+// sRGB decoding sampled at 1024 intervals and interpolated (error below 1e-6): the contrast
+// rule converts every particle's colour, and std::pow dominated its cost.
+float srgbToLinearFast(float c) {
+  static const std::array<float, 1025> table = [] {
+    std::array<float, 1025> samples;
+    for (std::size_t i = 0; i < samples.size(); ++i)
+      samples[i] = static_cast<float>(srgbToLinear(static_cast<double>(i) / 1024));
+    return samples;
+  }();
+  const float x = std::clamp(c, 0.0f, 1.0f) * 1024.0f;
+  const auto i = std::min(static_cast<std::size_t>(x), std::size_t{1023});
+  return table[i] + (table[i + 1] - table[i]) * (x - static_cast<float>(i));
+}
 
 Lab rgbToLab(Vec3f rgb) {
-  const double r = srgbToLinear(rgb.x), g = srgbToLinear(rgb.y), b = srgbToLinear(rgb.z);
+  const double r = srgbToLinearFast(rgb.x), g = srgbToLinearFast(rgb.y),
+               b = srgbToLinearFast(rgb.z);
   const double x = 0.4124 * r + 0.3576 * g + 0.1805 * b;
   const double y = 0.2126 * r + 0.7152 * g + 0.0722 * b;
   const double z = 0.0193 * r + 0.1192 * g + 0.9505 * b;
@@ -101,8 +122,10 @@ Msh interpolateMsh(Msh a, Msh b, double t) {
       t = 2 * t - 1;
     }
   }
-  if (a.s < 0.05 && b.s > 0.05) a.h = adjustHue(b, a.m);
-  else if (b.s < 0.05 && a.s > 0.05) b.h = adjustHue(a, b.m);
+  if (a.s < 0.05 && b.s > 0.05)
+    a.h = adjustHue(b, a.m);
+  else if (b.s < 0.05 && a.s > 0.05)
+    b.h = adjustHue(a, b.m);
   return {(1 - t) * a.m + t * b.m, (1 - t) * a.s + t * b.s, (1 - t) * a.h + t * b.h};
 }
 
@@ -127,9 +150,12 @@ Vec3f rgbToHsv(Vec3f c) {
   const float chroma = maximum - minimum;
   float h = 0;
   if (chroma > 0) {
-    if (maximum == c.x) h = 60.0f * std::fmod((c.y - c.z) / chroma + 6.0f, 6.0f);
-    else if (maximum == c.y) h = 60.0f * ((c.z - c.x) / chroma + 2.0f);
-    else h = 60.0f * ((c.x - c.y) / chroma + 4.0f);
+    if (maximum == c.x)
+      h = 60.0f * std::fmod((c.y - c.z) / chroma + 6.0f, 6.0f);
+    else if (maximum == c.y)
+      h = 60.0f * ((c.z - c.x) / chroma + 2.0f);
+    else
+      h = 60.0f * ((c.x - c.y) / chroma + 4.0f);
   }
   return {h, maximum > 0 ? chroma / maximum : 0.0f, maximum};
 }
@@ -140,13 +166,43 @@ Vec3f hsvToRgb(Vec3f hsv) {
   const float x = chroma * (1.0f - std::abs(std::fmod(h, 2.0f) - 1.0f));
   const float m = hsv.z - chroma;
   Vec3f rgb;
-  if (h < 1) rgb = {chroma, x, 0};
-  else if (h < 2) rgb = {x, chroma, 0};
-  else if (h < 3) rgb = {0, chroma, x};
-  else if (h < 4) rgb = {0, x, chroma};
-  else if (h < 5) rgb = {x, 0, chroma};
-  else rgb = {chroma, 0, x};
+  if (h < 1)
+    rgb = {chroma, x, 0};
+  else if (h < 2)
+    rgb = {x, chroma, 0};
+  else if (h < 3)
+    rgb = {0, chroma, x};
+  else if (h < 4)
+    rgb = {0, x, chroma};
+  else if (h < 5)
+    rgb = {x, 0, chroma};
+  else
+    rgb = {chroma, 0, x};
   return rgb + Vec3f{m, m, m};
+}
+
+float labDistance(Lab p, Lab q) {
+  return static_cast<float>(
+      std::sqrt((p.l - q.l) * (p.l - q.l) + (p.a - q.a) * (p.a - q.a) + (p.b - q.b) * (p.b - q.b)));
+}
+
+// SurfaceContrastRule with the surface's Lab computed once per frame, not once per particle.
+Vec3f keepContrast(Vec3f color, Lab surface, float minDeltaE) {
+  // White and black differ from any surface by at least 50 in L*, so the target is reached.
+  const float wanted = std::clamp(minDeltaE, 0.0f, 50.0f);
+  auto contrasts = [&](Vec3f c) { return labDistance(rgbToLab(clamp01(c)), surface) >= wanted; };
+  if (contrasts(color)) return color;
+  const Vec3f target = surface.l < 50.0 ? Vec3f{1, 1, 1} : Vec3f{0, 0, 0};
+  // Bisection for the least mix that contrasts: 16 halvings leave it within 2^-16 above.
+  float lo = 0.0f, hi = 1.0f;
+  for (int iteration = 0; iteration < 16; ++iteration) {
+    const float t = 0.5f * (lo + hi);
+    if (contrasts(mix(color, target, t)))
+      hi = t;
+    else
+      lo = t;
+  }
+  return mix(color, target, hi);
 }
 
 constexpr float kWarmHue = 30.0f;
@@ -164,20 +220,23 @@ struct PreparedRules {
   bool scalarSource, velocitySource, gooch, viewHue, contrast;
   float smoothingWeight;  // 1: take the new colour
   Vec3f toLight, toEyeOrthographic;
+  Lab surface;
 };
 
-void colorRange(const PreparedRules& p, std::span<std::array<float, 4>> colors,
-                std::size_t begin, std::size_t end) {
+void colorRange(const PreparedRules& p, std::span<std::array<float, 4>> colors, std::size_t begin,
+                std::size_t end) {
   const ColorRules& rules = p.rules;
   const ColorInputs& in = p.inputs;
   for (std::size_t i = begin; i < end; ++i) {
     Vec3f c = rules.baseColor;
-    if (p.scalarSource) c = scalarColor(in.scalar[i], rules.scalar);
-    else if (p.velocitySource) c = velocityColor(in.velocities[i]);
+    if (p.scalarSource)
+      c = scalarColor(in.scalar[i], rules.scalar);
+    else if (p.velocitySource)
+      c = velocityColor(in.velocities[i]);
     if (p.gooch) c = goochTone(c, in.normals[i], p.toLight, rules.gooch);
     if (p.viewHue) {
-      const Vec3f toEye = in.positions.empty() ? p.toEyeOrthographic
-                                               : normalize(in.eye - in.positions[i]);
+      const Vec3f toEye =
+          in.positions.empty() ? p.toEyeOrthographic : normalize(in.eye - in.positions[i]);
       c = shiftHueByApproach(c, dot(normalize(in.velocities[i]), toEye), rules.viewHue.maxShift);
     }
     c = clamp01(c);
@@ -185,7 +244,7 @@ void colorRange(const PreparedRules& p, std::span<std::array<float, 4>> colors,
     const bool justBorn = !in.ages.empty() && in.ages[i] <= in.dt;
     if (p.smoothingWeight < 1.0f && !justBorn)
       c = mix(Vec3f{out[0], out[1], out[2]}, c, p.smoothingWeight);
-    if (p.contrast) c = keepContrast(c, rules.contrast);
+    if (p.contrast) c = keepContrast(c, p.surface, rules.contrast.minDeltaE);
     out[0] = c.x;
     out[1] = c.y;
     out[2] = c.z;
@@ -235,8 +294,8 @@ ScalarRange percentileRange(std::span<const float> values, float lowPercent, flo
     const float low = finite[below];
     if (below + 1 >= finite.size()) return low;
     // The next order statistic is the smallest of the elements after `below`.
-    const float high = *std::min_element(finite.begin() + static_cast<std::ptrdiff_t>(below) + 1,
-                                         finite.end());
+    const float high =
+        *std::min_element(finite.begin() + static_cast<std::ptrdiff_t>(below) + 1, finite.end());
     return static_cast<float>(low + (position - static_cast<double>(below)) * (high - low));
   };
   return {percentile(lowPercent), percentile(highPercent)};
@@ -284,10 +343,20 @@ float smoothingWeight(float smoothing, float dt) {
   return stepWeight(1.0f - std::clamp(smoothing, 0.0f, 1.0f), dt);
 }
 
+Vec3f linearFromSrgb(Vec3f srgb) {
+  const Vec3f c = clamp01(srgb);
+  return {static_cast<float>(srgbToLinear(c.x)), static_cast<float>(srgbToLinear(c.y)),
+          static_cast<float>(srgbToLinear(c.z))};
+}
+
+Vec3f srgbFromLinear(Vec3f linear) {
+  const Vec3f c = clamp01(linear);
+  return {static_cast<float>(linearToSrgb(c.x)), static_cast<float>(linearToSrgb(c.y)),
+          static_cast<float>(linearToSrgb(c.z))};
+}
+
 float deltaE(Vec3f a, Vec3f b) {
-  const Lab p = rgbToLab(clamp01(a)), q = rgbToLab(clamp01(b));
-  return static_cast<float>(
-      std::sqrt((p.l - q.l) * (p.l - q.l) + (p.a - q.a) * (p.a - q.a) + (p.b - q.b) * (p.b - q.b)));
+  return labDistance(rgbToLab(clamp01(a)), rgbToLab(clamp01(b)));
 }
 
 bool contrastsWith(Vec3f color, Vec3f surfaceColor, float minDeltaE) {
@@ -295,19 +364,7 @@ bool contrastsWith(Vec3f color, Vec3f surfaceColor, float minDeltaE) {
 }
 
 Vec3f keepContrast(Vec3f color, const SurfaceContrastRule& rule) {
-  // White and black differ from any surface by at least 50 in L*, so the target is reached.
-  const float wanted = std::clamp(rule.minDeltaE, 0.0f, 50.0f);
-  if (contrastsWith(color, rule.surfaceColor, wanted)) return color;
-  const Vec3f target = rgbToLab(clamp01(rule.surfaceColor)).l < 50.0 ? Vec3f{1, 1, 1}
-                                                                     : Vec3f{0, 0, 0};
-  // Bisection for the least mix that contrasts: 16 halvings leave it within 2^-16 above.
-  float lo = 0.0f, hi = 1.0f;
-  for (int iteration = 0; iteration < 16; ++iteration) {
-    const float t = 0.5f * (lo + hi);
-    if (contrastsWith(mix(color, target, t), rule.surfaceColor, wanted)) hi = t;
-    else lo = t;
-  }
-  return mix(color, target, hi);
+  return keepContrast(color, rgbToLab(clamp01(rule.surfaceColor)), rule.minDeltaE);
 }
 
 void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
@@ -327,12 +384,12 @@ void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
       .gooch = rules.gooch.enabled,
       .viewHue = rules.viewHue.enabled,
       .contrast = rules.contrast.enabled,
-      .smoothingWeight =
-          rules.temporal.enabled && !inputs.firstFrame
-              ? smoothingWeight(rules.temporal.smoothing, inputs.dt)
-              : 1.0f,
+      .smoothingWeight = rules.temporal.enabled && !inputs.firstFrame
+                             ? smoothingWeight(rules.temporal.smoothing, inputs.dt)
+                             : 1.0f,
       .toLight = normalize(inputs.toLight),
       .toEyeOrthographic = -normalize(inputs.viewDirection),
+      .surface = rgbToLab(clamp01(rules.contrast.surfaceColor)),
   };
   // A rule that is on needs its input; a missing one is a bug in the caller.
   if (prepared.velocitySource || prepared.viewHue) KINVIS_CHECK_EQ(inputs.velocities.size(), n);

@@ -9,21 +9,24 @@
 //      based on lighting", after Gooch et al. 1998), taking step 1's colour as the diffuse one;
 //   3. hue shift by the velocity's component toward the viewer ("particles having a velocity
 //      toward the viewer being rendered in warmer colors than receding particles");
-//   4. surface contrast: pushed lighter or darker if too close to the surface's colour ("the
+//   4. temporal smoothing with the previous colour ("to avoid rapid changes in particles
+//      colors, we use previous color value in computing the new color as well");
+//   5. surface contrast: pushed lighter or darker if too close to the surface's colour ("the
 //      particles should not be the exact same color as the surface or they will not be
-//      visible"), so every colour written keeps that contrast;
-//   5. temporal smoothing with the previous colour ("to avoid rapid changes in particles
-//      colors, we use previous color value in computing the new color as well"), which runs
-//      before step 4 so that step 4's guarantee holds for what is written.
-// Colours are sRGB in [0, 1]; every result is clamped to it. Alpha (colour[3]) is never
-// touched: the caller owns it for the birth and death fades (DensityRule::fadeTime).
+//      visible"). Last, so that every colour written keeps that contrast, also while it moves
+//      between two colours on either side of the surface's.
+// Colours are sRGB-encoded (display values, as the colormaps are published) in [0, 1]; every
+// result is clamped to it. A renderer that writes colours to the framebuffer unconverted shows
+// them as intended; one that blends in linear light (GL_FRAMEBUFFER_SRGB) converts them with
+// linearFromSrgb first. Alpha (colour[3]) is never touched: the caller owns it for the birth
+// and death fades (DensityRule::fadeTime).
 //
 // Every rule below is also a small pure function of one particle, so a GL shader or a test can
 // mirror it; computeParticleColors applies them all over the particle set.
 #pragma once
 
 #include <array>
-#include <cstdint>
+#include <cstddef>
 #include <optional>
 #include <span>
 #include <string_view>
@@ -74,6 +77,8 @@ enum class ColorSource {
   kVelocity,  // 0.5 + 0.5 * unit velocity, world axes to R, G, B (mid grey when v = 0)
 };
 
+// The paper raises the hue with the gradient magnitude; a perceptual colormap carries the same
+// scalar without the uneven lightness of a hue ramp.
 struct ScalarColorRule {
   Colormap colormap = Colormap::kViridis;
   ScalarRange range;  // scalar units; percentileRange(scalar) gives the 2-98 % default
@@ -85,10 +90,10 @@ struct ScalarColorRule {
 // defaults b = 0.55, y = 0.3, alpha = 0.25, beta = 0.5 keep every channel <= 0.8.
 struct GoochRule {
   bool enabled = true;
-  float blue = 0.55f;    // b, the blue of the cool tone, [0, 1]
-  float yellow = 0.3f;   // y, the red and green of the warm tone, [0, 1]
-  float alpha = 0.25f;   // share of the source colour in the cool tone, [0, 1]
-  float beta = 0.5f;     // share of the source colour in the warm tone, [0, 1]
+  float blue = 0.55f;   // b, the blue of the cool tone, [0, 1]
+  float yellow = 0.3f;  // y, the red and green of the warm tone, [0, 1]
+  float alpha = 0.25f;  // share of the source colour in the cool tone, [0, 1]
+  float beta = 0.5f;    // share of the source colour in the warm tone, [0, 1]
 };
 
 // §3.5 view vector: approach a = v̂·ê, ê the unit vector from the particle to the eye, in
@@ -133,9 +138,9 @@ struct ColorRules {
   SurfaceContrastRule contrast;
 };
 
-// What the rules read, one entry per particle in each span. A span a rule needs may be empty
-// only when that rule is off or, for `scalar`, the source then falls back to the base colour;
-// a non-empty span must have one entry per colour.
+// What the rules read, one entry per particle in each non-empty span. A rule that is on needs
+// its span (a missing one is a bug in the caller and fails a KINVIS_CHECK), except `scalar`:
+// without it the scalar source falls back to the base colour.
 struct ColorInputs {
   std::span<const Vec3f> normals;     // unit surface normals (Gooch); need not be normalised
   std::span<const Vec3f> velocities;  // world space (velocity source, view hue)
@@ -145,8 +150,8 @@ struct ColorInputs {
   Vec3f toLight{0, 0, 1};             // world-space direction toward a directional light
   Vec3f eye{0, 0, 10};                // camera position, with `positions`
   Vec3f viewDirection{0, 0, -1};      // the direction the camera looks, without `positions`
-  float dt = 0.0f;          // seconds since the colours in colorsInOut were computed
-  bool firstFrame = false;  // colorsInOut holds no previous colours yet: no smoothing
+  float dt = 0.0f;                    // seconds since the colours in colorsInOut were computed
+  bool firstFrame = false;            // colorsInOut holds no previous colours yet: no smoothing
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -160,6 +165,10 @@ Vec3f shiftHueByApproach(Vec3f color, float approach, float maxShiftDegrees);
 // Weight of the new colour for one step of dt seconds (TemporalSmoothingRule).
 float smoothingWeight(float smoothing, float dt);
 
+// The sRGB transfer function (IEC 61966-2-1), per channel, clamped to [0, 1].
+Vec3f linearFromSrgb(Vec3f srgb);
+Vec3f srgbFromLinear(Vec3f linear);
+
 // CIE76 colour difference of two sRGB colours.
 float deltaE(Vec3f a, Vec3f b);
 // True when the colours differ by at least minDeltaE (default: SurfaceContrastRule's).
@@ -169,9 +178,9 @@ Vec3f keepContrast(Vec3f color, const SurfaceContrastRule& rule);
 
 // Steps 1-5 of the header comment for every particle: colorsInOut holds the previous colours
 // (read only when temporal smoothing is on, dt > 0 and not firstFrame) and receives the new
-// ones; alpha is kept. Particles are independent, so the result does not depend on `threaded`, which splits
-// the work over TBB's pool in chunks of `grainSize` particles (pass false when the caller
-// already runs this on one of its own chunks).
+// ones; alpha is kept. Particles are independent, so the result does not depend on `threaded`,
+// which splits the work over TBB's pool in chunks of `grainSize` particles (pass false when the
+// caller already runs this on one of its own chunks).
 void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
                            std::span<std::array<float, 4>> colorsInOut, bool threaded = true,
                            std::size_t grainSize = 4096);

@@ -14,7 +14,7 @@ namespace kinvis {
 namespace {
 
 constexpr const char* kInstallHint =
-    "install Mesa's EGL and GL drivers (apt-get install libegl-mesa0 libgl1-mesa-dri)";
+    "install Mesa's EGL and GL drivers: apt-get install libegl-mesa0 libgl1-mesa-dri";
 
 std::string eglErrorName(EGLint error) {
   switch (error) {
@@ -101,19 +101,24 @@ HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
   State& s = *state_;
   // Client extensions are queried without a display; EGL 1.4 libraries return null here.
   const char* clientExtensions = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
+  // Mesa's surfaceless platform needs neither X nor Wayland nor a GPU; a driver without it
+  // (NVIDIA's, say) still gives a headless display as its default one.
   if (hasExtension(clientExtensions, "EGL_MESA_platform_surfaceless") &&
       hasExtension(clientExtensions, "EGL_EXT_platform_base")) {
     s.display =
         eglGetPlatformDisplayEXT(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
     s.info.eglPlatform = "surfaceless";
+    EGLint major = 0, minor = 0;
+    if (s.display != EGL_NO_DISPLAY && !eglInitialize(s.display, &major, &minor))
+      s.display = EGL_NO_DISPLAY;
   }
   if (s.display == EGL_NO_DISPLAY) {
     s.display = eglGetDisplay(EGL_DEFAULT_DISPLAY);
     s.info.eglPlatform = "default display";
+    if (s.display == EGL_NO_DISPLAY) fail("no EGL display");
+    EGLint major = 0, minor = 0;
+    if (!eglInitialize(s.display, &major, &minor)) fail("eglInitialize failed");
   }
-  if (s.display == EGL_NO_DISPLAY) fail("no EGL display");
-  EGLint eglMajor = 0, eglMinor = 0;
-  if (!eglInitialize(s.display, &eglMajor, &eglMinor)) fail("eglInitialize failed");
   retainDisplay(s.display);
   try {
     const char* displayExtensions = eglQueryString(s.display, EGL_EXTENSIONS);
@@ -131,7 +136,7 @@ HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
       if (!eglChooseConfig(s.display, attributes, &config, 1, &count) || count == 0)
         fail("no EGL config renders OpenGL");
     }
-    // 4.5 first for its debug and direct-state features; 3.3 is what the shaders need.
+    // 4.5 where the driver has it (llvmpipe does); 3.3 is all the shaders need.
     for (const auto& [major, minor] : {std::pair{4, 5}, std::pair{3, 3}}) {
       const EGLint attributes[] = {EGL_CONTEXT_MAJOR_VERSION,
                                    major,
@@ -161,7 +166,9 @@ HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
 }
 
 HeadlessContext::~HeadlessContext() {
-  eglMakeCurrent(state_->display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+  // Release only our own context: another one current on this thread stays so.
+  if (eglGetCurrentContext() == state_->context)
+    eglMakeCurrent(state_->display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
   eglDestroyContext(state_->display, state_->context);
   releaseDisplay(state_->display);
 }

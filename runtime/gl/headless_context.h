@@ -30,8 +30,8 @@ class HeadlessContext {
   HeadlessContext(const HeadlessContext&) = delete;
   HeadlessContext& operator=(const HeadlessContext&) = delete;
 
-  // GL calls go to the context current on the calling thread; call this before using the
-  // context from a thread other than the one that created it.
+  // GL calls go to the context current on the calling thread: the newest one made, unless
+  // this is called. Needed after opening a second context, or on another thread.
   void makeCurrent();
   const GraphicsInfo& info() const;
 

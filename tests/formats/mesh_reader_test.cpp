@@ -31,14 +31,8 @@ using testing::throwsInputError;
 using testing::writeFile;
 
 // The unit cube [0, 1]^3 as eight corners and six quads, counter-clockwise seen from outside.
-constexpr std::array<std::array<float, 3>, 8> kCorners = {{{0, 0, 0},
-                                                           {1, 0, 0},
-                                                           {1, 1, 0},
-                                                           {0, 1, 0},
-                                                           {0, 0, 1},
-                                                           {1, 0, 1},
-                                                           {1, 1, 1},
-                                                           {0, 1, 1}}};
+constexpr std::array<std::array<float, 3>, 8> kCorners = {
+    {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}}};
 constexpr std::array<std::array<int, 4>, 6> kQuads = {
     {{0, 3, 2, 1}, {4, 5, 6, 7}, {0, 1, 5, 4}, {2, 3, 7, 6}, {0, 4, 7, 3}, {1, 2, 6, 5}}};
 
@@ -70,8 +64,8 @@ std::string cubeOff() {
   std::string text = "OFF\n# unit cube\n8 6 12\n";
   for (int v = 0; v < 8; ++v) text += coordinates(v) + "\n";
   for (const auto& q : kQuads)
-    text += "4 " + std::to_string(q[0]) + " " + std::to_string(q[1]) + " " +
-            std::to_string(q[2]) + " " + std::to_string(q[3]) + "\n";
+    text += "4 " + std::to_string(q[0]) + " " + std::to_string(q[1]) + " " + std::to_string(q[2]) +
+            " " + std::to_string(q[3]) + "\n";
   return text;
 }
 
@@ -82,8 +76,8 @@ std::string cubeOffDecorated() {
   for (int v = 0; v < 8; ++v) text += "  " + coordinates(v) + " 0.9 0.1 0.1  # corner\n";
   text += "\n# facets\n";
   for (const auto& q : kQuads)
-    text += "4 " + std::to_string(q[0]) + " " + std::to_string(q[1]) + " " +
-            std::to_string(q[2]) + " " + std::to_string(q[3]) + " 0.2 0.2 0.2\n\n";
+    text += "4 " + std::to_string(q[0]) + " " + std::to_string(q[1]) + " " + std::to_string(q[2]) +
+            " " + std::to_string(q[3]) + " 0.2 0.2 0.2\n\n";
   return text + "# end\n";
 }
 
@@ -113,8 +107,8 @@ std::string cubePlyAscii() {
   std::string text = plyHeader("ascii", 8, 6);
   for (int v = 0; v < 8; ++v) text += coordinates(v) + "\n";
   for (const auto& q : kQuads)
-    text += "4 " + std::to_string(q[0]) + " " + std::to_string(q[1]) + " " +
-            std::to_string(q[2]) + " " + std::to_string(q[3]) + "\n";
+    text += "4 " + std::to_string(q[0]) + " " + std::to_string(q[1]) + " " + std::to_string(q[2]) +
+            " " + std::to_string(q[3]) + "\n";
   return text;
 }
 
@@ -213,8 +207,7 @@ double sixSignedVolume(const TriangleMesh& mesh) {
     for (std::uint32_t corner : mesh.triangles[f])
       if (corner >= mesh.positions.size())
         return ::testing::AssertionFailure()
-               << "face " << f << " refers to vertex " << corner << " of "
-               << mesh.positions.size();
+               << "face " << f << " refers to vertex " << corner << " of " << mesh.positions.size();
   return ::testing::AssertionSuccess();
 }
 
@@ -226,7 +219,9 @@ struct CubeCase {
   const char* fileName;
   std::string (*bytes)();
 };
-void PrintTo(const CubeCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const CubeCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const CubeCase kCubes[] = {
     {"obj", "cube.obj", cubeObj},
@@ -328,7 +323,9 @@ struct BadMeshCase {
   std::string content;
   std::vector<std::string> expected;
 };
-void PrintTo(const BadMeshCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const BadMeshCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 std::string truncated(const std::string& bytes, double fraction) {
   return bytes.substr(0, static_cast<std::size_t>(bytes.size() * fraction));
@@ -339,75 +336,121 @@ const std::vector<BadMeshCase>& badMeshCases() {
       {"empty_obj", "empty.obj", "", {"empty"}},
       {"empty_stl", "empty.stl", "", {"empty"}},
       {"tiny_obj", "tiny.obj", "# x\n", {"cannot be parsed as OBJ"}},
-      {"comment_only_obj", "nothing.obj",
+      {"comment_only_obj",
+       "nothing.obj",
        "# an OBJ file with comments but not a single vertex or face\n# and a second line\n",
        {"no triangles", "no geometry"}},
-      {"vertices_only_obj", "vertices.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n",
+      {"vertices_only_obj",
+       "vertices.obj",
+       "v 0 0 0\nv 1 0 0\nv 0 1 0\n",
        {"no triangles", "3 vertices"}},
       {"points_only_obj", "points.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\np 1 2 3\n", {"no triangles"}},
-      {"unknown_extension", "cube.xyz", cubeOff(), {"unsupported mesh format", ".xyz",
-                                                    ".obj, .off, .ply, .stl"}},
+      {"unknown_extension",
+       "cube.xyz",
+       cubeOff(),
+       {"unsupported mesh format", ".xyz", ".obj, .off, .ply, .stl"}},
       {"no_extension", "cube", cubeOff(), {"no extension", ".obj, .off, .ply, .stl"}},
       {"garbage_ply", "garbage.ply", randomBytes(4096, 7), {"not a PLY file"}},
-      {"ply_without_end_header", "open.ply", "ply\nformat ascii 1.0\nelement vertex 3\n",
+      {"ply_without_end_header",
+       "open.ply",
+       "ply\nformat ascii 1.0\nelement vertex 3\n",
        {"end_header"}},
-      {"ply_point_cloud", "cloud.ply",
+      {"ply_point_cloud",
+       "cloud.ply",
        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
        "property float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
        {"no triangles", "point cloud"}},
       {"ply_binary_truncated", "cut.ply", truncated(cubePlyBinary(), 0.8), {"truncated"}},
       {"ply_ascii_truncated", "cut.ply", truncated(cubePlyAscii(), 0.6), {"truncated"}},
-      {"ply_absurd_count", "huge.ply", plyHeader("binary_little_endian", 3000000000u, 1),
+      {"ply_absurd_count",
+       "huge.ply",
+       plyHeader("binary_little_endian", 3000000000u, 1),
        {"3000000000", "2^31"}},
-      {"ply_index_out_of_range", "range.ply",
+      {"ply_index_out_of_range",
+       "range.ply",
        plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n",
        {"face 0", "vertex index 5 is out of range (3 vertices)"}},
-      {"ply_nan", "nan.ply", plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 nan 0\n3 0 1 2\n",
+      {"ply_nan",
+       "nan.ply",
+       plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 nan 0\n3 0 1 2\n",
        {"vertex 2", "non-finite"}},
-      {"obj_index_out_of_range", "range.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
+      {"obj_index_out_of_range",
+       "range.obj",
+       "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
        {"cannot be parsed as OBJ", "out of range"}},
-      {"obj_nan", "nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
-       {"vertex 1", "non-finite"}},
-      {"obj_lines_only", "lines.obj", "v 0 0 0\nv 1 0 0\nl 1 2\n",
+      {"obj_nan", "nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", {"vertex 1", "non-finite"}},
+      {"obj_lines_only",
+       "lines.obj",
+       "v 0 0 0\nv 1 0 0\nl 1 2\n",
        {"no triangles", "2 vertices, 1 line)"}},
-      {"ply_unknown_type", "type.ply",
+      {"ply_unknown_type",
+       "type.ply",
        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float128 x\nend_header\n0\n",
        {"float128"}},
       {"off_truncated_in_vertices", "cut.off", truncated(cubeOff(), 0.3), {"truncated"}},
-      {"off_truncated_in_faces", "cut.off", truncated(cubeOff(), 0.85),
+      {"off_truncated_in_faces",
+       "cut.off",
+       truncated(cubeOff(), 0.85),
        {"truncated", "8 vertices and 6 faces"}},
-      {"off_short_face", "short.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1\n",
+      {"off_short_face",
+       "short.off",
+       "OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1\n",
        {"face 0 lists 2 of its 4 corners"}},
-      {"off_short_vertex", "short.off", "OFF\n3 1 0\n0 0 0\n1 0\n0 1 0\n3 0 1 2\n",
+      {"off_short_vertex",
+       "short.off",
+       "OFF\n3 1 0\n0 0 0\n1 0\n0 1 0\n3 0 1 2\n",
        {"vertex 1 has 2 of its 3 coordinates"}},
-      {"off_ten_corners", "ten.off",
+      {"off_ten_corners",
+       "ten.off",
        "OFF\n10 1 0\n0 0 0\n1 0 0\n2 0 0\n3 1 0\n3 2 0\n2 3 0\n1 3 0\n0 3 0\n-1 2 0\n-1 1 0\n"
        "10 0 1 2 3 4 5 6 7 8 9\n",
        {"face 0", "\"10\" corners", "triangulate"}},
-      {"off_unknown_keyword", "key.off", "XOFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+      {"off_unknown_keyword",
+       "key.off",
+       "XOFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
        {"unknown keyword \"XOFF\""}},
       {"off_absurd_count", "huge.off", "OFF\n4000000000 1 0\n0 0 0\n", {"4000000000", "2^31"}},
       {"off_no_counts", "bad.off", "OFF\nthree vertices\n", {"no vertex and face counts"}},
       {"off_no_faces", "cloud.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", {"no faces"}},
-      {"off_index_out_of_range", "range.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n",
+      {"off_index_out_of_range",
+       "range.off",
+       "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n",
        {"face 0", "vertex index \"7\" is out of range"}},
-      {"off_nan", "nan.off", "OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n",
+      {"off_nan",
+       "nan.off",
+       "OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n",
        {"vertex 1", "non-finite", "nan"}},
-      {"off_inf", "inf.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 inf 0\n3 0 1 2\n",
+      {"off_inf",
+       "inf.off",
+       "OFF\n3 1 0\n0 0 0\n1 0 0\n0 inf 0\n3 0 1 2\n",
        {"vertex 2", "non-finite", "inf"}},
       {"stl_binary_truncated", "cut.stl", truncated(cubeStlBinary(), 0.7), {"truncated"}},
       // 84 + 50 × 85899346 wraps to 88 in 32 bits: assimp would take these 88 bytes for a
       // complete binary STL and read 85899346 triangles past their end.
-      {"stl_count_wraps_32_bits", "wrap.stl", stlBinaryHeader(85899346u) + std::string(4, '\0'),
+      {"stl_count_wraps_32_bits",
+       "wrap.stl",
+       stlBinaryHeader(85899346u) + std::string(4, '\0'),
        {"truncated", "85899346 triangles"}},
-      {"stl_count_exceeds_size", "count.stl", stlBinaryHeader(1000u) + std::string(50, '\0'),
+      {"stl_count_exceeds_size",
+       "count.stl",
+       stlBinaryHeader(1000u) + std::string(50, '\0'),
        {"truncated", "1000 triangles"}},
-      {"stl_count_too_small", "extra.stl", stlBinaryHeader(1u) + std::string(150, '\0'),
+      {"stl_count_too_small",
+       "extra.stl",
+       stlBinaryHeader(1u) + std::string(150, '\0'),
        {"corrupt binary STL"}},
       {"stl_zero_triangles", "zero.stl", stlBinaryHeader(0u), {"no triangles"}},
       {"stl_binary_header_only", "short.stl", std::string(40, '\x01'), {"too short"}},
       {"stl_ascii_truncated", "cut.stl", truncated(cubeStlAscii(), 0.5), {"truncated", "endsolid"}},
-      {"stl_ascii_garbage", "junk.stl", "solid junk\nthis is no facet\nendsolid junk\n",
+      // assimp logs this error and reads on; the captured log fails the read.
+      {"stl_ascii_four_vertex_facet",
+       "quad.stl",
+       "solid quad\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+       "vertex 1 1 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid quad\n",
+       {"cannot be parsed as STL", "more than 3 vertices"}},
+      {"stl_ascii_garbage",
+       "junk.stl",
+       "solid junk\nthis is no facet\nendsolid junk\n",
        {"no triangles"}},
   };
   return cases;
@@ -439,6 +482,10 @@ TEST(MeshReader, Directory) {
   const std::string path = scratch.file("folder.obj");
   std::filesystem::create_directory(path);
   EXPECT_TRUE(throwsInputError([&] { readMesh(path); }, {path, "directory"}));
+}
+
+TEST(MeshReader, NotARegularFile) {
+  EXPECT_TRUE(throwsInputError([] { readMesh("/dev/null"); }, {"/dev/null", "not a regular file"}));
 }
 
 TEST(MeshReader, UnreadableFile) {

@@ -18,6 +18,17 @@ namespace {
 
 constexpr float kDt = 1.0f / 60;
 
+// The system moves particles between slots now and then (MeshParticleSystem::reordered);
+// per-slot data a test keeps across steps has to follow.
+template <typename T>
+void follow(std::vector<T>& values, const MeshParticleSystem& system) {
+  const auto order = system.reordered();
+  if (order.empty()) return;
+  std::vector<T> moved(values.size());
+  for (std::size_t k = 0; k < order.size(); ++k) moved[k] = values[order[k]];
+  values.swap(moved);
+}
+
 RuleSet noRules() {
   RuleSet rules;
   rules.curvature.enabled = false;
@@ -238,6 +249,8 @@ TEST(DensityRule, LifetimesRespectTheMinimumAgeAndKeepTheCount) {
   for (int step = 0; step < 600; ++step) {
     std::vector<float> deathAgeBefore = system.particles().deathAge;
     const StepStatistics stats = system.step(kDt);
+    follow(deathAgeBefore, system);
+    follow(generations, system);
     deaths += stats.deathsStarted;
     births += stats.births;
     const MeshParticles& p = system.particles();
@@ -275,6 +288,7 @@ TEST(DensityRule, RebirthGoesToSparseRegions) {
   double mean = 0;
   for (int step = 0; step < 400; ++step) {
     const StepStatistics stats = system.step(kDt);
+    follow(generations, system);
     mean = stats.meanDensity;
     const MeshParticles& p = system.particles();
     for (std::size_t i = 0; i < p.size(); ++i)

@@ -76,7 +76,8 @@ std::optional<std::uint64_t> trianglesInFile(const std::string& path) {
       std::istringstream words(line);
       std::string keyword, name;
       std::uint64_t count = 0;
-      if (words >> keyword >> name >> count && keyword == "element") elements.push_back({name, count});
+      if (words >> keyword >> name >> count && keyword == "element")
+        elements.push_back({name, count});
     }
     std::istringstream body(bytes.substr(bytes.find('\n', end) + 1));
     for (const auto& [name, count] : elements)
@@ -133,7 +134,9 @@ struct RealMeshCase {
   int eulerCharacteristic;  // V - E + F of the built surface: 2 - 2 genus - boundary loops
   bool reoriented;          // some faces disagreed with their neighbours
 };
-void PrintTo(const RealMeshCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const RealMeshCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const RealMeshCase kRealMeshes[] = {
     // Closed and consistently oriented: nothing to repair.
@@ -188,8 +191,7 @@ TEST_P(RealMesh, ReadsEveryFaceAndReportsTheRepair) {
     // Every interior edge has two faces, every boundary edge one.
     const std::size_t edges = (3 * surface.faceCount() + report.boundaryEdges) / 2;
     const auto euler = static_cast<long long>(surface.vertexCount() - report.unusedVertices) -
-                       static_cast<long long>(edges) +
-                       static_cast<long long>(surface.faceCount());
+                       static_cast<long long>(edges) + static_cast<long long>(surface.faceCount());
     EXPECT_EQ(euler, c.eulerCharacteristic);
   }
   if (report.boundaryEdges == 0 && report.nonManifoldEdges == 0) {
@@ -209,7 +211,8 @@ TEST(RealMesh, EverySampleMeshReadsOrIsRefusedWithAReason) {
       {"mpi.off", "face 6 has \"10\" corners"},           // beyond assimp's OFF limit of 9
   };
   std::vector<std::filesystem::path> files;
-  for (const auto& entry : std::filesystem::directory_iterator(folder)) files.push_back(entry.path());
+  for (const auto& entry : std::filesystem::directory_iterator(folder))
+    files.push_back(entry.path());
   std::sort(files.begin(), files.end());
   std::size_t read = 0;
   for (const std::filesystem::path& file : files) {
@@ -230,8 +233,7 @@ TEST(RealMesh, EverySampleMeshReadsOrIsRefusedWithAReason) {
       ++read;
     } catch (const InputError& error) {
       ASSERT_NE(refusal, refused.end()) << name << ": " << error.what();
-      EXPECT_NE(std::string(error.what()).find(refusal->second), std::string::npos)
-          << error.what();
+      EXPECT_NE(std::string(error.what()).find(refusal->second), std::string::npos) << error.what();
       std::cout << "  " << name << ": refused: " << error.what() << '\n';
     }
   }

@@ -102,7 +102,9 @@ struct MovieCase {
   const char* expected;  // ffprobe's "width,height,frames"
 };
 
-void PrintTo(const MovieCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const MovieCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 class MovieSinkEncodes : public ::testing::TestWithParam<MovieCase> {};
 
@@ -209,14 +211,17 @@ TEST(MovieSink, FailingFfmpegQuotesItsLastLineAndLeavesNothing) {
   FrameSinkOptions options;
   options.ffmpeg = fake;
   const fs::path path = dir.path() / "clip.mp4";
+  auto sink = openFrameSink(path, options);
   const std::string message = messageOf<OutputError>([&] {
-    auto sink = openFrameSink(path, options);
     // Big frames fill the socket buffer, so either a write or finish() meets the dead ffmpeg.
     for (int i = 0; i < 8; ++i) sink->write(frame(640, 480, i));
     sink->finish();
   });
   EXPECT_TRUE(contains(message, "ffmpeg failed (exit status 3): Unknown encoder libx264"));
   EXPECT_TRUE(contains(message, path.string()));
+  // The dead encoder is not started again for the rest of the movie.
+  EXPECT_THROW(sink->write(frame(640, 480, 9)), OutputError);
+  sink.reset();
   EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"fake-ffmpeg"});
 }
 

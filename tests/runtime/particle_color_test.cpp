@@ -21,12 +21,16 @@ using testing::NameOfCase;
   if (std::abs(actual.x - expected.x) <= tolerance &&
       std::abs(actual.y - expected.y) <= tolerance && std::abs(actual.z - expected.z) <= tolerance)
     return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << actual << " is not within " << tolerance << " of "
-                                       << expected;
+  return ::testing::AssertionFailure()
+         << actual << " is not within " << tolerance << " of " << expected;
 }
 
-Vec3f rgb(const std::array<float, 4>& c) { return {c[0], c[1], c[2]}; }
-float warmth(Vec3f c) { return c.x - c.z; }  // red minus blue
+Vec3f rgb(const std::array<float, 4>& c) {
+  return {c[0], c[1], c[2]};
+}
+float warmth(Vec3f c) {
+  return c.x - c.z;
+}  // red minus blue
 
 // A rule set with everything off, for testing one rule at a time.
 ColorRules plainRules() {
@@ -70,7 +74,9 @@ struct CoolWarmCase {
   int k;
   Vec3f expected;
 };
-void PrintTo(const CoolWarmCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const CoolWarmCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 const CoolWarmCase kCoolWarm[] = {
     {"blue_end", 0, {0.2298057f, 0.298717966f, 0.753683153f}},
@@ -86,12 +92,11 @@ class CoolWarmTable : public ::testing::TestWithParam<CoolWarmCase> {};
 
 TEST_P(CoolWarmTable, MatchesMoreland) {
   const CoolWarmCase& c = GetParam();
-  EXPECT_TRUE(near(colormap(Colormap::kCoolWarm, static_cast<float>(c.k) / 32.0f), c.expected,
-                   2e-4f));
+  EXPECT_TRUE(
+      near(colormap(Colormap::kCoolWarm, static_cast<float>(c.k) / 32.0f), c.expected, 2e-4f));
 }
 
-INSTANTIATE_TEST_SUITE_P(Moreland2009, CoolWarmTable, ::testing::ValuesIn(kCoolWarm),
-                         NameOfCase());
+INSTANTIATE_TEST_SUITE_P(Moreland2009, CoolWarmTable, ::testing::ValuesIn(kCoolWarm), NameOfCase());
 
 TEST(Colormap, Names) {
   for (Colormap map : {Colormap::kViridis, Colormap::kCoolWarm})
@@ -179,8 +184,12 @@ TEST(ViewHue, TowardTheViewerIsWarmerForEveryHue) {
     // A saturated colour of this hue.
     const float h = static_cast<float>(degrees) / 60.0f;
     const float x = 1.0f - std::abs(std::fmod(h, 2.0f) - 1.0f);
-    const Vec3f color = h < 1 ? Vec3f{1, x, 0} : h < 2 ? Vec3f{x, 1, 0} : h < 3 ? Vec3f{0, 1, x}
-                        : h < 4 ? Vec3f{0, x, 1} : h < 5 ? Vec3f{x, 0, 1} : Vec3f{1, 0, x};
+    const Vec3f color = h < 1   ? Vec3f{1, x, 0}
+                        : h < 2 ? Vec3f{x, 1, 0}
+                        : h < 3 ? Vec3f{0, 1, x}
+                        : h < 4 ? Vec3f{0, x, 1}
+                        : h < 5 ? Vec3f{x, 0, 1}
+                                : Vec3f{1, 0, x};
     const float toward = warmth(shiftHueByApproach(color, 1.0f, 60.0f));
     const float away = warmth(shiftHueByApproach(color, -1.0f, 60.0f));
     EXPECT_GE(toward, warmth(color) - 1e-6f) << degrees << "°";
@@ -274,6 +283,14 @@ TEST(TemporalSmoothing, FirstFrameAndNewbornTakeTheNewColour) {
 
 // ---------------------------------------------------------------------------------------------
 // Surface contrast.
+
+TEST(SrgbTransfer, KnownValuesAndRoundTrip) {
+  EXPECT_TRUE(near(linearFromSrgb({0, 0.5f, 1}), Vec3f{0, 0.214041f, 1}, 1e-6f));
+  EXPECT_TRUE(
+      near(linearFromSrgb({0.02f, 0.04045f, 2}), Vec3f{0.02f / 12.92f, 0.0031308f, 1}, 1e-6f));
+  for (float v = 0; v <= 1; v += 1.0f / 64)
+    EXPECT_TRUE(near(srgbFromLinear(linearFromSrgb({v, v, v})), Vec3f{v, v, v}, 1e-6f)) << v;
+}
 
 TEST(SurfaceContrast, MeasuresCie76) {
   EXPECT_NEAR(deltaE({1, 1, 1}, {0, 0, 0}), 100.0f, 0.01f);
@@ -382,13 +399,13 @@ TEST(ParticleColors, ComposesTheRulesInTheDocumentedOrder) {
   computeParticleColors(rules, inputs, colors);
   const float w = smoothingWeight(rules.temporal.smoothing, inputs.dt);
   for (std::size_t i = 0; i < colors.size(); ++i) {
-    Vec3f c = scalarColor(p.scalar[i], rules.scalar);                        // 1. source
-    c = goochTone(c, p.normals[i], inputs.toLight, rules.gooch);             // 2. Gooch
+    Vec3f c = scalarColor(p.scalar[i], rules.scalar);             // 1. source
+    c = goochTone(c, p.normals[i], inputs.toLight, rules.gooch);  // 2. Gooch
     const float approach = dot(normalize(p.velocities[i]), normalize(inputs.eye - p.positions[i]));
-    c = shiftHueByApproach(c, approach, rules.viewHue.maxShift);             // 3. view hue
+    c = shiftHueByApproach(c, approach, rules.viewHue.maxShift);  // 3. view hue
     const Vec3f previous = rgb(p.previous[i]);
-    c = previous * (1 - w) + c * w;                                           // 5. smoothing
-    c = keepContrast(c, rules.contrast);                                      // 4. contrast
+    c = previous * (1 - w) + c * w;       // 4. smoothing
+    c = keepContrast(c, rules.contrast);  // 5. contrast
     EXPECT_TRUE(near(rgb(colors[i]), c, 1e-5f)) << i;
     EXPECT_EQ(colors[i][3], p.previous[i][3]) << "alpha is the caller's";
   }

@@ -41,7 +41,7 @@ class GlTest : public ::testing::Test {
   }
   static void TearDownTestSuite() { context_.reset(); }
   void SetUp() override { ASSERT_TRUE(context_) << contextError_; }
-  static const HeadlessContext& context() { return *context_; }
+  static HeadlessContext& context() { return *context_; }
 
  private:
   static inline std::unique_ptr<HeadlessContext> context_;

@@ -24,7 +24,9 @@ struct LogCase {
   const char* expected;
 };
 
-void PrintTo(const LogCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const LogCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 class AnnotateShaderLog : public ::testing::TestWithParam<LogCase> {};
 

@@ -1,0 +1,186 @@
+#include "runtime/neighbor_sums.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+#include <vector>
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include "base/check.h"
+#include "base/target_clones.h"
+
+namespace kinvis {
+namespace {
+
+// One cell's neighbourhood as a structure of arrays; `size` entries are valid (the vectors
+// only grow, so a chunk allocates a few times, not once per cell).
+struct Candidates {
+  std::vector<float> x, y, z, vx, vy, vz;
+  std::vector<std::int32_t> index;
+  std::size_t size = 0;
+  void reserve(std::size_t n) {
+    if (x.size() >= n) return;
+    for (auto* v : {&x, &y, &z, &vx, &vy, &vz}) v->resize(n);
+    index.resize(n);
+  }
+};
+
+struct Sums {
+  float fx = 0, fy = 0, fz = 0, flockWeight = 0;
+  float rx = 0, ry = 0, rz = 0, density = 0;
+};
+
+// Candidates are padded to a multiple of kLanes with entries far away, and each accumulator
+// keeps kLanes partial sums, added up in a fixed order at the end: the loop then vectorises
+// without reordering a floating-point sum (which -ffp-contract=off and no -ffast-math forbid),
+// and the result is the same on every run and thread count.
+constexpr std::size_t kLanes = 8;
+constexpr float kFarAway = 1e18f;  // its squared distance stays finite in float
+
+// Copies the entries of `ranges` into the candidate arrays, padded to a multiple of kLanes
+// with entries far away.
+void gatherCandidates(const NeighborGrid& grid, std::span<const float> vx,
+                      std::span<const float> vy, std::span<const float> vz,
+                      std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges,
+                      Candidates& c) {
+  std::size_t total = 0;
+  for (const auto& [begin, end] : ranges) total += end - begin;
+  const std::size_t padded = (total + kLanes - 1) / kLanes * kLanes;
+  c.reserve(padded);
+  std::size_t at = 0;
+  const float* x = grid.sortedX().data();
+  const float* y = grid.sortedY().data();
+  const float* z = grid.sortedZ().data();
+  for (const auto& [begin, end] : ranges) {
+    const std::size_t count = end - begin;
+    std::copy_n(x + begin, count, c.x.data() + at);
+    std::copy_n(y + begin, count, c.y.data() + at);
+    std::copy_n(z + begin, count, c.z.data() + at);
+    std::copy_n(vx.data() + begin, count, c.vx.data() + at);
+    std::copy_n(vy.data() + begin, count, c.vy.data() + at);
+    std::copy_n(vz.data() + begin, count, c.vz.data() + at);
+    for (std::size_t m = 0; m < count; ++m)
+      c.index[at + m] = static_cast<std::int32_t>(begin + m);
+    at += count;
+  }
+  for (; at < padded; ++at) {
+    c.x[at] = c.y[at] = c.z[at] = kFarAway;
+    c.vx[at] = c.vy[at] = c.vz[at] = 0;
+    c.index[at] = -1;
+  }
+  c.size = padded;
+}
+
+KINVIS_CLONE_FOR_AVX2 Sums sumOver(const Candidates& c, Vec3f p, std::int32_t self, float r2,
+                                   float inverseR, float h2, float minD2) {
+  float density[kLanes] = {}, fx[kLanes] = {}, fy[kLanes] = {}, fz[kLanes] = {};
+  float weight[kLanes] = {}, rx[kLanes] = {}, ry[kLanes] = {}, rz[kLanes] = {};
+  const std::size_t n = c.size;
+  const float inverseR2 = inverseR * inverseR;
+  const float* x = c.x.data();
+  const float* y = c.y.data();
+  const float* z = c.z.data();
+  const float* vx = c.vx.data();
+  const float* vy = c.vy.data();
+  const float* vz = c.vz.data();
+  const std::int32_t* index = c.index.data();
+  for (std::size_t base = 0; base < n; base += kLanes) {
+    for (std::size_t l = 0; l < kLanes; ++l) {
+      const std::size_t m = base + l;
+      const float dx = p.x - x[m], dy = p.y - y[m], dz = p.z - z[m];
+      const float d2 = dx * dx + dy * dy + dz * dz;
+      const bool inside = (d2 <= r2) & (index[m] != self);
+      const float kernel = 1 - d2 * inverseR2;
+      density[l] += inside ? kernel * kernel : 0.0f;
+      const float d = std::sqrt(d2);
+      const float falloff = 1 - d * inverseR;
+      const float w = inside ? falloff * falloff : 0.0f;
+      fx[l] += w * vx[m];
+      fy[l] += w * vy[m];
+      fz[l] += w * vz[m];
+      weight[l] += w;
+      // Inverse square along the unit offset: offset · h² / d³.
+      const float push = inside & (d2 > minD2) ? h2 / (d2 * d) : 0.0f;
+      rx[l] += push * dx;
+      ry[l] += push * dy;
+      rz[l] += push * dz;
+    }
+  }
+  Sums s;
+  for (std::size_t l = 0; l < kLanes; ++l) {
+    s.density += density[l];
+    s.fx += fx[l];
+    s.fy += fy[l];
+    s.fz += fz[l];
+    s.flockWeight += weight[l];
+    s.rx += rx[l];
+    s.ry += ry[l];
+    s.rz += rz[l];
+  }
+  return s;
+}
+
+}  // namespace
+
+struct NeighborSums::Scratch {
+  std::vector<float> vx, vy, vz;
+  tbb::enumerable_thread_specific<Candidates> candidates;
+  tbb::enumerable_thread_specific<std::vector<std::pair<std::uint32_t, std::uint32_t>>> ranges;
+};
+
+NeighborSums::NeighborSums() : scratch_(std::make_unique<Scratch>()) {}
+NeighborSums::~NeighborSums() = default;
+
+void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sortedVelocity,
+                           const NeighborSumParams& params, const NeighborSumOutputs& out) {
+  const std::size_t n = grid.size();
+  KINVIS_CHECK_EQ(sortedVelocity.size(), n);
+  KINVIS_CHECK(out.flockVelocity.size() == n && out.repulsion.size() == n &&
+               out.density.size() == n);
+  Scratch& scratch = *scratch_;
+  scratch.vx.resize(n);
+  scratch.vy.resize(n);
+  scratch.vz.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    scratch.vx[k] = sortedVelocity[k].x;
+    scratch.vy[k] = sortedVelocity[k].y;
+    scratch.vz[k] = sortedVelocity[k].z;
+  }
+  const float r2 = params.radius * params.radius;
+  const float inverseR = 1.0f / params.radius;
+  const float h2 = params.spacing * params.spacing;
+  const float minD2 = 1e-6f * h2;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& range) {
+    Candidates& candidates = scratch.candidates.local();
+    auto& ranges = scratch.ranges.local();
+    std::size_t k = range.begin();
+    while (k < range.end()) {
+      // A run of entries of one cell shares the 27-cell neighbourhood.
+      const std::uint64_t cell = grid.sortedCell(static_cast<std::uint32_t>(k));
+      std::size_t runEnd = k + 1;
+      while (runEnd < range.end() && grid.sortedCell(static_cast<std::uint32_t>(runEnd)) == cell)
+        ++runEnd;
+      ranges.clear();
+      grid.forEachCandidate(grid.sortedPosition(static_cast<std::uint32_t>(k)),
+                            [&](std::uint32_t begin, std::uint32_t end) {
+                              ranges.emplace_back(begin, end);
+                            });
+      gatherCandidates(grid, scratch.vx, scratch.vy, scratch.vz, ranges, candidates);
+      for (std::size_t q = k; q < runEnd; ++q) {
+        const Sums s = sumOver(candidates, grid.sortedPosition(static_cast<std::uint32_t>(q)),
+                               static_cast<std::int32_t>(q), r2, inverseR, h2, minD2);
+        out.flockVelocity[q] = s.flockWeight > 0
+                                   ? Vec3f{s.fx, s.fy, s.fz} / s.flockWeight
+                                   : Vec3f{};
+        out.repulsion[q] = {s.rx, s.ry, s.rz};
+        out.density[q] = s.density;
+      }
+      k = runEnd;
+    }
+  });
+}
+
+}  // namespace kinvis
