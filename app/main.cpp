@@ -76,8 +76,12 @@ class SettingFlags final : public SettingsVisitor {
  public:
   explicit SettingFlags(CLI::App* command) : command_(command) {}
 
-  void visit(const SettingInfo& info, float& value) override { add(info, text(value)); }
-  void visit(const SettingInfo& info, int& value) override { add(info, std::to_string(value)); }
+  void visit(const SettingInfo& info, float& value) override {
+    add(info, text(value), "NUMBER");
+  }
+  void visit(const SettingInfo& info, int& value) override {
+    add(info, std::to_string(value), "INT");
+  }
   void visit(const SettingInfo& info, bool& value) override {
     add(info, value ? "on" : "off", "on|off");
   }
@@ -117,7 +121,8 @@ class SettingFlags final : public SettingsVisitor {
     help += " (default " + defaultText + ")";
     const std::string key(info.key);
     const std::string section = key.substr(0, key.find('.'));
-    CLI::Option* option = command_->add_option(flagFor(key), *value, help);
+    CLI::Option* option = command_->add_option(flagFor(key), *value, help)
+                              ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
     option->group(section == "output" || section == "camera" ? "Output and camera"
                   : section == "particles" || section == "surface" || section == "color" ||
                           section == "background"
@@ -236,8 +241,11 @@ int run(int argc, char** argv) {
       ->required();
   ren->add_option("--preset", render.preset, "A built-in preset (" + presetNames +
                                                  ") or a JSON file, e.g. one written by a run");
-  ren->add_option("--size", renderSize, "Image size WxH (output.width, output.height)");
-  ren->add_option("--camera", camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees");
+  // A later flag overrides an earlier one, so a script can append to a base command line.
+  ren->add_option("--size", renderSize, "Image size WxH (output.width, output.height)")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
+  ren->add_option("--camera", camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   ren->add_flag("--turntable", turntable,
                 "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
   ren->add_flag("--force", render.force, "Replace an existing output and preset file");

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -100,13 +101,16 @@ struct BadRender {
   ExitCode code;
   const char* message;
 };
+std::ostream& operator<<(std::ostream& out, const BadRender& c) { return out << c.name; }
 class BadRenders : public ::testing::TestWithParam<BadRender> {};
 
 TEST_P(BadRenders, OneLineAndTheExitCode) {
   const BadRender& c = GetParam();
   ScratchDir dir(scratchName("render"));
   const std::string cd = "cd " + shellQuote(dir.path().string()) + " && ";
-  if (*c.setup) ASSERT_EQ(runCommand(cd + c.setup).exitCode, 0);
+  if (*c.setup) {
+    ASSERT_EQ(runCommand(cd + c.setup).exitCode, 0);
+  }
   const auto result = runCommand(cd + render(std::string("--frames 1 ") + c.arguments));
   EXPECT_EQ(result.exitCode, static_cast<int>(c.code)) << result.output;
   const auto lines = testing::kinvisMessageLines(result.output);

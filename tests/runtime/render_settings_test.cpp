@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <ostream>
+
 #include "base/error.h"
 
 namespace kinvis {
@@ -78,6 +80,7 @@ struct BadPreset {
   const char* json;
   const char* message;
 };
+std::ostream& operator<<(std::ostream& out, const BadPreset& c) { return out << c.name; }
 class BadPresets : public ::testing::TestWithParam<BadPreset> {};
 TEST_P(BadPresets, AreRefusedWithTheKeyNamed) {
   RenderSettings settings;
