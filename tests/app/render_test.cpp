@@ -2,6 +2,10 @@
 // movies, reproducibility from --seed and from the preset file written beside the output, and
 // the one-line contract for bad input.
 #include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <optional>
 
 #include <filesystem>
 #include <ostream>
@@ -10,6 +14,7 @@
 
 #include "base/error.h"
 #include "formats/png_image.h"
+#include "tests/support/child_process.h"
 #include "tests/support/test_support.h"
 
 namespace kinvis {
@@ -92,6 +97,25 @@ TEST(Render, RealMeshFromCgal) {
       runCommand(render(shellQuote(bunny) + " --frames 2 -o " + shellQuote(dir.file("bunny"))));
   ASSERT_EQ(result.exitCode, 0) << result.output;
   EXPECT_EQ(framesIn(dir.file("bunny")).size(), 2u);
+}
+
+TEST(Render, CtrlCStopsCleanlyAndLeavesNoOutput) {
+  ScratchDir dir(scratchName("render"));
+  const std::string movie = dir.file("long.mp4");
+  testing::ChildProcess child({kinvisExecutable(), "render", "--plain", "--size", "96x64",
+                               "--particles", "300", "--frames", "100000", "-o", movie});
+  // Wait for the first progress line, so the render loop is running.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  std::optional<std::string> line;
+  while ((line = child.readLine(deadline)) && line->find("render:") == std::string::npos) {
+  }
+  ASSERT_TRUE(line) << "no progress line";
+  child.sendSignal(SIGINT);
+  const testing::ChildExit exit = child.wait();
+  EXPECT_EQ(exit.signal, 0);
+  EXPECT_EQ(exit.exitCode, 130);
+  // Neither the movie, its temporary, nor the preset file is left behind.
+  EXPECT_TRUE(fs::is_empty(dir.path())) << fs::directory_iterator(dir.path())->path();
 }
 
 struct BadRender {
