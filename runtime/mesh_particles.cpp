@@ -182,6 +182,48 @@ void MeshParticleSystem::sampleFields(std::size_t begin, std::size_t end) {
   }
 }
 
+float MeshParticleSystem::reportedDivisor(std::size_t i, Vec3f eye) const {
+  // §3.4: density "reported" lower at high curvature or on front-facing surface, so that
+  // fewer particles die there and more are reborn there.
+  const MeshParticles& p = particles_;
+  const DensityRule& rule = rules_.density;
+  float divisor = 1;
+  if (rule.curvatureBias > 0) divisor += rule.curvatureBias * p.curvature[i] / medianCurvature_;
+  if (rule.frontBias > 0) {
+    const float facing = dot(p.normal[i], normalize(eye - p.position[i]));
+    divisor += rule.frontBias * std::max(facing, 0.0f);
+  }
+  return divisor;
+}
+
+void MeshParticleSystem::rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye) {
+  MeshParticles& p = particles_;
+  // Reborn where density is below the mean (§3.4): the first of `candidates` random points
+  // that is, or the sparsest of them.
+  ++p.generation[i];
+  SurfacePoint best;
+  float bestDensity = 0;
+  for (int c = 0; c < candidates; ++c) {
+    placeRandomly(i, kRebirth + static_cast<std::uint64_t>(c));
+    sampleFields(i, i + 1);
+    const float d = densityAt(p.position[i]) / reportedDivisor(i, eye);
+    if (c == 0 || d < bestDensity) {
+      best = {p.face[i], p.barycentric[i]};
+      bestDensity = d;
+    }
+    if (d < meanDensity) break;
+  }
+  p.face[i] = best.face;
+  p.barycentric[i] = best.barycentric;
+  p.position[i] = mesh_->pointAt(best.face, best.barycentric);
+  const Vec3f faceNormal = mesh_->faceNormals()[best.face];
+  const Vec3f v = p.velocity[i] - faceNormal * dot(faceNormal, p.velocity[i]);
+  const float len = length(v);
+  if (len > 0) p.velocity[i] = v * (speed_ / len);
+  sampleFields(i, i + 1);
+  p.density[i] = densityAt(p.position[i]);
+}
+
 float MeshParticleSystem::densityAt(Vec3f point) const {
   const float inverseR2 = 1.0f / (radius_ * radius_);
   float sum = 0;
@@ -302,15 +344,8 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   const DensityRule& rule = rules.density;
   Vec3f eye = view.eye;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i) {
-      float divisor = 1;
-      if (rule.curvatureBias > 0) divisor += rule.curvatureBias * p.curvature[i] / medianCurvature_;
-      if (rule.frontBias > 0) {
-        const float facing = dot(p.normal[i], normalize(eye - p.position[i]));
-        divisor += rule.frontBias * std::max(facing, 0.0f);
-      }
-      reportedDensity_[i] = p.density[i] / divisor;
-    }
+    for (std::size_t i = range.begin(); i < range.end(); ++i)
+      reportedDensity_[i] = p.density[i] / reportedDivisor(i, eye);
   });
   const double reportedSum = tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, n, kGrain), 0.0,
@@ -324,43 +359,29 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   const float deathThreshold = rule.deathFactor * meanReported;
   const float fadeTime = std::max(rule.fadeTime, 0.0f);
   const int candidates = std::max(rule.candidates, 1);
-  std::size_t deaths = 0, births = 0;
-  // Sequential over slots but cheap; rebirth positions are drawn from per-slot counters, so
-  // the result does not depend on the order.
-  for (std::size_t i = 0; i < n; ++i) {
-    if (p.deathAge[i] < 0) {
-      if (p.age[i] >= rule.minAge && reportedDensity_[i] > deathThreshold) {
-        p.deathAge[i] = p.age[i];
-        ++deaths;
-      }
-      continue;
-    }
-    if (p.age[i] - p.deathAge[i] < fadeTime) continue;
-    // Reborn where density is below the mean: the first of `candidates` random points that
-    // is, or the sparsest of them.
-    ++p.generation[i];
-    SurfacePoint best;
-    float bestDensity = 0;
-    for (int c = 0; c < candidates; ++c) {
-      placeRandomly(i, kRebirth + static_cast<std::uint64_t>(c));
-      const float d = densityAt(p.position[i]);
-      if (c == 0 || d < bestDensity) {
-        best = {p.face[i], p.barycentric[i]};
-        bestDensity = d;
-      }
-      if (d < meanReported) break;
-    }
-    p.face[i] = best.face;
-    p.barycentric[i] = best.barycentric;
-    p.position[i] = mesh_->pointAt(best.face, best.barycentric);
-    const Vec3f faceNormal = mesh_->faceNormals()[best.face];
-    const Vec3f v = p.velocity[i] - faceNormal * dot(faceNormal, p.velocity[i]);
-    const float len = length(v);
-    if (len > 0) p.velocity[i] = v * (speed_ / len);
-    p.density[i] = bestDensity;
-    sampleFields(i, i + 1);
-    ++births;
-  }
+  // Each slot's fate depends on its own state and the grid (built before the move, so
+  // unchanged here), and rebirth positions come from per-slot counters: slots are independent,
+  // and the result does not depend on the order or the thread count.
+  using Counts = std::pair<std::size_t, std::size_t>;  // deaths started, births
+  const Counts counts = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, kGrain), Counts{0, 0},
+      [&](const auto& range, Counts total) {
+        for (std::size_t i = range.begin(); i < range.end(); ++i) {
+          if (p.deathAge[i] < 0) {
+            if (p.age[i] >= rule.minAge && reportedDensity_[i] > deathThreshold) {
+              p.deathAge[i] = p.age[i];
+              ++total.first;
+            }
+            continue;
+          }
+          if (p.age[i] - p.deathAge[i] < fadeTime) continue;
+          rebirth(i, candidates, meanReported, eye);
+          ++total.second;
+        }
+        return total;
+      },
+      [](Counts a, Counts b) { return Counts{a.first + b.first, a.second + b.second}; });
+  const std::size_t deaths = counts.first, births = counts.second;
   stats.deathsStarted = deaths;
   stats.births = births;
   return stats;

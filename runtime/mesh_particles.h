@@ -84,6 +84,8 @@ class MeshParticleSystem {
   void placeRandomly(std::size_t i, std::uint64_t stream);
   void sampleFields(std::size_t begin, std::size_t end);
   float densityAt(Vec3f point) const;
+  float reportedDivisor(std::size_t i, Vec3f eye) const;
+  void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye);
 
   const SurfaceMesh* mesh_;
   const VertexCurvature* curvature_;

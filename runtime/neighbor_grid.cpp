@@ -30,13 +30,17 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   bucketMask_ = buckets - 1;
   bucketStart_.assign(buckets + 1, 0);
   cellOfParticle_.resize(positions.size());
-  for (std::size_t i = 0; i < positions.size(); ++i) {
-    std::int64_t c[3];
-    cellCoordinates(positions[i], c);
-    for (int a = 0; a < 3; ++a) c[a] = std::clamp<std::int64_t>(c[a], 0, cells_[a] - 1);
-    cellOfParticle_[i] = cellNumber(c);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, positions.size(), 8192),
+                    [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      std::int64_t c[3];
+      cellCoordinates(positions[i], c);
+      for (int a = 0; a < 3; ++a) c[a] = std::clamp<std::int64_t>(c[a], 0, cells_[a] - 1);
+      cellOfParticle_[i] = cellNumber(c);
+    }
+  });
+  for (std::size_t i = 0; i < positions.size(); ++i)
     ++bucketStart_[bucketOf(cellOfParticle_[i]) + 1];
-  }
   for (std::uint64_t b = 0; b < buckets; ++b) bucketStart_[b + 1] += bucketStart_[b];
   sorted_.resize(positions.size());
   sortedPositions_.resize(positions.size());
@@ -65,11 +69,14 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   sortedX_.resize(positions.size());
   sortedY_.resize(positions.size());
   sortedZ_.resize(positions.size());
-  for (std::size_t k = 0; k < positions.size(); ++k) {
-    sortedX_[k] = sortedPositions_[k].x;
-    sortedY_[k] = sortedPositions_[k].y;
-    sortedZ_[k] = sortedPositions_[k].z;
-  }
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, positions.size(), 8192),
+                    [&](const auto& range) {
+    for (std::size_t k = range.begin(); k < range.end(); ++k) {
+      sortedX_[k] = sortedPositions_[k].x;
+      sortedY_[k] = sortedPositions_[k].y;
+      sortedZ_[k] = sortedPositions_[k].z;
+    }
+  });
 }
 
 }  // namespace kinvis

@@ -12,6 +12,9 @@
 #include <span>
 #include <vector>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include "base/vec.h"
 
 namespace kinvis {
@@ -46,7 +49,11 @@ class NeighborGrid {
   template <typename T>
   void gatherSorted(std::span<const T> values, std::vector<T>& sortedValues) const {
     sortedValues.resize(sorted_.size());
-    for (std::size_t k = 0; k < sorted_.size(); ++k) sortedValues[k] = values[sorted_[k]];
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, sorted_.size(), 8192),
+                      [&](const auto& range) {
+      for (std::size_t k = range.begin(); k < range.end(); ++k)
+        sortedValues[k] = values[sorted_[k]];
+    });
   }
   // The cell number of grid-order entry k; entries of one cell are adjacent.
   std::uint64_t sortedCell(std::uint32_t k) const { return sortedCells_[k]; }

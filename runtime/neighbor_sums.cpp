@@ -144,11 +144,13 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sort
   scratch.vx.resize(n);
   scratch.vy.resize(n);
   scratch.vz.resize(n);
-  for (std::size_t k = 0; k < n; ++k) {
-    scratch.vx[k] = sortedVelocity[k].x;
-    scratch.vy[k] = sortedVelocity[k].y;
-    scratch.vz[k] = sortedVelocity[k].z;
-  }
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
+    for (std::size_t k = range.begin(); k < range.end(); ++k) {
+      scratch.vx[k] = sortedVelocity[k].x;
+      scratch.vy[k] = sortedVelocity[k].y;
+      scratch.vz[k] = sortedVelocity[k].z;
+    }
+  });
   const float r2 = params.radius * params.radius;
   const float inverseR = 1.0f / params.radius;
   const float h2 = params.spacing * params.spacing;

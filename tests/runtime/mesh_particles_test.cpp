@@ -302,6 +302,72 @@ TEST(DensityRule, RebirthGoesToSparseRegions) {
   EXPECT_LT(bornDensity / born, mean);
 }
 
+// Mean |k1| over the particles.
+double meanCurvature(const MeshParticleSystem& system) {
+  const auto& c = system.particles().curvature;
+  return std::accumulate(c.begin(), c.end(), 0.0) / static_cast<double>(c.size());
+}
+
+TEST(DensityRule, ReportingLowerDensityAtHighCurvatureGathersParticlesThere) {
+  // §3.4: density "reported" lower at high curvature keeps particles alive there and reborn
+  // there, so the particles' mean curvature rises against the unbiased rule.
+  const Surface& s = ball();
+  RuleSet plain = noRules();
+  plain.random.enabled = true;
+  plain.density.enabled = true;
+  plain.density.minAge = 0.2f;
+  RuleSet biased = plain;
+  biased.density.curvatureBias = 10;
+  MeshParticleSystem unbiased(s.mesh, &s.curvature, plain, 4000, 6);
+  MeshParticleSystem gathering(s.mesh, &s.curvature, biased, 4000, 6);
+  for (int step = 0; step < 600; ++step) {
+    unbiased.step(kDt);
+    gathering.step(kDt);
+  }
+  // The share of particles where |k1| is in the top quarter of the mesh's vertices.
+  std::vector<float> magnitudes;
+  for (float k : s.curvature.k1) magnitudes.push_back(std::abs(k));
+  std::nth_element(magnitudes.begin(), magnitudes.begin() + 3 * magnitudes.size() / 4,
+                   magnitudes.end());
+  const float topQuarter = magnitudes[3 * magnitudes.size() / 4];
+  auto share = [&](const MeshParticleSystem& system) {
+    const auto& c = system.particles().curvature;
+    return std::count_if(c.begin(), c.end(), [&](float k) { return k > topQuarter; }) /
+           static_cast<double>(c.size());
+  };
+  const double a = share(unbiased), b = share(gathering);
+  std::cout << "share of particles in the most curved quarter: unbiased " << a
+            << ", curvature bias 10: " << b << " (mean |k1| " << meanCurvature(unbiased) << " -> "
+            << meanCurvature(gathering) << ")\n";
+  EXPECT_GT(b, a + 0.04);
+}
+
+TEST(DensityRule, ReportingLowerDensityOnTheFrontGathersParticlesFacingTheViewer) {
+  const Surface& s = ball();
+  RuleSet plain = noRules();
+  plain.random.enabled = true;
+  plain.density.enabled = true;
+  plain.density.minAge = 0.2f;
+  RuleSet biased = plain;
+  biased.density.frontBias = 4;
+  const StepView view{{0, 0, 10}};
+  MeshParticleSystem unbiased(s.mesh, &s.curvature, plain, 4000, 6);
+  MeshParticleSystem facing(s.mesh, &s.curvature, biased, 4000, 6);
+  for (int step = 0; step < 600; ++step) {
+    unbiased.step(kDt, view);
+    facing.step(kDt, view);
+  }
+  auto frontFraction = [](const MeshParticleSystem& system) {
+    const auto& n = system.particles().normal;
+    return std::count_if(n.begin(), n.end(), [](Vec3f v) { return v.z > 0; }) /
+           static_cast<double>(n.size());
+  };
+  const double a = frontFraction(unbiased), b = frontFraction(facing);
+  std::cout << "share of particles facing the viewer: unbiased " << a << ", front bias 4: " << b
+            << "\n";
+  EXPECT_GT(b, a + 0.08);
+}
+
 TEST(MeshParticleSystem, SameSeedSameResultOnAnyThreadCount) {
   const Surface& s = ball();
   auto run = [&](int threads, std::uint64_t seed) {
