@@ -4,6 +4,7 @@
 // barycentrics and the set's speed, or the run reports an error instead of a time.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -61,7 +62,22 @@ void stepBenchmark(benchmark::State& state) {
   state.SetLabel(kRuleNames[choice]);
   MeshParticleSystem system(ball().mesh, &ball().curvature, rulesFor(choice), count, 1);
   for (int warm = 0; warm < 5; ++warm) system.step(1.0f / 60);
-  for (auto _ : state) system.step(1.0f / 60);
+  StepStatistics total;
+  for (auto _ : state) {
+    const StepStatistics s = system.step(1.0f / 60);
+    total.gridSeconds += s.gridSeconds;
+    total.neighborSeconds += s.neighborSeconds;
+    total.ruleSeconds += s.ruleSeconds;
+    total.moveSeconds += s.moveSeconds;
+    total.lifetimeSeconds += s.lifetimeSeconds;
+  }
+  // Where a step's time goes, in milliseconds per step.
+  const double perStep = 1000.0 / static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
+  state.counters["grid_ms"] = total.gridSeconds * perStep;
+  state.counters["neighbors_ms"] = total.neighborSeconds * perStep;
+  state.counters["rules_ms"] = total.ruleSeconds * perStep;
+  state.counters["move_ms"] = total.moveSeconds * perStep;
+  state.counters["lifetimes_ms"] = total.lifetimeSeconds * perStep;
   if (!particlesValid(system, ball().mesh)) state.SkipWithError("a particle left its face");
   state.counters["steps/s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);

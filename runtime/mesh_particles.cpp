@@ -1,6 +1,7 @@
 #include "runtime/mesh_particles.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <numbers>
 
@@ -19,6 +20,10 @@ namespace {
 // Particles per TBB task: enough to amortise scheduling, small enough to balance two cores
 // and keep a chunk's arrays in cache.
 constexpr std::size_t kGrain = 2048;
+
+double secondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
 
 // Steps between two reorderings of the particle slots into grid order.
 constexpr std::uint64_t kReorderInterval = 16;
@@ -242,6 +247,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   ++stepCount_;
   updateScales();
   const bool needNeighbors = rules.flock.enabled || rules.repulsion.enabled || rules.density.enabled;
+  const auto start = std::chrono::steady_clock::now();
   reordered_.clear();
   if (needNeighbors) {
     grid_.build(p.position, radius_);
@@ -253,6 +259,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     }
   }
 
+  const double gridDone = secondsSince(start);
   // Neighbour sums: flock velocity, repulsion force, density, in one pass over neighbours
   // (grid order), then scattered back to the particles' slots.
   if (needNeighbors) {
@@ -277,6 +284,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     });
   }
 
+  const double neighborsDone = secondsSince(start);
   // Velocity rules, in the order: random, curvature (§3.2), flock and preferred direction
   // (§3.3), then the speed renormalisation of §3.1.
   const float wanderAngle = rules.random.wander * std::sqrt(dt);
@@ -304,6 +312,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     renormalizeSpeed(velocity, slice(previousVelocity_, b, e), faceNormal, speed_);
   });
 
+  const double rulesDone = secondsSince(start);
   // Move along the surface, then the repulsion displacement P += c·F·h·dt (§3.4).
   const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
@@ -327,6 +336,11 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   });
 
   StepStatistics stats;
+  const double moveDone = secondsSince(start);
+  stats.gridSeconds = gridDone;
+  stats.neighborSeconds = neighborsDone - gridDone;
+  stats.ruleSeconds = rulesDone - neighborsDone;
+  stats.moveSeconds = moveDone - rulesDone;
   if (!rules.density.enabled) {
     // Particles already fading out finish dying and are reborn even after the rule is turned
     // off, so none is left invisible.
@@ -384,6 +398,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   const std::size_t deaths = counts.first, births = counts.second;
   stats.deathsStarted = deaths;
   stats.births = births;
+  stats.lifetimeSeconds = secondsSince(start) - moveDone;
   return stats;
 }
 

@@ -42,6 +42,10 @@ struct StepStatistics {
   double meanDensity = 0;
   std::size_t deathsStarted = 0;  // particles that began fading out this step
   std::size_t births = 0;         // slots reborn this step
+  // Wall time of the step's phases, for benchmarks: the neighbour grid (and reordering), the
+  // neighbour sums, the velocity rules, the move along the surface, the density lifetimes.
+  double gridSeconds = 0, neighborSeconds = 0, ruleSeconds = 0, moveSeconds = 0,
+         lifetimeSeconds = 0;
 };
 
 // The context of a step that is not part of the rules: where the viewer is, for the front-
