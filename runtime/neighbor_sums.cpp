@@ -19,12 +19,10 @@ namespace {
 // only grow, so a chunk allocates a few times, not once per cell).
 struct Candidates {
   std::vector<float> x, y, z, vx, vy, vz;
-  std::vector<std::int32_t> index;
   std::size_t size = 0;
   void reserve(std::size_t n) {
     if (x.size() >= n) return;
     for (auto* v : {&x, &y, &z, &vx, &vy, &vz}) v->resize(n);
-    index.resize(n);
   }
 };
 
@@ -62,20 +60,21 @@ void gatherCandidates(const NeighborGrid& grid, std::span<const float> vx,
     std::copy_n(vx.data() + begin, count, c.vx.data() + at);
     std::copy_n(vy.data() + begin, count, c.vy.data() + at);
     std::copy_n(vz.data() + begin, count, c.vz.data() + at);
-    for (std::size_t m = 0; m < count; ++m)
-      c.index[at + m] = static_cast<std::int32_t>(begin + m);
     at += count;
   }
   for (; at < padded; ++at) {
     c.x[at] = c.y[at] = c.z[at] = kFarAway;
     c.vx[at] = c.vy[at] = c.vz[at] = 0;
-    c.index[at] = -1;
   }
   c.size = padded;
 }
 
-KINVIS_CLONE_FOR_AVX2 Sums sumOver(const Candidates& c, Vec3f p, std::int32_t self, float r2,
-                                   float inverseR, float h2, float minD2) {
+// Branch-free so that GCC vectorises it; a candidate outside the radius contributes zero
+// through selects. The particle itself is among the candidates: at distance 0 it adds exactly
+// 1 to the density and the flock weight and its own velocity to the flock sum (and nothing to
+// the repulsion), which the caller takes off again, cheaper than testing every candidate.
+KINVIS_CLONE_FOR_AVX2 Sums sumOver(const Candidates& c, Vec3f p, float r2, float inverseR,
+                                   float h2, float minD2) {
   float density[kLanes] = {}, fx[kLanes] = {}, fy[kLanes] = {}, fz[kLanes] = {};
   float weight[kLanes] = {}, rx[kLanes] = {}, ry[kLanes] = {}, rz[kLanes] = {};
   const std::size_t n = c.size;
@@ -86,13 +85,12 @@ KINVIS_CLONE_FOR_AVX2 Sums sumOver(const Candidates& c, Vec3f p, std::int32_t se
   const float* vx = c.vx.data();
   const float* vy = c.vy.data();
   const float* vz = c.vz.data();
-  const std::int32_t* index = c.index.data();
   for (std::size_t base = 0; base < n; base += kLanes) {
     for (std::size_t l = 0; l < kLanes; ++l) {
       const std::size_t m = base + l;
       const float dx = p.x - x[m], dy = p.y - y[m], dz = p.z - z[m];
       const float d2 = dx * dx + dy * dy + dz * dz;
-      const bool inside = (d2 <= r2) & (index[m] != self);
+      const bool inside = d2 <= r2;
       const float kernel = 1 - d2 * inverseR2;
       density[l] += inside ? kernel * kernel : 0.0f;
       const float d = std::sqrt(d2);
@@ -172,13 +170,15 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sort
                             });
       gatherCandidates(grid, scratch.vx, scratch.vy, scratch.vz, ranges, candidates);
       for (std::size_t q = k; q < runEnd; ++q) {
-        const Sums s = sumOver(candidates, grid.sortedPosition(static_cast<std::uint32_t>(q)),
-                               static_cast<std::int32_t>(q), r2, inverseR, h2, minD2);
-        out.flockVelocity[q] = s.flockWeight > 0
-                                   ? Vec3f{s.fx, s.fy, s.fz} / s.flockWeight
-                                   : Vec3f{};
+        const Sums s = sumOver(candidates, grid.sortedPosition(static_cast<std::uint32_t>(q)), r2,
+                               inverseR, h2, minD2);
+        // Take the particle's own contribution off (see sumOver).
+        const Vec3f own{scratch.vx[q], scratch.vy[q], scratch.vz[q]};
+        const float weight = s.flockWeight - 1;
+        out.flockVelocity[q] =
+            weight > 1e-6f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
         out.repulsion[q] = {s.rx, s.ry, s.rz};
-        out.density[q] = s.density;
+        out.density[q] = std::max(s.density - 1, 0.0f);
       }
       k = runEnd;
     }

@@ -8,4 +8,5 @@ here=$(cd "$(dirname "$0")" && pwd)
 kinvis="$here/../build/app/kinvis"
 out=${1:-"$here/../out"}
 mkdir -p "$out"
+out=$(cd "$out" && pwd)
 "$kinvis" render -o "$out/kinetic-ball.mp4" --force
