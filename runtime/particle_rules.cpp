@@ -18,14 +18,25 @@ void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
                        std::span<const std::uint32_t> ids, float angle, std::uint64_t seed,
                        std::uint64_t step) {
   KINVIS_DCHECK(velocity.size() == normal.size() && velocity.size() == ids.size());
+  // One 64-bit draw per particle, keyed by (seed, step, id), split into three 21-bit
+  // uniforms: this runs for every particle every step.
+  const std::uint64_t stepKey = mix64(seed ^ mix64(step));
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    CounterRandom random(seed, ids[i], step);
+    const std::uint64_t bits = mix64(stepKey ^ (ids[i] * 0x9E3779B97F4A7C15ull));
+    constexpr float kUnit = 0x1.0p-20f;  // 2^21 values over [-1, 1)
+    const auto part = [&](int shift) {
+      return static_cast<float>((bits >> shift) & 0x1FFFFF) * kUnit - 1.0f;
+    };
     // The sum of three uniforms on [-1, 1]: cheap, bell-shaped, unit variance.
-    const float u = (random.uniform(-1, 1) + random.uniform(-1, 1) + random.uniform(-1, 1));
-    const float theta = angle * u;
+    const float u = part(0) + part(21) + part(42);
+    // A rotation by 2·atan(t), t = angle·u/2, from the half-angle tangent (the Cayley form):
+    // exactly unit length without sin or cos, the angle ≈ angle·u while it is small.
+    const float t = 0.5f * angle * u;
+    const float scale = 1 / (1 + t * t);
+    const float c = (1 - t * t) * scale, sn = 2 * t * scale;
     const Vec3f v = velocity[i];
     const Vec3f side = cross(normal[i], v);
-    velocity[i] = v * std::cos(theta) + side * std::sin(theta);
+    velocity[i] = v * c + side * sn;
   }
 }
 

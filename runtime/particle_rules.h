@@ -89,8 +89,9 @@ struct RuleSet {
   DensityRule density;
 };
 
-// Turns each heading within its tangent plane by a normal-ish random angle of standard
-// deviation `angle` (radians), from a counter-based generator keyed by particle id and step.
+// Turns each heading within its tangent plane by a random angle 2·atan(angle·u/2), u bell-shaped
+// with unit variance (so about angle·u for small steps), from a counter-based generator keyed
+// by particle id and step.
 void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
                        std::span<const std::uint32_t> ids, float angle, std::uint64_t seed,
                        std::uint64_t step);
