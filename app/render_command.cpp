@@ -88,11 +88,29 @@ void writeTextAtomically(const fs::path& path, const std::string& text) {
   }
 }
 
+// Refuses a job that cannot fit this machine's memory before any work, instead of letting the
+// kernel kill it part-way: particles (about 400 bytes each with the simulation's scratch and
+// the renderer's buffers), their trails, and the multisampled framebuffer.
+void checkMemory(const RenderSettings& settings) {
+  const OutputSettings& out = settings.output;
+  const double particles = out.particles;
+  const double tail = settings.particles.shape == ParticleShape::kPoints ? 0 : out.tailFrames;
+  const double pixels = static_cast<double>(out.width) * out.height;
+  const double bytes = particles * (400 + 48 * tail) + pixels * (4 * 8 + 8);
+  const double physical =
+      static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  if (physical > 0 && bytes > 0.8 * physical)
+    throw ResourceError("the render needs about " + formatBytes(bytes) + " of memory, more than " +
+                            "this machine's " + formatBytes(physical) + " allows",
+                        {}, "use fewer --particles, a smaller --size or points instead of trails");
+}
+
 }  // namespace
 
 int runRender(const RenderCommand& command) {
   const auto started = std::chrono::steady_clock::now();
   RenderSettings settings = resolveSettings(command);
+  checkMemory(settings);
   const OutputSettings& out = settings.output;
   const fs::path presetPath = presetPathFor(command.output);
   if (!command.force && fs::exists(presetPath))

@@ -152,6 +152,9 @@ const BadRender kBadRenders[] = {
      ExitCode::kUsage, "flock.kk"},
     {"OutOfRange", "", "--density-min-age 0.01 -o out", ExitCode::kUsage, "density.min_age"},
     {"BadSize", "", "--size 12by9 -o out", ExitCode::kUsage, "--size"},
+    {"AbsurdSize", "", "--size 16384x16384 --particles 50000000 --particles-shape trails -o out",
+     ExitCode::kResources, "memory"},
+    {"NanSetting", "", "--curvature-s nan -o out", ExitCode::kUsage, "curvature.s"},
     {"ExistingOutput", "mkdir out && touch out/frame_00000.png", "-o out", ExitCode::kOutput,
      "out"},
     // A folder that cannot be made: its parent is a file (chmod does not stop root).
