@@ -423,7 +423,8 @@ FaceCurvatureTable::Sample FaceCurvatureTable::sample(std::uint32_t face, Vec3f 
   const float c = cos2 / magnitude;
   const float ca = std::sqrt(std::max(0.0f, 0.5f * (1 + c)));
   const float sa = std::copysign(std::sqrt(std::max(0.0f, 0.5f * (1 - c))), sin2);
-  s.direction1 = normalize(f.u * ca + f.v * sa);
+  // u and v are orthonormal and ca² + sa² = 1: the blend is a unit vector already.
+  s.direction1 = f.u * ca + f.v * sa;
   return s;
 }
 

@@ -54,18 +54,20 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   }
   // Cells sharing a bucket are interleaved in slot order; a stable insertion sort by cell key
   // makes each cell's entries adjacent (buckets hold about one particle, so this is cheap).
-  for (std::uint64_t b = 0; b < buckets; ++b) {
-    const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
-    for (std::uint32_t k = begin + 1; k < end; ++k) {
-      std::uint32_t j = k;
-      while (j > begin && sortedCells_[j - 1] > sortedCells_[j]) {
-        std::swap(sortedCells_[j - 1], sortedCells_[j]);
-        std::swap(sorted_[j - 1], sorted_[j]);
-        std::swap(sortedPositions_[j - 1], sortedPositions_[j]);
-        --j;
+  tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, buckets, 16384), [&](const auto& range) {
+    for (std::uint64_t b = range.begin(); b < range.end(); ++b) {
+      const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
+      for (std::uint32_t k = begin + 1; k < end; ++k) {
+        std::uint32_t j = k;
+        while (j > begin && sortedCells_[j - 1] > sortedCells_[j]) {
+          std::swap(sortedCells_[j - 1], sortedCells_[j]);
+          std::swap(sorted_[j - 1], sorted_[j]);
+          std::swap(sortedPositions_[j - 1], sortedPositions_[j]);
+          --j;
+        }
       }
     }
-  }
+  });
   sortedX_.resize(positions.size());
   sortedY_.resize(positions.size());
   sortedZ_.resize(positions.size());

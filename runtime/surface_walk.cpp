@@ -54,16 +54,15 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
     const std::uint32_t f = point.face;
     const Vec3f* g = &gradients_[3 * f];
     const Vec3f rate{dot(g[0], direction), dot(g[1], direction), dot(g[2], direction)};
-    // Distance along `direction` until each decreasing barycentric reaches zero.
+    // Distance along `direction` until each decreasing barycentric reaches zero; the first
+    // to reach it is the exit. With rate < 0, -b/rate < D is -b > D·rate: one division only,
+    // for the corner chosen.
     float exitDistance = remaining;
     int exitCorner = -1;
     for (int i = 0; i < 3; ++i) {
-      if (rate[i] < 0) {
-        const float t = -point.barycentric[i] / rate[i];
-        if (t < exitDistance) {
-          exitDistance = std::max(t, 0.0f);
-          exitCorner = i;
-        }
+      if (rate[i] < 0 && -point.barycentric[i] > exitDistance * rate[i]) {
+        exitDistance = std::max(-point.barycentric[i] / rate[i], 0.0f);
+        exitCorner = i;
       }
     }
     point.barycentric = point.barycentric + rate * exitDistance;
