@@ -305,10 +305,11 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
                         mix64(seed_ ^ kWander), stepCount_);
     if (rules.curvature.enabled && curvature_)
       applyCurvatureFollowing(velocity, slice(direction_, b, e), slice(confidence_, b, e),
-                              curvatureWeight);
+                              curvatureWeight, speed_);
     if (rules.flock.enabled) applyFlocking(velocity, slice(flockVelocity_, b, e), flockWeight);
     if (rules.preferred.enabled)
-      applyPreferredDirection(velocity, faceNormal, rules.preferred.direction, preferredWeight);
+      applyPreferredDirection(velocity, faceNormal, rules.preferred.direction, preferredWeight,
+                              speed_);
     renormalizeSpeed(velocity, slice(previousVelocity_, b, e), faceNormal, speed_);
   });
 

@@ -41,11 +41,10 @@ void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
 }
 
 void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
-                             std::span<const float> confidence, float weight) {
+                             std::span<const float> confidence, float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == direction.size() && velocity.size() == confidence.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
     const Vec3f v = velocity[i];
-    const float speed = length(v);
     // A principal direction is a line, not an arrow: take the orientation closest to v.
     const Vec3f vc = dot(direction[i], v) < 0 ? -direction[i] : direction[i];
     const float a = weight * std::clamp(confidence[i], 0.0f, 1.0f);
@@ -66,7 +65,7 @@ void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVeloci
 }
 
 void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
-                             Vec3f direction, float weight) {
+                             Vec3f direction, float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == normal.size());
   const Vec3f d = normalize(direction);
   for (std::size_t i = 0; i < velocity.size(); ++i) {
@@ -74,7 +73,7 @@ void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> n
     const Vec3f tangent = d - n * dot(n, d);
     const Vec3f v = velocity[i];
     // Lum et al. 2002, §3.3: v' = (1 - k)v + k·d, with d on the surface and at the same speed.
-    velocity[i] = v * (1 - weight) + tangent * (length(v) * weight);
+    velocity[i] = v * (1 - weight) + tangent * (speed * weight);
   }
 }
 

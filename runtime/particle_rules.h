@@ -97,16 +97,18 @@ void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
                        std::uint64_t step);
 
 // §3.2. direction: unit principal directions in the tangent plane (any sign); confidence in
-// [0, 1]; weight = stepWeight(s, dt). vc is scaled to the particle's speed before mixing.
+// [0, 1]; weight = stepWeight(s, dt). vc is scaled to `speed`, the particles' constant speed,
+// before mixing.
 void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
-                             std::span<const float> confidence, float weight);
+                             std::span<const float> confidence, float weight, float speed);
 
 // §3.3. flockVelocity: the neighbours' weighted mean velocity (zero when alone).
 void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity, float weight);
 
-// §3.3. d is projected onto each tangent plane and scaled to the particle's speed.
+// §3.3. d is projected onto each tangent plane and scaled to `speed`, the particles' constant
+// speed.
 void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
-                             Vec3f direction, float weight);
+                             Vec3f direction, float weight, float speed);
 
 // §3.1: "after every iteration, velocities are normalized to have constant magnitude". A
 // velocity that the rules cancelled to zero keeps its previous heading.
