@@ -123,7 +123,16 @@ int runRender(const RenderCommand& command) {
   Progress progress(command.progressStyle);
   TriangleMesh triangles = command.input.empty() ? distortedBall() : readMesh(command.input);
   MeshRepairReport report;
-  const SurfaceMesh mesh = SurfaceMesh::build(std::move(triangles), &report);
+  const SurfaceMesh mesh = [&] {
+    try {
+      return SurfaceMesh::build(std::move(triangles), &report);
+    } catch (const InputError& error) {
+      // The mesh checks know no file name; the message must name one.
+      if (!error.where().empty()) throw;
+      throw InputError(error.problem(), command.input.empty() ? "built-in mesh" : command.input,
+                       error.hint());
+    }
+  }();
   if (!report.empty()) progress.note("mesh repaired: " + report.summary());
   const VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
   throwIfInterrupted("render");

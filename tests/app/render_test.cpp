@@ -147,6 +147,8 @@ const BadRender kBadRenders[] = {
     {"EmptyMesh", ": > empty.obj", "empty.obj -o out", ExitCode::kBadInput, "empty.obj"},
     {"NanVertex", "printf 'OFF\\n3 1 0\\n0 0 0\\nnan 0 0\\n0 1 0\\n3 0 1 2\\n' > nan.off",
      "nan.off -o out", ExitCode::kBadInput, "nan.off"},
+    {"DegenerateMesh", "printf 'v 0 0 0\\nv 1 0 0\\nv 2 0 0\\nf 1 2 3\\n' > line.obj",
+     "line.obj -o out", ExitCode::kBadInput, "line.obj: the mesh has no usable triangle"},
     {"UnknownPreset", "", "--preset glitter -o out", ExitCode::kUsage, "glitter"},
     {"BadPresetFile", "echo '{\"flock\": {\"kk\": 1}}' > p.json", "--preset p.json -o out",
      ExitCode::kUsage, "flock.kk"},
