@@ -241,7 +241,9 @@ int run(int argc, char** argv) {
       ->required();
   ren->add_option("--preset", render.preset, "A built-in preset (" + presetNames +
                                                  ") or a JSON file, e.g. one written by a run");
-  // A later flag overrides an earlier one, so a script can append to a base command line.
+  // A later flag overrides an earlier one of the same name, so a script can append to a base
+  // command line. --size, --camera and --turntable are applied before the settings' own flags
+  // (--output-width, --camera-azimuth, ...), which therefore win over them.
   ren->add_option("--size", renderSize, "Image size WxH (output.width, output.height)")
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   ren->add_option("--camera", camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees")
@@ -306,10 +308,16 @@ int run(int argc, char** argv) {
     if (!camera.empty()) {
       const char* keys[] = {"camera.azimuth", "camera.elevation", "camera.margin"};
       std::size_t begin = 0;
-      for (int part = 0; part < 3 && begin <= camera.size(); ++part) {
+      int parts = 0;
+      for (std::size_t comma = camera.find(','); comma != std::string::npos;
+           comma = camera.find(',', comma + 1))
+        ++parts;
+      if (parts < 1 || parts > 2)
+        throw UsageError("--camera: '" + camera + "' is not AZIMUTH,ELEVATION[,MARGIN]",
+                         "for example --camera 30,20 or --camera 30,20,1.2");
+      for (int part = 0; part <= parts; ++part) {
         const std::size_t comma = camera.find(',', begin);
         render.settings.emplace_back(keys[part], camera.substr(begin, comma - begin));
-        if (comma == std::string::npos) break;
         begin = comma + 1;
       }
     }

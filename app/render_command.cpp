@@ -44,7 +44,7 @@ RenderSettings resolveSettings(const RenderCommand& command) {
     const std::string_view builtIn = builtInPreset(command.preset);
     if (!builtIn.empty()) {
       applyPresetJson(settings, builtIn, "preset " + command.preset);
-    } else if (fs::exists(command.preset)) {
+    } else if (fs::is_regular_file(command.preset)) {
       applyPresetJson(settings, readPresetFile(command.preset), command.preset);
     } else {
       std::string names;

@@ -53,7 +53,9 @@ MeshAnimation::MeshAnimation(const SurfaceMesh& mesh, const VertexCurvature& cur
   // box's own (its corners are empty for round shapes).
   const Vec3f centre = (mesh.boundsMin() + mesh.boundsMax()) * 0.5f;
   float radius = 0;
-  for (const Vec3f& v : mesh.positions()) radius = std::max(radius, length(v - centre));
+  for (const auto& triangle : mesh.triangles())
+    for (std::uint32_t corner : triangle)
+      radius = std::max(radius, length(mesh.positions()[corner] - centre));
   const Vec3f halfCube = Vec3f{1, 1, 1} * (radius / std::sqrt(3.0f));
   const Vec3f lo = centre - halfCube, hi = centre + halfCube;
   const Vec3f towardEye{std::sin(azimuth) * std::cos(elevation), std::sin(elevation),

@@ -66,7 +66,7 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   double sum = 0;
   for (std::size_t f = 0; f < mesh.faceCount(); ++f) {
     sum += mesh.faceAreas()[f];
-    faceAreaPrefix_[f] = static_cast<float>(sum);
+    faceAreaPrefix_[f] = sum;
   }
   spacing_ = std::sqrt(mesh.totalArea() / static_cast<float>(count));
   if (curvature_) {
@@ -140,7 +140,9 @@ void MeshParticleSystem::placeRandomly(std::size_t i, std::uint64_t stream) {
   MeshParticles& p = particles_;
   CounterRandom random(seed_, (stream << 32) | p.id[i], p.generation[i]);
   // Area-uniform: a face by its area, then a uniform point of the triangle.
-  const float target = random.uniform() * faceAreaPrefix_.back();
+  // In double: with millions of faces a float running total cannot resolve one face's area.
+  const double target =
+      (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * faceAreaPrefix_.back();
   const auto it = std::upper_bound(faceAreaPrefix_.begin(), faceAreaPrefix_.end(), target);
   const auto face = static_cast<std::uint32_t>(
       std::min<std::ptrdiff_t>(it - faceAreaPrefix_.begin(),
@@ -207,6 +209,7 @@ void MeshParticleSystem::rebirth(std::size_t i, int candidates, float meanDensit
   // that is, or the sparsest of them.
   ++p.generation[i];
   SurfacePoint best;
+  Vec3f bestVelocity;
   float bestDensity = 0;
   for (int c = 0; c < candidates; ++c) {
     placeRandomly(i, kRebirth + static_cast<std::uint64_t>(c));
@@ -214,6 +217,7 @@ void MeshParticleSystem::rebirth(std::size_t i, int candidates, float meanDensit
     const float d = densityAt(p.position[i]) / reportedDivisor(i, eye);
     if (c == 0 || d < bestDensity) {
       best = {p.face[i], p.barycentric[i]};
+      bestVelocity = p.velocity[i];  // a heading drawn in that candidate's face
       bestDensity = d;
     }
     if (d < meanDensity) break;
@@ -221,10 +225,7 @@ void MeshParticleSystem::rebirth(std::size_t i, int candidates, float meanDensit
   p.face[i] = best.face;
   p.barycentric[i] = best.barycentric;
   p.position[i] = mesh_->pointAt(best.face, best.barycentric);
-  const Vec3f faceNormal = mesh_->faceNormals()[best.face];
-  const Vec3f v = p.velocity[i] - faceNormal * dot(faceNormal, p.velocity[i]);
-  const float len = length(v);
-  if (len > 0) p.velocity[i] = v * (speed_ / len);
+  p.velocity[i] = bestVelocity;
   sampleFields(i, i + 1);
   p.density[i] = densityAt(p.position[i]);
 }
@@ -349,6 +350,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
       if (p.deathAge[i] >= 0 && p.age[i] - p.deathAge[i] >= rules.density.fadeTime) {
         ++p.generation[i];
         placeRandomly(i, kRebirth);
+        sampleFields(i, i + 1);
         ++stats.births;
       }
     }
@@ -362,7 +364,8 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     for (std::size_t i = range.begin(); i < range.end(); ++i)
       reportedDensity_[i] = p.density[i] / reportedDivisor(i, eye);
   });
-  const double reportedSum = tbb::parallel_reduce(
+  // A deterministic reduction: the same sum, to the bit, on any thread count.
+  const double reportedSum = tbb::parallel_deterministic_reduce(
       tbb::blocked_range<std::size_t>(0, n, kGrain), 0.0,
       [&](const auto& range, double sum) {
         for (std::size_t i = range.begin(); i < range.end(); ++i) sum += reportedDensity_[i];

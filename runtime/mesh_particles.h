@@ -98,7 +98,7 @@ class MeshParticleSystem {
   RuleSet rules_;
   std::uint64_t seed_;
   std::uint64_t stepCount_ = 0;
-  std::vector<float> faceAreaPrefix_;  // cumulative face areas, for area-uniform placement
+  std::vector<double> faceAreaPrefix_;  // cumulative face areas, for area-uniform placement
   float spacing_ = 0, speed_ = 0, radius_ = 0, densityNormalizer_ = 1, medianCurvature_ = 1;
   MeshParticles particles_;
   NeighborGrid grid_;

@@ -10,7 +10,9 @@ namespace kinvis {
 void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   KINVIS_CHECK(radius > 0);
   radius_ = radius;
-  inverseCell_ = 1.0f / radius;
+  // Cells a hair wider than the radius, so that rounding in 1/radius can never put two points
+  // within the radius two cells apart.
+  inverseCell_ = (1.0f - 1e-6f) / radius;
   Vec3f lo{0, 0, 0}, hi{0, 0, 0};
   if (!positions.empty()) lo = hi = positions[0];
   for (const Vec3f& p : positions)
@@ -35,7 +37,6 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       std::int64_t c[3];
       cellCoordinates(positions[i], c);
-      for (int a = 0; a < 3; ++a) c[a] = std::clamp<std::int64_t>(c[a], 0, cells_[a] - 1);
       cellOfParticle_[i] = cellNumber(c);
     }
   });

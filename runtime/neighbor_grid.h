@@ -7,6 +7,7 @@
 // around a point, so its cost is set by the local density, never by N (no O(N²)).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <span>
@@ -71,10 +72,14 @@ class NeighborGrid {
   std::uint32_t bucketOf(std::uint64_t cell) const {
     return static_cast<std::uint32_t>(cell & bucketMask_);
   }
-  // The cell coordinates of a point, relative to the box's first cell.
+  // The cell coordinates of a point, relative to the box's first cell, clamped to the box (a
+  // point outside it then queries a superset of its true neighbour cells, which the distance
+  // test filters).
   void cellCoordinates(Vec3f p, std::int64_t c[3]) const {
     for (int a = 0; a < 3; ++a)
-      c[a] = static_cast<std::int64_t>(std::floor((p[a] - origin_[a]) * inverseCell_));
+      c[a] = std::clamp<std::int64_t>(
+          static_cast<std::int64_t>(std::floor((p[a] - origin_[a]) * inverseCell_)), 0,
+          cells_[a] - 1);
   }
   std::uint64_t cellNumber(const std::int64_t c[3]) const {
     return static_cast<std::uint64_t>(c[0] + cells_[0] * (c[1] + cells_[1] * c[2]));

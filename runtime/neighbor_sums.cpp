@@ -176,7 +176,7 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sort
         const Vec3f own{scratch.vx[q], scratch.vy[q], scratch.vz[q]};
         const float weight = s.flockWeight - 1;
         out.flockVelocity[q] =
-            weight > 1e-6f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
+            weight > 1e-3f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
         out.repulsion[q] = {s.rx, s.ry, s.rz};
         out.density[q] = std::max(s.density - 1, 0.0f);
       }

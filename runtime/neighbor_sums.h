@@ -21,7 +21,8 @@ struct NeighborSumParams {
 };
 
 // Outputs in the grid's order (index k of NeighborGrid::particleAt), one entry per particle:
-//  * flockVelocity: Σ w v_j / Σ w with w = (1 - d/R)², zero when alone (§3.3);
+//  * flockVelocity: Σ w v_j / Σ w with w = (1 - d/R)², zero when Σ w < 10⁻³ (alone, or
+//    neighbours only at the rim, where taking the particle's own term off loses precision);
 //  * repulsion: Σ (p - p_j)/d · (h/d)² over neighbours with d > 10⁻³h, not yet clamped (§3.4);
 //  * density: Σ (1 - d²/R²)² (§3.4), unnormalised.
 // The particle itself is excluded. The result does not depend on the thread count.

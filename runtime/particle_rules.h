@@ -105,8 +105,8 @@ void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> d
 // §3.3. flockVelocity: the neighbours' weighted mean velocity (zero when alone).
 void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity, float weight);
 
-// §3.3. d is projected onto each tangent plane and scaled to `speed`, the particles' constant
-// speed.
+// §3.3. d is projected onto each tangent plane and scaled by `speed`, the particles' constant
+// speed: the pull is speed·|d_tangent|, weaker where the surface faces along d.
 void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
                              Vec3f direction, float weight, float speed);
 

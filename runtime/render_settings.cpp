@@ -184,26 +184,36 @@ namespace {
 // Checks every value against its range.
 class RangeChecker final : public SettingsVisitor {
  public:
-  void visit(const SettingInfo& info, float& value) override { check(info, value); }
+  // Floats are compared with their limits rounded to float, so that a documented limit such as
+  // 0.12 is itself accepted.
+  void visit(const SettingInfo& info, float& value) override { checkFloat(info, value); }
   void visit(const SettingInfo& info, int& value) override { check(info, value); }
   void visit(const SettingInfo&, bool&) override {}
   void visit(const SettingInfo& info, std::array<float, 3>& value) override {
-    for (float x : value) check(info, x);
+    for (float x : value) checkFloat(info, x);
   }
   void visitChoice(const SettingInfo&, int&, std::span<const std::string_view>) override {}
 
  private:
+  void checkFloat(const SettingInfo& info, float value) {
+    if (!std::isfinite(value))
+      throw UsageError(std::string(info.key) + ": not a finite number");
+    if (info.min < info.max &&
+        (value < static_cast<float>(info.min) || value > static_cast<float>(info.max)))
+      outOfRange(info, value);
+  }
   void check(const SettingInfo& info, double value) {
     if (!std::isfinite(value))
       throw UsageError(std::string(info.key) + ": not a finite number");
-    if (info.min < info.max && (value < info.min || value > info.max)) {
-      std::ostringstream range;
-      range << "allowed: " << info.min << " to " << info.max;
-      if (!info.unit.empty()) range << " " << info.unit;
-      std::ostringstream what;
-      what << info.key << ": " << value << " is out of range";
-      throw UsageError(what.str(), range.str());
-    }
+    if (info.min < info.max && (value < info.min || value > info.max)) outOfRange(info, value);
+  }
+  [[noreturn]] static void outOfRange(const SettingInfo& info, double value) {
+    std::ostringstream range;
+    range << "allowed: " << info.min << " to " << info.max;
+    if (!info.unit.empty()) range << " " << info.unit;
+    std::ostringstream what;
+    what << info.key << ": " << value << " is out of range";
+    throw UsageError(what.str(), range.str());
   }
 };
 
@@ -410,6 +420,13 @@ void validateSettings(const RenderSettings& settings) {
   visitSettings(copy, checker);
   if (length(settings.rules.preferred.direction) == 0 && settings.rules.preferred.enabled)
     throw UsageError("preferred.direction: must not be zero");
+  if (length(settings.particles.light.towardLight) == 0)
+    throw UsageError("particles.light.direction: must not be zero");
+  if (length(settings.surface.light.towardLight) == 0)
+    throw UsageError("surface.light.direction: must not be zero");
+  if (!settings.colorAutoRange && !(settings.color.scalar.range.lo < settings.color.scalar.range.hi))
+    throw UsageError("color.range_min must be below color.range_max",
+                     "or leave color.auto_range on");
 }
 
 void applyPresetJson(RenderSettings& settings, std::string_view jsonText, std::string_view where) {

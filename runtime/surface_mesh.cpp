@@ -276,9 +276,21 @@ SurfaceMesh SurfaceMesh::build(TriangleMesh mesh, MeshRepairReport* reportOut) {
       surface.vertexNormals_[t[c]] = surface.vertexNormals_[t[c]] + surface.faceNormals_[f] * angle;
     }
   }
+  // The bounds of the surface itself: a stray vertex no face uses must not change the
+  // particles' speed or the camera's framing.
+  lo = Vec3f{std::numeric_limits<float>::max(), std::numeric_limits<float>::max(),
+             std::numeric_limits<float>::max()};
+  hi = -lo;
   for (std::size_t v = 0; v < positions.size(); ++v) {
     surface.vertexNormals_[v] = normalize(surface.vertexNormals_[v]);
-    if (!used[v]) ++report.unusedVertices;
+    if (!used[v]) {
+      ++report.unusedVertices;
+      continue;
+    }
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], positions[v][a]);
+      hi[a] = std::max(hi[a], positions[v][a]);
+    }
   }
   surface.totalArea_ = static_cast<float>(totalArea);
   surface.meanEdgeLength_ = static_cast<float>(edgeSum / (3.0 * triangles.size()));

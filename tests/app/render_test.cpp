@@ -154,6 +154,7 @@ const BadRender kBadRenders[] = {
      ExitCode::kUsage, "flock.kk"},
     {"OutOfRange", "", "--density-min-age 0.01 -o out", ExitCode::kUsage, "density.min_age"},
     {"BadSize", "", "--size 12by9 -o out", ExitCode::kUsage, "--size"},
+    {"BadCamera", "", "--camera 10,20,1,4 -o out", ExitCode::kUsage, "--camera"},
     {"AbsurdSize", "", "--size 16384x16384 --particles 50000000 --particles-shape trails -o out",
      ExitCode::kResources, "memory"},
     {"NanSetting", "", "--curvature-s nan -o out", ExitCode::kUsage, "curvature.s"},

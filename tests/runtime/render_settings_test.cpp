@@ -114,6 +114,26 @@ TEST(RenderSettings, OutOfRangeValuesAreRefused) {
   EXPECT_THROW(validateSettings(settings), UsageError);
 }
 
+TEST(RenderSettings, DocumentedLimitsAreAccepted) {
+  // Float settings at their documented limits (0.12 s fade, 0.999 smoothing) are valid,
+  // though the float nearest the limit is on the wrong side of the double.
+  RenderSettings settings;
+  applySettingText(settings, "density.fade", "0.12");
+  applySettingText(settings, "color.smoothing.amount", "0.999");
+  applySettingText(settings, "repulsion.max_force", "0.01");
+  EXPECT_NO_THROW(validateSettings(settings));
+}
+
+TEST(RenderSettings, InconsistentSettingsAreRefused) {
+  RenderSettings settings;
+  settings.colorAutoRange = false;
+  settings.color.scalar.range = {2, 1};
+  EXPECT_THROW(validateSettings(settings), UsageError);
+  settings = {};
+  settings.surface.light.towardLight = {0, 0, 0};
+  EXPECT_THROW(validateSettings(settings), UsageError);
+}
+
 TEST(RenderSettings, CommandLineText) {
   RenderSettings settings;
   applySettingText(settings, "curvature.s", "0.125");
