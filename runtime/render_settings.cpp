@@ -16,11 +16,6 @@
 namespace kinvis {
 namespace {
 
-std::array<float, 3>& asArray(Vec3f& v) {
-  static_assert(sizeof(Vec3f) == sizeof(std::array<float, 3>));
-  return *reinterpret_cast<std::array<float, 3>*>(&v);
-}
-
 template <typename Enum, std::size_t N>
 void visitEnum(SettingsVisitor& visitor, const SettingInfo& info, Enum& value,
                const std::array<std::string_view, N>& names) {
@@ -43,7 +38,7 @@ void visitPhong(SettingsVisitor& v, PhongTerms& phong, const PhongKeys& keys) {
 void visitColorRules(ColorRules& c, bool& autoRange, SettingsVisitor& v) {
   visitEnum(v, {"color.source", "base colour, a scalar (|k1|) through a colormap, or velocity"},
             c.source, std::array<std::string_view, 3>{"base", "curvature", "velocity"});
-  v.visit({"color.base", "base particle colour (sRGB)", "", 0, 1}, asArray(c.baseColor));
+  v.visit({"color.base", "base particle colour (sRGB)", "", 0, 1}, c.baseColor);
   visitEnum(v, {"color.colormap", "colormap of the curvature source"}, c.scalar.colormap,
             std::array<std::string_view, 2>{"viridis", "cool-warm"});
   v.visit({"color.auto_range", "map the 2-98 % percentiles of |k1| to the colormap's ends"},
@@ -100,7 +95,7 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
           r.preferred.enabled);
   v.visit({"preferred.k", "weight k in v' = (1 - k)v + k·d", "per 1/60 s", 0, 1}, r.preferred.k);
   v.visit({"preferred.direction", "the preferred direction d (world space)"},
-          asArray(r.preferred.direction));
+          r.preferred.direction);
   // §3.4.
   v.visit({"repulsion.enabled", "magnetic repulsion between neighbours (§3.4)"},
           r.repulsion.enabled);
@@ -140,7 +135,7 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
              {"particles.light.ambient", "particles.light.diffuse", "particles.light.specular",
               "particles.light.shininess"});
   v.visit({"particles.light.direction", "towards the particles' light (view space)"},
-          asArray(p.light.towardLight));
+          p.light.towardLight);
 
   SurfaceStyle& surface = s.surface;
   v.visit({"surface.enabled", "draw the Phong-shaded surface under the particles"},
@@ -150,7 +145,7 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
              {"surface.light.ambient", "surface.light.diffuse", "surface.light.specular",
               "surface.light.shininess"});
   v.visit({"surface.light.direction", "towards the surface's light (view space)"},
-          asArray(surface.light.towardLight));
+          surface.light.towardLight);
   v.visit({"background", "background colour (linear RGB)", "", 0, 1}, s.background);
 
   CameraSettings& c = s.camera;

@@ -68,6 +68,12 @@ class SettingsVisitor {
   virtual void visit(const SettingInfo& info, int& value) = 0;
   virtual void visit(const SettingInfo& info, bool& value) = 0;
   virtual void visit(const SettingInfo& info, std::array<float, 3>& value) = 0;  // colour, vector
+  // A direction: visited as three numbers, through a copy (no aliasing between the types).
+  void visit(const SettingInfo& info, Vec3f& value) {
+    std::array<float, 3> numbers{value.x, value.y, value.z};
+    visit(info, numbers);
+    value = {numbers[0], numbers[1], numbers[2]};
+  }
   // One of `names`; `index` is the position of the current value.
   virtual void visitChoice(const SettingInfo& info, int& index,
                            std::span<const std::string_view> names) = 0;
