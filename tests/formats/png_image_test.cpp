@@ -14,6 +14,7 @@
 namespace kinvis {
 namespace {
 
+using testing::messageOf;
 using testing::ScratchDir;
 using testing::scratchName;
 
@@ -38,17 +39,6 @@ std::size_t entryCount(const std::filesystem::path& folder) {
   std::size_t count = 0;
   for ([[maybe_unused]] const auto& entry : std::filesystem::directory_iterator(folder)) ++count;
   return count;
-}
-
-template <typename ErrorType>
-std::string messageOf(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const ErrorType& error) {
-    return error.what();
-  }
-  ADD_FAILURE() << "no error thrown";
-  return {};
 }
 
 TEST(PngImage, RoundTripsEveryByteIncludingAlpha) {

@@ -22,23 +22,13 @@ namespace kinvis {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::messageOf;
 using testing::ScratchDir;
 using testing::scratchName;
 
 ::testing::AssertionResult contains(const std::string& text, const std::string& part) {
   if (text.find(part) != std::string::npos) return ::testing::AssertionSuccess();
   return ::testing::AssertionFailure() << "\"" << text << "\" lacks \"" << part << "\"";
-}
-
-template <typename ErrorType>
-std::string messageOf(const std::function<void()>& action) {
-  try {
-    action();
-  } catch (const ErrorType& error) {
-    return error.what();
-  }
-  ADD_FAILURE() << "no error thrown";
-  return {};
 }
 
 // A square moving across a gradient, different in every frame so the encoder cannot merge them.

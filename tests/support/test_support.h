@@ -2,8 +2,11 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 namespace kinvis::testing {
 
@@ -52,6 +55,18 @@ CommandResult runCommand(const std::string& commandLine);
 std::string shellQuote(const std::string& text);
 // The lines of a command's output that start with "kinvis:": the one-line error messages.
 std::vector<std::string> kinvisMessageLines(const std::string& output);
+
+// The message of the ErrorType that `action` throws; a test failure (and "") when it throws none.
+template <typename ErrorType>
+std::string messageOf(const std::function<void()>& action) {
+  try {
+    action();
+  } catch (const ErrorType& error) {
+    return error.what();
+  }
+  ADD_FAILURE() << "no error thrown";
+  return {};
+}
 
 void writeFile(const std::string& path, const std::string& bytes);
 std::string readFile(const std::string& path);
