@@ -302,6 +302,23 @@ TEST(DensityRule, RebirthGoesToSparseRegions) {
   EXPECT_LT(bornDensity / born, mean);
 }
 
+// Random motion with density lifetimes: the setting in which the density biases are compared.
+RuleSet wanderingWithLifetimes() {
+  RuleSet rules = noRules();
+  rules.random.enabled = true;
+  rules.density.enabled = true;
+  rules.density.minAge = 0.2f;
+  return rules;
+}
+
+// Ten seconds of both systems, seen from the same viewpoint.
+void runTogether(MeshParticleSystem& a, MeshParticleSystem& b, const StepView& view = {}) {
+  for (int step = 0; step < 600; ++step) {
+    a.step(kDt, view);
+    b.step(kDt, view);
+  }
+}
+
 // Mean |k1| over the particles.
 double meanCurvature(const MeshParticleSystem& system) {
   const auto& c = system.particles().curvature;
@@ -312,18 +329,12 @@ TEST(DensityRule, ReportingLowerDensityAtHighCurvatureGathersParticlesThere) {
   // §3.4: density "reported" lower at high curvature keeps particles alive there and reborn
   // there, so the particles' mean curvature rises against the unbiased rule.
   const Surface& s = ball();
-  RuleSet plain = noRules();
-  plain.random.enabled = true;
-  plain.density.enabled = true;
-  plain.density.minAge = 0.2f;
+  const RuleSet plain = wanderingWithLifetimes();
   RuleSet biased = plain;
   biased.density.curvatureBias = 10;
   MeshParticleSystem unbiased(s.mesh, &s.curvature, plain, 4000, 6);
   MeshParticleSystem gathering(s.mesh, &s.curvature, biased, 4000, 6);
-  for (int step = 0; step < 600; ++step) {
-    unbiased.step(kDt);
-    gathering.step(kDt);
-  }
+  runTogether(unbiased, gathering);
   // The share of particles where |k1| is in the top quarter of the mesh's vertices.
   std::vector<float> magnitudes;
   for (float k : s.curvature.k1) magnitudes.push_back(std::abs(k));
@@ -344,19 +355,13 @@ TEST(DensityRule, ReportingLowerDensityAtHighCurvatureGathersParticlesThere) {
 
 TEST(DensityRule, ReportingLowerDensityOnTheFrontGathersParticlesFacingTheViewer) {
   const Surface& s = ball();
-  RuleSet plain = noRules();
-  plain.random.enabled = true;
-  plain.density.enabled = true;
-  plain.density.minAge = 0.2f;
+  const RuleSet plain = wanderingWithLifetimes();
   RuleSet biased = plain;
   biased.density.frontBias = 4;
   const StepView view{{0, 0, 10}};
   MeshParticleSystem unbiased(s.mesh, &s.curvature, plain, 4000, 6);
   MeshParticleSystem facing(s.mesh, &s.curvature, biased, 4000, 6);
-  for (int step = 0; step < 600; ++step) {
-    unbiased.step(kDt, view);
-    facing.step(kDt, view);
-  }
+  runTogether(unbiased, facing, view);
   auto frontFraction = [](const MeshParticleSystem& system) {
     const auto& n = system.particles().normal;
     return std::count_if(n.begin(), n.end(), [](Vec3f v) { return v.z > 0; }) /
