@@ -116,14 +116,13 @@ void MeshParticleSystem::reorderSlots() {
   reordered_.resize(p.size());
   for (std::uint32_t k = 0; k < p.size(); ++k) reordered_[k] = grid_.particleAt(k);
   const std::span<const std::uint32_t> order(reordered_);
-  std::vector<Vec3f> vectors;
-  std::vector<float> floats;
-  std::vector<std::uint32_t> integers;
+  // The scratch arrays are kept: allocating them anew would page-fault tens of megabytes in at
+  // a million particles.
   for (auto* v : {&p.barycentric, &p.position, &p.velocity, &p.normal, &direction_})
-    permute(*v, order, vectors);
+    permute(*v, order, permuteVectors_);
   for (auto* v : {&p.age, &p.deathAge, &p.density, &p.curvature, &confidence_})
-    permute(*v, order, floats);
-  for (auto* v : {&p.face, &p.id, &p.generation}) permute(*v, order, integers);
+    permute(*v, order, permuteFloats_);
+  for (auto* v : {&p.face, &p.id, &p.generation}) permute(*v, order, permuteIntegers_);
 }
 
 void MeshParticleSystem::updateScales() {

@@ -110,6 +110,9 @@ class MeshParticleSystem {
   std::vector<Vec3f> sortedFlock_, sortedRepulsion_;  // neighbour sums in grid order
   std::vector<float> sortedDensity_;
   std::vector<std::uint32_t> reordered_;
+  std::vector<Vec3f> permuteVectors_;  // reorderSlots scratch
+  std::vector<float> permuteFloats_;
+  std::vector<std::uint32_t> permuteIntegers_;
 };
 
 }  // namespace kinvis

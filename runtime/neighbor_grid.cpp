@@ -2,6 +2,10 @@
 
 #include <algorithm>
 #include <bit>
+#include <utility>
+
+#include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include "base/check.h"
 
@@ -13,13 +17,26 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   // Cells a hair wider than the radius, so that rounding in 1/radius can never put two points
   // within the radius two cells apart.
   inverseCell_ = (1.0f - 1e-6f) / radius;
-  Vec3f lo{0, 0, 0}, hi{0, 0, 0};
-  if (!positions.empty()) lo = hi = positions[0];
-  for (const Vec3f& p : positions)
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = std::min(lo[a], p[a]);
-      hi[a] = std::max(hi[a], p[a]);
-    }
+  // The bounding box, in parallel: min and max are exact in any order.
+  using Box = std::pair<Vec3f, Vec3f>;
+  const Vec3f first = positions.empty() ? Vec3f{0, 0, 0} : positions[0];
+  const auto [lo, hi] = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, positions.size(), 16384), Box{first, first},
+      [&](const auto& range, Box box) {
+        for (std::size_t i = range.begin(); i < range.end(); ++i)
+          for (int a = 0; a < 3; ++a) {
+            box.first[a] = std::min(box.first[a], positions[i][a]);
+            box.second[a] = std::max(box.second[a], positions[i][a]);
+          }
+        return box;
+      },
+      [](Box a, const Box& b) {
+        for (int axis = 0; axis < 3; ++axis) {
+          a.first[axis] = std::min(a.first[axis], b.first[axis]);
+          a.second[axis] = std::max(a.second[axis], b.second[axis]);
+        }
+        return a;
+      });
   origin_ = lo;
   // Cell numbers must fit 64 bits: more than 2^21 cells along an axis would need a radius a
   // millionth of the data's extent, which no particle budget reaches; clamp rather than wrap.
@@ -30,7 +47,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   // About two buckets per particle keeps collisions rare; a power of two makes it a mask.
   const std::uint64_t buckets = std::bit_ceil(std::max<std::uint64_t>(64, 2 * positions.size()));
   bucketMask_ = buckets - 1;
-  bucketStart_.assign(buckets + 1, 0);
+  bucketStart_.resize(buckets + 1);
   cellOfParticle_.resize(positions.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, positions.size(), 8192),
                     [&](const auto& range) {
@@ -40,19 +57,51 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
       cellOfParticle_[i] = cellNumber(c);
     }
   });
-  for (std::size_t i = 0; i < positions.size(); ++i)
-    ++bucketStart_[bucketOf(cellOfParticle_[i]) + 1];
-  for (std::uint64_t b = 0; b < buckets; ++b) bucketStart_[b + 1] += bucketStart_[b];
   sorted_.resize(positions.size());
   sortedPositions_.resize(positions.size());
   sortedCells_.resize(positions.size());
-  cursor_.assign(bucketStart_.begin(), bucketStart_.end() - 1);
-  for (std::size_t i = 0; i < positions.size(); ++i) {
-    const std::uint32_t k = cursor_[bucketOf(cellOfParticle_[i])]++;
-    sorted_[k] = static_cast<std::uint32_t>(i);
-    sortedPositions_[k] = positions[i];
-    sortedCells_[k] = cellOfParticle_[i];
-  }
+  cursor_.resize(buckets);
+  // A counting sort in parallel that gives exactly the sequential one's order: each part owns
+  // a range of buckets, scans every particle (in slot order) and counts and places only those
+  // of its own buckets. Scanning the cell numbers is cheap next to placing particles, and no
+  // two parts write the same entry.
+  const std::size_t parts = std::clamp<std::size_t>(
+      static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()), 1, 64);
+  const std::uint64_t partBuckets = (buckets + parts - 1) / parts;
+  auto bucketsOfPart = [&](std::size_t part) {
+    const std::uint64_t begin = std::min<std::uint64_t>(part * partBuckets, buckets);
+    return std::pair{begin, std::min<std::uint64_t>(begin + partBuckets, buckets)};
+  };
+  std::vector<std::uint32_t> partCount(parts + 1, 0);
+  tbb::parallel_for(std::size_t{0}, parts, [&](std::size_t part) {
+    const auto [begin, end] = bucketsOfPart(part);
+    std::fill(cursor_.begin() + static_cast<std::ptrdiff_t>(begin),
+              cursor_.begin() + static_cast<std::ptrdiff_t>(end), 0u);
+    for (std::size_t i = 0; i < positions.size(); ++i) {
+      const std::uint32_t bucket = bucketOf(cellOfParticle_[i]);
+      if (bucket >= begin && bucket < end) ++cursor_[bucket];
+    }
+    std::uint32_t running = 0;
+    for (std::uint64_t b = begin; b < end; ++b) running += std::exchange(cursor_[b], running);
+    partCount[part + 1] = running;
+  });
+  for (std::size_t part = 0; part < parts; ++part) partCount[part + 1] += partCount[part];
+  tbb::parallel_for(std::size_t{0}, parts, [&](std::size_t part) {
+    const auto [begin, end] = bucketsOfPart(part);
+    for (std::uint64_t b = begin; b < end; ++b) {
+      cursor_[b] += partCount[part];
+      bucketStart_[b] = cursor_[b];
+    }
+    for (std::size_t i = 0; i < positions.size(); ++i) {
+      const std::uint32_t bucket = bucketOf(cellOfParticle_[i]);
+      if (bucket < begin || bucket >= end) continue;
+      const std::uint32_t k = cursor_[bucket]++;
+      sorted_[k] = static_cast<std::uint32_t>(i);
+      sortedPositions_[k] = positions[i];
+      sortedCells_[k] = cellOfParticle_[i];
+    }
+  });
+  bucketStart_[buckets] = static_cast<std::uint32_t>(positions.size());
   // Cells sharing a bucket are interleaved in slot order; a stable insertion sort by cell key
   // makes each cell's entries adjacent (buckets hold about one particle, so this is cheap).
   tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, buckets, 16384), [&](const auto& range) {

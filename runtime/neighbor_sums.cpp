@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <utility>
 #include <vector>
 
@@ -15,14 +16,23 @@
 namespace kinvis {
 namespace {
 
-// One cell's neighbourhood as a structure of arrays; `size` entries are valid (the vectors
-// only grow, so a chunk allocates a few times, not once per cell).
+// Candidates are padded to a multiple of kLanes with entries far away, and each accumulator
+// keeps kLanes partial sums, added up in a fixed order at the end: the loop then vectorises
+// without reordering a floating-point sum (which -ffp-contract=off and no -ffast-math forbid),
+// and the result is the same on every run, thread count and instruction set (sixteen lanes are
+// one AVX-512 register, two AVX2 ones or four SSE ones).
+constexpr std::size_t kLanes = 16;
+constexpr float kFarAway = 1e18f;  // its squared distance stays finite in float
+
+// One cell's neighbourhood as a structure of arrays; `size` entries are valid. The arrays keep
+// kLanes entries of slack past the padded size, for the block copies of gatherCandidates, and
+// only grow, so a chunk allocates a few times, not once per cell.
 struct Candidates {
   std::vector<float> x, y, z, vx, vy, vz;
   std::size_t size = 0;
   void reserve(std::size_t n) {
-    if (x.size() >= n) return;
-    for (auto* v : {&x, &y, &z, &vx, &vy, &vz}) v->resize(n);
+    if (x.size() >= n + kLanes) return;
+    for (auto* v : {&x, &y, &z, &vx, &vy, &vz}) v->resize(2 * n + kLanes);
   }
 };
 
@@ -31,36 +41,40 @@ struct Sums {
   float rx = 0, ry = 0, rz = 0, density = 0;
 };
 
-// Candidates are padded to a multiple of kLanes with entries far away, and each accumulator
-// keeps kLanes partial sums, added up in a fixed order at the end: the loop then vectorises
-// without reordering a floating-point sum (which -ffp-contract=off and no -ffast-math forbid),
-// and the result is the same on every run and thread count.
-constexpr std::size_t kLanes = 8;
-constexpr float kFarAway = 1e18f;  // its squared distance stays finite in float
+// The six arrays a candidate is read from, in grid order, `size` entries each.
+struct CandidateSource {
+  const float* x;
+  const float* y;
+  const float* z;
+  const float* vx;
+  const float* vy;
+  const float* vz;
+  std::size_t size;
+};
 
 // Copies the entries of `ranges` into the candidate arrays, padded to a multiple of kLanes
-// with entries far away.
-void gatherCandidates(const NeighborGrid& grid, std::span<const float> vx,
-                      std::span<const float> vy, std::span<const float> vz,
+// with entries far away. Ranges hold a few dozen entries, too few for memcpy's set-up to pay:
+// they are copied in whole blocks of kLanes (fixed-size copies the compiler turns into vector
+// moves), the last block of a range running past it into entries the next range or the
+// padding overwrites; only a block that would read past the source's end is copied one entry
+// at a time.
+[[gnu::always_inline]] inline void gatherCandidates(const CandidateSource& source,
                       std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges,
                       Candidates& c) {
   std::size_t total = 0;
   for (const auto& [begin, end] : ranges) total += end - begin;
   const std::size_t padded = (total + kLanes - 1) / kLanes * kLanes;
   c.reserve(padded);
+  const float* from[6] = {source.x, source.y, source.z, source.vx, source.vy, source.vz};
+  float* to[6] = {c.x.data(), c.y.data(), c.z.data(), c.vx.data(), c.vy.data(), c.vz.data()};
   std::size_t at = 0;
-  const float* x = grid.sortedX().data();
-  const float* y = grid.sortedY().data();
-  const float* z = grid.sortedZ().data();
   for (const auto& [begin, end] : ranges) {
-    const std::size_t count = end - begin;
-    std::copy_n(x + begin, count, c.x.data() + at);
-    std::copy_n(y + begin, count, c.y.data() + at);
-    std::copy_n(z + begin, count, c.z.data() + at);
-    std::copy_n(vx.data() + begin, count, c.vx.data() + at);
-    std::copy_n(vy.data() + begin, count, c.vy.data() + at);
-    std::copy_n(vz.data() + begin, count, c.vz.data() + at);
-    at += count;
+    std::size_t k = begin;
+    for (; k < end && k + kLanes <= source.size; k += kLanes, at += kLanes)
+      for (int a = 0; a < 6; ++a) std::memcpy(to[a] + at, from[a] + k, kLanes * sizeof(float));
+    for (; k < end; ++k, ++at)
+      for (int a = 0; a < 6; ++a) to[a][at] = from[a][k];
+    at -= k - end;  // the overrun of the last block
   }
   for (; at < padded; ++at) {
     c.x[at] = c.y[at] = c.z[at] = kFarAway;
@@ -73,8 +87,12 @@ void gatherCandidates(const NeighborGrid& grid, std::span<const float> vx,
 // through selects. The particle itself is among the candidates: at distance 0 it adds exactly
 // 1 to the density and the flock weight and its own velocity to the flock sum (and nothing to
 // the repulsion), which the caller takes off again, cheaper than testing every candidate.
-KINVIS_CLONE_FOR_AVX2 Sums sumOver(const Candidates& c, Vec3f p, float r2, float inverseR,
-                                   float h2, float minD2) {
+struct SumParams {
+  float r2, inverseR, h2, minD2;
+};
+
+[[gnu::always_inline]] inline Sums sumOver(const Candidates& c, Vec3f p, const SumParams& params) {
+  const float r2 = params.r2, inverseR = params.inverseR, h2 = params.h2, minD2 = params.minD2;
   float density[kLanes] = {}, fx[kLanes] = {}, fy[kLanes] = {}, fz[kLanes] = {};
   float weight[kLanes] = {}, rx[kLanes] = {}, ry[kLanes] = {}, rz[kLanes] = {};
   const std::size_t n = c.size;
@@ -107,18 +125,40 @@ KINVIS_CLONE_FOR_AVX2 Sums sumOver(const Candidates& c, Vec3f p, float r2, float
       rz[l] += push * dz;
     }
   }
-  Sums s;
-  for (std::size_t l = 0; l < kLanes; ++l) {
-    s.density += density[l];
-    s.fx += fx[l];
-    s.fy += fy[l];
-    s.fz += fz[l];
-    s.flockWeight += weight[l];
-    s.rx += rx[l];
-    s.ry += ry[l];
-    s.rz += rz[l];
+  // The lanes are added pairwise, halves onto halves: a fixed order that vectorises.
+  for (std::size_t width = kLanes / 2; width > 0; width /= 2) {
+    for (std::size_t l = 0; l < width; ++l) {
+      density[l] += density[l + width];
+      fx[l] += fx[l + width];
+      fy[l] += fy[l + width];
+      fz[l] += fz[l + width];
+      weight[l] += weight[l + width];
+      rx[l] += rx[l + width];
+      ry[l] += ry[l + width];
+      rz[l] += rz[l + width];
+    }
   }
-  return s;
+  return {fx[0], fy[0], fz[0], weight[0], rx[0], ry[0], rz[0], density[0]};
+}
+
+// The sums of the grid-order entries [first, last), which share one cell and so the candidate
+// `ranges`. One function, cloned per instruction set, so that the copies and the sums both
+// use the widest registers.
+KINVIS_CLONE_FOR_AVX512 void sumCell(
+    const CandidateSource& source, const float* x, const float* y, const float* z,
+    std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges, std::size_t first,
+    std::size_t last, const SumParams& params, Candidates& candidates,
+    const NeighborSumOutputs& out) {
+  gatherCandidates(source, ranges, candidates);
+  for (std::size_t q = first; q < last; ++q) {
+    const Sums s = sumOver(candidates, {x[q], y[q], z[q]}, params);
+    // Take the particle's own contribution off (see sumOver).
+    const Vec3f own{source.vx[q], source.vy[q], source.vz[q]};
+    const float weight = s.flockWeight - 1;
+    out.flockVelocity[q] = weight > 1e-3f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
+    out.repulsion[q] = {s.rx, s.ry, s.rz};
+    out.density[q] = std::max(s.density - 1, 0.0f);
+  }
 }
 
 }  // namespace
@@ -149,10 +189,10 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sort
       scratch.vz[k] = sortedVelocity[k].z;
     }
   });
-  const float r2 = params.radius * params.radius;
-  const float inverseR = 1.0f / params.radius;
   const float h2 = params.spacing * params.spacing;
-  const float minD2 = 1e-6f * h2;
+  const SumParams sumParams{params.radius * params.radius, 1.0f / params.radius, h2, 1e-6f * h2};
+  const CandidateSource source{grid.sortedX().data(), grid.sortedY().data(), grid.sortedZ().data(),
+                               scratch.vx.data(),       scratch.vy.data(),   scratch.vz.data(), n};
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& range) {
     Candidates& candidates = scratch.candidates.local();
     auto& ranges = scratch.ranges.local();
@@ -168,18 +208,8 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sort
                             [&](std::uint32_t begin, std::uint32_t end) {
                               ranges.emplace_back(begin, end);
                             });
-      gatherCandidates(grid, scratch.vx, scratch.vy, scratch.vz, ranges, candidates);
-      for (std::size_t q = k; q < runEnd; ++q) {
-        const Sums s = sumOver(candidates, grid.sortedPosition(static_cast<std::uint32_t>(q)), r2,
-                               inverseR, h2, minD2);
-        // Take the particle's own contribution off (see sumOver).
-        const Vec3f own{scratch.vx[q], scratch.vy[q], scratch.vz[q]};
-        const float weight = s.flockWeight - 1;
-        out.flockVelocity[q] =
-            weight > 1e-3f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
-        out.repulsion[q] = {s.rx, s.ry, s.rz};
-        out.density[q] = std::max(s.density - 1, 0.0f);
-      }
+      sumCell(source, source.x, source.y, source.z, ranges, k, runEnd, sumParams, candidates,
+              out);
       k = runEnd;
     }
   });

@@ -47,8 +47,20 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
   float remaining = length(d);
   const float total = remaining;
   if (!(remaining > 0)) return 0;
-  Vec3f direction = d / remaining;
   for (Vec3f& v : carried) v = projectToFace(point.face, v);
+  {
+    // Most moves end in the face they start in (a step is a fraction of a face): that case
+    // is decided without branching on the three barycentric rates, whose signs a branch
+    // predictor cannot guess. The end point is the one the loop below would reach.
+    const Vec3f* g = &gradients_[3 * point.face];
+    const Vec3f end = point.barycentric + Vec3f{dot(g[0], d), dot(g[1], d), dot(g[2], d)};
+    if ((end.x >= 0) & (end.y >= 0) & (end.z >= 0)) {
+      point.barycentric = end;
+      renormalize(point.barycentric);
+      return total;
+    }
+  }
+  Vec3f direction = d / remaining;
 
   for (int crossing = 0; crossing <= kMaxCrossings; ++crossing) {
     const std::uint32_t f = point.face;
