@@ -13,7 +13,9 @@ file(GLOB preset_files CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/presets/*.json)
 kinvis_embed_files(kinvis_runtime OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/embedded_presets.cpp
                    HEADER runtime/embedded_presets.h LOOKUP embeddedPresetFile
                    NAMES embeddedPresetFiles FILES ${preset_files})
-# The neighbour pass is most of a simulation step; -O3 and no errno/trapping let GCC vectorise
-# its inner loop (packed square roots).
-set_source_files_properties(neighbor_sums.cpp PROPERTIES COMPILE_OPTIONS
-  "-O3;-fno-math-errno;-fno-trapping-math")
+# The simulation step runs over every particle: -O3 and no errno/trapping let GCC vectorise
+# the neighbour pass (packed square roots) and inline square roots elsewhere. None of these
+# changes a floating-point result.
+set_source_files_properties(neighbor_sums.cpp neighbor_grid.cpp mesh_particles.cpp
+  particle_rules.cpp surface_walk.cpp surface_mesh.cpp
+  PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math")

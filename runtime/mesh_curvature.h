@@ -22,6 +22,8 @@
 //    says how far to trust it.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -101,5 +103,40 @@ class FaceCurvatureTable {
   };
   std::vector<Face> faces_;
 };
+
+// Inline: it runs for every particle every step.
+inline FaceCurvatureTable::Sample FaceCurvatureTable::sample(std::uint32_t face, Vec3f b) const {
+  const Face& f = faces_[face];
+  Sample s;
+  float cos2 = 0, sin2 = 0, k1 = 0;
+  int heaviest = 0;
+  for (int c = 0; c < 3; ++c) {
+    const float w = b[c];
+    if (w > b[heaviest]) heaviest = c;
+    cos2 += w * f.cos2[c];
+    sin2 += w * f.sin2[c];
+    s.anisotropy += w * f.anisotropy[c];
+    k1 += w * f.k1[c];
+  }
+  s.absK1 = std::abs(k1);
+  float magnitude = std::sqrt(cos2 * cos2 + sin2 * sin2);
+  if (!(magnitude > 1e-6f)) {
+    // The corners cancel out: the nearest corner's direction, as sampleCurvature does.
+    cos2 = f.cos2[heaviest];
+    sin2 = f.sin2[heaviest];
+    magnitude = std::sqrt(cos2 * cos2 + sin2 * sin2);
+    if (!(magnitude > 0)) {
+      s.direction1 = f.u;
+      return s;
+    }
+  }
+  // Half the doubled angle, as in sampleCurvature.
+  const float c = cos2 / magnitude;
+  const float ca = std::sqrt(std::max(0.0f, 0.5f * (1 + c)));
+  const float sa = std::copysign(std::sqrt(std::max(0.0f, 0.5f * (1 - c))), sin2);
+  // u and v are orthonormal and ca² + sa² = 1: the blend is a unit vector already.
+  s.direction1 = f.u * ca + f.v * sa;
+  return s;
+}
 
 }  // namespace kinvis

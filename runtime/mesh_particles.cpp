@@ -260,29 +260,10 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   }
 
   const double gridDone = secondsSince(start);
-  // Neighbour sums: flock velocity, repulsion force, density, in one pass over neighbours
-  // (grid order), then scattered back to the particles' slots.
-  if (needNeighbors) {
-    grid_.gatherSorted(std::span<const Vec3f>(p.velocity), sortedVelocity_);
-    sortedFlock_.resize(n);
-    sortedRepulsion_.resize(n);
-    sortedDensity_.resize(n);
-    neighborSums_.compute(grid_, sortedVelocity_, {radius_, spacing_},
-                          {sortedFlock_, sortedRepulsion_, sortedDensity_});
-    const float maxForce = rules.repulsion.maxForce;
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
-      for (std::size_t k = range.begin(); k < range.end(); ++k) {
-        const std::uint32_t i = grid_.particleAt(static_cast<std::uint32_t>(k));
-        const Vec3f faceNormal = mesh_->faceNormals()[p.face[i]];
-        const Vec3f flock = sortedFlock_[k];
-        flockVelocity_[i] = flock - faceNormal * dot(faceNormal, flock);
-        const Vec3f force = sortedRepulsion_[k];
-        const float magnitude = length(force);
-        repulsion_[i] = magnitude > maxForce ? force * (maxForce / magnitude) : force;
-        p.density[i] = sortedDensity_[k] * densityNormalizer_;
-      }
-    });
-  }
+  // Neighbour sums: flock velocity, repulsion force, density, in one pass over neighbours.
+  if (needNeighbors)
+    neighborSums_.compute(grid_, p.velocity, {radius_, spacing_, densityNormalizer_},
+                          {flockVelocity_, repulsion_, p.density});
 
   const double neighborsDone = secondsSince(start);
   // Velocity rules, in the order: random, curvature (§3.2), flock and preferred direction
@@ -306,6 +287,8 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     if (rules.curvature.enabled && curvature_)
       applyCurvatureFollowing(velocity, slice(direction_, b, e), slice(confidence_, b, e),
                               curvatureWeight, speed_);
+    // Neighbours' velocities lie in their own tangent planes; renormalizeSpeed takes the
+    // normal component of the blend off, which is the same as projecting vf first.
     if (rules.flock.enabled) applyFlocking(velocity, slice(flockVelocity_, b, e), flockWeight);
     if (rules.preferred.enabled)
       applyPreferredDirection(velocity, faceNormal, rules.preferred.direction, preferredWeight,
@@ -316,13 +299,20 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   const double rulesDone = secondsSince(start);
   // Move along the surface, then the repulsion displacement P += c·F·h·dt (§3.4).
   const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
+  const float maxForce = rules.repulsion.maxForce;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       SurfacePoint point{p.face[i], p.barycentric[i]};
       Vec3f carried[1] = {p.velocity[i]};
       // One walk for both displacements: they lie in the same tangent plane.
       Vec3f displacement = p.velocity[i] * dt;
-      if (repulsionScale > 0) displacement = displacement + repulsion_[i] * repulsionScale;
+      if (repulsionScale > 0) {
+        const Vec3f force = repulsion_[i];
+        const float magnitude = length(force);  // clamped to maxForce (§3.4)
+        const float scale = magnitude > maxForce ? repulsionScale * (maxForce / magnitude)
+                                                 : repulsionScale;
+        displacement = displacement + force * scale;
+      }
       walker_.walk(point, displacement, carried);
       p.face[i] = point.face;
       p.barycentric[i] = point.barycentric;

@@ -104,11 +104,8 @@ class MeshParticleSystem {
   NeighborGrid grid_;
   NeighborSums neighborSums_;
   // Per-step scratch, one entry per particle.
-  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previousVelocity_, sortedVelocity_,
-      faceNormal_;
+  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previousVelocity_, faceNormal_;
   std::vector<float> confidence_, reportedDensity_;
-  std::vector<Vec3f> sortedFlock_, sortedRepulsion_;  // neighbour sums in grid order
-  std::vector<float> sortedDensity_;
   std::vector<std::uint32_t> reordered_;
   std::vector<Vec3f> permuteVectors_;  // reorderSlots scratch
   std::vector<float> permuteFloats_;

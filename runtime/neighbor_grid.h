@@ -42,6 +42,7 @@ class NeighborGrid {
   // neighbour pass in cache; slot order would make every query a cache miss.
   std::size_t size() const { return sorted_.size(); }
   std::uint32_t particleAt(std::uint32_t k) const { return sorted_[k]; }
+  std::span<const std::uint32_t> sortedSlots() const { return sorted_; }
   Vec3f sortedPosition(std::uint32_t k) const { return sortedPositions_[k]; }
   // The same positions as three coordinate arrays, for vectorised loops.
   std::span<const float> sortedX() const { return sortedX_; }
@@ -126,6 +127,8 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
   // Cells outside the box hold no particle. The three cells of a row have consecutive
   // numbers, so consecutive buckets: their entries form one range unless a far-away cell shares
   // one of the buckets (checked) or the row wraps around the table.
+  if (sortedCells_.empty()) return;
+  const auto lastEntry = static_cast<std::uint32_t>(sortedCells_.size() - 1);
   const std::int64_t x0 = std::max<std::int64_t>(c[0] - 1, 0);
   const std::int64_t x1 = std::min<std::int64_t>(c[0] + 1, cells_[0] - 1);
   for (std::int64_t z = c[2] - 1; z <= c[2] + 1; ++z) {
@@ -136,12 +139,19 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
       const std::uint64_t lo = cellNumber(rowStart), hi = cellNumber(rowEnd);
       const std::uint32_t bucketLo = bucketOf(lo), bucketHi = bucketOf(hi);
       if (bucketLo <= bucketHi) {
-        const std::uint32_t first = bucketStart_[bucketLo], last = bucketStart_[bucketHi + 1];
+        // Clean when each non-empty bucket's first and last entries (sorted by cell) are the
+        // row's cell of that bucket: decided without a loop whose length varies, and without
+        // branches, which cost more here than the loads.
         bool clean = true;
-        for (std::uint32_t k = first; k < last && clean; ++k)
-          clean = sortedCells_[k] >= lo && sortedCells_[k] <= hi;
+        for (std::uint32_t b = bucketLo; b <= bucketHi; ++b) {
+          const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
+          const std::uint64_t expected = lo + (b - bucketLo);
+          const std::uint32_t firstAt = std::min(begin, lastEntry), lastAt = end > 0 ? end - 1 : 0;
+          clean &= (begin == end) |
+                   ((sortedCells_[firstAt] == expected) & (sortedCells_[lastAt] == expected));
+        }
         if (clean) {
-          add(first, last);
+          add(bucketStart_[bucketLo], bucketStart_[bucketHi + 1]);
           continue;
         }
       }

@@ -41,7 +41,8 @@ struct Sums {
   float rx = 0, ry = 0, rz = 0, density = 0;
 };
 
-// The six arrays a candidate is read from, in grid order, `size` entries each.
+// The six arrays a candidate is read from, in grid order, `size` entries each, and the slot of
+// each grid-order entry, where its outputs go.
 struct CandidateSource {
   const float* x;
   const float* y;
@@ -49,6 +50,7 @@ struct CandidateSource {
   const float* vx;
   const float* vy;
   const float* vz;
+  const std::uint32_t* slot;
   std::size_t size;
 };
 
@@ -88,7 +90,7 @@ struct CandidateSource {
 // 1 to the density and the flock weight and its own velocity to the flock sum (and nothing to
 // the repulsion), which the caller takes off again, cheaper than testing every candidate.
 struct SumParams {
-  float r2, inverseR, h2, minD2;
+  float r2, inverseR, h2, minD2, densityScale;
 };
 
 [[gnu::always_inline]] inline Sums sumOver(const Candidates& c, Vec3f p, const SumParams& params) {
@@ -155,9 +157,10 @@ KINVIS_CLONE_FOR_AVX512 void sumCell(
     // Take the particle's own contribution off (see sumOver).
     const Vec3f own{source.vx[q], source.vy[q], source.vz[q]};
     const float weight = s.flockWeight - 1;
-    out.flockVelocity[q] = weight > 1e-3f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
-    out.repulsion[q] = {s.rx, s.ry, s.rz};
-    out.density[q] = std::max(s.density - 1, 0.0f);
+    const std::uint32_t i = source.slot[q];
+    out.flockVelocity[i] = weight > 1e-3f ? (Vec3f{s.fx, s.fy, s.fz} - own) / weight : Vec3f{};
+    out.repulsion[i] = {s.rx, s.ry, s.rz};
+    out.density[i] = std::max(s.density - 1, 0.0f) * params.densityScale;
   }
 }
 
@@ -172,10 +175,10 @@ struct NeighborSums::Scratch {
 NeighborSums::NeighborSums() : scratch_(std::make_unique<Scratch>()) {}
 NeighborSums::~NeighborSums() = default;
 
-void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sortedVelocity,
+void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> velocity,
                            const NeighborSumParams& params, const NeighborSumOutputs& out) {
   const std::size_t n = grid.size();
-  KINVIS_CHECK_EQ(sortedVelocity.size(), n);
+  KINVIS_CHECK_EQ(velocity.size(), n);
   KINVIS_CHECK(out.flockVelocity.size() == n && out.repulsion.size() == n &&
                out.density.size() == n);
   Scratch& scratch = *scratch_;
@@ -184,15 +187,18 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> sort
   scratch.vz.resize(n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
     for (std::size_t k = range.begin(); k < range.end(); ++k) {
-      scratch.vx[k] = sortedVelocity[k].x;
-      scratch.vy[k] = sortedVelocity[k].y;
-      scratch.vz[k] = sortedVelocity[k].z;
+      const Vec3f v = velocity[grid.particleAt(static_cast<std::uint32_t>(k))];
+      scratch.vx[k] = v.x;
+      scratch.vy[k] = v.y;
+      scratch.vz[k] = v.z;
     }
   });
   const float h2 = params.spacing * params.spacing;
-  const SumParams sumParams{params.radius * params.radius, 1.0f / params.radius, h2, 1e-6f * h2};
+  const SumParams sumParams{params.radius * params.radius, 1.0f / params.radius, h2, 1e-6f * h2,
+                            params.densityScale};
   const CandidateSource source{grid.sortedX().data(), grid.sortedY().data(), grid.sortedZ().data(),
-                               scratch.vx.data(),       scratch.vy.data(),   scratch.vz.data(), n};
+                               scratch.vx.data(),       scratch.vy.data(),   scratch.vz.data(),
+                               grid.sortedSlots().data(), n};
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& range) {
     Candidates& candidates = scratch.candidates.local();
     auto& ranges = scratch.ranges.local();

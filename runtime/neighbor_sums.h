@@ -16,15 +16,17 @@
 namespace kinvis {
 
 struct NeighborSumParams {
-  float radius = 1;   // R, world units: the grid's radius
-  float spacing = 1;  // h, world units: the mean particle spacing
+  float radius = 1;        // R, world units: the grid's radius
+  float spacing = 1;       // h, world units: the mean particle spacing
+  float densityScale = 1;  // multiplies the density sum (a normaliser)
 };
 
-// Outputs in the grid's order (index k of NeighborGrid::particleAt), one entry per particle:
+// Outputs in slot order (the order of the positions the grid was built from), one entry per
+// particle:
 //  * flockVelocity: Σ w v_j / Σ w with w = (1 - d/R)², zero when Σ w < 10⁻³ (alone, or
 //    neighbours only at the rim, where taking the particle's own term off loses precision);
 //  * repulsion: Σ (p - p_j)/d · (h/d)² over neighbours with d > 10⁻³h, not yet clamped (§3.4);
-//  * density: Σ (1 - d²/R²)² (§3.4), unnormalised.
+//  * density: densityScale · Σ (1 - d²/R²)² (§3.4).
 // The particle itself is excluded. The result does not depend on the thread count.
 struct NeighborSumOutputs {
   std::span<Vec3f> flockVelocity;
@@ -38,7 +40,8 @@ class NeighborSums {
  public:
   NeighborSums();
   ~NeighborSums();
-  void compute(const NeighborGrid& grid, std::span<const Vec3f> sortedVelocity,
+  // `velocity` in slot order, like the outputs.
+  void compute(const NeighborGrid& grid, std::span<const Vec3f> velocity,
                const NeighborSumParams& params, const NeighborSumOutputs& out);
 
  private:
