@@ -67,7 +67,6 @@ void stepBenchmark(benchmark::State& state) {
     const StepStatistics s = system.step(1.0f / 60);
     total.gridSeconds += s.gridSeconds;
     total.neighborSeconds += s.neighborSeconds;
-    total.ruleSeconds += s.ruleSeconds;
     total.moveSeconds += s.moveSeconds;
     total.lifetimeSeconds += s.lifetimeSeconds;
   }
@@ -75,7 +74,6 @@ void stepBenchmark(benchmark::State& state) {
   const double perStep = 1000.0 / static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
   state.counters["grid_ms"] = total.gridSeconds * perStep;
   state.counters["neighbors_ms"] = total.neighborSeconds * perStep;
-  state.counters["rules_ms"] = total.ruleSeconds * perStep;
   state.counters["move_ms"] = total.moveSeconds * perStep;
   state.counters["lifetimes_ms"] = total.lifetimeSeconds * perStep;
   if (!particlesValid(system, ball().mesh)) state.SkipWithError("a particle left its face");

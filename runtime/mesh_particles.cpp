@@ -6,6 +6,7 @@
 #include <numbers>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
@@ -42,6 +43,15 @@ std::span<const T> slice(const std::vector<T>& v, std::size_t begin, std::size_t
 
 }  // namespace
 
+struct MeshParticleSystem::ChunkScratch {
+  struct Buffers {
+    std::vector<Vec3f> previousVelocity, faceNormal;
+  };
+  tbb::enumerable_thread_specific<Buffers> perThread;
+};
+
+MeshParticleSystem::~MeshParticleSystem() = default;
+
 void MeshParticles::resize(std::size_t n) {
   face.resize(n);
   barycentric.resize(n);
@@ -59,7 +69,12 @@ void MeshParticles::resize(std::size_t n) {
 MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurvature* curvature,
                                        const RuleSet& rules, std::size_t count,
                                        std::uint64_t seed)
-    : mesh_(&mesh), curvature_(curvature), walker_(mesh), rules_(rules), seed_(seed) {
+    : mesh_(&mesh),
+      curvature_(curvature),
+      walker_(mesh),
+      rules_(rules),
+      seed_(seed),
+      chunkScratch_(std::make_unique<ChunkScratch>()) {
   KINVIS_CHECK(count > 0);
   KINVIS_CHECK(count < (std::size_t{1} << 32));
   faceAreaPrefix_.resize(mesh.faceCount());
@@ -84,8 +99,6 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   direction_.resize(count);
   flockVelocity_.resize(count);
   repulsion_.resize(count);
-  previousVelocity_.resize(count);
-  faceNormal_.resize(count);
   confidence_.resize(count);
   reportedDensity_.resize(count);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kGrain), [&](const auto& range) {
@@ -267,19 +280,24 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
 
   const double neighborsDone = secondsSince(start);
   // Velocity rules, in the order: random, curvature (§3.2), flock and preferred direction
-  // (§3.3), then the speed renormalisation of §3.1.
+  // (§3.3), then the speed renormalisation of §3.1; then the move along the surface with the
+  // repulsion displacement P += c·F·h·dt (§3.4). One pass, so that a chunk's particles come
+  // from memory once, with the rules' scratch in a per-thread buffer that stays in cache.
   const float wanderAngle = rules.random.wander * std::sqrt(dt);
   const float curvatureWeight = stepWeight(rules.curvature.s, dt);
   const float flockWeight = stepWeight(rules.flock.k, dt);
   const float preferredWeight = stepWeight(rules.preferred.k, dt);
+  const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
+  const float maxForce = rules.repulsion.maxForce;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
     const std::size_t b = range.begin(), e = range.end();
-    std::copy(p.velocity.begin() + static_cast<std::ptrdiff_t>(b),
-              p.velocity.begin() + static_cast<std::ptrdiff_t>(e),
-              previousVelocity_.begin() + static_cast<std::ptrdiff_t>(b));
+    ChunkScratch::Buffers& scratch = chunkScratch_->perThread.local();
+    scratch.previousVelocity.assign(p.velocity.begin() + static_cast<std::ptrdiff_t>(b),
+                                    p.velocity.begin() + static_cast<std::ptrdiff_t>(e));
     // Rules project with the face normal, the plane the velocity lives in.
-    const auto faceNormal = slice(faceNormal_, b, e);
-    for (std::size_t i = b; i < e; ++i) faceNormal_[i] = mesh_->faceNormals()[p.face[i]];
+    scratch.faceNormal.resize(e - b);
+    for (std::size_t i = b; i < e; ++i) scratch.faceNormal[i - b] = mesh_->faceNormals()[p.face[i]];
+    const std::span<const Vec3f> faceNormal(scratch.faceNormal);
     auto velocity = slice(p.velocity, b, e);
     if (rules.random.enabled)
       applyRandomMotion(velocity, faceNormal, slice(p.id, b, e), wanderAngle,
@@ -293,15 +311,9 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     if (rules.preferred.enabled)
       applyPreferredDirection(velocity, faceNormal, rules.preferred.direction, preferredWeight,
                               speed_);
-    renormalizeSpeed(velocity, slice(previousVelocity_, b, e), faceNormal, speed_);
-  });
+    renormalizeSpeed(velocity, scratch.previousVelocity, faceNormal, speed_);
 
-  const double rulesDone = secondsSince(start);
-  // Move along the surface, then the repulsion displacement P += c·F·h·dt (§3.4).
-  const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
-  const float maxForce = rules.repulsion.maxForce;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+    for (std::size_t i = b; i < e; ++i) {
       SurfacePoint point{p.face[i], p.barycentric[i]};
       Vec3f carried[1] = {p.velocity[i]};
       // One walk for both displacements: they lie in the same tangent plane.
@@ -323,15 +335,14 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
       p.velocity[i] = len > 0 ? v * (speed_ / len) : p.velocity[i];
       p.age[i] += dt;
     }
-    sampleFields(range.begin(), range.end());
+    sampleFields(b, e);
   });
 
   StepStatistics stats;
   const double moveDone = secondsSince(start);
   stats.gridSeconds = gridDone;
   stats.neighborSeconds = neighborsDone - gridDone;
-  stats.ruleSeconds = rulesDone - neighborsDone;
-  stats.moveSeconds = moveDone - rulesDone;
+  stats.moveSeconds = moveDone - neighborsDone;
   if (!rules.density.enabled) {
     // Particles already fading out finish dying and are reborn even after the rule is turned
     // off, so none is left invisible.

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -43,9 +44,9 @@ struct StepStatistics {
   std::size_t deathsStarted = 0;  // particles that began fading out this step
   std::size_t births = 0;         // slots reborn this step
   // Wall time of the step's phases, for benchmarks: the neighbour grid (and reordering), the
-  // neighbour sums, the velocity rules, the move along the surface, the density lifetimes.
-  double gridSeconds = 0, neighborSeconds = 0, ruleSeconds = 0, moveSeconds = 0,
-         lifetimeSeconds = 0;
+  // neighbour sums, the velocity rules with the move along the surface (one pass), the
+  // density lifetimes.
+  double gridSeconds = 0, neighborSeconds = 0, moveSeconds = 0, lifetimeSeconds = 0;
 };
 
 // The context of a step that is not part of the rules: where the viewer is, for the front-
@@ -60,6 +61,7 @@ class MeshParticleSystem {
   // outlive the system.
   MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurvature* curvature,
                      const RuleSet& rules, std::size_t count, std::uint64_t seed);
+  ~MeshParticleSystem();
 
   void setRules(const RuleSet& rules) { rules_ = rules; }
   const RuleSet& rules() const { return rules_; }
@@ -104,12 +106,15 @@ class MeshParticleSystem {
   NeighborGrid grid_;
   NeighborSums neighborSums_;
   // Per-step scratch, one entry per particle.
-  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previousVelocity_, faceNormal_;
+  std::vector<Vec3f> direction_, flockVelocity_, repulsion_;
   std::vector<float> confidence_, reportedDensity_;
   std::vector<std::uint32_t> reordered_;
   std::vector<Vec3f> permuteVectors_;  // reorderSlots scratch
   std::vector<float> permuteFloats_;
   std::vector<std::uint32_t> permuteIntegers_;
+  // Per-thread scratch of the rules and move pass, one chunk of particles long.
+  struct ChunkScratch;
+  std::unique_ptr<ChunkScratch> chunkScratch_;
 };
 
 }  // namespace kinvis
