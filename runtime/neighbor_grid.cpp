@@ -44,6 +44,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
     cells_[a] = std::clamp<std::int64_t>(
         static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) * inverseCell_)) + 1, 1,
         std::int64_t{1} << 21);
+  for (int a = 0; a < 3; ++a) bricks_[a] = (cells_[a] + kBrickMask) >> kBrickBits;
   // About two buckets per particle keeps collisions rare; a power of two makes it a mask.
   const std::uint64_t buckets = std::bit_ceil(std::max<std::uint64_t>(64, 2 * positions.size()));
   bucketMask_ = buckets - 1;

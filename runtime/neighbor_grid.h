@@ -1,10 +1,14 @@
 // Fixed-radius neighbour queries for particles, rebuilt every step: a uniform grid with cells
-// one query radius wide over the particles' bounding box, filled by a counting sort. A cell's
-// number is its linear index in the box (x fastest) and its bucket that number modulo a table
-// of about two buckets per particle, so memory stays proportional to the particle count however
-// small the radius is against the data's extent, while cells near each other in space stay
-// near each other in memory (rows of x are consecutive buckets). A query visits the 27 cells
-// around a point, so its cost is set by the local density, never by N (no O(N²)).
+// one query radius wide over the particles' bounding box, filled by a counting sort. Cells are
+// numbered brick by brick (bricks of 16³ cells, x fastest inside a brick and between bricks),
+// and a cell's bucket is its number modulo a table of about two buckets per particle, so
+// memory stays proportional to the particle count however small the radius is against the
+// data's extent. The numbering keeps cells near each other in space near each other in
+// memory: the three cells of a row in x are consecutive buckets (two runs where the row
+// crosses into the next brick), and the rows one step away in y and z are 16 and 256 cells
+// away, not a whole plane of the box, so a pass over the cells in order keeps its neighbours'
+// data in cache at millions of particles. A query visits the 27 cells around a point, so its
+// cost is set by the local density, never by N (no O(N²)).
 #pragma once
 
 #include <algorithm>
@@ -82,8 +86,16 @@ class NeighborGrid {
           static_cast<std::int64_t>(std::floor((p[a] - origin_[a]) * inverseCell_)), 0,
           cells_[a] - 1);
   }
+  static constexpr int kBrickBits = 4;  // bricks of 16³ cells
+  static constexpr std::int64_t kBrickMask = (std::int64_t{1} << kBrickBits) - 1;
   std::uint64_t cellNumber(const std::int64_t c[3]) const {
-    return static_cast<std::uint64_t>(c[0] + cells_[0] * (c[1] + cells_[1] * c[2]));
+    const std::int64_t brick =
+        (c[0] >> kBrickBits) +
+        bricks_[0] * ((c[1] >> kBrickBits) + bricks_[1] * (c[2] >> kBrickBits));
+    const std::int64_t inside = (c[0] & kBrickMask) +
+                                ((c[1] & kBrickMask) << kBrickBits) +
+                                ((c[2] & kBrickMask) << (2 * kBrickBits));
+    return static_cast<std::uint64_t>((brick << (3 * kBrickBits)) + inside);
   }
   // Entries of `cell` within its bucket, as [first, last); empty when the cell has none.
   void cellRange(std::uint64_t cell, std::uint32_t& first, std::uint32_t& last) const {
@@ -98,6 +110,7 @@ class NeighborGrid {
   float radius_ = 1, inverseCell_ = 1;
   Vec3f origin_;
   std::int64_t cells_[3] = {1, 1, 1};
+  std::int64_t bricks_[3] = {1, 1, 1};  // cells_ / 16, rounded up
   std::uint64_t bucketMask_ = 0;
   std::vector<std::uint32_t> bucketStart_;  // one more entry than there are buckets
   std::vector<std::uint32_t> sorted_;       // particle indices grouped by bucket, then cell
@@ -124,41 +137,64 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
     pendingBegin = first;
     pendingEnd = last;
   };
-  // Cells outside the box hold no particle. The three cells of a row have consecutive
-  // numbers, so consecutive buckets: their entries form one range unless a far-away cell shares
-  // one of the buckets (checked) or the row wraps around the table.
+  // Cells outside the box hold no particle. The cells of a row inside one brick have
+  // consecutive numbers, so consecutive buckets: their entries form one range unless a far-away
+  // cell shares one of the buckets (checked) or the row wraps around the table.
   if (sortedCells_.empty()) return;
   const auto lastEntry = static_cast<std::uint32_t>(sortedCells_.size() - 1);
+  auto addCells = [&](std::uint64_t lo, std::uint64_t hi) {
+    const std::uint32_t bucketLo = bucketOf(lo), bucketHi = bucketOf(hi);
+    if (bucketLo <= bucketHi) {
+      // Clean when each non-empty bucket's first and last entries (sorted by cell) are the
+      // row's cell of that bucket: decided without a loop whose length varies, and without
+      // branches, which cost more here than the loads.
+      bool clean = true;
+      for (std::uint32_t b = bucketLo; b <= bucketHi; ++b) {
+        const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
+        const std::uint64_t expected = lo + (b - bucketLo);
+        const std::uint32_t firstAt = std::min(begin, lastEntry), lastAt = end > 0 ? end - 1 : 0;
+        clean &= (begin == end) |
+                 ((sortedCells_[firstAt] == expected) & (sortedCells_[lastAt] == expected));
+      }
+      if (clean) {
+        add(bucketStart_[bucketLo], bucketStart_[bucketHi + 1]);
+        return;
+      }
+    }
+    for (std::uint64_t cell = lo; cell <= hi; ++cell) {
+      std::uint32_t first, last;
+      cellRange(cell, first, last);
+      add(first, last);
+    }
+  };
+  bool insideBrick = true;
+  for (int a = 0; a < 3; ++a) {
+    const std::int64_t local = c[a] & kBrickMask;
+    insideBrick &= (local >= 1) & (local <= kBrickMask - 1);
+  }
+  if (insideBrick) {
+    // The whole neighbourhood lies in the point's brick (the usual case): its rows are fixed
+    // offsets from the cell's number. Cells of the brick beyond the box's end are empty.
+    const std::uint64_t centre = cellNumber(c);
+    constexpr std::uint64_t kRow = std::uint64_t{1} << kBrickBits, kPlane = kRow * kRow;
+    for (std::uint64_t plane = centre - kPlane; plane <= centre + kPlane; plane += kPlane)
+      for (std::uint64_t row = plane - kRow; row <= plane + kRow; row += kRow)
+        addCells(row - 1, row + 1);
+    if (pendingEnd > pendingBegin) visit(pendingBegin, pendingEnd);
+    return;
+  }
   const std::int64_t x0 = std::max<std::int64_t>(c[0] - 1, 0);
   const std::int64_t x1 = std::min<std::int64_t>(c[0] + 1, cells_[0] - 1);
   for (std::int64_t z = c[2] - 1; z <= c[2] + 1; ++z) {
     if (z < 0 || z >= cells_[2]) continue;
     for (std::int64_t y = c[1] - 1; y <= c[1] + 1; ++y) {
       if (y < 0 || y >= cells_[1]) continue;
-      const std::int64_t rowStart[3] = {x0, y, z}, rowEnd[3] = {x1, y, z};
-      const std::uint64_t lo = cellNumber(rowStart), hi = cellNumber(rowEnd);
-      const std::uint32_t bucketLo = bucketOf(lo), bucketHi = bucketOf(hi);
-      if (bucketLo <= bucketHi) {
-        // Clean when each non-empty bucket's first and last entries (sorted by cell) are the
-        // row's cell of that bucket: decided without a loop whose length varies, and without
-        // branches, which cost more here than the loads.
-        bool clean = true;
-        for (std::uint32_t b = bucketLo; b <= bucketHi; ++b) {
-          const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
-          const std::uint64_t expected = lo + (b - bucketLo);
-          const std::uint32_t firstAt = std::min(begin, lastEntry), lastAt = end > 0 ? end - 1 : 0;
-          clean &= (begin == end) |
-                   ((sortedCells_[firstAt] == expected) & (sortedCells_[lastAt] == expected));
-        }
-        if (clean) {
-          add(bucketStart_[bucketLo], bucketStart_[bucketHi + 1]);
-          continue;
-        }
-      }
-      for (std::uint64_t cell = lo; cell <= hi; ++cell) {
-        std::uint32_t first, last;
-        cellRange(cell, first, last);
-        add(first, last);
+      // The row's cells, split where it crosses from one brick into the next.
+      for (std::int64_t xa = x0; xa <= x1;) {
+        const std::int64_t xb = std::min(x1, xa | kBrickMask);
+        const std::int64_t segmentStart[3] = {xa, y, z}, segmentEnd[3] = {xb, y, z};
+        addCells(cellNumber(segmentStart), cellNumber(segmentEnd));
+        xa = xb + 1;
       }
     }
   }
