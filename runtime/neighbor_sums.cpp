@@ -89,6 +89,15 @@ struct CandidateSource {
 // through selects. The particle itself is among the candidates: at distance 0 it adds exactly
 // 1 to the density and the flock weight and its own velocity to the flock sum (and nothing to
 // the repulsion), which the caller takes off again, cheaper than testing every candidate.
+// a[0] = the sum of a[0..16) added halves onto halves.
+[[gnu::always_inline]] inline void addHalves(float* a) {
+  static_assert(kLanes == 16);
+  for (std::size_t l = 0; l < 8; ++l) a[l] += a[l + 8];
+  for (std::size_t l = 0; l < 4; ++l) a[l] += a[l + 4];
+  for (std::size_t l = 0; l < 2; ++l) a[l] += a[l + 2];
+  a[0] += a[1];
+}
+
 struct SumParams {
   float r2, inverseR, h2, minD2, densityScale;
 };
@@ -127,19 +136,9 @@ struct SumParams {
       rz[l] += push * dz;
     }
   }
-  // The lanes are added pairwise, halves onto halves: a fixed order that vectorises.
-  for (std::size_t width = kLanes / 2; width > 0; width /= 2) {
-    for (std::size_t l = 0; l < width; ++l) {
-      density[l] += density[l + width];
-      fx[l] += fx[l + width];
-      fy[l] += fy[l + width];
-      fz[l] += fz[l + width];
-      weight[l] += weight[l + width];
-      rx[l] += rx[l + width];
-      ry[l] += ry[l + width];
-      rz[l] += rz[l + width];
-    }
-  }
+  // The lanes are added pairwise, halves onto halves: a fixed order, and loops of fixed
+  // length that the compiler turns into a few vector adds.
+  for (float* a : {density, fx, fy, fz, weight, rx, ry, rz}) addHalves(a);
   return {fx[0], fy[0], fz[0], weight[0], rx[0], ry[0], rz[0], density[0]};
 }
 
