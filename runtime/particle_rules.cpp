@@ -5,6 +5,7 @@
 
 #include "base/check.h"
 #include "base/random.h"
+#include "base/target_clones.h"
 
 namespace kinvis {
 
@@ -14,7 +15,7 @@ float stepWeight(float weightPerReferenceStep, float dt) {
   return 1 - std::pow(1 - w, dt / kReferenceStep);
 }
 
-void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
+KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
                        std::span<const std::uint32_t> ids, float angle, std::uint64_t seed,
                        std::uint64_t step) {
   KINVIS_DCHECK(velocity.size() == normal.size() && velocity.size() == ids.size());
@@ -40,7 +41,7 @@ void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
   }
 }
 
-void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
+KINVIS_CLONE_FOR_AVX512 void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
                              std::span<const float> confidence, float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == direction.size() && velocity.size() == confidence.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
@@ -53,7 +54,7 @@ void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> d
   }
 }
 
-void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity,
+KINVIS_CLONE_FOR_AVX512 void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity,
                    float weight) {
   KINVIS_DCHECK(velocity.size() == flockVelocity.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
@@ -64,7 +65,7 @@ void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVeloci
   }
 }
 
-void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
+KINVIS_CLONE_FOR_AVX512 void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
                              Vec3f direction, float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == normal.size());
   const Vec3f d = normalize(direction);
@@ -77,7 +78,7 @@ void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> n
   }
 }
 
-void renormalizeSpeed(std::span<Vec3f> velocity, std::span<const Vec3f> previous,
+KINVIS_CLONE_FOR_AVX512 void renormalizeSpeed(std::span<Vec3f> velocity, std::span<const Vec3f> previous,
                       std::span<const Vec3f> normal, float speed) {
   KINVIS_DCHECK(velocity.size() == previous.size() && velocity.size() == normal.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
