@@ -33,6 +33,8 @@ const Ball& ball() {
   return instance;
 }
 
+constexpr int kWarmUpSteps = 60;
+
 enum RuleChoice { kRandom, kCurvature, kFlock, kRepulsion, kDensity, kAll };
 const char* const kRuleNames[] = {"random", "curvature", "flock", "repulsion", "density", "all"};
 
@@ -61,7 +63,10 @@ void stepBenchmark(benchmark::State& state) {
   const int choice = static_cast<int>(state.range(1));
   state.SetLabel(kRuleNames[choice]);
   MeshParticleSystem system(ball().mesh, &ball().curvature, rulesFor(choice), count, 1);
-  for (int warm = 0; warm < 5; ++warm) system.step(1.0f / 60);
+  // Timed in the steady state, not on the uniform start: one second of simulated time (the
+  // warm-up `kinvis render` uses) lets the rules clump and spread the particles, which changes
+  // neighbour counts and lifetimes.
+  for (int warm = 0; warm < kWarmUpSteps; ++warm) system.step(1.0f / 60);
   StepStatistics total;
   for (auto _ : state) {
     const StepStatistics s = system.step(1.0f / 60);

@@ -268,7 +268,8 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     // and then keeps every pass over them cache-friendly (neighbours, faces, fields).
     if (stepCount_ % kReorderInterval == 1) {
       reorderSlots();
-      grid_.build(p.position, radius_);
+      // Slot k now holds grid entry k: the grid stays valid with itself as the order.
+      grid_.renumberInGridOrder();
     }
   }
 

@@ -132,4 +132,12 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   });
 }
 
+void NeighborGrid::renumberInGridOrder() {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, sorted_.size(), 16384),
+                    [&](const auto& range) {
+    for (std::size_t k = range.begin(); k < range.end(); ++k)
+      sorted_[k] = static_cast<std::uint32_t>(k);
+  });
+}
+
 }  // namespace kinvis

@@ -31,6 +31,10 @@ class NeighborGrid {
 
   float radius() const { return radius_; }
 
+  // After the caller has moved its particles into grid order (slot k now holds what
+  // particleAt(k) was), the same grid with particleAt(k) = k, without rebuilding it.
+  void renumberInGridOrder();
+
   // Calls visit(j, offset, distanceSquared) for every indexed particle j within radius() of
   // `point` (offset = point - positions[j]), the query particle itself included when it is
   // one of them. Read-only, so many threads may query at once.

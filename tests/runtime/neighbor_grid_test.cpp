@@ -2,9 +2,12 @@
 #include "runtime/neighbor_grid.h"
 
 #include <algorithm>
+#include <cmath>
+#include <numbers>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include "base/random.h"
 #include "tests/support/test_support.h"
@@ -21,6 +24,29 @@ struct GridCase {
 
 class NeighborGridTest : public ::testing::TestWithParam<GridCase> {};
 
+// Queries at the first `queries` points (and at points just outside the box) find exactly
+// the points a brute-force search finds.
+void expectMatchesBruteForce(const NeighborGrid& grid, const std::vector<Vec3f>& points,
+                             float radius, std::size_t queries) {
+  std::vector<Vec3f> at(points.begin(),
+                        points.begin() + static_cast<std::ptrdiff_t>(std::min(queries, points.size())));
+  for (std::size_t q = 0; q < std::min<std::size_t>(at.size(), 20); ++q)
+    at.push_back(points[q] * 1.02f + Vec3f{radius, -radius, 0.5f * radius});
+  for (std::size_t q = 0; q < at.size(); ++q) {
+    std::vector<std::uint32_t> found, expected;
+    grid.forEachNeighbor(at[q], [&](std::uint32_t j, Vec3f offset, float d2) {
+      found.push_back(j);
+      EXPECT_FLOAT_EQ(d2, dot(offset, offset));
+    });
+    for (std::uint32_t j = 0; j < points.size(); ++j) {
+      const Vec3f d = at[q] - points[j];
+      if (dot(d, d) <= radius * radius) expected.push_back(j);
+    }
+    std::sort(found.begin(), found.end());
+    ASSERT_EQ(found, expected) << "query " << q;
+  }
+}
+
 TEST_P(NeighborGridTest, MatchesBruteForce) {
   const GridCase c = GetParam();
   CounterRandom random(11, c.count, 0);
@@ -30,19 +56,64 @@ TEST_P(NeighborGridTest, MatchesBruteForce) {
          random.uniform(-c.extent, c.extent)};
   NeighborGrid grid;
   grid.build(points, c.radius);
-  for (std::size_t q = 0; q < std::min<std::size_t>(c.count, 300); ++q) {
-    std::vector<std::uint32_t> found, expected;
-    grid.forEachNeighbor(points[q], [&](std::uint32_t j, Vec3f offset, float d2) {
-      found.push_back(j);
-      EXPECT_FLOAT_EQ(d2, dot(offset, offset));
-    });
-    for (std::uint32_t j = 0; j < c.count; ++j) {
-      const Vec3f d = points[q] - points[j];
-      if (dot(d, d) <= c.radius * c.radius) expected.push_back(j);
-    }
-    std::sort(found.begin(), found.end());
-    ASSERT_EQ(found, expected) << "query " << q;
+  expectMatchesBruteForce(grid, points, c.radius, 300);
+}
+
+// Points on a sphere, as particles on a surface: about 150 cells along each axis, so the
+// neighbourhoods cross the grid's 16³-cell bricks on every axis and the bucket table (two
+// buckets per point) wraps several times, putting far-away cells into shared buckets.
+std::vector<Vec3f> pointsOnSphere(std::size_t count, std::uint64_t seed) {
+  CounterRandom random(seed, count, 0);
+  std::vector<Vec3f> points(count);
+  for (Vec3f& p : points) {
+    const float z = random.uniform(-1, 1), angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
+    const float r = std::sqrt(std::max(0.0f, 1 - z * z));
+    p = {r * std::cos(angle), r * std::sin(angle), z};
   }
+  return points;
+}
+
+TEST(NeighborGrid, MatchesBruteForceOnASurfaceAcrossBricksAndSharedBuckets) {
+  const std::vector<Vec3f> points = pointsOnSphere(60000, 3);
+  const float radius = 0.0135f;
+  NeighborGrid grid;
+  grid.build(points, radius);
+  expectMatchesBruteForce(grid, points, radius, 400);
+}
+
+TEST(NeighborGrid, OrderIsTheSameOnAnyThreadCountAndCellsHoldAscendingSlots) {
+  const std::vector<Vec3f> points = pointsOnSphere(50000, 5);
+  const float radius = 0.02f;
+  auto orderOn = [&](int threads) {
+    NeighborGrid grid;
+    tbb::task_arena(threads).execute([&] { grid.build(points, radius); });
+    std::vector<std::uint32_t> order(grid.size());
+    for (std::uint32_t k = 0; k < order.size(); ++k) order[k] = grid.particleAt(k);
+    for (std::uint32_t k = 1; k < order.size(); ++k) {
+      if (grid.sortedCell(k) == grid.sortedCell(k - 1)) {
+        EXPECT_LT(order[k - 1], order[k]) << "entry " << k;
+      }
+    }
+    return order;
+  };
+  const std::vector<std::uint32_t> one = orderOn(1);
+  EXPECT_EQ(orderOn(2), one);
+  EXPECT_EQ(orderOn(5), one);
+  std::vector<std::uint32_t> sorted = one;
+  std::sort(sorted.begin(), sorted.end());
+  for (std::uint32_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i);  // a permutation
+}
+
+TEST(NeighborGrid, RenumberingAfterMovingPointsIntoGridOrderKeepsQueriesExact) {
+  const std::vector<Vec3f> points = pointsOnSphere(30000, 7);
+  const float radius = 0.025f;
+  NeighborGrid grid;
+  grid.build(points, radius);
+  std::vector<Vec3f> moved(points.size());
+  for (std::uint32_t k = 0; k < moved.size(); ++k) moved[k] = points[grid.particleAt(k)];
+  grid.renumberInGridOrder();
+  for (std::uint32_t k = 0; k < moved.size(); ++k) ASSERT_EQ(grid.particleAt(k), k);
+  expectMatchesBruteForce(grid, moved, radius, 300);
 }
 
 const GridCase kGridCases[] = {
@@ -50,6 +121,10 @@ const GridCase kGridCases[] = {
     {"Dense", 4000, 1, 0.15f},
     {"NegativeAndTinyRadius", 3000, 0.01f, 0.0004f},
     {"RadiusLargerThanData", 200, 1, 5},
+    // 11³ cells in a table of 256 buckets: cells one apart in z share buckets, so a row's
+    // buckets also hold entries of the rows above and below it, which must not be counted
+    // twice.
+    {"NeighbourCellsShareBuckets", 100, 1, 0.18f},
 };
 INSTANTIATE_TEST_SUITE_P(Cases, NeighborGridTest, ::testing::ValuesIn(kGridCases),
                          testing::NameOfCase());
