@@ -4,6 +4,9 @@
 #include <bit>
 #include <utility>
 
+#include <tbb/blocked_range.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 #include <tbb/task_arena.h>
 
@@ -50,12 +53,14 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   bucketMask_ = buckets - 1;
   bucketStart_.resize(buckets + 1);
   cellOfParticle_.resize(positions.size());
+  bucketOfParticle_.resize(positions.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, positions.size(), 8192),
                     [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       std::int64_t c[3];
       cellCoordinates(positions[i], c);
       cellOfParticle_[i] = cellNumber(c);
+      bucketOfParticle_[i] = bucketOf(cellOfParticle_[i]);
     }
   });
   sorted_.resize(positions.size());
@@ -64,10 +69,14 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   cursor_.resize(buckets);
   // A counting sort in parallel that gives exactly the sequential one's order: each part owns
   // a range of buckets, scans every particle (in slot order) and counts and places only those
-  // of its own buckets. Scanning the cell numbers is cheap next to placing particles, and no
-  // two parts write the same entry.
-  const std::size_t parts = std::clamp<std::size_t>(
-      static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()), 1, 64);
+  // of its own buckets. Scanning the buckets is cheap next to placing particles, and no two
+  // parts write the same entry. One part per thread that may run, and none for fewer than
+  // 64k particles: each part costs a scan of them all.
+  const auto threads = std::min<std::size_t>(
+      static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()),
+      tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+  const std::size_t parts =
+      std::clamp<std::size_t>(std::min(threads, positions.size() >> 16), 1, 64);
   const std::uint64_t partBuckets = (buckets + parts - 1) / parts;
   auto bucketsOfPart = [&](std::size_t part) {
     const std::uint64_t begin = std::min<std::uint64_t>(part * partBuckets, buckets);
@@ -79,7 +88,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
     std::fill(cursor_.begin() + static_cast<std::ptrdiff_t>(begin),
               cursor_.begin() + static_cast<std::ptrdiff_t>(end), 0u);
     for (std::size_t i = 0; i < positions.size(); ++i) {
-      const std::uint32_t bucket = bucketOf(cellOfParticle_[i]);
+      const std::uint32_t bucket = bucketOfParticle_[i];
       if (bucket >= begin && bucket < end) ++cursor_[bucket];
     }
     std::uint32_t running = 0;
@@ -94,7 +103,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
       bucketStart_[b] = cursor_[b];
     }
     for (std::size_t i = 0; i < positions.size(); ++i) {
-      const std::uint32_t bucket = bucketOf(cellOfParticle_[i]);
+      const std::uint32_t bucket = bucketOfParticle_[i];
       if (bucket < begin || bucket >= end) continue;
       const std::uint32_t k = cursor_[bucket]++;
       sorted_[k] = static_cast<std::uint32_t>(i);

@@ -17,9 +17,8 @@
 #include <span>
 #include <vector>
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
+#include "base/check.h"
 #include "base/vec.h"
 
 namespace kinvis {
@@ -46,8 +45,8 @@ class NeighborGrid {
   }
 
   // The particles in grid order: the same cell's particles are adjacent. Looping over queries
-  // in this order, and reading per-particle data copied into it (gatherSorted), keeps a
-  // neighbour pass in cache; slot order would make every query a cache miss.
+  // in this order, and reading per-particle data copied into it, keeps a neighbour pass in
+  // cache; slot order would make every query a cache miss.
   std::size_t size() const { return sorted_.size(); }
   std::uint32_t particleAt(std::uint32_t k) const { return sorted_[k]; }
   std::span<const std::uint32_t> sortedSlots() const { return sorted_; }
@@ -56,15 +55,6 @@ class NeighborGrid {
   std::span<const float> sortedX() const { return sortedX_; }
   std::span<const float> sortedY() const { return sortedY_; }
   std::span<const float> sortedZ() const { return sortedZ_; }
-  template <typename T>
-  void gatherSorted(std::span<const T> values, std::vector<T>& sortedValues) const {
-    sortedValues.resize(sorted_.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, sorted_.size(), 8192),
-                      [&](const auto& range) {
-      for (std::size_t k = range.begin(); k < range.end(); ++k)
-        sortedValues[k] = values[sorted_[k]];
-    });
-  }
   // The cell number of grid-order entry k; entries of one cell are adjacent.
   std::uint64_t sortedCell(std::uint32_t k) const { return sortedCells_[k]; }
 
@@ -91,6 +81,9 @@ class NeighborGrid {
           cells_[a] - 1);
   }
   static constexpr int kBrickBits = 4;  // bricks of 16³ cells
+  // At most 2^21 cells along an axis (build clamps), so 2^(21 - kBrickBits) bricks: a cell
+  // number is below 2^(3·21) = 2^63 whatever the brick size.
+  static_assert(kBrickBits >= 1 && kBrickBits <= 21);
   static constexpr std::int64_t kBrickMask = (std::int64_t{1} << kBrickBits) - 1;
   std::uint64_t cellNumber(const std::int64_t c[3]) const {
     const std::int64_t brick =
@@ -122,6 +115,7 @@ class NeighborGrid {
   std::vector<float> sortedX_, sortedY_, sortedZ_;
   std::vector<std::uint64_t> sortedCells_;  // and their cell numbers: a bucket holds many cells
   std::vector<std::uint64_t> cellOfParticle_;  // build scratch, kept to avoid reallocating
+  std::vector<std::uint32_t> bucketOfParticle_;
   std::vector<std::uint32_t> cursor_;
 };
 
@@ -143,27 +137,27 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
   };
   // Cells outside the box hold no particle. The cells of a row inside one brick have
   // consecutive numbers, so consecutive buckets: their entries form one range unless a far-away
-  // cell shares one of the buckets (checked) or the row wraps around the table.
+  // cell shares one of the buckets (checked). Such a row never wraps around the table: its
+  // numbers lie in one aligned block of 16 and the table's size is a multiple of 16.
   if (sortedCells_.empty()) return;
   const auto lastEntry = static_cast<std::uint32_t>(sortedCells_.size() - 1);
   auto addCells = [&](std::uint64_t lo, std::uint64_t hi) {
     const std::uint32_t bucketLo = bucketOf(lo), bucketHi = bucketOf(hi);
-    if (bucketLo <= bucketHi) {
-      // Clean when each non-empty bucket's first and last entries (sorted by cell) are the
-      // row's cell of that bucket: decided without a loop whose length varies, and without
-      // branches, which cost more here than the loads.
-      bool clean = true;
-      for (std::uint32_t b = bucketLo; b <= bucketHi; ++b) {
-        const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
-        const std::uint64_t expected = lo + (b - bucketLo);
-        const std::uint32_t firstAt = std::min(begin, lastEntry), lastAt = end > 0 ? end - 1 : 0;
-        clean &= (begin == end) |
-                 ((sortedCells_[firstAt] == expected) & (sortedCells_[lastAt] == expected));
-      }
-      if (clean) {
-        add(bucketStart_[bucketLo], bucketStart_[bucketHi + 1]);
-        return;
-      }
+    KINVIS_DCHECK(bucketLo <= bucketHi);
+    // Clean when each non-empty bucket's first and last entries (sorted by cell) are the row's
+    // cell of that bucket: one to three buckets, tested without scanning their entries and
+    // without branches, which cost more here than the loads.
+    bool clean = true;
+    for (std::uint32_t b = bucketLo; b <= bucketHi; ++b) {
+      const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
+      const std::uint64_t expected = lo + (b - bucketLo);
+      const std::uint32_t firstAt = std::min(begin, lastEntry), lastAt = end > 0 ? end - 1 : 0;
+      clean &= (begin == end) |
+               ((sortedCells_[firstAt] == expected) & (sortedCells_[lastAt] == expected));
+    }
+    if (clean) {
+      add(bucketStart_[bucketLo], bucketStart_[bucketHi + 1]);
+      return;
     }
     for (std::uint64_t cell = lo; cell <= hi; ++cell) {
       std::uint32_t first, last;

@@ -85,10 +85,6 @@ struct CandidateSource {
   c.size = padded;
 }
 
-// Branch-free so that GCC vectorises it; a candidate outside the radius contributes zero
-// through selects. The particle itself is among the candidates: at distance 0 it adds exactly
-// 1 to the density and the flock weight and its own velocity to the flock sum (and nothing to
-// the repulsion), which the caller takes off again, cheaper than testing every candidate.
 // a[0] = the sum of a[0..16) added halves onto halves.
 [[gnu::always_inline]] inline void addHalves(float* a) {
   static_assert(kLanes == 16);
@@ -102,6 +98,10 @@ struct SumParams {
   float r2, inverseR, h2, minD2, densityScale;
 };
 
+// Branch-free so that GCC vectorises it; a candidate outside the radius contributes zero
+// through selects. The particle itself is among the candidates: at distance 0 it adds exactly
+// 1 to the density and the flock weight and its own velocity to the flock sum (and nothing to
+// the repulsion), which the caller takes off again, cheaper than testing every candidate.
 [[gnu::always_inline]] inline Sums sumOver(const Candidates& c, Vec3f p, const SumParams& params) {
   const float r2 = params.r2, inverseR = params.inverseR, h2 = params.h2, minD2 = params.minD2;
   float density[kLanes] = {}, fx[kLanes] = {}, fy[kLanes] = {}, fz[kLanes] = {};

@@ -21,8 +21,8 @@ struct NeighborSumParams {
   float densityScale = 1;  // multiplies the density sum (a normaliser)
 };
 
-// Outputs in slot order (the order of the positions the grid was built from), one entry per
-// particle:
+// Outputs in slot order, one entry per particle: entry particleAt(k) of the grid holds the
+// sums of grid entry k (the caller's slots, also after NeighborGrid::renumberInGridOrder):
 //  * flockVelocity: Σ w v_j / Σ w with w = (1 - d/R)², zero when Σ w < 10⁻³ (alone, or
 //    neighbours only at the rim, where taking the particle's own term off loses precision);
 //  * repulsion: Σ (p - p_j)/d · (h/d)² over neighbours with d > 10⁻³h, not yet clamped (§3.4);

@@ -102,7 +102,10 @@ void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
 void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
                              std::span<const float> confidence, float weight, float speed);
 
-// §3.3. flockVelocity: the neighbours' weighted mean velocity (zero when alone).
+// §3.3. flockVelocity: the neighbours' weighted mean velocity (zero when alone). It may stick
+// out of the tangent plane (neighbours move in their own planes): the blend is linear, as is
+// every rule after it, so renormalizeSpeed's projection at the end takes the normal part off
+// exactly as projecting vf first would.
 void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity, float weight);
 
 // §3.3. d is projected onto each tangent plane and scaled by `speed`, the particles' constant

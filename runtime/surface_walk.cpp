@@ -51,7 +51,8 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
   {
     // Most moves end in the face they start in (a step is a fraction of a face): that case
     // is decided without branching on the three barycentric rates, whose signs a branch
-    // predictor cannot guess. The end point is the one the loop below would reach.
+    // predictor cannot guess. The end point is the one the loop below would reach, up to
+    // rounding (which can also move a point that ends on an edge to one side or the other).
     const Vec3f* g = &gradients_[3 * point.face];
     const Vec3f end = point.barycentric + Vec3f{dot(g[0], d), dot(g[1], d), dot(g[2], d)};
     if ((end.x >= 0) & (end.y >= 0) & (end.z >= 0)) {

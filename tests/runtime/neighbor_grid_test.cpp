@@ -82,8 +82,9 @@ TEST(NeighborGrid, MatchesBruteForceOnASurfaceAcrossBricksAndSharedBuckets) {
 }
 
 TEST(NeighborGrid, OrderIsTheSameOnAnyThreadCountAndCellsHoldAscendingSlots) {
-  const std::vector<Vec3f> points = pointsOnSphere(50000, 5);
-  const float radius = 0.02f;
+  // Enough points for the parallel counting sort to split into as many parts as threads.
+  const std::vector<Vec3f> points = pointsOnSphere(330000, 5);
+  const float radius = 0.008f;
   auto orderOn = [&](int threads) {
     NeighborGrid grid;
     tbb::task_arena(threads).execute([&] { grid.build(points, radius); });
@@ -112,6 +113,13 @@ TEST(NeighborGrid, RenumberingAfterMovingPointsIntoGridOrderKeepsQueriesExact) {
   std::vector<Vec3f> moved(points.size());
   for (std::uint32_t k = 0; k < moved.size(); ++k) moved[k] = points[grid.particleAt(k)];
   grid.renumberInGridOrder();
+  // The same grid a rebuild from the moved points gives.
+  NeighborGrid rebuilt;
+  rebuilt.build(moved, radius);
+  for (std::uint32_t k = 0; k < moved.size(); ++k) {
+    ASSERT_EQ(grid.particleAt(k), rebuilt.particleAt(k)) << "entry " << k;
+    ASSERT_EQ(grid.sortedCell(k), rebuilt.sortedCell(k)) << "entry " << k;
+  }
   for (std::uint32_t k = 0; k < moved.size(); ++k) ASSERT_EQ(grid.particleAt(k), k);
   expectMatchesBruteForce(grid, moved, radius, 300);
 }
@@ -121,7 +129,7 @@ const GridCase kGridCases[] = {
     {"Dense", 4000, 1, 0.15f},
     {"NegativeAndTinyRadius", 3000, 0.01f, 0.0004f},
     {"RadiusLargerThanData", 200, 1, 5},
-    // 11³ cells in a table of 256 buckets: cells one apart in z share buckets, so a row's
+    // About 12³ cells in a table of 256 buckets: cells one apart in z share buckets, so a row's
     // buckets also hold entries of the rows above and below it, which must not be counted
     // twice.
     {"NeighbourCellsShareBuckets", 100, 1, 0.18f},

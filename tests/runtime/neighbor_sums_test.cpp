@@ -30,7 +30,8 @@ Cloud cloudOnSphere(std::size_t count) {
     c.position.push_back({r * std::cos(angle), r * std::sin(angle), z});
     c.velocity.push_back({random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)});
   }
-  for (std::size_t i = 0; i < 20; ++i) c.position[i + 20] = c.position[i] + Vec3f{1e-7f, 0, 0};
+  for (std::size_t i = 0; i < 20 && i + 20 < count; ++i)
+    c.position[i + 20] = c.position[i] + Vec3f{1e-7f, 0, 0};
   return c;
 }
 
@@ -62,9 +63,8 @@ Expected bruteForce(const Cloud& c, std::size_t i, const NeighborSumParams& para
   return e;
 }
 
-TEST(NeighborSums, EqualTheBruteForceSumsInSlotOrder) {
-  const Cloud c = cloudOnSphere(20000);
-  const NeighborSumParams params{0.04f, 0.0125f, 0.75f};
+// Checks every `stride`-th particle of `c` against bruteForce; returns how many it checked.
+int expectBruteForceSums(const Cloud& c, const NeighborSumParams& params, std::size_t stride) {
   NeighborGrid grid;
   grid.build(c.position, params.radius);
   const std::size_t n = c.position.size();
@@ -73,22 +73,41 @@ TEST(NeighborSums, EqualTheBruteForceSumsInSlotOrder) {
   NeighborSums sums;
   sums.compute(grid, c.velocity, params, {flock, repulsion, density});
   int checked = 0;
-  for (std::size_t i = 0; i < n; i += 37) {
+  for (std::size_t i = 0; i < n; i += stride) {
     const Expected e = bruteForce(c, i, params);
-    ASSERT_NEAR(density[i], e.density, 1e-4 * (1 + e.density)) << "particle " << i;
+    EXPECT_NEAR(density[i], e.density, 1e-4 * (1 + e.density)) << "particle " << i;
     double repulsionScale = 1e-4;
     for (int a = 0; a < 3; ++a) repulsionScale += std::abs(e.repulsion[a]);
     for (int a = 0; a < 3; ++a)
-      ASSERT_NEAR(repulsion[i][a], e.repulsion[a], 1e-4 * repulsionScale) << "particle " << i;
+      EXPECT_NEAR(repulsion[i][a], e.repulsion[a], 1e-4 * repulsionScale) << "particle " << i;
     if (e.flockWeight > 2e-3) {
       for (int a = 0; a < 3; ++a)
-        ASSERT_NEAR(flock[i][a], e.flock[a] / e.flockWeight, 2e-3) << "particle " << i;
+        EXPECT_NEAR(flock[i][a], e.flock[a] / e.flockWeight, 2e-3) << "particle " << i;
     } else if (e.flockWeight < 5e-4) {
-      ASSERT_EQ(flock[i], Vec3f{}) << "particle " << i;
+      EXPECT_EQ(flock[i], Vec3f{}) << "particle " << i;
     }
     ++checked;
   }
-  EXPECT_GT(checked, 500);
+  return checked;
+}
+
+TEST(NeighborSums, EqualTheBruteForceSumsInSlotOrder) {
+  EXPECT_GT(expectBruteForceSums(cloudOnSphere(20000), {0.04f, 0.0125f, 0.75f}, 37), 500);
+}
+
+// Fewer particles than one block of lanes, and counts around it: the candidate copies must
+// neither read past the arrays nor count padding.
+TEST(NeighborSums, EqualTheBruteForceSumsForTinyCounts) {
+  for (std::size_t count : {1, 2, 5, 15, 16, 17, 40}) {
+    SCOPED_TRACE(count);
+    Cloud c;
+    CounterRandom random(8, count, 0);
+    for (std::size_t i = 0; i < count; ++i) {
+      c.position.push_back({random.uniform(0, 1), random.uniform(0, 1), random.uniform(0, 0.1f)});
+      c.velocity.push_back({random.uniform(-1, 1), random.uniform(-1, 1), 0});
+    }
+    EXPECT_EQ(expectBruteForceSums(c, {0.6f, 0.2f, 1}, 1), static_cast<int>(count));
+  }
 }
 
 TEST(NeighborSums, AreTheSameToTheBitOnAnyThreadCount) {
