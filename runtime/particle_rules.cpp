@@ -15,9 +15,25 @@ float stepWeight(float weightPerReferenceStep, float dt) {
   return 1 - std::pow(1 - w, dt / kReferenceStep);
 }
 
-KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
-                       std::span<const std::uint32_t> ids, float angle, std::uint64_t seed,
-                       std::uint64_t step) {
+namespace {
+
+// Component-wise loads and stores: GCC vectorises a loop over arrays of Vec3f only when no
+// statement in it copies a whole Vec3f. The rule loops below are written branch-free for the
+// same reason; each is cloned for AVX-512 and AVX2, with results identical to the baseline
+// (element-wise arithmetic, no contraction).
+[[gnu::always_inline]] inline Vec3f load(const Vec3f& v) { return {v.x, v.y, v.z}; }
+[[gnu::always_inline]] inline void store(Vec3f& to, Vec3f v) {
+  to.x = v.x;
+  to.y = v.y;
+  to.z = v.z;
+}
+
+}  // namespace
+
+KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity,
+                                               std::span<const Vec3f> normal,
+                                               std::span<const std::uint32_t> ids, float angle,
+                                               std::uint64_t seed, std::uint64_t step) {
   KINVIS_DCHECK(velocity.size() == normal.size() && velocity.size() == ids.size());
   // One 64-bit draw per particle, keyed by (seed, step, id), split into three 21-bit
   // uniforms: this runs for every particle every step.
@@ -26,7 +42,8 @@ KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity, std::s
     const std::uint64_t bits = mix64(stepKey ^ (ids[i] * 0x9E3779B97F4A7C15ull));
     constexpr float kUnit = 0x1.0p-20f;  // 2^21 values over [-1, 1)
     const auto part = [&](int shift) {
-      return static_cast<float>((bits >> shift) & 0x1FFFFF) * kUnit - 1.0f;
+      return static_cast<float>(static_cast<std::int32_t>((bits >> shift) & 0x1FFFFF)) * kUnit -
+             1.0f;
     };
     // The sum of three uniforms on [-1, 1]: cheap, bell-shaped, unit variance.
     const float u = part(0) + part(21) + part(42);
@@ -35,60 +52,78 @@ KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity, std::s
     const float t = 0.5f * angle * u;
     const float scale = 1 / (1 + t * t);
     const float c = (1 - t * t) * scale, sn = 2 * t * scale;
-    const Vec3f v = velocity[i];
-    const Vec3f side = cross(normal[i], v);
-    velocity[i] = v * c + side * sn;
+    const Vec3f v = load(velocity[i]);
+    const Vec3f side = cross(load(normal[i]), v);
+    store(velocity[i], v * c + side * sn);
   }
 }
 
-KINVIS_CLONE_FOR_AVX512 void applyCurvatureFollowing(std::span<Vec3f> velocity, std::span<const Vec3f> direction,
-                             std::span<const float> confidence, float weight, float speed) {
+KINVIS_CLONE_FOR_AVX512 void applyCurvatureFollowing(std::span<Vec3f> velocity,
+                                                     std::span<const Vec3f> direction,
+                                                     std::span<const float> confidence,
+                                                     float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == direction.size() && velocity.size() == confidence.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    const Vec3f v = velocity[i];
+    const Vec3f v = load(velocity[i]), d = load(direction[i]);
     // A principal direction is a line, not an arrow: take the orientation closest to v.
-    const Vec3f vc = dot(direction[i], v) < 0 ? -direction[i] : direction[i];
+    const float sign = dot(d, v) < 0 ? -1.0f : 1.0f;
     const float a = weight * std::clamp(confidence[i], 0.0f, 1.0f);
-    // Lum et al. 2002, §3.2: v' = v(1 - s·cm) + vc·s·cm.
-    velocity[i] = v * (1 - a) + vc * (speed * a);
+    // Lum et al. 2002, §3.2: v' = v(1 - s·cm) + vc·s·cm, vc = ±d (negating is exact).
+    store(velocity[i], v * (1 - a) + d * (sign * (speed * a)));
   }
 }
 
-KINVIS_CLONE_FOR_AVX512 void applyFlocking(std::span<Vec3f> velocity, std::span<const Vec3f> flockVelocity,
-                   float weight) {
+KINVIS_CLONE_FOR_AVX512 void applyFlocking(std::span<Vec3f> velocity,
+                                           std::span<const Vec3f> flockVelocity, float weight) {
   KINVIS_DCHECK(velocity.size() == flockVelocity.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    const Vec3f vf = flockVelocity[i];
-    if (dot(vf, vf) == 0) continue;  // alone: nothing to match
-    // Lum et al. 2002, §3.3: v' = (1 - k)v + k·vf.
-    velocity[i] = velocity[i] * (1 - weight) + vf * weight;
+    const Vec3f v = load(velocity[i]), vf = load(flockVelocity[i]);
+    // Lum et al. 2002, §3.3: v' = (1 - k)v + k·vf; alone (vf = 0) there is nothing to match.
+    const Vec3f blended = v * (1 - weight) + vf * weight;
+    store(velocity[i], dot(vf, vf) == 0 ? v : blended);
   }
 }
 
-KINVIS_CLONE_FOR_AVX512 void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> normal,
-                             Vec3f direction, float weight, float speed) {
+KINVIS_CLONE_FOR_AVX512 void applyPreferredDirection(std::span<Vec3f> velocity,
+                                                     std::span<const Vec3f> normal,
+                                                     Vec3f direction, float weight,
+                                                     float speed) {
   KINVIS_DCHECK(velocity.size() == normal.size());
   const Vec3f d = normalize(direction);
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    const Vec3f n = normal[i];
+    const Vec3f n = load(normal[i]);
     const Vec3f tangent = d - n * dot(n, d);
-    const Vec3f v = velocity[i];
+    const Vec3f v = load(velocity[i]);
     // Lum et al. 2002, §3.3: v' = (1 - k)v + k·d, with d on the surface and at the same speed.
-    velocity[i] = v * (1 - weight) + tangent * (speed * weight);
+    store(velocity[i], v * (1 - weight) + tangent * (speed * weight));
   }
 }
 
-KINVIS_CLONE_FOR_AVX512 void renormalizeSpeed(std::span<Vec3f> velocity, std::span<const Vec3f> previous,
-                      std::span<const Vec3f> normal, float speed) {
+KINVIS_CLONE_FOR_AVX512 void renormalizeSpeed(std::span<Vec3f> velocity,
+                                              std::span<const Vec3f> previous,
+                                              std::span<const Vec3f> normal, float speed) {
   KINVIS_DCHECK(velocity.size() == previous.size() && velocity.size() == normal.size());
+  // The common case in a loop that vectorises; a velocity with (almost) nothing left in the
+  // plane is marked with a zero and redone below.
+  const std::size_t count = velocity.size();
+  Vec3f* __restrict out = velocity.data();
+  const Vec3f* __restrict normals = normal.data();
+  int degenerate = 0;
+  for (std::size_t i = 0; i < count; ++i) {
+    const Vec3f nrm = load(normals[i]), v = load(out[i]);
+    const Vec3f tangent = v - nrm * dot(nrm, v);
+    const float len = std::sqrt(dot(tangent, tangent));
+    const bool usable = len > 1e-12f * speed;
+    degenerate += usable ? 0 : 1;
+    const float scale = usable ? speed / len : 0.0f;
+    store(out[i], tangent * scale);
+  }
+  if (degenerate == 0) return;
   for (std::size_t i = 0; i < velocity.size(); ++i) {
+    if (!(velocity[i].x == 0 && velocity[i].y == 0 && velocity[i].z == 0)) continue;
     const Vec3f n = normal[i];
-    Vec3f v = velocity[i] - n * dot(n, velocity[i]);
+    Vec3f v = previous[i] - n * dot(n, previous[i]);
     float len = length(v);
-    if (!(len > 1e-12f * speed)) {
-      v = previous[i] - n * dot(n, previous[i]);
-      len = length(v);
-    }
     if (!(len > 0)) {
       // No heading at all (a fresh particle on a degenerate frame): any tangent will do.
       const Vec3f axis = std::abs(n.x) < 0.9f ? Vec3f{1, 0, 0} : Vec3f{0, 1, 0};
