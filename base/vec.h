@@ -44,6 +44,19 @@ Vec3<T> normalize(Vec3<T> a) {
   return len > T(0) ? a / len : Vec3<T>{};
 }
 
+// Reads and writes a Vec3 through its components. GCC vectorises a loop over arrays of Vec3
+// only when no statement in it copies a whole Vec3; hot loops use these instead.
+template <typename T>
+constexpr Vec3<T> loadComponents(const Vec3<T>& v) {
+  return {v.x, v.y, v.z};
+}
+template <typename T>
+constexpr void storeComponents(Vec3<T>& to, Vec3<T> v) {
+  to.x = v.x;
+  to.y = v.y;
+  to.z = v.z;
+}
+
 // A voxel or brick coordinate, or a count along each axis. x varies fastest in memory.
 struct Index3 {
   std::int64_t x = 0, y = 0, z = 0;

@@ -45,7 +45,8 @@ std::span<const T> slice(const std::vector<T>& v, std::size_t begin, std::size_t
 
 struct MeshParticleSystem::ChunkScratch {
   struct Buffers {
-    std::vector<Vec3f> previousVelocity, faceNormal;
+    std::vector<Vec3f> previousVelocity, faceNormal, displacement, carried;
+    std::vector<std::uint8_t> pending;
   };
   tbb::enumerable_thread_specific<Buffers> perThread;
 };
@@ -314,26 +315,42 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
                               speed_);
     renormalizeSpeed(velocity, scratch.previousVelocity, faceNormal, speed_);
 
-    for (std::size_t i = b; i < e; ++i) {
-      SurfacePoint point{p.face[i], p.barycentric[i]};
-      Vec3f carried[1] = {p.velocity[i]};
-      // One walk for both displacements: they lie in the same tangent plane.
-      Vec3f displacement = p.velocity[i] * dt;
-      if (repulsionScale > 0) {
-        const Vec3f force = repulsion_[i];
-        const float magnitude = length(force);  // clamped to maxForce (§3.4)
-        const float scale = magnitude > maxForce ? repulsionScale * (maxForce / magnitude)
-                                                 : repulsionScale;
-        displacement = displacement + force * scale;
-      }
-      walker_.walk(point, displacement, carried);
-      p.face[i] = point.face;
-      p.barycentric[i] = point.barycentric;
-      p.position[i] = mesh_->pointAt(point.face, point.barycentric);
-      const Vec3f n0 = mesh_->faceNormals()[point.face];
-      Vec3f v = carried[0] - n0 * dot(n0, carried[0]);
+    // One walk for both displacements, v·dt and the repulsion's: they lie in the same tangent
+    // plane. The loops read and write through loadComponents and storeComponents so that
+    // they vectorise.
+    const std::size_t m = e - b;
+    scratch.displacement.resize(m);
+    scratch.carried.resize(m);
+    scratch.pending.resize(m);
+    for (std::size_t j = 0; j < m; ++j) {
+      const Vec3f v = loadComponents(p.velocity[b + j]);
+      const Vec3f force = loadComponents(repulsion_[b + j]);
+      const float magnitude = length(force);  // clamped to maxForce (§3.4)
+      const float scale =
+          magnitude > maxForce ? repulsionScale * (maxForce / magnitude) : repulsionScale;
+      storeComponents(scratch.displacement[j],
+                      repulsionScale > 0 ? v * dt + force * scale : v * dt);
+      storeComponents(scratch.carried[j], v);
+    }
+    walker_.walkEach(slice(p.face, b, e), slice(p.barycentric, b, e), scratch.displacement,
+                     scratch.carried, scratch.pending);
+    const auto positions = mesh_->positions();
+    const auto triangles = mesh_->triangles();
+    const auto faceNormals = mesh_->faceNormals();
+    for (std::size_t j = 0; j < m; ++j) {
+      const std::size_t i = b + j;
+      const std::uint32_t f = p.face[i];
+      const Vec3f bary = loadComponents(p.barycentric[i]);
+      const auto& corners = triangles[f];
+      storeComponents(p.position[i], loadComponents(positions[corners[0]]) * bary.x +
+                                         loadComponents(positions[corners[1]]) * bary.y +
+                                         loadComponents(positions[corners[2]]) * bary.z);
+      const Vec3f n0 = loadComponents(faceNormals[f]);
+      const Vec3f carried = loadComponents(scratch.carried[j]);
+      const Vec3f v = carried - n0 * dot(n0, carried);
       const float len = length(v);
-      p.velocity[i] = len > 0 ? v * (speed_ / len) : p.velocity[i];
+      const Vec3f before = loadComponents(p.velocity[i]);
+      storeComponents(p.velocity[i], len > 0 ? v * (speed_ / len) : before);
       p.age[i] += dt;
     }
     sampleFields(b, e);

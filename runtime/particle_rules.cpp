@@ -15,20 +15,9 @@ float stepWeight(float weightPerReferenceStep, float dt) {
   return 1 - std::pow(1 - w, dt / kReferenceStep);
 }
 
-namespace {
-
-// Component-wise loads and stores: GCC vectorises a loop over arrays of Vec3f only when no
-// statement in it copies a whole Vec3f. The rule loops below are written branch-free for the
-// same reason; each is cloned for AVX-512 and AVX2, with results identical to the baseline
-// (element-wise arithmetic, no contraction).
-[[gnu::always_inline]] inline Vec3f load(const Vec3f& v) { return {v.x, v.y, v.z}; }
-[[gnu::always_inline]] inline void store(Vec3f& to, Vec3f v) {
-  to.x = v.x;
-  to.y = v.y;
-  to.z = v.z;
-}
-
-}  // namespace
+// The rule loops read and write through loadComponents and storeComponents and are branch-free,
+// so that they vectorise; each is cloned for AVX-512 and AVX2, with results identical to the
+// baseline (element-wise arithmetic, no contraction).
 
 KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity,
                                                std::span<const Vec3f> normal,
@@ -52,9 +41,9 @@ KINVIS_CLONE_FOR_AVX512 void applyRandomMotion(std::span<Vec3f> velocity,
     const float t = 0.5f * angle * u;
     const float scale = 1 / (1 + t * t);
     const float c = (1 - t * t) * scale, sn = 2 * t * scale;
-    const Vec3f v = load(velocity[i]);
-    const Vec3f side = cross(load(normal[i]), v);
-    store(velocity[i], v * c + side * sn);
+    const Vec3f v = loadComponents(velocity[i]);
+    const Vec3f side = cross(loadComponents(normal[i]), v);
+    storeComponents(velocity[i], v * c + side * sn);
   }
 }
 
@@ -64,12 +53,12 @@ KINVIS_CLONE_FOR_AVX512 void applyCurvatureFollowing(std::span<Vec3f> velocity,
                                                      float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == direction.size() && velocity.size() == confidence.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    const Vec3f v = load(velocity[i]), d = load(direction[i]);
+    const Vec3f v = loadComponents(velocity[i]), d = loadComponents(direction[i]);
     // A principal direction is a line, not an arrow: take the orientation closest to v.
     const float sign = dot(d, v) < 0 ? -1.0f : 1.0f;
     const float a = weight * std::clamp(confidence[i], 0.0f, 1.0f);
     // Lum et al. 2002, §3.2: v' = v(1 - s·cm) + vc·s·cm, vc = ±d (negating is exact).
-    store(velocity[i], v * (1 - a) + d * (sign * (speed * a)));
+    storeComponents(velocity[i], v * (1 - a) + d * (sign * (speed * a)));
   }
 }
 
@@ -77,10 +66,10 @@ KINVIS_CLONE_FOR_AVX512 void applyFlocking(std::span<Vec3f> velocity,
                                            std::span<const Vec3f> flockVelocity, float weight) {
   KINVIS_DCHECK(velocity.size() == flockVelocity.size());
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    const Vec3f v = load(velocity[i]), vf = load(flockVelocity[i]);
+    const Vec3f v = loadComponents(velocity[i]), vf = loadComponents(flockVelocity[i]);
     // Lum et al. 2002, §3.3: v' = (1 - k)v + k·vf; alone (vf = 0) there is nothing to match.
     const Vec3f blended = v * (1 - weight) + vf * weight;
-    store(velocity[i], dot(vf, vf) == 0 ? v : blended);
+    storeComponents(velocity[i], dot(vf, vf) == 0 ? v : blended);
   }
 }
 
@@ -91,11 +80,11 @@ KINVIS_CLONE_FOR_AVX512 void applyPreferredDirection(std::span<Vec3f> velocity,
   KINVIS_DCHECK(velocity.size() == normal.size());
   const Vec3f d = normalize(direction);
   for (std::size_t i = 0; i < velocity.size(); ++i) {
-    const Vec3f n = load(normal[i]);
+    const Vec3f n = loadComponents(normal[i]);
     const Vec3f tangent = d - n * dot(n, d);
-    const Vec3f v = load(velocity[i]);
+    const Vec3f v = loadComponents(velocity[i]);
     // Lum et al. 2002, §3.3: v' = (1 - k)v + k·d, with d on the surface and at the same speed.
-    store(velocity[i], v * (1 - weight) + tangent * (speed * weight));
+    storeComponents(velocity[i], v * (1 - weight) + tangent * (speed * weight));
   }
 }
 
@@ -110,13 +99,13 @@ KINVIS_CLONE_FOR_AVX512 void renormalizeSpeed(std::span<Vec3f> velocity,
   const Vec3f* __restrict normals = normal.data();
   int degenerate = 0;
   for (std::size_t i = 0; i < count; ++i) {
-    const Vec3f nrm = load(normals[i]), v = load(out[i]);
+    const Vec3f nrm = loadComponents(normals[i]), v = loadComponents(out[i]);
     const Vec3f tangent = v - nrm * dot(nrm, v);
     const float len = std::sqrt(dot(tangent, tangent));
     const bool usable = len > 1e-12f * speed;
     degenerate += usable ? 0 : 1;
     const float scale = usable ? speed / len : 0.0f;
-    store(out[i], tangent * scale);
+    storeComponents(out[i], tangent * scale);
   }
   if (degenerate == 0) return;
   for (std::size_t i = 0; i < velocity.size(); ++i) {

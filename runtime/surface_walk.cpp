@@ -19,7 +19,53 @@ void renormalize(Vec3f& b) {
   b = sum > 0 ? b / sum : Vec3f{1.0f / 3, 1.0f / 3, 1.0f / 3};
 }
 
+// walkEach's branch-free part: the moves that end in their own face, exactly as walk() does
+// them; the others are marked pending and left unchanged. (GCC 12's generic tuning does not
+// gather, so the loads by face index keep this loop scalar; its value is the missing
+// unpredictable branches.)
+void walkWithinFaces(std::size_t count, const std::uint32_t* face,
+                                             Vec3f* barycentric, const Vec3f* displacement,
+                                             Vec3f* carried, std::uint8_t* pending,
+                                             const Vec3f* faceNormals, const Vec3f* gradients) {
+  for (std::size_t i = 0; i < count; ++i) {
+    const std::uint32_t f = face[i];
+    const Vec3f n = loadComponents(faceNormals[f]);
+    const Vec3f moved = loadComponents(displacement[i]);
+    const Vec3f d = moved - n * dot(n, moved);
+    const Vec3f b = loadComponents(barycentric[i]);
+    const Vec3f end = b + Vec3f{dot(loadComponents(gradients[3 * f]), d),
+                                dot(loadComponents(gradients[3 * f + 1]), d),
+                                dot(loadComponents(gradients[3 * f + 2]), d)};
+    const bool stays = (length(d) > 0) & (end.x >= 0) & (end.y >= 0) & (end.z >= 0);
+    Vec3f r{std::max(end.x, 0.0f), std::max(end.y, 0.0f), std::max(end.z, 0.0f)};
+    const float sum = r.x + r.y + r.z;
+    r = sum > 0 ? r / sum : Vec3f{1.0f / 3, 1.0f / 3, 1.0f / 3};
+    const Vec3f v = loadComponents(carried[i]);
+    const Vec3f inPlane = v - n * dot(n, v);
+    storeComponents(barycentric[i], stays ? r : b);
+    storeComponents(carried[i], stays ? inPlane : v);
+    pending[i] = stays ? 0 : 1;
+  }
+}
+
 }  // namespace
+
+void SurfaceWalker::walkEach(std::span<std::uint32_t> face, std::span<Vec3f> barycentric,
+                             std::span<const Vec3f> displacement, std::span<Vec3f> carried,
+                             std::span<std::uint8_t> pending) const {
+  const std::size_t count = face.size();
+  KINVIS_CHECK(barycentric.size() == count && displacement.size() == count &&
+               carried.size() == count && pending.size() == count);
+  walkWithinFaces(count, face.data(), barycentric.data(), displacement.data(), carried.data(),
+                  pending.data(), mesh_->faceNormals().data(), gradients_.data());
+  for (std::size_t i = 0; i < count; ++i) {
+    if (!pending[i]) continue;
+    SurfacePoint point{face[i], barycentric[i]};
+    walk(point, displacement[i], carried.subspan(i, 1));
+    face[i] = point.face;
+    barycentric[i] = point.barycentric;
+  }
+}
 
 bool validBarycentric(Vec3f b, float tolerance) {
   for (int i = 0; i < 3; ++i)

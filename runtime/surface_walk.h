@@ -32,6 +32,14 @@ class SurfaceWalker {
   // which is shorter only when the path needed more than kMaxCrossings edge crossings.
   float walk(SurfacePoint& point, Vec3f displacement, std::span<Vec3f> carried = {}) const;
 
+  // walk() for a batch of points, each carrying one vector: the same results as
+  // walk({face[i], barycentric[i]}, displacement[i], {&carried[i], 1}) for each i. Moves that
+  // end in their own face (most: a step is a fraction of a face) go through a branch-free
+  // loop, the rest through walk(). `pending` is scratch of the batch's size.
+  void walkEach(std::span<std::uint32_t> face, std::span<Vec3f> barycentric,
+                std::span<const Vec3f> displacement, std::span<Vec3f> carried,
+                std::span<std::uint8_t> pending) const;
+
   // Removes the component of v along the face normal.
   Vec3f projectToFace(std::uint32_t face, Vec3f v) const {
     const Vec3f n = mesh_->faceNormals()[face];

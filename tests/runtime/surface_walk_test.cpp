@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -97,6 +98,49 @@ TEST(SurfaceWalk, ThousandsOfRandomStepsStayValidOnAClosedMesh) {
     ASSERT_LT(point.face, mesh.faceCount());
     ASSERT_TRUE(validBarycentric(point.barycentric)) << point.barycentric;
   }
+}
+
+// The batch walk gives walk()'s results to the bit: short moves that stay in their face (its
+// branch-free path), long ones that cross edges (handed to walk()), and zero moves.
+TEST(SurfaceWalk, WalkEachEqualsWalkingEachPoint) {
+  const SurfaceMesh mesh = SurfaceMesh::build(distortedBall());
+  const SurfaceWalker walker(mesh);
+  CounterRandom random(9, 0, 0);
+  const std::size_t count = 5000;
+  std::vector<std::uint32_t> face(count);
+  std::vector<Vec3f> barycentric(count), displacement(count), carried(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    face[i] = static_cast<std::uint32_t>(random.next() % mesh.faceCount());
+    float u = random.uniform(), v = random.uniform();
+    if (u + v > 1) {
+      u = 1 - u;
+      v = 1 - v;
+    }
+    barycentric[i] = {1 - u - v, u, v};
+    const float size = i % 10 == 0 ? 0.0f : (i % 3 == 0 ? 2.0f : 0.05f) * mesh.meanEdgeLength();
+    displacement[i] = Vec3f{random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)} *
+                      size;
+    carried[i] = {random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)};
+  }
+  std::vector<std::uint32_t> expectedFace(face);
+  std::vector<Vec3f> expectedBarycentric(barycentric), expectedCarried(carried);
+  for (std::size_t i = 0; i < count; ++i) {
+    SurfacePoint point{expectedFace[i], expectedBarycentric[i]};
+    walker.walk(point, displacement[i], std::span<Vec3f>(&expectedCarried[i], 1));
+    expectedFace[i] = point.face;
+    expectedBarycentric[i] = point.barycentric;
+  }
+  std::vector<std::uint8_t> pending(count);
+  walker.walkEach(face, barycentric, displacement, carried, pending);
+  std::size_t crossed = 0;
+  for (std::size_t i = 0; i < count; ++i) {
+    crossed += face[i] != expectedFace[i] || pending[i];
+    ASSERT_EQ(face[i], expectedFace[i]) << "point " << i;
+    ASSERT_EQ(barycentric[i], expectedBarycentric[i]) << "point " << i;
+    ASSERT_EQ(carried[i], expectedCarried[i]) << "point " << i;
+  }
+  EXPECT_GT(crossed, count / 10);          // the walk() path ran
+  EXPECT_LT(crossed, count - count / 10);  // and so did the branch-free one
 }
 
 }  // namespace
