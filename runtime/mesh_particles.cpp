@@ -334,17 +334,11 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     }
     walker_.walkEach(slice(p.face, b, e), slice(p.barycentric, b, e), scratch.displacement,
                      scratch.carried, scratch.pending);
-    const auto positions = mesh_->positions();
-    const auto triangles = mesh_->triangles();
     const auto faceNormals = mesh_->faceNormals();
     for (std::size_t j = 0; j < m; ++j) {
       const std::size_t i = b + j;
       const std::uint32_t f = p.face[i];
-      const Vec3f bary = loadComponents(p.barycentric[i]);
-      const auto& corners = triangles[f];
-      storeComponents(p.position[i], loadComponents(positions[corners[0]]) * bary.x +
-                                         loadComponents(positions[corners[1]]) * bary.y +
-                                         loadComponents(positions[corners[2]]) * bary.z);
+      storeComponents(p.position[i], mesh_->pointAt(f, loadComponents(p.barycentric[i])));
       const Vec3f n0 = loadComponents(faceNormals[f]);
       const Vec3f carried = loadComponents(scratch.carried[j]);
       const Vec3f v = carried - n0 * dot(n0, carried);

@@ -22,24 +22,22 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   inverseCell_ = (1.0f - 1e-6f) / radius;
   // The bounding box, in parallel: min and max are exact in any order.
   using Box = std::pair<Vec3f, Vec3f>;
+  auto widen = [](Box box, Vec3f lo, Vec3f hi) {
+    for (int a = 0; a < 3; ++a) {
+      box.first[a] = std::min(box.first[a], lo[a]);
+      box.second[a] = std::max(box.second[a], hi[a]);
+    }
+    return box;
+  };
   const Vec3f first = positions.empty() ? Vec3f{0, 0, 0} : positions[0];
   const auto [lo, hi] = tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, positions.size(), 16384), Box{first, first},
       [&](const auto& range, Box box) {
         for (std::size_t i = range.begin(); i < range.end(); ++i)
-          for (int a = 0; a < 3; ++a) {
-            box.first[a] = std::min(box.first[a], positions[i][a]);
-            box.second[a] = std::max(box.second[a], positions[i][a]);
-          }
+          box = widen(box, positions[i], positions[i]);
         return box;
       },
-      [](Box a, const Box& b) {
-        for (int axis = 0; axis < 3; ++axis) {
-          a.first[axis] = std::min(a.first[axis], b.first[axis]);
-          a.second[axis] = std::max(a.second[axis], b.second[axis]);
-        }
-        return a;
-      });
+      [&](const Box& a, const Box& b) { return widen(a, b.first, b.second); });
   origin_ = lo;
   // Cell numbers must fit 64 bits: more than 2^21 cells along an axis would need a radius a
   // millionth of the data's extent, which no particle budget reaches; clamp rather than wrap.

@@ -17,7 +17,6 @@
 #include <span>
 #include <vector>
 
-
 #include "base/check.h"
 #include "base/vec.h"
 
@@ -178,23 +177,20 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
     for (std::uint64_t plane = centre - kPlane; plane <= centre + kPlane; plane += kPlane)
       for (std::uint64_t row = plane - kRow; row <= plane + kRow; row += kRow)
         addCells(row - 1, row + 1);
-    if (pendingEnd > pendingBegin) visit(pendingBegin, pendingEnd);
-    return;
-  }
-  const std::int64_t x0 = std::max<std::int64_t>(c[0] - 1, 0);
-  const std::int64_t x1 = std::min<std::int64_t>(c[0] + 1, cells_[0] - 1);
-  for (std::int64_t z = c[2] - 1; z <= c[2] + 1; ++z) {
-    if (z < 0 || z >= cells_[2]) continue;
-    for (std::int64_t y = c[1] - 1; y <= c[1] + 1; ++y) {
-      if (y < 0 || y >= cells_[1]) continue;
-      // The row's cells, split where it crosses from one brick into the next.
-      for (std::int64_t xa = x0; xa <= x1;) {
-        const std::int64_t xb = std::min(x1, xa | kBrickMask);
-        const std::int64_t segmentStart[3] = {xa, y, z}, segmentEnd[3] = {xb, y, z};
-        addCells(cellNumber(segmentStart), cellNumber(segmentEnd));
-        xa = xb + 1;
-      }
-    }
+  } else {
+    const std::int64_t x0 = std::max<std::int64_t>(c[0] - 1, 0);
+    const std::int64_t x1 = std::min<std::int64_t>(c[0] + 1, cells_[0] - 1);
+    for (std::int64_t z = std::max<std::int64_t>(c[2] - 1, 0);
+         z <= std::min(c[2] + 1, cells_[2] - 1); ++z)
+      for (std::int64_t y = std::max<std::int64_t>(c[1] - 1, 0);
+           y <= std::min(c[1] + 1, cells_[1] - 1); ++y)
+        // The row's cells, split where it crosses from one brick into the next.
+        for (std::int64_t xa = x0; xa <= x1;) {
+          const std::int64_t xb = std::min(x1, xa | kBrickMask);
+          const std::int64_t segmentStart[3] = {xa, y, z}, segmentEnd[3] = {xb, y, z};
+          addCells(cellNumber(segmentStart), cellNumber(segmentEnd));
+          xa = xb + 1;
+        }
   }
   if (pendingEnd > pendingBegin) visit(pendingBegin, pendingEnd);
 }

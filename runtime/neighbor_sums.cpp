@@ -146,13 +146,13 @@ struct SumParams {
 // `ranges`. One function, cloned per instruction set, so that the copies and the sums both
 // use the widest registers.
 KINVIS_CLONE_FOR_AVX512 void sumCell(
-    const CandidateSource& source, const float* x, const float* y, const float* z,
+    const CandidateSource& source,
     std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges, std::size_t first,
     std::size_t last, const SumParams& params, Candidates& candidates,
     const NeighborSumOutputs& out) {
   gatherCandidates(source, ranges, candidates);
   for (std::size_t q = first; q < last; ++q) {
-    const Sums s = sumOver(candidates, {x[q], y[q], z[q]}, params);
+    const Sums s = sumOver(candidates, {source.x[q], source.y[q], source.z[q]}, params);
     // Take the particle's own contribution off (see sumOver).
     const Vec3f own{source.vx[q], source.vy[q], source.vz[q]};
     const float weight = s.flockWeight - 1;
@@ -213,8 +213,7 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> velo
                             [&](std::uint32_t begin, std::uint32_t end) {
                               ranges.emplace_back(begin, end);
                             });
-      sumCell(source, source.x, source.y, source.z, ranges, k, runEnd, sumParams, candidates,
-              out);
+      sumCell(source, ranges, k, runEnd, sumParams, candidates, out);
       k = runEnd;
     }
   });

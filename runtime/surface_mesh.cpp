@@ -304,9 +304,4 @@ SurfaceMesh SurfaceMesh::build(TriangleMesh mesh, MeshRepairReport* reportOut) {
   return surface;
 }
 
-Vec3f SurfaceMesh::pointAt(std::uint32_t face, Vec3f b) const {
-  const Triangle& t = triangles_[face];
-  return positions_[t[0]] * b.x + positions_[t[1]] * b.y + positions_[t[2]] * b.z;
-}
-
 }  // namespace kinvis

@@ -54,8 +54,13 @@ class SurfaceMesh {
   int neighborEdge(std::uint32_t face, int edge) const { return neighborEdges_[face][edge]; }
 
   Vec3f corner(std::uint32_t face, int corner) const { return positions_[triangles_[face][corner]]; }
-  // The point with barycentric coordinates (b0, b1, b2) of a face.
-  Vec3f pointAt(std::uint32_t face, Vec3f barycentric) const;
+  // The point with barycentric coordinates (b0, b1, b2) of a face. Inline, and reading through
+  // components: it runs for every particle every step.
+  Vec3f pointAt(std::uint32_t face, Vec3f b) const {
+    const auto& t = triangles_[face];
+    return loadComponents(positions_[t[0]]) * b.x + loadComponents(positions_[t[1]]) * b.y +
+           loadComponents(positions_[t[2]]) * b.z;
+  }
 
   float totalArea() const { return totalArea_; }
   float meanEdgeLength() const { return meanEdgeLength_; }

@@ -11,6 +11,13 @@ namespace {
 // A crossing lands this far inside the new face so that rounding cannot put it back outside.
 constexpr float kInset = 1e-6f;
 
+// Where barycentrics b of a face end after a move d in its plane, if the face went on past
+// its edges (g: the face's three barycentric gradients).
+Vec3f barycentricAfter(const Vec3f* g, Vec3f b, Vec3f d) {
+  return b + Vec3f{dot(loadComponents(g[0]), d), dot(loadComponents(g[1]), d),
+                   dot(loadComponents(g[2]), d)};
+}
+
 void renormalize(Vec3f& b) {
   b.x = std::max(b.x, 0.0f);
   b.y = std::max(b.y, 0.0f);
@@ -23,23 +30,19 @@ void renormalize(Vec3f& b) {
 // them; the others are marked pending and left unchanged. (GCC 12's generic tuning does not
 // gather, so the loads by face index keep this loop scalar; its value is the missing
 // unpredictable branches.)
-void walkWithinFaces(std::size_t count, const std::uint32_t* face,
-                                             Vec3f* barycentric, const Vec3f* displacement,
-                                             Vec3f* carried, std::uint8_t* pending,
-                                             const Vec3f* faceNormals, const Vec3f* gradients) {
+void walkWithinFaces(std::size_t count, const std::uint32_t* face, Vec3f* barycentric,
+                     const Vec3f* displacement, Vec3f* carried, std::uint8_t* pending,
+                     const Vec3f* faceNormals, const Vec3f* gradients) {
   for (std::size_t i = 0; i < count; ++i) {
     const std::uint32_t f = face[i];
     const Vec3f n = loadComponents(faceNormals[f]);
     const Vec3f moved = loadComponents(displacement[i]);
     const Vec3f d = moved - n * dot(n, moved);
     const Vec3f b = loadComponents(barycentric[i]);
-    const Vec3f end = b + Vec3f{dot(loadComponents(gradients[3 * f]), d),
-                                dot(loadComponents(gradients[3 * f + 1]), d),
-                                dot(loadComponents(gradients[3 * f + 2]), d)};
+    const Vec3f end = barycentricAfter(&gradients[3 * f], b, d);
     const bool stays = (length(d) > 0) & (end.x >= 0) & (end.y >= 0) & (end.z >= 0);
-    Vec3f r{std::max(end.x, 0.0f), std::max(end.y, 0.0f), std::max(end.z, 0.0f)};
-    const float sum = r.x + r.y + r.z;
-    r = sum > 0 ? r / sum : Vec3f{1.0f / 3, 1.0f / 3, 1.0f / 3};
+    Vec3f r = end;
+    renormalize(r);
     const Vec3f v = loadComponents(carried[i]);
     const Vec3f inPlane = v - n * dot(n, v);
     storeComponents(barycentric[i], stays ? r : b);
@@ -99,8 +102,7 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
     // is decided without branching on the three barycentric rates, whose signs a branch
     // predictor cannot guess. The end point is the one the loop below would reach, up to
     // rounding (which can also move a point that ends on an edge to one side or the other).
-    const Vec3f* g = &gradients_[3 * point.face];
-    const Vec3f end = point.barycentric + Vec3f{dot(g[0], d), dot(g[1], d), dot(g[2], d)};
+    const Vec3f end = barycentricAfter(&gradients_[3 * point.face], point.barycentric, d);
     if ((end.x >= 0) & (end.y >= 0) & (end.z >= 0)) {
       point.barycentric = end;
       renormalize(point.barycentric);

@@ -2,8 +2,6 @@
 #include "runtime/neighbor_grid.h"
 
 #include <algorithm>
-#include <cmath>
-#include <numbers>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -62,19 +60,8 @@ TEST_P(NeighborGridTest, MatchesBruteForce) {
 // Points on a sphere, as particles on a surface: about 150 cells along each axis, so the
 // neighbourhoods cross the grid's 16³-cell bricks on every axis and the bucket table (two
 // buckets per point) wraps several times, putting far-away cells into shared buckets.
-std::vector<Vec3f> pointsOnSphere(std::size_t count, std::uint64_t seed) {
-  CounterRandom random(seed, count, 0);
-  std::vector<Vec3f> points(count);
-  for (Vec3f& p : points) {
-    const float z = random.uniform(-1, 1), angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
-    const float r = std::sqrt(std::max(0.0f, 1 - z * z));
-    p = {r * std::cos(angle), r * std::sin(angle), z};
-  }
-  return points;
-}
-
 TEST(NeighborGrid, MatchesBruteForceOnASurfaceAcrossBricksAndSharedBuckets) {
-  const std::vector<Vec3f> points = pointsOnSphere(60000, 3);
+  const std::vector<Vec3f> points = testing::pointsOnUnitSphere(60000, 3);
   const float radius = 0.0135f;
   NeighborGrid grid;
   grid.build(points, radius);
@@ -83,7 +70,7 @@ TEST(NeighborGrid, MatchesBruteForceOnASurfaceAcrossBricksAndSharedBuckets) {
 
 TEST(NeighborGrid, OrderIsTheSameOnAnyThreadCountAndCellsHoldAscendingSlots) {
   // Enough points for the parallel counting sort to split into as many parts as threads.
-  const std::vector<Vec3f> points = pointsOnSphere(330000, 5);
+  const std::vector<Vec3f> points = testing::pointsOnUnitSphere(330000, 5);
   const float radius = 0.008f;
   auto orderOn = [&](int threads) {
     NeighborGrid grid;
@@ -106,7 +93,7 @@ TEST(NeighborGrid, OrderIsTheSameOnAnyThreadCountAndCellsHoldAscendingSlots) {
 }
 
 TEST(NeighborGrid, RenumberingAfterMovingPointsIntoGridOrderKeepsQueriesExact) {
-  const std::vector<Vec3f> points = pointsOnSphere(30000, 7);
+  const std::vector<Vec3f> points = testing::pointsOnUnitSphere(30000, 7);
   const float radius = 0.025f;
   NeighborGrid grid;
   grid.build(points, radius);

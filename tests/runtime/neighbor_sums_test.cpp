@@ -3,7 +3,6 @@
 #include "runtime/neighbor_sums.h"
 
 #include <cmath>
-#include <numbers>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -11,6 +10,7 @@
 
 #include "base/random.h"
 #include "runtime/neighbor_grid.h"
+#include "tests/support/test_support.h"
 
 namespace kinvis {
 namespace {
@@ -22,14 +22,11 @@ struct Cloud {
 // Points on a unit sphere (as particles on a surface) with a cluster of near-duplicates, so
 // that some pairs fall under the repulsion's minimum distance.
 Cloud cloudOnSphere(std::size_t count) {
-  CounterRandom random(21, count, 0);
   Cloud c;
-  for (std::size_t i = 0; i < count; ++i) {
-    const float z = random.uniform(-1, 1), angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
-    const float r = std::sqrt(std::max(0.0f, 1 - z * z));
-    c.position.push_back({r * std::cos(angle), r * std::sin(angle), z});
+  c.position = testing::pointsOnUnitSphere(count, 21);
+  CounterRandom random(22, count, 0);
+  for (std::size_t i = 0; i < count; ++i)
     c.velocity.push_back({random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)});
-  }
   for (std::size_t i = 0; i < 20 && i + 20 < count; ++i)
     c.position[i + 20] = c.position[i] + Vec3f{1e-7f, 0, 0};
   return c;

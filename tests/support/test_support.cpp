@@ -6,10 +6,14 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <numbers>
 #include <sstream>
 #include <stdexcept>
+
+#include "base/random.h"
 
 namespace kinvis::testing {
 
@@ -77,6 +81,17 @@ std::string readFile(const std::string& path) {
   std::ostringstream content;
   content << in.rdbuf();
   return content.str();
+}
+
+std::vector<Vec3f> pointsOnUnitSphere(std::size_t count, std::uint64_t seed) {
+  CounterRandom random(seed, count, 0);
+  std::vector<Vec3f> points(count);
+  for (Vec3f& p : points) {
+    const float z = random.uniform(-1, 1), angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
+    const float r = std::sqrt(std::max(0.0f, 1 - z * z));
+    p = {r * std::cos(angle), r * std::sin(angle), z};
+  }
+  return points;
 }
 
 }  // namespace kinvis::testing

@@ -8,6 +8,8 @@
 
 #include <gtest/gtest.h>
 
+#include "base/vec.h"
+
 namespace kinvis::testing {
 
 // A fresh empty folder under the build tree, removed when the object goes away.
@@ -70,5 +72,9 @@ std::string messageOf(const std::function<void()>& action) {
 
 void writeFile(const std::string& path, const std::string& bytes);
 std::string readFile(const std::string& path);
+
+// `count` points uniformly at random on the unit sphere, from `seed` (as particles on a
+// surface, for neighbour-search tests).
+std::vector<Vec3f> pointsOnUnitSphere(std::size_t count, std::uint64_t seed);
 
 }  // namespace kinvis::testing
