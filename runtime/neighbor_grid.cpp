@@ -5,6 +5,7 @@
 #include <utility>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -46,18 +47,37 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
         static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) * inverseCell_)) + 1, 1,
         std::int64_t{1} << 21);
   for (int a = 0; a < 3; ++a) bricks_[a] = (cells_[a] + kBrickMask) >> kBrickBits;
-  // About two buckets per particle keeps collisions rare; a power of two makes it a mask.
-  const std::uint64_t buckets = std::bit_ceil(std::max<std::uint64_t>(64, 2 * positions.size()));
-  bucketMask_ = buckets - 1;
-  bucketStart_.resize(buckets + 1);
-  cellOfParticle_.resize(positions.size());
-  bucketOfParticle_.resize(positions.size());
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, positions.size(), 8192),
-                    [&](const auto& range) {
+  const std::size_t n = positions.size();
+  cellOfParticle_.resize(n);
+  bucketOfParticle_.resize(n);
+  // Each particle's brick key and place in it, as key · 16³ + place for now.
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       std::int64_t c[3];
       cellCoordinates(positions[i], c);
-      cellOfParticle_[i] = cellNumber(c);
+      cellOfParticle_[i] = (brickKey(c) << kBrickCellBits) + placeInBrick(c);
+    }
+  });
+  rankOccupiedBricks();
+  // Dense numbers when the occupied bricks are few enough; two buckets per particle
+  // otherwise, which keeps collisions rare (a power of two makes the modulo a mask).
+  const std::uint64_t denseCells = std::uint64_t{brickKeys_.size()} << kBrickCellBits;
+  collisionFree_ = denseCells <= 8 * std::uint64_t{n} && denseCells <= (std::uint64_t{1} << 31);
+  const std::uint64_t buckets =
+      collisionFree_ ? denseCells : std::bit_ceil(std::max<std::uint64_t>(64, 2 * n));
+  bucketMask_ = collisionFree_ ? ~std::uint64_t{0} : buckets - 1;
+  bucketStart_.resize(buckets + 1);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
+    // Particles near each other in slot order mostly share a brick: look it up on a change.
+    std::uint64_t lastKey = kNoBrick, rank = 0;
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const std::uint64_t key = cellOfParticle_[i] >> kBrickCellBits;
+      if (key != lastKey) {
+        lastKey = key;
+        rank = rankOfBrick(key);
+      }
+      const std::uint64_t place = cellOfParticle_[i] & ((std::uint64_t{1} << kBrickCellBits) - 1);
+      cellOfParticle_[i] = (rank << kBrickCellBits) + place;
       bucketOfParticle_[i] = bucketOf(cellOfParticle_[i]);
     }
   });
@@ -112,7 +132,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   bucketStart_[buckets] = static_cast<std::uint32_t>(positions.size());
   // Cells sharing a bucket are interleaved in slot order; a stable insertion sort by cell key
   // makes each cell's entries adjacent (buckets hold about one particle, so this is cheap).
-  tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, buckets, 16384), [&](const auto& range) {
+  if (!collisionFree_) tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, buckets, 16384), [&](const auto& range) {
     for (std::uint64_t b = range.begin(); b < range.end(); ++b) {
       const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
       for (std::uint32_t k = begin + 1; k < end; ++k) {
@@ -137,6 +157,48 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
       sortedZ_[k] = sortedPositions_[k].z;
     }
   });
+}
+
+void NeighborGrid::rankOccupiedBricks() {
+  // The occupied bricks' keys: each thread collects the keys it meets, skipping those it has
+  // already collected (a direct-mapped filter of recent keys catches nearly all repeats), and
+  // the union, sorted, gives the ranks. Sorting makes them independent of the thread count.
+  const std::size_t n = cellOfParticle_.size();
+  struct Collected {
+    std::vector<std::uint64_t> keys;
+    std::vector<std::uint64_t> recent;
+  };
+  constexpr std::uint64_t kRecent = 4096;
+  tbb::enumerable_thread_specific<Collected> collected;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
+    Collected& local = collected.local();
+    if (local.recent.empty()) local.recent.assign(kRecent, kNoBrick);
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const std::uint64_t key = cellOfParticle_[i] >> kBrickCellBits;
+      std::uint64_t& slot = local.recent[(key * 0x9E3779B97F4A7C15ull) >> 52];
+      if (slot == key) continue;
+      slot = key;
+      local.keys.push_back(key);
+    }
+  });
+  brickKeys_.clear();
+  for (const Collected& local : collected)
+    brickKeys_.insert(brickKeys_.end(), local.keys.begin(), local.keys.end());
+  std::sort(brickKeys_.begin(), brickKeys_.end());
+  brickKeys_.erase(std::unique(brickKeys_.begin(), brickKeys_.end()), brickKeys_.end());
+  // The table rankOfBrick probes: at least twice as many entries as occupied bricks.
+  const std::uint64_t size = std::bit_ceil(std::max<std::uint64_t>(16, 2 * brickKeys_.size()));
+  brickTableMask_ = size - 1;
+  brickTableShift_ = 64 - std::countr_zero(size);
+  brickTableKeys_.assign(size, kNoBrick);
+  brickTableRanks_.resize(size);
+  for (std::uint64_t rank = 0; rank < brickKeys_.size(); ++rank) {
+    const std::uint64_t key = brickKeys_[rank];
+    std::uint64_t at = (key * 0x9E3779B97F4A7C15ull) >> brickTableShift_;
+    while (brickTableKeys_[at] != kNoBrick) at = (at + 1) & brickTableMask_;
+    brickTableKeys_[at] = key;
+    brickTableRanks_[at] = rank;
+  }
 }
 
 void NeighborGrid::renumberInGridOrder() {

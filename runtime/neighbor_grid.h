@@ -1,14 +1,20 @@
 // Fixed-radius neighbour queries for particles, rebuilt every step: a uniform grid with cells
 // one query radius wide over the particles' bounding box, filled by a counting sort. Cells are
-// numbered brick by brick (bricks of 16³ cells, x fastest inside a brick and between bricks),
-// and a cell's bucket is its number modulo a table of about two buckets per particle, so
-// memory stays proportional to the particle count however small the radius is against the
-// data's extent. The numbering keeps cells near each other in space near each other in
-// memory: the three cells of a row in x are consecutive buckets (two runs where the row
-// crosses into the next brick), and the rows one step away in y and z are 16 and 256 cells
-// away, not a whole plane of the box, so a pass over the cells in order keeps its neighbours'
-// data in cache at millions of particles. A query visits the 27 cells around a point, so its
-// cost is set by the local density, never by N (no O(N²)).
+// grouped in bricks of 16³ (x fastest inside a brick), and only the bricks that hold a
+// particle are numbered, in ascending order of their place in the box: a cell's number is its
+// brick's rank among the occupied bricks times 16³ plus its place in the brick. Particles on a
+// surface occupy few of the box's bricks, so these numbers are dense: when the occupied
+// bricks' cells number at most eight per particle, each cell has a bucket of its own and a
+// query reads each row of cells as one range, with no check. Otherwise (particles scattered
+// thinly over many bricks) a cell's bucket is its number modulo a table of about two buckets
+// per particle and rows are checked for foreign cells; memory stays proportional to the
+// particle count either way, however small the radius is against the data's extent. The
+// numbering keeps cells near each other in space near each other in memory: the three cells
+// of a row in x are consecutive buckets (two runs where the row crosses into the next brick),
+// and the rows one step away in y and z are 16 and 256 cells away, not a whole plane of the
+// box, so a pass over the cells in order keeps its neighbours' data in cache at millions of
+// particles. A query visits the 27 cells around a point, so its cost is set by the local
+// density, never by N (no O(N²)).
 #pragma once
 
 #include <algorithm>
@@ -28,6 +34,9 @@ class NeighborGrid {
   void build(std::span<const Vec3f> positions, float radius);
 
   float radius() const { return radius_; }
+  // Whether every cell has a bucket of its own (the dense numbering; see above).
+  bool collisionFree() const { return collisionFree_; }
+  std::size_t occupiedBricks() const { return brickKeys_.size(); }
 
   // After the caller has moved its particles into grid order (slot k now holds what
   // particleAt(k) was), the same grid with particleAt(k) = k, without rebuilding it.
@@ -80,19 +89,39 @@ class NeighborGrid {
           cells_[a] - 1);
   }
   static constexpr int kBrickBits = 4;  // bricks of 16³ cells
-  // At most 2^21 cells along an axis (build clamps), so 2^(21 - kBrickBits) bricks: a cell
-  // number is below 2^(3·21) = 2^63 whatever the brick size.
+  static constexpr int kBrickCellBits = 3 * kBrickBits;
+  // At most 2^21 cells along an axis (build clamps), so 2^(21 - kBrickBits) bricks: a brick's
+  // place in the box, times 16³, is below 2^(3·21) = 2^63 whatever the brick size.
   static_assert(kBrickBits >= 1 && kBrickBits <= 21);
   static constexpr std::int64_t kBrickMask = (std::int64_t{1} << kBrickBits) - 1;
-  std::uint64_t cellNumber(const std::int64_t c[3]) const {
-    const std::int64_t brick =
+  static constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
+  // The brick of cell coordinates c, by its place in the box (x fastest).
+  std::uint64_t brickKey(const std::int64_t c[3]) const {
+    return static_cast<std::uint64_t>(
         (c[0] >> kBrickBits) +
-        bricks_[0] * ((c[1] >> kBrickBits) + bricks_[1] * (c[2] >> kBrickBits));
-    const std::int64_t inside = (c[0] & kBrickMask) +
-                                ((c[1] & kBrickMask) << kBrickBits) +
-                                ((c[2] & kBrickMask) << (2 * kBrickBits));
-    return static_cast<std::uint64_t>((brick << (3 * kBrickBits)) + inside);
+        bricks_[0] * ((c[1] >> kBrickBits) + bricks_[1] * (c[2] >> kBrickBits)));
   }
+  static std::uint64_t placeInBrick(const std::int64_t c[3]) {
+    return static_cast<std::uint64_t>((c[0] & kBrickMask) + ((c[1] & kBrickMask) << kBrickBits) +
+                                      ((c[2] & kBrickMask) << (2 * kBrickBits)));
+  }
+  // The rank of an occupied brick among the occupied bricks, or kNoBrick: open addressing in
+  // a table of at least two entries per occupied brick.
+  std::uint64_t rankOfBrick(std::uint64_t key) const {
+    for (std::uint64_t at = (key * 0x9E3779B97F4A7C15ull) >> brickTableShift_;;
+         at = (at + 1) & brickTableMask_) {
+      const std::uint64_t k = brickTableKeys_[at];
+      if (k == key) return brickTableRanks_[at];
+      if (k == kNoBrick) return kNoBrick;
+    }
+  }
+  // The number of the cell at coordinates c, or kNoBrick when its brick holds no particle.
+  std::uint64_t cellNumber(const std::int64_t c[3]) const {
+    const std::uint64_t rank = rankOfBrick(brickKey(c));
+    return rank == kNoBrick ? kNoBrick : (rank << kBrickCellBits) + placeInBrick(c);
+  }
+  // Fills brickKeys_ and the rank table from cellOfParticle_ (brick key · 16³ + place).
+  void rankOccupiedBricks();
   // Entries of `cell` within its bucket, as [first, last); empty when the cell has none.
   void cellRange(std::uint64_t cell, std::uint32_t& first, std::uint32_t& last) const {
     const std::uint32_t bucket = bucketOf(cell);
@@ -107,6 +136,12 @@ class NeighborGrid {
   Vec3f origin_;
   std::int64_t cells_[3] = {1, 1, 1};
   std::int64_t bricks_[3] = {1, 1, 1};  // cells_ / 16, rounded up
+  // The occupied bricks: keys in ascending order, and the table rankOfBrick probes.
+  std::vector<std::uint64_t> brickKeys_;
+  std::vector<std::uint64_t> brickTableKeys_, brickTableRanks_;
+  std::uint64_t brickTableMask_ = 0;
+  int brickTableShift_ = 64;
+  bool collisionFree_ = false;  // every bucket holds one cell: bucketMask_ is all ones
   std::uint64_t bucketMask_ = 0;
   std::vector<std::uint32_t> bucketStart_;  // one more entry than there are buckets
   std::vector<std::uint32_t> sorted_;       // particle indices grouped by bucket, then cell
@@ -143,6 +178,10 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
   auto addCells = [&](std::uint64_t lo, std::uint64_t hi) {
     const std::uint32_t bucketLo = bucketOf(lo), bucketHi = bucketOf(hi);
     KINVIS_DCHECK(bucketLo <= bucketHi);
+    if (collisionFree_) {
+      add(bucketStart_[bucketLo], bucketStart_[bucketHi + 1]);
+      return;
+    }
     // Clean when each non-empty bucket's first and last entries (sorted by cell) are the row's
     // cell of that bucket: one to three buckets, tested without scanning their entries and
     // without branches, which cost more here than the loads.
@@ -171,8 +210,10 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
   }
   if (insideBrick) {
     // The whole neighbourhood lies in the point's brick (the usual case): its rows are fixed
-    // offsets from the cell's number. Cells of the brick beyond the box's end are empty.
+    // offsets from the cell's number. Cells of the brick beyond the box's end are empty, and
+    // so is the whole neighbourhood when the brick holds no particle.
     const std::uint64_t centre = cellNumber(c);
+    if (centre == kNoBrick) return;
     constexpr std::uint64_t kRow = std::uint64_t{1} << kBrickBits, kPlane = kRow * kRow;
     for (std::uint64_t plane = centre - kPlane; plane <= centre + kPlane; plane += kPlane)
       for (std::uint64_t row = plane - kRow; row <= plane + kRow; row += kRow)
@@ -187,8 +228,9 @@ void NeighborGrid::forEachCandidate(Vec3f point, Visit&& visit) const {
         // The row's cells, split where it crosses from one brick into the next.
         for (std::int64_t xa = x0; xa <= x1;) {
           const std::int64_t xb = std::min(x1, xa | kBrickMask);
-          const std::int64_t segmentStart[3] = {xa, y, z}, segmentEnd[3] = {xb, y, z};
-          addCells(cellNumber(segmentStart), cellNumber(segmentEnd));
+          const std::int64_t segmentStart[3] = {xa, y, z};
+          const std::uint64_t start = cellNumber(segmentStart);
+          if (start != kNoBrick) addCells(start, start + static_cast<std::uint64_t>(xb - xa));
           xa = xb + 1;
         }
   }

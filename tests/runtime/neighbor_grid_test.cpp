@@ -18,6 +18,7 @@ struct GridCase {
   std::size_t count;
   float extent;
   float radius;
+  bool collisionFree;  // the numbering the case is meant to exercise
 };
 
 class NeighborGridTest : public ::testing::TestWithParam<GridCase> {};
@@ -54,18 +55,25 @@ TEST_P(NeighborGridTest, MatchesBruteForce) {
          random.uniform(-c.extent, c.extent)};
   NeighborGrid grid;
   grid.build(points, c.radius);
+  EXPECT_EQ(grid.collisionFree(), c.collisionFree);
   expectMatchesBruteForce(grid, points, c.radius, 300);
 }
 
-// Points on a sphere, as particles on a surface: about 150 cells along each axis, so the
-// neighbourhoods cross the grid's 16³-cell bricks on every axis and the bucket table (two
-// buckets per point) wraps several times, putting far-away cells into shared buckets.
-TEST(NeighborGrid, MatchesBruteForceOnASurfaceAcrossBricksAndSharedBuckets) {
+// Points on a sphere, as particles on a surface, with neighbourhoods that cross the grid's
+// 16³-cell bricks on every axis. At a radius of one spacing the occupied bricks hold too many
+// cells per point for the dense numbering: the bucket table (two buckets per point) wraps
+// several times, putting far-away cells into shared buckets. At 2.5 spacings (the particle
+// system's default) every cell has a bucket of its own.
+TEST(NeighborGrid, MatchesBruteForceOnASurfaceAcrossBricksInBothNumberings) {
   const std::vector<Vec3f> points = testing::pointsOnUnitSphere(60000, 3);
-  const float radius = 0.0135f;
-  NeighborGrid grid;
-  grid.build(points, radius);
-  expectMatchesBruteForce(grid, points, radius, 400);
+  for (const auto& [radius, collisionFree] : {std::pair{0.0135f, false}, std::pair{0.036f, true}}) {
+    SCOPED_TRACE(radius);
+    NeighborGrid grid;
+    grid.build(points, radius);
+    EXPECT_EQ(grid.collisionFree(), collisionFree);
+    EXPECT_GT(grid.occupiedBricks(), 20u);
+    expectMatchesBruteForce(grid, points, radius, 400);
+  }
 }
 
 TEST(NeighborGrid, OrderIsTheSameOnAnyThreadCountAndCellsHoldAscendingSlots) {
@@ -112,14 +120,14 @@ TEST(NeighborGrid, RenumberingAfterMovingPointsIntoGridOrderKeepsQueriesExact) {
 }
 
 const GridCase kGridCases[] = {
-    {"Sparse", 500, 10, 0.7f},
-    {"Dense", 4000, 1, 0.15f},
-    {"NegativeAndTinyRadius", 3000, 0.01f, 0.0004f},
-    {"RadiusLargerThanData", 200, 1, 5},
+    {"Sparse", 500, 10, 0.7f, false},
+    {"Dense", 4000, 1, 0.15f, true},
+    {"NegativeAndTinyRadius", 3000, 0.01f, 0.0004f, false},
+    {"RadiusLargerThanData", 200, 1, 5, false},
     // About 12³ cells in a table of 256 buckets: cells one apart in z share buckets, so a row's
     // buckets also hold entries of the rows above and below it, which must not be counted
     // twice.
-    {"NeighbourCellsShareBuckets", 100, 1, 0.18f},
+    {"NeighbourCellsShareBuckets", 100, 1, 0.18f, false},
 };
 INSTANTIATE_TEST_SUITE_P(Cases, NeighborGridTest, ::testing::ValuesIn(kGridCases),
                          testing::NameOfCase());
