@@ -85,13 +85,51 @@ struct CandidateSource {
   c.size = padded;
 }
 
-// a[0] = the sum of a[0..16) added halves onto halves.
-[[gnu::always_inline]] inline void addHalves(float* a) {
+// Sixteen floats as one value: a single AVX-512 register, two AVX2 or four SSE ones. The
+// helpers taking and returning them are local and always inlined, so the warning that passing
+// them by value has no fixed ABI without AVX-512 does not apply (GCC gives it at the end of
+// the file, so it is off for the whole file).
+#pragma GCC diagnostic ignored "-Wpsabi"
+using Lanes = float __attribute__((vector_size(kLanes * sizeof(float))));
+using LaneIndices = std::int32_t __attribute__((vector_size(kLanes * sizeof(std::int32_t))));
+static_assert(sizeof(Lanes) == kLanes * sizeof(float));
+
+[[gnu::always_inline]] inline Lanes asLanes(const float* a) {
+  Lanes v;
+  std::memcpy(&v, a, sizeof v);
+  return v;
+}
+
+// Lanes [8p, 8p + 8) of x + y for shuffles (a, b) that pick matching halves, quarters... of
+// two vectors: one step of a pairwise reduction applied to several sums at once.
+[[gnu::always_inline]] inline Lanes addPicked(Lanes a, Lanes b, LaneIndices first,
+                                              LaneIndices second) {
+  return __builtin_shuffle(a, b, first) + __builtin_shuffle(a, b, second);
+}
+
+// The sums of the sixteen lanes of each of s[0..8), in lanes 0..7 of the result, each added
+// halves onto halves: s[l] += s[l + 8], then s[l] += s[l + 4], s[l] += s[l + 2], s[0] += s[1].
+// A fixed order, the same on every instruction set; the eight sums are reduced together, a
+// few shuffles and adds per step, instead of one at a time through memory.
+[[gnu::always_inline]] inline Lanes sumEachOfEight(const Lanes s[8]) {
   static_assert(kLanes == 16);
-  for (std::size_t l = 0; l < 8; ++l) a[l] += a[l + 8];
-  for (std::size_t l = 0; l < 4; ++l) a[l] += a[l + 4];
-  for (std::size_t l = 0; l < 2; ++l) a[l] += a[l + 2];
-  a[0] += a[1];
+  // Halves: lanes [0, 8) of the result from the first vector, [8, 16) from the second.
+  const LaneIndices lowHalves = {0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23};
+  const LaneIndices highHalves = lowHalves + 8;
+  Lanes h[4];
+  for (int i = 0; i < 4; ++i) h[i] = addPicked(s[2 * i], s[2 * i + 1], lowHalves, highHalves);
+  // Quarters: h[i] holds two sums as 8 partials each; keep 4 partials of each of four sums.
+  const LaneIndices lowQuarters = {0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27};
+  const LaneIndices highQuarters = lowQuarters + 4;
+  const Lanes q0 = addPicked(h[0], h[1], lowQuarters, highQuarters);
+  const Lanes q1 = addPicked(h[2], h[3], lowQuarters, highQuarters);
+  // Eighths: two partials of each of the eight sums.
+  const LaneIndices lowPairs = {0, 1, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24, 25, 28, 29};
+  const LaneIndices highPairs = lowPairs + 2;
+  const Lanes pairs = addPicked(q0, q1, lowPairs, highPairs);
+  // The last step: even lanes plus odd lanes.
+  const LaneIndices even = {0, 2, 4, 6, 8, 10, 12, 14, 0, 2, 4, 6, 8, 10, 12, 14};
+  return addPicked(pairs, pairs, even, even + 1);
 }
 
 struct SumParams {
@@ -136,10 +174,10 @@ struct SumParams {
       rz[l] += push * dz;
     }
   }
-  // The lanes are added pairwise, halves onto halves: a fixed order, and loops of fixed
-  // length that the compiler turns into a few vector adds.
-  for (float* a : {density, fx, fy, fz, weight, rx, ry, rz}) addHalves(a);
-  return {fx[0], fy[0], fz[0], weight[0], rx[0], ry[0], rz[0], density[0]};
+  const Lanes lanes[8] = {asLanes(fx), asLanes(fy), asLanes(fz), asLanes(weight),
+                          asLanes(rx), asLanes(ry), asLanes(rz), asLanes(density)};
+  const Lanes sum = sumEachOfEight(lanes);
+  return {sum[0], sum[1], sum[2], sum[3], sum[4], sum[5], sum[6], sum[7]};
 }
 
 // The sums of the grid-order entries [first, last), which share one cell and so the candidate
