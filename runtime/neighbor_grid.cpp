@@ -15,6 +15,17 @@
 
 namespace kinvis {
 
+// The brick keys each thread meets while the build computes cells, with the filter that keeps
+// most repeats out.
+struct NeighborGrid::CollectedKeys {
+  static constexpr std::uint64_t kRecent = 4096;  // the filter's entries: 12 bits of hash
+  struct PerThread {
+    std::vector<std::uint64_t> keys;
+    std::vector<std::uint64_t> recent;
+  };
+  tbb::enumerable_thread_specific<PerThread> perThread;
+};
+
 void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   KINVIS_CHECK(radius > 0);
   radius_ = radius;
@@ -50,15 +61,25 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   const std::size_t n = positions.size();
   cellOfParticle_.resize(n);
   bucketOfParticle_.resize(n);
-  // Each particle's brick key and place in it, as key · 16³ + place for now.
+  // Each particle's brick key and place in it, as key · 16³ + place for now; each thread
+  // collects the keys it meets, skipping those it has already collected (a direct-mapped
+  // filter of recent keys catches nearly all repeats).
+  CollectedKeys collected;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
+    CollectedKeys::PerThread& local = collected.perThread.local();
+    if (local.recent.empty()) local.recent.assign(CollectedKeys::kRecent, kNoBrick);
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       std::int64_t c[3];
       cellCoordinates(positions[i], c);
-      cellOfParticle_[i] = (brickKey(c) << kBrickCellBits) + placeInBrick(c);
+      const std::uint64_t key = brickKey(c);
+      cellOfParticle_[i] = (key << kBrickCellBits) + placeInBrick(c);
+      std::uint64_t& recent = local.recent[(key * 0x9E3779B97F4A7C15ull) >> 52];
+      if (recent == key) continue;
+      recent = key;
+      local.keys.push_back(key);
     }
   });
-  rankOccupiedBricks();
+  rankOccupiedBricks(collected);
   // Dense numbers when the occupied bricks are few enough; two buckets per particle
   // otherwise, which keeps collisions rare (a power of two makes the modulo a mask).
   const std::uint64_t denseCells = std::uint64_t{brickKeys_.size()} << kBrickCellBits;
@@ -81,9 +102,11 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
       bucketOfParticle_[i] = bucketOf(cellOfParticle_[i]);
     }
   });
-  sorted_.resize(positions.size());
-  sortedPositions_.resize(positions.size());
-  sortedCells_.resize(positions.size());
+  sorted_.resize(n);
+  sortedX_.resize(n);
+  sortedY_.resize(n);
+  sortedZ_.resize(n);
+  sortedCells_.resize(n);
   cursor_.resize(buckets);
   // A counting sort in parallel that gives exactly the sequential one's order: each part owns
   // a range of buckets, scans every particle (in slot order) and counts and places only those
@@ -125,7 +148,9 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
       if (bucket < begin || bucket >= end) continue;
       const std::uint32_t k = cursor_[bucket]++;
       sorted_[k] = static_cast<std::uint32_t>(i);
-      sortedPositions_[k] = positions[i];
+      sortedX_[k] = positions[i].x;
+      sortedY_[k] = positions[i].y;
+      sortedZ_[k] = positions[i].z;
       sortedCells_[k] = cellOfParticle_[i];
     }
   });
@@ -140,49 +165,20 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
         while (j > begin && sortedCells_[j - 1] > sortedCells_[j]) {
           std::swap(sortedCells_[j - 1], sortedCells_[j]);
           std::swap(sorted_[j - 1], sorted_[j]);
-          std::swap(sortedPositions_[j - 1], sortedPositions_[j]);
+          std::swap(sortedX_[j - 1], sortedX_[j]);
+          std::swap(sortedY_[j - 1], sortedY_[j]);
+          std::swap(sortedZ_[j - 1], sortedZ_[j]);
           --j;
         }
       }
     }
   });
-  sortedX_.resize(positions.size());
-  sortedY_.resize(positions.size());
-  sortedZ_.resize(positions.size());
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, positions.size(), 8192),
-                    [&](const auto& range) {
-    for (std::size_t k = range.begin(); k < range.end(); ++k) {
-      sortedX_[k] = sortedPositions_[k].x;
-      sortedY_[k] = sortedPositions_[k].y;
-      sortedZ_[k] = sortedPositions_[k].z;
-    }
-  });
 }
 
-void NeighborGrid::rankOccupiedBricks() {
-  // The occupied bricks' keys: each thread collects the keys it meets, skipping those it has
-  // already collected (a direct-mapped filter of recent keys catches nearly all repeats), and
-  // the union, sorted, gives the ranks. Sorting makes them independent of the thread count.
-  const std::size_t n = cellOfParticle_.size();
-  struct Collected {
-    std::vector<std::uint64_t> keys;
-    std::vector<std::uint64_t> recent;
-  };
-  constexpr std::uint64_t kRecent = 4096;
-  tbb::enumerable_thread_specific<Collected> collected;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
-    Collected& local = collected.local();
-    if (local.recent.empty()) local.recent.assign(kRecent, kNoBrick);
-    for (std::size_t i = range.begin(); i < range.end(); ++i) {
-      const std::uint64_t key = cellOfParticle_[i] >> kBrickCellBits;
-      std::uint64_t& slot = local.recent[(key * 0x9E3779B97F4A7C15ull) >> 52];
-      if (slot == key) continue;
-      slot = key;
-      local.keys.push_back(key);
-    }
-  });
+void NeighborGrid::rankOccupiedBricks(CollectedKeys& collected) {
+  // The union of the threads' keys, sorted: the ranks do not depend on the thread count.
   brickKeys_.clear();
-  for (const Collected& local : collected)
+  for (const CollectedKeys::PerThread& local : collected.perThread)
     brickKeys_.insert(brickKeys_.end(), local.keys.begin(), local.keys.end());
   std::sort(brickKeys_.begin(), brickKeys_.end());
   brickKeys_.erase(std::unique(brickKeys_.begin(), brickKeys_.end()), brickKeys_.end());

@@ -58,7 +58,7 @@ class NeighborGrid {
   std::size_t size() const { return sorted_.size(); }
   std::uint32_t particleAt(std::uint32_t k) const { return sorted_[k]; }
   std::span<const std::uint32_t> sortedSlots() const { return sorted_; }
-  Vec3f sortedPosition(std::uint32_t k) const { return sortedPositions_[k]; }
+  Vec3f sortedPosition(std::uint32_t k) const { return {sortedX_[k], sortedY_[k], sortedZ_[k]}; }
   // The same positions as three coordinate arrays, for vectorised loops.
   std::span<const float> sortedX() const { return sortedX_; }
   std::span<const float> sortedY() const { return sortedY_; }
@@ -120,8 +120,9 @@ class NeighborGrid {
     const std::uint64_t rank = rankOfBrick(brickKey(c));
     return rank == kNoBrick ? kNoBrick : (rank << kBrickCellBits) + placeInBrick(c);
   }
-  // Fills brickKeys_ and the rank table from cellOfParticle_ (brick key · 16³ + place).
-  void rankOccupiedBricks();
+  // Fills brickKeys_ and the rank table from the keys the build's threads collected.
+  struct CollectedKeys;
+  void rankOccupiedBricks(CollectedKeys& collected);
   // Entries of `cell` within its bucket, as [first, last); empty when the cell has none.
   void cellRange(std::uint64_t cell, std::uint32_t& first, std::uint32_t& last) const {
     const std::uint32_t bucket = bucketOf(cell);
@@ -145,8 +146,7 @@ class NeighborGrid {
   std::uint64_t bucketMask_ = 0;
   std::vector<std::uint32_t> bucketStart_;  // one more entry than there are buckets
   std::vector<std::uint32_t> sorted_;       // particle indices grouped by bucket, then cell
-  std::vector<Vec3f> sortedPositions_;      // positions in the same order, for locality
-  std::vector<float> sortedX_, sortedY_, sortedZ_;
+  std::vector<float> sortedX_, sortedY_, sortedZ_;  // their positions, for locality
   std::vector<std::uint64_t> sortedCells_;  // and their cell numbers: a bucket holds many cells
   std::vector<std::uint64_t> cellOfParticle_;  // build scratch, kept to avoid reallocating
   std::vector<std::uint32_t> bucketOfParticle_;
@@ -242,7 +242,7 @@ void NeighborGrid::forEachSortedNeighbor(Vec3f point, Visit&& visit) const {
   const float r2 = radius_ * radius_;
   forEachCandidate(point, [&](std::uint32_t begin, std::uint32_t end) {
     for (std::uint32_t k = begin; k < end; ++k) {
-      const Vec3f offset = point - sortedPositions_[k];
+      const Vec3f offset = point - sortedPosition(k);
       const float d2 = dot(offset, offset);
       if (d2 <= r2) visit(k, offset, d2);
     }
