@@ -12,6 +12,7 @@
 
 #include "base/check.h"
 #include "base/random.h"
+#include "base/target_clones.h"
 #include "runtime/mesh_curvature.h"
 #include "runtime/neighbor_sums.h"
 
@@ -41,12 +42,18 @@ std::span<const T> slice(const std::vector<T>& v, std::size_t begin, std::size_t
   return std::span<const T>(v).subspan(begin, end - begin);
 }
 
+// normalize() for each vector: the same results, in a loop that vectorises.
+KINVIS_CLONE_FOR_AVX512 void normalizeEach(std::span<Vec3f> vectors) {
+  for (Vec3f& v : vectors) storeComponents(v, normalize(loadComponents(v)));
+}
+
 }  // namespace
 
 struct MeshParticleSystem::ChunkScratch {
   struct Buffers {
     std::vector<Vec3f> previousVelocity, faceNormal, displacement, carried;
     std::vector<std::uint8_t> pending;
+    std::vector<float> curvature;  // FaceCurvatureTable::sampleEach's scratch
   };
   tbb::enumerable_thread_specific<Buffers> perThread;
 };
@@ -84,6 +91,9 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
     sum += mesh.faceAreas()[f];
     faceAreaPrefix_[f] = sum;
   }
+  cornerNormals_.resize(3 * mesh.faceCount());
+  for (std::size_t f = 0; f < mesh.faceCount(); ++f)
+    for (int c = 0; c < 3; ++c) cornerNormals_[3 * f + c] = mesh.vertexNormals()[mesh.triangles()[f][c]];
   spacing_ = std::sqrt(mesh.totalArea() / static_cast<float>(count));
   if (curvature_) {
     curvatureTable_ = FaceCurvatureTable(mesh, *curvature_);
@@ -183,22 +193,26 @@ void MeshParticleSystem::placeRandomly(std::size_t i, std::uint64_t stream) {
 
 void MeshParticleSystem::sampleFields(std::size_t begin, std::size_t end) {
   MeshParticles& p = particles_;
-  const auto normals = mesh_->vertexNormals();
+  // The corner normals blended, then normalised in a loop that vectorises.
   for (std::size_t i = begin; i < end; ++i) {
-    const auto& corners = mesh_->triangles()[p.face[i]];
-    const Vec3f b = p.barycentric[i];
-    p.normal[i] =
-        normalize(normals[corners[0]] * b.x + normals[corners[1]] * b.y + normals[corners[2]] * b.z);
-    if (curvature_) {
-      const FaceCurvatureTable::Sample sample = curvatureTable_.sample(p.face[i], b);
-      direction_[i] = sample.direction1;
-      confidence_[i] = sample.anisotropy;
-      p.curvature[i] = sample.absK1;
-    } else {
-      direction_[i] = {};
-      confidence_[i] = 0;
-      p.curvature[i] = 0;
-    }
+    const Vec3f* n = &cornerNormals_[3 * std::size_t{p.face[i]}];
+    const Vec3f b = loadComponents(p.barycentric[i]);
+    storeComponents(p.normal[i], n[0] * b.x + n[1] * b.y + n[2] * b.z);
+  }
+  normalizeEach(slice(p.normal, begin, end));
+  if (curvature_) {
+    std::vector<float>& scratch = chunkScratch_->perThread.local().curvature;
+    scratch.resize((end - begin) * FaceCurvatureTable::kScratchPerSample);
+    curvatureTable_.sampleEach(slice(p.face, begin, end), slice(p.barycentric, begin, end),
+                               slice(direction_, begin, end), slice(confidence_, begin, end),
+                               slice(p.curvature, begin, end), scratch);
+  } else {
+    std::fill(direction_.begin() + static_cast<std::ptrdiff_t>(begin),
+              direction_.begin() + static_cast<std::ptrdiff_t>(end), Vec3f{});
+    std::fill(confidence_.begin() + static_cast<std::ptrdiff_t>(begin),
+              confidence_.begin() + static_cast<std::ptrdiff_t>(end), 0.0f);
+    std::fill(p.curvature.begin() + static_cast<std::ptrdiff_t>(begin),
+              p.curvature.begin() + static_cast<std::ptrdiff_t>(end), 0.0f);
   }
 }
 

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "base/vec.h"
+#include "runtime/face_curvature_table.h"
 #include "runtime/mesh_curvature.h"
 #include "runtime/neighbor_grid.h"
 #include "runtime/neighbor_sums.h"
@@ -101,6 +102,9 @@ class MeshParticleSystem {
   std::uint64_t seed_;
   std::uint64_t stepCount_ = 0;
   std::vector<double> faceAreaPrefix_;  // cumulative face areas, for area-uniform placement
+  // The vertex normals at each face's corners, face by face: the normal a particle samples
+  // every step, read without going through the face's vertex indices.
+  std::vector<Vec3f> cornerNormals_;
   float spacing_ = 0, speed_ = 0, radius_ = 0, densityNormalizer_ = 1, medianCurvature_ = 1;
   MeshParticles particles_;
   NeighborGrid grid_;

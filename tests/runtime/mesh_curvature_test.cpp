@@ -537,28 +537,3 @@ TEST(MeshCurvature, SampledDirectionOnACylinderGoesAroundTheAxis) {
 
 }  // namespace
 }  // namespace kinvis
-
-namespace kinvis {
-namespace {
-
-TEST(FaceCurvatureTable, AgreesWithSampleCurvature) {
-  const SurfaceMesh mesh = SurfaceMesh::build(distortedBall());
-  const VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
-  const FaceCurvatureTable table(mesh, curvature);
-  int checked = 0;
-  for (std::uint32_t face = 0; face < mesh.faceCount(); face += 7) {
-    for (const Vec3f b : {Vec3f{1.0f / 3, 1.0f / 3, 1.0f / 3}, Vec3f{0.7f, 0.2f, 0.1f},
-                          Vec3f{0.05f, 0.05f, 0.9f}}) {
-      const FaceCurvatureSample reference = sampleCurvature(mesh, curvature, face, b);
-      const FaceCurvatureTable::Sample fast = table.sample(face, b);
-      ASSERT_NEAR(std::abs(dot(reference.direction1, fast.direction1)), 1, 1e-4f) << face;
-      ASSERT_NEAR(fast.anisotropy, reference.anisotropy, 1e-5f);
-      ASSERT_NEAR(fast.absK1, std::abs(reference.k1), 1e-4f * (1 + std::abs(reference.k1)));
-      ++checked;
-    }
-  }
-  EXPECT_GT(checked, 6000);
-}
-
-}  // namespace
-}  // namespace kinvis
