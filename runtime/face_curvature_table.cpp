@@ -14,30 +14,25 @@ namespace {
 
 // The arrays sampleEach keeps per sample, in its scratch.
 struct BlendArrays {
-  float *cos2, *sin2, *ux, *uy, *uz, *vx, *vy, *vz, *fallback;
-  BlendArrays(std::span<float> scratch, std::size_t n) {
-    float* at = scratch.data();
-    for (float** array : {&cos2, &sin2, &ux, &uy, &uz, &vx, &vy, &vz, &fallback}) {
-      *array = at;
-      at += n;
-    }
-  }
+  float *cos2, *sin2, *fallback;
+  BlendArrays(std::span<float> scratch, std::size_t n)
+      : cos2(scratch.data()), sin2(cos2 + n), fallback(sin2 + n) {}
 };
 
-// The vectorised part of FaceCurvatureTable::sample, from the blended doubled angle on:
-// exactly its operations, lane by lane (no FMA, selects for its branch). Lanes whose corners
-// cancel out are marked for sample()'s fallback.
-KINVIS_CLONE_FOR_AVX512 void finishBlends(std::size_t n, const BlendArrays& a, Vec3f* direction1) {
+// The vectorised part of FaceCurvatureTable::sample: from the blended doubled angle to the
+// half angle's cosine and sine, which replace it in place; exactly sample()'s operations, lane
+// by lane (no FMA, selects for its branch). Lanes whose corners cancel out are marked for
+// sample()'s fallback. (Writing the Vec3f directions here too keeps GCC from vectorising.)
+KINVIS_CLONE_FOR_AVX512 void halfAngles(std::size_t n, float* __restrict cos2s,
+                                        float* __restrict sin2s, float* __restrict fallback) {
   for (std::size_t i = 0; i < n; ++i) {
-    const float cos2 = a.cos2[i], sin2 = a.sin2[i];
+    const float cos2 = cos2s[i], sin2 = sin2s[i];
     const float magnitude = std::sqrt(cos2 * cos2 + sin2 * sin2);
     const bool usable = magnitude > 1e-6f;
     const float c = cos2 / (usable ? magnitude : 1.0f);
-    const float ca = std::sqrt(std::max(0.0f, 0.5f * (1 + c)));
-    const float sa = std::copysign(std::sqrt(std::max(0.0f, 0.5f * (1 - c))), sin2);
-    const Vec3f u{a.ux[i], a.uy[i], a.uz[i]}, v{a.vx[i], a.vy[i], a.vz[i]};
-    storeComponents(direction1[i], u * ca + v * sa);
-    a.fallback[i] = usable ? 0.0f : 1.0f;
+    cos2s[i] = std::sqrt(std::max(0.0f, 0.5f * (1 + c)));
+    sin2s[i] = std::copysign(std::sqrt(std::max(0.0f, 0.5f * (1 - c))), sin2);
+    fallback[i] = usable ? 0.0f : 1.0f;
   }
 }
 
@@ -90,18 +85,17 @@ void FaceCurvatureTable::sampleEach(std::span<const std::uint32_t> face,
     }
     blend.cos2[i] = cos2;
     blend.sin2[i] = sin2;
-    blend.ux[i] = f.u.x;
-    blend.uy[i] = f.u.y;
-    blend.uz[i] = f.u.z;
-    blend.vx[i] = f.v.x;
-    blend.vy[i] = f.v.y;
-    blend.vz[i] = f.v.z;
     anisotropy[i] = aniso;
     absK1[i] = std::abs(k1);
   }
-  finishBlends(n, blend, direction1.data());
-  for (std::size_t i = 0; i < n; ++i)
-    if (blend.fallback[i] != 0) direction1[i] = sample(face[i], barycentric[i]).direction1;
+  halfAngles(n, blend.cos2, blend.sin2, blend.fallback);
+  // u and v are orthonormal and ca² + sa² = 1: the blend is a unit vector already.
+  for (std::size_t i = 0; i < n; ++i) {
+    const Face& f = faces_[face[i]];
+    storeComponents(direction1[i], blend.fallback[i] != 0
+                                       ? sample(face[i], barycentric[i]).direction1
+                                       : f.u * blend.cos2[i] + f.v * blend.sin2[i]);
+  }
 }
 
 }  // namespace kinvis

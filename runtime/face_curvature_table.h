@@ -33,7 +33,7 @@ class FaceCurvatureTable {
   // sample(face[i], barycentric[i]) for each i, the same to the bit, into the three outputs:
   // the corners' values are read one sample at a time, the rest (square roots, a division)
   // runs vectorised over the batch. `scratch`: kScratchPerSample floats a sample.
-  static constexpr std::size_t kScratchPerSample = 9;
+  static constexpr std::size_t kScratchPerSample = 3;
   void sampleEach(std::span<const std::uint32_t> face, std::span<const Vec3f> barycentric,
                   std::span<Vec3f> direction1, std::span<float> anisotropy,
                   std::span<float> absK1, std::span<float> scratch) const;
