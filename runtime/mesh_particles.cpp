@@ -47,6 +47,51 @@ KINVIS_CLONE_FOR_AVX512 void normalizeEach(std::span<Vec3f> vectors) {
   for (Vec3f& v : vectors) storeComponents(v, normalize(loadComponents(v)));
 }
 
+// Each particle's move for the walk, v·dt plus the repulsion displacement c·F·h·dt with |F|
+// clamped to maxForce (§3.4; repulsionScale = c·h·dt, 0 when the rule is off), and the
+// velocity the walk carries along. A loop that vectorises.
+KINVIS_CLONE_FOR_AVX512 void computeDisplacements(std::span<const Vec3f> velocity,
+                                                  std::span<const Vec3f> repulsion, float dt,
+                                                  float repulsionScale, float maxForce,
+                                                  std::span<Vec3f> displacement,
+                                                  std::span<Vec3f> carried) {
+  const Vec3f* __restrict velocities = velocity.data();
+  const Vec3f* __restrict forces = repulsion.data();
+  Vec3f* __restrict moves = displacement.data();
+  Vec3f* __restrict carries = carried.data();
+  for (std::size_t j = 0; j < velocity.size(); ++j) {
+    const Vec3f v = loadComponents(velocities[j]);
+    const Vec3f force = loadComponents(forces[j]);
+    const float magnitude = length(force);
+    const float scale =
+        magnitude > maxForce ? repulsionScale * (maxForce / magnitude) : repulsionScale;
+    storeComponents(moves[j], repulsionScale > 0 ? v * dt + force * scale : v * dt);
+    storeComponents(carries[j], v);
+  }
+}
+
+// After the walk: each carried velocity projected into the plane of the face the particle
+// ended on and set to the speed (the velocity before the move is kept when nothing is left
+// in the plane), and the particle one step older. A loop that vectorises.
+KINVIS_CLONE_FOR_AVX512 void settleVelocities(std::span<Vec3f> velocity,
+                                              std::span<const Vec3f> carried,
+                                              std::span<const Vec3f> faceNormal, float speed,
+                                              std::span<float> age, float dt) {
+  Vec3f* __restrict velocities = velocity.data();
+  const Vec3f* __restrict carries = carried.data();
+  const Vec3f* __restrict normals = faceNormal.data();
+  float* __restrict ages = age.data();
+  for (std::size_t j = 0; j < velocity.size(); ++j) {
+    const Vec3f n0 = loadComponents(normals[j]);
+    const Vec3f c = loadComponents(carries[j]);
+    const Vec3f v = c - n0 * dot(n0, c);
+    const float len = length(v);
+    const Vec3f before = loadComponents(velocities[j]);
+    storeComponents(velocities[j], len > 0 ? v * (speed / len) : before);
+    ages[j] += dt;
+  }
+}
+
 }  // namespace
 
 struct MeshParticleSystem::ChunkScratch {
@@ -330,37 +375,26 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     renormalizeSpeed(velocity, scratch.previousVelocity, faceNormal, speed_);
 
     // One walk for both displacements, v·dt and the repulsion's: they lie in the same tangent
-    // plane. The loops read and write through loadComponents and storeComponents so that
-    // they vectorise.
+    // plane.
     const std::size_t m = e - b;
     scratch.displacement.resize(m);
     scratch.carried.resize(m);
     scratch.pending.resize(m);
-    for (std::size_t j = 0; j < m; ++j) {
-      const Vec3f v = loadComponents(p.velocity[b + j]);
-      const Vec3f force = loadComponents(repulsion_[b + j]);
-      const float magnitude = length(force);  // clamped to maxForce (§3.4)
-      const float scale =
-          magnitude > maxForce ? repulsionScale * (maxForce / magnitude) : repulsionScale;
-      storeComponents(scratch.displacement[j],
-                      repulsionScale > 0 ? v * dt + force * scale : v * dt);
-      storeComponents(scratch.carried[j], v);
-    }
+    computeDisplacements(velocity, slice(repulsion_, b, e), dt, repulsionScale, maxForce,
+                         scratch.displacement, scratch.carried);
     walker_.walkEach(slice(p.face, b, e), slice(p.barycentric, b, e), scratch.displacement,
                      scratch.carried, scratch.pending);
+    // Positions and the normals of the faces the walk ended on (loads by face index), then
+    // the carried velocities settled in those faces' planes.
     const auto faceNormals = mesh_->faceNormals();
     for (std::size_t j = 0; j < m; ++j) {
       const std::size_t i = b + j;
       const std::uint32_t f = p.face[i];
       storeComponents(p.position[i], mesh_->pointAt(f, loadComponents(p.barycentric[i])));
-      const Vec3f n0 = loadComponents(faceNormals[f]);
-      const Vec3f carried = loadComponents(scratch.carried[j]);
-      const Vec3f v = carried - n0 * dot(n0, carried);
-      const float len = length(v);
-      const Vec3f before = loadComponents(p.velocity[i]);
-      storeComponents(p.velocity[i], len > 0 ? v * (speed_ / len) : before);
-      p.age[i] += dt;
+      storeComponents(scratch.faceNormal[j], loadComponents(faceNormals[f]));
     }
+    settleVelocities(velocity, scratch.carried, scratch.faceNormal, speed_, slice(p.age, b, e),
+                     dt);
     sampleFields(b, e);
   });
 
