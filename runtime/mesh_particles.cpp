@@ -97,7 +97,7 @@ KINVIS_CLONE_FOR_AVX512 void settleVelocities(std::span<Vec3f> velocity,
 struct MeshParticleSystem::ChunkScratch {
   struct Buffers {
     std::vector<Vec3f> previousVelocity, faceNormal, displacement, carried;
-    std::vector<std::uint8_t> pending;
+    SurfaceWalker::BatchScratch walk;
     std::vector<float> curvature;  // FaceCurvatureTable::sampleEach's scratch
   };
   tbb::enumerable_thread_specific<Buffers> perThread;
@@ -379,11 +379,10 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
     const std::size_t m = e - b;
     scratch.displacement.resize(m);
     scratch.carried.resize(m);
-    scratch.pending.resize(m);
     computeDisplacements(velocity, slice(repulsion_, b, e), dt, repulsionScale, maxForce,
                          scratch.displacement, scratch.carried);
     walker_.walkEach(slice(p.face, b, e), slice(p.barycentric, b, e), scratch.displacement,
-                     scratch.carried, scratch.pending);
+                     scratch.carried, scratch.walk);
     // Positions and the normals of the faces the walk ended on (loads by face index), then
     // the carried velocities settled in those faces' planes.
     const auto faceNormals = mesh_->faceNormals();

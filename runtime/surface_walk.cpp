@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "base/check.h"
+#include "base/target_clones.h"
 
 namespace kinvis {
 namespace {
@@ -27,27 +28,39 @@ void renormalize(Vec3f& b) {
 }
 
 // walkEach's branch-free part: the moves that end in their own face, exactly as walk() does
-// them; the others are marked pending and left unchanged. (GCC 12's generic tuning does not
-// gather, so the loads by face index keep this loop scalar; its value is the missing
-// unpredictable branches.)
-void walkWithinFaces(std::size_t count, const std::uint32_t* face, Vec3f* barycentric,
-                     const Vec3f* displacement, Vec3f* carried, std::uint8_t* pending,
-                     const Vec3f* faceNormals, const Vec3f* gradients) {
+// them (renormalize written out with a select per component: a select of whole Vec3f values
+// is control flow to GCC's vectoriser); the others are marked pending and left unchanged. The
+// face data come gathered per point, so that the loop vectorises.
+KINVIS_CLONE_FOR_AVX512 void walkWithinFaces(
+    std::size_t count, const Vec3f* __restrict normals, const Vec3f* __restrict gradient0,
+    const Vec3f* __restrict gradient1, const Vec3f* __restrict gradient2,
+    Vec3f* __restrict barycentric, const Vec3f* __restrict displacement,
+    Vec3f* __restrict carried, std::uint8_t* __restrict pending) {
   for (std::size_t i = 0; i < count; ++i) {
-    const std::uint32_t f = face[i];
-    const Vec3f n = loadComponents(faceNormals[f]);
+    const Vec3f n = loadComponents(normals[i]);
     const Vec3f moved = loadComponents(displacement[i]);
     const Vec3f d = moved - n * dot(n, moved);
     const Vec3f b = loadComponents(barycentric[i]);
-    const Vec3f end = barycentricAfter(&gradients[3 * f], b, d);
-    const bool stays = (length(d) > 0) & (end.x >= 0) & (end.y >= 0) & (end.z >= 0);
-    Vec3f r = end;
-    renormalize(r);
+    const Vec3f end = b + Vec3f{dot(loadComponents(gradient0[i]), d),
+                                dot(loadComponents(gradient1[i]), d),
+                                dot(loadComponents(gradient2[i]), d)};
+    // dot(d, d) > 0 exactly when length(d) > 0.
+    const bool stays = (dot(d, d) > 0) & (end.x >= 0) & (end.y >= 0) & (end.z >= 0);
+    const float x = std::max(end.x, 0.0f), y = std::max(end.y, 0.0f), z = std::max(end.z, 0.0f);
+    const float sum = x + y + z;
+    const bool positive = sum > 0;
+    const float divisor = positive ? sum : 1.0f, third = 1.0f / 3;
+    const float rx = positive ? x / divisor : third, ry = positive ? y / divisor : third,
+                rz = positive ? z / divisor : third;
+    barycentric[i].x = stays ? rx : b.x;
+    barycentric[i].y = stays ? ry : b.y;
+    barycentric[i].z = stays ? rz : b.z;
     const Vec3f v = loadComponents(carried[i]);
     const Vec3f inPlane = v - n * dot(n, v);
-    storeComponents(barycentric[i], stays ? r : b);
-    storeComponents(carried[i], stays ? inPlane : v);
-    pending[i] = stays ? 0 : 1;
+    carried[i].x = stays ? inPlane.x : v.x;
+    carried[i].y = stays ? inPlane.y : v.y;
+    carried[i].z = stays ? inPlane.z : v.z;
+    pending[i] = static_cast<std::uint8_t>(!stays);
   }
 }
 
@@ -55,14 +68,26 @@ void walkWithinFaces(std::size_t count, const std::uint32_t* face, Vec3f* baryce
 
 void SurfaceWalker::walkEach(std::span<std::uint32_t> face, std::span<Vec3f> barycentric,
                              std::span<const Vec3f> displacement, std::span<Vec3f> carried,
-                             std::span<std::uint8_t> pending) const {
+                             BatchScratch& scratch) const {
   const std::size_t count = face.size();
   KINVIS_CHECK(barycentric.size() == count && displacement.size() == count &&
-               carried.size() == count && pending.size() == count);
-  walkWithinFaces(count, face.data(), barycentric.data(), displacement.data(), carried.data(),
-                  pending.data(), mesh_->faceNormals().data(), gradients_.data());
+               carried.size() == count);
+  for (auto* v : {&scratch.normal, &scratch.gradient0, &scratch.gradient1, &scratch.gradient2})
+    v->resize(count);
+  scratch.pending.resize(count);
+  const auto faceNormals = mesh_->faceNormals();
   for (std::size_t i = 0; i < count; ++i) {
-    if (!pending[i]) continue;
+    const std::uint32_t f = face[i];
+    storeComponents(scratch.normal[i], loadComponents(faceNormals[f]));
+    storeComponents(scratch.gradient0[i], loadComponents(gradients_[3 * f]));
+    storeComponents(scratch.gradient1[i], loadComponents(gradients_[3 * f + 1]));
+    storeComponents(scratch.gradient2[i], loadComponents(gradients_[3 * f + 2]));
+  }
+  walkWithinFaces(count, scratch.normal.data(), scratch.gradient0.data(),
+                  scratch.gradient1.data(), scratch.gradient2.data(), barycentric.data(),
+                  displacement.data(), carried.data(), scratch.pending.data());
+  for (std::size_t i = 0; i < count; ++i) {
+    if (!scratch.pending[i]) continue;
     SurfacePoint point{face[i], barycentric[i]};
     walk(point, displacement[i], carried.subspan(i, 1));
     face[i] = point.face;

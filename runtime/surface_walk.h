@@ -32,13 +32,18 @@ class SurfaceWalker {
   // which is shorter only when the path needed more than kMaxCrossings edge crossings.
   float walk(SurfacePoint& point, Vec3f displacement, std::span<Vec3f> carried = {}) const;
 
+  // walkEach's scratch, which the caller keeps from one batch to the next.
+  struct BatchScratch {
+    std::vector<Vec3f> normal, gradient0, gradient1, gradient2;  // each point's face's
+    std::vector<std::uint8_t> pending;
+  };
   // walk() for a batch of points, each carrying one vector: the same results as
   // walk({face[i], barycentric[i]}, displacement[i], {&carried[i], 1}) for each i. Moves that
   // end in their own face (most: a step is a fraction of a face) go through a branch-free
-  // loop, the rest through walk(). `pending` is scratch of the batch's size.
+  // loop that vectorises, the rest through walk().
   void walkEach(std::span<std::uint32_t> face, std::span<Vec3f> barycentric,
                 std::span<const Vec3f> displacement, std::span<Vec3f> carried,
-                std::span<std::uint8_t> pending) const;
+                BatchScratch& scratch) const;
 
   // Removes the component of v along the face normal.
   Vec3f projectToFace(std::uint32_t face, Vec3f v) const {

@@ -130,11 +130,11 @@ TEST(SurfaceWalk, WalkEachEqualsWalkingEachPoint) {
     expectedFace[i] = point.face;
     expectedBarycentric[i] = point.barycentric;
   }
-  std::vector<std::uint8_t> pending(count);
-  walker.walkEach(face, barycentric, displacement, carried, pending);
+  SurfaceWalker::BatchScratch scratch;
+  walker.walkEach(face, barycentric, displacement, carried, scratch);
   std::size_t crossed = 0;
   for (std::size_t i = 0; i < count; ++i) {
-    crossed += face[i] != expectedFace[i] || pending[i];
+    crossed += face[i] != expectedFace[i] || scratch.pending[i];
     ASSERT_EQ(face[i], expectedFace[i]) << "point " << i;
     ASSERT_EQ(barycentric[i], expectedBarycentric[i]) << "point " << i;
     ASSERT_EQ(carried[i], expectedCarried[i]) << "point " << i;
