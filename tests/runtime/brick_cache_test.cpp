@@ -1,0 +1,225 @@
+// The brick cache returns exactly what the store holds, keeps within its budget whatever the
+// access pattern, evicts the least recently used brick, and reports a failing brick once.
+#include "runtime/brick_cache.h"
+
+#include <gtest/gtest.h>
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "base/error.h"
+#include "base/progress.h"
+#include "base/random.h"
+#include "formats/store.h"
+#include "preprocess/preprocess.h"
+#include "preprocess/procedural.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+using store::BrickFields;
+using store::BrickRecord;
+using store::ChunkStatus;
+using store::StoreReader;
+
+// A ball in a 64³ volume with 16³ bricks: three levels (125, 27 and 1 bricks), some of
+// level 0's empty.
+class BrickCacheTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    directory_ = new testing::ScratchDir("brick-cache");
+    ProceduralParams params;
+    params.shape = ProceduralShape::kSphere;
+    params.dims = {64, 64, 64};
+    params.radius = 0.3;
+    ProceduralVolume volume(params);
+    PreprocessOptions options;
+    options.outputPath = directory_->file("ball.kvs");
+    options.brickSize = 16;
+    Progress quiet(ProgressStyle::kQuiet);
+    preprocessVolume(volume, options, quiet);
+    path_ = new std::string(options.outputPath);
+  }
+  static void TearDownTestSuite() {
+    delete path_;
+    delete directory_;
+  }
+  static std::unique_ptr<StoreReader> open() { return StoreReader::open(*path_); }
+
+  static testing::ScratchDir* directory_;
+  static std::string* path_;
+};
+testing::ScratchDir* BrickCacheTest::directory_ = nullptr;
+std::string* BrickCacheTest::path_ = nullptr;
+
+bool sameFields(const BrickFields& a, const BrickFields& b) {
+  return a.scalar == b.scalar && a.gradient == b.gradient && a.k1 == b.k1 && a.k2 == b.k2 &&
+         a.direction == b.direction && a.opacity == b.opacity;
+}
+
+struct Address {
+  int level;
+  Index3 brick;
+};
+
+std::vector<Address> everyBrick(const store::StoreMetadata& meta) {
+  std::vector<Address> all;
+  for (int level = 0; level < static_cast<int>(meta.levels.size()); ++level) {
+    const Index3 n = meta.levels[static_cast<std::size_t>(level)].bricks;
+    for (std::int64_t z = 0; z < n.z; ++z)
+      for (std::int64_t y = 0; y < n.y; ++y)
+        for (std::int64_t x = 0; x < n.x; ++x) all.push_back({level, {x, y, z}});
+  }
+  return all;
+}
+
+TEST_F(BrickCacheTest, ReturnsWhatTheStoreHoldsAndNeverExceedsItsBudget) {
+  const auto reader = open();
+  const store::StoreMetadata& meta = reader->metadata();
+  ASSERT_EQ(meta.levels.size(), 3u);
+  // What the store holds, read directly.
+  std::map<std::pair<int, std::uint64_t>, BrickFields> expected;
+  int emptyBricks = 0;
+  for (const Address& a : everyBrick(meta)) {
+    const auto record = reader->findBrick(a.level, a.brick);
+    if (!record) {
+      ++emptyBricks;
+      continue;
+    }
+    BrickFields fields;
+    ASSERT_EQ(reader->readBrick(a.level, *record, fields), ChunkStatus::kOk);
+    expected.emplace(std::pair{a.level, record->key}, std::move(fields));
+  }
+  ASSERT_GT(emptyBricks, 0);
+  // Room for the pinned coarsest brick and three more: bricks are evicted constantly.
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  const std::uint64_t budget = 4 * probe.brickBytes();
+  BrickCache cache(*reader, budget, "ball.kvs");
+  const std::vector<Address> all = everyBrick(meta);
+  std::vector<Address> storedOnes;
+  for (const Address& a : all)
+    if (reader->findBrick(a.level, a.brick)) storedOnes.push_back(a);
+  CounterRandom random(5, 0, 0);
+  for (int i = 0; i < 3000; ++i) {
+    // Mostly a few stored bricks, sometimes any brick (empty ones too), as particles would.
+    const bool near = random.uniform() < 0.8f;
+    const std::size_t pick = static_cast<std::size_t>(random.uniform() * (near ? 6 : all.size()));
+    const std::vector<Address>& from = near ? storedOnes : all;
+    const Address& a = from[std::min(pick, from.size() - 1)];
+    const auto fields = cache.get(a.level, a.brick);
+    const std::uint64_t key =
+        store::brickKey(a.brick, meta.levels[static_cast<std::size_t>(a.level)].bricks);
+    const auto it = expected.find({a.level, key});
+    ASSERT_EQ(fields != nullptr, it != expected.end()) << "level " << a.level << " key " << key;
+    EXPECT_EQ(cache.stored(a.level, a.brick), it != expected.end());
+    if (fields) {
+      ASSERT_TRUE(sameFields(*fields, it->second)) << "level " << a.level << " key " << key;
+    }
+    ASSERT_LE(cache.statistics().residentBytes, budget) << "after access " << i;
+  }
+  const BrickCacheStatistics stats = cache.statistics();
+  EXPECT_LE(stats.peakResidentBytes, budget);
+  EXPECT_GT(stats.hits, 0u);
+  EXPECT_GT(stats.evictions, 100u);
+  EXPECT_GT(stats.emptyBricks, 0u);
+  EXPECT_EQ(stats.failedBricks, 0u);
+  EXPECT_TRUE(cache.failures().empty());
+}
+
+TEST_F(BrickCacheTest, EvictsTheLeastRecentlyUsedBrick) {
+  const auto reader = open();
+  // Three stored bricks of level 1 (its middle ones hold the ball's surface).
+  std::vector<Index3> bricks;
+  for (const BrickRecord& r : reader->readIndex(1, 0, reader->indexRows(1)))
+    bricks.push_back(store::brickFromKey(r.key, reader->metadata().levels[1].bricks));
+  ASSERT_GE(bricks.size(), 3u);
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  // The pinned coarsest brick and two more.
+  BrickCache cache(*reader, 3 * probe.brickBytes(), "ball.kvs");
+  const Index3 a = bricks[0], b = bricks[1], c = bricks[2];
+  auto loads = [&] { return cache.statistics().loads; };
+  const std::uint64_t start = loads();
+  cache.get(1, a);
+  cache.get(1, b);
+  cache.get(1, a);  // a is now the most recent
+  EXPECT_EQ(loads() - start, 2u);
+  cache.get(1, c);  // evicts b
+  EXPECT_EQ(loads() - start, 3u);
+  cache.get(1, a);  // still resident
+  EXPECT_EQ(loads() - start, 3u);
+  cache.get(1, b);  // was evicted: loaded again, evicting c
+  EXPECT_EQ(loads() - start, 4u);
+  cache.get(1, a);
+  EXPECT_EQ(loads() - start, 4u);
+  EXPECT_EQ(cache.statistics().evictions, 2u);
+}
+
+TEST_F(BrickCacheTest, ABudgetBelowTheCoarsestLevelIsAResourceError) {
+  const auto reader = open();
+  EXPECT_THROW(BrickCache(*reader, 1000, "ball.kvs"), ResourceError);
+}
+
+// A reader whose one brick fails its checksum, as a flipped byte on disk makes it
+// (formats/store_test.cpp checks that a flipped byte gives exactly this status).
+class OneBadBrick final : public StoreReader {
+ public:
+  OneBadBrick(const StoreReader& real, int level, std::uint64_t key)
+      : real_(real), level_(level), key_(key) {}
+  const store::StoreMetadata& metadata() const override { return real_.metadata(); }
+  bool complete() const override { return real_.complete(); }
+  store::LevelProgress progress(int level) const override { return real_.progress(level); }
+  std::int64_t indexRows(int level) const override { return real_.indexRows(level); }
+  std::vector<BrickRecord> readIndex(int level, std::int64_t first,
+                                     std::int64_t count) const override {
+    return real_.readIndex(level, first, count);
+  }
+  std::vector<store::EmptyRun> readEmptyRuns(int level) const override {
+    return real_.readEmptyRuns(level);
+  }
+  std::optional<BrickRecord> findBrick(int level, Index3 brick) const override {
+    return real_.findBrick(level, brick);
+  }
+  std::vector<unsigned char> readChunk(int level, store::Field field,
+                                       Index3 brick) const override {
+    return real_.readChunk(level, field, brick);
+  }
+  ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+    if (level == level_ && record.key == key_) return ChunkStatus::kChecksumMismatch;
+    return real_.readBrick(level, record, out);
+  }
+  ChunkStatus verifyChunk(int level, const BrickRecord& record,
+                          store::Field field) const override {
+    return real_.verifyChunk(level, record, field);
+  }
+
+ private:
+  const StoreReader& real_;
+  int level_;
+  std::uint64_t key_;
+};
+
+TEST_F(BrickCacheTest, ABrickThatFailsIsReportedOnceAndThenTreatedAsMissing) {
+  const auto real = open();
+  const BrickRecord victim = real->readIndex(1, 0, real->indexRows(1)).at(1);
+  const Index3 brick = store::brickFromKey(victim.key, real->metadata().levels[1].bricks);
+  const OneBadBrick reader(*real, 1, victim.key);
+  BrickCache cache(reader, std::uint64_t{1} << 30, "ball.kvs");
+  const std::uint64_t start = cache.statistics().loads;
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(cache.get(1, brick), nullptr);
+  EXPECT_EQ(cache.statistics().loads - start, 1u);  // not read again
+  EXPECT_EQ(cache.statistics().failedBricks, 1u);
+  const std::string expected = "ball.kvs: level 1 brick (" + std::to_string(brick.x) + ", " +
+                               std::to_string(brick.y) + ", " + std::to_string(brick.z) +
+                               "): checksum mismatch";
+  EXPECT_EQ(cache.failures(), std::vector<std::string>{expected});
+  // Its neighbours in the index load as usual.
+  const BrickRecord other = real->readIndex(1, 0, 1).at(0);
+  EXPECT_NE(cache.get(1, store::brickFromKey(other.key, real->metadata().levels[1].bricks)),
+            nullptr);
+}
+
+}  // namespace
+}  // namespace kinvis
