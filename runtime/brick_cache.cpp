@@ -1,6 +1,7 @@
 #include "runtime/brick_cache.h"
 
 #include <algorithm>
+#include <thread>
 #include <utility>
 
 #include "base/check.h"
@@ -23,8 +24,9 @@ std::string mebibytes(std::uint64_t bytes) {
 }  // namespace
 
 BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetBytes,
-                       std::string storeName)
+                       std::string storeName, int readerThreads)
     : reader_(reader), storeName_(std::move(storeName)), budgetBytes_(budgetBytes) {
+  KINVIS_CHECK(readerThreads >= 1);
   const store::StoreMetadata& meta = reader.metadata();
   KINVIS_CHECK(!meta.levels.empty());
   const auto samples = static_cast<std::uint64_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
@@ -44,19 +46,45 @@ BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetByt
                             ") is smaller than the store's coarsest level (" +
                             mebibytes(pinnedBytes) + ")",
                         storeName_, "raise --cache-budget");
-  std::lock_guard lock(mutex_);
-  for (const auto& [key, record] : index_.back()) {
-    std::shared_ptr<const store::BrickFields> fields = load(coarsest, record);
-    if (!fields) continue;  // reported; samples there see no data
-    const std::uint64_t bytes = bytesOf(*fields);
-    if (stats_.residentBytes + bytes > budgetBytes_)
-      throw ResourceError("the cache budget (" + mebibytes(budgetBytes_) +
-                              ") is smaller than the store's coarsest level",
-                          storeName_, "raise --cache-budget");
-    resident_.emplace(keyOf(coarsest, key), Resident{std::move(fields), recency_.end()});
-    stats_.residentBytes += bytes;
+  {
+    std::lock_guard lock(mutex_);
+    for (const auto& [key, record] : index_.back()) {
+      store::ChunkStatus status;
+      auto fields = read(coarsest, record, status);
+      if (fields && stats_.residentBytes + bytesOf(*fields) > budgetBytes_)
+        throw ResourceError("the cache budget (" + mebibytes(budgetBytes_) +
+                                ") is smaller than the store's coarsest level",
+                            storeName_, "raise --cache-budget");
+      admit(coarsest, record, std::move(fields), status, true);  // a failure is reported
+    }
   }
-  stats_.peakResidentBytes = stats_.residentBytes;
+  for (int t = 0; t < readerThreads; ++t) readers_.emplace_back([this] { readerLoop(); });
+}
+
+BrickCache::~BrickCache() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+  }
+  work_.notify_all();
+  for (std::thread& reader : readers_) reader.join();
+}
+
+std::uint64_t BrickCache::addressKey(int level, Index3 brick, std::uint64_t* brickKey) const {
+  const auto& levels = reader_.metadata().levels;
+  KINVIS_CHECK(level >= 0 && level < static_cast<int>(levels.size()));
+  *brickKey = store::brickKey(brick, levels[static_cast<std::size_t>(level)].bricks);
+  return keyOf(level, *brickKey);
+}
+
+std::shared_ptr<const store::BrickFields> BrickCache::touch(std::uint64_t key, int level) {
+  const auto it = resident_.find(key);
+  if (it == resident_.end()) return nullptr;
+  ++stats_.hits;
+  ++stats_.levelHits[static_cast<std::size_t>(level)];
+  Resident& r = it->second;
+  if (r.recency != recency_.end()) recency_.splice(recency_.begin(), recency_, r.recency);
+  return r.fields;
 }
 
 bool BrickCache::stored(int level, Index3 brick) const {
@@ -67,19 +95,10 @@ bool BrickCache::stored(int level, Index3 brick) const {
 }
 
 std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 brick) {
-  const auto& levels = reader_.metadata().levels;
-  KINVIS_CHECK(level >= 0 && level < static_cast<int>(levels.size()));
-  const std::uint64_t brickKey =
-      store::brickKey(brick, levels[static_cast<std::size_t>(level)].bricks);
-  const std::uint64_t key = keyOf(level, brickKey);
-  std::lock_guard lock(mutex_);
-  if (auto it = resident_.find(key); it != resident_.end()) {
-    ++stats_.hits;
-    ++stats_.levelHits[static_cast<std::size_t>(level)];
-    Resident& r = it->second;
-    if (r.recency != recency_.end()) recency_.splice(recency_.begin(), recency_, r.recency);
-    return r.fields;
-  }
+  std::uint64_t brickKey = 0;
+  const std::uint64_t key = addressKey(level, brick, &brickKey);
+  std::unique_lock lock(mutex_);
+  if (auto fields = touch(key, level)) return fields;
   ++stats_.misses;
   const auto& levelIndex = index_[static_cast<std::size_t>(level)];
   const auto record = levelIndex.find(brickKey);
@@ -88,34 +107,103 @@ std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 bric
     return nullptr;
   }
   if (failed_.count(key)) return nullptr;
-  std::shared_ptr<const store::BrickFields> fields = load(level, record->second);
-  if (!fields) return nullptr;
-  const std::uint64_t bytes = bytesOf(*fields);
-  if (!makeRoom(bytes)) return fields;  // used once, not kept
-  recency_.push_front(key);
-  resident_.emplace(key, Resident{fields, recency_.begin()});
-  stats_.residentBytes += bytes;
-  stats_.peakResidentBytes = std::max(stats_.peakResidentBytes, stats_.residentBytes);
-  return fields;
+  // A reader thread may be loading it already: wait for that rather than read it twice.
+  if (pending_.count(key)) {
+    idle_.wait(lock, [&] { return !pending_.count(key); });
+    if (const auto it = resident_.find(key); it != resident_.end()) return it->second.fields;
+    if (failed_.count(key)) return nullptr;
+  }
+  pending_.insert(key);
+  lock.unlock();
+  store::ChunkStatus status;
+  auto fields = read(level, record->second, status);
+  lock.lock();
+  pending_.erase(key);
+  auto admitted = admit(level, record->second, std::move(fields), status, false);
+  idle_.notify_all();
+  return admitted;
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::load(int level,
-                                                           const store::BrickRecord& record) {
+std::shared_ptr<const store::BrickFields> BrickCache::find(int level, Index3 brick) {
+  std::uint64_t brickKey = 0;
+  const std::uint64_t key = addressKey(level, brick, &brickKey);
+  std::lock_guard lock(mutex_);
+  if (auto fields = touch(key, level)) return fields;
+  ++stats_.misses;
+  return nullptr;
+}
+
+void BrickCache::request(int level, Index3 brick) {
+  std::uint64_t brickKey = 0;
+  const std::uint64_t key = addressKey(level, brick, &brickKey);
+  {
+    std::lock_guard lock(mutex_);
+    if (resident_.count(key) || pending_.count(key) || failed_.count(key)) return;
+    const auto& levelIndex = index_[static_cast<std::size_t>(level)];
+    const auto record = levelIndex.find(brickKey);
+    if (record == levelIndex.end()) return;
+    pending_.insert(key);
+    queue_.emplace_back(level, record->second);
+  }
+  work_.notify_one();
+}
+
+void BrickCache::waitForLoads() {
+  std::unique_lock lock(mutex_);
+  idle_.wait(lock, [&] { return pending_.empty(); });
+}
+
+void BrickCache::readerLoop() {
+  std::unique_lock lock(mutex_);
+  while (true) {
+    work_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+    if (stopping_) return;
+    const auto [level, record] = queue_.front();
+    queue_.pop_front();
+    lock.unlock();
+    store::ChunkStatus status;
+    auto fields = read(level, record, status);
+    lock.lock();
+    pending_.erase(keyOf(level, record.key));
+    admit(level, record, std::move(fields), status, false);
+    idle_.notify_all();
+  }
+}
+
+std::shared_ptr<store::BrickFields> BrickCache::read(int level, const store::BrickRecord& record,
+                                                     store::ChunkStatus& status) const {
   auto fields = std::make_shared<store::BrickFields>();
-  const store::ChunkStatus status = reader_.readBrick(level, record, *fields);
+  status = reader_.readBrick(level, record, *fields);
+  return status == store::ChunkStatus::kOk ? fields : nullptr;
+}
+
+std::shared_ptr<const store::BrickFields> BrickCache::admit(
+    int level, const store::BrickRecord& record, std::shared_ptr<store::BrickFields> fields,
+    store::ChunkStatus status, bool pin) {
   ++stats_.loads;
   for (std::uint32_t bytes : record.bytes) stats_.bytesRead += bytes;
-  if (status == store::ChunkStatus::kOk) return fields;
-  const Index3 brick =
-      store::brickFromKey(record.key, reader_.metadata().levels[static_cast<std::size_t>(level)].bricks);
-  failed_.insert(keyOf(level, record.key));
-  ++stats_.failedBricks;
-  failures_.push_back(storeName_ + ": level " + std::to_string(level) + " brick (" +
-                      std::to_string(brick.x) + ", " + std::to_string(brick.y) + ", " +
-                      std::to_string(brick.z) + "): " +
-                      (status == store::ChunkStatus::kChecksumMismatch ? "checksum mismatch"
-                                                                        : "corrupt chunk"));
-  return nullptr;
+  const std::uint64_t key = keyOf(level, record.key);
+  if (!fields) {
+    const Index3 brick = store::brickFromKey(
+        record.key, reader_.metadata().levels[static_cast<std::size_t>(level)].bricks);
+    failed_.insert(key);
+    ++stats_.failedBricks;
+    failures_.push_back(storeName_ + ": level " + std::to_string(level) + " brick (" +
+                        std::to_string(brick.x) + ", " + std::to_string(brick.y) + ", " +
+                        std::to_string(brick.z) + "): " +
+                        (status == store::ChunkStatus::kChecksumMismatch ? "checksum mismatch"
+                                                                          : "corrupt chunk"));
+    return nullptr;
+  }
+  std::shared_ptr<const store::BrickFields> kept = std::move(fields);
+  if (resident_.count(key)) return resident_.at(key).fields;  // loaded twice: keep the first
+  const std::uint64_t bytes = bytesOf(*kept);
+  if (!pin && !makeRoom(bytes)) return kept;  // used once, not kept
+  const auto recency = pin ? recency_.end() : recency_.insert(recency_.begin(), key);
+  resident_.emplace(key, Resident{kept, recency});
+  stats_.residentBytes += bytes;
+  stats_.peakResidentBytes = std::max(stats_.peakResidentBytes, stats_.residentBytes);
+  return kept;
 }
 
 bool BrickCache::makeRoom(std::uint64_t bytes) {

@@ -4,15 +4,20 @@
 // has some level to fall back to. A brick whose chunks fail their checksum (or do not decode)
 // is reported once, by store, level and brick, and from then on treated as missing.
 //
-// This is the cache's synchronous core: a miss loads the brick on the calling thread. Reader
-// threads that fetch ahead of the particles build on it.
+// Two ways in: get() loads a missing brick on the calling thread; find() never waits, and
+// request() queues a load for the cache's reader threads, which read and decode bricks in
+// parallel (HDF5 reads take turns under the library's lock; decoding does not), so a frame
+// can sample whatever is resident and pick up the rest when it arrives.
 #pragma once
 
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <list>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <unordered_map>
 #include <unordered_set>
 #include <vector>
@@ -39,13 +44,25 @@ class BrickCache {
   // Throws ResourceError when the coarsest level alone does not fit `budgetBytes`. `storeName`
   // names the store in failure reports.
   BrickCache(const store::StoreReader& reader, std::uint64_t budgetBytes,
-             std::string storeName);
+             std::string storeName, int readerThreads = 2);
+  // Stops the reader threads; loads in flight finish first.
+  ~BrickCache();
+  BrickCache(const BrickCache&) = delete;
+  BrickCache& operator=(const BrickCache&) = delete;
 
   // The decoded fields of `brick` of `level`, loading it if it is not resident (and evicting
   // the least recently used bricks to make room); null when the store does not hold it (an
   // empty brick: opacity zero everywhere) or when it failed to load. A brick too large for
   // what the pinned level leaves of the budget is returned without being kept.
   std::shared_ptr<const store::BrickFields> get(int level, Index3 brick);
+
+  // The brick's fields if it is resident (it counts as used), null otherwise; never loads.
+  std::shared_ptr<const store::BrickFields> find(int level, Index3 brick);
+  // Queues a load of the brick for the reader threads, unless it is resident, already queued,
+  // empty or failed. Returns at once. Requests are served first come, first served.
+  void request(int level, Index3 brick);
+  // Waits until no load is queued or in flight.
+  void waitForLoads();
 
   // Whether `brick` of `level` is stored (not empty), from the index read at construction.
   bool stored(int level, Index3 brick) const;
@@ -67,11 +84,21 @@ class BrickCache {
     std::shared_ptr<const store::BrickFields> fields;
     std::list<std::uint64_t>::iterator recency;  // into recency_; end() when pinned
   };
-  // Loads a brick; null (and reported) when it fails. Called with mutex_ held.
-  std::shared_ptr<const store::BrickFields> load(int level, const store::BrickRecord& record);
+  std::uint64_t addressKey(int level, Index3 brick, std::uint64_t* brickKey) const;
+  // A resident brick's fields, marked as used; null when not resident. With mutex_ held.
+  std::shared_ptr<const store::BrickFields> touch(std::uint64_t key, int level);
+  // Reads and decodes a brick (without mutex_: reads may run in parallel).
+  std::shared_ptr<store::BrickFields> read(int level, const store::BrickRecord& record,
+                                           store::ChunkStatus& status) const;
+  // Records a finished read: keeps the brick (evicting to make room) or reports the failure.
+  // Returns the fields, null on failure. With mutex_ held.
+  std::shared_ptr<const store::BrickFields> admit(int level, const store::BrickRecord& record,
+                                                  std::shared_ptr<store::BrickFields> fields,
+                                                  store::ChunkStatus status, bool pin);
   // Evicts least recently used bricks until `bytes` more fit the budget; false when they
-  // cannot. Called with mutex_ held.
+  // cannot. With mutex_ held.
   bool makeRoom(std::uint64_t bytes);
+  void readerLoop();
 
   const store::StoreReader& reader_;
   std::string storeName_;
@@ -86,6 +113,13 @@ class BrickCache {
   std::unordered_set<std::uint64_t> failed_;
   std::vector<std::string> failures_;
   BrickCacheStatistics stats_;
+
+  // The reader threads' queue: keys of queued loads in order, and the keys queued or in flight.
+  std::deque<std::pair<int, store::BrickRecord>> queue_;
+  std::unordered_set<std::uint64_t> pending_;
+  std::condition_variable work_, idle_;
+  bool stopping_ = false;
+  std::vector<std::thread> readers_;  // last: started after everything else exists
 };
 
 }  // namespace kinvis

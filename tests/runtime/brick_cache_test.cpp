@@ -7,6 +7,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "base/error.h"
@@ -160,6 +161,78 @@ TEST_F(BrickCacheTest, EvictsTheLeastRecentlyUsedBrick) {
 TEST_F(BrickCacheTest, ABudgetBelowTheCoarsestLevelIsAResourceError) {
   const auto reader = open();
   EXPECT_THROW(BrickCache(*reader, 1000, "ball.kvs"), ResourceError);
+}
+
+TEST_F(BrickCacheTest, RequestedBricksArriveThroughTheReaderThreads) {
+  const auto reader = open();
+  const auto records = reader->readIndex(1, 0, reader->indexRows(1));
+  const Index3 bricks = reader->metadata().levels[1].bricks;
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 2);
+  for (const BrickRecord& r : records) EXPECT_EQ(cache.find(1, store::brickFromKey(r.key, bricks)), nullptr);
+  for (const BrickRecord& r : records) cache.request(1, store::brickFromKey(r.key, bricks));
+  cache.waitForLoads();
+  const std::uint64_t loads = cache.statistics().loads;
+  for (const BrickRecord& r : records) {
+    const auto fields = cache.find(1, store::brickFromKey(r.key, bricks));
+    ASSERT_NE(fields, nullptr);
+    BrickFields direct;
+    ASSERT_EQ(reader->readBrick(1, r, direct), ChunkStatus::kOk);
+    EXPECT_TRUE(sameFields(*fields, direct));
+    cache.request(1, store::brickFromKey(r.key, bricks));  // resident: nothing to do
+  }
+  cache.waitForLoads();
+  EXPECT_EQ(cache.statistics().loads, loads);
+}
+
+// Threads that get, find and request bricks at once, under a budget that evicts constantly:
+// every brick returned is the store's, and the budget holds (run under ThreadSanitizer too).
+TEST_F(BrickCacheTest, ConcurrentUseReturnsTheStoresBricksWithinTheBudget) {
+  const auto reader = open();
+  const store::StoreMetadata& meta = reader->metadata();
+  std::vector<Address> storedOnes;
+  std::vector<BrickFields> expected;
+  for (const Address& a : everyBrick(meta)) {
+    const auto record = reader->findBrick(a.level, a.brick);
+    if (!record) continue;
+    storedOnes.push_back(a);
+    expected.emplace_back();
+    ASSERT_EQ(reader->readBrick(a.level, *record, expected.back()), ChunkStatus::kOk);
+  }
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  const std::uint64_t budget = 6 * probe.brickBytes();
+  BrickCache cache(*reader, budget, "ball.kvs", 2);
+  std::vector<int> mismatches(3, 0), overBudget(3, 0);
+  std::vector<std::thread> users;
+  for (int t = 0; t < 3; ++t) {
+    users.emplace_back([&, t] {
+      CounterRandom random(9, static_cast<std::uint64_t>(t), 0);
+      for (int i = 0; i < 400; ++i) {
+        const auto pick = std::min(static_cast<std::size_t>(random.uniform() * storedOnes.size()),
+                                   storedOnes.size() - 1);
+        const Address& a = storedOnes[pick];
+        std::shared_ptr<const BrickFields> fields;
+        const float what = random.uniform();
+        if (what < 0.4f) {
+          fields = cache.get(a.level, a.brick);
+        } else if (what < 0.8f) {
+          fields = cache.find(a.level, a.brick);
+        } else {
+          cache.request(a.level, a.brick);
+        }
+        if (fields && !sameFields(*fields, expected[pick])) ++mismatches[static_cast<std::size_t>(t)];
+        if (cache.statistics().residentBytes > budget) ++overBudget[static_cast<std::size_t>(t)];
+      }
+    });
+  }
+  for (std::thread& user : users) user.join();
+  cache.waitForLoads();
+  for (int t = 0; t < 3; ++t) {
+    EXPECT_EQ(mismatches[static_cast<std::size_t>(t)], 0) << "thread " << t;
+    EXPECT_EQ(overBudget[static_cast<std::size_t>(t)], 0) << "thread " << t;
+  }
+  const BrickCacheStatistics stats = cache.statistics();
+  EXPECT_LE(stats.peakResidentBytes, budget);
+  EXPECT_GT(stats.evictions, 0u);
 }
 
 // A reader whose one brick fails its checksum, as a flipped byte on disk makes it
