@@ -3,6 +3,7 @@
 #include "runtime/brick_cache.h"
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include <map>
 #include <memory>
@@ -41,7 +42,9 @@ class BrickCacheTest : public ::testing::Test {
     options.outputPath = directory_->file("ball.kvs");
     options.brickSize = 16;
     Progress quiet(ProgressStyle::kQuiet);
-    preprocessVolume(volume, options, quiet);
+    // On one thread: the pipeline hands tiles between threads inside Debian's libtbb, which
+    // ThreadSanitizer cannot see into, and this suite is the cache's ThreadSanitizer check.
+    tbb::task_arena(1).execute([&] { preprocessVolume(volume, options, quiet); });
     path_ = new std::string(options.outputPath);
   }
   static void TearDownTestSuite() {
