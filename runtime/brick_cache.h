@@ -67,6 +67,8 @@ class BrickCache {
   // Whether `brick` of `level` is stored (not empty), from the index read at construction.
   bool stored(int level, Index3 brick) const;
 
+  const store::StoreMetadata& metadata() const { return reader_.metadata(); }
+
   // Bytes one resident brick takes: its decoded fields.
   std::uint64_t brickBytes() const { return brickBytes_; }
   std::uint64_t budgetBytes() const { return budgetBytes_; }

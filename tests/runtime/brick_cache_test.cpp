@@ -3,7 +3,6 @@
 #include "runtime/brick_cache.h"
 
 #include <gtest/gtest.h>
-#include <tbb/task_arena.h>
 
 #include <map>
 #include <memory>
@@ -12,11 +11,9 @@
 #include <vector>
 
 #include "base/error.h"
-#include "base/progress.h"
 #include "base/random.h"
 #include "formats/store.h"
-#include "preprocess/preprocess.h"
-#include "preprocess/procedural.h"
+#include "tests/runtime/ball_store.h"
 #include "tests/support/test_support.h"
 
 namespace kinvis {
@@ -27,37 +24,10 @@ using store::BrickRecord;
 using store::ChunkStatus;
 using store::StoreReader;
 
-// A ball in a 64³ volume with 16³ bricks: three levels (125, 27 and 1 bricks), some of
-// level 0's empty.
-class BrickCacheTest : public ::testing::Test {
+class BrickCacheTest : public testing::BallStoreSuite {
  protected:
-  static void SetUpTestSuite() {
-    directory_ = new testing::ScratchDir("brick-cache");
-    ProceduralParams params;
-    params.shape = ProceduralShape::kSphere;
-    params.dims = {64, 64, 64};
-    params.radius = 0.3;
-    ProceduralVolume volume(params);
-    PreprocessOptions options;
-    options.outputPath = directory_->file("ball.kvs");
-    options.brickSize = 16;
-    Progress quiet(ProgressStyle::kQuiet);
-    // On one thread: the pipeline hands tiles between threads inside Debian's libtbb, which
-    // ThreadSanitizer cannot see into, and this suite is the cache's ThreadSanitizer check.
-    tbb::task_arena(1).execute([&] { preprocessVolume(volume, options, quiet); });
-    path_ = new std::string(options.outputPath);
-  }
-  static void TearDownTestSuite() {
-    delete path_;
-    delete directory_;
-  }
-  static std::unique_ptr<StoreReader> open() { return StoreReader::open(*path_); }
-
-  static testing::ScratchDir* directory_;
-  static std::string* path_;
+  static std::unique_ptr<StoreReader> open() { return StoreReader::open(storePath()); }
 };
-testing::ScratchDir* BrickCacheTest::directory_ = nullptr;
-std::string* BrickCacheTest::path_ = nullptr;
 
 bool sameFields(const BrickFields& a, const BrickFields& b) {
   return a.scalar == b.scalar && a.gradient == b.gradient && a.k1 == b.k1 && a.k2 == b.k2 &&
