@@ -94,6 +94,15 @@ bool BrickCache::stored(int level, Index3 brick) const {
              store::brickKey(brick, levels[static_cast<std::size_t>(level)].bricks)) > 0;
 }
 
+std::vector<store::BrickRecord> BrickCache::storedBricks(int level) const {
+  KINVIS_CHECK(level >= 0 && level < static_cast<int>(index_.size()));
+  std::vector<store::BrickRecord> records;
+  for (const auto& [key, record] : index_[static_cast<std::size_t>(level)]) records.push_back(record);
+  std::sort(records.begin(), records.end(),
+            [](const store::BrickRecord& a, const store::BrickRecord& b) { return a.key < b.key; });
+  return records;
+}
+
 std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 brick) {
   std::uint64_t brickKey = 0;
   const std::uint64_t key = addressKey(level, brick, &brickKey);

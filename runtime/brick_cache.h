@@ -66,6 +66,8 @@ class BrickCache {
 
   // Whether `brick` of `level` is stored (not empty), from the index read at construction.
   bool stored(int level, Index3 brick) const;
+  // The index records of `level`'s stored bricks, in key order.
+  std::vector<store::BrickRecord> storedBricks(int level) const;
 
   const store::StoreMetadata& metadata() const { return reader_.metadata(); }
 
