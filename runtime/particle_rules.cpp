@@ -123,4 +123,27 @@ KINVIS_CLONE_FOR_AVX512 void renormalizeSpeed(std::span<Vec3f> velocity,
   }
 }
 
+KINVIS_CLONE_FOR_AVX512 void applyGradientConstraint(std::span<Vec3f> velocity,
+                                                     std::span<const Vec3f> gradient,
+                                                     float strongGradient) {
+  KINVIS_DCHECK(velocity.size() == gradient.size());
+  KINVIS_CHECK(strongGradient > 0);
+  const float inverseStrong = 1.0f / strongGradient;
+  for (std::size_t i = 0; i < velocity.size(); ++i) {
+    const Vec3f v = loadComponents(velocity[i]), g = loadComponents(gradient[i]);
+    const float magnitude = length(g);
+    const bool defined = magnitude > 0;
+    // w (ĝ·v) ĝ = (w / |g|²) (g·v) g, with w = min(|g| / strong, 1).
+    const float w = std::min(magnitude * inverseStrong, 1.0f);
+    const float scale = defined ? w / (magnitude * magnitude) : 0.0f;
+    storeComponents(velocity[i], v - g * (scale * dot(g, v)));
+  }
+}
+
+Vec3f surfacePull(float scalar, Vec3f gradient, float target, float strength, float minGradient) {
+  const float g2 = dot(gradient, gradient);
+  if (!(g2 >= minGradient * minGradient) || !(g2 > 0)) return {};
+  return gradient * (-strength * (scalar - target) / g2);
+}
+
 }  // namespace kinvis

@@ -118,4 +118,18 @@ void applyPreferredDirection(std::span<Vec3f> velocity, std::span<const Vec3f> n
 void renormalizeSpeed(std::span<Vec3f> velocity, std::span<const Vec3f> previous,
                       std::span<const Vec3f> normal, float speed);
 
+// §3.1 for volumes: a particle keeps to the surfaces of interest by losing its velocity's
+// component along the scalar gradient g, in proportion to the gradient's magnitude:
+// v' = v - w (ĝ·v) ĝ with ĝ = g / |g| and w = min(|g| / strongGradient, 1). Where the
+// gradient is strong the motion is tangent to the isosurface; where it vanishes (no surface)
+// the particle moves freely. Speed is renormalised afterwards by the caller.
+void applyGradientConstraint(std::span<Vec3f> velocity, std::span<const Vec3f> gradient,
+                             float strongGradient);
+
+// The gentle pull back to the surface a particle started on, so that it does not drift off
+// it over long runs: a damped Newton step towards the isosurface `target` of the scalar,
+// displacement = -strength (s - target) g / |g|² (zero where |g|² < minGradient²). With
+// strength 1 a linear field is reached in one step.
+Vec3f surfacePull(float scalar, Vec3f gradient, float target, float strength, float minGradient);
+
 }  // namespace kinvis
