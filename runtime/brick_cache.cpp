@@ -4,6 +4,8 @@
 #include <thread>
 #include <utility>
 
+#include <nlohmann/json.hpp>
+
 #include "base/check.h"
 #include "base/error.h"
 
@@ -22,6 +24,28 @@ std::string mebibytes(std::uint64_t bytes) {
 }
 
 }  // namespace
+
+std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
+                           const BrickCacheStatistics& after) {
+  KINVIS_CHECK_EQ(before.levelHits.size(), after.levelHits.size());
+  const std::uint64_t hits = after.hits - before.hits, misses = after.misses - before.misses;
+  nlohmann::ordered_json line;
+  line["frame"] = frame;
+  line["hits"] = hits;
+  line["misses"] = misses;
+  line["hit_rate"] = hits + misses > 0 ? static_cast<double>(hits) / static_cast<double>(hits + misses) : 1.0;
+  line["loads"] = after.loads - before.loads;
+  line["bytes_read"] = after.bytesRead - before.bytesRead;
+  line["evictions"] = after.evictions - before.evictions;
+  line["failed_bricks"] = after.failedBricks - before.failedBricks;
+  line["resident_bytes"] = after.residentBytes;
+  line["peak_resident_bytes"] = after.peakResidentBytes;
+  std::vector<std::uint64_t> levelHits(after.levelHits.size());
+  for (std::size_t l = 0; l < levelHits.size(); ++l)
+    levelHits[l] = after.levelHits[l] - before.levelHits[l];
+  line["level_hits"] = levelHits;
+  return line.dump();
+}
 
 BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetBytes,
                        std::string storeName, int readerThreads)

@@ -38,6 +38,14 @@ struct BrickCacheStatistics {
   std::vector<std::uint64_t> levelHits;  // hits per level, finest first
 };
 
+// One line of `--stats` (JSON lines): what happened between two snapshots of the statistics,
+// typically one frame's worth, and the state after it:
+// {"frame":F,"hits":…,"misses":…,"hit_rate":…,"loads":…,"bytes_read":…,"evictions":…,
+//  "failed_bricks":…,"resident_bytes":…,"peak_resident_bytes":…,"level_hits":[…]}
+// hit_rate is hits / (hits + misses) over the interval, 1 when there was no access. No newline.
+std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
+                           const BrickCacheStatistics& after);
+
 class BrickCache {
  public:
   // Reads every level's brick index and loads (and pins) the coarsest level's bricks.

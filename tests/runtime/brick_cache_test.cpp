@@ -3,6 +3,7 @@
 #include "runtime/brick_cache.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <map>
 #include <memory>
@@ -206,6 +207,38 @@ TEST_F(BrickCacheTest, ConcurrentUseReturnsTheStoresBricksWithinTheBudget) {
   const BrickCacheStatistics stats = cache.statistics();
   EXPECT_LE(stats.peakResidentBytes, budget);
   EXPECT_GT(stats.evictions, 0u);
+}
+
+TEST_F(BrickCacheTest, StatisticsLinesCountOneIntervalEach) {
+  const auto reader = open();
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  const auto records = reader->readIndex(1, 0, reader->indexRows(1));
+  const Index3 bricks = reader->metadata().levels[1].bricks;
+  const Index3 a = store::brickFromKey(records.at(0).key, bricks);
+  const Index3 b = store::brickFromKey(records.at(1).key, bricks);
+  const BrickCacheStatistics start = cache.statistics();
+  cache.get(1, a);  // miss and load
+  cache.get(1, a);  // hit
+  cache.get(1, b);  // miss and load
+  const BrickCacheStatistics end = cache.statistics();
+  const std::string line = statisticsLine(7, start, end);
+  EXPECT_EQ(line.find('\n'), std::string::npos);
+  const auto json = nlohmann::json::parse(line);
+  EXPECT_EQ(json["frame"], 7);
+  EXPECT_EQ(json["hits"], 1);
+  EXPECT_EQ(json["misses"], 2);
+  EXPECT_DOUBLE_EQ(json["hit_rate"].get<double>(), 1.0 / 3);
+  EXPECT_EQ(json["loads"], 2);
+  EXPECT_EQ(json["bytes_read"].get<std::uint64_t>(),
+            std::uint64_t{records[0].bytes[0]} + records[0].bytes[1] + records[0].bytes[2] +
+                records[0].bytes[3] + records[0].bytes[4] + records[1].bytes[0] +
+                records[1].bytes[1] + records[1].bytes[2] + records[1].bytes[3] +
+                records[1].bytes[4]);
+  EXPECT_EQ(json["evictions"], 0);
+  EXPECT_EQ(json["resident_bytes"].get<std::uint64_t>(), end.residentBytes);
+  EXPECT_EQ(json["level_hits"], (nlohmann::json{0, 1, 0}));
+  // An interval with no access reads as a perfect hit rate, not a division by zero.
+  EXPECT_DOUBLE_EQ(nlohmann::json::parse(statisticsLine(8, end, end))["hit_rate"].get<double>(), 1.0);
 }
 
 // A reader whose one brick fails its checksum, as a flipped byte on disk makes it
