@@ -128,11 +128,12 @@ std::vector<store::BrickRecord> BrickCache::storedBricks(int level) const {
 }
 
 std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 brick) {
+  if (auto fields = find(level, brick)) return fields;  // counts the hit or the miss
   std::uint64_t brickKey = 0;
   const std::uint64_t key = addressKey(level, brick, &brickKey);
   std::unique_lock lock(mutex_);
-  if (auto fields = touch(key, level)) return fields;
-  ++stats_.misses;
+  // A reader thread may have brought it in since.
+  if (const auto it = resident_.find(key); it != resident_.end()) return it->second.fields;
   const auto& levelIndex = index_[static_cast<std::size_t>(level)];
   const auto record = levelIndex.find(brickKey);
   if (record == levelIndex.end()) {
