@@ -13,24 +13,27 @@ namespace {
 constexpr float kInset = 1e-6f;
 
 // Where barycentrics b of a face end after a move d in its plane, if the face went on past
-// its edges (g: the face's three barycentric gradients).
-Vec3f barycentricAfter(const Vec3f* g, Vec3f b, Vec3f d) {
-  return b + Vec3f{dot(loadComponents(g[0]), d), dot(loadComponents(g[1]), d),
-                   dot(loadComponents(g[2]), d)};
+// its edges (g0, g1, g2: the face's three barycentric gradients).
+Vec3f barycentricAfter(Vec3f g0, Vec3f g1, Vec3f g2, Vec3f b, Vec3f d) {
+  return b + Vec3f{dot(g0, d), dot(g1, d), dot(g2, d)};
 }
 
+// Negative weights to zero, then weights summing to one (the centroid when none is left).
+// Written with a select per component: GCC's vectoriser takes a select of whole Vec3f values
+// for control flow, and walkWithinFaces must vectorise.
 void renormalize(Vec3f& b) {
-  b.x = std::max(b.x, 0.0f);
-  b.y = std::max(b.y, 0.0f);
-  b.z = std::max(b.z, 0.0f);
-  const float sum = b.x + b.y + b.z;
-  b = sum > 0 ? b / sum : Vec3f{1.0f / 3, 1.0f / 3, 1.0f / 3};
+  const float x = std::max(b.x, 0.0f), y = std::max(b.y, 0.0f), z = std::max(b.z, 0.0f);
+  const float sum = x + y + z;
+  const bool positive = sum > 0;
+  const float divisor = positive ? sum : 1.0f, third = 1.0f / 3;
+  b.x = positive ? x / divisor : third;
+  b.y = positive ? y / divisor : third;
+  b.z = positive ? z / divisor : third;
 }
 
 // walkEach's branch-free part: the moves that end in their own face, exactly as walk() does
-// them (renormalize written out with a select per component: a select of whole Vec3f values
-// is control flow to GCC's vectoriser); the others are marked pending and left unchanged. The
-// face data come gathered per point, so that the loop vectorises.
+// them; the others are marked pending and left unchanged. The face data come gathered per
+// point, so that the loop vectorises.
 KINVIS_CLONE_FOR_AVX512 void walkWithinFaces(
     std::size_t count, const Vec3f* __restrict normals, const Vec3f* __restrict gradient0,
     const Vec3f* __restrict gradient1, const Vec3f* __restrict gradient2,
@@ -41,20 +44,15 @@ KINVIS_CLONE_FOR_AVX512 void walkWithinFaces(
     const Vec3f moved = loadComponents(displacement[i]);
     const Vec3f d = moved - n * dot(n, moved);
     const Vec3f b = loadComponents(barycentric[i]);
-    const Vec3f end = b + Vec3f{dot(loadComponents(gradient0[i]), d),
-                                dot(loadComponents(gradient1[i]), d),
-                                dot(loadComponents(gradient2[i]), d)};
+    const Vec3f end = barycentricAfter(loadComponents(gradient0[i]), loadComponents(gradient1[i]),
+                                       loadComponents(gradient2[i]), b, d);
     // dot(d, d) > 0 exactly when length(d) > 0.
     const bool stays = (dot(d, d) > 0) & (end.x >= 0) & (end.y >= 0) & (end.z >= 0);
-    const float x = std::max(end.x, 0.0f), y = std::max(end.y, 0.0f), z = std::max(end.z, 0.0f);
-    const float sum = x + y + z;
-    const bool positive = sum > 0;
-    const float divisor = positive ? sum : 1.0f, third = 1.0f / 3;
-    const float rx = positive ? x / divisor : third, ry = positive ? y / divisor : third,
-                rz = positive ? z / divisor : third;
-    barycentric[i].x = stays ? rx : b.x;
-    barycentric[i].y = stays ? ry : b.y;
-    barycentric[i].z = stays ? rz : b.z;
+    Vec3f r = end;
+    renormalize(r);
+    barycentric[i].x = stays ? r.x : b.x;
+    barycentric[i].y = stays ? r.y : b.y;
+    barycentric[i].z = stays ? r.z : b.z;
     const Vec3f v = loadComponents(carried[i]);
     const Vec3f inPlane = v - n * dot(n, v);
     carried[i].x = stays ? inPlane.x : v.x;
@@ -127,7 +125,8 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
     // is decided without branching on the three barycentric rates, whose signs a branch
     // predictor cannot guess. The end point is the one the loop below would reach, up to
     // rounding (which can also move a point that ends on an edge to one side or the other).
-    const Vec3f end = barycentricAfter(&gradients_[3 * point.face], point.barycentric, d);
+    const Vec3f* g = &gradients_[3 * point.face];
+    const Vec3f end = barycentricAfter(g[0], g[1], g[2], point.barycentric, d);
     if ((end.x >= 0) & (end.y >= 0) & (end.z >= 0)) {
       point.barycentric = end;
       renormalize(point.barycentric);
