@@ -64,21 +64,19 @@ BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetByt
   stats_.levelHits.assign(meta.levels.size(), 0);
   // The coarsest level, pinned: it must fit, or no sample could ever fall back to it.
   const int coarsest = static_cast<int>(meta.levels.size()) - 1;
-  const std::uint64_t pinnedBytes = index_.back().size() * brickBytes_;
-  if (pinnedBytes > budgetBytes_)
-    throw ResourceError("the cache budget (" + mebibytes(budgetBytes_) +
-                            ") is smaller than the store's coarsest level (" +
-                            mebibytes(pinnedBytes) + ")",
-                        storeName_, "raise --cache-budget");
+  auto budgetTooSmall = [&] {
+    return ResourceError("the cache budget (" + mebibytes(budgetBytes_) +
+                             ") is smaller than the store's coarsest level (" +
+                             mebibytes(index_.back().size() * brickBytes_) + ")",
+                         storeName_, "raise --cache-budget");
+  };
+  if (index_.back().size() * brickBytes_ > budgetBytes_) throw budgetTooSmall();
   {
     std::lock_guard lock(mutex_);
     for (const auto& [key, record] : index_.back()) {
       store::ChunkStatus status;
       auto fields = read(coarsest, record, status);
-      if (fields && stats_.residentBytes + bytesOf(*fields) > budgetBytes_)
-        throw ResourceError("the cache budget (" + mebibytes(budgetBytes_) +
-                                ") is smaller than the store's coarsest level",
-                            storeName_, "raise --cache-budget");
+      if (fields && stats_.residentBytes + bytesOf(*fields) > budgetBytes_) throw budgetTooSmall();
       admit(coarsest, record, std::move(fields), status, true);  // a failure is reported
     }
   }
@@ -112,10 +110,9 @@ std::shared_ptr<const store::BrickFields> BrickCache::touch(std::uint64_t key, i
 }
 
 bool BrickCache::stored(int level, Index3 brick) const {
-  const auto& levels = reader_.metadata().levels;
-  KINVIS_CHECK(level >= 0 && level < static_cast<int>(levels.size()));
-  return index_[static_cast<std::size_t>(level)].count(
-             store::brickKey(brick, levels[static_cast<std::size_t>(level)].bricks)) > 0;
+  std::uint64_t brickKey = 0;
+  addressKey(level, brick, &brickKey);
+  return index_[static_cast<std::size_t>(level)].count(brickKey) > 0;
 }
 
 std::vector<store::BrickRecord> BrickCache::storedBricks(int level) const {
@@ -148,14 +145,7 @@ std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 bric
     if (failed_.count(key)) return nullptr;
   }
   pending_.insert(key);
-  lock.unlock();
-  store::ChunkStatus status;
-  auto fields = read(level, record->second, status);
-  lock.lock();
-  pending_.erase(key);
-  auto admitted = admit(level, record->second, std::move(fields), status, false);
-  idle_.notify_all();
-  return admitted;
+  return load(lock, level, record->second);
 }
 
 std::shared_ptr<const store::BrickFields> BrickCache::find(int level, Index3 brick) {
@@ -194,14 +184,21 @@ void BrickCache::readerLoop() {
     if (stopping_) return;
     const auto [level, record] = queue_.front();
     queue_.pop_front();
-    lock.unlock();
-    store::ChunkStatus status;
-    auto fields = read(level, record, status);
-    lock.lock();
-    pending_.erase(keyOf(level, record.key));
-    admit(level, record, std::move(fields), status, false);
-    idle_.notify_all();
+    load(lock, level, record);
   }
+}
+
+std::shared_ptr<const store::BrickFields> BrickCache::load(std::unique_lock<std::mutex>& lock,
+                                                           int level,
+                                                           const store::BrickRecord& record) {
+  lock.unlock();
+  store::ChunkStatus status;
+  auto fields = read(level, record, status);
+  lock.lock();
+  pending_.erase(keyOf(level, record.key));
+  auto admitted = admit(level, record, std::move(fields), status, false);
+  idle_.notify_all();
+  return admitted;
 }
 
 std::shared_ptr<store::BrickFields> BrickCache::read(int level, const store::BrickRecord& record,

@@ -28,7 +28,7 @@
 namespace kinvis {
 
 struct BrickCacheStatistics {
-  std::uint64_t hits = 0, misses = 0;  // get() on a resident brick, and on any other
+  std::uint64_t hits = 0, misses = 0;  // get() or find() on a resident brick, and on any other
   std::uint64_t loads = 0;             // bricks read and decoded
   std::uint64_t bytesRead = 0;         // compressed bytes those loads read
   std::uint64_t evictions = 0;
@@ -102,6 +102,10 @@ class BrickCache {
   // Reads and decodes a brick (without mutex_: reads may run in parallel).
   std::shared_ptr<store::BrickFields> read(int level, const store::BrickRecord& record,
                                            store::ChunkStatus& status) const;
+  // Reads a pending brick with `lock` (on mutex_) released, then admits it and marks it no
+  // longer pending.
+  std::shared_ptr<const store::BrickFields> load(std::unique_lock<std::mutex>& lock, int level,
+                                                 const store::BrickRecord& record);
   // Records a finished read: keeps the brick (evicting to make room) or reports the failure.
   // Returns the fields, null on failure. With mutex_ held.
   std::shared_ptr<const store::BrickFields> admit(int level, const store::BrickRecord& record,

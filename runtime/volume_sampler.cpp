@@ -52,6 +52,13 @@ VolumeSample emptyAt(int level) {
   return s;
 }
 
+VolumeSample fromBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
+                       int level) {
+  VolumeSample s = sampleBrick(fields, brickSize, cell);
+  s.level = level;
+  return s;
+}
+
 }  // namespace
 
 VolumeSample sampleBrick(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
@@ -75,11 +82,8 @@ VolumeSample VolumeSampler::sample(Vec3d world, int finest) {
                                     meta_.brickSize, world, level != finest);
     if (!cell) return {};
     if (!cache_.stored(level, cell->brick)) return emptyAt(level);
-    if (const auto fields = cache_.find(level, cell->brick)) {
-      VolumeSample s = sampleBrick(*fields, meta_.brickSize, *cell);
-      s.level = level;
-      return s;
-    }
+    if (const auto fields = cache_.find(level, cell->brick))
+      return fromBrick(*fields, meta_.brickSize, *cell, level);
     cache_.request(level, cell->brick);
   }
   return {};
@@ -92,10 +96,7 @@ VolumeSample VolumeSampler::sampleLoaded(Vec3d world, int level) {
   if (!cell) return {};
   if (!cache_.stored(level, cell->brick)) return emptyAt(level);
   const auto fields = cache_.get(level, cell->brick);
-  if (!fields) return {};
-  VolumeSample s = sampleBrick(*fields, meta_.brickSize, *cell);
-  s.level = level;
-  return s;
+  return fields ? fromBrick(*fields, meta_.brickSize, *cell, level) : VolumeSample{};
 }
 
 }  // namespace kinvis
