@@ -41,13 +41,18 @@ struct GenerateCommand {
 int runGenerate(const GenerateCommand& command);
 
 struct RenderCommand {
-  std::string input;   // a mesh file; empty renders the built-in distorted ball
+  std::string input;   // a mesh file or a kinvis store; empty renders the built-in distorted ball
   std::string output;  // a folder of PNG frames, or a .mp4 / .webm movie
   std::string preset;  // a built-in preset name or a JSON file; empty keeps the defaults
   // Settings from the command line, by key ("curvature.s"), applied after the preset in order.
   std::vector<std::pair<std::string, std::string>> settings;
   bool force = false;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
+  // Stores only: the brick cache's budget, a JSON-lines file of per-frame brick statistics,
+  // and whether each step waits for the bricks it asks for (the same frames on every run).
+  std::uint64_t cacheBudget = std::uint64_t{1} << 30;
+  std::string statsPath;
+  bool reproducible = false;
 };
 int runRender(const RenderCommand& command);
 

@@ -233,9 +233,12 @@ int run(int argc, char** argv) {
   for (std::string_view name : builtInPresetNames())
     presetNames += (presetNames.empty() ? "" : ", ") + std::string(name);
   auto* ren = app.add_subcommand(
-      "render", "Kinetic visualization of a mesh: particles flowing over it, to frames or a movie");
+      "render",
+      "Kinetic visualization of a mesh or a volume store: particles flowing over its surfaces, "
+      "to frames or a movie");
   ren->add_option("input", render.input,
-                  "Mesh: OBJ, PLY, OFF or STL; omitted: the built-in distorted ball");
+                  "Mesh (OBJ, PLY, OFF or STL) or a store made by `kinvis preprocess`; omitted: "
+                  "the built-in distorted ball");
   ren->add_option("-o,--output", render.output,
                   "A folder of PNG frames, or a .mp4 / .webm movie (needs ffmpeg)")
       ->required();
@@ -251,6 +254,15 @@ int run(int argc, char** argv) {
   ren->add_flag("--turntable", turntable,
                 "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
   ren->add_flag("--force", render.force, "Replace an existing output and preset file");
+  std::string cacheBudget = "1G";
+  ren->add_option("--cache-budget", cacheBudget,
+                  "Stores: memory the resident bricks may take (e.g. 512M, 4G)")
+      ->capture_default_str();
+  ren->add_option("--stats", render.statsPath,
+                  "Stores: write per-frame brick cache statistics to FILE (JSON lines)");
+  ren->add_flag("--reproducible", render.reproducible,
+                "Stores: each step waits for the bricks it asks for, so every run gives the same "
+                "frames (when they fit the cache)");
   ren->add_flag("-q,--quiet", quiet, "No progress output");
   SettingFlags settingFlags(ren);
   RenderSettings defaults;
@@ -324,6 +336,7 @@ int run(int argc, char** argv) {
     if (ren->count("--turntable") > 0) render.settings.emplace_back("camera.turntable", std::to_string(turntable));
     for (auto& entry : settingFlags.given()) render.settings.push_back(std::move(entry));
     render.progressStyle = styleFor(quiet, plain);
+    render.cacheBudget = parseByteSize(cacheBudget, "--cache-budget");
     return runRender(render);
   }
   if (infoCommand->parsed()) {

@@ -5,6 +5,9 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <string_view>
+
+#include <nlohmann/json.hpp>
 #include <unistd.h>
 
 #include "app/commands.h"
@@ -14,7 +17,13 @@
 #include "formats/mesh_reader.h"
 #include "runtime/gl/headless_context.h"
 #include "runtime/gl/renderer.h"
-#include "runtime/mesh_animation.h"
+#include "runtime/particle_animation.h"
+#include "runtime/brick_cache.h"
+#include "runtime/mesh_particles.h"
+#include "runtime/volume_context.h"
+#include "runtime/volume_particles.h"
+#include "formats/store.h"
+#include "formats/transfer_function.h"
 #include "runtime/mesh_curvature.h"
 #include "runtime/movie_writer.h"
 #include "runtime/procedural_mesh.h"
@@ -105,22 +114,38 @@ void checkMemory(const RenderSettings& settings) {
                         {}, "use fewer --particles, a smaller --size or points instead of trails");
 }
 
-}  // namespace
 
-int runRender(const RenderCommand& command) {
-  const auto started = std::chrono::steady_clock::now();
-  RenderSettings settings = resolveSettings(command);
-  checkMemory(settings);
+// A kinvis store is an HDF5 file; no mesh format starts with HDF5's signature.
+bool isStore(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char signature[8] = {};
+  in.read(signature, sizeof signature);
+  return in.gcount() == 8 && std::string_view(signature, 8) == std::string_view("\x89HDF\r\n\x1a\n", 8);
+}
+
+// The frame loop both inputs share; `afterFrame` runs after each frame is written.
+template <typename AfterFrame>
+void renderFrames(ParticleAnimation& animation, Renderer& renderer, FrameSink& sink,
+                  Progress& progress, int frames, AfterFrame&& afterFrame) {
+  animation.warmUp();
+  Image image;
+  progress.beginStage("render", static_cast<std::uint64_t>(frames), "frames");
+  for (int frame = 0; frame < frames; ++frame) {
+    throwIfInterrupted("render");
+    animation.advanceFrame();
+    renderer.render(animation.scene(), image);
+    sink.write(image);
+    afterFrame(frame);
+    progress.advance(1);
+  }
+  progress.endStage();
+  sink.finish();
+}
+
+// Particles on a mesh (or the built-in ball); returns what the summary line says of the input.
+std::string renderMesh(const RenderCommand& command, const RenderSettings& settings,
+                       FrameSink& sink, Progress& progress) {
   const OutputSettings& out = settings.output;
-  const fs::path presetPath = presetPathFor(command.output);
-  if (!command.force && fs::exists(presetPath))
-    throw OutputError("the preset file beside the output already exists", presetPath.string(),
-                      "use --force to replace it");
-
-  // Open the output first, so a bad path fails before any work.
-  std::unique_ptr<FrameSink> sink = openFrameSink(command.output, out.fps, command.force);
-
-  Progress progress(command.progressStyle);
   TriangleMesh triangles = command.input.empty() ? distortedBall() : readMesh(command.input);
   MeshRepairReport report;
   const SurfaceMesh mesh = [&] {
@@ -140,29 +165,165 @@ int runRender(const RenderCommand& command) {
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
   renderer.setSurface(mesh);
+  MeshParticleSystem system(mesh, &curvature, settings.rules,
+                            static_cast<std::size_t>(std::max(out.particles, 1)),
+                            static_cast<std::uint64_t>(out.seed));
+  ParticleAnimation animation(system, settings, framingOf(mesh), curvatureRange(curvature));
+  renderFrames(animation, renderer, sink, progress, out.frames, [](int) {});
+  return std::to_string(mesh.faceCount()) + " faces";
+}
 
-  MeshAnimation animation(mesh, curvature, settings);
-  animation.warmUp();
-  Image image;
-  progress.beginStage("render", static_cast<std::uint64_t>(out.frames), "frames");
-  for (int frame = 0; frame < out.frames; ++frame) {
-    throwIfInterrupted("render");
-    animation.advanceFrame();
-    renderer.render(animation.scene(), image);
-    sink->write(image);
-    progress.advance(1);
+// Writes `text` lines to the --stats file as they come, to a temporary name renamed at the end.
+class StatsFile {
+ public:
+  StatsFile(const std::string& path, bool force) : path_(path) {
+    if (path.empty()) return;
+    if (!force && fs::exists(path))
+      throw OutputError("the statistics file already exists", path, "use --force to replace it");
+    temporary_ = path + ".partial-" + std::to_string(::getpid());
+    out_.open(temporary_, std::ios::binary | std::ios::trunc);
+    if (!out_) throw OutputError("cannot write the statistics file", path);
   }
-  progress.endStage();
-  sink->finish();
+  ~StatsFile() {
+    if (out_.is_open()) {
+      out_.close();
+      std::error_code ignored;
+      fs::remove(temporary_, ignored);
+    }
+  }
+  void line(const std::string& text) {
+    if (out_.is_open()) out_ << text << '\n';
+  }
+  void finish() {
+    if (!out_.is_open()) return;
+    out_.close();
+    std::error_code error;
+    if (!out_) error = std::make_error_code(std::errc::io_error);
+    if (!error) fs::rename(temporary_, path_, error);
+    if (error) {
+      fs::remove(temporary_, error);
+      throw OutputError("cannot write the statistics file", path_);
+    }
+  }
+
+ private:
+  std::string path_, temporary_;
+  std::ofstream out_;
+};
+
+// Particles on the surfaces inside a store, streaming its bricks through the cache.
+std::string renderStore(const RenderCommand& command, const RenderSettings& settings,
+                        FrameSink& sink, Progress& progress) {
+  const OutputSettings& out = settings.output;
+  StatsFile stats(command.statsPath, command.force);
+  const std::unique_ptr<store::StoreReader> reader = store::StoreReader::open(command.input);
+  const store::StoreMetadata& meta = reader->metadata();
+  BrickCache cache(*reader, command.cacheBudget, command.input);
+  VolumeParticleSystem system(cache, settings.rules, static_cast<std::size_t>(std::max(out.particles, 1)),
+                              static_cast<std::uint64_t>(out.seed),
+                              command.reproducible ? VolumeParticleSystem::Io::kSync
+                                                   : VolumeParticleSystem::Io::kAsync);
+  throwIfInterrupted("render");
+
+  HeadlessContext context;
+  Renderer renderer(out.width, out.height);
+  const VolumeContext& wanted = settings.context;
+  std::string contextText = "no context";
+  if (wanted.mode != VolumeContext::kNone) {
+    const int level = contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20);
+    const DenseLevel dense = readDenseLevel(*reader, level, command.input);
+    for (const std::string& failure : dense.failures) progress.note(failure);
+    if (wanted.mode == VolumeContext::kIsosurface) {
+      float iso = wanted.isoValue;
+      if (wanted.isoAuto) {
+        std::vector<float> targets(system.particles().target);
+        auto middle = targets.begin() + static_cast<std::ptrdiff_t>(targets.size() / 2);
+        std::nth_element(targets.begin(), middle, targets.end());
+        iso = *middle;
+      }
+      const Isosurface surface = extractIsosurface(dense, iso);
+      renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
+      char text[160];
+      std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)", static_cast<double>(iso),
+                    level, surface.mesh.triangles.size());
+      contextText = text;
+    } else {
+      const TransferFunction transfer = TransferFunction::fromJson(meta.transferFunction, command.input);
+      VolumeTexture texture;
+      texture.dims = dense.dims;
+      texture.origin = {static_cast<float>(dense.origin.x), static_cast<float>(dense.origin.y),
+                        static_cast<float>(dense.origin.z)};
+      texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
+                         static_cast<float>(dense.spacing.z)};
+      texture.voxels = volumeColors(dense, transfer);
+      renderer.setVolume(texture);
+      contextText = "volume rendering of level " + std::to_string(level);
+    }
+  }
+  RenderSettings shown = settings;
+  // A volume's context is drawn by the renderer from the store, not from a mesh's settings.
+  shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
+  ParticleAnimation animation(system, shown, framingOf(system.particles().position), std::nullopt);
+
+  std::size_t failuresReported = 0;
+  BrickCacheStatistics before = cache.statistics();
+  renderFrames(animation, renderer, sink, progress, out.frames, [&](int frame) {
+    const BrickCacheStatistics after = cache.statistics();
+    const std::vector<std::string> failures = cache.failures();
+    for (; failuresReported < failures.size(); ++failuresReported) progress.note(failures[failuresReported]);
+    const VolumeStepStatistics& step = system.lastStep();
+    nlohmann::ordered_json line = nlohmann::ordered_json::parse(statisticsLine(frame, before, after));
+    line["fine_level"] = system.level();
+    line["fine_samples"] = step.fineSamples;
+    line["coarser_samples"] = step.coarserSamples;
+    line["lost_particles"] = step.lostParticles;
+    stats.line(line.dump());
+    before = after;
+  });
+  stats.finish();
+  const BrickCacheStatistics total = cache.statistics();
+  char text[320];
+  std::snprintf(text, sizeof text,
+                "level %d of %zu, %s; cache: %.1f%% hits, %s read, peak %s of %s",
+                system.level(), meta.levels.size(), contextText.c_str(),
+                total.hits + total.misses > 0 ? 100.0 * static_cast<double>(total.hits) /
+                                                    static_cast<double>(total.hits + total.misses)
+                                              : 100.0,
+                formatBytes(static_cast<double>(total.bytesRead)).c_str(),
+                formatBytes(static_cast<double>(total.peakResidentBytes)).c_str(),
+                formatBytes(static_cast<double>(cache.budgetBytes())).c_str());
+  return text;
+}
+
+}  // namespace
+
+int runRender(const RenderCommand& command) {
+  const auto started = std::chrono::steady_clock::now();
+  RenderSettings settings = resolveSettings(command);
+  checkMemory(settings);
+  const OutputSettings& out = settings.output;
+  const fs::path presetPath = presetPathFor(command.output);
+  if (!command.force && fs::exists(presetPath))
+    throw OutputError("the preset file beside the output already exists", presetPath.string(),
+                      "use --force to replace it");
+  const bool store = !command.input.empty() && isStore(command.input);
+  if (!store && (!command.statsPath.empty()))
+    throw UsageError("--stats: only a store has brick statistics", command.input);
+
+  // Open the output first, so a bad path fails before any work.
+  std::unique_ptr<FrameSink> sink = openFrameSink(command.output, out.fps, command.force);
+  Progress progress(command.progressStyle);
+  const std::string input = store ? renderStore(command, settings, *sink, progress)
+                                  : renderMesh(command, settings, *sink, progress);
   writeTextAtomically(presetPath, presetJson(settings));
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  char line[512];
+  char line[768];
   std::snprintf(line, sizeof line,
-                "rendered %d frames of %dx%d with %d particles on %zu faces in %.1f s -> %s "
+                "rendered %d frames of %dx%d with %d particles on %s in %.1f s -> %s "
                 "(settings: %s)",
-                out.frames, out.width, out.height, out.particles, mesh.faceCount(), seconds,
+                out.frames, out.width, out.height, out.particles, input.c_str(), seconds,
                 sink->path().string().c_str(), presetPath.string().c_str());
   progress.note(line);
   return 0;

@@ -15,7 +15,7 @@
 
 #include "runtime/gl/headless_context.h"
 #include "runtime/gl/renderer.h"
-#include "runtime/mesh_animation.h"
+#include "runtime/particle_animation.h"
 #include "runtime/mesh_curvature.h"
 #include "runtime/mesh_particles.h"
 #include "runtime/procedural_mesh.h"
@@ -97,7 +97,11 @@ void frameBenchmark(benchmark::State& state) {
   settings.rules = rulesFor(kAll);
   Renderer renderer(1280, 720);
   renderer.setSurface(ball().mesh);
-  MeshAnimation animation(ball().mesh, ball().curvature, settings);
+  MeshParticleSystem system(ball().mesh, &ball().curvature, settings.rules,
+                            static_cast<std::size_t>(settings.output.particles),
+                            static_cast<std::uint64_t>(settings.output.seed));
+  ParticleAnimation animation(system, settings, framingOf(ball().mesh),
+                              curvatureRange(ball().curvature));
   Image image;
   animation.advanceFrame();
   renderer.render(animation.scene(), image);
@@ -105,7 +109,7 @@ void frameBenchmark(benchmark::State& state) {
     animation.advanceFrame();
     renderer.render(animation.scene(), image);
   }
-  if (!particlesValid(animation.system(), ball().mesh))
+  if (!particlesValid(system, ball().mesh))
     state.SkipWithError("a particle left its face");
   state.counters["frames/s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);

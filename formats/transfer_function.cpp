@@ -222,6 +222,21 @@ double TransferFunction::opacityAt(double value) const {
   return low.opacity + t * (high.opacity - low.opacity);
 }
 
+std::array<double, 3> TransferFunction::colorAt(double value) const {
+  if (color.empty()) return {1, 1, 1};
+  const auto above =
+      std::upper_bound(color.begin(), color.end(), value,
+                       [](double v, const ColorPoint& point) { return v < point.value; });
+  if (above == color.begin()) return color.front().rgb;
+  if (above == color.end()) return color.back().rgb;
+  const ColorPoint& low = *(above - 1);
+  const ColorPoint& high = *above;
+  const double t = (value - low.value) / (high.value - low.value);
+  std::array<double, 3> rgb;
+  for (int c = 0; c < 3; ++c) rgb[c] = low.rgb[c] + t * (high.rgb[c] - low.rgb[c]);
+  return rgb;
+}
+
 TransferFunction TransferFunction::defaultForRange(double minValue, double maxValue) {
   KINVIS_CHECK(std::isfinite(minValue) && std::isfinite(maxValue));
   // A constant volume has no range to spread over; use a unit range above its value so the

@@ -22,6 +22,8 @@ struct TransferFunction {
   std::string name;
 
   double opacityAt(double value) const;
+  // Linear between the colour points, the same way; white when there are none.
+  std::array<double, 3> colorAt(double value) const;
   // The default over a data range: opacity ramps linearly from 0 at the lowest 5 % of the range
   // to 1 at the top, so background (the minimum) is transparent and the brightest structures
   // are opaque; colour is cool-to-warm.

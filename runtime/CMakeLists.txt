@@ -5,7 +5,7 @@ file(GLOB runtime_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 kinvis_library(kinvis_runtime
   SOURCES ${runtime_sources}
   PUBLIC kinvis_base kinvis_formats TBB::tbb
-  PRIVATE nlohmann_json::nlohmann_json)
+  PRIVATE nlohmann_json::nlohmann_json OpenVDB::openvdb)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/gl/CMakeLists.txt)
   add_subdirectory(gl)
 endif()

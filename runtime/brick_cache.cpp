@@ -172,6 +172,38 @@ void BrickCache::request(int level, Index3 brick) {
   work_.notify_one();
 }
 
+std::size_t BrickCache::requestInOrder(std::span<const Address> bricks) {
+  std::size_t queued = 0;
+  {
+    std::lock_guard lock(mutex_);
+    // Queued loads nobody asks for any more are dropped; a get() waiting on one of them wakes
+    // and reads it itself.
+    for (const auto& [level, record] : queue_) pending_.erase(keyOf(level, record.key));
+    queue_.clear();
+    // Resident ones marked used last first, so that the first given is the most recent.
+    for (auto address = bricks.rbegin(); address != bricks.rend(); ++address) {
+      std::uint64_t brickKey = 0;
+      const auto it = resident_.find(addressKey(address->level, address->brick, &brickKey));
+      if (it != resident_.end() && it->second.recency != recency_.end())
+        recency_.splice(recency_.begin(), recency_, it->second.recency);
+    }
+    for (const Address& address : bricks) {
+      std::uint64_t brickKey = 0;
+      const std::uint64_t key = addressKey(address.level, address.brick, &brickKey);
+      if (resident_.count(key) || pending_.count(key) || failed_.count(key)) continue;
+      const auto& levelIndex = index_[static_cast<std::size_t>(address.level)];
+      const auto record = levelIndex.find(brickKey);
+      if (record == levelIndex.end()) continue;
+      pending_.insert(key);
+      queue_.emplace_back(address.level, record->second);
+      ++queued;
+    }
+  }
+  idle_.notify_all();
+  work_.notify_all();
+  return queued;
+}
+
 void BrickCache::waitForLoads() {
   std::unique_lock lock(mutex_);
   idle_.wait(lock, [&] { return pending_.empty(); });

@@ -16,6 +16,7 @@
 #include <list>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -69,6 +70,15 @@ class BrickCache {
   // Queues a load of the brick for the reader threads, unless it is resident, already queued,
   // empty or failed. Returns at once. Requests are served first come, first served.
   void request(int level, Index3 brick);
+  // Replaces every queued load (loads in flight finish) with `bricks`, served in the order
+  // given: the caller's priorities, e.g. the bricks particles are in, the most crowded first,
+  // then the bricks they are heading for. Bricks among them that are resident are marked as
+  // used, so eviction keeps them, without counting as hits. Returns how many were queued.
+  struct Address {
+    int level = 0;
+    Index3 brick;
+  };
+  std::size_t requestInOrder(std::span<const Address> bricks);
   // Waits until no load is queued or in flight.
   void waitForLoads();
 

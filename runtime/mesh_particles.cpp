@@ -465,6 +465,11 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   return stats;
 }
 
+ParticleState MeshParticleSystem::state() const {
+  const MeshParticles& p = particles_;
+  return {p.position, p.normal, p.velocity, p.age, p.density, p.curvature, {}, p.generation};
+}
+
 void MeshParticleSystem::fadeAlpha(std::span<float> alpha) const {
   const MeshParticles& p = particles_;
   KINVIS_CHECK_EQ(alpha.size(), p.size());

@@ -13,6 +13,7 @@
 
 #include "base/vec.h"
 #include "runtime/face_curvature_table.h"
+#include "runtime/kinetic_system.h"
 #include "runtime/mesh_curvature.h"
 #include "runtime/neighbor_grid.h"
 #include "runtime/neighbor_sums.h"
@@ -40,23 +41,7 @@ struct MeshParticles {
   void resize(std::size_t n);
 };
 
-struct StepStatistics {
-  double meanDensity = 0;
-  std::size_t deathsStarted = 0;  // particles that began fading out this step
-  std::size_t births = 0;         // slots reborn this step
-  // Wall time of the step's phases, for benchmarks: the neighbour grid (and reordering), the
-  // neighbour sums, the velocity rules with the move along the surface (one pass), the
-  // density lifetimes.
-  double gridSeconds = 0, neighborSeconds = 0, moveSeconds = 0, lifetimeSeconds = 0;
-};
-
-// The context of a step that is not part of the rules: where the viewer is, for the front-
-// facing density bias.
-struct StepView {
-  Vec3f eye{0, 0, 10};
-};
-
-class MeshParticleSystem {
+class MeshParticleSystem final : public KineticSystem {
  public:
   // `curvature` may be null when the curvature rule and bias are off. mesh and curvature must
   // outlive the system.
@@ -72,14 +57,17 @@ class MeshParticleSystem {
 
   const MeshParticles& particles() const { return particles_; }
   // Opacity of each particle from its birth and death fades, in [0, 1].
-  void fadeAlpha(std::span<float> alpha) const;
+  void fadeAlpha(std::span<float> alpha) const override;
+
+  void advance(float dt, const StepView& view) override { step(dt, view); }
+  ParticleState state() const override;
 
   // When the last step moved particles to other slots (it does now and then, to keep memory
   // access local), the permutation: slot k now holds what slot reordered()[k] held. Empty
   // otherwise. Callers that keep per-slot data (colours, trails) apply it too.
-  std::span<const std::uint32_t> reordered() const { return reordered_; }
+  std::span<const std::uint32_t> reordered() const override { return reordered_; }
 
-  float spacing() const { return spacing_; }            // h, world units
+  float spacing() const override { return spacing_; }   // h, world units
   float speed() const { return speed_; }                // world units per second
   float neighborRadius() const { return radius_; }      // world units
   std::uint64_t stepCount() const { return stepCount_; }

@@ -79,6 +79,27 @@ struct DensityRule {
   int candidates = 8;          // rebirth positions tried; the sparsest is kept
 };
 
+// §3.1 for volumes (issue 4): how particles keep to the surfaces of interest inside a scalar
+// volume, where no mesh holds them. Only VolumeParticleSystem reads these.
+struct VolumeRule {
+  // The velocity's component along the gradient is removed with weight min(|g| / strong, 1)
+  // (applyGradientConstraint); strong is this multiple of the median |g| at the particles when
+  // they were seeded, so the setting means the same for any data's units.
+  float strongGradient = 0.5f;
+  // The pull back to the isosurface each particle was born on (surfacePull): the share of the
+  // distance closed per reference step, in [0, 1].
+  float pull = 0.2f;
+  // Density reported higher in transparent regions (issue 4), so particles gather where the
+  // data is opaque: the density is divided by max(1 - b + b·opacity, 0.05).
+  float opacityBias = 1.0f;
+  // Bricks are requested where the particles will be this many seconds ahead along their
+  // motion, besides where they are.
+  float lookAheadSeconds = 0.5f;
+  // The finest level the particles sample; -1 picks the finest whose opaque bricks fit half
+  // the cache budget (VolumeParticleSystem::autoLevel).
+  int level = -1;
+};
+
 struct RuleSet {
   MotionParams motion;
   RandomRule random;
@@ -87,6 +108,7 @@ struct RuleSet {
   PreferredDirectionRule preferred;
   RepulsionRule repulsion;
   DensityRule density;
+  VolumeRule volume;
 };
 
 // Turns each heading within its tangent plane by a random angle 2·atan(angle·u/2), u bell-shaped

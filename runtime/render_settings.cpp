@@ -35,17 +35,26 @@ void visitPhong(SettingsVisitor& v, PhongTerms& phong, const PhongKeys& keys) {
   v.visit({keys.shininess, "specular exponent", "", 1, 1000}, phong.shininess);
 }
 
-void visitColorRules(ColorRules& c, bool& autoRange, SettingsVisitor& v) {
-  visitEnum(v, {"color.source", "base colour, a scalar (|k1|) through a colormap, or velocity"},
-            c.source, std::array<std::string_view, 3>{"base", "curvature", "velocity"});
+// color.source folds the scalar's choice into the source: "curvature" and "gradient" are both
+// the scalar source, of |k1| or of the gradient magnitude |g| (volumes; meshes have none).
+void visitColorRules(ColorRules& c, ColorScalar& scalar, bool& autoRange, SettingsVisitor& v) {
+  int index = c.source == ColorSource::kBase       ? 0
+              : c.source == ColorSource::kVelocity ? 2
+              : scalar == ColorScalar::kGradient   ? 3
+                                                   : 1;
+  v.visitChoice({"color.source", "base colour, |k1| or |g| through a colormap, or velocity"},
+                index, std::array<std::string_view, 4>{"base", "curvature", "velocity", "gradient"});
+  c.source = index == 0 ? ColorSource::kBase : index == 2 ? ColorSource::kVelocity : ColorSource::kScalar;
+  if (index == 1) scalar = ColorScalar::kCurvature;
+  if (index == 3) scalar = ColorScalar::kGradient;
   v.visit({"color.base", "base particle colour (sRGB)", "", 0, 1}, c.baseColor);
-  visitEnum(v, {"color.colormap", "colormap of the curvature source"}, c.scalar.colormap,
+  visitEnum(v, {"color.colormap", "colormap of the curvature and gradient sources"}, c.scalar.colormap,
             std::array<std::string_view, 2>{"viridis", "cool-warm"});
-  v.visit({"color.auto_range", "map the 2-98 % percentiles of |k1| to the colormap's ends"},
+  v.visit({"color.auto_range", "map the 2-98 % percentiles of the scalar to the colormap's ends"},
           autoRange);
-  v.visit({"color.range_min", "|k1| at the colormap's low end (auto_range off)", "1/length"},
+  v.visit({"color.range_min", "scalar at the colormap's low end (auto_range off)"},
           c.scalar.range.lo);
-  v.visit({"color.range_max", "|k1| at the colormap's high end (auto_range off)", "1/length"},
+  v.visit({"color.range_max", "scalar at the colormap's high end (auto_range off)"},
           c.scalar.range.hi);
   v.visit({"color.gooch.enabled", "Gooch cool-to-warm tone from lighting (§3.5)"},
           c.gooch.enabled);
@@ -117,8 +126,34 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
           r.density.frontBias);
   v.visit({"density.candidates", "rebirth positions tried per birth", "", 1, 64},
           r.density.candidates);
+  // §3.1 for volumes (issue 4).
+  v.visit({"volume.strong_gradient", "|g| at which motion is wholly along the isosurface",
+           "median |g| at seeding", 0.001, 1000},
+          r.volume.strongGradient);
+  v.visit({"volume.pull", "pull back to the particle's isosurface", "share per 1/60 s", 0, 1},
+          r.volume.pull);
+  v.visit({"volume.opacity_bias", "report higher density in transparent regions", "", 0, 1},
+          r.volume.opacityBias);
+  v.visit({"volume.look_ahead", "request the bricks particles reach this far ahead", "s", 0, 60},
+          r.volume.lookAheadSeconds);
+  v.visit({"volume.level", "finest store level sampled; -1: the finest that fits the cache", "",
+           -1, 30},
+          r.volume.level);
 
-  visitColorRules(s.color, s.colorAutoRange, v);
+  visitColorRules(s.color, s.colorScalar, s.colorAutoRange, v);
+  VolumeContext& context = s.context;
+  visitEnum(v, {"context.mode", "volume context: ray-marched volume, isosurface, or none"},
+            context.mode, std::array<std::string_view, 3>{"volume", "isosurface", "none"});
+  v.visit({"context.iso_auto", "isosurface at the median scalar the particles were born on"},
+          context.isoAuto);
+  v.visit({"context.iso_value", "isosurface value (iso_auto off)", "scalar units"},
+          context.isoValue);
+  v.visit({"context.budget", "memory for the context's level (3D texture or isosurface grid)",
+           "MiB", 1, 65536},
+          context.budgetMiB);
+  v.visit({"context.opacity_scale", "volume rendering: opacity per voxel spacing of the transfer "
+           "function's opacity", "", 0, 100},
+          context.opacityScale);
 
   // §3.6.
   ParticleStyle& p = s.particles;

@@ -36,10 +36,27 @@ struct OutputSettings {
   int tailFrames = 8;          // frames of history for comets and trails
 };
 
+// Which scalar ColorSource::kScalar maps: |k1|, or the gradient magnitude |g| of a volume.
+enum class ColorScalar { kCurvature, kGradient };
+
+// What is drawn of a volume around its particles (issue 4).
+struct VolumeContext {
+  enum Mode { kVolumeRendering, kIsosurface, kNone };
+  Mode mode = kVolumeRendering;
+  bool isoAuto = true;  // the median of the particles' birth scalars
+  float isoValue = 0;
+  int budgetMiB = 256;  // the finest level whose samples fit this is used
+  float opacityScale = 0.1f;  // opacity per voxel spacing, times the transfer function's
+};
+
 struct RenderSettings {
   RuleSet rules;
   ColorRules color;
-  bool colorAutoRange = true;  // color.range from the percentiles of |k1| over the mesh
+  ColorScalar colorScalar = ColorScalar::kCurvature;
+  // color.range from the percentiles of the scalar: over the mesh's vertices, or the volume's
+  // particles after warm-up.
+  bool colorAutoRange = true;
+  VolumeContext context;
   // worldRadius is in mean particle spacings here; the renderer gets world units.
   ParticleStyle particles = [] {
     ParticleStyle style;

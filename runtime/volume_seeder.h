@@ -19,13 +19,22 @@ namespace kinvis {
 
 class VolumeSeeder {
  public:
+  // What the density of positions is proportional to: the opacity, or the opacity times the
+  // gradient magnitude, which puts particles on the boundaries inside the opaque regions (the
+  // "opaque / high-gradient surfaces") rather than throughout them. Bricks are then weighted
+  // by opacityMax × √3·gradientScale (a bound on |g| in the brick) and rejection uses that
+  // bound too.
+  enum class Weight { kOpacity, kOpacityGradient };
+
   // Seeds in `level` of the cache's store.
-  VolumeSeeder(BrickCache& cache, int level);
+  VolumeSeeder(BrickCache& cache, int level, Weight weight = Weight::kOpacity);
 
   // A position drawn with density proportional to opacity, from `random`'s stream (so a
-  // particle's counter makes it reproducible); loads the bricks it tries. Null when the level
-  // holds no opacity at all, or when kMaxTries candidates in a row were rejected.
-  std::optional<Vec3d> draw(CounterRandom& random);
+  // particle's counter makes it reproducible). With `wait` it loads the bricks it tries;
+  // without, a candidate in a brick that is not resident is rejected (and the brick
+  // requested), so the draw never waits on I/O but favours resident bricks. Null when the
+  // level holds no opacity at all, or when `maxTries` candidates in a row were rejected.
+  std::optional<Vec3d> draw(CounterRandom& random, bool wait = true, int maxTries = kMaxTries);
 
   static constexpr int kMaxTries = 1000;
   bool empty() const { return cumulative_.empty() || cumulative_.back() <= 0; }
@@ -34,13 +43,14 @@ class VolumeSeeder {
   struct Candidate {
     Index3 brick;
     Vec3d low, extent;  // the brick's domain in voxel coordinates
-    float opacityMax;
+    float weightMax;    // a bound on the weight in the brick
   };
   BrickCache& cache_;
   VolumeSampler sampler_;
   int level_;
+  Weight weight_;
   std::vector<Candidate> bricks_;
-  std::vector<double> cumulative_;  // running sum of opacityMax × domain volume
+  std::vector<double> cumulative_;  // running sum of weightMax × domain volume
 };
 
 }  // namespace kinvis

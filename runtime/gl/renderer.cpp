@@ -146,12 +146,20 @@ int sizeModeIndex(ParticleSizeMode mode) {
 struct Renderer::State {
   int width = 0, height = 0, samples = 0;
 
-  Framebuffer multisampleTarget, resolveTarget;
+  Framebuffer multisampleTarget, resolveTarget, depthTarget;
   Renderbuffer multisampleColor, multisampleDepth, resolveColor;
+  Texture sceneDepth;  // the frame's depth, resolved, for the volume pass
 
   ShaderProgram surfaceProgram{"surface.vert.glsl", "surface.frag.glsl"};
   ShaderProgram pointProgram{"particle.vert.glsl", "particle.frag.glsl"};
   ShaderProgram tailProgram{"tail.vert.glsl", "tail.frag.glsl"};
+  ShaderProgram volumeProgram{"volume.vert.glsl", "volume.frag.glsl"};
+
+  VertexArray volumeArray;
+  Texture volumeVoxels;
+  bool hasVolume = false;
+  Vec3f volumeMin, volumeMax, volumeTextureScale, volumeTextureOffset;
+  float volumeStep = 1, volumeOpacityExponent = 1;
 
   VertexArray surfaceArray;
   Buffer surfacePositions, surfaceNormals, surfaceIndices;
@@ -171,6 +179,7 @@ struct Renderer::State {
                            const std::array<float, 9>& normalFromWorld);
   void drawPoints(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
   void drawTails(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
+  void drawVolume(const FrameScene& scene);
 };
 
 void Renderer::State::createTargets(int requestedSamples) {
@@ -200,7 +209,22 @@ void Renderer::State::createTargets(int requestedSamples) {
   glBindFramebuffer(GL_FRAMEBUFFER, resolveTarget.id);
   glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, resolveColor.id);
   const GLenum resolveStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+
+  glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT24, width, height, 0, GL_DEPTH_COMPONENT,
+               GL_UNSIGNED_INT, nullptr);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glBindTexture(GL_TEXTURE_2D, 0);
+  glBindFramebuffer(GL_FRAMEBUFFER, depthTarget.id);
+  glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, sceneDepth.id, 0);
+  glDrawBuffer(GL_NONE);
+  glReadBuffer(GL_NONE);
+  const GLenum depthStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
   throwOnGlError("creating the framebuffer");
+  if (depthStatus != GL_FRAMEBUFFER_COMPLETE)
+    throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
+                        std::to_string(height) + " depth texture");
   if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " RGBA8 framebuffer with " +
@@ -328,6 +352,57 @@ void Renderer::State::drawTails(const FrameScene& scene,
   glActiveTexture(GL_TEXTURE0);
 }
 
+void Renderer::State::drawVolume(const FrameScene& scene) {
+  // The depth of what is drawn so far, one sample a pixel.
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, multisampleTarget.id);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, depthTarget.id);
+  glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+  glBindFramebuffer(GL_FRAMEBUFFER, multisampleTarget.id);
+
+  const ShaderProgram& program = volumeProgram;
+  glUseProgram(program.id());
+  const Mat4& p = scene.projection;
+  const Mat4& v = scene.view;
+  glUniform2f(program.uniform("viewportSize"), static_cast<float>(width), static_cast<float>(height));
+  glUniform2f(program.uniform("viewRayScale"), 1 / p(0, 0), 1 / p(1, 1));
+  glUniform2f(program.uniform("depthFromNdc"), p(2, 2), p(2, 3));
+  // The view matrix is a rotation and a translation: its inverse rotation is the transpose
+  // and the eye is -Rᵀt.
+  std::array<float, 9> rotation;  // column-major worldFromView = Rᵀ
+  for (int row = 0; row < 3; ++row)
+    for (int column = 0; column < 3; ++column)
+      rotation[static_cast<std::size_t>(column * 3 + row)] = v(column, row);
+  Vec3f eye;
+  for (int a = 0; a < 3; ++a) eye[a] = -(v(0, a) * v(0, 3) + v(1, a) * v(1, 3) + v(2, a) * v(2, 3));
+  glUniformMatrix3fv(program.uniform("worldFromViewRotation"), 1, GL_FALSE, rotation.data());
+  glUniform3f(program.uniform("eye"), eye.x, eye.y, eye.z);
+  glUniform3f(program.uniform("boxMin"), volumeMin.x, volumeMin.y, volumeMin.z);
+  glUniform3f(program.uniform("boxMax"), volumeMax.x, volumeMax.y, volumeMax.z);
+  glUniform3f(program.uniform("textureScale"), volumeTextureScale.x, volumeTextureScale.y,
+              volumeTextureScale.z);
+  glUniform3f(program.uniform("textureOffset"), volumeTextureOffset.x, volumeTextureOffset.y,
+              volumeTextureOffset.z);
+  glUniform1f(program.uniform("stepLength"), volumeStep);
+  glUniform1f(program.uniform("opacityExponent"), volumeOpacityExponent);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_3D, volumeVoxels.id);
+  glUniform1i(program.uniform("voxels"), 0);
+  glActiveTexture(GL_TEXTURE1);
+  glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
+  glUniform1i(program.uniform("sceneDepth"), 1);
+
+  glDisable(GL_DEPTH_TEST);
+  glEnable(GL_BLEND);
+  glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA);  // premultiplied, over the frame
+  glBindVertexArray(volumeArray.id);
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  glDisable(GL_BLEND);
+  glEnable(GL_DEPTH_TEST);
+  glBindTexture(GL_TEXTURE_2D, 0);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_3D, 0);
+}
+
 Renderer::Renderer(int width, int height, int msaaSamples) : state_(std::make_unique<State>()) {
   KINVIS_CHECK(width > 0 && height > 0);
   state_->width = width;
@@ -372,6 +447,49 @@ void Renderer::setSurface(std::span<const Vec3f> positions, std::span<const Vec3
 
 void Renderer::clearSurface() {
   state_->surfaceIndexCount = 0;
+}
+
+void Renderer::setVolume(const VolumeTexture& volume) {
+  State& s = *state_;
+  KINVIS_CHECK(volume.dims.x >= 2 && volume.dims.y >= 2 && volume.dims.z >= 2);
+  KINVIS_CHECK_EQ(volume.voxels.size(), static_cast<std::size_t>(volume.dims.x * volume.dims.y * volume.dims.z));
+  GLint maxSize = 0;
+  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &maxSize);
+  if (volume.dims.x > maxSize || volume.dims.y > maxSize || volume.dims.z > maxSize)
+    throw GraphicsError("a " + std::to_string(volume.dims.x) + "x" + std::to_string(volume.dims.y) +
+                            "x" + std::to_string(volume.dims.z) +
+                            " volume exceeds the driver's largest 3D texture (" +
+                            std::to_string(maxSize) + " voxels a side)",
+                        {}, "lower context.budget so a coarser level is used");
+  glBindTexture(GL_TEXTURE_3D, s.volumeVoxels.id);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA8, static_cast<GLsizei>(volume.dims.x),
+               static_cast<GLsizei>(volume.dims.y), static_cast<GLsizei>(volume.dims.z), 0, GL_RGBA,
+               GL_UNSIGNED_BYTE, volume.voxels.data());
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  for (GLenum wrap : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
+    glTexParameteri(GL_TEXTURE_3D, wrap, GL_CLAMP_TO_EDGE);
+  glBindTexture(GL_TEXTURE_3D, 0);
+  throwOnGlError("uploading the volume");
+  float smallest = volume.spacing.x;
+  for (int a = 0; a < 3; ++a) {
+    const float extent = volume.spacing[a] * static_cast<float>(volume.dims[a] - 1);
+    s.volumeMin[a] = volume.origin[a];
+    s.volumeMax[a] = volume.origin[a] + extent;
+    // Voxel i's centre is at texture coordinate (i + 0.5) / dims.
+    const auto dims = static_cast<float>(volume.dims[a]);
+    s.volumeTextureScale[a] = 1 / (volume.spacing[a] * dims);
+    s.volumeTextureOffset[a] = 0.5f / dims - volume.origin[a] * s.volumeTextureScale[a];
+    smallest = std::min(smallest, volume.spacing[a]);
+  }
+  s.volumeStep = smallest / std::max(volume.stepsPerVoxel, 0.01f);
+  s.volumeOpacityExponent = volume.opacityScale * s.volumeStep / smallest;
+  s.hasVolume = true;
+}
+
+void Renderer::clearVolume() {
+  state_->hasVolume = false;
 }
 
 void Renderer::render(const FrameScene& scene, Image& image) {
@@ -423,6 +541,16 @@ void Renderer::render(const FrameScene& scene, Image& image) {
     if (particles.style.shape != ParticleShape::kTrails) s.drawPoints(scene, normalFromWorld);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
+  }
+  if (s.hasVolume) {
+    // The heads' depth, so the march stops at them: a depth-only pass of the discs.
+    if (count > 0 && particles.style.shape != ParticleShape::kTrails) {
+      glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+      glDepthFunc(GL_LEQUAL);
+      s.drawPoints(scene, normalFromWorld);
+      glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+    }
+    s.drawVolume(scene);
   }
   glBindVertexArray(0);
 

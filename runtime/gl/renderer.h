@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <vector>
 
 #include "base/vec.h"
 #include "formats/image.h"
@@ -15,6 +16,19 @@
 #include "runtime/surface_mesh.h"
 
 namespace kinvis {
+
+// The voxels direct volume rendering marches through: RGBA8 (colour and opacity), x fastest;
+// voxel (i, j, k) lies at origin + spacing * (i, j, k).
+struct VolumeTexture {
+  Index3 dims;
+  Vec3f origin, spacing;
+  std::vector<std::array<std::uint8_t, 4>> voxels;
+  // The opacity of a voxel spacing's length of a voxel of stored opacity a is a; a march step
+  // of length s takes 1 - (1 - a)^(scale * s / spacing).
+  float opacityScale = 1;
+  // March steps per voxel spacing.
+  float stepsPerVoxel = 1;
+};
 
 class Renderer {
  public:
@@ -35,6 +49,12 @@ class Renderer {
   void setSurface(std::span<const Vec3f> positions, std::span<const Vec3f> vertexNormals,
                   std::span<const std::array<std::uint32_t, 3>> triangles);
   void clearSurface();
+
+  // Uploads the voxels as a 3D texture; frames then ray-march them over the surface and the
+  // particles (composited by depth). Throws GraphicsError when they exceed the driver's 3D
+  // texture size or memory.
+  void setVolume(const VolumeTexture& volume);
+  void clearVolume();
 
   // Renders one frame into `image` (resized to width x height; RGBA8, top row first, alpha 255).
   // The particle spans are uploaded afresh each call (orphaning the previous buffers, so the

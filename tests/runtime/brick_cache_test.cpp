@@ -3,6 +3,9 @@
 #include "runtime/brick_cache.h"
 
 #include <gtest/gtest.h>
+
+#include <condition_variable>
+#include <mutex>
 #include <nlohmann/json.hpp>
 
 #include <map>
@@ -243,10 +246,10 @@ TEST_F(BrickCacheTest, StatisticsLinesCountOneIntervalEach) {
 
 // A reader whose one brick fails its checksum, as a flipped byte on disk makes it
 // (formats/store_test.cpp checks that a flipped byte gives exactly this status).
-class OneBadBrick final : public StoreReader {
+// A reader that passes everything on to a real one; doubles below change readBrick.
+class ForwardingReader : public StoreReader {
  public:
-  OneBadBrick(const StoreReader& real, int level, std::uint64_t key)
-      : real_(real), level_(level), key_(key) {}
+  explicit ForwardingReader(const StoreReader& real) : real_(real) {}
   const store::StoreMetadata& metadata() const override { return real_.metadata(); }
   bool complete() const override { return real_.complete(); }
   store::LevelProgress progress(int level) const override { return real_.progress(level); }
@@ -266,7 +269,6 @@ class OneBadBrick final : public StoreReader {
     return real_.readChunk(level, field, brick);
   }
   ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
-    if (level == level_ && record.key == key_) return ChunkStatus::kChecksumMismatch;
     return real_.readBrick(level, record, out);
   }
   ChunkStatus verifyChunk(int level, const BrickRecord& record,
@@ -276,9 +278,87 @@ class OneBadBrick final : public StoreReader {
 
  private:
   const StoreReader& real_;
+};
+
+class OneBadBrick final : public ForwardingReader {
+ public:
+  OneBadBrick(const StoreReader& real, int level, std::uint64_t key)
+      : ForwardingReader(real), level_(level), key_(key) {}
+  ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+    if (level == level_ && record.key == key_) return ChunkStatus::kChecksumMismatch;
+    return ForwardingReader::readBrick(level, record, out);
+  }
+
+ private:
   int level_;
   std::uint64_t key_;
 };
+
+// Records the order of level-0 reads; the first of them waits until open() is called, so a
+// test can rearrange the queue behind it.
+class GatedReader final : public ForwardingReader {
+ public:
+  using ForwardingReader::ForwardingReader;
+  ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+    if (level == 0) {
+      std::unique_lock lock(mutex_);
+      order_.push_back(record.key);
+      if (order_.size() == 1) {
+        started_.notify_all();
+        gate_.wait(lock, [&] { return open_; });
+      }
+    }
+    return ForwardingReader::readBrick(level, record, out);
+  }
+  void waitForFirstRead() {
+    std::unique_lock lock(mutex_);
+    started_.wait(lock, [&] { return !order_.empty(); });
+  }
+  void open() {
+    std::lock_guard lock(mutex_);
+    open_ = true;
+    gate_.notify_all();
+  }
+  std::vector<std::uint64_t> order() const {
+    std::lock_guard lock(mutex_);
+    return order_;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  mutable std::condition_variable gate_, started_;
+  mutable std::vector<std::uint64_t> order_;
+  bool open_ = false;
+};
+
+TEST_F(BrickCacheTest, OrderedRequestsReplaceTheQueueAndAreServedInTheirOrder) {
+  const auto real = open();
+  GatedReader reader(*real);
+  const Index3 bricks = reader.metadata().levels[0].bricks;
+  const auto records = reader.readIndex(0, 0, reader.indexRows(0));
+  ASSERT_GE(records.size(), 5u);
+  auto address = [&](std::size_t r) {
+    return BrickCache::Address{0, store::brickFromKey(records[r].key, bricks)};
+  };
+  BrickCache cache(reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  // The one reader thread takes brick 0 and waits at the gate; the queue behind it is then
+  // replaced twice: brick 1 is dropped before anyone reads it.
+  const std::vector<BrickCache::Address> first{address(0)};
+  EXPECT_EQ(cache.requestInOrder(first), 1u);
+  reader.waitForFirstRead();
+  const std::vector<BrickCache::Address> second{address(1), address(2)};
+  EXPECT_EQ(cache.requestInOrder(second), 2u);
+  const std::vector<BrickCache::Address> third{address(4), address(0), address(3), address(2)};
+  EXPECT_EQ(cache.requestInOrder(third), 3u);  // 0 is in flight already
+  reader.open();
+  cache.waitForLoads();
+  EXPECT_EQ(reader.order(),
+            (std::vector<std::uint64_t>{records[0].key, records[4].key, records[3].key, records[2].key}));
+  EXPECT_EQ(cache.find(0, address(1).brick), nullptr);
+  for (std::size_t r : {0, 2, 3, 4}) EXPECT_NE(cache.find(0, address(r).brick), nullptr) << r;
+  // Resident bricks are not queued again.
+  EXPECT_EQ(cache.requestInOrder(third), 0u);
+}
 
 TEST_F(BrickCacheTest, ABrickThatFailsIsReportedOnceAndThenTreatedAsMissing) {
   const auto real = open();

@@ -1,4 +1,4 @@
-#include "runtime/mesh_animation.h"
+#include "runtime/particle_animation.h"
 
 #include <algorithm>
 #include <cmath>
@@ -14,28 +14,52 @@ namespace {
 
 constexpr float kDegrees = std::numbers::pi_v<float> / 180;
 
-std::vector<float> curvatureMagnitude(const VertexCurvature& curvature) {
-  std::vector<float> magnitude(curvature.k1.size());
-  for (std::size_t v = 0; v < magnitude.size(); ++v) magnitude[v] = std::abs(curvature.k1[v]);
-  return magnitude;
-}
-
 }  // namespace
 
-MeshAnimation::MeshAnimation(const SurfaceMesh& mesh, const VertexCurvature& curvature,
-                             const RenderSettings& settings)
-    : mesh_(&mesh),
-      settings_(settings),
-      system_(mesh, &curvature, settings.rules,
-              static_cast<std::size_t>(std::max(settings.output.particles, 1)),
-              static_cast<std::uint64_t>(settings.output.seed)) {
+Framing framingOf(const SurfaceMesh& mesh) {
+  Framing framing;
+  framing.centre = (mesh.boundsMin() + mesh.boundsMax()) * 0.5f;
+  framing.radius = 0;
+  for (const auto& triangle : mesh.triangles())
+    for (std::uint32_t corner : triangle)
+      framing.radius = std::max(framing.radius, length(mesh.positions()[corner] - framing.centre));
+  return framing;
+}
+
+Framing framingOf(std::span<const Vec3f> points) {
+  Framing framing;
+  if (points.empty()) return framing;
+  Vec3f lo = points[0], hi = points[0];
+  for (const Vec3f& q : points)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], q[a]);
+      hi[a] = std::max(hi[a], q[a]);
+    }
+  framing.centre = (lo + hi) * 0.5f;
+  framing.radius = 0;
+  for (const Vec3f& q : points) framing.radius = std::max(framing.radius, length(q - framing.centre));
+  return framing;
+}
+
+ScalarRange curvatureRange(const VertexCurvature& curvature) {
+  std::vector<float> magnitude(curvature.k1.size());
+  for (std::size_t v = 0; v < magnitude.size(); ++v) magnitude[v] = std::abs(curvature.k1[v]);
+  return percentileRange(magnitude);
+}
+
+ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings& settings,
+                                     Framing framing, std::optional<ScalarRange> colorRange)
+    : system_(&system), settings_(settings) {
   const OutputSettings& out = settings_.output;
   dt_ = 1.0f / (out.fps * static_cast<float>(std::max(out.stepsPerFrame, 1)));
-  const std::size_t n = system_.particles().size();
+  const std::size_t n = system_->state().position.size();
   colorRules_ = settings_.color;
   colorRules_.contrast.surfaceColor = {settings_.surface.color[0], settings_.surface.color[1],
                                        settings_.surface.color[2]};
-  if (settings_.colorAutoRange) colorRules_.scalar.range = percentileRange(curvatureMagnitude(curvature));
+  if (settings_.colorAutoRange) {
+    if (colorRange) colorRules_.scalar.range = *colorRange;
+    else rangePending_ = true;
+  }
   colors_.assign(n, Rgba{0, 0, 0, 0});
   alpha_.assign(n, 0);
   sizes_.assign(n, 0);
@@ -46,17 +70,11 @@ MeshAnimation::MeshAnimation(const SurfaceMesh& mesh, const VertexCurvature& cur
     historyGeneration_.assign(n, 0);
   }
 
-  // The camera looks at the mesh from the azimuth and elevation, framed by its bounds.
+  // The camera looks at the framing sphere from the azimuth and elevation.
   const CameraSettings& c = settings_.camera;
   const float azimuth = c.azimuthDegrees * kDegrees, elevation = c.elevationDegrees * kDegrees;
-  // Framed by the vertices' bounding sphere about the box centre, which is tighter than the
-  // box's own (its corners are empty for round shapes).
-  const Vec3f centre = (mesh.boundsMin() + mesh.boundsMax()) * 0.5f;
-  float radius = 0;
-  for (const auto& triangle : mesh.triangles())
-    for (std::uint32_t corner : triangle)
-      radius = std::max(radius, length(mesh.positions()[corner] - centre));
-  const Vec3f halfCube = Vec3f{1, 1, 1} * (radius / std::sqrt(3.0f));
+  const Vec3f centre = framing.centre;
+  const Vec3f halfCube = Vec3f{1, 1, 1} * (framing.radius / std::sqrt(3.0f));
   const Vec3f lo = centre - halfCube, hi = centre + halfCube;
   const Vec3f towardEye{std::sin(azimuth) * std::cos(elevation), std::sin(elevation),
                         std::cos(azimuth) * std::cos(elevation)};
@@ -69,10 +87,10 @@ MeshAnimation::MeshAnimation(const SurfaceMesh& mesh, const VertexCurvature& cur
   camera_ = baseCamera_;
 }
 
-void MeshAnimation::step() {
-  system_.step(dt_, StepView{camera_.position});
+void ParticleAnimation::step() {
+  system_->advance(dt_, StepView{camera_.position});
   // The system moved particles between slots: move their colours and trails with them.
-  const std::span<const std::uint32_t> order = system_.reordered();
+  const std::span<const std::uint32_t> order = system_->reordered();
   if (order.empty()) return;
   std::vector<Rgba> colors(colors_.size());
   for (std::size_t k = 0; k < order.size(); ++k) colors[k] = colors_[order[k]];
@@ -90,12 +108,12 @@ void MeshAnimation::step() {
   historyGeneration_.swap(generation);
 }
 
-void MeshAnimation::warmUp() {
+void ParticleAnimation::warmUp() {
   const auto steps = static_cast<int>(std::lround(settings_.output.warmupSeconds / dt_));
   for (int s = 0; s < steps; ++s) step();
 }
 
-void MeshAnimation::updateCamera() {
+void ParticleAnimation::updateCamera() {
   const OutputSettings& out = settings_.output;
   camera_ = baseCamera_;
   if (settings_.camera.turntableTurns != 0) {
@@ -104,7 +122,7 @@ void MeshAnimation::updateCamera() {
   }
 }
 
-void MeshAnimation::advanceFrame() {
+void ParticleAnimation::advanceFrame() {
   if (frame_ >= 0)
     for (int s = 0; s < std::max(settings_.output.stepsPerFrame, 1); ++s) step();
   ++frame_;
@@ -113,14 +131,24 @@ void MeshAnimation::advanceFrame() {
   if (!history_.empty()) recordHistory();
 }
 
-void MeshAnimation::updateAppearance() {
-  const MeshParticles& p = system_.particles();
-  system_.fadeAlpha(alpha_);
+std::span<const float> ParticleAnimation::colorScalar(const ParticleState& state) const {
+  return settings_.colorScalar == ColorScalar::kGradient ? state.gradientMagnitude : state.curvature;
+}
+
+void ParticleAnimation::updateAppearance() {
+  const ParticleState p = system_->state();
+  system_->fadeAlpha(alpha_);
+  if (rangePending_) {
+    // A volume's scalar is known only where the particles are: its range over them at the
+    // first frame, after warm-up has brought them onto the surfaces.
+    colorRules_.scalar.range = percentileRange(colorScalar(p));
+    rangePending_ = false;
+  }
   ColorInputs inputs;
   inputs.positions = p.position;
   inputs.normals = p.normal;
   inputs.velocities = p.velocity;
-  inputs.scalar = p.curvature;
+  inputs.scalar = colorScalar(p);
   inputs.ages = p.age;
   inputs.eye = camera_.position;
   inputs.viewDirection = camera_.viewDirection();
@@ -137,15 +165,15 @@ void MeshAnimation::updateAppearance() {
   if (settings_.particles.sizeMode == ParticleSizeMode::kPerParticle) {
     // §3.6, density-adaptive size: a disc's radius grows as 1/sqrt(density) so the gaps
     // between neighbours stay about the same, clamped so single particles stay small.
-    const float base = settings_.particles.worldRadius * system_.spacing();
+    const float base = settings_.particles.worldRadius * system_->spacing();
     for (std::size_t i = 0; i < sizes_.size(); ++i)
       sizes_[i] = base * std::clamp(1 / std::sqrt(std::max(p.density[i], 1e-3f)), 0.5f, 2.0f);
   }
 }
 
-void MeshAnimation::recordHistory() {
-  const MeshParticles& p = system_.particles();
-  const std::size_t n = p.size();
+void ParticleAnimation::recordHistory() {
+  const ParticleState p = system_->state();
+  const std::size_t n = p.position.size();
   const auto length = history_.size() / n;
   historyHead_ = static_cast<int>((static_cast<std::size_t>(historyHead_) + 1) % length);
   historyFilled_ = std::min<int>(historyFilled_ + 1, static_cast<int>(length));
@@ -165,9 +193,9 @@ void MeshAnimation::recordHistory() {
   });
 }
 
-FrameScene MeshAnimation::scene() const {
+FrameScene ParticleAnimation::scene() const {
   KINVIS_CHECK(frame_ >= 0);
-  const MeshParticles& p = system_.particles();
+  const ParticleState p = system_->state();
   const OutputSettings& out = settings_.output;
   FrameScene scene;
   scene.view = camera_.viewMatrix();
@@ -181,11 +209,11 @@ FrameScene MeshAnimation::scene() const {
   frame.colors = colors_;
   frame.style = settings_.particles;
   // Settings give the perspective radius in particle spacings; the renderer wants world units.
-  frame.style.worldRadius = settings_.particles.worldRadius * system_.spacing();
+  frame.style.worldRadius = settings_.particles.worldRadius * system_->spacing();
   if (settings_.particles.sizeMode == ParticleSizeMode::kPerParticle) frame.sizes = sizes_;
   if (!tail_.empty()) {
     frame.tail = tail_;
-    frame.tailLength = tail_.size() / p.size();
+    frame.tailLength = tail_.size() / p.position.size();
   }
   return scene;
 }

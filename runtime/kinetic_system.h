@@ -1,0 +1,54 @@
+// What an animation needs of a particle system, whatever the particles flow over (a mesh's
+// faces or a volume's isosurfaces): advance it, read the particles as spans, fade them.
+// ParticleAnimation (runtime/particle_animation.h) works through this alone.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "base/vec.h"
+
+namespace kinvis {
+
+struct StepStatistics {
+  double meanDensity = 0;
+  std::size_t deathsStarted = 0;  // particles that began fading out this step
+  std::size_t births = 0;         // slots reborn this step
+  // Wall time of the step's phases, for benchmarks: the neighbour grid (and reordering), the
+  // neighbour sums, the velocity rules with the move along the surface (one pass), the
+  // density lifetimes.
+  double gridSeconds = 0, neighborSeconds = 0, moveSeconds = 0, lifetimeSeconds = 0;
+};
+
+// The context of a step that is not part of the rules: where the viewer is, for the front-
+// facing density bias.
+struct StepView {
+  Vec3f eye{0, 0, 10};
+};
+
+// The particles now, one entry per slot in every span; valid until the next step.
+struct ParticleState {
+  std::span<const Vec3f> position;  // world space
+  std::span<const Vec3f> normal;    // unit surface normal (zero where there is none)
+  std::span<const Vec3f> velocity;
+  std::span<const float> age;       // seconds since (re)birth
+  std::span<const float> density;   // last measured, 1 = uniform
+  std::span<const float> curvature;  // |k1|
+  std::span<const float> gradientMagnitude;  // |g|; empty on meshes
+  std::span<const std::uint32_t> generation;  // births of each slot so far
+};
+
+class KineticSystem {
+ public:
+  virtual ~KineticSystem() = default;
+  // One step of dt seconds.
+  virtual void advance(float dt, const StepView& view) = 0;
+  virtual ParticleState state() const = 0;
+  // Opacity of each particle from its birth and death fades, in [0, 1].
+  virtual void fadeAlpha(std::span<float> alpha) const = 0;
+  // The slot permutation of the last step, or empty (MeshParticleSystem::reordered).
+  virtual std::span<const std::uint32_t> reordered() const = 0;
+  virtual float spacing() const = 0;  // h, the mean particle spacing, world units
+};
+
+}  // namespace kinvis

@@ -1,0 +1,138 @@
+// Particles flowing over the surfaces of interest inside a scalar volume (issue 4; Lum et al.
+// 2002, §3 for volumes): the opaque, high-gradient isosurfaces of a kinvis store, read through
+// a BrickCache. No mesh holds the particles there, so each step removes the velocity's
+// component along the gradient (in proportion to its strength) and pulls each particle gently
+// back to the isosurface it was born on; the other rules (curvature following with the
+// store's first principal direction, flocking, preferred direction, repulsion, density
+// lifetimes) work as on meshes, with density reported higher in transparent regions.
+//
+// A step never waits on I/O (Io::kAsync): the particles' bricks are looked up once per step,
+// particles whose brick is not resident sample the finest resident coarser level, and the
+// missing bricks are requested in order of need: first the bricks particles are in (the most
+// crowded first), then those they are heading for (VolumeRule::lookAheadSeconds). Io::kSync
+// waits for the requested bricks instead, so that a run is reproducible to the bit whenever
+// its bricks fit the cache (tests, golden images).
+//
+// The number of particle slots never changes; births and deaths fade, as on meshes.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "base/vec.h"
+#include "runtime/brick_cache.h"
+#include "runtime/kinetic_system.h"
+#include "runtime/neighbor_grid.h"
+#include "runtime/neighbor_sums.h"
+#include "runtime/particle_rules.h"
+#include "runtime/volume_seeder.h"
+
+namespace kinvis {
+
+struct VolumeParticles {
+  std::vector<Vec3f> position;   // world space
+  std::vector<Vec3f> velocity;   // world space, |v| = the rule set's speed
+  std::vector<Vec3f> normal;     // -ĝ, the isosurface's normal toward lower values; zero where g = 0
+  std::vector<Vec3f> gradient;   // the scalar's gradient at the particle
+  std::vector<float> age;        // seconds since (re)birth
+  std::vector<float> deathAge;   // age at which fading out began; negative while alive
+  std::vector<float> density;    // last measured density (1 = uniform)
+  std::vector<float> curvature;  // |k1|
+  std::vector<float> gradientMagnitude;
+  std::vector<float> opacity;
+  std::vector<float> scalar;
+  std::vector<float> target;     // the scalar at birth: the isosurface the particle keeps to
+  std::vector<std::int8_t> level;  // the store level sampled, -1 when none could be
+  std::vector<std::uint32_t> id;
+  std::vector<std::uint32_t> generation;
+
+  std::size_t size() const { return position.size(); }
+  void resize(std::size_t n);
+};
+
+// What a step saw of the store, besides StepStatistics.
+struct VolumeStepStatistics : StepStatistics {
+  std::size_t fineSamples = 0;      // particles that sampled the system's finest level
+  std::size_t coarserSamples = 0;   // particles that fell back to a coarser level
+  std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
+  std::size_t bricksRequested = 0;  // bricks queued for the reader threads this step
+  double sampleSeconds = 0;         // looking bricks up and sampling them
+};
+
+class VolumeParticleSystem final : public KineticSystem {
+ public:
+  enum class Io { kAsync, kSync };
+
+  // `cache` must outlive the system. The particles are seeded with density proportional to
+  // opacity × |g| (VolumeSeeder::Weight::kOpacityGradient: on the boundaries inside the opaque
+  // regions); throws InputError when the store holds no opacity at all.
+  VolumeParticleSystem(BrickCache& cache, const RuleSet& rules, std::size_t count,
+                       std::uint64_t seed, Io io = Io::kAsync);
+  ~VolumeParticleSystem();
+
+  void setRules(const RuleSet& rules);
+  const RuleSet& rules() const { return rules_; }
+
+  // The finest level whose stored bricks fit half of the cache's budget (level 0 if all do,
+  // the coarsest if none does): the working set of particles spread over a whole surface.
+  static int autoLevel(const BrickCache& cache);
+
+  // Advances every particle by dt seconds.
+  VolumeStepStatistics step(float dt, const StepView& view = {});
+
+  const VolumeParticles& particles() const { return particles_; }
+  void fadeAlpha(std::span<float> alpha) const override;
+  // As MeshParticleSystem::reordered.
+  std::span<const std::uint32_t> reordered() const override { return reordered_; }
+  void advance(float dt, const StepView& view) override { lastStep_ = step(dt, view); }
+  ParticleState state() const override;
+  // What the last advance() saw.
+  const VolumeStepStatistics& lastStep() const { return lastStep_; }
+
+  int level() const { return level_; }                  // the finest level sampled
+  Vec3f boundsMin() const { return boundsMin_; }        // the volume's world domain
+  Vec3f boundsMax() const { return boundsMax_; }
+  float spacing() const override { return spacing_; }   // h, world units, estimated
+  float speed() const { return speed_; }
+  float neighborRadius() const { return radius_; }
+  float medianGradient() const { return medianGradient_; }
+  std::uint64_t stepCount() const { return stepCount_; }
+
+ private:
+  struct Resolved;
+  void updateScales();
+  void estimateSpacing();
+  void sampleFields(VolumeStepStatistics& stats);
+  void requestBricks(VolumeStepStatistics& stats);
+  void sampleOne(std::size_t i);
+  void place(std::size_t i, std::uint64_t stream, bool initial);
+  float densityAt(Vec3f point) const;
+  float reportedDivisor(std::size_t i, Vec3f eye) const;
+  void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye, bool gridBuilt);
+  void reorderSlots();
+
+  BrickCache& cache_;
+  const store::StoreMetadata& meta_;
+  RuleSet rules_;
+  std::uint64_t seed_;
+  Io io_;
+  int level_ = 0;
+  VolumeSeeder seeder_;          // at level_
+  VolumeSeeder coarseSeeder_;    // at the pinned coarsest level: never waits
+  std::uint64_t stepCount_ = 0;
+  Vec3f boundsMin_, boundsMax_;
+  float spacing_ = 1, speed_ = 0, radius_ = 1, densityNormalizer_ = 1;
+  float medianGradient_ = 1, medianCurvature_ = 1;
+  VolumeParticles particles_;
+  NeighborGrid grid_;
+  NeighborSums neighborSums_;
+  std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previous_, constraint_;
+  std::vector<float> confidence_, reportedDensity_;
+  std::vector<std::uint32_t> reordered_;
+  std::unique_ptr<Resolved> resolved_;
+  VolumeStepStatistics lastStep_;
+};
+
+}  // namespace kinvis
