@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <string>
 #include <string_view>
 
@@ -227,12 +228,15 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
 
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
+  // A bad brick is reported once, though the context and the cache may both read it.
+  std::set<std::string> reported;
   const VolumeContext& wanted = settings.context;
   std::string contextText = "no context";
   if (wanted.mode != VolumeContext::kNone) {
     const int level = contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20);
     const DenseLevel dense = readDenseLevel(*reader, level, command.input);
-    for (const std::string& failure : dense.failures) progress.note(failure);
+    for (const std::string& failure : dense.failures)
+      if (reported.insert(failure).second) progress.note(failure);
     if (wanted.mode == VolumeContext::kIsosurface) {
       float iso = wanted.isoValue;
       if (wanted.isoAuto) {
@@ -265,12 +269,13 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
   ParticleAnimation animation(system, shown, framingOf(system.particles().position), std::nullopt);
 
-  std::size_t failuresReported = 0;
-  BrickCacheStatistics before = cache.statistics();
+  // The first line also counts what seeding and warm-up loaded.
+  BrickCacheStatistics before;
+  before.levelHits.assign(meta.levels.size(), 0);
   renderFrames(animation, renderer, sink, progress, out.frames, [&](int frame) {
     const BrickCacheStatistics after = cache.statistics();
-    const std::vector<std::string> failures = cache.failures();
-    for (; failuresReported < failures.size(); ++failuresReported) progress.note(failures[failuresReported]);
+    for (const std::string& failure : cache.failures())
+      if (reported.insert(failure).second) progress.note(failure);
     const VolumeStepStatistics& step = system.lastStep();
     nlohmann::ordered_json line = nlohmann::ordered_json::parse(statisticsLine(frame, before, after));
     line["fine_level"] = system.level();

@@ -1,6 +1,7 @@
 # runtime/: store or mesh -> particles -> pixels. kinvis_runtime is the CPU part (meshes,
-# curvature, particles, their rules and colours) and never includes GL, so it tests anywhere;
-# runtime/gl/ holds the OpenGL renderer and the headless context.
+# curvature, particles, their rules and colours, the brick cache) and never includes GL, so it
+# tests anywhere; runtime/gl/ holds the OpenGL renderer and the headless context. OpenVDB is
+# confined to volume_context.cpp (isosurface extraction).
 file(GLOB runtime_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 kinvis_library(kinvis_runtime
   SOURCES ${runtime_sources}

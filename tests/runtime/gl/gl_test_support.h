@@ -25,6 +25,7 @@
 #include "runtime/gl/headless_context.h"
 #include "runtime/procedural_mesh.h"
 #include "runtime/surface_mesh.h"
+#include "tests/support/golden.h"
 #include "tests/support/test_support.h"
 
 namespace kinvis::testing {
@@ -132,70 +133,5 @@ inline ParticleArrays ring(int count, float latitude, std::size_t tailLength = 0
   return arrays;
 }
 
-struct GoldenTolerance {
-  int channel = 8;                  // a pixel matches when every channel is within this ...
-  double fractionMatching = 0.995;  // ... and at least this share of pixels match
-  double meanAbsolute = 1.0;        // mean |difference| over all channels, in 0..255 units
-};
-
-inline ::testing::AssertionResult matchesGolden(const Image& actual, const std::string& name,
-                                                const GoldenTolerance& tolerance = {}) {
-  namespace fs = std::filesystem;
-  const fs::path golden = fs::path(KINVIS_SOURCE_DIR) / "tests/data/golden" / (name + ".png");
-  const char* update = std::getenv("KINVIS_UPDATE_GOLDENS");
-  if (update && std::string(update) == "1") {
-    writePng(golden, actual);
-    std::printf("updated %s\n", golden.string().c_str());
-    return ::testing::AssertionSuccess();
-  }
-  const fs::path failures = fs::path(KINVIS_BINARY_DIR) / "golden-failures";
-  fs::create_directories(failures);
-  const fs::path actualPath = failures / (name + ".actual.png");
-  if (!fs::exists(golden)) {
-    writePng(actualPath, actual);
-    return ::testing::AssertionFailure() << "no golden image " << golden << "; this render is "
-                                         << actualPath << " (scripts/accept-goldens.sh)";
-  }
-  const Image expected = readPng(golden);
-  if (expected.width != actual.width || expected.height != actual.height) {
-    writePng(actualPath, actual);
-    return ::testing::AssertionFailure()
-           << "size " << actual.width << "x" << actual.height << " vs golden " << expected.width
-           << "x" << expected.height;
-  }
-  Image diff(actual.width, actual.height);
-  std::size_t matching = 0;
-  double sumAbsolute = 0;
-  int worst = 0;
-  const std::size_t pixels =
-      static_cast<std::size_t>(actual.width) * static_cast<std::size_t>(actual.height);
-  for (std::size_t p = 0; p < pixels; ++p) {
-    int pixelWorst = 0;
-    for (std::size_t c = 0; c < 4; ++c) {
-      const int d = std::abs(static_cast<int>(actual.rgba[p * 4 + c]) -
-                             static_cast<int>(expected.rgba[p * 4 + c]));
-      pixelWorst = std::max(pixelWorst, d);
-      sumAbsolute += d;
-      diff.rgba[p * 4 + c] = c == 3 ? 255 : static_cast<std::uint8_t>(std::min(255, d * 8));
-    }
-    worst = std::max(worst, pixelWorst);
-    if (pixelWorst <= tolerance.channel) ++matching;
-  }
-  const double fraction = static_cast<double>(matching) / static_cast<double>(pixels);
-  const double mean = sumAbsolute / static_cast<double>(pixels * 4);
-  if (fraction >= tolerance.fractionMatching && mean <= tolerance.meanAbsolute) {
-    std::error_code ignored;  // drop what an earlier failing run left
-    fs::remove(actualPath, ignored);
-    fs::remove(failures / (name + ".diff.png"), ignored);
-    return ::testing::AssertionSuccess();
-  }
-  writePng(actualPath, actual);
-  writePng(failures / (name + ".diff.png"), diff);
-  return ::testing::AssertionFailure()
-         << name << ": " << fraction * 100 << "% of pixels within " << tolerance.channel
-         << " (need " << tolerance.fractionMatching * 100 << "%), mean |diff| " << mean
-         << " (limit " << tolerance.meanAbsolute << "), worst " << worst << "; see " << actualPath
-         << " and the .diff.png beside it";
-}
 
 }  // namespace kinvis::testing

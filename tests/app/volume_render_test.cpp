@@ -1,0 +1,162 @@
+// `kinvis render STORE` end to end through the real binary (issue 4): CGAL's skull_2.9.inr
+// through preprocess and render, to a movie and to frames that match golden images (the
+// isosurface and the volume-rendered context); a store with a flipped byte in one brick
+// renders to the end with that brick reported once; the --stats lines; bad stores.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "formats/png_image.h"
+#include "formats/store.h"
+#include "tests/support/golden.h"
+#include "tests/support/store_damage.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::kinvisExecutable;
+using testing::runCommand;
+using testing::ScratchDir;
+using testing::scratchName;
+using testing::shellQuote;
+
+std::size_t count(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+std::vector<nlohmann::json> jsonLines(const std::string& path) {
+  std::vector<nlohmann::json> lines;
+  std::istringstream in(testing::readFile(path));
+  for (std::string line; std::getline(in, line);) lines.push_back(nlohmann::json::parse(line));
+  return lines;
+}
+
+// The skull as its file name says: the isosurface at 2.9, made opaque by a transfer function
+// that peaks there.
+std::string preprocessSkull(const ScratchDir& dir) {
+  const std::string image = testing::cgalDataFile("images/skull_2.9.inr");
+  if (image.empty()) return {};
+  const std::string tf = dir.file("skull.tf");
+  std::ofstream(tf) << "# opaque around the skull's isosurface 2.9\n2.0 0\n2.9 1\n4.0 0\n";
+  const std::string store = dir.file("skull.kvs");
+  const auto result = runCommand(kinvisExecutable() + " preprocess " + shellQuote(image) + " -o " +
+                                 shellQuote(store) + " --tf " + shellQuote(tf) + " -q 2>&1");
+  EXPECT_EQ(result.exitCode, 0) << result.output;
+  return store;
+}
+
+std::string renderStore(const std::string& store, const std::string& arguments) {
+  return kinvisExecutable() + " render " + shellQuote(store) +
+         " --plain --size 160x120 --particles 3000 --frames 6 --output-warmup 0.5 --camera 0,10 "
+         "--reproducible " + arguments + " 2>&1";
+}
+
+TEST(VolumeRender, CgalSkullGoesThroughPreprocessAndRenderToAMovieAndGoldenFrames) {
+  ScratchDir dir(scratchName("volume-render"));
+  const std::string store = preprocessSkull(dir);
+  if (store.empty()) GTEST_SKIP() << "CGAL sample data not installed (libcgal-demo)";
+  const std::string isosurface =
+      "--context-mode isosurface --context-iso-auto off --context-iso-value 2.9 ";
+
+  const auto movie = runCommand(renderStore(store, isosurface + "-o " + shellQuote(dir.file("skull.mp4"))));
+  ASSERT_EQ(movie.exitCode, 0) << movie.output;
+  EXPECT_GT(fs::file_size(dir.file("skull.mp4")), 1000u);
+
+  const auto frames = runCommand(renderStore(
+      store, isosurface + "--stats " + shellQuote(dir.file("stats.jsonl")) + " -o " +
+                 shellQuote(dir.file("iso"))));
+  ASSERT_EQ(frames.exitCode, 0) << frames.output;
+  EXPECT_NE(frames.output.find("isosurface 2.9 of level 0"), std::string::npos) << frames.output;
+  EXPECT_TRUE(testing::matchesGolden(readPng(dir.file("iso/frame_00005.png")), "skull-isosurface",
+                                     {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
+  // Every particle sampled the fine level in every frame, few strayed into transparent places
+  // (they are reborn), and after the first frame (which counts the start-up loads) the cache
+  // served every lookup.
+  const std::vector<nlohmann::json> stats = jsonLines(dir.file("stats.jsonl"));
+  ASSERT_EQ(stats.size(), 6u);
+  for (std::size_t frame = 0; frame < stats.size(); ++frame) {
+    const nlohmann::json& line = stats[frame];
+    EXPECT_EQ(line["frame"], frame);
+    EXPECT_EQ(line["fine_samples"], 3000) << line.dump();
+    EXPECT_LT(line["lost_particles"].get<int>(), 60) << line.dump();
+    EXPECT_EQ(line["failed_bricks"], 0) << line.dump();
+    if (frame > 0) {
+      EXPECT_EQ(line["hit_rate"], 1.0) << line.dump();
+    }
+  }
+
+  const auto volume = runCommand(renderStore(store, "--context-mode volume -o " + shellQuote(dir.file("dvr"))));
+  ASSERT_EQ(volume.exitCode, 0) << volume.output;
+  EXPECT_TRUE(testing::matchesGolden(readPng(dir.file("dvr/frame_00005.png")), "skull-volume",
+                                     {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
+}
+
+TEST(VolumeRender, AFlippedByteInOneBrickIsReportedOnceAndTheRenderCompletes) {
+  ScratchDir dir(scratchName("volume-render"));
+  const std::string store = preprocessSkull(dir);
+  if (store.empty()) GTEST_SKIP() << "CGAL sample data not installed (libcgal-demo)";
+  // The most opaque brick of the fine level, where particles surely go.
+  store::BrickRecord victim;
+  Index3 brick;
+  int brickSize = 0;
+  {
+    const auto reader = store::StoreReader::open(store);
+    const auto records = reader->readIndex(0, 0, reader->indexRows(0));
+    ASSERT_FALSE(records.empty());
+    victim = *std::max_element(records.begin(), records.end(), [](const auto& a, const auto& b) {
+      return a.opacityMax < b.opacityMax;
+    });
+    brick = store::brickFromKey(victim.key, reader->metadata().levels[0].bricks);
+    brickSize = reader->metadata().brickSize;
+  }
+  const testing::ChunkPlace place = testing::chunkPlace(store, 0, store::Field::kScalar, brick, brickSize);
+  ASSERT_NE(place.address, HADDR_UNDEF);
+  testing::flipByte(store, place.address + place.size / 2);
+
+  const auto result = runCommand(renderStore(
+      store, "--stats " + shellQuote(dir.file("stats.jsonl")) + " -o " + shellQuote(dir.file("frames"))));
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const std::string report = "level 0 brick (" + std::to_string(brick.x) + ", " +
+                             std::to_string(brick.y) + ", " + std::to_string(brick.z) +
+                             "): checksum mismatch";
+  EXPECT_EQ(count(result.output, report), 1u) << result.output;
+  EXPECT_EQ(count(result.output, "checksum mismatch"), 1u) << result.output;
+  EXPECT_TRUE(fs::exists(dir.file("frames/frame_00005.png")));
+  std::uint64_t failed = 0, coarser = 0;
+  for (const nlohmann::json& line : jsonLines(dir.file("stats.jsonl"))) {
+    failed += line["failed_bricks"].get<std::uint64_t>();
+    coarser += line["coarser_samples"].get<std::uint64_t>();
+  }
+  EXPECT_EQ(failed, 1u);
+  EXPECT_GT(coarser, 0u) << "particles in the bad brick fall back to the coarser level";
+}
+
+TEST(VolumeRender, ABrokenStoreIsOneLineAndExitCodeThree) {
+  ScratchDir dir(scratchName("volume-render"));
+  // HDF5's signature and nothing after it.
+  const std::string path = dir.file("truncated.kvs");
+  std::ofstream(path, std::ios::binary) << std::string("\x89HDF\r\n\x1a\n", 8) << std::string(40, '\0');
+  const auto result = runCommand(kinvisExecutable() + " render " + shellQuote(path) + " -o " +
+                                 shellQuote(dir.file("out")) + " --plain 2>&1");
+  EXPECT_EQ(result.exitCode, 3) << result.output;
+  EXPECT_EQ(count(result.output, "\n"), 1u) << result.output;
+  EXPECT_NE(result.output.find("truncated.kvs"), std::string::npos) << result.output;
+
+  const auto stats = runCommand(kinvisExecutable() + " render --stats " + shellQuote(dir.file("s")) +
+                                " -o " + shellQuote(dir.file("out2")) + " --plain 2>&1");
+  EXPECT_EQ(stats.exitCode, 2) << stats.output;
+}
+
+}  // namespace
+}  // namespace kinvis
