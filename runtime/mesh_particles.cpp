@@ -12,6 +12,7 @@
 
 #include "base/check.h"
 #include "base/random.h"
+#include "runtime/particle_slots.h"
 #include "base/target_clones.h"
 #include "runtime/mesh_curvature.h"
 #include "runtime/neighbor_sums.h"
@@ -167,19 +168,6 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   });
 }
 
-namespace {
-
-template <typename T>
-void permute(std::vector<T>& values, std::span<const std::uint32_t> order, std::vector<T>& scratch) {
-  scratch.resize(values.size());
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), kGrain), [&](const auto& r) {
-    for (std::size_t k = r.begin(); k < r.end(); ++k) scratch[k] = values[order[k]];
-  });
-  values.swap(scratch);
-}
-
-}  // namespace
-
 void MeshParticleSystem::reorderSlots() {
   MeshParticles& p = particles_;
   reordered_.resize(p.size());
@@ -188,10 +176,10 @@ void MeshParticleSystem::reorderSlots() {
   // The scratch arrays are kept: allocating them anew would page-fault tens of megabytes in at
   // a million particles.
   for (auto* v : {&p.barycentric, &p.position, &p.velocity, &p.normal, &direction_})
-    permute(*v, order, permuteVectors_);
+    permuteSlots(*v, order, permuteVectors_);
   for (auto* v : {&p.age, &p.deathAge, &p.density, &p.curvature, &confidence_})
-    permute(*v, order, permuteFloats_);
-  for (auto* v : {&p.face, &p.id, &p.generation}) permute(*v, order, permuteIntegers_);
+    permuteSlots(*v, order, permuteFloats_);
+  for (auto* v : {&p.face, &p.id, &p.generation}) permuteSlots(*v, order, permuteIntegers_);
 }
 
 void MeshParticleSystem::updateScales() {
@@ -303,13 +291,7 @@ void MeshParticleSystem::rebirth(std::size_t i, int candidates, float meanDensit
 }
 
 float MeshParticleSystem::densityAt(Vec3f point) const {
-  const float inverseR2 = 1.0f / (radius_ * radius_);
-  float sum = 0;
-  grid_.forEachNeighbor(point, [&](std::uint32_t, Vec3f, float d2) {
-    const float w = 1 - d2 * inverseR2;
-    sum += w * w;
-  });
-  return sum * densityNormalizer_;
+  return kernelDensityAt(grid_, point, radius_, densityNormalizer_);
 }
 
 StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
@@ -471,14 +453,7 @@ ParticleState MeshParticleSystem::state() const {
 }
 
 void MeshParticleSystem::fadeAlpha(std::span<float> alpha) const {
-  const MeshParticles& p = particles_;
-  KINVIS_CHECK_EQ(alpha.size(), p.size());
-  const float fade = std::max(rules_.density.fadeTime, 1e-6f);
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    float a = std::min(p.age[i] / fade, 1.0f);
-    if (p.deathAge[i] >= 0) a *= std::max(0.0f, 1 - (p.age[i] - p.deathAge[i]) / fade);
-    alpha[i] = a;
-  }
+  fadeAlphas(particles_.age, particles_.deathAge, rules_.density.fadeTime, alpha);
 }
 
 }  // namespace kinvis

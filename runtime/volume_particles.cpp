@@ -14,6 +14,7 @@
 #include "base/check.h"
 #include "base/error.h"
 #include "base/random.h"
+#include "runtime/particle_slots.h"
 #include "runtime/volume_sampler.h"
 
 namespace kinvis {
@@ -248,8 +249,13 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
 void VolumeParticleSystem::sampleOne(std::size_t i) {
   VolumeParticles& p = particles_;
   VolumeSampler sampler(cache_);
-  VolumeSample s = sampler.sample(toDouble(p.position[i]), level_);
+  const VolumeSample s = sampler.sample(toDouble(p.position[i]), level_);
   p.level[i] = static_cast<std::int8_t>(s.level);
+  keepSample(i, s);
+}
+
+void VolumeParticleSystem::keepSample(std::size_t i, const VolumeSample& s) {
+  VolumeParticles& p = particles_;
   p.scalar[i] = s.scalar;
   p.gradient[i] = s.gradient;
   const float g = length(s.gradient);
@@ -330,16 +336,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
         KINVIS_DCHECK(cell.has_value());
         if (cell) s = sampleBrick(*r.fields[i], b, *cell);
       }
-      p.scalar[i] = s.scalar;
-      p.gradient[i] = s.gradient;
-      const float g = length(s.gradient);
-      p.gradientMagnitude[i] = g;
-      p.normal[i] = g > 0 ? s.gradient * (-1 / g) : Vec3f{};
-      p.opacity[i] = s.opacity;
-      p.curvature[i] = std::abs(s.k1);
-      const float sum = std::abs(s.k1) + std::abs(s.k2);
-      confidence_[i] = sum > 0 ? (std::abs(s.k1) - std::abs(s.k2)) / sum : 0;
-      direction_[i] = s.direction;
+      keepSample(i, s);
     }
   });
   for (std::size_t i = 0; i < n; ++i) {
@@ -401,13 +398,7 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
 }
 
 float VolumeParticleSystem::densityAt(Vec3f point) const {
-  const float inverseR2 = 1.0f / (radius_ * radius_);
-  float sum = 0;
-  grid_.forEachNeighbor(point, [&](std::uint32_t, Vec3f, float d2) {
-    const float w = 1 - d2 * inverseR2;
-    sum += w * w;
-  });
-  return sum * densityNormalizer_;
+  return kernelDensityAt(grid_, point, radius_, densityNormalizer_);
 }
 
 float VolumeParticleSystem::reportedDivisor(std::size_t i, Vec3f eye) const {
@@ -448,34 +439,18 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
   p.density[i] = gridBuilt ? densityAt(p.position[i]) : 1;
 }
 
-namespace {
-
-template <typename T>
-void permute(std::vector<T>& values, std::span<const std::uint32_t> order, std::vector<T>& scratch) {
-  scratch.resize(values.size());
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), kGrain), [&](const auto& r) {
-    for (std::size_t k = r.begin(); k < r.end(); ++k) scratch[k] = values[order[k]];
-  });
-  values.swap(scratch);
-}
-
-}  // namespace
-
 void VolumeParticleSystem::reorderSlots() {
   VolumeParticles& p = particles_;
   reordered_.resize(p.size());
   for (std::uint32_t k = 0; k < p.size(); ++k) reordered_[k] = grid_.particleAt(k);
   const std::span<const std::uint32_t> order(reordered_);
-  std::vector<Vec3f> vectors;
-  std::vector<float> floats;
-  std::vector<std::uint32_t> integers;
-  std::vector<std::int8_t> bytes;
-  for (auto* v : {&p.position, &p.velocity, &p.normal, &p.gradient, &direction_}) permute(*v, order, vectors);
+  for (auto* v : {&p.position, &p.velocity, &p.normal, &p.gradient, &direction_})
+    permuteSlots(*v, order, permuteVectors_);
   for (auto* v : {&p.age, &p.deathAge, &p.density, &p.curvature, &p.gradientMagnitude, &p.opacity,
                   &p.scalar, &p.target, &confidence_})
-    permute(*v, order, floats);
-  for (auto* v : {&p.id, &p.generation}) permute(*v, order, integers);
-  permute(p.level, order, bytes);
+    permuteSlots(*v, order, permuteFloats_);
+  for (auto* v : {&p.id, &p.generation}) permuteSlots(*v, order, permuteIntegers_);
+  permuteSlots(p.level, order, permuteBytes_);
 }
 
 VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) {
@@ -641,14 +616,7 @@ ParticleState VolumeParticleSystem::state() const {
 }
 
 void VolumeParticleSystem::fadeAlpha(std::span<float> alpha) const {
-  const VolumeParticles& p = particles_;
-  KINVIS_CHECK_EQ(alpha.size(), p.size());
-  const float fade = std::max(rules_.density.fadeTime, 1e-6f);
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    float a = std::min(p.age[i] / fade, 1.0f);
-    if (p.deathAge[i] >= 0) a *= std::max(0.0f, 1 - (p.age[i] - p.deathAge[i]) / fade);
-    alpha[i] = a;
-  }
+  fadeAlphas(particles_.age, particles_.deathAge, rules_.density.fadeTime, alpha);
 }
 
 }  // namespace kinvis

@@ -27,6 +27,7 @@
 #include "runtime/neighbor_grid.h"
 #include "runtime/neighbor_sums.h"
 #include "runtime/particle_rules.h"
+#include "runtime/volume_sampler.h"
 #include "runtime/volume_seeder.h"
 
 namespace kinvis {
@@ -107,6 +108,8 @@ class VolumeParticleSystem final : public KineticSystem {
   void sampleFields(VolumeStepStatistics& stats);
   void requestBricks(VolumeStepStatistics& stats);
   void sampleOne(std::size_t i);
+  // Writes a sample's fields into slot i (all but the level).
+  void keepSample(std::size_t i, const VolumeSample& s);
   void place(std::size_t i, std::uint64_t stream, bool initial);
   float densityAt(Vec3f point) const;
   float reportedDivisor(std::size_t i, Vec3f eye) const;
@@ -131,6 +134,10 @@ class VolumeParticleSystem final : public KineticSystem {
   std::vector<Vec3f> direction_, flockVelocity_, repulsion_, previous_, constraint_;
   std::vector<float> confidence_, reportedDensity_;
   std::vector<std::uint32_t> reordered_;
+  std::vector<Vec3f> permuteVectors_;  // reorderSlots scratch
+  std::vector<float> permuteFloats_;
+  std::vector<std::uint32_t> permuteIntegers_;
+  std::vector<std::int8_t> permuteBytes_;
   std::unique_ptr<Resolved> resolved_;
   VolumeStepStatistics lastStep_;
 };
