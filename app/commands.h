@@ -17,6 +17,8 @@ namespace kinvis::app {
 
 struct PreprocessCommand {
   VolumeRequest volume;
+  // Set by --generate: a procedural volume instead of volume.input.
+  std::optional<ProceduralParams> generated;
   PreprocessOptions options;
   std::string transferFunctionPath;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
@@ -55,6 +57,19 @@ struct RenderCommand {
   bool reproducible = false;
 };
 int runRender(const RenderCommand& command);
+
+struct BenchCommand {
+  std::string store;
+  int particles = 100000;
+  int frames = 60;        // measured
+  int warmupFrames = 60;  // simulated and drawn first, not measured
+  int width = 640, height = 360;
+  int level = -1;  // volume.level: -1 is the automatic choice
+  std::uint64_t cacheBudget = std::uint64_t{1} << 30;
+  bool json = false;
+  ProgressStyle progressStyle = ProgressStyle::kAuto;
+};
+int runBench(const BenchCommand& command);
 
 // "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError naming `option`.
 std::uint64_t parseByteSize(const std::string& text, const std::string& option);

@@ -153,6 +153,7 @@ int run(int argc, char** argv) {
       "  kinvis preprocess skull_2.9.inr -o skull.kvs --tf skull.json\n"
       "  kinvis generate --size 512x512x512 -o - | kinvis preprocess - --dims 512 512 512 "
       "--type u16 -o s.kvs\n"
+      "  kinvis preprocess --generate torus --dims 2560 2560 2048 --type u16 -o huge.kvs\n"
       "  kinvis info blobs.kvs --verify\n"
       "  kinvis render -o ball.mp4\n"
       "  kinvis render bunny.off --preset flock --turntable -o bunny.mp4\n"
@@ -166,9 +167,12 @@ int run(int argc, char** argv) {
   std::string type, endian = "little", memoryLimit = "2G", compressor = "lz4";
   bool quiet = false, plain = false, noSmooth = false;
   auto* pre = app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
+  std::string generateShape;
   pre->add_option("input", preprocess.volume.input,
-                  std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin")
-      ->required();
+                  std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin");
+  pre->add_option("--generate", generateShape,
+                  "Instead of an input: a procedural volume (" + proceduralShapeNames() +
+                      ") of --dims and --type, computed as it is bricked (any size, no raw file)");
   pre->add_option("-o,--output", preprocess.options.outputPath, "Store to write (e.g. data.kvs)")
       ->required();
   pre->add_option("--dims", dims, "Raw input: dimensions X Y Z")->expected(3);
@@ -268,7 +272,26 @@ int run(int argc, char** argv) {
   RenderSettings defaults;
   visitSettings(defaults, settingFlags);
 
-  for (auto* command : {infoCommand, gen, ren}) command->add_flag("--plain", plain, "Plain progress lines");
+  // --- bench ---
+  BenchCommand bench;
+  std::string benchBudget = "1G", benchSize = "640x360";
+  auto* benchCommand = app.add_subcommand(
+      "bench", "Measure frame time, I/O, hit rate and peak RSS of a store at a particle budget");
+  benchCommand->add_option("store", bench.store, "Store made by `kinvis preprocess`")->required();
+  benchCommand->add_option("--particles", bench.particles, "Particle budget")->capture_default_str();
+  benchCommand->add_option("--frames", bench.frames, "Frames measured")->capture_default_str();
+  benchCommand->add_option("--warmup-frames", bench.warmupFrames, "Frames run before measuring")
+      ->capture_default_str();
+  benchCommand->add_option("--cache-budget", benchBudget, "Memory the resident bricks may take")
+      ->capture_default_str();
+  benchCommand->add_option("--size", benchSize, "Frame size WxH")->capture_default_str();
+  benchCommand->add_option("--level", bench.level, "Finest store level sampled; -1: automatic")
+      ->capture_default_str();
+  benchCommand->add_flag("--json", bench.json, "The result as one JSON object on stdout");
+  benchCommand->add_flag("-q,--quiet", quiet, "No progress output");
+
+  for (auto* command : {infoCommand, gen, ren, benchCommand})
+    command->add_flag("--plain", plain, "Plain progress lines");
   gen->add_flag("-q,--quiet", quiet, "No progress output");
 
   try {
@@ -280,6 +303,26 @@ int run(int argc, char** argv) {
   installInterruptHandlers();
 
   if (pre->parsed()) {
+    if (preprocess.volume.input.empty() == generateShape.empty())
+      throw UsageError("preprocess needs an input file or --generate SHAPE (one of them)");
+    if (!generateShape.empty()) {
+      const auto generatedShape = parseProceduralShape(generateShape);
+      if (!generatedShape)
+        throw UsageError("--generate: unknown shape '" + generateShape + "'",
+                         "one of " + proceduralShapeNames());
+      if (dims.empty()) throw UsageError("--generate needs --dims X Y Z");
+      ProceduralParams params;
+      params.shape = *generatedShape;
+      params.dims = Index3{dims[0], dims[1], dims[2]};
+      if (!type.empty()) {
+        const auto parsed = parseScalarType(type);
+        if (!parsed) throw UsageError("unknown --type '" + type + "'");
+        params.type = *parsed;
+      }
+      if (!spacing.empty()) params.spacing = Vec3d{spacing[0], spacing[1], spacing[2]};
+      if (!origin.empty()) params.origin = Vec3d{origin[0], origin[1], origin[2]};
+      preprocess.generated = params;
+    }
     if (!dims.empty()) preprocess.volume.raw.dims = Index3{dims[0], dims[1], dims[2]};
     if (!type.empty()) {
       preprocess.volume.raw.type = parseScalarType(type);
@@ -307,6 +350,15 @@ int run(int argc, char** argv) {
     preprocess.options.fields.smooth = !noSmooth;
     preprocess.progressStyle = styleFor(quiet, plain);
     return runPreprocess(preprocess);
+  }
+  if (benchCommand->parsed()) {
+    bench.cacheBudget = parseByteSize(benchBudget, "--cache-budget");
+    char tail = 0;
+    if (std::sscanf(benchSize.c_str(), "%dx%d%c", &bench.width, &bench.height, &tail) != 2 ||
+        bench.width < 16 || bench.height < 16)
+      throw UsageError("--size: not a size of at least 16x16: '" + benchSize + "'");
+    bench.progressStyle = styleFor(quiet, plain);
+    return runBench(bench);
   }
   if (ren->parsed()) {
     if (!renderSize.empty()) {

@@ -6,6 +6,7 @@
 #include "app/commands.h"
 #include "base/error.h"
 #include "formats/transfer_function.h"
+#include "preprocess/procedural.h"
 
 namespace kinvis::app {
 
@@ -18,7 +19,9 @@ int runPreprocess(PreprocessCommand& command) {
                                   ? (folder.empty() ? std::string(".") : folder.string())
                                   : command.options.tempDir;
   }
-  const auto source = openVolume(command.volume);
+  const std::unique_ptr<VolumeSource> source =
+      command.generated ? std::make_unique<ProceduralVolume>(*command.generated)
+                        : openVolume(command.volume);
   Progress progress(command.json ? ProgressStyle::kJson : command.progressStyle, stderr);
   const PreprocessReport report = preprocessVolume(*source, command.options, progress);
   const double rate = report.seconds > 0 ? double(report.voxels) / report.seconds : 0.0;

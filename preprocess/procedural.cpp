@@ -155,7 +155,12 @@ double ProceduralVolume::blobValue(double field) const {
 
 double ProceduralVolume::valueAt(Vec3d world) const {
   if (params_.shape == ProceduralShape::kBlobs) return blobValue(blobField(world));
-  return peak_ * 0.5 * (1.0 - std::tanh(signedDistance(world) / edgeWidth_));
+  const double t = signedDistance(world) / edgeWidth_;
+  // glibc's tanh is exactly ±1 beyond |t| = 22; most voxels of a large volume lie there, and
+  // this skips the call for them with the same result.
+  if (t > 22) return 0.0;
+  if (t < -22) return peak_;
+  return peak_ * 0.5 * (1.0 - std::tanh(t));
 }
 
 float ProceduralVolume::quantize(double value) const {

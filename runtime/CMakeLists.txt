@@ -18,5 +18,6 @@ kinvis_embed_files(kinvis_runtime OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/embedded_pr
 # the neighbour pass (packed square roots) and inline square roots elsewhere. None of these
 # changes a floating-point result.
 set_source_files_properties(neighbor_sums.cpp neighbor_grid.cpp mesh_particles.cpp
-  particle_rules.cpp surface_walk.cpp surface_mesh.cpp face_curvature_table.cpp
+  particle_rules.cpp surface_walk.cpp surface_mesh.cpp face_curvature_table.cpp volume_sampler.cpp
+  volume_particles.cpp
   PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math")

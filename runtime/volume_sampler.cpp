@@ -34,14 +34,25 @@ T lerp(T a, T b, float t) {
   return a * (1 - t) + b * t;
 }
 
+// A cell's eight corners as offsets from its first sample, x fastest: computed once for all
+// the fields a sample reads.
+struct Corners {
+  std::size_t first;
+  std::size_t offset[8];
+};
+
+Corners cornersOf(int b, const BrickCell& c) {
+  const auto x = static_cast<std::size_t>(b), xy = x * x;
+  return {static_cast<std::size_t>(c.i0[0]) + x * (static_cast<std::size_t>(c.i0[1]) + x * static_cast<std::size_t>(c.i0[2])),
+          {0, 1, x, x + 1, xy, xy + 1, xy + x, xy + x + 1}};
+}
+
 // The trilinear blend of one field at a cell: along x, then y, then z.
 template <typename T>
-T trilinear(const std::vector<T>& values, int b, const BrickCell& c) {
-  auto at = [&](int dx, int dy, int dz) {
-    return values[static_cast<std::size_t>((c.i0[0] + dx) + b * ((c.i0[1] + dy) + b * (c.i0[2] + dz)))];
-  };
-  const T x00 = lerp(at(0, 0, 0), at(1, 0, 0), c.t[0]), x10 = lerp(at(0, 1, 0), at(1, 1, 0), c.t[0]);
-  const T x01 = lerp(at(0, 0, 1), at(1, 0, 1), c.t[0]), x11 = lerp(at(0, 1, 1), at(1, 1, 1), c.t[0]);
+T trilinear(const std::vector<T>& values, const Corners& k, const BrickCell& c) {
+  const T* v = values.data() + k.first;
+  const T x00 = lerp(v[k.offset[0]], v[k.offset[1]], c.t[0]), x10 = lerp(v[k.offset[2]], v[k.offset[3]], c.t[0]);
+  const T x01 = lerp(v[k.offset[4]], v[k.offset[5]], c.t[0]), x11 = lerp(v[k.offset[6]], v[k.offset[7]], c.t[0]);
   return lerp(lerp(x00, x10, c.t[1]), lerp(x01, x11, c.t[1]), c.t[2]);
 }
 
@@ -62,14 +73,23 @@ VolumeSample fromBrick(const store::BrickFields& fields, int brickSize, const Br
 }  // namespace
 
 VolumeSample sampleBrick(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
+  const Corners corners = cornersOf(brickSize, cell);
   VolumeSample s;
-  s.scalar = trilinear(f.scalar, brickSize, cell);
-  s.gradient = trilinear(f.gradient, brickSize, cell);
-  s.k1 = trilinear(f.k1, brickSize, cell);
-  s.k2 = trilinear(f.k2, brickSize, cell);
-  s.direction = trilinear(f.direction, brickSize, cell);
-  s.opacity = trilinear(f.opacity, brickSize, cell);
+  s.scalar = trilinear(f.scalar, corners, cell);
+  s.gradient = trilinear(f.gradient, corners, cell);
+  s.k1 = trilinear(f.k1, corners, cell);
+  s.k2 = trilinear(f.k2, corners, cell);
+  s.direction = trilinear(f.direction, corners, cell);
+  s.opacity = trilinear(f.opacity, corners, cell);
   return s;
+}
+
+float sampleOpacity(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
+  return trilinear(f.opacity, cornersOf(brickSize, cell), cell);
+}
+
+Vec3f sampleGradient(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
+  return trilinear(f.gradient, cornersOf(brickSize, cell), cell);
 }
 
 VolumeSampler::VolumeSampler(BrickCache& cache) : cache_(cache), meta_(cache.metadata()) {}

@@ -40,6 +40,9 @@ std::optional<BrickCell> locateInLevel(const store::LevelGeometry& level, int br
 
 // The trilinear sample of a decoded brick at a cell.
 VolumeSample sampleBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
+// The same for the opacity and the gradient alone (seeding reads nothing else).
+float sampleOpacity(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
+Vec3f sampleGradient(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
 
 class VolumeSampler {
  public:

@@ -8,7 +8,7 @@
 namespace kinvis {
 
 VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
-    : cache_(cache), sampler_(cache), level_(level), weight_(weight) {
+    : cache_(cache), level_(level), weight_(weight) {
   const store::StoreMetadata& meta = cache.metadata();
   KINVIS_CHECK(level >= 0 && level < static_cast<int>(meta.levels.size()));
   const store::LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
@@ -30,6 +30,7 @@ VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
       volume *= c.extent[a];
     }
     if (!(volume > 0)) continue;
+    if (level == static_cast<int>(meta.levels.size()) - 1) c.pinned = cache.get(level, c.brick);
     sum += volume * c.weightMax;
     bricks_.push_back(c);
     cumulative_.push_back(sum);
@@ -39,20 +40,40 @@ VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
 std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int maxTries) {
   if (empty()) return std::nullopt;
   const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
+  const int b = cache_.metadata().brickSize;
   for (int attempt = 0; attempt < maxTries; ++attempt) {
     const double target = (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * cumulative_.back();
     const auto it = std::upper_bound(cumulative_.begin(), cumulative_.end(), target);
     const Candidate& c = bricks_[static_cast<std::size_t>(
         std::min<std::ptrdiff_t>(it - cumulative_.begin(), static_cast<std::ptrdiff_t>(bricks_.size()) - 1))];
+    // A point of the brick's domain, and its cell in this brick (not the neighbour's, which
+    // shares the domain's last plane).
     Vec3d world;
+    BrickCell cell;
+    cell.brick = c.brick;
     for (int a = 0; a < 3; ++a) {
       const double v = c.low[a] + c.extent[a] * (static_cast<double>(random.next() >> 11) * 0x1.0p-53);
       world[a] = geometry.origin[a] + geometry.spacing[a] * v;
+      const double local = v - c.low[a];
+      cell.i0[a] = std::min(static_cast<int>(std::floor(local)), b - 2);
+      cell.t[a] = static_cast<float>(local - cell.i0[a]);
     }
-    const VolumeSample s = wait ? sampler_.sampleLoaded(world, level_) : sampler_.sample(world, level_);
     const float accept = random.uniform() * c.weightMax;
-    const float value = weight_ == Weight::kOpacity ? s.opacity : s.opacity * length(s.gradient);
-    if (s.level == level_ && !s.empty && value > accept) return world;
+    // A pinned brick is read through a plain pointer: copying its shared pointer on every
+    // try would make the threads that rebirth particles contend for one reference count.
+    const store::BrickFields* fields = c.pinned.get();
+    std::shared_ptr<const store::BrickFields> held;
+    if (!fields) {
+      held = wait ? cache_.get(level_, c.brick) : cache_.find(level_, c.brick);
+      if (!held) {
+        if (!wait) cache_.request(level_, c.brick);
+        continue;
+      }
+      fields = held.get();
+    }
+    float value = sampleOpacity(*fields, b, cell);
+    if (weight_ == Weight::kOpacityGradient) value *= length(sampleGradient(*fields, b, cell));
+    if (value > accept) return world;
   }
   return std::nullopt;
 }

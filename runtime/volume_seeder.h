@@ -44,9 +44,10 @@ class VolumeSeeder {
     Index3 brick;
     Vec3d low, extent;  // the brick's domain in voxel coordinates
     float weightMax;    // a bound on the weight in the brick
+    // The brick's fields when its level is the pinned coarsest: read without the cache.
+    std::shared_ptr<const store::BrickFields> pinned;
   };
   BrickCache& cache_;
-  VolumeSampler sampler_;
   int level_;
   Weight weight_;
   std::vector<Candidate> bricks_;

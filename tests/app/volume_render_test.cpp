@@ -160,3 +160,49 @@ TEST(VolumeRender, ABrokenStoreIsOneLineAndExitCodeThree) {
 
 }  // namespace
 }  // namespace kinvis
+
+namespace kinvis {
+namespace {
+
+TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
+  testing::ScratchDir dir(testing::scratchName("volume-bench"));
+  const std::string store = dir.file("torus.kvs");
+  // A procedural volume bricked as it is computed: no raw file is written.
+  const auto made = testing::runCommand(testing::kinvisExecutable() +
+                                        " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
+                                        testing::shellQuote(store) + " -q 2>&1");
+  ASSERT_EQ(made.exitCode, 0) << made.output;
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1)
+      << "only the store";
+  {
+    const auto reader = store::StoreReader::open(store);
+    const Index3 dims = reader->metadata().levels[0].dims;
+    EXPECT_EQ(dims, (Index3{48, 40, 32}));
+  }
+  const auto result = testing::runCommand(testing::kinvisExecutable() + " bench " +
+                                          testing::shellQuote(store) +
+                                          " --particles 500 --frames 4 --warmup-frames 2 "
+                                          "--size 64x48 --cache-budget 64M --json -q");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const nlohmann::json figures = nlohmann::json::parse(result.output);
+  EXPECT_EQ(figures["particles"], 500);
+  EXPECT_EQ(figures["frames"], 4);
+  EXPECT_EQ(figures["dims"], nlohmann::json::array({48, 40, 32}));
+  EXPECT_EQ(figures["raw_bytes"], 48.0 * 40 * 32);
+  EXPECT_EQ(figures["cache_budget_bytes"], 64u << 20);
+  EXPECT_GT(figures["frame_ms_median"].get<double>(), 0);
+  EXPECT_LE(figures["frame_ms_p10"].get<double>(), figures["frame_ms_p90"].get<double>());
+  EXPECT_GE(figures["hit_rate"].get<double>(), 0.99) << "a tiny store is resident after warm-up";
+  EXPECT_LE(figures["peak_resident_bytes"].get<double>(), figures["cache_budget_bytes"].get<double>());
+  EXPECT_GT(figures["peak_rss_bytes"].get<double>(), figures["peak_resident_bytes"].get<double>());
+
+  const auto missing = testing::runCommand(testing::kinvisExecutable() + " bench " +
+                                           testing::shellQuote(dir.file("none.kvs")) + " -q 2>&1");
+  EXPECT_EQ(missing.exitCode, 3) << missing.output;
+  const auto noInput = testing::runCommand(testing::kinvisExecutable() +
+                                           " preprocess -o " + testing::shellQuote(dir.file("x.kvs")) + " 2>&1");
+  EXPECT_EQ(noInput.exitCode, 2) << noInput.output;
+}
+
+}  // namespace
+}  // namespace kinvis

@@ -1,0 +1,169 @@
+// `kinvis bench STORE`: the design's headline claim measured (issue 4). A fixed particle budget
+// streams a store's bricks through the cache while the particles are simulated and drawn
+// headless; after warm-up it times each frame (simulation and drawing apart) and counts the
+// cache's traffic, then reports medians, I/O per frame, the hit rate and the process's peak
+// RSS next to the cache budget. One store per process, so the peak RSS is that store's.
+// benchmarks/volume_bench.py runs the matrix and writes benchmarks/README.md's figures.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "app/commands.h"
+#include "base/error.h"
+#include "base/interrupt.h"
+#include "base/progress.h"
+#include "formats/store.h"
+#include "preprocess/preprocess.h"
+#include "runtime/brick_cache.h"
+#include "runtime/gl/headless_context.h"
+#include "runtime/gl/renderer.h"
+#include "runtime/particle_animation.h"
+#include "runtime/render_settings.h"
+#include "runtime/volume_particles.h"
+
+namespace kinvis::app {
+namespace {
+
+double secondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+double percentile(std::vector<double> values, double p) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  const double at = p / 100 * static_cast<double>(values.size() - 1);
+  const auto low = static_cast<std::size_t>(at);
+  const std::size_t high = std::min(low + 1, values.size() - 1);
+  return values[low] + (at - static_cast<double>(low)) * (values[high] - values[low]);
+}
+
+}  // namespace
+
+int runBench(const BenchCommand& command) {
+  if (command.particles < 1) throw UsageError("--particles must be at least 1");
+  if (command.frames < 1) throw UsageError("--frames must be at least 1");
+  Progress progress(command.progressStyle);
+  const auto startup = std::chrono::steady_clock::now();
+  const std::unique_ptr<store::StoreReader> reader = store::StoreReader::open(command.store);
+  const store::StoreMetadata& meta = reader->metadata();
+  BrickCache cache(*reader, command.cacheBudget, command.store);
+
+  RenderSettings settings;
+  settings.output.particles = command.particles;
+  settings.output.width = command.width;
+  settings.output.height = command.height;
+  settings.rules.volume.level = command.level;
+  validateSettings(settings);
+  VolumeParticleSystem system(cache, settings.rules, static_cast<std::size_t>(command.particles),
+                              static_cast<std::uint64_t>(settings.output.seed));
+  HeadlessContext context;
+  Renderer renderer(command.width, command.height);
+  settings.surface.visible = false;  // the particles alone: what the budget pays for
+  ParticleAnimation animation(system, settings, framingOf(system.particles().position), std::nullopt);
+  const double startupSeconds = secondsSince(startup);
+
+  Image image;
+  auto frame = [&](double* simulate, double* draw) {
+    throwIfInterrupted("bench");
+    const auto start = std::chrono::steady_clock::now();
+    animation.advanceFrame();
+    const double simulated = secondsSince(start);
+    renderer.render(animation.scene(), image);
+    if (simulate) *simulate = simulated;
+    if (draw) *draw = secondsSince(start) - simulated;
+  };
+  progress.beginStage("warm-up", static_cast<std::uint64_t>(command.warmupFrames), "frames");
+  for (int f = 0; f < command.warmupFrames; ++f) {
+    frame(nullptr, nullptr);
+    progress.advance(1);
+  }
+  progress.endStage();
+
+  std::vector<double> frameSeconds, simulateSeconds, drawSeconds, bytesPerFrame;
+  // The phases of each frame's last step.
+  std::vector<double> sampleSeconds, neighborSeconds, moveSeconds, lifetimeSeconds;
+  std::uint64_t fineSamples = 0, coarserSamples = 0;
+  const BrickCacheStatistics before = cache.statistics();
+  BrickCacheStatistics last = before;
+  progress.beginStage("measure", static_cast<std::uint64_t>(command.frames), "frames");
+  for (int f = 0; f < command.frames; ++f) {
+    double simulate = 0, draw = 0;
+    frame(&simulate, &draw);
+    frameSeconds.push_back(simulate + draw);
+    simulateSeconds.push_back(simulate);
+    drawSeconds.push_back(draw);
+    const BrickCacheStatistics now = cache.statistics();
+    bytesPerFrame.push_back(static_cast<double>(now.bytesRead - last.bytesRead));
+    last = now;
+    const VolumeStepStatistics& step = system.lastStep();
+    sampleSeconds.push_back(step.sampleSeconds);
+    neighborSeconds.push_back(step.gridSeconds);
+    moveSeconds.push_back(step.moveSeconds);
+    lifetimeSeconds.push_back(step.lifetimeSeconds);
+    fineSamples += system.lastStep().fineSamples;
+    coarserSamples += system.lastStep().coarserSamples;
+    progress.advance(1);
+  }
+  progress.endStage();
+  const BrickCacheStatistics after = cache.statistics();
+  const std::uint64_t hits = after.hits - before.hits, misses = after.misses - before.misses;
+  const std::uint64_t peakRss = peakRssBytes();
+
+  const store::LevelGeometry& fine = meta.levels[0];
+  const double voxels = static_cast<double>(fine.dims.x) * static_cast<double>(fine.dims.y) *
+                        static_cast<double>(fine.dims.z);
+  nlohmann::ordered_json result;
+  result["store"] = command.store;
+  result["dims"] = {fine.dims.x, fine.dims.y, fine.dims.z};
+  result["raw_bytes"] = voxels * static_cast<double>(scalarTypeSize(meta.source.type));
+  result["particles"] = command.particles;
+  result["level"] = system.level();
+  result["frame_size"] = {command.width, command.height};
+  result["warmup_frames"] = command.warmupFrames;
+  result["frames"] = command.frames;
+  result["startup_seconds"] = startupSeconds;
+  result["frame_ms_median"] = 1e3 * percentile(frameSeconds, 50);
+  result["frame_ms_p10"] = 1e3 * percentile(frameSeconds, 10);
+  result["frame_ms_p90"] = 1e3 * percentile(frameSeconds, 90);
+  result["simulate_ms_median"] = 1e3 * percentile(simulateSeconds, 50);
+  result["draw_ms_median"] = 1e3 * percentile(drawSeconds, 50);
+  result["step_phases_ms_median"] = {{"sample", 1e3 * percentile(sampleSeconds, 50)},
+                                     {"neighbors", 1e3 * percentile(neighborSeconds, 50)},
+                                     {"move", 1e3 * percentile(moveSeconds, 50)},
+                                     {"lifetimes", 1e3 * percentile(lifetimeSeconds, 50)}};
+  result["hit_rate"] = hits + misses > 0 ? static_cast<double>(hits) / static_cast<double>(hits + misses) : 1.0;
+  result["bytes_read_per_frame_mean"] = static_cast<double>(after.bytesRead - before.bytesRead) / command.frames;
+  result["bytes_read_per_frame_max"] = *std::max_element(bytesPerFrame.begin(), bytesPerFrame.end());
+  result["loads"] = after.loads - before.loads;
+  result["evictions"] = after.evictions - before.evictions;
+  result["fine_sample_share"] =
+      fineSamples + coarserSamples > 0
+          ? static_cast<double>(fineSamples) / static_cast<double>(fineSamples + coarserSamples)
+          : 0.0;
+  result["cache_budget_bytes"] = command.cacheBudget;
+  result["peak_resident_bytes"] = after.peakResidentBytes;
+  result["peak_rss_bytes"] = peakRss;
+  result["rss_over_budget_bytes"] = static_cast<double>(peakRss) - static_cast<double>(command.cacheBudget);
+  if (command.json) {
+    std::printf("%s\n", result.dump().c_str());
+  } else {
+    char line[512];
+    std::snprintf(line, sizeof line,
+                  "%s: %d particles on level %d: frame %.1f ms median (simulate %.1f, draw %.1f), "
+                  "hit rate %.4f, %s read per frame, peak RSS %s with a %s cache budget",
+                  command.store.c_str(), command.particles, system.level(),
+                  result["frame_ms_median"].get<double>(), result["simulate_ms_median"].get<double>(),
+                  result["draw_ms_median"].get<double>(), result["hit_rate"].get<double>(),
+                  formatBytes(result["bytes_read_per_frame_mean"].get<double>()).c_str(),
+                  formatBytes(static_cast<double>(peakRss)).c_str(),
+                  formatBytes(static_cast<double>(command.cacheBudget)).c_str());
+    progress.note(line);
+  }
+  return 0;
+}
+
+}  // namespace kinvis::app
