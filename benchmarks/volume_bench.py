@@ -3,7 +3,8 @@
 
 Makes generated stores once (reused when present) with `kinvis preprocess --generate`, which
 computes the volume as it bricks it, so the largest needs no raw file: by default a torus at
-256³, 1024³ and 2560x2560x2048 u16 (25 GiB raw, more than this machine's 24 GiB of memory).
+256³ and 1024³ u16, and 2048x2048x1600 f32 (25 GiB raw, more than this machine's 24 GiB of
+memory).
 Then runs `kinvis bench` (one store per process, so peak RSS is that store's) several times per
 case and reports medians:
   * the same particle budget on every store: frame time, peak RSS next to the cache budget,
@@ -12,7 +13,7 @@ case and reports medians:
     plot (benchmarks/volume_frame_time.svg).
 
     benchmarks/volume_bench.py [--dir DIR] [--runs 3] [--particles 100000] [--budget 1G]
-                               [--sizes 256,1024,2560x2560x2048] [--sweep-size 1024]
+                               [--sizes 256,1024,2048x2048x1600:f32] [--sweep-size 1024]
 
 Prints Markdown tables for benchmarks/README.md, the machine, and whether the targets hold:
 the largest store's frame time within 1.2x of the smallest's; hit rate >= 99 % after warm-up.
@@ -49,15 +50,19 @@ def dims_of(text):
     return parts * 3 if len(parts) == 1 else parts
 
 
-def make_store(directory, dims):
-    name = "torus-" + "x".join(str(d) for d in dims) + ".kvs"
+def make_store(directory, spec):
+    """spec: "N" or "XxYxZ", optionally ":TYPE" (default u16)."""
+    size, _, scalar = spec.partition(":")
+    scalar = scalar or "u16"
+    dims = dims_of(size)
+    name = "torus-" + "x".join(str(d) for d in dims) + f"-{scalar}.kvs"
     path = os.path.join(directory, name)
     if os.path.exists(path):
         return path
     print(f"making {path} ...", file=sys.stderr, flush=True)
     start = time.perf_counter()
     subprocess.run([KINVIS, "preprocess", "--generate", "torus", "--dims", *map(str, dims),
-                    "--type", "u16", "-o", path, "--plain"], check=True)
+                    "--type", scalar, "-o", path, "--plain"], check=True)
     print(f"  {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
     return path
 
@@ -126,7 +131,7 @@ def main():
     parser.add_argument("--budget", default="1G")
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--warmup", type=int, default=60)
-    parser.add_argument("--sizes", default="256,1024,2560x2560x2048")
+    parser.add_argument("--sizes", default="256,1024,2048x2048x1600:f32")
     parser.add_argument("--sweep-size", default="1024")
     parser.add_argument("--sweep", default="10000,30000,100000,300000,1000000")
     args = parser.parse_args()
@@ -135,13 +140,13 @@ def main():
     print(f"machine: {machine()}; {time.strftime('%Y-%m-%d')}")
     rows = []
     for size in args.sizes.split(","):
-        store = make_store(args.dir, dims_of(size))
+        store = make_store(args.dir, size)
         rows.append((size, bench(store, args.particles, args.budget, args.runs, args.frames, args.warmup)))
     print(f"\nSame budget ({args.particles} particles, --cache-budget {args.budget}), medians of {args.runs} runs:\n")
     print("| store | raw size | level | frame (median) | runs | simulate | draw | hit rate | read/frame (mean, max) | peak resident | peak RSS |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for size, r in rows:
-        print(f"| torus {'x'.join(map(str, r['dims']))} u16 | {r['raw_bytes'] / 2**30:.2f} GiB | {r['level']} | "
+        print(f"| torus {size} | {r['raw_bytes'] / 2**30:.2f} GiB | {r['level']} | "
               f"{r['frame_ms_median']:.1f} ms | {r['runs']} | {r['simulate_ms_median']:.1f} ms | "
               f"{r['draw_ms_median']:.1f} ms | {r['hit_rate']:.4f} | "
               f"{r['bytes_read_per_frame_mean'] / 1024:.0f} KiB, {r['bytes_read_per_frame_max'] / 1024:.0f} KiB | "
@@ -153,7 +158,7 @@ def main():
     print(f"hit rate after warm-up: min {min(r['hit_rate'] for _, r in rows):.4f} (target >= 0.99)")
     print(f"peak RSS over the cache budget: at most {mib(overhead)}")
 
-    sweep_store = make_store(args.dir, dims_of(args.sweep_size))
+    sweep_store = make_store(args.dir, args.sweep_size)
     points = []
     print(f"\nFrame time against the particle budget ({args.sweep_size} store), medians of {args.runs} runs:\n")
     print("| particles | frame (median) | runs | simulate | draw | hit rate | peak RSS |")

@@ -157,6 +157,14 @@ std::shared_ptr<const store::BrickFields> BrickCache::find(int level, Index3 bri
   return nullptr;
 }
 
+std::shared_ptr<const store::BrickFields> BrickCache::peek(int level, Index3 brick) const {
+  std::uint64_t brickKey = 0;
+  const std::uint64_t key = addressKey(level, brick, &brickKey);
+  std::lock_guard lock(mutex_);
+  const auto it = resident_.find(key);
+  return it == resident_.end() ? nullptr : it->second.fields;
+}
+
 void BrickCache::request(int level, Index3 brick) {
   std::uint64_t brickKey = 0;
   const std::uint64_t key = addressKey(level, brick, &brickKey);

@@ -67,6 +67,9 @@ class BrickCache {
 
   // The brick's fields if it is resident (it counts as used), null otherwise; never loads.
   std::shared_ptr<const store::BrickFields> find(int level, Index3 brick);
+  // The same without counting a hit or a miss and without marking it used: for looking over
+  // what is resident (e.g. where rebirths may go) rather than for sampling.
+  std::shared_ptr<const store::BrickFields> peek(int level, Index3 brick) const;
   // Queues a load of the brick for the reader threads, unless it is resident, already queued,
   // empty or failed. Returns at once. Requests are served first come, first served.
   void request(int level, Index3 brick);

@@ -585,6 +585,8 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Without a grid this step there is no density to compare rebirth positions by.
   const int candidates = rule.enabled && needNeighbors ? std::max(rule.candidates, 1) : 1;
   using Counts = std::pair<std::size_t, std::size_t>;  // deaths started, births
+  // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
+  if (io_ == Io::kAsync) seeder_.holdResident();
   const Counts counts = tbb::parallel_reduce(
       tbb::blocked_range<std::size_t>(0, n, kGrain), Counts{0, 0},
       [&](const auto& range, Counts total) {
@@ -603,6 +605,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
         return total;
       },
       [](Counts x, Counts y) { return Counts{x.first + y.first, x.second + y.second}; });
+  seeder_.release();
   stats.deathsStarted += counts.first;
   stats.births = counts.second;
   stats.lifetimeSeconds = secondsSince(start) - moveDone;

@@ -37,6 +37,18 @@ VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
   }
 }
 
+void VolumeSeeder::holdResident() {
+  held_.resize(bricks_.size());
+  for (std::size_t c = 0; c < bricks_.size(); ++c)
+    held_[c] = bricks_[c].pinned ? nullptr : cache_.peek(level_, bricks_[c].brick);
+  holding_ = true;
+}
+
+void VolumeSeeder::release() {
+  held_.clear();
+  holding_ = false;
+}
+
 std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int maxTries) {
   if (empty()) return std::nullopt;
   const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
@@ -44,8 +56,9 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
   for (int attempt = 0; attempt < maxTries; ++attempt) {
     const double target = (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * cumulative_.back();
     const auto it = std::upper_bound(cumulative_.begin(), cumulative_.end(), target);
-    const Candidate& c = bricks_[static_cast<std::size_t>(
-        std::min<std::ptrdiff_t>(it - cumulative_.begin(), static_cast<std::ptrdiff_t>(bricks_.size()) - 1))];
+    const auto index = static_cast<std::size_t>(
+        std::min<std::ptrdiff_t>(it - cumulative_.begin(), static_cast<std::ptrdiff_t>(bricks_.size()) - 1));
+    const Candidate& c = bricks_[index];
     // A point of the brick's domain, and its cell in this brick (not the neighbour's, which
     // shares the domain's last plane).
     Vec3d world;
@@ -62,6 +75,13 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
     // A pinned brick is read through a plain pointer: copying its shared pointer on every
     // try would make the threads that rebirth particles contend for one reference count.
     const store::BrickFields* fields = c.pinned.get();
+    if (!fields && holding_ && !wait) {
+      fields = held_[index].get();
+      if (!fields) {
+        cache_.request(level_, c.brick);
+        continue;
+      }
+    }
     std::shared_ptr<const store::BrickFields> held;
     if (!fields) {
       held = wait ? cache_.get(level_, c.brick) : cache_.find(level_, c.brick);

@@ -36,6 +36,12 @@ class VolumeSeeder {
   // level holds no opacity at all, or when `maxTries` candidates in a row were rejected.
   std::optional<Vec3d> draw(CounterRandom& random, bool wait = true, int maxTries = kMaxTries);
 
+  // Takes hold of the candidate bricks that are resident now (BrickCache::peek), so that
+  // draws without waiting read them without the cache's lock until release(); draws then
+  // request and reject the others. For a burst of draws from many threads (rebirths).
+  void holdResident();
+  void release();
+
   static constexpr int kMaxTries = 1000;
   bool empty() const { return cumulative_.empty() || cumulative_.back() <= 0; }
 
@@ -51,6 +57,8 @@ class VolumeSeeder {
   int level_;
   Weight weight_;
   std::vector<Candidate> bricks_;
+  std::vector<std::shared_ptr<const store::BrickFields>> held_;  // per candidate, or empty
+  bool holding_ = false;
   std::vector<double> cumulative_;  // running sum of weightMax × domain volume
 };
 

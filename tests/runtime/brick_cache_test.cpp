@@ -212,6 +212,32 @@ TEST_F(BrickCacheTest, ConcurrentUseReturnsTheStoresBricksWithinTheBudget) {
   EXPECT_GT(stats.evictions, 0u);
 }
 
+TEST_F(BrickCacheTest, PeekingNeitherCountsNorRefreshesABrick) {
+  const auto reader = open();
+  const Index3 bricks = reader->metadata().levels[0].bricks;
+  const auto records = reader->readIndex(0, 0, reader->indexRows(0));
+  ASSERT_GE(records.size(), 3u);
+  const Index3 a = store::brickFromKey(records[0].key, bricks);
+  const Index3 b = store::brickFromKey(records[1].key, bricks);
+  const Index3 c = store::brickFromKey(records[2].key, bricks);
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  // Room for the pinned level and two bricks.
+  const std::uint64_t budget = probe.statistics().residentBytes + 2 * probe.brickBytes();
+  BrickCache cache(*reader, budget, "ball.kvs", 1);
+  EXPECT_EQ(cache.peek(0, a), nullptr);
+  ASSERT_NE(cache.get(0, a), nullptr);
+  ASSERT_NE(cache.get(0, b), nullptr);
+  const BrickCacheStatistics before = cache.statistics();
+  EXPECT_NE(cache.peek(0, a), nullptr);
+  const BrickCacheStatistics after = cache.statistics();
+  EXPECT_EQ(after.hits, before.hits);
+  EXPECT_EQ(after.misses, before.misses);
+  // a is still the least recently used, so c evicts it, not b.
+  ASSERT_NE(cache.get(0, c), nullptr);
+  EXPECT_EQ(cache.peek(0, a), nullptr);
+  EXPECT_NE(cache.peek(0, b), nullptr);
+}
+
 TEST_F(BrickCacheTest, StatisticsLinesCountOneIntervalEach) {
   const auto reader = open();
   BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
