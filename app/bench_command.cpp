@@ -4,6 +4,8 @@
 // cache's traffic, then reports medians, I/O per frame, the hit rate and the process's peak
 // RSS next to the cache budget. One store per process, so the peak RSS is that store's.
 // benchmarks/volume_bench.py runs the matrix and writes benchmarks/README.md's figures.
+#include <malloc.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -43,6 +45,12 @@ double percentile(std::vector<double> values, double p) {
 
 }  // namespace
 
+void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease) {
+  if (evictionsNow == evictionsAtLastRelease) return;
+  evictionsAtLastRelease = evictionsNow;
+  malloc_trim(0);
+}
+
 int runBench(const BenchCommand& command) {
   if (command.particles < 1) throw UsageError("--particles must be at least 1");
   if (command.frames < 1) throw UsageError("--frames must be at least 1");
@@ -67,12 +75,15 @@ int runBench(const BenchCommand& command) {
   const double startupSeconds = secondsSince(startup);
 
   Image image;
+  std::uint64_t evictionsReleased = 0;
   auto frame = [&](double* simulate, double* draw) {
     throwIfInterrupted("bench");
     const auto start = std::chrono::steady_clock::now();
     animation.advanceFrame();
     const double simulated = secondsSince(start);
     renderer.render(animation.scene(), image);
+    // Part of the frame's cost when bricks are being replaced, so it is timed with the draw.
+    releaseEvictedMemory(cache.statistics().evictions, evictionsReleased);
     if (simulate) *simulate = simulated;
     if (draw) *draw = secondsSince(start) - simulated;
   };

@@ -71,6 +71,13 @@ struct BenchCommand {
 };
 int runBench(const BenchCommand& command);
 
+// After a frame in which the cache evicted bricks, hands the heap's free memory back to the
+// system (malloc_trim). Bricks are six arrays of 128-384 KiB that come and go by the thousand;
+// glibc serves them from a heap whose freed holes it keeps, which would let the RSS grow past
+// the cache budget while bricks are being replaced. A fixed mmap threshold would avoid that
+// too, but makes llvmpipe's per-frame allocations fault their pages in every frame.
+void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease);
+
 // "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError naming `option`.
 std::uint64_t parseByteSize(const std::string& text, const std::string& option);
 // "256x256x128" -> dims; throws UsageError.

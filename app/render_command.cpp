@@ -272,8 +272,10 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   // The first line also counts what seeding and warm-up loaded.
   BrickCacheStatistics before;
   before.levelHits.assign(meta.levels.size(), 0);
+  std::uint64_t evictionsReleased = 0;
   renderFrames(animation, renderer, sink, progress, out.frames, [&](int frame) {
     const BrickCacheStatistics after = cache.statistics();
+    releaseEvictedMemory(after.evictions, evictionsReleased);
     for (const std::string& failure : cache.failures())
       if (reported.insert(failure).second) progress.note(failure);
     const VolumeStepStatistics& step = system.lastStep();

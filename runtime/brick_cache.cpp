@@ -25,6 +25,24 @@ std::string mebibytes(std::uint64_t bytes) {
 
 }  // namespace
 
+struct BrickCache::Recycler {
+  static constexpr std::size_t kLimit = 16;  // bricks kept for reuse at the most
+  std::mutex mutex;
+  std::vector<std::unique_ptr<store::BrickFields>> spare;
+
+  std::unique_ptr<store::BrickFields> take() {
+    std::lock_guard lock(mutex);
+    if (spare.empty()) return std::make_unique<store::BrickFields>();
+    std::unique_ptr<store::BrickFields> fields = std::move(spare.back());
+    spare.pop_back();
+    return fields;
+  }
+  void give(std::unique_ptr<store::BrickFields> fields) {
+    std::lock_guard lock(mutex);
+    if (spare.size() < kLimit) spare.push_back(std::move(fields));
+  }
+};
+
 std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
                            const BrickCacheStatistics& after) {
   KINVIS_CHECK_EQ(before.levelHits.size(), after.levelHits.size());
@@ -49,7 +67,10 @@ std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& befor
 
 BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetBytes,
                        std::string storeName, int readerThreads)
-    : reader_(reader), storeName_(std::move(storeName)), budgetBytes_(budgetBytes) {
+    : recycler_(std::make_shared<Recycler>()),
+      reader_(reader),
+      storeName_(std::move(storeName)),
+      budgetBytes_(budgetBytes) {
   KINVIS_CHECK(readerThreads >= 1);
   const store::StoreMetadata& meta = reader.metadata();
   KINVIS_CHECK(!meta.levels.empty());
@@ -243,9 +264,17 @@ std::shared_ptr<const store::BrickFields> BrickCache::load(std::unique_lock<std:
 
 std::shared_ptr<store::BrickFields> BrickCache::read(int level, const store::BrickRecord& record,
                                                      store::ChunkStatus& status) const {
-  auto fields = std::make_shared<store::BrickFields>();
+  std::unique_ptr<store::BrickFields> fields = recycler_->take();
   status = reader_.readBrick(level, record, *fields);
-  return status == store::ChunkStatus::kOk ? fields : nullptr;
+  if (status != store::ChunkStatus::kOk) {
+    recycler_->give(std::move(fields));
+    return nullptr;
+  }
+  // When the last holder lets go, the arrays go back to the recycler for the next load.
+  return std::shared_ptr<store::BrickFields>(
+      fields.release(), [recycler = recycler_](store::BrickFields* done) {
+        recycler->give(std::unique_ptr<store::BrickFields>(done));
+      });
 }
 
 std::shared_ptr<const store::BrickFields> BrickCache::admit(

@@ -129,6 +129,13 @@ class BrickCache {
   bool makeRoom(std::uint64_t bytes);
   void readerLoop();
 
+  // Decoded bricks nobody holds any more, kept for the next load to decode into: a brick's
+  // arrays are then reused rather than freed and allocated again, which keeps the heap from
+  // fragmenting (and the RSS from growing past the budget) while bricks are being replaced.
+  // Shared with the deleters of the fields handed out, which may outlive the cache.
+  struct Recycler;
+  std::shared_ptr<Recycler> recycler_;
+
   const store::StoreReader& reader_;
   std::string storeName_;
   std::uint64_t budgetBytes_;

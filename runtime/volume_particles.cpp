@@ -343,6 +343,9 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     if (p.level[i] == level_) ++stats.fineSamples;
     else if (p.level[i] > level_) ++stats.coarserSamples;
   }
+  // The fields are copied out: let go of the bricks, so that one the cache evicts meanwhile
+  // is freed now rather than held past the budget until the next step.
+  r.held.clear();
 }
 
 void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
