@@ -18,6 +18,7 @@
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "base/progress.h"
+#include "base/timing.h"
 #include "formats/store.h"
 #include "preprocess/preprocess.h"
 #include "runtime/brick_cache.h"
@@ -29,10 +30,6 @@
 
 namespace kinvis::app {
 namespace {
-
-double secondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 double percentile(std::vector<double> values, double p) {
   if (values.empty()) return 0;
@@ -115,8 +112,8 @@ int runBench(const BenchCommand& command) {
     neighborSeconds.push_back(step.gridSeconds);
     moveSeconds.push_back(step.moveSeconds);
     lifetimeSeconds.push_back(step.lifetimeSeconds);
-    fineSamples += system.lastStep().fineSamples;
-    coarserSamples += system.lastStep().coarserSamples;
+    fineSamples += step.fineSamples;
+    coarserSamples += step.coarserSamples;
     progress.advance(1);
   }
   progress.endStage();
@@ -146,7 +143,7 @@ int runBench(const BenchCommand& command) {
                                      {"neighbors", 1e3 * percentile(neighborSeconds, 50)},
                                      {"move", 1e3 * percentile(moveSeconds, 50)},
                                      {"lifetimes", 1e3 * percentile(lifetimeSeconds, 50)}};
-  result["hit_rate"] = hits + misses > 0 ? static_cast<double>(hits) / static_cast<double>(hits + misses) : 1.0;
+  result["hit_rate"] = hitRate(hits, misses);
   result["bytes_read_per_frame_mean"] = static_cast<double>(after.bytesRead - before.bytesRead) / command.frames;
   result["bytes_read_per_frame_max"] = *std::max_element(bytesPerFrame.begin(), bytesPerFrame.end());
   result["loads"] = after.loads - before.loads;

@@ -8,7 +8,6 @@
 #include <string>
 #include <string_view>
 
-#include <nlohmann/json.hpp>
 #include <unistd.h>
 
 #include "app/commands.h"
@@ -279,12 +278,12 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
     for (const std::string& failure : cache.failures())
       if (reported.insert(failure).second) progress.note(failure);
     const VolumeStepStatistics& step = system.lastStep();
-    nlohmann::ordered_json line = nlohmann::ordered_json::parse(statisticsLine(frame, before, after));
-    line["fine_level"] = system.level();
-    line["fine_samples"] = step.fineSamples;
-    line["coarser_samples"] = step.coarserSamples;
-    line["lost_particles"] = step.lostParticles;
-    stats.line(line.dump());
+    const std::pair<std::string_view, std::int64_t> particles[] = {
+        {"fine_level", system.level()},
+        {"fine_samples", static_cast<std::int64_t>(step.fineSamples)},
+        {"coarser_samples", static_cast<std::int64_t>(step.coarserSamples)},
+        {"lost_particles", static_cast<std::int64_t>(step.lostParticles)}};
+    stats.line(statisticsLine(frame, before, after, particles));
     before = after;
   });
   stats.finish();
@@ -293,9 +292,7 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   std::snprintf(text, sizeof text,
                 "level %d of %zu, %s; cache: %.1f%% hits, %s read, peak %s of %s",
                 system.level(), meta.levels.size(), contextText.c_str(),
-                total.hits + total.misses > 0 ? 100.0 * static_cast<double>(total.hits) /
-                                                    static_cast<double>(total.hits + total.misses)
-                                              : 100.0,
+                100.0 * hitRate(total.hits, total.misses),
                 formatBytes(static_cast<double>(total.bytesRead)).c_str(),
                 formatBytes(static_cast<double>(total.peakResidentBytes)).c_str(),
                 formatBytes(static_cast<double>(cache.budgetBytes())).c_str());

@@ -43,15 +43,23 @@ struct BrickCache::Recycler {
   }
 };
 
+std::string brickFailureLine(const std::string& storeName, int level, Index3 brick,
+                             store::ChunkStatus status) {
+  return storeName + ": level " + std::to_string(level) + " brick (" + std::to_string(brick.x) +
+         ", " + std::to_string(brick.y) + ", " + std::to_string(brick.z) + "): " +
+         (status == store::ChunkStatus::kChecksumMismatch ? "checksum mismatch" : "corrupt chunk");
+}
+
 std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
-                           const BrickCacheStatistics& after) {
+                           const BrickCacheStatistics& after,
+                           std::span<const std::pair<std::string_view, std::int64_t>> extra) {
   KINVIS_CHECK_EQ(before.levelHits.size(), after.levelHits.size());
   const std::uint64_t hits = after.hits - before.hits, misses = after.misses - before.misses;
   nlohmann::ordered_json line;
   line["frame"] = frame;
   line["hits"] = hits;
   line["misses"] = misses;
-  line["hit_rate"] = hits + misses > 0 ? static_cast<double>(hits) / static_cast<double>(hits + misses) : 1.0;
+  line["hit_rate"] = hitRate(hits, misses);
   line["loads"] = after.loads - before.loads;
   line["bytes_read"] = after.bytesRead - before.bytesRead;
   line["evictions"] = after.evictions - before.evictions;
@@ -62,6 +70,7 @@ std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& befor
   for (std::size_t l = 0; l < levelHits.size(); ++l)
     levelHits[l] = after.levelHits[l] - before.levelHits[l];
   line["level_hits"] = levelHits;
+  for (const auto& [key, value] : extra) line[std::string(key)] = value;
   return line.dump();
 }
 
@@ -288,11 +297,7 @@ std::shared_ptr<const store::BrickFields> BrickCache::admit(
         record.key, reader_.metadata().levels[static_cast<std::size_t>(level)].bricks);
     failed_.insert(key);
     ++stats_.failedBricks;
-    failures_.push_back(storeName_ + ": level " + std::to_string(level) + " brick (" +
-                        std::to_string(brick.x) + ", " + std::to_string(brick.y) + ", " +
-                        std::to_string(brick.z) + "): " +
-                        (status == store::ChunkStatus::kChecksumMismatch ? "checksum mismatch"
-                                                                          : "corrupt chunk"));
+    failures_.push_back(brickFailureLine(storeName_, level, brick, status));
     return nullptr;
   }
   std::shared_ptr<const store::BrickFields> kept = std::move(fields);

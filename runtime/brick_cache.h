@@ -18,6 +18,8 @@
 #include <mutex>
 #include <span>
 #include <string>
+#include <string_view>
+#include <utility>
 #include <thread>
 #include <unordered_map>
 #include <unordered_set>
@@ -43,9 +45,21 @@ struct BrickCacheStatistics {
 // typically one frame's worth, and the state after it:
 // {"frame":F,"hits":…,"misses":…,"hit_rate":…,"loads":…,"bytes_read":…,"evictions":…,
 //  "failed_bricks":…,"resident_bytes":…,"peak_resident_bytes":…,"level_hits":[…]}
-// hit_rate is hits / (hits + misses) over the interval, 1 when there was no access. No newline.
+// then the caller's `extra` fields in their order. hit_rate is hitRate() over the interval.
+// No newline.
 std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
-                           const BrickCacheStatistics& after);
+                           const BrickCacheStatistics& after,
+                           std::span<const std::pair<std::string_view, std::int64_t>> extra = {});
+
+// How a brick that failed to load is reported, once:
+// "<store>: level L brick (x, y, z): checksum mismatch" (or "corrupt chunk").
+std::string brickFailureLine(const std::string& storeName, int level, Index3 brick,
+                             store::ChunkStatus status);
+
+// What share of lookups found their brick resident: hits / (hits + misses), 1 with none.
+inline double hitRate(std::uint64_t hits, std::uint64_t misses) {
+  return hits + misses > 0 ? static_cast<double>(hits) / static_cast<double>(hits + misses) : 1.0;
+}
 
 class BrickCache {
  public:

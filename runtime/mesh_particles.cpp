@@ -12,6 +12,7 @@
 
 #include "base/check.h"
 #include "base/random.h"
+#include "base/timing.h"
 #include "runtime/particle_slots.h"
 #include "base/target_clones.h"
 #include "runtime/mesh_curvature.h"
@@ -20,28 +21,10 @@
 namespace kinvis {
 namespace {
 
-// Particles per TBB task: enough to amortise scheduling, small enough to balance two cores
-// and keep a chunk's arrays in cache.
-constexpr std::size_t kGrain = 2048;
-
-double secondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-// Steps between two reorderings of the particle slots into grid order.
-constexpr std::uint64_t kReorderInterval = 16;
 
 // Random streams, so that placement, rebirth candidates and headings never share draws.
 enum Stream : std::uint64_t { kWander = 1, kPlacement = 2, kRebirth = 16 };
 
-template <typename T>
-std::span<T> slice(std::vector<T>& v, std::size_t begin, std::size_t end) {
-  return std::span<T>(v).subspan(begin, end - begin);
-}
-template <typename T>
-std::span<const T> slice(const std::vector<T>& v, std::size_t begin, std::size_t end) {
-  return std::span<const T>(v).subspan(begin, end - begin);
-}
 
 // normalize() for each vector: the same results, in a loop that vectorises.
 KINVIS_CLONE_FOR_AVX512 void normalizeEach(std::span<Vec3f> vectors) {
@@ -158,7 +141,7 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   repulsion_.resize(count);
   confidence_.resize(count);
   reportedDensity_.resize(count);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       particles_.id[i] = static_cast<std::uint32_t>(i);
       particles_.generation[i] = 0;
@@ -212,13 +195,9 @@ void MeshParticleSystem::placeRandomly(std::size_t i, std::uint64_t stream) {
   p.barycentric[i] = {1 - u - v, u, v};
   p.position[i] = mesh_->pointAt(face, p.barycentric[i]);
   // A random heading in the face's plane.
-  const Vec3f n = mesh_->faceNormals()[face];
-  const Vec3f axis = std::abs(n.x) < 0.9f ? Vec3f{1, 0, 0} : Vec3f{0, 1, 0};
-  const Vec3f t1 = normalize(cross(n, axis));
-  const Vec3f t2 = cross(n, t1);
   const float angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
   const float speed = rules_.motion.speed * length(mesh_->boundsMax() - mesh_->boundsMin());
-  p.velocity[i] = (t1 * std::cos(angle) + t2 * std::sin(angle)) * speed;
+  p.velocity[i] = headingInPlane(mesh_->faceNormals()[face], angle) * speed;
   p.age[i] = 0;
   p.deathAge[i] = -1;
   p.density[i] = 1;
@@ -332,7 +311,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   const float preferredWeight = stepWeight(rules.preferred.k, dt);
   const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
   const float maxForce = rules.repulsion.maxForce;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     const std::size_t b = range.begin(), e = range.end();
     ChunkScratch::Buffers& scratch = chunkScratch_->perThread.local();
     scratch.previousVelocity.assign(p.velocity.begin() + static_cast<std::ptrdiff_t>(b),
@@ -401,13 +380,13 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   // Density lifetimes (§3.4), on the densities measured at the start of the step.
   const DensityRule& rule = rules.density;
   Vec3f eye = view.eye;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i)
       reportedDensity_[i] = p.density[i] / reportedDivisor(i, eye);
   });
   // A deterministic reduction: the same sum, to the bit, on any thread count.
   const double reportedSum = tbb::parallel_deterministic_reduce(
-      tbb::blocked_range<std::size_t>(0, n, kGrain), 0.0,
+      tbb::blocked_range<std::size_t>(0, n, kParticleGrain), 0.0,
       [&](const auto& range, double sum) {
         for (std::size_t i = range.begin(); i < range.end(); ++i) sum += reportedDensity_[i];
         return sum;
@@ -423,7 +402,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
   // and the result does not depend on the order or the thread count.
   using Counts = std::pair<std::size_t, std::size_t>;  // deaths started, births
   const Counts counts = tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, n, kGrain), Counts{0, 0},
+      tbb::blocked_range<std::size_t>(0, n, kParticleGrain), Counts{0, 0},
       [&](const auto& range, Counts total) {
         for (std::size_t i = range.begin(); i < range.end(); ++i) {
           if (p.deathAge[i] < 0) {

@@ -11,6 +11,7 @@
 
 #include "base/check.h"
 #include "base/error.h"
+#include "runtime/brick_cache.h"
 
 namespace kinvis {
 
@@ -48,11 +49,7 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
     const Index3 brick = store::brickFromKey(record.key, geometry.bricks);
     if (status != store::ChunkStatus::kOk) {
       std::lock_guard lock(failuresMutex);
-      dense.failures.push_back(storeName + ": level " + std::to_string(level) + " brick (" +
-                               std::to_string(brick.x) + ", " + std::to_string(brick.y) + ", " +
-                               std::to_string(brick.z) + "): " +
-                               (status == store::ChunkStatus::kChecksumMismatch ? "checksum mismatch"
-                                                                                 : "corrupt chunk"));
+      dense.failures.push_back(brickFailureLine(storeName, level, brick, status));
       return;
     }
     // Neighbouring bricks share a plane of samples: each brick writes its own b - 1 planes

@@ -14,14 +14,13 @@
 #include "base/check.h"
 #include "base/error.h"
 #include "base/random.h"
+#include "base/timing.h"
 #include "runtime/particle_slots.h"
 #include "runtime/volume_sampler.h"
 
 namespace kinvis {
 namespace {
 
-constexpr std::size_t kGrain = 2048;
-constexpr std::uint64_t kReorderInterval = 16;
 // Steps between two re-estimates of the particle spacing from the measured density.
 constexpr std::uint64_t kSpacingInterval = 64;
 // Candidates a rebirth tries in the fine level's resident bricks before it takes the coarsest
@@ -34,15 +33,6 @@ enum Stream : std::uint64_t { kWander = 1, kPlacement = 2, kRebirth = 16 };
 
 constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
 constexpr std::uint32_t kEmptySlot = ~std::uint32_t{0}, kMissingSlot = kEmptySlot - 1;
-
-double secondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-template <typename T>
-std::span<T> slice(std::vector<T>& v, std::size_t begin, std::size_t end) {
-  return std::span<T>(v).subspan(begin, end - begin);
-}
 
 Vec3d toDouble(Vec3f v) { return {v.x, v.y, v.z}; }
 
@@ -63,11 +53,7 @@ Vec3f randomTangent(Vec3f n, CounterRandom& random) {
     const float z = random.uniform(-1, 1), r = std::sqrt(std::max(0.0f, 1 - z * z));
     return {r * std::cos(angle), r * std::sin(angle), z};
   }
-  const Vec3f u = n * (1 / nl);
-  const Vec3f axis = std::abs(u.x) < 0.9f ? Vec3f{1, 0, 0} : Vec3f{0, 1, 0};
-  const Vec3f t1 = normalize(cross(u, axis));
-  const Vec3f t2 = cross(u, t1);
-  return t1 * std::cos(angle) + t2 * std::sin(angle);
+  return headingInPlane(n * (1 / nl), angle);
 }
 
 }  // namespace
@@ -125,6 +111,12 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
       resolved_(std::make_unique<Resolved>()) {
   KINVIS_CHECK(count > 0);
   KINVIS_CHECK(count < (std::size_t{1} << 32));
+  // Requests no more than the budget holds besides the pinned level: more would only evict
+  // bricks loaded a moment before (under a budget too small for the particles' working set,
+  // the most crowded bricks are the ones kept).
+  const std::uint64_t pinned = cache.storedBricks(static_cast<int>(meta_.levels.size()) - 1).size();
+  const std::uint64_t slots = cache.budgetBytes() / cache.brickBytes();
+  requestLimit_ = slots > pinned ? static_cast<std::size_t>(slots - pinned) : 0;
   if (seeder_.empty() && coarseSeeder_.empty())
     throw InputError("the store holds no opacity anywhere: there is no surface for particles",
                      {}, "preprocess it with a transfer function that makes the data opaque");
@@ -147,7 +139,7 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
   // are fetched (the one wait, before any frame) and each particle takes the scalar it finds
   // as the isosurface it keeps to.
   updateScales();
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) place(i, kPlacement, true);
   });
   VolumeStepStatistics ignored;
@@ -287,7 +279,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
     const bool clamp = level > level_;
     r.key.resize(r.pending.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, r.pending.size(), kGrain), [&](const auto& range) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, r.pending.size(), kParticleGrain), [&](const auto& range) {
       for (std::size_t k = range.begin(); k < range.end(); ++k) {
         const auto cell = locateInLevel(geometry, b, toDouble(p.position[r.pending[k]]), clamp);
         r.key[k] = cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
@@ -326,7 +318,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     r.pending.swap(r.nextPending);
   }
 
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       VolumeSample s;
       const int level = p.level[i];
@@ -359,7 +351,7 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   if (ahead > 0) {
     const auto turn = static_cast<std::uint32_t>(stepCount_ % kLookAheadStride);
     r.aheadKey.resize(p.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kGrain), [&](const auto& range) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain), [&](const auto& range) {
       for (std::size_t i = range.begin(); i < range.end(); ++i) {
         r.aheadKey[i] = kNoBrick;
         if (p.id[i] % kLookAheadStride != turn) continue;
@@ -387,16 +379,10 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
     });
     return list;
   };
-  // No more than the budget holds besides the pinned level: more would only evict bricks
-  // loaded a moment before (under a budget too small for the particles' working set, the
-  // most crowded bricks are the ones kept).
-  const std::uint64_t pinned = cache_.storedBricks(static_cast<int>(meta_.levels.size()) - 1).size();
-  const std::uint64_t slots = cache_.budgetBytes() / cache_.brickBytes();
-  const std::size_t limit = slots > pinned ? static_cast<std::size_t>(slots - pinned) : 0;
   std::vector<BrickCache::Address> addresses;
   for (const auto* counts : {&r.missing, &r.lookAhead})
     for (const auto& [particles, key] : ordered(*counts))
-      if (addresses.size() < limit) addresses.push_back({level_, store::brickFromKey(key, geometry.bricks)});
+      if (addresses.size() < requestLimit_) addresses.push_back({level_, store::brickFromKey(key, geometry.bricks)});
   stats.bricksRequested = cache_.requestInOrder(addresses);
 }
 
@@ -424,18 +410,22 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
   ++p.generation[i];
   Vec3f best;
   float bestDensity = 0;
+  bool lastIsBest = false;  // the slot's fields are then the best candidate's already
   for (int c = 0; c < candidates; ++c) {
     place(i, kRebirth + static_cast<std::uint64_t>(c), false);
     sampleOne(i);
     const float d = gridBuilt ? densityAt(p.position[i]) / reportedDivisor(i, eye) : 0;
-    if (c == 0 || d < bestDensity) {
+    lastIsBest = c == 0 || d < bestDensity;
+    if (lastIsBest) {
       best = p.position[i];
       bestDensity = d;
     }
     if (d < meanDensity) break;
   }
-  p.position[i] = best;
-  sampleOne(i);
+  if (!lastIsBest) {
+    p.position[i] = best;
+    sampleOne(i);
+  }
   p.target[i] = p.scalar[i];
   CounterRandom random(seed_, (kRebirth << 32) | p.id[i], p.generation[i] + 1000003);
   p.velocity[i] = randomTangent(p.gradient[i], random) * speed_;
@@ -505,7 +495,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   const float minGradient = 1e-3f * medianGradient_;
   const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
   const float maxForce = rules.repulsion.maxForce;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     const std::size_t b = range.begin(), e = range.end();
     std::vector<Vec3f>& zeros = resolved_->perThread.local().zeros;
     zeros.assign(e - b, Vec3f{});
@@ -562,13 +552,13 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Density lifetimes (§3.4), on the densities measured at the start of the step.
   const DensityRule& rule = rules.density;
   const Vec3f eye = view.eye;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrain), [&](const auto& range) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i)
       reportedDensity_[i] = p.density[i] / reportedDivisor(i, eye);
   });
   auto deterministicSum = [&](const std::vector<float>& values) {
     return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<std::size_t>(0, n, kGrain), 0.0,
+        tbb::blocked_range<std::size_t>(0, n, kParticleGrain), 0.0,
         [&](const auto& range, double sum) {
           for (std::size_t i = range.begin(); i < range.end(); ++i) sum += values[i];
           return sum;
@@ -591,7 +581,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
   if (io_ == Io::kAsync) seeder_.holdResident();
   const Counts counts = tbb::parallel_reduce(
-      tbb::blocked_range<std::size_t>(0, n, kGrain), Counts{0, 0},
+      tbb::blocked_range<std::size_t>(0, n, kParticleGrain), Counts{0, 0},
       [&](const auto& range, Counts total) {
         for (std::size_t i = range.begin(); i < range.end(); ++i) {
           if (p.deathAge[i] < 0) {

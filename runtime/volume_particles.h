@@ -122,6 +122,7 @@ class VolumeParticleSystem final : public KineticSystem {
   std::uint64_t seed_;
   Io io_;
   int level_ = 0;
+  std::size_t requestLimit_ = 0;  // bricks a step may queue: what the budget holds beyond the pinned level
   VolumeSeeder seeder_;          // at level_
   VolumeSeeder coarseSeeder_;    // at the pinned coarsest level: never waits
   std::uint64_t stepCount_ = 0;
