@@ -21,12 +21,12 @@
 #include "base/timing.h"
 #include "formats/store.h"
 #include "preprocess/preprocess.h"
-#include "runtime/brick_cache.h"
-#include "runtime/gl/headless_context.h"
-#include "runtime/gl/renderer.h"
-#include "runtime/particle_animation.h"
-#include "runtime/render_settings.h"
-#include "runtime/volume_particles.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/render/gl/headless_context.h"
+#include "runtime/render/gl/renderer.h"
+#include "runtime/render/particle_animation.h"
+#include "runtime/render/render_settings.h"
+#include "runtime/particles/volume_particles.h"
 
 namespace kinvis::app {
 namespace {

@@ -13,7 +13,7 @@
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "formats/library_versions.h"
-#include "runtime/render_settings.h"
+#include "runtime/render/render_settings.h"
 
 namespace kinvis::app {
 

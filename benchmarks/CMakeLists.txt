@@ -1,5 +1,5 @@
 # Benchmarks live in benchmarks/ and record their figures in benchmarks/README.md.
 find_package(benchmark CONFIG REQUIRED)
 add_executable(kinvis_mesh_bench mesh_particles_bench.cpp)
-target_link_libraries(kinvis_mesh_bench PRIVATE kinvis_gl kinvis_runtime benchmark::benchmark
+target_link_libraries(kinvis_mesh_bench PRIVATE kinvis_gl kinvis_render benchmark::benchmark
                       kinvis_warnings)

@@ -13,13 +13,13 @@
 
 #include <tbb/info.h>
 
-#include "runtime/gl/headless_context.h"
-#include "runtime/gl/renderer.h"
-#include "runtime/particle_animation.h"
-#include "runtime/mesh_curvature.h"
-#include "runtime/mesh_particles.h"
-#include "runtime/procedural_mesh.h"
-#include "runtime/surface_walk.h"
+#include "runtime/render/gl/headless_context.h"
+#include "runtime/render/gl/renderer.h"
+#include "runtime/render/particle_animation.h"
+#include "runtime/surface/mesh_curvature.h"
+#include "runtime/particles/mesh_particles.h"
+#include "runtime/surface/procedural_mesh.h"
+#include "runtime/surface/surface_walk.h"
 
 namespace kinvis {
 namespace {

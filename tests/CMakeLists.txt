@@ -42,9 +42,14 @@ endfunction()
 kinvis_test_binary(base kinvis_base)
 kinvis_test_binary(formats kinvis_formats HDF5::HDF5 OpenVDB::openvdb)
 kinvis_test_binary(preprocess kinvis_preprocess kinvis_formats TBB::tbb)
-kinvis_test_binary(runtime kinvis_runtime kinvis_formats kinvis_preprocess)
+# Each runtime stage's tests link that stage alone (and what the fixtures need), so a stage
+# that uses a later one fails to link here.
+kinvis_test_binary(runtime/surface kinvis_surface)
+kinvis_test_binary(runtime/bricks kinvis_bricks kinvis_preprocess)
+kinvis_test_binary(runtime/particles kinvis_particles kinvis_preprocess)
+kinvis_test_binary(runtime/render kinvis_render)
 if(TARGET kinvis_gl)
-  kinvis_test_binary(runtime/gl kinvis_gl)
+  kinvis_test_binary(runtime/render/gl kinvis_gl)
 endif()
 kinvis_test_binary(app kinvis_preprocess kinvis_formats HDF5::HDF5 nlohmann_json::nlohmann_json)
 foreach(target kinvis_app_tests)
@@ -61,4 +66,11 @@ if(EXISTS /usr/bin/python3)
                    ${CMAKE_CURRENT_SOURCE_DIR}/data/store-v1-torus.kvs 29 19 11)
   set_tests_properties(formats.StoreSpecPythonExample PROPERTIES
                        PASS_REGULAR_EXPRESSION "k1, k2 +0\\.371338, 0\\.106689")
+endif()
+
+# The folders' layering (runtime/README.md), checked on every include.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME layering.IncludesKeepToTheDataFlow
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.py
+                   ${PROJECT_SOURCE_DIR} --self-test)
 endif()

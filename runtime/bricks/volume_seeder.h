@@ -1,0 +1,65 @@
+// Where particles are placed in a volume (issue 4, seeding and reinsertion): positions drawn
+// with density proportional to opacity, so particles start where the data is opaque. Bricks
+// are chosen from the store's brick index, weighted by their largest opacity and their extent,
+// so empty space is never scanned (empty bricks are not even in the index); inside a brick a
+// point is kept with probability opacity / the brick's largest opacity (rejection), which
+// makes the overall density proportional to the interpolated opacity.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "base/random.h"
+#include "base/vec.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/bricks/volume_sampler.h"
+
+namespace kinvis {
+
+class VolumeSeeder {
+ public:
+  // What the density of positions is proportional to: the opacity, or the opacity times the
+  // gradient magnitude, which puts particles on the boundaries inside the opaque regions (the
+  // "opaque / high-gradient surfaces") rather than throughout them. Bricks are then weighted
+  // by opacityMax × √3·gradientScale (a bound on |g| in the brick) and rejection uses that
+  // bound too.
+  enum class Weight { kOpacity, kOpacityGradient };
+
+  // Seeds in `level` of the cache's store.
+  VolumeSeeder(BrickCache& cache, int level, Weight weight = Weight::kOpacity);
+
+  // A position drawn with density proportional to opacity, from `random`'s stream (so a
+  // particle's counter makes it reproducible). With `wait` it loads the bricks it tries;
+  // without, a candidate in a brick that is not resident is rejected (and the brick
+  // requested), so the draw never waits on I/O but favours resident bricks. Null when the
+  // level holds no opacity at all, or when `maxTries` candidates in a row were rejected.
+  std::optional<Vec3d> draw(CounterRandom& random, bool wait = true, int maxTries = kMaxTries);
+
+  // Takes hold of the candidate bricks that are resident now (BrickCache::peek), so that
+  // draws without waiting read them without the cache's lock until release(); draws then
+  // request and reject the others. For a burst of draws from many threads (rebirths).
+  void holdResident();
+  void release();
+
+  static constexpr int kMaxTries = 1000;
+  bool empty() const { return cumulative_.empty() || cumulative_.back() <= 0; }
+
+ private:
+  struct Candidate {
+    Index3 brick;
+    Vec3d low, extent;  // the brick's domain in voxel coordinates
+    float weightMax;    // a bound on the weight in the brick
+    // The brick's fields when its level is the pinned coarsest: read without the cache.
+    std::shared_ptr<const store::BrickFields> pinned;
+  };
+  BrickCache& cache_;
+  int level_;
+  Weight weight_;
+  std::vector<Candidate> bricks_;
+  std::vector<std::shared_ptr<const store::BrickFields>> held_;  // per candidate, or empty
+  bool holding_ = false;
+  std::vector<double> cumulative_;  // running sum of weightMax × domain volume
+};
+
+}  // namespace kinvis

@@ -1,0 +1,545 @@
+#include "runtime/particles/volume_particles.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <unordered_map>
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include "base/check.h"
+#include "base/error.h"
+#include "base/random.h"
+#include "base/timing.h"
+#include "runtime/particles/particle_slots.h"
+#include "runtime/bricks/volume_sampler.h"
+
+namespace kinvis {
+namespace {
+
+// Steps between two re-estimates of the particle spacing from the measured density.
+constexpr std::uint64_t kSpacingInterval = 64;
+// Candidates a rebirth tries in the fine level's resident bricks before it takes the coarsest
+// level's seeding (which never waits) instead.
+constexpr int kResidentTries = 32;
+// The look-ahead pass covers one particle in this many per step, in turn.
+constexpr std::uint32_t kLookAheadStride = 4;
+
+constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
+constexpr std::uint32_t kEmptySlot = ~std::uint32_t{0}, kMissingSlot = kEmptySlot - 1;
+
+Vec3d toDouble(Vec3f v) { return {v.x, v.y, v.z}; }
+
+float median(std::vector<float> values, float fallback) {
+  if (values.empty()) return fallback;
+  auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), middle, values.end());
+  return *middle > 0 ? *middle : fallback;
+}
+
+// A unit vector perpendicular to n (any, when n is zero), and a heading in the plane from a
+// random angle.
+Vec3f randomTangent(Vec3f n, CounterRandom& random) {
+  const float nl = length(n);
+  const float angle = random.uniform(0, 2 * std::numbers::pi_v<float>);
+  if (!(nl > 0)) {
+    // No surface here: any direction (the particle is about to die anyway).
+    const float z = random.uniform(-1, 1), r = std::sqrt(std::max(0.0f, 1 - z * z));
+    return {r * std::cos(angle), r * std::sin(angle), z};
+  }
+  return headingInPlane(n * (1 / nl), angle);
+}
+
+}  // namespace
+
+// One step's brick lookups: each particle's level and brick, and the bricks held for the step
+// (shared pointers, so an eviction meanwhile frees nothing under a sampling thread).
+struct VolumeParticleSystem::Resolved {
+  std::vector<std::uint64_t> key;                 // per pending particle, at the level looked at
+  std::vector<const store::BrickFields*> fields;  // per particle; null: empty or none
+  std::vector<std::uint32_t> pending, nextPending;
+  std::vector<std::shared_ptr<const store::BrickFields>> held;
+  std::unordered_map<std::uint64_t, std::uint32_t> slotOfBrick;
+  std::unordered_map<std::uint64_t, std::uint32_t> missing;    // fine bricks wanted -> particles
+  std::unordered_map<std::uint64_t, std::uint32_t> lookAhead;  // fine bricks ahead -> particles
+  std::vector<std::uint64_t> aheadKey;                          // per particle of this step's turn
+  struct Scratch {
+    std::vector<Vec3f> zeros;
+  };
+  tbb::enumerable_thread_specific<Scratch> perThread;
+};
+
+int VolumeParticleSystem::autoLevel(const BrickCache& cache) {
+  const int levels = static_cast<int>(cache.metadata().levels.size());
+  for (int level = 0; level < levels; ++level) {
+    const std::uint64_t bytes = cache.storedBricks(level).size() * cache.brickBytes();
+    if (2 * bytes <= cache.budgetBytes()) return level;
+  }
+  return levels - 1;
+}
+
+VolumeParticleSystem::~VolumeParticleSystem() = default;
+
+VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rules,
+                                           std::size_t count, std::uint64_t seed, Io io)
+    : cache_(cache),
+      meta_(cache.metadata()),
+      rules_(rules),
+      seed_(seed),
+      io_(io),
+      level_(rules.volume.level < 0
+                 ? autoLevel(cache)
+                 : std::min(rules.volume.level, static_cast<int>(cache.metadata().levels.size()) - 1)),
+      seeder_(cache, level_, VolumeSeeder::Weight::kOpacityGradient),
+      coarseSeeder_(cache, static_cast<int>(cache.metadata().levels.size()) - 1,
+                    VolumeSeeder::Weight::kOpacityGradient),
+      resolved_(std::make_unique<Resolved>()) {
+  KINVIS_CHECK(count > 0);
+  KINVIS_CHECK(count < (std::size_t{1} << 32));
+  // Requests no more than the budget holds besides the pinned level: more would only evict
+  // bricks loaded a moment before (under a budget too small for the particles' working set,
+  // the most crowded bricks are the ones kept).
+  const std::uint64_t pinned = cache.storedBricks(static_cast<int>(meta_.levels.size()) - 1).size();
+  const std::uint64_t slots = cache.budgetBytes() / cache.brickBytes();
+  requestLimit_ = slots > pinned ? static_cast<std::size_t>(slots - pinned) : 0;
+  if (seeder_.empty() && coarseSeeder_.empty())
+    throw InputError("the store holds no opacity anywhere: there is no surface for particles",
+                     {}, "preprocess it with a transfer function that makes the data opaque");
+  const store::LevelGeometry& fine = meta_.levels[0];
+  for (int a = 0; a < 3; ++a) {
+    boundsMin_[a] = static_cast<float>(fine.origin[a]);
+    boundsMax_[a] = static_cast<float>(fine.origin[a] + fine.spacing[a] * static_cast<double>(fine.dims[a] - 1));
+  }
+  particles_.resize(count);
+  for (auto* v : {&flockVelocity_, &repulsion_, &previous_, &constraint_}) v->resize(count);
+  reportedDensity_.resize(count);
+  resolved_->fields.resize(count);
+  VolumeParticles& p = particles_;
+  for (std::size_t i = 0; i < count; ++i) {
+    p.id[i] = static_cast<std::uint32_t>(i);
+    p.generation[i] = 0;
+  }
+  // Seeded from the pinned coarsest level (no I/O), then the bricks those particles are in
+  // are fetched (the one wait, before any frame) and each particle takes the scalar it finds
+  // as the isosurface it keeps to.
+  updateScales();
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) place(i, kPlacementStream, true);
+  });
+  VolumeStepStatistics ignored;
+  sampleFields(ignored);
+  requestBricks(ignored);
+  cache_.waitForLoads();
+  sampleFields(ignored);
+  // The coarse level blurs: a seed it found opaque may be transparent at the fine level. Those
+  // are placed again from the fine level itself, loading what they need (still before any
+  // frame).
+  bool replaced = false;
+  for (std::size_t i = 0; i < count; ++i) {
+    if (p.level[i] == level_ && p.opacity[i] > 0) continue;
+    CounterRandom random(seed_, (kPlacementStream << 32) | p.id[i], 1);
+    if (const auto where = seeder_.draw(random)) {
+      p.position[i] = {static_cast<float>(where->x), static_cast<float>(where->y),
+                       static_cast<float>(where->z)};
+      replaced = true;
+    }
+  }
+  if (replaced) {
+    requestBricks(ignored);
+    cache_.waitForLoads();
+    sampleFields(ignored);
+  }
+  std::vector<float> gradients, curvatures;
+  for (std::size_t i = 0; i < count; ++i) {
+    p.target[i] = p.scalar[i];
+    if (p.level[i] >= 0 && p.opacity[i] > 0) {
+      gradients.push_back(p.gradientMagnitude[i]);
+      curvatures.push_back(p.curvature[i]);
+    }
+    CounterRandom random(seed_, (kPlacementStream << 32) | p.id[i], 1000003);
+    p.velocity[i] = randomTangent(p.gradient[i], random) * scales_.speed;
+  }
+  medianGradient_ = median(std::move(gradients), 1.0f);
+  medianCurvature_ = median(std::move(curvatures), 1e-12f);
+  estimateSpacing();
+}
+
+void VolumeParticleSystem::setRules(const RuleSet& rules) {
+  rules_ = rules;
+  updateScales();
+}
+
+void VolumeParticleSystem::updateScales() {
+  // As on meshes: particles on a surface with N/A per unit area read 1.
+  scales_ = particleScales(rules_.motion, length(boundsMax_ - boundsMin_), spacing_);
+}
+
+void VolumeParticleSystem::estimateSpacing() {
+  // The surfaces' area is not known in advance. A first guess: every opaque brick of the
+  // level is crossed by about one brick face of surface. Then, twice, the particles' own
+  // density: a kernel sum K̄ over radius R means σ = 3K̄ / (πR²) particles per unit area.
+  const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level_)];
+  double area = 0;
+  const double stride = meta_.brickSize - 1;
+  for (const store::BrickRecord& record : cache_.storedBricks(level_))
+    if (record.opacityMax > 0)
+      area += stride * stride * geometry.spacing.x * geometry.spacing.y;
+  const auto n = static_cast<double>(particles_.size());
+  if (area > 0) spacing_ = static_cast<float>(std::sqrt(area / n));
+  updateScales();
+  for (int round = 0; round < 2; ++round) {
+    grid_.build(particles_.position, scales_.radius);
+    neighborSums_.compute(grid_, particles_.velocity, {scales_.radius, spacing_, scales_.densityNormalizer},
+                          {flockVelocity_, repulsion_, particles_.density});
+    double sum = 0;
+    for (float d : particles_.density) sum += d;
+    const double mean = sum / n;
+    if (!(mean > 1e-3)) break;  // too few neighbours to tell
+    spacing_ = static_cast<float>(spacing_ / std::sqrt(mean));
+    updateScales();
+  }
+}
+
+void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initial) {
+  VolumeParticles& p = particles_;
+  CounterRandom random(seed_, (stream << 32) | p.id[i], p.generation[i]);
+  std::optional<Vec3d> where;
+  if (!initial && !seeder_.empty()) {
+    where = io_ == Io::kSync ? seeder_.draw(random) : seeder_.draw(random, false, kResidentTries);
+  }
+  if (!where && !coarseSeeder_.empty()) where = coarseSeeder_.draw(random);
+  if (!where && !seeder_.empty()) where = seeder_.draw(random);
+  if (!where) where = toDouble((boundsMin_ + boundsMax_) * 0.5f);  // reported lost next step
+  p.position[i] = {static_cast<float>(where->x), static_cast<float>(where->y),
+                   static_cast<float>(where->z)};
+  p.velocity[i] = randomTangent({}, random) * scales_.speed;
+  p.age[i] = 0;
+  p.deathAge[i] = -1;
+  p.density[i] = 1;
+}
+
+void VolumeParticleSystem::sampleOne(std::size_t i) {
+  VolumeParticles& p = particles_;
+  VolumeSampler sampler(cache_);
+  const VolumeSample s = sampler.sample(toDouble(p.position[i]), level_);
+  p.level[i] = static_cast<std::int8_t>(s.level);
+  keepSample(i, s);
+}
+
+void VolumeParticleSystem::keepSample(std::size_t i, const VolumeSample& s) {
+  VolumeParticles& p = particles_;
+  p.scalar[i] = s.scalar;
+  p.gradient[i] = s.gradient;
+  const float g = length(s.gradient);
+  p.gradientMagnitude[i] = g;
+  p.normal[i] = g > 0 ? s.gradient * (-1 / g) : Vec3f{};
+  p.opacity[i] = s.opacity;
+  p.curvature[i] = std::abs(s.k1);
+  const float sum = std::abs(s.k1) + std::abs(s.k2);
+  p.confidence[i] = sum > 0 ? (std::abs(s.k1) - std::abs(s.k2)) / sum : 0;
+  p.direction[i] = s.direction;
+}
+
+void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
+  VolumeParticles& p = particles_;
+  Resolved& r = *resolved_;
+  const std::size_t n = p.size();
+  const int levels = static_cast<int>(meta_.levels.size());
+  const int b = meta_.brickSize;
+  r.held.clear();
+  r.missing.clear();
+  r.pending.resize(n);
+  for (std::size_t i = 0; i < n; ++i) r.pending[i] = static_cast<std::uint32_t>(i);
+  std::fill(p.level.begin(), p.level.end(), std::int8_t{-1});
+  std::fill(r.fields.begin(), r.fields.end(), nullptr);
+  // Level by level from the finest: each distinct brick is looked up once (particles are kept
+  // in grid order, so runs of them share one), and the particles whose brick is not resident
+  // go on to the next coarser level, which clamps (STORE.md: its domain differs slightly).
+  for (int level = level_; level < levels && !r.pending.empty(); ++level) {
+    const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
+    const bool clamp = level > level_;
+    r.key.resize(r.pending.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, r.pending.size(), kParticleGrain), [&](const auto& range) {
+      for (std::size_t k = range.begin(); k < range.end(); ++k) {
+        const auto cell = locateInLevel(geometry, b, toDouble(p.position[r.pending[k]]), clamp);
+        r.key[k] = cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
+      }
+    });
+    r.slotOfBrick.clear();
+    r.nextPending.clear();
+    std::uint64_t lastKey = kNoBrick;
+    std::uint32_t lastSlot = kMissingSlot;
+    for (std::size_t k = 0; k < r.pending.size(); ++k) {
+      const std::uint32_t i = r.pending[k];
+      const std::uint64_t key = r.key[k];
+      if (key == kNoBrick) continue;  // outside the volume: level -1
+      if (key != lastKey) {
+        auto [it, inserted] = r.slotOfBrick.try_emplace(key, kMissingSlot);
+        if (inserted) {
+          const Index3 brick = store::brickFromKey(key, geometry.bricks);
+          if (!cache_.stored(level, brick)) {
+            it->second = kEmptySlot;
+          } else if (auto fields = cache_.find(level, brick)) {
+            it->second = static_cast<std::uint32_t>(r.held.size());
+            r.held.push_back(std::move(fields));
+          }
+        }
+        lastKey = key;
+        lastSlot = it->second;
+      }
+      if (lastSlot == kMissingSlot) {
+        r.nextPending.push_back(i);
+        if (level == level_) ++r.missing[key];
+        continue;
+      }
+      p.level[i] = static_cast<std::int8_t>(level);
+      r.fields[i] = lastSlot == kEmptySlot ? nullptr : r.held[lastSlot].get();
+    }
+    r.pending.swap(r.nextPending);
+  }
+
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      VolumeSample s;
+      const int level = p.level[i];
+      if (level >= 0 && r.fields[i]) {
+        const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)], b,
+                                        toDouble(p.position[i]), level > level_);
+        KINVIS_DCHECK(cell.has_value());
+        if (cell) s = sampleBrick(*r.fields[i], b, *cell);
+      }
+      keepSample(i, s);
+    }
+  });
+  for (std::size_t i = 0; i < n; ++i) {
+    if (p.level[i] == level_) ++stats.fineSamples;
+    else if (p.level[i] > level_) ++stats.coarserSamples;
+  }
+  // The fields are copied out: let go of the bricks, so that one the cache evicts meanwhile
+  // is freed now rather than held past the budget until the next step.
+  r.held.clear();
+}
+
+void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
+  VolumeParticles& p = particles_;
+  Resolved& r = *resolved_;
+  const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level_)];
+  const int b = meta_.brickSize;
+  // Where a share of the particles will be lookAheadSeconds from now, in turn.
+  r.lookAhead.clear();
+  const float ahead = std::max(rules_.volume.lookAheadSeconds, 0.0f);
+  if (ahead > 0) {
+    const auto turn = static_cast<std::uint32_t>(stepCount_ % kLookAheadStride);
+    r.aheadKey.resize(p.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain), [&](const auto& range) {
+      for (std::size_t i = range.begin(); i < range.end(); ++i) {
+        r.aheadKey[i] = kNoBrick;
+        if (p.id[i] % kLookAheadStride != turn) continue;
+        const Vec3f there = p.position[i] + p.velocity[i] * ahead;
+        if (const auto cell = locateInLevel(geometry, b, toDouble(there), false))
+          r.aheadKey[i] = store::brickKey(cell->brick, geometry.bricks);
+      }
+    });
+    std::uint64_t lastKey = kNoBrick;
+    for (std::uint64_t key : r.aheadKey) {
+      if (key == kNoBrick || key == lastKey) continue;
+      lastKey = key;
+      if (!r.missing.count(key)) ++r.lookAhead[key];
+    }
+  }
+  // The bricks particles are in, most crowded first; then those they are heading for. Ties
+  // by key, so the order does not depend on hashing.
+  using Wanted = std::pair<std::uint32_t, std::uint64_t>;  // particles, key
+  auto ordered = [](const std::unordered_map<std::uint64_t, std::uint32_t>& counts) {
+    std::vector<Wanted> list;
+    list.reserve(counts.size());
+    for (const auto& [key, particles] : counts) list.emplace_back(particles, key);
+    std::sort(list.begin(), list.end(), [](const Wanted& x, const Wanted& y) {
+      return x.first != y.first ? x.first > y.first : x.second < y.second;
+    });
+    return list;
+  };
+  std::vector<BrickCache::Address> addresses;
+  for (const auto* counts : {&r.missing, &r.lookAhead})
+    for (const auto& [particles, key] : ordered(*counts))
+      if (addresses.size() < requestLimit_) addresses.push_back({level_, store::brickFromKey(key, geometry.bricks)});
+  stats.bricksRequested = cache_.requestInOrder(addresses);
+}
+
+float VolumeParticleSystem::densityAt(Vec3f point) const {
+  return kernelDensityAt(grid_, point, scales_.radius, scales_.densityNormalizer);
+}
+
+float VolumeParticleSystem::reportedDivisor(std::size_t i, Vec3f eye) const {
+  const VolumeParticles& p = particles_;
+  // An isosurface has no outside as a mesh does: either side facing the viewer counts.
+  const float divisor = densityBiasDivisor(rules_.density, p.curvature[i], medianCurvature_, [&] {
+    return std::abs(dot(p.normal[i], normalize(eye - p.position[i])));
+  });
+  const float b = rules_.volume.opacityBias;
+  return divisor * std::max(1 - b + b * std::clamp(p.opacity[i], 0.0f, 1.0f), 0.05f);
+}
+
+void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye,
+                                   bool gridBuilt) {
+  VolumeParticles& p = particles_;
+  ++p.generation[i];
+  Vec3f best;
+  const bool holdsBest = rebirthAtSparsest(
+      candidates, meanDensity,
+      [&](int c) {
+        place(i, kRebirthStream + static_cast<std::uint64_t>(c), false);
+        sampleOne(i);
+        return gridBuilt ? densityAt(p.position[i]) / reportedDivisor(i, eye) : 0.0f;
+      },
+      [&] { best = p.position[i]; });
+  if (!holdsBest) {
+    p.position[i] = best;
+    sampleOne(i);
+  }
+  p.target[i] = p.scalar[i];
+  CounterRandom random(seed_, (kRebirthStream << 32) | p.id[i], p.generation[i] + 1000003);
+  p.velocity[i] = randomTangent(p.gradient[i], random) * scales_.speed;
+  p.density[i] = gridBuilt ? densityAt(p.position[i]) : 1;
+}
+
+VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) {
+  KINVIS_CHECK(dt > 0);
+  ++stepCount_;
+  updateScales();
+  const auto start = std::chrono::steady_clock::now();
+  VolumeStepStatistics stats;
+  VolumeParticles& p = particles_;
+  const std::size_t n = p.size();
+  const RuleSet& rules = rules_;
+
+  // The fields where the particles are, and the bricks they need next.
+  sampleFields(stats);
+  requestBricks(stats);
+  if (io_ == Io::kSync && !resolved_->missing.empty()) {
+    cache_.waitForLoads();
+    const std::size_t requested = stats.bricksRequested;
+    stats = {};
+    stats.bricksRequested = requested;
+    sampleFields(stats);
+  }
+  stats.sampleSeconds = secondsSince(start);
+
+  const bool needNeighbors = needsNeighbors(rules);
+  if (needNeighbors) grid_.build(p.position, scales_.radius);
+  slotOrder_.update(p, needNeighbors ? &grid_ : nullptr, stepCount_);
+  if (needNeighbors)
+    neighborSums_.compute(grid_, p.velocity, {scales_.radius, spacing_, scales_.densityNormalizer},
+                          {flockVelocity_, repulsion_, p.density});
+  const double neighborsDone = secondsSince(start);
+  stats.gridSeconds = neighborsDone - stats.sampleSeconds;
+
+  // Velocity rules as on meshes (random, §3.2 curvature, §3.3 flock and preferred direction),
+  // then §3.1 for volumes: the component along the gradient removed by its strength, speed
+  // renormalised; then the move with the repulsion displacement (§3.4, constrained the same
+  // way) and the pull back to the particle's isosurface.
+  const SteeringWeights weights = steeringWeights(rules, dt);
+  const float speed = scales_.speed;
+  const float pullWeight = stepWeight(rules.volume.pull, dt);
+  const float strong = std::max(rules.volume.strongGradient * medianGradient_, 1e-30f);
+  const float minGradient = 1e-3f * medianGradient_;
+  const float repulsionScale = rules.repulsion.enabled ? rules.repulsion.c * spacing_ * dt : 0;
+  const float maxForce = rules.repulsion.maxForce;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    const std::size_t b = range.begin(), e = range.end();
+    std::vector<Vec3f>& zeros = resolved_->perThread.local().zeros;
+    zeros.assign(e - b, Vec3f{});
+    std::copy(p.velocity.begin() + static_cast<std::ptrdiff_t>(b),
+              p.velocity.begin() + static_cast<std::ptrdiff_t>(e),
+              previous_.begin() + static_cast<std::ptrdiff_t>(b));
+    // The constraint's plane for the rules that project: ĝ scaled by sqrt(w), so that
+    // d - n(n·d) = d - w(ĝ·d)ĝ, the same partial projection as the velocity's.
+    for (std::size_t i = b; i < e; ++i) {
+      const float g = p.gradientMagnitude[i];
+      constraint_[i] = g > 0 ? p.gradient[i] * (std::sqrt(std::min(g / strong, 1.0f)) / g) : Vec3f{};
+    }
+    auto velocity = slice(p.velocity, b, e);
+    applySteering(velocity,
+                  {.randomPlane = slice(p.normal, b, e),
+                   .id = slice(p.id, b, e),
+                   .direction = slice(p.direction, b, e),
+                   .confidence = slice(p.confidence, b, e),
+                   .flockVelocity = slice(flockVelocity_, b, e),
+                   .preferredPlane = slice(constraint_, b, e)},
+                  rules, weights, seed_, stepCount_, speed);
+    applyGradientConstraint(velocity, slice(p.gradient, b, e), strong);
+    renormalizeSpeed(velocity, slice(previous_, b, e), zeros, speed);
+    for (std::size_t i = b; i < e; ++i) {
+      Vec3f move = p.velocity[i] * dt;
+      if (repulsionScale > 0) {
+        Vec3f force = repulsion_[i];
+        const float magnitude = length(force);
+        if (magnitude > maxForce) force = force * (maxForce / magnitude);
+        const Vec3f c = constraint_[i];
+        move = move + (force - c * dot(c, force)) * repulsionScale;
+      }
+      move = move + surfacePull(p.scalar[i], p.gradient[i], p.target[i], pullWeight, minGradient);
+      p.position[i] = p.position[i] + move;
+      p.age[i] += dt;
+    }
+  });
+  const double moveDone = secondsSince(start);
+  stats.moveSeconds = moveDone - neighborsDone;
+
+  // Every particle lost to the surfaces (outside the volume, or where it is transparent)
+  // starts fading out now, whatever its age: there is nothing there for it to show.
+  for (std::size_t i = 0; i < n; ++i) {
+    if (p.level[i] >= 0 && p.opacity[i] > 0) continue;
+    ++stats.lostParticles;
+    if (p.deathAge[i] < 0) {
+      p.deathAge[i] = p.age[i];
+      ++stats.deathsStarted;
+    }
+  }
+
+  // Density lifetimes (§3.4), on the densities measured at the start of the step.
+  const DensityRule& rule = rules.density;
+  const Vec3f eye = view.eye;
+  reportDensities(p.density, [&](std::size_t i) { return reportedDivisor(i, eye); },
+                  reportedDensity_);
+  const auto meanReported = static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
+  stats.meanDensity = meanReported;
+  if (needNeighbors && stepCount_ % kSpacingInterval == 0) {
+    // The surfaces the particles settle on differ from the first guess: move h halfway (in
+    // the logarithm) towards what the measured density says.
+    const double mean = deterministicSum(p.density) / static_cast<double>(n);
+    if (mean > 1e-3) spacing_ = static_cast<float>(spacing_ * std::pow(std::clamp(mean, 0.25, 4.0), -0.25));
+  }
+  // Without a grid this step there is no density to compare rebirth positions by. The lost
+  // particles above fade and are reborn even while the density rule is off.
+  const int candidates = rule.enabled && needNeighbors ? std::max(rule.candidates, 1) : 1;
+  // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
+  if (io_ == Io::kAsync) seeder_.holdResident();
+  const LifetimeCounts counts = applyLifetimes(
+      p.age, p.deathAge, reportedDensity_,
+      {.deaths = rule.enabled,
+       .minAge = rule.minAge,
+       .deathThreshold = rule.deathFactor * meanReported,
+       .fadeTime = std::max(rule.fadeTime, 0.0f)},
+      [&](std::size_t i) { rebirth(i, candidates, meanReported, eye, needNeighbors); });
+  seeder_.release();
+  stats.deathsStarted += counts.deathsStarted;
+  stats.births = counts.births;
+  stats.lifetimeSeconds = secondsSince(start) - moveDone;
+  return stats;
+}
+
+ParticleState VolumeParticleSystem::state() const {
+  const VolumeParticles& p = particles_;
+  return {p.position, p.normal,  p.velocity,          p.age,
+          p.density,  p.curvature, p.gradientMagnitude, p.generation};
+}
+
+void VolumeParticleSystem::fadeAlpha(std::span<float> alpha) const {
+  fadeAlphas(particles_.age, particles_.deathAge, rules_.density.fadeTime, alpha);
+}
+
+}  // namespace kinvis

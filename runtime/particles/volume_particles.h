@@ -1,0 +1,157 @@
+// Particles flowing over the surfaces of interest inside a scalar volume (issue 4; Lum et al.
+// 2002, §3 for volumes): the opaque, high-gradient isosurfaces of a kinvis store, read through
+// a BrickCache. No mesh holds the particles there, so each step removes the velocity's
+// component along the gradient (in proportion to its strength) and pulls each particle gently
+// back to the isosurface it was born on; the other rules (curvature following with the
+// store's first principal direction, flocking, preferred direction, repulsion, density
+// lifetimes) work as on meshes, with density reported higher in transparent regions.
+//
+// A step never waits on I/O (Io::kAsync): the particles' bricks are looked up once per step,
+// particles whose brick is not resident sample the finest resident coarser level, and the
+// missing bricks are requested in order of need: first the bricks particles are in (the most
+// crowded first), then those they are heading for (VolumeRule::lookAheadSeconds). Io::kSync
+// waits for the requested bricks instead, so that a run is reproducible to the bit whenever
+// its bricks fit the cache (tests, golden images).
+//
+// The number of particle slots never changes; births and deaths fade, as on meshes.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "base/vec.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/particles/kinetic_system.h"
+#include "runtime/particles/neighbor_grid.h"
+#include "runtime/particles/neighbor_sums.h"
+#include "runtime/particles/particle_rules.h"
+#include "runtime/particles/particle_slots.h"
+#include "runtime/bricks/volume_sampler.h"
+#include "runtime/bricks/volume_seeder.h"
+
+namespace kinvis {
+
+// The particle set, one array per field (particle_slots.h: the list declares, resizes and
+// permutes them all).
+#define KINVIS_VOLUME_PARTICLE_FIELDS(X)                                                   \
+  X(Vec3f, position)     /* world space */                                                 \
+  X(Vec3f, velocity)     /* world space, |v| = the rule set's speed */                     \
+  X(Vec3f, normal)       /* -ĝ, the isosurface's normal toward lower values; zero where g = 0 */ \
+  X(Vec3f, gradient)     /* the scalar's gradient at the particle */                       \
+  X(float, age)          /* seconds since (re)birth */                                     \
+  X(float, deathAge)     /* age at which fading out began; negative while alive */         \
+  X(float, density)      /* last measured density (1 = uniform) */                         \
+  X(float, curvature)    /* |k1| */                                                        \
+  X(Vec3f, direction)    /* the store's first principal direction at the particle */       \
+  X(float, confidence)   /* of the direction, (|k1| - |k2|) / (|k1| + |k2|) */             \
+  X(float, gradientMagnitude)                                                              \
+  X(float, opacity)                                                                        \
+  X(float, scalar)                                                                         \
+  X(float, target)       /* the scalar at birth: the isosurface the particle keeps to */   \
+  X(std::int8_t, level)  /* the store level sampled, -1 when none could be */              \
+  X(std::uint32_t, id)                                                                     \
+  X(std::uint32_t, generation)
+
+struct VolumeParticles {
+  KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_DECLARE)
+  static constexpr std::size_t kFieldCount =
+      0 KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_COUNT);
+
+  template <typename Visit>
+  void forEachField(Visit&& visit) {
+    KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)
+  }
+  std::size_t size() const { return position.size(); }
+  void resize(std::size_t n) { resizeFields(*this, n); }
+};
+
+// What a step saw of the store, besides StepStatistics.
+struct VolumeStepStatistics : StepStatistics {
+  std::size_t fineSamples = 0;      // particles that sampled the system's finest level
+  std::size_t coarserSamples = 0;   // particles that fell back to a coarser level
+  std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
+  std::size_t bricksRequested = 0;  // bricks queued for the reader threads this step
+  double sampleSeconds = 0;         // looking bricks up and sampling them
+};
+
+class VolumeParticleSystem final : public KineticSystem {
+ public:
+  enum class Io { kAsync, kSync };
+
+  // `cache` must outlive the system. The particles are seeded with density proportional to
+  // opacity × |g| (VolumeSeeder::Weight::kOpacityGradient: on the boundaries inside the opaque
+  // regions); throws InputError when the store holds no opacity at all.
+  VolumeParticleSystem(BrickCache& cache, const RuleSet& rules, std::size_t count,
+                       std::uint64_t seed, Io io = Io::kAsync);
+  ~VolumeParticleSystem();
+
+  void setRules(const RuleSet& rules);
+  const RuleSet& rules() const { return rules_; }
+
+  // The finest level whose stored bricks fit half of the cache's budget (level 0 if all do,
+  // the coarsest if none does): the working set of particles spread over a whole surface.
+  static int autoLevel(const BrickCache& cache);
+
+  // Advances every particle by dt seconds.
+  VolumeStepStatistics step(float dt, const StepView& view = {});
+
+  const VolumeParticles& particles() const { return particles_; }
+  void fadeAlpha(std::span<float> alpha) const override;
+  // As MeshParticleSystem::reordered.
+  std::span<const std::uint32_t> reordered() const override { return slotOrder_.reordered(); }
+  void advance(float dt, const StepView& view) override { lastStep_ = step(dt, view); }
+  ParticleState state() const override;
+  // What the last advance() saw.
+  const VolumeStepStatistics& lastStep() const { return lastStep_; }
+
+  int level() const { return level_; }                  // the finest level sampled
+  Vec3f boundsMin() const { return boundsMin_; }        // the volume's world domain
+  Vec3f boundsMax() const { return boundsMax_; }
+  float spacing() const override { return spacing_; }   // h, world units, estimated
+  float speed() const { return scales_.speed; }
+  float neighborRadius() const { return scales_.radius; }
+  float medianGradient() const { return medianGradient_; }
+  std::uint64_t stepCount() const { return stepCount_; }
+
+ private:
+  struct Resolved;
+  void updateScales();
+  void estimateSpacing();
+  void sampleFields(VolumeStepStatistics& stats);
+  void requestBricks(VolumeStepStatistics& stats);
+  void sampleOne(std::size_t i);
+  // Writes a sample's fields into slot i (all but the level).
+  void keepSample(std::size_t i, const VolumeSample& s);
+  void place(std::size_t i, std::uint64_t stream, bool initial);
+  float densityAt(Vec3f point) const;
+  float reportedDivisor(std::size_t i, Vec3f eye) const;
+  void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye, bool gridBuilt);
+
+  BrickCache& cache_;
+  const store::StoreMetadata& meta_;
+  RuleSet rules_;
+  std::uint64_t seed_;
+  Io io_;
+  int level_ = 0;
+  std::size_t requestLimit_ = 0;  // bricks a step may queue: what the budget holds beyond the pinned level
+  VolumeSeeder seeder_;          // at level_
+  VolumeSeeder coarseSeeder_;    // at the pinned coarsest level: never waits
+  std::uint64_t stepCount_ = 0;
+  Vec3f boundsMin_, boundsMax_;
+  float spacing_ = 1;
+  ParticleScales scales_;
+  float medianGradient_ = 1, medianCurvature_ = 1;
+  VolumeParticles particles_;
+  NeighborGrid grid_;
+  NeighborSums neighborSums_;
+  // Per-step scratch, one entry per particle.
+  std::vector<Vec3f> flockVelocity_, repulsion_, previous_, constraint_;
+  std::vector<float> reportedDensity_;
+  SlotOrder slotOrder_;
+  std::unique_ptr<Resolved> resolved_;
+  VolumeStepStatistics lastStep_;
+};
+
+}  // namespace kinvis

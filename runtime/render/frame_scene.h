@@ -1,0 +1,106 @@
+// What one frame shows, in plain data the simulation side fills without any GL: the camera's
+// matrices, the light, how the surface looks and the particles as struct-of-arrays spans
+// (STYLE.md practice 2). runtime/gl/renderer.h turns it into pixels.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <span>
+
+#include "base/vec.h"
+#include "runtime/render/camera.h"
+
+namespace kinvis {
+
+// Display values 0..1, written to the image as they are (no gamma curve is applied).
+using Rgb = std::array<float, 3>;
+using Rgba = std::array<float, 4>;  // alpha 1 is opaque
+
+// A light at infinity. `towardLight` is given in VIEW space (the camera looks down -z), pointing
+// from the lit point towards the light, so the light stays put on screen while a turntable
+// orbits the camera; {0, 0, 1} is a headlight.
+struct DirectionalLight {
+  Vec3f towardLight{0.35f, 0.5f, 0.8f};
+  Rgb color{1, 1, 1};
+};
+
+// Phong terms, each a weight on the light's colour: ambient + diffuse * max(n.l, 0) +
+// specular * max(r.v, 0)^shininess. Lighting is two-sided: a normal facing away from the camera
+// is flipped, so open meshes and inconsistently oriented faces light the same from both sides.
+struct PhongTerms {
+  float ambient = 0.15f;
+  float diffuse = 0.75f;
+  float specular = 0.25f;
+  float shininess = 32.0f;
+};
+
+struct SurfaceStyle {
+  // When false nothing of the surface is drawn, not even into the depth buffer: particles on
+  // the far side then show through.
+  bool visible = true;
+  Rgb color{0.72f, 0.72f, 0.70f};
+  PhongTerms lighting;
+  DirectionalLight light;
+};
+
+// Heads are GL points: a disc is at most the driver's largest point size (255 pixels on
+// llvmpipe), and one whose centre leaves the frame may vanish whole rather than be cut.
+enum class ParticleShape {
+  kPoints,  // round lit sprites: screen-aligned discs with a soft edge
+  kComets,  // a disc with a tail through the last tailLength positions, narrowing and fading to 0
+  kTrails,  // a line of constant width through the last tailLength positions
+};
+
+// Lum et al. 2002, §3.6: constant size, perspective size, or size varied with local density.
+enum class ParticleSizeMode {
+  kConstantPixels,  // every disc pixelDiameter pixels across
+  kPerspective,     // every disc worldRadius in world units, so nearer ones look larger
+  kPerParticle,     // disc i has world radius sizes[i] (e.g. density-adaptive splat sizes)
+};
+
+struct ParticleStyle {
+  ParticleShape shape = ParticleShape::kPoints;
+  ParticleSizeMode sizeMode = ParticleSizeMode::kConstantPixels;
+  float pixelDiameter = 5.0f;    // kConstantPixels
+  float worldRadius = 0.01f;     // kPerspective
+  float lineWidthPixels = 1.5f;  // kTrails
+  // Lum et al. 2002, §3.5: particles are lit with their own terms and light, never the
+  // surface's, so they do not blend into it in dark regions; hence the high ambient default.
+  PhongTerms lighting{0.45f, 0.55f, 0.3f, 16.0f};
+  DirectionalLight light{{0.0f, 0.0f, 1.0f}, {1, 1, 1}};
+  // Particles lie on the surface, so each disc's depth is taken this many of its radii nearer
+  // the camera than its centre: enough that a disc on a surface tilted up to ~55 degrees from
+  // the screen is not cut by it, little enough that particles behind a thin edge stay hidden.
+  float depthOffsetRadii = 1.5f;
+};
+
+// One frame's particles as parallel spans, all of positions.size() elements except tail. They
+// are drawn after the surface, depth-tested against it but not writing depth, and blended in
+// array order (they are small and rarely overlap, §3.6).
+struct ParticleFrame {
+  std::span<const Vec3f> positions;  // world space
+  // Unit surface normal at each particle, for its lighting. Empty, or a zero normal, leaves
+  // the colour unlit (as given).
+  std::span<const Vec3f> normals;
+  std::span<const Rgba> colors;  // alpha carries the birth and death fade
+  std::span<const float> sizes;  // world radii; read only with ParticleSizeMode::kPerParticle
+  // Comets and trails: tail[i * tailLength + j] is particle i's position j frames ago (j = 0 is
+  // the newest, normally positions[i]); tails need tailLength >= 2, else comets are plain
+  // points and trails draw nothing. A particle younger than tailLength frames repeats its
+  // birth position; zero-length segments draw nothing.
+  std::span<const Vec3f> tail;
+  std::size_t tailLength = 0;
+  ParticleStyle style;
+};
+
+struct FrameScene {
+  Mat4 view = Mat4::identity();  // world -> view
+  // view -> clip: a perspective projection (Camera::projectionMatrix); the particles' sizes
+  // and depth offsets are worked out along rays through the eye.
+  Mat4 projection = Mat4::identity();
+  Rgb background{0.08f, 0.09f, 0.11f};
+  SurfaceStyle surface;
+  ParticleFrame particles;
+};
+
+}  // namespace kinvis

@@ -1,0 +1,587 @@
+#include "runtime/render/gl/renderer.h"
+
+#include <epoxy/gl.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "base/check.h"
+#include "runtime/render/gl/graphics_error.h"
+#include "runtime/render/gl/shader_program.h"
+
+namespace kinvis {
+namespace {
+
+static_assert(sizeof(Vec3f) == 3 * sizeof(float), "Vec3f spans are uploaded as packed floats");
+static_assert(sizeof(Rgba) == 4 * sizeof(float), "Rgba spans are uploaded as packed floats");
+
+// Owners of one GL object name each, so an exception halfway through setup leaks nothing.
+struct Buffer {
+  GLuint id = 0;
+  // Binding creates the object behind the name (and a tiny store), so it can be attached to a
+  // buffer texture even in a frame that uploads nothing to it.
+  Buffer() {
+    glGenBuffers(1, &id);
+    glBindBuffer(GL_COPY_WRITE_BUFFER, id);
+    glBufferData(GL_COPY_WRITE_BUFFER, 16, nullptr, GL_STREAM_DRAW);
+    glBindBuffer(GL_COPY_WRITE_BUFFER, 0);
+  }
+  ~Buffer() { glDeleteBuffers(1, &id); }
+  Buffer(const Buffer&) = delete;
+  Buffer& operator=(const Buffer&) = delete;
+};
+struct VertexArray {
+  GLuint id = 0;
+  VertexArray() { glGenVertexArrays(1, &id); }
+  ~VertexArray() { glDeleteVertexArrays(1, &id); }
+  VertexArray(const VertexArray&) = delete;
+  VertexArray& operator=(const VertexArray&) = delete;
+};
+struct Renderbuffer {
+  GLuint id = 0;
+  Renderbuffer() { glGenRenderbuffers(1, &id); }
+  ~Renderbuffer() { glDeleteRenderbuffers(1, &id); }
+  Renderbuffer(const Renderbuffer&) = delete;
+  Renderbuffer& operator=(const Renderbuffer&) = delete;
+};
+struct Texture {
+  GLuint id = 0;
+  Texture() { glGenTextures(1, &id); }
+  ~Texture() { glDeleteTextures(1, &id); }
+  Texture(const Texture&) = delete;
+  Texture& operator=(const Texture&) = delete;
+};
+struct Framebuffer {
+  GLuint id = 0;
+  Framebuffer() { glGenFramebuffers(1, &id); }
+  ~Framebuffer() { glDeleteFramebuffers(1, &id); }
+  Framebuffer(const Framebuffer&) = delete;
+  Framebuffer& operator=(const Framebuffer&) = delete;
+};
+
+std::string glErrorName(GLenum error) {
+  switch (error) {
+    case GL_INVALID_ENUM:
+      return "GL_INVALID_ENUM";
+    case GL_INVALID_VALUE:
+      return "GL_INVALID_VALUE";
+    case GL_INVALID_OPERATION:
+      return "GL_INVALID_OPERATION";
+    case GL_INVALID_FRAMEBUFFER_OPERATION:
+      return "GL_INVALID_FRAMEBUFFER_OPERATION";
+    case GL_OUT_OF_MEMORY:
+      return "GL_OUT_OF_MEMORY";
+    default:
+      return "GL error " + std::to_string(error);
+  }
+}
+
+void throwOnGlError(const char* during) {
+  const GLenum error = glGetError();
+  if (error == GL_NO_ERROR) return;
+  while (glGetError() != GL_NO_ERROR) {
+  }
+  if (error == GL_OUT_OF_MEMORY)
+    throw GraphicsError(std::string("out of graphics memory while ") + during, {},
+                        "render fewer particles or a smaller frame");
+  throw GraphicsError(std::string("OpenGL reported ") + glErrorName(error) + " while " + during);
+}
+
+// Re-specifying the whole store each frame orphans the previous one: the driver may still be
+// reading it for the last frame and hands out fresh memory instead of stalling.
+void upload(const Buffer& buffer, const void* data, std::size_t bytes) {
+  glBindBuffer(GL_ARRAY_BUFFER, buffer.id);
+  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(bytes), data, GL_STREAM_DRAW);
+}
+
+// Attribute `location` reads `components` tightly packed floats per vertex from `buffer`.
+void floatAttribute(GLuint location, const Buffer& buffer, int components) {
+  glBindBuffer(GL_ARRAY_BUFFER, buffer.id);
+  glEnableVertexAttribArray(location);
+  glVertexAttribPointer(location, components, GL_FLOAT, GL_FALSE, 0, nullptr);
+}
+
+// The inverse transpose of the upper 3x3 (its cofactor matrix over the determinant), which
+// carries normals correctly even if the view matrix scales.
+std::array<float, 9> normalMatrix(const Mat4& m) {
+  const auto a = [&](int row, int column) { return m(row, column); };
+  std::array<float, 9> cofactor;  // column-major
+  for (int row = 0; row < 3; ++row)
+    for (int column = 0; column < 3; ++column) {
+      const int r0 = (row + 1) % 3, r1 = (row + 2) % 3;
+      const int c0 = (column + 1) % 3, c1 = (column + 2) % 3;
+      cofactor[static_cast<std::size_t>(column * 3 + row)] =
+          a(r0, c0) * a(r1, c1) - a(r0, c1) * a(r1, c0);
+    }
+  const float determinant = a(0, 0) * cofactor[0] + a(0, 1) * cofactor[3] + a(0, 2) * cofactor[6];
+  KINVIS_CHECK(determinant != 0.0f);
+  for (float& value : cofactor) value /= determinant;
+  return cofactor;
+}
+
+Vec3f unitOrHeadlight(Vec3f direction) {
+  const Vec3f unit = normalize(direction);
+  return unit == Vec3f{} ? Vec3f{0, 0, 1} : unit;
+}
+
+int sizeModeIndex(ParticleSizeMode mode) {
+  switch (mode) {
+    case ParticleSizeMode::kConstantPixels:
+      return 0;
+    case ParticleSizeMode::kPerspective:
+      return 1;
+    case ParticleSizeMode::kPerParticle:
+      return 2;
+  }
+  return 0;
+}
+
+}  // namespace
+
+struct Renderer::State {
+  int width = 0, height = 0, samples = 0;
+
+  Framebuffer multisampleTarget, resolveTarget, depthTarget;
+  Renderbuffer multisampleColor, multisampleDepth, resolveColor;
+  Texture sceneDepth;  // the frame's depth, resolved, for the volume pass
+
+  ShaderProgram surfaceProgram{"surface.vert.glsl", "surface.frag.glsl"};
+  ShaderProgram pointProgram{"particle.vert.glsl", "particle.frag.glsl"};
+  ShaderProgram tailProgram{"tail.vert.glsl", "tail.frag.glsl"};
+  ShaderProgram volumeProgram{"volume.vert.glsl", "volume.frag.glsl"};
+
+  VertexArray volumeArray;
+  Texture volumeVoxels;
+  bool hasVolume = false;
+  Vec3f volumeMin, volumeMax, volumeTextureScale, volumeTextureOffset;
+  float volumeStep = 1, volumeOpacityExponent = 1;
+
+  VertexArray surfaceArray;
+  Buffer surfacePositions, surfaceNormals, surfaceIndices;
+  GLsizei surfaceIndexCount = 0;
+
+  VertexArray pointArray, tailArray;
+  Buffer particlePositions, particleNormals, particleColors, particleSizes, particleTail;
+  // The tail shader reads the particle buffers through these rather than as attributes.
+  Texture tailTexture, colorTexture, normalTexture, radiusTexture;
+
+  std::vector<std::uint8_t> readback;
+
+  void createTargets(int requestedSamples);
+  void drawSurface(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
+  void uploadParticles(const ParticleFrame& particles, bool withTail);
+  void setParticleUniforms(const ShaderProgram& program, const FrameScene& scene,
+                           const std::array<float, 9>& normalFromWorld);
+  void drawPoints(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
+  void drawTails(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
+  void drawVolume(const FrameScene& scene);
+};
+
+void Renderer::State::createTargets(int requestedSamples) {
+  GLint maxSize = 0, maxSamples = 0;
+  glGetIntegerv(GL_MAX_RENDERBUFFER_SIZE, &maxSize);
+  glGetIntegerv(GL_MAX_SAMPLES, &maxSamples);
+  if (width > maxSize || height > maxSize)
+    throw GraphicsError("a " + std::to_string(width) + "x" + std::to_string(height) +
+                            " frame exceeds the driver's largest framebuffer (" +
+                            std::to_string(maxSize) + " pixels a side)",
+                        {}, "render a smaller frame");
+  samples = requestedSamples <= 1 ? 0 : std::min(requestedSamples, static_cast<int>(maxSamples));
+
+  glBindRenderbuffer(GL_RENDERBUFFER, multisampleColor.id);
+  glRenderbufferStorageMultisample(GL_RENDERBUFFER, samples, GL_RGBA8, width, height);
+  glBindRenderbuffer(GL_RENDERBUFFER, multisampleDepth.id);
+  glRenderbufferStorageMultisample(GL_RENDERBUFFER, samples, GL_DEPTH_COMPONENT24, width, height);
+  glBindFramebuffer(GL_FRAMEBUFFER, multisampleTarget.id);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER,
+                            multisampleColor.id);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER,
+                            multisampleDepth.id);
+  const GLenum drawStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+
+  glBindRenderbuffer(GL_RENDERBUFFER, resolveColor.id);
+  glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, width, height);
+  glBindFramebuffer(GL_FRAMEBUFFER, resolveTarget.id);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, resolveColor.id);
+  const GLenum resolveStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+
+  glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT24, width, height, 0, GL_DEPTH_COMPONENT,
+               GL_UNSIGNED_INT, nullptr);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glBindTexture(GL_TEXTURE_2D, 0);
+  glBindFramebuffer(GL_FRAMEBUFFER, depthTarget.id);
+  glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_TEXTURE_2D, sceneDepth.id, 0);
+  glDrawBuffer(GL_NONE);
+  glReadBuffer(GL_NONE);
+  const GLenum depthStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+  throwOnGlError("creating the framebuffer");
+  if (depthStatus != GL_FRAMEBUFFER_COMPLETE)
+    throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
+                        std::to_string(height) + " depth texture");
+  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE)
+    throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
+                        std::to_string(height) + " RGBA8 framebuffer with " +
+                        std::to_string(samples) + " samples");
+}
+
+void Renderer::State::drawSurface(const FrameScene& scene,
+                                  const std::array<float, 9>& normalFromWorld) {
+  const SurfaceStyle& style = scene.surface;
+  const ShaderProgram& program = surfaceProgram;
+  glUseProgram(program.id());
+  glUniformMatrix4fv(program.uniform("viewFromWorld"), 1, GL_FALSE, scene.view.m.data());
+  glUniformMatrix3fv(program.uniform("viewNormalFromWorld"), 1, GL_FALSE, normalFromWorld.data());
+  glUniformMatrix4fv(program.uniform("clipFromView"), 1, GL_FALSE, scene.projection.m.data());
+  glUniform3fv(program.uniform("surfaceColor"), 1, style.color.data());
+  glUniform4f(program.uniform("phongTerms"), style.lighting.ambient, style.lighting.diffuse,
+              style.lighting.specular, style.lighting.shininess);
+  const Vec3f light = unitOrHeadlight(style.light.towardLight);
+  glUniform3f(program.uniform("towardLight"), light.x, light.y, light.z);
+  glUniform3fv(program.uniform("lightColor"), 1, style.light.color.data());
+
+  glDisable(GL_BLEND);
+  glDepthMask(GL_TRUE);
+  glDepthFunc(GL_LESS);
+  // Pushes the surface slightly back so particles lying exactly on it win the depth test; the
+  // slope term covers faces seen at a grazing angle.
+  glEnable(GL_POLYGON_OFFSET_FILL);
+  glPolygonOffset(1.0f, 2.0f);
+  glBindVertexArray(surfaceArray.id);
+  glDrawElements(GL_TRIANGLES, surfaceIndexCount, GL_UNSIGNED_INT, nullptr);
+  glDisable(GL_POLYGON_OFFSET_FILL);
+}
+
+void Renderer::State::uploadParticles(const ParticleFrame& particles, bool withTail) {
+  const std::size_t count = particles.positions.size();
+  upload(particlePositions, particles.positions.data(), count * sizeof(Vec3f));
+  upload(particleColors, particles.colors.data(), count * sizeof(Rgba));
+  if (!particles.normals.empty())
+    upload(particleNormals, particles.normals.data(), count * sizeof(Vec3f));
+  if (particles.style.sizeMode == ParticleSizeMode::kPerParticle)
+    upload(particleSizes, particles.sizes.data(), count * sizeof(float));
+  if (withTail) upload(particleTail, particles.tail.data(), particles.tail.size() * sizeof(Vec3f));
+  throwOnGlError("uploading particles");
+}
+
+void Renderer::State::setParticleUniforms(const ShaderProgram& program, const FrameScene& scene,
+                                          const std::array<float, 9>& normalFromWorld) {
+  const ParticleStyle& style = scene.particles.style;
+  glUseProgram(program.id());
+  glUniformMatrix4fv(program.uniform("viewFromWorld"), 1, GL_FALSE, scene.view.m.data());
+  glUniformMatrix3fv(program.uniform("viewNormalFromWorld"), 1, GL_FALSE, normalFromWorld.data());
+  glUniformMatrix4fv(program.uniform("clipFromView"), 1, GL_FALSE, scene.projection.m.data());
+  glUniform1f(program.uniform("viewportHeight"), static_cast<float>(height));
+  glUniform2f(program.uniform("viewportSize"), static_cast<float>(width),
+              static_cast<float>(height));
+  glUniform1i(program.uniform("sizeMode"), sizeModeIndex(style.sizeMode));
+  glUniform1f(program.uniform("pixelDiameter"), style.pixelDiameter);
+  glUniform1f(program.uniform("worldRadius"), style.worldRadius);
+  glUniform1f(program.uniform("depthOffsetRadii"), style.depthOffsetRadii);
+  glUniform4f(program.uniform("phongTerms"), style.lighting.ambient, style.lighting.diffuse,
+              style.lighting.specular, style.lighting.shininess);
+  const Vec3f light = unitOrHeadlight(style.light.towardLight);
+  glUniform3f(program.uniform("towardLight"), light.x, light.y, light.z);
+  glUniform3fv(program.uniform("lightColor"), 1, style.light.color.data());
+}
+
+// The per-particle attributes of particle.vert.glsl after the position.
+void bindParticleAttributes(const ParticleFrame& particles, const Buffer& normals,
+                            const Buffer& colors, const Buffer& sizes) {
+  const GLuint normalLocation = 1, colorLocation = 2, radiusLocation = 3;
+  if (particles.normals.empty()) {
+    // A zero normal tells the shader to leave the colour unlit.
+    glDisableVertexAttribArray(normalLocation);
+    glVertexAttrib3f(normalLocation, 0.0f, 0.0f, 0.0f);
+  } else {
+    floatAttribute(normalLocation, normals, 3);
+  }
+  floatAttribute(colorLocation, colors, 4);
+  if (particles.style.sizeMode == ParticleSizeMode::kPerParticle) {
+    floatAttribute(radiusLocation, sizes, 1);
+  } else {
+    glDisableVertexAttribArray(radiusLocation);
+    glVertexAttrib1f(radiusLocation, 0.0f);
+  }
+}
+
+void Renderer::State::drawPoints(const FrameScene& scene,
+                                 const std::array<float, 9>& normalFromWorld) {
+  const ParticleFrame& particles = scene.particles;
+  setParticleUniforms(pointProgram, scene, normalFromWorld);
+  glBindVertexArray(pointArray.id);
+  floatAttribute(0, particlePositions, 3);
+  bindParticleAttributes(particles, particleNormals, particleColors, particleSizes);
+  glEnable(GL_PROGRAM_POINT_SIZE);
+  glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(particles.positions.size()));
+}
+
+// Binds `buffer` as a buffer texture on texture unit `unit` and points `sampler` at it.
+void bindBufferTexture(const ShaderProgram& program, const char* sampler, GLuint unit,
+                       const Texture& texture, const Buffer& buffer, GLenum format) {
+  glActiveTexture(GL_TEXTURE0 + unit);
+  glBindTexture(GL_TEXTURE_BUFFER, texture.id);
+  glTexBuffer(GL_TEXTURE_BUFFER, format, buffer.id);
+  glUniform1i(program.uniform(sampler), static_cast<GLint>(unit));
+}
+
+void Renderer::State::drawTails(const FrameScene& scene,
+                                const std::array<float, 9>& normalFromWorld) {
+  const ParticleFrame& particles = scene.particles;
+  const ShaderProgram& program = tailProgram;
+  setParticleUniforms(program, scene, normalFromWorld);
+  const bool comets = particles.style.shape == ParticleShape::kComets;
+  glUniform1i(program.uniform("tailLength"), static_cast<GLint>(particles.tailLength));
+  glUniform1i(program.uniform("hasNormals"), particles.normals.empty() ? 0 : 1);
+  glUniform1f(program.uniform("lineWidthPixels"), particles.style.lineWidthPixels);
+  glUniform1f(program.uniform("taper"), comets ? 1.0f : 0.0f);
+  bindBufferTexture(program, "tailPositions", 0, tailTexture, particleTail, GL_R32F);
+  bindBufferTexture(program, "particleColors", 1, colorTexture, particleColors, GL_RGBA32F);
+  bindBufferTexture(program, "particleNormals", 2, normalTexture, particleNormals, GL_R32F);
+  bindBufferTexture(program, "particleRadii", 3, radiusTexture, particleSizes, GL_R32F);
+  // No attributes; core profile still wants a vertex array bound.
+  glBindVertexArray(tailArray.id);
+  const std::size_t vertices = particles.positions.size() * (particles.tailLength - 1) * 6;
+  glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(vertices));
+  glActiveTexture(GL_TEXTURE0);
+}
+
+void Renderer::State::drawVolume(const FrameScene& scene) {
+  // The depth of what is drawn so far, one sample a pixel.
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, multisampleTarget.id);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, depthTarget.id);
+  glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+  glBindFramebuffer(GL_FRAMEBUFFER, multisampleTarget.id);
+
+  const ShaderProgram& program = volumeProgram;
+  glUseProgram(program.id());
+  const Mat4& p = scene.projection;
+  const Mat4& v = scene.view;
+  glUniform2f(program.uniform("viewportSize"), static_cast<float>(width), static_cast<float>(height));
+  glUniform2f(program.uniform("viewRayScale"), 1 / p(0, 0), 1 / p(1, 1));
+  glUniform2f(program.uniform("depthFromNdc"), p(2, 2), p(2, 3));
+  // The view matrix is a rotation and a translation: its inverse rotation is the transpose
+  // and the eye is -Rᵀt.
+  std::array<float, 9> rotation;  // column-major worldFromView = Rᵀ
+  for (int row = 0; row < 3; ++row)
+    for (int column = 0; column < 3; ++column)
+      rotation[static_cast<std::size_t>(column * 3 + row)] = v(column, row);
+  Vec3f eye;
+  for (int a = 0; a < 3; ++a) eye[a] = -(v(0, a) * v(0, 3) + v(1, a) * v(1, 3) + v(2, a) * v(2, 3));
+  glUniformMatrix3fv(program.uniform("worldFromViewRotation"), 1, GL_FALSE, rotation.data());
+  glUniform3f(program.uniform("eye"), eye.x, eye.y, eye.z);
+  glUniform3f(program.uniform("boxMin"), volumeMin.x, volumeMin.y, volumeMin.z);
+  glUniform3f(program.uniform("boxMax"), volumeMax.x, volumeMax.y, volumeMax.z);
+  glUniform3f(program.uniform("textureScale"), volumeTextureScale.x, volumeTextureScale.y,
+              volumeTextureScale.z);
+  glUniform3f(program.uniform("textureOffset"), volumeTextureOffset.x, volumeTextureOffset.y,
+              volumeTextureOffset.z);
+  glUniform1f(program.uniform("stepLength"), volumeStep);
+  glUniform1f(program.uniform("opacityExponent"), volumeOpacityExponent);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_3D, volumeVoxels.id);
+  glUniform1i(program.uniform("voxels"), 0);
+  glActiveTexture(GL_TEXTURE1);
+  glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
+  glUniform1i(program.uniform("sceneDepth"), 1);
+
+  glDisable(GL_DEPTH_TEST);
+  glEnable(GL_BLEND);
+  glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA);  // premultiplied, over the frame
+  glBindVertexArray(volumeArray.id);
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  glDisable(GL_BLEND);
+  glEnable(GL_DEPTH_TEST);
+  glBindTexture(GL_TEXTURE_2D, 0);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_3D, 0);
+}
+
+Renderer::Renderer(int width, int height, int msaaSamples) : state_(std::make_unique<State>()) {
+  KINVIS_CHECK(width > 0 && height > 0);
+  state_->width = width;
+  state_->height = height;
+  state_->createTargets(msaaSamples);
+  throwOnGlError("setting up the renderer");
+}
+
+Renderer::~Renderer() = default;
+
+int Renderer::width() const {
+  return state_->width;
+}
+int Renderer::height() const {
+  return state_->height;
+}
+int Renderer::samples() const {
+  return state_->samples;
+}
+
+void Renderer::setSurface(const SurfaceMesh& mesh) {
+  setSurface(mesh.positions(), mesh.vertexNormals(), mesh.triangles());
+}
+
+void Renderer::setSurface(std::span<const Vec3f> positions, std::span<const Vec3f> vertexNormals,
+                          std::span<const std::array<std::uint32_t, 3>> triangles) {
+  KINVIS_CHECK_EQ(positions.size(), vertexNormals.size());
+  State& s = *state_;
+  glBindVertexArray(s.surfaceArray.id);
+  upload(s.surfacePositions, positions.data(), positions.size_bytes());
+  floatAttribute(0, s.surfacePositions, 3);
+  upload(s.surfaceNormals, vertexNormals.data(), vertexNormals.size_bytes());
+  floatAttribute(1, s.surfaceNormals, 3);
+  // The element buffer binding is part of the vertex array's state.
+  glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, s.surfaceIndices.id);
+  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(triangles.size_bytes()),
+               triangles.data(), GL_STATIC_DRAW);
+  glBindVertexArray(0);
+  s.surfaceIndexCount = static_cast<GLsizei>(triangles.size() * 3);
+  throwOnGlError("uploading the surface mesh");
+}
+
+void Renderer::clearSurface() {
+  state_->surfaceIndexCount = 0;
+}
+
+void Renderer::setVolume(const VolumeTexture& volume) {
+  State& s = *state_;
+  KINVIS_CHECK(volume.dims.x >= 2 && volume.dims.y >= 2 && volume.dims.z >= 2);
+  KINVIS_CHECK_EQ(volume.voxels.size(), static_cast<std::size_t>(volume.dims.x * volume.dims.y * volume.dims.z));
+  GLint maxSize = 0;
+  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &maxSize);
+  if (volume.dims.x > maxSize || volume.dims.y > maxSize || volume.dims.z > maxSize)
+    throw GraphicsError("a " + std::to_string(volume.dims.x) + "x" + std::to_string(volume.dims.y) +
+                            "x" + std::to_string(volume.dims.z) +
+                            " volume exceeds the driver's largest 3D texture (" +
+                            std::to_string(maxSize) + " voxels a side)",
+                        {}, "lower context.budget so a coarser level is used");
+  glBindTexture(GL_TEXTURE_3D, s.volumeVoxels.id);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA8, static_cast<GLsizei>(volume.dims.x),
+               static_cast<GLsizei>(volume.dims.y), static_cast<GLsizei>(volume.dims.z), 0, GL_RGBA,
+               GL_UNSIGNED_BYTE, volume.voxels.data());
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  for (GLenum wrap : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
+    glTexParameteri(GL_TEXTURE_3D, wrap, GL_CLAMP_TO_EDGE);
+  glBindTexture(GL_TEXTURE_3D, 0);
+  throwOnGlError("uploading the volume");
+  float smallest = volume.spacing.x;
+  for (int a = 0; a < 3; ++a) {
+    const float extent = volume.spacing[a] * static_cast<float>(volume.dims[a] - 1);
+    s.volumeMin[a] = volume.origin[a];
+    s.volumeMax[a] = volume.origin[a] + extent;
+    // Voxel i's centre is at texture coordinate (i + 0.5) / dims.
+    const auto dims = static_cast<float>(volume.dims[a]);
+    s.volumeTextureScale[a] = 1 / (volume.spacing[a] * dims);
+    s.volumeTextureOffset[a] = 0.5f / dims - volume.origin[a] * s.volumeTextureScale[a];
+    smallest = std::min(smallest, volume.spacing[a]);
+  }
+  s.volumeStep = smallest / std::max(volume.stepsPerVoxel, 0.01f);
+  s.volumeOpacityExponent = volume.opacityScale * s.volumeStep / smallest;
+  s.hasVolume = true;
+}
+
+void Renderer::clearVolume() {
+  state_->hasVolume = false;
+}
+
+void Renderer::render(const FrameScene& scene, Image& image) {
+  State& s = *state_;
+  const ParticleFrame& particles = scene.particles;
+  const std::size_t count = particles.positions.size();
+  KINVIS_CHECK_EQ(particles.colors.size(), count);
+  KINVIS_CHECK(particles.normals.empty() || particles.normals.size() == count);
+  if (particles.style.sizeMode == ParticleSizeMode::kPerParticle)
+    KINVIS_CHECK_EQ(particles.sizes.size(), count);
+  const bool drawTails =
+      particles.style.shape != ParticleShape::kPoints && count > 0 && particles.tailLength >= 2;
+  if (drawTails) {
+    KINVIS_CHECK_EQ(particles.tail.size(), count * particles.tailLength);
+    // gl_VertexID is an int: six vertices for each of the tailLength - 1 segments.
+    if (count * (particles.tailLength - 1) * 6 > static_cast<std::size_t>(INT32_MAX))
+      throw GraphicsError("too many tail segments for one draw call (" + std::to_string(count) +
+                              " particles x " + std::to_string(particles.tailLength) +
+                              " positions)",
+                          {}, "shorten the tails or draw fewer particles");
+    GLint maxTexels = 0;
+    glGetIntegerv(GL_MAX_TEXTURE_BUFFER_SIZE, &maxTexels);
+    if (particles.tail.size() * 3 > static_cast<std::size_t>(maxTexels))
+      throw GraphicsError("the tails' " + std::to_string(particles.tail.size()) +
+                              " positions exceed the driver's buffer texture limit",
+                          {}, "shorten the tails or draw fewer particles");
+  }
+  const std::array<float, 9> normalFromWorld = normalMatrix(scene.view);
+
+  glBindFramebuffer(GL_FRAMEBUFFER, s.multisampleTarget.id);
+  glViewport(0, 0, s.width, s.height);
+  glClearColor(scene.background[0], scene.background[1], scene.background[2], 1.0f);
+  glDepthMask(GL_TRUE);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  glEnable(GL_DEPTH_TEST);
+  glDisable(GL_CULL_FACE);  // two-sided: the back of an open mesh is drawn and lit too
+
+  if (scene.surface.visible && s.surfaceIndexCount > 0) s.drawSurface(scene, normalFromWorld);
+
+  if (count > 0) {
+    s.uploadParticles(particles, drawTails);
+    // Particles test against the surface but do not write depth: their soft edges then blend
+    // over one another instead of cutting square holes in particles drawn later.
+    glEnable(GL_BLEND);
+    glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
+    glDepthMask(GL_FALSE);
+    glDepthFunc(GL_LEQUAL);
+    if (drawTails) s.drawTails(scene, normalFromWorld);
+    if (particles.style.shape != ParticleShape::kTrails) s.drawPoints(scene, normalFromWorld);
+    glDepthMask(GL_TRUE);
+    glDisable(GL_BLEND);
+  }
+  if (s.hasVolume) {
+    // The heads' depth, so the march stops at them: a depth-only pass of the discs.
+    if (count > 0 && particles.style.shape != ParticleShape::kTrails) {
+      glColorMask(GL_FALSE, GL_FALSE, GL_FALSE, GL_FALSE);
+      glDepthFunc(GL_LEQUAL);
+      s.drawPoints(scene, normalFromWorld);
+      glColorMask(GL_TRUE, GL_TRUE, GL_TRUE, GL_TRUE);
+    }
+    s.drawVolume(scene);
+  }
+  glBindVertexArray(0);
+
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.multisampleTarget.id);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.resolveTarget.id);
+  glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height, GL_COLOR_BUFFER_BIT,
+                    GL_NEAREST);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.resolveTarget.id);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  const std::size_t rowBytes = static_cast<std::size_t>(s.width) * 4;
+  s.readback.resize(rowBytes * static_cast<std::size_t>(s.height));
+  glReadPixels(0, 0, s.width, s.height, GL_RGBA, GL_UNSIGNED_BYTE, s.readback.data());
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  throwOnGlError("rendering a frame");
+
+  // GL's rows run bottom up, images' top down.
+  image.width = s.width;
+  image.height = s.height;
+  image.rgba.resize(s.readback.size());
+  for (int y = 0; y < s.height; ++y)
+    std::memcpy(image.rgba.data() + static_cast<std::size_t>(y) * rowBytes,
+                s.readback.data() + static_cast<std::size_t>(s.height - 1 - y) * rowBytes,
+                rowBytes);
+  // The background is opaque, so this only removes rounding in blended alpha.
+  for (std::size_t i = 3; i < image.rgba.size(); i += 4) image.rgba[i] = 255;
+}
+
+Image Renderer::render(const FrameScene& scene) {
+  Image image;
+  render(scene, image);
+  return image;
+}
+
+}  // namespace kinvis

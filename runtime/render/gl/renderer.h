@@ -1,0 +1,71 @@
+// Draws a FrameScene (runtime/frame_scene.h) into an offscreen multisampled framebuffer and
+// reads the picture back: the surface with two-sided Phong shading, then the particles as lit
+// soft discs, comets or trails, depth-tested against the surface and blended by their alpha.
+// Needs a current OpenGL 3.3+ core context (HeadlessContext, or a window's) for its whole life.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "base/vec.h"
+#include "formats/image.h"
+#include "runtime/render/frame_scene.h"
+#include "runtime/surface/surface_mesh.h"
+
+namespace kinvis {
+
+// The voxels direct volume rendering marches through: RGBA8 (colour and opacity), x fastest;
+// voxel (i, j, k) lies at origin + spacing * (i, j, k).
+struct VolumeTexture {
+  Index3 dims;
+  Vec3f origin, spacing;
+  std::vector<std::array<std::uint8_t, 4>> voxels;
+  // The opacity of a voxel spacing's length of a voxel of stored opacity a is a; a march step
+  // of length s takes 1 - (1 - a)^(scale * s / spacing).
+  float opacityScale = 1;
+  // March steps per voxel spacing.
+  float stepsPerVoxel = 1;
+};
+
+class Renderer {
+ public:
+  // A width x height target with `msaaSamples` samples per pixel (clamped to what the driver
+  // allows; 0 or 1 means no multisampling). Throws GraphicsError when the framebuffer cannot be
+  // made, e.g. a size beyond GL_MAX_RENDERBUFFER_SIZE.
+  Renderer(int width, int height, int msaaSamples = 4);
+  ~Renderer();
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  int width() const;
+  int height() const;
+  int samples() const;  // what the framebuffer got, after clamping
+
+  // Uploads the mesh once; frames then draw it without copying. Replaces any earlier surface.
+  void setSurface(const SurfaceMesh& mesh);
+  void setSurface(std::span<const Vec3f> positions, std::span<const Vec3f> vertexNormals,
+                  std::span<const std::array<std::uint32_t, 3>> triangles);
+  void clearSurface();
+
+  // Uploads the voxels as a 3D texture; frames then ray-march them over the surface and the
+  // particles (composited by depth). Throws GraphicsError when they exceed the driver's 3D
+  // texture size or memory.
+  void setVolume(const VolumeTexture& volume);
+  void clearVolume();
+
+  // Renders one frame into `image` (resized to width x height; RGBA8, top row first, alpha 255).
+  // The particle spans are uploaded afresh each call (orphaning the previous buffers, so the
+  // driver need not wait for the last frame), which keeps 1M particles a frame workable.
+  // Throws GraphicsError when the driver runs out of memory.
+  void render(const FrameScene& scene, Image& image);
+  Image render(const FrameScene& scene);
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace kinvis

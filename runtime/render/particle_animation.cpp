@@ -1,0 +1,221 @@
+#include "runtime/render/particle_animation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "base/check.h"
+
+namespace kinvis {
+namespace {
+
+constexpr float kDegrees = std::numbers::pi_v<float> / 180;
+
+}  // namespace
+
+Framing framingOf(const SurfaceMesh& mesh) {
+  Framing framing;
+  framing.centre = (mesh.boundsMin() + mesh.boundsMax()) * 0.5f;
+  framing.radius = 0;
+  for (const auto& triangle : mesh.triangles())
+    for (std::uint32_t corner : triangle)
+      framing.radius = std::max(framing.radius, length(mesh.positions()[corner] - framing.centre));
+  return framing;
+}
+
+Framing framingOf(std::span<const Vec3f> points) {
+  Framing framing;
+  if (points.empty()) return framing;
+  Vec3f lo = points[0], hi = points[0];
+  for (const Vec3f& q : points)
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], q[a]);
+      hi[a] = std::max(hi[a], q[a]);
+    }
+  framing.centre = (lo + hi) * 0.5f;
+  framing.radius = 0;
+  for (const Vec3f& q : points) framing.radius = std::max(framing.radius, length(q - framing.centre));
+  return framing;
+}
+
+ScalarRange curvatureRange(const VertexCurvature& curvature) {
+  std::vector<float> magnitude(curvature.k1.size());
+  for (std::size_t v = 0; v < magnitude.size(); ++v) magnitude[v] = std::abs(curvature.k1[v]);
+  return percentileRange(magnitude);
+}
+
+ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings& settings,
+                                     Framing framing, std::optional<ScalarRange> colorRange)
+    : system_(&system), settings_(settings) {
+  const OutputSettings& out = settings_.output;
+  dt_ = 1.0f / (out.fps * static_cast<float>(std::max(out.stepsPerFrame, 1)));
+  const std::size_t n = system_->state().position.size();
+  colorRules_ = settings_.color;
+  colorRules_.contrast.surfaceColor = {settings_.surface.color[0], settings_.surface.color[1],
+                                       settings_.surface.color[2]};
+  if (settings_.colorAutoRange) {
+    if (colorRange) colorRules_.scalar.range = *colorRange;
+    else rangePending_ = true;
+  }
+  colors_.assign(n, Rgba{0, 0, 0, 0});
+  alpha_.assign(n, 0);
+  sizes_.assign(n, 0);
+  const auto tail = static_cast<std::size_t>(std::max(out.tailFrames, 2));
+  if (settings_.particles.shape != ParticleShape::kPoints) {
+    history_.assign(n * tail, Vec3f{});
+    tail_.assign(n * tail, Vec3f{});
+    historyGeneration_.assign(n, 0);
+  }
+
+  // The camera looks at the framing sphere from the azimuth and elevation.
+  const CameraSettings& c = settings_.camera;
+  const float azimuth = c.azimuthDegrees * kDegrees, elevation = c.elevationDegrees * kDegrees;
+  const Vec3f centre = framing.centre;
+  const Vec3f halfCube = Vec3f{1, 1, 1} * (framing.radius / std::sqrt(3.0f));
+  const Vec3f lo = centre - halfCube, hi = centre + halfCube;
+  const Vec3f towardEye{std::sin(azimuth) * std::cos(elevation), std::sin(elevation),
+                        std::cos(azimuth) * std::cos(elevation)};
+  baseCamera_.target = centre;
+  baseCamera_.position = centre + towardEye;
+  baseCamera_.up = {0, 1, 0};
+  baseCamera_.verticalFovRadians = c.fovDegrees * kDegrees;
+  const float aspect = static_cast<float>(out.width) / static_cast<float>(out.height);
+  baseCamera_.fitToBounds(lo, hi, aspect, c.margin);
+  camera_ = baseCamera_;
+}
+
+void ParticleAnimation::step() {
+  system_->advance(dt_, StepView{camera_.position});
+  // The system moved particles between slots: move their colours and trails with them.
+  const std::span<const std::uint32_t> order = system_->reordered();
+  if (order.empty()) return;
+  std::vector<Rgba> colors(colors_.size());
+  for (std::size_t k = 0; k < order.size(); ++k) colors[k] = colors_[order[k]];
+  colors_.swap(colors);
+  if (history_.empty()) return;
+  const std::size_t length = history_.size() / order.size();
+  std::vector<Vec3f> history(history_.size());
+  std::vector<std::uint32_t> generation(order.size());
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    std::copy_n(history_.begin() + static_cast<std::ptrdiff_t>(order[k] * length), length,
+                history.begin() + static_cast<std::ptrdiff_t>(k * length));
+    generation[k] = historyGeneration_[order[k]];
+  }
+  history_.swap(history);
+  historyGeneration_.swap(generation);
+}
+
+void ParticleAnimation::warmUp() {
+  const auto steps = static_cast<int>(std::lround(settings_.output.warmupSeconds / dt_));
+  for (int s = 0; s < steps; ++s) step();
+}
+
+void ParticleAnimation::updateCamera() {
+  const OutputSettings& out = settings_.output;
+  camera_ = baseCamera_;
+  if (settings_.camera.turntableTurns != 0) {
+    const float turn = settings_.camera.turntableTurns * 2 * std::numbers::pi_v<float>;
+    camera_.orbit(turn * static_cast<float>(frame_) / static_cast<float>(out.frames));
+  }
+}
+
+void ParticleAnimation::advanceFrame() {
+  if (frame_ >= 0)
+    for (int s = 0; s < std::max(settings_.output.stepsPerFrame, 1); ++s) step();
+  ++frame_;
+  updateCamera();
+  updateAppearance();
+  if (!history_.empty()) recordHistory();
+}
+
+std::span<const float> ParticleAnimation::colorScalar(const ParticleState& state) const {
+  return settings_.colorScalar == ColorScalar::kGradient ? state.gradientMagnitude : state.curvature;
+}
+
+void ParticleAnimation::updateAppearance() {
+  const ParticleState p = system_->state();
+  system_->fadeAlpha(alpha_);
+  if (rangePending_) {
+    // A volume's scalar is known only where the particles are: its range over them at the
+    // first frame, after warm-up has brought them onto the surfaces.
+    colorRules_.scalar.range = percentileRange(colorScalar(p));
+    rangePending_ = false;
+  }
+  ColorInputs inputs;
+  inputs.positions = p.position;
+  inputs.normals = p.normal;
+  inputs.velocities = p.velocity;
+  inputs.scalar = colorScalar(p);
+  inputs.ages = p.age;
+  inputs.eye = camera_.position;
+  inputs.viewDirection = camera_.viewDirection();
+  // The particles' light is given in view space (frame_scene.h); Gooch tone wants world space.
+  const Vec3f forward = camera_.viewDirection();
+  const Vec3f right = normalize(cross(forward, camera_.up));
+  const Vec3f up = cross(right, forward);
+  const Vec3f light = settings_.particles.light.towardLight;
+  inputs.toLight = normalize(right * light.x + up * light.y - forward * light.z);
+  inputs.dt = dt_ * static_cast<float>(std::max(settings_.output.stepsPerFrame, 1));
+  inputs.firstFrame = frame_ == 0;
+  computeParticleColors(colorRules_, inputs, colors_);
+  for (std::size_t i = 0; i < colors_.size(); ++i) colors_[i][3] = alpha_[i];
+  if (settings_.particles.sizeMode == ParticleSizeMode::kPerParticle) {
+    // §3.6, density-adaptive size: a disc's radius grows as 1/sqrt(density) so the gaps
+    // between neighbours stay about the same, clamped so single particles stay small.
+    const float base = settings_.particles.worldRadius * system_->spacing();
+    for (std::size_t i = 0; i < sizes_.size(); ++i)
+      sizes_[i] = base * std::clamp(1 / std::sqrt(std::max(p.density[i], 1e-3f)), 0.5f, 2.0f);
+  }
+}
+
+void ParticleAnimation::recordHistory() {
+  const ParticleState p = system_->state();
+  const std::size_t n = p.position.size();
+  const auto length = history_.size() / n;
+  historyHead_ = static_cast<int>((static_cast<std::size_t>(historyHead_) + 1) % length);
+  historyFilled_ = std::min<int>(historyFilled_ + 1, static_cast<int>(length));
+  const auto head = static_cast<std::size_t>(historyHead_);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      Vec3f* ring = &history_[i * length];
+      // A reborn particle starts a fresh tail instead of a streak across the surface.
+      if (frame_ == 0 || historyGeneration_[i] != p.generation[i]) {
+        std::fill(ring, ring + length, p.position[i]);
+        historyGeneration_[i] = p.generation[i];
+      }
+      ring[head] = p.position[i];
+      Vec3f* tail = &tail_[i * length];
+      for (std::size_t j = 0; j < length; ++j) tail[j] = ring[(head + length - j) % length];
+    }
+  });
+}
+
+FrameScene ParticleAnimation::scene() const {
+  KINVIS_CHECK(frame_ >= 0);
+  const ParticleState p = system_->state();
+  const OutputSettings& out = settings_.output;
+  FrameScene scene;
+  scene.view = camera_.viewMatrix();
+  scene.projection =
+      camera_.projectionMatrix(static_cast<float>(out.width) / static_cast<float>(out.height));
+  scene.background = settings_.background;
+  scene.surface = settings_.surface;
+  ParticleFrame& frame = scene.particles;
+  frame.positions = p.position;
+  frame.normals = p.normal;
+  frame.colors = colors_;
+  frame.style = settings_.particles;
+  // Settings give the perspective radius in particle spacings; the renderer wants world units.
+  frame.style.worldRadius = settings_.particles.worldRadius * system_->spacing();
+  if (settings_.particles.sizeMode == ParticleSizeMode::kPerParticle) frame.sizes = sizes_;
+  if (!tail_.empty()) {
+    frame.tail = tail_;
+    frame.tailLength = tail_.size() / p.position.size();
+  }
+  return scene;
+}
+
+}  // namespace kinvis

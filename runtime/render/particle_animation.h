@@ -1,0 +1,79 @@
+// One `kinvis render` animation, without GL: a particle system (over a mesh or a volume), the
+// camera path, particle colours and the history comets and trails draw, advanced frame by
+// frame into a FrameScene that runtime/gl/renderer.h turns into pixels. Frame k depends only on
+// the settings (seed included) and the system, never on timing or thread count.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include "runtime/render/camera.h"
+#include "runtime/render/frame_scene.h"
+#include "runtime/particles/kinetic_system.h"
+#include "runtime/surface/mesh_curvature.h"
+#include "runtime/render/particle_color.h"
+#include "runtime/render/render_settings.h"
+#include "runtime/surface/surface_mesh.h"
+
+namespace kinvis {
+
+// What the camera frames: a sphere around the data.
+struct Framing {
+  Vec3f centre;
+  float radius = 1;
+};
+// The vertices' bounding sphere about the box centre, tighter than the box's own (its corners
+// are empty for round shapes).
+Framing framingOf(const SurfaceMesh& mesh);
+// The same for a point set (e.g. a volume's particles once seeded on its opaque surfaces).
+Framing framingOf(std::span<const Vec3f> points);
+// The 2-98 % percentiles of |k1| over the vertices: the colour range of a mesh.
+ScalarRange curvatureRange(const VertexCurvature& curvature);
+
+class ParticleAnimation {
+ public:
+  // `system` must outlive the animation and be used by nothing else meanwhile. With
+  // settings.colorAutoRange, `colorRange` is the scalar's colour range; when it is null, the
+  // percentiles of the chosen scalar over the particles at the first frame are taken.
+  ParticleAnimation(KineticSystem& system, const RenderSettings& settings, Framing framing,
+                    std::optional<ScalarRange> colorRange);
+
+  // Simulates output.warmupSeconds before the first frame.
+  void warmUp();
+  // Simulates one frame's steps and updates colours, history and camera.
+  void advanceFrame();
+
+  // The current frame; its spans stay valid until the next advanceFrame().
+  FrameScene scene() const;
+  const Camera& camera() const { return camera_; }
+  int frameIndex() const { return frame_; }
+  const KineticSystem& system() const { return *system_; }
+  // Seconds of simulation per step.
+  float stepSeconds() const { return dt_; }
+
+ private:
+  void step();
+  void updateCamera();
+  void updateAppearance();
+  void recordHistory();
+  std::span<const float> colorScalar(const ParticleState& state) const;
+
+  KineticSystem* system_;
+  RenderSettings settings_;
+  ColorRules colorRules_;  // settings_.color with the surface colour and the scalar range filled in
+  bool rangePending_ = false;  // colorRules_.scalar.range still to be taken from the particles
+  Camera camera_;
+  Camera baseCamera_;
+  float dt_ = 1.0f / 60;
+  int frame_ = -1;  // no frame simulated yet
+  std::vector<Rgba> colors_;
+  std::vector<float> alpha_, sizes_;
+  std::vector<Vec3f> history_;  // ring: history_[i * T + slot]
+  std::vector<Vec3f> tail_;     // tail_[i * T + j], j frames ago
+  std::vector<std::uint32_t> historyGeneration_;
+  int historyHead_ = 0, historyFilled_ = 0;
+};
+
+}  // namespace kinvis

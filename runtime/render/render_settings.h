@@ -1,0 +1,120 @@
+// Everything that decides a `kinvis render` result, in one struct, and its one description:
+// visitSettings() names every field with its key, help text, unit and range. Presets (JSON),
+// the command-line flags and the file written beside each output are all generated from that
+// description (STYLE.md practice 3), so a parameter is added in exactly one place.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+
+#include "base/vec.h"
+#include "runtime/render/frame_scene.h"
+#include "runtime/render/particle_color.h"
+#include "runtime/particles/particle_rules.h"
+
+namespace kinvis {
+
+struct CameraSettings {
+  float azimuthDegrees = 25;    // about the up (+y) axis, 0 = looking down -z
+  float elevationDegrees = 20;  // above the horizontal plane
+  float fovDegrees = 40;        // vertical field of view
+  float margin = 1.15f;         // > 1 leaves a border around the data's bounding sphere
+  float turntableTurns = 0;     // full turns about the up axis over the whole animation
+};
+
+struct OutputSettings {
+  int frames = 240;
+  float fps = 30;
+  int width = 1280, height = 720;
+  int particles = 8000;
+  int seed = 1;
+  float warmupSeconds = 1.0f;  // simulated before the first frame, so density rules settle
+  int stepsPerFrame = 2;       // simulation steps between two frames
+  int tailFrames = 8;          // frames of history for comets and trails
+};
+
+// Which scalar ColorSource::kScalar maps: |k1|, or the gradient magnitude |g| of a volume.
+enum class ColorScalar { kCurvature, kGradient };
+
+// What is drawn of a volume around its particles (issue 4).
+struct VolumeContext {
+  enum Mode { kVolumeRendering, kIsosurface, kNone };
+  Mode mode = kVolumeRendering;
+  bool isoAuto = true;  // the median of the particles' birth scalars
+  float isoValue = 0;
+  int budgetMiB = 256;  // the finest level whose samples fit this is used
+  float opacityScale = 0.1f;  // opacity per voxel spacing, times the transfer function's
+};
+
+struct RenderSettings {
+  RuleSet rules;
+  ColorRules color;
+  ColorScalar colorScalar = ColorScalar::kCurvature;
+  // color.range from the percentiles of the scalar: over the mesh's vertices, or the volume's
+  // particles after warm-up.
+  bool colorAutoRange = true;
+  VolumeContext context;
+  // worldRadius is in mean particle spacings here; the renderer gets world units.
+  ParticleStyle particles = [] {
+    ParticleStyle style;
+    style.worldRadius = 0.35f;
+    style.pixelDiameter = 4.0f;
+    return style;
+  }();
+  SurfaceStyle surface;
+  Rgb background{0.08f, 0.09f, 0.11f};
+  CameraSettings camera;
+  OutputSettings output;
+};
+
+struct SettingInfo {
+  std::string_view key;   // "section.name", e.g. "curvature.s"
+  std::string_view help;  // one line
+  std::string_view unit;  // empty when dimensionless
+  double min = 0, max = 0;  // inclusive; min == max means unbounded
+};
+
+// Receives each setting in turn. Implementations read or write the referenced value.
+class SettingsVisitor {
+ public:
+  virtual ~SettingsVisitor() = default;
+  virtual void visit(const SettingInfo& info, float& value) = 0;
+  virtual void visit(const SettingInfo& info, int& value) = 0;
+  virtual void visit(const SettingInfo& info, bool& value) = 0;
+  virtual void visit(const SettingInfo& info, std::array<float, 3>& value) = 0;  // colour, vector
+  // A direction: visited as three numbers, through a copy (no aliasing between the types).
+  void visit(const SettingInfo& info, Vec3f& value) {
+    std::array<float, 3> numbers{value.x, value.y, value.z};
+    visit(info, numbers);
+    value = {numbers[0], numbers[1], numbers[2]};
+  }
+  // One of `names`; `index` is the position of the current value.
+  virtual void visitChoice(const SettingInfo& info, int& index,
+                           std::span<const std::string_view> names) = 0;
+};
+
+void visitSettings(RenderSettings& settings, SettingsVisitor& visitor);
+
+// Checks ranges and the few relations between settings; throws UsageError naming the key.
+void validateSettings(const RenderSettings& settings);
+
+// Sets one setting from command-line text ("0.3", "on", "1,0,0", "comets"); throws UsageError
+// naming `key` when the text does not fit or the key is unknown.
+void applySettingText(RenderSettings& settings, std::string_view key, std::string_view text);
+
+// A preset: JSON with the same keys, nested by section ({"curvature": {"s": 0.3}}). Keys it
+// leaves out keep their current value; an unknown key or a wrong type is a UsageError naming
+// `where` (a file or preset name).
+void applyPresetJson(RenderSettings& settings, std::string_view jsonText, std::string_view where);
+// Every setting, so the file reproduces the run exactly.
+std::string presetJson(const RenderSettings& settings);
+
+// The presets shipped with kinvis (presets/*.json, embedded at build time).
+std::span<const std::string_view> builtInPresetNames();
+// The JSON text of a built-in preset; empty when there is none of that name.
+std::string_view builtInPreset(std::string_view name);
+
+}  // namespace kinvis

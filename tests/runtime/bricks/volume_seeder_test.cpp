@@ -1,0 +1,97 @@
+// Seeds land where the volume is opaque, with density proportional to opacity: per brick,
+// the share of seeds matches the share of the opacity's exact integral, and no seed lands in
+// an empty brick or at zero opacity.
+#include "runtime/bricks/volume_seeder.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <memory>
+
+#include "base/random.h"
+#include "formats/store.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/bricks/volume_sampler.h"
+#include "tests/support/ball_store.h"
+
+namespace kinvis {
+namespace {
+
+using VolumeSeederTest = testing::BallStoreSuite;
+
+// The integral of the trilinear opacity over a brick's domain in voxel units: per cell of
+// the domain, the mean of its eight corners (exact for a trilinear function).
+double opacityIntegral(const store::BrickFields& f, int b, const Index3& cells) {
+  double sum = 0;
+  for (std::int64_t z = 0; z < cells.z; ++z)
+    for (std::int64_t y = 0; y < cells.y; ++y)
+      for (std::int64_t x = 0; x < cells.x; ++x) {
+        double corners = 0;
+        for (int dz = 0; dz < 2; ++dz)
+          for (int dy = 0; dy < 2; ++dy)
+            for (int dx = 0; dx < 2; ++dx)
+              corners += f.opacity[static_cast<std::size_t>((x + dx) + b * ((y + dy) + b * (z + dz)))];
+        sum += corners / 8;
+      }
+  return sum;
+}
+
+TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
+  const auto reader = store::StoreReader::open(storePath());
+  const store::StoreMetadata& meta = reader->metadata();
+  const store::LevelGeometry& level = meta.levels[0];
+  const int b = meta.brickSize, s = b - 1;
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  VolumeSampler sampler(cache);
+  VolumeSeeder seeder(cache, 0);
+  ASSERT_FALSE(seeder.empty());
+
+  // Expected share of each brick: its opacity integral over the total.
+  std::map<std::uint64_t, double> expected;
+  double total = 0;
+  for (const store::BrickRecord& r : cache.storedBricks(0)) {
+    const Index3 brick = store::brickFromKey(r.key, level.bricks);
+    Index3 cells;
+    for (int a = 0; a < 3; ++a)
+      cells[a] = std::max<std::int64_t>(std::min<std::int64_t>(s * brick[a] + s, level.dims[a] - 1) - s * brick[a], 0);
+    const auto fields = cache.get(0, brick);
+    ASSERT_NE(fields, nullptr);
+    const double integral = opacityIntegral(*fields, b, cells);
+    expected[r.key] = integral;
+    total += integral;
+  }
+  ASSERT_GT(total, 0);
+
+  const int draws = 20000;
+  std::map<std::uint64_t, int> observed;
+  for (int i = 0; i < draws; ++i) {
+    CounterRandom random(3, 0, static_cast<std::uint64_t>(i));
+    const auto p = seeder.draw(random);
+    ASSERT_TRUE(p.has_value()) << "draw " << i;
+    const VolumeSample at = sampler.sampleLoaded(*p, 0);
+    ASSERT_EQ(at.level, 0) << "draw " << i << " outside the volume";
+    ASSERT_FALSE(at.empty) << "draw " << i << " in an empty brick";
+    ASSERT_GT(at.opacity, 0) << "draw " << i;
+    const auto cell = locateInLevel(level, b, *p, false);
+    ASSERT_TRUE(cell.has_value());
+    ++observed[store::brickKey(cell->brick, level.bricks)];
+    // The same counter gives the same position.
+    CounterRandom again(3, 0, static_cast<std::uint64_t>(i));
+    ASSERT_EQ(seeder.draw(again), p);
+  }
+  // Total variation distance between the seeds' and the opacity's distributions over bricks.
+  // Sampling noise alone gives about 0.02 with this many draws and bricks.
+  double distance = 0;
+  for (const auto& [key, integral] : expected) {
+    const auto it = observed.find(key);
+    const double share = it == observed.end() ? 0.0 : it->second / static_cast<double>(draws);
+    distance += std::abs(share - integral / total);
+  }
+  distance /= 2;
+  std::printf("seeds vs opacity over %zu bricks: total variation %.4f\n", expected.size(), distance);
+  EXPECT_LT(distance, 0.05);
+}
+
+}  // namespace
+}  // namespace kinvis

@@ -1,0 +1,142 @@
+// Particles inside a volume (issue 4): on the ball store (a sphere's distance field), they are
+// seeded on its opaque boundary, keep to the isosurface each was born on while every rule
+// runs, move tangent to it, run the same way twice under Io::kSync, and under a cache budget
+// too small for the fine level they fall back to coarser levels without the resident bytes
+// ever exceeding it.
+#include "runtime/particles/volume_particles.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <memory>
+
+#include "formats/store.h"
+#include "runtime/bricks/brick_cache.h"
+#include "tests/support/ball_store.h"
+
+namespace kinvis {
+namespace {
+
+using VolumeParticlesTest = testing::BallStoreSuite;
+
+RuleSet allRules() {
+  RuleSet rules;
+  rules.curvature.enabled = true;
+  rules.flock.enabled = true;
+  rules.repulsion.enabled = true;
+  rules.density.enabled = true;
+  rules.volume.level = 0;
+  return rules;
+}
+
+// The ball's centre: the middle of the 64³ domain (origin 0, spacing 1).
+const Vec3f kCentre{31.5f, 31.5f, 31.5f};
+
+TEST_F(VolumeParticlesTest, ParticlesKeepToTheirIsosurfaceAndMoveAlongIt) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  VolumeParticleSystem system(cache, allRules(), 3000, 7, VolumeParticleSystem::Io::kSync);
+  const VolumeParticles& p = system.particles();
+  ASSERT_EQ(system.level(), 0);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    ASSERT_EQ(p.level[i], 0) << i;
+    ASSERT_GT(p.opacity[i], 0.0f) << "seeded in a transparent place: " << i;
+  }
+  // The radius each particle was born at, by id (slots are reordered now and then), per
+  // generation.
+  auto radius = [&](std::size_t i) { return length(p.position[i] - kCentre); };
+  std::vector<float> bornAt(p.size());
+  std::vector<std::uint32_t> generation(p.size());
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    bornAt[p.id[i]] = radius(i);
+    generation[p.id[i]] = p.generation[i];
+  }
+  std::size_t survivors = 0;
+  double drift = 0, along = 0, speedError = 0;
+  for (int s = 0; s < 120; ++s) {
+    const VolumeStepStatistics stats = system.step(1.0f / 60);
+    EXPECT_EQ(stats.coarserSamples, 0u);
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      if (p.generation[i] != generation[p.id[i]]) {  // reborn: a new isosurface
+        generation[p.id[i]] = p.generation[i];
+        bornAt[p.id[i]] = radius(i);
+      }
+    }
+  }
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.deathAge[i] >= 0 || p.age[i] < 1.5f) continue;  // lived through most of the run
+    ++survivors;
+    drift += std::abs(radius(i) - bornAt[p.id[i]]);
+    const Vec3f radial = normalize(p.position[i] - kCentre);
+    along += std::abs(dot(normalize(p.velocity[i]), radial));
+    speedError += std::abs(length(p.velocity[i]) / system.speed() - 1);
+  }
+  ASSERT_GT(survivors, p.size() / 4);
+  const auto n = static_cast<double>(survivors);
+  // Two seconds at 0.06 diagonals a second is 12 voxels of travel; the distance from the
+  // centre changes by a small part of one voxel.
+  EXPECT_LT(drift / n, 0.25) << "mean drift off the birth isosurface, voxels";
+  EXPECT_LT(along / n, 0.05) << "mean |cos| between velocity and the sphere's normal";
+  EXPECT_LT(speedError / n, 1e-4);
+  // A sphere has no preferred principal direction, and the density rule keeps them spread:
+  // every octant holds particles.
+  int octants[8] = {};
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const Vec3f d = p.position[i] - kCentre;
+    ++octants[(d.x > 0 ? 1 : 0) + (d.y > 0 ? 2 : 0) + (d.z > 0 ? 4 : 0)];
+  }
+  for (int count : octants) EXPECT_GT(count, static_cast<int>(p.size() / 16));
+}
+
+TEST_F(VolumeParticlesTest, TheSameSeedRunsTheSameWayWhenStepsWaitForTheirBricks) {
+  const auto reader = store::StoreReader::open(storePath());
+  auto run = [&](std::uint64_t seed) {
+    BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+    VolumeParticleSystem system(cache, allRules(), 1500, seed, VolumeParticleSystem::Io::kSync);
+    for (int s = 0; s < 40; ++s) system.step(1.0f / 60);
+    return system.particles().position;
+  };
+  const auto a = run(3), b = run(3), c = run(4);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) ASSERT_EQ(a[i], b[i]) << i;
+  EXPECT_NE(a[0], c[0]);
+}
+
+TEST_F(VolumeParticlesTest, UnderASmallBudgetParticlesFallBackAndTheBudgetHolds) {
+  const auto reader = store::StoreReader::open(storePath());
+  // The coarsest level (one brick) and room for eight more: the ball's fine surface touches
+  // far more, so bricks come and go all the time.
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  const std::uint64_t budget = 9 * probe.brickBytes();
+  BrickCache cache(*reader, budget, "ball.kvs");
+  VolumeParticleSystem system(cache, allRules(), 2000, 5);
+  const VolumeParticles& p = system.particles();
+  std::size_t coarser = 0, fine = 0;
+  for (int s = 0; s < 150; ++s) {
+    const VolumeStepStatistics stats = system.step(1.0f / 60);
+    coarser += stats.coarserSamples;
+    fine += stats.fineSamples;
+    ASSERT_LE(cache.statistics().residentBytes, budget);
+    for (std::size_t i = 0; i < p.size(); ++i) ASSERT_TRUE(std::isfinite(p.position[i].x)) << i;
+  }
+  EXPECT_GT(coarser, 0u);
+  EXPECT_GT(fine, 0u);
+  EXPECT_GT(cache.statistics().evictions, 0u);
+  EXPECT_LE(cache.statistics().peakResidentBytes, budget);
+}
+
+TEST_F(VolumeParticlesTest, TheAutomaticLevelIsTheFinestWhoseBricksFitHalfTheBudget) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache large(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  EXPECT_EQ(VolumeParticleSystem::autoLevel(large), 0);
+  const std::uint64_t fine = large.storedBricks(0).size() * large.brickBytes();
+  const std::uint64_t middle = large.storedBricks(1).size() * large.brickBytes();
+  ASSERT_GT(fine, 2 * middle);
+  BrickCache small(*reader, 2 * middle, "ball.kvs");
+  EXPECT_EQ(VolumeParticleSystem::autoLevel(small), 1);
+  BrickCache tiny(*reader, large.brickBytes(), "ball.kvs");
+  EXPECT_EQ(VolumeParticleSystem::autoLevel(tiny), 2);
+}
+
+}  // namespace
+}  // namespace kinvis

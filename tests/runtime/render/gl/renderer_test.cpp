@@ -1,0 +1,377 @@
+// The renderer's contract, asserted pixel by pixel on small scenes: particles in front of the
+// surface show their colour where the camera projects them, particles behind it are hidden,
+// particles keep their own lighting (Lum et al. 2002, §3.5), lie on the surface without
+// z-fighting, size as their mode says (§3.6), fade with alpha, and trail comets and lines.
+#include "runtime/render/gl/renderer.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <numbers>
+
+#include "runtime/render/gl/graphics_error.h"
+#include "tests/runtime/render/gl/gl_test_support.h"
+
+namespace kinvis {
+namespace {
+
+using testing::frontCamera;
+using testing::kHeight;
+using testing::kOrange;
+using testing::kWidth;
+using testing::ParticleArrays;
+using testing::sceneFor;
+using testing::unitSphere;
+
+using Pixel = std::array<std::uint8_t, 4>;
+
+class RendererTest : public testing::GlTest {
+ protected:
+  void SetUp() override {
+    testing::GlTest::SetUp();
+    renderer_ = std::make_unique<Renderer>(kWidth, kHeight);
+    renderer_->setSurface(unitSphere());
+  }
+  void TearDown() override { renderer_.reset(); }
+
+  Renderer& renderer() { return *renderer_; }
+  const Camera& camera() const { return camera_; }
+  FrameScene scene() const { return sceneFor(camera_); }
+
+  PixelPoint project(Vec3f world) const {
+    const auto pixel = camera_.projectToPixel(world, kWidth, kHeight);
+    EXPECT_TRUE(pixel) << world;
+    return pixel.value_or(PixelPoint{});
+  }
+  static Pixel at(const Image& image, PixelPoint point) {
+    return image.pixel(static_cast<int>(point.x), static_cast<int>(point.y));
+  }
+  // Renders `particles` with `style` over the scene that `adjust` changes.
+  Image render(const ParticleArrays& particles, const ParticleStyle& style,
+               const std::function<void(FrameScene&)>& adjust = {}) {
+    FrameScene frame = scene();
+    frame.particles = particles.frame(style);
+    if (adjust) adjust(frame);
+    return renderer().render(frame);
+  }
+  Image renderSurfaceOnly(const std::function<void(FrameScene&)>& adjust = {}) {
+    return render(ParticleArrays{}, ParticleStyle{}, adjust);
+  }
+
+ private:
+  Camera camera_ = frontCamera();
+  std::unique_ptr<Renderer> renderer_;
+};
+
+int luminance(Pixel p) {
+  return (p[0] * 3 + p[1] * 6 + p[2]) / 10;
+}
+int maxChannelDifference(Pixel a, Pixel b) {
+  int worst = 0;
+  for (std::size_t c = 0; c < 3; ++c) worst = std::max(worst, std::abs(a[c] - b[c]));
+  return worst;
+}
+bool isOrange(Pixel p) {
+  return p[0] > 150 && p[0] - p[2] > 80;
+}
+
+// Pixels brighter than `threshold` in the red channel: a particle's footprint on black.
+std::size_t redPixels(const Image& image, int threshold = 100) {
+  std::size_t count = 0;
+  for (std::size_t i = 0; i < image.rgba.size(); i += 4)
+    if (image.rgba[i] > threshold) ++count;
+  return count;
+}
+
+void blackAndEmpty(FrameScene& scene) {
+  scene.surface.visible = false;
+  scene.background = {0, 0, 0};
+}
+
+TEST_F(RendererTest, ImageHasTheRendererSizeAndOpaqueBackground) {
+  const Image image = renderSurfaceOnly();
+  ASSERT_EQ(image.width, kWidth);
+  ASSERT_EQ(image.height, kHeight);
+  // FrameScene's default background, 0.08, 0.09, 0.11.
+  EXPECT_EQ(image.pixel(0, 0), (Pixel{20, 23, 28, 255}));
+  for (std::size_t i = 3; i < image.rgba.size(); i += 4) ASSERT_EQ(image.rgba[i], 255);
+}
+
+TEST_F(RendererTest, SurfaceIsLitFromTheLightsSide) {
+  const Image image = renderSurfaceOnly();
+  // The default surface light comes from the upper right (view space +x, +y, +z).
+  const Pixel upperRight = at(image, project(normalize(Vec3f{0.5f, 0.6f, 0.6f})));
+  const Pixel lowerLeft = at(image, project(normalize(Vec3f{-0.6f, -0.3f, 0.7f})));
+  EXPECT_GT(luminance(upperRight), luminance(lowerLeft) + 60);
+}
+
+TEST_F(RendererTest, ParticleInFrontShowsItsColourAtItsProjectedPixel) {
+  const Vec3f front = normalize(camera().position);  // the point of the sphere nearest the eye
+  ParticleArrays particles;
+  particles.add(front, front, {0.1f, 0.9f, 0.2f, 1.0f});
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  const Image withParticle = render(particles, style);
+  const Image without = renderSurfaceOnly();
+  const Pixel pixel = at(withParticle, project(front));
+  EXPECT_GT(pixel[1], 200);
+  EXPECT_GT(pixel[1] - pixel[0], 80);
+  EXPECT_GT(pixel[1] - pixel[2], 60);
+  EXPECT_GT(maxChannelDifference(pixel, at(without, project(front))), 80);
+}
+
+TEST_F(RendererTest, ParticleBehindTheSurfaceIsHiddenUntilTheSurfaceIsOff) {
+  const Vec3f back = -normalize(camera().position);
+  ParticleArrays particles;
+  particles.add(back, back, {0.1f, 0.9f, 0.2f, 1.0f});
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  const PixelPoint where = project(back);
+  EXPECT_EQ(at(render(particles, style), where), at(renderSurfaceOnly(), where));
+  const Pixel shown =
+      at(render(particles, style, [](FrameScene& s) { s.surface.visible = false; }), where);
+  EXPECT_GT(shown[1], 150);
+}
+
+TEST_F(RendererTest, SurfaceOffDrawsNothingOfIt) {
+  const Image image = renderSurfaceOnly([](FrameScene& s) { s.surface.visible = false; });
+  for (std::size_t i = 0; i < image.rgba.size(); i += 4)
+    ASSERT_EQ((Pixel{image.rgba[i], image.rgba[i + 1], image.rgba[i + 2], image.rgba[i + 3]}),
+              (Pixel{20, 23, 28, 255}));
+}
+
+TEST_F(RendererTest, ParticlesKeepTheirOwnLightingWhateverTheSurfaces) {
+  const Vec3f front = normalize(camera().position);
+  ParticleArrays particles;
+  particles.add(front, front, kOrange);
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  const PixelPoint where = project(front);
+  const Pixel normal = at(render(particles, style), where);
+  const Pixel darkSurface = at(render(particles, style,
+                                      [](FrameScene& s) {
+                                        s.surface.lighting = {0, 0, 0, 1};
+                                        s.surface.light.color = {0, 0, 0};
+                                      }),
+                               where);
+  EXPECT_EQ(normal, darkSurface);
+  style.lighting = {0.1f, 0.2f, 0.0f, 1.0f};
+  EXPECT_GT(luminance(normal), luminance(at(render(particles, style), where)) + 60);
+}
+
+TEST_F(RendererTest, ParticleOfTheSurfaceColourStandsOutInTheShade) {
+  // §3.5: particles drawn in the surface's own colour and light would vanish in dark regions;
+  // their own, brighter ambient term keeps them visible there.
+  const Vec3f shaded = normalize(Vec3f{-0.6f, -0.3f, 0.7f});
+  const SurfaceStyle surface;
+  ParticleArrays particles;
+  particles.add(shaded, shaded, {surface.color[0], surface.color[1], surface.color[2], 1.0f});
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  const PixelPoint where = project(shaded);
+  EXPECT_GT(luminance(at(render(particles, style), where)),
+            luminance(at(renderSurfaceOnly(), where)) + 40);
+}
+
+TEST_F(RendererTest, ParticlesLyingOnTheSurfaceAreNotCutByIt) {
+  // On the equator the sphere turns from facing the camera to grazing it. A disc lying on the
+  // faces must look the same as with no surface at all, not half buried in them: every pixel
+  // of its opaque interior (within 1.8 of its 3.5 pixel radius) keeps the particle's colour.
+  const ParticleArrays particles = testing::ring(24, 0.0f);
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  const Image onSurface = render(particles, style);
+  const Image alone = render(particles, style, [](FrameScene& s) { s.surface.visible = false; });
+  const Vec3f towardEye = normalize(camera().position);
+  int checked = 0;
+  for (std::size_t i = 0; i < particles.positions.size(); ++i) {
+    // Facing the camera at up to 60 degrees.
+    if (dot(particles.normals[i], towardEye) < 0.5f) continue;
+    const PixelPoint centre = project(particles.positions[i]);
+    for (int y = static_cast<int>(centre.y) - 2; y <= static_cast<int>(centre.y) + 2; ++y)
+      for (int x = static_cast<int>(centre.x) - 2; x <= static_cast<int>(centre.x) + 2; ++x) {
+        const float dx = static_cast<float>(x) + 0.5f - centre.x;
+        const float dy = static_cast<float>(y) + 0.5f - centre.y;
+        if (dx * dx + dy * dy > 1.8f * 1.8f) continue;
+        EXPECT_EQ(onSurface.pixel(x, y), alone.pixel(x, y))
+            << "particle " << i << " at pixel " << x << "," << y;
+        EXPECT_TRUE(isOrange(onSurface.pixel(x, y)));
+      }
+    ++checked;
+  }
+  EXPECT_GE(checked, 5);
+}
+
+TEST_F(RendererTest, ImageRowsRunTopDown) {
+  const Vec3f high = normalize(Vec3f{0.0f, 0.9f, 0.6f});
+  ParticleArrays particles;
+  particles.add(high, high, kOrange);
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  const PixelPoint where = project(high);
+  ASSERT_LT(where.y, kHeight / 2.0f);
+  EXPECT_TRUE(isOrange(at(render(particles, style), where)));
+}
+
+// The pixels a disc of `radiusPixels` covers at half intensity or more: its edge fades over its
+// outermost pixel (particle.frag.glsl), so half intensity falls half a pixel inside the rim.
+double expectedDiscPixels(double radiusPixels) {
+  return std::numbers::pi * (radiusPixels - 0.5) * (radiusPixels - 0.5);
+}
+
+TEST_F(RendererTest, ConstantPixelSizeSetsTheDiscDiameter) {
+  ParticleArrays particles;
+  particles.positions = {{0, 0, 0}};
+  particles.colors = {{1, 0, 0, 1}};
+  ParticleStyle style;
+  for (const float diameter : {8.0f, 16.0f, 30.0f}) {
+    style.pixelDiameter = diameter;
+    const double expected = expectedDiscPixels(diameter / 2.0);
+    EXPECT_NEAR(static_cast<double>(redPixels(render(particles, style, blackAndEmpty), 127)),
+                expected, 0.12 * expected + 3.0)
+        << "diameter " << diameter;
+  }
+}
+
+// The on-screen radius of a world-space radius at `point`: projection scale times half the
+// frame height over the distance along the view direction.
+double pixelRadius(const Camera& camera, Vec3f point, float worldRadius) {
+  const float depth = dot(point - camera.position, camera.viewDirection());
+  return worldRadius * camera.projectionMatrix(4.0f / 3.0f)(1, 1) * kHeight * 0.5 / depth;
+}
+
+TEST_F(RendererTest, PerspectiveSizeMakesNearerParticlesLarger) {
+  ParticleStyle style;
+  style.sizeMode = ParticleSizeMode::kPerspective;
+  style.worldRadius = 0.2f;
+  const Vec3f towardEye = normalize(camera().position);
+  // The sphere's nearest and farthest points: about twice as far apart as near.
+  for (const Vec3f point : {towardEye, -towardEye}) {
+    ParticleArrays particles;
+    particles.positions = {point};
+    particles.colors = {{1, 0, 0, 1}};
+    const double expected = expectedDiscPixels(pixelRadius(camera(), point, style.worldRadius));
+    EXPECT_NEAR(static_cast<double>(redPixels(render(particles, style, blackAndEmpty), 127)),
+                expected, 0.12 * expected + 3.0)
+        << "at " << point;
+  }
+}
+
+TEST_F(RendererTest, PerParticleSizeUsesEachWorldRadius) {
+  ParticleStyle style;
+  style.sizeMode = ParticleSizeMode::kPerParticle;
+  style.worldRadius = 1.0f;  // ignored in this mode
+  for (const float radius : {0.12f, 0.25f}) {
+    ParticleArrays particles;
+    particles.positions = {{0, 0, 0}};
+    particles.colors = {{1, 0, 0, 1}};
+    particles.sizes = {radius};
+    const double expected = expectedDiscPixels(pixelRadius(camera(), {0, 0, 0}, radius));
+    EXPECT_NEAR(static_cast<double>(redPixels(render(particles, style, blackAndEmpty), 127)),
+                expected, 0.12 * expected + 3.0)
+        << "radius " << radius;
+  }
+}
+
+TEST_F(RendererTest, AlphaFadesTheParticle) {
+  ParticleArrays particles;
+  particles.positions = {{0, 0, 0}};
+  particles.colors = {{1, 1, 1, 0}};
+  ParticleStyle style;
+  style.pixelDiameter = 12;
+  const PixelPoint centre = project({0, 0, 0});
+  EXPECT_EQ(at(render(particles, style, blackAndEmpty), centre), (Pixel{0, 0, 0, 255}));
+  particles.colors = {{1, 1, 1, 0.5f}};
+  const Pixel half = at(render(particles, style, blackAndEmpty), centre);
+  EXPECT_NEAR(half[0], 128, 6);
+}
+
+// A particle on the front of the sphere moving right, with `tailLength` history positions.
+ParticleArrays movingParticle(std::size_t tailLength, float step) {
+  ParticleArrays particles = testing::ring(1, 0.3f, tailLength, step);
+  return particles;
+}
+
+TEST_F(RendererTest, CometTailFadesBehindTheHead) {
+  const ParticleArrays particles = movingParticle(8, 0.1f);
+  ParticleStyle style;
+  style.shape = ParticleShape::kComets;
+  style.pixelDiameter = 8;
+  const Image comet = render(particles, style);
+  style.shape = ParticleShape::kPoints;
+  const Image point = render(particles, style);
+  const Image surface = renderSurfaceOnly();
+  const PixelPoint nearHead = project(particles.tail[2]);
+  const PixelPoint tailEnd = project(particles.tail[7]);
+  ASSERT_GT(std::abs(nearHead.x - project(particles.tail[0]).x), 6.0f) << "tail too short";
+  EXPECT_GT(maxChannelDifference(at(comet, nearHead), at(surface, nearHead)), 40);
+  // A point has no tail there, and the comet's tail has faded out at its oldest position.
+  EXPECT_EQ(at(point, nearHead), at(surface, nearHead));
+  EXPECT_LT(maxChannelDifference(at(comet, tailEnd), at(surface, tailEnd)), 12);
+}
+
+TEST_F(RendererTest, TrailIsALineThroughTheHistoryWithoutAHead) {
+  const ParticleArrays particles = movingParticle(10, 0.06f);
+  ParticleStyle style;
+  style.shape = ParticleShape::kTrails;
+  style.lineWidthPixels = 2.0f;
+  const Image trail = render(particles, style);
+  const Image surface = renderSurfaceOnly();
+  const PixelPoint middle = project(particles.tail[5]);
+  EXPECT_GT(maxChannelDifference(at(trail, middle), at(surface, middle)), 40);
+  // Six pixels off the line the surface is untouched.
+  const PixelPoint beside{middle.x, middle.y + 6.0f, middle.depth};
+  EXPECT_EQ(at(trail, beside), at(surface, beside));
+}
+
+TEST_F(RendererTest, SampleCountIsClampedToTheDriver) {
+  const Renderer many(32, 32, 1024);
+  EXPECT_GT(many.samples(), 1);
+  EXPECT_LT(many.samples(), 1024);
+  Renderer none(32, 32, 0);
+  EXPECT_EQ(none.samples(), 0);
+  none.setSurface(unitSphere());
+  const Image image = none.render(sceneFor(frontCamera(32, 32), 32, 32));
+  EXPECT_NE(image.pixel(16, 16), image.pixel(0, 0));
+}
+
+TEST_F(RendererTest, OversizedFrameIsAGraphicsError) {
+  try {
+    Renderer huge(1 << 20, 16);
+    FAIL() << "made a 1M-pixel-wide framebuffer";
+  } catch (const GraphicsError& error) {
+    EXPECT_NE(std::string(error.what()).find("exceeds"), std::string::npos) << error.what();
+  }
+}
+
+TEST_F(RendererTest, AMillionParticlesRender) {
+  // The throughput the issue asks for, at a small frame so the test stays quick on llvmpipe.
+  constexpr std::size_t count = 1'000'000;
+  ParticleArrays particles;
+  particles.positions.reserve(count);
+  // Points spread over the sphere on a Fibonacci lattice.
+  for (std::size_t i = 0; i < count; ++i) {
+    const float z = 1.0f - 2.0f * (static_cast<float>(i) + 0.5f) / static_cast<float>(count);
+    const float r = std::sqrt(1.0f - z * z);
+    const float angle = 2.39996323f * static_cast<float>(i);
+    const Vec3f p{r * std::cos(angle), z, r * std::sin(angle)};
+    particles.positions.push_back(p);
+    particles.normals.push_back(p);
+    particles.colors.push_back({1.0f, 0.2f, 0.1f, 1.0f});
+  }
+  ParticleStyle style;
+  style.pixelDiameter = 2;
+  const auto start = std::chrono::steady_clock::now();
+  const Image image = render(particles, style);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  RecordProperty("seconds", std::to_string(seconds));
+  // The sphere's middle is covered in particles, which are redder than the grey surface.
+  const Pixel centre = image.pixel(kWidth / 2, kHeight / 2);
+  EXPECT_GT(centre[0] - centre[2], 60);
+}
+
+}  // namespace
+}  // namespace kinvis
