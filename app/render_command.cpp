@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <fstream>
 #include <set>
 #include <string>
@@ -11,6 +12,7 @@
 #include <unistd.h>
 
 #include "app/commands.h"
+#include "base/atomic_file.h"
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "base/progress.h"
@@ -75,26 +77,6 @@ fs::path presetPathFor(const fs::path& output) {
   const std::string extension = base.extension().string();
   if (extension == ".mp4" || extension == ".webm") base.replace_extension();
   return base.string() + ".preset.json";
-}
-
-void writeTextAtomically(const fs::path& path, const std::string& text) {
-  const fs::path temporary = path.string() + ".partial-" + std::to_string(::getpid());
-  {
-    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      fs::remove(temporary, ignored);
-      throw OutputError("cannot write the preset file", path.string());
-    }
-  }
-  std::error_code error;
-  fs::rename(temporary, path, error);
-  if (error) {
-    fs::remove(temporary, error);
-    throw OutputError("cannot write the preset file", path.string());
-  }
 }
 
 // Refuses a job that cannot fit this machine's memory before any work, instead of letting the
@@ -173,42 +155,26 @@ std::string renderMesh(const RenderCommand& command, const RenderSettings& setti
   return std::to_string(mesh.faceCount()) + " faces";
 }
 
-// Writes `text` lines to the --stats file as they come, to a temporary name renamed at the end.
+// Writes `text` lines to the --stats file as they come, atomically: the file appears, whole,
+// when the render completes. Opened before the render starts, so an unwritable path fails
+// first.
 class StatsFile {
  public:
-  StatsFile(const std::string& path, bool force) : path_(path) {
+  StatsFile(const std::string& path, bool force) {
     if (path.empty()) return;
     if (!force && fs::exists(path))
       throw OutputError("the statistics file already exists", path, "use --force to replace it");
-    temporary_ = path + ".partial-" + std::to_string(::getpid());
-    out_.open(temporary_, std::ios::binary | std::ios::trunc);
-    if (!out_) throw OutputError("cannot write the statistics file", path);
-  }
-  ~StatsFile() {
-    if (out_.is_open()) {
-      out_.close();
-      std::error_code ignored;
-      fs::remove(temporary_, ignored);
-    }
+    file_.emplace(path);
   }
   void line(const std::string& text) {
-    if (out_.is_open()) out_ << text << '\n';
+    if (file_) file_->write(text + '\n');
   }
   void finish() {
-    if (!out_.is_open()) return;
-    out_.close();
-    std::error_code error;
-    if (!out_) error = std::make_error_code(std::errc::io_error);
-    if (!error) fs::rename(temporary_, path_, error);
-    if (error) {
-      fs::remove(temporary_, error);
-      throw OutputError("cannot write the statistics file", path_);
-    }
+    if (file_) file_->commit();
   }
 
  private:
-  std::string path_, temporary_;
-  std::ofstream out_;
+  std::optional<AtomicFile> file_;
 };
 
 // Particles on the surfaces inside a store, streaming its bricks through the cache.
@@ -319,7 +285,7 @@ int runRender(const RenderCommand& command) {
   Progress progress(command.progressStyle);
   const std::string input = store ? renderStore(command, settings, *sink, progress)
                                   : renderMesh(command, settings, *sink, progress);
-  writeTextAtomically(presetPath, presetJson(settings));
+  writeFileAtomically(presetPath, presetJson(settings));
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();

@@ -20,6 +20,7 @@
 #include <sstream>
 #include <vector>
 
+#include "base/atomic_file.h"
 #include "base/check.h"
 #include "base/error.h"
 #include "formats/png_image.h"
@@ -34,13 +35,6 @@ enum class MovieCodec { kH264, kVp9 };
 std::string lowercase(std::string text) {
   for (char& c : text) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return text;
-}
-
-// "<stem>.partial.<pid><extension>" beside `path`: the process id keeps two writers of one name
-// apart, and the extension stays last for anyone (or any ffmpeg) that looks at it.
-fs::path temporaryPath(const fs::path& path) {
-  return path.parent_path() / (path.stem().string() + ".partial." + std::to_string(::getpid()) +
-                               path.extension().string());
 }
 
 void requireParentFolder(const fs::path& path) {
@@ -98,7 +92,7 @@ void checkFrameSize(const Image& frame, int width, int height) {
 class MovieSink final : public FrameSink {
  public:
   MovieSink(fs::path path, MovieCodec codec, const FrameSinkOptions& options)
-      : path_(std::move(path)), codec_(codec), options_(options) {
+      : path_(std::move(path)), output_(path_), codec_(codec), options_(options) {
     const std::optional<fs::path> ffmpeg = findProgram(options.ffmpeg);
     if (!ffmpeg) {
       const bool searched = options.ffmpeg.find('/') == std::string::npos;
@@ -110,7 +104,6 @@ class MovieSink final : public FrameSink {
                         "write PNG frames instead");
     }
     ffmpegPath_ = *ffmpeg;
-    temporary_ = temporaryPath(path_);
   }
 
   ~MovieSink() override {
@@ -126,7 +119,6 @@ class MovieSink final : public FrameSink {
       closeInput();
     }
     std::error_code error;
-    if (!finished_) fs::remove(temporary_, error);
     if (!logPath_.empty()) fs::remove(logPath_, error);
   }
 
@@ -153,9 +145,7 @@ class MovieSink final : public FrameSink {
     closeInput();
     const int status = reap();
     if (!(WIFEXITED(status) && WEXITSTATUS(status) == 0)) throw encoderFailure(status);
-    std::error_code error;
-    fs::rename(temporary_, path_, error);
-    if (error) throw OutputError("cannot rename into place: " + error.message(), path_.string());
+    output_.commit();
     finished_ = true;
   }
 
@@ -196,7 +186,7 @@ class MovieSink final : public FrameSink {
                   "-b:v",     "0",          "-row-mt", "1",
                   "-pix_fmt", "yuv420p",    "-f",      "webm"};
     args.insert(args.end(), encoder.begin(), encoder.end());
-    args.push_back(temporary_.string());
+    args.push_back(output_.temporary().string());
     return args;
   }
 
@@ -319,7 +309,9 @@ class MovieSink final : public FrameSink {
     return OutputError(what, path_.string());
   }
 
-  fs::path path_, temporary_, ffmpegPath_, logPath_;
+  fs::path path_;
+  TemporaryOutput output_;  // the movie, written by ffmpeg under its temporary name
+  fs::path ffmpegPath_, logPath_;
   MovieCodec codec_;
   FrameSinkOptions options_;
   pid_t childPid_ = -1;
@@ -336,12 +328,12 @@ bool isFrameFileName(const std::string& name) {
   return std::regex_match(name, pattern);
 }
 
-// Writes numbered PNGs into "<folder>.partial.<pid>" and renames the folder into place at the
-// end; an existing folder of frames is emptied of them just before, so no stale frame of a
+// Writes numbered PNGs into the folder's temporary name (base/atomic_file.h) and renames the
+// folder into place at the end; an existing folder of frames is emptied of them just before, so no stale frame of a
 // longer earlier run survives among the new ones.
 class FolderSink final : public FrameSink {
  public:
-  FolderSink(fs::path path, bool overwrite) : path_(std::move(path)) {
+  FolderSink(fs::path path, bool overwrite) : path_(std::move(path)), output_(path_) {
     std::error_code error;
     if (fs::exists(path_, error)) {
       if (!fs::is_directory(path_, error))
@@ -356,22 +348,15 @@ class FolderSink final : public FrameSink {
                             path_.string(), "choose a new folder");
       }
     }
-    temporary_ = fs::path(path_.string() + ".partial." + std::to_string(::getpid()));
-    fs::remove_all(temporary_, error);
-    if (!fs::create_directory(temporary_, error) || error)
-      throw OutputError("cannot create folder: " + error.message(), temporary_.string());
-  }
-
-  ~FolderSink() override {
-    std::error_code error;
-    if (!finished_) fs::remove_all(temporary_, error);
+    if (!fs::create_directory(output_.temporary(), error) || error)
+      throw OutputError("cannot create folder: " + error.message(), output_.temporary().string());
   }
 
   void write(const Image& frame) override {
     checkFrameSize(frame, width_, height_);
     width_ = frame.width;
     height_ = frame.height;
-    writePng(temporary_ / frameFileName(frames_), frame);
+    writePng(output_.temporary() / frameFileName(frames_), frame);
     ++frames_;
   }
 
@@ -384,21 +369,17 @@ class FolderSink final : public FrameSink {
     }
     // rename(2) replaces an empty folder; one that gained other files since the sink opened
     // makes it fail, and those files are left alone.
-    fs::rename(temporary_, path_, error);
-    if (error)
-      throw OutputError("cannot rename the frame folder into place: " + error.message(),
-                        path_.string());
-    finished_ = true;
+    output_.commit();
   }
 
   std::size_t framesWritten() const override { return frames_; }
   const fs::path& path() const override { return path_; }
 
  private:
-  fs::path path_, temporary_;
+  fs::path path_;
+  TemporaryOutput output_;
   int width_ = 0, height_ = 0;
   std::size_t frames_ = 0;
-  bool finished_ = false;
 };
 
 }  // namespace

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "base/atomic_file.h"
 #include "base/check.h"
 #include "base/error.h"
 
@@ -27,20 +28,6 @@ struct PngImageGuard {
   PngImageGuard(const PngImageGuard&) = delete;
   PngImageGuard& operator=(const PngImageGuard&) = delete;
 };
-
-void writeAll(int fd, const unsigned char* data, std::size_t bytes, const std::string& where) {
-  while (bytes > 0) {
-    const ssize_t put = ::write(fd, data, bytes);
-    if (put < 0) {
-      if (errno == EINTR) continue;
-      const int error = errno;
-      throw OutputError("cannot write: " + systemErrorText(error), where,
-                        error == ENOSPC ? "the disk is full" : "");
-    }
-    data += put;
-    bytes -= static_cast<std::size_t>(put);
-  }
-}
 
 std::vector<unsigned char> readWholeFile(const std::filesystem::path& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
@@ -89,28 +76,7 @@ void writePng(const std::filesystem::path& path, const Image& image) {
                                  rowStride, nullptr))
     throw OutputError(std::string("cannot encode PNG: ") + png.image.message, path.string());
 
-  // The process id keeps two writers of the same name from clobbering each other's halves.
-  const std::string temporary = path.string() + ".partial." + std::to_string(::getpid());
-  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw OutputError("cannot create: " + systemErrorText(errno), temporary);
-  try {
-    writeAll(fd, encoded.data(), encodedBytes, temporary);
-  } catch (...) {
-    ::close(fd);
-    ::unlink(temporary.c_str());
-    throw;
-  }
-  if (::close(fd) != 0) {
-    const int error = errno;
-    ::unlink(temporary.c_str());
-    throw OutputError("cannot close: " + systemErrorText(error), temporary);
-  }
-  std::error_code error;
-  std::filesystem::rename(temporary, path, error);
-  if (error) {
-    ::unlink(temporary.c_str());
-    throw OutputError("cannot rename into place: " + error.message(), path.string());
-  }
+  writeFileAtomically(path, {reinterpret_cast<const char*>(encoded.data()), encodedBytes});
 }
 
 Image readPng(const std::filesystem::path& path) {

@@ -8,8 +8,7 @@
 
 namespace kinvis {
 
-// Writes `image` to "<path>.partial.<pid>" beside `path` and renames it into place, so a reader
-// never sees half a file. Replaces an existing `path` (callers decide whether that is allowed).
+// Writes `image` to `path` atomically (base/atomic_file.h), so a reader never sees half a file. Replaces an existing `path` (callers decide whether that is allowed).
 // Throws OutputError naming the file when it cannot be created, written or renamed.
 void writePng(const std::filesystem::path& path, const Image& image);
 

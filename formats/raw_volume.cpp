@@ -10,6 +10,7 @@
 #include <limits>
 #include <vector>
 
+#include "base/atomic_file.h"
 #include "base/check.h"
 #include "base/error.h"
 #include "formats/volume.h"
@@ -208,15 +209,12 @@ int makeSpoolFile(const std::string& spoolDir) {
   return fd;
 }
 
-void writeAll(int fd, const unsigned char* data, std::size_t bytes, const std::string& where) {
-  while (bytes > 0) {
-    const ssize_t put = ::write(fd, data, bytes);
-    if (put < 0) {
-      if (errno == EINTR) continue;
-      throw ResourceError("cannot write the spool file: " + systemErrorText(errno), where);
-    }
-    data += put;
-    bytes -= static_cast<std::size_t>(put);
+// A spool that cannot be written is a shortage of scratch space, not a bad output.
+void writeSpool(int fd, const unsigned char* data, std::size_t bytes, const std::string& where) {
+  try {
+    writeAll(fd, data, bytes, where);
+  } catch (const OutputError& error) {
+    throw ResourceError("spool file: " + error.problem(), where, error.hint());
   }
 }
 
@@ -236,7 +234,7 @@ int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::str
         throw InputError("data is truncated: got " + std::to_string(copied) + " of " +
                              std::to_string(bytes) + " bytes",
                          where, hint);
-      writeAll(fd, block.data(), static_cast<std::size_t>(got), where);
+      writeSpool(fd, block.data(), static_cast<std::size_t>(got), where);
       copied += static_cast<std::uint64_t>(got);
     }
     if (exactSize && readSome(block.data(), 1) > 0)

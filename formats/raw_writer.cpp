@@ -8,10 +8,12 @@
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include <tbb/parallel_for.h>
 
+#include "base/atomic_file.h"
 #include "base/error.h"
 #include "base/interrupt.h"
 
@@ -47,19 +49,6 @@ void convert(ScalarType type, const float* values, std::size_t count, unsigned c
   }
 }
 
-void writeAll(int fd, const unsigned char* data, std::size_t bytes, const std::string& where) {
-  while (bytes > 0) {
-    const ssize_t put = ::write(fd, data, bytes);
-    if (put < 0) {
-      if (errno == EINTR) continue;
-      throw OutputError("write failed: " + systemErrorText(errno), where,
-                        errno == ENOSPC ? "the disk is full" : "");
-    }
-    data += put;
-    bytes -= static_cast<std::size_t>(put);
-  }
-}
-
 }  // namespace
 
 void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
@@ -67,14 +56,11 @@ void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
   const VolumeInfo& info = source.info();
   validateVolumeInfo(info, info.description);
   const bool toStdout = path == "-";
-  // The process id keeps two writers of the same name from clobbering each other's halves.
-  const std::string temporary = path + ".partial." + std::to_string(::getpid());
-  int fd = STDOUT_FILENO;
+  std::optional<AtomicFile> file;
   if (!toStdout) {
     if (std::filesystem::exists(path) && !force)
       throw OutputError("the file already exists", path, "pass --force to replace it");
-    fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd < 0) throw OutputError("cannot create: " + systemErrorText(errno), temporary);
+    file.emplace(path);
   }
   const std::size_t typeSize = scalarTypeSize(info.type);
   const std::int64_t rowVoxels = info.dims.x;
@@ -87,39 +73,30 @@ void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
   std::vector<float> values(static_cast<std::size_t>(rowsPerSlab * rowVoxels));
   std::vector<unsigned char> bytes(values.size() * typeSize);
   progress.beginStage("generate", static_cast<std::uint64_t>(info.dims.volume()));
-  try {
-    for (std::int64_t firstRow = 0; firstRow < totalRows; firstRow += rowsPerSlab) {
-      throwIfInterrupted(path);
-      const std::int64_t rows = std::min(rowsPerSlab, totalRows - firstRow);
-      auto fill = [&](std::int64_t r) {
-        const std::int64_t row = firstRow + r;
-        float* out = values.data() + r * rowVoxels;
-        source.read({0, row % info.dims.y, row / info.dims.y}, {rowVoxels, 1, 1}, out);
-        convert(info.type, out, static_cast<std::size_t>(rowVoxels),
-                bytes.data() + static_cast<std::size_t>(r * rowVoxels) * typeSize);
-      };
-      if (source.threadSafe())
-        tbb::parallel_for(std::int64_t(0), rows, fill);
-      else
-        for (std::int64_t r = 0; r < rows; ++r) fill(r);
-      writeAll(fd, bytes.data(), static_cast<std::size_t>(rows * rowVoxels) * typeSize,
-               toStdout ? std::string("<stdout>") : temporary);
-      progress.advance(static_cast<std::uint64_t>(rows * rowVoxels));
-    }
-  } catch (...) {
-    if (!toStdout) {
-      ::close(fd);
-      ::unlink(temporary.c_str());
-    }
-    throw;
+  // An error or a cancel unwinds through `file`, which removes the temporary.
+  for (std::int64_t firstRow = 0; firstRow < totalRows; firstRow += rowsPerSlab) {
+    throwIfInterrupted(path);
+    const std::int64_t rows = std::min(rowsPerSlab, totalRows - firstRow);
+    auto fill = [&](std::int64_t r) {
+      const std::int64_t row = firstRow + r;
+      float* out = values.data() + r * rowVoxels;
+      source.read({0, row % info.dims.y, row / info.dims.y}, {rowVoxels, 1, 1}, out);
+      convert(info.type, out, static_cast<std::size_t>(rowVoxels),
+              bytes.data() + static_cast<std::size_t>(r * rowVoxels) * typeSize);
+    };
+    if (source.threadSafe())
+      tbb::parallel_for(std::int64_t(0), rows, fill);
+    else
+      for (std::int64_t r = 0; r < rows; ++r) fill(r);
+    const std::size_t slabBytes = static_cast<std::size_t>(rows * rowVoxels) * typeSize;
+    if (file)
+      file->write(bytes.data(), slabBytes);
+    else
+      writeAll(STDOUT_FILENO, bytes.data(), slabBytes, "<stdout>");
+    progress.advance(static_cast<std::uint64_t>(rows * rowVoxels));
   }
   progress.endStage();
-  if (!toStdout) {
-    if (::close(fd) != 0) throw OutputError("close failed: " + systemErrorText(errno), temporary);
-    std::error_code error;
-    std::filesystem::rename(temporary, path, error);
-    if (error) throw OutputError("cannot rename into place: " + error.message(), path);
-  }
+  if (file) file->commit();
 }
 
 }  // namespace kinvis

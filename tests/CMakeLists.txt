@@ -74,3 +74,22 @@ if(EXISTS /usr/bin/python3)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/layering_test.py
                    ${PROJECT_SOURCE_DIR} --self-test)
 endif()
+
+# The formatting the repository declares (.clang-format), checked on every tracked source, and
+# a badly formatted file that the same check must reject.
+find_program(CLANG_FORMAT_PROGRAM clang-format)
+if(CLANG_FORMAT_PROGRAM)
+  add_test(NAME format.SourcesFollowClangFormat
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
+  configure_file(${CMAKE_CURRENT_SOURCE_DIR}/data/format/badly_formatted.cpp.txt
+                 ${CMAKE_CURRENT_BINARY_DIR}/format-check/badly_formatted.cpp COPYONLY)
+  add_test(NAME format.ABadlyFormattedFileFails
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh
+                   ${CMAKE_CURRENT_BINARY_DIR}/format-check/badly_formatted.cpp)
+  set_tests_properties(format.ABadlyFormattedFileFails PROPERTIES
+                       PASS_REGULAR_EXPRESSION "badly_formatted.cpp is not formatted")
+else()
+  # scripts/packages.txt installs it; a machine without it fails here rather than skip the check.
+  add_test(NAME format.SourcesFollowClangFormat
+           COMMAND ${PROJECT_SOURCE_DIR}/scripts/check-format.sh)
+endif()
