@@ -22,11 +22,11 @@
 #include "formats/store.h"
 #include "preprocess/preprocess.h"
 #include "runtime/bricks/brick_cache.h"
+#include "runtime/particles/volume_particles.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
 #include "runtime/render/render_settings.h"
-#include "runtime/particles/volume_particles.h"
 
 namespace kinvis::app {
 namespace {
@@ -68,7 +68,8 @@ int runBench(const BenchCommand& command) {
   HeadlessContext context;
   Renderer renderer(command.width, command.height);
   settings.surface.visible = false;  // the particles alone: what the budget pays for
-  ParticleAnimation animation(system, settings, framingOf(system.particles().position), std::nullopt);
+  ParticleAnimation animation(system, settings, framingOf(system.particles().position),
+                              std::nullopt);
   const double startupSeconds = secondsSince(startup);
 
   Image image;
@@ -144,8 +145,10 @@ int runBench(const BenchCommand& command) {
                                      {"move", 1e3 * percentile(moveSeconds, 50)},
                                      {"lifetimes", 1e3 * percentile(lifetimeSeconds, 50)}};
   result["hit_rate"] = hitRate(hits, misses);
-  result["bytes_read_per_frame_mean"] = static_cast<double>(after.bytesRead - before.bytesRead) / command.frames;
-  result["bytes_read_per_frame_max"] = *std::max_element(bytesPerFrame.begin(), bytesPerFrame.end());
+  result["bytes_read_per_frame_mean"] =
+      static_cast<double>(after.bytesRead - before.bytesRead) / command.frames;
+  result["bytes_read_per_frame_max"] =
+      *std::max_element(bytesPerFrame.begin(), bytesPerFrame.end());
   result["loads"] = after.loads - before.loads;
   result["evictions"] = after.evictions - before.evictions;
   result["fine_sample_share"] =
@@ -155,7 +158,8 @@ int runBench(const BenchCommand& command) {
   result["cache_budget_bytes"] = command.cacheBudget;
   result["peak_resident_bytes"] = after.peakResidentBytes;
   result["peak_rss_bytes"] = peakRss;
-  result["rss_over_budget_bytes"] = static_cast<double>(peakRss) - static_cast<double>(command.cacheBudget);
+  result["rss_over_budget_bytes"] =
+      static_cast<double>(peakRss) - static_cast<double>(command.cacheBudget);
   if (command.json) {
     std::printf("%s\n", result.dump().c_str());
   } else {
@@ -164,7 +168,8 @@ int runBench(const BenchCommand& command) {
                   "%s: %d particles on level %d: frame %.1f ms median (simulate %.1f, draw %.1f), "
                   "hit rate %.4f, %s read per frame, peak RSS %s with a %s cache budget",
                   command.store.c_str(), command.particles, system.level(),
-                  result["frame_ms_median"].get<double>(), result["simulate_ms_median"].get<double>(),
+                  result["frame_ms_median"].get<double>(),
+                  result["simulate_ms_median"].get<double>(),
                   result["draw_ms_median"].get<double>(), result["hit_rate"].get<double>(),
                   formatBytes(result["bytes_read_per_frame_mean"].get<double>()).c_str(),
                   formatBytes(static_cast<double>(peakRss)).c_str(),

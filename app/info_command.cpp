@@ -15,10 +15,14 @@ const char* encodingOf(store::Field field, ScalarType scalar) {
   switch (field) {
     case store::Field::kScalar:
       return scalar == ScalarType::kF32 ? "float32" : "source integer type (coarse levels rounded)";
-    case store::Field::kGradient: return "3 x int16, x gradient_scale/32767 per brick";
-    case store::Field::kCurvature: return "2 x float16 (k1, k2) x curvature_length";
-    case store::Field::kDirection: return "3 x int8 snorm (/127), zero = undefined";
-    case store::Field::kOpacity: return "uint8 (/255)";
+    case store::Field::kGradient:
+      return "3 x int16, x gradient_scale/32767 per brick";
+    case store::Field::kCurvature:
+      return "2 x float16 (k1, k2) x curvature_length";
+    case store::Field::kDirection:
+      return "3 x int8 snorm (/127), zero = undefined";
+    case store::Field::kOpacity:
+      return "uint8 (/255)";
   }
   return "";
 }
@@ -29,41 +33,45 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
     nlohmann::json fieldBytes;
     for (store::Field field : store::kAllFields)
       fieldBytes[store::fieldName(field)] = level.fieldBytes[static_cast<int>(field)];
-    levels.push_back({{"dims", {level.geometry.dims.x, level.geometry.dims.y, level.geometry.dims.z}},
-                      {"spacing", {level.geometry.spacing.x, level.geometry.spacing.y, level.geometry.spacing.z}},
-                      {"origin", {level.geometry.origin.x, level.geometry.origin.y, level.geometry.origin.z}},
-                      {"bricks", {level.geometry.bricks.x, level.geometry.bricks.y, level.geometry.bricks.z}},
-                      {"bricks_total", level.bricksTotal},
-                      {"bricks_stored", level.bricksStored},
-                      {"bricks_empty", level.bricksEmpty},
-                      {"stored_bytes", level.storedBytes},
-                      {"uncompressed_bytes", level.uncompressedBytes},
-                      {"field_bytes", fieldBytes}});
+    levels.push_back(
+        {{"dims", {level.geometry.dims.x, level.geometry.dims.y, level.geometry.dims.z}},
+         {"spacing",
+          {level.geometry.spacing.x, level.geometry.spacing.y, level.geometry.spacing.z}},
+         {"origin", {level.geometry.origin.x, level.geometry.origin.y, level.geometry.origin.z}},
+         {"bricks", {level.geometry.bricks.x, level.geometry.bricks.y, level.geometry.bricks.z}},
+         {"bricks_total", level.bricksTotal},
+         {"bricks_stored", level.bricksStored},
+         {"bricks_empty", level.bricksEmpty},
+         {"stored_bytes", level.storedBytes},
+         {"uncompressed_bytes", level.uncompressedBytes},
+         {"field_bytes", fieldBytes}});
   }
   nlohmann::json fields;
   for (store::Field field : store::kAllFields)
     fields[store::fieldName(field)] = encodingOf(field, meta.scalarType);
-  return {{"store", summary.path},
-          {"format_version", store::kFormatVersion},
-          {"kinvis_version", meta.kinvisVersion},
-          {"source", meta.source.description},
-          {"source_type", std::string(scalarTypeName(meta.source.type))},
-          {"scalar_type", std::string(scalarTypeName(meta.scalarType))},
-          {"dims", {meta.source.dims.x, meta.source.dims.y, meta.source.dims.z}},
-          {"spacing", {meta.source.spacing.x, meta.source.spacing.y, meta.source.spacing.z}},
-          {"origin", {meta.source.origin.x, meta.source.origin.y, meta.source.origin.z}},
-          {"value_range", {meta.valueMin, meta.valueMax}},
-          {"brick_size", meta.brickSize},
-          {"levels", levels},
-          {"fields", fields},
-          {"file_bytes", summary.fileBytes},
-          {"stored_bytes", summary.storedBytes},
-          {"uncompressed_bytes", summary.uncompressedBytes},
-          {"source_bytes", summary.sourceBytes},
-          {"compression_ratio", summary.storedBytes ? double(summary.uncompressedBytes) / double(summary.storedBytes) : 0.0},
-          {"stored_bytes_per_voxel", double(summary.fileBytes) / double(meta.source.dims.volume())},
-          {"transfer_function", nlohmann::json::parse(meta.transferFunction, nullptr, false)},
-          {"parameters", nlohmann::json::parse(meta.parameters, nullptr, false)}};
+  return {
+      {"store", summary.path},
+      {"format_version", store::kFormatVersion},
+      {"kinvis_version", meta.kinvisVersion},
+      {"source", meta.source.description},
+      {"source_type", std::string(scalarTypeName(meta.source.type))},
+      {"scalar_type", std::string(scalarTypeName(meta.scalarType))},
+      {"dims", {meta.source.dims.x, meta.source.dims.y, meta.source.dims.z}},
+      {"spacing", {meta.source.spacing.x, meta.source.spacing.y, meta.source.spacing.z}},
+      {"origin", {meta.source.origin.x, meta.source.origin.y, meta.source.origin.z}},
+      {"value_range", {meta.valueMin, meta.valueMax}},
+      {"brick_size", meta.brickSize},
+      {"levels", levels},
+      {"fields", fields},
+      {"file_bytes", summary.fileBytes},
+      {"stored_bytes", summary.storedBytes},
+      {"uncompressed_bytes", summary.uncompressedBytes},
+      {"source_bytes", summary.sourceBytes},
+      {"compression_ratio",
+       summary.storedBytes ? double(summary.uncompressedBytes) / double(summary.storedBytes) : 0.0},
+      {"stored_bytes_per_voxel", double(summary.fileBytes) / double(meta.source.dims.volume())},
+      {"transfer_function", nlohmann::json::parse(meta.transferFunction, nullptr, false)},
+      {"parameters", nlohmann::json::parse(meta.parameters, nullptr, false)}};
 }
 
 void printText(const store::StoreSummary& summary, const store::StoreMetadata& meta) {
@@ -85,26 +93,29 @@ void printText(const store::StoreSummary& summary, const store::StoreMetadata& m
   for (std::size_t l = 0; l < summary.levels.size(); ++l) {
     const auto& level = summary.levels[l];
     char dims[64], bricks[64];
-    std::snprintf(dims, sizeof dims, "%lldx%lldx%lld", static_cast<long long>(level.geometry.dims.x),
+    std::snprintf(dims, sizeof dims, "%lldx%lldx%lld",
+                  static_cast<long long>(level.geometry.dims.x),
                   static_cast<long long>(level.geometry.dims.y),
                   static_cast<long long>(level.geometry.dims.z));
     std::snprintf(bricks, sizeof bricks, "%lldx%lldx%lld",
                   static_cast<long long>(level.geometry.bricks.x),
                   static_cast<long long>(level.geometry.bricks.y),
                   static_cast<long long>(level.geometry.bricks.z));
-    std::printf("  %-5zu %-20s %-14s %10lld %10lld %12s %6.2fx\n", l, dims, bricks,
-                static_cast<long long>(level.bricksStored), static_cast<long long>(level.bricksEmpty),
-                formatBytes(double(level.storedBytes)).c_str(),
-                level.storedBytes ? double(level.uncompressedBytes) / double(level.storedBytes) : 0.0);
+    std::printf(
+        "  %-5zu %-20s %-14s %10lld %10lld %12s %6.2fx\n", l, dims, bricks,
+        static_cast<long long>(level.bricksStored), static_cast<long long>(level.bricksEmpty),
+        formatBytes(double(level.storedBytes)).c_str(),
+        level.storedBytes ? double(level.uncompressedBytes) / double(level.storedBytes) : 0.0);
   }
   std::printf("fields\n");
   for (store::Field field : store::kAllFields)
     std::printf("  %-10s %s\n", store::fieldName(field), encodingOf(field, meta.scalarType));
-  std::printf("size         %s on disk, %s of compressed chunks (%.2fx), %.3f bytes per source voxel\n",
-              formatBytes(double(summary.fileBytes)).c_str(),
-              formatBytes(double(summary.storedBytes)).c_str(),
-              summary.storedBytes ? double(summary.uncompressedBytes) / double(summary.storedBytes) : 0.0,
-              double(summary.fileBytes) / double(s.dims.volume()));
+  std::printf(
+      "size         %s on disk, %s of compressed chunks (%.2fx), %.3f bytes per source voxel\n",
+      formatBytes(double(summary.fileBytes)).c_str(),
+      formatBytes(double(summary.storedBytes)).c_str(),
+      summary.storedBytes ? double(summary.uncompressedBytes) / double(summary.storedBytes) : 0.0,
+      double(summary.fileBytes) / double(s.dims.volume()));
   const TransferFunction transfer = TransferFunction::fromJson(meta.transferFunction, summary.path);
   std::printf("transfer fn  %s: %zu opacity points over %g .. %g\n",
               transfer.name.empty() ? "(unnamed)" : transfer.name.c_str(), transfer.opacity.size(),
@@ -141,7 +152,8 @@ int runInfo(const InfoCommand& command) {
     } else {
       for (const auto& problem : report.problems)
         std::printf("verify: level %d brick (%lld, %lld, %lld) %s: %s\n", problem.level,
-                    static_cast<long long>(problem.brick.x), static_cast<long long>(problem.brick.y),
+                    static_cast<long long>(problem.brick.x),
+                    static_cast<long long>(problem.brick.y),
                     static_cast<long long>(problem.brick.z), store::fieldName(problem.field),
                     store::chunkStatusName(problem.status));
       for (const auto& line : report.structural) std::printf("verify: %s\n", line.c_str());

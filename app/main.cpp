@@ -1,10 +1,10 @@
 // kinvis: one executable, one subcommand per job. CLI11 lives in this file only; the
 // subcommands themselves are in app/*_command.cpp.
+#include <malloc.h>
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
-#include <algorithm>
 #include <exception>
-#include <malloc.h>
 #include <new>
 
 #include <CLI/CLI.hpp>
@@ -28,12 +28,18 @@ std::uint64_t parseByteSize(const std::string& text, const std::string& option) 
   std::string unit = text.substr(end);
   for (char& c : unit) c = static_cast<char>(std::toupper(c));
   double scale = 1;
-  if (unit == "" || unit == "B") scale = 1;
-  else if (unit == "K" || unit == "KB" || unit == "KIB") scale = 1024.0;
-  else if (unit == "M" || unit == "MB" || unit == "MIB") scale = 1024.0 * 1024;
-  else if (unit == "G" || unit == "GB" || unit == "GIB") scale = 1024.0 * 1024 * 1024;
-  else if (unit == "T" || unit == "TB" || unit == "TIB") scale = 1024.0 * 1024 * 1024 * 1024;
-  else throw UsageError(option + ": unknown size unit in '" + text + "'", "use K, M, G or T");
+  if (unit == "" || unit == "B")
+    scale = 1;
+  else if (unit == "K" || unit == "KB" || unit == "KIB")
+    scale = 1024.0;
+  else if (unit == "M" || unit == "MB" || unit == "MIB")
+    scale = 1024.0 * 1024;
+  else if (unit == "G" || unit == "GB" || unit == "GIB")
+    scale = 1024.0 * 1024 * 1024;
+  else if (unit == "T" || unit == "TB" || unit == "TIB")
+    scale = 1024.0 * 1024 * 1024 * 1024;
+  else
+    throw UsageError(option + ": unknown size unit in '" + text + "'", "use K, M, G or T");
   if (!(value > 0) || value * scale > 1e18)
     throw UsageError(option + ": byte size out of range: '" + text + "'");
   return static_cast<std::uint64_t>(value * scale);
@@ -76,9 +82,7 @@ class SettingFlags final : public SettingsVisitor {
  public:
   explicit SettingFlags(CLI::App* command) : command_(command) {}
 
-  void visit(const SettingInfo& info, float& value) override {
-    add(info, text(value), "NUMBER");
-  }
+  void visit(const SettingInfo& info, float& value) override { add(info, text(value), "NUMBER"); }
   void visit(const SettingInfo& info, int& value) override {
     add(info, std::to_string(value), "INT");
   }
@@ -166,7 +170,8 @@ int run(int argc, char** argv) {
   std::vector<double> spacing, origin, range;
   std::string type, endian = "little", memoryLimit = "2G", compressor = "lz4";
   bool quiet = false, plain = false, noSmooth = false;
-  auto* pre = app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
+  auto* pre =
+      app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
   std::string generateShape;
   pre->add_option("input", preprocess.volume.input,
                   std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin");
@@ -180,7 +185,8 @@ int run(int argc, char** argv) {
   pre->add_option("--spacing", spacing, "Voxel spacing X Y Z (overrides the file's)")->expected(3);
   pre->add_option("--origin", origin, "World position of voxel 0 (overrides the file's)")
       ->expected(3);
-  pre->add_option("--endian", endian, "Raw input: little|big")->check(CLI::IsMember({"little", "big"}));
+  pre->add_option("--endian", endian, "Raw input: little|big")
+      ->check(CLI::IsMember({"little", "big"}));
   pre->add_option("--header-bytes", preprocess.volume.raw.headerBytes, "Raw input: bytes to skip");
   pre->add_option("--grid", preprocess.volume.gridName, "OpenVDB input: grid name");
   pre->add_option("--tf", preprocess.transferFunctionPath,
@@ -246,8 +252,9 @@ int run(int argc, char** argv) {
   ren->add_option("-o,--output", render.output,
                   "A folder of PNG frames, or a .mp4 / .webm movie (needs ffmpeg)")
       ->required();
-  ren->add_option("--preset", render.preset, "A built-in preset (" + presetNames +
-                                                 ") or a JSON file, e.g. one written by a run");
+  ren->add_option(
+      "--preset", render.preset,
+      "A built-in preset (" + presetNames + ") or a JSON file, e.g. one written by a run");
   // A later flag overrides an earlier one of the same name, so a script can append to a base
   // command line. --size, --camera and --turntable are applied before the settings' own flags
   // (--output-width, --camera-azimuth, ...), which therefore win over them.
@@ -278,7 +285,8 @@ int run(int argc, char** argv) {
   auto* benchCommand = app.add_subcommand(
       "bench", "Measure frame time, I/O, hit rate and peak RSS of a store at a particle budget");
   benchCommand->add_option("store", bench.store, "Store made by `kinvis preprocess`")->required();
-  benchCommand->add_option("--particles", bench.particles, "Particle budget")->capture_default_str();
+  benchCommand->add_option("--particles", bench.particles, "Particle budget")
+      ->capture_default_str();
   benchCommand->add_option("--frames", bench.frames, "Frames measured")->capture_default_str();
   benchCommand->add_option("--warmup-frames", bench.warmupFrames, "Frames run before measuring")
       ->capture_default_str();
@@ -365,7 +373,8 @@ int run(int argc, char** argv) {
       int width = 0, height = 0;
       char tail = 0;
       if (std::sscanf(renderSize.c_str(), "%dx%d%c", &width, &height, &tail) != 2)
-        throw UsageError("--size: not a size: '" + renderSize + "'", "write it as WxH, e.g. 1280x720");
+        throw UsageError("--size: not a size: '" + renderSize + "'",
+                         "write it as WxH, e.g. 1280x720");
       render.settings.emplace_back("output.width", std::to_string(width));
       render.settings.emplace_back("output.height", std::to_string(height));
     }
@@ -385,7 +394,8 @@ int run(int argc, char** argv) {
         begin = comma + 1;
       }
     }
-    if (ren->count("--turntable") > 0) render.settings.emplace_back("camera.turntable", std::to_string(turntable));
+    if (ren->count("--turntable") > 0)
+      render.settings.emplace_back("camera.turntable", std::to_string(turntable));
     for (auto& entry : settingFlags.given()) render.settings.push_back(std::move(entry));
     render.progressStyle = styleFor(quiet, plain);
     render.cacheBudget = parseByteSize(cacheBudget, "--cache-budget");

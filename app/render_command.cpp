@@ -3,8 +3,8 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <optional>
 #include <fstream>
+#include <optional>
 #include <set>
 #include <string>
 #include <string_view>
@@ -17,19 +17,19 @@
 #include "base/interrupt.h"
 #include "base/progress.h"
 #include "formats/mesh_reader.h"
+#include "formats/movie_writer.h"
+#include "formats/store.h"
+#include "formats/transfer_function.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/particles/mesh_particles.h"
+#include "runtime/particles/volume_particles.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
-#include "runtime/bricks/brick_cache.h"
-#include "runtime/particles/mesh_particles.h"
-#include "runtime/render/volume_context.h"
-#include "runtime/particles/volume_particles.h"
-#include "formats/store.h"
-#include "formats/transfer_function.h"
-#include "runtime/surface/mesh_curvature.h"
-#include "formats/movie_writer.h"
-#include "runtime/surface/procedural_mesh.h"
 #include "runtime/render/render_settings.h"
+#include "runtime/render/volume_context.h"
+#include "runtime/surface/mesh_curvature.h"
+#include "runtime/surface/procedural_mesh.h"
 #include "runtime/surface/surface_mesh.h"
 
 namespace kinvis::app {
@@ -88,21 +88,21 @@ void checkMemory(const RenderSettings& settings) {
   const double tail = settings.particles.shape == ParticleShape::kPoints ? 0 : out.tailFrames;
   const double pixels = static_cast<double>(out.width) * out.height;
   const double bytes = particles * (400 + 48 * tail) + pixels * (4 * 8 + 8);
-  const double physical =
-      static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  const double physical = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) *
+                          static_cast<double>(::sysconf(_SC_PAGE_SIZE));
   if (physical > 0 && bytes > 0.8 * physical)
     throw ResourceError("the render needs about " + formatBytes(bytes) + " of memory, more than " +
                             "this machine's " + formatBytes(physical) + " allows",
                         {}, "use fewer --particles, a smaller --size or points instead of trails");
 }
 
-
 // A kinvis store is an HDF5 file; no mesh format starts with HDF5's signature.
 bool isStore(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   char signature[8] = {};
   in.read(signature, sizeof signature);
-  return in.gcount() == 8 && std::string_view(signature, 8) == std::string_view("\x89HDF\r\n\x1a\n", 8);
+  return in.gcount() == 8 &&
+         std::string_view(signature, 8) == std::string_view("\x89HDF\r\n\x1a\n", 8);
 }
 
 // The frame loop both inputs share; `afterFrame` runs after each frame is written.
@@ -185,10 +185,10 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   const std::unique_ptr<store::StoreReader> reader = store::StoreReader::open(command.input);
   const store::StoreMetadata& meta = reader->metadata();
   BrickCache cache(*reader, command.cacheBudget, command.input);
-  VolumeParticleSystem system(cache, settings.rules, static_cast<std::size_t>(std::max(out.particles, 1)),
-                              static_cast<std::uint64_t>(out.seed),
-                              command.reproducible ? VolumeParticleSystem::Io::kSync
-                                                   : VolumeParticleSystem::Io::kAsync);
+  VolumeParticleSystem system(
+      cache, settings.rules, static_cast<std::size_t>(std::max(out.particles, 1)),
+      static_cast<std::uint64_t>(out.seed),
+      command.reproducible ? VolumeParticleSystem::Io::kSync : VolumeParticleSystem::Io::kAsync);
   throwIfInterrupted("render");
 
   HeadlessContext context;
@@ -213,11 +213,12 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
       const Isosurface surface = extractIsosurface(dense, iso);
       renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
       char text[160];
-      std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)", static_cast<double>(iso),
-                    level, surface.mesh.triangles.size());
+      std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)",
+                    static_cast<double>(iso), level, surface.mesh.triangles.size());
       contextText = text;
     } else {
-      const TransferFunction transfer = TransferFunction::fromJson(meta.transferFunction, command.input);
+      const TransferFunction transfer =
+          TransferFunction::fromJson(meta.transferFunction, command.input);
       VolumeTexture texture;
       texture.dims = dense.dims;
       texture.origin = {static_cast<float>(dense.origin.x), static_cast<float>(dense.origin.y),
@@ -256,9 +257,8 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   const BrickCacheStatistics total = cache.statistics();
   char text[320];
   std::snprintf(text, sizeof text,
-                "level %d of %zu, %s; cache: %.1f%% hits, %s read, peak %s of %s",
-                system.level(), meta.levels.size(), contextText.c_str(),
-                100.0 * hitRate(total.hits, total.misses),
+                "level %d of %zu, %s; cache: %.1f%% hits, %s read, peak %s of %s", system.level(),
+                meta.levels.size(), contextText.c_str(), 100.0 * hitRate(total.hits, total.misses),
                 formatBytes(static_cast<double>(total.bytesRead)).c_str(),
                 formatBytes(static_cast<double>(total.peakResidentBytes)).c_str(),
                 formatBytes(static_cast<double>(cache.budgetBytes())).c_str());

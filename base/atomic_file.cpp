@@ -14,8 +14,8 @@ namespace fs = std::filesystem;
 fs::path temporaryPathFor(const fs::path& target) {
   // "frames/" names the folder "frames".
   const fs::path named = target.has_filename() ? target : target.parent_path();
-  return named.parent_path() / (named.stem().string() + ".partial." +
-                                std::to_string(::getpid()) + named.extension().string());
+  return named.parent_path() / (named.stem().string() + ".partial." + std::to_string(::getpid()) +
+                                named.extension().string());
 }
 
 void writeAll(int fd, const void* data, std::size_t bytes, const std::string& where) {

@@ -18,18 +18,18 @@ std::string formatPair(const A& a, const B& b) {
 }
 }  // namespace kinvis::detail
 
-#define KINVIS_CHECK(condition)                                            \
-  do {                                                                     \
+#define KINVIS_CHECK(condition)                                                          \
+  do {                                                                                   \
     if (!(condition)) ::kinvis::detail::checkFailed(__FILE__, __LINE__, #condition, {}); \
   } while (0)
 
-#define KINVIS_CHECK_OP(a, op, b)                                                      \
-  do {                                                                                 \
-    const auto& kinvisA = (a);                                                         \
-    const auto& kinvisB = (b);                                                         \
-    if (!(kinvisA op kinvisB))                                                         \
-      ::kinvis::detail::checkFailed(__FILE__, __LINE__, #a " " #op " " #b,             \
-                                    ::kinvis::detail::formatPair(kinvisA, kinvisB));   \
+#define KINVIS_CHECK_OP(a, op, b)                                                    \
+  do {                                                                               \
+    const auto& kinvisA = (a);                                                       \
+    const auto& kinvisB = (b);                                                       \
+    if (!(kinvisA op kinvisB))                                                       \
+      ::kinvis::detail::checkFailed(__FILE__, __LINE__, #a " " #op " " #b,           \
+                                    ::kinvis::detail::formatPair(kinvisA, kinvisB)); \
   } while (0)
 
 #define KINVIS_CHECK_EQ(a, b) KINVIS_CHECK_OP(a, ==, b)

@@ -8,7 +8,9 @@
 namespace kinvis {
 namespace {
 std::atomic<bool> interruptFlag{false};
-extern "C" void onSignal(int) { interruptFlag.store(true, std::memory_order_relaxed); }
+extern "C" void onSignal(int) {
+  interruptFlag.store(true, std::memory_order_relaxed);
+}
 }  // namespace
 
 void installInterruptHandlers() {
@@ -19,9 +21,15 @@ void installInterruptHandlers() {
   sigaction(SIGTERM, &action, nullptr);
 }
 
-bool interruptRequested() { return interruptFlag.load(std::memory_order_relaxed); }
-void requestInterrupt() { interruptFlag.store(true); }
-void clearInterrupt() { interruptFlag.store(false); }
+bool interruptRequested() {
+  return interruptFlag.load(std::memory_order_relaxed);
+}
+void requestInterrupt() {
+  interruptFlag.store(true);
+}
+void clearInterrupt() {
+  interruptFlag.store(false);
+}
 
 void throwIfInterrupted(const std::string& where) {
   if (interruptRequested()) throw CancelledError(where);

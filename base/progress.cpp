@@ -39,7 +39,9 @@ Progress::Progress(ProgressStyle style, std::FILE* out) : style_(style), out_(ou
   if (style_ == ProgressStyle::kJson) out_ = stdout;
 }
 
-Progress::~Progress() { abandonStage(); }
+Progress::~Progress() {
+  abandonStage();
+}
 
 void Progress::abandonStage() {
   std::lock_guard lock(mutex_);
@@ -133,8 +135,7 @@ void Progress::report(bool final) {
       if (final && lastPlainFraction_ >= 1.0) return;
       lastPlainFraction_ = fraction;
       std::fprintf(out_, "%s: %.0f%% (%s elapsed, ETA %s)\n", stage_.c_str(), fraction * 100.0,
-                   formatDuration(elapsed).c_str(),
-                   final ? "00:00" : formatDuration(eta).c_str());
+                   formatDuration(elapsed).c_str(), final ? "00:00" : formatDuration(eta).c_str());
       break;
     }
     default:

@@ -13,11 +13,11 @@
 
 #include <tbb/info.h>
 
+#include "runtime/particles/mesh_particles.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
 #include "runtime/surface/mesh_curvature.h"
-#include "runtime/particles/mesh_particles.h"
 #include "runtime/surface/procedural_mesh.h"
 #include "runtime/surface/surface_walk.h"
 
@@ -76,7 +76,8 @@ void stepBenchmark(benchmark::State& state) {
     total.lifetimeSeconds += s.lifetimeSeconds;
   }
   // Where a step's time goes, in milliseconds per step.
-  const double perStep = 1000.0 / static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
+  const double perStep =
+      1000.0 / static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
   state.counters["grid_ms"] = total.gridSeconds * perStep;
   state.counters["neighbors_ms"] = total.neighborSeconds * perStep;
   state.counters["move_ms"] = total.moveSeconds * perStep;
@@ -109,8 +110,7 @@ void frameBenchmark(benchmark::State& state) {
     animation.advanceFrame();
     renderer.render(animation.scene(), image);
   }
-  if (!particlesValid(system, ball().mesh))
-    state.SkipWithError("a particle left its face");
+  if (!particlesValid(system, ball().mesh)) state.SkipWithError("a particle left its face");
   state.counters["frames/s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["particles"] = static_cast<double>(settings.output.particles);
@@ -118,11 +118,17 @@ void frameBenchmark(benchmark::State& state) {
 }
 
 BENCHMARK(stepBenchmark)
-    ->ArgsProduct({{10000, 100000, 1000000}, {kRandom, kCurvature, kFlock, kRepulsion, kDensity, kAll}})
+    ->ArgsProduct({{10000, 100000, 1000000},
+                   {kRandom, kCurvature, kFlock, kRepulsion, kDensity, kAll}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 BENCHMARK(frameBenchmark)
-    ->Arg(1000)->Arg(10000)->Arg(30000)->Arg(100000)->Arg(300000)->Arg(1000000)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(30000)
+    ->Arg(100000)
+    ->Arg(300000)
+    ->Arg(1000000)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
@@ -131,8 +137,7 @@ BENCHMARK(frameBenchmark)
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
-  std::printf("machine: %d TBB threads; LP_NUM_THREADS=%s\n",
-              tbb::info::default_concurrency(),
+  std::printf("machine: %d TBB threads; LP_NUM_THREADS=%s\n", tbb::info::default_concurrency(),
               std::getenv("LP_NUM_THREADS") ? std::getenv("LP_NUM_THREADS") : "(unset)");
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();

@@ -28,7 +28,8 @@ __attribute__((target("avx,f16c"))) void floatsToHalvesF16c(const float* in, std
   }
   for (; i < count; ++i) {
     const __m128 value = _mm_set_ss(in[i]);
-    out[i] = static_cast<std::uint16_t>(_mm_extract_epi16(_mm_cvtps_ph(value, _MM_FROUND_TO_NEAREST_INT), 0));
+    out[i] = static_cast<std::uint16_t>(
+        _mm_extract_epi16(_mm_cvtps_ph(value, _MM_FROUND_TO_NEAREST_INT), 0));
   }
 }
 
@@ -74,12 +75,13 @@ std::vector<unsigned char> bloscCompress(std::span<const unsigned char> raw, std
   // Compress into a per-thread buffer and copy out only the compressed bytes, so no large
   // block is allocated (and faulted in) per chunk.
   thread_local std::vector<unsigned char> buffer;
-  if (buffer.size() < raw.size() + BLOSC_MAX_OVERHEAD) buffer.resize(raw.size() + BLOSC_MAX_OVERHEAD);
+  if (buffer.size() < raw.size() + BLOSC_MAX_OVERHEAD)
+    buffer.resize(raw.size() + BLOSC_MAX_OVERHEAD);
   // The _ctx call keeps no global state, so TBB workers compress bricks concurrently.
-  const int written = blosc_compress_ctx(
-      compression.level, compression.shuffle ? BLOSC_SHUFFLE : BLOSC_NOSHUFFLE, typeSize,
-      raw.size(), raw.data(), buffer.data(), raw.size() + BLOSC_MAX_OVERHEAD,
-      kNames[compression.compressor], 0, 1);
+  const int written =
+      blosc_compress_ctx(compression.level, compression.shuffle ? BLOSC_SHUFFLE : BLOSC_NOSHUFFLE,
+                         typeSize, raw.size(), raw.data(), buffer.data(),
+                         raw.size() + BLOSC_MAX_OVERHEAD, kNames[compression.compressor], 0, 1);
   KINVIS_CHECK(written > 0);
   return std::vector<unsigned char>(buffer.begin(), buffer.begin() + written);
 }
@@ -111,8 +113,7 @@ namespace {
 // x86-64 baseline like the curvature loop (no FMA, so both give the same bytes); narrowing
 // 32-bit integers to 16 or 8 bits takes many more shuffles in SSE2.
 template <typename T, typename Transform>
-KINVIS_CLONE_FOR_AVX2 void quantizeInto(
-    std::span<const float> in, T* out, Transform transform) {
+KINVIS_CLONE_FOR_AVX2 void quantizeInto(std::span<const float> in, T* out, Transform transform) {
   for (std::size_t i = 0; i < in.size(); ++i)
     out[i] = static_cast<T>(roundHalfAwayFromZero(transform(in[i])));
 }
@@ -137,15 +138,25 @@ void encodeScalarAs(std::span<const float> values, std::vector<unsigned char>& r
   }
 }
 
-void encodeScalar(ScalarType type, std::span<const float> values,
-                  std::vector<unsigned char>& raw) {
+void encodeScalar(ScalarType type, std::span<const float> values, std::vector<unsigned char>& raw) {
   switch (type) {
-    case ScalarType::kU8: encodeScalarAs<std::uint8_t>(values, raw); break;
-    case ScalarType::kI8: encodeScalarAs<std::int8_t>(values, raw); break;
-    case ScalarType::kU16: encodeScalarAs<std::uint16_t>(values, raw); break;
-    case ScalarType::kI16: encodeScalarAs<std::int16_t>(values, raw); break;
-    case ScalarType::kF32: encodeScalarAs<float>(values, raw); break;
-    default: KINVIS_CHECK(false && "stored scalar type must be u8, i8, u16, i16 or f32");
+    case ScalarType::kU8:
+      encodeScalarAs<std::uint8_t>(values, raw);
+      break;
+    case ScalarType::kI8:
+      encodeScalarAs<std::int8_t>(values, raw);
+      break;
+    case ScalarType::kU16:
+      encodeScalarAs<std::uint16_t>(values, raw);
+      break;
+    case ScalarType::kI16:
+      encodeScalarAs<std::int16_t>(values, raw);
+      break;
+    case ScalarType::kF32:
+      encodeScalarAs<float>(values, raw);
+      break;
+    default:
+      KINVIS_CHECK(false && "stored scalar type must be u8, i8, u16, i16 or f32");
   }
 }
 
@@ -158,7 +169,6 @@ void decodeScalarAs(const unsigned char* raw, std::size_t count, std::vector<flo
     out[i] = static_cast<float>(stored);
   }
 }
-
 
 template <typename T>
 T loadValue(const unsigned char* raw, std::size_t index) {
@@ -174,8 +184,8 @@ constexpr float kMaxScaledCurvature = 1000.0f;
 
 EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMetadata& meta,
                          int level) {
-  const std::size_t count = static_cast<std::size_t>(meta.brickSize) * meta.brickSize *
-                            meta.brickSize;
+  const std::size_t count =
+      static_cast<std::size_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
   KINVIS_CHECK_EQ(fields.scalar.size(), count);
   KINVIS_CHECK_EQ(fields.gradient.size(), count);
   KINVIS_CHECK_EQ(fields.opacity.size(), count);
@@ -245,8 +255,8 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
 ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
                         const BrickRecord& record, const StoreMetadata& meta, int level,
                         BrickFields& fields) {
-  const std::size_t count = static_cast<std::size_t>(meta.brickSize) * meta.brickSize *
-                            meta.brickSize;
+  const std::size_t count =
+      static_cast<std::size_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
   const std::size_t expected =
       count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
   thread_local std::vector<unsigned char> raw;
@@ -255,12 +265,23 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
   switch (field) {
     case Field::kScalar:
       switch (meta.scalarType) {
-        case ScalarType::kU8: decodeScalarAs<std::uint8_t>(data, count, fields.scalar); break;
-        case ScalarType::kI8: decodeScalarAs<std::int8_t>(data, count, fields.scalar); break;
-        case ScalarType::kU16: decodeScalarAs<std::uint16_t>(data, count, fields.scalar); break;
-        case ScalarType::kI16: decodeScalarAs<std::int16_t>(data, count, fields.scalar); break;
-        case ScalarType::kF32: decodeScalarAs<float>(data, count, fields.scalar); break;
-        default: return ChunkStatus::kCorrupt;
+        case ScalarType::kU8:
+          decodeScalarAs<std::uint8_t>(data, count, fields.scalar);
+          break;
+        case ScalarType::kI8:
+          decodeScalarAs<std::int8_t>(data, count, fields.scalar);
+          break;
+        case ScalarType::kU16:
+          decodeScalarAs<std::uint16_t>(data, count, fields.scalar);
+          break;
+        case ScalarType::kI16:
+          decodeScalarAs<std::int16_t>(data, count, fields.scalar);
+          break;
+        case ScalarType::kF32:
+          decodeScalarAs<float>(data, count, fields.scalar);
+          break;
+        default:
+          return ChunkStatus::kCorrupt;
       }
       break;
     case Field::kGradient: {

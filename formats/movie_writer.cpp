@@ -329,8 +329,8 @@ bool isFrameFileName(const std::string& name) {
 }
 
 // Writes numbered PNGs into the folder's temporary name (base/atomic_file.h) and renames the
-// folder into place at the end; an existing folder of frames is emptied of them just before, so no stale frame of a
-// longer earlier run survives among the new ones.
+// folder into place at the end; an existing folder of frames is emptied of them just before, so no
+// stale frame of a longer earlier run survives among the new ones.
 class FolderSink final : public FrameSink {
  public:
   FolderSink(fs::path path, bool overwrite) : path_(std::move(path)), output_(path_) {

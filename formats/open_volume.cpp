@@ -77,9 +77,12 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
   if (!std::filesystem::exists(input)) throw InputError("no such file", input);
 
   std::optional<RawLayout> layout;
-  if (endsWith(input, ".nrrd") || endsWith(input, ".nhdr")) layout = readNrrdHeader(input);
-  else if (endsWith(input, ".mhd") || endsWith(input, ".mha")) layout = readMetaImageHeader(input);
-  else if (endsWith(input, ".inr") || endsWith(input, ".inr.gz")) layout = readInrHeader(input);
+  if (endsWith(input, ".nrrd") || endsWith(input, ".nhdr"))
+    layout = readNrrdHeader(input);
+  else if (endsWith(input, ".mhd") || endsWith(input, ".mha"))
+    layout = readMetaImageHeader(input);
+  else if (endsWith(input, ".inr") || endsWith(input, ".inr.gz"))
+    layout = readInrHeader(input);
   if (layout) {
     if (request.spacing) layout->info.spacing = *request.spacing;
     if (request.origin) layout->info.origin = *request.origin;

@@ -8,8 +8,9 @@
 
 namespace kinvis {
 
-// Writes `image` to `path` atomically (base/atomic_file.h), so a reader never sees half a file. Replaces an existing `path` (callers decide whether that is allowed).
-// Throws OutputError naming the file when it cannot be created, written or renamed.
+// Writes `image` to `path` atomically (base/atomic_file.h), so a reader never sees half a file.
+// Replaces an existing `path` (callers decide whether that is allowed). Throws OutputError naming
+// the file when it cannot be created, written or renamed.
 void writePng(const std::filesystem::path& path, const Image& image);
 
 // Throws InputError naming the file when it is missing, unreadable, not a PNG or truncated.

@@ -19,13 +19,19 @@ namespace kinvis {
 
 namespace {
 constexpr std::array<std::string_view, 8> kTypeNames = {"u8",  "i8",  "u16", "i16",
-                                                         "u32", "i32", "f32", "f64"};
+                                                        "u32", "i32", "f32", "f64"};
 constexpr std::array<std::size_t, 8> kTypeSizes = {1, 1, 2, 2, 4, 4, 4, 8};
 }  // namespace
 
-std::size_t scalarTypeSize(ScalarType type) { return kTypeSizes[static_cast<int>(type)]; }
-std::string_view scalarTypeName(ScalarType type) { return kTypeNames[static_cast<int>(type)]; }
-bool isFloatType(ScalarType type) { return type == ScalarType::kF32 || type == ScalarType::kF64; }
+std::size_t scalarTypeSize(ScalarType type) {
+  return kTypeSizes[static_cast<int>(type)];
+}
+std::string_view scalarTypeName(ScalarType type) {
+  return kTypeNames[static_cast<int>(type)];
+}
+bool isFloatType(ScalarType type) {
+  return type == ScalarType::kF32 || type == ScalarType::kF64;
+}
 
 std::optional<ScalarType> parseScalarType(std::string_view name) {
   for (std::size_t i = 0; i < kTypeNames.size(); ++i)
@@ -49,8 +55,7 @@ std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& wher
     if (!std::isfinite(h) || h <= 0.0)
       throw InputError(std::string("spacing along ") + "xyz"[axis] + " must be positive and finite",
                        where);
-    if (!std::isfinite(info.origin[axis]))
-      throw InputError("origin must be finite", where);
+    if (!std::isfinite(info.origin[axis])) throw InputError("origin must be finite", where);
   }
   std::uint64_t bytes = 0;
   if (__builtin_mul_overflow(voxels, scalarTypeSize(info.type), &bytes) ||
@@ -77,10 +82,10 @@ void checkFiniteBox(const float* values, Index3 begin, Index3 count, const std::
   const std::int64_t voxels = count.volume();
   for (std::int64_t i = 0; i < voxels; ++i)
     if (!std::isfinite(values[i]))
-      throwNonFiniteVoxel(values[i],
-                          {begin.x + i % count.x, begin.y + i / count.x % count.y,
-                           begin.z + i / count.x / count.y},
-                          where);
+      throwNonFiniteVoxel(
+          values[i],
+          {begin.x + i % count.x, begin.y + i / count.x % count.y, begin.z + i / count.x / count.y},
+          where);
 }
 
 namespace {
@@ -109,14 +114,30 @@ void convertVoxels(const unsigned char* src, std::size_t count, bool swap, float
 std::size_t convert(ScalarType type, const unsigned char* src, std::size_t count, bool swap,
                     float* out) {
   switch (type) {
-    case ScalarType::kU8: convertVoxels<std::uint8_t>(src, count, false, out); return count;
-    case ScalarType::kI8: convertVoxels<std::int8_t>(src, count, false, out); return count;
-    case ScalarType::kU16: convertVoxels<std::uint16_t>(src, count, swap, out); return count;
-    case ScalarType::kI16: convertVoxels<std::int16_t>(src, count, swap, out); return count;
-    case ScalarType::kU32: convertVoxels<std::uint32_t>(src, count, swap, out); return count;
-    case ScalarType::kI32: convertVoxels<std::int32_t>(src, count, swap, out); return count;
-    case ScalarType::kF32: convertVoxels<float>(src, count, swap, out); break;
-    case ScalarType::kF64: convertVoxels<double>(src, count, swap, out); break;
+    case ScalarType::kU8:
+      convertVoxels<std::uint8_t>(src, count, false, out);
+      return count;
+    case ScalarType::kI8:
+      convertVoxels<std::int8_t>(src, count, false, out);
+      return count;
+    case ScalarType::kU16:
+      convertVoxels<std::uint16_t>(src, count, swap, out);
+      return count;
+    case ScalarType::kI16:
+      convertVoxels<std::int16_t>(src, count, swap, out);
+      return count;
+    case ScalarType::kU32:
+      convertVoxels<std::uint32_t>(src, count, swap, out);
+      return count;
+    case ScalarType::kI32:
+      convertVoxels<std::int32_t>(src, count, swap, out);
+      return count;
+    case ScalarType::kF32:
+      convertVoxels<float>(src, count, swap, out);
+      break;
+    case ScalarType::kF64:
+      convertVoxels<double>(src, count, swap, out);
+      break;
   }
   for (std::size_t i = 0; i < count; ++i)
     if (!std::isfinite(out[i])) return i;
@@ -156,15 +177,16 @@ class RawFileVolume final : public VolumeSource {
         const std::uint64_t voxelIndex =
             (static_cast<std::uint64_t>(begin.z + z) * dims.y + y) * dims.x + begin.x;
         readExactly(buffer.data(), buffer.size(), layout_.offset + voxelIndex * typeSize);
-        const std::size_t bad =
-            convert(layout_.info.type, buffer.data(), runVoxels, swap_, target);
+        const std::size_t bad = convert(layout_.info.type, buffer.data(), runVoxels, swap_, target);
         if (bad != static_cast<std::size_t>(runVoxels)) {
           const std::uint64_t at = voxelIndex + bad;
-          const auto nx = static_cast<std::uint64_t>(dims.x), ny = static_cast<std::uint64_t>(dims.y);
-          throwNonFiniteVoxel(target[bad],
-                              {static_cast<std::int64_t>(at % nx), static_cast<std::int64_t>(at / nx % ny),
-                               static_cast<std::int64_t>(at / nx / ny)},
-                              where_);
+          const auto nx = static_cast<std::uint64_t>(dims.x),
+                     ny = static_cast<std::uint64_t>(dims.y);
+          throwNonFiniteVoxel(
+              target[bad],
+              {static_cast<std::int64_t>(at % nx), static_cast<std::int64_t>(at / nx % ny),
+               static_cast<std::int64_t>(at / nx / ny)},
+              where_);
         }
         target += runVoxels;
       }
@@ -177,12 +199,11 @@ class RawFileVolume final : public VolumeSource {
       const ssize_t got = ::pread(fd_, data, bytes, static_cast<off_t>(offset));
       if (got < 0) {
         if (errno == EINTR) continue;
-        throw InputError("read failed at byte " + std::to_string(offset) + ": " +
-                             systemErrorText(errno),
-                         where_);
+        throw InputError(
+            "read failed at byte " + std::to_string(offset) + ": " + systemErrorText(errno),
+            where_);
       }
-      if (got == 0)
-        throw InputError("file is truncated at byte " + std::to_string(offset), where_);
+      if (got == 0) throw InputError("file is truncated at byte " + std::to_string(offset), where_);
       data += got;
       bytes -= static_cast<std::size_t>(got);
       offset += static_cast<std::uint64_t>(got);
@@ -238,8 +259,8 @@ int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::str
       copied += static_cast<std::uint64_t>(got);
     }
     if (exactSize && readSome(block.data(), 1) > 0)
-      throw InputError("there is more data than the dimensions describe (" +
-                           std::to_string(bytes) + " bytes expected)",
+      throw InputError("there is more data than the dimensions describe (" + std::to_string(bytes) +
+                           " bytes expected)",
                        where, hint);
   } catch (...) {
     ::close(fd);
@@ -298,9 +319,9 @@ class InflateStream {
       if (status == Z_STREAM_END) {
         finished_ = true;
       } else if (status != Z_OK && status != Z_BUF_ERROR) {
-        throw InputError(std::string("corrupt zlib data: ") +
-                             (stream_.msg ? stream_.msg : "inflate failed"),
-                         where_);
+        throw InputError(
+            std::string("corrupt zlib data: ") + (stream_.msg ? stream_.msg : "inflate failed"),
+            where_);
       }
     }
     return static_cast<long>(wanted - stream_.avail_out);
@@ -342,8 +363,9 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
 
   RawLayout spooled = layout;
   if (fromStdin && !layout.gzip && !layout.zlib) {
-    const int inputFd = layout.dataPath == "-" ? STDIN_FILENO
-                                               : ::open(layout.dataPath.c_str(), O_RDONLY | O_CLOEXEC);
+    const int inputFd = layout.dataPath == "-"
+                            ? STDIN_FILENO
+                            : ::open(layout.dataPath.c_str(), O_RDONLY | O_CLOEXEC);
     if (inputFd < 0) throw InputError("cannot open: " + systemErrorText(errno), where);
     struct CloseInput {
       int fd;
@@ -376,9 +398,9 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
   if (layout.zlib) {
     auto stream = std::make_unique<InflateStream>(openCompressedStream(layout, where), where);
     stream->skip(layout.offset);
-    const int fd = spool(
-        [&](unsigned char* data, std::size_t n) { return stream->readSome(data, n); }, bytes,
-        layout.exactSize, where, spoolDir, sizeHint);
+    const int fd =
+        spool([&](unsigned char* data, std::size_t n) { return stream->readSome(data, n); }, bytes,
+              layout.exactSize, where, spoolDir, sizeHint);
     spooled.offset = 0;
     spooled.zlib = false;
     spooled.compressedOffset = 0;

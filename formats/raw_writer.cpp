@@ -38,14 +38,30 @@ void storeAs(const float* values, std::size_t count, unsigned char* out) {
 
 void convert(ScalarType type, const float* values, std::size_t count, unsigned char* out) {
   switch (type) {
-    case ScalarType::kU8: storeAs<std::uint8_t>(values, count, out); break;
-    case ScalarType::kI8: storeAs<std::int8_t>(values, count, out); break;
-    case ScalarType::kU16: storeAs<std::uint16_t>(values, count, out); break;
-    case ScalarType::kI16: storeAs<std::int16_t>(values, count, out); break;
-    case ScalarType::kU32: storeAs<std::uint32_t>(values, count, out); break;
-    case ScalarType::kI32: storeAs<std::int32_t>(values, count, out); break;
-    case ScalarType::kF32: storeAs<float>(values, count, out); break;
-    case ScalarType::kF64: storeAs<double>(values, count, out); break;
+    case ScalarType::kU8:
+      storeAs<std::uint8_t>(values, count, out);
+      break;
+    case ScalarType::kI8:
+      storeAs<std::int8_t>(values, count, out);
+      break;
+    case ScalarType::kU16:
+      storeAs<std::uint16_t>(values, count, out);
+      break;
+    case ScalarType::kI16:
+      storeAs<std::int16_t>(values, count, out);
+      break;
+    case ScalarType::kU32:
+      storeAs<std::uint32_t>(values, count, out);
+      break;
+    case ScalarType::kI32:
+      storeAs<std::int32_t>(values, count, out);
+      break;
+    case ScalarType::kF32:
+      storeAs<float>(values, count, out);
+      break;
+    case ScalarType::kF64:
+      storeAs<double>(values, count, out);
+      break;
   }
 }
 
@@ -67,8 +83,9 @@ void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
   // One slab of whole rows, computed in parallel by rows, then written in order.
   const std::uint64_t perRow = static_cast<std::uint64_t>(rowVoxels) * (4 + typeSize);
   const std::int64_t rowsPerSlab = std::max<std::int64_t>(
-      1, std::min<std::int64_t>(static_cast<std::int64_t>(bufferBytes / std::max<std::uint64_t>(perRow, 1)),
-                                info.dims.y * info.dims.z));
+      1, std::min<std::int64_t>(
+             static_cast<std::int64_t>(bufferBytes / std::max<std::uint64_t>(perRow, 1)),
+             info.dims.y * info.dims.z));
   const std::int64_t totalRows = info.dims.y * info.dims.z;
   std::vector<float> values(static_cast<std::size_t>(rowsPerSlab * rowVoxels));
   std::vector<unsigned char> bytes(values.size() * typeSize);

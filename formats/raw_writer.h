@@ -11,8 +11,8 @@
 namespace kinvis {
 
 // `path` "-" writes to standard output. A file is written atomically (base/atomic_file.h),
-// renamed into place when complete; an existing `path` is replaced only with `force`. Memory use stays below
-// `bufferBytes` (two slabs), whatever the volume's size.
+// renamed into place when complete; an existing `path` is replaced only with `force`. Memory use
+// stays below `bufferBytes` (two slabs), whatever the volume's size.
 void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
                     std::uint64_t bufferBytes, Progress& progress);
 

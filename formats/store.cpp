@@ -17,11 +17,16 @@ int fieldComponents(Field field) {
 
 std::size_t fieldComponentBytes(Field field, ScalarType storedScalar) {
   switch (field) {
-    case Field::kScalar: return scalarTypeSize(storedScalar);
-    case Field::kGradient: return 2;
-    case Field::kCurvature: return 2;
-    case Field::kDirection: return 1;
-    case Field::kOpacity: return 1;
+    case Field::kScalar:
+      return scalarTypeSize(storedScalar);
+    case Field::kGradient:
+      return 2;
+    case Field::kCurvature:
+      return 2;
+    case Field::kDirection:
+      return 1;
+    case Field::kOpacity:
+      return 1;
   }
   return 0;
 }
@@ -32,8 +37,10 @@ ScalarType storedScalarType(ScalarType sourceType) {
     case ScalarType::kI8:
     case ScalarType::kU16:
     case ScalarType::kI16:
-    case ScalarType::kF32: return sourceType;
-    default: return ScalarType::kF32;
+    case ScalarType::kF32:
+      return sourceType;
+    default:
+      return ScalarType::kF32;
   }
 }
 

@@ -64,7 +64,7 @@ struct BrickRecord {
   std::uint64_t key = 0;
   float scalarMin = 0, scalarMax = 0;
   float opacityMax = 0;
-  float gradientScale = 0;  // gradient = stored / 32767 * gradientScale
+  float gradientScale = 0;                         // gradient = stored / 32767 * gradientScale
   std::array<std::uint32_t, kFieldCount> bytes{};  // compressed chunk sizes
   std::array<std::uint32_t, kFieldCount> crc32{};  // CRC-32 (zlib) of the compressed chunks
 };
@@ -78,13 +78,13 @@ struct EmptyRun {
 
 // Compression settings, written into the chunks' Blosc headers and the filter's cd_values.
 struct Compression {
-  int level = 5;          // Blosc clevel 0..9
-  int compressor = 1;     // Blosc compressor code: 0 blosclz, 1 lz4, 2 lz4hc, 4 zlib, 5 zstd
-  bool shuffle = true;    // byte shuffle
+  int level = 5;        // Blosc clevel 0..9
+  int compressor = 1;   // Blosc compressor code: 0 blosclz, 1 lz4, 2 lz4hc, 4 zlib, 5 zstd
+  bool shuffle = true;  // byte shuffle
 };
 
 struct StoreMetadata {
-  VolumeInfo source;             // dims, spacing and origin of level 0; type of the input
+  VolumeInfo source;  // dims, spacing and origin of level 0; type of the input
   ScalarType scalarType = ScalarType::kF32;  // as stored
   int brickSize = 32;
   std::vector<LevelGeometry> levels;
@@ -94,7 +94,6 @@ struct StoreMetadata {
   std::string kinvisVersion;
   Compression compression;
 };
-
 
 // A brick's five compressed chunks and its index record.
 struct EncodedBrick {

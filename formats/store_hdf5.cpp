@@ -1,6 +1,6 @@
 // The store's HDF5 container (formats/STORE.md). Every HDF5 call holds hdf5Mutex().
-#include <hdf5.h>
 #include <blosc.h>
+#include <hdf5.h>
 
 #include <algorithm>
 #include <cstring>
@@ -79,8 +79,8 @@ size_t bloscFilter(unsigned flags, size_t cdNelmts, const unsigned cdValues[], s
   const std::size_t outBytes = nbytes + BLOSC_MAX_OVERHEAD;
   void* out = std::malloc(outBytes);
   if (!out) return 0;
-  const int written = blosc_compress_ctx(level, shuffle, static_cast<std::size_t>(typeSize),
-                                         nbytes, *buf, out, outBytes, compressor, 0, 1);
+  const int written = blosc_compress_ctx(level, shuffle, static_cast<std::size_t>(typeSize), nbytes,
+                                         *buf, out, outBytes, compressor, 0, 1);
   if (written <= 0) {
     std::free(out);
     return 0;
@@ -95,8 +95,8 @@ void initializeHdf5() {
   static bool done = [] {
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
     if (H5Zfilter_avail(kBloscFilter) <= 0) {
-      static const H5Z_class2_t kClass = {H5Z_CLASS_T_VERS, kBloscFilter, 1, 1, "blosc",
-                                          nullptr, nullptr, bloscFilter};
+      static const H5Z_class2_t kClass = {H5Z_CLASS_T_VERS, kBloscFilter, 1,       1,
+                                          "blosc",          nullptr,      nullptr, bloscFilter};
       H5Zregister(&kClass);
     }
     return true;
@@ -119,12 +119,18 @@ hid_t halfFloatType() {
 
 hid_t fileTypeOfScalar(ScalarType type) {
   switch (type) {
-    case ScalarType::kU8: return H5T_STD_U8LE;
-    case ScalarType::kI8: return H5T_STD_I8LE;
-    case ScalarType::kU16: return H5T_STD_U16LE;
-    case ScalarType::kI16: return H5T_STD_I16LE;
-    case ScalarType::kF32: return H5T_IEEE_F32LE;
-    default: break;
+    case ScalarType::kU8:
+      return H5T_STD_U8LE;
+    case ScalarType::kI8:
+      return H5T_STD_I8LE;
+    case ScalarType::kU16:
+      return H5T_STD_U16LE;
+    case ScalarType::kI16:
+      return H5T_STD_I16LE;
+    case ScalarType::kF32:
+      return H5T_IEEE_F32LE;
+    default:
+      break;
   }
   KINVIS_CHECK(false && "unsupported stored scalar type");
   return -1;
@@ -132,11 +138,16 @@ hid_t fileTypeOfScalar(ScalarType type) {
 
 hid_t fileTypeOfField(Field field, ScalarType scalar) {
   switch (field) {
-    case Field::kScalar: return fileTypeOfScalar(scalar);
-    case Field::kGradient: return H5T_STD_I16LE;
-    case Field::kCurvature: return halfFloatType();
-    case Field::kDirection: return H5T_STD_I8LE;
-    case Field::kOpacity: return H5T_STD_U8LE;
+    case Field::kScalar:
+      return fileTypeOfScalar(scalar);
+    case Field::kGradient:
+      return H5T_STD_I16LE;
+    case Field::kCurvature:
+      return halfFloatType();
+    case Field::kDirection:
+      return H5T_STD_I8LE;
+    case Field::kOpacity:
+      return H5T_STD_U8LE;
   }
   return -1;
 }
@@ -219,8 +230,7 @@ struct AttributeReader {
     Handle attribute = openAttribute(name);
     Handle type(H5Aget_type(attribute.get()), H5Tclose);
     if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0)
-      throw InputError(std::string("attribute '") + name + "' is not a fixed-length string",
-                       where);
+      throw InputError(std::string("attribute '") + name + "' is not a fixed-length string", where);
     std::string value(H5Tget_size(type.get()), '\0');
     Handle memType(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(memType.get(), value.size());
@@ -258,7 +268,9 @@ struct AttributeReader {
   }
 };
 
-std::string levelGroupName(int level) { return "/levels/" + std::to_string(level); }
+std::string levelGroupName(int level) {
+  return "/levels/" + std::to_string(level);
+}
 
 // HDF5 chunk offsets are in dataset elements, slowest axis first.
 std::vector<hsize_t> chunkOffset(Index3 brick, int brickSize, Field field) {
@@ -352,12 +364,12 @@ class Hdf5StoreWriter final : public StoreWriter {
     Hdf5Lock lock(hdf5Mutex());
     Level& target = levels_.at(static_cast<std::size_t>(level));
     LevelProgress& progress = progress_.at(static_cast<std::size_t>(level));
-    progress.indexRows += appendRows(target.index.get(), indexRowType().get(),
-                                     target.pendingIndex.data(), target.pendingIndex.size(),
-                                     progress.indexRows);
-    progress.emptyRows += appendRows(target.empty.get(), emptyRowType().get(),
-                                     target.pendingEmpty.data(), target.pendingEmpty.size(),
-                                     progress.emptyRows);
+    progress.indexRows +=
+        appendRows(target.index.get(), indexRowType().get(), target.pendingIndex.data(),
+                   target.pendingIndex.size(), progress.indexRows);
+    progress.emptyRows +=
+        appendRows(target.empty.get(), emptyRowType().get(), target.pendingEmpty.data(),
+                   target.pendingEmpty.size(), progress.emptyRows);
     target.pendingIndex.clear();
     target.pendingEmpty.clear();
     // Data and tables first, then the progress record that vouches for them.
@@ -454,8 +466,7 @@ class Hdf5StoreWriter final : public StoreWriter {
         dims.push_back(static_cast<hsize_t>(components));
         chunk.push_back(static_cast<hsize_t>(components));
       }
-      Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr),
-                   H5Sclose);
+      Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
       Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
       H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data());
       H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER);
@@ -551,7 +562,8 @@ class Hdf5StoreReader final : public StoreReader {
     // HDF5 refuses a plain open of a file whose SWMR writer died; opened as a SWMR reader it
     // reads, and its `complete` attribute then says it is unfinished.
     if (!file_.valid() && !interrupted)
-      file_ = Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, fapl.get()), H5Fclose);
+      file_ =
+          Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, fapl.get()), H5Fclose);
     if (!file_.valid()) throw InputError("cannot open the store (damaged HDF5 file?)", path);
     readMetadata();
   }
@@ -590,7 +602,8 @@ class Hdf5StoreReader final : public StoreReader {
   }
 
   std::optional<BrickRecord> findBrick(int level, Index3 brick) const override {
-    const std::uint64_t key = brickKey(brick, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    const std::uint64_t key =
+        brickKey(brick, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
     std::int64_t low = 0, high = indexRows(level);
     while (low < high) {
       const std::int64_t middle = low + (high - low) / 2;
@@ -617,7 +630,8 @@ class Hdf5StoreReader final : public StoreReader {
   }
 
   ChunkStatus verifyChunk(int level, const BrickRecord& record, Field field) const override {
-    const Index3 brick = brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    const Index3 brick =
+        brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
     const auto chunk = readChunk(level, field, brick);
     if (chunk.empty()) return ChunkStatus::kCorrupt;
     const int f = static_cast<int>(field);
@@ -628,7 +642,8 @@ class Hdf5StoreReader final : public StoreReader {
   }
 
   ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
-    const Index3 brick = brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    const Index3 brick =
+        brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
     for (Field field : kAllFields) {
       const auto chunk = readChunk(level, field, brick);
       if (chunk.empty()) return ChunkStatus::kCorrupt;
@@ -763,7 +778,8 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       oldMeta.transferFunction != meta_.transferFunction ||
       oldMeta.compression.compressor != meta_.compression.compressor ||
       oldMeta.compression.level != meta_.compression.level ||
-      oldMeta.compression.shuffle != meta_.compression.shuffle || oldMeta.scalarType != meta_.scalarType)
+      oldMeta.compression.shuffle != meta_.compression.shuffle ||
+      oldMeta.scalarType != meta_.scalarType)
     throw InputError("the interrupted store was made with other settings", interruptedPath,
                      "run again with the same options, or without --resume");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {
@@ -787,7 +803,8 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       }
     }
     const auto runs = old.readEmptyRuns(static_cast<int>(level));
-    const auto committedRuns = static_cast<std::size_t>(std::min<std::int64_t>(done.emptyRows, std::ssize(runs)));
+    const auto committedRuns =
+        static_cast<std::size_t>(std::min<std::int64_t>(done.emptyRows, std::ssize(runs)));
     levels_[level].pendingEmpty.insert(levels_[level].pendingEmpty.end(), runs.begin(),
                                        runs.begin() + static_cast<std::ptrdiff_t>(committedRuns));
     commit(static_cast<int>(level), done.tilesDone);

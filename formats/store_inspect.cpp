@@ -10,10 +10,14 @@ constexpr std::int64_t kBatchRows = 4096;
 
 const char* chunkStatusName(ChunkStatus status) {
   switch (status) {
-    case ChunkStatus::kOk: return "ok";
-    case ChunkStatus::kEmpty: return "empty";
-    case ChunkStatus::kChecksumMismatch: return "checksum mismatch";
-    case ChunkStatus::kCorrupt: return "corrupt or missing chunk";
+    case ChunkStatus::kOk:
+      return "ok";
+    case ChunkStatus::kEmpty:
+      return "empty";
+    case ChunkStatus::kChecksumMismatch:
+      return "checksum mismatch";
+    case ChunkStatus::kCorrupt:
+      return "corrupt or missing chunk";
   }
   return "?";
 }
@@ -38,7 +42,8 @@ StoreSummary summarizeStore(const StoreReader& reader, const std::string& path) 
     const std::int64_t rows = reader.indexRows(level);
     levelSummary.bricksStored = rows;
     for (std::int64_t row = 0; row < rows; row += kBatchRows)
-      for (const BrickRecord& record : reader.readIndex(level, row, std::min(kBatchRows, rows - row)))
+      for (const BrickRecord& record :
+           reader.readIndex(level, row, std::min(kBatchRows, rows - row)))
         for (int f = 0; f < kFieldCount; ++f) {
           levelSummary.fieldBytes[f] += record.bytes[f];
           levelSummary.storedBytes += record.bytes[f];

@@ -17,8 +17,8 @@ namespace kinvis {
 // each sum starting from 0, so the result is the same to the bit (the spec fixes the filter,
 // and stores must not change with the implementation). Cloned for AVX2 like the field loops
 // (preprocess/fields.cpp); without FMA both clones give the same floats.
-KINVIS_CLONE_FOR_AVX2 void downsampleBox(
-    const ScalarRegion& fine, Index3 fineDims, Index3 begin, Index3 count, std::span<float> out) {
+KINVIS_CLONE_FOR_AVX2 void downsampleBox(const ScalarRegion& fine, Index3 fineDims, Index3 begin,
+                                         Index3 count, std::span<float> out) {
   KINVIS_CHECK_EQ(static_cast<std::int64_t>(out.size()), count.volume());
   if (count.volume() == 0) return;
   constexpr float kWeights[4] = {1.0f / 8, 3.0f / 8, 3.0f / 8, 1.0f / 8};
@@ -45,9 +45,9 @@ KINVIS_CLONE_FOR_AVX2 void downsampleBox(
   // 1 <= X <= (fineDims.x - 3) / 2: [interiorBegin, interiorEnd), possibly empty.
   const std::int64_t interiorBegin = std::clamp<std::int64_t>(1 - begin.x, 0, count.x);
   const std::int64_t interiorEnd =
-      fineDims.x < 3 ? interiorBegin
-                     : std::clamp<std::int64_t>((fineDims.x - 3) / 2 - begin.x + 1, interiorBegin,
-                                                count.x);
+      fineDims.x < 3
+          ? interiorBegin
+          : std::clamp<std::int64_t>((fineDims.x - 3) / 2 - begin.x + 1, interiorBegin, count.x);
 
   // alongX[(z - firstZ) * rowsY + (y - firstY)][x] = sum over a of w[a] * fine(tap a of x, y, z).
   thread_local std::vector<float> alongX;

@@ -28,7 +28,8 @@ using Taps = std::array<float, 5>;  // weights of offsets -2 .. +2 along one axi
 // outputs lie within the halo that callers never read.
 bool tapsInside(const Taps& taps, std::int64_t p, std::int64_t n) {
   for (int t = 0; t < 5; ++t)
-    if (taps[static_cast<std::size_t>(t)] != 0.0f && (p + t - 2 < 0 || p + t - 2 >= n)) return false;
+    if (taps[static_cast<std::size_t>(t)] != 0.0f && (p + t - 2 < 0 || p + t - 2 >= n))
+      return false;
   return true;
 }
 
@@ -37,16 +38,18 @@ struct RegionBox {
   Index3 begin, end;
 };
 
-RegionBox wholeRegion(Index3 dims) { return {{0, 0, 0}, dims}; }
+RegionBox wholeRegion(Index3 dims) {
+  return {{0, 0, 0}, dims};
+}
 
 // out = sum_t taps(p)[t] * in[p + t - 2] along `axis`, for the elements of `outputs`; the rest
 // of `out` is left as it was. Each output is the same expression whichever box is asked for.
 // The loops run along contiguous x, so they vectorise; cloned for AVX2 like curvatureOfRow
 // (below), which doubles their width without changing a result.
 template <typename TapsFor>
-KINVIS_CLONE_FOR_AVX2 void applyAxisStencil(
-    std::span<const float> in, std::span<float> out, Index3 dims, int axis,
-    const RegionBox& outputs, TapsFor&& tapsFor) {
+KINVIS_CLONE_FOR_AVX2 void applyAxisStencil(std::span<const float> in, std::span<float> out,
+                                            Index3 dims, int axis, const RegionBox& outputs,
+                                            TapsFor&& tapsFor) {
   const std::int64_t n = dims[axis];
   std::vector<Taps> taps(static_cast<std::size_t>(n));
   std::vector<char> valid(static_cast<std::size_t>(n));
@@ -63,7 +66,9 @@ KINVIS_CLONE_FOR_AVX2 void applyAxisStencil(
       w[static_cast<std::size_t>(t)].resize(static_cast<std::size_t>(n));
       for (std::int64_t p = 0; p < n; ++p)
         w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] =
-            valid[static_cast<std::size_t>(p)] ? taps[static_cast<std::size_t>(p)][static_cast<std::size_t>(t)] : 0.0f;
+            valid[static_cast<std::size_t>(p)]
+                ? taps[static_cast<std::size_t>(p)][static_cast<std::size_t>(t)]
+                : 0.0f;
     }
     const float *w0 = w[0].data(), *w1 = w[1].data(), *w2 = w[2].data(), *w3 = w[3].data(),
                 *w4 = w[4].data();
@@ -85,7 +90,8 @@ KINVIS_CLONE_FOR_AVX2 void applyAxisStencil(
           float sum = 0.0f;
           for (int t = 0; t < 5; ++t) {
             const std::int64_t q = p + t - 2;
-            if (q >= 0 && q < n) sum += w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] * a[q];
+            if (q >= 0 && q < n)
+              sum += w[static_cast<std::size_t>(t)][static_cast<std::size_t>(p)] * a[q];
           }
           o[p] = sum;
         }
@@ -120,7 +126,8 @@ KINVIS_CLONE_FOR_AVX2 void applyAxisStencil(
 // (see computeDerivatives in fields.h), as taps at offsets -2..2, divided by h or h^2.
 Taps firstDerivativeTaps(std::int64_t v, std::int64_t levelDim, float h) {
   if (levelDim < 2) return {0, 0, 0, 0, 0};
-  if (v >= 2 && v <= levelDim - 3) return {1 / (12 * h), -8 / (12 * h), 0, 8 / (12 * h), -1 / (12 * h)};
+  if (v >= 2 && v <= levelDim - 3)
+    return {1 / (12 * h), -8 / (12 * h), 0, 8 / (12 * h), -1 / (12 * h)};
   if (v >= 1 && v <= levelDim - 2) return {0, -0.5f / h, 0, 0.5f / h, 0};
   if (v == 0) return {0, 0, -1 / h, 1 / h, 0};
   return {0, -1 / h, 1 / h, 0, 0};
@@ -257,11 +264,20 @@ OpacityLookup::OpacityLookup(const TransferFunction& transfer, ScalarType stored
     : transfer_(&transfer) {
   double lowest = 0, highest = 0;
   switch (storedType) {
-    case ScalarType::kU8: lowest = 0, highest = 255; break;
-    case ScalarType::kI8: lowest = -128, highest = 127; break;
-    case ScalarType::kU16: lowest = 0, highest = 65535; break;
-    case ScalarType::kI16: lowest = -32768, highest = 32767; break;
-    default: return;  // float: evaluate the function
+    case ScalarType::kU8:
+      lowest = 0, highest = 255;
+      break;
+    case ScalarType::kI8:
+      lowest = -128, highest = 127;
+      break;
+    case ScalarType::kU16:
+      lowest = 0, highest = 65535;
+      break;
+    case ScalarType::kI16:
+      lowest = -32768, highest = 32767;
+      break;
+    default:
+      return;  // float: evaluate the function
   }
   lowest_ = static_cast<float>(lowest);
   highest_ = static_cast<float>(highest);
@@ -289,9 +305,9 @@ struct CurvatureRow {
 
 // Cloned for AVX2 (8 lanes) and the x86-64 baseline (SSE2, 4 lanes), picked at load time. No
 // FMA: contraction would make results depend on the CPU.
-KINVIS_CLONE_FOR_AVX2 void curvatureOfRow(
-    CurvatureRow& row, int count, float lengthScale, float gradientThreshold,
-    float umbilicTolerance, float flatTolerance) {
+KINVIS_CLONE_FOR_AVX2 void curvatureOfRow(CurvatureRow& row, int count, float lengthScale,
+                                          float gradientThreshold, float umbilicTolerance,
+                                          float flatTolerance) {
   // Bitwise & and | instead of && and ||, and selects between computed values, keep the loop
   // free of branches so it vectorises. The inputs never overlap the outputs, which the
   // compiler cannot prove through the pointers; ivdep says so.
@@ -327,9 +343,9 @@ KINVIS_CLONE_FOR_AVX2 void curvatureOfRow(
     const float plus = mean + half, minus = mean - half;
     const bool plusFirst = std::abs(plus) >= std::abs(minus);
     const float k1 = plusFirst ? plus : minus, k2 = plusFirst ? minus : plus;
-    const bool undefined =
-        (!valid) | (std::abs(k1 - k2) <= umbilicTolerance * (std::abs(k1) + std::abs(k2))) |
-        (std::abs(k1) * lengthScale < flatTolerance);
+    const bool undefined = (!valid) |
+                           (std::abs(k1 - k2) <= umbilicTolerance * (std::abs(k1) + std::abs(k2))) |
+                           (std::abs(k1) * lengthScale < flatTolerance);
     const float ex0 = g12, ey0 = k1 - g11;
     const float fx = k1 - g22, fy = g12;
     const bool useF = fx * fx + fy * fy > ex0 * ex0 + ey0 * ey0;
@@ -364,10 +380,10 @@ void OpacityLookup::toUnitRange(std::span<const float> values, float* out) const
     out[i] = table_[static_cast<std::size_t>(indices[i])] * (1.0f / 255.0f);
 }
 
-void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
-                        Index3 brick, const store::LevelGeometry& level, int brickSize,
-                        const OpacityLookup& opacity, double valueRange,
-                        const FieldParams& params, store::BrickFields& out) {
+void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives, Index3 brick,
+                        const store::LevelGeometry& level, int brickSize,
+                        const OpacityLookup& opacity, double valueRange, const FieldParams& params,
+                        store::BrickFields& out) {
   const std::int64_t b = brickSize, stride = brickSize - 1;
   KINVIS_CHECK_LE(b, CurvatureRow::kMax);
   const std::size_t count = static_cast<std::size_t>(b * b * b);
@@ -413,8 +429,8 @@ void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivat
                      static_cast<float>(params.umbilicTolerance),
                      static_cast<float>(params.flatTolerance));
       float* scalar = &out.scalar[sample];
-      copyRow(&raw.values[static_cast<std::size_t>(((z - raw.begin.z) * raw.dims.y +
-                                                     (y - raw.begin.y)) * raw.dims.x)],
+      copyRow(&raw.values[static_cast<std::size_t>(
+                  ((z - raw.begin.z) * raw.dims.y + (y - raw.begin.y)) * raw.dims.x)],
               raw.begin.x, scalar);
       opacity.toUnitRange({scalar, static_cast<std::size_t>(b)}, &out.opacity[sample]);
       for (std::int64_t i = 0; i < b; ++i) {

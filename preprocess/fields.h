@@ -5,9 +5,9 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
-#include <vector>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "base/vec.h"
 #include "formats/brick_codec.h"
@@ -77,7 +77,8 @@ struct DerivativeRegion {
   // gx gy gz hxx hyy hzz hxy hxz hyz
   std::array<std::vector<float>, 9> component;
   std::size_t indexOf(std::int64_t x, std::int64_t y, std::int64_t z) const {
-    return static_cast<std::size_t>(((z - begin.z) * dims.y + (y - begin.y)) * dims.x + (x - begin.x));
+    return static_cast<std::size_t>(((z - begin.z) * dims.y + (y - begin.y)) * dims.x +
+                                    (x - begin.x));
   }
 };
 
@@ -104,7 +105,8 @@ class OpacityLookup {
  public:
   OpacityLookup(const TransferFunction& transfer, ScalarType storedType);
   std::uint8_t operator()(float value) const {
-    if (table_.empty()) return store::quantizeOpacity(static_cast<float>(transfer_->opacityAt(value)));
+    if (table_.empty())
+      return store::quantizeOpacity(static_cast<float>(transfer_->opacityAt(value)));
     return table_[indexOf(value)];
   }
   // out[i] = (*this)(values[i]) / 255 (as float), for many values at once.
@@ -133,9 +135,9 @@ class OpacityLookup {
 
 // Fills one brick's fields from the region's derivatives and raw scalar (which also gives the
 // opacity). Samples outside the level replicate its border voxels.
-void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives,
-                        Index3 brick, const store::LevelGeometry& level, int brickSize,
-                        const OpacityLookup& opacity, double valueRange,
-                        const FieldParams& params, store::BrickFields& out);
+void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives, Index3 brick,
+                        const store::LevelGeometry& level, int brickSize,
+                        const OpacityLookup& opacity, double valueRange, const FieldParams& params,
+                        store::BrickFields& out);
 
 }  // namespace kinvis

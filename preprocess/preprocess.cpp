@@ -14,12 +14,12 @@
 #include <optional>
 #include <thread>
 
-#include <nlohmann/json.hpp>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_pipeline.h>
+#include <nlohmann/json.hpp>
 
 #include "base/check.h"
 #include "base/error.h"
@@ -41,8 +41,8 @@ std::uint64_t peakRssBytes() {
 namespace {
 
 constexpr int kHalo = kDerivativeHalo;  // smoothing (1) + fourth-order differences (2)
-constexpr int kTokens = 3;    // tiles in flight: one read ahead, two computing
-constexpr double kBudgetShare = 0.75;  // the rest of --memory-limit is for HDF5 and tables
+constexpr int kTokens = 3;              // tiles in flight: one read ahead, two computing
+constexpr double kBudgetShare = 0.75;   // the rest of --memory-limit is for HDF5 and tables
 constexpr std::chrono::milliseconds kCommitInterval{1000};
 constexpr const char* kResumeHint = "run the same command with --resume to continue";
 
@@ -80,7 +80,9 @@ struct BrickScratch {
 
 struct Paths {
   std::string output, partial, salvaged;
-  std::string scratch(int level) const { return scratchBase + ".level" + std::to_string(level) + ".f32"; }
+  std::string scratch(int level) const {
+    return scratchBase + ".level" + std::to_string(level) + ".f32";
+  }
   std::string scratchBase;
 };
 
@@ -92,9 +94,9 @@ Paths pathsFor(const PreprocessOptions& options) {
   if (options.tempDir.empty()) {
     paths.scratchBase = paths.partial;
   } else {
-    paths.scratchBase = (std::filesystem::path(options.tempDir) /
-                         std::filesystem::path(paths.partial).filename())
-                            .string();
+    paths.scratchBase =
+        (std::filesystem::path(options.tempDir) / std::filesystem::path(paths.partial).filename())
+            .string();
   }
   return paths;
 }
@@ -267,8 +269,8 @@ void computeTile(const LevelJob& job, TileWork& work,
                                          work.tile.firstBrick.z};
     const std::int64_t counts[3] = {work.tile.brickCount, 1, 1};
     for (int axis = 0; axis < 3; ++axis) {
-      const auto [low, high] = ownedCoarseRange(firstBricks[axis], counts[axis],
-                                                level.bricks[axis], stride, coarseDims[axis]);
+      const auto [low, high] = ownedCoarseRange(firstBricks[axis], counts[axis], level.bricks[axis],
+                                                stride, coarseDims[axis]);
       begin[axis] = low;
       count[axis] = high - low;
     }
@@ -324,7 +326,8 @@ void writeTile(LevelJob& job, TileWork& work) {
     job.valueMax = std::max(job.valueMax, work.valueMax);
   }
   const std::int64_t stride = job.meta->brickSize - 1;
-  job.progress->advance(static_cast<std::uint64_t>(work.tile.brickCount * stride * stride * stride));
+  job.progress->advance(
+      static_cast<std::uint64_t>(work.tile.brickCount * stride * stride * stride));
 }
 
 void runLevel(LevelJob& job) {
@@ -399,7 +402,8 @@ RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& p
   };
   if (source.threadSafe()) {
     tbb::enumerable_thread_specific<std::vector<float>> buffers;
-    tbb::parallel_for(std::int64_t(0), boxes, [&](std::int64_t box) { scanBox(box, buffers.local()); });
+    tbb::parallel_for(std::int64_t(0), boxes,
+                      [&](std::int64_t box) { scanBox(box, buffers.local()); });
   } else {
     std::vector<float> buffer;
     for (std::int64_t box = 0; box < boxes; ++box) scanBox(box, buffer);
@@ -445,7 +449,8 @@ std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens
   const std::uint64_t perToken = 12 * regionBytes + encodedBytes + coarseBytes;
   // Per worker: a BrickFields (40 bytes a sample) and encoder/decoder buffers (~10).
   const std::uint64_t perThread = b * b * b * 50;
-  return static_cast<std::uint64_t>(tokens) * perToken + static_cast<std::uint64_t>(threads) * perThread;
+  return static_cast<std::uint64_t>(tokens) * perToken +
+         static_cast<std::uint64_t>(threads) * perThread;
 }
 
 PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions& options,
@@ -461,7 +466,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   // Pick the tile width: the widest that fits the memory budget.
   const int threads = tbb::info::default_concurrency();
   const auto levels = store::levelPyramid(info, options.brickSize);
-  const std::uint64_t budget = static_cast<std::uint64_t>(double(options.memoryLimit) * kBudgetShare);
+  const std::uint64_t budget =
+      static_cast<std::uint64_t>(double(options.memoryLimit) * kBudgetShare);
   std::int64_t tileBricks = levels[0].bricks.x;
   while (tileBricks > 1 && pipelineBytes(options.brickSize, tileBricks, kTokens, threads) > budget)
     tileBricks = std::max<std::int64_t>(1, tileBricks * 3 / 4);
@@ -469,9 +475,9 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     throw ResourceError("--memory-limit " + formatBytes(double(options.memoryLimit)) +
                             " is too small for --brick-size " + std::to_string(options.brickSize),
                         info.description,
-                        "allow at least " +
-                            formatBytes(double(pipelineBytes(options.brickSize, 1, kTokens,
-                                                             threads)) / kBudgetShare));
+                        "allow at least " + formatBytes(double(pipelineBytes(options.brickSize, 1,
+                                                                             kTokens, threads)) /
+                                                        kBudgetShare));
 
   store::StoreMetadata meta;
   meta.source = info;
@@ -539,7 +545,6 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     removeQuietly(paths.salvaged);
     writer = store::StoreWriter::create(paths.partial, meta);
   }
-
 
   std::int64_t tilesStarted = 0;
   float levelZeroMin = std::numeric_limits<float>::infinity(), levelZeroMax = -levelZeroMin;
@@ -610,7 +615,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     writer.reset();
     progress.abandonStage();
     removeQuietly(paths.partial);
-    for (std::size_t l = 1; l < levels.size(); ++l) removeQuietly(paths.scratch(static_cast<int>(l)));
+    for (std::size_t l = 1; l < levels.size(); ++l)
+      removeQuietly(paths.scratch(static_cast<int>(l)));
     throw;
   }
 

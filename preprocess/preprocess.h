@@ -26,8 +26,8 @@ struct PreprocessOptions {
   bool resume = false;  // continue an interrupted run with the same options
   int brickSize = 32;
   std::uint64_t memoryLimit = std::uint64_t(2) << 30;
-  std::optional<TransferFunction> transfer;               // --tf; default over the data range
-  std::optional<std::pair<double, double>> valueRange;    // --range; skips the range scan
+  std::optional<TransferFunction> transfer;             // --tf; default over the data range
+  std::optional<std::pair<double, double>> valueRange;  // --range; skips the range scan
   FieldParams fields;
   store::Compression compression;
   // Where scratch files go; empty means beside the output.

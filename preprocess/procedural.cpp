@@ -16,19 +16,27 @@ std::optional<ProceduralShape> parseProceduralShape(const std::string& name) {
   return std::nullopt;
 }
 
-std::string proceduralShapeNames() { return "sphere, cylinder, torus, blobs"; }
+std::string proceduralShapeNames() {
+  return "sphere, cylinder, torus, blobs";
+}
 
 namespace {
 double peakForType(ScalarType type) {
   switch (type) {
-    case ScalarType::kU8: return 255.0;
-    case ScalarType::kI8: return 127.0;
-    case ScalarType::kU16: return 65535.0;
-    case ScalarType::kI16: return 32767.0;
+    case ScalarType::kU8:
+      return 255.0;
+    case ScalarType::kI8:
+      return 127.0;
+    case ScalarType::kU16:
+      return 65535.0;
+    case ScalarType::kI16:
+      return 32767.0;
     case ScalarType::kU32:
-    case ScalarType::kI32: return 1.0e6;
+    case ScalarType::kI32:
+      return 1.0e6;
     case ScalarType::kF32:
-    case ScalarType::kF64: return 1.0;
+    case ScalarType::kF64:
+      return 1.0;
   }
   return 1.0;
 }
@@ -107,11 +115,14 @@ ProceduralVolume::ProceduralVolume(const ProceduralParams& params) : params_(par
 double ProceduralVolume::signedDistance(Vec3d p) const {
   const Vec3d q = p - center_;
   switch (params_.shape) {
-    case ProceduralShape::kSphere: return length(q) - radius_;
-    case ProceduralShape::kCylinder: return std::hypot(q.x, q.y) - radius_;
+    case ProceduralShape::kSphere:
+      return length(q) - radius_;
+    case ProceduralShape::kCylinder:
+      return std::hypot(q.x, q.y) - radius_;
     case ProceduralShape::kTorus:
       return std::hypot(std::hypot(q.x, q.y) - radius_, q.z) - minorRadius_;
-    case ProceduralShape::kBlobs: break;
+    case ProceduralShape::kBlobs:
+      break;
   }
   return 0;
 }
@@ -228,7 +239,8 @@ AnalyticCurvature ProceduralVolume::analyticCurvature(Vec3d world) const {
       }
       break;
     }
-    case ProceduralShape::kBlobs: break;
+    case ProceduralShape::kBlobs:
+      break;
   }
   return result;
 }

@@ -64,38 +64,38 @@ void forEachRun(Index3 dims, Index3 begin, Index3 count, Visit&& visit) {
 }  // namespace
 
 void ScratchVolume::read(Index3 begin, Index3 count, float* out) {
-  forEachRun(info_.dims, begin, count, [&](std::int64_t fileVoxel, std::int64_t boxVoxel,
-                                           std::int64_t voxels) {
-    auto* target = reinterpret_cast<char*>(out + boxVoxel);
-    std::size_t left = static_cast<std::size_t>(voxels) * 4;
-    auto at = static_cast<off_t>(fileVoxel * 4);
-    while (left > 0) {
-      const ssize_t got = ::pread(fd_, target, left, at);
-      if (got <= 0) {
-        if (got < 0 && errno == EINTR) continue;
-        throw InputError("cannot read a scratch file", path_);
-      }
-      target += got, left -= static_cast<std::size_t>(got), at += got;
-    }
-  });
+  forEachRun(info_.dims, begin, count,
+             [&](std::int64_t fileVoxel, std::int64_t boxVoxel, std::int64_t voxels) {
+               auto* target = reinterpret_cast<char*>(out + boxVoxel);
+               std::size_t left = static_cast<std::size_t>(voxels) * 4;
+               auto at = static_cast<off_t>(fileVoxel * 4);
+               while (left > 0) {
+                 const ssize_t got = ::pread(fd_, target, left, at);
+                 if (got <= 0) {
+                   if (got < 0 && errno == EINTR) continue;
+                   throw InputError("cannot read a scratch file", path_);
+                 }
+                 target += got, left -= static_cast<std::size_t>(got), at += got;
+               }
+             });
 }
 
 void ScratchVolume::write(Index3 begin, Index3 count, const float* values) {
-  forEachRun(info_.dims, begin, count, [&](std::int64_t fileVoxel, std::int64_t boxVoxel,
-                                           std::int64_t voxels) {
-    const auto* source = reinterpret_cast<const char*>(values + boxVoxel);
-    std::size_t left = static_cast<std::size_t>(voxels) * 4;
-    auto at = static_cast<off_t>(fileVoxel * 4);
-    while (left > 0) {
-      const ssize_t put = ::pwrite(fd_, source, left, at);
-      if (put <= 0) {
-        if (put < 0 && errno == EINTR) continue;
-        throw ResourceError("cannot write a scratch file: " + systemErrorText(errno), path_,
-                            "is the disk full?");
-      }
-      source += put, left -= static_cast<std::size_t>(put), at += put;
-    }
-  });
+  forEachRun(info_.dims, begin, count,
+             [&](std::int64_t fileVoxel, std::int64_t boxVoxel, std::int64_t voxels) {
+               const auto* source = reinterpret_cast<const char*>(values + boxVoxel);
+               std::size_t left = static_cast<std::size_t>(voxels) * 4;
+               auto at = static_cast<off_t>(fileVoxel * 4);
+               while (left > 0) {
+                 const ssize_t put = ::pwrite(fd_, source, left, at);
+                 if (put <= 0) {
+                   if (put < 0 && errno == EINTR) continue;
+                   throw ResourceError("cannot write a scratch file: " + systemErrorText(errno),
+                                       path_, "is the disk full?");
+                 }
+                 source += put, left -= static_cast<std::size_t>(put), at += put;
+               }
+             });
 }
 
 }  // namespace kinvis

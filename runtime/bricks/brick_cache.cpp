@@ -148,7 +148,8 @@ bool BrickCache::stored(int level, Index3 brick) const {
 std::vector<store::BrickRecord> BrickCache::storedBricks(int level) const {
   KINVIS_CHECK(level >= 0 && level < static_cast<int>(index_.size()));
   std::vector<store::BrickRecord> records;
-  for (const auto& [key, record] : index_[static_cast<std::size_t>(level)]) records.push_back(record);
+  for (const auto& [key, record] : index_[static_cast<std::size_t>(level)])
+    records.push_back(record);
   std::sort(records.begin(), records.end(),
             [](const store::BrickRecord& a, const store::BrickRecord& b) { return a.key < b.key; });
   return records;

@@ -19,10 +19,10 @@
 #include <span>
 #include <string>
 #include <string_view>
-#include <utility>
 #include <thread>
 #include <unordered_map>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include "base/vec.h"
@@ -35,8 +35,8 @@ struct BrickCacheStatistics {
   std::uint64_t loads = 0;             // bricks read and decoded
   std::uint64_t bytesRead = 0;         // compressed bytes those loads read
   std::uint64_t evictions = 0;
-  std::uint64_t emptyBricks = 0;       // get() on a brick the store does not hold
-  std::uint64_t failedBricks = 0;      // bricks that failed to load (each counted once)
+  std::uint64_t emptyBricks = 0;   // get() on a brick the store does not hold
+  std::uint64_t failedBricks = 0;  // bricks that failed to load (each counted once)
   std::uint64_t residentBytes = 0, peakResidentBytes = 0;
   std::vector<std::uint64_t> levelHits;  // hits per level, finest first
 };
@@ -66,8 +66,8 @@ class BrickCache {
   // Reads every level's brick index and loads (and pins) the coarsest level's bricks.
   // Throws ResourceError when the coarsest level alone does not fit `budgetBytes`. `storeName`
   // names the store in failure reports.
-  BrickCache(const store::StoreReader& reader, std::uint64_t budgetBytes,
-             std::string storeName, int readerThreads = 2);
+  BrickCache(const store::StoreReader& reader, std::uint64_t budgetBytes, std::string storeName,
+             int readerThreads = 2);
   // Stops the reader threads; loads in flight finish first.
   ~BrickCache();
   BrickCache(const BrickCache&) = delete;

@@ -43,7 +43,8 @@ struct Corners {
 
 Corners cornersOf(int b, const BrickCell& c) {
   const auto x = static_cast<std::size_t>(b), xy = x * x;
-  return {static_cast<std::size_t>(c.i0[0]) + x * (static_cast<std::size_t>(c.i0[1]) + x * static_cast<std::size_t>(c.i0[2])),
+  return {static_cast<std::size_t>(c.i0[0]) +
+              x * (static_cast<std::size_t>(c.i0[1]) + x * static_cast<std::size_t>(c.i0[2])),
           {0, 1, x, x + 1, xy, xy + 1, xy + x, xy + x + 1}};
 }
 
@@ -51,8 +52,10 @@ Corners cornersOf(int b, const BrickCell& c) {
 template <typename T>
 T trilinear(const std::vector<T>& values, const Corners& k, const BrickCell& c) {
   const T* v = values.data() + k.first;
-  const T x00 = lerp(v[k.offset[0]], v[k.offset[1]], c.t[0]), x10 = lerp(v[k.offset[2]], v[k.offset[3]], c.t[0]);
-  const T x01 = lerp(v[k.offset[4]], v[k.offset[5]], c.t[0]), x11 = lerp(v[k.offset[6]], v[k.offset[7]], c.t[0]);
+  const T x00 = lerp(v[k.offset[0]], v[k.offset[1]], c.t[0]),
+          x10 = lerp(v[k.offset[2]], v[k.offset[3]], c.t[0]);
+  const T x01 = lerp(v[k.offset[4]], v[k.offset[5]], c.t[0]),
+          x11 = lerp(v[k.offset[6]], v[k.offset[7]], c.t[0]);
   return lerp(lerp(x00, x10, c.t[1]), lerp(x01, x11, c.t[1]), c.t[2]);
 }
 
@@ -98,8 +101,8 @@ VolumeSample VolumeSampler::sample(Vec3d world, int finest) {
   const int levels = static_cast<int>(meta_.levels.size());
   KINVIS_CHECK(finest >= 0 && finest < levels);
   for (int level = finest; level < levels; ++level) {
-    const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)],
-                                    meta_.brickSize, world, level != finest);
+    const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)], meta_.brickSize,
+                                    world, level != finest);
     if (!cell) return {};
     if (!cache_.stored(level, cell->brick)) return emptyAt(level);
     if (const auto fields = cache_.find(level, cell->brick))

@@ -19,8 +19,7 @@ VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
     Candidate c;
     c.brick = store::brickFromKey(record.key, geometry.bricks);
     c.weightMax = record.opacityMax;
-    if (weight == Weight::kOpacityGradient)
-      c.weightMax *= std::sqrt(3.0f) * record.gradientScale;
+    if (weight == Weight::kOpacityGradient) c.weightMax *= std::sqrt(3.0f) * record.gradientScale;
     if (!(c.weightMax > 0)) continue;
     double volume = 1;
     for (int a = 0; a < 3; ++a) {
@@ -54,10 +53,11 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
   const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
   const int b = cache_.metadata().brickSize;
   for (int attempt = 0; attempt < maxTries; ++attempt) {
-    const double target = (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * cumulative_.back();
+    const double target =
+        (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * cumulative_.back();
     const auto it = std::upper_bound(cumulative_.begin(), cumulative_.end(), target);
-    const auto index = static_cast<std::size_t>(
-        std::min<std::ptrdiff_t>(it - cumulative_.begin(), static_cast<std::ptrdiff_t>(bricks_.size()) - 1));
+    const auto index = static_cast<std::size_t>(std::min<std::ptrdiff_t>(
+        it - cumulative_.begin(), static_cast<std::ptrdiff_t>(bricks_.size()) - 1));
     const Candidate& c = bricks_[index];
     // A point of the brick's domain, and its cell in this brick (not the neighbour's, which
     // shares the domain's last plane).
@@ -65,7 +65,8 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
     BrickCell cell;
     cell.brick = c.brick;
     for (int a = 0; a < 3; ++a) {
-      const double v = c.low[a] + c.extent[a] * (static_cast<double>(random.next() >> 11) * 0x1.0p-53);
+      const double v =
+          c.low[a] + c.extent[a] * (static_cast<double>(random.next() >> 11) * 0x1.0p-53);
       world[a] = geometry.origin[a] + geometry.spacing[a] * v;
       const double local = v - c.low[a];
       cell.i0[a] = std::min(static_cast<int>(std::floor(local)), b - 2);

@@ -31,10 +31,10 @@ struct ParticleState {
   std::span<const Vec3f> position;  // world space
   std::span<const Vec3f> normal;    // unit surface normal (zero where there is none)
   std::span<const Vec3f> velocity;
-  std::span<const float> age;       // seconds since (re)birth
-  std::span<const float> density;   // last measured, 1 = uniform
-  std::span<const float> curvature;  // |k1|
-  std::span<const float> gradientMagnitude;  // |g|; empty on meshes
+  std::span<const float> age;                 // seconds since (re)birth
+  std::span<const float> density;             // last measured, 1 = uniform
+  std::span<const float> curvature;           // |k1|
+  std::span<const float> gradientMagnitude;   // |g|; empty on meshes
   std::span<const std::uint32_t> generation;  // births of each slot so far
 };
 

@@ -11,11 +11,11 @@
 
 #include "base/check.h"
 #include "base/random.h"
-#include "base/timing.h"
-#include "runtime/particles/particle_slots.h"
 #include "base/target_clones.h"
-#include "runtime/surface/mesh_curvature.h"
+#include "base/timing.h"
 #include "runtime/particles/neighbor_sums.h"
+#include "runtime/particles/particle_slots.h"
+#include "runtime/surface/mesh_curvature.h"
 
 namespace kinvis {
 namespace {
@@ -84,8 +84,7 @@ struct MeshParticleSystem::ChunkScratch {
 MeshParticleSystem::~MeshParticleSystem() = default;
 
 MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurvature* curvature,
-                                       const RuleSet& rules, std::size_t count,
-                                       std::uint64_t seed)
+                                       const RuleSet& rules, std::size_t count, std::uint64_t seed)
     : mesh_(&mesh),
       curvature_(curvature),
       walker_(mesh),
@@ -102,7 +101,8 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   }
   cornerNormals_.resize(3 * mesh.faceCount());
   for (std::size_t f = 0; f < mesh.faceCount(); ++f)
-    for (int c = 0; c < 3; ++c) cornerNormals_[3 * f + c] = mesh.vertexNormals()[mesh.triangles()[f][c]];
+    for (int c = 0; c < 3; ++c)
+      cornerNormals_[3 * f + c] = mesh.vertexNormals()[mesh.triangles()[f][c]];
   spacing_ = std::sqrt(mesh.totalArea() / static_cast<float>(count));
   if (curvature_) {
     curvatureTable_ = FaceCurvatureTable(mesh, *curvature_);
@@ -119,18 +119,20 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
   flockVelocity_.resize(count);
   repulsion_.resize(count);
   reportedDensity_.resize(count);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i) {
-      particles_.id[i] = static_cast<std::uint32_t>(i);
-      particles_.generation[i] = 0;
-      placeRandomly(i, kPlacementStream);
-    }
-    sampleFields(range.begin(), range.end());
-  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain),
+                    [&](const auto& range) {
+                      for (std::size_t i = range.begin(); i < range.end(); ++i) {
+                        particles_.id[i] = static_cast<std::uint32_t>(i);
+                        particles_.generation[i] = 0;
+                        placeRandomly(i, kPlacementStream);
+                      }
+                      sampleFields(range.begin(), range.end());
+                    });
 }
 
 void MeshParticleSystem::updateScales() {
-  scales_ = particleScales(rules_.motion, length(mesh_->boundsMax() - mesh_->boundsMin()), spacing_);
+  scales_ =
+      particleScales(rules_.motion, length(mesh_->boundsMax() - mesh_->boundsMin()), spacing_);
 }
 
 void MeshParticleSystem::placeRandomly(std::size_t i, std::uint64_t stream) {
@@ -141,9 +143,8 @@ void MeshParticleSystem::placeRandomly(std::size_t i, std::uint64_t stream) {
   const double target =
       (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * faceAreaPrefix_.back();
   const auto it = std::upper_bound(faceAreaPrefix_.begin(), faceAreaPrefix_.end(), target);
-  const auto face = static_cast<std::uint32_t>(
-      std::min<std::ptrdiff_t>(it - faceAreaPrefix_.begin(),
-                               static_cast<std::ptrdiff_t>(faceAreaPrefix_.size()) - 1));
+  const auto face = static_cast<std::uint32_t>(std::min<std::ptrdiff_t>(
+      it - faceAreaPrefix_.begin(), static_cast<std::ptrdiff_t>(faceAreaPrefix_.size()) - 1));
   float u = random.uniform(), v = random.uniform();
   if (u + v > 1) {
     u = 1 - u;
@@ -290,8 +291,7 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
       storeComponents(p.position[i], mesh_->pointAt(f, loadComponents(p.barycentric[i])));
       storeComponents(scratch.faceNormal[j], loadComponents(faceNormals[f]));
     }
-    settleVelocities(velocity, scratch.carried, scratch.faceNormal, speed, slice(p.age, b, e),
-                     dt);
+    settleVelocities(velocity, scratch.carried, scratch.faceNormal, speed, slice(p.age, b, e), dt);
     sampleFields(b, e);
   });
 
@@ -317,16 +317,19 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
 
   // Density lifetimes (§3.4), on the densities measured at the start of the step.
   const Vec3f eye = view.eye;
-  reportDensities(p.density, [&](std::size_t i) { return reportedDivisor(i, eye); },
-                  reportedDensity_);
-  const auto meanReported = static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
+  reportDensities(
+      p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
+  const auto meanReported =
+      static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
   stats.meanDensity = meanReported;
   const int candidates = std::max(rule.candidates, 1);
   // The grid was built before the move, so it is the same for every slot's rebirth here.
-  const LifetimeCounts counts = applyLifetimes(
-      p.age, p.deathAge, reportedDensity_,
-      {.minAge = rule.minAge, .deathThreshold = rule.deathFactor * meanReported, .fadeTime = fadeTime},
-      [&](std::size_t i) { rebirth(i, candidates, meanReported, eye); });
+  const LifetimeCounts counts =
+      applyLifetimes(p.age, p.deathAge, reportedDensity_,
+                     {.minAge = rule.minAge,
+                      .deathThreshold = rule.deathFactor * meanReported,
+                      .fadeTime = fadeTime},
+                     [&](std::size_t i) { rebirth(i, candidates, meanReported, eye); });
   stats.deathsStarted = counts.deathsStarted;
   stats.births = counts.births;
   stats.lifetimeSeconds = secondsSince(start) - moveDone;

@@ -12,13 +12,13 @@
 #include <vector>
 
 #include "base/vec.h"
-#include "runtime/surface/face_curvature_table.h"
 #include "runtime/particles/kinetic_system.h"
-#include "runtime/surface/mesh_curvature.h"
 #include "runtime/particles/neighbor_grid.h"
 #include "runtime/particles/neighbor_sums.h"
 #include "runtime/particles/particle_rules.h"
 #include "runtime/particles/particle_slots.h"
+#include "runtime/surface/face_curvature_table.h"
+#include "runtime/surface/mesh_curvature.h"
 #include "runtime/surface/surface_mesh.h"
 #include "runtime/surface/surface_walk.h"
 
@@ -26,30 +26,31 @@ namespace kinvis {
 
 // The particle set, one array per field (particle_slots.h: the list declares, resizes and
 // permutes them all).
-#define KINVIS_MESH_PARTICLE_FIELDS(X)                                                    \
-  X(std::uint32_t, face)                                                                  \
-  X(Vec3f, barycentric)                                                                   \
-  X(Vec3f, position)     /* world space, kept equal to the face point */                  \
-  X(Vec3f, velocity)     /* world space, tangent to the face, |v| = the rule set's speed */ \
-  X(Vec3f, normal)       /* the surface normal at the particle (interpolated) */          \
-  X(float, age)          /* seconds since (re)birth */                                    \
-  X(float, deathAge)     /* age at which fading out began; negative while alive */        \
-  X(float, density)      /* last reported density (1 = uniform) */                        \
-  X(float, curvature)    /* |k1| at the particle, for colour and density bias */          \
-  X(Vec3f, direction)    /* first principal direction at the particle (zero: none) */     \
-  X(float, confidence)   /* of the direction, (|k1| - |k2|) / (|k1| + |k2|) */            \
-  X(std::uint32_t, id)   /* slot number, the key of every random draw for this slot */    \
+#define KINVIS_MESH_PARTICLE_FIELDS(X)                                                            \
+  X(std::uint32_t, face)                                                                          \
+  X(Vec3f, barycentric)                                                                           \
+  X(Vec3f, position)           /* world space, kept equal to the face point */                    \
+  X(Vec3f, velocity)           /* world space, tangent to the face, |v| = the rule set's speed */ \
+  X(Vec3f, normal)             /* the surface normal at the particle (interpolated) */            \
+  X(float, age)                /* seconds since (re)birth */                                      \
+  X(float, deathAge)           /* age at which fading out began; negative while alive */          \
+  X(float, density)            /* last reported density (1 = uniform) */                          \
+  X(float, curvature)          /* |k1| at the particle, for colour and density bias */            \
+  X(Vec3f, direction)          /* first principal direction at the particle (zero: none) */       \
+  X(float, confidence)         /* of the direction, (|k1| - |k2|) / (|k1| + |k2|) */              \
+  X(std::uint32_t, id)         /* slot number, the key of every random draw for this slot */      \
   X(std::uint32_t, generation) /* births of this slot so far */
 
 struct MeshParticles {
   KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_DECLARE)
-  static constexpr std::size_t kFieldCount = 0 KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_COUNT);
+  static constexpr std::size_t kFieldCount =
+      0 KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_COUNT);
 
   template <typename Visit>
-  void forEachField(Visit&& visit) {
-    KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)
+  void forEachField(Visit&& visit){
+      KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)} std::size_t size() const {
+    return face.size();
   }
-  std::size_t size() const { return face.size(); }
   void resize(std::size_t n) { resizeFields(*this, n); }
 };
 
@@ -79,9 +80,9 @@ class MeshParticleSystem final : public KineticSystem {
   // otherwise. Callers that keep per-slot data (colours, trails) apply it too.
   std::span<const std::uint32_t> reordered() const override { return slotOrder_.reordered(); }
 
-  float spacing() const override { return spacing_; }       // h, world units
-  float speed() const { return scales_.speed; }             // world units per second
-  float neighborRadius() const { return scales_.radius; }   // world units
+  float spacing() const override { return spacing_; }      // h, world units
+  float speed() const { return scales_.speed; }            // world units per second
+  float neighborRadius() const { return scales_.radius; }  // world units
   std::uint64_t stepCount() const { return stepCount_; }
   const NeighborGrid& grid() const { return grid_; }
 

@@ -157,22 +157,23 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   bucketStart_[buckets] = static_cast<std::uint32_t>(positions.size());
   // Cells sharing a bucket are interleaved in slot order; a stable insertion sort by cell key
   // makes each cell's entries adjacent (buckets hold about one particle, so this is cheap).
-  if (!collisionFree_) tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, buckets, 16384), [&](const auto& range) {
-    for (std::uint64_t b = range.begin(); b < range.end(); ++b) {
-      const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
-      for (std::uint32_t k = begin + 1; k < end; ++k) {
-        std::uint32_t j = k;
-        while (j > begin && sortedCells_[j - 1] > sortedCells_[j]) {
-          std::swap(sortedCells_[j - 1], sortedCells_[j]);
-          std::swap(sorted_[j - 1], sorted_[j]);
-          std::swap(sortedX_[j - 1], sortedX_[j]);
-          std::swap(sortedY_[j - 1], sortedY_[j]);
-          std::swap(sortedZ_[j - 1], sortedZ_[j]);
-          --j;
+  if (!collisionFree_)
+    tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, buckets, 16384), [&](const auto& range) {
+      for (std::uint64_t b = range.begin(); b < range.end(); ++b) {
+        const std::uint32_t begin = bucketStart_[b], end = bucketStart_[b + 1];
+        for (std::uint32_t k = begin + 1; k < end; ++k) {
+          std::uint32_t j = k;
+          while (j > begin && sortedCells_[j - 1] > sortedCells_[j]) {
+            std::swap(sortedCells_[j - 1], sortedCells_[j]);
+            std::swap(sorted_[j - 1], sorted_[j]);
+            std::swap(sortedX_[j - 1], sortedX_[j]);
+            std::swap(sortedY_[j - 1], sortedY_[j]);
+            std::swap(sortedZ_[j - 1], sortedZ_[j]);
+            --j;
+          }
         }
       }
-    }
-  });
+    });
 }
 
 void NeighborGrid::rankOccupiedBricks(CollectedKeys& collected) {
@@ -200,9 +201,9 @@ void NeighborGrid::rankOccupiedBricks(CollectedKeys& collected) {
 void NeighborGrid::renumberInGridOrder() {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, sorted_.size(), 16384),
                     [&](const auto& range) {
-    for (std::size_t k = range.begin(); k < range.end(); ++k)
-      sorted_[k] = static_cast<std::uint32_t>(k);
-  });
+                      for (std::size_t k = range.begin(); k < range.end(); ++k)
+                        sorted_[k] = static_cast<std::uint32_t>(k);
+                    });
 }
 
 }  // namespace kinvis

@@ -47,9 +47,8 @@ class NeighborGrid {
   // one of them. Read-only, so many threads may query at once.
   template <typename Visit>
   void forEachNeighbor(Vec3f point, Visit&& visit) const {
-    forEachSortedNeighbor(point, [&](std::uint32_t k, Vec3f offset, float d2) {
-      visit(sorted_[k], offset, d2);
-    });
+    forEachSortedNeighbor(
+        point, [&](std::uint32_t k, Vec3f offset, float d2) { visit(sorted_[k], offset, d2); });
   }
 
   // The particles in grid order: the same cell's particles are adjacent. Looping over queries
@@ -144,10 +143,10 @@ class NeighborGrid {
   int brickTableShift_ = 64;
   bool collisionFree_ = false;  // every bucket holds one cell: bucketMask_ is all ones
   std::uint64_t bucketMask_ = 0;
-  std::vector<std::uint32_t> bucketStart_;  // one more entry than there are buckets
-  std::vector<std::uint32_t> sorted_;       // particle indices grouped by bucket, then cell
+  std::vector<std::uint32_t> bucketStart_;          // one more entry than there are buckets
+  std::vector<std::uint32_t> sorted_;               // particle indices grouped by bucket, then cell
   std::vector<float> sortedX_, sortedY_, sortedZ_;  // their positions, for locality
-  std::vector<std::uint64_t> sortedCells_;  // and their cell numbers: a bucket holds many cells
+  std::vector<std::uint64_t> sortedCells_;     // and their cell numbers: a bucket holds many cells
   std::vector<std::uint64_t> cellOfParticle_;  // build scratch, kept to avoid reallocating
   std::vector<std::uint32_t> bucketOfParticle_;
   std::vector<std::uint32_t> cursor_;

@@ -60,9 +60,9 @@ struct CandidateSource {
 // moves), the last block of a range running past it into entries the next range or the
 // padding overwrites; only a block that would read past the source's end is copied one entry
 // at a time.
-[[gnu::always_inline]] inline void gatherCandidates(const CandidateSource& source,
-                      std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges,
-                      Candidates& c) {
+[[gnu::always_inline]] inline void gatherCandidates(
+    const CandidateSource& source, std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges,
+    Candidates& c) {
   std::size_t total = 0;
   for (const auto& [begin, end] : ranges) total += end - begin;
   const std::size_t padded = (total + kLanes - 1) / kLanes * kLanes;
@@ -184,9 +184,8 @@ struct SumParams {
 // `ranges`. One function, cloned per instruction set, so that the copies and the sums both
 // use the widest registers.
 KINVIS_CLONE_FOR_AVX512 void sumCell(
-    const CandidateSource& source,
-    std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges, std::size_t first,
-    std::size_t last, const SumParams& params, Candidates& candidates,
+    const CandidateSource& source, std::span<const std::pair<std::uint32_t, std::uint32_t>> ranges,
+    std::size_t first, std::size_t last, const SumParams& params, Candidates& candidates,
     const NeighborSumOutputs& out) {
   gatherCandidates(source, ranges, candidates);
   for (std::size_t q = first; q < last; ++q) {
@@ -233,9 +232,9 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> velo
   const float h2 = params.spacing * params.spacing;
   const SumParams sumParams{params.radius * params.radius, 1.0f / params.radius, h2, 1e-6f * h2,
                             params.densityScale};
-  const CandidateSource source{grid.sortedX().data(), grid.sortedY().data(), grid.sortedZ().data(),
-                               scratch.vx.data(),       scratch.vy.data(),   scratch.vz.data(),
-                               grid.sortedSlots().data(), n};
+  const CandidateSource source{
+      grid.sortedX().data(), grid.sortedY().data(), grid.sortedZ().data(),     scratch.vx.data(),
+      scratch.vy.data(),     scratch.vz.data(),     grid.sortedSlots().data(), n};
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& range) {
     Candidates& candidates = scratch.candidates.local();
     auto& ranges = scratch.ranges.local();
@@ -247,10 +246,9 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> velo
       while (runEnd < range.end() && grid.sortedCell(static_cast<std::uint32_t>(runEnd)) == cell)
         ++runEnd;
       ranges.clear();
-      grid.forEachCandidate(grid.sortedPosition(static_cast<std::uint32_t>(k)),
-                            [&](std::uint32_t begin, std::uint32_t end) {
-                              ranges.emplace_back(begin, end);
-                            });
+      grid.forEachCandidate(
+          grid.sortedPosition(static_cast<std::uint32_t>(k)),
+          [&](std::uint32_t begin, std::uint32_t end) { ranges.emplace_back(begin, end); });
       sumCell(source, ranges, k, runEnd, sumParams, candidates, out);
       k = runEnd;
     }

@@ -74,9 +74,8 @@ KINVIS_CLONE_FOR_AVX512 void applyFlocking(std::span<Vec3f> velocity,
 }
 
 KINVIS_CLONE_FOR_AVX512 void applyPreferredDirection(std::span<Vec3f> velocity,
-                                                     std::span<const Vec3f> normal,
-                                                     Vec3f direction, float weight,
-                                                     float speed) {
+                                                     std::span<const Vec3f> normal, Vec3f direction,
+                                                     float weight, float speed) {
   KINVIS_DCHECK(velocity.size() == normal.size());
   const Vec3f d = normalize(direction);
   for (std::size_t i = 0; i < velocity.size(); ++i) {

@@ -54,16 +54,16 @@ struct FlockRule {
 // §3.3 preferred direction ("water"): v' = (1 - k)v + k·d, d projected onto the surface.
 struct PreferredDirectionRule {
   bool enabled = false;
-  float k = 0.1f;                // per reference step, in [0, 1]
-  Vec3f direction{0, -1, 0};     // world space; normalised when used
+  float k = 0.1f;             // per reference step, in [0, 1]
+  Vec3f direction{0, -1, 0};  // world space; normalised when used
 };
 
 // §3.4 magnetic repulsion: F = Σ (p - pj)/|p - pj| · (h/|p - pj|)² over neighbours within the
 // radius, |F| clamped to maxForce, then P += c·F·h·dt along the surface.
 struct RepulsionRule {
   bool enabled = true;
-  float c = 4.0f;          // mean particle spacings per second at unit force
-  float maxForce = 6.0f;   // clamp on |F| (dimensionless)
+  float c = 4.0f;         // mean particle spacings per second at unit force
+  float maxForce = 6.0f;  // clamp on |F| (dimensionless)
 };
 
 // §3.4 density lifetimes: density is a kernel sum (1 - d²/R²)² normalised so that a uniform

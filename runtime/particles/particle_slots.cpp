@@ -27,9 +27,9 @@ SteeringWeights steeringWeights(const RuleSet& rules, float dt) {
           .preferred = stepWeight(rules.preferred.k, dt)};
 }
 
-void applySteering(std::span<Vec3f> velocity, const SteeringInputs& inputs,
-                   const RuleSet& rules, const SteeringWeights& weights, std::uint64_t seed,
-                   std::uint64_t step, float speed) {
+void applySteering(std::span<Vec3f> velocity, const SteeringInputs& inputs, const RuleSet& rules,
+                   const SteeringWeights& weights, std::uint64_t seed, std::uint64_t step,
+                   float speed) {
   if (rules.random.enabled)
     applyRandomMotion(velocity, inputs.randomPlane, inputs.id, weights.wanderAngle,
                       mix64(seed ^ kWanderStream), step);

@@ -93,8 +93,7 @@ class SlotOrder {
     reordered_.resize(particles.size());
     for (std::uint32_t k = 0; k < reordered_.size(); ++k) reordered_[k] = grid->particleAt(k);
     const std::span<const std::uint32_t> order(reordered_);
-    particles.forEachField(
-        [&](auto& field) { permuteSlots(field, order, scratchFor(field)); });
+    particles.forEachField([&](auto& field) { permuteSlots(field, order, scratchFor(field)); });
     grid->renumberInGridOrder();
   }
 
@@ -135,9 +134,9 @@ SteeringWeights steeringWeights(const RuleSet& rules, float dt);
 
 // One chunk's inputs to the velocity rules, each span as long as the chunk.
 struct SteeringInputs {
-  std::span<const Vec3f> randomPlane;     // the normal a random heading turns about
-  std::span<const std::uint32_t> id;      // the key of each random draw
-  std::span<const Vec3f> direction;       // first principal direction; empty: none known
+  std::span<const Vec3f> randomPlane;  // the normal a random heading turns about
+  std::span<const std::uint32_t> id;   // the key of each random draw
+  std::span<const Vec3f> direction;    // first principal direction; empty: none known
   std::span<const float> confidence;
   std::span<const Vec3f> flockVelocity;
   std::span<const Vec3f> preferredPlane;  // the normal d is projected off
@@ -146,9 +145,9 @@ struct SteeringInputs {
 // The velocity rules that steer, in the paper's order: random (§4), curvature (§3.2), flock
 // and preferred direction (§3.3), each where its rule is on. The caller then keeps the
 // velocity on its surface at the set speed (§3.1). `step` keys the random draws.
-void applySteering(std::span<Vec3f> velocity, const SteeringInputs& inputs,
-                   const RuleSet& rules, const SteeringWeights& weights, std::uint64_t seed,
-                   std::uint64_t step, float speed);
+void applySteering(std::span<Vec3f> velocity, const SteeringInputs& inputs, const RuleSet& rules,
+                   const SteeringWeights& weights, std::uint64_t seed, std::uint64_t step,
+                   float speed);
 
 // The same sum, to the bit, on any thread count.
 double deterministicSum(std::span<const float> values);
@@ -259,8 +258,8 @@ inline float kernelDensityAt(const NeighborGrid& grid, Vec3f point, float radius
 
 // Each particle's opacity in [0, 1]: fading in over fadeTime after birth and out over fadeTime
 // after deathAge (negative while alive).
-inline void fadeAlphas(std::span<const float> age, std::span<const float> deathAge,
-                       float fadeTime, std::span<float> alpha) {
+inline void fadeAlphas(std::span<const float> age, std::span<const float> deathAge, float fadeTime,
+                       std::span<float> alpha) {
   KINVIS_CHECK_EQ(alpha.size(), age.size());
   const float fade = std::max(fadeTime, 1e-6f);
   for (std::size_t i = 0; i < age.size(); ++i) {

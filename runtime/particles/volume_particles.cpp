@@ -14,8 +14,8 @@
 #include "base/error.h"
 #include "base/random.h"
 #include "base/timing.h"
-#include "runtime/particles/particle_slots.h"
 #include "runtime/bricks/volume_sampler.h"
+#include "runtime/particles/particle_slots.h"
 
 namespace kinvis {
 namespace {
@@ -31,7 +31,9 @@ constexpr std::uint32_t kLookAheadStride = 4;
 constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
 constexpr std::uint32_t kEmptySlot = ~std::uint32_t{0}, kMissingSlot = kEmptySlot - 1;
 
-Vec3d toDouble(Vec3f v) { return {v.x, v.y, v.z}; }
+Vec3d toDouble(Vec3f v) {
+  return {v.x, v.y, v.z};
+}
 
 float median(std::vector<float> values, float fallback) {
   if (values.empty()) return fallback;
@@ -65,7 +67,7 @@ struct VolumeParticleSystem::Resolved {
   std::unordered_map<std::uint64_t, std::uint32_t> slotOfBrick;
   std::unordered_map<std::uint64_t, std::uint32_t> missing;    // fine bricks wanted -> particles
   std::unordered_map<std::uint64_t, std::uint32_t> lookAhead;  // fine bricks ahead -> particles
-  std::vector<std::uint64_t> aheadKey;                          // per particle of this step's turn
+  std::vector<std::uint64_t> aheadKey;                         // per particle of this step's turn
   struct Scratch {
     std::vector<Vec3f> zeros;
   };
@@ -90,9 +92,10 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
       rules_(rules),
       seed_(seed),
       io_(io),
-      level_(rules.volume.level < 0
-                 ? autoLevel(cache)
-                 : std::min(rules.volume.level, static_cast<int>(cache.metadata().levels.size()) - 1)),
+      level_(
+          rules.volume.level < 0
+              ? autoLevel(cache)
+              : std::min(rules.volume.level, static_cast<int>(cache.metadata().levels.size()) - 1)),
       seeder_(cache, level_, VolumeSeeder::Weight::kOpacityGradient),
       coarseSeeder_(cache, static_cast<int>(cache.metadata().levels.size()) - 1,
                     VolumeSeeder::Weight::kOpacityGradient),
@@ -106,12 +109,13 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
   const std::uint64_t slots = cache.budgetBytes() / cache.brickBytes();
   requestLimit_ = slots > pinned ? static_cast<std::size_t>(slots - pinned) : 0;
   if (seeder_.empty() && coarseSeeder_.empty())
-    throw InputError("the store holds no opacity anywhere: there is no surface for particles",
-                     {}, "preprocess it with a transfer function that makes the data opaque");
+    throw InputError("the store holds no opacity anywhere: there is no surface for particles", {},
+                     "preprocess it with a transfer function that makes the data opaque");
   const store::LevelGeometry& fine = meta_.levels[0];
   for (int a = 0; a < 3; ++a) {
     boundsMin_[a] = static_cast<float>(fine.origin[a]);
-    boundsMax_[a] = static_cast<float>(fine.origin[a] + fine.spacing[a] * static_cast<double>(fine.dims[a] - 1));
+    boundsMax_[a] = static_cast<float>(fine.origin[a] +
+                                       fine.spacing[a] * static_cast<double>(fine.dims[a] - 1));
   }
   particles_.resize(count);
   for (auto* v : {&flockVelocity_, &repulsion_, &previous_, &constraint_}) v->resize(count);
@@ -126,9 +130,11 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
   // are fetched (the one wait, before any frame) and each particle takes the scalar it finds
   // as the isosurface it keeps to.
   updateScales();
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i) place(i, kPlacementStream, true);
-  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, kParticleGrain),
+                    [&](const auto& range) {
+                      for (std::size_t i = range.begin(); i < range.end(); ++i)
+                        place(i, kPlacementStream, true);
+                    });
   VolumeStepStatistics ignored;
   sampleFields(ignored);
   requestBricks(ignored);
@@ -185,14 +191,14 @@ void VolumeParticleSystem::estimateSpacing() {
   double area = 0;
   const double stride = meta_.brickSize - 1;
   for (const store::BrickRecord& record : cache_.storedBricks(level_))
-    if (record.opacityMax > 0)
-      area += stride * stride * geometry.spacing.x * geometry.spacing.y;
+    if (record.opacityMax > 0) area += stride * stride * geometry.spacing.x * geometry.spacing.y;
   const auto n = static_cast<double>(particles_.size());
   if (area > 0) spacing_ = static_cast<float>(std::sqrt(area / n));
   updateScales();
   for (int round = 0; round < 2; ++round) {
     grid_.build(particles_.position, scales_.radius);
-    neighborSums_.compute(grid_, particles_.velocity, {scales_.radius, spacing_, scales_.densityNormalizer},
+    neighborSums_.compute(grid_, particles_.velocity,
+                          {scales_.radius, spacing_, scales_.densityNormalizer},
                           {flockVelocity_, repulsion_, particles_.density});
     double sum = 0;
     for (float d : particles_.density) sum += d;
@@ -262,12 +268,14 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
     const bool clamp = level > level_;
     r.key.resize(r.pending.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, r.pending.size(), kParticleGrain), [&](const auto& range) {
-      for (std::size_t k = range.begin(); k < range.end(); ++k) {
-        const auto cell = locateInLevel(geometry, b, toDouble(p.position[r.pending[k]]), clamp);
-        r.key[k] = cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
-      }
-    });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, r.pending.size(), kParticleGrain),
+        [&](const auto& range) {
+          for (std::size_t k = range.begin(); k < range.end(); ++k) {
+            const auto cell = locateInLevel(geometry, b, toDouble(p.position[r.pending[k]]), clamp);
+            r.key[k] = cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
+          }
+        });
     r.slotOfBrick.clear();
     r.nextPending.clear();
     std::uint64_t lastKey = kNoBrick;
@@ -315,8 +323,10 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     }
   });
   for (std::size_t i = 0; i < n; ++i) {
-    if (p.level[i] == level_) ++stats.fineSamples;
-    else if (p.level[i] > level_) ++stats.coarserSamples;
+    if (p.level[i] == level_)
+      ++stats.fineSamples;
+    else if (p.level[i] > level_)
+      ++stats.coarserSamples;
   }
   // The fields are copied out: let go of the bricks, so that one the cache evicts meanwhile
   // is freed now rather than held past the budget until the next step.
@@ -334,15 +344,16 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   if (ahead > 0) {
     const auto turn = static_cast<std::uint32_t>(stepCount_ % kLookAheadStride);
     r.aheadKey.resize(p.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain), [&](const auto& range) {
-      for (std::size_t i = range.begin(); i < range.end(); ++i) {
-        r.aheadKey[i] = kNoBrick;
-        if (p.id[i] % kLookAheadStride != turn) continue;
-        const Vec3f there = p.position[i] + p.velocity[i] * ahead;
-        if (const auto cell = locateInLevel(geometry, b, toDouble(there), false))
-          r.aheadKey[i] = store::brickKey(cell->brick, geometry.bricks);
-      }
-    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain),
+                      [&](const auto& range) {
+                        for (std::size_t i = range.begin(); i < range.end(); ++i) {
+                          r.aheadKey[i] = kNoBrick;
+                          if (p.id[i] % kLookAheadStride != turn) continue;
+                          const Vec3f there = p.position[i] + p.velocity[i] * ahead;
+                          if (const auto cell = locateInLevel(geometry, b, toDouble(there), false))
+                            r.aheadKey[i] = store::brickKey(cell->brick, geometry.bricks);
+                        }
+                      });
     std::uint64_t lastKey = kNoBrick;
     for (std::uint64_t key : r.aheadKey) {
       if (key == kNoBrick || key == lastKey) continue;
@@ -365,7 +376,8 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   std::vector<BrickCache::Address> addresses;
   for (const auto* counts : {&r.missing, &r.lookAhead})
     for (const auto& [particles, key] : ordered(*counts))
-      if (addresses.size() < requestLimit_) addresses.push_back({level_, store::brickFromKey(key, geometry.bricks)});
+      if (addresses.size() < requestLimit_)
+        addresses.push_back({level_, store::brickFromKey(key, geometry.bricks)});
   stats.bricksRequested = cache_.requestInOrder(addresses);
 }
 
@@ -459,7 +471,8 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
     // d - n(n·d) = d - w(ĝ·d)ĝ, the same partial projection as the velocity's.
     for (std::size_t i = b; i < e; ++i) {
       const float g = p.gradientMagnitude[i];
-      constraint_[i] = g > 0 ? p.gradient[i] * (std::sqrt(std::min(g / strong, 1.0f)) / g) : Vec3f{};
+      constraint_[i] =
+          g > 0 ? p.gradient[i] * (std::sqrt(std::min(g / strong, 1.0f)) / g) : Vec3f{};
     }
     auto velocity = slice(p.velocity, b, e);
     applySteering(velocity,
@@ -503,15 +516,17 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Density lifetimes (§3.4), on the densities measured at the start of the step.
   const DensityRule& rule = rules.density;
   const Vec3f eye = view.eye;
-  reportDensities(p.density, [&](std::size_t i) { return reportedDivisor(i, eye); },
-                  reportedDensity_);
-  const auto meanReported = static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
+  reportDensities(
+      p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
+  const auto meanReported =
+      static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
   stats.meanDensity = meanReported;
   if (needNeighbors && stepCount_ % kSpacingInterval == 0) {
     // The surfaces the particles settle on differ from the first guess: move h halfway (in
     // the logarithm) towards what the measured density says.
     const double mean = deterministicSum(p.density) / static_cast<double>(n);
-    if (mean > 1e-3) spacing_ = static_cast<float>(spacing_ * std::pow(std::clamp(mean, 0.25, 4.0), -0.25));
+    if (mean > 1e-3)
+      spacing_ = static_cast<float>(spacing_ * std::pow(std::clamp(mean, 0.25, 4.0), -0.25));
   }
   // Without a grid this step there is no density to compare rebirth positions by. The lost
   // particles above fade and are reborn even while the density rule is off.
@@ -534,7 +549,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
 
 ParticleState VolumeParticleSystem::state() const {
   const VolumeParticles& p = particles_;
-  return {p.position, p.normal,  p.velocity,          p.age,
+  return {p.position, p.normal,    p.velocity,          p.age,
           p.density,  p.curvature, p.gradientMagnitude, p.generation};
 }
 

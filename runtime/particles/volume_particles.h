@@ -23,35 +23,35 @@
 
 #include "base/vec.h"
 #include "runtime/bricks/brick_cache.h"
+#include "runtime/bricks/volume_sampler.h"
+#include "runtime/bricks/volume_seeder.h"
 #include "runtime/particles/kinetic_system.h"
 #include "runtime/particles/neighbor_grid.h"
 #include "runtime/particles/neighbor_sums.h"
 #include "runtime/particles/particle_rules.h"
 #include "runtime/particles/particle_slots.h"
-#include "runtime/bricks/volume_sampler.h"
-#include "runtime/bricks/volume_seeder.h"
 
 namespace kinvis {
 
 // The particle set, one array per field (particle_slots.h: the list declares, resizes and
 // permutes them all).
-#define KINVIS_VOLUME_PARTICLE_FIELDS(X)                                                   \
-  X(Vec3f, position)     /* world space */                                                 \
-  X(Vec3f, velocity)     /* world space, |v| = the rule set's speed */                     \
-  X(Vec3f, normal)       /* -ĝ, the isosurface's normal toward lower values; zero where g = 0 */ \
-  X(Vec3f, gradient)     /* the scalar's gradient at the particle */                       \
-  X(float, age)          /* seconds since (re)birth */                                     \
-  X(float, deathAge)     /* age at which fading out began; negative while alive */         \
-  X(float, density)      /* last measured density (1 = uniform) */                         \
-  X(float, curvature)    /* |k1| */                                                        \
-  X(Vec3f, direction)    /* the store's first principal direction at the particle */       \
-  X(float, confidence)   /* of the direction, (|k1| - |k2|) / (|k1| + |k2|) */             \
-  X(float, gradientMagnitude)                                                              \
-  X(float, opacity)                                                                        \
-  X(float, scalar)                                                                         \
-  X(float, target)       /* the scalar at birth: the isosurface the particle keeps to */   \
-  X(std::int8_t, level)  /* the store level sampled, -1 when none could be */              \
-  X(std::uint32_t, id)                                                                     \
+#define KINVIS_VOLUME_PARTICLE_FIELDS(X)                                                        \
+  X(Vec3f, position)   /* world space */                                                        \
+  X(Vec3f, velocity)   /* world space, |v| = the rule set's speed */                            \
+  X(Vec3f, normal)     /* -ĝ, the isosurface's normal toward lower values; zero where g = 0 */ \
+  X(Vec3f, gradient)   /* the scalar's gradient at the particle */                              \
+  X(float, age)        /* seconds since (re)birth */                                            \
+  X(float, deathAge)   /* age at which fading out began; negative while alive */                \
+  X(float, density)    /* last measured density (1 = uniform) */                                \
+  X(float, curvature)  /* |k1| */                                                               \
+  X(Vec3f, direction)  /* the store's first principal direction at the particle */              \
+  X(float, confidence) /* of the direction, (|k1| - |k2|) / (|k1| + |k2|) */                    \
+  X(float, gradientMagnitude)                                                                   \
+  X(float, opacity)                                                                             \
+  X(float, scalar)                                                                              \
+  X(float, target)      /* the scalar at birth: the isosurface the particle keeps to */         \
+  X(std::int8_t, level) /* the store level sampled, -1 when none could be */                    \
+  X(std::uint32_t, id)                                                                          \
   X(std::uint32_t, generation)
 
 struct VolumeParticles {
@@ -60,10 +60,10 @@ struct VolumeParticles {
       0 KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_COUNT);
 
   template <typename Visit>
-  void forEachField(Visit&& visit) {
-    KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)
+  void forEachField(Visit&& visit){
+      KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)} std::size_t size() const {
+    return position.size();
   }
-  std::size_t size() const { return position.size(); }
   void resize(std::size_t n) { resizeFields(*this, n); }
 };
 
@@ -106,10 +106,10 @@ class VolumeParticleSystem final : public KineticSystem {
   // What the last advance() saw.
   const VolumeStepStatistics& lastStep() const { return lastStep_; }
 
-  int level() const { return level_; }                  // the finest level sampled
-  Vec3f boundsMin() const { return boundsMin_; }        // the volume's world domain
+  int level() const { return level_; }            // the finest level sampled
+  Vec3f boundsMin() const { return boundsMin_; }  // the volume's world domain
   Vec3f boundsMax() const { return boundsMax_; }
-  float spacing() const override { return spacing_; }   // h, world units, estimated
+  float spacing() const override { return spacing_; }  // h, world units, estimated
   float speed() const { return scales_.speed; }
   float neighborRadius() const { return scales_.radius; }
   float medianGradient() const { return medianGradient_; }
@@ -135,9 +135,10 @@ class VolumeParticleSystem final : public KineticSystem {
   std::uint64_t seed_;
   Io io_;
   int level_ = 0;
-  std::size_t requestLimit_ = 0;  // bricks a step may queue: what the budget holds beyond the pinned level
-  VolumeSeeder seeder_;          // at level_
-  VolumeSeeder coarseSeeder_;    // at the pinned coarsest level: never waits
+  std::size_t requestLimit_ =
+      0;                 // bricks a step may queue: what the budget holds beyond the pinned level
+  VolumeSeeder seeder_;  // at level_
+  VolumeSeeder coarseSeeder_;  // at the pinned coarsest level: never waits
   std::uint64_t stepCount_ = 0;
   Vec3f boundsMin_, boundsMax_;
   float spacing_ = 1;

@@ -37,7 +37,8 @@ Framing framingOf(std::span<const Vec3f> points) {
     }
   framing.centre = (lo + hi) * 0.5f;
   framing.radius = 0;
-  for (const Vec3f& q : points) framing.radius = std::max(framing.radius, length(q - framing.centre));
+  for (const Vec3f& q : points)
+    framing.radius = std::max(framing.radius, length(q - framing.centre));
   return framing;
 }
 
@@ -57,8 +58,10 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   colorRules_.contrast.surfaceColor = {settings_.surface.color[0], settings_.surface.color[1],
                                        settings_.surface.color[2]};
   if (settings_.colorAutoRange) {
-    if (colorRange) colorRules_.scalar.range = *colorRange;
-    else rangePending_ = true;
+    if (colorRange)
+      colorRules_.scalar.range = *colorRange;
+    else
+      rangePending_ = true;
   }
   colors_.assign(n, Rgba{0, 0, 0, 0});
   alpha_.assign(n, 0);
@@ -132,7 +135,8 @@ void ParticleAnimation::advanceFrame() {
 }
 
 std::span<const float> ParticleAnimation::colorScalar(const ParticleState& state) const {
-  return settings_.colorScalar == ColorScalar::kGradient ? state.gradientMagnitude : state.curvature;
+  return settings_.colorScalar == ColorScalar::kGradient ? state.gradientMagnitude
+                                                         : state.curvature;
 }
 
 void ParticleAnimation::updateAppearance() {

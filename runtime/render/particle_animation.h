@@ -9,12 +9,12 @@
 #include <span>
 #include <vector>
 
+#include "runtime/particles/kinetic_system.h"
 #include "runtime/render/camera.h"
 #include "runtime/render/frame_scene.h"
-#include "runtime/particles/kinetic_system.h"
-#include "runtime/surface/mesh_curvature.h"
 #include "runtime/render/particle_color.h"
 #include "runtime/render/render_settings.h"
+#include "runtime/surface/mesh_curvature.h"
 #include "runtime/surface/surface_mesh.h"
 
 namespace kinvis {

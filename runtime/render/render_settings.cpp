@@ -1,8 +1,8 @@
 #include "runtime/render/render_settings.h"
 
 #include <algorithm>
-#include <cmath>
 #include <cctype>
+#include <cmath>
 #include <cstdlib>
 #include <sstream>
 #include <string>
@@ -42,22 +42,23 @@ void visitColorRules(ColorRules& c, ColorScalar& scalar, bool& autoRange, Settin
               : c.source == ColorSource::kVelocity ? 2
               : scalar == ColorScalar::kGradient   ? 3
                                                    : 1;
-  v.visitChoice({"color.source", "base colour, |k1| or |g| through a colormap, or velocity"},
-                index, std::array<std::string_view, 4>{"base", "curvature", "velocity", "gradient"});
-  c.source = index == 0 ? ColorSource::kBase : index == 2 ? ColorSource::kVelocity : ColorSource::kScalar;
+  v.visitChoice({"color.source", "base colour, |k1| or |g| through a colormap, or velocity"}, index,
+                std::array<std::string_view, 4>{"base", "curvature", "velocity", "gradient"});
+  c.source = index == 0   ? ColorSource::kBase
+             : index == 2 ? ColorSource::kVelocity
+                          : ColorSource::kScalar;
   if (index == 1) scalar = ColorScalar::kCurvature;
   if (index == 3) scalar = ColorScalar::kGradient;
   v.visit({"color.base", "base particle colour (sRGB)", "", 0, 1}, c.baseColor);
-  visitEnum(v, {"color.colormap", "colormap of the curvature and gradient sources"}, c.scalar.colormap,
-            std::array<std::string_view, 2>{"viridis", "cool-warm"});
+  visitEnum(v, {"color.colormap", "colormap of the curvature and gradient sources"},
+            c.scalar.colormap, std::array<std::string_view, 2>{"viridis", "cool-warm"});
   v.visit({"color.auto_range", "map the 2-98 % percentiles of the scalar to the colormap's ends"},
           autoRange);
   v.visit({"color.range_min", "scalar at the colormap's low end (auto_range off)"},
           c.scalar.range.lo);
   v.visit({"color.range_max", "scalar at the colormap's high end (auto_range off)"},
           c.scalar.range.hi);
-  v.visit({"color.gooch.enabled", "Gooch cool-to-warm tone from lighting (§3.5)"},
-          c.gooch.enabled);
+  v.visit({"color.gooch.enabled", "Gooch cool-to-warm tone from lighting (§3.5)"}, c.gooch.enabled);
   v.visit({"color.gooch.blue", "blue of the cool tone", "", 0, 1}, c.gooch.blue);
   v.visit({"color.gooch.yellow", "red and green of the warm tone", "", 0, 1}, c.gooch.yellow);
   v.visit({"color.gooch.alpha", "share of the source colour in the cool tone", "", 0, 1},
@@ -68,8 +69,7 @@ void visitColorRules(ColorRules& c, ColorScalar& scalar, bool& autoRange, Settin
           c.viewHue.enabled);
   v.visit({"color.view_hue.shift", "hue shift at full approach", "degrees", 0, 180},
           c.viewHue.maxShift);
-  v.visit({"color.smoothing.enabled", "blend with the previous colour (§3.5)"},
-          c.temporal.enabled);
+  v.visit({"color.smoothing.enabled", "blend with the previous colour (§3.5)"}, c.temporal.enabled);
   v.visit({"color.smoothing.amount", "share of the previous colour kept", "per 1/60 s", 0, 0.999},
           c.temporal.smoothing);
   v.visit({"color.contrast.enabled", "keep particles distinguishable from the surface (§3.5)"},
@@ -136,8 +136,8 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
           r.volume.opacityBias);
   v.visit({"volume.look_ahead", "request the bricks particles reach this far ahead", "s", 0, 60},
           r.volume.lookAheadSeconds);
-  v.visit({"volume.level", "finest store level sampled; -1: the finest that fits the cache", "",
-           -1, 30},
+  v.visit({"volume.level", "finest store level sampled; -1: the finest that fits the cache", "", -1,
+           30},
           r.volume.level);
 
   visitColorRules(s.color, s.colorScalar, s.colorAutoRange, v);
@@ -151,8 +151,10 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
   v.visit({"context.budget", "memory for the context's level (3D texture or isosurface grid)",
            "MiB", 1, 65536},
           context.budgetMiB);
-  v.visit({"context.opacity_scale", "volume rendering: opacity per voxel spacing of the transfer "
-           "function's opacity", "", 0, 100},
+  v.visit({"context.opacity_scale",
+           "volume rendering: opacity per voxel spacing of the transfer "
+           "function's opacity",
+           "", 0, 100},
           context.opacityScale);
 
   // §3.6.
@@ -202,8 +204,7 @@ void visitSettings(RenderSettings& s, SettingsVisitor& v) {
   v.visit({"output.particles", "particle budget", "", 1, 50000000}, o.particles);
   v.visit({"output.seed", "random seed; the same seed gives the same output", "", 0, 2147483647},
           o.seed);
-  v.visit({"output.warmup", "simulated time before the first frame", "s", 0, 600},
-          o.warmupSeconds);
+  v.visit({"output.warmup", "simulated time before the first frame", "s", 0, 600}, o.warmupSeconds);
   v.visit({"output.steps_per_frame", "simulation steps per frame", "", 1, 64}, o.stepsPerFrame);
   v.visit({"output.tail_frames", "history length of comets and trails", "frames", 2, 64},
           o.tailFrames);
@@ -226,15 +227,13 @@ class RangeChecker final : public SettingsVisitor {
 
  private:
   void checkFloat(const SettingInfo& info, float value) {
-    if (!std::isfinite(value))
-      throw UsageError(std::string(info.key) + ": not a finite number");
+    if (!std::isfinite(value)) throw UsageError(std::string(info.key) + ": not a finite number");
     if (info.min < info.max &&
         (value < static_cast<float>(info.min) || value > static_cast<float>(info.max)))
       outOfRange(info, value);
   }
   void check(const SettingInfo& info, double value) {
-    if (!std::isfinite(value))
-      throw UsageError(std::string(info.key) + ": not a finite number");
+    if (!std::isfinite(value)) throw UsageError(std::string(info.key) + ": not a finite number");
     if (info.min < info.max && (value < info.min || value > info.max)) outOfRange(info, value);
   }
   [[noreturn]] static void outOfRange(const SettingInfo& info, double value) {
@@ -252,7 +251,8 @@ const nlohmann::json* findKey(const nlohmann::json& root, std::string_view key) 
   std::size_t begin = 0;
   while (true) {
     const std::size_t dot = key.find('.', begin);
-    const std::string part(key.substr(begin, dot == std::string_view::npos ? key.npos : dot - begin));
+    const std::string part(
+        key.substr(begin, dot == std::string_view::npos ? key.npos : dot - begin));
     if (!node->is_object()) return nullptr;
     auto it = node->find(part);
     if (it == node->end()) return nullptr;
@@ -388,9 +388,12 @@ class TextSetter final : public SettingsVisitor {
     if (!match(info)) return;
     std::string t(text_);
     for (char& ch : t) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-    if (t == "on" || t == "true" || t == "yes" || t == "1") value = true;
-    else if (t == "off" || t == "false" || t == "no" || t == "0") value = false;
-    else fail(info, "on or off");
+    if (t == "on" || t == "true" || t == "yes" || t == "1")
+      value = true;
+    else if (t == "off" || t == "false" || t == "no" || t == "0")
+      value = false;
+    else
+      fail(info, "on or off");
   }
   void visit(const SettingInfo& info, std::array<float, 3>& value) override {
     if (!match(info)) return;
@@ -454,7 +457,8 @@ void validateSettings(const RenderSettings& settings) {
     throw UsageError("particles.light.direction: must not be zero");
   if (length(settings.surface.light.towardLight) == 0)
     throw UsageError("surface.light.direction: must not be zero");
-  if (!settings.colorAutoRange && !(settings.color.scalar.range.lo < settings.color.scalar.range.hi))
+  if (!settings.colorAutoRange &&
+      !(settings.color.scalar.range.lo < settings.color.scalar.range.hi))
     throw UsageError("color.range_min must be below color.range_max",
                      "or leave color.auto_range on");
 }

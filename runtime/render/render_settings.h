@@ -11,9 +11,9 @@
 #include <string_view>
 
 #include "base/vec.h"
+#include "runtime/particles/particle_rules.h"
 #include "runtime/render/frame_scene.h"
 #include "runtime/render/particle_color.h"
-#include "runtime/particles/particle_rules.h"
 
 namespace kinvis {
 
@@ -45,7 +45,7 @@ struct VolumeContext {
   Mode mode = kVolumeRendering;
   bool isoAuto = true;  // the median of the particles' birth scalars
   float isoValue = 0;
-  int budgetMiB = 256;  // the finest level whose samples fit this is used
+  int budgetMiB = 256;        // the finest level whose samples fit this is used
   float opacityScale = 0.1f;  // opacity per voxel spacing, times the transfer function's
 };
 
@@ -71,9 +71,9 @@ struct RenderSettings {
 };
 
 struct SettingInfo {
-  std::string_view key;   // "section.name", e.g. "curvature.s"
-  std::string_view help;  // one line
-  std::string_view unit;  // empty when dimensionless
+  std::string_view key;     // "section.name", e.g. "curvature.s"
+  std::string_view help;    // one line
+  std::string_view unit;    // empty when dimensionless
   double min = 0, max = 0;  // inclusive; min == max means unbounded
 };
 

@@ -23,11 +23,13 @@ std::uint64_t denseLevelBytes(Index3 dims) {
 int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes) {
   const int levels = static_cast<int>(meta.levels.size());
   for (int level = 0; level < levels; ++level)
-    if (denseLevelBytes(meta.levels[static_cast<std::size_t>(level)].dims) <= budgetBytes) return level;
+    if (denseLevelBytes(meta.levels[static_cast<std::size_t>(level)].dims) <= budgetBytes)
+      return level;
   return levels - 1;
 }
 
-DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std::string& storeName) {
+DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
+                          const std::string& storeName) {
   const store::StoreMetadata& meta = reader.metadata();
   KINVIS_CHECK(level >= 0 && level < static_cast<int>(meta.levels.size()));
   const store::LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
@@ -38,7 +40,8 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
   dense.spacing = geometry.spacing;
   dense.scalar.assign(dense.voxelCount(), static_cast<float>(meta.valueMin));
   dense.opacity.assign(dense.voxelCount(), 0);
-  const std::vector<store::BrickRecord> records = reader.readIndex(level, 0, reader.indexRows(level));
+  const std::vector<store::BrickRecord> records =
+      reader.readIndex(level, 0, reader.indexRows(level));
   const int b = meta.brickSize;
   const std::int64_t stride = b - 1;
   std::mutex failuresMutex;
@@ -57,7 +60,8 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
     std::int64_t count[3];
     for (int a = 0; a < 3; ++a) {
       const std::int64_t start = stride * brick[a];
-      const std::int64_t end = brick[a] == geometry.bricks[a] - 1 ? geometry.dims[a] : start + stride;
+      const std::int64_t end =
+          brick[a] == geometry.bricks[a] - 1 ? geometry.dims[a] : start + stride;
       count[a] = std::min<std::int64_t>(end, geometry.dims[a]) - start;
     }
     for (std::int64_t z = 0; z < count[2]; ++z)
@@ -66,9 +70,11 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
           const std::size_t from = static_cast<std::size_t>(x + b * (y + b * z));
           const auto to = static_cast<std::size_t>(
               (stride * brick.x + x) +
-              geometry.dims.x * ((stride * brick.y + y) + geometry.dims.y * (stride * brick.z + z)));
+              geometry.dims.x *
+                  ((stride * brick.y + y) + geometry.dims.y * (stride * brick.z + z)));
           dense.scalar[to] = fields.scalar[from];
-          dense.opacity[to] = static_cast<std::uint8_t>(std::lround(std::clamp(fields.opacity[from], 0.0f, 1.0f) * 255));
+          dense.opacity[to] = static_cast<std::uint8_t>(
+              std::lround(std::clamp(fields.opacity[from], 0.0f, 1.0f) * 255));
         }
   });
   std::sort(dense.failures.begin(), dense.failures.end());
@@ -78,8 +84,9 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
 Isosurface extractIsosurface(const DenseLevel& level, float isoValue) {
   static std::once_flag once;
   std::call_once(once, [] { openvdb::initialize(); });
-  const openvdb::CoordBBox box(openvdb::Coord(0, 0, 0),
-                               openvdb::Coord(level.dims.x - 1, level.dims.y - 1, level.dims.z - 1));
+  const openvdb::CoordBBox box(
+      openvdb::Coord(0, 0, 0),
+      openvdb::Coord(level.dims.x - 1, level.dims.y - 1, level.dims.z - 1));
   // OpenVDB's LayoutXYZ is x fastest, as the dense arrays are. The grid copies the values.
   openvdb::tools::Dense<const float, openvdb::tools::LayoutXYZ> dense(box, level.scalar.data());
   auto grid = openvdb::FloatGrid::create(level.scalar.empty() ? 0.0f : level.scalar.front());
@@ -133,16 +140,19 @@ std::vector<std::array<std::uint8_t, 4>> volumeColors(const DenseLevel& level,
   std::array<std::array<std::uint8_t, 3>, kEntries> table;
   for (int e = 0; e < kEntries; ++e) {
     const auto rgb = transfer.colorAt(lo + (hi - lo) * e / (kEntries - 1));
-    for (int c = 0; c < 3; ++c) table[static_cast<std::size_t>(e)][static_cast<std::size_t>(c)] =
-        static_cast<std::uint8_t>(std::lround(std::clamp(rgb[static_cast<std::size_t>(c)], 0.0, 1.0) * 255));
+    for (int c = 0; c < 3; ++c)
+      table[static_cast<std::size_t>(e)][static_cast<std::size_t>(c)] = static_cast<std::uint8_t>(
+          std::lround(std::clamp(rgb[static_cast<std::size_t>(c)], 0.0, 1.0) * 255));
   }
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, colors.size(), 1 << 16), [&](const auto& range) {
-    for (std::size_t v = range.begin(); v < range.end(); ++v) {
-      const double t = (static_cast<double>(level.scalar[v]) - lo) / (hi - lo);
-      const auto e = static_cast<std::size_t>(std::clamp(std::lround(t * (kEntries - 1)), 0L, long{kEntries - 1}));
-      colors[v] = {table[e][0], table[e][1], table[e][2], level.opacity[v]};
-    }
-  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, colors.size(), 1 << 16),
+                    [&](const auto& range) {
+                      for (std::size_t v = range.begin(); v < range.end(); ++v) {
+                        const double t = (static_cast<double>(level.scalar[v]) - lo) / (hi - lo);
+                        const auto e = static_cast<std::size_t>(
+                            std::clamp(std::lround(t * (kEntries - 1)), 0L, long{kEntries - 1}));
+                        colors[v] = {table[e][0], table[e][1], table[e][2], level.opacity[v]};
+                      }
+                    });
   return colors;
 }
 

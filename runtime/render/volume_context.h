@@ -26,7 +26,8 @@ struct DenseLevel {
   std::vector<std::string> failures;
 
   std::size_t voxelCount() const {
-    return static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) * static_cast<std::size_t>(dims.z);
+    return static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) *
+           static_cast<std::size_t>(dims.z);
   }
 };
 
@@ -36,7 +37,8 @@ std::uint64_t denseLevelBytes(Index3 dims);
 int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes);
 
 // Reads every stored brick of `level` (in parallel). `storeName` names the store in failures.
-DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std::string& storeName);
+DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
+                          const std::string& storeName);
 
 // The isosurface of the scalar at `isoValue`, world space, with area-weighted vertex normals.
 struct Isosurface {

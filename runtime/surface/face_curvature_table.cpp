@@ -43,30 +43,30 @@ FaceCurvatureTable::FaceCurvatureTable(const SurfaceMesh& mesh, const VertexCurv
   faces_.resize(mesh.faceCount());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mesh.faceCount(), 4096),
                     [&](const auto& range) {
-    for (std::size_t f = range.begin(); f < range.end(); ++f) {
-      const auto face = static_cast<std::uint32_t>(f);
-      Face& out = faces_[f];
-      const Vec3f normal = mesh.faceNormals()[face];
-      out.u = normalize(mesh.corner(face, 1) - mesh.corner(face, 0));
-      out.v = cross(normal, out.u);
-      const auto& t = mesh.triangles()[face];
-      for (int c = 0; c < 3; ++c) {
-        const Vec3f d = curvature.direction1[t[c]];
-        const float du = dot(d, out.u), dv = dot(d, out.v);
-        const float squared = du * du + dv * dv;
-        out.cos2[c] = squared > 0 ? (du * du - dv * dv) / squared : 0;
-        out.sin2[c] = squared > 0 ? 2 * du * dv / squared : 0;
-        out.anisotropy[c] = curvature.anisotropy[t[c]];
-        out.k1[c] = curvature.k1[t[c]];
-      }
-    }
-  });
+                      for (std::size_t f = range.begin(); f < range.end(); ++f) {
+                        const auto face = static_cast<std::uint32_t>(f);
+                        Face& out = faces_[f];
+                        const Vec3f normal = mesh.faceNormals()[face];
+                        out.u = normalize(mesh.corner(face, 1) - mesh.corner(face, 0));
+                        out.v = cross(normal, out.u);
+                        const auto& t = mesh.triangles()[face];
+                        for (int c = 0; c < 3; ++c) {
+                          const Vec3f d = curvature.direction1[t[c]];
+                          const float du = dot(d, out.u), dv = dot(d, out.v);
+                          const float squared = du * du + dv * dv;
+                          out.cos2[c] = squared > 0 ? (du * du - dv * dv) / squared : 0;
+                          out.sin2[c] = squared > 0 ? 2 * du * dv / squared : 0;
+                          out.anisotropy[c] = curvature.anisotropy[t[c]];
+                          out.k1[c] = curvature.k1[t[c]];
+                        }
+                      }
+                    });
 }
 
 void FaceCurvatureTable::sampleEach(std::span<const std::uint32_t> face,
-                                    std::span<const Vec3f> barycentric,
-                                    std::span<Vec3f> direction1, std::span<float> anisotropy,
-                                    std::span<float> absK1, std::span<float> scratch) const {
+                                    std::span<const Vec3f> barycentric, std::span<Vec3f> direction1,
+                                    std::span<float> anisotropy, std::span<float> absK1,
+                                    std::span<float> scratch) const {
   const std::size_t n = face.size();
   KINVIS_CHECK(barycentric.size() == n && direction1.size() == n && anisotropy.size() == n &&
                absK1.size() == n && scratch.size() >= n * kScratchPerSample);

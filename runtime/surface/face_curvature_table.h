@@ -35,8 +35,8 @@ class FaceCurvatureTable {
   // runs vectorised over the batch. `scratch`: kScratchPerSample floats a sample.
   static constexpr std::size_t kScratchPerSample = 3;
   void sampleEach(std::span<const std::uint32_t> face, std::span<const Vec3f> barycentric,
-                  std::span<Vec3f> direction1, std::span<float> anisotropy,
-                  std::span<float> absK1, std::span<float> scratch) const;
+                  std::span<Vec3f> direction1, std::span<float> anisotropy, std::span<float> absK1,
+                  std::span<float> scratch) const;
 
  private:
   struct Face {

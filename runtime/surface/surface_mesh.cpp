@@ -193,8 +193,10 @@ SurfaceMesh SurfaceMesh::build(TriangleMesh mesh, MeshRepairReport* reportOut) {
   for (std::size_t v = 0; v < inputVertices; ++v) {
     auto [it, inserted] = firstIndex.try_emplace(keyOf(mesh.positions[v]),
                                                  static_cast<std::uint32_t>(positions.size()));
-    if (inserted) positions.push_back(mesh.positions[v]);
-    else ++report.weldedVertices;
+    if (inserted)
+      positions.push_back(mesh.positions[v]);
+    else
+      ++report.weldedVertices;
     remap[v] = it->second;
   }
 

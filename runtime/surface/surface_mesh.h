@@ -17,17 +17,16 @@ namespace kinvis {
 
 // What SurfaceMesh::build changed or found; `kinvis render` prints it when it is not all zero.
 struct MeshRepairReport {
-  std::size_t weldedVertices = 0;     // vertices merged into an identical earlier one
-  std::size_t unusedVertices = 0;     // vertices no face uses (kept, harmless)
-  std::size_t degenerateFaces = 0;    // faces with a repeated corner or zero area, dropped
-  std::size_t duplicateFaces = 0;     // faces with the same three corners as another, dropped
-  std::size_t nonManifoldEdges = 0;   // edges shared by more than two faces: treated as boundary
-  std::size_t boundaryEdges = 0;      // open edges (particles reflect there)
-  std::size_t flippedFaces = 0;       // faces reversed to agree with their neighbours
-  std::size_t components = 0;         // connected pieces of surface
+  std::size_t weldedVertices = 0;    // vertices merged into an identical earlier one
+  std::size_t unusedVertices = 0;    // vertices no face uses (kept, harmless)
+  std::size_t degenerateFaces = 0;   // faces with a repeated corner or zero area, dropped
+  std::size_t duplicateFaces = 0;    // faces with the same three corners as another, dropped
+  std::size_t nonManifoldEdges = 0;  // edges shared by more than two faces: treated as boundary
+  std::size_t boundaryEdges = 0;     // open edges (particles reflect there)
+  std::size_t flippedFaces = 0;      // faces reversed to agree with their neighbours
+  std::size_t components = 0;        // connected pieces of surface
   bool empty() const {
-    return weldedVertices + degenerateFaces + duplicateFaces + nonManifoldEdges + flippedFaces ==
-           0;
+    return weldedVertices + degenerateFaces + duplicateFaces + nonManifoldEdges + flippedFaces == 0;
   }
   std::string summary() const;
 };
@@ -53,7 +52,9 @@ class SurfaceMesh {
   std::int32_t neighbor(std::uint32_t face, int edge) const { return neighbors_[face][edge]; }
   int neighborEdge(std::uint32_t face, int edge) const { return neighborEdges_[face][edge]; }
 
-  Vec3f corner(std::uint32_t face, int corner) const { return positions_[triangles_[face][corner]]; }
+  Vec3f corner(std::uint32_t face, int corner) const {
+    return positions_[triangles_[face][corner]];
+  }
   // The point with barycentric coordinates (b0, b1, b2) of a face. Inline, and reading through
   // components: it runs for every particle every step.
   Vec3f pointAt(std::uint32_t face, Vec3f b) const {

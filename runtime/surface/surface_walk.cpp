@@ -37,8 +37,8 @@ void renormalize(Vec3f& b) {
 KINVIS_CLONE_FOR_AVX512 void walkWithinFaces(
     std::size_t count, const Vec3f* __restrict normals, const Vec3f* __restrict gradient0,
     const Vec3f* __restrict gradient1, const Vec3f* __restrict gradient2,
-    Vec3f* __restrict barycentric, const Vec3f* __restrict displacement,
-    Vec3f* __restrict carried, std::uint8_t* __restrict pending) {
+    Vec3f* __restrict barycentric, const Vec3f* __restrict displacement, Vec3f* __restrict carried,
+    std::uint8_t* __restrict pending) {
   for (std::size_t i = 0; i < count; ++i) {
     const Vec3f n = loadComponents(normals[i]);
     const Vec3f moved = loadComponents(displacement[i]);
@@ -81,9 +81,9 @@ void SurfaceWalker::walkEach(std::span<std::uint32_t> face, std::span<Vec3f> bar
     storeComponents(scratch.gradient1[i], loadComponents(gradients_[3 * f + 1]));
     storeComponents(scratch.gradient2[i], loadComponents(gradients_[3 * f + 2]));
   }
-  walkWithinFaces(count, scratch.normal.data(), scratch.gradient0.data(),
-                  scratch.gradient1.data(), scratch.gradient2.data(), barycentric.data(),
-                  displacement.data(), carried.data(), scratch.pending.data());
+  walkWithinFaces(count, scratch.normal.data(), scratch.gradient0.data(), scratch.gradient1.data(),
+                  scratch.gradient2.data(), barycentric.data(), displacement.data(), carried.data(),
+                  scratch.pending.data());
   for (std::size_t i = 0; i < count; ++i) {
     if (!scratch.pending[i]) continue;
     SurfacePoint point{face[i], barycentric[i]};
@@ -112,8 +112,7 @@ SurfaceWalker::SurfaceWalker(const SurfaceMesh& mesh) : mesh_(&mesh) {
   }
 }
 
-float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
-                          std::span<Vec3f> carried) const {
+float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement, std::span<Vec3f> carried) const {
   const SurfaceMesh& mesh = *mesh_;
   Vec3f d = projectToFace(point.face, displacement);
   float remaining = length(d);
@@ -182,8 +181,8 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
     // The same edge seen from the neighbour, pointing into it: unfolding keeps the component
     // along the edge and turns the out-of-f component into the into-next component.
     Vec3f intoNext = cross(nextNormal, edgeDirection);
-    const Vec3f nextCentroid = (mesh.corner(nextFace, 0) + mesh.corner(nextFace, 1) +
-                                mesh.corner(nextFace, 2)) / 3.0f;
+    const Vec3f nextCentroid =
+        (mesh.corner(nextFace, 0) + mesh.corner(nextFace, 1) + mesh.corner(nextFace, 2)) / 3.0f;
     if (dot(intoNext, nextCentroid - mesh.positions()[a]) < 0) intoNext = -intoNext;
     auto unfold = [&](Vec3f v) {
       const float along = dot(v, edgeDirection);
@@ -199,9 +198,12 @@ float SurfaceWalker::walk(SurfacePoint& point, Vec3f displacement,
     Vec3f nb{0, 0, 0};
     int third = -1;
     for (int c = 0; c < 3; ++c) {
-      if (nextCorners[c] == a) nb[c] = 1 - s;
-      else if (nextCorners[c] == b) nb[c] = s;
-      else third = c;
+      if (nextCorners[c] == a)
+        nb[c] = 1 - s;
+      else if (nextCorners[c] == b)
+        nb[c] = s;
+      else
+        third = c;
     }
     KINVIS_DCHECK(third >= 0);
     nb[third] = kInset;

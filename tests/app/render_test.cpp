@@ -79,11 +79,13 @@ TEST(Render, MovieWithAnOddSizeHasEveryFrame) {
   const std::string movie = dir.file("ball.mp4");
   const auto result = runCommand(kinvisExecutable() +
                                  " render --plain --size 161x121 --particles 300 --frames 12 "
-                                 "--turntable -o " + shellQuote(movie) + " 2>&1");
+                                 "--turntable -o " +
+                                 shellQuote(movie) + " 2>&1");
   ASSERT_EQ(result.exitCode, 0) << result.output;
   const auto probe = runCommand(
       "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
-      "stream=nb_read_frames,width,height -of csv=p=0 " + shellQuote(movie));
+      "stream=nb_read_frames,width,height -of csv=p=0 " +
+      shellQuote(movie));
   ASSERT_EQ(probe.exitCode, 0) << probe.output;
   EXPECT_EQ(probe.output, "162,122,12\n");
   EXPECT_TRUE(fs::exists(dir.file("ball.preset.json")));
@@ -125,7 +127,9 @@ struct BadRender {
   ExitCode code;
   const char* message;
 };
-std::ostream& operator<<(std::ostream& out, const BadRender& c) { return out << c.name; }
+std::ostream& operator<<(std::ostream& out, const BadRender& c) {
+  return out << c.name;
+}
 class BadRenders : public ::testing::TestWithParam<BadRender> {};
 
 TEST_P(BadRenders, OneLineAndTheExitCode) {

@@ -237,8 +237,7 @@ TEST_F(Resume, SigintExits130WithOneLineKeepsThePartialStoreAndResumes) {
   std::string running;
   for (const nlohmann::json& event : jsonEvents(lastOutput_)) {
     if (event.at("event") == "progress") running = event.value("stage", "");
-    if (event.at("event") == "stage_done" && event.value("stage", "") == running)
-      running.clear();
+    if (event.at("event") == "stage_done" && event.value("stage", "") == running) running.clear();
   }
   EXPECT_FALSE(running.empty()) << "the interrupted stage was reported complete:\n" << lastOutput_;
   EXPECT_FALSE(doneEvent(lastOutput_)) << "an interrupted run reported \"done\"";

@@ -59,7 +59,8 @@ std::string preprocessSkull(const ScratchDir& dir) {
 std::string renderStore(const std::string& store, const std::string& arguments) {
   return kinvisExecutable() + " render " + shellQuote(store) +
          " --plain --size 160x120 --particles 3000 --frames 6 --output-warmup 0.5 --camera 0,10 "
-         "--reproducible " + arguments + " 2>&1";
+         "--reproducible " +
+         arguments + " 2>&1";
 }
 
 TEST(VolumeRender, CgalSkullGoesThroughPreprocessAndRenderToAMovieAndGoldenFrames) {
@@ -69,17 +70,19 @@ TEST(VolumeRender, CgalSkullGoesThroughPreprocessAndRenderToAMovieAndGoldenFrame
   const std::string isosurface =
       "--context-mode isosurface --context-iso-auto off --context-iso-value 2.9 ";
 
-  const auto movie = runCommand(renderStore(store, isosurface + "-o " + shellQuote(dir.file("skull.mp4"))));
+  const auto movie =
+      runCommand(renderStore(store, isosurface + "-o " + shellQuote(dir.file("skull.mp4"))));
   ASSERT_EQ(movie.exitCode, 0) << movie.output;
   EXPECT_GT(fs::file_size(dir.file("skull.mp4")), 1000u);
 
-  const auto frames = runCommand(renderStore(
-      store, isosurface + "--stats " + shellQuote(dir.file("stats.jsonl")) + " -o " +
-                 shellQuote(dir.file("iso"))));
+  const auto frames =
+      runCommand(renderStore(store, isosurface + "--stats " + shellQuote(dir.file("stats.jsonl")) +
+                                        " -o " + shellQuote(dir.file("iso"))));
   ASSERT_EQ(frames.exitCode, 0) << frames.output;
   EXPECT_NE(frames.output.find("isosurface 2.9 of level 0"), std::string::npos) << frames.output;
-  EXPECT_TRUE(testing::matchesGolden(readPng(dir.file("iso/frame_00005.png")), "skull-isosurface",
-                                     {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
+  EXPECT_TRUE(
+      testing::matchesGolden(readPng(dir.file("iso/frame_00005.png")), "skull-isosurface",
+                             {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
   // Every particle sampled the fine level in every frame, few strayed into transparent places
   // (they are reborn), and after the first frame (which counts the start-up loads) the cache
   // served every lookup.
@@ -96,10 +99,12 @@ TEST(VolumeRender, CgalSkullGoesThroughPreprocessAndRenderToAMovieAndGoldenFrame
     }
   }
 
-  const auto volume = runCommand(renderStore(store, "--context-mode volume -o " + shellQuote(dir.file("dvr"))));
+  const auto volume =
+      runCommand(renderStore(store, "--context-mode volume -o " + shellQuote(dir.file("dvr"))));
   ASSERT_EQ(volume.exitCode, 0) << volume.output;
-  EXPECT_TRUE(testing::matchesGolden(readPng(dir.file("dvr/frame_00005.png")), "skull-volume",
-                                     {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
+  EXPECT_TRUE(
+      testing::matchesGolden(readPng(dir.file("dvr/frame_00005.png")), "skull-volume",
+                             {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
 }
 
 TEST(VolumeRender, AFlippedByteInOneBrickIsReportedOnceAndTheRenderCompletes) {
@@ -120,12 +125,14 @@ TEST(VolumeRender, AFlippedByteInOneBrickIsReportedOnceAndTheRenderCompletes) {
     brick = store::brickFromKey(victim.key, reader->metadata().levels[0].bricks);
     brickSize = reader->metadata().brickSize;
   }
-  const testing::ChunkPlace place = testing::chunkPlace(store, 0, store::Field::kScalar, brick, brickSize);
+  const testing::ChunkPlace place =
+      testing::chunkPlace(store, 0, store::Field::kScalar, brick, brickSize);
   ASSERT_NE(place.address, HADDR_UNDEF);
   testing::flipByte(store, place.address + place.size / 2);
 
-  const auto result = runCommand(renderStore(
-      store, "--stats " + shellQuote(dir.file("stats.jsonl")) + " -o " + shellQuote(dir.file("frames"))));
+  const auto result =
+      runCommand(renderStore(store, "--stats " + shellQuote(dir.file("stats.jsonl")) + " -o " +
+                                        shellQuote(dir.file("frames"))));
   ASSERT_EQ(result.exitCode, 0) << result.output;
   const std::string report = "level 0 brick (" + std::to_string(brick.x) + ", " +
                              std::to_string(brick.y) + ", " + std::to_string(brick.z) +
@@ -146,15 +153,17 @@ TEST(VolumeRender, ABrokenStoreIsOneLineAndExitCodeThree) {
   ScratchDir dir(scratchName("volume-render"));
   // HDF5's signature and nothing after it.
   const std::string path = dir.file("truncated.kvs");
-  std::ofstream(path, std::ios::binary) << std::string("\x89HDF\r\n\x1a\n", 8) << std::string(40, '\0');
+  std::ofstream(path, std::ios::binary)
+      << std::string("\x89HDF\r\n\x1a\n", 8) << std::string(40, '\0');
   const auto result = runCommand(kinvisExecutable() + " render " + shellQuote(path) + " -o " +
                                  shellQuote(dir.file("out")) + " --plain 2>&1");
   EXPECT_EQ(result.exitCode, 3) << result.output;
   EXPECT_EQ(count(result.output, "\n"), 1u) << result.output;
   EXPECT_NE(result.output.find("truncated.kvs"), std::string::npos) << result.output;
 
-  const auto stats = runCommand(kinvisExecutable() + " render --stats " + shellQuote(dir.file("s")) +
-                                " -o " + shellQuote(dir.file("out2")) + " --plain 2>&1");
+  const auto stats =
+      runCommand(kinvisExecutable() + " render --stats " + shellQuote(dir.file("s")) + " -o " +
+                 shellQuote(dir.file("out2")) + " --plain 2>&1");
   EXPECT_EQ(stats.exitCode, 2) << stats.output;
 }
 
@@ -168,9 +177,9 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
   testing::ScratchDir dir(testing::scratchName("volume-bench"));
   const std::string store = dir.file("torus.kvs");
   // A procedural volume bricked as it is computed: no raw file is written.
-  const auto made = testing::runCommand(testing::kinvisExecutable() +
-                                        " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
-                                        testing::shellQuote(store) + " -q 2>&1");
+  const auto made = testing::runCommand(
+      testing::kinvisExecutable() + " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
+      testing::shellQuote(store) + " -q 2>&1");
   ASSERT_EQ(made.exitCode, 0) << made.output;
   EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1)
       << "only the store";
@@ -179,10 +188,10 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
     const Index3 dims = reader->metadata().levels[0].dims;
     EXPECT_EQ(dims, (Index3{48, 40, 32}));
   }
-  const auto result = testing::runCommand(testing::kinvisExecutable() + " bench " +
-                                          testing::shellQuote(store) +
-                                          " --particles 500 --frames 4 --warmup-frames 2 "
-                                          "--size 64x48 --cache-budget 64M --json -q");
+  const auto result =
+      testing::runCommand(testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
+                          " --particles 500 --frames 4 --warmup-frames 2 "
+                          "--size 64x48 --cache-budget 64M --json -q");
   ASSERT_EQ(result.exitCode, 0) << result.output;
   const nlohmann::json figures = nlohmann::json::parse(result.output);
   EXPECT_EQ(figures["particles"], 500);
@@ -193,14 +202,15 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
   EXPECT_GT(figures["frame_ms_median"].get<double>(), 0);
   EXPECT_LE(figures["frame_ms_p10"].get<double>(), figures["frame_ms_p90"].get<double>());
   EXPECT_GE(figures["hit_rate"].get<double>(), 0.99) << "a tiny store is resident after warm-up";
-  EXPECT_LE(figures["peak_resident_bytes"].get<double>(), figures["cache_budget_bytes"].get<double>());
+  EXPECT_LE(figures["peak_resident_bytes"].get<double>(),
+            figures["cache_budget_bytes"].get<double>());
   EXPECT_GT(figures["peak_rss_bytes"].get<double>(), figures["peak_resident_bytes"].get<double>());
 
   const auto missing = testing::runCommand(testing::kinvisExecutable() + " bench " +
                                            testing::shellQuote(dir.file("none.kvs")) + " -q 2>&1");
   EXPECT_EQ(missing.exitCode, 3) << missing.output;
-  const auto noInput = testing::runCommand(testing::kinvisExecutable() +
-                                           " preprocess -o " + testing::shellQuote(dir.file("x.kvs")) + " 2>&1");
+  const auto noInput = testing::runCommand(testing::kinvisExecutable() + " preprocess -o " +
+                                           testing::shellQuote(dir.file("x.kvs")) + " 2>&1");
   EXPECT_EQ(noInput.exitCode, 2) << noInput.output;
 }
 

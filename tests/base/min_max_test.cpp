@@ -14,7 +14,9 @@
 namespace kinvis {
 namespace {
 
-std::uint32_t bitsOf(float value) { return std::bit_cast<std::uint32_t>(value); }
+std::uint32_t bitsOf(float value) {
+  return std::bit_cast<std::uint32_t>(value);
+}
 
 // Values drawn from a few small integers and both zeros, so that ties are common.
 std::vector<float> tiedValues(std::size_t count, std::uint32_t seed, bool allowPositive,
@@ -24,12 +26,24 @@ std::vector<float> tiedValues(std::size_t count, std::uint32_t seed, bool allowP
   std::vector<float> values(count);
   for (float& v : values) {
     switch (pick(rng)) {
-      case 0: v = 0.0f; break;
-      case 1: v = -0.0f; break;
-      case 2: v = allowPositive ? 1.0f : 0.0f; break;
-      case 3: v = allowPositive ? 2.5f : -0.0f; break;
-      case 4: v = allowNegative ? -1.0f : 0.0f; break;
-      default: v = allowNegative ? -7.0f : -0.0f; break;
+      case 0:
+        v = 0.0f;
+        break;
+      case 1:
+        v = -0.0f;
+        break;
+      case 2:
+        v = allowPositive ? 1.0f : 0.0f;
+        break;
+      case 3:
+        v = allowPositive ? 2.5f : -0.0f;
+        break;
+      case 4:
+        v = allowNegative ? -1.0f : 0.0f;
+        break;
+      default:
+        v = allowNegative ? -7.0f : -0.0f;
+        break;
     }
   }
   return values;
@@ -39,15 +53,17 @@ struct SignCase {
   const char* name;
   bool positive, negative;
 };
-const SignCase kSignCases[] = {
-    {"mixed", true, true}, {"zero and above", true, false}, {"zero and below", false, true},
-    {"zeros only", false, false}};
+const SignCase kSignCases[] = {{"mixed", true, true},
+                               {"zero and above", true, false},
+                               {"zero and below", false, true},
+                               {"zeros only", false, false}};
 
 TEST(MinMaxOf, MatchesTheSequentialSearchesBitForBit) {
   for (const SignCase& signs : kSignCases)
     for (std::size_t count = 1; count <= 70; ++count)
       for (std::uint32_t seed = 0; seed < 8; ++seed) {
-        SCOPED_TRACE(::testing::Message() << signs.name << ", " << count << " values, seed " << seed);
+        SCOPED_TRACE(::testing::Message()
+                     << signs.name << ", " << count << " values, seed " << seed);
         const auto values = tiedValues(count, seed, signs.positive, signs.negative);
         const auto [minIt, maxIt] = std::minmax_element(values.begin(), values.end());
         const FloatRange last = minMaxOf(values, Ties::kLast);
@@ -93,8 +109,8 @@ TEST(MaxMagnitudeOf, MatchesTheSequentialMaximumBitForBit) {
   for (const SignCase& signs : kSignCases)
     for (std::size_t count = 1; count <= 70; ++count) {
       SCOPED_TRACE(::testing::Message() << signs.name << ", " << count << " values");
-      const auto values = tiedValues(count, static_cast<std::uint32_t>(count), signs.positive,
-                                     signs.negative);
+      const auto values =
+          tiedValues(count, static_cast<std::uint32_t>(count), signs.positive, signs.negative);
       float expected = 0;
       for (const float v : values) expected = std::max(expected, std::abs(v));
       EXPECT_EQ(bitsOf(maxMagnitudeOf(values)), bitsOf(expected));

@@ -82,7 +82,9 @@ struct ScalarCase {
   double lowest, highest;  // the stored type's range
 };
 // Readable names in ctest and failure messages.
-void PrintTo(const ScalarCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const ScalarCase& c, std::ostream* out) {
+  *out << c.name;
+}
 const ScalarCase kScalarCases[] = {
     {"u8", ScalarType::kU8, 0, 255},        {"i8", ScalarType::kI8, -128, 127},
     {"u16", ScalarType::kU16, 0, 65535},    {"i16", ScalarType::kI16, -32768, 32767},

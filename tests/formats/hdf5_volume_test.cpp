@@ -114,7 +114,9 @@ struct TypeCase {
   hid_t fileType;
   ScalarType expected;
 };
-void PrintTo(const TypeCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const TypeCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 class Hdf5VolumeTypes : public ::testing::TestWithParam<TypeCase> {};
 
@@ -172,7 +174,9 @@ struct SpecCase {
   bool ok;
   std::string file, dataset;
 };
-void PrintTo(const SpecCase& c, std::ostream* out) { *out << '"' << c.spec << '"'; }
+void PrintTo(const SpecCase& c, std::ostream* out) {
+  *out << '"' << c.spec << '"';
+}
 
 class Hdf5VolumeSpec : public ::testing::TestWithParam<SpecCase> {};
 

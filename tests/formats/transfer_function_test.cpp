@@ -113,7 +113,9 @@ struct BadText {
   std::string text;
   std::string problem;  // must appear in the message, next to the file name
 };
-void PrintTo(const BadText& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const BadText& c, std::ostream* out) {
+  *out << c.name;
+}
 
 class TransferFromJsonRejects : public ::testing::TestWithParam<BadText> {};
 

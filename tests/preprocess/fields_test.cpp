@@ -154,8 +154,8 @@ TEST(ComputeDerivatives, BoxesWithAHaloMatchTheWholeRegionBitForBit) {
   DerivativeRegion whole;
   computeDerivatives(regionOf(smoothed, dims), dims, spacing, {{0, 0, 0}, dims}, whole);
 
-  const VoxelBox boxes[] = {{{0, 0, 0}, {9, 14, 13}},   // at the level's start
-                            {{15, 4, 3}, {23, 9, 10}},  // inside: halo on every side
+  const VoxelBox boxes[] = {{{0, 0, 0}, {9, 14, 13}},    // at the level's start
+                            {{15, 4, 3}, {23, 9, 10}},   // inside: halo on every side
                             {{35, 9, 0}, {41, 14, 6}}};  // at its end
   const int h = kDerivativeHalo;
   for (const VoxelBox& needed : boxes) {
@@ -188,7 +188,9 @@ TEST(ComputeDerivatives, BoxesWithAHaloMatchTheWholeRegionBitForBit) {
 // downsampleBox must give these floats to the bit, or every coarse brick's checksum changes.
 float directDownsample(const ScalarRegion& fine, Index3 fineDims, Index3 coarse) {
   constexpr float w[4] = {1.0f / 8, 3.0f / 8, 3.0f / 8, 1.0f / 8};
-  auto clampTo = [](std::int64_t v, std::int64_t n) { return std::clamp<std::int64_t>(v, 0, n - 1); };
+  auto clampTo = [](std::int64_t v, std::int64_t n) {
+    return std::clamp<std::int64_t>(v, 0, n - 1);
+  };
   float sum = 0;
   for (int c = 0; c < 4; ++c)
     for (int b = 0; b < 4; ++b) {

@@ -67,9 +67,8 @@ ErrorStats compareWithAnalytic(const store::StoreReader& reader, const Procedura
           if (d.x != 0 || d.y != 0 || d.z != 0) {
             ++stats.directionDefined;
             if (length(truth.direction1) > 0)
-              stats.direction.push_back(
-                  std::acos(std::clamp(std::abs(dot(normalize(Vec3d{d.x, d.y, d.z}), truth.direction1)),
-                                       0.0, 1.0)));
+              stats.direction.push_back(std::acos(std::clamp(
+                  std::abs(dot(normalize(Vec3d{d.x, d.y, d.z}), truth.direction1)), 0.0, 1.0)));
           }
         }
   }
@@ -82,12 +81,14 @@ struct AnalyticCase {
   Index3 dims;
   Vec3d spacing;
   int level;
-  double k1Median, k1P90;   // relative error bounds
-  double k2Median;          // relative to |k1|
-  double normalP90;         // radians
-  double directionP90;      // radians; negative: direction must be mostly undefined
+  double k1Median, k1P90;  // relative error bounds
+  double k2Median;         // relative to |k1|
+  double normalP90;        // radians
+  double directionP90;     // radians; negative: direction must be mostly undefined
 };
-void PrintTo(const AnalyticCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const AnalyticCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 constexpr double kDegree = 3.14159265358979 / 180.0;
 
@@ -110,13 +111,14 @@ TEST_P(AnalyticVolumes, FieldsMatchTheExactIsosurfaceGeometry) {
   ASSERT_GT(reader->metadata().levels.size(), static_cast<std::size_t>(c.level));
   const ErrorStats stats = compareWithAnalytic(*reader, volume, c.level);
   ASSERT_GT(stats.samples, 200) << "too few samples near the surface to judge";
-  std::printf("%s: %lld samples, k1 error median %.4f p90 %.4f, k2 median %.4f, normal p90 "
-              "%.2f deg, direction defined %.1f %%, direction p90 %.2f deg\n",
-              c.name, static_cast<long long>(stats.samples), ErrorStats::quantile(stats.k1, 0.5),
-              ErrorStats::quantile(stats.k1, 0.9), ErrorStats::quantile(stats.k2, 0.5),
-              ErrorStats::quantile(stats.normal, 0.9) / kDegree,
-              100.0 * double(stats.directionDefined) / double(stats.samples),
-              ErrorStats::quantile(stats.direction, 0.9) / kDegree);
+  std::printf(
+      "%s: %lld samples, k1 error median %.4f p90 %.4f, k2 median %.4f, normal p90 "
+      "%.2f deg, direction defined %.1f %%, direction p90 %.2f deg\n",
+      c.name, static_cast<long long>(stats.samples), ErrorStats::quantile(stats.k1, 0.5),
+      ErrorStats::quantile(stats.k1, 0.9), ErrorStats::quantile(stats.k2, 0.5),
+      ErrorStats::quantile(stats.normal, 0.9) / kDegree,
+      100.0 * double(stats.directionDefined) / double(stats.samples),
+      ErrorStats::quantile(stats.direction, 0.9) / kDegree);
   EXPECT_LT(ErrorStats::quantile(stats.k1, 0.5), c.k1Median);
   EXPECT_LT(ErrorStats::quantile(stats.k1, 0.9), c.k1P90);
   EXPECT_LT(ErrorStats::quantile(stats.k2, 0.5), c.k2Median);
@@ -134,14 +136,86 @@ INSTANTIATE_TEST_SUITE_P(
     Shapes, AnalyticVolumes,
     ::testing::Values(
         // Bounds are about twice the errors measured when they were set (2026-12-13).
-        AnalyticCase{"sphere_level0", ProceduralShape::kSphere, {96, 96, 96}, {1, 1, 1}, 0, 0.01, 0.04, 0.01, 1 * kDegree, -1},
-        AnalyticCase{"sphere_anisotropic", ProceduralShape::kSphere, {96, 96, 48}, {1, 1, 2}, 0, 0.01, 0.02, 0.01, 1 * kDegree, -1},
-        AnalyticCase{"sphere_level1", ProceduralShape::kSphere, {96, 96, 96}, {1, 1, 1}, 1, 0.03, 0.15, 0.03, 1 * kDegree, -1},
-        AnalyticCase{"cylinder_level0", ProceduralShape::kCylinder, {80, 80, 40}, {1, 1, 1}, 0, 0.02, 0.04, 0.01, 1 * kDegree, 1 * kDegree},
-        AnalyticCase{"cylinder_anisotropic", ProceduralShape::kCylinder, {40, 80, 40}, {2, 1, 1}, 0, 0.01, 0.02, 0.01, 1 * kDegree, 1 * kDegree},
-        AnalyticCase{"cylinder_level1", ProceduralShape::kCylinder, {96, 96, 48}, {1, 1, 1}, 1, 0.05, 0.15, 0.01, 1 * kDegree, 1 * kDegree},
-        AnalyticCase{"torus_level0", ProceduralShape::kTorus, {120, 120, 60}, {1, 1, 1}, 0, 0.01, 0.02, 0.01, 1 * kDegree, 1 * kDegree},
-        AnalyticCase{"torus_level1", ProceduralShape::kTorus, {160, 160, 80}, {1, 1, 1}, 1, 0.03, 0.06, 0.01, 2 * kDegree, 2 * kDegree}),
+        AnalyticCase{"sphere_level0",
+                     ProceduralShape::kSphere,
+                     {96, 96, 96},
+                     {1, 1, 1},
+                     0,
+                     0.01,
+                     0.04,
+                     0.01,
+                     1 * kDegree,
+                     -1},
+        AnalyticCase{"sphere_anisotropic",
+                     ProceduralShape::kSphere,
+                     {96, 96, 48},
+                     {1, 1, 2},
+                     0,
+                     0.01,
+                     0.02,
+                     0.01,
+                     1 * kDegree,
+                     -1},
+        AnalyticCase{"sphere_level1",
+                     ProceduralShape::kSphere,
+                     {96, 96, 96},
+                     {1, 1, 1},
+                     1,
+                     0.03,
+                     0.15,
+                     0.03,
+                     1 * kDegree,
+                     -1},
+        AnalyticCase{"cylinder_level0",
+                     ProceduralShape::kCylinder,
+                     {80, 80, 40},
+                     {1, 1, 1},
+                     0,
+                     0.02,
+                     0.04,
+                     0.01,
+                     1 * kDegree,
+                     1 * kDegree},
+        AnalyticCase{"cylinder_anisotropic",
+                     ProceduralShape::kCylinder,
+                     {40, 80, 40},
+                     {2, 1, 1},
+                     0,
+                     0.01,
+                     0.02,
+                     0.01,
+                     1 * kDegree,
+                     1 * kDegree},
+        AnalyticCase{"cylinder_level1",
+                     ProceduralShape::kCylinder,
+                     {96, 96, 48},
+                     {1, 1, 1},
+                     1,
+                     0.05,
+                     0.15,
+                     0.01,
+                     1 * kDegree,
+                     1 * kDegree},
+        AnalyticCase{"torus_level0",
+                     ProceduralShape::kTorus,
+                     {120, 120, 60},
+                     {1, 1, 1},
+                     0,
+                     0.01,
+                     0.02,
+                     0.01,
+                     1 * kDegree,
+                     1 * kDegree},
+        AnalyticCase{"torus_level1",
+                     ProceduralShape::kTorus,
+                     {160, 160, 80},
+                     {1, 1, 1},
+                     1,
+                     0.03,
+                     0.06,
+                     0.01,
+                     2 * kDegree,
+                     2 * kDegree}),
     [](const auto& testCase) { return std::string(testCase.param.name); });
 
 TEST(Preprocess, EmptyBricksAreMarkedAndNotStored) {
@@ -223,8 +297,8 @@ TEST(Preprocess, TooSmallMemoryLimitIsAResourceError) {
 std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
   std::vector<store::BrickRecord> records;
   for (std::size_t level = 0; level < reader.metadata().levels.size(); ++level) {
-    const auto rows = reader.readIndex(static_cast<int>(level), 0,
-                                       reader.indexRows(static_cast<int>(level)));
+    const auto rows =
+        reader.readIndex(static_cast<int>(level), 0, reader.indexRows(static_cast<int>(level)));
     records.insert(records.end(), rows.begin(), rows.end());
   }
   return records;

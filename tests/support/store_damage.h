@@ -19,8 +19,8 @@ struct ChunkPlace {
   haddr_t address = HADDR_UNDEF;
   hsize_t size = 0;
 };
-inline ChunkPlace chunkPlace(const std::string& path, int level, store::Field field,
-                             Index3 brick, int brickSize) {
+inline ChunkPlace chunkPlace(const std::string& path, int level, store::Field field, Index3 brick,
+                             int brickSize) {
   Hdf5Lock lock(hdf5Mutex());
   ChunkPlace place;
   const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);

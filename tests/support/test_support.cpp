@@ -40,7 +40,9 @@ std::string cgalDataFile(const std::string& relative) {
   return std::filesystem::exists(path) ? path.string() : std::string();
 }
 
-std::string kinvisExecutable() { return std::string(KINVIS_BINARY_DIR) + "/app/kinvis"; }
+std::string kinvisExecutable() {
+  return std::string(KINVIS_BINARY_DIR) + "/app/kinvis";
+}
 
 CommandResult runCommand(const std::string& commandLine) {
   CommandResult result;

@@ -20,14 +20,22 @@ namespace {
 double sampleValue(ScalarType type, std::int64_t i) {
   const double multipleOf2To20 = static_cast<double>(i % 1000) * 1048576.0;
   switch (type) {
-    case ScalarType::kU8: return static_cast<double>((i * 37 + 5) % 256);
-    case ScalarType::kI8: return static_cast<double>((i * 37 + 5) % 256 - 128);
-    case ScalarType::kU16: return static_cast<double>((i * 1237 + 11) % 65536);
-    case ScalarType::kI16: return static_cast<double>((i * 1237 + 11) % 65536 - 32768);
-    case ScalarType::kU32: return i % 2 ? static_cast<double>(i) : 2147483648.0 + multipleOf2To20;
-    case ScalarType::kI32: return i % 2 ? static_cast<double>(-i) : -1073741824.0 + multipleOf2To20;
-    case ScalarType::kF32: return static_cast<double>(i - 30) * 0.375;
-    case ScalarType::kF64: return static_cast<double>(i - 30) * 0.0625;
+    case ScalarType::kU8:
+      return static_cast<double>((i * 37 + 5) % 256);
+    case ScalarType::kI8:
+      return static_cast<double>((i * 37 + 5) % 256 - 128);
+    case ScalarType::kU16:
+      return static_cast<double>((i * 1237 + 11) % 65536);
+    case ScalarType::kI16:
+      return static_cast<double>((i * 1237 + 11) % 65536 - 32768);
+    case ScalarType::kU32:
+      return i % 2 ? static_cast<double>(i) : 2147483648.0 + multipleOf2To20;
+    case ScalarType::kI32:
+      return i % 2 ? static_cast<double>(-i) : -1073741824.0 + multipleOf2To20;
+    case ScalarType::kF32:
+      return static_cast<double>(i - 30) * 0.375;
+    case ScalarType::kF64:
+      return static_cast<double>(i - 30) * 0.0625;
   }
   return 0.0;
 }
@@ -72,20 +80,40 @@ std::string encodeVoxels(const std::vector<double>& values, ScalarType type, End
   const bool swap = (endian == Endian::kLittle) != (std::endian::native == std::endian::little);
   std::string out;
   switch (type) {
-    case ScalarType::kU8: appendVoxels<std::uint8_t>(values, swap, out); break;
-    case ScalarType::kI8: appendVoxels<std::int8_t>(values, swap, out); break;
-    case ScalarType::kU16: appendVoxels<std::uint16_t>(values, swap, out); break;
-    case ScalarType::kI16: appendVoxels<std::int16_t>(values, swap, out); break;
-    case ScalarType::kU32: appendVoxels<std::uint32_t>(values, swap, out); break;
-    case ScalarType::kI32: appendVoxels<std::int32_t>(values, swap, out); break;
-    case ScalarType::kF32: appendVoxels<float>(values, swap, out); break;
-    case ScalarType::kF64: appendVoxels<double>(values, swap, out); break;
+    case ScalarType::kU8:
+      appendVoxels<std::uint8_t>(values, swap, out);
+      break;
+    case ScalarType::kI8:
+      appendVoxels<std::int8_t>(values, swap, out);
+      break;
+    case ScalarType::kU16:
+      appendVoxels<std::uint16_t>(values, swap, out);
+      break;
+    case ScalarType::kI16:
+      appendVoxels<std::int16_t>(values, swap, out);
+      break;
+    case ScalarType::kU32:
+      appendVoxels<std::uint32_t>(values, swap, out);
+      break;
+    case ScalarType::kI32:
+      appendVoxels<std::int32_t>(values, swap, out);
+      break;
+    case ScalarType::kF32:
+      appendVoxels<float>(values, swap, out);
+      break;
+    case ScalarType::kF64:
+      appendVoxels<double>(values, swap, out);
+      break;
   }
   return out;
 }
 
-std::string zlibBytes(const std::string& bytes) { return deflateBytes(bytes, MAX_WBITS); }
-std::string gzipBytes(const std::string& bytes) { return deflateBytes(bytes, MAX_WBITS + 16); }
+std::string zlibBytes(const std::string& bytes) {
+  return deflateBytes(bytes, MAX_WBITS);
+}
+std::string gzipBytes(const std::string& bytes) {
+  return deflateBytes(bytes, MAX_WBITS + 16);
+}
 
 std::string randomBytes(std::size_t count, unsigned seed) {
   std::mt19937 generator(seed);
@@ -128,7 +156,9 @@ std::vector<std::vector<float>> readAllVoxelsConcurrently(VolumeSource& volume, 
   return ::testing::AssertionSuccess();
 }
 
-void PrintTo(const MalformedFileCase& c, std::ostream* out) { *out << c.name; }
+void PrintTo(const MalformedFileCase& c, std::ostream* out) {
+  *out << c.name;
+}
 
 ::testing::AssertionResult throwsInputError(const std::function<void()>& read,
                                             const std::vector<std::string>& parts) {

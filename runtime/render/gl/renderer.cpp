@@ -363,7 +363,8 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
   glUseProgram(program.id());
   const Mat4& p = scene.projection;
   const Mat4& v = scene.view;
-  glUniform2f(program.uniform("viewportSize"), static_cast<float>(width), static_cast<float>(height));
+  glUniform2f(program.uniform("viewportSize"), static_cast<float>(width),
+              static_cast<float>(height));
   glUniform2f(program.uniform("viewRayScale"), 1 / p(0, 0), 1 / p(1, 1));
   glUniform2f(program.uniform("depthFromNdc"), p(2, 2), p(2, 3));
   // The view matrix is a rotation and a translation: its inverse rotation is the transpose
@@ -452,7 +453,8 @@ void Renderer::clearSurface() {
 void Renderer::setVolume(const VolumeTexture& volume) {
   State& s = *state_;
   KINVIS_CHECK(volume.dims.x >= 2 && volume.dims.y >= 2 && volume.dims.z >= 2);
-  KINVIS_CHECK_EQ(volume.voxels.size(), static_cast<std::size_t>(volume.dims.x * volume.dims.y * volume.dims.z));
+  KINVIS_CHECK_EQ(volume.voxels.size(),
+                  static_cast<std::size_t>(volume.dims.x * volume.dims.y * volume.dims.z));
   GLint maxSize = 0;
   glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &maxSize);
   if (volume.dims.x > maxSize || volume.dims.y > maxSize || volume.dims.z > maxSize)

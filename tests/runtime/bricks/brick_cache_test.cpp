@@ -145,7 +145,8 @@ TEST_F(BrickCacheTest, RequestedBricksArriveThroughTheReaderThreads) {
   const auto records = reader->readIndex(1, 0, reader->indexRows(1));
   const Index3 bricks = reader->metadata().levels[1].bricks;
   BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 2);
-  for (const BrickRecord& r : records) EXPECT_EQ(cache.find(1, store::brickFromKey(r.key, bricks)), nullptr);
+  for (const BrickRecord& r : records)
+    EXPECT_EQ(cache.find(1, store::brickFromKey(r.key, bricks)), nullptr);
   for (const BrickRecord& r : records) cache.request(1, store::brickFromKey(r.key, bricks));
   cache.waitForLoads();
   const std::uint64_t loads = cache.statistics().loads;
@@ -196,7 +197,8 @@ TEST_F(BrickCacheTest, ConcurrentUseReturnsTheStoresBricksWithinTheBudget) {
         } else {
           cache.request(a.level, a.brick);
         }
-        if (fields && !sameFields(*fields, expected[pick])) ++mismatches[static_cast<std::size_t>(t)];
+        if (fields && !sameFields(*fields, expected[pick]))
+          ++mismatches[static_cast<std::size_t>(t)];
         if (cache.statistics().residentBytes > budget) ++overBudget[static_cast<std::size_t>(t)];
       }
     });
@@ -297,7 +299,8 @@ TEST_F(BrickCacheTest, StatisticsLinesCountOneIntervalEach) {
   EXPECT_EQ(json["resident_bytes"].get<std::uint64_t>(), end.residentBytes);
   EXPECT_EQ(json["level_hits"], (nlohmann::json{0, 1, 0}));
   // An interval with no access reads as a perfect hit rate, not a division by zero.
-  EXPECT_DOUBLE_EQ(nlohmann::json::parse(statisticsLine(8, end, end))["hit_rate"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(nlohmann::json::parse(statisticsLine(8, end, end))["hit_rate"].get<double>(),
+                   1.0);
 }
 
 // A reader whose one brick fails its checksum, as a flipped byte on disk makes it
@@ -320,15 +323,13 @@ class ForwardingReader : public StoreReader {
   std::optional<BrickRecord> findBrick(int level, Index3 brick) const override {
     return real_.findBrick(level, brick);
   }
-  std::vector<unsigned char> readChunk(int level, store::Field field,
-                                       Index3 brick) const override {
+  std::vector<unsigned char> readChunk(int level, store::Field field, Index3 brick) const override {
     return real_.readChunk(level, field, brick);
   }
   ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
     return real_.readBrick(level, record, out);
   }
-  ChunkStatus verifyChunk(int level, const BrickRecord& record,
-                          store::Field field) const override {
+  ChunkStatus verifyChunk(int level, const BrickRecord& record, store::Field field) const override {
     return real_.verifyChunk(level, record, field);
   }
 
@@ -408,8 +409,8 @@ TEST_F(BrickCacheTest, OrderedRequestsReplaceTheQueueAndAreServedInTheirOrder) {
   EXPECT_EQ(cache.requestInOrder(third), 3u);  // 0 is in flight already
   reader.open();
   cache.waitForLoads();
-  EXPECT_EQ(reader.order(),
-            (std::vector<std::uint64_t>{records[0].key, records[4].key, records[3].key, records[2].key}));
+  EXPECT_EQ(reader.order(), (std::vector<std::uint64_t>{records[0].key, records[4].key,
+                                                        records[3].key, records[2].key}));
   EXPECT_EQ(cache.find(0, address(1).brick), nullptr);
   for (std::size_t r : {0, 2, 3, 4}) EXPECT_NE(cache.find(0, address(r).brick), nullptr) << r;
   // Resident bricks are not queued again.

@@ -25,8 +25,12 @@ using store::StoreReader;
 
 using VolumeSamplerTest = testing::BallStoreSuite;
 
-bool same(float a, float b) { return std::memcmp(&a, &b, sizeof a) == 0; }
-bool same(Vec3f a, Vec3f b) { return same(a.x, b.x) && same(a.y, b.y) && same(a.z, b.z); }
+bool same(float a, float b) {
+  return std::memcmp(&a, &b, sizeof a) == 0;
+}
+bool same(Vec3f a, Vec3f b) {
+  return same(a.x, b.x) && same(a.y, b.y) && same(a.z, b.z);
+}
 
 // The reference: level 0's bricks decoded into memory, sampled with STORE.md's recipe written
 // out here on its own (voxel coordinate, brick, cell, trilinear along x, then y, then z).
@@ -43,7 +47,8 @@ struct InMemoryLevel {
     float t[3];
     for (int a = 0; a < 3; ++a) {
       const double v = (world[a] - level.origin[a]) / level.spacing[a];
-      brick[a] = std::min<std::int64_t>(static_cast<std::int64_t>(std::floor(v / s)), level.bricks[a] - 1);
+      brick[a] =
+          std::min<std::int64_t>(static_cast<std::int64_t>(std::floor(v / s)), level.bricks[a] - 1);
       const double local = v - s * static_cast<double>(brick[a]);
       i0[a] = std::min(static_cast<int>(std::floor(local)), b - 2);
       t[a] = static_cast<float>(local - i0[a]);
@@ -56,9 +61,10 @@ struct InMemoryLevel {
         return values[static_cast<std::size_t>(i0[0] + x + b * (i0[1] + y + b * (i0[2] + z)))];
       };
       auto mix = [](auto p, auto q, float w) { return p * (1 - w) + q * w; };
-      return mix(mix(mix(at(0, 0, 0), at(1, 0, 0), t[0]), mix(at(0, 1, 0), at(1, 1, 0), t[0]), t[1]),
-                 mix(mix(at(0, 0, 1), at(1, 0, 1), t[0]), mix(at(0, 1, 1), at(1, 1, 1), t[0]), t[1]),
-                 t[2]);
+      return mix(
+          mix(mix(at(0, 0, 0), at(1, 0, 0), t[0]), mix(at(0, 1, 0), at(1, 1, 0), t[0]), t[1]),
+          mix(mix(at(0, 0, 1), at(1, 0, 1), t[0]), mix(at(0, 1, 1), at(1, 1, 1), t[0]), t[1]),
+          t[2]);
     };
     out.scalar = blend(f.scalar);
     out.gradient = blend(f.gradient);
@@ -74,8 +80,8 @@ struct InMemoryLevel {
 Vec3d randomInside(const store::LevelGeometry& level, CounterRandom& random) {
   Vec3d p;
   for (int a = 0; a < 3; ++a)
-    p[a] = level.origin[a] +
-           level.spacing[a] * static_cast<double>(random.uniform()) * static_cast<double>(level.dims[a] - 1);
+    p[a] = level.origin[a] + level.spacing[a] * static_cast<double>(random.uniform()) *
+                                 static_cast<double>(level.dims[a] - 1);
   return p;
 }
 
@@ -121,8 +127,11 @@ TEST_F(VolumeSamplerTest, FallsBackToACoarserLevelUntilTheFineBrickArrives) {
   // The ball's surface at the centre's height: a stored brick at every level.
   const store::LevelGeometry& level0 = meta.levels[0];
   Vec3d centre;
-  for (int a = 0; a < 3; ++a) centre[a] = level0.origin[a] + level0.spacing[a] * 0.5 * static_cast<double>(level0.dims[a] - 1);
-  const Vec3d p = centre + Vec3d{0.3 * level0.spacing.x * static_cast<double>(level0.dims.x - 1), 0.5, 0.25};
+  for (int a = 0; a < 3; ++a)
+    centre[a] =
+        level0.origin[a] + level0.spacing[a] * 0.5 * static_cast<double>(level0.dims[a] - 1);
+  const Vec3d p =
+      centre + Vec3d{0.3 * level0.spacing.x * static_cast<double>(level0.dims.x - 1), 0.5, 0.25};
   const VolumeSample first = sampler.sample(p, 0);
   ASSERT_FALSE(first.empty);
   EXPECT_EQ(first.level, static_cast<int>(meta.levels.size()) - 1);  // only the pinned level

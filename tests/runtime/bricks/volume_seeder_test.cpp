@@ -31,7 +31,8 @@ double opacityIntegral(const store::BrickFields& f, int b, const Index3& cells) 
         for (int dz = 0; dz < 2; ++dz)
           for (int dy = 0; dy < 2; ++dy)
             for (int dx = 0; dx < 2; ++dx)
-              corners += f.opacity[static_cast<std::size_t>((x + dx) + b * ((y + dy) + b * (z + dz)))];
+              corners +=
+                  f.opacity[static_cast<std::size_t>((x + dx) + b * ((y + dy) + b * (z + dz)))];
         sum += corners / 8;
       }
   return sum;
@@ -54,7 +55,8 @@ TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
     const Index3 brick = store::brickFromKey(r.key, level.bricks);
     Index3 cells;
     for (int a = 0; a < 3; ++a)
-      cells[a] = std::max<std::int64_t>(std::min<std::int64_t>(s * brick[a] + s, level.dims[a] - 1) - s * brick[a], 0);
+      cells[a] = std::max<std::int64_t>(
+          std::min<std::int64_t>(s * brick[a] + s, level.dims[a] - 1) - s * brick[a], 0);
     const auto fields = cache.get(0, brick);
     ASSERT_NE(fields, nullptr);
     const double integral = opacityIntegral(*fields, b, cells);
@@ -89,7 +91,8 @@ TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
     distance += std::abs(share - integral / total);
   }
   distance /= 2;
-  std::printf("seeds vs opacity over %zu bricks: total variation %.4f\n", expected.size(), distance);
+  std::printf("seeds vs opacity over %zu bricks: total variation %.4f\n", expected.size(),
+              distance);
   EXPECT_LT(distance, 0.05);
 }
 

@@ -122,8 +122,7 @@ TEST_P(StaysOnSurface, ThousandsOfStepsWithEveryRule) {
     for (std::size_t i = 0; i < p.size(); ++i) {
       ASSERT_LT(p.face[i], s.mesh.faceCount());
       ASSERT_TRUE(validBarycentric(p.barycentric[i])) << "particle " << i << " step " << step;
-      ASSERT_NEAR(length(p.position[i] - s.mesh.pointAt(p.face[i], p.barycentric[i])), 0,
-                  1e-5f);
+      ASSERT_NEAR(length(p.position[i] - s.mesh.pointAt(p.face[i], p.barycentric[i])), 0, 1e-5f);
       // §3.1: constant speed, tangent to the face.
       ASSERT_NEAR(length(p.velocity[i]) / system.speed(), 1, 1e-4f);
       ASSERT_NEAR(dot(normalize(p.velocity[i]), s.mesh.faceNormals()[p.face[i]]), 0, 1e-4f);

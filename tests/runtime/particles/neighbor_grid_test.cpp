@@ -27,8 +27,8 @@ class NeighborGridTest : public ::testing::TestWithParam<GridCase> {};
 // the points a brute-force search finds.
 void expectMatchesBruteForce(const NeighborGrid& grid, const std::vector<Vec3f>& points,
                              float radius, std::size_t queries) {
-  std::vector<Vec3f> at(points.begin(),
-                        points.begin() + static_cast<std::ptrdiff_t>(std::min(queries, points.size())));
+  std::vector<Vec3f> at(points.begin(), points.begin() + static_cast<std::ptrdiff_t>(
+                                                             std::min(queries, points.size())));
   for (std::size_t q = 0; q < std::min<std::size_t>(at.size(), 20); ++q)
     at.push_back(points[q] * 1.02f + Vec3f{radius, -radius, 0.5f * radius});
   for (std::size_t q = 0; q < at.size(); ++q) {

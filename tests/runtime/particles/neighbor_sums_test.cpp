@@ -119,8 +119,9 @@ TEST(NeighborSums, AreTheSameToTheBitOnAnyThreadCount) {
     repulsion.assign(n, {});
     density.assign(n, 0);
     NeighborSums sums;
-    tbb::task_arena(threads).execute(
-        [&] { sums.compute(grid, c.velocity, params, {flock, repulsion, density}); });
+    tbb::task_arena(threads).execute([&] {
+      sums.compute(grid, c.velocity, params, {flock, repulsion, density});
+    });
   };
   std::vector<Vec3f> flock1, repulsion1, flock2, repulsion2;
   std::vector<float> density1, density2;

@@ -37,7 +37,8 @@ TEST(GradientConstraint, RemovesTheGradientsShareInProportionToItsStrength) {
         continue;
       }
       const Vec3f n = normalize(gradient[static_cast<std::size_t>(i)]);
-      const Vec3f v0 = before[static_cast<std::size_t>(i)], v1 = velocity[static_cast<std::size_t>(i)];
+      const Vec3f v0 = before[static_cast<std::size_t>(i)],
+                  v1 = velocity[static_cast<std::size_t>(i)];
       EXPECT_NEAR(dot(v1, n), kept * dot(v0, n), 1e-5f) << "magnitude " << magnitude;
       // The tangential part is untouched.
       const Vec3f t0 = v0 - n * dot(v0, n), t1 = v1 - n * dot(v1, n);

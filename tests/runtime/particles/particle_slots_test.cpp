@@ -2,11 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <numeric>
-#include <type_traits>
-#include <algorithm>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "runtime/particles/mesh_particles.h"
@@ -145,9 +145,10 @@ TEST(ParticleLifetimes, DeathsStartAboveTheThresholdAndFadedSlotsAreReborn) {
   // Deaths off: only the fading slots go on.
   std::vector<float> deathAge2{-1, -1, -1, 0.4f, 2.0f};
   reborn.clear();
-  const LifetimeCounts off = applyLifetimes(
-      age, deathAge2, reported, {.deaths = false, .minAge = 0.5f, .deathThreshold = 2, .fadeTime = 0.5f},
-      [&](std::size_t i) { reborn.push_back(static_cast<int>(i)); });
+  const LifetimeCounts off =
+      applyLifetimes(age, deathAge2, reported,
+                     {.deaths = false, .minAge = 0.5f, .deathThreshold = 2, .fadeTime = 0.5f},
+                     [&](std::size_t i) { reborn.push_back(static_cast<int>(i)); });
   EXPECT_EQ(off.deathsStarted, 0u);
   EXPECT_EQ(off.births, 2u);
   EXPECT_LT(deathAge2[0], 0);
@@ -161,10 +162,10 @@ TEST(ParticleLifetimes, RebirthTakesTheFirstCandidateBelowTheMeanOrElseTheSparse
     bool holdsBest;
   };
   const std::vector<Case> cases{
-      {{3, 0.5f, 0.1f}, 1, 2, 1, true},   // the second is below the mean: stop there
-      {{3, 2, 4}, 1, 3, 1, false},        // none below: the sparsest, not the last
-      {{3, 4, 2}, 1, 3, 2, true},         // none below: the sparsest is the last
-      {{0.2f, 0.1f}, 1, 1, 0, true},      // the first is below the mean
+      {{3, 0.5f, 0.1f}, 1, 2, 1, true},  // the second is below the mean: stop there
+      {{3, 2, 4}, 1, 3, 1, false},       // none below: the sparsest, not the last
+      {{3, 4, 2}, 1, 3, 2, true},        // none below: the sparsest is the last
+      {{0.2f, 0.1f}, 1, 1, 0, true},     // the first is below the mean
   };
   for (const Case& c : cases) {
     int tried = 0, at = -1, kept = -1;

@@ -20,8 +20,8 @@ class Perturb final : public SettingsVisitor {
                                 : value + 0.5f;
   }
   void visit(const SettingInfo& info, int& value) override {
-    value = info.min < info.max ? static_cast<int>(info.min + 0.37 * (info.max - info.min))
-                                : value + 1;
+    value =
+        info.min < info.max ? static_cast<int>(info.min + 0.37 * (info.max - info.min)) : value + 1;
   }
   void visit(const SettingInfo&, bool& value) override { value = !value; }
   void visit(const SettingInfo&, std::array<float, 3>& value) override {
@@ -80,7 +80,9 @@ struct BadPreset {
   const char* json;
   const char* message;
 };
-std::ostream& operator<<(std::ostream& out, const BadPreset& c) { return out << c.name; }
+std::ostream& operator<<(std::ostream& out, const BadPreset& c) {
+  return out << c.name;
+}
 class BadPresets : public ::testing::TestWithParam<BadPreset> {};
 TEST_P(BadPresets, AreRefusedWithTheKeyNamed) {
   RenderSettings settings;

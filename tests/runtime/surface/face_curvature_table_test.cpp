@@ -36,7 +36,9 @@ TEST(FaceCurvatureTable, AgreesWithSampleCurvature) {
   EXPECT_GT(checked, 6000);
 }
 
-bool sameBits(float a, float b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+bool sameBits(float a, float b) {
+  return std::memcmp(&a, &b, sizeof a) == 0;
+}
 
 // Every face of the distorted ball at points all over it, and a face whose corners' directions
 // (0°, 60° and 120° in the face: doubled, they are a third of a turn apart) cancel out at
@@ -79,7 +81,8 @@ TEST(FaceCurvatureTable, SampleEachGivesSamplesResultsToTheBit) {
     for (std::size_t i = 0; i < n; ++i) {
       const FaceCurvatureTable::Sample one = table.sample(faces[i], barycentric[i]);
       for (int a = 0; a < 3; ++a)
-        ASSERT_TRUE(sameBits(direction[i][a], one.direction1[a])) << "sample " << i << " axis " << a;
+        ASSERT_TRUE(sameBits(direction[i][a], one.direction1[a]))
+            << "sample " << i << " axis " << a;
       ASSERT_TRUE(sameBits(anisotropy[i], one.anisotropy)) << "sample " << i;
       ASSERT_TRUE(sameBits(absK1[i], one.absK1)) << "sample " << i;
     }

@@ -13,7 +13,8 @@ namespace {
 
 // A unit tetrahedron, outward and counter-clockwise.
 TriangleMesh tetrahedron() {
-  return {{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, {{0, 2, 1}, {0, 1, 3}, {1, 2, 3}, {0, 3, 2}}};
+  return {{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}},
+          {{0, 2, 1}, {0, 1, 3}, {1, 2, 3}, {0, 3, 2}}};
 }
 
 TEST(SurfaceMesh, AClosedMeshNeedsNoRepair) {
@@ -37,12 +38,12 @@ TEST(SurfaceMesh, AClosedMeshNeedsNoRepair) {
 
 TEST(SurfaceMesh, RepairsAreCountedAndApplied) {
   TriangleMesh m = tetrahedron();
-  m.positions.push_back({1, 0, 0});           // 4: a copy of vertex 1 (as STL files have)
-  m.triangles[2] = {4, 2, 3};                 // uses the copy: welded
-  m.triangles.push_back({0, 0, 1});           // repeated corner: degenerate
-  m.triangles.push_back({2, 1, 0});           // the first face again, reversed: duplicate
+  m.positions.push_back({1, 0, 0});                 // 4: a copy of vertex 1 (as STL files have)
+  m.triangles[2] = {4, 2, 3};                       // uses the copy: welded
+  m.triangles.push_back({0, 0, 1});                 // repeated corner: degenerate
+  m.triangles.push_back({2, 1, 0});                 // the first face again, reversed: duplicate
   std::swap(m.triangles[1][1], m.triangles[1][2]);  // one face inside out: flipped back
-  m.positions.push_back({100, 100, 100});     // 5: used by no face
+  m.positions.push_back({100, 100, 100});           // 5: used by no face
   MeshRepairReport report;
   const SurfaceMesh mesh = SurfaceMesh::build(m, &report);
   EXPECT_EQ(report.weldedVertices, 1u);

@@ -118,8 +118,8 @@ TEST(SurfaceWalk, WalkEachEqualsWalkingEachPoint) {
     }
     barycentric[i] = {1 - u - v, u, v};
     const float size = i % 10 == 0 ? 0.0f : (i % 3 == 0 ? 2.0f : 0.05f) * mesh.meanEdgeLength();
-    displacement[i] = Vec3f{random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)} *
-                      size;
+    displacement[i] =
+        Vec3f{random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)} * size;
     carried[i] = {random.uniform(-1, 1), random.uniform(-1, 1), random.uniform(-1, 1)};
   }
   std::vector<std::uint32_t> expectedFace(face);

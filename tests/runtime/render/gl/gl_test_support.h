@@ -133,5 +133,4 @@ inline ParticleArrays ring(int count, float latitude, std::size_t tailLength = 0
   return arrays;
 }
 
-
 }  // namespace kinvis::testing
