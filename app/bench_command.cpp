@@ -4,8 +4,6 @@
 // cache's traffic, then reports medians, I/O per frame, the hit rate and the process's peak
 // RSS next to the cache budget. One store per process, so the peak RSS is that store's.
 // benchmarks/volume_bench.py runs the matrix and writes benchmarks/README.md's figures.
-#include <malloc.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -17,16 +15,17 @@
 #include "app/commands.h"
 #include "base/error.h"
 #include "base/interrupt.h"
+#include "base/memory_usage.h"
 #include "base/progress.h"
 #include "base/timing.h"
 #include "formats/store.h"
-#include "preprocess/preprocess.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
 #include "runtime/render/render_settings.h"
+#include "runtime/render/store_scene.h"
 
 namespace kinvis::app {
 namespace {
@@ -42,35 +41,38 @@ double percentile(std::vector<double> values, double p) {
 
 }  // namespace
 
-void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease) {
-  if (evictionsNow == evictionsAtLastRelease) return;
-  evictionsAtLastRelease = evictionsNow;
-  malloc_trim(0);
+RenderSettings benchDefaults() {
+  RenderSettings settings;
+  settings.output.particles = 100000;
+  settings.output.frames = 60;
+  settings.output.width = 640;
+  settings.output.height = 360;
+  settings.surface.visible = false;
+  settings.context.mode = VolumeContext::kNone;
+  return settings;
 }
 
 int runBench(const BenchCommand& command) {
-  if (command.particles < 1) throw UsageError("--particles must be at least 1");
-  if (command.frames < 1) throw UsageError("--frames must be at least 1");
+  if (command.warmupFrames < 0) throw UsageError("--warmup-frames must not be negative");
+  const RenderSettings settings =
+      resolveSettings(benchDefaults(), command.preset, command.settings);
+  const OutputSettings& out = settings.output;
   Progress progress(command.progressStyle);
   const auto startup = std::chrono::steady_clock::now();
-  const std::unique_ptr<store::StoreReader> reader = store::StoreReader::open(command.store);
-  const store::StoreMetadata& meta = reader->metadata();
-  BrickCache cache(*reader, command.cacheBudget, command.store);
-
-  RenderSettings settings;
-  settings.output.particles = command.particles;
-  settings.output.width = command.width;
-  settings.output.height = command.height;
-  settings.rules.volume.level = command.level;
-  validateSettings(settings);
-  VolumeParticleSystem system(cache, settings.rules, static_cast<std::size_t>(command.particles),
-                              static_cast<std::uint64_t>(settings.output.seed));
+  StoreScene scene(command.store, settings, VolumeParticleSystem::Io::kAsync);
+  const store::StoreMetadata& meta = scene.metadata();
+  BrickCache& cache = scene.cache();
+  VolumeParticleSystem& system = scene.system();
+  ParticleAnimation& animation = scene.animation();
   HeadlessContext context;
-  Renderer renderer(command.width, command.height);
-  settings.surface.visible = false;  // the particles alone: what the budget pays for
-  ParticleAnimation animation(system, settings, framingOf(system.particles().position),
-                              std::nullopt);
+  Renderer renderer(out.width, out.height);
+  if (scene.isosurface()) {
+    const Isosurface& surface = *scene.isosurface();
+    renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
+  }
+  if (scene.volume()) renderer.setVolume(*scene.volume());
   const double startupSeconds = secondsSince(startup);
+  const std::uint64_t budget = cache.budgetBytes();
 
   Image image;
   std::uint64_t evictionsReleased = 0;
@@ -98,8 +100,8 @@ int runBench(const BenchCommand& command) {
   std::uint64_t fineSamples = 0, coarserSamples = 0;
   const BrickCacheStatistics before = cache.statistics();
   BrickCacheStatistics last = before;
-  progress.beginStage("measure", static_cast<std::uint64_t>(command.frames), "frames");
-  for (int f = 0; f < command.frames; ++f) {
+  progress.beginStage("measure", static_cast<std::uint64_t>(out.frames), "frames");
+  for (int f = 0; f < out.frames; ++f) {
     double simulate = 0, draw = 0;
     frame(&simulate, &draw);
     frameSeconds.push_back(simulate + draw);
@@ -129,11 +131,11 @@ int runBench(const BenchCommand& command) {
   result["store"] = command.store;
   result["dims"] = {fine.dims.x, fine.dims.y, fine.dims.z};
   result["raw_bytes"] = voxels * static_cast<double>(scalarTypeSize(meta.source.type));
-  result["particles"] = command.particles;
+  result["particles"] = out.particles;
   result["level"] = system.level();
-  result["frame_size"] = {command.width, command.height};
+  result["frame_size"] = {out.width, out.height};
   result["warmup_frames"] = command.warmupFrames;
-  result["frames"] = command.frames;
+  result["frames"] = out.frames;
   result["startup_seconds"] = startupSeconds;
   result["frame_ms_median"] = 1e3 * percentile(frameSeconds, 50);
   result["frame_ms_p10"] = 1e3 * percentile(frameSeconds, 10);
@@ -146,7 +148,7 @@ int runBench(const BenchCommand& command) {
                                      {"lifetimes", 1e3 * percentile(lifetimeSeconds, 50)}};
   result["hit_rate"] = hitRate(hits, misses);
   result["bytes_read_per_frame_mean"] =
-      static_cast<double>(after.bytesRead - before.bytesRead) / command.frames;
+      static_cast<double>(after.bytesRead - before.bytesRead) / out.frames;
   result["bytes_read_per_frame_max"] =
       *std::max_element(bytesPerFrame.begin(), bytesPerFrame.end());
   result["loads"] = after.loads - before.loads;
@@ -155,11 +157,10 @@ int runBench(const BenchCommand& command) {
       fineSamples + coarserSamples > 0
           ? static_cast<double>(fineSamples) / static_cast<double>(fineSamples + coarserSamples)
           : 0.0;
-  result["cache_budget_bytes"] = command.cacheBudget;
+  result["cache_budget_bytes"] = budget;
   result["peak_resident_bytes"] = after.peakResidentBytes;
   result["peak_rss_bytes"] = peakRss;
-  result["rss_over_budget_bytes"] =
-      static_cast<double>(peakRss) - static_cast<double>(command.cacheBudget);
+  result["rss_over_budget_bytes"] = static_cast<double>(peakRss) - static_cast<double>(budget);
   if (command.json) {
     std::printf("%s\n", result.dump().c_str());
   } else {
@@ -167,13 +168,13 @@ int runBench(const BenchCommand& command) {
     std::snprintf(line, sizeof line,
                   "%s: %d particles on level %d: frame %.1f ms median (simulate %.1f, draw %.1f), "
                   "hit rate %.4f, %s read per frame, peak RSS %s with a %s cache budget",
-                  command.store.c_str(), command.particles, system.level(),
+                  command.store.c_str(), out.particles, system.level(),
                   result["frame_ms_median"].get<double>(),
                   result["simulate_ms_median"].get<double>(),
                   result["draw_ms_median"].get<double>(), result["hit_rate"].get<double>(),
                   formatBytes(result["bytes_read_per_frame_mean"].get<double>()).c_str(),
                   formatBytes(static_cast<double>(peakRss)).c_str(),
-                  formatBytes(static_cast<double>(command.cacheBudget)).c_str());
+                  formatBytes(static_cast<double>(budget)).c_str());
     progress.note(line);
   }
   return 0;

@@ -12,6 +12,7 @@
 #include "formats/open_volume.h"
 #include "preprocess/preprocess.h"
 #include "preprocess/procedural.h"
+#include "runtime/render/render_settings.h"
 
 namespace kinvis::app {
 
@@ -42,6 +43,11 @@ struct GenerateCommand {
 };
 int runGenerate(const GenerateCommand& command);
 
+// The settings of a run: `base`, then the preset (a built-in name or a JSON file; empty: none),
+// then each (key, text) in order; validated.
+RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
+                               const std::vector<std::pair<std::string, std::string>>& settings);
+
 struct RenderCommand {
   std::string input;   // a mesh file or a kinvis store; empty renders the built-in distorted ball
   std::string output;  // a folder of PNG frames, or a .mp4 / .webm movie
@@ -50,37 +56,27 @@ struct RenderCommand {
   std::vector<std::pair<std::string, std::string>> settings;
   bool force = false;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
-  // Stores only: the brick cache's budget, a JSON-lines file of per-frame brick statistics,
-  // and whether each step waits for the bricks it asks for (the same frames on every run).
-  std::uint64_t cacheBudget = std::uint64_t{1} << 30;
+  // Stores only: a JSON-lines file of per-frame brick statistics, and whether each step waits
+  // for the bricks it asks for (the same frames on every run).
   std::string statsPath;
   bool reproducible = false;
 };
 int runRender(const RenderCommand& command);
 
+// The workload `kinvis bench` measures unless told otherwise: 100 000 particles, 60 measured
+// frames at 640x360, the particles alone (no surface, no context: what the budget pays for).
+RenderSettings benchDefaults();
+
 struct BenchCommand {
   std::string store;
-  int particles = 100000;
-  int frames = 60;        // measured
+  std::string preset;  // as RenderCommand's, applied over benchDefaults()
+  // Settings from the command line: output.particles, output.frames (measured), output.width
+  // and output.height, output.seed, volume.level, cache.budget.
+  std::vector<std::pair<std::string, std::string>> settings;
   int warmupFrames = 60;  // simulated and drawn first, not measured
-  int width = 640, height = 360;
-  int level = -1;  // volume.level: -1 is the automatic choice
-  std::uint64_t cacheBudget = std::uint64_t{1} << 30;
   bool json = false;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
 };
 int runBench(const BenchCommand& command);
-
-// After a frame in which the cache evicted bricks, hands the heap's free memory back to the
-// system (malloc_trim). Bricks are six arrays of 128-384 KiB that come and go by the thousand;
-// glibc serves them from a heap whose freed holes it keeps, which would let the RSS grow past
-// the cache budget while bricks are being replaced. A fixed mmap threshold would avoid that
-// too, but makes llvmpipe's per-frame allocations fault their pages in every frame.
-void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease);
-
-// "2G", "512M", "64MiB", "1048576" -> bytes; throws UsageError naming `option`.
-std::uint64_t parseByteSize(const std::string& text, const std::string& option);
-// "256x256x128" -> dims; throws UsageError.
-Index3 parseSize(const std::string& text);
 
 }  // namespace kinvis::app

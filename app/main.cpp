@@ -1,86 +1,73 @@
 // kinvis: one executable, one subcommand per job. CLI11 lives in this file only; the
-// subcommands themselves are in app/*_command.cpp.
+// subcommands themselves are in app/*_command.cpp. Each subcommand has one function here that
+// declares its flags and returns what turns the parsed flags into its command and runs it.
 #include <malloc.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <functional>
+#include <memory>
 #include <new>
+#include <set>
 
 #include <CLI/CLI.hpp>
 
 #include "app/commands.h"
+#include "base/byte_size.h"
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "formats/library_versions.h"
 #include "runtime/render/render_settings.h"
 
 namespace kinvis::app {
-
-std::uint64_t parseByteSize(const std::string& text, const std::string& option) {
-  std::size_t end = 0;
-  double value = 0;
-  try {
-    value = std::stod(text, &end);
-  } catch (const std::exception&) {
-    throw UsageError(option + ": not a byte size: '" + text + "'", "for example 512M or 2G");
-  }
-  std::string unit = text.substr(end);
-  for (char& c : unit) c = static_cast<char>(std::toupper(c));
-  double scale = 1;
-  if (unit == "" || unit == "B")
-    scale = 1;
-  else if (unit == "K" || unit == "KB" || unit == "KIB")
-    scale = 1024.0;
-  else if (unit == "M" || unit == "MB" || unit == "MIB")
-    scale = 1024.0 * 1024;
-  else if (unit == "G" || unit == "GB" || unit == "GIB")
-    scale = 1024.0 * 1024 * 1024;
-  else if (unit == "T" || unit == "TB" || unit == "TIB")
-    scale = 1024.0 * 1024 * 1024 * 1024;
-  else
-    throw UsageError(option + ": unknown size unit in '" + text + "'", "use K, M, G or T");
-  if (!(value > 0) || value * scale > 1e18)
-    throw UsageError(option + ": byte size out of range: '" + text + "'");
-  return static_cast<std::uint64_t>(value * scale);
-}
+namespace {
 
 Index3 parseSize(const std::string& text) {
-  Index3 dims;
   long long x = 0, y = 0, z = 0;
   char tail = 0;
   if (std::sscanf(text.c_str(), "%lldx%lldx%lld%c", &x, &y, &z, &tail) != 3 || x < 1 || y < 1 ||
       z < 1)
     throw UsageError("not a size: '" + text + "'", "write it as XxYxZ, for example 256x256x128");
-  dims = {x, y, z};
-  return dims;
+  return {x, y, z};
 }
 
-namespace {
+// The flags every subcommand reads the same way.
+struct CommonFlags {
+  bool quiet = false, plain = false;
+  ProgressStyle style() const {
+    if (quiet) return ProgressStyle::kQuiet;
+    return plain ? ProgressStyle::kPlain : ProgressStyle::kAuto;
+  }
+};
 
-ProgressStyle styleFor(bool quiet, bool plain) {
-  if (quiet) return ProgressStyle::kQuiet;
-  return plain ? ProgressStyle::kPlain : ProgressStyle::kAuto;
-}
+// A subcommand: its CLI11 node, and what runs it once the command line is parsed.
+struct Subcommand {
+  CLI::App* command;
+  std::function<int()> run;
+};
 
-// "curvature.enabled" -> "--curvature", "density.min_age" -> "--density-min-age".
-// The most used settings also have a short name.
-std::string flagFor(std::string_view key) {
-  for (std::string_view shortName : {"frames", "fps", "particles", "seed"})
-    if (key == "output." + std::string(shortName))
-      return "--" + std::string(shortName) + ",--output-" + std::string(shortName);
-  std::string flag(key);
+// "curvature.enabled" -> "--curvature", "density.min_age" -> "--density-min-age"; a row with a
+// short flag also has it ("--frames,--output-frames").
+std::string flagFor(const Setting& setting) {
+  std::string flag(setting.info.key);
   if (flag.ends_with(".enabled")) flag.resize(flag.size() - 8);
   for (char& c : flag)
     if (c == '.' || c == '_') c = '-';
-  return "--" + flag;
+  if (setting.shortFlag.empty()) return "--" + flag;
+  return "--" + std::string(setting.shortFlag) + ",--" + flag;
 }
 
-// Adds one option per render setting (runtime/render_settings.h), so every rule parameter is a
-// flag without a second list of them here.
+// Adds one option per row of the settings table (runtime/render/render_settings.h), or per row
+// of `keys` when given, with the defaults of `defaults`: every rule parameter is a flag without
+// a second list of them here.
 class SettingFlags final : public SettingsVisitor {
  public:
-  explicit SettingFlags(CLI::App* command) : command_(command) {}
+  SettingFlags(CLI::App* command, RenderSettings defaults, std::set<std::string_view> keys = {})
+      : command_(command), keys_(std::move(keys)) {
+    visitSettings(defaults, *this);
+  }
 
   void visit(const SettingInfo& info, float& value) override { add(info, text(value), "NUMBER"); }
   void visit(const SettingInfo& info, int& value) override {
@@ -92,6 +79,9 @@ class SettingFlags final : public SettingsVisitor {
   void visit(const SettingInfo& info, std::array<float, 3>& value) override {
     add(info, text(value[0]) + "," + text(value[1]) + "," + text(value[2]), "X,Y,Z");
   }
+  void visit(const SettingInfo& info, ByteSize& value) override {
+    add(info, byteSizeText(value.bytes), "SIZE");
+  }
   void visitChoice(const SettingInfo& info, int& index,
                    std::span<const std::string_view> names) override {
     std::string options;
@@ -99,7 +89,7 @@ class SettingFlags final : public SettingsVisitor {
     add(info, std::string(names[static_cast<std::size_t>(index)]), options);
   }
 
-  // The settings given on the command line, as (key, text), in the order of the settings.
+  // The settings given on the command line, as (key, text), in the order of the table.
   std::vector<std::pair<std::string, std::string>> given() const {
     std::vector<std::pair<std::string, std::string>> result;
     for (const Entry& e : entries_)
@@ -118,27 +108,298 @@ class SettingFlags final : public SettingsVisitor {
     std::snprintf(buffer, sizeof buffer, "%g", static_cast<double>(v));
     return buffer;
   }
-  void add(const SettingInfo& info, const std::string& defaultText, std::string type = {}) {
+  void add(const SettingInfo& info, const std::string& defaultText, const std::string& type) {
+    if (!keys_.empty() && !keys_.contains(info.key)) return;
+    const Setting& setting = *findSetting(info.key);
     auto value = std::make_unique<std::string>();
     std::string help(info.help);
     if (!info.unit.empty()) help += " [" + std::string(info.unit) + "]";
     help += " (default " + defaultText + ")";
-    const std::string key(info.key);
-    const std::string section = key.substr(0, key.find('.'));
-    CLI::Option* option = command_->add_option(flagFor(key), *value, help)
+    CLI::Option* option = command_->add_option(flagFor(setting), *value, help)
                               ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
-    option->group(section == "output" || section == "camera" ? "Output and camera"
-                  : section == "particles" || section == "surface" || section == "color" ||
-                          section == "background"
-                      ? "Appearance (paper 3.5, 3.6)"
-                      : "Motion rules (paper 3)");
-    if (!type.empty()) option->type_name(type);
-    entries_.push_back({key, std::move(value), option});
+    option->group(std::string(settingGroupTitle(setting.group)));
+    option->type_name(type);
+    entries_.push_back({std::string(info.key), std::move(value), option});
   }
 
   CLI::App* command_;
+  std::set<std::string_view> keys_;
   std::vector<Entry> entries_;
 };
+
+// --size WxH as output.width and output.height, for render and bench.
+void appendFrameSize(const std::string& size,
+                     std::vector<std::pair<std::string, std::string>>& settings) {
+  if (size.empty()) return;
+  int width = 0, height = 0;
+  char tail = 0;
+  if (std::sscanf(size.c_str(), "%dx%d%c", &width, &height, &tail) != 2)
+    throw UsageError("--size: not a size: '" + size + "'", "write it as WxH, e.g. 1280x720");
+  settings.emplace_back("output.width", std::to_string(width));
+  settings.emplace_back("output.height", std::to_string(height));
+}
+
+std::string presetHelp() {
+  std::string names;
+  for (std::string_view name : builtInPresetNames())
+    names += (names.empty() ? "" : ", ") + std::string(name);
+  return "A built-in preset (" + names + ") or a JSON file, e.g. one written by a run";
+}
+
+Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
+  struct State {
+    PreprocessCommand command;
+    std::vector<std::int64_t> dims;
+    std::vector<double> spacing, origin, range;
+    std::string type, endian = "little", memoryLimit = "2G", compressor = "lz4", generateShape;
+    bool noSmooth = false;
+  };
+  auto state = std::make_shared<State>();
+  PreprocessCommand& preprocess = state->command;
+  auto* pre =
+      app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
+  pre->add_option("input", preprocess.volume.input,
+                  std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin");
+  pre->add_option("--generate", state->generateShape,
+                  "Instead of an input: a procedural volume (" + proceduralShapeNames() +
+                      ") of --dims and --type, computed as it is bricked (any size, no raw file)");
+  pre->add_option("-o,--output", preprocess.options.outputPath, "Store to write (e.g. data.kvs)")
+      ->required();
+  pre->add_option("--dims", state->dims, "Raw input: dimensions X Y Z")->expected(3);
+  pre->add_option("--type", state->type, "Raw input: u8|i8|u16|i16|u32|i32|f32|f64");
+  pre->add_option("--spacing", state->spacing, "Voxel spacing X Y Z (overrides the file's)")
+      ->expected(3);
+  pre->add_option("--origin", state->origin, "World position of voxel 0 (overrides the file's)")
+      ->expected(3);
+  pre->add_option("--endian", state->endian, "Raw input: little|big")
+      ->check(CLI::IsMember({"little", "big"}));
+  pre->add_option("--header-bytes", preprocess.volume.raw.headerBytes, "Raw input: bytes to skip");
+  pre->add_option("--grid", preprocess.volume.gridName, "OpenVDB input: grid name");
+  pre->add_option("--tf", preprocess.transferFunctionPath,
+                  "Transfer function: ParaView JSON preset or 'value opacity' lines");
+  pre->add_option("--range", state->range, "Data range MIN MAX (skips the range scan)")
+      ->expected(2);
+  pre->add_option("--brick-size", preprocess.options.brickSize, "Brick edge in samples")
+      ->capture_default_str();
+  pre->add_option("--memory-limit", state->memoryLimit, "Peak memory bound, e.g. 512M, 2G")
+      ->capture_default_str();
+  pre->add_option("--temp-dir", preprocess.options.tempDir, "Folder for scratch files");
+  pre->add_option("--compressor", state->compressor, "Blosc compressor")
+      ->check(CLI::IsMember({"blosclz", "lz4", "lz4hc", "zlib", "zstd"}))
+      ->capture_default_str();
+  pre->add_option("--clevel", preprocess.options.compression.level, "Blosc level 0-9")
+      ->check(CLI::Range(0, 9))
+      ->capture_default_str();
+  pre->add_flag("--no-smooth", state->noSmooth, "Differentiate the raw data without pre-smoothing");
+  pre->add_flag("--force", preprocess.options.force, "Replace an existing store");
+  pre->add_flag("--resume", preprocess.options.resume, "Continue an interrupted run");
+  pre->add_flag("--json", preprocess.json, "Progress and result as JSON lines on stdout");
+  pre->add_flag("--plain", common.plain, "Plain progress lines even on a terminal");
+  pre->add_flag("-q,--quiet", common.quiet, "No progress output");
+  pre->add_option("--stop-after-tiles", preprocess.options.stopAfterTiles,
+                  "Testing: stop as if interrupted after N tiles")
+      ->group("");
+  return {pre, [state, &common] {
+            State& s = *state;
+            PreprocessCommand& parsed = s.command;
+            if (parsed.volume.input.empty() == s.generateShape.empty())
+              throw UsageError("preprocess needs an input file or --generate SHAPE (one of them)");
+            if (!s.generateShape.empty()) {
+              const auto generatedShape = parseProceduralShape(s.generateShape);
+              if (!generatedShape)
+                throw UsageError("--generate: unknown shape '" + s.generateShape + "'",
+                                 "one of " + proceduralShapeNames());
+              if (s.dims.empty()) throw UsageError("--generate needs --dims X Y Z");
+              ProceduralParams params;
+              params.shape = *generatedShape;
+              params.dims = Index3{s.dims[0], s.dims[1], s.dims[2]};
+              if (!s.type.empty()) {
+                const auto scalarType = parseScalarType(s.type);
+                if (!scalarType) throw UsageError("unknown --type '" + s.type + "'");
+                params.type = *scalarType;
+              }
+              if (!s.spacing.empty())
+                params.spacing = Vec3d{s.spacing[0], s.spacing[1], s.spacing[2]};
+              if (!s.origin.empty()) params.origin = Vec3d{s.origin[0], s.origin[1], s.origin[2]};
+              parsed.generated = params;
+            }
+            if (!s.dims.empty()) parsed.volume.raw.dims = Index3{s.dims[0], s.dims[1], s.dims[2]};
+            if (!s.type.empty()) {
+              parsed.volume.raw.type = parseScalarType(s.type);
+              if (!parsed.volume.raw.type) throw UsageError("unknown --type '" + s.type + "'");
+            }
+            if (!s.spacing.empty())
+              parsed.volume.spacing = Vec3d{s.spacing[0], s.spacing[1], s.spacing[2]};
+            if (!s.origin.empty())
+              parsed.volume.origin = Vec3d{s.origin[0], s.origin[1], s.origin[2]};
+            if (!s.range.empty()) {
+              if (!(s.range[0] < s.range[1])) throw UsageError("--range needs MIN < MAX");
+              parsed.options.valueRange = std::make_pair(s.range[0], s.range[1]);
+            }
+            parsed.volume.raw.endian = s.endian == "big" ? Endian::kBig : Endian::kLittle;
+            parsed.options.memoryLimit = parseByteSize(s.memoryLimit, "--memory-limit");
+            // Brick buffers of 50-400 KiB are made and freed thousands of times a second;
+            // keeping them on the heap instead of fresh mmaps saves page faults (about 10 % of
+            // preprocessing). The thresholds scale with the memory limit so that retained free
+            // memory stays a small part of it.
+            const auto threshold = static_cast<int>(
+                std::clamp<std::uint64_t>(parsed.options.memoryLimit / 32, 128 << 10, 64 << 20));
+            mallopt(M_MMAP_THRESHOLD, threshold);
+            mallopt(M_TRIM_THRESHOLD, 2 * threshold);
+            const char* names[] = {"blosclz", "lz4", "lz4hc", "snappy", "zlib", "zstd"};
+            for (int code = 0; code < 6; ++code)
+              if (s.compressor == names[code]) parsed.options.compression.compressor = code;
+            parsed.options.fields.smooth = !s.noSmooth;
+            parsed.progressStyle = common.style();
+            return runPreprocess(parsed);
+          }};
+}
+
+Subcommand addInfo(CLI::App& app, CommonFlags& common) {
+  auto info = std::make_shared<InfoCommand>();
+  auto* command = app.add_subcommand("info", "Describe a store; --verify checks every brick");
+  command->add_option("store", info->store, "Store file")->required();
+  command->add_flag("--json", info->json, "One JSON object on stdout");
+  command->add_flag("--verify", info->verify, "Verify every chunk's checksum and decoding");
+  command->add_flag("--plain", common.plain, "Plain progress lines");
+  return {command, [info, &common] {
+            info->progressStyle = CommonFlags{false, common.plain}.style();
+            return runInfo(*info);
+          }};
+}
+
+Subcommand addGenerate(CLI::App& app, CommonFlags& common) {
+  struct State {
+    GenerateCommand command;
+    std::string size = "128x128x128", shape = "blobs", type = "u16";
+    std::vector<double> spacing;
+  };
+  auto state = std::make_shared<State>();
+  auto* gen = app.add_subcommand("generate", "Stream a procedural test volume to a raw file");
+  gen->add_option("-o,--output", state->command.output, "Raw file to write, - for stdout")
+      ->required();
+  gen->add_option("--size", state->size, "Dimensions XxYxZ")->capture_default_str();
+  gen->add_option("--shape", state->shape, "sphere|cylinder|torus|blobs")
+      ->check(CLI::IsMember({"sphere", "cylinder", "torus", "blobs"}))
+      ->capture_default_str();
+  gen->add_option("--type", state->type, "u8|i8|u16|i16|u32|i32|f32|f64")->capture_default_str();
+  gen->add_option("--spacing", state->spacing, "Voxel spacing X Y Z")->expected(3);
+  gen->add_option("--seed", state->command.params.seed, "Seed for blobs")->capture_default_str();
+  gen->add_flag("--force", state->command.force, "Replace an existing file");
+  gen->add_flag("--plain", common.plain, "Plain progress lines");
+  gen->add_flag("-q,--quiet", common.quiet, "No progress output");
+  return {
+      gen, [state, &common] {
+        GenerateCommand& generate = state->command;
+        generate.params.dims = parseSize(state->size);
+        generate.params.shape = *parseProceduralShape(state->shape);
+        const auto parsedType = parseScalarType(state->type);
+        if (!parsedType) throw UsageError("unknown --type '" + state->type + "'");
+        generate.params.type = *parsedType;
+        if (!state->spacing.empty())
+          generate.params.spacing = Vec3d{state->spacing[0], state->spacing[1], state->spacing[2]};
+        generate.progressStyle = common.style();
+        return runGenerate(generate);
+      }};
+}
+
+Subcommand addRender(CLI::App& app, CommonFlags& common) {
+  struct State {
+    RenderCommand command;
+    std::string size, camera;
+    float turntable = 0;
+    std::unique_ptr<SettingFlags> settings;
+  };
+  auto state = std::make_shared<State>();
+  RenderCommand& render = state->command;
+  auto* ren = app.add_subcommand(
+      "render",
+      "Kinetic visualization of a mesh or a volume store: particles flowing over its surfaces, "
+      "to frames or a movie");
+  ren->add_option("input", render.input,
+                  "Mesh (OBJ, PLY, OFF or STL) or a store made by `kinvis preprocess`; omitted: "
+                  "the built-in distorted ball");
+  ren->add_option("-o,--output", render.output,
+                  "A folder of PNG frames, or a .mp4 / .webm movie (needs ffmpeg)")
+      ->required();
+  ren->add_option("--preset", render.preset, presetHelp());
+  // A later flag overrides an earlier one of the same name, so a script can append to a base
+  // command line. --size, --camera and --turntable are applied before the settings' own flags
+  // (--output-width, --camera-azimuth, ...), which therefore win over them.
+  ren->add_option("--size", state->size, "Image size WxH (output.width, output.height)")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
+  ren->add_option("--camera", state->camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
+  ren->add_flag("--turntable", state->turntable,
+                "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
+  ren->add_flag("--force", render.force, "Replace an existing output and preset file");
+  ren->add_option("--stats", render.statsPath,
+                  "Stores: write per-frame brick cache statistics to FILE (JSON lines)");
+  ren->add_flag("--reproducible", render.reproducible,
+                "Stores: each step waits for the bricks it asks for, so every run gives the same "
+                "frames (when they fit the cache)");
+  ren->add_flag("--plain", common.plain, "Plain progress lines");
+  ren->add_flag("-q,--quiet", common.quiet, "No progress output");
+  state->settings = std::make_unique<SettingFlags>(ren, RenderSettings{});
+  return {ren, [state, ren, &common] {
+            RenderCommand& parsed = state->command;
+            appendFrameSize(state->size, parsed.settings);
+            const std::string& camera = state->camera;
+            if (!camera.empty()) {
+              const char* keys[] = {"camera.azimuth", "camera.elevation", "camera.margin"};
+              const auto parts = std::count(camera.begin(), camera.end(), ',');
+              if (parts < 1 || parts > 2)
+                throw UsageError("--camera: '" + camera + "' is not AZIMUTH,ELEVATION[,MARGIN]",
+                                 "for example --camera 30,20 or --camera 30,20,1.2");
+              std::size_t begin = 0;
+              for (int part = 0; part <= parts; ++part) {
+                const std::size_t comma = camera.find(',', begin);
+                parsed.settings.emplace_back(keys[part], camera.substr(begin, comma - begin));
+                begin = comma + 1;
+              }
+            }
+            if (ren->count("--turntable") > 0)
+              parsed.settings.emplace_back("camera.turntable", std::to_string(state->turntable));
+            for (auto& entry : state->settings->given())
+              parsed.settings.push_back(std::move(entry));
+            parsed.progressStyle = common.style();
+            return runRender(parsed);
+          }};
+}
+
+Subcommand addBench(CLI::App& app, CommonFlags& common) {
+  struct State {
+    BenchCommand command;
+    std::string size;
+    std::unique_ptr<SettingFlags> settings;
+  };
+  auto state = std::make_shared<State>();
+  BenchCommand& bench = state->command;
+  auto* command = app.add_subcommand(
+      "bench", "Measure frame time, I/O, hit rate and peak RSS of a store at a particle budget");
+  command->add_option("store", bench.store, "Store made by `kinvis preprocess`")->required();
+  command->add_option("--preset", bench.preset, presetHelp());
+  command->add_option("--warmup-frames", bench.warmupFrames, "Frames run before measuring")
+      ->capture_default_str();
+  command->add_option("--size", state->size, "Frame size WxH (default 640x360)");
+  command->add_flag("--json", bench.json, "The result as one JSON object on stdout");
+  command->add_flag("--plain", common.plain, "Plain progress lines");
+  command->add_flag("-q,--quiet", common.quiet, "No progress output");
+  // The workload's own settings, from the one table, with the benchmark's defaults; the rest
+  // come from --preset.
+  state->settings = std::make_unique<SettingFlags>(
+      command, benchDefaults(),
+      std::set<std::string_view>{"output.particles", "output.frames", "output.seed", "volume.level",
+                                 "cache.budget"});
+  return {command, [state, &common] {
+            BenchCommand& parsed = state->command;
+            appendFrameSize(state->size, parsed.settings);
+            for (auto& entry : state->settings->given())
+              parsed.settings.push_back(std::move(entry));
+            parsed.progressStyle = common.style();
+            return runBench(parsed);
+          }};
+}
 
 std::string versionText() {
   return std::string("kinvis ") + KINVIS_VERSION_STRING + " (store format " +
@@ -163,145 +424,10 @@ int run(int argc, char** argv) {
       "  kinvis render bunny.off --preset flock --turntable -o bunny.mp4\n"
       "Exit codes: 0 ok, 1 internal error, 2 bad command line, 3 bad input, 4 output problem,\n"
       "  5 memory limit or disk too small, 130 cancelled.");
-
-  // --- preprocess ---
-  PreprocessCommand preprocess;
-  std::vector<std::int64_t> dims;
-  std::vector<double> spacing, origin, range;
-  std::string type, endian = "little", memoryLimit = "2G", compressor = "lz4";
-  bool quiet = false, plain = false, noSmooth = false;
-  auto* pre =
-      app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
-  std::string generateShape;
-  pre->add_option("input", preprocess.volume.input,
-                  std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin");
-  pre->add_option("--generate", generateShape,
-                  "Instead of an input: a procedural volume (" + proceduralShapeNames() +
-                      ") of --dims and --type, computed as it is bricked (any size, no raw file)");
-  pre->add_option("-o,--output", preprocess.options.outputPath, "Store to write (e.g. data.kvs)")
-      ->required();
-  pre->add_option("--dims", dims, "Raw input: dimensions X Y Z")->expected(3);
-  pre->add_option("--type", type, "Raw input: u8|i8|u16|i16|u32|i32|f32|f64");
-  pre->add_option("--spacing", spacing, "Voxel spacing X Y Z (overrides the file's)")->expected(3);
-  pre->add_option("--origin", origin, "World position of voxel 0 (overrides the file's)")
-      ->expected(3);
-  pre->add_option("--endian", endian, "Raw input: little|big")
-      ->check(CLI::IsMember({"little", "big"}));
-  pre->add_option("--header-bytes", preprocess.volume.raw.headerBytes, "Raw input: bytes to skip");
-  pre->add_option("--grid", preprocess.volume.gridName, "OpenVDB input: grid name");
-  pre->add_option("--tf", preprocess.transferFunctionPath,
-                  "Transfer function: ParaView JSON preset or 'value opacity' lines");
-  pre->add_option("--range", range, "Data range MIN MAX (skips the range scan)")->expected(2);
-  pre->add_option("--brick-size", preprocess.options.brickSize, "Brick edge in samples")
-      ->capture_default_str();
-  pre->add_option("--memory-limit", memoryLimit, "Peak memory bound, e.g. 512M, 2G")
-      ->capture_default_str();
-  pre->add_option("--temp-dir", preprocess.options.tempDir, "Folder for scratch files");
-  pre->add_option("--compressor", compressor, "Blosc compressor")
-      ->check(CLI::IsMember({"blosclz", "lz4", "lz4hc", "zlib", "zstd"}))
-      ->capture_default_str();
-  pre->add_option("--clevel", preprocess.options.compression.level, "Blosc level 0-9")
-      ->check(CLI::Range(0, 9))
-      ->capture_default_str();
-  pre->add_flag("--no-smooth", noSmooth, "Differentiate the raw data without pre-smoothing");
-  pre->add_flag("--force", preprocess.options.force, "Replace an existing store");
-  pre->add_flag("--resume", preprocess.options.resume, "Continue an interrupted run");
-  pre->add_flag("--json", preprocess.json, "Progress and result as JSON lines on stdout");
-  pre->add_flag("--plain", plain, "Plain progress lines even on a terminal");
-  pre->add_flag("-q,--quiet", quiet, "No progress output");
-  pre->add_option("--stop-after-tiles", preprocess.options.stopAfterTiles,
-                  "Testing: stop as if interrupted after N tiles")
-      ->group("");
-
-  // --- info ---
-  InfoCommand info;
-  auto* infoCommand = app.add_subcommand("info", "Describe a store; --verify checks every brick");
-  infoCommand->add_option("store", info.store, "Store file")->required();
-  infoCommand->add_flag("--json", info.json, "One JSON object on stdout");
-  infoCommand->add_flag("--verify", info.verify, "Verify every chunk's checksum and decoding");
-
-  // --- generate ---
-  GenerateCommand generate;
-  std::string size = "128x128x128", shape = "blobs", generateType = "u16";
-  std::vector<double> generateSpacing;
-  auto* gen = app.add_subcommand("generate", "Stream a procedural test volume to a raw file");
-  gen->add_option("-o,--output", generate.output, "Raw file to write, - for stdout")->required();
-  gen->add_option("--size", size, "Dimensions XxYxZ")->capture_default_str();
-  gen->add_option("--shape", shape, "sphere|cylinder|torus|blobs")
-      ->check(CLI::IsMember({"sphere", "cylinder", "torus", "blobs"}))
-      ->capture_default_str();
-  gen->add_option("--type", generateType, "u8|i8|u16|i16|u32|i32|f32|f64")->capture_default_str();
-  gen->add_option("--spacing", generateSpacing, "Voxel spacing X Y Z")->expected(3);
-  gen->add_option("--seed", generate.params.seed, "Seed for blobs")->capture_default_str();
-  gen->add_flag("--force", generate.force, "Replace an existing file");
-
-  // --- render ---
-  RenderCommand render;
-  std::string renderSize, camera;
-  float turntable = 0;
-  std::string presetNames;
-  for (std::string_view name : builtInPresetNames())
-    presetNames += (presetNames.empty() ? "" : ", ") + std::string(name);
-  auto* ren = app.add_subcommand(
-      "render",
-      "Kinetic visualization of a mesh or a volume store: particles flowing over its surfaces, "
-      "to frames or a movie");
-  ren->add_option("input", render.input,
-                  "Mesh (OBJ, PLY, OFF or STL) or a store made by `kinvis preprocess`; omitted: "
-                  "the built-in distorted ball");
-  ren->add_option("-o,--output", render.output,
-                  "A folder of PNG frames, or a .mp4 / .webm movie (needs ffmpeg)")
-      ->required();
-  ren->add_option(
-      "--preset", render.preset,
-      "A built-in preset (" + presetNames + ") or a JSON file, e.g. one written by a run");
-  // A later flag overrides an earlier one of the same name, so a script can append to a base
-  // command line. --size, --camera and --turntable are applied before the settings' own flags
-  // (--output-width, --camera-azimuth, ...), which therefore win over them.
-  ren->add_option("--size", renderSize, "Image size WxH (output.width, output.height)")
-      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
-  ren->add_option("--camera", camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees")
-      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
-  ren->add_flag("--turntable", turntable,
-                "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
-  ren->add_flag("--force", render.force, "Replace an existing output and preset file");
-  std::string cacheBudget = "1G";
-  ren->add_option("--cache-budget", cacheBudget,
-                  "Stores: memory the resident bricks may take (e.g. 512M, 4G)")
-      ->capture_default_str();
-  ren->add_option("--stats", render.statsPath,
-                  "Stores: write per-frame brick cache statistics to FILE (JSON lines)");
-  ren->add_flag("--reproducible", render.reproducible,
-                "Stores: each step waits for the bricks it asks for, so every run gives the same "
-                "frames (when they fit the cache)");
-  ren->add_flag("-q,--quiet", quiet, "No progress output");
-  SettingFlags settingFlags(ren);
-  RenderSettings defaults;
-  visitSettings(defaults, settingFlags);
-
-  // --- bench ---
-  BenchCommand bench;
-  std::string benchBudget = "1G", benchSize = "640x360";
-  auto* benchCommand = app.add_subcommand(
-      "bench", "Measure frame time, I/O, hit rate and peak RSS of a store at a particle budget");
-  benchCommand->add_option("store", bench.store, "Store made by `kinvis preprocess`")->required();
-  benchCommand->add_option("--particles", bench.particles, "Particle budget")
-      ->capture_default_str();
-  benchCommand->add_option("--frames", bench.frames, "Frames measured")->capture_default_str();
-  benchCommand->add_option("--warmup-frames", bench.warmupFrames, "Frames run before measuring")
-      ->capture_default_str();
-  benchCommand->add_option("--cache-budget", benchBudget, "Memory the resident bricks may take")
-      ->capture_default_str();
-  benchCommand->add_option("--size", benchSize, "Frame size WxH")->capture_default_str();
-  benchCommand->add_option("--level", bench.level, "Finest store level sampled; -1: automatic")
-      ->capture_default_str();
-  benchCommand->add_flag("--json", bench.json, "The result as one JSON object on stdout");
-  benchCommand->add_flag("-q,--quiet", quiet, "No progress output");
-
-  for (auto* command : {infoCommand, gen, ren, benchCommand})
-    command->add_flag("--plain", plain, "Plain progress lines");
-  gen->add_flag("-q,--quiet", quiet, "No progress output");
-
+  CommonFlags common;
+  const Subcommand subcommands[] = {addPreprocess(app, common), addInfo(app, common),
+                                    addGenerate(app, common), addRender(app, common),
+                                    addBench(app, common)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -309,111 +435,9 @@ int run(int argc, char** argv) {
     return code == 0 ? 0 : static_cast<int>(ExitCode::kUsage);
   }
   installInterruptHandlers();
-
-  if (pre->parsed()) {
-    if (preprocess.volume.input.empty() == generateShape.empty())
-      throw UsageError("preprocess needs an input file or --generate SHAPE (one of them)");
-    if (!generateShape.empty()) {
-      const auto generatedShape = parseProceduralShape(generateShape);
-      if (!generatedShape)
-        throw UsageError("--generate: unknown shape '" + generateShape + "'",
-                         "one of " + proceduralShapeNames());
-      if (dims.empty()) throw UsageError("--generate needs --dims X Y Z");
-      ProceduralParams params;
-      params.shape = *generatedShape;
-      params.dims = Index3{dims[0], dims[1], dims[2]};
-      if (!type.empty()) {
-        const auto parsed = parseScalarType(type);
-        if (!parsed) throw UsageError("unknown --type '" + type + "'");
-        params.type = *parsed;
-      }
-      if (!spacing.empty()) params.spacing = Vec3d{spacing[0], spacing[1], spacing[2]};
-      if (!origin.empty()) params.origin = Vec3d{origin[0], origin[1], origin[2]};
-      preprocess.generated = params;
-    }
-    if (!dims.empty()) preprocess.volume.raw.dims = Index3{dims[0], dims[1], dims[2]};
-    if (!type.empty()) {
-      preprocess.volume.raw.type = parseScalarType(type);
-      if (!preprocess.volume.raw.type) throw UsageError("unknown --type '" + type + "'");
-    }
-    if (!spacing.empty()) preprocess.volume.spacing = Vec3d{spacing[0], spacing[1], spacing[2]};
-    if (!origin.empty()) preprocess.volume.origin = Vec3d{origin[0], origin[1], origin[2]};
-    if (!range.empty()) {
-      if (!(range[0] < range[1])) throw UsageError("--range needs MIN < MAX");
-      preprocess.options.valueRange = std::make_pair(range[0], range[1]);
-    }
-    preprocess.volume.raw.endian = endian == "big" ? Endian::kBig : Endian::kLittle;
-    preprocess.options.memoryLimit = parseByteSize(memoryLimit, "--memory-limit");
-    // Brick buffers of 50-400 KiB are made and freed thousands of times a second; keeping them
-    // on the heap instead of fresh mmaps saves page faults (about 10 % of preprocessing). The
-    // thresholds scale with the memory limit so that retained free memory stays a small part
-    // of it.
-    const auto threshold = static_cast<int>(
-        std::clamp<std::uint64_t>(preprocess.options.memoryLimit / 32, 128 << 10, 64 << 20));
-    mallopt(M_MMAP_THRESHOLD, threshold);
-    mallopt(M_TRIM_THRESHOLD, 2 * threshold);
-    const char* names[] = {"blosclz", "lz4", "lz4hc", "snappy", "zlib", "zstd"};
-    for (int code = 0; code < 6; ++code)
-      if (compressor == names[code]) preprocess.options.compression.compressor = code;
-    preprocess.options.fields.smooth = !noSmooth;
-    preprocess.progressStyle = styleFor(quiet, plain);
-    return runPreprocess(preprocess);
-  }
-  if (benchCommand->parsed()) {
-    bench.cacheBudget = parseByteSize(benchBudget, "--cache-budget");
-    char tail = 0;
-    if (std::sscanf(benchSize.c_str(), "%dx%d%c", &bench.width, &bench.height, &tail) != 2 ||
-        bench.width < 16 || bench.height < 16)
-      throw UsageError("--size: not a size of at least 16x16: '" + benchSize + "'");
-    bench.progressStyle = styleFor(quiet, plain);
-    return runBench(bench);
-  }
-  if (ren->parsed()) {
-    if (!renderSize.empty()) {
-      int width = 0, height = 0;
-      char tail = 0;
-      if (std::sscanf(renderSize.c_str(), "%dx%d%c", &width, &height, &tail) != 2)
-        throw UsageError("--size: not a size: '" + renderSize + "'",
-                         "write it as WxH, e.g. 1280x720");
-      render.settings.emplace_back("output.width", std::to_string(width));
-      render.settings.emplace_back("output.height", std::to_string(height));
-    }
-    if (!camera.empty()) {
-      const char* keys[] = {"camera.azimuth", "camera.elevation", "camera.margin"};
-      std::size_t begin = 0;
-      int parts = 0;
-      for (std::size_t comma = camera.find(','); comma != std::string::npos;
-           comma = camera.find(',', comma + 1))
-        ++parts;
-      if (parts < 1 || parts > 2)
-        throw UsageError("--camera: '" + camera + "' is not AZIMUTH,ELEVATION[,MARGIN]",
-                         "for example --camera 30,20 or --camera 30,20,1.2");
-      for (int part = 0; part <= parts; ++part) {
-        const std::size_t comma = camera.find(',', begin);
-        render.settings.emplace_back(keys[part], camera.substr(begin, comma - begin));
-        begin = comma + 1;
-      }
-    }
-    if (ren->count("--turntable") > 0)
-      render.settings.emplace_back("camera.turntable", std::to_string(turntable));
-    for (auto& entry : settingFlags.given()) render.settings.push_back(std::move(entry));
-    render.progressStyle = styleFor(quiet, plain);
-    render.cacheBudget = parseByteSize(cacheBudget, "--cache-budget");
-    return runRender(render);
-  }
-  if (infoCommand->parsed()) {
-    info.progressStyle = styleFor(false, plain);
-    return runInfo(info);
-  }
-  generate.params.dims = parseSize(size);
-  generate.params.shape = *parseProceduralShape(shape);
-  const auto parsedType = parseScalarType(generateType);
-  if (!parsedType) throw UsageError("unknown --type '" + generateType + "'");
-  generate.params.type = *parsedType;
-  if (!generateSpacing.empty())
-    generate.params.spacing = Vec3d{generateSpacing[0], generateSpacing[1], generateSpacing[2]};
-  generate.progressStyle = styleFor(quiet, plain);
-  return runGenerate(generate);
+  for (const Subcommand& subcommand : subcommands)
+    if (subcommand.command->parsed()) return subcommand.run();
+  return static_cast<int>(ExitCode::kUsage);
 }
 
 }  // namespace

@@ -27,6 +27,7 @@
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
 #include "runtime/render/render_settings.h"
+#include "runtime/render/store_scene.h"
 #include "runtime/render/volume_context.h"
 #include "runtime/surface/mesh_curvature.h"
 #include "runtime/surface/procedural_mesh.h"
@@ -47,27 +48,6 @@ std::string readPresetFile(const std::string& path) {
   in.read(text.data(), size);
   if (!in) throw InputError("cannot read the preset file", path);
   return text;
-}
-
-RenderSettings resolveSettings(const RenderCommand& command) {
-  RenderSettings settings;
-  if (!command.preset.empty()) {
-    const std::string_view builtIn = builtInPreset(command.preset);
-    if (!builtIn.empty()) {
-      applyPresetJson(settings, builtIn, "preset " + command.preset);
-    } else if (fs::is_regular_file(command.preset)) {
-      applyPresetJson(settings, readPresetFile(command.preset), command.preset);
-    } else {
-      std::string names;
-      for (std::string_view name : builtInPresetNames())
-        names += (names.empty() ? "" : ", ") + std::string(name);
-      throw UsageError("--preset: no built-in preset or file named '" + command.preset + "'",
-                       "built-in presets: " + names);
-    }
-  }
-  for (const auto& [key, text] : command.settings) applySettingText(settings, key, text);
-  validateSettings(settings);
-  return settings;
 }
 
 // movie.mp4 -> movie.preset.json; frames/ -> frames.preset.json, beside the output.
@@ -182,64 +162,30 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
                         FrameSink& sink, Progress& progress) {
   const OutputSettings& out = settings.output;
   StatsFile stats(command.statsPath, command.force);
-  const std::unique_ptr<store::StoreReader> reader = store::StoreReader::open(command.input);
-  const store::StoreMetadata& meta = reader->metadata();
-  BrickCache cache(*reader, command.cacheBudget, command.input);
-  VolumeParticleSystem system(
-      cache, settings.rules, static_cast<std::size_t>(std::max(out.particles, 1)),
-      static_cast<std::uint64_t>(out.seed),
+  StoreScene scene(
+      command.input, settings,
       command.reproducible ? VolumeParticleSystem::Io::kSync : VolumeParticleSystem::Io::kAsync);
-  throwIfInterrupted("render");
+  const store::StoreMetadata& meta = scene.metadata();
+  BrickCache& cache = scene.cache();
+  VolumeParticleSystem& system = scene.system();
 
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
+  if (scene.isosurface()) {
+    const Isosurface& surface = *scene.isosurface();
+    renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
+  }
+  if (scene.volume()) renderer.setVolume(*scene.volume());
   // A bad brick is reported once, though the context and the cache may both read it.
   std::set<std::string> reported;
-  const VolumeContext& wanted = settings.context;
-  std::string contextText = "no context";
-  if (wanted.mode != VolumeContext::kNone) {
-    const int level = contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20);
-    const DenseLevel dense = readDenseLevel(*reader, level, command.input);
-    for (const std::string& failure : dense.failures)
-      if (reported.insert(failure).second) progress.note(failure);
-    if (wanted.mode == VolumeContext::kIsosurface) {
-      float iso = wanted.isoValue;
-      if (wanted.isoAuto) {
-        std::vector<float> targets(system.particles().target);
-        auto middle = targets.begin() + static_cast<std::ptrdiff_t>(targets.size() / 2);
-        std::nth_element(targets.begin(), middle, targets.end());
-        iso = *middle;
-      }
-      const Isosurface surface = extractIsosurface(dense, iso);
-      renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
-      char text[160];
-      std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)",
-                    static_cast<double>(iso), level, surface.mesh.triangles.size());
-      contextText = text;
-    } else {
-      const TransferFunction transfer =
-          TransferFunction::fromJson(meta.transferFunction, command.input);
-      VolumeTexture texture;
-      texture.dims = dense.dims;
-      texture.origin = {static_cast<float>(dense.origin.x), static_cast<float>(dense.origin.y),
-                        static_cast<float>(dense.origin.z)};
-      texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
-                         static_cast<float>(dense.spacing.z)};
-      texture.voxels = volumeColors(dense, transfer);
-      renderer.setVolume(texture);
-      contextText = "volume rendering of level " + std::to_string(level);
-    }
-  }
-  RenderSettings shown = settings;
-  // A volume's context is drawn by the renderer from the store, not from a mesh's settings.
-  shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
-  ParticleAnimation animation(system, shown, framingOf(system.particles().position), std::nullopt);
+  for (const std::string& failure : scene.contextFailures())
+    if (reported.insert(failure).second) progress.note(failure);
 
   // The first line also counts what seeding and warm-up loaded.
   BrickCacheStatistics before;
   before.levelHits.assign(meta.levels.size(), 0);
   std::uint64_t evictionsReleased = 0;
-  renderFrames(animation, renderer, sink, progress, out.frames, [&](int frame) {
+  renderFrames(scene.animation(), renderer, sink, progress, out.frames, [&](int frame) {
     const BrickCacheStatistics after = cache.statistics();
     releaseEvictedMemory(after.evictions, evictionsReleased);
     for (const std::string& failure : cache.failures())
@@ -258,7 +204,8 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   char text[320];
   std::snprintf(text, sizeof text,
                 "level %d of %zu, %s; cache: %.1f%% hits, %s read, peak %s of %s", system.level(),
-                meta.levels.size(), contextText.c_str(), 100.0 * hitRate(total.hits, total.misses),
+                meta.levels.size(), scene.contextDescription().c_str(),
+                100.0 * hitRate(total.hits, total.misses),
                 formatBytes(static_cast<double>(total.bytesRead)).c_str(),
                 formatBytes(static_cast<double>(total.peakResidentBytes)).c_str(),
                 formatBytes(static_cast<double>(cache.budgetBytes())).c_str());
@@ -267,9 +214,30 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
 
 }  // namespace
 
+RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
+                               const std::vector<std::pair<std::string, std::string>>& settings) {
+  if (!preset.empty()) {
+    const std::string_view builtIn = builtInPreset(preset);
+    if (!builtIn.empty()) {
+      applyPresetJson(base, builtIn, "preset " + preset);
+    } else if (fs::is_regular_file(preset)) {
+      applyPresetJson(base, readPresetFile(preset), preset);
+    } else {
+      std::string names;
+      for (std::string_view name : builtInPresetNames())
+        names += (names.empty() ? "" : ", ") + std::string(name);
+      throw UsageError("--preset: no built-in preset or file named '" + preset + "'",
+                       "built-in presets: " + names);
+    }
+  }
+  for (const auto& [key, text] : settings) applySettingText(base, key, text);
+  validateSettings(base);
+  return base;
+}
+
 int runRender(const RenderCommand& command) {
   const auto started = std::chrono::steady_clock::now();
-  RenderSettings settings = resolveSettings(command);
+  RenderSettings settings = resolveSettings({}, command.preset, command.settings);
   checkMemory(settings);
   const OutputSettings& out = settings.output;
   const fs::path presetPath = presetPathFor(command.output);

@@ -1,6 +1,5 @@
 #include "preprocess/preprocess.h"
 
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -24,6 +23,7 @@
 #include "base/check.h"
 #include "base/error.h"
 #include "base/interrupt.h"
+#include "base/memory_usage.h"
 #include "base/min_max.h"
 #include "formats/brick_codec.h"
 #include "formats/store_inspect.h"
@@ -31,12 +31,6 @@
 #include "preprocess/scratch_volume.h"
 
 namespace kinvis {
-
-std::uint64_t peakRssBytes() {
-  struct rusage usage = {};
-  getrusage(RUSAGE_SELF, &usage);
-  return static_cast<std::uint64_t>(usage.ru_maxrss) * 1024;
-}
 
 namespace {
 

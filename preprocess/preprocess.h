@@ -54,7 +54,4 @@ std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens
 PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions& options,
                                   Progress& progress);
 
-// Peak resident set size of this process so far (getrusage), in bytes.
-std::uint64_t peakRssBytes();
-
 }  // namespace kinvis

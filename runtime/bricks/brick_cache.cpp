@@ -1,5 +1,7 @@
 #include "runtime/bricks/brick_cache.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <thread>
 #include <utility>
@@ -334,6 +336,12 @@ BrickCacheStatistics BrickCache::statistics() const {
 std::vector<std::string> BrickCache::failures() const {
   std::lock_guard lock(mutex_);
   return failures_;
+}
+
+void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease) {
+  if (evictionsNow == evictionsAtLastRelease) return;
+  evictionsAtLastRelease = evictionsNow;
+  malloc_trim(0);
 }
 
 }  // namespace kinvis

@@ -172,4 +172,11 @@ class BrickCache {
   std::vector<std::thread> readers_;  // last: started after everything else exists
 };
 
+// After a frame in which the cache evicted bricks, hands the heap's free memory back to the
+// system (malloc_trim). Bricks are six arrays of 128-384 KiB that come and go by the thousand;
+// glibc serves them from a heap whose freed holes it keeps, which would let the RSS grow past
+// the cache budget while bricks are being replaced. A fixed mmap threshold would avoid that
+// too, but makes llvmpipe's per-frame allocations fault their pages in every frame.
+void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease);
+
 }  // namespace kinvis

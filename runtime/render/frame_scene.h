@@ -5,7 +5,9 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <span>
+#include <vector>
 
 #include "base/vec.h"
 #include "runtime/render/camera.h"
@@ -91,6 +93,19 @@ struct ParticleFrame {
   std::span<const Vec3f> tail;
   std::size_t tailLength = 0;
   ParticleStyle style;
+};
+
+// The voxels direct volume rendering marches through: RGBA8 (colour and opacity), x fastest;
+// voxel (i, j, k) lies at origin + spacing * (i, j, k).
+struct VolumeTexture {
+  Index3 dims;
+  Vec3f origin, spacing;
+  std::vector<std::array<std::uint8_t, 4>> voxels;
+  // The opacity of a voxel spacing's length of a voxel of stored opacity a is a; a march step
+  // of length s takes 1 - (1 - a)^(scale * s / spacing).
+  float opacityScale = 1;
+  // March steps per voxel spacing.
+  float stepsPerVoxel = 1;
 };
 
 struct FrameScene {

@@ -6,6 +6,8 @@
 #include <cstdlib>
 #include <sstream>
 #include <string>
+#include <type_traits>
+#include <variant>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -16,198 +18,353 @@
 namespace kinvis {
 namespace {
 
-template <typename Enum, std::size_t N>
-void visitEnum(SettingsVisitor& visitor, const SettingInfo& info, Enum& value,
-               const std::array<std::string_view, N>& names) {
-  int index = static_cast<int>(value);
-  visitor.visitChoice(info, index, names);
-  value = static_cast<Enum>(index);
+// A row's field: `path` below RenderSettings, e.g. rules.curvature.s.
+#define KINVIS_SETTING_FIELD(path)     \
+  SettingAccess {                      \
+    +[](RenderSettings & s) -> auto& { \
+      return s.path;                   \
+    }                                  \
+  }
+// A row for the enum at `path`, with the names of its values in order.
+#define KINVIS_SETTING_ENUM(path, ...)                                        \
+  SettingChoice {                                                             \
+    [] {                                                                      \
+      static constexpr std::string_view names[] = {__VA_ARGS__};              \
+      return std::span<const std::string_view>(names);                        \
+    }(),                                                                      \
+        +[](const RenderSettings& s) { return static_cast<int>(s.path); },    \
+        +[](RenderSettings& s, int index) {                                   \
+          s.path = static_cast<std::remove_cvref_t<decltype(s.path)>>(index); \
+        }                                                                     \
+  }
+
+constexpr std::string_view kColorSources[] = {"base", "curvature", "velocity", "gradient"};
+
+int colorSourceIndex(const RenderSettings& s) {
+  return s.color.source == ColorSource::kBase       ? 0
+         : s.color.source == ColorSource::kVelocity ? 2
+         : s.colorScalar == ColorScalar::kGradient  ? 3
+                                                    : 1;
 }
 
-struct PhongKeys {
-  std::string_view ambient, diffuse, specular, shininess;
-};
-
-void visitPhong(SettingsVisitor& v, PhongTerms& phong, const PhongKeys& keys) {
-  v.visit({keys.ambient, "ambient weight", "", 0, 4}, phong.ambient);
-  v.visit({keys.diffuse, "diffuse weight", "", 0, 4}, phong.diffuse);
-  v.visit({keys.specular, "specular weight", "", 0, 4}, phong.specular);
-  v.visit({keys.shininess, "specular exponent", "", 1, 1000}, phong.shininess);
-}
-
-// color.source folds the scalar's choice into the source: "curvature" and "gradient" are both
-// the scalar source, of |k1| or of the gradient magnitude |g| (volumes; meshes have none).
-void visitColorRules(ColorRules& c, ColorScalar& scalar, bool& autoRange, SettingsVisitor& v) {
-  int index = c.source == ColorSource::kBase       ? 0
-              : c.source == ColorSource::kVelocity ? 2
-              : scalar == ColorScalar::kGradient   ? 3
-                                                   : 1;
-  v.visitChoice({"color.source", "base colour, |k1| or |g| through a colormap, or velocity"}, index,
-                std::array<std::string_view, 4>{"base", "curvature", "velocity", "gradient"});
-  c.source = index == 0   ? ColorSource::kBase
-             : index == 2 ? ColorSource::kVelocity
-                          : ColorSource::kScalar;
-  if (index == 1) scalar = ColorScalar::kCurvature;
-  if (index == 3) scalar = ColorScalar::kGradient;
-  v.visit({"color.base", "base particle colour (sRGB)", "", 0, 1}, c.baseColor);
-  visitEnum(v, {"color.colormap", "colormap of the curvature and gradient sources"},
-            c.scalar.colormap, std::array<std::string_view, 2>{"viridis", "cool-warm"});
-  v.visit({"color.auto_range", "map the 2-98 % percentiles of the scalar to the colormap's ends"},
-          autoRange);
-  v.visit({"color.range_min", "scalar at the colormap's low end (auto_range off)"},
-          c.scalar.range.lo);
-  v.visit({"color.range_max", "scalar at the colormap's high end (auto_range off)"},
-          c.scalar.range.hi);
-  v.visit({"color.gooch.enabled", "Gooch cool-to-warm tone from lighting (§3.5)"}, c.gooch.enabled);
-  v.visit({"color.gooch.blue", "blue of the cool tone", "", 0, 1}, c.gooch.blue);
-  v.visit({"color.gooch.yellow", "red and green of the warm tone", "", 0, 1}, c.gooch.yellow);
-  v.visit({"color.gooch.alpha", "share of the source colour in the cool tone", "", 0, 1},
-          c.gooch.alpha);
-  v.visit({"color.gooch.beta", "share of the source colour in the warm tone", "", 0, 1},
-          c.gooch.beta);
-  v.visit({"color.view_hue.enabled", "warmer hue moving toward the viewer, cooler away (§3.5)"},
-          c.viewHue.enabled);
-  v.visit({"color.view_hue.shift", "hue shift at full approach", "degrees", 0, 180},
-          c.viewHue.maxShift);
-  v.visit({"color.smoothing.enabled", "blend with the previous colour (§3.5)"}, c.temporal.enabled);
-  v.visit({"color.smoothing.amount", "share of the previous colour kept", "per 1/60 s", 0, 0.999},
-          c.temporal.smoothing);
-  v.visit({"color.contrast.enabled", "keep particles distinguishable from the surface (§3.5)"},
-          c.contrast.enabled);
-  v.visit({"color.contrast.delta_e", "least CIE76 difference from the surface colour", "", 0, 50},
-          c.contrast.minDeltaE);
+void setColorSource(RenderSettings& s, int index) {
+  s.color.source = index == 0   ? ColorSource::kBase
+                   : index == 2 ? ColorSource::kVelocity
+                                : ColorSource::kScalar;
+  if (index == 1) s.colorScalar = ColorScalar::kCurvature;
+  if (index == 3) s.colorScalar = ColorScalar::kGradient;
 }
 
 }  // namespace
 
-void visitSettings(RenderSettings& s, SettingsVisitor& v) {
-  RuleSet& r = s.rules;
-  // Lum et al. 2002, §3.1.
-  v.visit({"motion.speed", "particle speed (§3.1: constant)", "bounding-box diagonals/s", 0, 10},
-          r.motion.speed);
-  v.visit({"motion.radius", "neighbourhood of flocking, repulsion and density",
-           "mean particle spacings", 0.5, 20},
-          r.motion.neighborRadius);
-  // §4: the unguided baseline.
-  v.visit({"random.enabled", "random heading changes (the paper's unguided baseline)"},
-          r.random.enabled);
-  v.visit({"random.wander", "heading diffusion", "rad/sqrt(s)", 0, 100}, r.random.wander);
-  // §3.2.
-  v.visit({"curvature.enabled", "follow the first principal curvature direction (§3.2)"},
-          r.curvature.enabled);
-  v.visit({"curvature.s", "scale s in v' = v(1 - s·cm) + vc·s·cm", "per 1/60 s", 0, 1},
-          r.curvature.s);
-  // §3.3.
-  v.visit({"flock.enabled", "match neighbours' velocity (§3.3)"}, r.flock.enabled);
-  v.visit({"flock.k", "weight k in v' = (1 - k)v + k·vf", "per 1/60 s", 0, 1}, r.flock.k);
-  v.visit({"preferred.enabled", "move towards a preferred direction, like water (§3.3)"},
-          r.preferred.enabled);
-  v.visit({"preferred.k", "weight k in v' = (1 - k)v + k·d", "per 1/60 s", 0, 1}, r.preferred.k);
-  v.visit({"preferred.direction", "the preferred direction d (world space)"},
-          r.preferred.direction);
-  // §3.4.
-  v.visit({"repulsion.enabled", "magnetic repulsion between neighbours (§3.4)"},
-          r.repulsion.enabled);
-  v.visit({"repulsion.c", "contribution c in P' = P + c·F·dt", "spacings/s", 0, 100},
-          r.repulsion.c);
-  v.visit({"repulsion.max_force", "clamp on the total force |F|", "", 0.01, 1000},
-          r.repulsion.maxForce);
-  v.visit({"density.enabled", "die where crowded, be reborn where sparse (§3.4)"},
-          r.density.enabled);
-  v.visit({"density.death_factor", "death above this multiple of the mean density", "", 1, 100},
-          r.density.deathFactor);
-  v.visit({"density.min_age", "minimum lifetime before a particle may die", "s", 0.125, 1000},
-          r.density.minAge);
-  v.visit({"density.fade", "fade-in at birth and fade-out at death", "s", 0.12, 10},
-          r.density.fadeTime);
-  v.visit({"density.curvature_bias", "report lower density at high curvature", "", 0, 100},
-          r.density.curvatureBias);
-  v.visit({"density.front_bias", "report lower density on front-facing surface", "", 0, 100},
-          r.density.frontBias);
-  v.visit({"density.candidates", "rebirth positions tried per birth", "", 1, 64},
-          r.density.candidates);
-  // §3.1 for volumes (issue 4).
-  v.visit({"volume.strong_gradient", "|g| at which motion is wholly along the isosurface",
-           "median |g| at seeding", 0.001, 1000},
-          r.volume.strongGradient);
-  v.visit({"volume.pull", "pull back to the particle's isosurface", "share per 1/60 s", 0, 1},
-          r.volume.pull);
-  v.visit({"volume.opacity_bias", "report higher density in transparent regions", "", 0, 1},
-          r.volume.opacityBias);
-  v.visit({"volume.look_ahead", "request the bricks particles reach this far ahead", "s", 0, 60},
-          r.volume.lookAheadSeconds);
-  v.visit({"volume.level", "finest store level sampled; -1: the finest that fits the cache", "", -1,
-           30},
-          r.volume.level);
+std::span<const Setting> settingsTable() {
+  static const Setting table[] = {
+      // Lum et al. 2002, §3.1.
+      {{"motion.speed", "particle speed (§3.1: constant)", "bounding-box diagonals/s", 0, 10},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.motion.speed)},
+      {{"motion.radius", "neighbourhood of flocking, repulsion and density",
+        "mean particle spacings", 0.5, 20},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.motion.neighborRadius)},
+      // §4: the unguided baseline.
+      {{"random.enabled", "random heading changes (the paper's unguided baseline)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.random.enabled)},
+      {{"random.wander", "heading diffusion", "rad/sqrt(s)", 0, 100},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.random.wander)},
+      // §3.2.
+      {{"curvature.enabled", "follow the first principal curvature direction (§3.2)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.curvature.enabled)},
+      {{"curvature.s", "scale s in v' = v(1 - s·cm) + vc·s·cm", "per 1/60 s", 0, 1},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.curvature.s)},
+      // §3.3.
+      {{"flock.enabled", "match neighbours' velocity (§3.3)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.flock.enabled)},
+      {{"flock.k", "weight k in v' = (1 - k)v + k·vf", "per 1/60 s", 0, 1},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.flock.k)},
+      {{"preferred.enabled", "move towards a preferred direction, like water (§3.3)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.preferred.enabled)},
+      {{"preferred.k", "weight k in v' = (1 - k)v + k·d", "per 1/60 s", 0, 1},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.preferred.k)},
+      {{"preferred.direction", "the preferred direction d (world space)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.preferred.direction)},
+      // §3.4.
+      {{"repulsion.enabled", "magnetic repulsion between neighbours (§3.4)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.repulsion.enabled)},
+      {{"repulsion.c", "contribution c in P' = P + c·F·dt", "spacings/s", 0, 100},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.repulsion.c)},
+      {{"repulsion.max_force", "clamp on the total force |F|", "", 0.01, 1000},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.repulsion.maxForce)},
+      {{"density.enabled", "die where crowded, be reborn where sparse (§3.4)"},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.enabled)},
+      {{"density.death_factor", "death above this multiple of the mean density", "", 1, 100},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.deathFactor)},
+      {{"density.min_age", "minimum lifetime before a particle may die", "s", 0.125, 1000},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.minAge)},
+      {{"density.fade", "fade-in at birth and fade-out at death", "s", 0.12, 10},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.fadeTime)},
+      {{"density.curvature_bias", "report lower density at high curvature", "", 0, 100},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.curvatureBias)},
+      {{"density.front_bias", "report lower density on front-facing surface", "", 0, 100},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.frontBias)},
+      {{"density.candidates", "rebirth positions tried per birth", "", 1, 64},
+       SettingGroup::kMotion,
+       KINVIS_SETTING_FIELD(rules.density.candidates)},
+      // §3.1 for volumes (issue 4).
+      {{"volume.strong_gradient", "|g| at which motion is wholly along the isosurface",
+        "median |g| at seeding", 0.001, 1000},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.strongGradient)},
+      {{"volume.pull", "pull back to the particle's isosurface", "share per 1/60 s", 0, 1},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.pull)},
+      {{"volume.opacity_bias", "report higher density in transparent regions", "", 0, 1},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.opacityBias)},
+      {{"volume.look_ahead", "request the bricks particles reach this far ahead", "s", 0, 60},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.lookAheadSeconds)},
+      {{"volume.level", "finest store level sampled; -1: the finest that fits the cache", "", -1,
+        30},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.level),
+       "level"},
+      // §3.5.
+      // color.source folds the scalar's choice into the source: "curvature" and "gradient" are
+      // both the scalar source, of |k1| or of the gradient magnitude |g| (volumes only).
+      {{"color.source", "base colour, |k1| or |g| through a colormap, or velocity"},
+       SettingGroup::kAppearance,
+       SettingChoice{kColorSources, &colorSourceIndex, &setColorSource}},
+      {{"color.base", "base particle colour (sRGB)", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.baseColor)},
+      {{"color.colormap", "colormap of the curvature and gradient sources"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_ENUM(color.scalar.colormap, "viridis", "cool-warm")},
+      {{"color.auto_range", "map the 2-98 % percentiles of the scalar to the colormap's ends"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(colorAutoRange)},
+      {{"color.range_min", "scalar at the colormap's low end (auto_range off)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.scalar.range.lo)},
+      {{"color.range_max", "scalar at the colormap's high end (auto_range off)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.scalar.range.hi)},
+      {{"color.gooch.enabled", "Gooch cool-to-warm tone from lighting (§3.5)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.gooch.enabled)},
+      {{"color.gooch.blue", "blue of the cool tone", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.gooch.blue)},
+      {{"color.gooch.yellow", "red and green of the warm tone", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.gooch.yellow)},
+      {{"color.gooch.alpha", "share of the source colour in the cool tone", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.gooch.alpha)},
+      {{"color.gooch.beta", "share of the source colour in the warm tone", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.gooch.beta)},
+      {{"color.view_hue.enabled", "warmer hue moving toward the viewer, cooler away (§3.5)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.viewHue.enabled)},
+      {{"color.view_hue.shift", "hue shift at full approach", "degrees", 0, 180},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.viewHue.maxShift)},
+      {{"color.smoothing.enabled", "blend with the previous colour (§3.5)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.temporal.enabled)},
+      {{"color.smoothing.amount", "share of the previous colour kept", "per 1/60 s", 0, 0.999},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.temporal.smoothing)},
+      {{"color.contrast.enabled", "keep particles distinguishable from the surface (§3.5)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.contrast.enabled)},
+      {{"color.contrast.delta_e", "least CIE76 difference from the surface colour", "", 0, 50},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(color.contrast.minDeltaE)},
+      // What is drawn around a volume's particles.
+      {{"context.mode", "volume context: ray-marched volume, isosurface, or none"},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_ENUM(context.mode, "volume", "isosurface", "none")},
+      {{"context.iso_auto", "isosurface at the median scalar the particles were born on"},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(context.isoAuto)},
+      {{"context.iso_value", "isosurface value (iso_auto off)", "scalar units"},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(context.isoValue)},
+      {{"context.budget", "memory for the context's level (3D texture or isosurface grid)", "MiB",
+        1, 65536},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(context.budgetMiB)},
+      {{"context.opacity_scale",
+        "volume rendering: opacity per voxel spacing of the transfer function's opacity", "", 0,
+        100},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(context.opacityScale)},
+      {{"cache.budget", "stores: memory the resident bricks may take (e.g. 512M, 4G)", "bytes",
+        1 << 20, 1e15},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(cache.budget)},
+      // §3.6.
+      {{"particles.shape", "points, comets (with a tail) or trails (curves)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_ENUM(particles.shape, "points", "comets", "trails")},
+      {{"particles.size_mode", "constant pixels, perspective, or density-adaptive"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_ENUM(particles.sizeMode, "constant", "perspective", "density")},
+      {{"particles.pixel_size", "disc diameter for constant size", "px", 0.5, 128},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.pixelDiameter)},
+      {{"particles.world_size", "disc radius for perspective size", "mean spacings", 0.01, 10},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.worldRadius)},
+      {{"particles.line_width", "trail width", "px", 0.5, 32},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.lineWidthPixels)},
+      {{"particles.light.ambient", "ambient weight", "", 0, 4},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.lighting.ambient)},
+      {{"particles.light.diffuse", "diffuse weight", "", 0, 4},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.lighting.diffuse)},
+      {{"particles.light.specular", "specular weight", "", 0, 4},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.lighting.specular)},
+      {{"particles.light.shininess", "specular exponent", "", 1, 1000},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.lighting.shininess)},
+      {{"particles.light.direction", "towards the particles' light (view space)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(particles.light.towardLight)},
+      // The surface and the frame.
+      {{"surface.enabled", "draw the Phong-shaded surface under the particles"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.visible)},
+      {{"surface.color", "surface colour (linear RGB)", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.color)},
+      {{"surface.light.ambient", "ambient weight", "", 0, 4},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.lighting.ambient)},
+      {{"surface.light.diffuse", "diffuse weight", "", 0, 4},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.lighting.diffuse)},
+      {{"surface.light.specular", "specular weight", "", 0, 4},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.lighting.specular)},
+      {{"surface.light.shininess", "specular exponent", "", 1, 1000},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.lighting.shininess)},
+      {{"surface.light.direction", "towards the surface's light (view space)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(surface.light.towardLight)},
+      {{"background", "background colour (linear RGB)", "", 0, 1},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_FIELD(background)},
+      {{"camera.azimuth", "view direction about the up (+y) axis", "degrees", -360, 360},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.azimuthDegrees)},
+      {{"camera.elevation", "view direction above the horizon", "degrees", -89, 89},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.elevationDegrees)},
+      {{"camera.fov", "vertical field of view", "degrees", 5, 150},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.fovDegrees)},
+      {{"camera.margin", "bounding sphere framing (> 1 leaves a border)", "", 0.2, 20},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.margin)},
+      {{"camera.turntable", "full turns about the up axis over the animation", "", -100, 100},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.turntableTurns)},
+      {{"output.frames", "frames to render", "", 1, 1000000},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.frames),
+       "frames"},
+      {{"output.fps", "frames per second of the animation", "1/s", 1, 240},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.fps),
+       "fps"},
+      {{"output.width", "image width", "px", 16, 16384},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.width)},
+      {{"output.height", "image height", "px", 16, 16384},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.height)},
+      {{"output.particles", "particle budget", "", 1, 50000000},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.particles),
+       "particles"},
+      {{"output.seed", "random seed; the same seed gives the same output", "", 0, 2147483647},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.seed),
+       "seed"},
+      {{"output.warmup", "simulated time before the first frame", "s", 0, 600},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.warmupSeconds)},
+      {{"output.steps_per_frame", "simulation steps per frame", "", 1, 64},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.stepsPerFrame)},
+      {{"output.tail_frames", "history length of comets and trails", "frames", 2, 64},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(output.tailFrames)},
+  };
+  return table;
+}
 
-  visitColorRules(s.color, s.colorScalar, s.colorAutoRange, v);
-  VolumeContext& context = s.context;
-  visitEnum(v, {"context.mode", "volume context: ray-marched volume, isosurface, or none"},
-            context.mode, std::array<std::string_view, 3>{"volume", "isosurface", "none"});
-  v.visit({"context.iso_auto", "isosurface at the median scalar the particles were born on"},
-          context.isoAuto);
-  v.visit({"context.iso_value", "isosurface value (iso_auto off)", "scalar units"},
-          context.isoValue);
-  v.visit({"context.budget", "memory for the context's level (3D texture or isosurface grid)",
-           "MiB", 1, 65536},
-          context.budgetMiB);
-  v.visit({"context.opacity_scale",
-           "volume rendering: opacity per voxel spacing of the transfer "
-           "function's opacity",
-           "", 0, 100},
-          context.opacityScale);
+const Setting* findSetting(std::string_view key) {
+  for (const Setting& setting : settingsTable())
+    if (setting.info.key == key) return &setting;
+  return nullptr;
+}
 
-  // §3.6.
-  ParticleStyle& p = s.particles;
-  visitEnum(v, {"particles.shape", "points, comets (with a tail) or trails (curves)"}, p.shape,
-            std::array<std::string_view, 3>{"points", "comets", "trails"});
-  visitEnum(v, {"particles.size_mode", "constant pixels, perspective, or density-adaptive"},
-            p.sizeMode, std::array<std::string_view, 3>{"constant", "perspective", "density"});
-  v.visit({"particles.pixel_size", "disc diameter for constant size", "px", 0.5, 128},
-          p.pixelDiameter);
-  v.visit({"particles.world_size", "disc radius for perspective size", "mean spacings", 0.01, 10},
-          p.worldRadius);
-  v.visit({"particles.line_width", "trail width", "px", 0.5, 32}, p.lineWidthPixels);
-  visitPhong(v, p.lighting,
-             {"particles.light.ambient", "particles.light.diffuse", "particles.light.specular",
-              "particles.light.shininess"});
-  v.visit({"particles.light.direction", "towards the particles' light (view space)"},
-          p.light.towardLight);
+std::string_view settingGroupTitle(SettingGroup group) {
+  switch (group) {
+    case SettingGroup::kMotion:
+      return "Motion rules (paper 3)";
+    case SettingGroup::kVolume:
+      return "Volumes: rules, context and cache";
+    case SettingGroup::kAppearance:
+      return "Appearance (paper 3.5, 3.6)";
+    case SettingGroup::kOutput:
+      return "Output and camera";
+  }
+  return {};
+}
 
-  SurfaceStyle& surface = s.surface;
-  v.visit({"surface.enabled", "draw the Phong-shaded surface under the particles"},
-          surface.visible);
-  v.visit({"surface.color", "surface colour (linear RGB)", "", 0, 1}, surface.color);
-  visitPhong(v, surface.lighting,
-             {"surface.light.ambient", "surface.light.diffuse", "surface.light.specular",
-              "surface.light.shininess"});
-  v.visit({"surface.light.direction", "towards the surface's light (view space)"},
-          surface.light.towardLight);
-  v.visit({"background", "background colour (linear RGB)", "", 0, 1}, s.background);
-
-  CameraSettings& c = s.camera;
-  v.visit({"camera.azimuth", "view direction about the up (+y) axis", "degrees", -360, 360},
-          c.azimuthDegrees);
-  v.visit({"camera.elevation", "view direction above the horizon", "degrees", -89, 89},
-          c.elevationDegrees);
-  v.visit({"camera.fov", "vertical field of view", "degrees", 5, 150}, c.fovDegrees);
-  v.visit({"camera.margin", "bounding sphere framing (> 1 leaves a border)", "", 0.2, 20},
-          c.margin);
-  v.visit({"camera.turntable", "full turns about the up axis over the animation", "", -100, 100},
-          c.turntableTurns);
-
-  OutputSettings& o = s.output;
-  v.visit({"output.frames", "frames to render", "", 1, 1000000}, o.frames);
-  v.visit({"output.fps", "frames per second of the animation", "1/s", 1, 240}, o.fps);
-  v.visit({"output.width", "image width", "px", 16, 16384}, o.width);
-  v.visit({"output.height", "image height", "px", 16, 16384}, o.height);
-  v.visit({"output.particles", "particle budget", "", 1, 50000000}, o.particles);
-  v.visit({"output.seed", "random seed; the same seed gives the same output", "", 0, 2147483647},
-          o.seed);
-  v.visit({"output.warmup", "simulated time before the first frame", "s", 0, 600}, o.warmupSeconds);
-  v.visit({"output.steps_per_frame", "simulation steps per frame", "", 1, 64}, o.stepsPerFrame);
-  v.visit({"output.tail_frames", "history length of comets and trails", "frames", 2, 64},
-          o.tailFrames);
+void visitSettings(RenderSettings& settings, SettingsVisitor& visitor) {
+  for (const Setting& setting : settingsTable()) {
+    std::visit(
+        [&](const auto& access) {
+          using Access = std::decay_t<decltype(access)>;
+          if constexpr (std::is_same_v<Access, SettingChoice>) {
+            int index = access.get(settings);
+            visitor.visitChoice(setting.info, index, access.names);
+            access.set(settings, index);
+          } else {
+            visitor.visit(setting.info, access(settings));
+          }
+        },
+        setting.access);
+  }
 }
 
 namespace {
@@ -222,6 +379,17 @@ class RangeChecker final : public SettingsVisitor {
   void visit(const SettingInfo&, bool&) override {}
   void visit(const SettingInfo& info, std::array<float, 3>& value) override {
     for (float x : value) checkFloat(info, x);
+  }
+  void visit(const SettingInfo& info, ByteSize& value) override {
+    if (info.min < info.max && (static_cast<double>(value.bytes) < info.min ||
+                                static_cast<double>(value.bytes) > info.max)) {
+      std::ostringstream range;
+      range << "allowed: " << byteSizeText(static_cast<std::uint64_t>(info.min)) << " to "
+            << byteSizeText(static_cast<std::uint64_t>(info.max));
+      throw UsageError(
+          std::string(info.key) + ": " + byteSizeText(value.bytes) + " is out of range",
+          range.str());
+    }
   }
   void visitChoice(const SettingInfo&, int&, std::span<const std::string_view>) override {}
 
@@ -290,6 +458,17 @@ class JsonReader final : public SettingsVisitor {
         value[static_cast<std::size_t>(i)] = static_cast<float>(number(info, (*node)[i]));
     }
   }
+  void visit(const SettingInfo& info, ByteSize& value) override {
+    if (const auto* node = use(info)) {
+      if (node->is_string())
+        value.bytes = parseByteSize(node->get<std::string>(),
+                                    std::string(where_) + ": " + std::string(info.key));
+      else if (node->is_number_unsigned() && node->get<std::uint64_t>() > 0)
+        value.bytes = node->get<std::uint64_t>();
+      else
+        fail(info, "a byte size such as \"512M\" or a number of bytes");
+    }
+  }
   void visitChoice(const SettingInfo& info, int& index,
                    std::span<const std::string_view> names) override {
     if (const auto* node = use(info)) {
@@ -349,6 +528,9 @@ class JsonWriter final : public SettingsVisitor {
   void visit(const SettingInfo& info, std::array<float, 3>& value) override {
     at(info.key) = value;
   }
+  void visit(const SettingInfo& info, ByteSize& value) override {
+    at(info.key) = byteSizeText(value.bytes);
+  }
   void visitChoice(const SettingInfo& info, int& index,
                    std::span<const std::string_view> names) override {
     at(info.key) = std::string(names[static_cast<std::size_t>(index)]);
@@ -407,6 +589,9 @@ class TextSetter final : public SettingsVisitor {
       begin = comma + 1;
     }
     value = parsed;
+  }
+  void visit(const SettingInfo& info, ByteSize& value) override {
+    if (match(info)) value.bytes = parseByteSize(text_, info.key);
   }
   void visitChoice(const SettingInfo& info, int& index,
                    std::span<const std::string_view> names) override {

@@ -1,7 +1,8 @@
 // Everything that decides a `kinvis render` result, in one struct, and its one description:
-// visitSettings() names every field with its key, help text, unit and range. Presets (JSON),
-// the command-line flags and the file written beside each output are all generated from that
-// description (STYLE.md practice 3), so a parameter is added in exactly one place.
+// settingsTable(), a row per setting (key, help, unit, range, group, short flag and the field it
+// reads and writes). The command-line flags, presets (JSON), the file written beside each
+// output, validation and a viewer's panel all read that table (STYLE.md practice 3), so a
+// parameter is added in exactly one place; SettingsVisitor walks it with each field typed.
 #pragma once
 
 #include <array>
@@ -10,6 +11,9 @@
 #include <string>
 #include <string_view>
 
+#include <variant>
+
+#include "base/byte_size.h"
 #include "base/vec.h"
 #include "runtime/particles/particle_rules.h"
 #include "runtime/render/frame_scene.h"
@@ -49,6 +53,11 @@ struct VolumeContext {
   float opacityScale = 0.1f;  // opacity per voxel spacing, times the transfer function's
 };
 
+// Stores only: the brick cache (runtime/bricks/brick_cache.h).
+struct CacheSettings {
+  ByteSize budget{std::uint64_t{1} << 30};  // what the resident bricks may take
+};
+
 struct RenderSettings {
   RuleSet rules;
   ColorRules color;
@@ -68,6 +77,7 @@ struct RenderSettings {
   Rgb background{0.08f, 0.09f, 0.11f};
   CameraSettings camera;
   OutputSettings output;
+  CacheSettings cache;
 };
 
 struct SettingInfo {
@@ -85,6 +95,7 @@ class SettingsVisitor {
   virtual void visit(const SettingInfo& info, int& value) = 0;
   virtual void visit(const SettingInfo& info, bool& value) = 0;
   virtual void visit(const SettingInfo& info, std::array<float, 3>& value) = 0;  // colour, vector
+  virtual void visit(const SettingInfo& info, ByteSize& value) = 0;
   // A direction: visited as three numbers, through a copy (no aliasing between the types).
   void visit(const SettingInfo& info, Vec3f& value) {
     std::array<float, 3> numbers{value.x, value.y, value.z};
@@ -96,6 +107,36 @@ class SettingsVisitor {
                            std::span<const std::string_view> names) = 0;
 };
 
+// Where a setting is listed (in --help, in a panel).
+enum class SettingGroup { kMotion, kVolume, kAppearance, kOutput };
+std::string_view settingGroupTitle(SettingGroup group);
+
+// How a row reaches its field: a function from the settings to the field, or, for a choice, the
+// names and the index's get and set (a choice may fold more than one field, as color.source).
+template <typename T>
+using SettingField = T& (*)(RenderSettings&);
+struct SettingChoice {
+  std::span<const std::string_view> names;
+  int (*get)(const RenderSettings&);
+  void (*set)(RenderSettings&, int);
+};
+using SettingAccess = std::variant<SettingField<float>, SettingField<int>, SettingField<bool>,
+                                   SettingField<std::array<float, 3>>, SettingField<Vec3f>,
+                                   SettingField<ByteSize>, SettingChoice>;
+
+struct Setting {
+  SettingInfo info;
+  SettingGroup group;
+  SettingAccess access;
+  std::string_view shortFlag = {};  // a second flag, "frames" for --frames; empty when none
+};
+
+// Every setting, in the order of --help and of a panel.
+std::span<const Setting> settingsTable();
+// The row of `key`, or null.
+const Setting* findSetting(std::string_view key);
+
+// Calls the visitor once per row of the table, with that row's field.
 void visitSettings(RenderSettings& settings, SettingsVisitor& visitor);
 
 // Checks ranges and the few relations between settings; throws UsageError naming the key.

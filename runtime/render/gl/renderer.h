@@ -17,19 +17,6 @@
 
 namespace kinvis {
 
-// The voxels direct volume rendering marches through: RGBA8 (colour and opacity), x fastest;
-// voxel (i, j, k) lies at origin + spacing * (i, j, k).
-struct VolumeTexture {
-  Index3 dims;
-  Vec3f origin, spacing;
-  std::vector<std::array<std::uint8_t, 4>> voxels;
-  // The opacity of a voxel spacing's length of a voxel of stored opacity a is a; a march step
-  // of length s takes 1 - (1 - a)^(scale * s / spacing).
-  float opacityScale = 1;
-  // March steps per voxel spacing.
-  float stepsPerVoxel = 1;
-};
-
 class Renderer {
  public:
   // A width x height target with `msaaSamples` samples per pixel (clamped to what the driver

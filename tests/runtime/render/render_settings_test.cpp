@@ -4,6 +4,11 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <map>
+
+#include <nlohmann/json.hpp>
+
 #include <ostream>
 
 #include "base/error.h"
@@ -27,10 +32,40 @@ class Perturb final : public SettingsVisitor {
   void visit(const SettingInfo&, std::array<float, 3>& value) override {
     value = {0.25f, 0.5f, 0.75f};
   }
+  void visit(const SettingInfo&, ByteSize& value) override { value.bytes = 3 * value.bytes / 2; }
   void visitChoice(const SettingInfo&, int& index,
                    std::span<const std::string_view> names) override {
     index = (index + 1) % static_cast<int>(names.size());
   }
+};
+
+// Perturb for the one setting `key`, leaving every other as it is.
+class PerturbOne final : public SettingsVisitor {
+ public:
+  explicit PerturbOne(std::string_view key) : key_(key) {}
+  void visit(const SettingInfo& i, float& v) override {
+    if (i.key == key_) perturb_.visit(i, v);
+  }
+  void visit(const SettingInfo& i, int& v) override {
+    if (i.key == key_) perturb_.visit(i, v);
+  }
+  void visit(const SettingInfo& i, bool& v) override {
+    if (i.key == key_) perturb_.visit(i, v);
+  }
+  void visit(const SettingInfo& i, std::array<float, 3>& v) override {
+    if (i.key == key_) perturb_.visit(i, v);
+  }
+  void visit(const SettingInfo& i, ByteSize& v) override {
+    if (i.key == key_) perturb_.visit(i, v);
+  }
+  void visitChoice(const SettingInfo& i, int& index,
+                   std::span<const std::string_view> names) override {
+    if (i.key == key_) perturb_.visitChoice(i, index, names);
+  }
+
+ private:
+  std::string_view key_;
+  Perturb perturb_;
 };
 
 class CountKeys final : public SettingsVisitor {
@@ -40,6 +75,7 @@ class CountKeys final : public SettingsVisitor {
   void visit(const SettingInfo& i, int&) override { keys.emplace_back(i.key); }
   void visit(const SettingInfo& i, bool&) override { keys.emplace_back(i.key); }
   void visit(const SettingInfo& i, std::array<float, 3>&) override { keys.emplace_back(i.key); }
+  void visit(const SettingInfo& i, ByteSize&) override { keys.emplace_back(i.key); }
   void visitChoice(const SettingInfo& i, int&, std::span<const std::string_view>) override {
     keys.emplace_back(i.key);
   }
@@ -54,6 +90,72 @@ TEST(RenderSettings, KeysAreUniqueAndDescribed) {
   EXPECT_EQ(std::adjacent_find(sorted.begin(), sorted.end()), sorted.end());
   EXPECT_GT(counter.keys.size(), 40u);
   validateSettings(settings);  // the defaults are valid
+}
+
+// The leaves of a preset's JSON, by key, as text.
+std::map<std::string, std::string> presetLeaves(const RenderSettings& settings) {
+  std::map<std::string, std::string> leaves;
+  std::function<void(const nlohmann::json&, const std::string&)> walk =
+      [&](const nlohmann::json& node, const std::string& prefix) {
+        if (!node.is_object()) {
+          leaves[prefix] = node.dump();
+          return;
+        }
+        for (auto it = node.begin(); it != node.end(); ++it)
+          walk(it.value(), prefix.empty() ? it.key() : prefix + "." + it.key());
+      };
+  walk(nlohmann::json::parse(presetJson(settings)), "");
+  return leaves;
+}
+
+TEST(SettingsTable, EachRowReachesItsOwnFieldAndNoOther) {
+  // Changing one row's field through the table changes that key of the preset and no other:
+  // no two rows share a field, and every row's field is the one its key names in presets.
+  const std::map<std::string, std::string> defaults = presetLeaves(RenderSettings{});
+  ASSERT_EQ(defaults.size(), settingsTable().size());
+  for (const Setting& setting : settingsTable()) {
+    RenderSettings changed;
+    PerturbOne perturb(setting.info.key);
+    visitSettings(changed, perturb);
+    const std::map<std::string, std::string> leaves = presetLeaves(changed);
+    std::vector<std::string> differing;
+    for (const auto& [key, text] : leaves)
+      if (defaults.at(key) != text) differing.push_back(key);
+    EXPECT_EQ(differing, std::vector<std::string>{std::string(setting.info.key)})
+        << setting.info.key;
+    EXPECT_EQ(findSetting(setting.info.key), &setting);
+    EXPECT_FALSE(settingGroupTitle(setting.group).empty()) << setting.info.key;
+    EXPECT_FALSE(setting.info.help.empty()) << setting.info.key;
+  }
+  EXPECT_EQ(findSetting("no.such"), nullptr);
+}
+
+TEST(SettingsTable, TheCacheBudgetIsASettingWithAUnit) {
+  RenderSettings settings;
+  EXPECT_EQ(settings.cache.budget.bytes, std::uint64_t{1} << 30);
+  applySettingText(settings, "cache.budget", "512M");
+  EXPECT_EQ(settings.cache.budget.bytes, std::uint64_t{512} << 20);
+  EXPECT_NE(presetJson(settings).find("\"512M\""), std::string::npos) << presetJson(settings);
+  RenderSettings read;
+  applyPresetJson(read, R"({"cache": {"budget": "2G"}})", "test");
+  EXPECT_EQ(read.cache.budget.bytes, std::uint64_t{2} << 30);
+  applyPresetJson(read, R"({"cache": {"budget": 1048576}})", "test");
+  EXPECT_EQ(read.cache.budget.bytes, std::uint64_t{1} << 20);
+  EXPECT_THROW(applySettingText(settings, "cache.budget", "lots"), UsageError);
+  EXPECT_THROW(applyPresetJson(read, R"({"cache": {"budget": true}})", "test"), UsageError);
+  settings.cache.budget.bytes = 1000;  // below the 1 MiB floor
+  EXPECT_THROW(validateSettings(settings), UsageError);
+}
+
+TEST(ByteSize, TextReadsBackExactly) {
+  for (std::uint64_t bytes :
+       {std::uint64_t{1} << 30, std::uint64_t{384} << 20, std::uint64_t{1536} << 10,
+        std::uint64_t{1000}, std::uint64_t{3} << 40})
+    EXPECT_EQ(parseByteSize(byteSizeText(bytes), "test"), bytes) << byteSizeText(bytes);
+  EXPECT_EQ(byteSizeText(std::uint64_t{1} << 30), "1G");
+  EXPECT_EQ(parseByteSize("1.5G", "test"), std::uint64_t{3} << 29);
+  EXPECT_THROW(parseByteSize("0", "test"), UsageError);
+  EXPECT_THROW(parseByteSize("5Q", "test"), UsageError);
 }
 
 TEST(RenderSettings, AWrittenPresetReadsBackExactly) {

@@ -1,0 +1,60 @@
+#include "runtime/render/store_scene.h"
+
+#include <algorithm>
+#include <cstdio>
+
+#include "base/interrupt.h"
+#include "formats/transfer_function.h"
+
+namespace kinvis {
+
+StoreScene::~StoreScene() = default;
+
+StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
+                       VolumeParticleSystem::Io io)
+    : reader_(store::StoreReader::open(path)) {
+  const store::StoreMetadata& meta = reader_->metadata();
+  cache_ = std::make_unique<BrickCache>(*reader_, settings.cache.budget.bytes, path);
+  system_ = std::make_unique<VolumeParticleSystem>(
+      *cache_, settings.rules, static_cast<std::size_t>(std::max(settings.output.particles, 1)),
+      static_cast<std::uint64_t>(settings.output.seed), io);
+  throwIfInterrupted(path);
+
+  const VolumeContext& wanted = settings.context;
+  if (wanted.mode != VolumeContext::kNone) {
+    const int level = contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20);
+    const DenseLevel dense = readDenseLevel(*reader_, level, path);
+    contextFailures_ = dense.failures;
+    if (wanted.mode == VolumeContext::kIsosurface) {
+      float iso = wanted.isoValue;
+      if (wanted.isoAuto) {
+        std::vector<float> targets(system_->particles().target);
+        auto middle = targets.begin() + static_cast<std::ptrdiff_t>(targets.size() / 2);
+        std::nth_element(targets.begin(), middle, targets.end());
+        iso = *middle;
+      }
+      isosurface_ = extractIsosurface(dense, iso);
+      char text[160];
+      std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)",
+                    static_cast<double>(iso), level, isosurface_->mesh.triangles.size());
+      contextDescription_ = text;
+    } else {
+      const TransferFunction transfer = TransferFunction::fromJson(meta.transferFunction, path);
+      VolumeTexture& texture = volume_.emplace();
+      texture.dims = dense.dims;
+      texture.origin = {static_cast<float>(dense.origin.x), static_cast<float>(dense.origin.y),
+                        static_cast<float>(dense.origin.z)};
+      texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
+                         static_cast<float>(dense.spacing.z)};
+      texture.voxels = volumeColors(dense, transfer);
+      contextDescription_ = "volume rendering of level " + std::to_string(level);
+    }
+  }
+  RenderSettings shown = settings;
+  // A volume's context is drawn from the store, not from a mesh's surface settings.
+  shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
+  animation_ = std::make_unique<ParticleAnimation>(
+      *system_, shown, framingOf(system_->particles().position), std::nullopt);
+}
+
+}  // namespace kinvis

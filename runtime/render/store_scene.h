@@ -1,0 +1,56 @@
+// A store's particles and what is drawn around them, assembled once for every program that
+// shows a store (`kinvis render`, `kinvis bench`, a viewer): the reader, the brick cache within
+// settings.cache.budget, the particle system, the context of settings.context read from the
+// store (an isosurface or the voxels of volume rendering), and the animation over them.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "formats/store.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/particles/volume_particles.h"
+#include "runtime/render/frame_scene.h"
+#include "runtime/render/particle_animation.h"
+#include "runtime/render/render_settings.h"
+#include "runtime/render/volume_context.h"
+
+namespace kinvis {
+
+class StoreScene {
+ public:
+  // Opens the store at `path` (InputError when it is not one, ResourceError when the cache
+  // budget cannot hold its coarsest level) and seeds the particles; `io` as
+  // VolumeParticleSystem's.
+  StoreScene(const std::string& path, const RenderSettings& settings,
+             VolumeParticleSystem::Io io);
+  ~StoreScene();
+
+  const store::StoreMetadata& metadata() const { return reader_->metadata(); }
+  BrickCache& cache() { return *cache_; }
+  VolumeParticleSystem& system() { return *system_; }
+  ParticleAnimation& animation() { return *animation_; }
+
+  // The context, made from the store's finest level that fits settings.context.budget: one of
+  // them, or neither with context.mode none.
+  const std::optional<Isosurface>& isosurface() const { return isosurface_; }
+  const std::optional<VolumeTexture>& volume() const { return volume_; }
+  // "isosurface 2.9 of level 0 (1234 triangles)", "volume rendering of level 1", "no context".
+  const std::string& contextDescription() const { return contextDescription_; }
+  // Bricks the context could not read, as BrickCache reports them.
+  const std::vector<std::string>& contextFailures() const { return contextFailures_; }
+
+ private:
+  std::unique_ptr<store::StoreReader> reader_;
+  std::unique_ptr<BrickCache> cache_;
+  std::unique_ptr<VolumeParticleSystem> system_;
+  std::optional<Isosurface> isosurface_;
+  std::optional<VolumeTexture> volume_;
+  std::string contextDescription_ = "no context";
+  std::vector<std::string> contextFailures_;
+  std::unique_ptr<ParticleAnimation> animation_;
+};
+
+}  // namespace kinvis
