@@ -57,9 +57,10 @@ int runBench(const BenchCommand& command) {
   const RenderSettings settings =
       resolveSettings(benchDefaults(), command.preset, command.settings);
   const OutputSettings& out = settings.output;
-  Progress progress(command.progressStyle);
+  CommandProgress progress(command.progressStyle);
   const auto startup = std::chrono::steady_clock::now();
-  StoreScene scene(command.store, settings, VolumeParticleSystem::Io::kAsync);
+  StoreScene scene(command.store, settings, VolumeParticleSystem::Io::kAsync,
+                   progress.interrupter());
   const store::StoreMetadata& meta = scene.metadata();
   BrickCache& cache = scene.cache();
   VolumeParticleSystem& system = scene.system();
@@ -77,7 +78,7 @@ int runBench(const BenchCommand& command) {
   Image image;
   std::uint64_t evictionsReleased = 0;
   auto frame = [&](double* simulate, double* draw) {
-    throwIfInterrupted("bench");
+    progress.throwIfCancelled("bench");
     const auto start = std::chrono::steady_clock::now();
     animation.advanceFrame();
     const double simulated = secondsSince(start);

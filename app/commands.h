@@ -16,6 +16,19 @@
 
 namespace kinvis::app {
 
+// How kinvis spells an option a library message names as {name} (base/error.h): "force" ->
+// "--force", "cache.budget" -> "--cache-budget", "temp_dir" -> "--temp-dir".
+std::string commandLineFlag(std::string_view option);
+
+// A job's progress as the command line shows it: its style, the process's SIGINT and SIGTERM as
+// its interrupter, and options spelled as flags.
+class CommandProgress : public Progress {
+ public:
+  explicit CommandProgress(ProgressStyle style) : Progress(style, stderr, &signalInterrupter()) {
+    spellOptionsWith(commandLineFlag);
+  }
+};
+
 struct PreprocessCommand {
   VolumeRequest volume;
   // Set by --generate: a procedural volume instead of volume.input.

@@ -6,9 +6,8 @@ namespace kinvis::app {
 int runGenerate(const GenerateCommand& command) {
   ProceduralVolume volume(command.params);
   // Progress goes to stderr, so a volume written to stdout stays clean.
-  Progress progress(
-      command.progressStyle == ProgressStyle::kJson ? ProgressStyle::kPlain : command.progressStyle,
-      stderr);
+  CommandProgress progress(command.progressStyle == ProgressStyle::kJson ? ProgressStyle::kPlain
+                                                                         : command.progressStyle);
   writeRawVolume(volume, command.output, command.force, std::uint64_t(64) << 20, progress);
   if (command.output != "-") {
     const VolumeInfo& info = volume.info();

@@ -134,7 +134,7 @@ int runInfo(const InfoCommand& command) {
     printText(summary, reader->metadata());
   int exitCode = 0;
   if (command.verify) {
-    Progress progress(command.json ? ProgressStyle::kQuiet : command.progressStyle, stderr);
+    CommandProgress progress(command.json ? ProgressStyle::kQuiet : command.progressStyle);
     const store::VerifyReport report = store::verifyStore(*reader, progress);
     const bool ok = report.problemCount == 0 && report.structural.empty();
     if (command.json) {

@@ -159,7 +159,8 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
   auto* pre =
       app.add_subcommand("preprocess", "Brick a scalar volume into a multiresolution store");
   pre->add_option("input", preprocess.volume.input,
-                  std::string("Volume to read: ") + supportedVolumeFormats() + "; - is stdin");
+                  "Volume to read: " + spellOptions(supportedVolumeFormats(), commandLineFlag) +
+                      "; - is stdin");
   pre->add_option("--generate", state->generateShape,
                   "Instead of an input: a procedural volume (" + proceduralShapeNames() +
                       ") of --dims and --type, computed as it is bricked (any size, no raw file)");
@@ -441,6 +442,14 @@ int run(int argc, char** argv) {
 }
 
 }  // namespace
+
+std::string commandLineFlag(std::string_view option) {
+  std::string flag = "--" + std::string(option);
+  for (char& c : flag)
+    if (c == '.' || c == '_') c = '-';
+  return flag;
+}
+
 }  // namespace kinvis::app
 
 int main(int argc, char** argv) {
@@ -448,7 +457,7 @@ int main(int argc, char** argv) {
   try {
     return kinvis::app::run(argc, argv);
   } catch (const kinvis::Error& error) {
-    std::fprintf(stderr, "kinvis: %s\n", error.what());
+    std::fprintf(stderr, "kinvis: %s\n", error.message(kinvis::app::commandLineFlag).c_str());
     return static_cast<int>(error.code());
   } catch (const std::bad_alloc&) {
     std::fprintf(stderr, "kinvis: out of memory (try a smaller --memory-limit or --brick-size)\n");

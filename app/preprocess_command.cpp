@@ -22,7 +22,7 @@ int runPreprocess(PreprocessCommand& command) {
   const std::unique_ptr<VolumeSource> source =
       command.generated ? std::make_unique<ProceduralVolume>(*command.generated)
                         : openVolume(command.volume);
-  Progress progress(command.json ? ProgressStyle::kJson : command.progressStyle, stderr);
+  CommandProgress progress(command.json ? ProgressStyle::kJson : command.progressStyle);
   const PreprocessReport report = preprocessVolume(*source, command.options, progress);
   const double rate = report.seconds > 0 ? double(report.voxels) / report.seconds : 0.0;
   if (command.json) {

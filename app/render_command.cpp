@@ -93,7 +93,7 @@ void renderFrames(ParticleAnimation& animation, Renderer& renderer, FrameSink& s
   Image image;
   progress.beginStage("render", static_cast<std::uint64_t>(frames), "frames");
   for (int frame = 0; frame < frames; ++frame) {
-    throwIfInterrupted("render");
+    progress.throwIfCancelled("render");
     animation.advanceFrame();
     renderer.render(animation.scene(), image);
     sink.write(image);
@@ -121,8 +121,9 @@ std::string renderMesh(const RenderCommand& command, const RenderSettings& setti
     }
   }();
   if (!report.empty()) progress.note("mesh repaired: " + report.summary());
-  const VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
-  throwIfInterrupted("render");
+  const VertexCurvature curvature =
+      vertexPrincipalCurvatures(mesh, {.interrupter = progress.interrupter()});
+  progress.throwIfCancelled("render");
 
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
@@ -164,7 +165,8 @@ std::string renderStore(const RenderCommand& command, const RenderSettings& sett
   StatsFile stats(command.statsPath, command.force);
   StoreScene scene(
       command.input, settings,
-      command.reproducible ? VolumeParticleSystem::Io::kSync : VolumeParticleSystem::Io::kAsync);
+      command.reproducible ? VolumeParticleSystem::Io::kSync : VolumeParticleSystem::Io::kAsync,
+      progress.interrupter());
   const store::StoreMetadata& meta = scene.metadata();
   BrickCache& cache = scene.cache();
   VolumeParticleSystem& system = scene.system();
@@ -250,7 +252,7 @@ int runRender(const RenderCommand& command) {
 
   // Open the output first, so a bad path fails before any work.
   std::unique_ptr<FrameSink> sink = openFrameSink(command.output, out.fps, command.force);
-  Progress progress(command.progressStyle);
+  CommandProgress progress(command.progressStyle);
   const std::string input = store ? renderStore(command, settings, *sink, progress)
                                   : renderMesh(command, settings, *sink, progress);
   writeFileAtomically(presetPath, presetJson(settings));

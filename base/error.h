@@ -3,10 +3,19 @@
 // exit code. Broken invariants use KINVIS_CHECK (base/check.h) instead.
 #pragma once
 
+#include <functional>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 namespace kinvis {
+
+// Library messages name the options of a job as {name} ("pass {force} to replace it",
+// "raise {cache.budget}"): the library knows the option, not how a program spells it. A
+// program says how (`kinvis` writes --force and --cache-budget); without one, an option reads
+// `force`.
+using OptionSpelling = std::function<std::string(std::string_view option)>;
+std::string spellOptions(std::string_view text, const OptionSpelling& spell = {});
 
 // Process exit codes, documented in README.md ("Exit codes"). Tests assert them.
 enum class ExitCode : int {
@@ -20,9 +29,11 @@ enum class ExitCode : int {
 };
 
 // what: the problem; where: the file (and offset, brick, ...) it concerns; hint: what to do.
+// what() is the line with options spelled `name`; message() spells them a program's way.
 class Error : public std::runtime_error {
  public:
   Error(ExitCode code, std::string what, std::string where = {}, std::string hint = {});
+  std::string message(const OptionSpelling& spell) const;
   ExitCode code() const { return code_; }
   const std::string& problem() const { return problem_; }
   const std::string& where() const { return where_; }

@@ -1,17 +1,32 @@
 #include "base/interrupt.h"
 
-#include <atomic>
 #include <csignal>
 
 #include "base/error.h"
 
 namespace kinvis {
 namespace {
+
 std::atomic<bool> interruptFlag{false};
 extern "C" void onSignal(int) {
   interruptFlag.store(true, std::memory_order_relaxed);
 }
+
+class SignalInterrupter final : public Interrupter {
+ public:
+  bool interrupted() const override { return interruptFlag.load(std::memory_order_relaxed); }
+};
+
 }  // namespace
+
+void Interrupter::throwIfInterrupted(const std::string& where) const {
+  if (interrupted()) throw CancelledError(where);
+}
+
+const Interrupter& signalInterrupter() {
+  static const SignalInterrupter interrupter;
+  return interrupter;
+}
 
 void installInterruptHandlers() {
   struct sigaction action = {};
@@ -21,18 +36,11 @@ void installInterruptHandlers() {
   sigaction(SIGTERM, &action, nullptr);
 }
 
-bool interruptRequested() {
-  return interruptFlag.load(std::memory_order_relaxed);
-}
 void requestInterrupt() {
   interruptFlag.store(true);
 }
 void clearInterrupt() {
   interruptFlag.store(false);
-}
-
-void throwIfInterrupted(const std::string& where) {
-  if (interruptRequested()) throw CancelledError(where);
 }
 
 }  // namespace kinvis

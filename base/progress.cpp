@@ -33,7 +33,8 @@ std::string formatDuration(double seconds) {
   return text;
 }
 
-Progress::Progress(ProgressStyle style, std::FILE* out) : style_(style), out_(out) {
+Progress::Progress(ProgressStyle style, std::FILE* out, const Interrupter* interrupter)
+    : style_(style), out_(out), interrupter_(interrupter) {
   if (style_ == ProgressStyle::kAuto)
     style_ = isatty(fileno(out_)) ? ProgressStyle::kBar : ProgressStyle::kPlain;
   if (style_ == ProgressStyle::kJson) out_ = stdout;
@@ -81,9 +82,10 @@ void Progress::endStage() {
   stage_.clear();
 }
 
-void Progress::note(const std::string& text) {
+void Progress::note(const std::string& message) {
   std::lock_guard lock(mutex_);
   if (style_ == ProgressStyle::kQuiet) return;
+  const std::string text = spellOptions(message, spelling_);
   if (style_ == ProgressStyle::kJson) {
     std::fprintf(out_, "%s\n", nlohmann::json{{"event", "message"}, {"text", text}}.dump().c_str());
   } else {

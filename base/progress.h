@@ -1,6 +1,8 @@
 // Progress reporting for long jobs: a bar with ETA on a terminal, plain lines otherwise, or
 // JSON lines (one object per line on stdout) for other programs. advance() is thread-safe and
-// cheap enough to call once per brick from worker threads.
+// cheap enough to call once per brick from worker threads. A Progress also carries the job's
+// Interrupter (base/interrupt.h): the one object a long operation is handed to report to and
+// to ask whether it should stop.
 #pragma once
 
 #include <atomic>
@@ -10,14 +12,19 @@
 #include <mutex>
 #include <string>
 
+#include "base/error.h"
+#include "base/interrupt.h"
+
 namespace kinvis {
 
 enum class ProgressStyle { kAuto, kBar, kPlain, kJson, kQuiet };
 
 class Progress {
  public:
-  // kAuto picks kBar when `out` is a terminal and kPlain otherwise.
-  explicit Progress(ProgressStyle style = ProgressStyle::kAuto, std::FILE* out = stderr);
+  // kAuto picks kBar when `out` is a terminal and kPlain otherwise. `interrupter` (null: the
+  // job is never cancelled) must outlive the Progress.
+  explicit Progress(ProgressStyle style = ProgressStyle::kAuto, std::FILE* out = stderr,
+                    const Interrupter* interrupter = nullptr);
   ~Progress();
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
@@ -28,15 +35,27 @@ class Progress {
   void endStage();
   // Ends a stage that did not finish (an error or a cancel) without reporting it complete.
   void abandonStage();
-  // One informational line (a JSON "message" event in JSON mode).
+  // One informational line (a JSON "message" event in JSON mode); options named {name} in it
+  // are spelled as spellOptionsWith says (base/error.h).
   void note(const std::string& text);
+  void spellOptionsWith(OptionSpelling spelling) { spelling_ = std::move(spelling); }
   ProgressStyle style() const { return style_; }
+
+  // Whether the job was cancelled, and a CancelledError naming `where` when it was.
+  bool cancelled() const { return interrupter_ && interrupter_->interrupted(); }
+  void throwIfCancelled(const std::string& where = {}) const {
+    if (interrupter_) interrupter_->throwIfInterrupted(where);
+  }
+  // The job's interrupter, for operations that take one alone; null when there is none.
+  const Interrupter* interrupter() const { return interrupter_; }
 
  private:
   void report(bool final);
   using Clock = std::chrono::steady_clock;
   ProgressStyle style_;
   std::FILE* out_;
+  const Interrupter* interrupter_;
+  OptionSpelling spelling_;
   std::mutex mutex_;
   std::string stage_;
   const char* unit_ = "voxels";

@@ -342,7 +342,7 @@ class FolderSink final : public FrameSink {
       for (const fs::directory_entry& entry : fs::directory_iterator(path_)) {
         if (!overwrite)
           throw OutputError("the folder already holds files", path_.string(),
-                            "pass --force to replace its frames, or choose a new folder");
+                            "pass {force} to replace its frames, or choose a new folder");
         if (!isFrameFileName(entry.path().filename().string()))
           throw OutputError("the folder holds files other than frame_*.png; not replacing it",
                             path_.string(), "choose a new folder");
@@ -407,7 +407,7 @@ std::unique_ptr<FrameSink> openFrameSink(const fs::path& path, const FrameSinkOp
                       "folder of PNG frames");
   if (fs::exists(path, error)) {
     if (!options.overwrite)
-      throw OutputError("the file already exists", path.string(), "pass --force to replace it");
+      throw OutputError("the file already exists", path.string(), "pass {force} to replace it");
     if (fs::is_directory(path, error))
       throw OutputError("is a folder, not a movie file", path.string());
   }

@@ -14,7 +14,7 @@
 namespace kinvis {
 
 const char* supportedVolumeFormats() {
-  return "raw (--dims, --type), NRRD (.nrrd, .nhdr), MetaImage (.mhd, .mha), INR (.inr, "
+  return "raw ({dims}, {type}), NRRD (.nrrd, .nhdr), MetaImage (.mhd, .mha), INR (.inr, "
          ".inr.gz), OpenVDB (.vdb), HDF5 (file.h5:/dataset)";
 }
 
@@ -47,8 +47,8 @@ class GeometryOverride final : public VolumeSource {
 
 std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
   if (!request.raw.dims || !request.raw.type)
-    throw UsageError("raw input needs --dims X Y Z and --type",
-                     "for example --dims 256 256 128 --type u16");
+    throw UsageError("raw input needs {dims} X Y Z and {type}",
+                     "for example {dims} 256 256 128 {type} u16");
   RawLayout layout;
   layout.info.dims = *request.raw.dims;
   layout.info.type = *request.raw.type;
@@ -59,7 +59,7 @@ std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
   layout.offset = request.raw.headerBytes;
   layout.endian = request.raw.endian;
   layout.exactSize = true;
-  layout.sizeHint = "check --dims, --type and --header-bytes";
+  layout.sizeHint = "check {dims}, {type} and {header_bytes}";
   return openRawVolume(layout, request.spoolDir);
 }
 

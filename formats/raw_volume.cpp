@@ -225,7 +225,7 @@ int makeSpoolFile(const std::string& spoolDir) {
   const int fd = ::mkstemp(name.data());
   if (fd < 0)
     throw OutputError("cannot create a spool file: " + systemErrorText(errno), spoolDir,
-                      "pass a writable --temp-dir");
+                      "pass a writable {temp_dir}");
   ::unlink(name.data());
   return fd;
 }

@@ -75,7 +75,7 @@ void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
   std::optional<AtomicFile> file;
   if (!toStdout) {
     if (std::filesystem::exists(path) && !force)
-      throw OutputError("the file already exists", path, "pass --force to replace it");
+      throw OutputError("the file already exists", path, "pass {force} to replace it");
     file.emplace(path);
   }
   const std::size_t typeSize = scalarTypeSize(info.type);
@@ -92,7 +92,7 @@ void writeRawVolume(VolumeSource& source, const std::string& path, bool force,
   progress.beginStage("generate", static_cast<std::uint64_t>(info.dims.volume()));
   // An error or a cancel unwinds through `file`, which removes the temporary.
   for (std::int64_t firstRow = 0; firstRow < totalRows; firstRow += rowsPerSlab) {
-    throwIfInterrupted(path);
+    progress.throwIfCancelled(path);
     const std::int64_t rows = std::min(rowsPerSlab, totalRows - firstRow);
     auto fill = [&](std::int64_t r) {
       const std::int64_t row = firstRow + r;

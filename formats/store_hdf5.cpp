@@ -781,7 +781,7 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       oldMeta.compression.shuffle != meta_.compression.shuffle ||
       oldMeta.scalarType != meta_.scalarType)
     throw InputError("the interrupted store was made with other settings", interruptedPath,
-                     "run again with the same options, or without --resume");
+                     "run again with the same options, or without {resume}");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {
     const LevelProgress done = old.progress(static_cast<int>(level));
     constexpr std::int64_t kBatch = 1024;
@@ -797,7 +797,7 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
               old.readChunk(static_cast<int>(level), field, brick.brick);
           if (brick.chunks[static_cast<int>(field)].size() != record.bytes[static_cast<int>(field)])
             throw InputError("a committed brick is missing from the interrupted store",
-                             interruptedPath, "run again without --resume");
+                             interruptedPath, "run again without {resume}");
         }
         writeBrick(static_cast<int>(level), brick);
       }
@@ -823,7 +823,7 @@ std::unique_ptr<StoreReader> StoreReader::open(const std::string& path) {
   auto reader = std::make_unique<Hdf5StoreReader>(path, false);
   if (!reader->complete())
     throw InputError("the store is incomplete (its preprocessing was interrupted)", path,
-                     "finish it with kinvis preprocess --resume");
+                     "finish it with kinvis preprocess {resume}");
   return reader;
 }
 

@@ -88,6 +88,7 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
     for (std::int64_t row = 0; row < rows; row += kBatchRows) {
       for (const BrickRecord& record :
            reader.readIndex(level, row, std::min(kBatchRows, rows - row))) {
+        progress.throwIfCancelled("verify");
         consumeRuns(record.key);
         if (record.key != expectedKey && report.structural.size() < 20)
           report.structural.push_back("level " + std::to_string(level) + ": brick key " +

@@ -99,7 +99,7 @@ std::unique_ptr<VolumeSource> makeVolume(const openvdb::GridBase::Ptr& base, Sca
   const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
   if (box.empty())
     throw InputError("the grid has no active voxels", where,
-                     "pick another grid with --grid, or check the file");
+                     "pick another grid with {grid}, or check the file");
   VolumeInfo info;
   info.type = type;
   info.description = where;

@@ -38,7 +38,7 @@ constexpr int kHalo = kDerivativeHalo;  // smoothing (1) + fourth-order differen
 constexpr int kTokens = 3;              // tiles in flight: one read ahead, two computing
 constexpr double kBudgetShare = 0.75;   // the rest of --memory-limit is for HDF5 and tables
 constexpr std::chrono::milliseconds kCommitInterval{1000};
-constexpr const char* kResumeHint = "run the same command with --resume to continue";
+constexpr const char* kResumeHint = "run the same command with {resume} to continue";
 
 struct TileSpec {
   std::int64_t index = 0;
@@ -340,7 +340,7 @@ void runLevel(LevelJob& job) {
             // stopAfterTiles commits.
             const bool budgetSpent =
                 job.stopAfterTiles >= 0 && *job.tilesStarted >= job.stopAfterTiles;
-            if (nextTile >= tiles || interruptRequested() || budgetSpent) {
+            if (nextTile >= tiles || job.progress->cancelled() || budgetSpent) {
               stopped = nextTile < tiles;
               control.stop();
               return nullptr;
@@ -381,7 +381,7 @@ RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& p
   std::mutex mutex;
   double low = std::numeric_limits<double>::infinity(), high = -low;
   auto scanBox = [&](std::int64_t box, std::vector<float>& buffer) {
-    if (interruptRequested()) throw CancelledError(outputPath);
+    if (progress.cancelled()) throw CancelledError(outputPath);
     const std::int64_t z = box / boxesPerZ, y = box % boxesPerZ * rowsPerBox;
     const Index3 count{dims.x, std::min(rowsPerBox, dims.y - y), 1};
     buffer.resize(static_cast<std::size_t>(count.volume()));
@@ -419,7 +419,7 @@ void checkOutput(const PreprocessOptions& options, const Paths& paths) {
     throw OutputError("the output is a folder", paths.output, "give a file name for the store");
   if (fs::exists(paths.output, error) && !options.force)
     throw OutputError("the store already exists", paths.output,
-                      "pass --force to replace it, or choose another name");
+                      "pass {force} to replace it, or choose another name");
   fs::path folder = fs::path(paths.output).parent_path();
   if (folder.empty()) folder = ".";
   if (!fs::is_directory(folder, error))
@@ -453,7 +453,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   const VolumeInfo& info = source.info();
   const std::uint64_t voxels = validateVolumeInfo(info, info.description);
   if (options.brickSize < 8 || options.brickSize > 256)
-    throw UsageError("--brick-size must be between 8 and 256");
+    throw UsageError("{brick_size} must be between 8 and 256");
   const Paths paths = pathsFor(options);
   checkOutput(options, paths);
 
@@ -466,8 +466,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   while (tileBricks > 1 && pipelineBytes(options.brickSize, tileBricks, kTokens, threads) > budget)
     tileBricks = std::max<std::int64_t>(1, tileBricks * 3 / 4);
   if (pipelineBytes(options.brickSize, 1, kTokens, threads) > budget)
-    throw ResourceError("--memory-limit " + formatBytes(double(options.memoryLimit)) +
-                            " is too small for --brick-size " + std::to_string(options.brickSize),
+    throw ResourceError("{memory_limit} " + formatBytes(double(options.memoryLimit)) +
+                            " is too small for {brick_size} " + std::to_string(options.brickSize),
                         info.description,
                         "allow at least " + formatBytes(double(pipelineBytes(options.brickSize, 1,
                                                                              kTokens, threads)) /
@@ -534,7 +534,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
                   " committed tiles recovered");
   } else {
     if (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged))
-      progress.note("replacing the partial store of an interrupted run (--resume continues one)");
+      progress.note("replacing the partial store of an interrupted run ({resume} continues one)");
     removeQuietly(paths.partial);
     removeQuietly(paths.salvaged);
     writer = store::StoreWriter::create(paths.partial, meta);

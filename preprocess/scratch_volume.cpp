@@ -17,13 +17,13 @@ ScratchVolume::ScratchVolume(const std::string& path, VolumeInfo info, bool reus
   fd_ = ::open(path.c_str(), O_RDWR | O_CLOEXEC | (reuse ? 0 : (O_CREAT | O_TRUNC)), 0644);
   if (fd_ < 0)
     throw OutputError("cannot open a scratch file: " + systemErrorText(errno), path,
-                      reuse ? "run again without --resume" : "check the folder is writable");
+                      reuse ? "run again without {resume}" : "check the folder is writable");
   struct stat status = {};
   ::fstat(fd_, &status);
   if (reuse && status.st_size != bytes) {
     ::close(fd_);
     throw InputError("the scratch file of an interrupted run has the wrong size", path,
-                     "run again without --resume");
+                     "run again without {resume}");
   }
   if (!reuse && ::ftruncate(fd_, bytes) != 0) {
     ::close(fd_);

@@ -100,7 +100,7 @@ BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetByt
     return ResourceError("the cache budget (" + mebibytes(budgetBytes_) +
                              ") is smaller than the store's coarsest level (" +
                              mebibytes(index_.back().size() * brickBytes_) + ")",
-                         storeName_, "raise --cache-budget");
+                         storeName_, "raise {cache.budget}");
   };
   if (index_.back().size() * brickBytes_ > budgetBytes_) throw budgetTooSmall();
   {

@@ -60,11 +60,12 @@ enum class ParticleSizeMode {
   kPerParticle,     // disc i has world radius sizes[i] (e.g. density-adaptive splat sizes)
 };
 
-struct ParticleStyle {
+// How particles look, whatever the units of their size: what a setting gives
+// (runtime/render/render_settings.h) and the renderer draws alike.
+struct ParticleLook {
   ParticleShape shape = ParticleShape::kPoints;
   ParticleSizeMode sizeMode = ParticleSizeMode::kConstantPixels;
   float pixelDiameter = 5.0f;    // kConstantPixels
-  float worldRadius = 0.01f;     // kPerspective
   float lineWidthPixels = 1.5f;  // kTrails
   // Lum et al. 2002, §3.5: particles are lit with their own terms and light, never the
   // surface's, so they do not blend into it in dark regions; hence the high ambient default.
@@ -74,6 +75,11 @@ struct ParticleStyle {
   // the camera than its centre: enough that a disc on a surface tilted up to ~55 degrees from
   // the screen is not cut by it, little enough that particles behind a thin edge stay hidden.
   float depthOffsetRadii = 1.5f;
+};
+
+// What the renderer draws: the look, with the perspective radius in world units.
+struct ParticleStyle : ParticleLook {
+  float worldRadius = 0.01f;  // kPerspective
 };
 
 // One frame's particles as parallel spans, all of positions.size() elements except tail. They

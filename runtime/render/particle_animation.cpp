@@ -169,7 +169,7 @@ void ParticleAnimation::updateAppearance() {
   if (settings_.particles.sizeMode == ParticleSizeMode::kPerParticle) {
     // §3.6, density-adaptive size: a disc's radius grows as 1/sqrt(density) so the gaps
     // between neighbours stay about the same, clamped so single particles stay small.
-    const float base = settings_.particles.worldRadius * system_->spacing();
+    const float base = settings_.particles.radiusSpacings * system_->spacing();
     for (std::size_t i = 0; i < sizes_.size(); ++i)
       sizes_[i] = base * std::clamp(1 / std::sqrt(std::max(p.density[i], 1e-3f)), 0.5f, 2.0f);
   }
@@ -211,9 +211,9 @@ FrameScene ParticleAnimation::scene() const {
   frame.positions = p.position;
   frame.normals = p.normal;
   frame.colors = colors_;
-  frame.style = settings_.particles;
   // Settings give the perspective radius in particle spacings; the renderer wants world units.
-  frame.style.worldRadius = settings_.particles.worldRadius * system_->spacing();
+  frame.style = ParticleStyle{static_cast<const ParticleLook&>(settings_.particles),
+                              settings_.particles.radiusSpacings * system_->spacing()};
   if (settings_.particles.sizeMode == ParticleSizeMode::kPerParticle) frame.sizes = sizes_;
   if (!tail_.empty()) {
     frame.tail = tail_;

@@ -236,7 +236,7 @@ std::span<const Setting> settingsTable() {
        KINVIS_SETTING_FIELD(particles.pixelDiameter)},
       {{"particles.world_size", "disc radius for perspective size", "mean spacings", 0.01, 10},
        SettingGroup::kAppearance,
-       KINVIS_SETTING_FIELD(particles.worldRadius)},
+       KINVIS_SETTING_FIELD(particles.radiusSpacings)},
       {{"particles.line_width", "trail width", "px", 0.5, 32},
        SettingGroup::kAppearance,
        KINVIS_SETTING_FIELD(particles.lineWidthPixels)},
@@ -509,7 +509,7 @@ class JsonReader final : public SettingsVisitor {
     }
     if (!isLeaf(prefix))
       throw UsageError(std::string(where_) + ": unknown setting \"" + prefix + "\"",
-                       "`kinvis render --help` lists every setting");
+                       "`kinvis render {help}` lists every setting");
   }
   bool isLeaf(const std::string& key) const {
     return std::find(used_.begin(), used_.end(), key) != used_.end();

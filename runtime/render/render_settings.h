@@ -58,6 +58,14 @@ struct CacheSettings {
   ByteSize budget{std::uint64_t{1} << 30};  // what the resident bricks may take
 };
 
+// The particles' look as set (§3.6), with the perspective radius in mean particle spacings, so
+// that a preset means the same on any data; ParticleAnimation turns it into the world units of
+// the renderer's ParticleStyle.
+struct ParticleSettings : ParticleLook {
+  ParticleSettings() { pixelDiameter = 4.0f; }
+  float radiusSpacings = 0.35f;  // kPerspective and the base of kPerParticle
+};
+
 struct RenderSettings {
   RuleSet rules;
   ColorRules color;
@@ -66,13 +74,7 @@ struct RenderSettings {
   // particles after warm-up.
   bool colorAutoRange = true;
   VolumeContext context;
-  // worldRadius is in mean particle spacings here; the renderer gets world units.
-  ParticleStyle particles = [] {
-    ParticleStyle style;
-    style.worldRadius = 0.35f;
-    style.pixelDiameter = 4.0f;
-    return style;
-  }();
+  ParticleSettings particles;
   SurfaceStyle surface;
   Rgb background{0.08f, 0.09f, 0.11f};
   CameraSettings camera;

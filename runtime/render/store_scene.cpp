@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cstdio>
 
-#include "base/interrupt.h"
 #include "formats/transfer_function.h"
 
 namespace kinvis {
@@ -11,14 +10,14 @@ namespace kinvis {
 StoreScene::~StoreScene() = default;
 
 StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
-                       VolumeParticleSystem::Io io)
+                       VolumeParticleSystem::Io io, const Interrupter* interrupter)
     : reader_(store::StoreReader::open(path)) {
   const store::StoreMetadata& meta = reader_->metadata();
   cache_ = std::make_unique<BrickCache>(*reader_, settings.cache.budget.bytes, path);
   system_ = std::make_unique<VolumeParticleSystem>(
       *cache_, settings.rules, static_cast<std::size_t>(std::max(settings.output.particles, 1)),
       static_cast<std::uint64_t>(settings.output.seed), io);
-  throwIfInterrupted(path);
+  if (interrupter) interrupter->throwIfInterrupted(path);
 
   const VolumeContext& wanted = settings.context;
   if (wanted.mode != VolumeContext::kNone) {

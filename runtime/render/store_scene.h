@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "base/interrupt.h"
 #include "formats/store.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
@@ -23,9 +24,9 @@ class StoreScene {
  public:
   // Opens the store at `path` (InputError when it is not one, ResourceError when the cache
   // budget cannot hold its coarsest level) and seeds the particles; `io` as
-  // VolumeParticleSystem's.
-  StoreScene(const std::string& path, const RenderSettings& settings,
-             VolumeParticleSystem::Io io);
+  // VolumeParticleSystem's. `interrupter` (null: never) is asked between the stages.
+  StoreScene(const std::string& path, const RenderSettings& settings, VolumeParticleSystem::Io io,
+             const Interrupter* interrupter = nullptr);
   ~StoreScene();
 
   const store::StoreMetadata& metadata() const { return reader_->metadata(); }

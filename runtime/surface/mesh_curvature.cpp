@@ -222,7 +222,7 @@ VertexCurvature vertexPrincipalCurvatures(const SurfaceMesh& mesh,
   const auto triangles = mesh.triangles();
   const FaceTensors faces = computeFaceTensors(mesh, options.threaded);
   const VertexCorners incidence = vertexCorners(mesh);
-  throwIfInterrupted("curvature estimation");
+  if (options.interrupter) options.interrupter->throwIfInterrupted("curvature estimation");
 
   // Rusinkiewicz 2004: the area-weighted mean of the faces' tensors in the vertex frame.
   std::vector<std::array<float, 3>> tensors(vertexCount);
@@ -244,7 +244,7 @@ VertexCurvature vertexPrincipalCurvatures(const SurfaceMesh& mesh,
       vertexArea[v] = static_cast<float>(weight);
     }
   });
-  throwIfInterrupted("curvature estimation");
+  if (options.interrupter) options.interrupter->throwIfInterrupted("curvature estimation");
 
   // Smoothing the tensor rather than the directions keeps it linear and sign-free: a direction
   // and its negative are the same tensor.
@@ -279,7 +279,7 @@ VertexCurvature vertexPrincipalCurvatures(const SurfaceMesh& mesh,
       }
     });
     tensors.swap(smoothed);
-    throwIfInterrupted("curvature smoothing");
+    if (options.interrupter) options.interrupter->throwIfInterrupted("curvature smoothing");
   }
 
   VertexCurvature out;

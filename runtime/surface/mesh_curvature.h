@@ -27,6 +27,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "base/interrupt.h"
 #include "base/vec.h"
 #include "runtime/surface/surface_mesh.h"
 
@@ -45,6 +46,8 @@ struct CurvatureOptions {
   float flatTolerance = 1e-3f;
   // Run over faces and vertices with TBB; off gives the same result on the calling thread.
   bool threaded = true;
+  // Asked between the passes; null: the estimate is never cancelled.
+  const Interrupter* interrupter = nullptr;
 };
 
 struct VertexCurvature {

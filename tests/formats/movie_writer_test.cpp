@@ -261,7 +261,7 @@ TEST(FrameFolderSink, RefusesAFolderOfFramesUnlessOverwriteThenDropsStaleFrames)
   }
   const std::string message = messageOf<OutputError>([&] { openFrameSink(folder, 24.0, false); });
   EXPECT_TRUE(contains(message, "already holds files"));
-  EXPECT_TRUE(contains(message, "--force"));
+  EXPECT_TRUE(contains(message, "`force`"));  // the option; kinvis spells it --force
   EXPECT_EQ(entries(folder).size(), 5u);
 
   auto sink = openFrameSink(folder, 24.0, true);

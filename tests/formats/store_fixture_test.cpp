@@ -18,6 +18,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "base/error.h"
 #include "base/progress.h"
 #include "formats/brick_codec.h"
 #include "formats/store.h"
@@ -324,6 +325,14 @@ TEST_F(StoreFixture, NeighboursShareAPlane) {
           ASSERT_NEAR(low.gradient[l][axis], high.gradient[h][axis], 2 * scale / 65534 + 1e-6);
       }
   }
+}
+
+TEST_F(StoreFixture, VerifyStopsWhenItsJobIsCancelled) {
+  CancelFlag cancel;
+  cancel.cancel();
+  Progress progress(ProgressStyle::kQuiet, stderr, &cancel);
+  EXPECT_THROW(verifyStore(*reader_, progress), CancelledError);
+  EXPECT_FALSE(signalInterrupter().interrupted());
 }
 
 TEST_F(StoreFixture, VerifyPasses) {

@@ -445,7 +445,7 @@ TEST(StoreInterrupted, IncompleteStoreNeedsResumeAndOpensInterrupted) {
   const Expected expected = writeHandMadeStore(path, 2, true);
   const std::string message = openError(path);
   EXPECT_TRUE(contains(message, "incomplete"));
-  EXPECT_TRUE(contains(message, "--resume"));
+  EXPECT_TRUE(contains(message, "`resume`"));  // the option; kinvis spells it --resume
 
   const auto reader = StoreReader::openInterrupted(path);
   EXPECT_FALSE(reader->complete());
@@ -521,7 +521,7 @@ TEST(StoreInterrupted, KilledWriterStoreOpenedAsCompleteAsksForResume) {
   // No reader of this file may be open in this process: HDF5 would share it and skip the check.
   const std::string message = openError(path);
   EXPECT_TRUE(contains(message, "incomplete"));
-  EXPECT_TRUE(contains(message, "--resume"));
+  EXPECT_TRUE(contains(message, "`resume`"));  // the option; kinvis spells it --resume
 }
 
 TEST(StoreInterrupted, SalvageCopiesExactlyTheCommittedBricks) {

@@ -6,10 +6,12 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 
 #include "base/error.h"
+#include "base/interrupt.h"
 #include "formats/store.h"
 #include "preprocess/procedural.h"
 #include "tests/support/test_support.h"
@@ -289,7 +291,7 @@ TEST(Preprocess, TooSmallMemoryLimitIsAResourceError) {
     preprocessVolume(volume, options, quiet);
     FAIL() << "expected a ResourceError";
   } catch (const ResourceError& error) {
-    EXPECT_NE(std::string(error.what()).find("--memory-limit"), std::string::npos) << error.what();
+    EXPECT_NE(std::string(error.what()).find("`memory_limit`"), std::string::npos) << error.what();
   }
   EXPECT_FALSE(std::filesystem::exists(options.outputPath + ".partial"));
 }
@@ -338,6 +340,64 @@ TEST(Preprocess, ResumeAfterInterruptionEqualsAnUninterruptedRun) {
     EXPECT_EQ(expectedRecords[i].key, actualRecords[i].key);
     EXPECT_EQ(expectedRecords[i].crc32, actualRecords[i].crc32) << "record " << i;
   }
+}
+
+// An interrupter that says stop once it has been asked `limit` times: a cancel button pressed
+// while the job runs.
+class CancelAfter final : public Interrupter {
+ public:
+  explicit CancelAfter(int limit) : limit_(limit) {}
+  bool interrupted() const override { return asked_.fetch_add(1) >= limit_; }
+  int asked() const { return asked_.load(); }
+
+ private:
+  int limit_;
+  mutable std::atomic<int> asked_{0};
+};
+
+TEST(Preprocess, CancellingOneJobStopsItAndNoOtherAndItResumes) {
+  ScratchDir dir("cancel");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kBlobs;
+  params.dims = {130, 100, 90};
+  ProceduralVolume volume(params);
+  PreprocessOptions reference;
+  reference.outputPath = dir.file("reference.kvs");
+  reference.memoryLimit = 24 << 20;  // several tiles per level
+  // Given the range, the job skips the range scan: every question comes from the tiles.
+  reference.valueRange = std::make_pair(0.0, 1.0);
+
+  // A job that runs to the end, counting how often it asks whether to stop.
+  CancelAfter counting(1 << 30);
+  Progress progress(ProgressStyle::kQuiet, stderr, &counting);
+  preprocessVolume(volume, reference, progress);
+  ASSERT_GT(counting.asked(), 4);
+
+  // The same job cancelled halfway stops with CancelledError and keeps what it did,
+  // resumable; the process's own interrupt (SIGINT) is not involved, and the other job's
+  // interrupter is not asked.
+  PreprocessOptions cancelled = reference;
+  cancelled.outputPath = dir.file("cancelled.kvs");
+  CancelAfter button(counting.asked() / 2);
+  Progress cancelledProgress(ProgressStyle::kQuiet, stderr, &button);
+  const int askedBefore = counting.asked();
+  EXPECT_THROW(preprocessVolume(volume, cancelled, cancelledProgress), CancelledError);
+  EXPECT_FALSE(std::filesystem::exists(cancelled.outputPath));
+  EXPECT_TRUE(std::filesystem::exists(cancelled.outputPath + ".partial"));
+  EXPECT_FALSE(signalInterrupter().interrupted());
+  EXPECT_EQ(counting.asked(), askedBefore);
+
+  cancelled.resume = true;
+  CancelFlag untouched;
+  Progress resumed(ProgressStyle::kQuiet, stderr, &untouched);
+  const PreprocessReport report = preprocessVolume(volume, cancelled, resumed);
+  EXPECT_GT(report.tilesResumed, 0);
+  const auto expected = store::StoreReader::open(reference.outputPath);
+  const auto actual = store::StoreReader::open(cancelled.outputPath);
+  const auto expectedRecords = allRecords(*expected), actualRecords = allRecords(*actual);
+  ASSERT_EQ(expectedRecords.size(), actualRecords.size());
+  for (std::size_t i = 0; i < expectedRecords.size(); ++i)
+    EXPECT_EQ(expectedRecords[i].crc32, actualRecords[i].crc32) << "record " << i;
 }
 
 }  // namespace
