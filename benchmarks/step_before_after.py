@@ -37,7 +37,8 @@ def mesh_steps(bench):
                           "--benchmark_report_aggregates_only=true", "--benchmark_min_time=0.5",
                           "--benchmark_format=json"], check=True, capture_output=True, text=True)
     figures = {}
-    for row in json.loads(out.stdout)["benchmarks"]:
+    # The harness prints its machine line before the JSON.
+    for row in json.loads(out.stdout[out.stdout.index("{"):])["benchmarks"]:
         if row.get("aggregate_name") != "median":
             continue
         index = int(row["run_name"].split("/")[2])
