@@ -317,10 +317,8 @@ StepStatistics MeshParticleSystem::step(float dt, const StepView& view) {
 
   // Density lifetimes (§3.4), on the densities measured at the start of the step.
   const Vec3f eye = view.eye;
-  reportDensities(
+  const float meanReported = reportDensities(
       p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
-  const auto meanReported =
-      static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
   stats.meanDensity = meanReported;
   const int candidates = std::max(rule.candidates, 1);
   // The grid was built before the move, so it is the same for every slot's rebirth here.

@@ -42,16 +42,8 @@ namespace kinvis {
   X(std::uint32_t, generation) /* births of this slot so far */
 
 struct MeshParticles {
-  KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_DECLARE)
-  static constexpr std::size_t kFieldCount =
-      0 KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_COUNT);
-
-  template <typename Visit>
-  void forEachField(Visit&& visit){
-      KINVIS_MESH_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)} std::size_t size() const {
-    return face.size();
-  }
-  void resize(std::size_t n) { resizeFields(*this, n); }
+  KINVIS_PARTICLE_FIELD_MEMBERS(KINVIS_MESH_PARTICLE_FIELDS);
+  std::size_t size() const { return face.size(); }
 };
 
 class MeshParticleSystem final : public KineticSystem {

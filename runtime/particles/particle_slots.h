@@ -39,14 +39,24 @@ enum ParticleStream : std::uint64_t {
   kRebirthStream = 16
 };
 
-// A struct of arrays lists its fields once, as an X-macro of (type, name): the struct
-// declares them with KINVIS_PARTICLE_FIELD_DECLARE, and its forEachField, from which
-// resizeFields and SlotOrder's permutation follow, visits them with KINVIS_PARTICLE_FIELD_VISIT
-// (STYLE.md, "one field list per struct of arrays"). A field cannot be left out of a
+// A struct of arrays lists its fields once, as an X-macro of (type, name), and declares its
+// members with KINVIS_PARTICLE_FIELD_MEMBERS(LIST); (STYLE.md, "one field list per struct of
+// arrays"): the fields, forEachField (which resizeFields and SlotOrder's permutation use),
+// resize and kFieldCount all follow from the list, so no field can be left out of a
 // permutation, which would silently swap particles' data.
 #define KINVIS_PARTICLE_FIELD_DECLARE(type, name) std::vector<type> name;
 #define KINVIS_PARTICLE_FIELD_VISIT(type, name) visit(name);
 #define KINVIS_PARTICLE_FIELD_COUNT(type, name) +1
+#define KINVIS_PARTICLE_FIELD_MEMBERS(LIST) \
+  LIST(KINVIS_PARTICLE_FIELD_DECLARE)       \
+  template <typename Visit>                 \
+  void forEachField(Visit&& visit) {        \
+    LIST(KINVIS_PARTICLE_FIELD_VISIT)       \
+  }                                         \
+  void resize(std::size_t n) {              \
+    resizeFields(*this, n);                 \
+  }                                         \
+  static constexpr std::size_t kFieldCount = 0 LIST(KINVIS_PARTICLE_FIELD_COUNT)
 
 // Every field of a particle struct of arrays resized to n slots.
 template <typename Particles>
@@ -153,15 +163,18 @@ void applySteering(std::span<Vec3f> velocity, const SteeringInputs& inputs, cons
 double deterministicSum(std::span<const float> values);
 
 // reported[i] = density[i] / divisor(i) for every slot, in parallel: §3.4's density
-// "reported" lower where particles should gather (each system's divisor says where).
+// "reported" lower where particles should gather (each system's divisor says where). Returns
+// the mean reported density, the same to the bit on any thread count.
 template <typename Divisor>
-void reportDensities(std::span<const float> density, Divisor&& divisor, std::span<float> reported) {
+float reportDensities(std::span<const float> density, Divisor&& divisor,
+                      std::span<float> reported) {
   KINVIS_CHECK_EQ(reported.size(), density.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, density.size(), kParticleGrain),
                     [&](const auto& range) {
                       for (std::size_t i = range.begin(); i < range.end(); ++i)
                         reported[i] = density[i] / divisor(i);
                     });
+  return static_cast<float>(deterministicSum(reported) / static_cast<double>(density.size()));
 }
 
 // §3.4: the divisor by which density is "reported" lower at high curvature (|k1| against its

@@ -516,10 +516,8 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Density lifetimes (§3.4), on the densities measured at the start of the step.
   const DensityRule& rule = rules.density;
   const Vec3f eye = view.eye;
-  reportDensities(
+  const float meanReported = reportDensities(
       p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
-  const auto meanReported =
-      static_cast<float>(deterministicSum(reportedDensity_) / static_cast<double>(n));
   stats.meanDensity = meanReported;
   if (needNeighbors && stepCount_ % kSpacingInterval == 0) {
     // The surfaces the particles settle on differ from the first guess: move h halfway (in

@@ -55,16 +55,8 @@ namespace kinvis {
   X(std::uint32_t, generation)
 
 struct VolumeParticles {
-  KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_DECLARE)
-  static constexpr std::size_t kFieldCount =
-      0 KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_COUNT);
-
-  template <typename Visit>
-  void forEachField(Visit&& visit){
-      KINVIS_VOLUME_PARTICLE_FIELDS(KINVIS_PARTICLE_FIELD_VISIT)} std::size_t size() const {
-    return position.size();
-  }
-  void resize(std::size_t n) { resizeFields(*this, n); }
+  KINVIS_PARTICLE_FIELD_MEMBERS(KINVIS_VOLUME_PARTICLE_FIELDS);
+  std::size_t size() const { return position.size(); }
 };
 
 // What a step saw of the store, besides StepStatistics.

@@ -221,7 +221,7 @@ std::span<const Setting> settingsTable() {
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(context.opacityScale)},
       {{"cache.budget", "stores: memory the resident bricks may take (e.g. 512M, 4G)", "bytes",
-        1 << 20, 1e15},
+        1 << 20, 0x1p50},
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(cache.budget)},
       // §3.6.

@@ -306,6 +306,18 @@ std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
   return records;
 }
 
+// Both stores hold the same bricks, key by key, to the checksum.
+void expectSameBricks(const std::string& expectedPath, const std::string& actualPath) {
+  const auto expected = store::StoreReader::open(expectedPath);
+  const auto actual = store::StoreReader::open(actualPath);
+  const auto expectedRecords = allRecords(*expected), actualRecords = allRecords(*actual);
+  ASSERT_EQ(expectedRecords.size(), actualRecords.size());
+  for (std::size_t i = 0; i < expectedRecords.size(); ++i) {
+    EXPECT_EQ(expectedRecords[i].key, actualRecords[i].key);
+    EXPECT_EQ(expectedRecords[i].crc32, actualRecords[i].crc32) << "record " << i;
+  }
+}
+
 TEST(Preprocess, ResumeAfterInterruptionEqualsAnUninterruptedRun) {
   ScratchDir dir("resume");
   ProceduralParams params;
@@ -332,14 +344,7 @@ TEST(Preprocess, ResumeAfterInterruptionEqualsAnUninterruptedRun) {
   const PreprocessReport report = preprocessVolume(volume, interrupted, quiet);
   EXPECT_EQ(report.tilesResumed, 16);
 
-  const auto expected = store::StoreReader::open(reference.outputPath);
-  const auto actual = store::StoreReader::open(interrupted.outputPath);
-  const auto expectedRecords = allRecords(*expected), actualRecords = allRecords(*actual);
-  ASSERT_EQ(expectedRecords.size(), actualRecords.size());
-  for (std::size_t i = 0; i < expectedRecords.size(); ++i) {
-    EXPECT_EQ(expectedRecords[i].key, actualRecords[i].key);
-    EXPECT_EQ(expectedRecords[i].crc32, actualRecords[i].crc32) << "record " << i;
-  }
+  expectSameBricks(reference.outputPath, interrupted.outputPath);
 }
 
 // An interrupter that says stop once it has been asked `limit` times: a cancel button pressed
@@ -392,12 +397,7 @@ TEST(Preprocess, CancellingOneJobStopsItAndNoOtherAndItResumes) {
   Progress resumed(ProgressStyle::kQuiet, stderr, &untouched);
   const PreprocessReport report = preprocessVolume(volume, cancelled, resumed);
   EXPECT_GT(report.tilesResumed, 0);
-  const auto expected = store::StoreReader::open(reference.outputPath);
-  const auto actual = store::StoreReader::open(cancelled.outputPath);
-  const auto expectedRecords = allRecords(*expected), actualRecords = allRecords(*actual);
-  ASSERT_EQ(expectedRecords.size(), actualRecords.size());
-  for (std::size_t i = 0; i < expectedRecords.size(); ++i)
-    EXPECT_EQ(expectedRecords[i].crc32, actualRecords[i].crc32) << "record " << i;
+  expectSameBricks(reference.outputPath, cancelled.outputPath);
 }
 
 }  // namespace

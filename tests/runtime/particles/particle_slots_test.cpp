@@ -109,17 +109,12 @@ TEST(ParticleFields, ReorderingMovesEveryFieldOfTheVolumeParticles) {
 
 // A struct with a member outside its list, as a forgotten field would be: the size check of
 // expectEveryMemberIsAListedField sees it.
-struct ForgottenField {
 #define FORGOTTEN_FIELD_LIST(X) X(float, listed)
-  FORGOTTEN_FIELD_LIST(KINVIS_PARTICLE_FIELD_DECLARE)
+struct ForgottenField {
+  KINVIS_PARTICLE_FIELD_MEMBERS(FORGOTTEN_FIELD_LIST);
   std::vector<float> forgotten;
-  static constexpr std::size_t kFieldCount = 0 FORGOTTEN_FIELD_LIST(KINVIS_PARTICLE_FIELD_COUNT);
-  template <typename Visit>
-  void forEachField(Visit&& visit) {
-    FORGOTTEN_FIELD_LIST(KINVIS_PARTICLE_FIELD_VISIT)
-  }
-#undef FORGOTTEN_FIELD_LIST
 };
+#undef FORGOTTEN_FIELD_LIST
 
 TEST(ParticleFields, AMemberOutsideTheListIsDetected) {
   EXPECT_NE(sizeof(ForgottenField), ForgottenField::kFieldCount * sizeof(std::vector<float>));
