@@ -59,13 +59,32 @@ void TemporaryOutput::commit() {
     }
     ::close(fd);
   }
+  // A folder cannot be renamed over a folder that holds files: the old one is moved aside
+  // first, and removed only once the new one is in place (put back if that fails).
+  fs::path aside;
+  if (fs::is_directory(temporary_, error) && fs::is_directory(target_, error) &&
+      !fs::is_empty(target_, error)) {
+    const fs::path named = target_.has_filename() ? target_ : target_.parent_path();
+    aside = named.parent_path() /
+            (named.filename().string() + ".replaced." + std::to_string(::getpid()));
+    fs::remove_all(aside, error);
+    fs::rename(named, aside, error);
+    if (error) {
+      std::error_code ignored;
+      fs::remove_all(temporary_, ignored);
+      throw OutputError("cannot move the old folder aside: " + error.message(), target_.string());
+    }
+  }
   fs::rename(temporary_, target_, error);
   if (error) {
     std::error_code ignored;
+    if (!aside.empty())
+      fs::rename(aside, target_.has_filename() ? target_ : target_.parent_path(), ignored);
     fs::remove_all(temporary_, ignored);
     throw OutputError("cannot rename into place: " + error.message(), target_.string());
   }
   committed_ = true;
+  if (!aside.empty()) fs::remove_all(aside, error);
 }
 
 AtomicFile::AtomicFile(fs::path target) : output_(std::move(target)) {

@@ -36,8 +36,9 @@ class TemporaryOutput {
 
   const std::filesystem::path& target() const { return target_; }
   const std::filesystem::path& temporary() const { return temporary_; }
-  // Renames the temporary onto the target (replacing it); throws OutputError and removes the
-  // temporary when that fails.
+  // Renames the temporary onto the target (replacing it; a folder that holds files is moved
+  // aside first and removed only once the new one is in place, or put back); throws
+  // OutputError and removes the temporary when that fails.
   void commit();
   bool committed() const { return committed_; }
 

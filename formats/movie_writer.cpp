@@ -104,6 +104,12 @@ class MovieSink final : public FrameSink {
                         "write PNG frames instead");
     }
     ffmpegPath_ = *ffmpeg;
+    // The movie must be creatable before a long render starts, not only once ffmpeg opens it.
+    const int fd =
+        ::open(output_.temporary().c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0)
+      throw OutputError("cannot create: " + systemErrorText(errno), output_.temporary().string());
+    ::close(fd);
   }
 
   ~MovieSink() override {
@@ -362,13 +368,14 @@ class FolderSink final : public FrameSink {
 
   void finish() override {
     if (frames_ == 0) throw OutputError("no frames to write", path_.string());
+    // The old frames are replaced only once the new ones are complete, and never a folder that
+    // gained other files since the sink opened.
     std::error_code error;
-    if (fs::is_directory(path_, error)) {
+    if (fs::is_directory(path_, error))
       for (const fs::directory_entry& entry : fs::directory_iterator(path_))
-        if (isFrameFileName(entry.path().filename().string())) fs::remove(entry.path(), error);
-    }
-    // rename(2) replaces an empty folder; one that gained other files since the sink opened
-    // makes it fail, and those files are left alone.
+        if (!isFrameFileName(entry.path().filename().string()))
+          throw OutputError("the folder gained files other than frame_*.png; not replacing it",
+                            path_.string(), "the new frames are not kept: choose a new folder");
     output_.commit();
   }
 
@@ -395,6 +402,9 @@ std::unique_ptr<FrameSink> openFrameSink(const fs::path& path, const FrameSinkOp
     throw UsageError("frames per second must be a positive number, not " +
                      std::to_string(options.framesPerSecond));
   if (path.empty()) throw UsageError("no output name given");
+  // "frames/" is the folder "frames".
+  if (!path.has_filename() && path.has_parent_path() && path.parent_path() != path)
+    return openFrameSink(path.parent_path(), options);
   requireParentFolder(path);
   std::error_code error;
   const std::string extension = lowercase(path.extension().string());

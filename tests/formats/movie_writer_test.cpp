@@ -296,6 +296,74 @@ TEST(FrameFolderSink, AnEmptyExistingFolderIsUsedAndAnAbandonedOneIsRemoved) {
   EXPECT_EQ(entries(folder), std::vector<std::string>{"frame_00000.png"});
 }
 
+// Issue 12: the README's own `-o frames/` (a trailing slash), into a missing folder, an empty
+// one, and over earlier frames with overwrite.
+TEST(FrameFolderSink, ATrailingSlashNamesTheFolder) {
+  ScratchDir dir(scratchName("frames"));
+  {
+    auto sink = openFrameSink(dir.path().string() + "/frames/", 24.0, false);
+    sink->write(frame(8, 8, 0));
+    sink->finish();
+  }
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"frames"});
+  EXPECT_EQ(entries(dir.path() / "frames"), std::vector<std::string>{"frame_00000.png"});
+  fs::create_directory(dir.path() / "empty");
+  auto sink = openFrameSink(dir.path().string() + "/empty/", 24.0, false);
+  sink->write(frame(8, 8, 0));
+  sink->finish();
+  EXPECT_EQ(entries(dir.path() / "empty"), std::vector<std::string>{"frame_00000.png"});
+}
+
+TEST(FrameFolderSink, OverwriteKeepsTheOldFramesUntilTheNewOnesAreComplete) {
+  ScratchDir dir(scratchName("frames"));
+  const fs::path folder = dir.path() / "frames";
+  {
+    auto sink = openFrameSink(folder, 24.0, false);
+    for (int i = 0; i < 3; ++i) sink->write(frame(16, 16, i));
+    sink->finish();
+  }
+  const std::string before = testing::readFile((folder / "frame_00002.png").string());
+  {
+    // A render that fails (or is cancelled) part-way through its replacement.
+    auto sink = openFrameSink(dir.path().string() + "/frames/", 24.0, true);
+    sink->write(frame(16, 16, 7));
+    EXPECT_EQ(entries(folder).size(), 3u) << "old frames removed before the new ones are done";
+  }
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"frames"});
+  EXPECT_EQ(entries(folder).size(), 3u);
+  EXPECT_EQ(testing::readFile((folder / "frame_00002.png").string()), before);
+  // Completed, the new frames replace the old, and nothing else is left beside them.
+  auto sink = openFrameSink(folder, 24.0, true);
+  sink->write(frame(16, 16, 7));
+  sink->finish();
+  EXPECT_EQ(entries(folder), std::vector<std::string>{"frame_00000.png"});
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"frames"});
+}
+
+TEST(FrameFolderSink, AFolderThatGainsOtherFilesMeanwhileIsLeftAlone) {
+  ScratchDir dir(scratchName("frames"));
+  const fs::path folder = dir.path() / "frames";
+  {
+    auto sink = openFrameSink(folder, 24.0, false);
+    sink->write(frame(8, 8, 0));
+    sink->finish();
+  }
+  auto sink = openFrameSink(folder, 24.0, true);
+  sink->write(frame(8, 8, 1));
+  testing::writeFile((folder / "notes.txt").string(), "written during the render");
+  EXPECT_THROW(sink->finish(), OutputError);
+  sink.reset();
+  EXPECT_EQ(entries(folder), (std::vector<std::string>{"frame_00000.png", "notes.txt"}));
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"frames"});
+}
+
+TEST(MovieSink, AMovieThatCannotBeCreatedFailsBeforeAnyFrame) {
+  // /proc takes no new files, even from root: the failure comes when the sink opens.
+  const std::string message =
+      messageOf<OutputError>([&] { openFrameSink("/proc/kinvis-test.mp4", 24.0, false); });
+  EXPECT_TRUE(contains(message, "cannot create"));
+}
+
 TEST(FrameSink, MissingParentFolderAndBadRateAreReported) {
   ScratchDir dir(scratchName("frames"));
   EXPECT_THROW(openFrameSink(dir.path() / "no" / "clip.mp4", 10.0, false), OutputError);
