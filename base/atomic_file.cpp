@@ -47,44 +47,56 @@ TemporaryOutput::~TemporaryOutput() {
 }
 
 void TemporaryOutput::commit() {
-  // A file's bytes reach the disk before its new name does; a folder's files were each
-  // written whole already.
+  sync();
   std::error_code error;
-  if (fs::is_regular_file(temporary_, error)) {
-    const int fd = ::open(temporary_.c_str(), O_RDONLY | O_CLOEXEC);
-    if (fd < 0 || ::fsync(fd) != 0) {
-      const int code = errno;
-      if (fd >= 0) ::close(fd);
-      throw OutputError("cannot sync to disk: " + systemErrorText(code), temporary_.string());
-    }
-    ::close(fd);
-  }
-  // A folder cannot be renamed over a folder that holds files: the old one is moved aside
-  // first, and removed only once the new one is in place (put back if that fails).
-  fs::path aside;
-  if (fs::is_directory(temporary_, error) && fs::is_directory(target_, error) &&
-      !fs::is_empty(target_, error)) {
-    const fs::path named = target_.has_filename() ? target_ : target_.parent_path();
-    aside = named.parent_path() /
-            (named.filename().string() + ".replaced." + std::to_string(::getpid()));
-    fs::remove_all(aside, error);
-    fs::rename(named, aside, error);
-    if (error) {
-      std::error_code ignored;
-      fs::remove_all(temporary_, ignored);
-      throw OutputError("cannot move the old folder aside: " + error.message(), target_.string());
-    }
-  }
   fs::rename(temporary_, target_, error);
   if (error) {
     std::error_code ignored;
-    if (!aside.empty())
-      fs::rename(aside, target_.has_filename() ? target_ : target_.parent_path(), ignored);
     fs::remove_all(temporary_, ignored);
     throw OutputError("cannot rename into place: " + error.message(), target_.string());
   }
   committed_ = true;
-  if (!aside.empty()) fs::remove_all(aside, error);
+}
+
+void TemporaryOutput::commitReplacingFolder() {
+  std::error_code error;
+  const fs::path named = target_.has_filename() ? target_ : target_.parent_path();
+  if (!fs::is_directory(named, error) || fs::is_empty(named, error)) return commit();
+  // A folder cannot be renamed over one that holds files: the old one is moved aside first,
+  // and removed only once the new one is in place (put back if that fails).
+  sync();
+  const fs::path aside =
+      named.parent_path() / (named.filename().string() + ".replaced." + std::to_string(::getpid()));
+  fs::remove_all(aside, error);
+  fs::rename(named, aside, error);
+  if (error) {
+    std::error_code ignored;
+    fs::remove_all(temporary_, ignored);
+    throw OutputError("cannot move the old folder aside: " + error.message(), target_.string());
+  }
+  fs::rename(temporary_, named, error);
+  if (error) {
+    std::error_code ignored;
+    fs::rename(aside, named, ignored);
+    fs::remove_all(temporary_, ignored);
+    throw OutputError("cannot rename into place: " + error.message(), target_.string());
+  }
+  committed_ = true;
+  fs::remove_all(aside, error);
+}
+
+void TemporaryOutput::sync() const {
+  // A file's bytes reach the disk before its new name does; a folder's files were each
+  // written whole already.
+  std::error_code error;
+  if (!fs::is_regular_file(temporary_, error)) return;
+  const int fd = ::open(temporary_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0 || ::fsync(fd) != 0) {
+    const int code = errno;
+    if (fd >= 0) ::close(fd);
+    throw OutputError("cannot sync to disk: " + systemErrorText(code), temporary_.string());
+  }
+  ::close(fd);
 }
 
 AtomicFile::AtomicFile(fs::path target) : output_(std::move(target)) {

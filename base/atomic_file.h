@@ -36,13 +36,17 @@ class TemporaryOutput {
 
   const std::filesystem::path& target() const { return target_; }
   const std::filesystem::path& temporary() const { return temporary_; }
-  // Renames the temporary onto the target (replacing it; a folder that holds files is moved
-  // aside first and removed only once the new one is in place, or put back); throws
+  // Renames the temporary onto the target (replacing a file or an empty folder); throws
   // OutputError and removes the temporary when that fails.
   void commit();
+  // The same for a folder whose old contents the caller has checked may go: a target folder
+  // that holds files is moved aside, and removed only once the new one is in place (or put
+  // back when that fails).
+  void commitReplacingFolder();
   bool committed() const { return committed_; }
 
  private:
+  void sync() const;
   std::filesystem::path target_, temporary_;
   bool committed_ = false;
 };

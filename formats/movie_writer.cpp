@@ -376,7 +376,7 @@ class FolderSink final : public FrameSink {
         if (!isFrameFileName(entry.path().filename().string()))
           throw OutputError("the folder gained files other than frame_*.png; not replacing it",
                             path_.string(), "the new frames are not kept: choose a new folder");
-    output_.commit();
+    output_.commitReplacingFolder();
   }
 
   std::size_t framesWritten() const override { return frames_; }

@@ -129,5 +129,25 @@ TEST(TemporaryOutput, ARenameThatFailsIsAnOutputErrorAndRemovesTheTemporary) {
   EXPECT_EQ(testing::readFile((target / "notes.txt").string()), "the user's");
 }
 
+TEST(TemporaryOutput, ReplacingAFolderSwapsItWholeAndLeavesNothingBeside) {
+  ScratchDir dir(scratchName("atomic"));
+  const fs::path target = dir.path() / "frames";
+  fs::create_directory(target);
+  testing::writeFile((target / "old.png").string(), "old");
+  {
+    TemporaryOutput abandoned(target);
+    fs::create_directory(abandoned.temporary());
+    testing::writeFile((abandoned.temporary() / "new.png").string(), "new");
+  }
+  EXPECT_EQ(testing::readFile((target / "old.png").string()), "old");
+  TemporaryOutput output(target);
+  fs::create_directory(output.temporary());
+  testing::writeFile((output.temporary() / "new.png").string(), "new");
+  output.commitReplacingFolder();
+  EXPECT_FALSE(fs::exists(target / "old.png"));
+  EXPECT_EQ(testing::readFile((target / "new.png").string()), "new");
+  EXPECT_EQ(entryCount(dir.path()), 1u) << "the old folder or the temporary was left beside";
+}
+
 }  // namespace
 }  // namespace kinvis
