@@ -420,6 +420,11 @@ void checkOutput(const PreprocessOptions& options, const Paths& paths) {
   if (fs::exists(paths.output, error) && !options.force)
     throw OutputError("the store already exists", paths.output,
                       "pass {force} to replace it, or choose another name");
+  // The committed work of an interrupted run is never thrown away unasked.
+  if (!options.resume && !options.force &&
+      (fs::exists(paths.partial, error) || fs::exists(paths.salvaged, error)))
+    throw OutputError("an interrupted run left a partial store", paths.partial,
+                      "pass {resume} to continue it, or {force} to start over");
   fs::path folder = fs::path(paths.output).parent_path();
   if (folder.empty()) folder = ".";
   if (!fs::is_directory(folder, error))
@@ -534,7 +539,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
                   " committed tiles recovered");
   } else {
     if (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged))
-      progress.note("replacing the partial store of an interrupted run ({resume} continues one)");
+      progress.note("replacing the partial store of an interrupted run ({force})");
     removeQuietly(paths.partial);
     removeQuietly(paths.salvaged);
     writer = store::StoreWriter::create(paths.partial, meta);

@@ -306,6 +306,43 @@ std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
   return records;
 }
 
+// Issue 12: running an interrupted job again without resume must not discard its work.
+TEST(Preprocess, AnInterruptedRunIsNotDiscardedUnasked) {
+  ScratchDir dir("unasked");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kBlobs;
+  params.dims = {130, 100, 90};
+  ProceduralVolume volume(params);
+  Progress quiet(ProgressStyle::kQuiet);
+  PreprocessOptions options;
+  options.outputPath = dir.file("store.kvs");
+  options.memoryLimit = 24 << 20;
+  options.stopAfterTiles = 5;
+  EXPECT_THROW(preprocessVolume(volume, options, quiet), CancelledError);
+  const std::string partial = options.outputPath + ".partial";
+  ASSERT_TRUE(std::filesystem::exists(partial));
+  const auto sizeBefore = std::filesystem::file_size(partial);
+
+  options.stopAfterTiles = -1;
+  try {
+    preprocessVolume(volume, options, quiet);
+    FAIL() << "the interrupted run's work was replaced unasked";
+  } catch (const OutputError& error) {
+    EXPECT_NE(error.hint().find("{resume}"), std::string::npos) << error.what();
+    EXPECT_NE(error.hint().find("{force}"), std::string::npos) << error.what();
+  }
+  EXPECT_EQ(std::filesystem::file_size(partial), sizeBefore);
+  EXPECT_FALSE(std::filesystem::exists(options.outputPath));
+
+  // Either way out works: resume continues it, force starts over.
+  PreprocessOptions over = options;
+  over.force = true;
+  const PreprocessReport fresh = preprocessVolume(volume, over, quiet);
+  EXPECT_EQ(fresh.tilesResumed, 0);
+  EXPECT_TRUE(std::filesystem::exists(options.outputPath));
+  EXPECT_FALSE(std::filesystem::exists(partial));
+}
+
 // Both stores hold the same bricks, key by key, to the checksum.
 void expectSameBricks(const std::string& expectedPath, const std::string& actualPath) {
   const auto expected = store::StoreReader::open(expectedPath);
