@@ -11,11 +11,14 @@
 
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
 #include "app/commands.h"
 #include "base/atomic_file.h"
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "base/progress.h"
+#include "formats/file_fingerprint.h"
 #include "formats/mesh_reader.h"
 #include "formats/movie_writer.h"
 #include "formats/store.h"
@@ -237,9 +240,43 @@ RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
   return base;
 }
 
-int runRender(const RenderCommand& command) {
+// The preset file written beside an output: the settings, and what they were rendered from, so
+// that `--preset FILE` alone renders the same input (kinvis.input; "" is the built-in ball).
+std::string presetFileText(const RenderSettings& settings, const std::string& input) {
+  nlohmann::ordered_json file = nlohmann::ordered_json::parse(presetJson(settings));
+  nlohmann::ordered_json kinvis = {{"version", KINVIS_VERSION_STRING}, {"input", ""}};
+  if (!input.empty()) {
+    kinvis["input"] = fs::absolute(input).lexically_normal().string();
+    kinvis["input_fingerprint"] = fileFingerprint(input);
+  }
+  file["kinvis"] = kinvis;
+  return file.dump(2) + "\n";
+}
+
+// With --preset FILE and no input: the input FILE was rendered from, when it records one.
+std::string recordedInput(const RenderCommand& command, Progress& progress) {
+  if (!command.input.empty() || command.preset.empty() || !builtInPreset(command.preset).empty())
+    return command.input;
+  const nlohmann::json file = nlohmann::json::parse(readPresetFile(command.preset), nullptr, false);
+  const auto kinvis = file.find("kinvis");
+  if (file.is_discarded() || kinvis == file.end() || !kinvis->is_object()) return {};
+  const std::string input = kinvis->value("input", "");
+  if (input.empty()) return {};
+  if (!fs::exists(input))
+    throw InputError("the input this preset was rendered from is gone", input,
+                     "give the input on the command line");
+  if (kinvis->value("input_fingerprint", "") != fileFingerprint(input))
+    progress.note("warning: " + input + " changed since " + command.preset +
+                  " was written from it; the frames will differ");
+  return input;
+}
+
+int runRender(const RenderCommand& request) {
   const auto started = std::chrono::steady_clock::now();
-  RenderSettings settings = resolveSettings({}, command.preset, command.settings);
+  RenderSettings settings = resolveSettings({}, request.preset, request.settings);
+  CommandProgress progress(request.progressStyle);
+  RenderCommand command = request;
+  command.input = recordedInput(request, progress);
   checkMemory(settings);
   const OutputSettings& out = settings.output;
   const fs::path presetPath = presetPathFor(command.output);
@@ -252,10 +289,9 @@ int runRender(const RenderCommand& command) {
 
   // Open the output first, so a bad path fails before any work.
   std::unique_ptr<FrameSink> sink = openFrameSink(command.output, out.fps, command.force);
-  CommandProgress progress(command.progressStyle);
   const std::string input = store ? renderStore(command, settings, *sink, progress)
                                   : renderMesh(command, settings, *sink, progress);
-  writeFileAtomically(presetPath, presetJson(settings));
+  writeFileAtomically(presetPath, presetFileText(settings, command.input));
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();

@@ -74,6 +74,42 @@ TEST(Render, TheSameSeedGivesTheSameFramesAndThePresetReproducesThem) {
   EXPECT_EQ(a, testing::readFile(dir.file("d/frame_00001.png")));
 }
 
+// Issue 12: "--preset a.preset.json reproduces a's run exactly", the input included.
+TEST(Render, TheWrittenPresetRecordsItsInputAndWarnsWhenItChanged) {
+  const std::string cow = testing::cgalDataFile("meshes/cow.off");
+  if (cow.empty()) GTEST_SKIP() << "CGAL sample data not installed";
+  ScratchDir dir(scratchName("render"));
+  const std::string mesh = dir.file("cow.off");
+  testing::writeFile(mesh, testing::readFile(cow));
+  ASSERT_EQ(
+      runCommand(render(shellQuote(mesh) + " --frames 2 -o " + shellQuote(dir.file("a")))).exitCode,
+      0);
+  const auto again = runCommand(kinvisExecutable() + " render --plain --preset " +
+                                shellQuote(dir.file("a.preset.json")) + " -o " +
+                                shellQuote(dir.file("b")) + " 2>&1");
+  ASSERT_EQ(again.exitCode, 0) << again.output;
+  EXPECT_EQ(again.output.find("warning"), std::string::npos) << again.output;
+  EXPECT_EQ(testing::readFile(dir.file("a/frame_00001.png")),
+            testing::readFile(dir.file("b/frame_00001.png")));
+
+  testing::writeFile(mesh, testing::readFile(cow) + "\n");
+  const auto changed = runCommand(kinvisExecutable() + " render --plain --preset " +
+                                  shellQuote(dir.file("a.preset.json")) + " -o " +
+                                  shellQuote(dir.file("c")) + " 2>&1");
+  ASSERT_EQ(changed.exitCode, 0) << changed.output;
+  EXPECT_NE(changed.output.find("warning: " + mesh + " changed since"), std::string::npos)
+      << changed.output;
+
+  fs::remove(mesh);
+  const auto gone = runCommand(kinvisExecutable() + " render --plain --preset " +
+                               shellQuote(dir.file("a.preset.json")) + " -o " +
+                               shellQuote(dir.file("d")) + " 2>&1");
+  EXPECT_EQ(gone.exitCode, 3) << gone.output;
+  EXPECT_NE(gone.output.find("the input this preset was rendered from is gone"), std::string::npos)
+      << gone.output;
+  EXPECT_FALSE(fs::exists(dir.file("d")));
+}
+
 TEST(Render, MovieWithAnOddSizeHasEveryFrame) {
   ScratchDir dir(scratchName("render"));
   const std::string movie = dir.file("ball.mp4");
