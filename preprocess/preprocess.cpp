@@ -609,6 +609,20 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   } catch (const CancelledError&) {
     writer.reset();
     progress.abandonStage();
+    // What a resume reuses stays, and the user is told what it is.
+    std::string kept = paths.partial;
+    std::uint64_t scratchBytes = 0;
+    for (std::size_t l = 1; l < levels.size(); ++l) {
+      std::error_code error;
+      const std::string scratch = paths.scratch(static_cast<int>(l));
+      if (!std::filesystem::exists(scratch, error)) continue;
+      kept += ", " + scratch;
+      scratchBytes += std::filesystem::file_size(scratch, error);
+    }
+    progress.note("kept for {resume}: " + kept +
+                  (scratchBytes > 0 ? " (scratch " + formatBytes(double(scratchBytes)) +
+                                          "; a completed run removes it)"
+                                    : ""));
     throw;
   } catch (...) {
     writer.reset();

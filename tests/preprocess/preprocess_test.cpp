@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include "base/error.h"
@@ -318,9 +319,23 @@ TEST(Preprocess, AnInterruptedRunIsNotDiscardedUnasked) {
   options.outputPath = dir.file("store.kvs");
   options.memoryLimit = 24 << 20;
   options.stopAfterTiles = 5;
-  EXPECT_THROW(preprocessVolume(volume, options, quiet), CancelledError);
+  // It says what it kept for a resume: the partial store and the coarser level's scratch.
+  std::FILE* log = std::tmpfile();
+  ASSERT_NE(log, nullptr);
+  {
+    Progress plain(ProgressStyle::kPlain, log);
+    EXPECT_THROW(preprocessVolume(volume, options, plain), CancelledError);
+  }
+  std::rewind(log);
+  std::string said;
+  for (int c; (c = std::fgetc(log)) != EOF;) said += static_cast<char>(c);
+  std::fclose(log);
   const std::string partial = options.outputPath + ".partial";
+  EXPECT_NE(said.find("kept for `resume`: " + partial + ", " + partial + ".level1.f32"),
+            std::string::npos)
+      << said;
   ASSERT_TRUE(std::filesystem::exists(partial));
+  EXPECT_TRUE(std::filesystem::exists(partial + ".level1.f32"));
   const auto sizeBefore = std::filesystem::file_size(partial);
 
   options.stopAfterTiles = -1;
@@ -341,6 +356,7 @@ TEST(Preprocess, AnInterruptedRunIsNotDiscardedUnasked) {
   EXPECT_EQ(fresh.tilesResumed, 0);
   EXPECT_TRUE(std::filesystem::exists(options.outputPath));
   EXPECT_FALSE(std::filesystem::exists(partial));
+  EXPECT_FALSE(std::filesystem::exists(partial + ".level1.f32")) << "scratch left behind";
 }
 
 // Both stores hold the same bricks, key by key, to the checksum.
