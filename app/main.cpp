@@ -10,7 +10,10 @@
 #include <functional>
 #include <memory>
 #include <new>
+#include <optional>
 #include <set>
+#include <sstream>
+#include <string_view>
 
 #include <CLI/CLI.hpp>
 
@@ -402,6 +405,77 @@ Subcommand addBench(CLI::App& app, CommonFlags& common) {
           }};
 }
 
+// Edits (insertions, deletions, substitutions) from a to b.
+std::size_t editDistance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t above = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = above;
+    }
+  }
+  return row[b.size()];
+}
+
+// The name nearest to `given` among `names`, when it is near enough to be what was meant.
+std::optional<std::string> nearest(std::string_view given, const std::vector<std::string>& names) {
+  std::optional<std::string> best;
+  std::size_t bestDistance = std::max<std::size_t>(2, given.size() / 3) + 1;
+  for (const std::string& name : names) {
+    const std::size_t d = editDistance(given, name);
+    if (d < bestDistance) {
+      bestDistance = d;
+      best = name;
+    }
+  }
+  return best;
+}
+
+// CLI11's error as kinvis's one line: with the nearest option or subcommand to each argument
+// that was not expected, and the subcommands when none was given.
+std::string parseErrorLine(const CLI::App& app, const CLI::ParseError& error, int argc,
+                           char** argv) {
+  std::string line = error.what();
+  if (!line.empty()) line[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(line[0])));
+  std::vector<std::string> subcommands;
+  for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; }))
+    subcommands.push_back(sub->get_name());
+  const CLI::App* command = nullptr;
+  for (int i = 1; i < argc && !command; ++i)
+    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; }))
+      if (sub->get_name() == argv[i]) command = sub;
+  std::string hints;
+  if (dynamic_cast<const CLI::ExtrasError*>(&error)) {
+    std::vector<std::string> flags;
+    if (command)
+      for (const CLI::Option* option : command->get_options())
+        for (const std::string& name : option->get_lnames()) flags.push_back("--" + name);
+    const std::string list = line.substr(line.find(':') + 1);
+    std::istringstream words(list);
+    for (std::string word; words >> word;) {
+      const std::string bare = word.substr(0, word.find('='));
+      const auto guess = bare.starts_with("-") ? nearest(bare, flags) : nearest(bare, subcommands);
+      if (guess) hints += (hints.empty() ? "" : "; ") + ("did you mean " + *guess + "?");
+    }
+  }
+  if (!command && argc > 1 && argv[1][0] != '-') {
+    line = "'" + std::string(argv[1]) + "' is not a subcommand";
+    if (const auto guess = nearest(argv[1], subcommands)) hints = "did you mean " + *guess + "?";
+  }
+  if (!command) {
+    std::string names;
+    for (const std::string& name : subcommands) names += (names.empty() ? "" : ", ") + name;
+    hints += (hints.empty() ? "" : "; ") + ("the subcommands are " + names);
+  } else if (hints.empty()) {
+    hints = "kinvis " + command->get_name() + " --help lists its options";
+  }
+  return line + " (" + hints + ")";
+}
+
 std::string versionText() {
   return std::string("kinvis ") + KINVIS_VERSION_STRING + " (store format " +
          std::to_string(store::kFormatVersion) + ")\n" + libraryVersions() + ", CLI11 " +
@@ -432,8 +506,10 @@ int run(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
-    const int code = app.exit(error);
-    return code == 0 ? 0 : static_cast<int>(ExitCode::kUsage);
+    // --help and --version print and succeed; every other error is one line.
+    if (error.get_exit_code() == 0) return app.exit(error);
+    std::fprintf(stderr, "kinvis: %s\n", parseErrorLine(app, error, argc, argv).c_str());
+    return static_cast<int>(ExitCode::kUsage);
   }
   installInterruptHandlers();
   for (const Subcommand& subcommand : subcommands)

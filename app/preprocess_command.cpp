@@ -13,8 +13,13 @@ namespace kinvis::app {
 int runPreprocess(PreprocessCommand& command) {
   if (!command.transferFunctionPath.empty())
     command.options.transfer = readTransferFunction(command.transferFunctionPath);
+  const auto folder = std::filesystem::path(command.options.outputPath).parent_path();
+  // Checked before the input is opened: a compressed input is spooled beside the output, and
+  // a missing folder must be named as the output's, not blamed on the spool.
+  if (!folder.empty() && !std::filesystem::is_directory(folder))
+    throw OutputError("the output folder does not exist", command.options.outputPath,
+                      "create " + folder.string() + " first");
   if (command.volume.spoolDir.empty()) {
-    const auto folder = std::filesystem::path(command.options.outputPath).parent_path();
     command.volume.spoolDir = command.options.tempDir.empty()
                                   ? (folder.empty() ? std::string(".") : folder.string())
                                   : command.options.tempDir;
@@ -23,6 +28,9 @@ int runPreprocess(PreprocessCommand& command) {
       command.generated ? std::make_unique<ProceduralVolume>(*command.generated)
                         : openVolume(command.volume);
   CommandProgress progress(command.json ? ProgressStyle::kJson : command.progressStyle);
+  if (command.options.transfer && !command.options.transfer->ignored.empty())
+    progress.note("note: " + command.transferFunctionPath +
+                  ": not used: " + command.options.transfer->ignored);
   const PreprocessReport report = preprocessVolume(*source, command.options, progress);
   const double rate = report.seconds > 0 ? double(report.voxels) / report.seconds : 0.0;
   if (command.json) {

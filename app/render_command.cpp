@@ -21,6 +21,7 @@
 #include "formats/file_fingerprint.h"
 #include "formats/mesh_reader.h"
 #include "formats/movie_writer.h"
+#include "formats/open_volume.h"
 #include "formats/store.h"
 #include "formats/transfer_function.h"
 #include "runtime/bricks/brick_cache.h"
@@ -283,7 +284,15 @@ int runRender(const RenderCommand& request) {
   if (!command.force && fs::exists(presetPath))
     throw OutputError("the preset file beside the output already exists", presetPath.string(),
                       "use --force to replace it");
+  if (!command.input.empty() && !fs::exists(command.input))
+    throw InputError("no such file", command.input, "check the path");
   const bool store = !command.input.empty() && isStore(command.input);
+  if (!store && looksLikeVolumeFile(command.input)) {
+    const std::string name = fs::path(command.input).filename().string();
+    throw InputError("is a volume: render draws meshes and stores", command.input,
+                     "preprocess it into a store first, e.g. kinvis preprocess " + command.input +
+                         " -o " + name.substr(0, name.find('.')) + ".kvs, then render the store");
+  }
   if (!store && (!command.statsPath.empty()))
     throw UsageError("--stats: only a store has brick statistics", command.input);
 

@@ -325,7 +325,8 @@ RawLayout readNrrdHeader(const std::string& path) {
     fields.fail("dimension",
                 "kinvis reads 3-D volumes (or 4-D ones whose first axis has size 1), "
                 "not " +
-                    std::to_string(axes) + "-D");
+                    std::to_string(axes) + "-D",
+                axes > 4 ? "slice a 3-D volume out first, e.g. with unu slice" : "");
   const Field& sizes = fields.require("sizes");
   const auto sizeWords = splitWords(sizes.value);
   if (static_cast<std::int64_t>(sizeWords.size()) != axes)
@@ -337,8 +338,10 @@ RawLayout readNrrdHeader(const std::string& path) {
     sizeValues.push_back(*value);
   }
   if (axes == 4 && sizeValues[0] != 1)
-    fields.fail("sizes", "the first of 4 axes has size " + std::to_string(sizeValues[0]) +
-                             "; kinvis reads scalar volumes, so it must be 1");
+    fields.fail("sizes",
+                "the first of 4 axes has size " + std::to_string(sizeValues[0]) +
+                    "; kinvis reads 3-D scalar volumes, so it must be 1",
+                "slice one out first, e.g. unu slice -i FILE -a 0 -p 0 -o slice.nrrd");
   const auto firstSpatial = static_cast<std::size_t>(axes - 3);
   info.dims = {sizeValues[firstSpatial], sizeValues[firstSpatial + 1],
                sizeValues[firstSpatial + 2]};

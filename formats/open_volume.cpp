@@ -65,10 +65,28 @@ std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
 
 }  // namespace
 
+bool looksLikeVolumeFile(const std::string& path) {
+  for (const char* extension : {".nrrd", ".nhdr", ".mhd", ".mha", ".inr", ".inr.gz", ".vdb", ".h5",
+                                ".hdf5", ".he5", ".raw"})
+    if (endsWith(path, extension)) return true;
+  std::string file, dataset;
+  return splitHdf5Spec(path, file, dataset);
+}
+
 std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
   const std::string& input = request.input;
   if (input.empty()) throw UsageError("no input volume given");
+  // A file whose header describes it must not be read as raw because of a raw option.
+  const bool described = input != "-" && looksLikeVolumeFile(input) && !endsWith(input, ".raw");
+  if (described && (request.raw.dims || request.raw.type || request.raw.headerBytes > 0))
+    throw UsageError(input +
+                         " describes its own dimensions and type: {dims}, {type} and "
+                         "{header_bytes} are for raw input only",
+                     "leave them out");
   if (input == "-" || request.raw.dims) return openRaw(request);
+  if (request.raw.type && !described)
+    throw UsageError("raw input needs {dims} X Y Z and {type}",
+                     "for example {dims} 256 256 128 {type} u16");
 
   std::string file, dataset;
   if (splitHdf5Spec(input, file, dataset))

@@ -33,5 +33,7 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request);
 
 // The list of accepted formats, for --help and error messages.
 const char* supportedVolumeFormats();
+// Whether `path` names a volume kinvis reads, by its extension or a file.h5:/dataset form.
+bool looksLikeVolumeFile(const std::string& path);
 
 }  // namespace kinvis

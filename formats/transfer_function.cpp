@@ -75,7 +75,8 @@ const json& flatList(const json& preset, const std::string& key, const std::stri
 // piecewise linear, so midpoint and sharpness (ParaView's per-segment curve shape) are ignored;
 // with ParaView's defaults (0.5, 0) the curve is linear anyway.
 std::vector<TransferFunction::OpacityPoint> paraviewOpacity(const json& preset,
-                                                            const std::string& where) {
+                                                            const std::string& where,
+                                                            bool& curved) {
   const json& list = flatList(preset, "Points", where);
   std::vector<TransferFunction::OpacityPoint> points;
   for (std::size_t i = 0; i < list.size(); i += 4) {
@@ -83,6 +84,9 @@ std::vector<TransferFunction::OpacityPoint> paraviewOpacity(const json& preset,
     const double opacity = jsonNumber(list, i + 1, "Points", where);
     for (std::size_t k = i + 2; k < i + 4; ++k)
       checkNumber(jsonNumber(list, k, "Points", where), "a number", elementAt("Points", k), where);
+    const double midpoint = jsonNumber(list, i + 2, "Points", where);
+    const double sharpness = jsonNumber(list, i + 3, "Points", where);
+    if (midpoint != 0.5 || sharpness != 0) curved = true;
     checkNumber(x, "value", elementAt("Points", i), where);
     checkUnit(opacity, "opacity", elementAt("Points", i + 1), where);
     if (!points.empty()) checkSorted(points.back().value, x, elementAt("Points", i), where);
@@ -110,7 +114,7 @@ std::vector<TransferFunction::ColorPoint> paraviewColor(const json& preset,
 }
 
 TransferFunction readParaviewPreset(const std::string& text, const std::string& path,
-                                    const std::string& stem) {
+                                    const std::string& stem, const std::string& wanted) {
   json document;
   try {
     document = json::parse(text);
@@ -120,13 +124,33 @@ TransferFunction readParaviewPreset(const std::string& text, const std::string& 
   const auto hasPoints = [](const json& item) {
     return item.is_object() && (item.contains("Points") || item.contains("RGBPoints"));
   };
+  const auto nameOf = [](const json& item) {
+    return item.contains("Name") && item["Name"].is_string() ? item["Name"].get<std::string>()
+                                                             : std::string();
+  };
   const json* preset = nullptr;
   if (document.is_array()) {
-    const auto found = std::find_if(document.begin(), document.end(), hasPoints);
-    if (found == document.end())
+    std::vector<const json*> presets;
+    std::string names;
+    for (const json& item : document)
+      if (hasPoints(item)) {
+        presets.push_back(&item);
+        names += (names.empty() ? "" : ", ") + nameOf(item);
+      }
+    if (presets.empty())
       throw InputError("no preset in the list has \"Points\" or \"RGBPoints\"", path,
                        "export the preset from ParaView's colour map editor");
-    preset = &*found;
+    if (!wanted.empty()) {
+      for (const json* item : presets)
+        if (nameOf(*item) == wanted) preset = item;
+      if (!preset)
+        throw InputError("no preset named \"" + wanted + "\"", path, "the presets are " + names);
+    } else if (presets.size() > 1) {
+      throw InputError("holds " + std::to_string(presets.size()) + " presets: " + names, path,
+                       "pick one as " + path + ":NAME");
+    } else {
+      preset = presets.front();
+    }
   } else if (hasPoints(document)) {
     preset = &document;
   } else {
@@ -141,7 +165,11 @@ TransferFunction readParaviewPreset(const std::string& text, const std::string& 
   const std::string where = path + ": preset \"" + function.name + "\"";
   if (preset->contains("RGBPoints")) function.color = paraviewColor(*preset, where);
   if (preset->contains("Points")) {
-    function.opacity = paraviewOpacity(*preset, where);
+    bool curved = false;
+    function.opacity = paraviewOpacity(*preset, where, curved);
+    // kinvis's transfer function is piecewise linear: ParaView's curve shapes are not drawn.
+    if (curved)
+      function.ignored = "the opacity curve's midpoints and sharpness (used as straight lines)";
   } else {
     // A colour-only preset: ParaView would draw it fully opaque, which hides everything inside
     // a volume, so ramp opacity over the colour map's range instead.
@@ -314,8 +342,16 @@ TransferFunction TransferFunction::fromJson(const std::string& text, const std::
   return function;
 }
 
-TransferFunction readTransferFunction(const std::string& path) {
+TransferFunction readTransferFunction(const std::string& given) {
   std::error_code ignored;
+  // "FILE:NAME" picks one preset of a ParaView file that holds several.
+  std::string path = given, wanted;
+  const std::size_t colon = given.rfind(':');
+  if (!std::filesystem::exists(given, ignored) && colon != std::string::npos && colon > 0 &&
+      std::filesystem::exists(given.substr(0, colon), ignored)) {
+    path = given.substr(0, colon);
+    wanted = given.substr(colon + 1);
+  }
   if (std::filesystem::is_directory(path, ignored))
     throw InputError("the transfer function is a directory, not a file", path);
   std::ifstream in(path, std::ios::binary);
@@ -330,7 +366,9 @@ TransferFunction readTransferFunction(const std::string& path) {
                      "give a ParaView JSON preset or \"value opacity\" lines");
   const std::string stem = std::filesystem::path(path).stem().string();
   // Text lists start with a number or a comment, never with a JSON bracket.
-  if (text[first] == '[' || text[first] == '{') return readParaviewPreset(text, path, stem);
+  if (text[first] == '[' || text[first] == '{') return readParaviewPreset(text, path, stem, wanted);
+  if (!wanted.empty())
+    throw InputError("a list of points has no presets to pick \"" + wanted + "\" from", path);
   return readTextList(text, path, stem);
 }
 

@@ -20,6 +20,9 @@ struct TransferFunction {
   std::vector<OpacityPoint> opacity;  // sorted by value, at least one point
   std::vector<ColorPoint> color;      // sorted by value, may be empty
   std::string name;
+  // What of the file kinvis did not use (ParaView's midpoints and sharpness), to tell the user;
+  // empty when everything was used.
+  std::string ignored;
 
   double opacityAt(double value) const;
   // Linear between the colour points, the same way; white when there are none.
@@ -35,7 +38,8 @@ struct TransferFunction {
 
 // Reads a transfer function file. Two forms are accepted:
 //  - ParaView's JSON colormap preset (a list of objects, or one object, with "Points":
-//    [x, opacity, midpoint, sharpness, ...] and optional "RGBPoints": [x, r, g, b, ...]);
+//    [x, opacity, midpoint, sharpness, ...] and optional "RGBPoints": [x, r, g, b, ...]); a
+//    file of several presets needs the one's name, as "FILE:NAME";
 //  - a plain text list of points, one "value opacity" pair per line, '#' starting a comment.
 // Throws InputError naming the file and line on malformed input.
 TransferFunction readTransferFunction(const std::string& path);

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <memory>
@@ -656,6 +657,14 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
       report.bricksEmpty += level.bricksEmpty;
     }
     report.storedBytes = summary.storedBytes;
+  }
+  // A transfer function that makes nothing opaque gives a store with no surface at all.
+  if (report.bricksStored == 0) {
+    char range[96];
+    std::snprintf(range, sizeof range, "[%g, %g]", valueMin, valueMax);
+    progress.note("warning: the transfer function makes no voxel opaque in the data's range " +
+                  std::string(range) + ": " + paths.output +
+                  " has no surface for particles (give opacity to values in that range)");
   }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   report.peakRssBytes = peakRssBytes();

@@ -190,6 +190,17 @@ const BadRender kBadRenders[] = {
     {"DegenerateMesh", "printf 'v 0 0 0\\nv 1 0 0\\nv 2 0 0\\nf 1 2 3\\n' > line.obj",
      "line.obj -o out", ExitCode::kBadInput, "line.obj: the mesh has no usable triangle"},
     {"UnknownPreset", "", "--preset glitter -o out", ExitCode::kUsage, "glitter"},
+    // Issue 12: CLI11's errors as one line with the nearest option; volumes and missing files.
+    {"MisspelledOption", "", "--partcles 100 -o out", ExitCode::kUsage,
+     "not expected: --partcles (did you mean --particles?)"},
+    {"NoOutput", "", "", ExitCode::kUsage, "--output is required"},
+    {"VolumeGivenToRender",
+     "printf 'NRRD0004\\ntype: uint8\\ndimension: 3\\nsizes: 4 4 4\\nencoding: raw\\n\\n' > "
+     "ct.nrrd "
+     "&& head -c 64 /dev/zero >> ct.nrrd",
+     "ct.nrrd -o out", ExitCode::kBadInput,
+     "preprocess it into a store first, e.g. kinvis preprocess ct.nrrd -o ct.kvs"},
+    {"MissingStore", "", "nothere.kvs -o out", ExitCode::kBadInput, "nothere.kvs: no such file"},
     {"BadPresetFile", "echo '{\"flock\": {\"kk\": 1}}' > p.json", "--preset p.json -o out",
      ExitCode::kUsage, "flock.kk"},
     {"OutOfRange", "", "--density-min-age 0.01 -o out", ExitCode::kUsage, "density.min_age"},
@@ -205,6 +216,18 @@ const BadRender kBadRenders[] = {
 };
 INSTANTIATE_TEST_SUITE_P(Cases, BadRenders, ::testing::ValuesIn(kBadRenders),
                          testing::NameOfCase());
+
+TEST(Commands, AnUnknownSubcommandIsOneLineWithTheNearestAndTheList) {
+  const auto result = runCommand(kinvisExecutable() + " rendr -o x 2>&1");
+  EXPECT_EQ(result.exitCode, static_cast<int>(ExitCode::kUsage)) << result.output;
+  const auto lines = testing::kinvisMessageLines(result.output);
+  ASSERT_EQ(lines.size(), 1u) << result.output;
+  EXPECT_NE(lines[0].find("'rendr' is not a subcommand (did you mean render?"), std::string::npos)
+      << lines[0];
+  EXPECT_NE(lines[0].find("preprocess, info, generate, render, bench"), std::string::npos)
+      << lines[0];
+  EXPECT_EQ(result.output.find('\n'), result.output.size() - 1) << "more than one line";
+}
 
 }  // namespace
 }  // namespace kinvis

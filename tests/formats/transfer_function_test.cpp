@@ -148,7 +148,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadText{"NameNotString", R"({"name": 3, "opacity": [[0, 0]]})", "\"name\""}),
     [](const auto& testCase) { return std::string(testCase.param.name); });
 
-TEST(TransferFunction, ReadsFirstParaviewPresetWithPoints) {
+// Issue 12: a file of several presets is not read as its first one silently.
+TEST(TransferFunction, AParaviewFileOfSeveralPresetsNeedsTheOnesName) {
   testing::ScratchDir dir("transfer-paraview");
   const std::string path = dir.file("presets.json");
   testing::writeFile(path, R"([
@@ -158,13 +159,39 @@ TEST(TransferFunction, ReadsFirstParaviewPresetWithPoints) {
      "RGBPoints": [0, 0, 0, 1,  20, 1, 0, 0]},
     {"Name": "Later", "Points": [0, 1, 0.5, 0]}
   ])");
-  const TransferFunction function = readTransferFunction(path);
+  try {
+    readTransferFunction(path);
+    FAIL() << "several presets read without a name";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("holds 2 presets: Ramp, Later"), std::string::npos)
+        << error.what();
+    EXPECT_NE(error.hint().find(path + ":NAME"), std::string::npos) << error.what();
+  }
+  try {
+    readTransferFunction(path + ":Nope");
+    FAIL() << "a missing preset was read";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("no preset named \"Nope\""), std::string::npos);
+    EXPECT_NE(error.hint().find("Ramp, Later"), std::string::npos) << error.what();
+  }
+  EXPECT_EQ(readTransferFunction(path + ":Later").name, "Later");
+  const TransferFunction function = readTransferFunction(path + ":Ramp");
   EXPECT_EQ(function.name, "Ramp");
+  EXPECT_TRUE(function.ignored.empty()) << "ParaView's defaults make a straight curve";
   ASSERT_EQ(function.opacity.size(), 3u);
   EXPECT_DOUBLE_EQ(function.opacityAt(5.0), 0.25);
   EXPECT_DOUBLE_EQ(function.opacityAt(15.0), 0.75);
   ASSERT_EQ(function.color.size(), 2u);
   EXPECT_EQ(function.color[1].rgb, (std::array<double, 3>{1.0, 0.0, 0.0}));
+}
+
+TEST(TransferFunction, ParaviewCurveShapesThatAreNotDrawnAreSaid) {
+  testing::ScratchDir dir("transfer-paraview-curve");
+  const std::string path = dir.file("curve.json");
+  testing::writeFile(path, R"({"Name": "Curved", "Points": [0, 0, 0.3, 0.8,  10, 1, 0.5, 0]})");
+  const TransferFunction function = readTransferFunction(path);
+  EXPECT_NE(function.ignored.find("midpoints and sharpness"), std::string::npos);
+  EXPECT_DOUBLE_EQ(function.opacityAt(5.0), 0.5);  // drawn as a straight line
 }
 
 TEST(TransferFunction, ColourOnlyParaviewPresetRampsOpacityOverItsRange) {

@@ -14,6 +14,7 @@
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "formats/store.h"
+#include "formats/transfer_function.h"
 #include "preprocess/procedural.h"
 #include "tests/support/test_support.h"
 
@@ -357,6 +358,35 @@ TEST(Preprocess, AnInterruptedRunIsNotDiscardedUnasked) {
   EXPECT_TRUE(std::filesystem::exists(options.outputPath));
   EXPECT_FALSE(std::filesystem::exists(partial));
   EXPECT_FALSE(std::filesystem::exists(partial + ".level1.f32")) << "scratch left behind";
+}
+
+// Issue 12: a transfer function that makes nothing opaque is said at preprocess time.
+TEST(Preprocess, ATransferFunctionOutsideTheDataIsWarnedAbout) {
+  ScratchDir dir("tf-outside");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kSphere;
+  params.dims = {40, 40, 40};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("store.kvs");
+  TransferFunction transfer;
+  transfer.opacity = {{1e6, 0.0}, {2e6, 1.0}};  // far above any value of the data
+  options.transfer = transfer;
+  std::FILE* log = std::tmpfile();
+  ASSERT_NE(log, nullptr);
+  PreprocessReport report;
+  {
+    Progress plain(ProgressStyle::kPlain, log);
+    report = preprocessVolume(volume, options, plain);
+  }
+  std::rewind(log);
+  std::string said;
+  for (int c; (c = std::fgetc(log)) != EOF;) said += static_cast<char>(c);
+  std::fclose(log);
+  EXPECT_EQ(report.bricksStored, 0);
+  EXPECT_NE(said.find("warning: the transfer function makes no voxel opaque"), std::string::npos)
+      << said;
+  EXPECT_NE(said.find(options.outputPath + " has no surface for particles"), std::string::npos);
 }
 
 // Both stores hold the same bricks, key by key, to the checksum.
