@@ -59,7 +59,7 @@ fs::path presetPathFor(const fs::path& output) {
   fs::path base = output;
   if (base.has_filename() == false) base = base.parent_path();
   const std::string extension = base.extension().string();
-  if (extension == ".mp4" || extension == ".webm") base.replace_extension();
+  if (extension == ".mp4" || extension == ".webm" || extension == ".png") base.replace_extension();
   return base.string() + ".preset.json";
 }
 

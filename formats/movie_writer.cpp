@@ -389,6 +389,34 @@ class FolderSink final : public FrameSink {
   std::size_t frames_ = 0;
 };
 
+// One image: the last frame written, as a PNG file (`-o still.png`, usually with one frame).
+class ImageSink final : public FrameSink {
+ public:
+  explicit ImageSink(fs::path path) : path_(std::move(path)) {
+    // The file must be creatable before a long render starts.
+    AtomicFile probe(path_);
+  }
+
+  void write(const Image& frame) override {
+    checkFrameSize(frame, last_.width, last_.height);
+    last_ = frame;
+    ++frames_;
+  }
+
+  void finish() override {
+    if (frames_ == 0) throw OutputError("no frame to write", path_.string());
+    writePng(path_, last_);
+  }
+
+  std::size_t framesWritten() const override { return frames_; }
+  const fs::path& path() const override { return path_; }
+
+ private:
+  fs::path path_;
+  Image last_;
+  std::size_t frames_ = 0;
+};
+
 }  // namespace
 
 std::string frameFileName(std::size_t index) {
@@ -410,17 +438,18 @@ std::unique_ptr<FrameSink> openFrameSink(const fs::path& path, const FrameSinkOp
   const std::string extension = lowercase(path.extension().string());
   if (extension.empty() || fs::is_directory(path, error))
     return std::make_unique<FolderSink>(path, options.overwrite);
-  if (extension != ".mp4" && extension != ".webm")
+  if (extension != ".mp4" && extension != ".webm" && extension != ".png")
     throw OutputError("unknown output extension \"" + path.extension().string() + "\"",
                       path.string(),
-                      "use .mp4 or .webm for a movie, or a name without an extension for a "
-                      "folder of PNG frames");
+                      "use .mp4 or .webm for a movie, .png for one image (the last frame), or a "
+                      "name without an extension for a folder of PNG frames");
   if (fs::exists(path, error)) {
     if (!options.overwrite)
       throw OutputError("the file already exists", path.string(), "pass {force} to replace it");
     if (fs::is_directory(path, error))
       throw OutputError("is a folder, not a movie file", path.string());
   }
+  if (extension == ".png") return std::make_unique<ImageSink>(path);
   return std::make_unique<MovieSink>(
       path, extension == ".mp4" ? MovieCodec::kH264 : MovieCodec::kVp9, options);
 }

@@ -364,6 +364,28 @@ TEST(MovieSink, AMovieThatCannotBeCreatedFailsBeforeAnyFrame) {
   EXPECT_TRUE(contains(message, "cannot create"));
 }
 
+// Issue 12: -o still.png writes one image, the last frame, as a PNG file.
+TEST(ImageSink, WritesTheLastFrameAsOnePng) {
+  ScratchDir dir(scratchName("image"));
+  const fs::path still = dir.path() / "still.png";
+  {
+    auto abandoned = openFrameSink(still, 24.0, false);
+    abandoned->write(frame(16, 12, 0));
+  }
+  EXPECT_TRUE(entries(dir.path()).empty()) << "an abandoned image left a file";
+  auto sink = openFrameSink(still, 24.0, false);
+  for (int i = 0; i < 3; ++i) sink->write(frame(16, 12, i));
+  EXPECT_FALSE(fs::exists(still)) << "written before it was complete";
+  sink->finish();
+  const Image read = readPng(still);
+  const Image last = frame(16, 12, 2);
+  EXPECT_EQ(read.width, 16);
+  EXPECT_EQ(read.rgba, last.rgba);
+  EXPECT_EQ(entries(dir.path()), std::vector<std::string>{"still.png"});
+  EXPECT_THROW(openFrameSink(still, 24.0, false), OutputError);  // exists, no overwrite
+  EXPECT_THROW(openFrameSink(dir.path() / "missing" / "a.png", 24.0, false), OutputError);
+}
+
 TEST(FrameSink, MissingParentFolderAndBadRateAreReported) {
   ScratchDir dir(scratchName("frames"));
   EXPECT_THROW(openFrameSink(dir.path() / "no" / "clip.mp4", 10.0, false), OutputError);
