@@ -308,6 +308,23 @@ std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
   return records;
 }
 
+// What a job says (its Progress notes, as plain lines) while `run` runs it with that Progress.
+template <typename Run>
+std::string notesOf(Run&& run) {
+  std::FILE* log = std::tmpfile();
+  EXPECT_NE(log, nullptr);
+  if (!log) return {};
+  {
+    Progress plain(ProgressStyle::kPlain, log);
+    run(plain);
+  }
+  std::rewind(log);
+  std::string said;
+  for (int c; (c = std::fgetc(log)) != EOF;) said += static_cast<char>(c);
+  std::fclose(log);
+  return said;
+}
+
 // Issue 12: running an interrupted job again without resume must not discard its work.
 TEST(Preprocess, AnInterruptedRunIsNotDiscardedUnasked) {
   ScratchDir dir("unasked");
@@ -321,16 +338,9 @@ TEST(Preprocess, AnInterruptedRunIsNotDiscardedUnasked) {
   options.memoryLimit = 24 << 20;
   options.stopAfterTiles = 5;
   // It says what it kept for a resume: the partial store and the coarser level's scratch.
-  std::FILE* log = std::tmpfile();
-  ASSERT_NE(log, nullptr);
-  {
-    Progress plain(ProgressStyle::kPlain, log);
-    EXPECT_THROW(preprocessVolume(volume, options, plain), CancelledError);
-  }
-  std::rewind(log);
-  std::string said;
-  for (int c; (c = std::fgetc(log)) != EOF;) said += static_cast<char>(c);
-  std::fclose(log);
+  const std::string said = notesOf([&](Progress& progress) {
+    EXPECT_THROW(preprocessVolume(volume, options, progress), CancelledError);
+  });
   const std::string partial = options.outputPath + ".partial";
   EXPECT_NE(said.find("kept for `resume`: " + partial + ", " + partial + ".level1.f32"),
             std::string::npos)
@@ -372,17 +382,9 @@ TEST(Preprocess, ATransferFunctionOutsideTheDataIsWarnedAbout) {
   TransferFunction transfer;
   transfer.opacity = {{1e6, 0.0}, {2e6, 1.0}};  // far above any value of the data
   options.transfer = transfer;
-  std::FILE* log = std::tmpfile();
-  ASSERT_NE(log, nullptr);
   PreprocessReport report;
-  {
-    Progress plain(ProgressStyle::kPlain, log);
-    report = preprocessVolume(volume, options, plain);
-  }
-  std::rewind(log);
-  std::string said;
-  for (int c; (c = std::fgetc(log)) != EOF;) said += static_cast<char>(c);
-  std::fclose(log);
+  const std::string said =
+      notesOf([&](Progress& progress) { report = preprocessVolume(volume, options, progress); });
   EXPECT_EQ(report.bricksStored, 0);
   EXPECT_NE(said.find("warning: the transfer function makes no voxel opaque"), std::string::npos)
       << said;
