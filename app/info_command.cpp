@@ -124,14 +124,59 @@ void printText(const store::StoreSummary& summary, const store::StoreMetadata& m
 
 }  // namespace
 
+// The scalar's percentiles and histogram over the coarsest level, for designing a transfer
+// function: the values where its opacity should rise.
+void printDistribution(const store::ScalarDistribution& d) {
+  std::printf("scalar       level %d, %llu voxels of stored bricks:", d.level,
+              static_cast<unsigned long long>(d.voxels));
+  for (std::size_t p = 0; p < d.percentiles.size(); ++p)
+    std::printf(" %g%% %g%s", store::ScalarDistribution::kPercents[p], d.percentiles[p],
+                p + 1 < d.percentiles.size() ? "," : "\n");
+  if (d.voxels == 0) {
+    std::printf("\n");
+    return;
+  }
+  const std::uint64_t most = *std::max_element(d.histogram.begin(), d.histogram.end());
+  const double width = (d.histogramHigh - d.histogramLow) / static_cast<double>(d.histogram.size());
+  for (std::size_t bin = 0; bin < d.histogram.size(); ++bin) {
+    const int bar =
+        most > 0
+            ? static_cast<int>(
+                  40.0 * static_cast<double>(d.histogram[bin]) / static_cast<double>(most) + 0.5)
+            : 0;
+    std::printf("  %12g  %-40s %llu\n", d.histogramLow + width * static_cast<double>(bin),
+                std::string(static_cast<std::size_t>(bar), '#').c_str(),
+                static_cast<unsigned long long>(d.histogram[bin]));
+  }
+}
+
+nlohmann::json distributionJson(const store::ScalarDistribution& d) {
+  nlohmann::json percentiles = nlohmann::json::object();
+  for (std::size_t p = 0; p < d.percentiles.size(); ++p)
+    percentiles[std::to_string(static_cast<int>(store::ScalarDistribution::kPercents[p]))] =
+        d.percentiles[p];
+  return {{"level", d.level},
+          {"voxels", d.voxels},
+          {"min", d.min},
+          {"max", d.max},
+          {"percentiles", percentiles},
+          {"histogram_range", {d.histogramLow, d.histogramHigh}},
+          {"histogram", d.histogram}};
+}
+
 int runInfo(const InfoCommand& command) {
   const auto reader = store::StoreReader::open(command.store);
   const store::StoreSummary summary = store::summarizeStore(*reader, command.store);
+  const store::ScalarDistribution distribution =
+      store::scalarDistribution(*reader, static_cast<int>(reader->metadata().levels.size()) - 1);
   nlohmann::json json;
-  if (command.json)
+  if (command.json) {
     json = toJson(summary, reader->metadata());
-  else
+    json["scalar_distribution"] = distributionJson(distribution);
+  } else {
     printText(summary, reader->metadata());
+    printDistribution(distribution);
+  }
   int exitCode = 0;
   if (command.verify) {
     CommandProgress progress(command.json ? ProgressStyle::kQuiet : command.progressStyle);

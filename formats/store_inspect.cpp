@@ -1,6 +1,10 @@
 #include "formats/store_inspect.h"
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
+
+#include "base/check.h"
 
 namespace kinvis::store {
 
@@ -116,6 +120,56 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
   }
   progress.endStage();
   return report;
+}
+
+ScalarDistribution scalarDistribution(const StoreReader& reader, int level, int bins) {
+  const StoreMetadata& meta = reader.metadata();
+  KINVIS_CHECK(level >= 0 && level < static_cast<int>(meta.levels.size()));
+  KINVIS_CHECK(bins > 0);
+  const LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
+  const int b = meta.brickSize;
+  const std::int64_t stride = b - 1;
+  std::vector<float> values;
+  BrickFields fields;
+  for (const BrickRecord& record : reader.readIndex(level, 0, reader.indexRows(level))) {
+    if (reader.readBrick(level, record, fields) != ChunkStatus::kOk) continue;
+    const Index3 brick = brickFromKey(record.key, geometry.bricks);
+    // Neighbouring bricks share a plane: each counts its own b - 1 planes per axis, the last
+    // along an axis the rest.
+    std::int64_t count[3];
+    for (int a = 0; a < 3; ++a) {
+      const std::int64_t start = stride * brick[a];
+      const std::int64_t end =
+          brick[a] == geometry.bricks[a] - 1 ? geometry.dims[a] : start + stride;
+      count[a] = std::min<std::int64_t>(end, geometry.dims[a]) - start;
+    }
+    for (std::int64_t z = 0; z < count[2]; ++z)
+      for (std::int64_t y = 0; y < count[1]; ++y)
+        for (std::int64_t x = 0; x < count[0]; ++x)
+          values.push_back(fields.scalar[static_cast<std::size_t>(x + b * (y + b * z))]);
+  }
+  ScalarDistribution result;
+  result.level = level;
+  result.voxels = values.size();
+  result.histogramLow = meta.valueMin;
+  result.histogramHigh = meta.valueMax;
+  result.histogram.assign(static_cast<std::size_t>(bins), 0);
+  if (values.empty()) return result;
+  const double width = (result.histogramHigh - result.histogramLow) / bins;
+  for (float v : values) {
+    const double at = width > 0 ? (v - result.histogramLow) / width : 0;
+    const auto bin = static_cast<std::size_t>(std::clamp(at, 0.0, bins - 1.0));
+    ++result.histogram[bin];
+  }
+  std::sort(values.begin(), values.end());
+  result.min = values.front();
+  result.max = values.back();
+  for (std::size_t p = 0; p < result.percentiles.size(); ++p) {
+    const double rank =
+        ScalarDistribution::kPercents[p] / 100 * static_cast<double>(values.size() - 1);
+    result.percentiles[p] = values[static_cast<std::size_t>(std::lround(rank))];
+  }
+  return result;
 }
 
 }  // namespace kinvis::store

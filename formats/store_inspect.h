@@ -1,6 +1,7 @@
 // What `kinvis info` reports about a store, and `--verify`'s checksum pass.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -46,6 +47,21 @@ struct VerifyReport {
 // Checks every stored chunk's size and CRC-32 and that it decodes, and that stored and empty
 // bricks together cover every brick of every level exactly once.
 VerifyReport verifyStore(const StoreReader& reader, Progress& progress);
+
+// The scalar's distribution over one level's stored bricks, each voxel once: what `info` shows
+// for designing a transfer function. Bricks the transfer function made wholly transparent are
+// not stored, so their values are not counted.
+struct ScalarDistribution {
+  int level = 0;
+  std::uint64_t voxels = 0;
+  double min = 0, max = 0;
+  static constexpr std::array<double, 7> kPercents = {1, 5, 25, 50, 75, 95, 99};
+  std::array<double, 7> percentiles{};  // at kPercents
+  // Equal bins over [histogramLow, histogramHigh] (the store's value range).
+  double histogramLow = 0, histogramHigh = 1;
+  std::vector<std::uint64_t> histogram;
+};
+ScalarDistribution scalarDistribution(const StoreReader& reader, int level, int bins = 20);
 
 const char* chunkStatusName(ChunkStatus status);
 

@@ -327,6 +327,40 @@ TEST_F(StoreFixture, NeighboursShareAPlane) {
   }
 }
 
+// Issue 12: info's percentiles and histogram for designing a transfer function.
+TEST_F(StoreFixture, TheScalarDistributionCountsEachStoredVoxelOnce) {
+  const StoreMetadata& meta = reader_->metadata();
+  const LevelGeometry& level0 = meta.levels[0];
+  const std::int64_t stride = meta.brickSize - 1;
+  // Each stored brick owns b - 1 samples per axis, the last brick along an axis the rest.
+  std::uint64_t owned = 0;
+  for (const BrickRecord& record : reader_->readIndex(0, 0, reader_->indexRows(0))) {
+    const Index3 brick = brickFromKey(record.key, level0.bricks);
+    std::uint64_t voxels = 1;
+    for (int a = 0; a < 3; ++a) {
+      const std::int64_t start = stride * brick[a];
+      const std::int64_t end = brick[a] == level0.bricks[a] - 1 ? level0.dims[a] : start + stride;
+      voxels *= static_cast<std::uint64_t>(end - start);
+    }
+    owned += voxels;
+  }
+  const ScalarDistribution d = scalarDistribution(*reader_, 0, 10);
+  EXPECT_EQ(d.voxels, owned);
+  ASSERT_EQ(d.histogram.size(), 10u);
+  std::uint64_t histogrammed = 0;
+  for (std::uint64_t count : d.histogram) histogrammed += count;
+  EXPECT_EQ(histogrammed, d.voxels);
+  EXPECT_LE(d.min, d.percentiles.front());
+  for (std::size_t p = 1; p < d.percentiles.size(); ++p)
+    EXPECT_LE(d.percentiles[p - 1], d.percentiles[p]);
+  EXPECT_LE(d.percentiles.back(), d.max);
+  EXPECT_LT(d.min, d.max);
+  EXPECT_GE(d.min, meta.valueMin - 1e-6 * std::abs(meta.valueMin) - 1e-6);
+  EXPECT_LE(d.max, meta.valueMax + 1e-6 * std::abs(meta.valueMax) + 1e-6);
+  // The coarsest level of this fixture stores nothing: nothing to count.
+  EXPECT_EQ(scalarDistribution(*reader_, 2).voxels, 0u);
+}
+
 TEST_F(StoreFixture, VerifyStopsWhenItsJobIsCancelled) {
   CancelFlag cancel;
   cancel.cancel();
