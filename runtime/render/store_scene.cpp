@@ -46,6 +46,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
       texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
                          static_cast<float>(dense.spacing.z)};
       texture.voxels = volumeColors(dense, transfer);
+      texture.opacityScale = wanted.opacityScale;
       contextDescription_ = "volume rendering of level " + std::to_string(level);
     }
   }
