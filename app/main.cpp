@@ -441,12 +441,14 @@ std::string parseErrorLine(const CLI::App& app, const CLI::ParseError& error, in
                            char** argv) {
   std::string line = error.what();
   if (!line.empty()) line[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(line[0])));
+  // The subcommand the words name, if any, and the names of them all.
+  const std::vector<const CLI::App*> all =
+      app.get_subcommands([](const CLI::App*) { return true; });
   std::vector<std::string> subcommands;
-  for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; }))
-    subcommands.push_back(sub->get_name());
+  for (const CLI::App* sub : all) subcommands.push_back(sub->get_name());
   const CLI::App* command = nullptr;
   for (int i = 1; i < argc && !command; ++i)
-    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; }))
+    for (const CLI::App* sub : all)
       if (sub->get_name() == argv[i]) command = sub;
   std::string hints;
   if (dynamic_cast<const CLI::ExtrasError*>(&error)) {
