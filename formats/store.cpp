@@ -53,6 +53,17 @@ Index3 bricksForDims(Index3 dims, int brickSize) {
   return bricks;
 }
 
+Index3 ownedSampleCounts(const LevelGeometry& level, int brickSize, Index3 brick) {
+  const std::int64_t stride = brickSize - 1;
+  Index3 count;
+  for (int a = 0; a < 3; ++a) {
+    const std::int64_t start = stride * brick[a];
+    const std::int64_t end = brick[a] == level.bricks[a] - 1 ? level.dims[a] : start + stride;
+    count[a] = std::min<std::int64_t>(end, level.dims[a]) - start;
+  }
+  return count;
+}
+
 Index3 coarserDims(Index3 dims) {
   return {(dims.x + 1) / 2, (dims.y + 1) / 2, (dims.z + 1) / 2};
 }

@@ -49,6 +49,10 @@ Index3 bricksForDims(Index3 dims, int brickSize);
 Index3 coarserDims(Index3 dims);
 // Levels from full resolution down to the first that fits in one brick.
 std::vector<LevelGeometry> levelPyramid(const VolumeInfo& info, int brickSize);
+// The samples of `brick` that are its own, per axis, from its first sample (stride × brick):
+// neighbouring bricks share a plane, so each owns brickSize - 1 planes along an axis and the
+// last brick the rest. Over a level's bricks, every voxel is owned once.
+Index3 ownedSampleCounts(const LevelGeometry& level, int brickSize, Index3 brick);
 
 inline std::uint64_t brickKey(Index3 brick, Index3 bricks) {
   return (static_cast<std::uint64_t>(brick.z) * bricks.y + brick.y) * bricks.x + brick.x;

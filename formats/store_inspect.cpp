@@ -128,21 +128,12 @@ ScalarDistribution scalarDistribution(const StoreReader& reader, int level, int 
   KINVIS_CHECK(bins > 0);
   const LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
   const int b = meta.brickSize;
-  const std::int64_t stride = b - 1;
   std::vector<float> values;
   BrickFields fields;
   for (const BrickRecord& record : reader.readIndex(level, 0, reader.indexRows(level))) {
     if (reader.readBrick(level, record, fields) != ChunkStatus::kOk) continue;
     const Index3 brick = brickFromKey(record.key, geometry.bricks);
-    // Neighbouring bricks share a plane: each counts its own b - 1 planes per axis, the last
-    // along an axis the rest.
-    std::int64_t count[3];
-    for (int a = 0; a < 3; ++a) {
-      const std::int64_t start = stride * brick[a];
-      const std::int64_t end =
-          brick[a] == geometry.bricks[a] - 1 ? geometry.dims[a] : start + stride;
-      count[a] = std::min<std::int64_t>(end, geometry.dims[a]) - start;
-    }
+    const Index3 count = ownedSampleCounts(geometry, b, brick);
     for (std::int64_t z = 0; z < count[2]; ++z)
       for (std::int64_t y = 0; y < count[1]; ++y)
         for (std::int64_t x = 0; x < count[0]; ++x)

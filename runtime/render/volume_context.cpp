@@ -55,15 +55,8 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
       dense.failures.push_back(brickFailureLine(storeName, level, brick, status));
       return;
     }
-    // Neighbouring bricks share a plane of samples: each brick writes its own b - 1 planes
-    // per axis, the last brick along an axis the rest, so no voxel is written twice.
-    std::int64_t count[3];
-    for (int a = 0; a < 3; ++a) {
-      const std::int64_t start = stride * brick[a];
-      const std::int64_t end =
-          brick[a] == geometry.bricks[a] - 1 ? geometry.dims[a] : start + stride;
-      count[a] = std::min<std::int64_t>(end, geometry.dims[a]) - start;
-    }
+    // Each brick writes the samples it owns, so no voxel is written twice.
+    const Index3 count = store::ownedSampleCounts(geometry, b, brick);
     for (std::int64_t z = 0; z < count[2]; ++z)
       for (std::int64_t y = 0; y < count[1]; ++y)
         for (std::int64_t x = 0; x < count[0]; ++x) {
