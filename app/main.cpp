@@ -181,7 +181,7 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
   pre->add_option("--grid", preprocess.volume.gridName, "OpenVDB input: grid name");
   pre->add_option("--tf", preprocess.transferFunctionPath,
                   "Transfer function: ParaView JSON preset or 'value opacity' lines");
-  pre->add_option("--range", state->range, "Data range MIN MAX (skips the range scan)")
+  pre->add_option("--range", state->range, "Data range MIN MAX to record (else the scanned one)")
       ->expected(2);
   pre->add_option("--brick-size", preprocess.options.brickSize, "Brick edge in samples")
       ->capture_default_str();
@@ -283,8 +283,9 @@ Subcommand addGenerate(CLI::App& app, CommonFlags& common) {
   gen->add_option("-o,--output", state->command.output, "Raw file to write, - for stdout")
       ->required();
   gen->add_option("--size", state->size, "Dimensions XxYxZ")->capture_default_str();
-  gen->add_option("--shape", state->shape, "sphere|cylinder|torus|blobs")
-      ->check(CLI::IsMember({"sphere", "cylinder", "torus", "blobs"}))
+  gen->add_option("--shape", state->shape,
+                  "sphere|cylinder|torus|blobs|head (head: a CT phantom in HU, z up)")
+      ->check(CLI::IsMember({"sphere", "cylinder", "torus", "blobs", "head"}))
       ->capture_default_str();
   gen->add_option("--type", state->type, "u8|i8|u16|i16|u32|i32|f32|f64")->capture_default_str();
   gen->add_option("--spacing", state->spacing, "Voxel spacing X Y Z")->expected(3);
@@ -332,7 +333,9 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
   // (--output-width, --camera-azimuth, ...), which therefore win over them.
   ren->add_option("--size", state->size, "Image size WxH (output.width, output.height)")
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
-  ren->add_option("--camera", state->camera, "View AZIMUTH,ELEVATION[,MARGIN] in degrees")
+  ren->add_option("--camera", state->camera,
+                  "View AZIMUTH,ELEVATION[,MARGIN] in degrees about the up axis (--camera-up), "
+                  "or along an axis: front, back, left, right, top, bottom")
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   ren->add_flag("--turntable", state->turntable,
                 "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
@@ -348,13 +351,20 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
   return {ren, [state, ren, &common] {
             RenderCommand& parsed = state->command;
             appendFrameSize(state->size, parsed.settings);
-            const std::string& camera = state->camera;
+            std::string camera = state->camera;
+            // Views along the axes: from the front (azimuth 0), the sides, above and below.
+            static constexpr std::pair<std::string_view, std::string_view> kViews[] = {
+                {"front", "0,0"},  {"back", "180,0"}, {"right", "90,0"},
+                {"left", "-90,0"}, {"top", "0,89"},   {"bottom", "0,-89"}};
+            for (const auto& [name, angles] : kViews)
+              if (camera == name) camera = angles;
             if (!camera.empty()) {
               const char* keys[] = {"camera.azimuth", "camera.elevation", "camera.margin"};
               const auto parts = std::count(camera.begin(), camera.end(), ',');
               if (parts < 1 || parts > 2)
                 throw UsageError("--camera: '" + camera + "' is not AZIMUTH,ELEVATION[,MARGIN]",
-                                 "for example --camera 30,20 or --camera 30,20,1.2");
+                                 "for example --camera 30,20, --camera 30,20,1.2 or --camera "
+                                 "front (back, left, right, top, bottom)");
               std::size_t begin = 0;
               for (int part = 0; part <= parts; ++part) {
                 const std::size_t comma = camera.find(',', begin);

@@ -3,13 +3,16 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <sstream>
 
 #include "base/check.h"
 #include "base/error.h"
+#include "base/value_histogram.h"
 
 namespace kinvis {
 
@@ -279,6 +282,86 @@ TransferFunction TransferFunction::defaultForRange(double minValue, double maxVa
                     {minValue + 0.5 * width, {0.865, 0.865, 0.865}},
                     {top, {0.706, 0.016, 0.150}}};
   return function;
+}
+
+namespace {
+
+// The highest count of the bins [first, last), smoothed over five bins (within the range).
+double modeCount(std::span<const std::uint64_t> bins, int first, int last) {
+  double peak = 0;
+  for (int b = first; b < last; ++b) {
+    double sum = 0;
+    int n = 0;
+    for (int d = -2; d <= 2; ++d)
+      if (b + d >= first && b + d < last) {
+        sum += static_cast<double>(bins[static_cast<std::size_t>(b + d)]);
+        ++n;
+      }
+    peak = std::max(peak, sum / n);
+  }
+  return peak;
+}
+
+}  // namespace
+
+DefaultTransfer TransferFunction::defaultForHistogram(const ValueHistogram& histogram) {
+  DefaultTransfer result;
+  const double low = histogram.min(), high = histogram.max();
+  const double top = histogram.quantile(0.995);
+  if (histogram.count() == 0 || !(high > low) || !std::isfinite(low) || !std::isfinite(high)) {
+    result.function = defaultForRange(std::isfinite(low) ? low : 0, std::isfinite(low) ? low : 0);
+    result.threshold = result.function.opacity.front().value;
+    result.explanation = "the data are constant: nothing is opaque";
+    return result;
+  }
+  // Otsu over equal bins up to the 99.95th percentile, so a few outliers (metal in a CT) do
+  // not squeeze the rest of the data into a handful of bins.
+  constexpr int kBins = 256;
+  const double binTop = std::max(histogram.quantile(0.9995), low + (high - low) / kBins);
+  const std::vector<std::uint64_t> bins = histogram.resampled(low, binTop, kBins);
+  // Otsu's threshold splits background from the rest; Otsu again over the rest splits that in
+  // two, and the upper split is taken when its lower class is a material of its own, its mode
+  // at least as high as the top class's (a CT's soft tissue between air and bone, so that the
+  // bone is shown rather than the skin). Across the edge of a two-valued image (a
+  // segmentation, a smooth solid) the values between are a thin ramp below the solid's peak.
+  const int lower = otsuTwoClasses(bins).threshold;
+  const std::span<const std::uint64_t> rest =
+      std::span(bins).subspan(static_cast<std::size_t>(lower));
+  const int upper = lower + otsuTwoClasses(rest).threshold;
+  const bool useThree =
+      upper - lower >= 3 && modeCount(bins, lower, upper) >= modeCount(bins, upper, kBins);
+  const int split = useThree ? upper : lower;
+  // The threshold midway between the nearest occupied bins on either side, so a label image
+  // of 0 and 1 is split at 0.5 rather than at the edge of a bin.
+  int below = split - 1, above = split;
+  while (below > 0 && bins[static_cast<std::size_t>(below)] == 0) --below;
+  while (above + 1 < kBins && bins[static_cast<std::size_t>(above)] == 0) ++above;
+  const double width = (binTop - low) / kBins;
+  const double threshold = low + width * (0.5 * (below + above) + 0.5);
+  const double opaqueTop = top > threshold ? top : high;
+  const double full = threshold + 0.25 * (opaqueTop - threshold);
+
+  std::uint64_t opaque = 0, total = 0;
+  for (int b = 0; b < kBins; ++b) {
+    total += bins[static_cast<std::size_t>(b)];
+    if (b >= split) opaque += bins[static_cast<std::size_t>(b)];
+  }
+  TransferFunction& function = result.function;
+  function.name = "default";
+  function.opacity = {{threshold, 0.0}, {full, 1.0}};
+  function.color = {{threshold, {0.23, 0.299, 0.754}},
+                    {0.5 * (threshold + opaqueTop), {0.865, 0.865, 0.865}},
+                    {opaqueTop, {0.706, 0.016, 0.150}}};
+  result.threshold = threshold;
+  result.opaqueShare = total > 0 ? static_cast<double>(opaque) / static_cast<double>(total) : 0;
+  result.classes = useThree ? 3 : 2;
+  char text[200];
+  std::snprintf(text, sizeof text,
+                "opaque above %.5g (fully at %.5g), %.1f %% of voxels: Otsu's threshold %s",
+                threshold, full, 100 * result.opaqueShare,
+                useThree ? "of the top of three classes" : "between two classes");
+  result.explanation = text;
+  return result;
 }
 
 std::string TransferFunction::toJson() const {

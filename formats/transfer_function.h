@@ -7,6 +7,9 @@
 
 namespace kinvis {
 
+class ValueHistogram;
+struct DefaultTransfer;
+
 // Piecewise-linear in the scalar value; clamped to the end points outside their range.
 struct TransferFunction {
   struct OpacityPoint {
@@ -31,9 +34,27 @@ struct TransferFunction {
   // to 1 at the top, so background (the minimum) is transparent and the brightest structures
   // are opaque; colour is cool-to-warm.
   static TransferFunction defaultForRange(double minValue, double maxValue);
+  // The default for data with this histogram (what preprocess uses without --tf): opacity
+  // rises from 0 at Otsu's threshold, the value that best separates the histogram's classes,
+  // to 1 a quarter of the way to the 99.5th percentile, so the brightest class is opaque and
+  // background transparent. Where the values above the first threshold split again around a
+  // peak of their own (a CT's air, then soft tissue and bone), the upper threshold is taken,
+  // so that the bone is seen rather than the skin. Colours run cool to warm over the opaque
+  // values.
+  static DefaultTransfer defaultForHistogram(const ValueHistogram& histogram);
   // JSON text in kinvis's own form, stored in the store's attributes and read back by info.
   std::string toJson() const;
   static TransferFunction fromJson(const std::string& text, const std::string& where);
+};
+
+struct DefaultTransfer {
+  TransferFunction function;
+  double threshold = 0;    // opacity 0 here and below
+  double opaqueShare = 0;  // of the values, the share above the threshold
+  int classes = 2;         // Otsu's classes the choice was made among
+  // One line for the user: "opaque above 412 (full at 530), 6.1 % of voxels: Otsu's threshold
+  // of the top of three classes".
+  std::string explanation;
 };
 
 // Reads a transfer function file. Two forms are accepted:

@@ -26,6 +26,7 @@
 #include "base/interrupt.h"
 #include "base/memory_usage.h"
 #include "base/min_max.h"
+#include "base/value_histogram.h"
 #include "formats/brick_codec.h"
 #include "formats/store_inspect.h"
 #include "preprocess/downsample.h"
@@ -365,12 +366,9 @@ void runLevel(LevelJob& job) {
   if (stopped) throw CancelledError(job.outputPath, kResumeHint);
 }
 
-struct RangeScan {
-  double low, high;
-};
-
-RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& progress,
-                    const std::string& outputPath) {
+// The values of the whole input, for the default transfer function and the recorded range.
+ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, Progress& progress,
+                          const std::string& outputPath) {
   const Index3 dims = source.info().dims;
   // Boxes of whole rows, as many as fit a quarter of the budget per thread.
   const std::int64_t rowBytes = dims.x * 4;
@@ -379,32 +377,32 @@ RangeScan scanRange(VolumeSource& source, std::uint64_t budgetBytes, Progress& p
   const std::int64_t boxesPerZ = (dims.y + rowsPerBox - 1) / rowsPerBox;
   const std::int64_t boxes = boxesPerZ * dims.z;
   progress.beginStage("scan", static_cast<std::uint64_t>(dims.volume()));
-  std::mutex mutex;
-  double low = std::numeric_limits<double>::infinity(), high = -low;
-  auto scanBox = [&](std::int64_t box, std::vector<float>& buffer) {
+  struct Local {
+    std::vector<float> buffer;
+    ValueHistogram histogram;
+  };
+  auto scanBox = [&](std::int64_t box, Local& local) {
     if (progress.cancelled()) throw CancelledError(outputPath);
     const std::int64_t z = box / boxesPerZ, y = box % boxesPerZ * rowsPerBox;
     const Index3 count{dims.x, std::min(rowsPerBox, dims.y - y), 1};
-    buffer.resize(static_cast<std::size_t>(count.volume()));
-    source.read({0, y, z}, count, buffer.data());
-    const FloatRange range = minMaxOf(buffer, Ties::kLast);
-    {
-      std::lock_guard lock(mutex);
-      low = std::min<double>(low, range.min);
-      high = std::max<double>(high, range.max);
-    }
+    local.buffer.resize(static_cast<std::size_t>(count.volume()));
+    source.read({0, y, z}, count, local.buffer.data());
+    local.histogram.add(local.buffer);
     progress.advance(static_cast<std::uint64_t>(count.volume()));
   };
+  ValueHistogram histogram;
   if (source.threadSafe()) {
-    tbb::enumerable_thread_specific<std::vector<float>> buffers;
+    tbb::enumerable_thread_specific<Local> locals;
     tbb::parallel_for(std::int64_t(0), boxes,
-                      [&](std::int64_t box) { scanBox(box, buffers.local()); });
+                      [&](std::int64_t box) { scanBox(box, locals.local()); });
+    for (const Local& local : locals) histogram.merge(local.histogram);
   } else {
-    std::vector<float> buffer;
-    for (std::int64_t box = 0; box < boxes; ++box) scanBox(box, buffer);
+    Local local;
+    for (std::int64_t box = 0; box < boxes; ++box) scanBox(box, local);
+    histogram = std::move(local.histogram);
   }
   progress.endStage();
-  return {low, high};
+  return histogram;
 }
 
 void removeQuietly(const std::string& path) {
@@ -487,20 +485,26 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   meta.compression = options.compression;
   meta.kinvisVersion = KINVIS_VERSION_STRING;
 
-  // The value range sets the default transfer function and the gradient threshold.
+  // The value range sets the gradient threshold; the values' histogram, the default transfer
+  // function.
   double valueMin = 0, valueMax = 1;
   bool rangeKnown = false;
+  std::optional<TransferFunction> chosen = options.transfer;
+  if (!chosen) {
+    const ValueHistogram histogram = scanValues(source, budget, progress, options.outputPath);
+    valueMin = histogram.min();
+    valueMax = histogram.max();
+    const DefaultTransfer automatic = TransferFunction::defaultForHistogram(histogram);
+    chosen = automatic.function;
+    progress.note("transfer function (default, from the histogram): " + automatic.explanation +
+                  "; --tf FILE chooses another, and `kinvis info` shows the histogram");
+    rangeKnown = true;
+  }
   if (options.valueRange) {
     std::tie(valueMin, valueMax) = *options.valueRange;
     rangeKnown = true;
-  } else if (!options.transfer) {
-    const RangeScan scan = scanRange(source, budget, progress, options.outputPath);
-    valueMin = scan.low;
-    valueMax = scan.high;
-    rangeKnown = true;
   }
-  const TransferFunction transfer =
-      options.transfer ? *options.transfer : TransferFunction::defaultForRange(valueMin, valueMax);
+  const TransferFunction& transfer = *chosen;
   if (!rangeKnown) {
     valueMin = transfer.opacity.front().value;
     valueMax = transfer.opacity.back().value;

@@ -13,11 +13,12 @@ std::optional<ProceduralShape> parseProceduralShape(const std::string& name) {
   if (name == "cylinder") return ProceduralShape::kCylinder;
   if (name == "torus") return ProceduralShape::kTorus;
   if (name == "blobs") return ProceduralShape::kBlobs;
+  if (name == "head") return ProceduralShape::kHead;
   return std::nullopt;
 }
 
 std::string proceduralShapeNames() {
-  return "sphere, cylinder, torus, blobs";
+  return "sphere, cylinder, torus, blobs, head";
 }
 
 namespace {
@@ -74,7 +75,7 @@ ProceduralVolume::ProceduralVolume(const ProceduralParams& params) : params_(par
   info_.type = params.type;
   info_.spacing = params.spacing;
   info_.origin = params.origin;
-  const char* names[] = {"sphere", "cylinder", "torus", "blobs"};
+  const char* names[] = {"sphere", "cylinder", "torus", "blobs", "head"};
   info_.description = std::string("generated ") + names[static_cast<int>(params.shape)];
   peak_ = peakForType(params.type);
   Vec3d extent;
@@ -95,6 +96,9 @@ ProceduralVolume::ProceduralVolume(const ProceduralParams& params) : params_(par
     case ProceduralShape::kTorus:
       radius_ = (params.radius > 0 ? params.radius : 0.3) * minExtent;
       minorRadius_ = (params.minorRadius > 0 ? params.minorRadius : 0.12) * minExtent;
+      break;
+    case ProceduralShape::kHead:
+      radius_ = (params.radius > 0 ? params.radius : 0.36) * minExtent;
       break;
     case ProceduralShape::kBlobs: {
       std::mt19937_64 random(params.seed);
@@ -122,6 +126,7 @@ double ProceduralVolume::signedDistance(Vec3d p) const {
     case ProceduralShape::kTorus:
       return std::hypot(std::hypot(q.x, q.y) - radius_, q.z) - minorRadius_;
     case ProceduralShape::kBlobs:
+    case ProceduralShape::kHead:
       break;
   }
   return 0;
@@ -164,8 +169,54 @@ double ProceduralVolume::blobValue(double field) const {
   return peak_ * 0.5 * (1.0 + std::tanh((field - 0.5) / 0.12));
 }
 
+namespace {
+
+// A smooth indicator of the inside of an ellipsoid: about 1 inside, 0 outside, across an edge
+// of about `edge` world units (the distance is the ellipsoid's scaled radial one, exact enough
+// for a phantom).
+double insideEllipsoid(Vec3d q, Vec3d radii, double edge) {
+  const Vec3d scaled{q.x / radii.x, q.y / radii.y, q.z / radii.z};
+  const double meanRadius = (radii.x + radii.y + radii.z) / 3;
+  const double distance = (length(scaled) - 1) * meanRadius;
+  return 0.5 * (1 - std::tanh(distance / edge));
+}
+
+}  // namespace
+
+double ProceduralVolume::headValue(Vec3d p) const {
+  const Vec3d q = p - center_;
+  const double r = radius_, w = edgeWidth_ * 0.5;
+  constexpr double kAir = -1000, kTissue = 40, kBrain = 30, kBone = 1000, kTable = 150;
+  const Vec3d headRadii{0.82 * r, 0.95 * r, r};
+  // Soft tissue: the head, and a nose on its face (-y), a little below the middle.
+  const double head = std::max(
+      insideEllipsoid(q, headRadii, w),
+      insideEllipsoid(q - Vec3d{0, -0.93 * r, -0.1 * r}, Vec3d{0.12 * r, 0.16 * r, 0.22 * r}, w));
+  // The skull: a shell inside the skin, thicker towards the base (-z).
+  const double thickness = 0.07 * r * (1.3 - 0.5 * std::clamp(q.z / r, -1.0, 1.0));
+  const Vec3d outer = headRadii * 0.9;
+  const Vec3d inner{outer.x - thickness, outer.y - thickness, outer.z - thickness};
+  const double skullOuter = insideEllipsoid(q, outer, w);
+  const double brain = insideEllipsoid(q, inner, w);
+  // The table: a slab under the back of the head (+y), along the whole scan.
+  const double tableTop = headRadii.y * 1.04, tableThickness = 0.1 * r;
+  const double table =
+      0.5 * (std::tanh((q.y - tableTop) / w) - std::tanh((q.y - tableTop - tableThickness) / w)) *
+      0.5 * (1 - std::tanh((std::abs(q.x) - 1.3 * r) / w));
+  double value = kAir + (kTissue - kAir) * head;
+  value += (kBone - kTissue) * (skullOuter - brain);
+  value += (kBrain - kTissue) * brain;
+  value += (kTable - kAir) * table * (1 - head);
+  // Unsigned types store HU + 1024, as CT scanners' unsigned images do (rescale intercept
+  // -1024).
+  const bool isUnsigned = info_.type == ScalarType::kU8 || info_.type == ScalarType::kU16 ||
+                          info_.type == ScalarType::kU32;
+  return isUnsigned ? std::clamp(value + 1024, 0.0, peak_) : value;
+}
+
 double ProceduralVolume::valueAt(Vec3d world) const {
   if (params_.shape == ProceduralShape::kBlobs) return blobValue(blobField(world));
+  if (params_.shape == ProceduralShape::kHead) return headValue(world);
   const double t = signedDistance(world) / edgeWidth_;
   // glibc's tanh is exactly ±1 beyond |t| = 22; most voxels of a large volume lie there, and
   // this skips the call for them with the same result.
@@ -240,6 +291,7 @@ AnalyticCurvature ProceduralVolume::analyticCurvature(Vec3d world) const {
       break;
     }
     case ProceduralShape::kBlobs:
+    case ProceduralShape::kHead:
       break;
   }
   return result;

@@ -4,7 +4,12 @@
 // the signed distance to the shape's surface (negative inside) and w the edge width. Its level
 // sets are offset surfaces of the shape, so the curvature of the isosurface through any voxel is
 // known exactly (see analyticCurvature); tests compare preprocessing against it. "blobs" is a
-// seeded sum of Gaussians plus value noise, for realistic, irregular data.
+// seeded sum of Gaussians plus value noise, for realistic, irregular data. "head" is a CT-like
+// phantom in Hounsfield units, z-up as a scanner's slices are: air (-1000), a head of soft
+// tissue (40) with a nose towards -y, a skull of bone (1000, thickest at the base) around a
+// brain (30), lying on a table (150) on its +y side, so that a transfer function has three
+// materials to tell apart and the table and skin to hide (unsigned types hold HU + 1024, as
+// scanners' unsigned images do).
 #pragma once
 
 #include <cstdint>
@@ -17,9 +22,9 @@
 
 namespace kinvis {
 
-enum class ProceduralShape { kSphere, kCylinder, kTorus, kBlobs };
+enum class ProceduralShape { kSphere, kCylinder, kTorus, kBlobs, kHead };
 std::optional<ProceduralShape> parseProceduralShape(const std::string& name);
-std::string proceduralShapeNames();  // "sphere, cylinder, torus, blobs"
+std::string proceduralShapeNames();  // "sphere, cylinder, torus, blobs, head"
 
 struct ProceduralParams {
   ProceduralShape shape = ProceduralShape::kSphere;
@@ -64,6 +69,7 @@ class ProceduralVolume final : public VolumeSource {
   double signedDistance(Vec3d world) const;
   double blobField(Vec3d world) const;
   double blobValue(double field) const;
+  double headValue(Vec3d world) const;
   float quantize(double value) const;
 
   ProceduralParams params_;

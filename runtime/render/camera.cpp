@@ -99,6 +99,68 @@ void Camera::fitToBounds(Vec3f boundsMin, Vec3f boundsMax, float aspect, float m
   farPlane = distance + radius * 1.5f;
 }
 
+namespace {
+
+// The distance from `centre`, along -direction, at which every point lies inside the frustum
+// of half-angle tangents tanX, tanY.
+float fittingDistance(const Camera& camera, std::span<const Vec3f> points, Vec3f centre, float tanX,
+                      float tanY) {
+  const Vec3f forward = camera.viewDirection();
+  const Mat4 view = camera.viewMatrix();
+  const Vec3f right{view(0, 0), view(0, 1), view(0, 2)}, up{view(1, 0), view(1, 1), view(1, 2)};
+  float distance = 0;
+  for (const Vec3f& point : points) {
+    const Vec3f offset = point - centre;
+    // At distance d a point is depth d + z in front of the eye and must have |x| <= depth
+    // tanX, |y| <= depth tanY.
+    const float z = dot(offset, forward);
+    distance = std::max(
+        {distance, std::abs(dot(offset, right)) / tanX - z, std::abs(dot(offset, up)) / tanY - z});
+  }
+  return distance;
+}
+
+}  // namespace
+
+void Camera::fitToPoints(std::span<const Vec3f> points, float aspect, float margin,
+                         float orbitTurns) {
+  KINVIS_CHECK(aspect > 0.0f && margin > 0.0f);
+  static constexpr Vec3f kUnitCube[] = {{-1, -1, -1}, {1, 1, 1}};
+  if (points.empty()) points = kUnitCube;
+  Vec3f lo = points[0], hi = points[0];
+  for (const Vec3f& point : points)
+    for (int axis = 0; axis < 3; ++axis) {
+      lo[axis] = std::min(lo[axis], point[axis]);
+      hi[axis] = std::max(hi[axis], point[axis]);
+    }
+  const Vec3f centre = (lo + hi) * 0.5f;
+  float radius = 0;
+  for (const Vec3f& point : points) radius = std::max(radius, length(point - centre));
+  // A single point still gets a finite view: a radius relative to where it is.
+  radius = std::max(radius, 1e-3f * (1.0f + length(centre)));
+  const float tanY = std::tan(verticalFovRadians * 0.5f) / margin;
+  const float tanX = tanY * aspect;
+  const Vec3f direction = viewDirection();
+  target = centre;
+  position = centre - direction;
+  float distance = fittingDistance(*this, points, centre, tanX, tanY);
+  if (orbitTurns != 0) {
+    // Every 1/64 turn of the orbit (of one turn at most: the rest repeats it).
+    const int samples = 64;
+    const float span = std::min(std::abs(orbitTurns), 1.0f) * 6.2831853f;
+    for (int k = 1; k <= samples; ++k) {
+      Camera turned = *this;
+      turned.orbit(span * static_cast<float>(k) / samples);
+      distance = std::max(distance, fittingDistance(turned, points, centre, tanX, tanY));
+    }
+  }
+  // A flat set seen edge on still needs the eye outside its bounding sphere.
+  distance = std::max(distance, radius * 1.01f);
+  position = centre - direction * distance;
+  nearPlane = std::max(distance - radius * 1.5f, distance * 1e-3f);
+  farPlane = distance + radius * 1.5f;
+}
+
 void Camera::orbit(float angleRadians) {
   Vec3f axis = normalize(up);
   KINVIS_CHECK(axis != Vec3f{});

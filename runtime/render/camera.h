@@ -5,6 +5,7 @@
 
 #include <array>
 #include <optional>
+#include <span>
 
 #include "base/vec.h"
 
@@ -53,6 +54,14 @@ struct Camera {
   // sphere fills the narrower of the two fields of view times `margin` (> 1 leaves a border),
   // with near and far planes hugging the sphere for depth precision.
   void fitToBounds(Vec3f boundsMin, Vec3f boundsMax, float aspect = 1.0f, float margin = 1.1f);
+  // Keeps the view direction and field of view and moves the camera along it, aimed at the
+  // centre of the points' bounding box, so that every point projects inside the frame shrunk
+  // by `margin` (> 1 leaves a border): the data's projected extent fills the frame, so a long
+  // object fills its width rather than the third a bounding sphere leaves. With `orbitTurns`
+  // the points stay inside from every position of that orbit about up (a turntable). Near and
+  // far planes hug the points' bounding sphere. No points: the unit cube's.
+  void fitToPoints(std::span<const Vec3f> points, float aspect = 1.0f, float margin = 1.1f,
+                   float orbitTurns = 0);
   // Turns the position about the axis through target along up (a turntable step); positive
   // angles are counter-clockwise seen from above (looking down -up).
   void orbit(float angleRadians);

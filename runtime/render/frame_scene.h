@@ -107,6 +107,12 @@ struct VolumeTexture {
   Index3 dims;
   Vec3f origin, spacing;
   std::vector<std::array<std::uint8_t, 4>> voxels;
+  // Empty, or per voxel the unit normal as bytes (n + 1) × 127.5 and the shading weight
+  // (the gradient's strength, 255 on a boundary) in the fourth byte: each sample is then lit
+  // with the surface's Phong terms and light, blended with its unlit colour by that weight,
+  // as DVR weights shading by |g| so that homogeneous material, whose normals mean nothing,
+  // stays as the transfer function colours it.
+  std::vector<std::array<std::uint8_t, 4>> normals;
   // The opacity of a voxel spacing's length of a voxel of stored opacity a is a; a march step
   // of length s takes 1 - (1 - a)^(scale * s / spacing).
   float opacityScale = 1;

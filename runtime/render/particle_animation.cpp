@@ -16,30 +16,16 @@ constexpr float kDegrees = std::numbers::pi_v<float> / 180;
 
 }  // namespace
 
-Framing framingOf(const SurfaceMesh& mesh) {
+Framing framingOf(std::span<const Vec3f> points, Vec3f up) {
   Framing framing;
-  framing.centre = (mesh.boundsMin() + mesh.boundsMax()) * 0.5f;
-  framing.radius = 0;
-  for (const auto& triangle : mesh.triangles())
-    for (std::uint32_t corner : triangle)
-      framing.radius = std::max(framing.radius, length(mesh.positions()[corner] - framing.centre));
+  framing.up = up;
+  const std::size_t stride = points.size() / Framing::kFramingPoints + 1;
+  for (std::size_t i = 0; i < points.size(); i += stride) framing.points.push_back(points[i]);
   return framing;
 }
 
-Framing framingOf(std::span<const Vec3f> points) {
-  Framing framing;
-  if (points.empty()) return framing;
-  Vec3f lo = points[0], hi = points[0];
-  for (const Vec3f& q : points)
-    for (int a = 0; a < 3; ++a) {
-      lo[a] = std::min(lo[a], q[a]);
-      hi[a] = std::max(hi[a], q[a]);
-    }
-  framing.centre = (lo + hi) * 0.5f;
-  framing.radius = 0;
-  for (const Vec3f& q : points)
-    framing.radius = std::max(framing.radius, length(q - framing.centre));
-  return framing;
+Framing framingOf(const SurfaceMesh& mesh) {
+  return framingOf(mesh.positions(), Vec3f{0, 1, 0});
 }
 
 ScalarRange curvatureRange(const VertexCurvature& curvature) {
@@ -73,20 +59,21 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
     historyGeneration_.assign(n, 0);
   }
 
-  // The camera looks at the framing sphere from the azimuth and elevation.
+  // The camera looks at the framing box from the azimuth and elevation about the up axis.
   const CameraSettings& c = settings_.camera;
   const float azimuth = c.azimuthDegrees * kDegrees, elevation = c.elevationDegrees * kDegrees;
-  const Vec3f centre = framing.centre;
-  const Vec3f halfCube = Vec3f{1, 1, 1} * (framing.radius / std::sqrt(3.0f));
-  const Vec3f lo = centre - halfCube, hi = centre + halfCube;
-  const Vec3f towardEye{std::sin(azimuth) * std::cos(elevation), std::sin(elevation),
-                        std::cos(azimuth) * std::cos(elevation)};
-  baseCamera_.target = centre;
-  baseCamera_.position = centre + towardEye;
-  baseCamera_.up = {0, 1, 0};
+  const Vec3f up = upAxis(c.up, framing.up);
+  const Vec3f right = std::abs(up.x) > 0.5f ? Vec3f{0, 1, 0} : Vec3f{1, 0, 0};
+  const Vec3f front = cross(right, up);  // towards the eye at azimuth 0, elevation 0
+  const Vec3f towardEye = front * (std::cos(azimuth) * std::cos(elevation)) +
+                          right * (std::sin(azimuth) * std::cos(elevation)) +
+                          up * std::sin(elevation);
+  baseCamera_.target = {0, 0, 0};
+  baseCamera_.position = towardEye;
+  baseCamera_.up = up;
   baseCamera_.verticalFovRadians = c.fovDegrees * kDegrees;
   const float aspect = static_cast<float>(out.width) / static_cast<float>(out.height);
-  baseCamera_.fitToBounds(lo, hi, aspect, c.margin);
+  baseCamera_.fitToPoints(framing.points, aspect, c.margin, c.turntableTurns);
   camera_ = baseCamera_;
 }
 

@@ -19,16 +19,19 @@
 
 namespace kinvis {
 
-// What the camera frames: a sphere around the data.
+// What the camera frames: points of the data (at most kFramingPoints, evenly taken), and which
+// way is up for it.
 struct Framing {
-  Vec3f centre;
-  float radius = 1;
+  static constexpr std::size_t kFramingPoints = 20000;
+  std::vector<Vec3f> points;
+  // The data's own up axis, what camera.up auto means: +y for meshes (the convention of mesh
+  // formats and modelling tools), +z for volumes (the slice axis of CT and MRI).
+  Vec3f up{0, 1, 0};
 };
-// The vertices' bounding sphere about the box centre, tighter than the box's own (its corners
-// are empty for round shapes).
+// A mesh's vertices, +y up.
 Framing framingOf(const SurfaceMesh& mesh);
-// The same for a point set (e.g. a volume's particles once seeded on its opaque surfaces).
-Framing framingOf(std::span<const Vec3f> points);
+// A point set (e.g. a volume's particles once seeded on its opaque surfaces).
+Framing framingOf(std::span<const Vec3f> points, Vec3f up);
 // The 2-98 % percentiles of |k1| over the vertices: the colour range of a mesh.
 ScalarRange curvatureRange(const VertexCurvature& curvature);
 

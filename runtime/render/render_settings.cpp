@@ -280,7 +280,11 @@ std::span<const Setting> settingsTable() {
       {{"background", "background colour (linear RGB)", "", 0, 1},
        SettingGroup::kAppearance,
        KINVIS_SETTING_FIELD(background)},
-      {{"camera.azimuth", "view direction about the up (+y) axis", "degrees", -360, 360},
+      {{"camera.up",
+        "world axis up on screen; auto: +y for meshes, +z for volumes (the slice axis)"},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_ENUM(camera.up, "auto", "+x", "+y", "+z", "-x", "-y", "-z")},
+      {{"camera.azimuth", "view direction about the up axis (0: the front)", "degrees", -360, 360},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(camera.azimuthDegrees)},
       {{"camera.elevation", "view direction above the horizon", "degrees", -89, 89},
@@ -289,7 +293,7 @@ std::span<const Setting> settingsTable() {
       {{"camera.fov", "vertical field of view", "degrees", 5, 150},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(camera.fovDegrees)},
-      {{"camera.margin", "bounding sphere framing (> 1 leaves a border)", "", 0.2, 20},
+      {{"camera.margin", "bounding box framing (> 1 leaves a border)", "", 0.2, 20},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(camera.margin)},
       {{"camera.turntable", "full turns about the up axis over the animation", "", -100, 100},
@@ -685,6 +689,26 @@ std::span<const std::string_view> builtInPresetNames() {
 
 std::string_view builtInPreset(std::string_view name) {
   return embeddedPresetFile(std::string(name) + ".json");
+}
+
+Vec3f upAxis(CameraSettings::Up up, Vec3f dataUp) {
+  switch (up) {
+    case CameraSettings::kAuto:
+      return dataUp;
+    case CameraSettings::kPlusX:
+      return {1, 0, 0};
+    case CameraSettings::kPlusY:
+      return {0, 1, 0};
+    case CameraSettings::kPlusZ:
+      return {0, 0, 1};
+    case CameraSettings::kMinusX:
+      return {-1, 0, 0};
+    case CameraSettings::kMinusY:
+      return {0, -1, 0};
+    case CameraSettings::kMinusZ:
+      return {0, 0, -1};
+  }
+  return dataUp;
 }
 
 }  // namespace kinvis

@@ -22,12 +22,22 @@
 namespace kinvis {
 
 struct CameraSettings {
-  float azimuthDegrees = 25;    // about the up (+y) axis, 0 = looking down -z
-  float elevationDegrees = 20;  // above the horizontal plane
-  float fovDegrees = 40;        // vertical field of view
-  float margin = 1.15f;         // > 1 leaves a border around the data's bounding sphere
-  float turntableTurns = 0;     // full turns about the up axis over the whole animation
+  // Which world axis is up on screen. kAuto: the data's own (Framing::up: +y for meshes, +z for
+  // volumes, whose last axis is a scanner's slice axis).
+  enum Up { kAuto, kPlusX, kPlusY, kPlusZ, kMinusX, kMinusY, kMinusZ };
+  Up up = kAuto;
+  // The view direction about the up axis and above the horizon. At azimuth 0 and elevation 0
+  // the camera looks along -(right x up), where right is +x (+y when x is up): down -z for +y
+  // up, along +y (at the face of a CT) for +z up.
+  float azimuthDegrees = 25;
+  float elevationDegrees = 20;
+  float fovDegrees = 40;     // vertical field of view
+  float margin = 1.15f;      // > 1 leaves a border around the data's projected bounding box
+  float turntableTurns = 0;  // full turns about the up axis over the whole animation
 };
+
+// The world axis `up` names, given the data's own up for kAuto.
+Vec3f upAxis(CameraSettings::Up up, Vec3f dataUp);
 
 struct OutputSettings {
   int frames = 240;

@@ -21,8 +21,10 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
 
   const VolumeContext& wanted = settings.context;
   if (wanted.mode != VolumeContext::kNone) {
-    const int level = contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20);
-    const DenseLevel dense = readDenseLevel(*reader_, level, path);
+    const bool shaded = wanted.mode == VolumeContext::kVolumeRendering;
+    const int level =
+        contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded);
+    DenseLevel dense = readDenseLevel(*reader_, level, path, shaded);
     contextFailures_ = dense.failures;
     if (wanted.mode == VolumeContext::kIsosurface) {
       float iso = wanted.isoValue;
@@ -46,6 +48,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
       texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
                          static_cast<float>(dense.spacing.z)};
       texture.voxels = volumeColors(dense, transfer);
+      texture.normals = std::move(dense.normals);
       texture.opacityScale = wanted.opacityScale;
       contextDescription_ = "volume rendering of level " + std::to_string(level);
     }
@@ -54,7 +57,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   // A volume's context is drawn from the store, not from a mesh's surface settings.
   shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
   animation_ = std::make_unique<ParticleAnimation>(
-      *system_, shown, framingOf(system_->particles().position), std::nullopt);
+      *system_, shown, framingOf(system_->particles().position, Vec3f{0, 0, 1}), std::nullopt);
 }
 
 }  // namespace kinvis

@@ -15,21 +15,23 @@
 
 namespace kinvis {
 
-std::uint64_t denseLevelBytes(Index3 dims) {
+std::uint64_t denseLevelBytes(Index3 dims, bool withNormals) {
+  const std::uint64_t perVoxel = sizeof(float) + sizeof(std::uint8_t) + (withNormals ? 4 : 0);
   return static_cast<std::uint64_t>(dims.x) * static_cast<std::uint64_t>(dims.y) *
-         static_cast<std::uint64_t>(dims.z) * (sizeof(float) + sizeof(std::uint8_t));
+         static_cast<std::uint64_t>(dims.z) * perVoxel;
 }
 
-int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes) {
+int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes, bool withNormals) {
   const int levels = static_cast<int>(meta.levels.size());
   for (int level = 0; level < levels; ++level)
-    if (denseLevelBytes(meta.levels[static_cast<std::size_t>(level)].dims) <= budgetBytes)
+    if (denseLevelBytes(meta.levels[static_cast<std::size_t>(level)].dims, withNormals) <=
+        budgetBytes)
       return level;
   return levels - 1;
 }
 
-DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
-                          const std::string& storeName) {
+DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std::string& storeName,
+                          bool withNormals) {
   const store::StoreMetadata& meta = reader.metadata();
   KINVIS_CHECK(level >= 0 && level < static_cast<int>(meta.levels.size()));
   const store::LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
@@ -42,6 +44,17 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
   dense.opacity.assign(dense.voxelCount(), 0);
   const std::vector<store::BrickRecord> records =
       reader.readIndex(level, 0, reader.indexRows(level));
+  if (withNormals) {
+    dense.normals.assign(dense.voxelCount(), {128, 128, 128, 0});  // no normal, no weight
+    std::vector<float> bounds;
+    for (const store::BrickRecord& record : records)
+      if (record.gradientScale > 0) bounds.push_back(record.gradientScale);
+    if (!bounds.empty()) {
+      auto middle = bounds.begin() + static_cast<std::ptrdiff_t>(bounds.size() / 2);
+      std::nth_element(bounds.begin(), middle, bounds.end());
+      dense.gradientReference = *middle;
+    }
+  }
   const int b = meta.brickSize;
   const std::int64_t stride = b - 1;
   std::mutex failuresMutex;
@@ -68,6 +81,18 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
           dense.scalar[to] = fields.scalar[from];
           dense.opacity[to] = static_cast<std::uint8_t>(
               std::lround(std::clamp(fields.opacity[from], 0.0f, 1.0f) * 255));
+          if (withNormals) {
+            const Vec3f g = fields.gradient[from];
+            const float magnitude = length(g);
+            if (magnitude > 0) {
+              auto& packed = dense.normals[to];
+              for (int a = 0; a < 3; ++a)
+                packed[static_cast<std::size_t>(a)] =
+                    static_cast<std::uint8_t>(std::lround((1 - g[a] / magnitude) * 127.5f));
+              packed[3] = static_cast<std::uint8_t>(
+                  std::lround(std::min(magnitude / dense.gradientReference, 1.0f) * 255));
+            }
+          }
         }
   });
   std::sort(dense.failures.begin(), dense.failures.end());

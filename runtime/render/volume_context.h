@@ -22,6 +22,14 @@ struct DenseLevel {
   Vec3d origin, spacing;
   std::vector<float> scalar;          // empty bricks hold the data's minimum
   std::vector<std::uint8_t> opacity;  // 255 × the stored opacity; 0 in empty bricks
+  // Read only when asked (volume rendering's shading): per voxel the unit normal -g/|g| as
+  // bytes (n + 1) × 127.5, and the gradient's strength |g| / gradientReference as a byte
+  // (saturating at 255); {128, 128, 128, 0} (no normal, no weight) in empty bricks and where
+  // g = 0.
+  std::vector<std::array<std::uint8_t, 4>> normals;
+  // The median of the stored bricks' gradient bounds: a boundary's gradient, so the strength
+  // byte is near 255 on surfaces and near 0 inside homogeneous material.
+  float gradientReference = 1;
   // Bricks that failed to read, as BrickCache reports them; their voxels are left empty.
   std::vector<std::string> failures;
 
@@ -31,14 +39,16 @@ struct DenseLevel {
   }
 };
 
-// Bytes a DenseLevel of `dims` holds, and the finest level whose DenseLevel fits
-// `budgetBytes` (the coarsest when none does).
-std::uint64_t denseLevelBytes(Index3 dims);
-int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes);
+// Bytes a DenseLevel of `dims` holds (with its normals or without), and the finest level
+// whose DenseLevel fits `budgetBytes` (the coarsest when none does).
+std::uint64_t denseLevelBytes(Index3 dims, bool withNormals = false);
+int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
+                 bool withNormals = false);
 
-// Reads every stored brick of `level` (in parallel). `storeName` names the store in failures.
-DenseLevel readDenseLevel(const store::StoreReader& reader, int level,
-                          const std::string& storeName);
+// Reads every stored brick of `level` (in parallel), with the normals when asked. `storeName`
+// names the store in failures.
+DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std::string& storeName,
+                          bool withNormals = false);
 
 // The isosurface of the scalar at `isoValue`, world space, with area-weighted vertex normals.
 struct Isosurface {

@@ -54,12 +54,13 @@ void writeWithNegativeInf(const fs::path& dir) {
   writeFile((dir / "in/ninf.raw").string(), floatBytes(values));
 }
 // 40^3 floats with a NaN at (38, 37, 36), far from the first tile, for a run that skips the
-// range scan (--range) and so meets the NaN while bricking level 0, with a partial store open.
+// value scan (--tf) and so meets the NaN while bricking level 0, with a partial store open.
 void writeLateNan(const fs::path& dir) {
   std::vector<float> values(40 * 40 * 40);
   for (std::size_t i = 0; i < values.size(); ++i) values[i] = float(i % 97) / 97.0f;
   values[(36 * 40 + 37) * 40 + 38] = std::numeric_limits<float>::quiet_NaN();
   writeFile((dir / "in/late_nan.raw").string(), floatBytes(values));
+  writeFile((dir / "in/late_nan.tf").string(), "0.5 0\n1 1\n");
 }
 
 // A 10^3 float NRRD with attached data, cut 1000 bytes short.
@@ -167,7 +168,7 @@ const std::vector<BadInputCase> kCases = {
      {"{in}/ninf.raw", "infinite voxel at (3, 0, 0)"}},
     {"NanVoxelMetWhileBricking",
      writeLateNan,
-     "preprocess {in}/late_nan.raw --dims 40 40 40 --type f32 --range 0 1 -o {out}/v.kvs",
+     "preprocess {in}/late_nan.raw --dims 40 40 40 --type f32 --tf {in}/late_nan.tf -o {out}/v.kvs",
      ExitCode::kBadInput,
      {"{in}/late_nan.raw", "NaN voxel at (38, 37, 36)"}},
     // Issue 12: raw options given with a file that describes itself, and a type without dims.

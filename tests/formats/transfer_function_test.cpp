@@ -2,9 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
 #include <string>
+#include <vector>
 
 #include "base/error.h"
+#include "base/value_histogram.h"
 #include "tests/support/test_support.h"
 
 namespace kinvis {
@@ -79,6 +83,67 @@ TEST(TransferFunction, DefaultForConstantRangeIsWellFormed) {
   EXPECT_DOUBLE_EQ(function.opacityAt(7.0), 0.0);
   // It survives its own validation.
   EXPECT_NO_THROW(TransferFunction::fromJson(function.toJson(), "default"));
+}
+
+// A CT's three materials, in HU: half air (-1000), 45 % soft tissue (40), 5 % bone (~1000).
+// The default must make the bone opaque and leave skin and tissue transparent.
+TEST(TransferFunction, DefaultForACtHistogramMakesOnlyTheBoneOpaque) {
+  std::mt19937 random(5);
+  std::normal_distribution<double> air(-1000, 15), tissue(40, 20), bone(1000, 200);
+  std::vector<float> values;
+  for (int i = 0; i < 100000; ++i) {
+    const int material = i % 20;
+    values.push_back(float(material < 10   ? air(random)
+                           : material < 19 ? tissue(random)
+                                           : bone(random)));
+  }
+  ValueHistogram histogram;
+  histogram.add(values);
+  const DefaultTransfer chosen = TransferFunction::defaultForHistogram(histogram);
+  EXPECT_EQ(chosen.classes, 3);
+  EXPECT_DOUBLE_EQ(chosen.function.opacityAt(-1000), 0.0);
+  EXPECT_DOUBLE_EQ(chosen.function.opacityAt(40), 0.0);
+  EXPECT_DOUBLE_EQ(chosen.function.opacityAt(150), 0.0);
+  EXPECT_DOUBLE_EQ(chosen.function.opacityAt(1000), 1.0);
+  EXPECT_NEAR(chosen.opaqueShare, 0.05, 0.01);
+  EXPECT_TRUE(contains(chosen.explanation, "opaque above")) << chosen.explanation;
+  EXPECT_TRUE(contains(chosen.explanation, "three classes")) << chosen.explanation;
+  EXPECT_NO_THROW(TransferFunction::fromJson(chosen.function.toJson(), "default"));
+}
+
+// A label image of 0 and 1 is split midway; so is a smooth solid (two values and the ramp of
+// its edge between them, whose counts are highest at the ends: no third material).
+TEST(TransferFunction, DefaultForTwoValuedDataSplitsBetweenTheValues) {
+  ValueHistogram labels;
+  std::vector<float> values(9000, 0.0f);
+  values.resize(10000, 1.0f);
+  labels.add(values);
+  const DefaultTransfer label = TransferFunction::defaultForHistogram(labels);
+  EXPECT_EQ(label.classes, 2);
+  EXPECT_NEAR(label.threshold, 0.5, 0.01);
+  EXPECT_DOUBLE_EQ(label.function.opacityAt(1.0), 1.0);
+  EXPECT_NEAR(label.opaqueShare, 0.1, 1e-9);
+
+  ValueHistogram solid;
+  std::vector<float> edge;
+  for (int i = 0; i < 60000; ++i) edge.push_back(0.0f);
+  for (int i = 0; i < 20000; ++i) edge.push_back(1000.0f);
+  // Values across a tanh edge sampled at even distances: 0.5 (1 - tanh(d)).
+  for (int i = -400; i <= 400; ++i)
+    for (int copy = 0; copy < 10; ++copy) edge.push_back(float(500 * (1 - std::tanh(i / 100.0))));
+  solid.add(edge);
+  const DefaultTransfer smooth = TransferFunction::defaultForHistogram(solid);
+  EXPECT_EQ(smooth.classes, 2) << smooth.explanation;
+  EXPECT_DOUBLE_EQ(smooth.function.opacityAt(0), 0.0);
+  EXPECT_DOUBLE_EQ(smooth.function.opacityAt(1000), 1.0);
+}
+
+TEST(TransferFunction, DefaultForConstantDataIsWellFormed) {
+  ValueHistogram constant;
+  constant.add(std::vector<float>(100, 7.0f));
+  const DefaultTransfer chosen = TransferFunction::defaultForHistogram(constant);
+  EXPECT_DOUBLE_EQ(chosen.function.opacityAt(7.0), 0.0);
+  EXPECT_NO_THROW(TransferFunction::fromJson(chosen.function.toJson(), "default"));
 }
 
 TEST(TransferFunction, JsonRoundTripIsExact) {

@@ -445,6 +445,40 @@ class CancelAfter final : public Interrupter {
   mutable std::atomic<int> asked_{0};
 };
 
+// Issue 12: without --tf the default comes from the values' histogram. On the CT-like head
+// phantom (air, soft tissue, bone, a table) only the bone is opaque, and the choice is said.
+TEST(Preprocess, TheDefaultTransferFunctionOfACtMakesTheBoneOpaqueAndNotTheSkinOrTable) {
+  ScratchDir dir("default-tf");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kHead;
+  params.type = ScalarType::kI16;
+  // Fine enough for a skull a few voxels thick (at 64^3 it blurs into the skin).
+  params.dims = {96, 96, 96};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("head.kvs");
+  std::string said;
+  {
+    char* text = nullptr;
+    std::size_t size = 0;
+    FILE* sink = open_memstream(&text, &size);
+    Progress progress(ProgressStyle::kPlain, sink);
+    preprocessVolume(volume, options, progress);
+    std::fclose(sink);
+    said.assign(text, size);
+    std::free(text);
+  }
+  EXPECT_NE(said.find("transfer function (default, from the histogram): opaque above"),
+            std::string::npos)
+      << said;
+  EXPECT_NE(said.find("three classes"), std::string::npos) << said;
+  const auto reader = store::StoreReader::open(options.outputPath);
+  const TransferFunction chosen =
+      TransferFunction::fromJson(reader->metadata().transferFunction, "head.kvs");
+  for (double hu : {-1000.0, 30.0, 40.0, 150.0}) EXPECT_EQ(chosen.opacityAt(hu), 0.0) << hu;
+  EXPECT_EQ(chosen.opacityAt(1000.0), 1.0);
+}
+
 TEST(Preprocess, CancellingOneJobStopsItAndNoOtherAndItResumes) {
   ScratchDir dir("cancel");
   ProceduralParams params;
@@ -454,7 +488,9 @@ TEST(Preprocess, CancellingOneJobStopsItAndNoOtherAndItResumes) {
   PreprocessOptions reference;
   reference.outputPath = dir.file("reference.kvs");
   reference.memoryLimit = 24 << 20;  // several tiles per level
-  // Given the range, the job skips the range scan: every question comes from the tiles.
+  // Given a transfer function, the job skips the value scan: every question comes from the
+  // tiles.
+  reference.transfer = TransferFunction::defaultForRange(0.0, 1.0);
   reference.valueRange = std::make_pair(0.0, 1.0);
 
   // A job that runs to the end, counting how often it asks whether to stop.

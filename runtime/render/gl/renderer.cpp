@@ -157,7 +157,8 @@ struct Renderer::State {
 
   VertexArray volumeArray;
   Texture volumeVoxels;
-  bool hasVolume = false;
+  Texture volumeNormals;
+  bool hasVolume = false, volumeShaded = false;
   Vec3f volumeMin, volumeMax, volumeTextureScale, volumeTextureOffset;
   float volumeStep = 1, volumeOpacityExponent = 1;
 
@@ -385,12 +386,23 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
               volumeTextureOffset.z);
   glUniform1f(program.uniform("stepLength"), volumeStep);
   glUniform1f(program.uniform("opacityExponent"), volumeOpacityExponent);
+  // Lit with the surface's terms and light (the context stands for the surface).
+  const SurfaceStyle& style = scene.surface;
+  glUniform1i(program.uniform("shaded"), volumeShaded ? 1 : 0);
+  glUniform4f(program.uniform("phongTerms"), style.lighting.ambient, style.lighting.diffuse,
+              style.lighting.specular, style.lighting.shininess);
+  const Vec3f light = unitOrHeadlight(style.light.towardLight);
+  glUniform3f(program.uniform("towardLightView"), light.x, light.y, light.z);
+  glUniform3fv(program.uniform("lightColor"), 1, style.light.color.data());
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_3D, volumeVoxels.id);
   glUniform1i(program.uniform("voxels"), 0);
   glActiveTexture(GL_TEXTURE1);
   glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
   glUniform1i(program.uniform("sceneDepth"), 1);
+  glActiveTexture(GL_TEXTURE2);
+  glBindTexture(GL_TEXTURE_3D, volumeNormals.id);
+  glUniform1i(program.uniform("normals"), 2);
 
   glDisable(GL_DEPTH_TEST);
   glEnable(GL_BLEND);
@@ -463,17 +475,27 @@ void Renderer::setVolume(const VolumeTexture& volume) {
                             " volume exceeds the driver's largest 3D texture (" +
                             std::to_string(maxSize) + " voxels a side)",
                         {}, "lower context.budget so a coarser level is used");
-  glBindTexture(GL_TEXTURE_3D, s.volumeVoxels.id);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA8, static_cast<GLsizei>(volume.dims.x),
-               static_cast<GLsizei>(volume.dims.y), static_cast<GLsizei>(volume.dims.z), 0, GL_RGBA,
-               GL_UNSIGNED_BYTE, volume.voxels.data());
-  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-  for (GLenum wrap : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
-    glTexParameteri(GL_TEXTURE_3D, wrap, GL_CLAMP_TO_EDGE);
+  KINVIS_CHECK(volume.normals.empty() || volume.normals.size() == volume.voxels.size());
+  const std::array<std::uint8_t, 4> noNormal{128, 128, 128, 0};
+  auto upload = [&](const Texture& texture, const std::array<std::uint8_t, 4>* data) {
+    glBindTexture(GL_TEXTURE_3D, texture.id);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    // Without normals, one texel that lights nothing.
+    const bool single = data == &noNormal;
+    glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA8, single ? 1 : static_cast<GLsizei>(volume.dims.x),
+                 single ? 1 : static_cast<GLsizei>(volume.dims.y),
+                 single ? 1 : static_cast<GLsizei>(volume.dims.z), 0, GL_RGBA, GL_UNSIGNED_BYTE,
+                 data);
+    glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    for (GLenum wrap : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
+      glTexParameteri(GL_TEXTURE_3D, wrap, GL_CLAMP_TO_EDGE);
+  };
+  upload(s.volumeVoxels, volume.voxels.data());
+  upload(s.volumeNormals, volume.normals.empty() ? &noNormal : volume.normals.data());
   glBindTexture(GL_TEXTURE_3D, 0);
   throwOnGlError("uploading the volume");
+  s.volumeShaded = !volume.normals.empty();
   float smallest = volume.spacing.x;
   for (int a = 0; a < 3; ++a) {
     const float extent = volume.spacing[a] * static_cast<float>(volume.dims[a] - 1);
