@@ -59,7 +59,8 @@ void ValueHistogram::merge(const ValueHistogram& other) {
     min_ = count_ > 0 ? std::min(min_, other.min_) : other.min_;
     max_ = count_ > 0 ? std::max(max_, other.max_) : other.max_;
   }
-  for (int b = 0; b < kBins; ++b) bins_[static_cast<std::size_t>(b)] += other.bins_[static_cast<std::size_t>(b)];
+  for (int b = 0; b < kBins; ++b)
+    bins_[static_cast<std::size_t>(b)] += other.bins_[static_cast<std::size_t>(b)];
   count_ += other.count_;
   nans_ += other.nans_;
 }
@@ -74,8 +75,10 @@ double ValueHistogram::quantile(double q) const {
     if (static_cast<double>(below + n) >= wanted) {
       // Within the bin, as if its values were spread evenly over the part of it that the
       // data reach.
-      const double low = std::max<double>(binLow(b), min_), high = std::min<double>(binHigh(b), max_);
-      const double t = std::clamp((wanted - static_cast<double>(below)) / static_cast<double>(n), 0.0, 1.0);
+      const double low = std::max<double>(binLow(b), min_),
+                   high = std::min<double>(binHigh(b), max_);
+      const double t =
+          std::clamp((wanted - static_cast<double>(below)) / static_cast<double>(n), 0.0, 1.0);
       return low + t * (high - low);
     }
     below += n;
@@ -90,7 +93,8 @@ std::vector<std::uint64_t> ValueHistogram::resampled(double low, double high, in
   for (int b = 0; b < kBins; ++b) {
     const std::uint64_t n = bins_[static_cast<std::size_t>(b)];
     if (n == 0) continue;
-    const double centre = 0.5 * (std::max<double>(binLow(b), min_) + std::min<double>(binHigh(b), max_));
+    const double centre =
+        0.5 * (std::max<double>(binLow(b), min_) + std::min<double>(binHigh(b), max_));
     const auto target = static_cast<std::ptrdiff_t>(std::floor((centre - low) / width));
     result[static_cast<std::size_t>(std::clamp<std::ptrdiff_t>(target, 0, bins - 1))] += n;
   }

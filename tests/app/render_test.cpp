@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "base/error.h"
 #include "formats/png_image.h"
 #include "tests/support/child_process.h"
@@ -55,6 +57,19 @@ TEST(Render, DefaultDatasetToAFolderOfFramesWithItsPreset) {
   for (std::size_t i = 0; i < frame.rgba.size(); i += 4)
     if (frame.rgba[i] != frame.rgba[0] || frame.rgba[i + 1] != frame.rgba[1]) ++differing;
   EXPECT_GT(differing, frame.rgba.size() / 4 / 10);
+}
+
+// Issue 12: views along the axes by name, recorded in the preset as the angles they stand for.
+TEST(Render, NamedViewsAreTheirAnglesAndTheUpAxisIsASetting) {
+  ScratchDir dir(scratchName("render"));
+  const auto result = runCommand(
+      render("--frames 1 --camera top --camera-up +z -o " + shellQuote(dir.file("top.png"))));
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const nlohmann::json preset =
+      nlohmann::json::parse(testing::readFile(dir.file("top.preset.json")));
+  EXPECT_EQ(preset["camera"]["azimuth"], 0.0) << preset.dump();
+  EXPECT_EQ(preset["camera"]["elevation"], 89.0) << preset.dump();
+  EXPECT_EQ(preset["camera"]["up"], "+z") << preset.dump();
 }
 
 TEST(Render, TheSameSeedGivesTheSameFramesAndThePresetReproducesThem) {

@@ -13,8 +13,8 @@ namespace kinvis {
 namespace {
 
 TEST(ValueHistogram, BinsFollowTheOrderOfTheValuesAndHoldThem) {
-  const std::vector<float> values = {-1e30f, -3071.5f, -1024, -1, -1e-20f, 0.0f,  1e-20f,
-                                     1,      2,        255,   256, 257,    3071, 1e30f};
+  const std::vector<float> values = {-1e30f, -3071.5f, -1024, -1,  -1e-20f, 0.0f, 1e-20f,
+                                     1,      2,        255,   256, 257,     3071, 1e30f};
   for (std::size_t i = 0; i < values.size(); ++i) {
     const int bin = ValueHistogram::binOf(values[i]);
     EXPECT_LE(ValueHistogram::binLow(bin), values[i]) << values[i];

@@ -5,8 +5,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <vector>
 
 namespace kinvis {
 namespace {
@@ -139,6 +141,52 @@ TEST(Camera, OrbitKeepsDistanceAndHeightAndAFullTurnReturns) {
     EXPECT_NEAR(camera.position.y, start.y, 1e-4f);
   }
   expectNear(camera.position, start, 1e-4f);
+}
+
+// The corners of a box 10 long and 1 across, seen side on in a 16:9 frame: fitted to its
+// points, its length spans the frame's width shrunk by the margin (the bounding sphere would
+// leave it a third of that), and every corner is inside.
+std::vector<Vec3f> longBox() {
+  std::vector<Vec3f> corners;
+  for (int c = 0; c < 8; ++c)
+    corners.push_back({c & 1 ? 5.0f : -5.0f, c & 2 ? 0.5f : -0.5f, c & 4 ? 0.5f : -0.5f});
+  return corners;
+}
+
+TEST(Camera, FitToPointsMakesALongObjectSpanTheFrameWidth) {
+  Camera camera;
+  camera.position = {0, 0, 10};
+  camera.target = {0, 0, 0};
+  const int width = 1600, height = 900;
+  const float margin = 1.1f;
+  camera.fitToPoints(longBox(), float(width) / float(height), margin);
+  float left = 1e9f, right = -1e9f;
+  for (const Vec3f& corner : longBox()) {
+    const auto pixel = camera.projectToPixel(corner, width, height);
+    ASSERT_TRUE(pixel) << corner;
+    left = std::min(left, pixel->x);
+    right = std::max(right, pixel->x);
+    EXPECT_GE(pixel->y, 0.0f);
+    EXPECT_LE(pixel->y, float(height));
+  }
+  EXPECT_NEAR(right - left, width / margin, 2.0f);
+  EXPECT_NEAR(0.5f * (left + right), width / 2.0f, 1.0f);
+}
+
+TEST(Camera, FitToPointsOverAnOrbitKeepsThePointsInFromEveryAngle) {
+  Camera camera;
+  camera.position = {0, 0, 10};
+  camera.target = {0, 0, 0};
+  camera.fitToPoints(longBox(), 16.0f / 9.0f, 1.1f, 1.0f);
+  for (int step = 0; step < 48; ++step) {
+    camera.orbit(2 * kPi / 48);
+    for (const Vec3f& corner : longBox()) {
+      const auto pixel = camera.projectToPixel(corner, 1600, 900);
+      ASSERT_TRUE(pixel);
+      EXPECT_GE(pixel->x, -1.0f) << step;
+      EXPECT_LE(pixel->x, 1601.0f) << step;
+    }
+  }
 }
 
 }  // namespace

@@ -45,6 +45,49 @@ TEST_F(StoreSceneTest, TheVolumeContextIsTheFinestLevelThatFitsItsBudget) {
   EXPECT_EQ(scene.volume()->voxels.size(),
             static_cast<std::size_t>(fine.dims.x * fine.dims.y * fine.dims.z));
   EXPECT_EQ(scene.contextDescription(), "volume rendering of level 0");
+  // Shaded with the store's gradient: on the ball's boundary the normal points outwards (the
+  // scalar is higher inside) and the strength is high; empty voxels carry no normal.
+  const VolumeTexture& volume = *scene.volume();
+  ASSERT_EQ(volume.normals.size(), volume.voxels.size());
+  std::size_t outward = 0, strong = 0, lit = 0;
+  auto world = [&](float x, float y, float z) {
+    return Vec3f{volume.origin.x + volume.spacing.x * x, volume.origin.y + volume.spacing.y * y,
+                 volume.origin.z + volume.spacing.z * z};
+  };
+  const Vec3f centre =
+      world(float(fine.dims.x - 1) / 2, float(fine.dims.y - 1) / 2, float(fine.dims.z - 1) / 2);
+  for (std::int64_t z = 0; z < fine.dims.z; ++z)
+    for (std::int64_t y = 0; y < fine.dims.y; ++y)
+      for (std::int64_t x = 0; x < fine.dims.x; ++x) {
+        const auto v = static_cast<std::size_t>(x + fine.dims.x * (y + fine.dims.y * z));
+        if (volume.voxels[v][3] < 128) continue;  // the opaque shell only
+        const auto& n = volume.normals[v];
+        const Vec3f normal{n[0] / 127.5f - 1, n[1] / 127.5f - 1, n[2] / 127.5f - 1};
+        const Vec3f radial = world(float(x), float(y), float(z)) - centre;
+        ++lit;
+        if (dot(normal, radial) > 0.8f * length(normal) * length(radial)) ++outward;
+        if (n[3] > 64) ++strong;
+      }
+  ASSERT_GT(lit, 100u);
+  EXPECT_GT(outward, lit * 9 / 10);
+  EXPECT_GT(strong, lit / 2);
+}
+
+// The camera's up is the data's (+z for a volume) unless camera.up says otherwise; azimuth and
+// elevation 0 look at the front, along +y for z up and down -z for y up.
+TEST_F(StoreSceneTest, TheCameraStandsVolumesOnTheirSliceAxisUnlessToldOtherwise) {
+  RenderSettings s = settings(VolumeContext::kNone);
+  s.camera.azimuthDegrees = 0;
+  s.camera.elevationDegrees = 0;
+  StoreScene zUp(storePath(), s, VolumeParticleSystem::Io::kSync);
+  const Camera& a = zUp.animation().camera();
+  EXPECT_NEAR(a.viewDirection().y, 1.0f, 1e-5f) << a.viewDirection();
+  EXPECT_EQ(a.up, (Vec3f{0, 0, 1}));
+  s.camera.up = CameraSettings::kPlusY;
+  StoreScene yUp(storePath(), s, VolumeParticleSystem::Io::kSync);
+  const Camera& b = yUp.animation().camera();
+  EXPECT_NEAR(b.viewDirection().z, -1.0f, 1e-5f) << b.viewDirection();
+  EXPECT_EQ(b.up, (Vec3f{0, 1, 0}));
 }
 
 TEST_F(StoreSceneTest, WithoutAContextThereIsNeitherAndTheCacheKeepsItsBudget) {
