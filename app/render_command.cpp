@@ -68,7 +68,7 @@ fs::path presetPathFor(const fs::path& output) {
 // the renderer's buffers), their trails, and the multisampled framebuffer.
 void checkMemory(const RenderSettings& settings) {
   const OutputSettings& out = settings.output;
-  const double particles = out.particles;
+  const double particles = out.particles > 0 ? out.particles : AutoParticles::kMost;
   const double tail = settings.particles.shape == ParticleShape::kPoints ? 0 : out.tailFrames;
   const double pixels = static_cast<double>(out.width) * out.height;
   const double bytes = particles * (400 + 48 * tail) + pixels * (4 * 8 + 8);
@@ -108,10 +108,10 @@ void renderFrames(ParticleAnimation& animation, Renderer& renderer, FrameSink& s
   sink.finish();
 }
 
-// Particles on a mesh (or the built-in ball); returns what the summary line says of the input.
-std::string renderMesh(const RenderCommand& command, const RenderSettings& settings,
-                       FrameSink& sink, Progress& progress) {
-  const OutputSettings& out = settings.output;
+// Particles on a mesh (or the built-in ball); returns what the summary line says of the input,
+// and fills in the automatic settings (particle count and size) as they were resolved.
+std::string renderMesh(const RenderCommand& command, RenderSettings& settings, FrameSink& sink,
+                       Progress& progress) {
   TriangleMesh triangles = command.input.empty() ? distortedBall() : readMesh(command.input);
   MeshRepairReport report;
   const SurfaceMesh mesh = [&] {
@@ -129,6 +129,8 @@ std::string renderMesh(const RenderCommand& command, const RenderSettings& setti
       vertexPrincipalCurvatures(mesh, {.interrupter = progress.interrupter()});
   progress.throwIfCancelled("render");
 
+  settings = withAutoParticles(settings, framingOf(mesh), mesh.totalArea());
+  const OutputSettings& out = settings.output;
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
   renderer.setSurface(mesh);
@@ -163,14 +165,15 @@ class StatsFile {
 };
 
 // Particles on the surfaces inside a store, streaming its bricks through the cache.
-std::string renderStore(const RenderCommand& command, const RenderSettings& settings,
-                        FrameSink& sink, Progress& progress) {
-  const OutputSettings& out = settings.output;
+std::string renderStore(const RenderCommand& command, RenderSettings& settings, FrameSink& sink,
+                        Progress& progress) {
   StatsFile stats(command.statsPath, command.force);
   StoreScene scene(
       command.input, settings,
       command.reproducible ? VolumeParticleSystem::Io::kSync : VolumeParticleSystem::Io::kAsync,
       progress.interrupter());
+  settings = scene.settings();
+  const OutputSettings& out = settings.output;
   const store::StoreMetadata& meta = scene.metadata();
   BrickCache& cache = scene.cache();
   VolumeParticleSystem& system = scene.system();

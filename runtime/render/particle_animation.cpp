@@ -34,6 +34,58 @@ ScalarRange curvatureRange(const VertexCurvature& curvature) {
   return percentileRange(magnitude);
 }
 
+Camera framingCamera(const RenderSettings& settings, const Framing& framing) {
+  const CameraSettings& c = settings.camera;
+  const float azimuth = c.azimuthDegrees * kDegrees, elevation = c.elevationDegrees * kDegrees;
+  const Vec3f up = upAxis(c.up, framing.up);
+  const Vec3f right = std::abs(up.x) > 0.5f ? Vec3f{0, 1, 0} : Vec3f{1, 0, 0};
+  const Vec3f front = cross(right, up);  // towards the eye at azimuth 0, elevation 0
+  const Vec3f towardEye = front * (std::cos(azimuth) * std::cos(elevation)) +
+                          right * (std::sin(azimuth) * std::cos(elevation)) +
+                          up * std::sin(elevation);
+  Camera camera;
+  camera.target = {0, 0, 0};
+  camera.position = towardEye;
+  camera.up = up;
+  camera.verticalFovRadians = c.fovDegrees * kDegrees;
+  const OutputSettings& out = settings.output;
+  const float aspect = static_cast<float>(out.width) / static_cast<float>(out.height);
+  camera.fitToPoints(framing.points, aspect, c.margin, c.turntableTurns);
+  return camera;
+}
+
+AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera& camera,
+                                   double surfaceArea) {
+  const OutputSettings& out = settings.output;
+  AutoParticles result;
+  result.pixelDiameter = std::max(3.0f, static_cast<float>(out.height) / 150.0f);
+  const float diameter = settings.particles.pixelDiameter > 0 ? settings.particles.pixelDiameter
+                                                              : result.pixelDiameter;
+  // Pixels per world unit at the target's distance.
+  const double distance = length(camera.target - camera.position);
+  const double scale =
+      static_cast<double>(out.height) /
+      (2 * distance * std::tan(0.5 * static_cast<double>(camera.verticalFovRadians)));
+  const double projected = 0.25 * surfaceArea * scale * scale;
+  const double disc = std::numbers::pi * 0.25 * static_cast<double>(diameter) * diameter;
+  const double count = 2 * AutoParticles::kCoveredShare * projected / disc;
+  result.count =
+      static_cast<int>(std::clamp(std::round(std::isfinite(count) ? count : 0.0),
+                                  double{AutoParticles::kFewest}, double{AutoParticles::kMost}));
+  return result;
+}
+
+RenderSettings withAutoParticles(RenderSettings settings, const Framing& framing,
+                                 double surfaceArea) {
+  if (settings.output.particles > 0 && settings.particles.pixelDiameter > 0) return settings;
+  const AutoParticles automatic =
+      autoParticleDefaults(settings, framingCamera(settings, framing), surfaceArea);
+  if (settings.particles.pixelDiameter <= 0)
+    settings.particles.pixelDiameter = automatic.pixelDiameter;
+  if (settings.output.particles <= 0) settings.output.particles = automatic.count;
+  return settings;
+}
+
 ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings& settings,
                                      Framing framing, std::optional<ScalarRange> colorRange)
     : system_(&system), settings_(settings) {
@@ -59,21 +111,7 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
     historyGeneration_.assign(n, 0);
   }
 
-  // The camera looks at the framing box from the azimuth and elevation about the up axis.
-  const CameraSettings& c = settings_.camera;
-  const float azimuth = c.azimuthDegrees * kDegrees, elevation = c.elevationDegrees * kDegrees;
-  const Vec3f up = upAxis(c.up, framing.up);
-  const Vec3f right = std::abs(up.x) > 0.5f ? Vec3f{0, 1, 0} : Vec3f{1, 0, 0};
-  const Vec3f front = cross(right, up);  // towards the eye at azimuth 0, elevation 0
-  const Vec3f towardEye = front * (std::cos(azimuth) * std::cos(elevation)) +
-                          right * (std::sin(azimuth) * std::cos(elevation)) +
-                          up * std::sin(elevation);
-  baseCamera_.target = {0, 0, 0};
-  baseCamera_.position = towardEye;
-  baseCamera_.up = up;
-  baseCamera_.verticalFovRadians = c.fovDegrees * kDegrees;
-  const float aspect = static_cast<float>(out.width) / static_cast<float>(out.height);
-  baseCamera_.fitToPoints(framing.points, aspect, c.margin, c.turntableTurns);
+  baseCamera_ = framingCamera(settings_, framing);
   camera_ = baseCamera_;
 }
 

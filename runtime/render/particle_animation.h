@@ -32,6 +32,28 @@ struct Framing {
 Framing framingOf(const SurfaceMesh& mesh);
 // A point set (e.g. a volume's particles once seeded on its opaque surfaces).
 Framing framingOf(std::span<const Vec3f> points, Vec3f up);
+// The camera a render starts from: looking at the framing's points from settings.camera's
+// azimuth and elevation about its up axis, fitted to them over the whole turntable.
+Camera framingCamera(const RenderSettings& settings, const Framing& framing);
+
+// Issue 12: defaults that look the same on any data and any frame size. A disc is the frame's
+// height / 150 pixels across (4.8 at 720 lines; at least 3), and there are as many particles as
+// cover kCoveredShare of the surface's area on screen with discs: the surface's projected area
+// taken as a quarter of its area (Cauchy's formula, exact on average for convex bodies) at the
+// camera's distance, half of the particles facing the camera. Clamped to [kFewest, kMost].
+struct AutoParticles {
+  static constexpr double kCoveredShare = 0.15;
+  static constexpr int kFewest = 200, kMost = 200000;
+  int count = 0;
+  float pixelDiameter = 0;
+};
+AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera& camera,
+                                   double surfaceArea);
+// `settings` with output.particles and particles.pixel_size filled in where they are 0 (auto),
+// for a surface of `surfaceArea` (world units²) framed by `framing`.
+RenderSettings withAutoParticles(RenderSettings settings, const Framing& framing,
+                                 double surfaceArea);
+
 // The 2-98 % percentiles of |k1| over the vertices: the colour range of a mesh.
 ScalarRange curvatureRange(const VertexCurvature& curvature);
 

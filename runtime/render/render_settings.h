@@ -43,7 +43,7 @@ struct OutputSettings {
   int frames = 240;
   float fps = 30;
   int width = 1280, height = 720;
-  int particles = 8000;
+  int particles = 0;  // 0: automatic, from the surface's size on screen
   int seed = 1;
   float warmupSeconds = 1.0f;  // simulated before the first frame, so density rules settle
   int stepsPerFrame = 2;       // simulation steps between two frames
@@ -72,7 +72,8 @@ struct CacheSettings {
 // that a preset means the same on any data; ParticleAnimation turns it into the world units of
 // the renderer's ParticleStyle.
 struct ParticleSettings : ParticleLook {
-  ParticleSettings() { pixelDiameter = 4.0f; }
+  // 0: automatic, from the frame's height (autoParticleDefaults in particle_animation.h).
+  ParticleSettings() { pixelDiameter = 0.0f; }
   float radiusSpacings = 0.35f;  // kPerspective and the base of kPerParticle
 };
 

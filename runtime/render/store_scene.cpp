@@ -11,12 +11,29 @@ StoreScene::~StoreScene() = default;
 
 StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
                        VolumeParticleSystem::Io io, const Interrupter* interrupter)
-    : reader_(store::StoreReader::open(path)) {
+    : settings_(settings), reader_(store::StoreReader::open(path)) {
   const store::StoreMetadata& meta = reader_->metadata();
   cache_ = std::make_unique<BrickCache>(*reader_, settings.cache.budget.bytes, path);
-  system_ = std::make_unique<VolumeParticleSystem>(
-      *cache_, settings.rules, static_cast<std::size_t>(std::max(settings.output.particles, 1)),
-      static_cast<std::uint64_t>(settings.output.seed), io);
+  auto seed = [&](int count) {
+    system_.reset();
+    system_ = std::make_unique<VolumeParticleSystem>(
+        *cache_, settings.rules, static_cast<std::size_t>(std::max(count, 1)),
+        static_cast<std::uint64_t>(settings.output.seed), io);
+  };
+  // Volumes are z up: the slice axis of CT and MRI.
+  constexpr Vec3f kVolumeUp{0, 0, 1};
+  constexpr int kFirstGuess = 8000;
+  seed(settings.output.particles > 0 ? settings.output.particles : kFirstGuess);
+  Framing framing = framingOf(system_->particles().position, kVolumeUp);
+  // The surfaces' area, as the seeding's spacing estimate gives it: N particles, h apart.
+  const double spacing = system_->spacing();
+  settings_ = withAutoParticles(
+      settings, framing, static_cast<double>(system_->particles().size()) * spacing * spacing);
+  if (settings_.output.particles != static_cast<int>(system_->particles().size())) {
+    if (interrupter) interrupter->throwIfInterrupted(path);
+    seed(settings_.output.particles);
+    framing = framingOf(system_->particles().position, kVolumeUp);
+  }
   if (interrupter) interrupter->throwIfInterrupted(path);
 
   const VolumeContext& wanted = settings.context;
@@ -53,11 +70,10 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
       contextDescription_ = "volume rendering of level " + std::to_string(level);
     }
   }
-  RenderSettings shown = settings;
+  RenderSettings shown = settings_;
   // A volume's context is drawn from the store, not from a mesh's surface settings.
   shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
-  animation_ = std::make_unique<ParticleAnimation>(
-      *system_, shown, framingOf(system_->particles().position, Vec3f{0, 0, 1}), std::nullopt);
+  animation_ = std::make_unique<ParticleAnimation>(*system_, shown, framing, std::nullopt);
 }
 
 }  // namespace kinvis

@@ -24,12 +24,16 @@ class StoreScene {
  public:
   // Opens the store at `path` (InputError when it is not one, ResourceError when the cache
   // budget cannot hold its coarsest level) and seeds the particles; `io` as
-  // VolumeParticleSystem's. `interrupter` (null: never) is asked between the stages.
+  // VolumeParticleSystem's. An automatic particle count is resolved from the surfaces' area
+  // as the first seeding estimates it, and the particles seeded again at that count. `interrupter`
+  // (null: never) is asked between the stages.
   StoreScene(const std::string& path, const RenderSettings& settings, VolumeParticleSystem::Io io,
              const Interrupter* interrupter = nullptr);
   ~StoreScene();
 
   const store::StoreMetadata& metadata() const { return reader_->metadata(); }
+  // The settings given, with the automatic ones (particle count and size) resolved.
+  const RenderSettings& settings() const { return settings_; }
   BrickCache& cache() { return *cache_; }
   VolumeParticleSystem& system() { return *system_; }
   ParticleAnimation& animation() { return *animation_; }
@@ -44,6 +48,7 @@ class StoreScene {
   const std::vector<std::string>& contextFailures() const { return contextFailures_; }
 
  private:
+  RenderSettings settings_;
   std::unique_ptr<store::StoreReader> reader_;
   std::unique_ptr<BrickCache> cache_;
   std::unique_ptr<VolumeParticleSystem> system_;

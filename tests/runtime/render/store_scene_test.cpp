@@ -90,6 +90,25 @@ TEST_F(StoreSceneTest, TheCameraStandsVolumesOnTheirSliceAxisUnlessToldOtherwise
   EXPECT_EQ(b.up, (Vec3f{0, 1, 0}));
 }
 
+// Issue 12: an automatic count comes from the surfaces' area as seeding estimates it, and the
+// particles are seeded again at that count; it follows the frame (four times the pixels at the
+// same disc size: about four times the particles).
+TEST_F(StoreSceneTest, AnAutomaticParticleCountIsResolvedAndSeeded) {
+  RenderSettings s = settings(VolumeContext::kNone);
+  s.output.particles = 0;
+  s.particles.pixelDiameter = 4;
+  s.output.width = 320;
+  s.output.height = 180;
+  StoreScene small(storePath(), s, VolumeParticleSystem::Io::kSync);
+  const int count = small.settings().output.particles;
+  EXPECT_GE(count, AutoParticles::kFewest);
+  EXPECT_EQ(small.system().particles().size(), static_cast<std::size_t>(count));
+  s.output.width = 640;
+  s.output.height = 360;
+  StoreScene large(storePath(), s, VolumeParticleSystem::Io::kSync);
+  EXPECT_NEAR(large.settings().output.particles, 4.0 * count, 0.15 * 4 * count);
+}
+
 TEST_F(StoreSceneTest, WithoutAContextThereIsNeitherAndTheCacheKeepsItsBudget) {
   RenderSettings s = settings(VolumeContext::kNone);
   s.cache.budget.bytes = std::uint64_t{64} << 20;
