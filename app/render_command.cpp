@@ -69,7 +69,9 @@ fs::path presetPathFor(const fs::path& output) {
 void checkMemory(const RenderSettings& settings) {
   const OutputSettings& out = settings.output;
   const double particles = out.particles > 0 ? out.particles : AutoParticles::kMost;
-  const double tail = settings.particles.shape == ParticleShape::kPoints ? 0 : out.tailFrames;
+  const double tail = settings.particles.shape == ParticleShape::kPoints ? 0
+                      : out.tailFrames > 0                               ? out.tailFrames
+                                                                         : 64;
   const double pixels = static_cast<double>(out.width) * out.height;
   const double bytes = particles * (400 + 48 * tail) + pixels * (4 * 8 + 8);
   const double physical = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) *
@@ -138,6 +140,7 @@ std::string renderMesh(const RenderCommand& command, RenderSettings& settings, F
                             static_cast<std::size_t>(std::max(out.particles, 1)),
                             static_cast<std::uint64_t>(out.seed));
   ParticleAnimation animation(system, settings, framingOf(mesh), curvatureRange(curvature));
+  settings.output.tailFrames = animation.settings().output.tailFrames;
   renderFrames(animation, renderer, sink, progress, out.frames, [](int) {});
   return std::to_string(mesh.faceCount()) + " faces";
 }

@@ -49,6 +49,7 @@ class KineticSystem {
   // The slot permutation of the last step, or empty (MeshParticleSystem::reordered).
   virtual std::span<const std::uint32_t> reordered() const = 0;
   virtual float spacing() const = 0;  // h, the mean particle spacing, world units
+  virtual float speed() const = 0;    // the particles' constant speed, world units per second
 };
 
 }  // namespace kinvis

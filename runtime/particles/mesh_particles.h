@@ -73,7 +73,7 @@ class MeshParticleSystem final : public KineticSystem {
   std::span<const std::uint32_t> reordered() const override { return slotOrder_.reordered(); }
 
   float spacing() const override { return spacing_; }      // h, world units
-  float speed() const { return scales_.speed; }            // world units per second
+  float speed() const override { return scales_.speed; }   // world units per second
   float neighborRadius() const { return scales_.radius; }  // world units
   std::uint64_t stepCount() const { return stepCount_; }
   const NeighborGrid& grid() const { return grid_; }

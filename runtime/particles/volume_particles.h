@@ -102,7 +102,7 @@ class VolumeParticleSystem final : public KineticSystem {
   Vec3f boundsMin() const { return boundsMin_; }  // the volume's world domain
   Vec3f boundsMax() const { return boundsMax_; }
   float spacing() const override { return spacing_; }  // h, world units, estimated
-  float speed() const { return scales_.speed; }
+  float speed() const override { return scales_.speed; }
   float neighborRadius() const { return scales_.radius; }
   float medianGradient() const { return medianGradient_; }
   std::uint64_t stepCount() const { return stepCount_; }

@@ -67,8 +67,16 @@ AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera&
       static_cast<double>(out.height) /
       (2 * distance * std::tan(0.5 * static_cast<double>(camera.verticalFovRadians)));
   const double projected = 0.25 * surfaceArea * scale * scale;
-  const double disc = std::numbers::pi * 0.25 * static_cast<double>(diameter) * diameter;
-  const double count = 2 * AutoParticles::kCoveredShare * projected / disc;
+  // What one particle covers: its disc, and its tail (kAutoTailDiscs discs long, a comet's
+  // narrowing from the disc's width to nothing, a trail's of the line's width), counted at half
+  // weight since it fades.
+  double covered = std::numbers::pi * 0.25 * static_cast<double>(diameter) * diameter;
+  const double tailLength = OutputSettings::kAutoTailDiscs * static_cast<double>(diameter);
+  if (settings.particles.shape == ParticleShape::kComets)
+    covered += 0.5 * tailLength * 0.5 * static_cast<double>(diameter);
+  else if (settings.particles.shape == ParticleShape::kTrails)
+    covered += 0.5 * tailLength * static_cast<double>(settings.particles.lineWidthPixels);
+  const double count = 2 * AutoParticles::kCoveredShare * projected / covered;
   result.count =
       static_cast<int>(std::clamp(std::round(std::isfinite(count) ? count : 0.0),
                                   double{AutoParticles::kFewest}, double{AutoParticles::kMost}));
@@ -104,14 +112,27 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   colors_.assign(n, Rgba{0, 0, 0, 0});
   alpha_.assign(n, 0);
   sizes_.assign(n, 0);
-  const auto tail = static_cast<std::size_t>(std::max(out.tailFrames, 2));
+
+  baseCamera_ = framingCamera(settings_, framing);
+  if (settings_.output.tailFrames <= 0) {
+    // A tail of kAutoTailDiscs discs at the speed the particles cross the screen near the
+    // target, a frame's history per 1/fps.
+    const float distance = length(baseCamera_.target - baseCamera_.position);
+    const float pixelsPerUnit = static_cast<float>(out.height) /
+                                (2 * distance * std::tan(0.5f * baseCamera_.verticalFovRadians));
+    const float perFrame = system_->speed() * pixelsPerUnit / std::max(out.fps, 1e-3f);
+    const float disc = settings_.particles.pixelDiameter > 0
+                           ? settings_.particles.pixelDiameter
+                           : std::max(3.0f, static_cast<float>(out.height) / 150.0f);
+    const float frames = OutputSettings::kAutoTailDiscs * disc / std::max(perFrame, 1e-6f) + 1;
+    settings_.output.tailFrames = static_cast<int>(std::clamp(std::ceil(frames), 4.0f, 64.0f));
+  }
+  const auto tail = static_cast<std::size_t>(std::max(settings_.output.tailFrames, 2));
   if (settings_.particles.shape != ParticleShape::kPoints) {
     history_.assign(n * tail, Vec3f{});
     tail_.assign(n * tail, Vec3f{});
     historyGeneration_.assign(n, 0);
   }
-
-  baseCamera_ = framingCamera(settings_, framing);
   camera_ = baseCamera_;
 }
 

@@ -38,7 +38,8 @@ Camera framingCamera(const RenderSettings& settings, const Framing& framing);
 
 // Issue 12: defaults that look the same on any data and any frame size. A disc is the frame's
 // height / 150 pixels across (4.8 at 720 lines; at least 3), and there are as many particles as
-// cover kCoveredShare of the surface's area on screen with discs: the surface's projected area
+// cover kCoveredShare of the surface's area on screen with discs (and their tails, as long as
+// the automatic tail: comets and trails get fewer particles): the surface's projected area
 // taken as a quarter of its area (Cauchy's formula, exact on average for convex bodies) at the
 // camera's distance, half of the particles facing the camera. Clamped to [kFewest, kMost].
 struct AutoParticles {
@@ -59,7 +60,8 @@ ScalarRange curvatureRange(const VertexCurvature& curvature);
 
 class ParticleAnimation {
  public:
-  // `system` must outlive the animation and be used by nothing else meanwhile. With
+  // `system` must outlive the animation and be used by nothing else meanwhile. An automatic
+  // tail length (output.tail_frames 0) is resolved from the system's speed and the camera. With
   // settings.colorAutoRange, `colorRange` is the scalar's colour range; when it is null, the
   // percentiles of the chosen scalar over the particles at the first frame are taken.
   ParticleAnimation(KineticSystem& system, const RenderSettings& settings, Framing framing,
@@ -73,6 +75,8 @@ class ParticleAnimation {
   // The current frame; its spans stay valid until the next advanceFrame().
   FrameScene scene() const;
   const Camera& camera() const { return camera_; }
+  // The settings given, with output.tail_frames resolved when it was automatic (0).
+  const RenderSettings& settings() const { return settings_; }
   int frameIndex() const { return frame_; }
   const KineticSystem& system() const { return *system_; }
   // Seconds of simulation per step.

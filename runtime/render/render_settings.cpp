@@ -330,7 +330,8 @@ std::span<const Setting> settingsTable() {
       {{"output.steps_per_frame", "simulation steps per frame", "", 1, 64},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(output.stepsPerFrame)},
-      {{"output.tail_frames", "history length of comets and trails", "frames", 2, 64},
+      {{"output.tail_frames",
+        "history length of comets and trails (0: a tail 8 discs long on screen)", "frames", 0, 64},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(output.tailFrames)},
   };

@@ -47,7 +47,10 @@ struct OutputSettings {
   int seed = 1;
   float warmupSeconds = 1.0f;  // simulated before the first frame, so density rules settle
   int stepsPerFrame = 2;       // simulation steps between two frames
-  int tailFrames = 8;          // frames of history for comets and trails
+  // Frames of history for comets and trails; 0: automatic, as many as make a tail about
+  // kAutoTailDiscs disc diameters long on screen at the particles' speed.
+  int tailFrames = 0;
+  static constexpr float kAutoTailDiscs = 8;
 };
 
 // Which scalar ColorSource::kScalar maps: |k1|, or the gradient magnitude |g| of a volume.

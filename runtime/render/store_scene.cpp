@@ -74,6 +74,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   // A volume's context is drawn from the store, not from a mesh's surface settings.
   shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
   animation_ = std::make_unique<ParticleAnimation>(*system_, shown, framing, std::nullopt);
+  settings_.output.tailFrames = animation_->settings().output.tailFrames;
 }
 
 }  // namespace kinvis

@@ -8,6 +8,11 @@
 #include <numbers>
 #include <vector>
 
+#include "runtime/particles/mesh_particles.h"
+#include "runtime/surface/mesh_curvature.h"
+#include "runtime/surface/procedural_mesh.h"
+#include "runtime/surface/surface_mesh.h"
+
 namespace kinvis {
 namespace {
 
@@ -71,10 +76,43 @@ TEST(AutoParticles, ExplicitSettingsWin) {
   // A given disc size sets the automatic count: a disc twice as wide, a quarter as many.
   RenderSettings wide = atSize(1280, 720);
   wide.particles.pixelDiameter = 2 * 720 / 150.0f;
-  const int quarter = withAutoParticles(wide, sphereFraming(1), 4 * std::numbers::pi).output.particles;
-  const int full = withAutoParticles(atSize(1280, 720), sphereFraming(1), 4 * std::numbers::pi)
-                       .output.particles;
+  const int quarter =
+      withAutoParticles(wide, sphereFraming(1), 4 * std::numbers::pi).output.particles;
+  const int full =
+      withAutoParticles(atSize(1280, 720), sphereFraming(1), 4 * std::numbers::pi).output.particles;
   EXPECT_NEAR(quarter * 4, full, 4);
+}
+
+// An automatic tail is the fewest frames whose history spans kAutoTailDiscs discs at the
+// particles' speed across the screen; a given one is kept.
+TEST(AutoTail, IsTheFramesThatMakeItEightDiscsLongOnScreen) {
+  const SurfaceMesh mesh = SurfaceMesh::build(geodesicSphere(1, 12));
+  const VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
+  RenderSettings settings = atSize(800, 450);
+  settings.particles.shape = ParticleShape::kComets;
+  settings.particles.pixelDiameter = 4;
+  MeshParticleSystem system(mesh, &curvature, settings.rules, 500, 1);
+  const ParticleAnimation animation(system, settings, framingOf(mesh), std::nullopt);
+  const int frames = animation.settings().output.tailFrames;
+  const Camera& camera = animation.camera();
+  const float pixelsPerUnit = 450 / (2 * length(camera.target - camera.position) *
+                                     std::tan(0.5f * camera.verticalFovRadians));
+  const float perFrame = system.speed() * pixelsPerUnit / settings.output.fps;
+  EXPECT_GE((frames - 1) * perFrame, 8 * 4.0f) << frames;
+  EXPECT_LT((frames - 2) * perFrame, 8 * 4.0f) << frames;
+
+  settings.output.tailFrames = 5;
+  const ParticleAnimation given(system, settings, framingOf(mesh), std::nullopt);
+  EXPECT_EQ(given.settings().output.tailFrames, 5);
+}
+
+// Comets' tails cover part of the screen too, so they get fewer particles than points.
+TEST(AutoParticles, CometsGetFewerParticlesThanPoints) {
+  RenderSettings points = atSize(1280, 720), comets = points;
+  comets.particles.shape = ParticleShape::kComets;
+  const Framing framing = sphereFraming(1);
+  EXPECT_LT(withAutoParticles(comets, framing, 4 * std::numbers::pi).output.particles,
+            withAutoParticles(points, framing, 4 * std::numbers::pi).output.particles / 2);
 }
 
 }  // namespace
