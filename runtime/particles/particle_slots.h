@@ -32,11 +32,13 @@ inline constexpr std::size_t kParticleGrain = 2048;
 inline constexpr std::uint64_t kReorderInterval = 16;
 
 // Random streams, so that placement, rebirth candidates and headings never share draws; a
-// rebirth's candidate c draws from kRebirthStream + c.
+// rebirth's candidate c draws from kRebirthStream + c, and a volume particle's a-th draw
+// towards one isosurface (VolumeParticleSystem::keepToIsosurface) from kIsosurfaceStream + a.
 enum ParticleStream : std::uint64_t {
   kWanderStream = 1,
   kPlacementStream = 2,
-  kRebirthStream = 16
+  kRebirthStream = 16,
+  kIsosurfaceStream = 64
 };
 
 // A struct of arrays lists its fields once, as an X-macro of (type, name), and declares its

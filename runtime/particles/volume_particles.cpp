@@ -381,6 +381,32 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   stats.bricksRequested = cache_.requestInOrder(addresses);
 }
 
+bool VolumeParticleSystem::offIsosurface(std::size_t i) const {
+  if (std::isnan(fixedTarget_)) return false;
+  const VolumeParticles& p = particles_;
+  return p.level[i] < 0 || !(std::abs(p.scalar[i] - fixedTarget_) <=
+                             kIsosurfaceBand * voxelSpacing_ * p.gradientMagnitude[i]);
+}
+
+void VolumeParticleSystem::placeNearIsosurface(std::size_t i) {
+  for (int attempt = 0; attempt < kIsosurfaceTries && offIsosurface(i); ++attempt) {
+    place(i, kIsosurfaceStream + static_cast<std::uint64_t>(attempt), false);
+    sampleOne(i);
+  }
+}
+
+void VolumeParticleSystem::keepToIsosurface(float value) {
+  fixedTarget_ = value;
+  const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level_)];
+  voxelSpacing_ =
+      static_cast<float>(std::min({geometry.spacing.x, geometry.spacing.y, geometry.spacing.z}));
+  VolumeParticles& p = particles_;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    placeNearIsosurface(i);
+    p.target[i] = std::isnan(value) ? p.scalar[i] : value;
+  }
+}
+
 float VolumeParticleSystem::densityAt(Vec3f point) const {
   return kernelDensityAt(grid_, point, scales_.radius, scales_.densityNormalizer);
 }
@@ -412,7 +438,8 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
     p.position[i] = best;
     sampleOne(i);
   }
-  p.target[i] = p.scalar[i];
+  placeNearIsosurface(i);
+  p.target[i] = std::isnan(fixedTarget_) ? p.scalar[i] : fixedTarget_;
   CounterRandom random(seed_, (kRebirthStream << 32) | p.id[i], p.generation[i] + 1000003);
   p.velocity[i] = randomTangent(p.gradient[i], random) * scales_.speed;
   p.density[i] = gridBuilt ? densityAt(p.position[i]) : 1;

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <span>
 #include <vector>
@@ -86,6 +87,16 @@ class VolumeParticleSystem final : public KineticSystem {
   // the coarsest if none does): the working set of particles spread over a whole surface.
   static int autoLevel(const BrickCache& cache);
 
+  // Issue 12: every particle keeps to the isosurface of `value` (the one the context shows),
+  // not to the one it was born on. Particles farther from it than kIsosurfaceBand voxel
+  // spacings (by |s - value| / |g|) are placed again, up to kIsosurfaceTries times, now and at
+  // each rebirth, so none floats where the shown surface is not. NaN goes back to each
+  // particle's own birth value (the default).
+  void keepToIsosurface(float value);
+  float isosurfaceKept() const { return fixedTarget_; }
+  static constexpr float kIsosurfaceBand = 2;
+  static constexpr int kIsosurfaceTries = 16;
+
   // Advances every particle by dt seconds.
   VolumeStepStatistics step(float dt, const StepView& view = {});
 
@@ -120,6 +131,10 @@ class VolumeParticleSystem final : public KineticSystem {
   float densityAt(Vec3f point) const;
   float reportedDivisor(std::size_t i, Vec3f eye) const;
   void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye, bool gridBuilt);
+  // Whether slot i (sampled) is too far from the isosurface kept to; false when none is.
+  bool offIsosurface(std::size_t i) const;
+  // Places slot i again until it is near the isosurface kept to (or out of tries).
+  void placeNearIsosurface(std::size_t i);
 
   BrickCache& cache_;
   const store::StoreMetadata& meta_;
@@ -134,6 +149,8 @@ class VolumeParticleSystem final : public KineticSystem {
   std::uint64_t stepCount_ = 0;
   Vec3f boundsMin_, boundsMax_;
   float spacing_ = 1;
+  float fixedTarget_ = std::numeric_limits<float>::quiet_NaN();
+  float voxelSpacing_ = 1;  // the smallest of level_'s spacings
   ParticleScales scales_;
   float medianGradient_ = 1, medianCurvature_ = 1;
   VolumeParticles particles_;

@@ -51,6 +51,9 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
         std::nth_element(targets.begin(), middle, targets.end());
         iso = *middle;
       }
+      // The particles keep to the surface shown, and none is left where it does not reach.
+      system_->keepToIsosurface(iso);
+      framing = framingOf(system_->particles().position, kVolumeUp);
       isosurface_ = extractIsosurface(dense, iso);
       char text[160];
       std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)",

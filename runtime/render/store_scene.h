@@ -36,6 +36,7 @@ class StoreScene {
   const RenderSettings& settings() const { return settings_; }
   BrickCache& cache() { return *cache_; }
   VolumeParticleSystem& system() { return *system_; }
+  const VolumeParticleSystem& system() const { return *system_; }
   ParticleAnimation& animation() { return *animation_; }
 
   // The context, made from the store's finest level that fits settings.context.budget: one of

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "base/error.h"
@@ -125,6 +127,59 @@ TEST_F(StoreSceneTest, ACancelledJobStopsBeforeTheContext) {
   EXPECT_THROW(StoreScene(storePath(), settings(VolumeContext::kIsosurface),
                           VolumeParticleSystem::Io::kSync, &cancel),
                CancelledError);
+}
+
+// Issue 12: with an isosurface context no particle floats where the surface shown does not
+// reach. The head phantom with a transfer function opaque on both the table (150 HU) and the
+// bone (above 600 HU) seeds particles on both; the context shows one isosurface, and every
+// particle keeps to it.
+TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
+  testing::ScratchDir dir("two-surfaces");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kHead;
+  params.type = ScalarType::kI16;
+  params.dims = {64, 64, 64};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("head.kvs");
+  options.brickSize = 16;
+  TransferFunction twoMaterials;
+  twoMaterials.opacity = {{100, 0}, {130, 1}, {170, 1}, {200, 0}, {400, 0}, {600, 1}};
+  options.transfer = twoMaterials;
+  Progress quiet(ProgressStyle::kQuiet);
+  preprocessVolume(volume, options, quiet);
+
+  RenderSettings s;
+  s.output.particles = 2000;
+  auto offShare = [&](const StoreScene& scene, float iso) {
+    const VolumeParticleSystem& system = scene.system();
+    const store::LevelGeometry& level =
+        scene.metadata().levels[static_cast<std::size_t>(system.level())];
+    const float h =
+        static_cast<float>(std::min({level.spacing.x, level.spacing.y, level.spacing.z}));
+    const VolumeParticles& p = system.particles();
+    std::size_t off = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      if (!(std::abs(p.scalar[i] - iso) <=
+            VolumeParticleSystem::kIsosurfaceBand * h * p.gradientMagnitude[i]))
+        ++off;
+    return double(off) / double(p.size());
+  };
+  s.context.mode = VolumeContext::kIsosurface;
+  StoreScene shown(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  const float iso = shown.system().isosurfaceKept();
+  ASSERT_FALSE(std::isnan(iso));
+  EXPECT_LT(offShare(shown, iso), 0.01);
+  for (float target : shown.system().particles().target) ASSERT_EQ(target, iso);
+  // And they stay there as they move, die and are reborn.
+  for (int frame = 0; frame < 30; ++frame) shown.animation().advanceFrame();
+  EXPECT_LT(offShare(shown, iso), 0.05);
+  for (float target : shown.system().particles().target) ASSERT_EQ(target, iso);
+  // Without an isosurface to keep to, the same seeding puts many on the other surface.
+  s.context.mode = VolumeContext::kNone;
+  StoreScene unkept(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  EXPECT_TRUE(std::isnan(unkept.system().isosurfaceKept()));
+  EXPECT_GT(offShare(unkept, iso), 0.1);
 }
 
 TEST(StoreScene, AFileThatIsNoStoreIsAnInputError) {
