@@ -73,6 +73,9 @@ struct RenderCommand {
   // for the bricks it asks for (the same frames on every run).
   std::string statsPath;
   bool reproducible = false;
+  // Stores only: a transfer function file (as preprocess --tf) to see the store through
+  // instead of its own; recorded in the preset written beside the output.
+  std::string transferFunctionPath;
 };
 int runRender(const RenderCommand& command);
 

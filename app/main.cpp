@@ -342,6 +342,9 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
   ren->add_flag("--force", render.force, "Replace an existing output and preset file");
   ren->add_option("--stats", render.statsPath,
                   "Stores: write per-frame brick cache statistics to FILE (JSON lines)");
+  ren->add_option("--tf", render.transferFunctionPath,
+                  "Stores: see the store through this transfer function (ParaView JSON, FILE:NAME, "
+                  "or 'value opacity' lines) instead of its own");
   ren->add_flag("--reproducible", render.reproducible,
                 "Stores: each step waits for the bricks it asks for, so every run gives the same "
                 "frames (when they fit the cache)");

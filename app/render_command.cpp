@@ -168,13 +168,19 @@ class StatsFile {
 };
 
 // Particles on the surfaces inside a store, streaming its bricks through the cache.
-std::string renderStore(const RenderCommand& command, RenderSettings& settings, FrameSink& sink,
+std::string renderStore(const RenderCommand& command, RenderSettings& settings,
+                        const std::optional<TransferFunction>& transfer, FrameSink& sink,
                         Progress& progress) {
   StatsFile stats(command.statsPath, command.force);
   StoreScene scene(
       command.input, settings,
       command.reproducible ? VolumeParticleSystem::Io::kSync : VolumeParticleSystem::Io::kAsync,
-      progress.interrupter());
+      progress.interrupter(), transfer ? &*transfer : nullptr);
+  if (scene.unshownOpaqueBricks() > 0)
+    progress.note("warning: the transfer function gives opacity to up to " +
+                  std::to_string(scene.unshownOpaqueBricks()) + " bricks of " + command.input +
+                  " that its own made transparent, so they were not stored and cannot be shown; "
+                  "preprocess again with this --tf to see them");
   settings = scene.settings();
   const OutputSettings& out = settings.output;
   const store::StoreMetadata& meta = scene.metadata();
@@ -249,15 +255,30 @@ RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
 
 // The preset file written beside an output: the settings, and what they were rendered from, so
 // that `--preset FILE` alone renders the same input (kinvis.input; "" is the built-in ball).
-std::string presetFileText(const RenderSettings& settings, const std::string& input) {
+std::string presetFileText(const RenderSettings& settings, const std::string& input,
+                           const std::optional<TransferFunction>& transfer) {
   nlohmann::ordered_json file = nlohmann::ordered_json::parse(presetJson(settings));
   nlohmann::ordered_json kinvis = {{"version", KINVIS_VERSION_STRING}, {"input", ""}};
   if (!input.empty()) {
     kinvis["input"] = fs::absolute(input).lexically_normal().string();
     kinvis["input_fingerprint"] = fileFingerprint(input);
   }
+  // The function itself, not its file's name: the preset reproduces the run without it.
+  if (transfer) kinvis["transfer_function"] = nlohmann::ordered_json::parse(transfer->toJson());
   file["kinvis"] = kinvis;
   return file.dump(2) + "\n";
+}
+
+// --tf FILE, or with --preset FILE the transfer function it records.
+std::optional<TransferFunction> chosenTransfer(const RenderCommand& command) {
+  if (!command.transferFunctionPath.empty())
+    return readTransferFunction(command.transferFunctionPath);
+  if (command.preset.empty() || !builtInPreset(command.preset).empty()) return std::nullopt;
+  const nlohmann::json file = nlohmann::json::parse(readPresetFile(command.preset), nullptr, false);
+  if (file.is_discarded() || !file.contains("kinvis") || !file["kinvis"].is_object() ||
+      !file["kinvis"].contains("transfer_function"))
+    return std::nullopt;
+  return TransferFunction::fromJson(file["kinvis"]["transfer_function"].dump(), command.preset);
 }
 
 // With --preset FILE and no input: the input FILE was rendered from, when it records one.
@@ -301,12 +322,21 @@ int runRender(const RenderCommand& request) {
   }
   if (!store && (!command.statsPath.empty()))
     throw UsageError("--stats: only a store has brick statistics", command.input);
+  if (!store && !command.transferFunctionPath.empty())
+    throw UsageError(
+        "--tf: only a store has a scalar to map, and " +
+            (command.input.empty() ? std::string("the built-in ball") : command.input) +
+            " is a mesh",
+        "give a store made by kinvis preprocess");
+  const std::optional<TransferFunction> transfer = store ? chosenTransfer(command) : std::nullopt;
+  if (transfer && !transfer->ignored.empty())
+    progress.note("note: " + command.transferFunctionPath + ": not used: " + transfer->ignored);
 
   // Open the output first, so a bad path fails before any work.
   std::unique_ptr<FrameSink> sink = openFrameSink(command.output, out.fps, command.force);
-  const std::string input = store ? renderStore(command, settings, *sink, progress)
+  const std::string input = store ? renderStore(command, settings, transfer, *sink, progress)
                                   : renderMesh(command, settings, *sink, progress);
-  writeFileAtomically(presetPath, presetFileText(settings, command.input));
+  writeFileAtomically(presetPath, presetFileText(settings, command.input, transfer));
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();

@@ -253,6 +253,13 @@ double TransferFunction::opacityAt(double value) const {
   return low.opacity + t * (high.opacity - low.opacity);
 }
 
+double TransferFunction::maxOpacityOver(double low, double high) const {
+  double most = std::max(opacityAt(low), opacityAt(high));
+  for (const OpacityPoint& point : opacity)
+    if (point.value >= low && point.value <= high) most = std::max(most, point.opacity);
+  return most;
+}
+
 std::array<double, 3> TransferFunction::colorAt(double value) const {
   if (color.empty()) return {1, 1, 1};
   const auto above =

@@ -28,6 +28,8 @@ struct TransferFunction {
   std::string ignored;
 
   double opacityAt(double value) const;
+  // The largest opacity over the values [low, high]: at an end or at a point between.
+  double maxOpacityOver(double low, double high) const;
   // Linear between the colour points, the same way; white when there are none.
   std::array<double, 3> colorAt(double value) const;
   // The default over a data range: opacity ramps linearly from 0 at the lowest 5 % of the range

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdio>
 
+#include "formats/store_transfer.h"
 #include "formats/transfer_function.h"
 
 namespace kinvis {
@@ -10,8 +11,13 @@ namespace kinvis {
 StoreScene::~StoreScene() = default;
 
 StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
-                       VolumeParticleSystem::Io io, const Interrupter* interrupter)
+                       VolumeParticleSystem::Io io, const Interrupter* interrupter,
+                       const TransferFunction* transfer)
     : settings_(settings), reader_(store::StoreReader::open(path)) {
+  if (transfer) {
+    unshownOpaqueBricks_ = store::unshownOpaqueBricks(*reader_, 0, *transfer);
+    reader_ = store::withTransferFunction(std::move(reader_), *transfer);
+  }
   const store::StoreMetadata& meta = reader_->metadata();
   cache_ = std::make_unique<BrickCache>(*reader_, settings.cache.budget.bytes, path);
   auto seed = [&](int count) {
@@ -60,14 +66,14 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
                     static_cast<double>(iso), level, isosurface_->mesh.triangles.size());
       contextDescription_ = text;
     } else {
-      const TransferFunction transfer = TransferFunction::fromJson(meta.transferFunction, path);
+      const TransferFunction colors = TransferFunction::fromJson(meta.transferFunction, path);
       VolumeTexture& texture = volume_.emplace();
       texture.dims = dense.dims;
       texture.origin = {static_cast<float>(dense.origin.x), static_cast<float>(dense.origin.y),
                         static_cast<float>(dense.origin.z)};
       texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
                          static_cast<float>(dense.spacing.z)};
-      texture.voxels = volumeColors(dense, transfer);
+      texture.voxels = volumeColors(dense, colors);
       texture.normals = std::move(dense.normals);
       texture.opacityScale = wanted.opacityScale;
       contextDescription_ = "volume rendering of level " + std::to_string(level);

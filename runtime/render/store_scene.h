@@ -11,6 +11,7 @@
 
 #include "base/interrupt.h"
 #include "formats/store.h"
+#include "formats/transfer_function.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
 #include "runtime/render/frame_scene.h"
@@ -27,11 +28,16 @@ class StoreScene {
   // VolumeParticleSystem's. An automatic particle count is resolved from the surfaces' area
   // as the first seeding estimates it, and the particles seeded again at that count. `interrupter`
   // (null: never) is asked between the stages.
+  // With `transfer` the store is seen through it instead of its own transfer function
+  // (formats/store_transfer.h).
   StoreScene(const std::string& path, const RenderSettings& settings, VolumeParticleSystem::Io io,
-             const Interrupter* interrupter = nullptr);
+             const Interrupter* interrupter = nullptr, const TransferFunction* transfer = nullptr);
   ~StoreScene();
 
   const store::StoreMetadata& metadata() const { return reader_->metadata(); }
+  // With a transfer function given: the bricks of the finest level it would make opaque that
+  // the store did not keep (0 without one).
+  std::uint64_t unshownOpaqueBricks() const { return unshownOpaqueBricks_; }
   // The settings given, with the automatic ones (particle count and size) resolved.
   const RenderSettings& settings() const { return settings_; }
   BrickCache& cache() { return *cache_; }
@@ -51,6 +57,7 @@ class StoreScene {
  private:
   RenderSettings settings_;
   std::unique_ptr<store::StoreReader> reader_;
+  std::uint64_t unshownOpaqueBricks_ = 0;
   std::unique_ptr<BrickCache> cache_;
   std::unique_ptr<VolumeParticleSystem> system_;
   std::optional<Isosurface> isosurface_;

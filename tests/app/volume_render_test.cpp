@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "base/error.h"
 #include "formats/png_image.h"
 #include "formats/store.h"
 #include "tests/support/golden.h"
@@ -105,6 +106,47 @@ TEST(VolumeRender, CgalSkullGoesThroughPreprocessAndRenderToAMovieAndGoldenFrame
   EXPECT_TRUE(
       testing::matchesGolden(readPng(dir.file("dvr/frame_00005.png")), "skull-volume",
                              {.channel = 24, .fractionMatching = 0.98, .meanAbsolute = 2.0}));
+}
+
+// Issue 12: render --tf sees the store through another transfer function, says what the store
+// did not keep, records the function in the preset, and --preset alone renders it again.
+TEST(VolumeRender, ATransferFunctionGivenToRenderIsUsedRecordedAndReproduced) {
+  ScratchDir dir(scratchName("volume-render"));
+  const std::string store = preprocessSkull(dir);
+  if (store.empty()) GTEST_SKIP() << "CGAL sample data not installed (libcgal-demo)";
+  const std::string tf = dir.file("outer.tf");
+  // Lower values than the store's (2.0 .. 4.0): an offset surface outside the skull, partly in
+  // bricks the store did not keep.
+  std::ofstream(tf) << "0.5 0\n1.2 1\n1.9 0\n";
+  const auto first =
+      runCommand(renderStore(store, "--context-mode isosurface --tf " + shellQuote(tf) + " -o " +
+                                        shellQuote(dir.file("a"))));
+  ASSERT_EQ(first.exitCode, 0) << first.output;
+  EXPECT_NE(first.output.find("that its own made transparent, so they were not stored"),
+            std::string::npos)
+      << first.output;
+  const nlohmann::json preset = nlohmann::json::parse(testing::readFile(dir.file("a.preset.json")));
+  ASSERT_TRUE(preset["kinvis"].contains("transfer_function")) << preset.dump();
+  EXPECT_EQ(preset["kinvis"]["transfer_function"]["opacity"].size(), 3u);
+  // The isosurface at the median birth value lies inside the new function's opaque range.
+  const auto iso = first.output.find("isosurface ");
+  ASSERT_NE(iso, std::string::npos);
+  const double value = std::stod(first.output.substr(iso + 11));
+  EXPECT_GT(value, 0.5);
+  EXPECT_LT(value, 1.9);
+
+  const auto again =
+      runCommand(kinvisExecutable() + " render --preset " + shellQuote(dir.file("a.preset.json")) +
+                 " --reproducible -o " + shellQuote(dir.file("b")) + " 2>&1");
+  ASSERT_EQ(again.exitCode, 0) << again.output;
+  EXPECT_EQ(testing::readFile(dir.file("a/frame_00005.png")),
+            testing::readFile(dir.file("b/frame_00005.png")));
+
+  const auto mesh = runCommand(kinvisExecutable() + " render --tf " + shellQuote(tf) + " -o " +
+                               shellQuote(dir.file("m.png")) + " 2>&1");
+  EXPECT_EQ(mesh.exitCode, static_cast<int>(ExitCode::kUsage)) << mesh.output;
+  EXPECT_NE(mesh.output.find("--tf: only a store has a scalar to map"), std::string::npos)
+      << mesh.output;
 }
 
 TEST(VolumeRender, AFlippedByteInOneBrickIsReportedOnceAndTheRenderCompletes) {

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "base/error.h"
+#include "formats/store_transfer.h"
 #include "tests/support/ball_store.h"
 
 namespace kinvis {
@@ -180,6 +181,61 @@ TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
   StoreScene unkept(options.outputPath, s, VolumeParticleSystem::Io::kSync);
   EXPECT_TRUE(std::isnan(unkept.system().isosurfaceKept()));
   EXPECT_GT(offShare(unkept, iso), 0.1);
+}
+
+// Issue 12: render --tf sees a store through another transfer function. The head phantom
+// preprocessed with its default (the bone opaque) and seen through one opaque on soft tissue:
+// every brick's opacity is the new function of its scalar, the index's bounds follow, and
+// the bricks the store did not keep (air and table only) are counted as unshown.
+TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept) {
+  testing::ScratchDir dir("override");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kHead;
+  params.type = ScalarType::kI16;
+  params.dims = {96, 96, 96};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("head.kvs");
+  options.brickSize = 16;
+  Progress quiet(ProgressStyle::kQuiet);
+  preprocessVolume(volume, options, quiet);
+
+  TransferFunction tissue;
+  tissue.opacity = {{-300, 0}, {-200, 1}, {200, 1}, {300, 0}};
+  const auto own = store::StoreReader::open(options.outputPath);
+  const auto seen =
+      store::withTransferFunction(store::StoreReader::open(options.outputPath), tissue);
+  EXPECT_EQ(TransferFunction::fromJson(seen->metadata().transferFunction, "seen").opacity.size(),
+            4u);
+  const std::vector<store::BrickRecord> records = seen->readIndex(0, 0, seen->indexRows(0));
+  ASSERT_FALSE(records.empty());
+  store::BrickFields fields;
+  for (const store::BrickRecord& record : records) {
+    EXPECT_EQ(record.opacityMax, float(tissue.maxOpacityOver(record.scalarMin, record.scalarMax)));
+    ASSERT_EQ(seen->readBrick(0, record, fields), store::ChunkStatus::kOk);
+    for (std::size_t i = 0; i < fields.scalar.size(); i += 97)
+      ASSERT_EQ(fields.opacity[i], float(tissue.opacityAt(fields.scalar[i])));
+  }
+  EXPECT_GT(store::unshownOpaqueBricks(*own, 0, tissue), 0u);
+  // The scene through it seeds on the tissue: particles where the store's own function is
+  // transparent.
+  RenderSettings s;
+  s.output.particles = 1000;
+  s.context.mode = VolumeContext::kNone;
+  StoreScene scene(options.outputPath, s, VolumeParticleSystem::Io::kSync, nullptr, &tissue);
+  EXPECT_GT(scene.unshownOpaqueBricks(), 0u);
+  const TransferFunction ownFunction =
+      TransferFunction::fromJson(own->metadata().transferFunction, "own");
+  std::size_t hiddenByOwn = 0;
+  for (float value : scene.system().particles().scalar)
+    if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++hiddenByOwn;
+  EXPECT_GT(hiddenByOwn, 700u);
+  // Without it, none is there.
+  StoreScene plain(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  std::size_t plainHidden = 0;
+  for (float value : plain.system().particles().scalar)
+    if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++plainHidden;
+  EXPECT_LT(plainHidden, 100u);
 }
 
 TEST(StoreScene, AFileThatIsNoStoreIsAnInputError) {
