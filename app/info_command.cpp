@@ -59,6 +59,7 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
       {"dims", {meta.source.dims.x, meta.source.dims.y, meta.source.dims.z}},
       {"spacing", {meta.source.spacing.x, meta.source.spacing.y, meta.source.spacing.z}},
       {"origin", {meta.source.origin.x, meta.source.origin.y, meta.source.origin.z}},
+      {"up_axis", meta.source.upAxis},
       {"value_range", {meta.valueMin, meta.valueMax}},
       {"brick_size", meta.brickSize},
       {"levels", levels},
@@ -84,6 +85,8 @@ void printText(const store::StoreSummary& summary, const store::StoreMetadata& m
               static_cast<long long>(s.dims.y), static_cast<long long>(s.dims.z));
   std::printf("spacing      %g %g %g\n", s.spacing.x, s.spacing.y, s.spacing.z);
   std::printf("origin       %g %g %g\n", s.origin.x, s.origin.y, s.origin.z);
+  if (!s.upAxis.empty())
+    std::printf("up axis      %s (towards the head, from the file)\n", s.upAxis.c_str());
   std::printf("value range  %g .. %g\n", meta.valueMin, meta.valueMax);
   std::printf("bricks       %d^3 samples, stride %d (one shared plane between neighbours)\n",
               meta.brickSize, meta.brickSize - 1);

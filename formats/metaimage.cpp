@@ -187,6 +187,22 @@ std::string resolveDataFile(const MetaKeys& keys, const Entry& entry) {
 
 }  // namespace
 
+// AnatomicalOrientation, in ITK's convention: each letter names the side an axis runs from
+// ("RAI": x from right, y from anterior, z from inferior, so +z is superior).
+std::string upAxisOf(const MetaKeys& keys) {
+  const Entry* entry = keys.find({"AnatomicalOrientation"});
+  if (!entry) return {};
+  const auto words = splitWords(entry->value);
+  if (words.empty() || words[0].size() != 3) return {};
+  for (int axis = 0; axis < 3; ++axis) {
+    const char letter = static_cast<char>(
+        std::toupper(static_cast<unsigned char>(words[0][static_cast<std::size_t>(axis)])));
+    if (letter == 'I') return std::string("+") + "xyz"[axis];
+    if (letter == 'S') return std::string("-") + "xyz"[axis];
+  }
+  return {};
+}
+
 RawLayout readMetaImageHeader(const std::string& path) {
   const std::string text = header_text::readFilePrefix(path, kMaxHeaderBytes + 1);
   MetaKeys keys(path);
@@ -195,6 +211,7 @@ RawLayout readMetaImageHeader(const std::string& path) {
   RawLayout layout;
   VolumeInfo& info = layout.info;
   info.description = path;
+  info.upAxis = upAxisOf(keys);
 
   if (const Entry* objectType = keys.find({"ObjectType"});
       objectType && lowercase(objectType->value) != "image")

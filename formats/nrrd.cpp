@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -211,9 +212,11 @@ ScalarType nrrdType(const NrrdFields& fields) {
   fields.fail("type", "unknown type " + quote(name));
 }
 
-// Fills info.spacing from "spacings" or "space directions", and info.origin from "space origin".
+// Fills info.spacing from "spacings" or "space directions", info.origin from "space origin", and
+// info.upAxis from an anatomical "space".
 void readGeometry(const NrrdFields& fields, int axes, VolumeInfo& info) {
   const int firstSpatial = axes - 3;
+  int superiorSign = 1;
   const Field* spacings = fields.find("spacings");
   const Field* directions = fields.find("space directions");
   if (spacings && directions)
@@ -266,7 +269,21 @@ void readGeometry(const NrrdFields& fields, int axes, VolumeInfo& info) {
                           "; kinvis reads only axis-aligned volumes",
                       "resample the volume onto axis-aligned directions first");
       info.spacing[axis] = norm;
+      if (axis == 2) superiorSign = (*direction)[2] < 0 ? -1 : 1;
     }
+  }
+  // The anatomical spaces have superior as their third world axis; the axis-aligned
+  // directions put index z along it, towards the head or away.
+  if (const Field* space = fields.find("space")) {
+    std::string name = space->value;
+    for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    static constexpr std::string_view kAnatomical[] = {"right-anterior-superior", "ras",
+                                                       "left-anterior-superior",  "las",
+                                                       "left-posterior-superior", "lps"};
+    for (std::string_view anatomical : kAnatomical)
+      if (name == anatomical || name == std::string(anatomical) + "-time" ||
+          name == std::string(anatomical) + "t")
+        info.upAxis = superiorSign < 0 ? "-z" : "+z";
   }
   if (const Field* origin = fields.find("space origin")) {
     const auto value = parseVector(origin->value);

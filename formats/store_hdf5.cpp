@@ -433,6 +433,7 @@ class Hdf5StoreWriter final : public StoreWriter {
     writeIndex3Attribute(root, "dims", meta_.source.dims);
     writeVec3Attribute(root, "spacing", meta_.source.spacing);
     writeVec3Attribute(root, "origin", meta_.source.origin);
+    if (!meta_.source.upAxis.empty()) writeStringAttribute(root, "up_axis", meta_.source.upAxis);
     writeIntAttribute(root, "brick_size", meta_.brickSize);
     writeIntAttribute(root, "level_count", static_cast<std::int64_t>(meta_.levels.size()));
     const double range[2] = {meta_.valueMin, meta_.valueMax};
@@ -706,6 +707,14 @@ class Hdf5StoreReader final : public StoreReader {
     meta_.source.dims = root.index3("dims");
     meta_.source.spacing = root.vec3("spacing");
     meta_.source.origin = root.vec3("origin");
+    if (H5Aexists(file_.get(), "up_axis") > 0) {
+      meta_.source.upAxis = root.string("up_axis");
+      static constexpr std::string_view kAxes[] = {"+x", "+y", "+z", "-x", "-y", "-z"};
+      if (std::find(std::begin(kAxes), std::end(kAxes), meta_.source.upAxis) == std::end(kAxes))
+        throw InputError(
+            "the store's up_axis \"" + meta_.source.upAxis + "\" is none of +x, +y, +z, -x, -y, -z",
+            path_);
+    }
     meta_.brickSize = static_cast<int>(root.integer("brick_size"));
     const auto range = root.array<double>("value_range", H5T_NATIVE_DOUBLE, 2);
     meta_.valueMin = range[0];

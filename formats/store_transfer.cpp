@@ -48,7 +48,8 @@ class TransferOverride final : public StoreReader {
 
  private:
   void reweigh(BrickRecord& record) const {
-    record.opacityMax = static_cast<float>(transfer_.maxOpacityOver(record.scalarMin, record.scalarMax));
+    record.opacityMax =
+        static_cast<float>(transfer_.maxOpacityOver(record.scalarMin, record.scalarMax));
   }
 
   std::unique_ptr<StoreReader> store_;

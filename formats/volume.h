@@ -33,6 +33,10 @@ struct VolumeInfo {
   Vec3d spacing{1.0, 1.0, 1.0};
   Vec3d origin{0.0, 0.0, 0.0};
   std::string description;  // the file (and dataset or grid) it came from
+  // Which index axis points to the patient's head (superior), "+z", "-y", ..., when the file
+  // says (NRRD's anatomical "space" with its directions, MetaImage's AnatomicalOrientation);
+  // empty when it does not. A render's camera stands on it (camera.up auto).
+  std::string upAxis;
 };
 
 // Checks dims, spacing and the byte size for overflow and absurd values; throws InputError

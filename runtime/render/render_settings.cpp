@@ -282,7 +282,8 @@ std::span<const Setting> settingsTable() {
        SettingGroup::kAppearance,
        KINVIS_SETTING_FIELD(background)},
       {{"camera.up",
-        "world axis up on screen; auto: +y for meshes, +z for volumes (the slice axis)"},
+        "world axis up on screen; auto: +y for meshes, for volumes the file's own (NRRD space, "
+        "MetaImage orientation), else +z (the slice axis)"},
        SettingGroup::kOutput,
        KINVIS_SETTING_ENUM(camera.up, "auto", "+x", "+y", "+z", "-x", "-y", "-z")},
       {{"camera.azimuth", "view direction about the up axis (0: the front)", "degrees", -360, 360},

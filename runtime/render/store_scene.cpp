@@ -8,6 +8,18 @@
 
 namespace kinvis {
 
+namespace {
+
+Vec3f upAxisOfStore(const store::StoreMetadata& meta) {
+  const std::string& axis = meta.source.upAxis;
+  if (axis.size() != 2) return {0, 0, 1};
+  Vec3f up;
+  up[axis[1] - 'x'] = axis[0] == '-' ? -1.0f : 1.0f;
+  return up;
+}
+
+}  // namespace
+
 StoreScene::~StoreScene() = default;
 
 StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
@@ -26,8 +38,8 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
         *cache_, settings.rules, static_cast<std::size_t>(std::max(count, 1)),
         static_cast<std::uint64_t>(settings.output.seed), io);
   };
-  // Volumes are z up: the slice axis of CT and MRI.
-  constexpr Vec3f kVolumeUp{0, 0, 1};
+  // Volumes are z up (the slice axis of CT and MRI), unless the file said otherwise.
+  const Vec3f kVolumeUp = upAxisOfStore(meta);
   constexpr int kFirstGuess = 8000;
   seed(settings.output.particles > 0 ? settings.output.particles : kFirstGuess);
   Framing framing = framingOf(system_->particles().position, kVolumeUp);

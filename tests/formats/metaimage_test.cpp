@@ -174,6 +174,23 @@ TEST(MetaImageHeader, FlippedAxesAreAccepted) {
   EXPECT_EQ(readMetaImageHeader(path).info.dims, (Index3{1, 1, 1}));
 }
 
+// Issue 12: AnatomicalOrientation in ITK's convention (each letter the side an axis runs from)
+// gives the axis towards the head.
+TEST(MetaImageHeader, AnatomicalOrientationGivesTheUpAxis) {
+  ScratchDir scratch(scratchName("metaimage"));
+  const std::string path = scratch.file("up.mha");
+  auto upOf = [&](const std::string& orientation) {
+    writeFile(path, "NDims = 3\nDimSize = 1 1 1\nElementType = MET_UCHAR\n" + orientation +
+                        "ElementDataFile = LOCAL\nx");
+    return readMetaImageHeader(path).info.upAxis;
+  };
+  EXPECT_EQ(upOf("AnatomicalOrientation = RAI\n"), "+z");
+  EXPECT_EQ(upOf("AnatomicalOrientation = LPS\n"), "-z");
+  EXPECT_EQ(upOf("AnatomicalOrientation = SAR\n"), "-x");
+  EXPECT_EQ(upOf("AnatomicalOrientation = ???\n"), "");
+  EXPECT_EQ(upOf(""), "");
+}
+
 // A header for 10 x 10 x 10 bytes stored as a zlib stream right after it.
 const std::string kZlibCubeHeader =
     "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"

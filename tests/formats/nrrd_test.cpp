@@ -135,6 +135,26 @@ TEST(NrrdHeader, AxisAlignedSpaceDirectionsGiveSpacings) {
   EXPECT_TRUE(voxelsEqual(*volume, values));
 }
 
+// Issue 12: an anatomical space says which index axis points to the head: index z along the
+// space's superior third axis, towards it or (a negative direction) away; other spaces and
+// headers without one say nothing.
+TEST(NrrdHeader, AnAnatomicalSpaceGivesTheUpAxis) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::vector<double> values = sampleValues(ScalarType::kU8, kDims.volume());
+  auto upOf = [&](const std::string& fields) {
+    const std::string path = scratch.file("up.nrrd");
+    writeFile(path, "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 3 4 5\n" + fields +
+                        "encoding: raw\n\n" +
+                        encodeVoxels(values, ScalarType::kU8, Endian::kLittle));
+    return readNrrdHeader(path).info.upAxis;
+  };
+  EXPECT_EQ(upOf("space: left-posterior-superior\nspace directions: (1,0,0) (0,1,0) (0,0,2)\n"),
+            "+z");
+  EXPECT_EQ(upOf("space: RAS\nspace directions: (-1,0,0) (0,-1,0) (0,0,-2)\n"), "-z");
+  EXPECT_EQ(upOf("space: scanner-xyz\nspace directions: (1,0,0) (0,1,0) (0,0,1)\n"), "");
+  EXPECT_EQ(upOf("spacings: 1 1 1\n"), "");
+}
+
 TEST(NrrdHeader, FourDimensionsWithALeadingAxisOfOne) {
   ScratchDir scratch(scratchName("nrrd"));
   const std::vector<double> values = sampleValues(ScalarType::kI16, kDims.volume());

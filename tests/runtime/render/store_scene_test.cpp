@@ -130,6 +130,38 @@ TEST_F(StoreSceneTest, ACancelledJobStopsBeforeTheContext) {
                CancelledError);
 }
 
+// Issue 12: a file's own orientation, recorded in the store, wins over +z.
+TEST(StoreScene, TheStoresOwnUpAxisStandsTheCamera) {
+  testing::ScratchDir dir("up-axis");
+  ProceduralParams params;
+  params.dims = {32, 32, 32};
+  ProceduralVolume volume(params);
+  struct Upside final : VolumeSource {
+    ProceduralVolume& inner;
+    VolumeInfo described;
+    explicit Upside(ProceduralVolume& v) : inner(v), described(v.info()) {
+      described.upAxis = "-x";
+    }
+    const VolumeInfo& info() const override { return described; }
+    void read(Index3 begin, Index3 count, float* out) override { inner.read(begin, count, out); }
+    bool threadSafe() const override { return true; }
+  } upside(volume);
+  PreprocessOptions options;
+  options.outputPath = dir.file("upside.kvs");
+  options.brickSize = 16;
+  Progress quiet(ProgressStyle::kQuiet);
+  preprocessVolume(upside, options, quiet);
+  RenderSettings s;
+  s.output.particles = 500;
+  s.context.mode = VolumeContext::kNone;
+  StoreScene scene(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  EXPECT_EQ(scene.metadata().source.upAxis, "-x");
+  EXPECT_EQ(scene.animation().camera().up, (Vec3f{-1, 0, 0}));
+  s.camera.up = CameraSettings::kPlusZ;  // and an explicit axis wins over the file's
+  StoreScene told(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  EXPECT_EQ(told.animation().camera().up, (Vec3f{0, 0, 1}));
+}
+
 // Issue 12: with an isosurface context no particle floats where the surface shown does not
 // reach. The head phantom with a transfer function opaque on both the table (150 HU) and the
 // bone (above 600 HU) seeds particles on both; the context shows one isosurface, and every
