@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
+#include <utility>
 
 #include "base/error.h"
 #include "formats/store_transfer.h"
@@ -162,25 +164,33 @@ TEST(StoreScene, TheStoresOwnUpAxisStandsTheCamera) {
   EXPECT_EQ(told.animation().camera().up, (Vec3f{0, 0, 1}));
 }
 
+// The CT-like head phantom (preprocess/procedural.h) at dims³ as i16 HU, in 16³ bricks, with
+// `transfer` (the default from its histogram when none).
+std::string writeHeadStore(const testing::ScratchDir& dir, std::int64_t dims,
+                           std::optional<TransferFunction> transfer = std::nullopt) {
+  ProceduralParams params;
+  params.shape = ProceduralShape::kHead;
+  params.type = ScalarType::kI16;
+  params.dims = {dims, dims, dims};
+  ProceduralVolume volume(params);
+  PreprocessOptions options;
+  options.outputPath = dir.file("head.kvs");
+  options.brickSize = 16;
+  options.transfer = std::move(transfer);
+  Progress quiet(ProgressStyle::kQuiet);
+  preprocessVolume(volume, options, quiet);
+  return options.outputPath;
+}
+
 // Issue 12: with an isosurface context no particle floats where the surface shown does not
 // reach. The head phantom with a transfer function opaque on both the table (150 HU) and the
 // bone (above 600 HU) seeds particles on both; the context shows one isosurface, and every
 // particle keeps to it.
 TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
   testing::ScratchDir dir("two-surfaces");
-  ProceduralParams params;
-  params.shape = ProceduralShape::kHead;
-  params.type = ScalarType::kI16;
-  params.dims = {64, 64, 64};
-  ProceduralVolume volume(params);
-  PreprocessOptions options;
-  options.outputPath = dir.file("head.kvs");
-  options.brickSize = 16;
   TransferFunction twoMaterials;
   twoMaterials.opacity = {{100, 0}, {130, 1}, {170, 1}, {200, 0}, {400, 0}, {600, 1}};
-  options.transfer = twoMaterials;
-  Progress quiet(ProgressStyle::kQuiet);
-  preprocessVolume(volume, options, quiet);
+  const std::string store = writeHeadStore(dir, 64, twoMaterials);
 
   RenderSettings s;
   s.output.particles = 2000;
@@ -199,7 +209,7 @@ TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
     return double(off) / double(p.size());
   };
   s.context.mode = VolumeContext::kIsosurface;
-  StoreScene shown(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  StoreScene shown(store, s, VolumeParticleSystem::Io::kSync);
   const float iso = shown.system().isosurfaceKept();
   ASSERT_FALSE(std::isnan(iso));
   EXPECT_LT(offShare(shown, iso), 0.01);
@@ -210,7 +220,7 @@ TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
   for (float target : shown.system().particles().target) ASSERT_EQ(target, iso);
   // Without an isosurface to keep to, the same seeding puts many on the other surface.
   s.context.mode = VolumeContext::kNone;
-  StoreScene unkept(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  StoreScene unkept(store, s, VolumeParticleSystem::Io::kSync);
   EXPECT_TRUE(std::isnan(unkept.system().isosurfaceKept()));
   EXPECT_GT(offShare(unkept, iso), 0.1);
 }
@@ -221,22 +231,12 @@ TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
 // the bricks the store did not keep (air and table only) are counted as unshown.
 TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept) {
   testing::ScratchDir dir("override");
-  ProceduralParams params;
-  params.shape = ProceduralShape::kHead;
-  params.type = ScalarType::kI16;
-  params.dims = {96, 96, 96};
-  ProceduralVolume volume(params);
-  PreprocessOptions options;
-  options.outputPath = dir.file("head.kvs");
-  options.brickSize = 16;
-  Progress quiet(ProgressStyle::kQuiet);
-  preprocessVolume(volume, options, quiet);
+  const std::string store = writeHeadStore(dir, 96);
 
   TransferFunction tissue;
   tissue.opacity = {{-300, 0}, {-200, 1}, {200, 1}, {300, 0}};
-  const auto own = store::StoreReader::open(options.outputPath);
-  const auto seen =
-      store::withTransferFunction(store::StoreReader::open(options.outputPath), tissue);
+  const auto own = store::StoreReader::open(store);
+  const auto seen = store::withTransferFunction(store::StoreReader::open(store), tissue);
   EXPECT_EQ(TransferFunction::fromJson(seen->metadata().transferFunction, "seen").opacity.size(),
             4u);
   const std::vector<store::BrickRecord> records = seen->readIndex(0, 0, seen->indexRows(0));
@@ -254,7 +254,7 @@ TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept)
   RenderSettings s;
   s.output.particles = 1000;
   s.context.mode = VolumeContext::kNone;
-  StoreScene scene(options.outputPath, s, VolumeParticleSystem::Io::kSync, nullptr, &tissue);
+  StoreScene scene(store, s, VolumeParticleSystem::Io::kSync, nullptr, &tissue);
   EXPECT_GT(scene.unshownOpaqueBricks(), 0u);
   const TransferFunction ownFunction =
       TransferFunction::fromJson(own->metadata().transferFunction, "own");
@@ -263,7 +263,7 @@ TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept)
     if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++hiddenByOwn;
   EXPECT_GT(hiddenByOwn, 700u);
   // Without it, none is there.
-  StoreScene plain(options.outputPath, s, VolumeParticleSystem::Io::kSync);
+  StoreScene plain(store, s, VolumeParticleSystem::Io::kSync);
   std::size_t plainHidden = 0;
   for (float value : plain.system().particles().scalar)
     if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++plainHidden;
