@@ -49,6 +49,10 @@ RenderSettings benchDefaults() {
   settings.output.height = 360;
   settings.surface.visible = false;
   settings.context.mode = VolumeContext::kNone;
+  // A fixed workload: discs of 4 px, as before render's sizes followed the frame (issue 12),
+  // so the figures stay comparable.
+  settings.particles.pixelDiameter = 4;
+  settings.output.tailFrames = 8;
   return settings;
 }
 

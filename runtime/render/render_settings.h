@@ -64,6 +64,7 @@ struct VolumeContext {
   float isoValue = 0;
   int budgetMiB = 256;        // the finest level whose samples fit this is used
   float opacityScale = 0.1f;  // opacity per voxel spacing, times the transfer function's
+  bool shaded = true;         // volume rendering lit with the store's gradient
 };
 
 // Stores only: the brick cache (runtime/bricks/brick_cache.h).

@@ -56,7 +56,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
 
   const VolumeContext& wanted = settings.context;
   if (wanted.mode != VolumeContext::kNone) {
-    const bool shaded = wanted.mode == VolumeContext::kVolumeRendering;
+    const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
     const int level =
         contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded);
     DenseLevel dense = readDenseLevel(*reader_, level, path, shaded);

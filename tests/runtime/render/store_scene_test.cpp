@@ -76,6 +76,13 @@ TEST_F(StoreSceneTest, TheVolumeContextIsTheFinestLevelThatFitsItsBudget) {
   ASSERT_GT(lit, 100u);
   EXPECT_GT(outward, lit * 9 / 10);
   EXPECT_GT(strong, lit / 2);
+  // context.shading off: no normals are read, and the march is unlit.
+  RenderSettings unlit = settings(VolumeContext::kVolumeRendering);
+  unlit.context.shaded = false;
+  StoreScene flat(storePath(), unlit, VolumeParticleSystem::Io::kSync);
+  ASSERT_TRUE(flat.volume().has_value());
+  EXPECT_TRUE(flat.volume()->normals.empty());
+  EXPECT_EQ(flat.volume()->voxels, volume.voxels);
 }
 
 // The camera's up is the data's (+z for a volume) unless camera.up says otherwise; azimuth and
