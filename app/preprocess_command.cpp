@@ -10,7 +10,32 @@
 
 namespace kinvis::app {
 
+namespace {
+
+// The file part of an input: "file.h5:/dataset" is file.h5; "-" (standard input) is none.
+std::string inputFile(const std::string& input) {
+  if (input == "-") return {};
+  if (std::filesystem::exists(input)) return input;
+  const std::size_t colon = input.rfind(':');
+  return colon == std::string::npos ? input : input.substr(0, colon);
+}
+
+// Issue 13: an output that is the input (the same file, by inode), or that is empty, is
+// refused before any work, --force or not.
+void checkOutputIsNotInput(const PreprocessCommand& command) {
+  const std::string& output = command.options.outputPath;
+  if (output.empty())
+    throw UsageError("-o: the output name is empty", "give a file name for the store");
+  const std::string input = command.generated ? std::string() : inputFile(command.volume.input);
+  std::error_code error;
+  if (!input.empty() && std::filesystem::equivalent(input, output, error))
+    throw OutputError("the output is the input file", output, "choose another name for the store");
+}
+
+}  // namespace
+
 int runPreprocess(PreprocessCommand& command) {
+  checkOutputIsNotInput(command);
   if (!command.transferFunctionPath.empty())
     command.options.transfer = readTransferFunction(command.transferFunctionPath);
   const auto folder = std::filesystem::path(command.options.outputPath).parent_path();

@@ -448,6 +448,10 @@ std::unique_ptr<FrameSink> openFrameSink(const fs::path& path, const FrameSinkOp
       throw OutputError("the file already exists", path.string(), "pass {force} to replace it");
     if (fs::is_directory(path, error))
       throw OutputError("is a folder, not a movie file", path.string());
+    // Issue 13: --force replaces an earlier output, never a device node or other special file.
+    if (!fs::is_regular_file(path, error))
+      throw OutputError("is not a regular file; {force} replaces only an earlier output",
+                        path.string(), "choose another name");
   }
   if (extension == ".png") return std::make_unique<ImageSink>(path);
   return std::make_unique<MovieSink>(

@@ -416,9 +416,22 @@ void checkOutput(const PreprocessOptions& options, const Paths& paths) {
   std::error_code error;
   if (fs::is_directory(paths.output, error))
     throw OutputError("the output is a folder", paths.output, "give a file name for the store");
-  if (fs::exists(paths.output, error) && !options.force)
-    throw OutputError("the store already exists", paths.output,
-                      "pass {force} to replace it, or choose another name");
+  if (paths.output.empty()) throw OutputError("the output name is empty", "", "give a file name");
+  if (fs::exists(paths.output, error)) {
+    if (!options.force)
+      throw OutputError("the store already exists", paths.output,
+                        "pass {force} to replace it, or choose another name");
+    // Issue 13: --force replaces a store, never another file (a text file, a device node).
+    if (!fs::is_regular_file(paths.output, error))
+      throw OutputError("is not a regular file; {force} replaces only a kinvis store", paths.output,
+                        "choose another name");
+    try {
+      store::StoreReader::openInterrupted(paths.output);
+    } catch (const InputError&) {
+      throw OutputError("is not a kinvis store; {force} replaces only a store", paths.output,
+                        "choose another name, or remove the file yourself");
+    }
+  }
   // The committed work of an interrupted run is never thrown away unasked.
   if (!options.resume && !options.force &&
       (fs::exists(paths.partial, error) || fs::exists(paths.salvaged, error)))

@@ -264,6 +264,25 @@ const std::vector<BadInputCase> kCases = {
      "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/v.kvs --memory-limit 1K",
      ExitCode::kResources,
      {"{in}/a.raw", "--memory-limit", "too small", "allow at least"}},
+    // Issue 13: an output that is the input, a --force over a file that is no store, an empty
+    // output name: refused before any work, the file untouched.
+    {"OutputIsTheInput",
+     writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {in}/a.raw --force",
+     ExitCode::kOutput,
+     {"{in}/a.raw", "the output is the input file"},
+     "in/a.raw"},
+    {"ForceOverAFileThatIsNoStore",
+     writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o {out}/notes.txt --force",
+     ExitCode::kOutput,
+     {"{out}/notes.txt", "is not a kinvis store; --force replaces only a store"},
+     "out/notes.txt"},
+    {"EmptyOutputName",
+     writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o ''",
+     ExitCode::kUsage,
+     {"-o: the output name is empty"}},
     {"InfoOnANonStore",
      writeZeros,
      "info {in}/a.raw",
@@ -348,6 +367,24 @@ TEST_P(BadInput, FailsWithItsExitCodeAndOneLineAndLeavesNothing) {
 
 INSTANTIATE_TEST_SUITE_P(Cases, BadInput, ::testing::ValuesIn(kCases),
                          [](const auto& testCase) { return std::string(testCase.param.name); });
+
+// Issue 13: as root, --force once replaced the device node /dev/full with a store. A special
+// file is never replaced, by preprocess or by render.
+TEST(BadOutput, ForceNeverReplacesADeviceNode) {
+  if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full here";
+  const ScratchDir scratch("bad-output-device");
+  writeFile(scratch.file("a.raw"), std::string(1000, '\0'));
+  const auto preprocess =
+      testing::runCommand(kinvisExecutable() + " preprocess " + scratch.file("a.raw") +
+                          " --dims 10 10 10 --type u8 -o /dev/full --force 2>&1");
+  EXPECT_EQ(preprocess.exitCode, static_cast<int>(ExitCode::kOutput)) << preprocess.output;
+  EXPECT_NE(preprocess.output.find("/dev/full: is not a regular file"), std::string::npos)
+      << preprocess.output;
+  const auto render =
+      testing::runCommand(kinvisExecutable() + " render --frames 1 -o /dev/full --force 2>&1");
+  EXPECT_EQ(render.exitCode, static_cast<int>(ExitCode::kOutput)) << render.output;
+  EXPECT_TRUE(fs::is_character_file("/dev/full"));
+}
 
 }  // namespace
 }  // namespace kinvis

@@ -264,7 +264,7 @@ TEST(Preprocess, EmptyBricksAreMarkedAndNotStored) {
     EXPECT_GT(record.opacityMax, 0.0f);
 }
 
-TEST(Preprocess, RefusesToOverwriteWithoutForce) {
+TEST(Preprocess, RefusesToOverwriteWithoutForceAndReplacesOnlyAStoreWithIt) {
   ScratchDir dir("no-overwrite");
   testing::writeFile(dir.file("store.kvs"), "precious");
   ProceduralParams params;
@@ -275,9 +275,19 @@ TEST(Preprocess, RefusesToOverwriteWithoutForce) {
   Progress quiet(ProgressStyle::kQuiet);
   EXPECT_THROW(preprocessVolume(volume, options, quiet), OutputError);
   EXPECT_EQ(testing::readFile(options.outputPath), "precious");
+  // Issue 13: --force replaces a store, never a file that is none.
   options.force = true;
+  EXPECT_THROW(preprocessVolume(volume, options, quiet), OutputError);
+  EXPECT_EQ(testing::readFile(options.outputPath), "precious");
+  std::filesystem::remove(options.outputPath);
+  options.force = false;
   preprocessVolume(volume, options, quiet);
-  EXPECT_NO_THROW(store::StoreReader::open(options.outputPath));
+  options.force = true;
+  params.shape = ProceduralShape::kTorus;
+  ProceduralVolume torus(params);
+  preprocessVolume(torus, options, quiet);
+  EXPECT_EQ(store::StoreReader::open(options.outputPath)->metadata().source.description,
+            "generated torus");
 }
 
 TEST(Preprocess, TooSmallMemoryLimitIsAResourceError) {
