@@ -141,6 +141,7 @@ std::string renderMesh(const RenderCommand& command, RenderSettings& settings, F
                             static_cast<std::uint64_t>(out.seed));
   ParticleAnimation animation(system, settings, framingOf(mesh), curvatureRange(curvature));
   settings.output.tailFrames = animation.settings().output.tailFrames;
+  settings.particles.pixelDiameter = animation.settings().particles.pixelDiameter;
   renderFrames(animation, renderer, sink, progress, out.frames, [](int) {});
   return std::to_string(mesh.faceCount()) + " faces";
 }

@@ -95,6 +95,7 @@ void frameBenchmark(benchmark::State& state) {
   settings.output.width = 1280;
   settings.output.height = 720;
   settings.output.particles = static_cast<int>(state.range(0));
+  settings.particles.pixelDiameter = 4;  // the workload before sizes followed the frame
   settings.rules = rulesFor(kAll);
   Renderer renderer(1280, 720);
   renderer.setSurface(ball().mesh);

@@ -54,11 +54,15 @@ Camera framingCamera(const RenderSettings& settings, const Framing& framing) {
   return camera;
 }
 
+float autoPixelDiameter(int height) {
+  return std::max(3.0f, static_cast<float>(height) / 150.0f);
+}
+
 AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera& camera,
                                    double surfaceArea) {
   const OutputSettings& out = settings.output;
   AutoParticles result;
-  result.pixelDiameter = std::max(3.0f, static_cast<float>(out.height) / 150.0f);
+  result.pixelDiameter = autoPixelDiameter(out.height);
   const float diameter = settings.particles.pixelDiameter > 0 ? settings.particles.pixelDiameter
                                                               : result.pixelDiameter;
   // Pixels per world unit at the target's distance.
@@ -114,6 +118,8 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   sizes_.assign(n, 0);
 
   baseCamera_ = framingCamera(settings_, framing);
+  if (settings_.particles.pixelDiameter <= 0)
+    settings_.particles.pixelDiameter = autoPixelDiameter(out.height);
   if (settings_.output.tailFrames <= 0) {
     // A tail of kAutoTailDiscs discs at the speed the particles cross the screen near the
     // target, a frame's history per 1/fps.
@@ -121,10 +127,9 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
     const float pixelsPerUnit = static_cast<float>(out.height) /
                                 (2 * distance * std::tan(0.5f * baseCamera_.verticalFovRadians));
     const float perFrame = system_->speed() * pixelsPerUnit / std::max(out.fps, 1e-3f);
-    const float disc = settings_.particles.pixelDiameter > 0
-                           ? settings_.particles.pixelDiameter
-                           : std::max(3.0f, static_cast<float>(out.height) / 150.0f);
-    const float frames = OutputSettings::kAutoTailDiscs * disc / std::max(perFrame, 1e-6f) + 1;
+    const float frames = OutputSettings::kAutoTailDiscs * settings_.particles.pixelDiameter /
+                             std::max(perFrame, 1e-6f) +
+                         1;
     settings_.output.tailFrames = static_cast<int>(std::clamp(std::ceil(frames), 4.0f, 64.0f));
   }
   const auto tail = static_cast<std::size_t>(std::max(settings_.output.tailFrames, 2));

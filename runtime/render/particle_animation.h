@@ -50,6 +50,8 @@ struct AutoParticles {
 };
 AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera& camera,
                                    double surfaceArea);
+// The automatic disc diameter for a frame `height` pixels tall.
+float autoPixelDiameter(int height);
 // `settings` with output.particles and particles.pixel_size filled in where they are 0 (auto),
 // for a surface of `surfaceArea` (world units²) framed by `framing`.
 RenderSettings withAutoParticles(RenderSettings settings, const Framing& framing,
@@ -61,7 +63,8 @@ ScalarRange curvatureRange(const VertexCurvature& curvature);
 class ParticleAnimation {
  public:
   // `system` must outlive the animation and be used by nothing else meanwhile. An automatic
-  // tail length (output.tail_frames 0) is resolved from the system's speed and the camera. With
+  // disc size (particles.pixel_size 0) and tail length (output.tail_frames 0) are resolved,
+  // the tail from the system's speed and the camera. With
   // settings.colorAutoRange, `colorRange` is the scalar's colour range; when it is null, the
   // percentiles of the chosen scalar over the particles at the first frame are taken.
   ParticleAnimation(KineticSystem& system, const RenderSettings& settings, Framing framing,

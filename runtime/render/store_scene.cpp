@@ -96,6 +96,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   shown.surface.visible = wanted.mode == VolumeContext::kIsosurface && settings.surface.visible;
   animation_ = std::make_unique<ParticleAnimation>(*system_, shown, framing, std::nullopt);
   settings_.output.tailFrames = animation_->settings().output.tailFrames;
+  settings_.particles.pixelDiameter = animation_->settings().particles.pixelDiameter;
 }
 
 }  // namespace kinvis

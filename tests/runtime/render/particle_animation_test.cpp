@@ -106,6 +106,19 @@ TEST(AutoTail, IsTheFramesThatMakeItEightDiscsLongOnScreen) {
   EXPECT_EQ(given.settings().output.tailFrames, 5);
 }
 
+// An animation built straight from settings with an automatic disc (as a benchmark or a viewer
+// does, without withAutoParticles) draws discs of the automatic size, never of 0 px.
+TEST(AutoParticles, TheAnimationResolvesAnAutomaticDiscItself) {
+  const SurfaceMesh mesh = SurfaceMesh::build(geodesicSphere(1, 8));
+  const VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
+  RenderSettings settings = atSize(1280, 720);
+  ASSERT_EQ(settings.particles.pixelDiameter, 0.0f);
+  MeshParticleSystem system(mesh, &curvature, settings.rules, 200, 1);
+  ParticleAnimation animation(system, settings, framingOf(mesh), std::nullopt);
+  animation.advanceFrame();
+  EXPECT_FLOAT_EQ(animation.scene().particles.style.pixelDiameter, 720 / 150.0f);
+}
+
 // Comets' tails cover part of the screen too, so they get fewer particles than points.
 TEST(AutoParticles, CometsGetFewerParticlesThanPoints) {
   RenderSettings points = atSize(1280, 720), comets = points;
