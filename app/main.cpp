@@ -4,6 +4,7 @@
 #include <malloc.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -450,6 +451,26 @@ std::optional<std::string> nearest(std::string_view given, const std::vector<std
 
 // CLI11's error as kinvis's one line: with the nearest option or subcommand to each argument
 // that was not expected, and the subcommands when none was given.
+// Issue 13: "-inf" and "-nan" after an option look like options to CLI11 ("--origin nan -inf
+// -inf" said "At least 3 required but received 1"). kinvis takes no non-finite number
+// anywhere, so such a value is refused by name, with the option it was given to.
+std::optional<std::string> nonFiniteValueLine(int argc, char** argv) {
+  std::string option;
+  for (int i = 1; i < argc; ++i) {
+    std::string word = argv[i];
+    if (word.starts_with("--")) {
+      option = word.substr(0, word.find('='));
+      continue;
+    }
+    std::string lower = word;
+    for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    if (lower == "-inf" || lower == "-infinity" || lower == "-nan")
+      return (option.empty() ? std::string() : option + ": ") + word +
+             " is not a finite number (kinvis takes finite values only)";
+  }
+  return std::nullopt;
+}
+
 std::string parseErrorLine(const CLI::App& app, const CLI::ParseError& error, int argc,
                            char** argv) {
   std::string line = error.what();
@@ -518,6 +539,10 @@ int run(int argc, char** argv) {
   const Subcommand subcommands[] = {addPreprocess(app, common), addInfo(app, common),
                                     addGenerate(app, common), addRender(app, common),
                                     addBench(app, common)};
+  if (const auto line = nonFiniteValueLine(argc, argv)) {
+    std::fprintf(stderr, "kinvis: %s\n", line->c_str());
+    return static_cast<int>(ExitCode::kUsage);
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {

@@ -1,9 +1,11 @@
 #include "base/atomic_file.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <string>
 #include <system_error>
 
 #include "base/error.h"
@@ -33,11 +35,35 @@ void writeAll(int fd, const void* data, std::size_t bytes, const std::string& wh
   }
 }
 
+void removeStaleTemporaries(const fs::path& target) {
+  const fs::path named = target.has_filename() ? target : target.parent_path();
+  const std::string prefix = named.stem().string() + ".partial.";
+  const std::string extension = named.extension().string();
+  const fs::path folder = named.parent_path().empty() ? fs::path(".") : named.parent_path();
+  std::error_code error;
+  for (fs::directory_iterator it(folder, error), end; !error && it != end; it.increment(error)) {
+    const std::string name = it->path().filename().string();
+    if (!name.starts_with(prefix) || !name.ends_with(extension)) continue;
+    const std::string digits =
+        name.substr(prefix.size(), name.size() - prefix.size() - extension.size());
+    if (digits.empty() || digits.size() > 9 ||
+        digits.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const auto pid = static_cast<pid_t>(std::stol(digits));
+    // Only a process that is gone leaves a temporary that is stale; a running one's (another
+    // render to the same output) is left alone.
+    if (pid == ::getpid() || (::kill(pid, 0) != 0 && errno == ESRCH)) {
+      std::error_code ignored;
+      fs::remove_all(it->path(), ignored);
+    }
+  }
+}
+
 TemporaryOutput::TemporaryOutput(fs::path target)
     : target_(std::move(target)), temporary_(temporaryPathFor(target_)) {
-  // A temporary of this very process from before (a failed attempt) is stale.
-  std::error_code ignored;
-  fs::remove_all(temporary_, ignored);
+  // A temporary of this very process from before (a failed attempt), or of a process that
+  // was killed or aborted before it could remove its own, is stale.
+  removeStaleTemporaries(target_);
 }
 
 TemporaryOutput::~TemporaryOutput() {

@@ -23,6 +23,10 @@ std::filesystem::path temporaryPathFor(const std::filesystem::path& target);
 // naming `where` ("the disk is full" where it is).
 void writeAll(int fd, const void* data, std::size_t bytes, const std::string& where);
 
+// Removes the temporaries of `target` (temporaryPathFor's names, any PID) left by processes
+// that no longer run: a render killed or aborted before it could clean up (issue 13).
+void removeStaleTemporaries(const std::filesystem::path& target);
+
 // An output that something else writes (a folder of frames, a movie from ffmpeg) under its
 // temporary name: commit() moves it onto the target; destroyed uncommitted (an error or a
 // cancel), it removes what was written. A file is fsynced before the rename, so the target

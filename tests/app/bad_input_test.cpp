@@ -283,6 +283,12 @@ const std::vector<BadInputCase> kCases = {
      "preprocess {in}/a.raw --dims 10 10 10 --type u8 -o ''",
      ExitCode::kUsage,
      {"-o: the output name is empty"}},
+    // Issue 13: a negative non-finite value is a value, refused by name, not an option.
+    {"NegativeInfinityAfterAnOption",
+     writeZeros,
+     "preprocess {in}/a.raw --dims 10 10 10 --type u8 --origin nan -inf -inf -o {out}/v.kvs",
+     ExitCode::kUsage,
+     {"--origin: -inf is not a finite number"}},
     {"InfoOnANonStore",
      writeZeros,
      "info {in}/a.raw",

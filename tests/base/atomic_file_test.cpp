@@ -1,6 +1,7 @@
 #include "base/atomic_file.h"
 
 #include <fcntl.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
@@ -104,6 +105,29 @@ TEST(TemporaryOutput, AFolderWrittenUnderItsTemporaryNameMovesIntoPlaceOnCommit)
     writeFileAtomically(abandoned.temporary() / "frame_00000.png", "png");
   }
   EXPECT_EQ(entryCount(dir.path()), 1u) << "the abandoned folder was left behind";
+}
+
+// Issue 13: a render killed with kill -9 (or aborted) leaves frames.partial.PID/; the next
+// output of that name removes it, but never a running process's.
+TEST(TemporaryOutput, TemporariesOfProcessesThatAreGoneAreRemovedAndLiveOnesKept) {
+  ScratchDir dir(scratchName("atomic"));
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) ::_exit(0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);  // reaped: its PID names no process now
+  const fs::path target = dir.path() / "frames";
+  const fs::path dead = dir.path() / ("frames.partial." + std::to_string(child));
+  const fs::path live = dir.path() / ("frames.partial." + std::to_string(::getppid()));
+  const fs::path unrelated = dir.path() / "frames.partial.notes";
+  for (const fs::path& folder : {dead, live, unrelated}) {
+    fs::create_directory(folder);
+    writeFileAtomically(folder / "frame_00000.png", "png");
+  }
+  { TemporaryOutput output(target); }
+  EXPECT_FALSE(fs::exists(dead));
+  EXPECT_TRUE(fs::exists(live / "frame_00000.png"));
+  EXPECT_TRUE(fs::exists(unrelated / "frame_00000.png"));
 }
 
 TEST(TemporaryOutput, AFileSomethingElseWroteIsSyncedAndRenamed) {
