@@ -6,6 +6,7 @@
 #include <array>
 #include <bit>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <vector>
@@ -39,6 +40,28 @@ std::optional<ScalarType> parseScalarType(std::string_view name) {
   return std::nullopt;
 }
 
+void validateGeometry(Index3 dims, Vec3d spacing, Vec3d origin, const std::string& where) {
+  for (int axis = 0; axis < 3; ++axis) {
+    const double h = spacing[axis];
+    if (!std::isfinite(h) || h <= 0.0)
+      throw InputError(std::string("spacing along ") + "xyz"[axis] + " must be positive and finite",
+                       where);
+    if (!std::isfinite(origin[axis])) throw InputError("origin must be finite", where);
+    // The runtime places particles in float world coordinates: the whole box, and a voxel's
+    // size within it, must be representable with room to spare.
+    const double far = std::abs(origin[axis]) + h * static_cast<double>(dims[axis]);
+    if (h < kMinSpacing || far > kMaxCoordinate) {
+      char text[200];
+      std::snprintf(text, sizeof text,
+                    "the geometry along %c (spacing %g, origin %g) is outside what kinvis can "
+                    "place: spacing at least 1e-20 and the volume within 1e20 of zero",
+                    "xyz"[axis], h, origin[axis]);
+      throw InputError(text, where,
+                       "give the volume's real spacing and origin (--spacing, --origin)");
+    }
+  }
+}
+
 std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& where) {
   // 2^40 voxels a side is far beyond any real scan but keeps every product below 2^63.
   constexpr std::int64_t kMaxDim = std::int64_t(1) << 40;
@@ -51,12 +74,8 @@ std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& wher
                        where);
     if (__builtin_mul_overflow(voxels, static_cast<std::uint64_t>(n), &voxels))
       throw InputError("the product of the dimensions overflows 64 bits", where);
-    const double h = info.spacing[axis];
-    if (!std::isfinite(h) || h <= 0.0)
-      throw InputError(std::string("spacing along ") + "xyz"[axis] + " must be positive and finite",
-                       where);
-    if (!std::isfinite(info.origin[axis])) throw InputError("origin must be finite", where);
   }
+  validateGeometry(info.dims, info.spacing, info.origin, where);
   std::uint64_t bytes = 0;
   if (__builtin_mul_overflow(voxels, scalarTypeSize(info.type), &bytes) ||
       bytes > (std::uint64_t(1) << 62))

@@ -746,6 +746,18 @@ class Hdf5StoreReader final : public StoreReader {
           attributes.array<double>("curvature_length", H5T_NATIVE_DOUBLE, 1)[0];
       if (!(geometry.bricks == bricksForDims(geometry.dims, meta_.brickSize)))
         throw InputError("brick grid does not match the level's dimensions", path_ + ":" + name);
+      for (int axis = 0; axis < 3; ++axis)
+        if (geometry.dims[axis] < 1 || geometry.dims[axis] > meta_.source.dims[axis])
+          throw InputError("the level's dimensions exceed the source's", path_ + ":" + name);
+      try {
+        validateGeometry(geometry.dims, geometry.spacing, geometry.origin, path_);
+      } catch (const InputError& error) {
+        throw InputError("level " + std::to_string(level) + ": " + error.problem(), path_,
+                         "the store is damaged; preprocess the volume again");
+      }
+      if (!std::isfinite(geometry.curvatureLength) || !(geometry.curvatureLength > 0))
+        throw InputError("the level's curvature_length must be positive and finite",
+                         path_ + ":" + name);
       meta_.levels.push_back(geometry);
       Level opened;
       Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);

@@ -42,6 +42,10 @@ struct VolumeInfo {
 // Checks dims, spacing and the byte size for overflow and absurd values; throws InputError
 // naming `where`. Returns the number of voxels.
 std::uint64_t validateVolumeInfo(const VolumeInfo& info, const std::string& where);
+// Checks a grid's geometry (issue 13): spacing finite and at least kMinSpacing, origin finite,
+// and the whole box within kMaxCoordinate of zero, so float world coordinates hold it.
+inline constexpr double kMinSpacing = 1e-20, kMaxCoordinate = 1e20;
+void validateGeometry(Index3 dims, Vec3d spacing, Vec3d origin, const std::string& where);
 
 // The invariant of VolumeSource::read: the box [begin, begin + count) lies inside `dims`.
 void checkBoxInside(Index3 begin, Index3 count, Index3 dims);

@@ -393,6 +393,38 @@ std::string openError(const std::string& path) {
   return "no error";
 }
 
+// Issue 13: a level whose geometry no float can hold (spacing 1e308 made render abort on a
+// camera check) is refused when the store is opened, with the level named.
+TEST(StoreErrors, AnAbsurdLevelGeometryIsRefusedWhenOpening) {
+  ScratchDir directory("store-geometry");
+  const std::string path = directory.file("absurd.kvs");
+  writeHandMadeStore(path);
+  {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    const hid_t level = H5Gopen2(file, "/levels/1", H5P_DEFAULT);
+    ASSERT_GE(level, 0);
+    const hid_t attribute = H5Aopen(level, "spacing", H5P_DEFAULT);
+    ASSERT_GE(attribute, 0);
+    const double spacing[3] = {1e308, 1, 1};
+    EXPECT_GE(H5Awrite(attribute, H5T_NATIVE_DOUBLE, spacing), 0);
+    H5Aclose(attribute);
+    H5Gclose(level);
+    H5Fclose(file);
+  }
+  try {
+    StoreReader::open(path);
+    FAIL() << "opened a store with a level spacing of 1e308";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what()).find("level 1: the geometry along x (spacing 1e+308"),
+              std::string::npos)
+        << error.what();
+    EXPECT_NE(std::string(error.what()).find("outside what kinvis can place"), std::string::npos)
+        << error.what();
+  }
+}
+
 TEST(StoreErrors, MissingFile) {
   ScratchDir directory("store-errors-missing");
   EXPECT_TRUE(contains(openError(directory.file("nothing.kvs")), "no such file"));
