@@ -591,7 +591,46 @@ class Hdf5StoreReader final : public StoreReader {
     Hdf5Lock lock(hdf5Mutex());
     std::vector<BrickRecord> records(static_cast<std::size_t>(rowCount));
     readRows(levelAt(level).index.get(), indexRowType().get(), firstRow, rowCount, records.data());
+    checkIndexRows(level, firstRow, records);
     return records;
+  }
+
+  // Issue 13: an index row is input like any other. A key outside the level's grid reached
+  // HDF5's chunk calls (a SIGSEGV inside H5Dget_chunk_storage_size), so every row is checked
+  // before anything uses it: its key inside the grid and above the row before, its ranges
+  // finite and ordered, its chunk sizes within what a brick can compress to.
+  void checkIndexRows(int level, std::int64_t firstRow,
+                      const std::vector<BrickRecord>& rows) const {
+    const LevelGeometry& geometry = meta_.levels.at(static_cast<std::size_t>(level));
+    const auto bricks = static_cast<std::uint64_t>(geometry.bricks.x) *
+                        static_cast<std::uint64_t>(geometry.bricks.y) *
+                        static_cast<std::uint64_t>(geometry.bricks.z);
+    const auto samples = static_cast<std::uint64_t>(meta_.brickSize) * meta_.brickSize *
+                         static_cast<std::uint64_t>(meta_.brickSize);
+    // Blosc never grows data by more than its header and a little per block.
+    const std::uint64_t largestChunk = samples * 3 * 4 + 65536;
+    for (std::size_t r = 0; r < rows.size(); ++r) {
+      const BrickRecord& row = rows[r];
+      auto fail = [&](const std::string& problem) {
+        throw InputError("level " + std::to_string(level) + ", index row " +
+                             std::to_string(firstRow + static_cast<std::int64_t>(r)) + ": " +
+                             problem,
+                         path_, "the store is damaged; preprocess the volume again");
+      };
+      if (row.key >= bricks)
+        fail("brick key " + std::to_string(row.key) + " is outside the level's " +
+             std::to_string(bricks) + " bricks");
+      if (r > 0 && row.key <= rows[r - 1].key) fail("the brick keys are not in increasing order");
+      if (!std::isfinite(row.scalarMin) || !std::isfinite(row.scalarMax) ||
+          row.scalarMin > row.scalarMax)
+        fail("the scalar range is not finite and ordered");
+      if (!(row.opacityMax >= 0 && row.opacityMax <= 1)) fail("opacity_max is outside [0, 1]");
+      if (!(row.gradientScale >= 0) || !std::isfinite(row.gradientScale))
+        fail("gradient_scale is negative or not finite");
+      for (std::uint32_t bytes : row.bytes)
+        if (bytes > largestChunk)
+          fail("a chunk size of " + std::to_string(bytes) + " bytes is more than a brick can take");
+    }
   }
 
   std::vector<EmptyRun> readEmptyRuns(int level) const override {
@@ -599,6 +638,14 @@ class Hdf5StoreReader final : public StoreReader {
     const hid_t set = levelAt(level).empty.get();
     std::vector<EmptyRun> runs(static_cast<std::size_t>(rowsOf(set)));
     readRows(set, emptyRowType().get(), 0, static_cast<std::int64_t>(runs.size()), runs.data());
+    const Index3 grid = meta_.levels.at(static_cast<std::size_t>(level)).bricks;
+    const auto bricks = static_cast<std::uint64_t>(grid.x) * static_cast<std::uint64_t>(grid.y) *
+                        static_cast<std::uint64_t>(grid.z);
+    for (std::size_t r = 0; r < runs.size(); ++r)
+      if (runs[r].firstKey >= bricks || runs[r].count > bricks - runs[r].firstKey)
+        throw InputError("level " + std::to_string(level) + ", empty run " + std::to_string(r) +
+                             ": bricks outside the level's " + std::to_string(bricks),
+                         path_, "the store is damaged; preprocess the volume again");
     return runs;
   }
 

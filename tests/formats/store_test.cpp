@@ -425,6 +425,49 @@ TEST(StoreErrors, AnAbsurdLevelGeometryIsRefusedWhenOpening) {
   }
 }
 
+// Issue 13: an index row whose brick key lies outside the level's grid made info --verify
+// die inside HDF5; it is refused as soon as the row is read, with the level and row named.
+TEST(StoreErrors, AnIndexRowOutsideTheGridIsRefusedBeforeAnyChunkCall) {
+  ScratchDir directory("store-index");
+  const std::string path = directory.file("bad-key.kvs");
+  writeHandMadeStore(path);
+  {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    const hid_t index = H5Dopen2(file, "/levels/1/index", H5P_DEFAULT);
+    ASSERT_GE(index, 0);
+    // Only the "key" member of row 1.
+    const hid_t keyOnly = H5Tcreate(H5T_COMPOUND, sizeof(std::uint64_t));
+    H5Tinsert(keyOnly, "key", 0, H5T_NATIVE_UINT64);
+    const hid_t space = H5Dget_space(index);
+    const hsize_t start = 1, count = 1;
+    H5Sselect_hyperslab(space, H5S_SELECT_SET, &start, nullptr, &count, nullptr);
+    const hid_t memory = H5Screate_simple(1, &count, nullptr);
+    const std::uint64_t key = std::uint64_t{1} << 40;
+    EXPECT_GE(H5Dwrite(index, keyOnly, memory, space, H5P_DEFAULT, &key), 0);
+    H5Sclose(memory);
+    H5Sclose(space);
+    H5Tclose(keyOnly);
+    H5Dclose(index);
+    H5Fclose(file);
+  }
+  const auto reader = StoreReader::open(path);
+  try {
+    reader->readIndex(1, 0, reader->indexRows(1));
+    FAIL() << "read an index row with a key outside the grid";
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.what())
+                  .find("level 1, index row 1: brick key 1099511627776 is "
+                        "outside the level's"),
+              std::string::npos)
+        << error.what();
+  }
+  // verifyStore reads the index the same way: one error, no crash.
+  Progress quiet(ProgressStyle::kQuiet);
+  EXPECT_THROW(verifyStore(*reader, quiet), InputError);
+}
+
 TEST(StoreErrors, MissingFile) {
   ScratchDir directory("store-errors-missing");
   EXPECT_TRUE(contains(openError(directory.file("nothing.kvs")), "no such file"));
