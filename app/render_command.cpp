@@ -214,11 +214,21 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
         {"fine_level", system.level()},
         {"fine_samples", static_cast<std::int64_t>(step.fineSamples)},
         {"coarser_samples", static_cast<std::int64_t>(step.coarserSamples)},
-        {"lost_particles", static_cast<std::int64_t>(step.lostParticles)}};
+        {"lost_particles", static_cast<std::int64_t>(step.lostParticles)},
+        {"failed_bricks_total", static_cast<std::int64_t>(reported.size())}};
     stats.line(statisticsLine(frame, before, after, particles));
     before = after;
   });
   stats.finish();
+  // Issue 13: a render that met damaged bricks says so even with -q (the frames are complete,
+  // drawn from coarser levels there, so the exit code stays 0).
+  if (!reported.empty())
+    std::fprintf(stderr,
+                 "kinvis: warning: %zu damaged brick%s of %s %s skipped (particles there sampled "
+                 "coarser levels); kinvis info --verify %s lists %s\n",
+                 reported.size(), reported.size() == 1 ? "" : "s", command.input.c_str(),
+                 reported.size() == 1 ? "was" : "were", command.input.c_str(),
+                 reported.size() == 1 ? "it" : "them");
   const BrickCacheStatistics total = cache.statistics();
   char text[320];
   std::snprintf(text, sizeof text,

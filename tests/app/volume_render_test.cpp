@@ -189,6 +189,16 @@ TEST(VolumeRender, AFlippedByteInOneBrickIsReportedOnceAndTheRenderCompletes) {
   }
   EXPECT_EQ(failed, 1u);
   EXPECT_GT(coarser, 0u) << "particles in the bad brick fall back to the coarser level";
+  EXPECT_EQ(jsonLines(dir.file("stats.jsonl")).back()["failed_bricks_total"], 1);
+  EXPECT_NE(result.output.find("warning: 1 damaged brick of " + store + " was skipped"),
+            std::string::npos)
+      << result.output;
+  // Issue 13: -q hid the report; the summary warning stays.
+  const auto quiet = runCommand(renderStore(store, "-q -o " + shellQuote(dir.file("quiet"))));
+  ASSERT_EQ(quiet.exitCode, 0) << quiet.output;
+  EXPECT_NE(quiet.output.find("warning: 1 damaged brick of " + store + " was skipped"),
+            std::string::npos)
+      << quiet.output;
 }
 
 TEST(VolumeRender, ABrokenStoreIsOneLineAndExitCodeThree) {
