@@ -281,7 +281,9 @@ RawLayout readMetaImageHeader(const std::string& path) {
   } else {
     layout.offset = dataStart + static_cast<std::uint64_t>(headerSize);
   }
-  layout.exactSize = false;
+  // Issue 13: LOCAL data, and any zlib stream, must hold exactly what the header describes
+  // (as INR's must); a separate raw file may hold more after the volume.
+  layout.exactSize = layout.dataPath == path || layout.zlib;
   return layout;
 }
 

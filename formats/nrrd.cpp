@@ -423,7 +423,9 @@ RawLayout readNrrdHeader(const std::string& path) {
   } else {
     layout.offset = dataStart + static_cast<std::uint64_t>(byteSkip);
   }
-  layout.exactSize = false;
+  // Issue 13: attached data, and any gzip stream, must hold exactly what the header describes
+  // (as INR's must); a detached raw file may hold more after the volume.
+  layout.exactSize = layout.dataPath == path || layout.gzip;
   return layout;
 }
 

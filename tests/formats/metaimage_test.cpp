@@ -191,6 +191,19 @@ TEST(MetaImageHeader, AnatomicalOrientationGivesTheUpAxis) {
   EXPECT_EQ(upOf(""), "");
 }
 
+// Issue 13: LOCAL data longer than DimSize says is refused, as INR's is.
+TEST(MetaImageHeader, LocalDataLongerThanTheHeaderSaysIsRefused) {
+  ScratchDir scratch(scratchName("metaimage"));
+  const std::string path = scratch.file("longer.mha");
+  writeFile(path,
+            "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\n"
+            "ElementDataFile = LOCAL\n" +
+                std::string(8 + 5, 'x'));
+  EXPECT_TRUE(
+      throwsInputError([&] { openRawVolume(readMetaImageHeader(path), scratch.path().string()); },
+                       {path, "does not match the dimensions"}));
+}
+
 // A header for 10 x 10 x 10 bytes stored as a zlib stream right after it.
 const std::string kZlibCubeHeader =
     "NDims = 3\nDimSize = 10 10 10\nElementType = MET_UCHAR\nCompressedData = True\n"

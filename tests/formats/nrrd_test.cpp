@@ -237,6 +237,27 @@ TEST(NrrdHeader, TruncatedAttachedDataIsCaughtWhenOpening) {
                                {path, "truncated"}));
 }
 
+// Issue 13: attached data longer than the header says, and a gzip stream that inflates to more,
+// were accepted; like INR's, they are refused with the byte counts.
+TEST(NrrdHeader, AttachedOrGzipDataLongerThanTheHeaderSaysIsRefused) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::string header = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 4 5\nencoding: ";
+  const std::string longer = scratch.file("longer.nrrd");
+  writeFile(longer, header + "raw\n\n" + std::string(60 + 7, 'a'));
+  EXPECT_TRUE(
+      throwsInputError([&] { openRawVolume(readNrrdHeader(longer), scratch.path().string()); },
+                       {longer, "does not match the dimensions"}));
+  const std::string inflates = scratch.file("inflates.nrrd");
+  writeFile(inflates, header + "gzip\n\n" + gzipBytes(std::string(10 << 20, 'a')));
+  EXPECT_TRUE(
+      throwsInputError([&] { openRawVolume(readNrrdHeader(inflates), scratch.path().string()); },
+                       {inflates, "more data than the dimensions describe"}));
+  // Exactly the volume still reads.
+  const std::string exact = scratch.file("exact.nrrd");
+  writeFile(exact, header + "gzip\n\n" + gzipBytes(std::string(60, 'a')));
+  EXPECT_NO_THROW(openRawVolume(readNrrdHeader(exact), scratch.path().string()));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Malformed headers: each throws InputError naming the file and the problem.
 
