@@ -280,31 +280,35 @@ std::string presetFileText(const RenderSettings& settings, const std::string& in
   return file.dump(2) + "\n";
 }
 
-// --tf FILE, or with --preset FILE the transfer function it records.
-std::optional<TransferFunction> chosenTransfer(const RenderCommand& command) {
+// The "kinvis" section of a --preset FILE (what the run it was written beside used), or null:
+// a built-in preset, no preset, or a file without one.
+nlohmann::json recordedRun(const RenderCommand& command) {
+  if (command.preset.empty() || !builtInPreset(command.preset).empty()) return nullptr;
+  const nlohmann::json file = nlohmann::json::parse(readPresetFile(command.preset), nullptr, false);
+  const auto kinvis = file.find("kinvis");
+  if (file.is_discarded() || kinvis == file.end() || !kinvis->is_object()) return nullptr;
+  return *kinvis;
+}
+
+// --tf FILE, or the transfer function the --preset FILE records.
+std::optional<TransferFunction> chosenTransfer(const RenderCommand& command,
+                                               const nlohmann::json& recorded) {
   if (!command.transferFunctionPath.empty())
     return readTransferFunction(command.transferFunctionPath);
-  if (command.preset.empty() || !builtInPreset(command.preset).empty()) return std::nullopt;
-  const nlohmann::json file = nlohmann::json::parse(readPresetFile(command.preset), nullptr, false);
-  if (file.is_discarded() || !file.contains("kinvis") || !file["kinvis"].is_object() ||
-      !file["kinvis"].contains("transfer_function"))
-    return std::nullopt;
-  return TransferFunction::fromJson(file["kinvis"]["transfer_function"].dump(), command.preset);
+  if (!recorded.is_object() || !recorded.contains("transfer_function")) return std::nullopt;
+  return TransferFunction::fromJson(recorded["transfer_function"].dump(), command.preset);
 }
 
 // With --preset FILE and no input: the input FILE was rendered from, when it records one.
-std::string recordedInput(const RenderCommand& command, Progress& progress) {
-  if (!command.input.empty() || command.preset.empty() || !builtInPreset(command.preset).empty())
-    return command.input;
-  const nlohmann::json file = nlohmann::json::parse(readPresetFile(command.preset), nullptr, false);
-  const auto kinvis = file.find("kinvis");
-  if (file.is_discarded() || kinvis == file.end() || !kinvis->is_object()) return {};
-  const std::string input = kinvis->value("input", "");
+std::string recordedInput(const RenderCommand& command, const nlohmann::json& recorded,
+                          Progress& progress) {
+  if (!command.input.empty() || !recorded.is_object()) return command.input;
+  const std::string input = recorded.value("input", "");
   if (input.empty()) return {};
   if (!fs::exists(input))
     throw InputError("the input this preset was rendered from is gone", input,
                      "give the input on the command line");
-  if (kinvis->value("input_fingerprint", "") != fileFingerprint(input))
+  if (recorded.value("input_fingerprint", "") != fileFingerprint(input))
     progress.note("warning: " + input + " changed since " + command.preset +
                   " was written from it; the frames will differ");
   return input;
@@ -315,7 +319,8 @@ int runRender(const RenderCommand& request) {
   RenderSettings settings = resolveSettings({}, request.preset, request.settings);
   CommandProgress progress(request.progressStyle);
   RenderCommand command = request;
-  command.input = recordedInput(request, progress);
+  const nlohmann::json recorded = recordedRun(request);
+  command.input = recordedInput(request, recorded, progress);
   checkMemory(settings);
   const OutputSettings& out = settings.output;
   const fs::path presetPath = presetPathFor(command.output);
@@ -339,7 +344,8 @@ int runRender(const RenderCommand& request) {
             (command.input.empty() ? std::string("the built-in ball") : command.input) +
             " is a mesh",
         "give a store made by kinvis preprocess");
-  const std::optional<TransferFunction> transfer = store ? chosenTransfer(command) : std::nullopt;
+  const std::optional<TransferFunction> transfer =
+      store ? chosenTransfer(command, recorded) : std::nullopt;
   if (transfer && !transfer->ignored.empty())
     progress.note("note: " + command.transferFunctionPath + ": not used: " + transfer->ignored);
 

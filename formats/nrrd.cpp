@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <array>
-#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -275,8 +274,7 @@ void readGeometry(const NrrdFields& fields, int axes, VolumeInfo& info) {
   // The anatomical spaces have superior as their third world axis; the axis-aligned
   // directions put index z along it, towards the head or away.
   if (const Field* space = fields.find("space")) {
-    std::string name = space->value;
-    for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    const std::string name = header_text::lowercase(space->value);
     static constexpr std::string_view kAnatomical[] = {"right-anterior-superior", "ras",
                                                        "left-anterior-superior",  "las",
                                                        "left-posterior-superior", "lps"};

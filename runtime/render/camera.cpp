@@ -48,6 +48,12 @@ Vec3f Camera::viewDirection() const {
   return direction == Vec3f{} ? Vec3f{0, 0, -1} : direction;
 }
 
+double Camera::pixelsPerUnitAtTarget(int height) const {
+  const double distance = length(target - position);
+  return static_cast<double>(height) /
+         (2 * distance * std::tan(0.5 * static_cast<double>(verticalFovRadians)));
+}
+
 Mat4 Camera::viewMatrix() const {
   const Vec3f forward = viewDirection();
   Vec3f right = normalize(cross(forward, up));

@@ -49,6 +49,9 @@ struct Camera {
   Mat4 projectionMatrix(float aspect) const;
   // Unit vector from position towards target.
   Vec3f viewDirection() const;
+  // How many pixels of an image `height` pixels tall one world unit spans at the target's
+  // distance (perpendicular to the view).
+  double pixelsPerUnitAtTarget(int height) const;
 
   // Keeps the view direction and field of view and moves the camera so the box's bounding
   // sphere fills the narrower of the two fields of view times `margin` (> 1 leaves a border),

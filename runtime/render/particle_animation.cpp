@@ -65,11 +65,7 @@ AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera&
   result.pixelDiameter = autoPixelDiameter(out.height);
   const float diameter = settings.particles.pixelDiameter > 0 ? settings.particles.pixelDiameter
                                                               : result.pixelDiameter;
-  // Pixels per world unit at the target's distance.
-  const double distance = length(camera.target - camera.position);
-  const double scale =
-      static_cast<double>(out.height) /
-      (2 * distance * std::tan(0.5 * static_cast<double>(camera.verticalFovRadians)));
+  const double scale = camera.pixelsPerUnitAtTarget(out.height);
   const double projected = 0.25 * surfaceArea * scale * scale;
   // What one particle covers: its disc, and its tail (kAutoTailDiscs discs long, a comet's
   // narrowing from the disc's width to nothing, a trail's of the line's width), counted at half
@@ -123,9 +119,7 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   if (settings_.output.tailFrames <= 0) {
     // A tail of kAutoTailDiscs discs at the speed the particles cross the screen near the
     // target, a frame's history per 1/fps.
-    const float distance = length(baseCamera_.target - baseCamera_.position);
-    const float pixelsPerUnit = static_cast<float>(out.height) /
-                                (2 * distance * std::tan(0.5f * baseCamera_.verticalFovRadians));
+    const auto pixelsPerUnit = static_cast<float>(baseCamera_.pixelsPerUnitAtTarget(out.height));
     const float perFrame = system_->speed() * pixelsPerUnit / std::max(out.fps, 1e-3f);
     const float frames = OutputSettings::kAutoTailDiscs * settings_.particles.pixelDiameter /
                              std::max(perFrame, 1e-6f) +
