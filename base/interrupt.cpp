@@ -8,8 +8,14 @@ namespace kinvis {
 namespace {
 
 std::atomic<bool> interruptFlag{false};
-extern "C" void onSignal(int) {
-  interruptFlag.store(true, std::memory_order_relaxed);
+// The first SIGINT or SIGTERM asks the job to stop at its next unit of work; a second one ends
+// the process at once, as the signal's default would, for a job stuck where it cannot ask
+// (inside a library call). Only async-signal-safe calls here.
+extern "C" void onSignal(int signal) {
+  if (interruptFlag.exchange(true, std::memory_order_relaxed)) {
+    std::signal(signal, SIG_DFL);
+    std::raise(signal);
+  }
 }
 
 class SignalInterrupter final : public Interrupter {

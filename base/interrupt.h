@@ -3,7 +3,8 @@
 // units of work (a tile, a slab, a frame, a brick) and unwinds with CancelledError, so files
 // are closed and temporaries are left in a resumable state. Library code never reads a
 // process-wide flag: a window cancels one job through that job's CancelFlag, and the command
-// line hands its jobs signalInterrupter(), which SIGINT and SIGTERM set.
+// line hands its jobs signalInterrupter(), which SIGINT and SIGTERM set. A second SIGINT or
+// SIGTERM ends the process at once (its temporaries are then removed by the next run).
 #pragma once
 
 #include <atomic>

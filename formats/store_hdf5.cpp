@@ -293,6 +293,9 @@ std::string metadataJsonOfCompression(const Compression& compression) {
 
 // HDF5's metadata cache may grow to 32 MiB by default; 4 MiB holds a store's chunk indexes
 // comfortably and keeps --memory-limit meaningful for small limits.
+// Reads of one metadata block before a SWMR reader calls it damaged (see the reader).
+constexpr unsigned kMetadataReadAttempts = 8;
+
 void limitMetadataCache(hid_t fapl) {
   H5AC_cache_config_t config = {};
   config.version = H5AC__CURR_CACHE_CONFIG_VERSION;
@@ -558,6 +561,11 @@ class Hdf5StoreReader final : public StoreReader {
     if (H5Fis_hdf5(path.c_str()) <= 0)
       throw InputError("not an HDF5 file, so not a kinvis store", path);
     Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    // Issue 13: a SWMR reader retries a metadata block whose checksum fails, sleeping twice as
+    // long each time (HDF5 1.10: 100 attempts by default, which never ends), because a live
+    // writer may be halfway through it. No writer shares a kinvis store with its reader, so a
+    // failed checksum is damage: a few attempts, well under a second in all, then fail.
+    H5Pset_metadata_read_attempts(fapl.get(), kMetadataReadAttempts);
     const unsigned flags = interrupted ? (H5F_ACC_RDONLY | H5F_ACC_SWMR_READ) : H5F_ACC_RDONLY;
     file_ = Handle(H5Fopen(path.c_str(), flags, fapl.get()), H5Fclose);
     // HDF5 refuses a plain open of a file whose SWMR writer died; opened as a SWMR reader it

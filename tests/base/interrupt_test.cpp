@@ -1,7 +1,10 @@
 #include "base/interrupt.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <csignal>
 #include <thread>
 
 #include "base/error.h"
@@ -40,6 +43,34 @@ TEST(Interrupter, TheProcessInterruptReachesJobsHandedIt) {
   EXPECT_THROW(commandLine.throwIfCancelled(), CancelledError);
   clearInterrupt();
   EXPECT_FALSE(commandLine.cancelled());
+}
+
+// A job stuck inside a library call never asks its interrupter; the second signal ends it.
+TEST(Interrupter, ASecondSignalEndsAProcessThatDoesNotAsk) {
+  for (const int signal : {SIGINT, SIGTERM}) {
+    int ready[2];
+    ASSERT_EQ(::pipe(ready), 0);
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      installInterruptHandlers();
+      const char byte = 1;
+      if (::write(ready[1], &byte, 1) != 1) ::_exit(2);
+      for (;;) ::pause();  // never checks the flag
+    }
+    char byte = 0;
+    ASSERT_EQ(::read(ready[0], &byte, 1), 1);
+    ::close(ready[0]);
+    ::close(ready[1]);
+    ASSERT_EQ(::kill(child, signal), 0);
+    // The first only sets the flag: the child is still there a moment later.
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    int status = 0;
+    EXPECT_EQ(::waitpid(child, &status, WNOHANG), 0) << "the first signal ended the process";
+    ASSERT_EQ(::kill(child, signal), 0);
+    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == signal) << status;
+  }
 }
 
 }  // namespace

@@ -468,6 +468,32 @@ TEST(StoreErrors, AnIndexRowOutsideTheGridIsRefusedBeforeAnyChunkCall) {
   EXPECT_THROW(verifyStore(*reader, quiet), InputError);
 }
 
+// Issue 13: one byte changed in the superblock (bytes 8 to 47 of a version 3 superblock, the
+// end being its checksum) made the read-only SWMR open retry in HDF5's metadata cache with a
+// sleep that doubles each time, forever. Every such store now fails to open with one error,
+// opened either way; the suite's timeout is what a hang would meet.
+TEST(StoreErrors, ADamagedSuperblockIsAnErrorNotAnEndlessRetry) {
+  ScratchDir directory("store-superblock");
+  const std::string pristine = directory.file("pristine.kvs");
+  writeHandMadeStore(pristine);
+  const std::string damaged = directory.file("damaged.kvs");
+  for (std::uint64_t offset = 8; offset < 48; ++offset) {
+    std::filesystem::copy_file(pristine, damaged,
+                               std::filesystem::copy_options::overwrite_existing);
+    ASSERT_NO_FATAL_FAILURE(testing::flipByte(damaged, offset));
+    EXPECT_THROW(StoreReader::open(damaged), InputError) << "byte " << offset;
+    EXPECT_THROW(StoreReader::openInterrupted(damaged), InputError) << "byte " << offset;
+  }
+  // Cut short anywhere, from inside the superblock to one byte short.
+  const std::string bytes = testing::readFile(pristine);
+  for (const std::size_t length :
+       {std::size_t{47}, std::size_t{48}, std::size_t{200}, bytes.size() / 2, bytes.size() - 1}) {
+    testing::writeFile(damaged, bytes.substr(0, length));
+    EXPECT_THROW(StoreReader::open(damaged), InputError) << length << " bytes";
+    EXPECT_THROW(StoreReader::openInterrupted(damaged), InputError) << length << " bytes";
+  }
+}
+
 TEST(StoreErrors, MissingFile) {
   ScratchDir directory("store-errors-missing");
   EXPECT_TRUE(contains(openError(directory.file("nothing.kvs")), "no such file"));
