@@ -192,11 +192,14 @@ int runInfo(const InfoCommand& command) {
                             {"brick", {problem.brick.x, problem.brick.y, problem.brick.z}},
                             {"field", store::fieldName(problem.field)},
                             {"status", store::chunkStatusName(problem.status)}});
-      json["verify"] = {{"ok", ok},
-                        {"chunks_checked", report.chunksChecked},
-                        {"problem_count", report.problemCount},
-                        {"problems", problems},
-                        {"structural", report.structural}};
+      json["verify"] = {
+          {"ok", ok},
+          {"chunks_checked", report.chunksChecked},
+          {"problem_count", report.problemCount},
+          {"problems", problems},
+          {"structural", report.structural},
+          {"checksums",
+           report.checksums == store::VerifyReport::Checksums::kPresent ? "present" : "absent"}};
     } else {
       for (const auto& problem : report.problems)
         std::printf("verify: level %d brick (%lld, %lld, %lld) %s: %s\n", problem.level,
@@ -205,13 +208,19 @@ int runInfo(const InfoCommand& command) {
                     static_cast<long long>(problem.brick.z), store::fieldName(problem.field),
                     store::chunkStatusName(problem.status));
       for (const auto& line : report.structural) std::printf("verify: %s\n", line.c_str());
-      std::printf("verify       %s: %lld chunks checked, %lld bad\n", ok ? "ok" : "FAILED",
+      std::printf("verify       %s: %lld chunks checked, %lld bad; %s\n", ok ? "ok" : "FAILED",
                   static_cast<long long>(report.chunksChecked),
-                  static_cast<long long>(report.problemCount));
+                  static_cast<long long>(report.problemCount),
+                  report.checksums == store::VerifyReport::Checksums::kPresent
+                      ? "index and metadata checksums checked"
+                      : "no index or metadata checksums (a store written before kinvis had them)");
     }
     if (!ok) {
-      std::fprintf(stderr, "kinvis: %s: verification failed (%lld bad chunks)\n",
-                   command.store.c_str(), static_cast<long long>(report.problemCount));
+      std::fprintf(stderr,
+                   "kinvis: %s: verification failed (%lld bad chunks, %zu problems in "
+                   "its tables or metadata)\n",
+                   command.store.c_str(), static_cast<long long>(report.problemCount),
+                   report.structural.size());
       exitCode = static_cast<int>(ExitCode::kBadInput);
     }
   }

@@ -5,10 +5,11 @@
 //
 // Under ThreadSanitizer the attribute is dropped: GCC instruments the clones' resolvers, which
 // run during relocation, before the TSan runtime has started, and the program crashes before
-// main.
+// main. Clang (the fuzz preset's compiler) builds the baseline alone: clang 14 clones no
+// function templates.
 #pragma once
 
-#if defined(__SANITIZE_THREAD__)
+#if defined(__SANITIZE_THREAD__) || defined(__clang__)
 #define KINVIS_CLONE_FOR_AVX2
 #define KINVIS_CLONE_FOR_AVX512
 #else

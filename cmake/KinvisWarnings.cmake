@@ -20,6 +20,15 @@ if(KINVIS_SANITIZE)
                          -fno-omit-frame-pointer -fno-sanitize-recover=all)
   target_link_options(kinvis_options INTERFACE -fsanitize=${_kinvis_sanitizers})
 endif()
+# libFuzzer's coverage in every kinvis library; the fuzz executables add -fsanitize=fuzzer.
+# Clang lowers __fp16 conversions (formats/brick_codec.cpp) to compiler-rt's builtins, which
+# GCC's runtime library lacks.
+if(KINVIS_FUZZ)
+  target_compile_options(kinvis_options INTERFACE -fsanitize=fuzzer-no-link)
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} --rtlib=compiler-rt -print-libgcc-file-name
+                  OUTPUT_VARIABLE _kinvis_builtins OUTPUT_STRIP_TRAILING_WHITESPACE)
+  target_link_libraries(kinvis_options INTERFACE ${_kinvis_builtins})
+endif()
 
 # Adds a kinvis library with the project's options and warnings.
 function(kinvis_library name)

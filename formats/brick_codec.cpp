@@ -1,6 +1,7 @@
 #include "formats/brick_codec.h"
 
 #include <blosc.h>
+#include <cpuid.h>
 #include <immintrin.h>
 #include <zlib.h>
 
@@ -34,7 +35,16 @@ __attribute__((target("avx,f16c"))) void floatsToHalvesF16c(const float* in, std
 }
 
 void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
+#if defined(__clang__)
+  // Clang 14 knows no "f16c" feature string: CPUID leaf 1, ECX bit 29.
+  static const bool hasF16c = [] {
+    unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+    return __get_cpuid(1, &eax, &ebx, &ecx, &edx) != 0 && (ecx & (1u << 29)) != 0 &&
+           __builtin_cpu_supports("avx");
+  }();
+#else
   static const bool hasF16c = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+#endif
   if (hasF16c) {
     floatsToHalvesF16c(in, out, count);
     return;
@@ -44,15 +54,23 @@ void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
 
 }  // namespace
 
+// IEEE binary16 with round-to-nearest-even conversions: GCC's _Float16; clang 14 (the fuzz
+// preset) has it only as __fp16 on x86-64.
+#if defined(__clang__)
+using Half = __fp16;
+#else
+using Half = _Float16;
+#endif
+
 std::uint16_t floatToHalf(float value) {
-  const _Float16 half = static_cast<_Float16>(value);
+  const Half half = static_cast<Half>(value);
   std::uint16_t bits;
   std::memcpy(&bits, &half, sizeof bits);
   return bits;
 }
 
 float halfToFloat(std::uint16_t bits) {
-  _Float16 half;
+  Half half;
   std::memcpy(&half, &bits, sizeof bits);
   return static_cast<float>(half);
 }

@@ -2,13 +2,16 @@
 
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <optional>
 #include <utility>
 
 #include "base/check.h"
 #include "base/error.h"
+#include "base/progress.h"
 #include "formats/hdf5_lock.h"
 
 namespace kinvis {
@@ -190,6 +193,49 @@ class Hdf5Volume final : public VolumeSource {
 
 }  // namespace
 
+// Issue 13: HDF5 reads the parts of a dataset that were never written as its fill value, so a
+// 2 KB file can declare a 100000^3 dataset and preprocessing would scan all of it (an ETA of
+// 14449 hours). A contiguous dataset must have its storage; a chunked one past 1 GiB must have
+// at least 1 % of its chunks written. What was declared and what is there is said either way.
+namespace {
+
+void checkDataWritten(hid_t dataset, std::uint64_t declaredBytes, const std::string& what,
+                      const std::string& path) {
+  Hdf5Id creation(H5Dget_create_plist(dataset), H5Pclose);
+  if (!creation.valid()) return;
+  const H5D_layout_t layout = H5Pget_layout(creation.get());
+  const std::string declared = "it declares " + formatBytes(static_cast<double>(declaredBytes));
+  const char* hint = "the file's data was never written, or the dataset's sizes are damaged";
+  if (layout == H5D_CONTIGUOUS) {
+    haddr_t address = H5Dget_offset(dataset);
+    if (declaredBytes > 0 && address == HADDR_UNDEF)
+      throw InputError(what + ": " + declared + " of voxels but none were ever written", path,
+                       hint);
+    return;
+  }
+  if (layout != H5D_CHUNKED || declaredBytes < (std::uint64_t{1} << 30)) return;
+  Hdf5Id space(H5Dget_space(dataset), H5Sclose);
+  hsize_t written = 0;
+  if (!space.valid() || H5Dget_num_chunks(dataset, space.get(), &written) < 0) return;
+  hsize_t chunk[3] = {}, dims[3] = {};
+  if (H5Pget_chunk(creation.get(), 3, chunk) != 3) return;
+  H5Sget_simple_extent_dims(space.get(), dims, nullptr);
+  long double total = 1;
+  for (int axis = 0; axis < 3; ++axis)
+    total *= static_cast<long double>((dims[axis] + chunk[axis] - 1) /
+                                      std::max<hsize_t>(chunk[axis], 1));
+  if (static_cast<long double>(written) * 100 >= total) return;
+  char share[64];
+  std::snprintf(share, sizeof share, "%.3Lg", static_cast<long double>(written) / total * 100);
+  throw InputError(what + ": " + declared + " of voxels but only " + std::to_string(written) +
+                       " of its " + std::to_string(static_cast<unsigned long long>(total)) +
+                       " chunks (" + share +
+                       " %) were ever written; preprocessing would scan all the rest as fill value",
+                   path, hint);
+}
+
+}  // namespace
+
 std::unique_ptr<VolumeSource> openHdf5Volume(const std::string& path,
                                              const std::string& datasetPath) {
   const std::string what = "cannot open HDF5 dataset " + datasetPath;
@@ -243,7 +289,8 @@ std::unique_ptr<VolumeSource> openHdf5Volume(const std::string& path,
   if (const auto origin = readTriple(dataset.get(), "origin", info.description))
     info.origin = *origin;
   checkFiltersAvailable(dataset.get(), what, path);
-  validateVolumeInfo(info, info.description);
+  const std::uint64_t bytes = validateVolumeInfo(info, info.description);
+  checkDataWritten(dataset.get(), bytes, what, path);
   return std::make_unique<Hdf5Volume>(std::move(file), std::move(dataset), std::move(info), path,
                                       datasetPath);
 }

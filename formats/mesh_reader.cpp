@@ -257,15 +257,30 @@ std::optional<std::uint64_t> plyTypeSize(std::string_view type) {
 // PLY: the header ends at "end_header". Every element declares its count; in a binary file an
 // element takes at least the sizes of its scalar properties plus one count per list property,
 // in an ascii file at least one character and a separator per property.
+// "end_header" must be a line of its own: glued to the line before it (or followed by more on
+// its line) assimp 5.2's PLY reader never finds the end of the header and loops forever.
+std::size_t findPlyHeaderEnd(std::string_view prefix) {
+  for (std::size_t at = prefix.find("\nend_header"); at != std::string_view::npos;
+       at = prefix.find("\nend_header", at + 1)) {
+    std::string_view rest = prefix.substr(at + 11);
+    const std::size_t lineEnd = std::min(rest.find('\n'), rest.size());
+    rest = rest.substr(0, lineEnd);
+    if (rest.find_first_not_of(" \t\r") == std::string_view::npos) return at + 1;
+  }
+  return std::string_view::npos;
+}
+
 void checkPlyHeader(const std::string& where, std::string_view prefix, std::uint64_t fileSize) {
-  const std::size_t headerEnd = prefix.find("end_header");
+  const std::size_t headerEnd = findPlyHeaderEnd(prefix);
   if (prefix.substr(0, 3) != "ply" || (prefix.size() > 3 && prefix[3] != '\n' && prefix[3] != '\r'))
     throw InputError("not a PLY file: it does not start with the line \"ply\"", where,
                      "check the file is a PLY mesh, or give it its real extension");
   if (headerEnd == std::string_view::npos)
-    throw InputError("not a valid PLY file: no \"end_header\" line in its first " +
-                         std::to_string(prefix.size()) + " bytes",
-                     where, kTruncatedHint);
+    throw InputError(
+        std::string("not a valid PLY file: no \"end_header\" line") +
+            (prefix.find("end_header") != std::string_view::npos ? " of its own" : "") +
+            " in its first " + std::to_string(prefix.size()) + " bytes",
+        where, kTruncatedHint);
   std::size_t bodyBegin = prefix.find('\n', headerEnd);
   bodyBegin = bodyBegin == std::string_view::npos ? prefix.size() : bodyBegin + 1;
 

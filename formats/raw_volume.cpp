@@ -8,12 +8,14 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <vector>
 
 #include "base/atomic_file.h"
 #include "base/check.h"
 #include "base/error.h"
+#include "base/progress.h"
 #include "formats/volume.h"
 
 namespace kinvis {
@@ -262,6 +264,19 @@ void writeSpool(int fd, const unsigned char* data, std::size_t bytes, const std:
 template <typename ReadFn>
 int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::string& where,
           const std::string& spoolDir, const std::string& hint) {
+  // A gzip stream a few kilobytes long can declare terabytes: say what the spool would need
+  // before writing any of it, instead of filling the disk first.
+  std::error_code spaceError;
+  const std::filesystem::space_info space =
+      std::filesystem::space(spoolDir.empty() ? std::string(".") : spoolDir, spaceError);
+  if (!spaceError && space.available < bytes)
+    throw ResourceError("its voxels (" + formatBytes(static_cast<double>(bytes)) +
+                            ") must be spooled to " + (spoolDir.empty() ? "." : spoolDir) +
+                            ", which has only " +
+                            formatBytes(static_cast<double>(space.available)) + " free",
+                        where,
+                        "free space there or pass another {temp_dir}; if the volume should be "
+                        "smaller, its header's sizes are wrong");
   const int fd = makeSpoolFile(spoolDir);
   std::vector<unsigned char> block(std::size_t(4) << 20);
   std::uint64_t copied = 0;

@@ -1,4 +1,7 @@
+#include <zlib.h>
+
 #include <algorithm>
+#include <cstring>
 
 #include "base/check.h"
 #include "formats/store.h"
@@ -85,6 +88,50 @@ std::vector<LevelGeometry> levelPyramid(const VolumeInfo& info, int brickSize) {
     level.dims = coarserDims(level.dims);
   }
   return levels;
+}
+
+void RecordChecksum::addBytes(const void* bytes, std::size_t count) {
+  crc_ = static_cast<std::uint32_t>(
+      crc32(crc_, static_cast<const Bytef*>(bytes), static_cast<uInt>(count)));
+}
+
+// x86-64 and every platform kinvis builds on are little-endian; the fields are copied one by
+// one so that struct padding never enters the sum.
+void RecordChecksum::add(const BrickRecord& row) {
+  addBytes(&row.key, sizeof row.key);
+  addBytes(&row.scalarMin, sizeof row.scalarMin);
+  addBytes(&row.scalarMax, sizeof row.scalarMax);
+  addBytes(&row.opacityMax, sizeof row.opacityMax);
+  addBytes(&row.gradientScale, sizeof row.gradientScale);
+  addBytes(row.bytes.data(), sizeof row.bytes);
+  addBytes(row.crc32.data(), sizeof row.crc32);
+}
+
+void RecordChecksum::add(const EmptyRun& run) {
+  addBytes(&run.firstKey, sizeof run.firstKey);
+  addBytes(&run.count, sizeof run.count);
+  addBytes(&run.scalarMin, sizeof run.scalarMin);
+  addBytes(&run.scalarMax, sizeof run.scalarMax);
+}
+
+std::uint32_t metadataChecksum(const StoreMetadata& meta) {
+  const std::pair<const char*, std::string> attributes[] = {
+      {"kinvis_version", meta.kinvisVersion},
+      {"source", meta.source.description},
+      {"source_type", std::string(scalarTypeName(meta.source.type))},
+      {"scalar_type", std::string(scalarTypeName(meta.scalarType))},
+      {"up_axis", meta.source.upAxis},
+      {"brick_size", std::to_string(meta.brickSize)},
+      {"level_count", std::to_string(meta.levels.size())},
+      {"transfer_function", meta.transferFunction},
+      {"parameters", meta.parameters},
+      {"compression", meta.compressionJson},
+  };
+  std::string text;
+  for (const auto& [name, value] : attributes) ((text += name) += '=') += value + '\n';
+  return static_cast<std::uint32_t>(crc32(crc32(0, nullptr, 0),
+                                          reinterpret_cast<const Bytef*>(text.data()),
+                                          static_cast<uInt>(text.size())));
 }
 
 }  // namespace kinvis::store

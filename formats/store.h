@@ -87,6 +87,23 @@ struct Compression {
   bool shuffle = true;  // byte shuffle
 };
 
+// CRC-32 (zlib) of a level's index rows, or of its empty runs, in file order: each record's
+// fields in declaration order, little-endian, no padding (STORE.md, "Checksums").
+class RecordChecksum {
+ public:
+  void add(const BrickRecord& row);
+  void add(const EmptyRun& run);
+  std::uint32_t value() const { return crc_; }
+
+ private:
+  void addBytes(const void* bytes, std::size_t count);
+  std::uint32_t crc_ = 0;
+};
+
+struct StoreMetadata;
+// CRC-32 of the store's descriptive attributes (STORE.md, "Checksums").
+std::uint32_t metadataChecksum(const StoreMetadata& meta);
+
 struct StoreMetadata {
   VolumeInfo source;  // dims, spacing and origin of level 0; type of the input
   ScalarType scalarType = ScalarType::kF32;  // as stored
@@ -97,6 +114,10 @@ struct StoreMetadata {
   std::string parameters;             // JSON: how the fields were computed
   std::string kinvisVersion;
   Compression compression;
+  std::string compressionJson;  // the attribute as stored (what metadata_crc32 covers)
+  // Checksums a finished store carries (absent in stores written before them).
+  std::optional<std::uint32_t> metadataCrc32;
+  std::vector<std::optional<std::uint32_t>> indexCrc32, emptyCrc32;  // per level
 };
 
 // A brick's five compressed chunks and its index record.

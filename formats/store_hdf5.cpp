@@ -367,6 +367,8 @@ class Hdf5StoreWriter final : public StoreWriter {
     Hdf5Lock lock(hdf5Mutex());
     Level& target = levels_.at(static_cast<std::size_t>(level));
     LevelProgress& progress = progress_.at(static_cast<std::size_t>(level));
+    for (const BrickRecord& row : target.pendingIndex) target.indexChecksum.add(row);
+    for (const EmptyRun& run : target.pendingEmpty) target.emptyChecksum.add(run);
     progress.indexRows +=
         appendRows(target.index.get(), indexRowType().get(), target.pendingIndex.data(),
                    target.pendingIndex.size(), progress.indexRows);
@@ -410,6 +412,16 @@ class Hdf5StoreWriter final : public StoreWriter {
     Handle rangeAttribute(H5Aopen(file.get(), "value_range", H5P_DEFAULT), H5Aclose);
     const double range[2] = {valueMin, valueMax};
     check(H5Awrite(rangeAttribute.get(), H5T_NATIVE_DOUBLE, range), "cannot record the range");
+    // Issue 13: the index rows' own fields and the JSON attributes had no checksum, so a
+    // changed gradient_scale or a "parameters" of "{" passed info --verify.
+    writeIntAttribute(file.get(), "metadata_crc32", metadataChecksum(meta_));
+    for (std::size_t level = 0; level < levels_.size(); ++level) {
+      const std::string name = levelGroupName(static_cast<int>(level));
+      Handle group(H5Gopen2(file.get(), name.c_str(), H5P_DEFAULT), H5Gclose);
+      if (!group.valid()) throw OutputError("cannot reopen " + name + " to finish it", path_);
+      writeIntAttribute(group.get(), "index_crc32", levels_[level].indexChecksum.value());
+      writeIntAttribute(group.get(), "empty_crc32", levels_[level].emptyChecksum.value());
+    }
     check(H5Awrite(attribute.get(), H5T_NATIVE_INT64, &one), "cannot mark the store complete");
   }
 
@@ -419,6 +431,8 @@ class Hdf5StoreWriter final : public StoreWriter {
     Handle index, empty;
     std::vector<BrickRecord> pendingIndex;
     std::vector<EmptyRun> pendingEmpty;
+    // Of the rows and runs committed so far (a resumed store's salvaged ones included).
+    RecordChecksum indexChecksum, emptyChecksum;
   };
 
   void check(herr_t status, const char* what) const {
@@ -443,7 +457,8 @@ class Hdf5StoreWriter final : public StoreWriter {
     writeArrayAttribute(root, "value_range", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, range, 2);
     writeStringAttribute(root, "transfer_function", meta_.transferFunction);
     writeStringAttribute(root, "parameters", meta_.parameters);
-    writeStringAttribute(root, "compression", metadataJsonOfCompression(meta_.compression));
+    meta_.compressionJson = metadataJsonOfCompression(meta_.compression);
+    writeStringAttribute(root, "compression", meta_.compressionJson);
     writeIntAttribute(root, "complete", 0);
   }
 
@@ -776,13 +791,20 @@ class Hdf5StoreReader final : public StoreReader {
     meta_.valueMax = range[1];
     meta_.transferFunction = root.string("transfer_function");
     meta_.parameters = root.string("parameters");
-    const auto compression = nlohmann::json::parse(root.string("compression"), nullptr, false);
+    meta_.compressionJson = root.string("compression");
+    const auto compression = nlohmann::json::parse(meta_.compressionJson, nullptr, false);
     if (compression.is_object()) {
       meta_.compression.compressor = compression.value("compressor", 1);
       meta_.compression.level = compression.value("clevel", 5);
       meta_.compression.shuffle = compression.value("shuffle", true);
     }
     complete_ = root.integer("complete") == 1;
+    auto optionalCrc = [](hid_t object, const AttributeReader& reader,
+                          const char* name) -> std::optional<std::uint32_t> {
+      if (H5Aexists(object, name) <= 0) return std::nullopt;
+      return static_cast<std::uint32_t>(reader.integer(name));
+    };
+    meta_.metadataCrc32 = optionalCrc(file_.get(), root, "metadata_crc32");
     const std::int64_t levelCount = root.integer("level_count");
     if (meta_.brickSize < 4 || meta_.brickSize > 512 || levelCount < 1 || levelCount > 64)
       throw InputError("implausible brick size or level count", path_);
@@ -814,6 +836,8 @@ class Hdf5StoreReader final : public StoreReader {
         throw InputError("the level's curvature_length must be positive and finite",
                          path_ + ":" + name);
       meta_.levels.push_back(geometry);
+      meta_.indexCrc32.push_back(optionalCrc(group.get(), attributes, "index_crc32"));
+      meta_.emptyCrc32.push_back(optionalCrc(group.get(), attributes, "empty_crc32"));
       Level opened;
       Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
       H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0);

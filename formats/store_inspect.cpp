@@ -1,5 +1,7 @@
 #include "formats/store_inspect.h"
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -69,12 +71,32 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
   for (std::size_t l = 0; l < meta.levels.size(); ++l)
     totalChunks += static_cast<std::uint64_t>(reader.indexRows(static_cast<int>(l))) * kFieldCount;
   progress.beginStage("verify", totalChunks, "chunks");
+  auto structural = [&](const std::string& problem) {
+    if (report.structural.size() < 20) report.structural.push_back(problem);
+  };
+  // Issue 13: the metadata and each level's index carry checksums of their own.
+  if (meta.metadataCrc32) {
+    report.checksums = VerifyReport::Checksums::kPresent;
+    const std::uint32_t computed = metadataChecksum(meta);
+    if (computed != *meta.metadataCrc32)
+      structural("the store's metadata attributes do not match their checksum (metadata_crc32 " +
+                 std::to_string(*meta.metadataCrc32) + ", computed " + std::to_string(computed) +
+                 "): an attribute was changed");
+  }
+  for (const auto& [name, text] :
+       {std::pair<const char*, const std::string&>{"transfer_function", meta.transferFunction},
+        {"parameters", meta.parameters},
+        {"compression", meta.compressionJson}})
+    if (!nlohmann::json::accept(text))
+      structural(std::string("the '") + name + "' attribute is not valid JSON");
   for (std::size_t l = 0; l < meta.levels.size(); ++l) {
     const int level = static_cast<int>(l);
     const LevelGeometry& geometry = meta.levels[l];
     const auto totalBricks = static_cast<std::uint64_t>(geometry.bricks.volume());
     // Stored keys and empty runs, merged in key order, must tile [0, totalBricks) exactly.
     const auto runs = reader.readEmptyRuns(level);
+    RecordChecksum indexSum, emptySum;
+    for (const EmptyRun& run : runs) emptySum.add(run);
     std::size_t runIndex = 0;
     std::uint64_t expectedKey = 0;
     auto consumeRuns = [&](std::uint64_t untilKey) {
@@ -93,6 +115,7 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
       for (const BrickRecord& record :
            reader.readIndex(level, row, std::min(kBatchRows, rows - row))) {
         progress.throwIfCancelled("verify");
+        indexSum.add(record);
         consumeRuns(record.key);
         if (record.key != expectedKey && report.structural.size() < 20)
           report.structural.push_back("level " + std::to_string(level) + ": brick key " +
@@ -113,6 +136,16 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
       }
     }
     consumeRuns(totalBricks + 1);
+    auto compare = [&](const std::optional<std::uint32_t>& stored, std::uint32_t computed,
+                       const char* table) {
+      if (stored && *stored != computed)
+        structural("level " + std::to_string(level) + ": the " + table +
+                   " does not match its checksum (" + std::to_string(*stored) + ", computed " +
+                   std::to_string(computed) + "): a row was changed");
+    };
+    if (l < meta.indexCrc32.size()) compare(meta.indexCrc32[l], indexSum.value(), "brick index");
+    if (l < meta.emptyCrc32.size())
+      compare(meta.emptyCrc32[l], emptySum.value(), "table of empty runs");
     if (expectedKey != totalBricks && report.structural.size() < 20)
       report.structural.push_back("level " + std::to_string(level) + ": bricks cover keys up to " +
                                   std::to_string(expectedKey) + " of " +

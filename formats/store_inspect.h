@@ -42,6 +42,9 @@ struct VerifyReport {
   std::vector<VerifyProblem> problems;  // the first 100
   std::int64_t problemCount = 0;
   std::vector<std::string> structural;  // index/empty tables inconsistent with the brick grid
+  // Whether the store carries checksums of its metadata and index (stores finished before
+  // issue 13 do not; their index rows' own fields are then checked for consistency only).
+  enum class Checksums { kAbsent, kPresent } checksums = Checksums::kAbsent;
 };
 
 // Checks every stored chunk's size and CRC-32 and that it decodes, and that stored and empty

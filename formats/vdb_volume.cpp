@@ -7,6 +7,8 @@
 #include <cmath>
 #include <filesystem>
 #include <mutex>
+#include <new>
+#include <stdexcept>
 
 #include "base/check.h"
 #include "base/error.h"
@@ -114,6 +116,8 @@ std::unique_ptr<VolumeSource> makeVolume(const openvdb::GridBase::Ptr& base, Sca
 
 }  // namespace
 
+constexpr const char* kVdbDamagedHint = "write the file again, or check it with vdb_print";
+
 std::unique_ptr<VolumeSource> openVdbVolume(const std::string& path, const std::string& gridName) {
   initializeOpenVdb();
   std::error_code ignored;
@@ -150,6 +154,18 @@ std::unique_ptr<VolumeSource> openVdbVolume(const std::string& path, const std::
     return makeVolume<openvdb::DoubleGrid>(grid, ScalarType::kF64, where);
   } catch (const openvdb::Exception& e) {
     throw InputError(std::string("cannot read the OpenVDB file: ") + e.what(), path);
+  } catch (const std::bad_alloc&) {
+    // OpenVDB allocates what a compressed block's size field says before reading it (io::
+    // bloscFromStream), so a damaged size asks for terabytes (found by the vdb fuzz target).
+    throw InputError(
+        "cannot read the OpenVDB file: a size stored in it asks for more memory "
+        "than there is, so the file is damaged",
+        path, kVdbDamagedHint);
+  } catch (const std::length_error&) {
+    throw InputError(
+        "cannot read the OpenVDB file: a size stored in it is impossible, so the "
+        "file is damaged",
+        path, kVdbDamagedHint);
   }
 }
 

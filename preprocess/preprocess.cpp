@@ -539,10 +539,24 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
 
   std::vector<store::LevelProgress> done(levels.size());
   std::unique_ptr<store::StoreWriter> writer;
-  const bool salvage = options.resume && (std::filesystem::exists(paths.partial) ||
-                                          std::filesystem::exists(paths.salvaged));
+  bool salvage = options.resume && (std::filesystem::exists(paths.partial) ||
+                                    std::filesystem::exists(paths.salvaged));
   if (options.resume && !salvage)
     progress.note("nothing to resume for " + paths.output + "; starting from the beginning");
+  // Issue 13: killed within moments of starting, a run leaves a partial store that HDF5
+  // cannot open (48 bytes of superblock, nothing committed). There is nothing in it to
+  // salvage, so the run starts over, saying so, instead of failing on every --resume.
+  if (salvage) {
+    const std::string& interrupted =
+        std::filesystem::exists(paths.salvaged) ? paths.salvaged : paths.partial;
+    try {
+      store::StoreReader::openInterrupted(interrupted);
+    } catch (const InputError& error) {
+      progress.note("the interrupted run's partial store cannot be read (" + error.problem() +
+                    "), so nothing can be salvaged; starting from the beginning");
+      salvage = false;
+    }
+  }
   if (salvage) {
     // The interrupted file is read, never written: its committed bricks are copied into a
     // fresh partial store. A crash during the copy leaves .partial.old for the next try.
@@ -556,7 +570,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     progress.note("resuming: " + std::to_string(report.tilesResumed) +
                   " committed tiles recovered");
   } else {
-    if (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged))
+    if (!options.resume &&
+        (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged)))
       progress.note("replacing the partial store of an interrupted run ({force})");
     removeQuietly(paths.partial);
     removeQuietly(paths.salvaged);

@@ -51,6 +51,16 @@ kinvis_test_binary(runtime/render kinvis_render kinvis_preprocess nlohmann_json:
 if(TARGET kinvis_gl)
   kinvis_test_binary(runtime/render/gl kinvis_gl)
 endif()
+# The fuzz targets' replay of the seed corpus and of every input a campaign found (tests/fuzz).
+add_subdirectory(fuzz)
+kinvis_test_binary(fuzz kinvis_fuzz_targets kinvis_preprocess HDF5::HDF5 OpenVDB::openvdb
+                   TBB::tbb)
+foreach(target IN LISTS KINVIS_FUZZ_TARGETS)
+  add_test(NAME fuzz.${target}.Replay
+           COMMAND kinvis_fuzz_replay ${target} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/${target}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/regressions/${target})
+  set_tests_properties(fuzz.${target}.Replay PROPERTIES TIMEOUT 300)
+endforeach()
 kinvis_test_binary(app kinvis_preprocess kinvis_formats HDF5::HDF5 nlohmann_json::nlohmann_json)
 foreach(target kinvis_app_tests)
   if(TARGET ${target})

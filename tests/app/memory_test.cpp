@@ -68,6 +68,12 @@ std::vector<std::pair<std::uint64_t, std::array<std::uint32_t, store::kFieldCoun
 }
 
 TEST(MemoryLimit, BoundsThePeakResidentSizeOfAReal512CubedRun) {
+#if defined(__SANITIZE_ADDRESS__)
+  // Under ASan the measured kinvis carries shadow memory (an eighth of everything mapped),
+  // redzones and a 256 MiB quarantine of freed blocks, so its resident size says nothing about
+  // kinvis's own; the plain build checks the bound (scripts/sanitize.sh runs this suite).
+  GTEST_SKIP() << "resident-size bound not meaningful under AddressSanitizer";
+#endif
   const testing::ScratchDir dir("memory");
   const std::string tiny = dir.file("tiny.raw"), large = dir.file("large.raw");
   for (const auto& [path, size] : {std::pair{tiny, "16x16x16"}, std::pair{large, "512x512x512"}}) {

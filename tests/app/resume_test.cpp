@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -106,7 +107,10 @@ class Resume : public ::testing::Test {
                                       kSize + " --type u16 -q -o " + shellQuote(raw_));
     ASSERT_EQ(generated.exitCode, 0) << generated.output;
     reference_ = dir_->file("reference.kvs");
+    const auto started = std::chrono::steady_clock::now();
     const auto reference = runCommand(preprocessLine(reference_, {"-q"}));
+    referenceSeconds_ =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     ASSERT_EQ(reference.exitCode, 0) << reference.output;
   }
   static void TearDownTestSuite() { dir_.reset(); }
@@ -169,15 +173,20 @@ class Resume : public ::testing::Test {
   }
 
   // Resumes into `store` and checks the finished store against the uninterrupted one.
-  static void resumeAndCompare(const std::string& store) {
+  // `mustKeepTiles`: the interrupted run surely committed tiles, so the resumed one keeps some.
+  static void resumeAndCompare(const std::string& store, bool mustKeepTiles = true) {
     const auto resumed = runCommand(preprocessLine(store, {"--resume", "--json"}));
     ASSERT_EQ(resumed.exitCode, 0) << resumed.output;
+    lastOutput_ = resumed.output;
     const auto done = doneEvent(resumed.output);
     ASSERT_TRUE(done) << "no \"done\" event:\n" << resumed.output;
     RecordProperty("tiles_resumed", std::to_string(done->at("tiles_resumed").get<std::int64_t>()));
-    EXPECT_GT(done->at("tiles_resumed").get<std::int64_t>(), 0)
-        << "the resumed run started over instead of keeping the committed tiles";
+    if (mustKeepTiles) {
+      EXPECT_GT(done->at("tiles_resumed").get<std::int64_t>(), 0)
+          << "the resumed run started over instead of keeping the committed tiles";
+    }
     EXPECT_FALSE(fs::exists(store + ".partial")) << "the partial store was not moved into place";
+    EXPECT_FALSE(fs::exists(store + ".partial.old")) << "the salvaged store was left behind";
 
     const auto verified = runCommand(kinvisExecutable() + " info --verify " + shellQuote(store));
     EXPECT_EQ(verified.exitCode, 0) << verified.output;
@@ -198,11 +207,30 @@ class Resume : public ::testing::Test {
     }
   }
 
+  // Starts `kinvis preprocess` into `store` (with `extra`) and kills it with SIGKILL after
+  // `seconds`; true when it was still running then.
+  static bool killAfter(const std::string& store, const std::vector<std::string>& extra,
+                        double seconds) {
+    ChildProcess child(preprocessArguments(store, extra));
+    const auto when = std::chrono::steady_clock::now() +
+                      std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                          std::chrono::duration<double>(seconds));
+    // Read the output up to the moment (a child blocked on a full pipe would not run).
+    while (std::chrono::steady_clock::now() < when && child.readLine(when)) {
+    }
+    const bool running = ::kill(child.pid(), 0) == 0;
+    child.sendSignal(SIGKILL);
+    const ChildExit exit = child.wait();
+    return running && exit.signal == SIGKILL;
+  }
+
   static std::unique_ptr<testing::ScratchDir> dir_;
   static std::string raw_, reference_, lastOutput_, stoppedIn_;
+  static double referenceSeconds_;
 };
 std::unique_ptr<testing::ScratchDir> Resume::dir_;
 std::string Resume::raw_, Resume::reference_, Resume::lastOutput_, Resume::stoppedIn_;
+double Resume::referenceSeconds_ = 0;
 
 TEST_F(Resume, AfterSigkillNoStoreExistsAndResumeEqualsAnUninterruptedRun) {
   const std::string store = dir_->file("killed.kvs");
@@ -246,6 +274,56 @@ TEST_F(Resume, SigintExits130WithOneLineKeepsThePartialStoreAndResumes) {
   ASSERT_TRUE(fs::exists(store + ".partial")) << "the partial store was not kept";
 
   resumeAndCompare(store);
+}
+
+// Issue 13: killed within moments of starting, a run left a 48-byte partial store that HDF5
+// cannot open, and every --resume then failed on it ("STORE.partial.old: cannot open the
+// store") and left two files. Nothing in it was committed, so --resume starts over, saying so,
+// whether the unreadable file is the partial store or a salvage copy a killed resume left.
+TEST_F(Resume, AnUnreadablePartialStoreIsStartedOverSayingSo) {
+  const std::string referenceBytes = testing::readFile(reference_);
+  for (const char* leftover : {".partial", ".partial.old"}) {
+    SCOPED_TRACE(leftover);
+    const std::string store = dir_->file(std::string("early") + leftover + ".kvs");
+    testing::writeFile(store + leftover, referenceBytes.substr(0, 48));
+    resumeAndCompare(store, /*mustKeepTiles=*/false);
+    EXPECT_NE(lastOutput_.find("partial store cannot be read"), std::string::npos) << lastOutput_;
+    EXPECT_NE(lastOutput_.find("starting from the beginning"), std::string::npos) << lastOutput_;
+  }
+}
+
+// Issue 13's fault injection: SIGKILL at moments spread over a whole run (from its first
+// milliseconds to its last), and in half the rounds SIGKILL again during the --resume that
+// salvages it; the --resume after that always finishes into a store equal to an
+// uninterrupted run's, brick for brick. The moments are drawn from a fixed seed.
+TEST_F(Resume, SigkillAtRandomMomentsAlwaysResumesToTheUninterruptedStore) {
+  std::mt19937 random(13);
+  std::uniform_real_distribution<double> moment(0.0, 1.0);
+  constexpr int kRounds = 6;
+  std::string moments;
+  for (int round = 0; round < kRounds; ++round) {
+    SCOPED_TRACE("round " + std::to_string(round));
+    const std::string store = dir_->file("fault-" + std::to_string(round) + ".kvs");
+    // Spread over the run: round r draws from the r-th sixth of it, so the first rounds
+    // kill before anything is committed and the last ones near the end.
+    const double first = (round + moment(random)) / kRounds * referenceSeconds_;
+    moments += (moments.empty() ? "" : " ") + std::to_string(first);
+    const bool killed = killAfter(store, {"-q"}, first);
+    if (round % 2 == 1 && killed && (fs::exists(store + ".partial"))) {
+      const double second = moment(random) * referenceSeconds_ * 0.5;
+      moments += "+" + std::to_string(second);
+      killAfter(store, {"-q", "--resume"}, second);
+    }
+    if (!killed) {
+      // It finished first: the store is complete, and --resume has nothing to do.
+      ASSERT_TRUE(fs::exists(store));
+      continue;
+    }
+    EXPECT_FALSE(fs::exists(store)) << "a killed run left a file under the final name";
+    resumeAndCompare(store, /*mustKeepTiles=*/false);
+    if (HasFailure()) break;
+  }
+  RecordProperty("kill_moments_s", moments);
 }
 
 }  // namespace

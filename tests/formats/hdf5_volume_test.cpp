@@ -293,5 +293,59 @@ TEST_F(Hdf5Volume, NanVoxelIsRejectedOnRead) {
   }
 }
 
+// Issue 13: data never written reads as the fill value, so a 2 KB file could declare a
+// 100000^3 dataset and preprocessing would scan all of it. Writes a dataset of `dims` (z, y, x)
+// and, when `chunk` is given, writes only the chunk at the origin.
+void writeUnwrittenDataset(const std::string& path, std::vector<hsize_t> dims,
+                           std::vector<hsize_t> chunk, bool writeFirstChunk) {
+  Hdf5Lock lock(hdf5Mutex());
+  const hid_t file = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  const hid_t creation = H5Pcreate(H5P_DATASET_CREATE);
+  if (!chunk.empty()) H5Pset_chunk(creation, 3, chunk.data());
+  const hid_t space = H5Screate_simple(3, dims.data(), nullptr);
+  const hid_t dataset =
+      H5Dcreate2(file, "v", H5T_STD_U8LE, space, H5P_DEFAULT, creation, H5P_DEFAULT);
+  ASSERT_GE(dataset, 0);
+  if (writeFirstChunk) {
+    const hsize_t start[3] = {0, 0, 0};
+    H5Sselect_hyperslab(space, H5S_SELECT_SET, start, nullptr, chunk.data(), nullptr);
+    const hid_t memory = H5Screate_simple(3, chunk.data(), nullptr);
+    const std::vector<std::uint8_t> ones(chunk[0] * chunk[1] * chunk[2], 1);
+    EXPECT_GE(H5Dwrite(dataset, H5T_NATIVE_UINT8, memory, space, H5P_DEFAULT, ones.data()), 0);
+    H5Sclose(memory);
+  }
+  H5Dclose(dataset);
+  H5Sclose(space);
+  H5Pclose(creation);
+  H5Fclose(file);
+}
+
+TEST_F(Hdf5Volume, ADatasetWhoseDataWasNeverWrittenIsRejected) {
+  writeUnwrittenDataset(path_, {100000, 100000, 100000}, {64, 64, 64}, false);
+  expectOpenError(path_, "/v",
+                  {"declares 909.49 TiB of voxels but only 0 of its 3818360547 "
+                   "chunks (0 %) were ever written"});
+  writeUnwrittenDataset(path_, {16, 16, 16}, {}, false);  // contiguous
+  expectOpenError(path_, "/v", {"declares 4.00 KiB of voxels but none were ever written"});
+  writeUnwrittenDataset(path_, {1024, 1024, 1024}, {64, 64, 64}, true);
+  expectOpenError(path_, "/v", {"only 1 of its 4096 chunks (0.0244 %) were ever written"});
+}
+
+// A sparse dataset of a reasonable size, or one with enough of it written, still opens: the
+// fill value is real data there.
+TEST_F(Hdf5Volume, APartlyWrittenDatasetOpens) {
+  writeUnwrittenDataset(path_, {64, 64, 64}, {16, 16, 16}, true);
+  {
+    const auto small = openHdf5Volume(path_, "/v");
+    std::vector<float> voxels(64 * 64 * 64);
+    small->read({0, 0, 0}, {64, 64, 64}, voxels.data());
+    EXPECT_EQ(voxels[0], 1.0f);
+    EXPECT_EQ(voxels.back(), 0.0f);
+  }
+  writeUnwrittenDataset(path_, {1024, 1024, 1024}, {512, 512, 512}, true);  // 1 of 8 chunks
+  EXPECT_NO_THROW(openHdf5Volume(path_, "/v"));
+}
+
 }  // namespace
 }  // namespace kinvis

@@ -355,6 +355,17 @@ const std::vector<BadMeshCase>& badMeshCases() {
        "open.ply",
        "ply\nformat ascii 1.0\nelement vertex 3\n",
        {"end_header"}},
+      // Issue 13: assimp 5.2 looped forever on both (tests/fuzz/regressions/mesh_ply).
+      {"ply_end_header_glued_to_the_line_before",
+       "glued.ply",
+       "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+       "property float zend_header\n0 0 0\n1 0 0\n0 1 0\n",
+       {"no \"end_header\" line of its own"}},
+      {"ply_end_header_followed_by_data_on_its_line",
+       "trailing.ply",
+       "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+       "property float z\nend_header 0 0 0\n1 0 0\n0 1 0\n",
+       {"no \"end_header\" line of its own"}},
       {"ply_point_cloud",
        "cloud.ply",
        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"

@@ -2,10 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <iterator>
 #include <ostream>
 #include <string>
 #include <vector>
 
+#include "base/error.h"
 #include "formats/volume.h"
 #include "tests/support/test_support.h"
 #include "tests/support/volume_bytes.h"
@@ -256,6 +259,32 @@ TEST(NrrdHeader, AttachedOrGzipDataLongerThanTheHeaderSaysIsRefused) {
   const std::string exact = scratch.file("exact.nrrd");
   writeFile(exact, header + "gzip\n\n" + gzipBytes(std::string(60, 'a')));
   EXPECT_NO_THROW(openRawVolume(readNrrdHeader(exact), scratch.path().string()));
+}
+
+// Issue 13: a gzip body of a kilobyte may declare terabytes; the spool's free space is checked
+// before anything is written, and the message says what would be needed.
+TEST(NrrdHeader, AGzipVolumeLargerThanTheSpoolsFreeSpaceIsRefusedFirst) {
+  ScratchDir scratch(scratchName("nrrd"));
+  const std::string path = scratch.file("huge.nrrd");
+  writeFile(path,
+            "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 60000 60000 60000\n"
+            "encoding: gzip\n\n" +
+                gzipBytes(std::string(1000, '\0')));
+  const auto before = std::filesystem::space(scratch.path());
+  ASSERT_LT(before.available, std::uint64_t{216000} * 1000000000) << "a disk of 216 TB free";
+  try {
+    openRawVolume(readNrrdHeader(path), scratch.path().string());
+    FAIL() << "spooled 196 TiB";
+  } catch (const ResourceError& error) {
+    const std::string message = error.what();
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find("its voxels (196.45 TiB) must be spooled to " + scratch.path().string() +
+                           ", which has only"),
+              std::string::npos)
+        << message;
+  }
+  // Nothing was left in the spool folder.
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(scratch.path()), {}), 1);
 }
 
 // ---------------------------------------------------------------------------------------------

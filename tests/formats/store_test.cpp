@@ -494,6 +494,92 @@ TEST(StoreErrors, ADamagedSuperblockIsAnErrorNotAnEndlessRetry) {
   }
 }
 
+// Issue 13: the index rows' own fields (gradient_scale, the scalar range, opacity_max) and the
+// JSON attributes had no checksum: a changed row or "parameters" = "{" passed verification.
+TEST(StoreDamage, AChangedIndexFieldOrMetadataAttributeFailsItsChecksum) {
+  ScratchDir directory("store-checksums");
+  const std::string pristine = directory.file("pristine.kvs");
+  writeHandMadeStore(pristine);
+  Progress quiet(ProgressStyle::kQuiet);
+  {
+    const auto reader = StoreReader::open(pristine);
+    const VerifyReport report = verifyStore(*reader, quiet);
+    EXPECT_EQ(report.checksums, VerifyReport::Checksums::kPresent);
+    EXPECT_TRUE(report.structural.empty()) << report.structural.front();
+  }
+
+  const std::string row = directory.file("row.kvs");
+  std::filesystem::copy_file(pristine, row);
+  {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t file = H5Fopen(row.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    const hid_t index = H5Dopen2(file, "/levels/0/index", H5P_DEFAULT);
+    ASSERT_GE(index, 0);
+    const hid_t member = H5Tcreate(H5T_COMPOUND, sizeof(float));
+    H5Tinsert(member, "gradient_scale", 0, H5T_NATIVE_FLOAT);
+    const hid_t space = H5Dget_space(index);
+    const hsize_t start = 0, count = 1;
+    H5Sselect_hyperslab(space, H5S_SELECT_SET, &start, nullptr, &count, nullptr);
+    const hid_t memory = H5Screate_simple(1, &count, nullptr);
+    const float scale = 1234.5f;  // finite and positive: every per-row check passes
+    EXPECT_GE(H5Dwrite(index, member, memory, space, H5P_DEFAULT, &scale), 0);
+    H5Sclose(memory);
+    H5Sclose(space);
+    H5Tclose(member);
+    H5Dclose(index);
+    H5Fclose(file);
+  }
+  {
+    const auto reader = StoreReader::open(row);
+    const VerifyReport report = verifyStore(*reader, quiet);
+    ASSERT_EQ(report.structural.size(), 1u);
+    EXPECT_NE(report.structural[0].find("level 0: the brick index does not match its checksum"),
+              std::string::npos)
+        << report.structural[0];
+  }
+
+  const std::string attribute = directory.file("attribute.kvs");
+  std::filesystem::copy_file(pristine, attribute);
+  {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t file = H5Fopen(attribute.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    ASSERT_GE(H5Adelete(file, "parameters"), 0);
+    const hid_t type = H5Tcopy(H5T_C_S1);
+    H5Tset_size(type, 1);
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t id = H5Acreate2(file, "parameters", type, space, H5P_DEFAULT, H5P_DEFAULT);
+    EXPECT_GE(H5Awrite(id, type, "{"), 0);
+    H5Aclose(id);
+    H5Sclose(space);
+    H5Tclose(type);
+    H5Fclose(file);
+  }
+  {
+    const auto reader = StoreReader::open(attribute);
+    EXPECT_EQ(reader->metadata().parameters, "{");
+    const VerifyReport report = verifyStore(*reader, quiet);
+    ASSERT_EQ(report.structural.size(), 2u);
+    EXPECT_NE(report.structural[0].find("metadata attributes do not match their checksum"),
+              std::string::npos)
+        << report.structural[0];
+    EXPECT_EQ(report.structural[1], "the 'parameters' attribute is not valid JSON");
+  }
+}
+
+// A store written before the checksums existed (the checked-in version-1 fixture) still
+// verifies, and says it has none.
+TEST(StoreDamage, AStoreWithoutChecksumsVerifiesAndSaysSo) {
+  const auto reader =
+      StoreReader::open(std::string(KINVIS_SOURCE_DIR) + "/tests/data/store-v1-torus.kvs");
+  Progress quiet(ProgressStyle::kQuiet);
+  const VerifyReport report = verifyStore(*reader, quiet);
+  EXPECT_EQ(report.checksums, VerifyReport::Checksums::kAbsent);
+  EXPECT_TRUE(report.structural.empty());
+  EXPECT_EQ(report.problemCount, 0);
+}
+
 TEST(StoreErrors, MissingFile) {
   ScratchDir directory("store-errors-missing");
   EXPECT_TRUE(contains(openError(directory.file("nothing.kvs")), "no such file"));
