@@ -289,8 +289,8 @@ std::unique_ptr<VolumeSource> openHdf5Volume(const std::string& path,
   if (const auto origin = readTriple(dataset.get(), "origin", info.description))
     info.origin = *origin;
   checkFiltersAvailable(dataset.get(), what, path);
-  const std::uint64_t bytes = validateVolumeInfo(info, info.description);
-  checkDataWritten(dataset.get(), bytes, what, path);
+  const std::uint64_t voxels = validateVolumeInfo(info, info.description);
+  checkDataWritten(dataset.get(), voxels * scalarTypeSize(info.type), what, path);
   return std::make_unique<Hdf5Volume>(std::move(file), std::move(dataset), std::move(info), path,
                                       datasetPath);
 }

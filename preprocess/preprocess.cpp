@@ -473,6 +473,22 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     throw UsageError("{brick_size} must be between 8 and 256");
   const Paths paths = pathsFor(options);
   checkOutput(options, paths);
+  // Issue 13: say before the work, not when the disk fills, that the store may not fit. A
+  // store's size depends on how much of the volume is opaque (its bricks of air are not
+  // stored), so this warns instead of refusing; a full disk still stops the run cleanly.
+  {
+    std::error_code error;
+    const std::filesystem::path folder =
+        std::filesystem::absolute(options.outputPath, error).parent_path();
+    const auto space = std::filesystem::space(folder, error);
+    const std::uint64_t inputBytes = voxels * scalarTypeSize(info.type);
+    if (!error && space.available < inputBytes)
+      progress.note("warning: " + folder.string() + " has " +
+                    formatBytes(static_cast<double>(space.available)) +
+                    " free, less than the volume itself (" +
+                    formatBytes(static_cast<double>(inputBytes)) +
+                    "); a store of a mostly opaque volume is larger than its input");
+  }
 
   // Pick the tile width: the widest that fits the memory budget.
   const int threads = tbb::info::default_concurrency();

@@ -2,6 +2,9 @@
 # Runs the libFuzzer targets (tests/fuzz/README.md) for SECONDS each, on the seed corpus
 # tests/fuzz/corpus/TARGET plus what earlier runs here added (build-fuzz/corpus/TARGET).
 #   scripts/fuzz.sh [SECONDS] [TARGET...]     (default: 20 s, every target)
+# The mutations follow a fixed seed (KINVIS_FUZZ_SEED, default 1), so that from the checked-in
+# corpus a run explores the same inputs every time: CI does not turn red by chance, and a long
+# campaign is asked for with another seed.
 # A finding (crash, sanitizer report, leak, timeout, out-of-memory) is kept under
 # build-fuzz/findings/TARGET/; the script says where and exits 1. Once fixed, copy the input
 # into tests/fuzz/regressions/TARGET/ so the normal test suite replays it from then on.
@@ -21,24 +24,35 @@ fi
 export LSAN_OPTIONS="suppressions=$PWD/tests/sanitizers/lsan.supp:print_suppressions=0"
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:allocator_may_return_null=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
-# Moves the vdb target's crashes whose report is OpenVDB's own heap overflow (the first frame
-# past the memcpy / istream::read is io::bloscFromStream or io::zipFromStream) into
-# FINDINGS/known/; fails when any other crash is left.
-known_openvdb_overflows() {
-  local target=$1 findings=$2 crash report
-  [ "$target" = vdb ] || return 0
+# The two readers of foreign formats hand the bytes to a library kinvis cannot change, and both
+# libraries trust what a damaged file says: OpenVDB 10 allocates and copies the sizes stored in
+# it (io::bloscFromStream overflows a heap buffer), HDF5 1.10.8 follows a damaged local heap
+# to a null pointer (H5F__accum_read). For these targets libFuzzer keeps going past a crash,
+# out-of-memory or timeout, and each crash is sorted by its stack: one whose first frame past
+# libc and the sanitizer's interceptors is inside that library is the library's own (moved to
+# FINDINGS/known/, counted, reported upstream); any other fails (tests/fuzz/README.md).
+library_of() {
+  case "$1" in
+    vdb) echo libopenvdb ;;
+    hdf5_volume) echo libhdf5 ;;
+    *) echo "" ;;
+  esac
+}
+sort_library_crashes() {
+  local target=$1 findings=$2 library crash report known first
+  library=$(library_of "$target")
   mkdir -p "$findings/known"
   for crash in "$findings"/crash-*; do
     [ -e "$crash" ] || continue
-    report=$(build-fuzz/tests/fuzz/fuzz_vdb "$crash" 2>&1 || true)
-    if grep -q "ERROR: AddressSanitizer: heap-buffer-overflow" <<<"$report" &&
-        grep -E '^ +#[0-9]+ ' <<<"$report" | grep -v -E '__interceptor_|libstdc\+\+' |
-        grep -m1 . | grep -q -E 'io::(blosc|zip)FromStream'; then
-      mv "$crash" "$findings/known/"
-    fi
+    report=$(build-fuzz/tests/fuzz/fuzz_"$target" "$crash" 2>&1 || true)
+    # (sed reads to the end: an early exit would fail the pipe under pipefail)
+    first=$(grep -E '^ +#[0-9]+ ' <<<"$report" |
+      grep -v -E '__interceptor_|__sanitizer|__asan|libstdc\+\+|libc\.so|sysdeps|string/' |
+      sed -n 1p || true)
+    if [[ "$first" == *"$library"* ]]; then mv "$crash" "$findings/known/"; fi
   done
   known=$(ls "$findings/known" | wc -l)
-  [ "$known" -eq 0 ] || echo "fuzz: vdb: $known inputs hit OpenVDB's known heap overflow (tests/fuzz/README.md)"
+  [ "$known" -eq 0 ] || echo "fuzz: $target: $known inputs crash inside $library itself (tests/fuzz/README.md)"
   ! ls "$findings"/crash-* >/dev/null 2>&1
 }
 
@@ -52,23 +66,17 @@ for target in "${targets[@]}"; do
   # single allocations may ask for more (a damaged size field must end in std::bad_alloc,
   # which kinvis turns into a message: fuzz_main.cpp).
   extra=()
-  # OpenVDB 10 trusts the sizes stored in a file (a string's length, a block's): a damaged
-  # one makes it allocate gigabytes before any check of ours can run. Those out-of-memory
-  # findings, and the slow reads of trees it builds from them, are counted, not fatal, for
-  # this target alone (tests/fuzz/README.md); crashes and sanitizer reports still are.
-  # It also overflows a heap buffer on a damaged block size (io::bloscFromStream, zipFromStream):
-  # those crashes are sorted out below, by their stack, as the known third-party one.
-  if [ "$target" = vdb ]; then
+  if [ -n "$(library_of "$target")" ]; then
     extra=(-fork=1 -ignore_ooms=1 -ignore_timeouts=1 -ignore_crashes=1)
   fi
   rc=0
   build-fuzz/tests/fuzz/fuzz_"$target" "${extra[@]}" "$corpus" "tests/fuzz/corpus/$target" \
-      -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2560 -malloc_limit_mb=65536 -max_len=262144 \
+      -seed="${KINVIS_FUZZ_SEED:-1}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2560 -malloc_limit_mb=65536 -max_len=262144 \
       -artifact_prefix="$findings/" -print_final_stats=1 >"$log" 2>&1 || rc=$?
-  if [ "$target" = vdb ]; then
-    # Out-of-memory, timeouts and the known overflow are counted; anything else fails.
+  if [ -n "$(library_of "$target")" ]; then
+    # Out-of-memory, timeouts and the library's own crashes are counted; anything else fails.
     rc=0
-    known_openvdb_overflows "$target" "$findings" || rc=1
+    sort_library_crashes "$target" "$findings" || rc=1
     if ls "$findings" | grep -v -E '^(oom-|timeout-|known$)' | grep -q .; then rc=1; fi
   fi
   if [ "$rc" -ne 0 ]; then

@@ -13,9 +13,9 @@
 #include <map>
 #include <string>
 
+#include <tbb/task_arena.h>
 #include "formats/hdf5_lock.h"
 #include "tests/fuzz/fuzz_targets.h"
-#include <tbb/task_arena.h>
 
 #include "base/progress.h"
 #include "preprocess/preprocess.h"

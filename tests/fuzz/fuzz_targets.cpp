@@ -30,7 +30,8 @@ namespace fs = std::filesystem;
 class Scratch {
  public:
   Scratch() {
-    const fs::path base = fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
+    const fs::path base =
+        fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
     folder_ = base / ("kinvis-fuzz-" + std::to_string(::getpid()));
     fs::create_directories(folder_);
   }
@@ -44,7 +45,8 @@ class Scratch {
   std::string write(const std::uint8_t* data, std::size_t size, const std::string& name) const {
     // Whatever a previous input left (a spooled gzip body) goes first.
     std::error_code ignored;
-    for (const auto& entry : fs::directory_iterator(folder_, ignored)) fs::remove_all(entry, ignored);
+    for (const auto& entry : fs::directory_iterator(folder_, ignored))
+      fs::remove_all(entry, ignored);
     const fs::path path = folder_ / name;
     std::ofstream out(path, std::ios::binary | std::ios::trunc);
     out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
@@ -140,7 +142,7 @@ Outcome volumeFile(const std::uint8_t* data, std::size_t size, const std::string
 // and the byte order the command line would give, and the rest is the file.
 Outcome raw(const std::uint8_t* data, std::size_t size) {
   if (size < 4) return Outcome::kRejected;
-  constexpr ScalarType kTypes[] = {ScalarType::kU8, ScalarType::kI8, ScalarType::kU16,
+  constexpr ScalarType kTypes[] = {ScalarType::kU8,  ScalarType::kI8,  ScalarType::kU16,
                                    ScalarType::kI16, ScalarType::kU32, ScalarType::kI32,
                                    ScalarType::kF32, ScalarType::kF64};
   const std::string path = scratch().write(data + 4, size - 4, "input.raw");
@@ -193,10 +195,18 @@ Outcome mesh(const std::uint8_t* data, std::size_t size, const char* name) {
       }
   });
 }
-Outcome meshObj(const std::uint8_t* data, std::size_t size) { return mesh(data, size, "input.obj"); }
-Outcome meshOff(const std::uint8_t* data, std::size_t size) { return mesh(data, size, "input.off"); }
-Outcome meshPly(const std::uint8_t* data, std::size_t size) { return mesh(data, size, "input.ply"); }
-Outcome meshStl(const std::uint8_t* data, std::size_t size) { return mesh(data, size, "input.stl"); }
+Outcome meshObj(const std::uint8_t* data, std::size_t size) {
+  return mesh(data, size, "input.obj");
+}
+Outcome meshOff(const std::uint8_t* data, std::size_t size) {
+  return mesh(data, size, "input.off");
+}
+Outcome meshPly(const std::uint8_t* data, std::size_t size) {
+  return mesh(data, size, "input.ply");
+}
+Outcome meshStl(const std::uint8_t* data, std::size_t size) {
+  return mesh(data, size, "input.stl");
+}
 
 // What `info --verify` and a render do with a store: open it (as complete, else as an
 // interrupted one, as --resume does), summarise it, verify every chunk, and read and sample the

@@ -4,6 +4,8 @@
 #include <epoxy/egl.h>
 #include <epoxy/gl.h>
 
+#include <dlfcn.h>
+
 #include <map>
 #include <mutex>
 #include <string_view>
@@ -12,6 +14,24 @@
 
 namespace kinvis {
 namespace {
+
+#if defined(__SANITIZE_ADDRESS__)
+// Under AddressSanitizer only: Mesa unloads its driver at eglTerminate, after which LeakSanitizer
+// can name none of the blocks llvmpipe left at exit (frames in an unmapped module show as
+// libasan's own). Loading the driver once more, never to be unloaded, keeps its frames
+// named, so tests/sanitizers/lsan.supp can silence swrast_dri.so's leaks and nothing else.
+void keepMesaDriverLoaded() {
+  static const bool loaded = [] {
+    for (const char* driver : {"/usr/lib/x86_64-linux-gnu/dri/swrast_dri.so",
+                               "/usr/lib/x86_64-linux-gnu/libEGL_mesa.so.0"})
+      dlopen(driver, RTLD_NOW | RTLD_NODELETE | RTLD_GLOBAL);
+    return true;
+  }();
+  (void)loaded;
+}
+#else
+void keepMesaDriverLoaded() {}
+#endif
 
 constexpr const char* kInstallHint =
     "install Mesa's EGL and GL drivers: apt-get install libegl-mesa0 libgl1-mesa-dri";
@@ -99,6 +119,7 @@ std::string GraphicsInfo::summary() const {
 
 HeadlessContext::HeadlessContext() : state_(std::make_unique<State>()) {
   State& s = *state_;
+  keepMesaDriverLoaded();
   // Client extensions are queried without a display; EGL 1.4 libraries return null here.
   const char* clientExtensions = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
   // Mesa's surfaceless platform needs neither X nor Wayland nor a GPU; a driver without it
