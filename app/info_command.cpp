@@ -185,6 +185,7 @@ int runInfo(const InfoCommand& command) {
     CommandProgress progress(command.json ? ProgressStyle::kQuiet : command.progressStyle);
     const store::VerifyReport report = store::verifyStore(*reader, progress);
     const bool ok = report.problemCount == 0 && report.structural.empty();
+    const bool checksummed = report.checksums == store::VerifyReport::Checksums::kPresent;
     if (command.json) {
       nlohmann::json problems = nlohmann::json::array();
       for (const auto& problem : report.problems)
@@ -192,14 +193,12 @@ int runInfo(const InfoCommand& command) {
                             {"brick", {problem.brick.x, problem.brick.y, problem.brick.z}},
                             {"field", store::fieldName(problem.field)},
                             {"status", store::chunkStatusName(problem.status)}});
-      json["verify"] = {
-          {"ok", ok},
-          {"chunks_checked", report.chunksChecked},
-          {"problem_count", report.problemCount},
-          {"problems", problems},
-          {"structural", report.structural},
-          {"checksums",
-           report.checksums == store::VerifyReport::Checksums::kPresent ? "present" : "absent"}};
+      json["verify"] = {{"ok", ok},
+                        {"chunks_checked", report.chunksChecked},
+                        {"problem_count", report.problemCount},
+                        {"problems", problems},
+                        {"structural", report.structural},
+                        {"checksums", checksummed ? "present" : "absent"}};
     } else {
       for (const auto& problem : report.problems)
         std::printf("verify: level %d brick (%lld, %lld, %lld) %s: %s\n", problem.level,
@@ -208,11 +207,10 @@ int runInfo(const InfoCommand& command) {
                     static_cast<long long>(problem.brick.z), store::fieldName(problem.field),
                     store::chunkStatusName(problem.status));
       for (const auto& line : report.structural) std::printf("verify: %s\n", line.c_str());
-      std::printf("verify       %s: %lld chunks checked, %lld bad; %s\n", ok ? "ok" : "FAILED",
-                  static_cast<long long>(report.chunksChecked),
-                  static_cast<long long>(report.problemCount),
-                  report.checksums == store::VerifyReport::Checksums::kPresent
-                      ? "index and metadata checksums checked"
+      std::printf(
+          "verify       %s: %lld chunks checked, %lld bad; %s\n", ok ? "ok" : "FAILED",
+          static_cast<long long>(report.chunksChecked), static_cast<long long>(report.problemCount),
+          checksummed ? "index and metadata checksums checked"
                       : "no index or metadata checksums (a store written before kinvis had them)");
     }
     if (!ok) {

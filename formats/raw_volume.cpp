@@ -266,13 +266,12 @@ int spool(ReadFn&& readSome, std::uint64_t bytes, bool exactSize, const std::str
           const std::string& spoolDir, const std::string& hint) {
   // A gzip stream a few kilobytes long can declare terabytes: say what the spool would need
   // before writing any of it, instead of filling the disk first.
+  const std::string folder = spoolDir.empty() ? std::string(".") : spoolDir;
   std::error_code spaceError;
-  const std::filesystem::space_info space =
-      std::filesystem::space(spoolDir.empty() ? std::string(".") : spoolDir, spaceError);
+  const std::filesystem::space_info space = std::filesystem::space(folder, spaceError);
   if (!spaceError && space.available < bytes)
     throw ResourceError("its voxels (" + formatBytes(static_cast<double>(bytes)) +
-                            ") must be spooled to " + (spoolDir.empty() ? "." : spoolDir) +
-                            ", which has only " +
+                            ") must be spooled to " + folder + ", which has only " +
                             formatBytes(static_cast<double>(space.available)) + " free",
                         where,
                         "free space there or pass another {temp_dir}; if the volume should be "

@@ -425,33 +425,40 @@ TEST(StoreErrors, AnAbsurdLevelGeometryIsRefusedWhenOpening) {
   }
 }
 
+// Overwrites one member (`name`, of memory type `type`) of one row of a level's index in the
+// store at `path`, leaving the rest of the row as written.
+template <typename T>
+void overwriteIndexMember(const std::string& path, int level, hsize_t row, const char* name,
+                          hid_t type, T value) {
+  Hdf5Lock lock(hdf5Mutex());
+  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  const std::string setName = "/levels/" + std::to_string(level) + "/index";
+  const hid_t index = H5Dopen2(file, setName.c_str(), H5P_DEFAULT);
+  ASSERT_GE(index, 0);
+  const hid_t member = H5Tcreate(H5T_COMPOUND, sizeof(T));
+  H5Tinsert(member, name, 0, type);
+  const hid_t space = H5Dget_space(index);
+  const hsize_t count = 1;
+  H5Sselect_hyperslab(space, H5S_SELECT_SET, &row, nullptr, &count, nullptr);
+  const hid_t memory = H5Screate_simple(1, &count, nullptr);
+  EXPECT_GE(H5Dwrite(index, member, memory, space, H5P_DEFAULT, &value), 0);
+  H5Sclose(memory);
+  H5Sclose(space);
+  H5Tclose(member);
+  H5Dclose(index);
+  H5Fclose(file);
+}
+
 // Issue 13: an index row whose brick key lies outside the level's grid made info --verify
 // die inside HDF5; it is refused as soon as the row is read, with the level and row named.
 TEST(StoreErrors, AnIndexRowOutsideTheGridIsRefusedBeforeAnyChunkCall) {
   ScratchDir directory("store-index");
   const std::string path = directory.file("bad-key.kvs");
   writeHandMadeStore(path);
-  {
-    Hdf5Lock lock(hdf5Mutex());
-    const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    ASSERT_GE(file, 0);
-    const hid_t index = H5Dopen2(file, "/levels/1/index", H5P_DEFAULT);
-    ASSERT_GE(index, 0);
-    // Only the "key" member of row 1.
-    const hid_t keyOnly = H5Tcreate(H5T_COMPOUND, sizeof(std::uint64_t));
-    H5Tinsert(keyOnly, "key", 0, H5T_NATIVE_UINT64);
-    const hid_t space = H5Dget_space(index);
-    const hsize_t start = 1, count = 1;
-    H5Sselect_hyperslab(space, H5S_SELECT_SET, &start, nullptr, &count, nullptr);
-    const hid_t memory = H5Screate_simple(1, &count, nullptr);
-    const std::uint64_t key = std::uint64_t{1} << 40;
-    EXPECT_GE(H5Dwrite(index, keyOnly, memory, space, H5P_DEFAULT, &key), 0);
-    H5Sclose(memory);
-    H5Sclose(space);
-    H5Tclose(keyOnly);
-    H5Dclose(index);
-    H5Fclose(file);
-  }
+  // Only the "key" member of row 1.
+  ASSERT_NO_FATAL_FAILURE(
+      overwriteIndexMember(path, 1, 1, "key", H5T_NATIVE_UINT64, std::uint64_t{1} << 40));
   const auto reader = StoreReader::open(path);
   try {
     reader->readIndex(1, 0, reader->indexRows(1));
@@ -510,26 +517,9 @@ TEST(StoreDamage, AChangedIndexFieldOrMetadataAttributeFailsItsChecksum) {
 
   const std::string row = directory.file("row.kvs");
   std::filesystem::copy_file(pristine, row);
-  {
-    Hdf5Lock lock(hdf5Mutex());
-    const hid_t file = H5Fopen(row.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    ASSERT_GE(file, 0);
-    const hid_t index = H5Dopen2(file, "/levels/0/index", H5P_DEFAULT);
-    ASSERT_GE(index, 0);
-    const hid_t member = H5Tcreate(H5T_COMPOUND, sizeof(float));
-    H5Tinsert(member, "gradient_scale", 0, H5T_NATIVE_FLOAT);
-    const hid_t space = H5Dget_space(index);
-    const hsize_t start = 0, count = 1;
-    H5Sselect_hyperslab(space, H5S_SELECT_SET, &start, nullptr, &count, nullptr);
-    const hid_t memory = H5Screate_simple(1, &count, nullptr);
-    const float scale = 1234.5f;  // finite and positive: every per-row check passes
-    EXPECT_GE(H5Dwrite(index, member, memory, space, H5P_DEFAULT, &scale), 0);
-    H5Sclose(memory);
-    H5Sclose(space);
-    H5Tclose(member);
-    H5Dclose(index);
-    H5Fclose(file);
-  }
+  // Finite and positive: every per-row check passes.
+  ASSERT_NO_FATAL_FAILURE(
+      overwriteIndexMember(row, 0, 0, "gradient_scale", H5T_NATIVE_FLOAT, 1234.5f));
   {
     const auto reader = StoreReader::open(row);
     const VerifyReport report = verifyStore(*reader, quiet);

@@ -13,13 +13,9 @@
 #include <map>
 #include <string>
 
-#include <tbb/task_arena.h>
 #include "formats/hdf5_lock.h"
 #include "tests/fuzz/fuzz_targets.h"
-
-#include "base/progress.h"
-#include "preprocess/preprocess.h"
-#include "preprocess/procedural.h"
+#include "tests/support/ball_store.h"
 #include "tests/support/test_support.h"
 #include "tests/support/volume_bytes.h"
 
@@ -138,17 +134,9 @@ std::string binaryStl() {
 
 // A 16^3 sphere in 8^3 bricks: two levels, a few kilobytes, so that mutations stay fast.
 std::string smallStore(const ScratchDir& dir) {
-  ProceduralParams params;
-  params.shape = ProceduralShape::kSphere;
-  params.dims = {16, 16, 16};
-  params.radius = 0.35;
-  ProceduralVolume volume(params);
-  PreprocessOptions options;
-  options.outputPath = dir.file("sphere.kvs");
-  options.brickSize = 8;
-  Progress quiet(ProgressStyle::kQuiet);
-  tbb::task_arena(1).execute([&] { preprocessVolume(volume, options, quiet); });
-  return readFile(options.outputPath);
+  const std::string path = dir.file("sphere.kvs");
+  testing::writeBallStore(path, {16, 16, 16}, 8, 0.35);
+  return readFile(path);
 }
 
 // Every seed, by target and file name.

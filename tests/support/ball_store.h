@@ -17,15 +17,17 @@ namespace kinvis::testing {
 // Writes the store to `path`. On one thread: the pipeline hands tiles between threads inside
 // Debian's libtbb, which ThreadSanitizer cannot see into, and the brick cache's suite is its
 // ThreadSanitizer check.
-inline void writeBallStore(const std::string& path) {
+// Other sizes make other balls (the fuzz seed is 16^3 in 8^3 bricks).
+inline void writeBallStore(const std::string& path, Index3 dims = {64, 64, 64}, int brickSize = 16,
+                           double radius = 0.3) {
   ProceduralParams params;
   params.shape = ProceduralShape::kSphere;
-  params.dims = {64, 64, 64};
-  params.radius = 0.3;
+  params.dims = dims;
+  params.radius = radius;
   ProceduralVolume volume(params);
   PreprocessOptions options;
   options.outputPath = path;
-  options.brickSize = 16;
+  options.brickSize = brickSize;
   Progress quiet(ProgressStyle::kQuiet);
   tbb::task_arena(1).execute([&] { preprocessVolume(volume, options, quiet); });
 }
