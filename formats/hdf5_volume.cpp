@@ -74,6 +74,17 @@ std::string hdf5ErrorText(const std::string& fallback) {
 std::optional<ScalarType> scalarType(hid_t type, std::string& problem) {
   const H5T_class_t typeClass = H5Tget_class(type);
   const std::size_t size = H5Tget_size(type);
+  // HDF5's conversions trust the bit field a type states: one wider than the type's bytes made
+  // H5T__bit_get_d overrun its stack buffer (found by byte flips of the fuzz corpus).
+  if (typeClass == H5T_INTEGER || typeClass == H5T_FLOAT) {
+    const std::size_t precision = H5Tget_precision(type);
+    const int offset = H5Tget_offset(type);
+    if (precision == 0 || offset < 0 || static_cast<std::size_t>(offset) + precision > 8 * size) {
+      problem = "its element type is damaged: " + std::to_string(precision) + " bits at offset " +
+                std::to_string(offset) + " do not fit its " + std::to_string(size) + " bytes";
+      return std::nullopt;
+    }
+  }
   if (typeClass == H5T_INTEGER) {
     const bool isSigned = H5Tget_sign(type) == H5T_SGN_2;
     switch (size) {

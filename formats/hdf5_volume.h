@@ -21,7 +21,9 @@ bool splitHdf5Spec(const std::string& spec, std::string& file, std::string& data
 //    "spacing" is absent);
 //  - "origin": 3 numbers in x, y, z order.
 // Voxels are read on demand with hyperslab selections, so memory use does not grow with the
-// dataset. Throws InputError naming the file and dataset on any failure.
+// dataset. Throws InputError naming the file and dataset on any failure. Reads in this process:
+// openVolume (formats/open_volume.h) calls it in a reader process, as HDF5 trusts what a file
+// states (tests/fuzz/README.md).
 std::unique_ptr<VolumeSource> openHdf5Volume(const std::string& path,
                                              const std::string& datasetPath);
 

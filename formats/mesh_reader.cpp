@@ -19,7 +19,9 @@
 #include <sstream>
 #include <string_view>
 
+#include "base/check.h"
 #include "base/error.h"
+#include "base/isolated_worker.h"
 
 namespace kinvis {
 namespace {
@@ -538,7 +540,7 @@ std::vector<std::string> supportedMeshExtensions() {
   return extensions;
 }
 
-TriangleMesh readMesh(const fs::path& path) {
+TriangleMesh readMeshInProcess(const fs::path& path) {
   const std::string where = path.string();
   std::error_code error;
   const fs::file_status status = fs::status(path, error);
@@ -626,6 +628,50 @@ TriangleMesh readMesh(const fs::path& path) {
     throw InputError(parseProblem + oneLine(log.errors().front()), where, parseHint);
   checkFinite(*scene, where, " after applying the file's node transforms");
   return mergeTriangles(*scene, where);
+}
+
+namespace {
+
+// assimp parses ascii at tens of MB/s and then joins vertices, so a mesh gets eight times the
+// volumes' deadline: a minute and a second per MiB.
+constexpr std::uint64_t kMeshDeadlineScale = 8;
+
+std::string encodeMesh(const TriangleMesh& mesh) {
+  const std::uint64_t counts[2] = {mesh.positions.size(), mesh.triangles.size()};
+  const std::size_t positionBytes = mesh.positions.size() * sizeof(Vec3f),
+                    triangleBytes = mesh.triangles.size() * sizeof(mesh.triangles[0]);
+  std::string bytes(sizeof counts + positionBytes + triangleBytes, '\0');
+  std::memcpy(bytes.data(), counts, sizeof counts);
+  std::memcpy(bytes.data() + sizeof counts, mesh.positions.data(), positionBytes);
+  std::memcpy(bytes.data() + sizeof counts + positionBytes, mesh.triangles.data(), triangleBytes);
+  return bytes;
+}
+
+TriangleMesh decodeMesh(const std::string& bytes) {
+  std::uint64_t counts[2];
+  KINVIS_CHECK(bytes.size() >= sizeof counts);
+  std::memcpy(counts, bytes.data(), sizeof counts);
+  TriangleMesh mesh;
+  mesh.positions.resize(counts[0]);
+  mesh.triangles.resize(counts[1]);
+  const std::size_t positionBytes = mesh.positions.size() * sizeof(Vec3f),
+                    triangleBytes = mesh.triangles.size() * sizeof(mesh.triangles[0]);
+  KINVIS_CHECK(bytes.size() == sizeof counts + positionBytes + triangleBytes);
+  std::memcpy(mesh.positions.data(), bytes.data() + sizeof counts, positionBytes);
+  std::memcpy(mesh.triangles.data(), bytes.data() + sizeof counts + positionBytes, triangleBytes);
+  return mesh;
+}
+
+}  // namespace
+
+TriangleMesh readMesh(const fs::path& path) {
+  if (!IsolatedWorker::enabled()) return readMeshInProcess(path);
+  std::error_code error;
+  const std::uintmax_t size = fs::file_size(path, error);
+  IsolatedWorker worker({"assimp", path.string(), "the file may be corrupt; re-export it"},
+                        [path](std::string_view) { return encodeMesh(readMeshInProcess(path)); });
+  return decodeMesh(
+      worker.call({}, isolationDeadlineSeconds(error ? 0 : size * kMeshDeadlineScale)));
 }
 
 }  // namespace kinvis

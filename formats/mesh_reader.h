@@ -35,9 +35,16 @@ inline constexpr std::uint64_t kMaxMeshElements = std::uint64_t{1} << 31;
 // Reads the mesh in `path`, chosen by its extension (case-insensitive). Throws InputError,
 // naming the file, when it is missing or unreadable, empty, of an unsupported format,
 // malformed or truncated, holds no triangle (a point cloud), more than kMaxMeshElements
-// vertices or triangles, or a NaN or infinite coordinate (naming the vertex). Safe to call
-// from several threads; the calls are serialised, since assimp's logger is global.
+// vertices or triangles, or a NaN or infinite coordinate (naming the vertex).
+//
+// assimp reads in a child process (base/isolated_worker.h), so a file that crashes it, makes it
+// allocate without bound or loop costs an InputError, not the process; the read must end within
+// a minute and a second per MiB of file. Safe to call from several threads.
 TriangleMesh readMesh(const std::filesystem::path& path);
+
+// The same in this process, with nothing to stop assimp (the fuzz targets, a debugger). Calls
+// from several threads are serialised, since assimp's logger is global.
+TriangleMesh readMeshInProcess(const std::filesystem::path& path);
 
 // The extensions readMesh accepts, lower case with the dot: ".obj", ".off", ".ply", ".stl".
 std::vector<std::string> supportedMeshExtensions();

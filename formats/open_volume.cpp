@@ -7,6 +7,7 @@
 #include "base/error.h"
 #include "formats/hdf5_volume.h"
 #include "formats/inr.h"
+#include "formats/isolated_volume.h"
 #include "formats/metaimage.h"
 #include "formats/nrrd.h"
 #include "formats/vdb_volume.h"
@@ -44,6 +45,26 @@ class GeometryOverride final : public VolumeSource {
   std::unique_ptr<VolumeSource> inner_;
   VolumeInfo info_;
 };
+
+std::uint64_t fileBytes(const std::string& path) {
+  std::error_code error;
+  const std::uintmax_t bytes = std::filesystem::file_size(path, error);
+  return error ? 0 : static_cast<std::uint64_t>(bytes);
+}
+
+// HDF5 and OpenVDB read in a child process (formats/isolated_volume.h): they trust what a file
+// says, and crash or run away on some damaged files.
+std::unique_ptr<VolumeSource> openHdf5Isolated(const std::string& file,
+                                               const std::string& dataset) {
+  return openIsolatedVolume({"HDF5", file, "check the file with h5dump, or write it again"},
+                            fileBytes(file),
+                            [file, dataset] { return openHdf5Volume(file, dataset); });
+}
+
+std::unique_ptr<VolumeSource> openVdbIsolated(const std::string& file, const std::string& grid) {
+  return openIsolatedVolume({"OpenVDB", file, "check the file with vdb_print, or write it again"},
+                            fileBytes(file), [file, grid] { return openVdbVolume(file, grid); });
+}
 
 std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
   if (!request.raw.dims || !request.raw.type)
@@ -90,7 +111,7 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
 
   std::string file, dataset;
   if (splitHdf5Spec(input, file, dataset))
-    return std::make_unique<GeometryOverride>(openHdf5Volume(file, dataset), request.spacing,
+    return std::make_unique<GeometryOverride>(openHdf5Isolated(file, dataset), request.spacing,
                                               request.origin);
   if (!std::filesystem::exists(input)) throw InputError("no such file", input);
 
@@ -107,7 +128,7 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
     return openRawVolume(*layout, request.spoolDir);
   }
   if (endsWith(input, ".vdb"))
-    return std::make_unique<GeometryOverride>(openVdbVolume(input, request.gridName),
+    return std::make_unique<GeometryOverride>(openVdbIsolated(input, request.gridName),
                                               request.spacing, request.origin);
   if (endsWith(input, ".h5") || endsWith(input, ".hdf5") || endsWith(input, ".he5"))
     throw UsageError("an HDF5 input needs the dataset's path: " + input + ":/path/to/dataset");

@@ -19,6 +19,8 @@ namespace kinvis {
 // not of the bounding box); the memory bound for VDB input is therefore the grid's size.
 // Throws InputError naming the file on an unreadable file, a missing or non-scalar grid (the
 // message lists the grids there are), an empty grid or an unsupported transform.
+// Reads in this process: openVolume (formats/open_volume.h) calls it in a reader process, as
+// OpenVDB trusts the sizes a file states (tests/fuzz/README.md).
 std::unique_ptr<VolumeSource> openVdbVolume(const std::string& path, const std::string& gridName);
 
 }  // namespace kinvis

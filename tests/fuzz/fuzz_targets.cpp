@@ -274,6 +274,10 @@ const Target* findTarget(std::string_view name) {
 }
 
 void initialize() {
+  // The libraries read in this process, not in a reader child (base/isolated_worker.h): a crash
+  // inside one must reach libFuzzer, to be kept and sorted (tests/fuzz/README.md), and a fork
+  // per input would slow the campaign down to a crawl. Before the first reader asks.
+  ::setenv("KINVIS_ISOLATION", "off", 1);
   scratch();
 }
 

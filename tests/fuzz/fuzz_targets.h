@@ -28,7 +28,8 @@ const std::vector<Target>& targets();
 // The target called `name`, or nullptr.
 const Target* findTarget(std::string_view name);
 
-// Before the first input: quiet the libraries' own error printing.
+// Before the first input: quiet the libraries' own error printing, and have them read in this
+// process (KINVIS_ISOLATION=off, base/isolated_worker.h), so their crashes reach the fuzzer.
 void initialize();
 
 }  // namespace kinvis::fuzz

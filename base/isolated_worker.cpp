@@ -1,0 +1,332 @@
+#include "base/isolated_worker.h"
+
+#include <poll.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+
+#include "base/check.h"
+#include "base/error.h"
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define KINVIS_SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || \
+    __has_feature(memory_sanitizer)
+#define KINVIS_SANITIZED 1
+#endif
+#endif
+
+namespace kinvis {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// A frame is a tag byte, a 64-bit length and that many bytes. The parent's requests are tagged
+// 'Q'; the child answers 'A' (the answer), 'E' (an Error: code and three texts), 'M' (out of
+// memory) or 'X' (any other exception: its what()).
+struct FrameHeader {
+  char tag;
+  std::uint64_t length;
+};
+constexpr std::size_t kHeaderBytes = 1 + sizeof(std::uint64_t);
+
+bool sendAll(int fd, const char* data, std::size_t size) {
+  while (size > 0) {
+    const ssize_t sent = ::send(fd, data, size, MSG_NOSIGNAL);
+    if (sent < 0 && errno == EINTR) continue;
+    if (sent <= 0) return false;
+    data += sent;
+    size -= static_cast<std::size_t>(sent);
+  }
+  return true;
+}
+
+bool sendFrame(int fd, char tag, std::string_view payload) {
+  char header[kHeaderBytes];
+  header[0] = tag;
+  const std::uint64_t length = payload.size();
+  std::memcpy(header + 1, &length, sizeof length);
+  return sendAll(fd, header, sizeof header) && sendAll(fd, payload.data(), payload.size());
+}
+
+enum class Received { kAll, kClosed, kLate };
+
+// Reads exactly `size` bytes, waiting at most until `deadline` (none when it is max()).
+Received receiveAll(int fd, char* data, std::size_t size, Clock::time_point deadline) {
+  while (size > 0) {
+    if (deadline != Clock::time_point::max()) {
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
+      if (left <= 0) return Received::kLate;
+      pollfd ready{fd, POLLIN, 0};
+      const int polled = ::poll(&ready, 1, static_cast<int>(std::min<long long>(left, 1000)));
+      if (polled == 0 || (polled < 0 && errno == EINTR)) continue;
+      if (polled < 0) return Received::kClosed;
+    }
+    const ssize_t got = ::recv(fd, data, size, 0);
+    if (got < 0 && (errno == EINTR || errno == EAGAIN)) continue;
+    if (got <= 0) return Received::kClosed;
+    data += got;
+    size -= static_cast<std::size_t>(got);
+  }
+  return Received::kAll;
+}
+
+Received receiveFrame(int fd, FrameHeader& header, std::string& payload,
+                      Clock::time_point deadline) {
+  char bytes[kHeaderBytes];
+  if (const Received got = receiveAll(fd, bytes, sizeof bytes, deadline); got != Received::kAll)
+    return got;
+  header.tag = bytes[0];
+  std::memcpy(&header.length, bytes + 1, sizeof header.length);
+  payload.resize(header.length);
+  return receiveAll(fd, payload.data(), payload.size(), deadline);
+}
+
+void appendText(std::string& out, std::string_view text) {
+  const std::uint64_t length = text.size();
+  out.append(reinterpret_cast<const char*>(&length), sizeof length);
+  out.append(text);
+}
+
+std::string takeText(std::string_view& in) {
+  std::uint64_t length = 0;
+  KINVIS_CHECK(in.size() >= sizeof length);
+  std::memcpy(&length, in.data(), sizeof length);
+  in.remove_prefix(sizeof length);
+  KINVIS_CHECK(in.size() >= length);
+  std::string text(in.substr(0, length));
+  in.remove_prefix(length);
+  return text;
+}
+
+std::string encodeError(const Error& error) {
+  std::string out;
+  const std::int32_t code = static_cast<std::int32_t>(error.code());
+  out.append(reinterpret_cast<const char*>(&code), sizeof code);
+  appendText(out, error.problem());
+  appendText(out, error.where());
+  appendText(out, error.hint());
+  return out;
+}
+
+[[noreturn]] void throwDecodedError(std::string_view in) {
+  std::int32_t code = 0;
+  KINVIS_CHECK(in.size() >= sizeof code);
+  std::memcpy(&code, in.data(), sizeof code);
+  in.remove_prefix(sizeof code);
+  std::string problem = takeText(in), where = takeText(in), hint = takeText(in);
+  // The same type as was thrown, so callers that catch InputError still do.
+  switch (static_cast<ExitCode>(code)) {
+    case ExitCode::kBadInput:
+      throw InputError(std::move(problem), std::move(where), std::move(hint));
+    case ExitCode::kOutput:
+      throw OutputError(std::move(problem), std::move(where), std::move(hint));
+    case ExitCode::kResources:
+      throw ResourceError(std::move(problem), std::move(where), std::move(hint));
+    case ExitCode::kUsage:
+      throw UsageError(std::move(problem), std::move(hint));
+    case ExitCode::kCancelled:
+      throw CancelledError(std::move(where), std::move(hint));
+    default:
+      throw Error(static_cast<ExitCode>(code), std::move(problem), std::move(where),
+                  std::move(hint));
+  }
+}
+
+// The child's address-space limit: what it maps already (a fork maps what its parent did) and
+// the machine's physical memory on top, so a size field asking for terabytes fails as
+// std::bad_alloc at once instead of driving the machine into swap.
+void limitChildMemory() {
+#ifndef KINVIS_SANITIZED
+  const long page = ::sysconf(_SC_PAGESIZE), physical = ::sysconf(_SC_PHYS_PAGES);
+  std::uint64_t mapped = 0;
+  if (std::FILE* statm = std::fopen("/proc/self/statm", "r")) {
+    unsigned long long pages = 0;
+    if (std::fscanf(statm, "%llu", &pages) == 1) mapped = pages;
+    std::fclose(statm);
+  }
+  if (page > 0 && physical > 0) {
+    const rlim_t bytes = static_cast<rlim_t>((mapped + static_cast<std::uint64_t>(physical)) *
+                                             static_cast<std::uint64_t>(page));
+    const rlimit limit{bytes, bytes};
+    ::setrlimit(RLIMIT_AS, &limit);
+  }
+#endif
+}
+
+[[noreturn]] void serveInChild(int fd, pid_t parent, const IsolatedWorker::Serve& serve) {
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != parent) ::_exit(0);  // the parent died before prctl took effect
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  const rlimit noCore{0, 0};
+  ::setrlimit(RLIMIT_CORE, &noCore);
+  limitChildMemory();
+  FrameHeader header{};
+  std::string request;
+  for (;;) {
+    if (receiveFrame(fd, header, request, Clock::time_point::max()) != Received::kAll) ::_exit(0);
+    char tag = 'A';
+    std::string answer;
+    try {
+      answer = serve(request);
+    } catch (const Error& error) {
+      tag = 'E';
+      answer = encodeError(error);
+    } catch (const std::bad_alloc&) {
+      tag = 'M';
+      answer.clear();
+    } catch (const std::exception& error) {
+      tag = 'X';
+      answer = error.what();
+    } catch (...) {
+      tag = 'X';
+      answer = "an exception of unknown type";
+    }
+    if (!sendFrame(fd, tag, answer)) ::_exit(0);
+  }
+}
+
+std::string signalName(int signal) {
+  const char* abbreviation = ::sigabbrev_np(signal);
+  const char* description = ::strsignal(signal);
+  std::string name = abbreviation ? std::string("SIG") + abbreviation
+                                  : "signal " + std::to_string(signal);
+  if (description) name += std::string(", ") + description;
+  return name;
+}
+
+}  // namespace
+
+double isolationDeadlineSeconds(std::uint64_t bytes) {
+  return 60.0 + static_cast<double>(bytes) / static_cast<double>(8u << 20);
+}
+
+bool IsolatedWorker::enabled() {
+  static const bool on = [] {
+    const char* setting = std::getenv("KINVIS_ISOLATION");
+    return !(setting && std::string_view(setting) == "off");
+  }();
+  return on;
+}
+
+IsolatedWorker::IsolatedWorker(IsolationSubject subject, Serve serve)
+    : subject_(std::move(subject)), serve_(std::move(serve)) {
+  if (!enabled()) return;
+  int sockets[2];
+  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sockets) != 0)
+    throw ResourceError("cannot open a socket to a reader process: " + systemErrorText(errno),
+                        subject_.where);
+  const pid_t parent = ::getpid();
+  std::fflush(nullptr);  // nothing buffered is written twice
+  const pid_t child = ::fork();
+  if (child < 0) {
+    const int error = errno;
+    ::close(sockets[0]);
+    ::close(sockets[1]);
+    throw ResourceError("cannot start a process to read the file: " + systemErrorText(error),
+                        subject_.where);
+  }
+  if (child == 0) {
+    ::close(sockets[0]);
+    serveInChild(sockets[1], parent, serve_);
+  }
+  ::close(sockets[1]);
+  child_ = child;
+  socket_ = sockets[0];
+}
+
+IsolatedWorker::~IsolatedWorker() {
+  if (child_ > 0) ::kill(child_, SIGKILL);
+  reap();
+}
+
+void IsolatedWorker::reap() {
+  if (socket_ >= 0) ::close(socket_);
+  socket_ = -1;
+  if (child_ <= 0) return;
+  int status = 0;
+  while (::waitpid(child_, &status, 0) < 0 && errno == EINTR) {
+  }
+  child_ = -1;
+}
+
+void IsolatedWorker::failed(const std::string& problem) {
+  death_ = problem;
+  throw InputError(death_, subject_.where, subject_.hint);
+}
+
+std::string IsolatedWorker::call(std::string_view request, double seconds) {
+  if (!enabled()) return serve_(request);
+  if (cancelled_) throw CancelledError(subject_.where);
+  if (!death_.empty()) throw InputError(death_, subject_.where, subject_.hint);
+  const Clock::time_point deadline =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                         std::chrono::duration<double>(seconds));
+  FrameHeader header{};
+  std::string answer;
+  Received got = Received::kClosed;
+  if (sendFrame(socket_, 'Q', request)) got = receiveFrame(socket_, header, answer, deadline);
+  if (got == Received::kAll) {
+    switch (header.tag) {
+      case 'A':
+        return answer;
+      case 'E':
+        throwDecodedError(answer);
+      case 'M':
+        throw InputError(subject_.library +
+                             " ran out of memory reading the file: a size stored in it asks "
+                             "for more than this machine has (is the file damaged?)",
+                         subject_.where, subject_.hint);
+      default:
+        throw Error(ExitCode::kInternal, subject_.library + " failed: " + answer, subject_.where);
+    }
+  }
+  const pid_t child = child_;
+  if (got == Received::kLate) {
+    ::kill(child, SIGKILL);
+    reap();
+    char limit[32];
+    std::snprintf(limit, sizeof limit, "%.0f", seconds);
+    failed(subject_.library + " did not finish within " + limit +
+           " s, so it was stopped: the file is damaged (its structure loops, or asks for "
+           "endless work) or cannot be read at a usable speed");
+  }
+  // The child closed the socket: it is dying or dead.
+  int status = 0;
+  if (socket_ >= 0) ::close(socket_);
+  socket_ = -1;
+  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
+  }
+  child_ = -1;
+  if (WIFSIGNALED(status)) {
+    const int signal = WTERMSIG(status);
+    if (signal == SIGINT || signal == SIGTERM) {
+      cancelled_ = true;
+      throw CancelledError(subject_.where);
+    }
+    if (signal == SIGKILL)
+      failed(subject_.library +
+             " was killed (SIGKILL) reading the file, perhaps for using more memory than the "
+             "machine has: is the file damaged?");
+    failed(subject_.library + " crashed reading the file (" + signalName(signal) +
+           "): the file is damaged, or is not what its name says");
+  }
+  failed(subject_.library + " stopped reading the file with exit status " +
+         std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+         " (a crash caught by a sanitizer?): the file is damaged, or is not what its name says");
+}
+
+}  // namespace kinvis

@@ -1,0 +1,130 @@
+#include "formats/isolated_volume.h"
+
+#include <cstring>
+#include <mutex>
+#include <string_view>
+
+#include "base/check.h"
+
+namespace kinvis {
+namespace {
+
+// Plain bytes of trivially copyable values and length-prefixed texts, in this machine's byte
+// order: both ends of the socket are the same build.
+class Writer {
+ public:
+  template <typename T>
+  Writer& put(const T& value) {
+    bytes_.append(reinterpret_cast<const char*>(&value), sizeof value);
+    return *this;
+  }
+  Writer& text(std::string_view value) {
+    put(static_cast<std::uint64_t>(value.size()));
+    bytes_.append(value);
+    return *this;
+  }
+  std::string take() { return std::move(bytes_); }
+
+ private:
+  std::string bytes_;
+};
+
+class Reader {
+ public:
+  explicit Reader(std::string_view bytes) : bytes_(bytes) {}
+  template <typename T>
+  T get() {
+    T value;
+    KINVIS_CHECK(bytes_.size() >= sizeof value);
+    std::memcpy(&value, bytes_.data(), sizeof value);
+    bytes_.remove_prefix(sizeof value);
+    return value;
+  }
+  std::string text() {
+    const auto size = get<std::uint64_t>();
+    KINVIS_CHECK(bytes_.size() >= size);
+    std::string value(bytes_.substr(0, size));
+    bytes_.remove_prefix(size);
+    return value;
+  }
+
+ private:
+  std::string_view bytes_;
+};
+
+std::string encodeInfo(const VolumeInfo& info) {
+  Writer out;
+  out.put(info.dims).put(static_cast<std::int32_t>(info.type)).put(info.spacing).put(info.origin);
+  return out.text(info.description).text(info.upAxis).take();
+}
+
+VolumeInfo decodeInfo(std::string_view bytes) {
+  Reader in(bytes);
+  VolumeInfo info;
+  info.dims = in.get<Index3>();
+  info.type = static_cast<ScalarType>(in.get<std::int32_t>());
+  info.spacing = in.get<Vec3d>();
+  info.origin = in.get<Vec3d>();
+  info.description = in.text();
+  info.upAxis = in.text();
+  return info;
+}
+
+constexpr char kOpen = 'O', kRead = 'R';
+
+class IsolatedVolume final : public VolumeSource {
+ public:
+  IsolatedVolume(std::unique_ptr<IsolatedWorker> worker, VolumeInfo info)
+      : worker_(std::move(worker)), info_(std::move(info)) {}
+
+  const VolumeInfo& info() const override { return info_; }
+  bool threadSafe() const override { return true; }
+
+  void read(Index3 begin, Index3 count, float* out) override {
+    checkBoxInside(begin, count, info_.dims);
+    if (count.volume() == 0) return;
+    const std::string request = Writer().put(kRead).put(begin).put(count).take();
+    const auto voxels = static_cast<std::uint64_t>(count.volume());
+    std::string answer;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      answer = worker_->call(request, isolationDeadlineSeconds(voxels * sizeof(double)));
+    }
+    KINVIS_CHECK(answer.size() == voxels * sizeof(float));
+    std::memcpy(out, answer.data(), answer.size());
+  }
+
+ private:
+  std::mutex mutex_;
+  std::unique_ptr<IsolatedWorker> worker_;
+  VolumeInfo info_;
+};
+
+}  // namespace
+
+std::unique_ptr<VolumeSource> openIsolatedVolume(
+    IsolationSubject subject, std::uint64_t fileBytes,
+    std::function<std::unique_ptr<VolumeSource>()> open) {
+  if (!IsolatedWorker::enabled()) return open();
+  // Only the child's copy of this ever holds a source.
+  auto source = std::make_shared<std::unique_ptr<VolumeSource>>();
+  auto serve = [source, open = std::move(open)](std::string_view request) -> std::string {
+    Reader in(request);
+    const char kind = in.get<char>();
+    if (kind == kOpen) {
+      *source = open();
+      return encodeInfo((*source)->info());
+    }
+    KINVIS_CHECK(kind == kRead && *source);
+    const auto begin = in.get<Index3>(), count = in.get<Index3>();
+    std::string voxels(static_cast<std::size_t>(count.volume()) * sizeof(float), '\0');
+    (*source)->read(begin, count, reinterpret_cast<float*>(voxels.data()));
+    return voxels;
+  };
+  auto worker = std::make_unique<IsolatedWorker>(std::move(subject), std::move(serve));
+  const std::string info =
+      worker->call(Writer().put(kOpen).take(), isolationDeadlineSeconds(fileBytes));
+  return std::make_unique<IsolatedVolume>(std::move(worker), decodeInfo(info));
+}
+
+}  // namespace kinvis

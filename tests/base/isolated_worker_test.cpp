@@ -1,0 +1,201 @@
+#include "base/isolated_worker.h"
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <fstream>
+#include <thread>
+#include <vector>
+
+#include "base/error.h"
+
+namespace kinvis {
+namespace {
+
+const IsolationSubject kSubject{"TestLib", "/data/scan.bin", "check the file"};
+
+bool mentions(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+// Runs call() and returns the InputError it throws (failing the test when it throws nothing).
+InputError callFails(IsolatedWorker& worker, std::string_view request, double seconds = 30) {
+  try {
+    worker.call(request, seconds);
+  } catch (const InputError& error) {
+    return error;
+  }
+  ADD_FAILURE() << "call did not throw an InputError";
+  return InputError("none");
+}
+
+TEST(IsolatedWorker, AnswersFromAChildThatKeepsItsOwnState) {
+  int calls = 0;  // the child's copy counts; the parent's stays 0
+  IsolatedWorker worker(kSubject, [&calls](std::string_view request) {
+    ++calls;
+    return std::string(request) + ":" + std::to_string(calls) + ":" + std::to_string(::getpid());
+  });
+  const std::string first = worker.call("a", 10), second = worker.call("bc", 10);
+  EXPECT_EQ(first.substr(0, 4), "a:1:");
+  EXPECT_EQ(second.substr(0, 5), "bc:2:");
+  EXPECT_NE(first.substr(4), std::to_string(::getpid())) << "serve ran in this process";
+  EXPECT_EQ(first.substr(4), second.substr(5)) << "one child serves every call";
+  EXPECT_EQ(calls, 0);
+}
+
+TEST(IsolatedWorker, CarriesLargeAnswersIntact) {
+  IsolatedWorker worker(kSubject, [](std::string_view request) {
+    std::string answer(std::stoul(std::string(request)), '\0');
+    for (std::size_t i = 0; i < answer.size(); ++i) answer[i] = static_cast<char>(i * 2654435761u >> 24);
+    return answer;
+  });
+  for (const std::size_t size : {std::size_t{0}, std::size_t{1}, std::size_t{24} << 20}) {
+    const std::string answer = worker.call(std::to_string(size), 30);
+    ASSERT_EQ(answer.size(), size);
+    std::size_t wrong = 0;
+    for (std::size_t i = 0; i < size; ++i)
+      wrong += answer[i] != static_cast<char>(i * 2654435761u >> 24);
+    EXPECT_EQ(wrong, 0u);
+  }
+}
+
+TEST(IsolatedWorker, HandsBackTheErrorServeThrewWithItsTypeAndText) {
+  IsolatedWorker worker(kSubject, [](std::string_view request) -> std::string {
+    if (request == "input") throw InputError("bad header", "/x.vdb:density", "write it again");
+    if (request == "resource") throw ResourceError("too big", "/y", "raise {memory_limit}");
+    throw std::runtime_error("surprise");
+  });
+  try {
+    worker.call("input", 10);
+    FAIL() << "no InputError";
+  } catch (const InputError& error) {
+    EXPECT_EQ(error.problem(), "bad header");
+    EXPECT_EQ(error.where(), "/x.vdb:density");
+    EXPECT_EQ(error.hint(), "write it again");
+  }
+  try {
+    worker.call("resource", 10);
+    FAIL() << "no ResourceError";
+  } catch (const ResourceError& error) {
+    EXPECT_EQ(error.code(), ExitCode::kResources);
+    EXPECT_EQ(error.hint(), "raise {memory_limit}");
+  }
+  try {
+    worker.call("other", 10);
+    FAIL() << "no Error";
+  } catch (const Error& error) {
+    EXPECT_EQ(error.code(), ExitCode::kInternal);
+    EXPECT_TRUE(mentions(error.problem(), "surprise")) << error.problem();
+  }
+  // An error is an answer: the same child goes on serving.
+  EXPECT_THROW(worker.call("input", 10), InputError);
+}
+
+// What a library does on a hostile file: a wild pointer, an abort, a loop, a huge allocation.
+// Each becomes one InputError naming the library and the file; this process goes on.
+TEST(IsolatedWorker, ACrashInTheChildIsAnInputErrorNamingTheLibraryAndFile) {
+  for (const int signal : {SIGSEGV, SIGABRT, SIGBUS}) {
+    IsolatedWorker worker(kSubject, [signal](std::string_view) -> std::string {
+      std::raise(signal);
+      return "survived";
+    });
+    const InputError error = callFails(worker, "go");
+    EXPECT_EQ(error.where(), "/data/scan.bin");
+    EXPECT_EQ(error.hint(), "check the file");
+    EXPECT_TRUE(mentions(error.problem(), "TestLib")) << error.problem();
+    EXPECT_TRUE(mentions(error.problem(), "damaged")) << error.problem();
+    // Under a sanitizer its own handler reports SIGSEGV and SIGBUS and exits with a status.
+    EXPECT_TRUE(mentions(error.problem(), "crashed") || mentions(error.problem(), "exit status"))
+        << error.problem();
+    // The child is gone; later calls say the same at once.
+    EXPECT_EQ(callFails(worker, "again").problem(), error.problem());
+  }
+  IsolatedWorker next(kSubject, [](std::string_view) { return std::string("fine"); });
+  EXPECT_EQ(next.call("", 10), "fine");
+}
+
+TEST(IsolatedWorker, AChildPastItsDeadlineIsStoppedAndNamed) {
+  IsolatedWorker worker(kSubject, [](std::string_view) -> std::string {
+    for (;;) ::pause();
+  });
+  const auto start = std::chrono::steady_clock::now();
+  const InputError error = callFails(worker, "loop", 0.5);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_GE(seconds, 0.45);
+  EXPECT_LT(seconds, 5.0);
+  EXPECT_TRUE(mentions(error.problem(), "TestLib did not finish within 0 s") ||
+              mentions(error.problem(), "TestLib did not finish within 1 s"))
+      << error.problem();
+}
+
+TEST(IsolatedWorker, AnAllocationPastTheMachineIsAnInputError) {
+  IsolatedWorker worker(kSubject, [](std::string_view) -> std::string {
+    const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+    std::vector<char> huge(static_cast<std::size_t>(pages) * static_cast<std::size_t>(page) * 2);
+    return std::to_string(huge.size());
+  });
+  const InputError error = callFails(worker, "");
+  EXPECT_TRUE(mentions(error.problem(), "TestLib")) << error.problem();
+}
+
+TEST(IsolatedWorker, AnInterruptThatEndsTheChildCancels) {
+  IsolatedWorker worker(kSubject, [](std::string_view) -> std::string {
+    std::raise(SIGINT);  // as Ctrl-C reaches the whole foreground process group
+    return "survived";
+  });
+  EXPECT_THROW(worker.call("", 10), CancelledError);
+  EXPECT_THROW(worker.call("", 10), CancelledError);
+}
+
+bool processGone(pid_t pid) {
+  if (::kill(pid, 0) != 0) return true;
+  // An orphan that nobody reaps yet stays a zombie: dead all the same.
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string field;
+  for (int i = 0; i < 3 && stat >> field; ++i) {
+  }
+  return field == "Z" || field == "X";
+}
+
+TEST(IsolatedWorker, TheChildDiesWithItsParent) {
+  int report[2];
+  ASSERT_EQ(::pipe(report), 0);
+  const pid_t parent = ::fork();
+  ASSERT_GE(parent, 0);
+  if (parent == 0) {
+    IsolatedWorker worker(kSubject, [](std::string_view) { return std::to_string(::getpid()); });
+    const std::string pid = worker.call("", 10);
+    if (::write(report[1], pid.data(), pid.size()) != static_cast<ssize_t>(pid.size())) ::_exit(2);
+    ::close(report[1]);
+    for (;;) ::pause();
+  }
+  ::close(report[1]);
+  char text[32] = {};
+  ASSERT_GT(::read(report[0], text, sizeof text - 1), 0);
+  ::close(report[0]);
+  const pid_t worker = static_cast<pid_t>(std::atoi(text));
+  ASSERT_GT(worker, 0);
+  EXPECT_FALSE(processGone(worker));
+  ::kill(parent, SIGKILL);
+  int status = 0;
+  ::waitpid(parent, &status, 0);
+  bool gone = false;
+  for (int i = 0; i < 200 && !gone; ++i) {
+    gone = processGone(worker);
+    if (!gone) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_TRUE(gone) << "the reader process outlived the process it served";
+}
+
+TEST(IsolatedWorker, TheDeadlineGrowsWithTheFile) {
+  EXPECT_DOUBLE_EQ(isolationDeadlineSeconds(0), 60.0);
+  EXPECT_DOUBLE_EQ(isolationDeadlineSeconds(std::uint64_t{8} << 30), 60.0 + 1024.0);
+}
+
+}  // namespace
+}  // namespace kinvis
