@@ -9,6 +9,7 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -202,8 +203,8 @@ void limitChildMemory() {
 std::string signalName(int signal) {
   const char* abbreviation = ::sigabbrev_np(signal);
   const char* description = ::strsignal(signal);
-  std::string name = abbreviation ? std::string("SIG") + abbreviation
-                                  : "signal " + std::to_string(signal);
+  std::string name =
+      abbreviation ? std::string("SIG") + abbreviation : "signal " + std::to_string(signal);
   if (description) name += std::string(", ") + description;
   return name;
 }
@@ -211,7 +212,14 @@ std::string signalName(int signal) {
 }  // namespace
 
 double isolationDeadlineSeconds(std::uint64_t bytes) {
-  return 60.0 + static_cast<double>(bytes) / static_cast<double>(8u << 20);
+  static const double base = [] {
+    const char* setting = std::getenv("KINVIS_READER_SECONDS");
+    if (setting == nullptr) return 60.0;
+    char* end = nullptr;
+    const double seconds = std::strtod(setting, &end);
+    return end != setting && *end == '\0' && std::isfinite(seconds) && seconds > 0 ? seconds : 60.0;
+  }();
+  return base + static_cast<double>(bytes) / static_cast<double>(8u << 20);
 }
 
 bool IsolatedWorker::enabled() {
@@ -272,9 +280,8 @@ std::string IsolatedWorker::call(std::string_view request, double seconds) {
   if (!enabled()) return serve_(request);
   if (cancelled_) throw CancelledError(subject_.where);
   if (!death_.empty()) throw InputError(death_, subject_.where, subject_.hint);
-  const Clock::time_point deadline =
-      Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                         std::chrono::duration<double>(seconds));
+  const Clock::time_point deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                        std::chrono::duration<double>(seconds));
   FrameHeader header{};
   std::string answer;
   Received got = Received::kClosed;

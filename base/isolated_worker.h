@@ -20,12 +20,12 @@
 // debugger; the fuzz targets call the readers directly for the same reason.
 #pragma once
 
+#include <sys/types.h>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
-#include <sys/types.h>
 
 namespace kinvis {
 
@@ -36,7 +36,9 @@ struct IsolationSubject {
 };
 
 // The deadline for reading `bytes` of a file: a minute, and a second more per 8 MiB, so a slow
-// disk never trips it but a loop in a few kilobytes ends within a minute.
+// disk never trips it but a loop in a few kilobytes ends within a minute. KINVIS_READER_SECONDS
+// in the environment replaces the minute (a positive number of seconds; anything else is
+// ignored).
 double isolationDeadlineSeconds(std::uint64_t bytes);
 
 class IsolatedWorker {

@@ -6,6 +6,8 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -321,7 +323,33 @@ class BadInput : public ::testing::TestWithParam<BadInputCase> {};
 TEST_P(BadInput, FailsWithItsExitCodeAndOneLineAndLeavesNothing) {
   const BadInputCase& c = GetParam();
   const ScratchDir scratch(std::string("bad-input-") + c.name);
-  const fs::path dir = scratch.path();
+  // Root writes through permission bits, so as root an unwritable-output case runs kinvis as
+  // nobody, from a copy in a folder nobody can reach (the checkout may be in one it cannot).
+  const bool asNobody = c.unwritableOutput && ::geteuid() == 0;
+  std::string program = kinvisExecutable();
+  fs::path dir = scratch.path();
+  if (asNobody) {
+    dir = fs::temp_directory_path() / ("kinvis-bad-input-" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    fs::permissions(dir, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
+                             fs::perms::others_read | fs::perms::others_exec);
+    fs::create_directories(dir / "bin");
+    fs::copy_file(program, dir / "bin/kinvis");
+    // Under ASan, nobody may not reach the checkout's LeakSanitizer suppressions, and ASan
+    // stops on a file it cannot open: this one run goes without leak checking.
+    program =
+        "env LSAN_OPTIONS= ASAN_OPTIONS=detect_leaks=0 setpriv --reuid=65534 "
+        "--regid=65534 --clear-groups " +
+        (dir / "bin/kinvis").string();
+  }
+  struct RemoveAfter {
+    fs::path path;
+    ~RemoveAfter() {
+      std::error_code ignored;
+      if (!path.empty()) fs::remove_all(path, ignored);
+    }
+  } removeAfter{asNobody ? dir : fs::path()};
   fs::create_directories(dir / "in");
   fs::create_directories(dir / "out");
   c.prepare(dir);
@@ -329,7 +357,7 @@ TEST_P(BadInput, FailsWithItsExitCodeAndOneLineAndLeavesNothing) {
 
   const std::string preExistingContent = "not a kinvis store\n";
   if (c.preExisting) writeFile((dir / c.preExisting).string(), preExistingContent);
-  if (c.unwritableOutput) {
+  if (c.unwritableOutput && !asNobody) {
     ASSERT_EQ(::chmod((dir / "out").c_str(), 0555), 0);
     const std::string probe = (dir / "out/probe").string();
     if (std::FILE* file = std::fopen(probe.c_str(), "w")) {
@@ -341,7 +369,10 @@ TEST_P(BadInput, FailsWithItsExitCodeAndOneLineAndLeavesNothing) {
     }
   }
 
-  const std::string command = kinvisExecutable() + " " + substitute(c.arguments, dir);
+  if (asNobody) {
+    ASSERT_EQ(::chmod((dir / "out").c_str(), 0555), 0);
+  }
+  const std::string command = program + " " + substitute(c.arguments, dir);
   const testing::CommandResult result = testing::runCommand(command);
   if (c.unwritableOutput) ::chmod((dir / "out").c_str(), 0755);
   SCOPED_TRACE(command + "\n" + result.output);
@@ -391,6 +422,60 @@ TEST(BadOutput, ForceNeverReplacesADeviceNode) {
   EXPECT_EQ(render.exitCode, static_cast<int>(ExitCode::kOutput)) << render.output;
   EXPECT_TRUE(fs::is_character_file("/dev/full"));
 }
+
+// Issue 13: files found by flipping bytes of the fuzz seeds that stall or crash the library
+// reading them (tests/data/hostile/). kinvis reads them in a reader process: one line, exit 3,
+// nothing left, within the reader's deadline (shortened here by KINVIS_READER_SECONDS).
+struct HostileFile {
+  const char* file;   // under tests/data/hostile/
+  const char* input;  // the file as the command line names it ({} is its copy's path)
+  std::vector<const char*> messageParts;
+};
+
+void PrintTo(const HostileFile& c, std::ostream* out) {
+  *out << c.file;
+}
+
+class HostileInput : public ::testing::TestWithParam<HostileFile> {};
+
+TEST_P(HostileInput, IsOneLineNamingTheLibraryAndLeavesNothing) {
+  const HostileFile& c = GetParam();
+  const ScratchDir scratch("hostile-input");
+  const fs::path copy = scratch.path() / c.file;
+  fs::copy_file(fs::path(KINVIS_SOURCE_DIR) / "tests/data/hostile" / c.file, copy);
+  std::string input = c.input;
+  input.replace(input.find("{}"), 2, copy.string());
+  fs::create_directories(scratch.path() / "out");
+  const auto start = std::chrono::steady_clock::now();
+  const auto result =
+      testing::runCommand("KINVIS_READER_SECONDS=2 " + kinvisExecutable() + " preprocess " + input +
+                          " -o " + (scratch.path() / "out/s.kvs").string());
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  SCOPED_TRACE(result.output);
+  EXPECT_EQ(result.exitCode, static_cast<int>(ExitCode::kBadInput));
+  EXPECT_LT(seconds, 30.0);
+  const std::vector<std::string> messages = testing::kinvisMessageLines(result.output);
+  ASSERT_EQ(messages.size(), 1u);
+  for (const char* part : c.messageParts)
+    EXPECT_NE(messages[0].find(part), std::string::npos) << "the message lacks \"" << part << "\"";
+  EXPECT_TRUE(entriesUnder(scratch.path() / "out").empty()) << "the output folder is not empty";
+}
+
+const HostileFile kHostileFiles[] = {
+    {"vdb-byte-464-set-to-127-stalls-openvdb.vdb",
+     "{}",
+     {"vdb-byte-464", "OpenVDB did not finish within 2 s", "vdb_print"}},
+};
+
+INSTANTIATE_TEST_SUITE_P(Files, HostileInput, ::testing::ValuesIn(kHostileFiles),
+                         [](const auto& testCase) {
+                           std::string name = testCase.param.file;
+                           name = name.substr(0, name.find('.'));
+                           for (char& c : name)
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           return name;
+                         });
 
 }  // namespace
 }  // namespace kinvis

@@ -50,7 +50,8 @@ TEST(IsolatedWorker, AnswersFromAChildThatKeepsItsOwnState) {
 TEST(IsolatedWorker, CarriesLargeAnswersIntact) {
   IsolatedWorker worker(kSubject, [](std::string_view request) {
     std::string answer(std::stoul(std::string(request)), '\0');
-    for (std::size_t i = 0; i < answer.size(); ++i) answer[i] = static_cast<char>(i * 2654435761u >> 24);
+    for (std::size_t i = 0; i < answer.size(); ++i)
+      answer[i] = static_cast<char>(i * 2654435761u >> 24);
     return answer;
   });
   for (const std::size_t size : {std::size_t{0}, std::size_t{1}, std::size_t{24} << 20}) {

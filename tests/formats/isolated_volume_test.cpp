@@ -52,9 +52,8 @@ class CrashingVolume final : public VolumeSource {
 
 TEST(IsolatedVolume, GivesTheChildsInfoAndTheSameVoxelsAsReadingHere) {
   const Index3 dims{13, 7, 5};
-  const auto volume = openIsolatedVolume(kSubject, 0, [dims] {
-    return std::make_unique<MemoryVolume>(rampVolume(dims));
-  });
+  const auto volume = openIsolatedVolume(
+      kSubject, 0, [dims] { return std::make_unique<MemoryVolume>(rampVolume(dims)); });
   MemoryVolume here = rampVolume(dims);
   const VolumeInfo& info = volume->info();
   EXPECT_EQ(info.dims, dims);
@@ -71,8 +70,9 @@ TEST(IsolatedVolume, GivesTheChildsInfoAndTheSameVoxelsAsReadingHere) {
       const std::int64_t size = axis == 0 ? dims.x : axis == 1 ? dims.y : dims.z;
       const std::int64_t b = std::uniform_int_distribution<std::int64_t>(0, size - 1)(random);
       (axis == 0 ? begin.x : axis == 1 ? begin.y : begin.z) = b;
-      (axis == 0 ? count.x : axis == 1 ? count.y : count.z) =
-          std::uniform_int_distribution<std::int64_t>(1, size - b)(random);
+      (axis == 0   ? count.x
+       : axis == 1 ? count.y
+                   : count.z) = std::uniform_int_distribution<std::int64_t>(1, size - b)(random);
     }
     std::vector<float> isolated(static_cast<std::size_t>(count.volume()), -1.0f),
         direct(isolated.size(), -2.0f);
@@ -98,8 +98,11 @@ TEST(IsolatedVolume, AnErrorWhileOpeningOrReadingComesBackAsItWasThrown) {
   const auto volume =
       openIsolatedVolume(kSubject, 0, [info] { return std::make_unique<CrashingVolume>(info); });
   std::vector<float> slice(16);
-  EXPECT_TRUE(testing::throwsInputError([&] { volume->read({0, 0, 4}, {4, 4, 1}, slice.data()); },
-                               {"voxel (0, 0, 4) is NaN", "ramp"}));
+  EXPECT_TRUE(testing::throwsInputError(
+      [&] {
+        volume->read({0, 0, 4}, {4, 4, 1}, slice.data());
+      },
+      {"voxel (0, 0, 4) is NaN", "ramp"}));
   volume->read({0, 0, 5}, {4, 4, 1}, slice.data());  // an error leaves the child serving
   EXPECT_EQ(slice, std::vector<float>(16, 1.0f));
 }
@@ -118,10 +121,16 @@ TEST(IsolatedVolume, ACrashWhileOpeningOrReadingIsAnInputErrorAndThisProcessGoes
       openIsolatedVolume(kSubject, 0, [info] { return std::make_unique<CrashingVolume>(info); });
   std::vector<float> slice(16);
   volume->read({0, 0, 2}, {4, 4, 1}, slice.data());
-  EXPECT_TRUE(testing::throwsInputError([&] { volume->read({0, 0, 3}, {4, 4, 1}, slice.data()); },
-                               {"TestLib", "/data/v.bin", "damaged"}));
-  EXPECT_TRUE(testing::throwsInputError([&] { volume->read({0, 0, 2}, {4, 4, 1}, slice.data()); },
-                               {"TestLib", "damaged"}))
+  EXPECT_TRUE(testing::throwsInputError(
+      [&] {
+        volume->read({0, 0, 3}, {4, 4, 1}, slice.data());
+      },
+      {"TestLib", "/data/v.bin", "damaged"}));
+  EXPECT_TRUE(testing::throwsInputError(
+      [&] {
+        volume->read({0, 0, 2}, {4, 4, 1}, slice.data());
+      },
+      {"TestLib", "damaged"}))
       << "a dead reader must not answer again";
 }
 

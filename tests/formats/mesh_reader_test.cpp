@@ -1,6 +1,9 @@
 #include "formats/mesh_reader.h"
 
+#include <grp.h>
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -504,8 +507,23 @@ TEST(MeshReader, UnreadableFile) {
   const std::string path = scratch.file("locked.off");
   writeFile(path, cubeOff());
   std::filesystem::permissions(path, std::filesystem::perms::none);
-  if (std::ifstream(path).good()) GTEST_SKIP() << "running as root: permissions are ignored";
-  EXPECT_TRUE(throwsInputError([&] { readMesh(path); }, {path, "cannot be read"}));
+  if (::geteuid() != 0) {
+    EXPECT_TRUE(throwsInputError([&] { readMesh(path); }, {path, "cannot be read"}));
+    return;
+  }
+  // Root reads through permission bits: the check runs in a child that drops to nobody.
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    if (::setgroups(0, nullptr) != 0 || ::setgid(65534) != 0 || ::setuid(65534) != 0) ::_exit(3);
+    if (std::ifstream(path).good()) ::_exit(4);
+    ::_exit(throwsInputError([&] { readMesh(path); }, {path, "cannot be read"}) ? 0 : 5);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "3: cannot become nobody, 4: nobody reads the file, 5: "
+                                       "the error is not the expected InputError";
 }
 
 TEST(MeshReader, ErrorsAreOneLine) {
