@@ -15,6 +15,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <new>
+#include <thread>
+#include <vector>
 
 #include "base/check.h"
 #include "base/error.h"
@@ -167,14 +169,8 @@ void limitChildMemory() {
 #endif
 }
 
-[[noreturn]] void serveInChild(int fd, pid_t parent, const IsolatedWorker::Serve& serve) {
-  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-  if (::getppid() != parent) ::_exit(0);  // the parent died before prctl took effect
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
-  const rlimit noCore{0, 0};
-  ::setrlimit(RLIMIT_CORE, &noCore);
-  limitChildMemory();
+// Answers requests on one channel until the parent closes it; then the whole child ends.
+[[noreturn]] void serveChannel(int fd, const IsolatedWorker::Serve& serve) {
   FrameHeader header{};
   std::string request;
   for (;;) {
@@ -198,6 +194,21 @@ void limitChildMemory() {
     }
     if (!sendFrame(fd, tag, answer)) ::_exit(0);
   }
+}
+
+[[noreturn]] void serveInChild(const std::vector<int>& channels, pid_t parent,
+                               const IsolatedWorker::Serve& serve) {
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != parent) ::_exit(0);  // the parent died before prctl took effect
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  const rlimit noCore{0, 0};
+  ::setrlimit(RLIMIT_CORE, &noCore);
+  limitChildMemory();
+  // A fork has one thread; the child starts its own for the other channels.
+  for (std::size_t i = 1; i < channels.size(); ++i)
+    std::thread([fd = channels[i], &serve] { serveChannel(fd, serve); }).detach();
+  serveChannel(channels[0], serve);
 }
 
 std::string signalName(int signal) {
@@ -230,110 +241,142 @@ bool IsolatedWorker::enabled() {
   return on;
 }
 
-IsolatedWorker::IsolatedWorker(IsolationSubject subject, Serve serve)
+IsolatedWorker::IsolatedWorker(IsolationSubject subject, Serve serve, int channels)
     : subject_(std::move(subject)), serve_(std::move(serve)) {
+  KINVIS_CHECK(channels >= 1);
   if (!enabled()) return;
-  int sockets[2];
-  if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sockets) != 0)
-    throw ResourceError("cannot open a socket to a reader process: " + systemErrorText(errno),
-                        subject_.where);
+  std::vector<int> parentEnds, childEnds;
+  auto closeAll = [&] {
+    for (const int fd : parentEnds) ::close(fd);
+    for (const int fd : childEnds) ::close(fd);
+  };
+  for (int i = 0; i < channels; ++i) {
+    int sockets[2];
+    if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sockets) != 0) {
+      const int error = errno;
+      closeAll();
+      throw ResourceError("cannot open a socket to a reader process: " + systemErrorText(error),
+                          subject_.where);
+    }
+    parentEnds.push_back(sockets[0]);
+    childEnds.push_back(sockets[1]);
+  }
   const pid_t parent = ::getpid();
   std::fflush(nullptr);  // nothing buffered is written twice
   const pid_t child = ::fork();
   if (child < 0) {
     const int error = errno;
-    ::close(sockets[0]);
-    ::close(sockets[1]);
+    closeAll();
     throw ResourceError("cannot start a process to read the file: " + systemErrorText(error),
                         subject_.where);
   }
   if (child == 0) {
-    ::close(sockets[0]);
-    serveInChild(sockets[1], parent, serve_);
+    for (const int fd : parentEnds) ::close(fd);
+    serveInChild(childEnds, parent, serve_);
   }
-  ::close(sockets[1]);
+  for (const int fd : childEnds) ::close(fd);
   child_ = child;
-  socket_ = sockets[0];
+  sockets_ = parentEnds;
+  idle_ = parentEnds;
 }
 
 IsolatedWorker::~IsolatedWorker() {
+  std::lock_guard lock(mutex_);
   if (child_ > 0) ::kill(child_, SIGKILL);
-  reap();
+  reapLocked();
+  for (const int fd : sockets_) ::close(fd);
 }
 
-void IsolatedWorker::reap() {
-  if (socket_ >= 0) ::close(socket_);
-  socket_ = -1;
+void IsolatedWorker::reapLocked() {
   if (child_ <= 0) return;
-  int status = 0;
-  while (::waitpid(child_, &status, 0) < 0 && errno == EINTR) {
+  while (::waitpid(child_, &status_, 0) < 0 && errno == EINTR) {
   }
   child_ = -1;
 }
 
-void IsolatedWorker::failed(const std::string& problem) {
-  death_ = problem;
+[[noreturn]] void IsolatedWorker::throwDeath() const {
+  if (cancelled_) throw CancelledError(subject_.where);
   throw InputError(death_, subject_.where, subject_.hint);
+}
+
+// Called once the child is gone or must go: records why (the first caller decides), then throws.
+[[noreturn]] void IsolatedWorker::died(bool late, double seconds) {
+  std::lock_guard lock(mutex_);
+  if (death_.empty() && !cancelled_) {
+    if (late) {
+      ::kill(child_, SIGKILL);
+      reapLocked();
+      char limit[32];
+      std::snprintf(limit, sizeof limit, "%.0f", seconds);
+      death_ = subject_.library + " did not finish within " + limit +
+               " s, so it was stopped: the file is damaged (its structure loops, or asks for "
+               "endless work) or cannot be read at a usable speed";
+    } else {
+      reapLocked();  // the child closed its sockets: it is dying or dead
+      const int status = status_;
+      if (WIFSIGNALED(status)) {
+        const int signal = WTERMSIG(status);
+        if (signal == SIGINT || signal == SIGTERM)
+          cancelled_ = true;
+        else if (signal == SIGKILL)
+          death_ = subject_.library +
+                   " was killed (SIGKILL) reading the file, perhaps for using more memory than "
+                   "the machine has: is the file damaged?";
+        else
+          death_ = subject_.library + " crashed reading the file (" + signalName(signal) +
+                   "): the file is damaged, or is not what its name says";
+      } else {
+        death_ = subject_.library + " stopped reading the file with exit status " +
+                 std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+                 " (a crash caught by a sanitizer?): the file is damaged, or is not what its "
+                 "name says";
+      }
+    }
+  }
+  throwDeath();
 }
 
 std::string IsolatedWorker::call(std::string_view request, double seconds) {
   if (!enabled()) return serve_(request);
-  if (cancelled_) throw CancelledError(subject_.where);
-  if (!death_.empty()) throw InputError(death_, subject_.where, subject_.hint);
+  int channel = -1;
+  {
+    std::unique_lock lock(mutex_);
+    idleChanged_.wait(lock, [&] { return !idle_.empty() || !death_.empty() || cancelled_; });
+    if (!death_.empty() || cancelled_) throwDeath();
+    channel = idle_.back();
+    idle_.pop_back();
+  }
+  struct GiveBack {
+    IsolatedWorker& worker;
+    int channel;
+    ~GiveBack() {
+      {
+        std::lock_guard lock(worker.mutex_);
+        worker.idle_.push_back(channel);
+      }
+      worker.idleChanged_.notify_all();  // also wakes waiters to a death
+    }
+  } giveBack{*this, channel};
   const Clock::time_point deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                                         std::chrono::duration<double>(seconds));
   FrameHeader header{};
   std::string answer;
   Received got = Received::kClosed;
-  if (sendFrame(socket_, 'Q', request)) got = receiveFrame(socket_, header, answer, deadline);
-  if (got == Received::kAll) {
-    switch (header.tag) {
-      case 'A':
-        return answer;
-      case 'E':
-        throwDecodedError(answer);
-      case 'M':
-        throw InputError(subject_.library +
-                             " ran out of memory reading the file: a size stored in it asks "
-                             "for more than this machine has (is the file damaged?)",
-                         subject_.where, subject_.hint);
-      default:
-        throw Error(ExitCode::kInternal, subject_.library + " failed: " + answer, subject_.where);
-    }
+  if (sendFrame(channel, 'Q', request)) got = receiveFrame(channel, header, answer, deadline);
+  if (got != Received::kAll) died(got == Received::kLate, seconds);
+  switch (header.tag) {
+    case 'A':
+      return answer;
+    case 'E':
+      throwDecodedError(answer);
+    case 'M':
+      throw InputError(subject_.library +
+                           " ran out of memory reading the file: a size stored in it asks "
+                           "for more than this machine has (is the file damaged?)",
+                       subject_.where, subject_.hint);
+    default:
+      throw Error(ExitCode::kInternal, subject_.library + " failed: " + answer, subject_.where);
   }
-  const pid_t child = child_;
-  if (got == Received::kLate) {
-    ::kill(child, SIGKILL);
-    reap();
-    char limit[32];
-    std::snprintf(limit, sizeof limit, "%.0f", seconds);
-    failed(subject_.library + " did not finish within " + limit +
-           " s, so it was stopped: the file is damaged (its structure loops, or asks for "
-           "endless work) or cannot be read at a usable speed");
-  }
-  // The child closed the socket: it is dying or dead.
-  int status = 0;
-  if (socket_ >= 0) ::close(socket_);
-  socket_ = -1;
-  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
-  }
-  child_ = -1;
-  if (WIFSIGNALED(status)) {
-    const int signal = WTERMSIG(status);
-    if (signal == SIGINT || signal == SIGTERM) {
-      cancelled_ = true;
-      throw CancelledError(subject_.where);
-    }
-    if (signal == SIGKILL)
-      failed(subject_.library +
-             " was killed (SIGKILL) reading the file, perhaps for using more memory than the "
-             "machine has: is the file damaged?");
-    failed(subject_.library + " crashed reading the file (" + signalName(signal) +
-           "): the file is damaged, or is not what its name says");
-  }
-  failed(subject_.library + " stopped reading the file with exit status " +
-         std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
-         " (a crash caught by a sanitizer?): the file is damaged, or is not what its name says");
 }
 
 }  // namespace kinvis

@@ -21,11 +21,15 @@
 #pragma once
 
 #include <sys/types.h>
+
+#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace kinvis {
 
@@ -43,32 +47,38 @@ double isolationDeadlineSeconds(std::uint64_t bytes);
 
 class IsolatedWorker {
  public:
-  // Answers one request (bytes in, bytes out). Runs in the child.
+  // Answers one request (bytes in, bytes out). Runs in the child, on as many threads at once as
+  // the worker has channels.
   using Serve = std::function<std::string(std::string_view request)>;
 
-  IsolatedWorker(IsolationSubject subject, Serve serve);
+  // `channels` requests can be in flight at once, each on its own socket and child thread.
+  IsolatedWorker(IsolationSubject subject, Serve serve, int channels = 1);
   // Kills the child (it holds nothing to save) and reaps it.
   ~IsolatedWorker();
   IsolatedWorker(const IsolatedWorker&) = delete;
   IsolatedWorker& operator=(const IsolatedWorker&) = delete;
 
-  // Sends `request` and waits up to `seconds` for the answer. Throws: the Error `serve` threw
-  // (same code and text); InputError when the child crashed, ran out of memory or missed the
-  // deadline (the child is then gone, and every later call throws the same); CancelledError when
-  // SIGINT or SIGTERM ended it. Not thread-safe: callers serialise.
+  // Sends `request` on an idle channel (waiting for one) and waits up to `seconds` for the
+  // answer. Throws: the Error `serve` threw (same code and text); InputError when the child
+  // crashed, ran out of memory or missed the deadline (the child is then gone, and every later
+  // call throws the same); CancelledError when SIGINT or SIGTERM ended it. Thread-safe.
   std::string call(std::string_view request, double seconds);
 
   // Whether workers fork (false with KINVIS_ISOLATION=off).
   static bool enabled();
 
  private:
-  [[noreturn]] void failed(const std::string& problem);
-  void reap();
+  [[noreturn]] void died(bool late, double seconds);
+  [[noreturn]] void throwDeath() const;
+  void reapLocked();
 
   IsolationSubject subject_;
-  Serve serve_;  // used in this process only when isolation is off
+  Serve serve_;       // used in this process only when isolation is off
+  std::mutex mutex_;  // guards what follows
+  std::condition_variable idleChanged_;
+  std::vector<int> sockets_, idle_;  // this end of every channel; those not in a call
   pid_t child_ = -1;
-  int socket_ = -1;
+  int status_ = 0;     // the child's wait status, once reaped
   std::string death_;  // why the child is gone, once it is
   bool cancelled_ = false;
 };

@@ -1,8 +1,10 @@
 #include "formats/isolated_volume.h"
 
+#include <algorithm>
 #include <cstring>
 #include <mutex>
 #include <string_view>
+#include <thread>
 
 #include "base/check.h"
 
@@ -85,17 +87,13 @@ class IsolatedVolume final : public VolumeSource {
     if (count.volume() == 0) return;
     const std::string request = Writer().put(kRead).put(begin).put(count).take();
     const auto voxels = static_cast<std::uint64_t>(count.volume());
-    std::string answer;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      answer = worker_->call(request, isolationDeadlineSeconds(voxels * sizeof(double)));
-    }
+    const std::string answer =
+        worker_->call(request, isolationDeadlineSeconds(voxels * sizeof(double)));
     KINVIS_CHECK(answer.size() == voxels * sizeof(float));
     std::memcpy(out, answer.data(), answer.size());
   }
 
  private:
-  std::mutex mutex_;
   std::unique_ptr<IsolatedWorker> worker_;
   VolumeInfo info_;
 };
@@ -106,22 +104,42 @@ std::unique_ptr<VolumeSource> openIsolatedVolume(
     IsolationSubject subject, std::uint64_t fileBytes,
     std::function<std::unique_ptr<VolumeSource>()> open) {
   if (!IsolatedWorker::enabled()) return open();
-  // Only the child's copy of this ever holds a source.
-  auto source = std::make_shared<std::unique_ptr<VolumeSource>>();
-  auto serve = [source, open = std::move(open)](std::string_view request) -> std::string {
+  // Only the child's copy of this ever holds a source. The child reads on one thread per
+  // channel, so a source that allows it is read side by side, as it would be here.
+  struct Opened {
+    std::mutex mutex;
+    std::shared_ptr<VolumeSource> source;
+  };
+  auto opened = std::make_shared<Opened>();
+  auto serve = [opened, open = std::move(open)](std::string_view request) -> std::string {
     Reader in(request);
     const char kind = in.get<char>();
     if (kind == kOpen) {
-      *source = open();
-      return encodeInfo((*source)->info());
+      std::shared_ptr<VolumeSource> source = open();
+      std::lock_guard lock(opened->mutex);
+      opened->source = source;
+      return encodeInfo(source->info());
     }
-    KINVIS_CHECK(kind == kRead && *source);
+    KINVIS_CHECK(kind == kRead);
+    std::shared_ptr<VolumeSource> source;
+    {
+      std::lock_guard lock(opened->mutex);
+      source = opened->source;
+    }
+    KINVIS_CHECK(source != nullptr);
     const auto begin = in.get<Index3>(), count = in.get<Index3>();
     std::string voxels(static_cast<std::size_t>(count.volume()) * sizeof(float), '\0');
-    (*source)->read(begin, count, reinterpret_cast<float*>(voxels.data()));
+    if (source->threadSafe()) {
+      source->read(begin, count, reinterpret_cast<float*>(voxels.data()));
+    } else {
+      std::lock_guard lock(opened->mutex);
+      source->read(begin, count, reinterpret_cast<float*>(voxels.data()));
+    }
     return voxels;
   };
-  auto worker = std::make_unique<IsolatedWorker>(std::move(subject), std::move(serve));
+  // As many channels as the threads that preprocess reads with, up to 8.
+  const int channels = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 8u));
+  auto worker = std::make_unique<IsolatedWorker>(std::move(subject), std::move(serve), channels);
   const std::string info =
       worker->call(Writer().put(kOpen).take(), isolationDeadlineSeconds(fileBytes));
   return std::make_unique<IsolatedVolume>(std::move(worker), decodeInfo(info));

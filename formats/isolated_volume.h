@@ -18,8 +18,9 @@ namespace kinvis {
 
 // Calls `open` in a child process and returns a source whose info is that volume's and whose
 // reads the child answers. Opening may take isolationDeadlineSeconds(fileBytes), each read
-// isolationDeadlineSeconds of its box's voxels as doubles. Reads are thread-safe (the one child
-// serves them in turn). With KINVIS_ISOLATION=off, `open` runs here and its source is returned.
+// isolationDeadlineSeconds of its box's voxels as doubles. Reads are thread-safe: the child
+// answers as many at once as the machine has cores (up to 8), in parallel when the opened
+// source is thread-safe. With KINVIS_ISOLATION=off, `open` runs here and its source is returned.
 std::unique_ptr<VolumeSource> openIsolatedVolume(
     IsolationSubject subject, std::uint64_t fileBytes,
     std::function<std::unique_ptr<VolumeSource>()> open);

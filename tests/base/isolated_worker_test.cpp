@@ -5,9 +5,12 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <csignal>
 #include <cstdlib>
 #include <fstream>
+#include <memory>
+#include <mutex>
 #include <thread>
 #include <vector>
 
@@ -62,6 +65,56 @@ TEST(IsolatedWorker, CarriesLargeAnswersIntact) {
       wrong += answer[i] != static_cast<char>(i * 2654435761u >> 24);
     EXPECT_EQ(wrong, 0u);
   }
+}
+
+// Two channels: two calls are served at once, by two threads of the one child. Each call waits
+// in the child for the other to arrive, so served in turn they would both answer "alone".
+TEST(IsolatedWorker, ServesAsManyCallsAtOnceAsItHasChannels) {
+  struct Meeting {
+    std::mutex mutex;
+    std::condition_variable arrived;
+    int count = 0;
+  };
+  auto meeting = std::make_shared<Meeting>();
+  IsolatedWorker worker(
+      kSubject,
+      [meeting](std::string_view) {
+        std::unique_lock lock(meeting->mutex);
+        ++meeting->count;
+        meeting->arrived.notify_all();
+        const bool met = meeting->arrived.wait_for(lock, std::chrono::seconds(5),
+                                                   [&] { return meeting->count >= 2; });
+        return std::string(met ? "together" : "alone") + ":" + std::to_string(::getpid());
+      },
+      2);
+  std::string first, second;
+  std::thread other([&] { first = worker.call("a", 30); });
+  second = worker.call("b", 30);
+  other.join();
+  EXPECT_EQ(first.substr(0, 9), "together:");
+  EXPECT_EQ(second.substr(0, 9), "together:");
+  EXPECT_EQ(first.substr(9), second.substr(9)) << "one child serves both channels";
+}
+
+TEST(IsolatedWorker, AChildThatDiesFailsTheCallsOnEveryChannel) {
+  IsolatedWorker worker(
+      kSubject,
+      [](std::string_view request) -> std::string {
+        if (request == "crash") std::raise(SIGSEGV);
+        std::this_thread::sleep_for(std::chrono::seconds(30));
+        return "slept";
+      },
+      3);
+  std::vector<std::thread> waiting;
+  std::vector<std::string> problems(2);
+  for (std::size_t i = 0; i < problems.size(); ++i)
+    waiting.emplace_back([&, i] { problems[i] = callFails(worker, "sleep").problem(); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const std::string crashed = callFails(worker, "crash").problem();
+  for (std::thread& thread : waiting) thread.join();
+  EXPECT_TRUE(mentions(crashed, "TestLib")) << crashed;
+  for (const std::string& problem : problems) EXPECT_EQ(problem, crashed);
+  EXPECT_EQ(callFails(worker, "sleep").problem(), crashed);
 }
 
 TEST(IsolatedWorker, HandsBackTheErrorServeThrewWithItsTypeAndText) {
