@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -15,11 +16,13 @@
 #include <cstdlib>
 #include <cstring>
 #include <new>
+#include <optional>
 #include <thread>
 #include <vector>
 
 #include "base/check.h"
 #include "base/error.h"
+#include "base/interrupt.h"
 
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 #define KINVIS_SANITIZED 1
@@ -63,19 +66,26 @@ bool sendFrame(int fd, char tag, std::string_view payload) {
   return sendAll(fd, header, sizeof header) && sendAll(fd, payload.data(), payload.size());
 }
 
-enum class Received { kAll, kClosed, kLate };
+enum class Received { kAll, kClosed, kLate, kMalformed, kInterrupted };
 
-// Reads exactly `size` bytes, waiting at most until `deadline` (none when it is max()).
-Received receiveAll(int fd, char* data, std::size_t size, Clock::time_point deadline) {
+// Reads exactly `size` bytes, waiting at most until `deadline` (none when it is max()) and
+// giving up when `interrupter` says so (checked at least once a second).
+Received receiveAll(int fd, char* data, std::size_t size, Clock::time_point deadline,
+                    const Interrupter* interrupter) {
   while (size > 0) {
     if (deadline != Clock::time_point::max()) {
+      if (interrupter && interrupter->interrupted()) return Received::kInterrupted;
       const auto left =
           std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
-      if (left <= 0) return Received::kLate;
       pollfd ready{fd, POLLIN, 0};
-      const int polled = ::poll(&ready, 1, static_cast<int>(std::min<long long>(left, 1000)));
-      if (polled == 0 || (polled < 0 && errno == EINTR)) continue;
+      // Past the deadline, one last look: an answer may be waiting after a stop (Ctrl-Z).
+      const int polled = ::poll(&ready, 1, static_cast<int>(std::clamp<long long>(left, 0, 1000)));
+      if (polled < 0 && errno == EINTR) continue;
       if (polled < 0) return Received::kClosed;
+      if (polled == 0) {
+        if (left <= 0) return Received::kLate;
+        continue;
+      }
     }
     const ssize_t got = ::recv(fd, data, size, 0);
     if (got < 0 && (errno == EINTR || errno == EAGAIN)) continue;
@@ -86,15 +96,32 @@ Received receiveAll(int fd, char* data, std::size_t size, Clock::time_point dead
   return Received::kAll;
 }
 
-Received receiveFrame(int fd, FrameHeader& header, std::string& payload,
-                      Clock::time_point deadline) {
+// Errors are a few lines of text: a larger one is not an error the child meant to send.
+constexpr std::uint64_t kMaxErrorBytes = 1 << 20;
+
+// Receives one frame. In the parent (`answer` true) a tag the child never sends, or a length
+// past `maxLength`, is malformed: a library that corrupted the child's memory may make it send
+// anything, and its length must not become an allocation here.
+Received receiveFrame(int fd, FrameHeader& header, std::string& payload, Clock::time_point deadline,
+                      bool answer, std::uint64_t maxLength, const Interrupter* interrupter) {
   char bytes[kHeaderBytes];
-  if (const Received got = receiveAll(fd, bytes, sizeof bytes, deadline); got != Received::kAll)
+  if (const Received got = receiveAll(fd, bytes, sizeof bytes, deadline, interrupter);
+      got != Received::kAll)
     return got;
   header.tag = bytes[0];
   std::memcpy(&header.length, bytes + 1, sizeof header.length);
-  payload.resize(header.length);
-  return receiveAll(fd, payload.data(), payload.size(), deadline);
+  if (answer) {
+    if (std::string_view("AEMX").find(header.tag) == std::string_view::npos)
+      return Received::kMalformed;
+    if (header.length > (header.tag == 'A' ? maxLength : kMaxErrorBytes))
+      return Received::kMalformed;
+  }
+  try {
+    payload.resize(header.length);
+  } catch (const std::exception&) {
+    return Received::kMalformed;
+  }
+  return receiveAll(fd, payload.data(), payload.size(), deadline, interrupter);
 }
 
 void appendText(std::string& out, std::string_view text) {
@@ -103,12 +130,12 @@ void appendText(std::string& out, std::string_view text) {
   out.append(text);
 }
 
-std::string takeText(std::string_view& in) {
+std::optional<std::string> takeText(std::string_view& in) {
   std::uint64_t length = 0;
-  KINVIS_CHECK(in.size() >= sizeof length);
+  if (in.size() < sizeof length) return std::nullopt;
   std::memcpy(&length, in.data(), sizeof length);
   in.remove_prefix(sizeof length);
-  KINVIS_CHECK(in.size() >= length);
+  if (in.size() < length) return std::nullopt;
   std::string text(in.substr(0, length));
   in.remove_prefix(length);
   return text;
@@ -124,27 +151,30 @@ std::string encodeError(const Error& error) {
   return out;
 }
 
-[[noreturn]] void throwDecodedError(std::string_view in) {
+// Throws the Error an 'E' frame describes; returns only when the frame is malformed.
+void throwDecodedError(std::string_view in) {
   std::int32_t code = 0;
-  KINVIS_CHECK(in.size() >= sizeof code);
+  if (in.size() < sizeof code) return;
   std::memcpy(&code, in.data(), sizeof code);
   in.remove_prefix(sizeof code);
-  std::string problem = takeText(in), where = takeText(in), hint = takeText(in);
+  std::optional<std::string> problem = takeText(in), where = takeText(in), hint = takeText(in);
+  if (!problem || !where || !hint || !in.empty()) return;
   // The same type as was thrown, so callers that catch InputError still do.
   switch (static_cast<ExitCode>(code)) {
     case ExitCode::kBadInput:
-      throw InputError(std::move(problem), std::move(where), std::move(hint));
+      throw InputError(std::move(*problem), std::move(*where), std::move(*hint));
     case ExitCode::kOutput:
-      throw OutputError(std::move(problem), std::move(where), std::move(hint));
+      throw OutputError(std::move(*problem), std::move(*where), std::move(*hint));
     case ExitCode::kResources:
-      throw ResourceError(std::move(problem), std::move(where), std::move(hint));
+      throw ResourceError(std::move(*problem), std::move(*where), std::move(*hint));
     case ExitCode::kUsage:
-      throw UsageError(std::move(problem), std::move(hint));
+      throw UsageError(std::move(*problem), std::move(*hint));
     case ExitCode::kCancelled:
-      throw CancelledError(std::move(where), std::move(hint));
+      throw CancelledError(std::move(*where), std::move(*hint));
+    case ExitCode::kInternal:
+      throw Error(ExitCode::kInternal, std::move(*problem), std::move(*where), std::move(*hint));
     default:
-      throw Error(static_cast<ExitCode>(code), std::move(problem), std::move(where),
-                  std::move(hint));
+      return;
   }
 }
 
@@ -174,7 +204,9 @@ void limitChildMemory() {
   FrameHeader header{};
   std::string request;
   for (;;) {
-    if (receiveFrame(fd, header, request, Clock::time_point::max()) != Received::kAll) ::_exit(0);
+    if (receiveFrame(fd, header, request, Clock::time_point::max(), false, 0, nullptr) !=
+        Received::kAll)
+      ::_exit(0);
     char tag = 'A';
     std::string answer;
     try {
@@ -205,6 +237,17 @@ void limitChildMemory() {
   const rlimit noCore{0, 0};
   ::setrlimit(RLIMIT_CORE, &noCore);
   limitChildMemory();
+  // The child keeps only its channels and the standard streams: an inherited descriptor, such as
+  // the child end of a worker another thread is creating, or the pipe to an ffmpeg, would keep
+  // that other end from seeing it close.
+  std::vector<int> keep = channels;
+  std::sort(keep.begin(), keep.end());
+  unsigned next = 3;
+  for (const int fd : keep) {
+    if (static_cast<unsigned>(fd) > next) ::close_range(next, static_cast<unsigned>(fd) - 1, 0);
+    next = static_cast<unsigned>(fd) + 1;
+  }
+  ::close_range(next, ~0U, 0);
   // A fork has one thread; the child starts its own for the other channels.
   for (std::size_t i = 1; i < channels.size(); ++i)
     std::thread([fd = channels[i], &serve] { serveChannel(fd, serve); }).detach();
@@ -228,7 +271,10 @@ double isolationDeadlineSeconds(std::uint64_t bytes) {
     if (setting == nullptr) return 60.0;
     char* end = nullptr;
     const double seconds = std::strtod(setting, &end);
-    return end != setting && *end == '\0' && std::isfinite(seconds) && seconds > 0 ? seconds : 60.0;
+    // At most a day: beyond, the deadline's clock arithmetic would overflow.
+    return end != setting && *end == '\0' && std::isfinite(seconds) && seconds > 0
+               ? std::min(seconds, 86400.0)
+               : 60.0;
   }();
   return base + static_cast<double>(bytes) / static_cast<double>(8u << 20);
 }
@@ -289,9 +335,20 @@ IsolatedWorker::~IsolatedWorker() {
 
 void IsolatedWorker::reapLocked() {
   if (child_ <= 0) return;
-  while (::waitpid(child_, &status_, 0) < 0 && errno == EINTR) {
+  // A child whose socket failed may still be running: give it two seconds, then kill it.
+  status_ = -1;
+  for (int tries = 0;; ++tries) {
+    const pid_t reaped = ::waitpid(child_, &status_, tries < 200 ? WNOHANG : 0);
+    if (reaped == child_ || (reaped < 0 && errno != EINTR)) break;
+    if (reaped < 0) continue;
+    if (tries == 199) ::kill(child_, SIGKILL);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   child_ = -1;
+}
+
+void IsolatedWorker::answerMakesNoSense() {
+  died(static_cast<int>(Received::kMalformed), 0);
 }
 
 [[noreturn]] void IsolatedWorker::throwDeath() const {
@@ -300,21 +357,34 @@ void IsolatedWorker::reapLocked() {
 }
 
 // Called once the child is gone or must go: records why (the first caller decides), then throws.
-[[noreturn]] void IsolatedWorker::died(bool late, double seconds) {
+[[noreturn]] void IsolatedWorker::died(int received, double seconds) {
   std::lock_guard lock(mutex_);
   if (death_.empty() && !cancelled_) {
-    if (late) {
-      ::kill(child_, SIGKILL);
+    const auto how = static_cast<Received>(received);
+    if (how == Received::kInterrupted) {
+      if (child_ > 0) ::kill(child_, SIGKILL);
+      reapLocked();
+      cancelled_ = true;
+    } else if (how == Received::kLate || how == Received::kMalformed) {
+      if (child_ > 0) ::kill(child_, SIGKILL);
       reapLocked();
       char limit[32];
-      std::snprintf(limit, sizeof limit, "%.0f", seconds);
-      death_ = subject_.library + " did not finish within " + limit +
-               " s, so it was stopped: the file is damaged (its structure loops, or asks for "
-               "endless work) or cannot be read at a usable speed";
+      std::snprintf(limit, sizeof limit, seconds < 10 ? "%.1f" : "%.0f", seconds);
+      death_ = how == Received::kLate
+                   ? subject_.library + " did not finish within " + limit +
+                         " s, so it was stopped: the file is damaged (its structure loops, or "
+                         "asks for endless work) or cannot be read at a usable speed"
+                   : subject_.library +
+                         " sent back an answer that makes no sense, so it was stopped: the "
+                         "file is damaged (it corrupted the reader's memory)";
     } else {
       reapLocked();  // the child closed its sockets: it is dying or dead
       const int status = status_;
-      if (WIFSIGNALED(status)) {
+      if (status == -1) {
+        death_ = subject_.library +
+                 " ended in a way kinvis cannot tell (its process could not "
+                 "be waited for): is the file damaged?";
+      } else if (WIFSIGNALED(status)) {
         const int signal = WTERMSIG(status);
         if (signal == SIGINT || signal == SIGTERM)
           cancelled_ = true;
@@ -336,7 +406,8 @@ void IsolatedWorker::reapLocked() {
   throwDeath();
 }
 
-std::string IsolatedWorker::call(std::string_view request, double seconds) {
+std::string IsolatedWorker::call(std::string_view request, double seconds,
+                                 std::uint64_t maxAnswerBytes) {
   if (!enabled()) return serve_(request);
   int channel = -1;
   {
@@ -362,13 +433,17 @@ std::string IsolatedWorker::call(std::string_view request, double seconds) {
   FrameHeader header{};
   std::string answer;
   Received got = Received::kClosed;
-  if (sendFrame(channel, 'Q', request)) got = receiveFrame(channel, header, answer, deadline);
-  if (got != Received::kAll) died(got == Received::kLate, seconds);
+  const Interrupter* interrupter =
+      subject_.interrupter ? subject_.interrupter : &signalInterrupter();
+  if (sendFrame(channel, 'Q', request))
+    got = receiveFrame(channel, header, answer, deadline, true, maxAnswerBytes, interrupter);
+  if (got != Received::kAll) died(static_cast<int>(got), seconds);
   switch (header.tag) {
     case 'A':
       return answer;
     case 'E':
       throwDecodedError(answer);
+      answerMakesNoSense();
     case 'M':
       throw InputError(subject_.library +
                            " ran out of memory reading the file: a size stored in it asks "

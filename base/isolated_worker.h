@@ -10,11 +10,15 @@
 //
 // The child is a fork: it starts with a copy of the parent's memory and one thread, the one
 // that constructed the worker. So construct workers where no other thread holds a lock that
-// `serve` needs (the readers do it when a file is opened, before any parallel work). The child
-// never runs exit handlers (it ends by _exit or SIGKILL), so files the parent has open are not
-// flushed or closed by it; it dies with the parent (PR_SET_PDEATHSIG), dumps no core, its
-// address space is limited to the machine's physical memory (except under sanitizers, which
-// reserve more), and SIGINT from the terminal ends it, which the parent reports as cancelled.
+// `serve` needs (the readers do it when a file is opened, before any parallel work; a thread
+// holding hdf5Mutex() or a stdio lock at that moment would leave the child's copy held, and the
+// child would miss its deadline). The child dies when the thread that constructed the worker
+// ends (PR_SET_PDEATHSIG follows that thread), so construct it on one that lives as long. The
+// child never runs exit handlers (it ends by _exit or SIGKILL), so files the parent has open
+// are not flushed by it; it keeps no descriptor but its sockets and the standard streams, dumps
+// no core, its address space is limited to the machine's physical memory (except under
+// sanitizers, which reserve more), and SIGINT from the terminal ends it, which the parent
+// reports as cancelled.
 //
 // KINVIS_ISOLATION=off in the environment runs `serve` in the calling process instead, for a
 // debugger; the fuzz targets call the readers directly for the same reason.
@@ -33,10 +37,15 @@
 
 namespace kinvis {
 
+class Interrupter;
+
 struct IsolationSubject {
   std::string library;  // who reads: "OpenVDB", "HDF5", "assimp"
   std::string where;    // the file it reads, for every message
   std::string hint;     // what to do when the library fails on it
+  // What stops a wait for the child (checked every second): when null, the process's SIGINT and
+  // SIGTERM (signalInterrupter), since a SIGTERM sent to kinvis alone never reaches the child.
+  const Interrupter* interrupter = nullptr;
 };
 
 // The deadline for reading `bytes` of a file: a minute, and a second more per 8 MiB, so a slow
@@ -59,16 +68,22 @@ class IsolatedWorker {
   IsolatedWorker& operator=(const IsolatedWorker&) = delete;
 
   // Sends `request` on an idle channel (waiting for one) and waits up to `seconds` for the
-  // answer. Throws: the Error `serve` threw (same code and text); InputError when the child
-  // crashed, ran out of memory or missed the deadline (the child is then gone, and every later
-  // call throws the same); CancelledError when SIGINT or SIGTERM ended it. Thread-safe.
-  std::string call(std::string_view request, double seconds);
+  // answer, which may not exceed `maxAnswerBytes`. Throws: the Error `serve` threw (same code
+  // and text); InputError when the child crashed, ran out of memory, missed the deadline or sent
+  // what makes no sense (the child is then gone, and every later call throws the same);
+  // CancelledError when SIGINT or SIGTERM ended it or the subject's interrupter asked.
+  // Thread-safe.
+  std::string call(std::string_view request, double seconds, std::uint64_t maxAnswerBytes);
+
+  // For a caller whose answer does not decode: stops the child and throws as call() does.
+  [[noreturn]] void answerMakesNoSense();
 
   // Whether workers fork (false with KINVIS_ISOLATION=off).
   static bool enabled();
 
  private:
-  [[noreturn]] void died(bool late, double seconds);
+  // Records why the child is gone (`received`: how the last answer failed), then throws.
+  [[noreturn]] void died(int received, double seconds);
   [[noreturn]] void throwDeath() const;
   void reapLocked();
 

@@ -100,6 +100,16 @@ std::optional<ScalarType> scalarType(hid_t type, std::string& problem) {
     }
   }
   if (typeClass == H5T_FLOAT) {
+    // Its sign, exponent and mantissa must lie inside that bit field too.
+    std::size_t sign = 0, exponent = 0, exponentBits = 0, mantissa = 0, mantissaBits = 0;
+    const std::size_t begin = static_cast<std::size_t>(H5Tget_offset(type)),
+                      end = begin + H5Tget_precision(type);
+    if (H5Tget_fields(type, &sign, &exponent, &exponentBits, &mantissa, &mantissaBits) < 0 ||
+        sign < begin || sign >= end || exponent < begin || exponent + exponentBits > end ||
+        mantissa < begin || mantissa + mantissaBits > end || exponentBits == 0) {
+      problem = "its element type is damaged: its float fields do not fit its bits";
+      return std::nullopt;
+    }
     if (size == 4) return ScalarType::kF32;
     if (size == 8) return ScalarType::kF64;
     problem = std::to_string(8 * size) + "-bit floats are not supported";

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 #include <mutex>
+#include <optional>
 #include <string_view>
 #include <thread>
 
@@ -31,28 +32,42 @@ class Writer {
   std::string bytes_;
 };
 
+// Reads what Writer wrote; `ok()` turns false, for good, at the first read past the end (an
+// answer from a child whose memory a library corrupted).
 class Reader {
  public:
   explicit Reader(std::string_view bytes) : bytes_(bytes) {}
   template <typename T>
   T get() {
-    T value;
-    KINVIS_CHECK(bytes_.size() >= sizeof value);
+    T value{};
+    if (!ok_ || bytes_.size() < sizeof value) {
+      ok_ = false;
+      return value;
+    }
     std::memcpy(&value, bytes_.data(), sizeof value);
     bytes_.remove_prefix(sizeof value);
     return value;
   }
   std::string text() {
     const auto size = get<std::uint64_t>();
-    KINVIS_CHECK(bytes_.size() >= size);
+    if (!ok_ || bytes_.size() < size) {
+      ok_ = false;
+      return {};
+    }
     std::string value(bytes_.substr(0, size));
     bytes_.remove_prefix(size);
     return value;
   }
+  bool ok() const { return ok_; }
+  bool done() const { return ok_ && bytes_.empty(); }
 
  private:
   std::string_view bytes_;
+  bool ok_ = true;
 };
+
+// An open answer is a volume's geometry and two short texts.
+constexpr std::uint64_t kMaxInfoBytes = 1 << 20;
 
 std::string encodeInfo(const VolumeInfo& info) {
   Writer out;
@@ -60,15 +75,20 @@ std::string encodeInfo(const VolumeInfo& info) {
   return out.text(info.description).text(info.upAxis).take();
 }
 
-VolumeInfo decodeInfo(std::string_view bytes) {
+std::optional<VolumeInfo> decodeInfo(std::string_view bytes) {
   Reader in(bytes);
   VolumeInfo info;
   info.dims = in.get<Index3>();
-  info.type = static_cast<ScalarType>(in.get<std::int32_t>());
+  const auto type = in.get<std::int32_t>();
   info.spacing = in.get<Vec3d>();
   info.origin = in.get<Vec3d>();
   info.description = in.text();
   info.upAxis = in.text();
+  if (!in.done() || type < 0 || type > static_cast<std::int32_t>(ScalarType::kF64))
+    return std::nullopt;
+  info.type = static_cast<ScalarType>(type);
+  // The geometry was checked in the child; checked again, a corrupted answer is an InputError.
+  validateVolumeInfo(info, info.description);
   return info;
 }
 
@@ -87,9 +107,9 @@ class IsolatedVolume final : public VolumeSource {
     if (count.volume() == 0) return;
     const std::string request = Writer().put(kRead).put(begin).put(count).take();
     const auto voxels = static_cast<std::uint64_t>(count.volume());
-    const std::string answer =
-        worker_->call(request, isolationDeadlineSeconds(voxels * sizeof(double)));
-    KINVIS_CHECK(answer.size() == voxels * sizeof(float));
+    const std::string answer = worker_->call(
+        request, isolationDeadlineSeconds(voxels * sizeof(double)), voxels * sizeof(float));
+    if (answer.size() != voxels * sizeof(float)) worker_->answerMakesNoSense();
     std::memcpy(out, answer.data(), answer.size());
   }
 
@@ -140,9 +160,11 @@ std::unique_ptr<VolumeSource> openIsolatedVolume(
   // As many channels as the threads that preprocess reads with, up to 8.
   const int channels = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 8u));
   auto worker = std::make_unique<IsolatedWorker>(std::move(subject), std::move(serve), channels);
-  const std::string info =
-      worker->call(Writer().put(kOpen).take(), isolationDeadlineSeconds(fileBytes));
-  return std::make_unique<IsolatedVolume>(std::move(worker), decodeInfo(info));
+  const std::string answer =
+      worker->call(Writer().put(kOpen).take(), isolationDeadlineSeconds(fileBytes), kMaxInfoBytes);
+  std::optional<VolumeInfo> info = decodeInfo(answer);
+  if (!info) worker->answerMakesNoSense();
+  return std::make_unique<IsolatedVolume>(std::move(worker), std::move(*info));
 }
 
 }  // namespace kinvis

@@ -647,18 +647,25 @@ std::string encodeMesh(const TriangleMesh& mesh) {
   return bytes;
 }
 
-TriangleMesh decodeMesh(const std::string& bytes) {
+// Empty when the bytes are not what encodeMesh writes (a child whose memory assimp corrupted).
+std::optional<TriangleMesh> decodeMesh(const std::string& bytes) {
   std::uint64_t counts[2];
-  KINVIS_CHECK(bytes.size() >= sizeof counts);
+  if (bytes.size() < sizeof counts) return std::nullopt;
   std::memcpy(counts, bytes.data(), sizeof counts);
+  if (counts[0] > kMaxMeshElements || counts[1] > kMaxMeshElements ||
+      bytes.size() != sizeof counts + counts[0] * sizeof(Vec3f) +
+                          counts[1] * sizeof(std::array<std::uint32_t, 3>))
+    return std::nullopt;
   TriangleMesh mesh;
   mesh.positions.resize(counts[0]);
   mesh.triangles.resize(counts[1]);
   const std::size_t positionBytes = mesh.positions.size() * sizeof(Vec3f),
                     triangleBytes = mesh.triangles.size() * sizeof(mesh.triangles[0]);
-  KINVIS_CHECK(bytes.size() == sizeof counts + positionBytes + triangleBytes);
   std::memcpy(mesh.positions.data(), bytes.data() + sizeof counts, positionBytes);
   std::memcpy(mesh.triangles.data(), bytes.data() + sizeof counts + positionBytes, triangleBytes);
+  for (const auto& triangle : mesh.triangles)
+    for (const std::uint32_t corner : triangle)
+      if (corner >= counts[0]) return std::nullopt;
   return mesh;
 }
 
@@ -670,8 +677,14 @@ TriangleMesh readMesh(const fs::path& path) {
   const std::uintmax_t size = fs::file_size(path, error);
   IsolatedWorker worker({"assimp", path.string(), "the file may be corrupt; re-export it"},
                         [path](std::string_view) { return encodeMesh(readMeshInProcess(path)); });
-  return decodeMesh(
-      worker.call({}, isolationDeadlineSeconds(error ? 0 : size * kMeshDeadlineScale)));
+  // The largest mesh readMeshInProcess returns: kMaxMeshElements vertices and triangles.
+  constexpr std::uint64_t kMaxAnswer =
+      2 * sizeof(std::uint64_t) +
+      kMaxMeshElements * (sizeof(Vec3f) + sizeof(std::array<std::uint32_t, 3>));
+  std::optional<TriangleMesh> mesh = decodeMesh(
+      worker.call({}, isolationDeadlineSeconds(error ? 0 : size * kMeshDeadlineScale), kMaxAnswer));
+  if (!mesh) worker.answerMakesNoSense();
+  return std::move(*mesh);
 }
 
 }  // namespace kinvis

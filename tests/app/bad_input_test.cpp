@@ -465,7 +465,7 @@ TEST_P(HostileInput, IsOneLineNamingTheLibraryAndLeavesNothing) {
 const HostileFile kHostileFiles[] = {
     {"vdb-byte-464-set-to-127-stalls-openvdb.vdb",
      "{}",
-     {"vdb-byte-464", "OpenVDB did not finish within 2 s", "vdb_print"}},
+     {"vdb-byte-464", "OpenVDB did not finish within 2.0 s", "vdb_print"}},
 };
 
 INSTANTIATE_TEST_SUITE_P(Files, HostileInput, ::testing::ValuesIn(kHostileFiles),
