@@ -18,7 +18,8 @@
 // are not flushed by it; it keeps no descriptor but its sockets and the standard streams, dumps
 // no core, its address space is limited to the machine's physical memory (except under
 // sanitizers, which reserve more), and SIGINT from the terminal ends it, which the parent
-// reports as cancelled.
+// reports as cancelled (as it does when its subject's interrupter asks, within a second: a
+// SIGTERM sent to kinvis alone).
 //
 // KINVIS_ISOLATION=off in the environment runs `serve` in the calling process instead, for a
 // debugger; the fuzz targets call the readers directly for the same reason.
