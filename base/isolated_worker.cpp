@@ -16,13 +16,13 @@
 #include <cstdlib>
 #include <cstring>
 #include <new>
-#include <optional>
 #include <thread>
 #include <vector>
 
 #include "base/check.h"
 #include "base/error.h"
 #include "base/interrupt.h"
+#include "base/wire_bytes.h"
 
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 #define KINVIS_SANITIZED 1
@@ -124,55 +124,35 @@ Received receiveFrame(int fd, FrameHeader& header, std::string& payload, Clock::
   return receiveAll(fd, payload.data(), payload.size(), deadline, interrupter);
 }
 
-void appendText(std::string& out, std::string_view text) {
-  const std::uint64_t length = text.size();
-  out.append(reinterpret_cast<const char*>(&length), sizeof length);
-  out.append(text);
-}
-
-std::optional<std::string> takeText(std::string_view& in) {
-  std::uint64_t length = 0;
-  if (in.size() < sizeof length) return std::nullopt;
-  std::memcpy(&length, in.data(), sizeof length);
-  in.remove_prefix(sizeof length);
-  if (in.size() < length) return std::nullopt;
-  std::string text(in.substr(0, length));
-  in.remove_prefix(length);
-  return text;
-}
-
 std::string encodeError(const Error& error) {
-  std::string out;
-  const std::int32_t code = static_cast<std::int32_t>(error.code());
-  out.append(reinterpret_cast<const char*>(&code), sizeof code);
-  appendText(out, error.problem());
-  appendText(out, error.where());
-  appendText(out, error.hint());
-  return out;
+  return WireWriter()
+      .put(static_cast<std::int32_t>(error.code()))
+      .text(error.problem())
+      .text(error.where())
+      .text(error.hint())
+      .take();
 }
 
 // Throws the Error an 'E' frame describes; returns only when the frame is malformed.
-void throwDecodedError(std::string_view in) {
-  std::int32_t code = 0;
-  if (in.size() < sizeof code) return;
-  std::memcpy(&code, in.data(), sizeof code);
-  in.remove_prefix(sizeof code);
-  std::optional<std::string> problem = takeText(in), where = takeText(in), hint = takeText(in);
-  if (!problem || !where || !hint || !in.empty()) return;
+void throwDecodedError(std::string_view bytes) {
+  WireReader in(bytes);
+  const auto code = in.get<std::int32_t>();
+  std::string problem = in.text(), where = in.text(), hint = in.text();
+  if (!in.done()) return;
   // The same type as was thrown, so callers that catch InputError still do.
   switch (static_cast<ExitCode>(code)) {
     case ExitCode::kBadInput:
-      throw InputError(std::move(*problem), std::move(*where), std::move(*hint));
+      throw InputError(std::move(problem), std::move(where), std::move(hint));
     case ExitCode::kOutput:
-      throw OutputError(std::move(*problem), std::move(*where), std::move(*hint));
+      throw OutputError(std::move(problem), std::move(where), std::move(hint));
     case ExitCode::kResources:
-      throw ResourceError(std::move(*problem), std::move(*where), std::move(*hint));
+      throw ResourceError(std::move(problem), std::move(where), std::move(hint));
     case ExitCode::kUsage:
-      throw UsageError(std::move(*problem), std::move(*hint));
+      throw UsageError(std::move(problem), std::move(hint));
     case ExitCode::kCancelled:
-      throw CancelledError(std::move(*where), std::move(*hint));
+      throw CancelledError(std::move(where), std::move(hint));
     case ExitCode::kInternal:
-      throw Error(ExitCode::kInternal, std::move(*problem), std::move(*where), std::move(*hint));
+      throw Error(ExitCode::kInternal, std::move(problem), std::move(where), std::move(hint));
     default:
       return;
   }

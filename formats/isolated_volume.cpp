@@ -8,75 +8,22 @@
 #include <thread>
 
 #include "base/check.h"
+#include "base/wire_bytes.h"
 
 namespace kinvis {
 namespace {
-
-// Plain bytes of trivially copyable values and length-prefixed texts, in this machine's byte
-// order: both ends of the socket are the same build.
-class Writer {
- public:
-  template <typename T>
-  Writer& put(const T& value) {
-    bytes_.append(reinterpret_cast<const char*>(&value), sizeof value);
-    return *this;
-  }
-  Writer& text(std::string_view value) {
-    put(static_cast<std::uint64_t>(value.size()));
-    bytes_.append(value);
-    return *this;
-  }
-  std::string take() { return std::move(bytes_); }
-
- private:
-  std::string bytes_;
-};
-
-// Reads what Writer wrote; `ok()` turns false, for good, at the first read past the end (an
-// answer from a child whose memory a library corrupted).
-class Reader {
- public:
-  explicit Reader(std::string_view bytes) : bytes_(bytes) {}
-  template <typename T>
-  T get() {
-    T value{};
-    if (!ok_ || bytes_.size() < sizeof value) {
-      ok_ = false;
-      return value;
-    }
-    std::memcpy(&value, bytes_.data(), sizeof value);
-    bytes_.remove_prefix(sizeof value);
-    return value;
-  }
-  std::string text() {
-    const auto size = get<std::uint64_t>();
-    if (!ok_ || bytes_.size() < size) {
-      ok_ = false;
-      return {};
-    }
-    std::string value(bytes_.substr(0, size));
-    bytes_.remove_prefix(size);
-    return value;
-  }
-  bool ok() const { return ok_; }
-  bool done() const { return ok_ && bytes_.empty(); }
-
- private:
-  std::string_view bytes_;
-  bool ok_ = true;
-};
 
 // An open answer is a volume's geometry and two short texts.
 constexpr std::uint64_t kMaxInfoBytes = 1 << 20;
 
 std::string encodeInfo(const VolumeInfo& info) {
-  Writer out;
+  WireWriter out;
   out.put(info.dims).put(static_cast<std::int32_t>(info.type)).put(info.spacing).put(info.origin);
   return out.text(info.description).text(info.upAxis).take();
 }
 
 std::optional<VolumeInfo> decodeInfo(std::string_view bytes) {
-  Reader in(bytes);
+  WireReader in(bytes);
   VolumeInfo info;
   info.dims = in.get<Index3>();
   const auto type = in.get<std::int32_t>();
@@ -105,7 +52,7 @@ class IsolatedVolume final : public VolumeSource {
   void read(Index3 begin, Index3 count, float* out) override {
     checkBoxInside(begin, count, info_.dims);
     if (count.volume() == 0) return;
-    const std::string request = Writer().put(kRead).put(begin).put(count).take();
+    const std::string request = WireWriter().put(kRead).put(begin).put(count).take();
     const auto voxels = static_cast<std::uint64_t>(count.volume());
     const std::string answer = worker_->call(
         request, isolationDeadlineSeconds(voxels * sizeof(double)), voxels * sizeof(float));
@@ -132,7 +79,7 @@ std::unique_ptr<VolumeSource> openIsolatedVolume(
   };
   auto opened = std::make_shared<Opened>();
   auto serve = [opened, open = std::move(open)](std::string_view request) -> std::string {
-    Reader in(request);
+    WireReader in(request);
     const char kind = in.get<char>();
     if (kind == kOpen) {
       std::shared_ptr<VolumeSource> source = open();
@@ -160,8 +107,8 @@ std::unique_ptr<VolumeSource> openIsolatedVolume(
   // As many channels as the threads that preprocess reads with, up to 8.
   const int channels = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 8u));
   auto worker = std::make_unique<IsolatedWorker>(std::move(subject), std::move(serve), channels);
-  const std::string answer =
-      worker->call(Writer().put(kOpen).take(), isolationDeadlineSeconds(fileBytes), kMaxInfoBytes);
+  const std::string answer = worker->call(WireWriter().put(kOpen).take(),
+                                          isolationDeadlineSeconds(fileBytes), kMaxInfoBytes);
   std::optional<VolumeInfo> info = decodeInfo(answer);
   if (!info) worker->answerMakesNoSense();
   return std::make_unique<IsolatedVolume>(std::move(worker), std::move(*info));
