@@ -37,6 +37,9 @@ find_package(PNG REQUIRED)
 # OpenGL through libepoxy; headless contexts through EGL (Mesa's surfaceless platform).
 pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
 pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)
+# The viewer's window (GLFW) and panel (Dear ImGui, with its GLFW and OpenGL 3 backends).
+pkg_check_modules(GLFW REQUIRED IMPORTED_TARGET glfw3)
+pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
 
 # Where CTest finds CGAL's sample data (Debian libcgal-demo); extracted once at configure time.
 set(KINVIS_CGAL_DATA_ARCHIVE "/usr/share/doc/libcgal-dev/data.tar.gz")

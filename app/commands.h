@@ -10,6 +10,7 @@
 
 #include "base/progress.h"
 #include "formats/open_volume.h"
+#include "formats/transfer_function.h"
 #include "preprocess/preprocess.h"
 #include "preprocess/procedural.h"
 #include "runtime/render/render_settings.h"
@@ -78,6 +79,33 @@ struct RenderCommand {
   std::string transferFunctionPath;
 };
 int runRender(const RenderCommand& command);
+
+// What a preset written beside an output holds: every setting, and the input and transfer
+// function it was made from (render_command.cpp).
+std::string presetFileText(const RenderSettings& settings, const std::string& input,
+                           const std::optional<TransferFunction>& transfer);
+// The preset file's text, at most 16 MiB; InputError when it cannot be read.
+std::string readPresetFile(const std::string& path);
+
+// The input and transfer function a run uses: the command's, else what its --preset FILE
+// recorded (render_command.cpp).
+struct RunSource {
+  std::string input;
+  std::optional<TransferFunction> transfer;
+};
+RunSource runSource(const RenderCommand& command, Progress& progress);
+
+struct ViewCommand {
+  std::string input;   // a mesh file or a store; empty: the built-in distorted ball
+  std::string preset;  // as RenderCommand's; a preset file recording an input opens that input
+  std::vector<std::pair<std::string, std::string>> settings;
+  std::string transferFunctionPath;  // stores: as render --tf
+  std::string scriptPath;            // actions to run (runtime/view/viewer_script.h)
+  bool reproducible = false;         // stores: each step waits for its bricks
+  bool force = false;                // screenshots and presets may replace existing files
+  ProgressStyle progressStyle = ProgressStyle::kAuto;
+};
+int runView(const ViewCommand& command);
 
 // The workload `kinvis bench` measures unless told otherwise: 100 000 particles, 60 measured
 // frames at 640x360, discs of 4 px (tails of 8 frames), the particles alone (no surface, no

@@ -385,6 +385,45 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
           }};
 }
 
+Subcommand addView(CLI::App& app, CommonFlags& common) {
+  struct State {
+    ViewCommand command;
+    std::string size, camera;
+    std::unique_ptr<SettingFlags> settings;
+  };
+  auto state = std::make_shared<State>();
+  ViewCommand& view = state->command;
+  auto* command = app.add_subcommand(
+      "view",
+      "Explore a mesh or a store in a window: every setting of render in a panel, the camera "
+      "under the mouse, screenshots and presets render reproduces");
+  command->add_option("input", view.input,
+                      "Mesh (OBJ, PLY, OFF or STL) or a store made by `kinvis preprocess`; "
+                      "omitted: the built-in distorted ball");
+  command->add_option("--preset", view.preset, presetHelp());
+  command->add_option("--size", state->size, "Window size WxH (output.width, output.height)")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
+  command->add_option("--tf", view.transferFunctionPath,
+                      "Stores: see the store through this transfer function instead of its own");
+  command->add_option("--script", view.scriptPath,
+                      "Run the actions in FILE (set, orbit, zoom, wait, screenshot, "
+                      "save-preset, quit, ...: see the README)");
+  command->add_flag("--reproducible", view.reproducible,
+                    "Stores: each step waits for the bricks it asks for");
+  command->add_flag("--force", view.force, "Screenshots and presets may replace existing files");
+  command->add_flag("--plain", common.plain, "Plain progress lines");
+  command->add_flag("-q,--quiet", common.quiet, "No progress output");
+  state->settings = std::make_unique<SettingFlags>(command, RenderSettings{});
+  return {command, [state, &common] {
+            ViewCommand& parsed = state->command;
+            appendFrameSize(state->size, parsed.settings);
+            for (auto& entry : state->settings->given())
+              parsed.settings.push_back(std::move(entry));
+            parsed.progressStyle = common.style();
+            return runView(parsed);
+          }};
+}
+
 Subcommand addBench(CLI::App& app, CommonFlags& common) {
   struct State {
     BenchCommand command;
@@ -533,12 +572,13 @@ int run(int argc, char** argv) {
       "  kinvis info blobs.kvs --verify\n"
       "  kinvis render -o ball.mp4\n"
       "  kinvis render bunny.off --preset flock --turntable -o bunny.mp4\n"
+      "  kinvis view skull.kvs\n"
       "Exit codes: 0 ok, 1 internal error, 2 bad command line, 3 bad input, 4 output problem,\n"
       "  5 memory limit or disk too small, 130 cancelled.");
   CommonFlags common;
   const Subcommand subcommands[] = {addPreprocess(app, common), addInfo(app, common),
-                                    addGenerate(app, common), addRender(app, common),
-                                    addBench(app, common)};
+                                    addGenerate(app, common),   addRender(app, common),
+                                    addBench(app, common),      addView(app, common)};
   if (const auto line = nonFiniteValueLine(argc, argv)) {
     std::fprintf(stderr, "kinvis: %s\n", line->c_str());
     return static_cast<int>(ExitCode::kUsage);

@@ -42,18 +42,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string readPresetFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw InputError("cannot open the preset file", path);
-  const auto size = static_cast<std::streamoff>(in.tellg());
-  if (size > (std::streamoff{1} << 24)) throw InputError("the preset file is over 16 MiB", path);
-  std::string text(static_cast<std::size_t>(size), '\0');
-  in.seekg(0);
-  in.read(text.data(), size);
-  if (!in) throw InputError("cannot read the preset file", path);
-  return text;
-}
-
 // movie.mp4 -> movie.preset.json; frames/ -> frames.preset.json, beside the output.
 fs::path presetPathFor(const fs::path& output) {
   fs::path base = output;
@@ -80,15 +68,6 @@ void checkMemory(const RenderSettings& settings) {
     throw ResourceError("the render needs about " + formatBytes(bytes) + " of memory, more than " +
                             "this machine's " + formatBytes(physical) + " allows",
                         {}, "use fewer --particles, a smaller --size or points instead of trails");
-}
-
-// A kinvis store is an HDF5 file; no mesh format starts with HDF5's signature.
-bool isStore(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  char signature[8] = {};
-  in.read(signature, sizeof signature);
-  return in.gcount() == 8 &&
-         std::string_view(signature, 8) == std::string_view("\x89HDF\r\n\x1a\n", 8);
 }
 
 // The frame loop both inputs share; `afterFrame` runs after each frame is written.
@@ -243,6 +222,18 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
 
 }  // namespace
 
+std::string readPresetFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) throw InputError("cannot open the preset file", path);
+  const auto size = static_cast<std::streamoff>(in.tellg());
+  if (size > (std::streamoff{1} << 24)) throw InputError("the preset file is over 16 MiB", path);
+  std::string text(static_cast<std::size_t>(size), '\0');
+  in.seekg(0);
+  in.read(text.data(), size);
+  if (!in) throw InputError("cannot read the preset file", path);
+  return text;
+}
+
 RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
                                const std::vector<std::pair<std::string, std::string>>& settings) {
   if (!preset.empty()) {
@@ -314,6 +305,18 @@ std::string recordedInput(const RenderCommand& command, const nlohmann::json& re
   return input;
 }
 
+RunSource runSource(const RenderCommand& command, Progress& progress) {
+  const nlohmann::json recorded = recordedRun(command);
+  RunSource source;
+  source.input = recordedInput(command, recorded, progress);
+  if (!source.input.empty() && std::filesystem::exists(source.input) &&
+      kinvis::store::hasStoreSignature(source.input))
+    source.transfer = chosenTransfer(command, recorded);
+  else if (!command.transferFunctionPath.empty())
+    source.transfer = readTransferFunction(command.transferFunctionPath);
+  return source;
+}
+
 int runRender(const RenderCommand& request) {
   const auto started = std::chrono::steady_clock::now();
   RenderSettings settings = resolveSettings({}, request.preset, request.settings);
@@ -329,7 +332,7 @@ int runRender(const RenderCommand& request) {
                       "use --force to replace it");
   if (!command.input.empty() && !fs::exists(command.input))
     throw InputError("no such file", command.input, "check the path");
-  const bool store = !command.input.empty() && isStore(command.input);
+  const bool store = !command.input.empty() && kinvis::store::hasStoreSignature(command.input);
   if (!store && looksLikeVolumeFile(command.input)) {
     const std::string name = fs::path(command.input).filename().string();
     throw InputError("is a volume: render draws meshes and stores", command.input,

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstring>
+#include <fstream>
+#include <string_view>
 
 #include "base/check.h"
 #include "formats/store.h"
@@ -132,6 +134,14 @@ std::uint32_t metadataChecksum(const StoreMetadata& meta) {
   return static_cast<std::uint32_t>(crc32(crc32(0, nullptr, 0),
                                           reinterpret_cast<const Bytef*>(text.data()),
                                           static_cast<uInt>(text.size())));
+}
+
+bool hasStoreSignature(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char signature[8] = {};
+  in.read(signature, sizeof signature);
+  return in.gcount() == 8 &&
+         std::string_view(signature, 8) == std::string_view("\x89HDF\r\n\x1a\n", 8);
 }
 
 }  // namespace kinvis::store

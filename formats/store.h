@@ -104,6 +104,10 @@ struct StoreMetadata;
 // CRC-32 of the store's descriptive attributes (STORE.md, "Checksums").
 std::uint32_t metadataChecksum(const StoreMetadata& meta);
 
+// Whether the file starts with HDF5's signature, as every store does (and no mesh format):
+// how `render` and `view` tell a store from a mesh before opening either.
+bool hasStoreSignature(const std::string& path);
+
 struct StoreMetadata {
   VolumeInfo source;  // dims, spacing and origin of level 0; type of the input
   ScalarType scalarType = ScalarType::kF32;  // as stored

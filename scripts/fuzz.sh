@@ -29,8 +29,10 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 # it (io::bloscFromStream overflows a heap buffer), HDF5 1.10.8 follows a damaged local heap
 # to a null pointer (H5F__accum_read). For these targets libFuzzer keeps going past a crash,
 # out-of-memory or timeout, and each crash is sorted by its stack: one whose first frame past
-# libc and the sanitizer's interceptors is inside that library is the library's own (moved to
-# FINDINGS/known/, counted, reported upstream); any other fails (tests/fuzz/README.md).
+# libc and the sanitizer's interceptors is in a shared library, reached from that library
+# before any kinvis code (OpenVDB's overflow may land in Blosc's decompressor), is the
+# library's own (moved to FINDINGS/known/, counted, reported upstream); any other fails
+# (tests/fuzz/README.md).
 library_of() {
   case "$1" in
     vdb) echo libopenvdb ;;
@@ -39,17 +41,25 @@ library_of() {
   esac
 }
 sort_library_crashes() {
-  local target=$1 findings=$2 library crash report known first
+  local target=$1 findings=$2 library crash report known frames
   library=$(library_of "$target")
   mkdir -p "$findings/known"
   for crash in "$findings"/crash-*; do
     [ -e "$crash" ] || continue
     report=$(build-fuzz/tests/fuzz/fuzz_"$target" "$crash" 2>&1 || true)
-    # (sed reads to the end: an early exit would fail the pipe under pipefail)
-    first=$(grep -E '^ +#[0-9]+ ' <<<"$report" |
-      grep -v -E '__interceptor_|__sanitizer|__asan|libstdc\+\+|libc\.so|sysdeps|string/' |
-      sed -n 1p || true)
-    if [[ "$first" == *"$library"* ]]; then mv "$crash" "$findings/known/"; fi
+    # The stack past libc and the sanitizer's interceptors. The crash is the library's own when
+    # its first frame is in a shared library (the library, or one it calls on a damaged file's
+    # word, as OpenVDB calls Blosc and zlib) and, walking out, the library comes before any
+    # frame of kinvis's own code (the fuzz binary).
+    frames=$(grep -E '^ +#[0-9]+ ' <<<"$report" |
+      grep -v -E '__interceptor_|__sanitizer|__asan|libstdc\+\+|libc\.so|sysdeps|string/' || true)
+    if awk -v lib="$library" -v own="fuzz_$target" '
+        NR == 1 && !/\.so/ {exit 1}
+        index($0, own) {exit 1}
+        index($0, lib) {found = 1; exit 0}
+        END {exit found ? 0 : 1}' <<<"$frames"; then
+      mv "$crash" "$findings/known/"
+    fi
   done
   known=$(ls "$findings/known" | wc -l)
   [ "$known" -eq 0 ] || echo "fuzz: $target: $known inputs crash inside $library itself (tests/fuzz/README.md)"

@@ -51,6 +51,7 @@ kinvis_test_binary(runtime/render kinvis_render kinvis_preprocess nlohmann_json:
 if(TARGET kinvis_gl)
   kinvis_test_binary(runtime/render/gl kinvis_gl)
 endif()
+kinvis_test_binary(runtime/view kinvis_view kinvis_preprocess)
 # The fuzz targets' replay of the seed corpus and of every input a campaign found (tests/fuzz).
 add_subdirectory(fuzz)
 kinvis_test_binary(fuzz kinvis_fuzz_targets kinvis_preprocess HDF5::HDF5 OpenVDB::openvdb

@@ -27,6 +27,8 @@ ALLOWED = {
                        "runtime/particles"],
     "runtime/render/gl": ["base", "formats", "runtime/surface", "runtime/bricks",
                           "runtime/particles", "runtime/render"],
+    "runtime/view": ["base", "formats", "runtime/surface", "runtime/bricks",
+                     "runtime/particles", "runtime/render", "runtime/render/gl"],
 }
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.MULTILINE)
 

@@ -277,6 +277,8 @@ std::shared_ptr<const store::BrickFields> BrickCache::load(std::unique_lock<std:
 std::shared_ptr<store::BrickFields> BrickCache::read(int level, const store::BrickRecord& record,
                                                      store::ChunkStatus& status) const {
   std::unique_ptr<store::BrickFields> fields = recycler_->take();
+  if (const auto latency = readLatency_.load(); latency.count() > 0)
+    std::this_thread::sleep_for(latency);
   status = reader_.readBrick(level, record, *fields);
   if (status != store::ChunkStatus::kOk) {
     recycler_->give(std::move(fields));

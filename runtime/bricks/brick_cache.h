@@ -10,6 +10,8 @@
 // can sample whatever is resident and pick up the rest when it arrives.
 #pragma once
 
+#include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -111,6 +113,9 @@ class BrickCache {
   std::uint64_t budgetBytes() const { return budgetBytes_; }
 
   BrickCacheStatistics statistics() const;
+  // A test hook: every brick read from now on takes at least this long, as from a slow disk
+  // (issue 14: a viewer's frames must not wait for them). 0 turns it off.
+  void setReadLatencyForTests(std::chrono::microseconds latency) { readLatency_ = latency; }
   // One line per brick that failed to load, in the order they failed:
   // "<store>: level L brick (x, y, z): checksum mismatch" (or "corrupt chunk").
   std::vector<std::string> failures() const;
@@ -153,6 +158,7 @@ class BrickCache {
   const store::StoreReader& reader_;
   std::string storeName_;
   std::uint64_t budgetBytes_;
+  std::atomic<std::chrono::microseconds> readLatency_{std::chrono::microseconds{0}};
   std::uint64_t brickBytes_ = 0;
   // Per level, the stored bricks' index records by brick key.
   std::vector<std::unordered_map<std::uint64_t, store::BrickRecord>> index_;

@@ -7,6 +7,7 @@
 #include <span>
 
 #include "base/vec.h"
+#include "runtime/particles/particle_rules.h"
 
 namespace kinvis {
 
@@ -50,6 +51,8 @@ class KineticSystem {
   virtual std::span<const std::uint32_t> reordered() const = 0;
   virtual float spacing() const = 0;  // h, the mean particle spacing, world units
   virtual float speed() const = 0;    // the particles' constant speed, world units per second
+  // New rules from the next step on (a viewer's panel); the particles stay where they are.
+  virtual void setRules(const RuleSet& rules) = 0;
 };
 
 }  // namespace kinvis

@@ -54,7 +54,7 @@ class MeshParticleSystem final : public KineticSystem {
                      const RuleSet& rules, std::size_t count, std::uint64_t seed);
   ~MeshParticleSystem();
 
-  void setRules(const RuleSet& rules) { rules_ = rules; }
+  void setRules(const RuleSet& rules) override { rules_ = rules; }
   const RuleSet& rules() const { return rules_; }
 
   // Advances every particle by dt seconds.

@@ -217,7 +217,9 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
     where = io_ == Io::kSync ? seeder_.draw(random) : seeder_.draw(random, false, kResidentTries);
   }
   if (!where && !coarseSeeder_.empty()) where = coarseSeeder_.draw(random);
-  if (!where && !seeder_.empty()) where = seeder_.draw(random);
+  // Streaming, a step never waits for a brick (issue 14: a viewer's frame would stall): a
+  // particle no resident brick took is placed again at a later step.
+  if (!where && !seeder_.empty() && (initial || io_ == Io::kSync)) where = seeder_.draw(random);
   if (!where) where = toDouble((boundsMin_ + boundsMax_) * 0.5f);  // reported lost next step
   p.position[i] = {static_cast<float>(where->x), static_cast<float>(where->y),
                    static_cast<float>(where->z)};

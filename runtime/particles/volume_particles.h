@@ -80,7 +80,7 @@ class VolumeParticleSystem final : public KineticSystem {
                        std::uint64_t seed, Io io = Io::kAsync);
   ~VolumeParticleSystem();
 
-  void setRules(const RuleSet& rules);
+  void setRules(const RuleSet& rules) override;
   const RuleSet& rules() const { return rules_; }
 
   // The finest level whose stored bricks fit half of the cache's budget (level 0 if all do,

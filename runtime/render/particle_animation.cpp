@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <utility>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -34,23 +35,58 @@ ScalarRange curvatureRange(const VertexCurvature& curvature) {
   return percentileRange(magnitude);
 }
 
-Camera framingCamera(const RenderSettings& settings, const Framing& framing) {
-  const CameraSettings& c = settings.camera;
+ViewBasis viewBasis(const CameraSettings& c, Vec3f up) {
   const float azimuth = c.azimuthDegrees * kDegrees, elevation = c.elevationDegrees * kDegrees;
-  const Vec3f up = upAxis(c.up, framing.up);
   const Vec3f right = std::abs(up.x) > 0.5f ? Vec3f{0, 1, 0} : Vec3f{1, 0, 0};
   const Vec3f front = cross(right, up);  // towards the eye at azimuth 0, elevation 0
-  const Vec3f towardEye = front * (std::cos(azimuth) * std::cos(elevation)) +
-                          right * (std::sin(azimuth) * std::cos(elevation)) +
-                          up * std::sin(elevation);
+  ViewBasis basis;
+  basis.towardEye = front * (std::cos(azimuth) * std::cos(elevation)) +
+                    right * (std::sin(azimuth) * std::cos(elevation)) + up * std::sin(elevation);
+  // The derivative of towardEye by elevation, turned by the roll about the view direction.
+  const Vec3f screenUp = front * (-std::cos(azimuth) * std::sin(elevation)) +
+                         right * (-std::sin(azimuth) * std::sin(elevation)) +
+                         up * std::cos(elevation);
+  const Vec3f screenRight = cross(screenUp, basis.towardEye);
+  const float roll = c.rollDegrees * kDegrees;
+  basis.screenUp = screenUp * std::cos(roll) + screenRight * std::sin(roll);
+  basis.screenRight = cross(basis.screenUp, basis.towardEye);
+  return basis;
+}
+
+Camera framingCamera(const RenderSettings& settings, const Framing& framing) {
+  const CameraSettings& c = settings.camera;
+  const Vec3f up = upAxis(c.up, framing.up);
+  const ViewBasis basis = viewBasis(c, up);
+  const Vec3f towardEye = basis.towardEye;
   Camera camera;
   camera.target = {0, 0, 0};
   camera.position = towardEye;
   camera.up = up;
+  // Looking straight along the up axis, or rolled: the screen's up is given explicitly.
+  if (c.rollDegrees != 0 || std::abs(c.elevationDegrees) > 89.5f) camera.up = basis.screenUp;
   camera.verticalFovRadians = c.fovDegrees * kDegrees;
   const OutputSettings& out = settings.output;
   const float aspect = static_cast<float>(out.width) / static_cast<float>(out.height);
-  camera.fitToPoints(framing.points, aspect, c.margin, c.turntableTurns);
+  if (c.distance <= 0) {
+    camera.fitToPoints(framing.points, aspect, c.margin, c.turntableTurns);
+    return camera;
+  }
+  // Where a viewer left it: near and far hug the points' bounding sphere as seen from there.
+  camera.target = c.target;
+  camera.position = c.target + towardEye * c.distance;
+  Vec3f low{0, 0, 0}, high{1, 1, 1};
+  if (!framing.points.empty()) {
+    low = high = framing.points.front();
+    for (const Vec3f& p : framing.points) {
+      low = {std::min(low.x, p.x), std::min(low.y, p.y), std::min(low.z, p.z)};
+      high = {std::max(high.x, p.x), std::max(high.y, p.y), std::max(high.z, p.z)};
+    }
+  }
+  const Vec3f centre = (low + high) * 0.5f;
+  const float radius = std::max(0.5f * length(high - low), 1e-6f);
+  const float along = dot(centre - camera.position, -towardEye);
+  camera.farPlane = std::max(along + radius * 1.05f, radius * 1e-3f);
+  camera.nearPlane = std::max(along - radius * 1.05f, camera.farPlane * 1e-4f);
   return camera;
 }
 
@@ -96,7 +132,7 @@ RenderSettings withAutoParticles(RenderSettings settings, const Framing& framing
 
 ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings& settings,
                                      Framing framing, std::optional<ScalarRange> colorRange)
-    : system_(&system), settings_(settings) {
+    : system_(&system), settings_(settings), framing_(std::move(framing)) {
   const OutputSettings& out = settings_.output;
   dt_ = 1.0f / (out.fps * static_cast<float>(std::max(out.stepsPerFrame, 1)));
   const std::size_t n = system_->state().position.size();
@@ -113,7 +149,7 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   alpha_.assign(n, 0);
   sizes_.assign(n, 0);
 
-  baseCamera_ = framingCamera(settings_, framing);
+  baseCamera_ = framingCamera(settings_, framing_);
   if (settings_.particles.pixelDiameter <= 0)
     settings_.particles.pixelDiameter = autoPixelDiameter(out.height);
   if (settings_.output.tailFrames <= 0) {
@@ -168,6 +204,14 @@ void ParticleAnimation::updateCamera() {
     const float turn = settings_.camera.turntableTurns * 2 * std::numbers::pi_v<float>;
     camera_.orbit(turn * static_cast<float>(frame_) / static_cast<float>(out.frames));
   }
+}
+
+void ParticleAnimation::setView(const CameraSettings& camera, int width, int height) {
+  settings_.camera = camera;
+  settings_.output.width = width;
+  settings_.output.height = height;
+  baseCamera_ = framingCamera(settings_, framing_);
+  if (frame_ >= 0) updateCamera();
 }
 
 void ParticleAnimation::advanceFrame() {

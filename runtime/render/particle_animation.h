@@ -32,8 +32,16 @@ struct Framing {
 Framing framingOf(const SurfaceMesh& mesh);
 // A point set (e.g. a volume's particles once seeded on its opaque surfaces).
 Framing framingOf(std::span<const Vec3f> points, Vec3f up);
+// Where the camera looks from settings.camera's azimuth, elevation and roll about `up`: the unit
+// vector towards the eye, the screen's up and right (world space).
+struct ViewBasis {
+  Vec3f towardEye, screenUp, screenRight;
+};
+ViewBasis viewBasis(const CameraSettings& camera, Vec3f up);
+
 // The camera a render starts from: looking at the framing's points from settings.camera's
-// azimuth and elevation about its up axis, fitted to them over the whole turntable.
+// azimuth, elevation and roll about its up axis, fitted to them over the whole turntable (or,
+// with camera.distance, that far from camera.target).
 Camera framingCamera(const RenderSettings& settings, const Framing& framing);
 
 // Issue 12: defaults that look the same on any data and any frame size. A disc is the frame's
@@ -75,6 +83,12 @@ class ParticleAnimation {
   // Simulates one frame's steps and updates colours, history and camera.
   void advanceFrame();
 
+  // A viewer's camera and window size from now on (the particles' colours, history and state
+  // stay); a render never calls this.
+  void setView(const CameraSettings& camera, int width, int height);
+  // The framing the camera fits (camera.distance 0) and a viewer's fit and views start from.
+  const Framing& framing() const { return framing_; }
+
   // The current frame; its spans stay valid until the next advanceFrame().
   FrameScene scene() const;
   const Camera& camera() const { return camera_; }
@@ -94,6 +108,7 @@ class ParticleAnimation {
 
   KineticSystem* system_;
   RenderSettings settings_;
+  Framing framing_;
   ColorRules colorRules_;  // settings_.color with the surface colour and the scalar range filled in
   bool rangePending_ = false;  // colorRules_.scalar.range still to be taken from the particles
   Camera camera_;

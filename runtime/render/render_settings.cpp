@@ -293,7 +293,7 @@ std::span<const Setting> settingsTable() {
       {{"camera.azimuth", "view direction about the up axis (0: the front)", "degrees", -360, 360},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(camera.azimuthDegrees)},
-      {{"camera.elevation", "view direction above the horizon", "degrees", -89, 89},
+      {{"camera.elevation", "view direction above the horizon", "degrees", -90, 90},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(camera.elevationDegrees)},
       {{"camera.fov", "vertical field of view", "degrees", 5, 150},
@@ -305,6 +305,16 @@ std::span<const Setting> settingsTable() {
       {{"camera.turntable", "full turns about the up axis over the animation", "", -100, 100},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(camera.turntableTurns)},
+      {{"camera.roll", "turn of the picture about the view direction", "degrees", -180, 180},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.rollDegrees)},
+      {{"camera.distance", "distance from camera.target (0: frame the data with camera.margin)", "",
+        0, 1e9},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.distance)},
+      {{"camera.target", "the point looked at when camera.distance is set (world space)"},
+       SettingGroup::kOutput,
+       KINVIS_SETTING_FIELD(camera.target)},
       {{"output.frames", "frames to render", "", 1, 1000000},
        SettingGroup::kOutput,
        KINVIS_SETTING_FIELD(output.frames),
@@ -677,6 +687,55 @@ void applyPresetJson(RenderSettings& settings, std::string_view jsonText, std::s
   visitSettings(updated, reader);
   reader.checkAllUsed();
   settings = updated;
+}
+
+namespace {
+
+// Each setting as text applySettingText reads back exactly (floats to 9 digits).
+class TextWriter final : public SettingsVisitor {
+ public:
+  std::vector<std::pair<std::string, std::string>> texts;
+  void visit(const SettingInfo& info, float& value) override { add(info, number(value)); }
+  void visit(const SettingInfo& info, int& value) override { add(info, std::to_string(value)); }
+  void visit(const SettingInfo& info, bool& value) override { add(info, value ? "on" : "off"); }
+  void visit(const SettingInfo& info, std::array<float, 3>& value) override {
+    add(info, number(value[0]) + "," + number(value[1]) + "," + number(value[2]));
+  }
+  void visit(const SettingInfo& info, ByteSize& value) override {
+    add(info, byteSizeText(value.bytes));
+  }
+  void visitChoice(const SettingInfo& info, int& index,
+                   std::span<const std::string_view> names) override {
+    add(info, std::string(names[static_cast<std::size_t>(index)]));
+  }
+
+ private:
+  static std::string number(float value) {
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%.9g", static_cast<double>(value));
+    return buffer;
+  }
+  void add(const SettingInfo& info, std::string text) {
+    texts.emplace_back(std::string(info.key), std::move(text));
+  }
+};
+
+}  // namespace
+
+std::vector<std::pair<std::string, std::string>> settingTexts(const RenderSettings& settings) {
+  RenderSettings copy = settings;
+  TextWriter writer;
+  visitSettings(copy, writer);
+  return std::move(writer.texts);
+}
+
+std::vector<std::string> changedSettings(const RenderSettings& before,
+                                         const RenderSettings& after) {
+  const auto a = settingTexts(before), b = settingTexts(after);
+  std::vector<std::string> changed;
+  for (std::size_t i = 0; i < a.size() && i < b.size(); ++i)
+    if (a[i].second != b[i].second) changed.push_back(a[i].first);
+  return changed;
 }
 
 std::string presetJson(const RenderSettings& settings) {

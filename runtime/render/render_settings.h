@@ -10,6 +10,8 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
+#include <vector>
 
 #include <variant>
 
@@ -34,6 +36,12 @@ struct CameraSettings {
   float fovDegrees = 40;     // vertical field of view
   float margin = 1.15f;      // > 1 leaves a border around the data's projected bounding box
   float turntableTurns = 0;  // full turns about the up axis over the whole animation
+  // A turn of the picture about the view direction, counter-clockwise on screen.
+  float rollDegrees = 0;
+  // 0: the camera frames the data (margin). Otherwise it stands this far from `target` (world
+  // units), which is what a viewer's pan and zoom save.
+  float distance = 0;
+  Vec3f target{0, 0, 0};
 };
 
 // The world axis `up` names, given the data's own up for kAuto.
@@ -162,6 +170,12 @@ void validateSettings(const RenderSettings& settings);
 // Sets one setting from command-line text ("0.3", "on", "1,0,0", "comets"); throws UsageError
 // naming `key` when the text does not fit or the key is unknown.
 void applySettingText(RenderSettings& settings, std::string_view key, std::string_view text);
+
+// Every setting as (key, text), in the table's order; the text is what applySettingText reads
+// back to the same value.
+std::vector<std::pair<std::string, std::string>> settingTexts(const RenderSettings& settings);
+// The keys whose values differ between the two, in the table's order.
+std::vector<std::string> changedSettings(const RenderSettings& before, const RenderSettings& after);
 
 // A preset: JSON with the same keys, nested by section ({"curvature": {"s": 0.3}}). Keys it
 // leaves out keep their current value; an unknown key or a wrong type is a UsageError naming

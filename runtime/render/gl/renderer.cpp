@@ -516,7 +516,18 @@ void Renderer::clearVolume() {
   state_->hasVolume = false;
 }
 
-void Renderer::render(const FrameScene& scene, Image& image) {
+void Renderer::resize(int width, int height) {
+  KINVIS_CHECK(width > 0 && height > 0);
+  State& s = *state_;
+  if (width == s.width && height == s.height) return;
+  const int samples = s.samples;
+  s.width = width;
+  s.height = height;
+  s.createTargets(samples);
+  throwOnGlError("resizing the renderer");
+}
+
+void Renderer::draw(const FrameScene& scene) {
   State& s = *state_;
   const ParticleFrame& particles = scene.particles;
   const std::size_t count = particles.positions.size();
@@ -582,13 +593,45 @@ void Renderer::render(const FrameScene& scene, Image& image) {
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.resolveTarget.id);
   glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height, GL_COLOR_BUFFER_BIT,
                     GL_NEAREST);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  throwOnGlError("rendering a frame");
+}
+
+void Renderer::present(int windowWidth, int windowHeight) {
+  State& s = *state_;
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.resolveTarget.id);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+  glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, windowWidth, windowHeight, GL_COLOR_BUFFER_BIT,
+                    GL_LINEAR);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  throwOnGlError("showing a frame");
+}
+
+std::optional<float> Renderer::depthAt(int x, int y) {
+  State& s = *state_;
+  if (x < 0 || y < 0 || x >= s.width || y >= s.height) return std::nullopt;
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.multisampleTarget.id);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.depthTarget.id);
+  glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height, GL_DEPTH_BUFFER_BIT,
+                    GL_NEAREST);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.depthTarget.id);
+  float depth = 1;
+  glReadPixels(x, s.height - 1 - y, 1, 1, GL_DEPTH_COMPONENT, GL_FLOAT, &depth);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  throwOnGlError("reading the depth under the cursor");
+  if (depth >= 1.0f) return std::nullopt;
+  return depth;
+}
+
+void Renderer::readBack(Image& image) {
+  State& s = *state_;
   glBindFramebuffer(GL_READ_FRAMEBUFFER, s.resolveTarget.id);
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
   const std::size_t rowBytes = static_cast<std::size_t>(s.width) * 4;
   s.readback.resize(rowBytes * static_cast<std::size_t>(s.height));
   glReadPixels(0, 0, s.width, s.height, GL_RGBA, GL_UNSIGNED_BYTE, s.readback.data());
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
-  throwOnGlError("rendering a frame");
+  throwOnGlError("reading a frame back");
 
   // GL's rows run bottom up, images' top down.
   image.width = s.width;
@@ -600,6 +643,11 @@ void Renderer::render(const FrameScene& scene, Image& image) {
                 rowBytes);
   // The background is opaque, so this only removes rounding in blended alpha.
   for (std::size_t i = 3; i < image.rgba.size(); i += 4) image.rgba[i] = 255;
+}
+
+void Renderer::render(const FrameScene& scene, Image& image) {
+  draw(scene);
+  readBack(image);
 }
 
 Image Renderer::render(const FrameScene& scene) {

@@ -7,6 +7,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -49,6 +50,18 @@ class Renderer {
   // Throws GraphicsError when the driver runs out of memory.
   void render(const FrameScene& scene, Image& image);
   Image render(const FrameScene& scene);
+
+  // The two halves of render(), for a window: draw() renders the frame into the renderer's own
+  // target; present() then copies it to the current context's default framebuffer (a window),
+  // scaled to windowWidth x windowHeight, and readBack() into an image. Throw as render().
+  void draw(const FrameScene& scene);
+  void present(int windowWidth, int windowHeight);
+  void readBack(Image& image);
+  // The window depth in [0, 1) of the last drawn frame at pixel (x, y), top row 0; nullopt
+  // where only the background was drawn or outside the frame (picking).
+  std::optional<float> depthAt(int x, int y);
+  // A new target size, keeping the surface, the volume and the sample count.
+  void resize(int width, int height);
 
  private:
   struct State;

@@ -1,0 +1,176 @@
+// `kinvis view` end to end through the real binary, in a window on Xvfb (Mesa llvmpipe through
+// GLX), driven by --script: its pictures (goldens), presets `render` reproduces, the budget,
+// a rule's effect on the motion, a store, and the one-line contract without a display.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "formats/png_image.h"
+#include "tests/support/golden.h"
+#include "tests/support/test_support.h"
+
+namespace kinvis {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::kinvisExecutable;
+using testing::runCommand;
+using testing::ScratchDir;
+using testing::scratchName;
+using testing::shellQuote;
+
+// The viewer in a 640x360 window on a fresh virtual display, running `script` from `dir`.
+testing::CommandResult view(const ScratchDir& dir, const std::string& script,
+                            const std::string& arguments = "") {
+  const std::string path = dir.file("script.txt");
+  std::ofstream(path) << script;
+  return runCommand("cd " + shellQuote(dir.path().string()) +
+                    " && xvfb-run -a -s '-screen 0 1280x1024x24' " + kinvisExecutable() +
+                    " view --plain --size 640x360 --output-warmup 0.2 --script script.txt " +
+                    arguments + " 2>&1");
+}
+
+nlohmann::json readJson(const std::string& path) {
+  return nlohmann::json::parse(testing::readFile(path));
+}
+
+// Pixels that are not the background: the surface and its particles.
+double coveredShare(const Image& image) {
+  std::size_t covered = 0;
+  for (std::size_t i = 0; i < image.rgba.size(); i += 4)
+    if (std::abs(image.rgba[i] - image.rgba[0]) + std::abs(image.rgba[i + 1] - image.rgba[1]) > 12)
+      ++covered;
+  return static_cast<double>(covered) / static_cast<double>(image.rgba.size() / 4);
+}
+
+// Particle-coloured pixels (the default colour is an orange: red well above blue).
+std::size_t orangePixels(const Image& image) {
+  std::size_t count = 0;
+  for (std::size_t i = 0; i < image.rgba.size(); i += 4)
+    if (image.rgba[i] > image.rgba[i + 2] + 60) ++count;
+  return count;
+}
+
+TEST(View, WithoutADisplayOneLineAndExitFour) {
+  const auto result = runCommand("env -u DISPLAY -u WAYLAND_DISPLAY " + kinvisExecutable() +
+                                 " view --plain 2>&1");
+  EXPECT_EQ(result.exitCode, 4) << result.output;
+  const auto lines = testing::kinvisMessageLines(result.output);
+  ASSERT_EQ(lines.size(), 1u) << result.output;
+  EXPECT_EQ(lines[0].rfind("kinvis: no display: kinvis view needs a window; kinvis render works "
+                           "headless",
+                           0),
+            0u)
+      << lines[0];
+}
+
+TEST(View, BallScriptShowsParticlesAndRenderReproducesItsPreset) {
+  ScratchDir dir(scratchName("view"));
+  const auto result = view(
+      dir, testing::readFile(std::string(KINVIS_SOURCE_DIR) + "/tests/data/view/ball.script"));
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const Image shot = readPng(dir.file("shot.png"));
+  ASSERT_EQ(shot.width, 640);
+  ASSERT_EQ(shot.height, 360);
+  EXPECT_GT(coveredShare(shot), 0.2);
+  EXPECT_GT(orangePixels(shot), 500u);
+  EXPECT_TRUE(testing::matchesGolden(shot, "view_ball"));
+  // Offscreen at another size: the same picture, larger.
+  const Image big = readPng(dir.file("big.png"));
+  EXPECT_EQ(big.width, 1280);
+  EXPECT_NEAR(coveredShare(big), coveredShare(shot), 0.02);
+
+  // The window shows the panel over the picture.
+  const Image window = readPng(dir.file("window.png"));
+  ASSERT_EQ(window.width, 640);
+  std::size_t differing = 0;
+  for (std::size_t i = 0; i < window.rgba.size(); ++i)
+    if (std::abs(window.rgba[i] - shot.rgba[i]) > 24) ++differing;
+  EXPECT_GT(differing, window.rgba.size() / 50);
+
+  // `render --preset` gives the viewer's frame: frame 5 after the seed, the same camera.
+  const auto render = runCommand(kinvisExecutable() + " render --plain --preset " +
+                                 shellQuote(dir.file("ball.json")) + " --frames 6 -o " +
+                                 shellQuote(dir.file("frames")) + " 2>&1");
+  ASSERT_EQ(render.exitCode, 0) << render.output;
+  const Image rendered = readPng(dir.file("frames/frame_00005.png"));
+  const Image before = readPng(dir.file("frames/frame_00004.png"));
+  EXPECT_EQ(rendered.rgba, shot.rgba);
+  EXPECT_NE(before.rgba, shot.rgba);  // the particles moved: the match is frame 5's alone
+
+  const nlohmann::json report = readJson(dir.file("report.json"));
+  EXPECT_EQ(report["frame"], 6);
+  EXPECT_EQ(report["window"], nlohmann::json::array({640, 360}));
+}
+
+TEST(View, TheBudgetReachesTheNewCountAndFlockingAlignsTheMotion) {
+  ScratchDir dir(scratchName("view"));
+  const auto result = view(dir,
+                           "budget 1500\n"
+                           "wait 2\n"
+                           "report small.json\n"
+                           "budget 4000\n"
+                           "wait 60\n"
+                           "report alone.json\n"
+                           "set flock.enabled on\n"
+                           "wait 60\n"
+                           "report flock.json\n"
+                           "quit\n");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  EXPECT_EQ(readJson(dir.file("small.json"))["particles"], 1500);
+  const nlohmann::json alone = readJson(dir.file("alone.json"));
+  const nlohmann::json flock = readJson(dir.file("flock.json"));
+  EXPECT_EQ(alone["particles"], 4000);
+  EXPECT_EQ(flock["particles"], 4000);
+  EXPECT_GT(flock["coherence"].get<double>(), alone["coherence"].get<double>() + 0.1)
+      << alone << flock;
+}
+
+TEST(View, AStoreStreamsItsParticlesOverTheTorus) {
+  ScratchDir dir(scratchName("view"));
+  const std::string store = dir.file("torus.kvs");
+  const auto made = runCommand(kinvisExecutable() +
+                               " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
+                               shellQuote(store) + " -q 2>&1");
+  ASSERT_EQ(made.exitCode, 0) << made.output;
+  const auto result = view(dir,
+                           "set output.particles 3000\n"
+                           "wait 4\n"
+                           "screenshot torus.png\n"
+                           "report report.json\n"
+                           "quit\n",
+                           shellQuote(store) + " --reproducible");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const Image shot = readPng(dir.file("torus.png"));
+  EXPECT_GT(coveredShare(shot), 0.05);
+  EXPECT_TRUE(testing::matchesGolden(shot, "view_torus"));
+  const nlohmann::json report = readJson(dir.file("report.json"));
+  EXPECT_EQ(report["particles"], 3000);
+  EXPECT_GT(report["cache"]["loads"].get<int>(), 0);
+}
+
+TEST(View, ScriptMistakesAndExistingFilesAreOneLine) {
+  ScratchDir dir(scratchName("view"));
+  auto result = view(dir, "wait 1\nspin 30\n");
+  EXPECT_EQ(result.exitCode, 3) << result.output;
+  EXPECT_NE(result.output.find("script.txt:2: unknown action 'spin'"), std::string::npos)
+      << result.output;
+
+  testing::writeFile(dir.file("taken.png"), "a user's file");
+  result = view(dir, "screenshot taken.png\nquit\n");
+  EXPECT_EQ(result.exitCode, 4) << result.output;
+  EXPECT_NE(result.output.find("the screenshot already exists"), std::string::npos)
+      << result.output;
+  EXPECT_EQ(testing::readFile(dir.file("taken.png")), "a user's file");
+
+  result = view(dir, "set flock.k 7\n");
+  EXPECT_EQ(result.exitCode, 2) << result.output;
+  EXPECT_NE(result.output.find("flock.k"), std::string::npos) << result.output;
+}
+
+}  // namespace
+}  // namespace kinvis

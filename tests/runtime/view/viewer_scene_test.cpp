@@ -1,0 +1,164 @@
+#include "runtime/view/viewer_scene.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <utility>
+#include <vector>
+
+#include "base/error.h"
+#include "runtime/bricks/brick_cache.h"
+#include "runtime/surface/mesh_curvature.h"
+#include "runtime/surface/procedural_mesh.h"
+#include "tests/support/ball_store.h"
+
+namespace kinvis {
+namespace {
+
+RenderSettings smallFrame() {
+  RenderSettings settings;
+  settings.output.width = 320;
+  settings.output.height = 180;
+  settings.output.warmupSeconds = 0.1f;
+  return settings;
+}
+
+std::vector<Vec3f> positions(const ViewerScene& scene) {
+  const auto p = scene.animation().system().state().position;
+  return {p.begin(), p.end()};
+}
+
+TEST(LocalVelocityCoherence, OneForAFlockAndZeroForOpposites) {
+  std::vector<Vec3f> where, same, opposite;
+  for (int i = 0; i < 64; ++i) {
+    where.push_back({0.01f * static_cast<float>(i % 8), 0.01f * static_cast<float>(i / 8), 0});
+    same.push_back({0.5f, 0.5f, 0});
+    opposite.push_back(i % 2 ? Vec3f{1, 0, 0} : Vec3f{-1, 0, 0});
+  }
+  EXPECT_NEAR(localVelocityCoherence(where, same, 1.0f), 1.0, 1e-6);
+  EXPECT_NEAR(localVelocityCoherence(where, opposite, 1.0f), 0.0, 1e-6);
+  // Cubes of fewer than four particles are left out.
+  EXPECT_EQ(localVelocityCoherence(where, same, 0.001f), 0.0);
+}
+
+TEST(ViewerScene, WhichSettingsSeedAgain) {
+  EXPECT_TRUE(settingNeedsReseed("output.particles"));
+  EXPECT_TRUE(settingNeedsReseed("output.seed"));
+  EXPECT_TRUE(settingNeedsReseed("cache.budget"));
+  EXPECT_TRUE(settingNeedsReseed("context.mode"));
+  EXPECT_FALSE(settingNeedsReseed("flock.enabled"));
+  EXPECT_FALSE(settingNeedsReseed("color.source"));
+  EXPECT_FALSE(settingNeedsReseed("camera.azimuth"));
+}
+
+TEST(ViewerScene, ARuleChangesInPlaceAndTheSeedStartsAgain) {
+  ViewerScene scene("", smallFrame(), std::nullopt, false);
+  EXPECT_GT(scene.settings().output.particles, 0);  // automatic budget resolved
+  EXPECT_GT(scene.settings().output.tailFrames, 0);
+  for (int i = 0; i < 3; ++i) scene.animation().advanceFrame();
+  const std::vector<Vec3f> before = positions(scene);
+
+  RenderSettings flocking = scene.settings();
+  applySettingText(flocking, "flock.enabled", "on");
+  EXPECT_FALSE(scene.apply(flocking));
+  EXPECT_EQ(positions(scene), before);  // the particles stay where they were
+  EXPECT_TRUE(scene.settings().rules.flock.enabled);
+
+  RenderSettings reseeded = scene.settings();
+  applySettingText(reseeded, "output.seed", "7");
+  EXPECT_TRUE(scene.apply(reseeded));
+  EXPECT_NE(positions(scene), before);
+  EXPECT_EQ(scene.animation().frameIndex(), 0);
+
+  RenderSettings budget = scene.settings();
+  applySettingText(budget, "output.particles", "1234");
+  EXPECT_TRUE(scene.apply(budget));
+  EXPECT_EQ(scene.animation().system().state().position.size(), 1234u);
+}
+
+TEST(ViewerScene, FlockingMakesNeighboursMoveAlike) {
+  // The motion a viewer's switch changes, measured: flocking (§3.3) aligns neighbours.
+  auto coherenceWith = [](const char* flock) {
+    RenderSettings settings = smallFrame();
+    applySettingText(settings, "output.particles", "3000");
+    applySettingText(settings, "flock.enabled", flock);
+    ViewerScene scene("", settings, std::nullopt, false);
+    for (int i = 0; i < 60; ++i) scene.animation().advanceFrame();
+    const KineticSystem& system = scene.animation().system();
+    const ParticleState state = system.state();
+    return localVelocityCoherence(state.position, state.velocity, 3 * system.spacing());
+  };
+  const double off = coherenceWith("off"), on = coherenceWith("on");
+  EXPECT_GT(on, off + 0.1) << "flocking off " << off << ", on " << on;
+}
+
+TEST(ViewerScene, APickOnAVertexGivesItsCurvature) {
+  ViewerScene scene("", smallFrame(), std::nullopt, false);
+  const SurfaceMesh& mesh = *scene.mesh();
+  const VertexCurvature curvature = vertexPrincipalCurvatures(mesh);
+  const std::size_t vertex = mesh.positions().size() / 3;
+  const PickResult picked = scene.pick(mesh.positions()[vertex]);
+  EXPECT_FALSE(picked.store);
+  EXPECT_FLOAT_EQ(picked.k1, curvature.k1[vertex]);
+  EXPECT_FLOAT_EQ(picked.k2, curvature.k2[vertex]);
+  EXPECT_NE(picked.text().find("k1"), std::string::npos);
+}
+
+TEST(ViewerScene, AMeshRefusesATransferFunction) {
+  TransferFunction transfer;
+  EXPECT_THROW(ViewerScene("", smallFrame(), transfer, false), UsageError);  // NOLINT
+}
+
+}  // namespace
+}  // namespace kinvis
+
+namespace kinvis {
+namespace {
+
+class ViewerSceneStore : public testing::BallStoreSuite {};
+
+// The longest advanceFrame of at least `frames` frames and three latencies' time, with every
+// brick read taking `latency` from the first, and how many bricks were read meanwhile.
+std::pair<double, std::uint64_t> slowestFrame(ViewerScene& scene, int frames,
+                                              std::chrono::milliseconds latency) {
+  using Clock = std::chrono::steady_clock;
+  BrickCache& cache = *scene.cache();
+  cache.setReadLatencyForTests(latency);
+  const std::uint64_t loadsBefore = cache.statistics().loads;
+  double slowest = 0;
+  const auto begin = Clock::now();
+  for (int i = 0; i < frames || Clock::now() - begin < 3 * latency; ++i) {
+    const auto start = Clock::now();
+    scene.animation().advanceFrame();
+    slowest = std::max(slowest, std::chrono::duration<double>(Clock::now() - start).count());
+  }
+  cache.setReadLatencyForTests({});
+  cache.waitForLoads();
+  return {slowest, cache.statistics().loads - loadsBefore};
+}
+
+TEST_F(ViewerSceneStore, FramesNeverWaitForSlowBrickReads) {
+  // A cache too small for the particles' bricks, so they stream all the time, and reads that
+  // take 200 ms each: a frame that waited on one would take that long.
+  RenderSettings settings = smallFrame();
+  applySettingText(settings, "output.particles", "3000");
+  applySettingText(settings, "cache.budget", "3M");
+  applySettingText(settings, "volume.level", "0");  // not the coarser level that would fit
+  applySettingText(settings, "context.mode", "none");
+  constexpr auto kLatency = std::chrono::milliseconds(200);
+  ViewerScene streaming(storePath(), settings, std::nullopt, /*reproducible=*/false);
+  const auto [slowest, loads] = slowestFrame(streaming, 40, kLatency);
+  EXPECT_GT(loads, 0u) << "no brick streamed: the test measured nothing";
+  EXPECT_LT(slowest, 0.1) << "a frame waited " << slowest << " s for bricks";
+
+  // The same with each step waiting for its bricks (--reproducible): the hook does delay.
+  ViewerScene waiting(storePath(), settings, std::nullopt, /*reproducible=*/true);
+  const auto [waited, waitedLoads] = slowestFrame(waiting, 1, kLatency);
+  if (waitedLoads > 0) {
+    EXPECT_GE(waited, 0.19);
+  }
+}
+
+}  // namespace
+}  // namespace kinvis
