@@ -47,14 +47,17 @@ double millisecondsSince(Clock::time_point start) {
 // The last few seconds of one statistic, for the plots.
 class History {
  public:
-  static constexpr std::size_t kLength = 240;
+  static constexpr std::size_t kLength = 1200;  // 40 s at 30 frames/s (the plots show the end)
   void add(float value) {
     if (values_.size() == kLength) values_.erase(values_.begin());
     values_.push_back(value);
   }
+  // The last kShown values.
   void plot(const char* label, const char* overlay) const {
-    ImGui::PlotLines(label, values_.data(), static_cast<int>(values_.size()), 0, overlay, 0.0f,
-                     FLT_MAX, ImVec2(0, 36));
+    constexpr std::size_t kShown = 240;
+    const std::size_t first = values_.size() > kShown ? values_.size() - kShown : 0;
+    ImGui::PlotLines(label, values_.data() + first, static_cast<int>(values_.size() - first), 0,
+                     overlay, 0.0f, FLT_MAX, ImVec2(0, 36));
   }
   std::size_t size() const { return values_.size(); }
   float last() const { return values_.empty() ? 0.0f : values_.back(); }
@@ -142,18 +145,19 @@ class Viewer {
   }
 
  private:
-  ViewFrame frame() const {
-    return {scene_.framing().up, width_, height_};
-  }
+  ViewFrame frame() const { return {scene_.framing().up, width_, height_}; }
 
   void uploadSurface() {
-    if (scene_.mesh()) renderer_->setSurface(*scene_.mesh());
+    if (scene_.mesh())
+      renderer_->setSurface(*scene_.mesh());
     else if (const Isosurface* surface = scene_.isosurface())
       renderer_->setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
     else
       renderer_->clearSurface();
-    if (const VolumeTexture* volume = scene_.volume()) renderer_->setVolume(*volume);
-    else renderer_->clearVolume();
+    if (const VolumeTexture* volume = scene_.volume())
+      renderer_->setVolume(*volume);
+    else
+      renderer_->clearVolume();
     surfaceVersion_ = scene_.surfaceVersion();
   }
 
@@ -221,7 +225,7 @@ class Viewer {
   void reset() { applySettings(scene_.settings(), true); }
   void advance() {
     const auto start = Clock::now();
-    scene_.animation().advanceFrame();
+    scene_.advanceFrame();
     simulateMs_ = millisecondsSince(start);
   }
   void pick(float x, float y) {
@@ -232,9 +236,9 @@ class Viewer {
     if (!depth) {
       picked_ = "nothing under the cursor";
     } else {
-      const Vec3f world = unprojectPixel(scene_.animation().camera(), frame(),
-                                         static_cast<float>(px) + 0.5f,
-                                         static_cast<float>(py) + 0.5f, *depth);
+      const Vec3f world =
+          unprojectPixel(scene_.animation().camera(), frame(), static_cast<float>(px) + 0.5f,
+                         static_cast<float>(py) + 0.5f, *depth);
       picked_ = scene_.pick(world).text();
     }
     std::fprintf(stderr, "kinvis: pick %d, %d: %s\n", px, py, picked_.c_str());
@@ -266,7 +270,8 @@ class Viewer {
       frameScene.particles.style.pixelDiameter *= scale;
       frameScene.particles.style.lineWidthPixels *= scale;
       Renderer offscreen(width, height);
-      if (scene_.mesh()) offscreen.setSurface(*scene_.mesh());
+      if (scene_.mesh())
+        offscreen.setSurface(*scene_.mesh());
       else if (const Isosurface* surface = scene_.isosurface())
         offscreen.setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
       if (const VolumeTexture* volume = scene_.volume()) offscreen.setVolume(*volume);
@@ -297,16 +302,25 @@ class Viewer {
         {"particles", state.position.size()},
         {"visible", std::count_if(alpha.begin(), alpha.end(), [](float a) { return a > 0.5f; })},
         {"spacing", system.spacing()},
-        {"mean_speed", state.velocity.empty() ? 0.0 : speed / static_cast<double>(state.velocity.size())},
+        {"mean_speed",
+         state.velocity.empty() ? 0.0 : speed / static_cast<double>(state.velocity.size())},
         {"coherence", localVelocityCoherence(state.position, state.velocity, 3 * system.spacing())},
         {"paused", paused_},
-        {"frame_ms", {{"median", frameMs_.quantile(0.5)}, {"p99", frameMs_.quantile(0.99)},
-                      {"max", frameMs_.quantile(1.0)}, {"frames", frameMs_.size()}}},
-        {"window", {width_, height_}}};
+        {"frame_ms",
+         {{"median", frameMs_.quantile(0.5)},
+          {"p99", frameMs_.quantile(0.99)},
+          {"max", frameMs_.quantile(1.0)},
+          {"frames", frameMs_.size()}}},
+        {"simulate_ms", {{"median", simulateHistory_.quantile(0.5)}}},
+        {"draw_ms", {{"median", drawMs_.quantile(0.5)}}},
+        {"window", {width_, height_}},
+        {"renderer", window_.rendererName()}};
     if (BrickCache* cache = scene_.cache()) {
       const BrickCacheStatistics stats = cache->statistics();
-      json["cache"] = {{"hits", stats.hits},         {"misses", stats.misses},
-                       {"loads", stats.loads},       {"bytes_read", stats.bytesRead},
+      json["cache"] = {{"hits", stats.hits},
+                       {"misses", stats.misses},
+                       {"loads", stats.loads},
+                       {"bytes_read", stats.bytesRead},
                        {"resident", stats.residentBytes}};
     }
     writeFileAtomically(path, json.dump(2) + "\n");
@@ -322,8 +336,8 @@ class Viewer {
     if (!recording_) return;
     std::unique_ptr<FrameSink> sink = std::move(recording_);
     sink->finish();
-    status_ = "recorded " + std::to_string(sink->framesWritten()) + " frames to " +
-              sink->path().string();
+    status_ =
+        "recorded " + std::to_string(sink->framesWritten()) + " frames to " + sink->path().string();
     std::fprintf(stderr, "kinvis: %s\n", status_.c_str());
   }
   void recordFrame() {
@@ -378,8 +392,12 @@ class Viewer {
     };
     constexpr float kDegrees = 3.14159265358979f / 180.0f;
     switch (a.kind) {
-      case ScriptAction::kSet: setSetting(a.words[0], a.words[1]); break;
-      case ScriptAction::kBudget: setSetting("output.particles", a.words[0]); break;
+      case ScriptAction::kSet:
+        setSetting(a.words[0], a.words[1]);
+        break;
+      case ScriptAction::kBudget:
+        setSetting("output.particles", a.words[0]);
+        break;
       case ScriptAction::kOrbit: {
         CameraSettings camera = camera_;
         turnCamera(camera, a.numbers[0], number(1, 0));
@@ -389,35 +407,66 @@ class Viewer {
       case ScriptAction::kTrackball:
         orbit(a.numbers[0] * kTrackballRadiansPerPixel, a.numbers[1] * kTrackballRadiansPerPixel);
         break;
-      case ScriptAction::kPan: pan(a.numbers[0], a.numbers[1]); break;
+      case ScriptAction::kPan:
+        pan(a.numbers[0], a.numbers[1]);
+        break;
       case ScriptAction::kZoom:
         zoom(a.numbers[0], number(1, 0.5f * static_cast<float>(width_)),
              number(2, 0.5f * static_cast<float>(height_)));
         break;
-      case ScriptAction::kView: view(static_cast<int>(a.numbers[0])); break;
-      case ScriptAction::kFit: fit(); break;
-      case ScriptAction::kResetCamera: setCamera(initialCamera_); break;
-      case ScriptAction::kReset: reset(); break;
-      case ScriptAction::kPause: paused_ = true; break;
-      case ScriptAction::kResume: paused_ = false; break;
+      case ScriptAction::kView:
+        view(static_cast<int>(a.numbers[0]));
+        break;
+      case ScriptAction::kFit:
+        fit();
+        break;
+      case ScriptAction::kResetCamera:
+        setCamera(initialCamera_);
+        break;
+      case ScriptAction::kReset:
+        reset();
+        break;
+      case ScriptAction::kPause:
+        paused_ = true;
+        break;
+      case ScriptAction::kResume:
+        paused_ = false;
+        break;
       case ScriptAction::kStep:
         for (int i = 0; i < static_cast<int>(a.numbers[0]); ++i) advance();
         break;
-      case ScriptAction::kWait: waitFrames_ = static_cast<int>(a.numbers[0]); break;
-      case ScriptAction::kPick: pick(a.numbers[0], a.numbers[1]); break;
-      case ScriptAction::kScreenshot: screenshot(a.words[0], a.width, a.height); break;
+      case ScriptAction::kWait:
+        waitFrames_ = static_cast<int>(a.numbers[0]);
+        break;
+      case ScriptAction::kPick:
+        pick(a.numbers[0], a.numbers[1]);
+        break;
+      case ScriptAction::kScreenshot:
+        screenshot(a.words[0], a.width, a.height);
+        break;
       case ScriptAction::kWindowShot:
         refuseToReplace(a.words[0], "the window shot");
         windowShotPath_ = a.words[0];
         break;
-      case ScriptAction::kReport: report(a.words[0]); break;
+      case ScriptAction::kReport:
+        report(a.words[0]);
+        break;
+      case ScriptAction::kResetStatistics:
+        frameMs_ = drawMs_ = simulateHistory_ = hitHistory_ = readHistory_ = History();
+        break;
       case ScriptAction::kRecord:
         startRecording(a.words[0], static_cast<int>(a.numbers[0]));
         waitFrames_ = static_cast<int>(a.numbers[0]);
         break;
-      case ScriptAction::kSavePreset: savePreset(a.words[0]); break;
-      case ScriptAction::kLoadPreset: loadPreset(a.words[0]); break;
-      case ScriptAction::kQuit: window_.requestClose(); break;
+      case ScriptAction::kSavePreset:
+        savePreset(a.words[0]);
+        break;
+      case ScriptAction::kLoadPreset:
+        loadPreset(a.words[0]);
+        break;
+      case ScriptAction::kQuit:
+        window_.requestClose();
+        break;
     }
     (void)kDegrees;
   }
@@ -430,21 +479,49 @@ class Viewer {
     if (!in.panelWantsKeyboard) {
       for (ViewKey key : in.keys) {
         switch (key) {
-          case ViewKey::kF: fit(); break;
-          case ViewKey::kR: setCamera(initialCamera_); break;
+          case ViewKey::kF:
+            fit();
+            break;
+          case ViewKey::kR:
+            setCamera(initialCamera_);
+            break;
           case ViewKey::kH:
-          case ViewKey::kF1: showHelp_ = !showHelp_; break;
-          case ViewKey::k1: view(1); break;
-          case ViewKey::k2: view(2); break;
-          case ViewKey::k3: view(3); break;
-          case ViewKey::k4: view(4); break;
-          case ViewKey::k5: view(5); break;
-          case ViewKey::k6: view(6); break;
-          case ViewKey::kSpace: paused_ = !paused_; break;
-          case ViewKey::kPeriod: stepOnce_ = true; break;
-          case ViewKey::kZ: guarded([&] { reset(); }); break;
-          case ViewKey::kP: guarded([&] { screenshot(nextScreenshotPath(), shotWidth_, shotHeight_); }); break;
-          case ViewKey::kEscape: window_.requestClose(); break;
+          case ViewKey::kF1:
+            showHelp_ = !showHelp_;
+            break;
+          case ViewKey::k1:
+            view(1);
+            break;
+          case ViewKey::k2:
+            view(2);
+            break;
+          case ViewKey::k3:
+            view(3);
+            break;
+          case ViewKey::k4:
+            view(4);
+            break;
+          case ViewKey::k5:
+            view(5);
+            break;
+          case ViewKey::k6:
+            view(6);
+            break;
+          case ViewKey::kSpace:
+            paused_ = !paused_;
+            break;
+          case ViewKey::kPeriod:
+            stepOnce_ = true;
+            break;
+          case ViewKey::kZ:
+            guarded([&] { reset(); });
+            break;
+          case ViewKey::kP:
+            guarded([&] { screenshot(nextScreenshotPath(), shotWidth_, shotHeight_); });
+            break;
+          case ViewKey::kEscape:
+            window_.requestClose();
+            break;
         }
       }
     }
@@ -593,18 +670,20 @@ class Viewer {
     char overlay[64];
     std::snprintf(overlay, sizeof overlay, "frame %.1f ms", static_cast<double>(frame));
     frameMs_.plot("##frame", overlay);
-    std::snprintf(overlay, sizeof overlay, "simulate %.1f ms", static_cast<double>(simulateHistory_.last()));
+    std::snprintf(overlay, sizeof overlay, "simulate %.1f ms",
+                  static_cast<double>(simulateHistory_.last()));
     simulateHistory_.plot("##simulate", overlay);
     std::snprintf(overlay, sizeof overlay, "draw %.1f ms", static_cast<double>(drawMs_.last()));
     drawMs_.plot("##draw", overlay);
     ImGui::Text("%zu particles%s", scene_.animation().system().state().position.size(),
                 paused_ ? " (paused)" : "");
     if (const VolumeParticleSystem* system = scene_.volumeSystem()) {
-      ImGui::Text("level %d; resident %.0f of %.0f MiB", system->level(), residentMiB_,
-                  budgetMiB_);
-      std::snprintf(overlay, sizeof overlay, "cache hits %.1f %%", static_cast<double>(hitHistory_.last()));
+      ImGui::Text("level %d; resident %.0f of %.0f MiB", system->level(), residentMiB_, budgetMiB_);
+      std::snprintf(overlay, sizeof overlay, "cache hits %.1f %%",
+                    static_cast<double>(hitHistory_.last()));
       hitHistory_.plot("##hits", overlay);
-      std::snprintf(overlay, sizeof overlay, "read %.1f MiB/s", static_cast<double>(readHistory_.last()));
+      std::snprintf(overlay, sizeof overlay, "read %.1f MiB/s",
+                    static_cast<double>(readHistory_.last()));
       readHistory_.plot("##read", overlay);
     }
     ImGui::TextDisabled("H: help");
@@ -612,9 +691,9 @@ class Viewer {
   }
 
   void drawHelp() {
-    ImGui::SetNextWindowPos(ImVec2(static_cast<float>(width_) * 0.5f,
-                                   static_cast<float>(height_) * 0.5f),
-                            ImGuiCond_Always, ImVec2(0.5f, 0.5f));
+    ImGui::SetNextWindowPos(
+        ImVec2(static_cast<float>(width_) * 0.5f, static_cast<float>(height_) * 0.5f),
+        ImGuiCond_Always, ImVec2(0.5f, 0.5f));
     ImGui::Begin("keys and mouse", &showHelp_,
                  ImGuiWindowFlags_AlwaysAutoResize | ImGuiWindowFlags_NoCollapse);
     for (const char* line : kHelpLines) ImGui::TextUnformatted(line);
@@ -665,15 +744,17 @@ int runView(const ViewCommand& command) {
                      "preprocess it into a store first, e.g. kinvis preprocess " + source.input +
                          " -o volume.kvs, then view the store");
   // The window first: without a display there is nothing to load for.
-  WindowContext window("kinvis view " + source.input, settings.output.width, settings.output.height);
+  WindowContext window("kinvis view " + source.input, settings.output.width,
+                       settings.output.height);
   settings.output.width = window.framebufferWidth();
   settings.output.height = window.framebufferHeight();
-  progress.note("loading " + (source.input.empty() ? std::string("the built-in ball") : source.input));
+  progress.note("loading " +
+                (source.input.empty() ? std::string("the built-in ball") : source.input));
   ViewerScene scene(source.input, settings, source.transfer, command.reproducible,
                     progress.interrupter());
   if (scene.transfer() && !scene.transfer()->ignored.empty())
-    progress.note("note: " + command.transferFunctionPath + ": not used: " +
-                  scene.transfer()->ignored);
+    progress.note("note: " + command.transferFunctionPath +
+                  ": not used: " + scene.transfer()->ignored);
   Viewer viewer(command, window, scene);
   return viewer.run();
 }

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <span>
+#include <vector>
 
 #include "base/vec.h"
 #include "runtime/particles/particle_rules.h"
@@ -53,6 +54,11 @@ class KineticSystem {
   virtual float speed() const = 0;    // the particles' constant speed, world units per second
   // New rules from the next step on (a viewer's panel); the particles stay where they are.
   virtual void setRules(const RuleSet& rules) = 0;
+  // A new particle budget from the next step on (a viewer's slider): the particles with ids
+  // below `count` stay where they are, new ones are born where the surface is (fading in as
+  // any birth does), and the spacing follows the count. Returns, for each slot, the slot it
+  // was before, or -1 for a new particle.
+  virtual std::vector<std::int64_t> resize(std::size_t count) = 0;
 };
 
 }  // namespace kinvis

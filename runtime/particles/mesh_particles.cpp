@@ -130,6 +130,20 @@ MeshParticleSystem::MeshParticleSystem(const SurfaceMesh& mesh, const VertexCurv
                     });
 }
 
+std::vector<std::int64_t> MeshParticleSystem::resize(std::size_t count) {
+  KINVIS_CHECK(count > 0 && count < (std::size_t{1} << 32));
+  const std::size_t before = particles_.size();
+  std::vector<std::int64_t> from = resizeSlots(particles_, count);
+  flockVelocity_.resize(count);
+  repulsion_.resize(count);
+  reportedDensity_.resize(count);
+  spacing_ = std::sqrt(mesh_->totalArea() / static_cast<float>(count));
+  updateScales();
+  for (std::size_t i = before; i < count; ++i) placeRandomly(i, kPlacementStream);
+  if (count > before) sampleFields(before, count);
+  return from;
+}
+
 void MeshParticleSystem::updateScales() {
   scales_ =
       particleScales(rules_.motion, length(mesh_->boundsMax() - mesh_->boundsMin()), spacing_);

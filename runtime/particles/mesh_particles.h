@@ -55,6 +55,7 @@ class MeshParticleSystem final : public KineticSystem {
   ~MeshParticleSystem();
 
   void setRules(const RuleSet& rules) override { rules_ = rules; }
+  std::vector<std::int64_t> resize(std::size_t count) override;
   const RuleSet& rules() const { return rules_; }
 
   // Advances every particle by dt seconds.

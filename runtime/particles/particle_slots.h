@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <span>
 #include <tuple>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -64,6 +65,41 @@ enum ParticleStream : std::uint64_t {
 template <typename Particles>
 void resizeFields(Particles& particles, std::size_t n) {
   particles.forEachField([n](auto& field) { field.resize(n); });
+}
+
+// A particle budget changed: `count` slots. Shrinking keeps the slots whose id is below
+// `count`, in their order (ids are 0..n-1, each particle's random key, and were drawn
+// uniformly over the surface, so the survivors are spread as evenly); growing appends slots
+// with ids n..count-1 and generation 0, for the system to place. Returns, for each new slot,
+// the slot it was (-1 for a new one): what callers keeping per-slot data (colours, trails)
+// follow.
+template <typename Particles>
+std::vector<std::int64_t> resizeSlots(Particles& particles, std::size_t count) {
+  const std::size_t n = particles.size();
+  std::vector<std::int64_t> from;
+  if (count < n) {
+    std::vector<std::uint32_t> kept;
+    kept.reserve(count);
+    for (std::size_t i = 0; i < n; ++i)
+      if (particles.id[i] < count) kept.push_back(static_cast<std::uint32_t>(i));
+    particles.forEachField([&](auto& field) {
+      std::remove_reference_t<decltype(field)> next(kept.size());
+      for (std::size_t k = 0; k < kept.size(); ++k) next[k] = field[kept[k]];
+      field.swap(next);
+    });
+    from.assign(kept.begin(), kept.end());
+    return from;
+  }
+  resizeFields(particles, count);
+  from.resize(count);
+  for (std::size_t k = 0; k < count; ++k) {
+    from[k] = k < n ? static_cast<std::int64_t>(k) : -1;
+    if (k >= n) {
+      particles.id[k] = static_cast<std::uint32_t>(k);
+      particles.generation[k] = 0;
+    }
+  }
+  return from;
 }
 
 template <typename T>

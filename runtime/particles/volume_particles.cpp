@@ -178,6 +178,24 @@ void VolumeParticleSystem::setRules(const RuleSet& rules) {
   updateScales();
 }
 
+std::vector<std::int64_t> VolumeParticleSystem::resize(std::size_t count) {
+  KINVIS_CHECK(count > 0 && count < (std::size_t{1} << 32));
+  const std::size_t before = particles_.size();
+  std::vector<std::int64_t> from = resizeSlots(particles_, count);
+  for (auto* v : {&flockVelocity_, &repulsion_, &previous_, &constraint_}) v->resize(count);
+  reportedDensity_.resize(count);
+  resolved_->fields.resize(count);
+  // The same surfaces shared by more or fewer particles.
+  spacing_ = static_cast<float>(
+      spacing_ * std::sqrt(static_cast<double>(before) / static_cast<double>(count)));
+  updateScales();
+  // Born as any rebirth is, from what is resident when streaming (never waiting).
+  if (io_ == Io::kAsync) seeder_.holdResident();
+  for (std::size_t i = before; i < count; ++i) rebirth(i, 1, 1.0f, {}, false);
+  seeder_.release();
+  return from;
+}
+
 void VolumeParticleSystem::updateScales() {
   // As on meshes: particles on a surface with N/A per unit area read 1.
   scales_ = particleScales(rules_.motion, length(boundsMax_ - boundsMin_), spacing_);

@@ -81,6 +81,7 @@ class VolumeParticleSystem final : public KineticSystem {
   ~VolumeParticleSystem();
 
   void setRules(const RuleSet& rules) override;
+  std::vector<std::int64_t> resize(std::size_t count) override;
   const RuleSet& rules() const { return rules_; }
 
   // The finest level whose stored bricks fit half of the cache's budget (level 0 if all do,

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <numbers>
 #include <utility>
 
@@ -203,6 +204,34 @@ void ParticleAnimation::updateCamera() {
   if (settings_.camera.turntableTurns != 0) {
     const float turn = settings_.camera.turntableTurns * 2 * std::numbers::pi_v<float>;
     camera_.orbit(turn * static_cast<float>(frame_) / static_cast<float>(out.frames));
+  }
+}
+
+void ParticleAnimation::followResize(std::span<const std::int64_t> from) {
+  const std::size_t n = from.size();
+  const std::size_t length = colors_.empty() ? 0 : history_.size() / colors_.size();
+  std::vector<Rgba> colors(n, Rgba{0, 0, 0, 0});
+  std::vector<Vec3f> history(n * length), tail(n * length);
+  // A generation no slot has: recordHistory starts a new particle's trail where it is.
+  std::vector<std::uint32_t> generation(length > 0 ? n : 0, UINT32_MAX);
+  for (std::size_t k = 0; k < n; ++k) {
+    if (from[k] < 0) continue;
+    const auto old = static_cast<std::size_t>(from[k]);
+    colors[k] = colors_[old];
+    if (length == 0) continue;
+    std::copy_n(history_.begin() + static_cast<std::ptrdiff_t>(old * length), length,
+                history.begin() + static_cast<std::ptrdiff_t>(k * length));
+    std::copy_n(tail_.begin() + static_cast<std::ptrdiff_t>(old * length), length,
+                tail.begin() + static_cast<std::ptrdiff_t>(k * length));
+    generation[k] = historyGeneration_[old];
+  }
+  colors_.swap(colors);
+  alpha_.assign(n, 0);
+  sizes_.assign(n, 0);
+  if (length > 0) {
+    history_.swap(history);
+    tail_.swap(tail);
+    historyGeneration_.swap(generation);
   }
 }
 

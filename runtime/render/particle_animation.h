@@ -86,6 +86,9 @@ class ParticleAnimation {
   // A viewer's camera and window size from now on (the particles' colours, history and state
   // stay); a render never calls this.
   void setView(const CameraSettings& camera, int width, int height);
+  // The system's slots changed (KineticSystem::resize): `from` as it returned. Colours and
+  // trails follow the particles that stayed; new ones start theirs.
+  void followResize(std::span<const std::int64_t> from);
   // The framing the camera fits (camera.distance 0) and a viewer's fit and views start from.
   const Framing& framing() const { return framing_; }
 

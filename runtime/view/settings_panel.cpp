@@ -57,7 +57,8 @@ const DefaultTexts& defaults() {
 // A range over three decades is dragged on a logarithmic scale.
 ImGuiSliderFlags rangeFlags(const SettingInfo& info) {
   ImGuiSliderFlags flags = ImGuiSliderFlags_AlwaysClamp;
-  if (info.min >= 0 && info.max > 1000 * std::max(info.min, 1e-3)) flags |= ImGuiSliderFlags_Logarithmic;
+  if (info.min >= 0 && info.max > 1000 * std::max(info.min, 1e-3))
+    flags |= ImGuiSliderFlags_Logarithmic;
   return flags;
 }
 
@@ -80,8 +81,8 @@ class PanelVisitor final : public SettingsVisitor {
                                   static_cast<float>(info.max), "%.4g", rangeFlags(info));
     else
       edited = ImGui::DragFloat(label_.c_str(), &value, std::max(std::abs(value), 1.0f) * 0.005f,
-                                static_cast<float>(info.min), static_cast<float>(info.max),
-                                "%.4g", info.min < info.max ? ImGuiSliderFlags_AlwaysClamp : 0);
+                                static_cast<float>(info.min), static_cast<float>(info.max), "%.4g",
+                                info.min < info.max ? ImGuiSliderFlags_AlwaysClamp : 0);
     end(info, edited);
   }
   void visit(const SettingInfo& info, int& value) override {
@@ -173,7 +174,8 @@ class PanelVisitor final : public SettingsVisitor {
     if (ImGui::IsItemHovered()) {
       std::string tip = std::string(info.key) + ": " + std::string(info.help);
       if (!info.unit.empty()) tip += "\nunit: " + std::string(info.unit);
-      if (info.min < info.max) tip += "\nrange: " + numberText(info.min) + " to " + numberText(info.max);
+      if (info.min < info.max)
+        tip += "\nrange: " + numberText(info.min) + " to " + numberText(info.max);
       if (const auto found = defaults().texts.find(info.key); found != defaults().texts.end())
         tip += "\ndefault: " + found->second;
       ImGui::SetTooltip("%s", tip.c_str());

@@ -126,8 +126,7 @@ Vec3f unprojectPixel(const Camera& camera, const ViewFrame& frame, float x, floa
   const float ndcZ = 2 * depth - 1;
   const float along = 2 * n * f / ((f + n) - ndcZ * (f - n));
   const float half = std::tan(0.5f * camera.verticalFovRadians);
-  return camera.position +
-         (forward + right * (ndcX * half * aspect) + up * (ndcY * half)) * along;
+  return camera.position + (forward + right * (ndcX * half * aspect) + up * (ndcY * half)) * along;
 }
 
 }  // namespace kinvis

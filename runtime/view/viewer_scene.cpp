@@ -1,10 +1,10 @@
 #include "runtime/view/viewer_scene.h"
 
 #include <algorithm>
-#include <cstdio>
-#include <filesystem>
 #include <array>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <utility>
@@ -52,9 +52,8 @@ double localVelocityCoherence(std::span<const Vec3f> positions, std::span<const 
 }
 
 bool settingNeedsReseed(std::string_view key) {
-  static constexpr std::string_view kPrefixes[] = {"output.particles", "output.seed",
-                                                   "output.warmup",    "volume.level",
-                                                   "context.",         "cache."};
+  static constexpr std::string_view kPrefixes[] = {
+      "output.particles", "output.seed", "output.warmup", "volume.level", "context.", "cache."};
   for (std::string_view prefix : kPrefixes)
     if (key.starts_with(prefix)) return true;
   return false;
@@ -141,8 +140,8 @@ void ViewerScene::makeAnimation() {
                                                      std::nullopt);
   } else {
     meshSystem_->setRules(settings_.rules);
-    animation_ = std::make_unique<ParticleAnimation>(*meshSystem_, settings_, framingOf(*mesh_),
-                                                     meshRange_);
+    animation_ =
+        std::make_unique<ParticleAnimation>(*meshSystem_, settings_, framingOf(*mesh_), meshRange_);
   }
   // What the animation resolved (tails from the camera, the disc size from the frame).
   settings_.output.tailFrames = animation_->settings().output.tailFrames;
@@ -153,15 +152,27 @@ bool ViewerScene::apply(const RenderSettings& wanted, bool reseed) {
   validateSettings(wanted);
   const std::vector<std::string> changed = changedSettings(settings_, wanted);
   if (changed.empty() && !reseed) return false;
-  for (const std::string& key : changed) reseed = reseed || settingNeedsReseed(key);
+  for (const std::string& key : changed)
+    reseed = reseed || (settingNeedsReseed(key) && key != "output.particles");
+  // The budget alone is reached gradually (advanceFrame); an automatic one (0) is resolved.
+  const bool budgetChanged =
+      std::find(changed.begin(), changed.end(), "output.particles") != changed.end();
+  if (budgetChanged && isStore_ && wanted.output.particles <= 0) reseed = true;
   // A mesh's automatic budget (0) is resolved again; a store resolves its own.
   RenderSettings next = wanted;
   if (!isStore_ && next.output.particles <= 0)
     next = withAutoParticles(next, framingOf(*mesh_), mesh_->totalArea());
   settings_ = next;
   if (reseed) {
+    budgetStep_ = 0;
     build();
     return true;
+  }
+  if (budgetChanged) {
+    const std::size_t now = animation_->system().state().position.size();
+    const auto target = static_cast<std::size_t>(std::max(settings_.output.particles, 1));
+    const std::size_t difference = now > target ? now - target : target - now;
+    budgetStep_ = std::max<std::size_t>(1, (difference + kBudgetFrames - 1) / kBudgetFrames);
   }
   const CameraSettings camera = settings_.camera;
   const int width = settings_.output.width, height = settings_.output.height;
@@ -169,6 +180,20 @@ bool ViewerScene::apply(const RenderSettings& wanted, bool reseed) {
   animation_->advanceFrame();
   animation_->setView(camera, width, height);
   return false;
+}
+
+void ViewerScene::advanceFrame() {
+  KineticSystem& system =
+      *(isStore_ ? static_cast<KineticSystem*>(&store_->scene->system()) : meshSystem_.get());
+  const std::size_t now = system.state().position.size();
+  const auto target = static_cast<std::size_t>(std::max(settings_.output.particles, 1));
+  if (budgetStep_ > 0 && now != target) {
+    const std::size_t next = now < target ? std::min(target, now + budgetStep_)
+                                          : std::max(target, now - std::min(now, budgetStep_));
+    animation_->followResize(system.resize(std::max<std::size_t>(next, 1)));
+  }
+  if (system.state().position.size() == target) budgetStep_ = 0;
+  animation_->advanceFrame();
 }
 
 void ViewerScene::setView(const CameraSettings& camera, int width, int height) {

@@ -41,6 +41,9 @@ struct PickResult {
 double localVelocityCoherence(std::span<const Vec3f> positions, std::span<const Vec3f> velocities,
                               float cell);
 
+// Frames over which a new particle budget is reached.
+inline constexpr int kBudgetFrames = 30;
+
 // Whether a change of `key` needs the particles seeded again.
 bool settingNeedsReseed(std::string_view key);
 
@@ -59,6 +62,10 @@ class ViewerScene {
   // (or `reseed`). The camera and frame size come from `settings` too. Returns whether the
   // particles were seeded again (the surface or volume may then have changed: surfaceVersion).
   bool apply(const RenderSettings& settings, bool reseed = false);
+  // The next frame: the particle count a step nearer the budget (a change of output.particles
+  // alone reaches it over about a second, particles born or retired gradually, not seeded
+  // again), then the animation's frame.
+  void advanceFrame();
   // The camera and frame size alone (every mouse move).
   void setView(const CameraSettings& camera, int width, int height);
 
@@ -104,6 +111,7 @@ class ViewerScene {
   struct Store;
   std::unique_ptr<Store> store_;
   std::unique_ptr<ParticleAnimation> animation_;
+  std::size_t budgetStep_ = 0;  // particles added or retired a frame until the budget
   std::vector<std::string> reported_;
   std::set<std::string> seenFailures_;
 };

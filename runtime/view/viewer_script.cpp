@@ -35,6 +35,7 @@ constexpr ActionName kActions[] = {
     {"screenshot", ScriptAction::kScreenshot, 1, 2, false},
     {"window-shot", ScriptAction::kWindowShot, 1, 1, false},
     {"report", ScriptAction::kReport, 1, 1, false},
+    {"reset-statistics", ScriptAction::kResetStatistics, 0, 0, true},
     {"record", ScriptAction::kRecord, 2, 2, false},
     {"save-preset", ScriptAction::kSavePreset, 1, 1, false},
     {"load-preset", ScriptAction::kLoadPreset, 1, 1, false},
@@ -79,14 +80,13 @@ std::vector<ScriptAction> parseViewerScript(std::string_view text, std::string_v
     for (std::string word; words >> word;) action.words.push_back(word);
     const auto count = static_cast<int>(action.words.size());
     if (count < found->fewest || count > found->most)
-      throw InputError(name + " takes " +
-                           (found->fewest == found->most
-                                ? std::to_string(found->fewest)
-                                : std::to_string(found->fewest) + " to " +
-                                      std::to_string(found->most)) +
-                           " argument" + (found->most == 1 ? "" : "s") + ", not " +
-                           std::to_string(count),
-                       at);
+      throw InputError(
+          name + " takes " +
+              (found->fewest == found->most
+                   ? std::to_string(found->fewest)
+                   : std::to_string(found->fewest) + " to " + std::to_string(found->most)) +
+              " argument" + (found->most == 1 ? "" : "s") + ", not " + std::to_string(count),
+          at);
     if (found->numeric) {
       for (const std::string& word : action.words) {
         float value = 0;
@@ -130,8 +130,8 @@ std::vector<ScriptAction> parseViewerScript(std::string_view text, std::string_v
           known = true;
         }
       if (!known)
-        throw InputError("view: '" + action.words[0] + "' is not a view",
-                         at, "front, back, right, left, top, bottom or 1-6");
+        throw InputError("view: '" + action.words[0] + "' is not a view", at,
+                         "front, back, right, left, top, bottom or 1-6");
     }
     actions.push_back(std::move(action));
   }
@@ -144,7 +144,8 @@ std::vector<ScriptAction> readViewerScript(const std::string& path) {
   std::ostringstream text;
   text << in.rdbuf();
   if (in.bad()) throw InputError("cannot read the script", path);
-  if (text.str().size() > (std::size_t{1} << 20)) throw InputError("the script is over 1 MiB", path);
+  if (text.str().size() > (std::size_t{1} << 20))
+    throw InputError("the script is over 1 MiB", path);
   return parseViewerScript(text.str(), path);
 }
 

@@ -16,7 +16,8 @@
 //   pick X Y               what is under pixel X, Y (printed)
 //   screenshot PATH [WxH]  a PNG of the picture, drawn offscreen at WxH (default the window's)
 //   window-shot PATH       a PNG of the whole window, panel included
-//   report PATH            the particles' and the cache's state as JSON (for tests)
+//   report PATH            the particles' and the cache's state, and the frame times since
+//                          the start or reset-statistics, as JSON (tests, benchmarks)
 //   record PATH FRAMES     the next FRAMES frames to a movie or a folder of PNG frames (as
 //                          render's output), waiting for them
 //   save-preset PATH       every setting and the camera, as `render --preset` reads
@@ -32,9 +33,29 @@ namespace kinvis {
 
 struct ScriptAction {
   enum Kind {
-    kSet, kBudget, kOrbit, kTrackball, kPan, kZoom, kView, kFit, kResetCamera, kReset,
-    kPause, kResume, kStep, kWait, kPick, kScreenshot, kWindowShot, kReport, kRecord, kSavePreset,
-    kLoadPreset, kQuit
+    kSet,
+    kBudget,
+    kOrbit,
+    kTrackball,
+    kPan,
+    kZoom,
+    kView,
+    kFit,
+    kResetCamera,
+    kReset,
+    kPause,
+    kResume,
+    kStep,
+    kWait,
+    kPick,
+    kScreenshot,
+    kWindowShot,
+    kReport,
+    kResetStatistics,
+    kRecord,
+    kSavePreset,
+    kLoadPreset,
+    kQuit
   };
   Kind kind = kQuit;
   std::vector<std::string> words;  // the arguments as written

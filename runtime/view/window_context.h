@@ -16,21 +16,36 @@ namespace kinvis {
 // refuses): exit code 4 (an output that cannot be made).
 struct NoDisplayError : Error {
   explicit NoDisplayError(std::string why)
-      : Error(ExitCode::kOutput, "no display: kinvis view needs a window; kinvis render works headless",
-              {}, std::move(why)) {}
+      : Error(ExitCode::kOutput,
+              "no display: kinvis view needs a window; kinvis render works headless", {},
+              std::move(why)) {}
 };
 
 enum class ViewKey {
-  kF, kR, kH, kF1, k1, k2, k3, k4, k5, k6, kSpace, kPeriod, kP, kEscape, kZ,
+  kF,
+  kR,
+  kH,
+  kF1,
+  k1,
+  k2,
+  k3,
+  k4,
+  k5,
+  k6,
+  kSpace,
+  kPeriod,
+  kP,
+  kEscape,
+  kZ,
 };
 
 struct WindowInput {
-  double mouseX = 0, mouseY = 0;       // window coordinates of the cursor, top-left origin
-  double dragX = 0, dragY = 0;         // cursor movement since the last frame
+  double mouseX = 0, mouseY = 0;  // window coordinates of the cursor, top-left origin
+  double dragX = 0, dragY = 0;    // cursor movement since the last frame
   bool left = false, right = false, middle = false;  // buttons held
-  bool leftClicked = false;            // pressed and released without moving
-  double scroll = 0;                   // wheel steps since the last frame (up: positive)
-  std::vector<ViewKey> keys;           // pressed since the last frame
+  bool leftClicked = false;                          // pressed and released without moving
+  double scroll = 0;          // wheel steps since the last frame (up: positive)
+  std::vector<ViewKey> keys;  // pressed since the last frame
   bool panelWantsMouse = false, panelWantsKeyboard = false;  // ImGui's
 };
 

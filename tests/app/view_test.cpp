@@ -56,8 +56,8 @@ std::size_t orangePixels(const Image& image) {
 }
 
 TEST(View, WithoutADisplayOneLineAndExitFour) {
-  const auto result = runCommand("env -u DISPLAY -u WAYLAND_DISPLAY " + kinvisExecutable() +
-                                 " view --plain 2>&1");
+  const auto result =
+      runCommand("env -u DISPLAY -u WAYLAND_DISPLAY " + kinvisExecutable() + " view --plain 2>&1");
   EXPECT_EQ(result.exitCode, 4) << result.output;
   const auto lines = testing::kinvisMessageLines(result.output);
   ASSERT_EQ(lines.size(), 1u) << result.output;
@@ -70,8 +70,8 @@ TEST(View, WithoutADisplayOneLineAndExitFour) {
 
 TEST(View, BallScriptShowsParticlesAndRenderReproducesItsPreset) {
   ScratchDir dir(scratchName("view"));
-  const auto result = view(
-      dir, testing::readFile(std::string(KINVIS_SOURCE_DIR) + "/tests/data/view/ball.script"));
+  const auto result =
+      view(dir, testing::readFile(std::string(KINVIS_SOURCE_DIR) + "/tests/data/view/ball.script"));
   ASSERT_EQ(result.exitCode, 0) << result.output;
   const Image shot = readPng(dir.file("shot.png"));
   ASSERT_EQ(shot.width, 640);
@@ -111,9 +111,11 @@ TEST(View, TheBudgetReachesTheNewCountAndFlockingAlignsTheMotion) {
   ScratchDir dir(scratchName("view"));
   const auto result = view(dir,
                            "budget 1500\n"
-                           "wait 2\n"
+                           "wait 40\n"
                            "report small.json\n"
                            "budget 4000\n"
+                           "wait 3\n"
+                           "report growing.json\n"
                            "wait 60\n"
                            "report alone.json\n"
                            "set flock.enabled on\n"
@@ -122,6 +124,10 @@ TEST(View, TheBudgetReachesTheNewCountAndFlockingAlignsTheMotion) {
                            "quit\n");
   ASSERT_EQ(result.exitCode, 0) << result.output;
   EXPECT_EQ(readJson(dir.file("small.json"))["particles"], 1500);
+  // On the way: born gradually, not all at once.
+  const int growing = readJson(dir.file("growing.json"))["particles"];
+  EXPECT_GT(growing, 1500);
+  EXPECT_LT(growing, 4000);
   const nlohmann::json alone = readJson(dir.file("alone.json"));
   const nlohmann::json flock = readJson(dir.file("flock.json"));
   EXPECT_EQ(alone["particles"], 4000);
@@ -133,17 +139,16 @@ TEST(View, TheBudgetReachesTheNewCountAndFlockingAlignsTheMotion) {
 TEST(View, AStoreStreamsItsParticlesOverTheTorus) {
   ScratchDir dir(scratchName("view"));
   const std::string store = dir.file("torus.kvs");
-  const auto made = runCommand(kinvisExecutable() +
-                               " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
-                               shellQuote(store) + " -q 2>&1");
+  const auto made =
+      runCommand(kinvisExecutable() + " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
+                 shellQuote(store) + " -q 2>&1");
   ASSERT_EQ(made.exitCode, 0) << made.output;
   const auto result = view(dir,
-                           "set output.particles 3000\n"
                            "wait 4\n"
                            "screenshot torus.png\n"
                            "report report.json\n"
                            "quit\n",
-                           shellQuote(store) + " --reproducible");
+                           shellQuote(store) + " --reproducible --particles 3000");
   ASSERT_EQ(result.exitCode, 0) << result.output;
   const Image shot = readPng(dir.file("torus.png"));
   EXPECT_GT(coveredShare(shot), 0.05);

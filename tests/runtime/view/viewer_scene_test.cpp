@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <utility>
 #include <vector>
 
@@ -70,11 +71,37 @@ TEST(ViewerScene, ARuleChangesInPlaceAndTheSeedStartsAgain) {
   EXPECT_TRUE(scene.apply(reseeded));
   EXPECT_NE(positions(scene), before);
   EXPECT_EQ(scene.animation().frameIndex(), 0);
+}
 
-  RenderSettings budget = scene.settings();
-  applySettingText(budget, "output.particles", "1234");
-  EXPECT_TRUE(scene.apply(budget));
-  EXPECT_EQ(scene.animation().system().state().position.size(), 1234u);
+TEST(ViewerScene, TheBudgetIsReachedGraduallyWithoutSeedingAgain) {
+  RenderSettings settings = smallFrame();
+  applySettingText(settings, "output.particles", "2000");
+  ViewerScene scene("", settings, std::nullopt, false);
+  const auto count = [&] { return scene.animation().system().state().position.size(); };
+  for (int i = 0; i < 3; ++i) scene.advanceFrame();
+  const std::vector<Vec3f> before = positions(scene);
+
+  RenderSettings more = scene.settings();
+  applySettingText(more, "output.particles", "3200");
+  EXPECT_FALSE(scene.apply(more));  // not seeded again: every particle is where it was
+  EXPECT_EQ(positions(scene), before);
+  scene.advanceFrame();
+  EXPECT_GT(count(), 2000u);
+  EXPECT_LT(count(), 3200u);  // one step of about kBudgetFrames
+  for (int i = 0; i < kBudgetFrames; ++i) scene.advanceFrame();
+  EXPECT_EQ(count(), 3200u);
+
+  RenderSettings fewer = scene.settings();
+  applySettingText(fewer, "output.particles", "500");
+  EXPECT_FALSE(scene.apply(fewer));
+  for (int i = 0; i < kBudgetFrames / 2; ++i) scene.advanceFrame();
+  EXPECT_GT(count(), 500u);
+  EXPECT_LT(count(), 3200u);
+  for (int i = 0; i < kBudgetFrames; ++i) scene.advanceFrame();
+  EXPECT_EQ(count(), 500u);
+  // The spacing follows the count: fewer particles, farther apart.
+  EXPECT_NEAR(scene.animation().system().spacing() / std::sqrt(2000.0f / 500.0f),
+              ViewerScene("", settings, std::nullopt, false).animation().system().spacing(), 1e-4f);
 }
 
 TEST(ViewerScene, FlockingMakesNeighboursMoveAlike) {

@@ -57,8 +57,8 @@ TEST(ViewerScript, EachMistakeNamesTheFileAndLine) {
       {"set output.seed\n", "set takes 2 arguments, not 1"},
   };
   for (const Case& c : cases) {
-    const std::string message = testing::messageOf<InputError>(
-        [&] { parseViewerScript(c.text, "demo.txt"); });
+    const std::string message =
+        testing::messageOf<InputError>([&] { parseViewerScript(c.text, "demo.txt"); });
     EXPECT_NE(message.find(c.expected), std::string::npos) << c.text << " -> " << message;
   }
 }

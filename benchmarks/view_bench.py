@@ -1,0 +1,143 @@
+#!/usr/bin/python3
+"""The viewer's frame time next to render's (issue 14's benchmark).
+
+Runs `kinvis view` in a 640x360 window under Xvfb (Mesa llvmpipe through GLX, or a GPU's GLX
+where there is one) with a script: warm-up frames, then measured frames, then a report of the
+window's frame times (kinvis view's `report` action: median and 99th percentile). One process
+per run, several runs per case, medians of the runs. Cases:
+  * the built-in distorted ball at 10k, 100k and 1M particles, against `kinvis render` of the
+    same settings to a movie (its time per frame: the difference of two lengths of render over
+    the difference of their frames, so start-up and warm-up cancel);
+  * a generated 1024³ torus store (made once, reused: --dir) at the same budgets, against
+    `kinvis bench` (render's frame loop, headless), with the default 1 GiB cache (the working
+    set resident after warm-up) and with a cache too small for it, where bricks stream every
+    frame: the 99th percentile of the viewer's frame time there is the issue's "while bricks
+    stream" figure.
+
+    benchmarks/view_bench.py [--runs 3] [--particles 10000,100000,1000000] [--store-size 1024]
+                             [--dir DIR] [--stream-budget 96M] [--skip-store]
+
+Prints Markdown tables for benchmarks/README.md and the machine.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+from bench_common import machine  # benchmarks/, beside this script
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+KINVIS = os.path.join(ROOT, "build", "app", "kinvis")
+SIZE = "640x360"
+
+
+def frames_for(particles):
+    """(warm-up, measured) frames: fewer where a frame takes seconds."""
+    return (10, 20) if particles >= 1000000 else (30, 60)
+
+
+def view(arguments, particles, work):
+    warm, measured = frames_for(particles)
+    script = os.path.join(work, "bench.script")
+    report = os.path.join(work, "report.json")
+    if os.path.exists(report):
+        os.remove(report)
+    with open(script, "w") as f:
+        f.write(f"wait {warm}\nreset-statistics\nwait {measured}\nreport {report}\nquit\n")
+    subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", KINVIS, "view", *arguments,
+                    "--size", SIZE, "--particles", str(particles), "--script", script, "-q"],
+                   check=True, capture_output=True, text=True)
+    with open(report) as f:
+        return json.load(f)
+
+
+def render_frame_ms(particles, work):
+    """render's time per frame on the ball, start-up and warm-up cancelled out."""
+    warm, measured = frames_for(particles)
+    times = []
+    for frames in (warm, warm + measured):
+        out = os.path.join(work, f"render-{frames}.mp4")
+        start = time.perf_counter()
+        subprocess.run([KINVIS, "render", "--size", SIZE, "--particles", str(particles),
+                        "--frames", str(frames), "-o", out, "--force", "-q"], check=True)
+        times.append(time.perf_counter() - start)
+    return 1000 * (times[1] - times[0]) / measured
+
+
+def bench_frame_ms(store, particles, budget):
+    warm, measured = frames_for(particles)
+    out = subprocess.run([KINVIS, "bench", store, "--particles", str(particles), "--size", SIZE,
+                          "--cache-budget", budget, "--frames", str(measured), "--warmup-frames",
+                          str(warm), "--json", "-q"], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout)["frame_ms_median"]
+
+
+def make_store(directory, size):
+    path = os.path.join(directory, f"torus-{size}x{size}x{size}-u16.kvs")
+    if not os.path.exists(path):
+        os.makedirs(directory, exist_ok=True)
+        print(f"making {path} ...", file=sys.stderr, flush=True)
+        subprocess.run([KINVIS, "preprocess", "--generate", "torus", "--dims", str(size),
+                        str(size), str(size), "--type", "u16", "-o", path, "--plain"], check=True)
+    return path
+
+
+def each(runs):
+    return ", ".join("%.1f" % r["frame_ms"]["median"] for r in runs)
+
+
+def median_of(runs, key, field="median"):
+    return statistics.median(r[key][field] for r in runs)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--particles", default="10000,100000,1000000")
+    parser.add_argument("--store-size", type=int, default=1024)
+    parser.add_argument("--dir", default=os.path.join(ROOT, "build", "bench-stores"))
+    parser.add_argument("--stream-budget", default="96M")
+    parser.add_argument("--skip-store", action="store_true")
+    args = parser.parse_args()
+    budgets = [int(p) for p in args.particles.split(",")]
+    print(f"machine: {machine()}")
+    with tempfile.TemporaryDirectory() as work:
+        print(f"viewer's OpenGL: {view([], 1000, work)['renderer']}")
+        print()
+        print("| data | particles | viewer frame (median) | p99 | simulate | draw | render frame | runs |")
+        print("|---|---|---|---|---|---|---|---|")
+        for particles in budgets:
+            runs = [view([], particles, work) for _ in range(args.runs)]
+            rendered = statistics.median(render_frame_ms(particles, work) for _ in range(args.runs))
+            print(f"| ball | {particles} | {median_of(runs, 'frame_ms'):.1f} ms | "
+                  f"{median_of(runs, 'frame_ms', 'p99'):.1f} ms | "
+                  f"{median_of(runs, 'simulate_ms'):.1f} ms | {median_of(runs, 'draw_ms'):.1f} ms | "
+                  f"{rendered:.1f} ms | "
+                  f"{each(runs)} |", flush=True)
+        if args.skip_store:
+            return
+        store = make_store(args.dir, args.store_size)
+        name = f"torus {args.store_size}³"
+        print()
+        print("| data | particles | cache | viewer frame (median) | p99 | MiB read | bench frame | runs |")
+        print("|---|---|---|---|---|---|---|---|")
+        for particles in budgets:
+            for budget in ("1G", args.stream_budget):
+                extra = [store, "--context-mode", "none", "--cache-budget", budget]
+                runs = [view(extra, particles, work) for _ in range(args.runs)]
+                benched = statistics.median(bench_frame_ms(store, particles, budget)
+                                            for _ in range(args.runs))
+                read = statistics.median(r.get("cache", {}).get("bytes_read", 0) for r in runs)
+                print(f"| {name} | {particles} | {budget} | {median_of(runs, 'frame_ms'):.1f} ms | "
+                      f"{median_of(runs, 'frame_ms', 'p99'):.1f} ms | {read / 2**20:.0f} | "
+                      f"{benched:.1f} ms | "
+                      f"{each(runs)} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
