@@ -59,6 +59,12 @@ sort_library_crashes() {
         index($0, lib) {found = 1; exit 0}
         END {exit found ? 0 : 1}' <<<"$frames"; then
       mv "$crash" "$findings/known/"
+    else
+      # Kept in CI's log, where the findings folder is gone when the run ends.
+      echo "fuzz: $target: $(basename "$crash") is not $library's own; its stack:"
+      grep -m1 -E 'ERROR|SUMMARY|deadly' <<<"$report" | sed 's/^/    /' || true
+      head -n 12 <<<"$frames" | sed 's/^/  /'
+      echo "  its bytes (base64): $(head -c 3000 "$crash" | base64 -w0)"
     fi
   done
   known=$(ls "$findings/known" | wc -l)
