@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "app/commands.h"
@@ -109,6 +110,8 @@ class Viewer {
 
   int run() {
     while (!window_.shouldClose()) {
+      // Ctrl-C (or SIGTERM) in the terminal closes the window as Esc does, reported cancelled.
+      signalInterrupter().throwIfInterrupted("kinvis view");
       const auto frameStart = Clock::now();
       const WindowInput& input = window_.beginFrame();
       resizeIfNeeded();
@@ -314,7 +317,8 @@ class Viewer {
         {"simulate_ms", {{"median", simulateHistory_.quantile(0.5)}}},
         {"draw_ms", {{"median", drawMs_.quantile(0.5)}}},
         {"window", {width_, height_}},
-        {"renderer", window_.rendererName()}};
+        {"renderer", window_.rendererName()},
+        {"level", scene_.volumeSystem() ? scene_.volumeSystem()->level() : -1}};
     if (BrickCache* cache = scene_.cache()) {
       const BrickCacheStatistics stats = cache->statistics();
       json["cache"] = {{"hits", stats.hits},
@@ -322,6 +326,7 @@ class Viewer {
                        {"loads", stats.loads},
                        {"bytes_read", stats.bytesRead},
                        {"resident", stats.residentBytes}};
+      json["measured_bytes_read"] = stats.bytesRead - std::min(stats.bytesRead, bytesAtReset_);
     }
     writeFileAtomically(path, json.dump(2) + "\n");
   }
@@ -453,6 +458,7 @@ class Viewer {
         break;
       case ScriptAction::kResetStatistics:
         frameMs_ = drawMs_ = simulateHistory_ = hitHistory_ = readHistory_ = History();
+        if (BrickCache* cache = scene_.cache()) bytesAtReset_ = cache->statistics().bytesRead;
         break;
       case ScriptAction::kRecord:
         startRecording(a.words[0], static_cast<int>(a.numbers[0]));
@@ -619,6 +625,16 @@ class Viewer {
     if (ImGui::Button("Reset")) guarded([&] { reset(); });
     ImGui::SameLine();
     if (ImGui::Button("Fit")) fit();
+    // The budget, as output.particles: reached over a second, particles born or retired.
+    int budget = scene_.settings().output.particles;
+    if (ImGui::SliderInt("particles", &budget, 100, 2000000, "%d", ImGuiSliderFlags_Logarithmic))
+      budgetEdit_ = budget;
+    if (ImGui::IsItemHovered())
+      ImGui::SetTooltip("the particle budget (output.particles); drag, or ctrl+click to type");
+    if (budgetEdit_ && !ImGui::IsItemActive()) {
+      const int wanted = std::exchange(budgetEdit_, 0);
+      guarded([&] { setSetting("output.particles", std::to_string(wanted)); });
+    }
     ImGui::SliderFloat("speed", &speed_, 0.1f, 4.0f, "%.2fx", ImGuiSliderFlags_Logarithmic);
     if (ImGui::IsItemHovered())
       ImGui::SetTooltip("animation frames per window frame (1: as render makes them)");
@@ -717,14 +733,34 @@ class Viewer {
   int shotWidth_ = 3840, shotHeight_ = 2160;
   char presetPath_[512] = "view.preset.json";
   char recordPath_[512] = "view.mp4";
+  int budgetEdit_ = 0;  // a budget dragged to, applied when the slider is let go
   std::unique_ptr<FrameSink> recording_;
   int recordLeft_ = 0;
   std::string status_, picked_, windowShotPath_;
   History frameMs_, drawMs_, simulateHistory_, hitHistory_, readHistory_;
   Clock::time_point lastStatistics_ = Clock::now();
-  std::uint64_t lastBytesRead_ = 0, lastHits_ = 0, lastMisses_ = 0;
+  std::uint64_t lastBytesRead_ = 0, lastHits_ = 0, lastMisses_ = 0, bytesAtReset_ = 0;
   double residentMiB_ = 0, budgetMiB_ = 0;
 };
+
+// A message in the window (a file that failed to load) until the user closes it.
+void showUntilClosed(WindowContext& window, const std::string& message) {
+  std::fprintf(stderr, "kinvis: %s\n", message.c_str());
+  while (!window.shouldClose() && !signalInterrupter().interrupted()) {
+    window.beginFrame();
+    window.clear({0.08f, 0.09f, 0.11f});
+    const ImVec2 size(static_cast<float>(window.framebufferWidth()) * 0.6f, 0);
+    ImGui::SetNextWindowPos(ImVec2(static_cast<float>(window.framebufferWidth()) * 0.2f,
+                                   static_cast<float>(window.framebufferHeight()) * 0.3f));
+    ImGui::SetNextWindowSize(size);
+    ImGui::Begin("kinvis could not open the input", nullptr,
+                 ImGuiWindowFlags_NoCollapse | ImGuiWindowFlags_NoMove);
+    ImGui::TextWrapped("%s", message.c_str());
+    if (ImGui::Button("Close")) window.requestClose();
+    ImGui::End();
+    window.endFrame();
+  }
+}
 
 }  // namespace
 
@@ -750,8 +786,19 @@ int runView(const ViewCommand& command) {
   settings.output.height = window.framebufferHeight();
   progress.note("loading " +
                 (source.input.empty() ? std::string("the built-in ball") : source.input));
-  ViewerScene scene(source.input, settings, source.transfer, command.reproducible,
-                    progress.interrupter());
+  std::unique_ptr<ViewerScene> loaded;
+  try {
+    loaded = std::make_unique<ViewerScene>(source.input, settings, source.transfer,
+                                           command.reproducible, progress.interrupter());
+  } catch (const Error& error) {
+    // Interactively, the message is shown in the window too, until it is closed.
+    if (command.scriptPath.empty() && error.code() != ExitCode::kCancelled) {
+      showUntilClosed(window, error.message(commandLineFlag));  // and on stderr, once
+      return static_cast<int>(error.code());
+    }
+    throw;
+  }
+  ViewerScene& scene = *loaded;
   if (scene.transfer() && !scene.transfer()->ignored.empty())
     progress.note("note: " + command.transferFunctionPath +
                   ": not used: " + scene.transfer()->ignored);

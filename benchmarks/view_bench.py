@@ -8,14 +8,16 @@ per run, several runs per case, medians of the runs. Cases:
   * the built-in distorted ball at 10k, 100k and 1M particles, against `kinvis render` of the
     same settings to a movie (its time per frame: the difference of two lengths of render over
     the difference of their frames, so start-up and warm-up cancel);
-  * a generated 1024³ torus store (made once, reused: --dir) at the same budgets, against
-    `kinvis bench` (render's frame loop, headless), with the default 1 GiB cache (the working
-    set resident after warm-up) and with a cache too small for it, where bricks stream every
-    frame: the 99th percentile of the viewer's frame time there is the issue's "while bricks
-    stream" figure.
+  * a generated 1024³ torus store (made once, reused: --dir) at 10k and 100k particles, with
+    the default 1 GiB cache, against `kinvis bench` (render's frame loop, headless): at the
+    level the cache holds (chosen automatically: the working set resident after warm-up), and
+    at level 0, whose bricks outnumber what the cache holds, so bricks stream every frame: the
+    99th percentile of the viewer's frame time there is the issue's "while bricks stream"
+    figure.
 
     benchmarks/view_bench.py [--runs 3] [--particles 10000,100000,1000000] [--store-size 1024]
-                             [--dir DIR] [--stream-budget 96M] [--skip-store]
+                             [--store-particles 10000,100000] [--dir DIR] [--skip-store]
+                             [--skip-ball]
 
 Prints Markdown tables for benchmarks/README.md and the machine.
 """
@@ -68,11 +70,12 @@ def render_frame_ms(particles, work):
     return 1000 * (times[1] - times[0]) / measured
 
 
-def bench_frame_ms(store, particles, budget):
+def bench_frame_ms(store, particles, level):
     warm, measured = frames_for(particles)
     out = subprocess.run([KINVIS, "bench", store, "--particles", str(particles), "--size", SIZE,
-                          "--cache-budget", budget, "--frames", str(measured), "--warmup-frames",
-                          str(warm), "--json", "-q"], check=True, capture_output=True, text=True)
+                          "--volume-level", level, "--frames",
+                          str(measured), "--warmup-frames", str(warm), "--json", "-q"],
+                         check=True, capture_output=True, text=True)
     return json.loads(out.stdout)["frame_ms_median"]
 
 
@@ -99,10 +102,11 @@ def main():
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--particles", default="10000,100000,1000000")
+    parser.add_argument("--store-particles", default="10000,100000")
     parser.add_argument("--store-size", type=int, default=1024)
     parser.add_argument("--dir", default=os.path.join(ROOT, "build", "bench-stores"))
-    parser.add_argument("--stream-budget", default="96M")
     parser.add_argument("--skip-store", action="store_true")
+    parser.add_argument("--skip-ball", action="store_true")
     args = parser.parse_args()
     budgets = [int(p) for p in args.particles.split(",")]
     print(f"machine: {machine()}")
@@ -111,7 +115,7 @@ def main():
         print()
         print("| data | particles | viewer frame (median) | p99 | simulate | draw | render frame | runs |")
         print("|---|---|---|---|---|---|---|---|")
-        for particles in budgets:
+        for particles in [] if args.skip_ball else budgets:
             runs = [view([], particles, work) for _ in range(args.runs)]
             rendered = statistics.median(render_frame_ms(particles, work) for _ in range(args.runs))
             print(f"| ball | {particles} | {median_of(runs, 'frame_ms'):.1f} ms | "
@@ -123,17 +127,23 @@ def main():
             return
         store = make_store(args.dir, args.store_size)
         name = f"torus {args.store_size}³"
+        budgets = [int(p) for p in args.store_particles.split(",")]
         print()
-        print("| data | particles | cache | viewer frame (median) | p99 | MiB read | bench frame | runs |")
+        print("| data | particles | bricks | viewer frame (median) | p99 | MiB read a frame | bench frame | runs |")
         print("|---|---|---|---|---|---|---|---|")
         for particles in budgets:
-            for budget in ("1G", args.stream_budget):
-                extra = [store, "--context-mode", "none", "--cache-budget", budget]
+            # Resident: the level the cache holds (chosen automatically), nothing left to read
+            # after warm-up. Streaming: level 0, whose bricks under 10k particles already
+            # outnumber what the cache holds, so bricks are read every frame.
+            for case, level in (("resident", "-1"), ("streaming", "0")):
+                extra = [store, "--context-mode", "none", "--volume-level", level]
                 runs = [view(extra, particles, work) for _ in range(args.runs)]
-                benched = statistics.median(bench_frame_ms(store, particles, budget)
+                benched = statistics.median(bench_frame_ms(store, particles, level)
                                             for _ in range(args.runs))
-                read = statistics.median(r.get("cache", {}).get("bytes_read", 0) for r in runs)
-                print(f"| {name} | {particles} | {budget} | {median_of(runs, 'frame_ms'):.1f} ms | "
+                read = statistics.median(r["measured_bytes_read"] / max(r["frame_ms"]["frames"], 1)
+                                         for r in runs)
+                print(f"| {name} | {particles} | {case}, level {runs[0]['level']} | "
+                      f"{median_of(runs, 'frame_ms'):.1f} ms | "
                       f"{median_of(runs, 'frame_ms', 'p99'):.1f} ms | {read / 2**20:.0f} | "
                       f"{benched:.1f} ms | "
                       f"{each(runs)} |", flush=True)

@@ -184,6 +184,13 @@ void WindowContext::endFrame(Image* capture) {
   glfwSwapBuffers(state_->window);
 }
 
+void WindowContext::clear(const std::array<float, 3>& color) {
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  glViewport(0, 0, framebufferWidth(), framebufferHeight());
+  glClearColor(color[0], color[1], color[2], 1);
+  glClear(GL_COLOR_BUFFER_BIT);
+}
+
 bool WindowContext::shouldClose() const {
   return glfwWindowShouldClose(state_->window);
 }

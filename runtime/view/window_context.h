@@ -3,6 +3,7 @@
 // as a snapshot per frame, in kinvis's own terms, so nothing outside this file includes GLFW.
 #pragma once
 
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -64,6 +65,8 @@ class WindowContext {
   // Draws ImGui's frame over what was drawn and shows it; with `capture`, what the window shows
   // (the panel included) is read into it first.
   void endFrame(Image* capture = nullptr);
+  // Clears the window to a colour (linear RGB), for frames that draw no scene.
+  void clear(const std::array<float, 3>& color);
   bool shouldClose() const;
   void requestClose();
   void setTitle(const std::string& title);
