@@ -28,8 +28,14 @@ testing::CommandResult view(const ScratchDir& dir, const std::string& script,
                             const std::string& arguments = "") {
   const std::string path = dir.file("script.txt");
   std::ofstream(path) << script;
+  // Under AddressSanitizer (scripts/sanitize.sh) the window's libraries (Xlib, GLX, Mesa)
+  // leak 112 bytes in two callocs at exit, through frames the fast unwinder cannot walk, so no
+  // suppression can name them: leak checking is off for the viewer's process alone (its
+  // memory errors are still caught; render's tests check kinvis's own leaks).
   return runCommand("cd " + shellQuote(dir.path().string()) +
-                    " && xvfb-run -a -s '-screen 0 1280x1024x24' " + kinvisExecutable() +
+                    " && ASAN_OPTIONS=\"${ASAN_OPTIONS:-}:detect_leaks=0\" xvfb-run -a -s "
+                    "'-screen 0 1280x1024x24' " +
+                    kinvisExecutable() +
                     " view --plain --size 640x360 --output-warmup 0.2 --script script.txt " +
                     arguments + " 2>&1");
 }
