@@ -134,9 +134,7 @@ class Viewer {
       } else {
         Image shot;
         window_.endFrame(&shot);
-        const std::string temporary = windowShotPath_ + ".partial.png";
-        writePng(temporary, shot);
-        fs::rename(temporary, windowShotPath_);
+        savePng(windowShotPath_, shot);
         std::fprintf(stderr, "kinvis: saved %s (the window)\n", windowShotPath_.c_str());
         windowShotPath_.clear();
       }
@@ -150,18 +148,28 @@ class Viewer {
  private:
   ViewFrame frame() const { return {scene_.framing().up, width_, height_}; }
 
-  void uploadSurface() {
+  // The scene's surface and volume into `renderer` (the window's, or a screenshot's).
+  void uploadSurface(Renderer& renderer) const {
     if (scene_.mesh())
-      renderer_->setSurface(*scene_.mesh());
+      renderer.setSurface(*scene_.mesh());
     else if (const Isosurface* surface = scene_.isosurface())
-      renderer_->setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
+      renderer.setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
     else
-      renderer_->clearSurface();
+      renderer.clearSurface();
     if (const VolumeTexture* volume = scene_.volume())
-      renderer_->setVolume(*volume);
+      renderer.setVolume(*volume);
     else
-      renderer_->clearVolume();
+      renderer.clearVolume();
+  }
+  void uploadSurface() {
+    uploadSurface(*renderer_);
     surfaceVersion_ = scene_.surfaceVersion();
+  }
+  // Written under a temporary name and renamed, so a failed write leaves no partial PNG.
+  static void savePng(const fs::path& path, const Image& image) {
+    const fs::path temporary = path.string() + ".partial.png";
+    writePng(temporary, image);
+    fs::rename(temporary, path);
   }
 
   void resizeIfNeeded() {
@@ -273,16 +281,10 @@ class Viewer {
       frameScene.particles.style.pixelDiameter *= scale;
       frameScene.particles.style.lineWidthPixels *= scale;
       Renderer offscreen(width, height);
-      if (scene_.mesh())
-        offscreen.setSurface(*scene_.mesh());
-      else if (const Isosurface* surface = scene_.isosurface())
-        offscreen.setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
-      if (const VolumeTexture* volume = scene_.volume()) offscreen.setVolume(*volume);
+      uploadSurface(offscreen);
       offscreen.render(frameScene, image);
     }
-    const fs::path temporary = path.string() + ".partial.png";
-    writePng(temporary, image);
-    fs::rename(temporary, path);
+    savePng(path, image);
     status_ = "saved " + path.string() + " (" + std::to_string(width) + "x" +
               std::to_string(height) + ")";
     std::fprintf(stderr, "kinvis: %s\n", status_.c_str());
