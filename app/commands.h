@@ -94,6 +94,8 @@ struct RunSource {
   std::optional<TransferFunction> transfer;
 };
 RunSource runSource(const RenderCommand& command, Progress& progress);
+// The transfer function a preset file records, if any (the viewer's Load).
+std::optional<TransferFunction> presetTransfer(const std::string& presetPath);
 
 struct ViewCommand {
   std::string input;   // a mesh file or a store; empty: the built-in distorted ball

@@ -305,6 +305,12 @@ std::string recordedInput(const RenderCommand& command, const nlohmann::json& re
   return input;
 }
 
+std::optional<TransferFunction> presetTransfer(const std::string& presetPath) {
+  RenderCommand command;
+  command.preset = presetPath;
+  return chosenTransfer(command, recordedRun(command));
+}
+
 RunSource runSource(const RenderCommand& command, Progress& progress) {
   const nlohmann::json recorded = recordedRun(command);
   RunSource source;

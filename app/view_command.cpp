@@ -30,6 +30,7 @@
 #include "runtime/particles/volume_particles.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/view/settings_panel.h"
+#include "runtime/view/transfer_editor.h"
 #include "runtime/view/view_camera.h"
 #include "runtime/view/viewer_scene.h"
 #include "runtime/view/viewer_script.h"
@@ -102,6 +103,7 @@ class Viewer {
     scene_.setView(camera_, width_, height_);
     renderer_ = std::make_unique<Renderer>(width_, height_);
     uploadSurface();
+    if (scene_.isStore()) editedTransfer_ = scene_.shownTransfer();
     if (!command.scriptPath.empty()) {
       script_ = readViewerScript(command.scriptPath);
       scripted_ = true;
@@ -320,7 +322,8 @@ class Viewer {
         {"draw_ms", {{"median", drawMs_.quantile(0.5)}}},
         {"window", {width_, height_}},
         {"renderer", window_.rendererName()},
-        {"level", scene_.volumeSystem() ? scene_.volumeSystem()->level() : -1}};
+        {"level", scene_.volumeSystem() ? scene_.volumeSystem()->level() : -1},
+        {"transfer_ms", transferMs_}};
     if (BrickCache* cache = scene_.cache()) {
       const BrickCacheStatistics stats = cache->statistics();
       json["cache"] = {{"hits", stats.hits},
@@ -361,6 +364,21 @@ class Viewer {
     settings.output.height = height_;
     return settings;
   }
+  // A store seen through another transfer function, from the next frame.
+  void setTransfer(const TransferFunction& transfer) {
+    transferPending_ = false;
+    const auto start = Clock::now();
+    transferApplied_ = start;
+    try {
+      scene_.setTransferFunction(transfer);
+    } catch (...) {
+      editedTransfer_ = scene_.shownTransfer();
+      throw;
+    }
+    editedTransfer_ = scene_.shownTransfer();
+    if (scene_.surfaceVersion() != surfaceVersion_) uploadSurface();
+    transferMs_ = millisecondsSince(start);
+  }
   void savePreset(const fs::path& path) {
     refuseToReplace(path, "the preset");
     writeFileAtomically(path, presetFileText(presetSettings(), scene_.input(), scene_.transfer()));
@@ -370,7 +388,11 @@ class Viewer {
   void loadPreset(const std::string& path) {
     RenderSettings settings = scene_.settings();
     applyPresetJson(settings, readPresetFile(path), path);
+    const std::optional<TransferFunction> transfer = presetTransfer(path);
+    if (transfer && !scene_.isStore())
+      throw UsageError("the preset has a transfer function, and a mesh has no scalar to map");
     applySettings(settings, true);
+    if (transfer) setTransfer(*transfer);
     status_ = "loaded " + path;
   }
 
@@ -465,6 +487,21 @@ class Viewer {
       case ScriptAction::kRecord:
         startRecording(a.words[0], static_cast<int>(a.numbers[0]));
         waitFrames_ = static_cast<int>(a.numbers[0]);
+        break;
+      case ScriptAction::kTransfer: {
+        TransferFunction transfer = scene_.shownTransfer();
+        transfer.opacity = a.opacity;
+        setTransfer(transfer);
+        break;
+      }
+      case ScriptAction::kColormap: {
+        const ViewerScene::Histogram& histogram = scene_.histogram();
+        setTransfer(
+            withColormap(scene_.shownTransfer(), a.words[0], histogram.low, histogram.high));
+        break;
+      }
+      case ScriptAction::kTransferFile:
+        setTransfer(readTransferFunction(a.words[0]));
         break;
       case ScriptAction::kSavePreset:
         savePreset(a.words[0]);
@@ -665,6 +702,9 @@ class Viewer {
       ImGui::SetTooltip("a .mp4 or .webm movie (ffmpeg), or a folder of PNG frames");
     if (!status_.empty()) ImGui::TextWrapped("%s", status_.c_str());
     if (!picked_.empty()) ImGui::TextWrapped("pick: %s", picked_.c_str());
+    if (scene_.isStore() &&
+        ImGui::CollapsingHeader("Transfer function", ImGuiTreeNodeFlags_DefaultOpen))
+      drawTransferEditor();
     ImGui::Separator();
     RenderSettings edited = presetSettings();
     ImGui::PushItemWidth(-190);  // room for the names
@@ -672,6 +712,31 @@ class Viewer {
     ImGui::PopItemWidth();
     if (!changed.empty()) guarded([&] { applySettings(edited); });
     ImGui::End();
+  }
+
+  // Edits apply at once when a point is let go (or a colormap or file chosen), and about four
+  // times a second while one is dragged: each application recolours the volume.
+  void drawTransferEditor() {
+    const ViewerScene::Histogram* histogram = nullptr;
+    guarded([&] { histogram = &scene_.histogram(); });
+    if (!histogram) return;
+    if (transferEditor_.draw(editedTransfer_, histogram->counts, histogram->low, histogram->high,
+                             histogram->level))
+      transferPending_ = true;
+    if (ImGui::Button("Store's own")) {
+      editedTransfer_ = scene_.ownTransfer();
+      transferPending_ = true;
+    }
+    if (ImGui::IsItemHovered())
+      ImGui::SetTooltip("the transfer function the store was preprocessed with");
+    constexpr double kDragApplyMs = 250;
+    if (transferPending_ &&
+        (!transferEditor_.dragging() || millisecondsSince(transferApplied_) > kDragApplyMs)) {
+      const TransferFunction wanted = editedTransfer_;
+      guarded([&] { setTransfer(wanted); });
+      // While a drag goes on, the point dragged stays where the mouse put it.
+      if (transferEditor_.dragging()) editedTransfer_ = wanted;
+    }
   }
 
   void drawStatistics() {
@@ -743,6 +808,12 @@ class Viewer {
   Clock::time_point lastStatistics_ = Clock::now();
   std::uint64_t lastBytesRead_ = 0, lastHits_ = 0, lastMisses_ = 0, bytesAtReset_ = 0;
   double residentMiB_ = 0, budgetMiB_ = 0;
+  // Stores: the function the editor shows (the scene's, plus edits not applied yet).
+  TransferFunction editedTransfer_;
+  TransferEditor transferEditor_;
+  bool transferPending_ = false;
+  Clock::time_point transferApplied_ = Clock::now();
+  double transferMs_ = 0;  // the last function's application, uploads included
 };
 
 // A message in the window (a file that failed to load) until the user closes it.

@@ -147,9 +147,27 @@ bool BrickCache::stored(int level, Index3 brick) const {
   return index_[static_cast<std::size_t>(level)].count(brickKey) > 0;
 }
 
+void BrickCache::setTransferFunction(std::shared_ptr<const TransferFunction> transfer) {
+  std::lock_guard lock(mutex_);
+  if (storedOpacityMax_.empty()) {
+    storedOpacityMax_.resize(index_.size());
+    for (std::size_t level = 0; level < index_.size(); ++level)
+      for (const auto& [key, record] : index_[level])
+        storedOpacityMax_[level].emplace(key, record.opacityMax);
+  }
+  transfer_ = std::move(transfer);
+  for (std::size_t level = 0; level < index_.size(); ++level)
+    for (auto& [key, record] : index_[level])
+      record.opacityMax =
+          transfer_
+              ? static_cast<float>(transfer_->maxOpacityOver(record.scalarMin, record.scalarMax))
+              : storedOpacityMax_[level].at(key);
+}
+
 std::vector<store::BrickRecord> BrickCache::storedBricks(int level) const {
   KINVIS_CHECK(level >= 0 && level < static_cast<int>(index_.size()));
   std::vector<store::BrickRecord> records;
+  std::lock_guard lock(mutex_);
   for (const auto& [key, record] : index_[static_cast<std::size_t>(level)])
     records.push_back(record);
   std::sort(records.begin(), records.end(),

@@ -29,6 +29,7 @@
 
 #include "base/vec.h"
 #include "formats/store.h"
+#include "formats/transfer_function.h"
 
 namespace kinvis {
 
@@ -108,6 +109,17 @@ class BrickCache {
 
   const store::StoreMetadata& metadata() const { return reader_.metadata(); }
 
+  // Issue 14: the store seen through `transfer` instead of the function it was preprocessed
+  // with, from now on, without reading anything again: each stored brick's opacityMax becomes
+  // the function's largest over the brick's scalar range (so seeding and brick selection follow
+  // it), and samplers derive opacity from the sampled scalar through it (VolumeSampler,
+  // VolumeSeeder) instead of interpolating the stored opacity. Bricks the store did not keep
+  // stay empty (store::unshownOpaqueBricks counts what the function would need of them). Null
+  // goes back to the store's own. Call between steps, never while samplers run.
+  void setTransferFunction(std::shared_ptr<const TransferFunction> transfer);
+  // The function set, or null for the store's own.
+  const TransferFunction* transferFunction() const { return transfer_.get(); }
+
   // Bytes one resident brick takes: its decoded fields.
   std::uint64_t brickBytes() const { return brickBytes_; }
   std::uint64_t budgetBytes() const { return budgetBytes_; }
@@ -160,8 +172,11 @@ class BrickCache {
   std::uint64_t budgetBytes_;
   std::atomic<std::chrono::microseconds> readLatency_{std::chrono::microseconds{0}};
   std::uint64_t brickBytes_ = 0;
-  // Per level, the stored bricks' index records by brick key.
+  // Per level, the stored bricks' index records by brick key (opacityMax through transfer_).
   std::vector<std::unordered_map<std::uint64_t, store::BrickRecord>> index_;
+  std::shared_ptr<const TransferFunction> transfer_;
+  // The store's own opacityMax per record, kept while transfer_ replaces it.
+  std::vector<std::unordered_map<std::uint64_t, float>> storedOpacityMax_;
 
   mutable std::mutex mutex_;
   std::unordered_map<std::uint64_t, Resident> resident_;

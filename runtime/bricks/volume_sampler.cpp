@@ -67,8 +67,8 @@ VolumeSample emptyAt(int level) {
 }
 
 VolumeSample fromBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
-                       int level) {
-  VolumeSample s = sampleBrick(fields, brickSize, cell);
+                       int level, const TransferFunction* transfer) {
+  VolumeSample s = sampleBrick(fields, brickSize, cell, transfer);
   s.level = level;
   return s;
 }
@@ -87,8 +87,18 @@ VolumeSample sampleBrick(const store::BrickFields& f, int brickSize, const Brick
   return s;
 }
 
-float sampleOpacity(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
-  return trilinear(f.opacity, cornersOf(brickSize, cell), cell);
+VolumeSample sampleBrick(const store::BrickFields& f, int brickSize, const BrickCell& cell,
+                         const TransferFunction* transfer) {
+  VolumeSample s = sampleBrick(f, brickSize, cell);
+  if (transfer) s.opacity = static_cast<float>(transfer->opacityAt(s.scalar));
+  return s;
+}
+
+float sampleOpacity(const store::BrickFields& f, int brickSize, const BrickCell& cell,
+                    const TransferFunction* transfer) {
+  const Corners corners = cornersOf(brickSize, cell);
+  return transfer ? static_cast<float>(transfer->opacityAt(trilinear(f.scalar, corners, cell)))
+                  : trilinear(f.opacity, corners, cell);
 }
 
 Vec3f sampleGradient(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
@@ -106,7 +116,7 @@ VolumeSample VolumeSampler::sample(Vec3d world, int finest) {
     if (!cell) return {};
     if (!cache_.stored(level, cell->brick)) return emptyAt(level);
     if (const auto fields = cache_.find(level, cell->brick))
-      return fromBrick(*fields, meta_.brickSize, *cell, level);
+      return fromBrick(*fields, meta_.brickSize, *cell, level, cache_.transferFunction());
     cache_.request(level, cell->brick);
   }
   return {};
@@ -119,7 +129,8 @@ VolumeSample VolumeSampler::sampleLoaded(Vec3d world, int level) {
   if (!cell) return {};
   if (!cache_.stored(level, cell->brick)) return emptyAt(level);
   const auto fields = cache_.get(level, cell->brick);
-  return fields ? fromBrick(*fields, meta_.brickSize, *cell, level) : VolumeSample{};
+  return fields ? fromBrick(*fields, meta_.brickSize, *cell, level, cache_.transferFunction())
+                : VolumeSample{};
 }
 
 }  // namespace kinvis

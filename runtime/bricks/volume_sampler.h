@@ -3,6 +3,8 @@
 // one brick of one level. The sampler never waits for I/O unless asked to: where the brick of
 // the level wanted is not resident it requests it and samples the finest resident coarser
 // level instead (the coarsest is pinned), so particles keep moving while bricks stream in.
+// Opacity follows the cache's transfer function where one is set (BrickCache::
+// setTransferFunction).
 #pragma once
 
 #include <optional>
@@ -38,10 +40,15 @@ struct BrickCell {
 std::optional<BrickCell> locateInLevel(const store::LevelGeometry& level, int brickSize,
                                        Vec3d world, bool clamp);
 
-// The trilinear sample of a decoded brick at a cell.
+// The trilinear sample of a decoded brick at a cell. With `transfer` the opacity is the
+// function of the interpolated scalar (BrickCache::setTransferFunction); without, the stored
+// opacity interpolated.
 VolumeSample sampleBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
+VolumeSample sampleBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
+                         const TransferFunction* transfer);
 // The same for the opacity and the gradient alone (seeding reads nothing else).
-float sampleOpacity(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
+float sampleOpacity(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
+                    const TransferFunction* transfer = nullptr);
 Vec3f sampleGradient(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
 
 class VolumeSampler {

@@ -9,8 +9,18 @@ namespace kinvis {
 
 VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
     : cache_(cache), level_(level), weight_(weight) {
+  KINVIS_CHECK(level >= 0 && level < static_cast<int>(cache.metadata().levels.size()));
+  rebuild();
+}
+
+void VolumeSeeder::rebuild() {
+  KINVIS_CHECK(!holding_);
+  BrickCache& cache = cache_;
+  const int level = level_;
+  const Weight weight = weight_;
+  bricks_.clear();
+  cumulative_.clear();
   const store::StoreMetadata& meta = cache.metadata();
-  KINVIS_CHECK(level >= 0 && level < static_cast<int>(meta.levels.size()));
   const store::LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
   const double stride = meta.brickSize - 1;
   double sum = 0;
@@ -92,7 +102,7 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
       }
       fields = held.get();
     }
-    float value = sampleOpacity(*fields, b, cell);
+    float value = sampleOpacity(*fields, b, cell, cache_.transferFunction());
     if (weight_ == Weight::kOpacityGradient) value *= length(sampleGradient(*fields, b, cell));
     if (value > accept) return world;
   }

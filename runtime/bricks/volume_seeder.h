@@ -42,6 +42,10 @@ class VolumeSeeder {
   void holdResident();
   void release();
 
+  // Takes the candidate bricks and their weights from the cache's index again: after
+  // BrickCache::setTransferFunction changed which bricks are opaque.
+  void rebuild();
+
   static constexpr int kMaxTries = 1000;
   bool empty() const { return cumulative_.empty() || cumulative_.back() <= 0; }
 

@@ -173,6 +173,11 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
   estimateSpacing();
 }
 
+void VolumeParticleSystem::transferChanged() {
+  seeder_.rebuild();
+  coarseSeeder_.rebuild();
+}
+
 void VolumeParticleSystem::setRules(const RuleSet& rules) {
   rules_ = rules;
   updateScales();
@@ -329,6 +334,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     r.pending.swap(r.nextPending);
   }
 
+  const TransferFunction* transfer = cache_.transferFunction();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       VolumeSample s;
@@ -337,7 +343,11 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
         const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)], b,
                                         toDouble(p.position[i]), level > level_);
         KINVIS_DCHECK(cell.has_value());
-        if (cell) s = sampleBrick(*r.fields[i], b, *cell);
+        if (cell) {
+          s = sampleBrick(*r.fields[i], b, *cell);
+          // Through another transfer function: the opacity of the interpolated scalar.
+          if (transfer) s.opacity = static_cast<float>(transfer->opacityAt(s.scalar));
+        }
       }
       keepSample(i, s);
     }

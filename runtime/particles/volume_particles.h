@@ -98,6 +98,14 @@ class VolumeParticleSystem final : public KineticSystem {
   static constexpr float kIsosurfaceBand = 2;
   static constexpr int kIsosurfaceTries = 16;
 
+  // After BrickCache::setTransferFunction: births follow the new opacity from now on, and
+  // every particle now where it is transparent fades and is reborn on the new surfaces at the
+  // next step (as any particle lost to the surfaces is). Particles that stay keep their
+  // isosurface.
+  void transferChanged();
+  // Whether any stored brick is opaque (there is somewhere to be born).
+  bool hasOpacity() const { return !seeder_.empty() || !coarseSeeder_.empty(); }
+
   // Advances every particle by dt seconds.
   VolumeStepStatistics step(float dt, const StepView& view = {});
 

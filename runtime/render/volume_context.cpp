@@ -99,6 +99,32 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
   return dense;
 }
 
+void remapOpacity(DenseLevel& level, std::span<const store::BrickRecord> stored,
+                  const store::LevelGeometry& geometry, int brickSize,
+                  const TransferFunction& transfer) {
+  KINVIS_CHECK(level.dims.x == geometry.dims.x && level.dims.y == geometry.dims.y &&
+               level.dims.z == geometry.dims.z);
+  std::fill(level.opacity.begin(), level.opacity.end(), std::uint8_t{0});
+  const std::int64_t stride = brickSize - 1;
+  tbb::parallel_for(std::size_t{0}, stored.size(), [&](std::size_t r) {
+    const Index3 brick = store::brickFromKey(stored[r].key, geometry.bricks);
+    const Index3 count = store::ownedSampleCounts(geometry, brickSize, brick);
+    for (std::int64_t z = 0; z < count[2]; ++z)
+      for (std::int64_t y = 0; y < count[1]; ++y) {
+        const auto row = static_cast<std::size_t>(
+            stride * brick.x +
+            geometry.dims.x * ((stride * brick.y + y) + geometry.dims.y * (stride * brick.z + z)));
+        for (std::int64_t x = 0; x < count[0]; ++x) {
+          const std::size_t to = row + static_cast<std::size_t>(x);
+          // As the stored opacity is packed (readDenseLevel): through a float.
+          const auto opacity = static_cast<float>(transfer.opacityAt(level.scalar[to]));
+          level.opacity[to] =
+              static_cast<std::uint8_t>(std::lround(std::clamp(opacity, 0.0f, 1.0f) * 255));
+        }
+      }
+  });
+}
+
 Isosurface extractIsosurface(const DenseLevel& level, float isoValue) {
   static std::once_flag once;
   std::call_once(once, [] { openvdb::initialize(); });

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -49,6 +50,13 @@ int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
 // names the store in failures.
 DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std::string& storeName,
                           bool withNormals = false);
+
+// The level's opacity through `transfer` instead of the store's own: in each of `stored` (the
+// level's stored bricks) the function of each owned sample's scalar, zero elsewhere (bricks
+// the store did not keep).
+void remapOpacity(DenseLevel& level, std::span<const store::BrickRecord> stored,
+                  const store::LevelGeometry& geometry, int brickSize,
+                  const TransferFunction& transfer);
 
 // The isosurface of the scalar at `isoValue`, world space, with area-weighted vertex normals.
 struct Isosurface {

@@ -12,6 +12,7 @@
 #include "base/error.h"
 #include "formats/mesh_reader.h"
 #include "formats/store.h"
+#include "formats/store_inspect.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/bricks/volume_sampler.h"
 #include "runtime/particles/mesh_particles.h"
@@ -126,15 +127,15 @@ void ViewerScene::build() {
   animation_->advanceFrame();
 }
 
-void ViewerScene::makeAnimation() {
+void ViewerScene::makeAnimation(std::optional<Framing> given) {
   if (isStore_) {
     StoreScene& scene = *store_->scene;
     RenderSettings shown = settings_;
     shown.surface.visible =
         settings_.context.mode == VolumeContext::kIsosurface && settings_.surface.visible;
     // The store's own animation was made at the store's framing; a new one starts from it.
-    Framing framing = scene.animation().framing();
-    if (animation_) framing = animation_->framing();
+    Framing framing = given ? std::move(*given) : scene.animation().framing();
+    if (animation_ && !given) framing = animation_->framing();
     scene.system().setRules(settings_.rules);
     animation_ = std::make_unique<ParticleAnimation>(scene.system(), shown, std::move(framing),
                                                      std::nullopt);
@@ -201,6 +202,60 @@ void ViewerScene::setView(const CameraSettings& camera, int width, int height) {
   settings_.output.width = width;
   settings_.output.height = height;
   animation_->setView(camera, width, height);
+}
+
+const TransferFunction& ViewerScene::shownTransfer() const {
+  if (!isStore_) throw UsageError("a mesh has no transfer function: only a store has a scalar");
+  return store_->scene->transferFunction();
+}
+
+TransferFunction ViewerScene::ownTransfer() const {
+  if (!isStore_) throw UsageError("a mesh has no transfer function: only a store has a scalar");
+  return TransferFunction::fromJson(store_->scene->metadata().transferFunction, input_);
+}
+
+void ViewerScene::setTransferFunction(const TransferFunction& transfer) {
+  if (!isStore_) throw UsageError("a mesh has no transfer function: only a store has a scalar");
+  // The store's scene may seed its particles again (an isosurface that follows them), so the
+  // animation over them goes first and is made again after, at the same framing.
+  Framing framing = animation_->framing();
+  animation_.reset();
+  try {
+    store_->scene->setTransferFunction(transfer);
+  } catch (...) {
+    makeAnimation(std::move(framing));
+    animation_->setView(settings_.camera, settings_.output.width, settings_.output.height);
+    throw;
+  }
+  transfer_ = transfer;
+  ++surfaceVersion_;
+  for (const std::string& failure : store_->scene->contextFailures()) reported_.push_back(failure);
+  makeAnimation(std::move(framing));
+  animation_->advanceFrame();
+  animation_->setView(settings_.camera, settings_.output.width, settings_.output.height);
+}
+
+const ViewerScene::Histogram& ViewerScene::histogram() {
+  if (!isStore_) throw UsageError("a mesh has no histogram of values: only a store has a scalar");
+  if (histogram_) return *histogram_;
+  const store::StoreReader& reader = store_->scene->reader();
+  const auto& levels = reader.metadata().levels;
+  int level = static_cast<int>(levels.size()) - 1;
+  for (int l = level; l >= (levels.size() > 1 ? 1 : 0); --l) {
+    const Index3 dims = levels[static_cast<std::size_t>(l)].dims;
+    if (static_cast<std::uint64_t>(dims.x) * static_cast<std::uint64_t>(dims.y) *
+            static_cast<std::uint64_t>(dims.z) >
+        kHistogramVoxels)
+      break;
+    level = l;
+  }
+  const store::ScalarDistribution distribution = store::scalarDistribution(reader, level, 128);
+  Histogram& h = histogram_.emplace();
+  h.level = level;
+  h.low = distribution.histogramLow;
+  h.high = distribution.histogramHigh;
+  h.counts = distribution.histogram;
+  return h;
 }
 
 std::string PickResult::text() const {

@@ -74,7 +74,29 @@ class ViewerScene {
   const Framing& framing() const { return animation_->framing(); }
   bool isStore() const { return isStore_; }
   const std::string& input() const { return input_; }
+  // The transfer function given (--tf, a preset) or set in the editor; none while the store is
+  // seen through its own.
   const std::optional<TransferFunction>& transfer() const { return transfer_; }
+  // Stores: the function the store is seen through now (the one given or set, else the
+  // store's own). Throws UsageError for a mesh.
+  const TransferFunction& shownTransfer() const;
+  // Stores: the function the store was preprocessed with.
+  TransferFunction ownTransfer() const;
+  // Stores: sees the store through `transfer` from the next frame on, reading nothing again
+  // (StoreScene::setTransferFunction); the surface or volume changes (surfaceVersion) and the
+  // animation starts again on the particles as they are. UsageError for a mesh, or for a
+  // function that makes nothing opaque (then nothing changes).
+  void setTransferFunction(const TransferFunction& transfer);
+  // Stores: the histogram the transfer-function editor draws: the scalar of one coarse level's
+  // stored bricks (the finest with at most kHistogramVoxels voxels, never level 0 when there are
+  // others), read once and kept. Bins over the store's value range.
+  struct Histogram {
+    int level = 0;
+    double low = 0, high = 1;
+    std::vector<std::uint64_t> counts;
+  };
+  const Histogram& histogram();
+  static constexpr std::uint64_t kHistogramVoxels = std::uint64_t{1} << 21;
   // "2400 faces", "level 0 of 3, volume rendering of level 1".
   std::string description() const;
 
@@ -95,7 +117,9 @@ class ViewerScene {
 
  private:
   void build();
-  void makeAnimation();
+  // A new animation over the particles as they are, at `framing` (default: the current
+  // animation's, else the store's).
+  void makeAnimation(std::optional<Framing> framing = std::nullopt);
 
   std::string input_;
   RenderSettings settings_;
@@ -111,6 +135,7 @@ class ViewerScene {
   struct Store;
   std::unique_ptr<Store> store_;
   std::unique_ptr<ParticleAnimation> animation_;
+  std::optional<Histogram> histogram_;
   std::size_t budgetStep_ = 0;  // particles added or retired a frame until the budget
   std::vector<std::string> reported_;
   std::set<std::string> seenFailures_;

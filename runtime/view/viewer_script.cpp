@@ -1,11 +1,13 @@
 #include "runtime/view/viewer_script.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <fstream>
 #include <sstream>
 
 #include "base/error.h"
+#include "runtime/view/transfer_editor.h"
 
 namespace kinvis {
 namespace {
@@ -37,6 +39,9 @@ constexpr ActionName kActions[] = {
     {"report", ScriptAction::kReport, 1, 1, false},
     {"reset-statistics", ScriptAction::kResetStatistics, 0, 0, true},
     {"record", ScriptAction::kRecord, 2, 2, false},
+    {"tf", ScriptAction::kTransfer, 1, 64, false},
+    {"colormap", ScriptAction::kColormap, 1, 1, false},
+    {"tf-file", ScriptAction::kTransferFile, 1, 1, false},
     {"save-preset", ScriptAction::kSavePreset, 1, 1, false},
     {"load-preset", ScriptAction::kLoadPreset, 1, 1, false},
     {"quit", ScriptAction::kQuit, 0, 0, true},
@@ -105,6 +110,14 @@ std::vector<ScriptAction> parseViewerScript(std::string_view text, std::string_v
       if (!parseNumber(action.words[1], frames) || frames < 1 || frames != std::floor(frames))
         throw InputError("record: '" + action.words[1] + "' is not a number of frames", at);
       action.numbers = {frames};
+    }
+    if (action.kind == ScriptAction::kTransfer)
+      action.opacity = parseOpacityPoints(action.words, at);
+    if (action.kind == ScriptAction::kColormap) {
+      const auto maps = transferColormaps();
+      if (std::find(maps.begin(), maps.end(), action.words[0]) == maps.end())
+        throw InputError("colormap: no colormap '" + action.words[0] + "'", at,
+                         "viridis, cool-warm or grayscale");
     }
     if (action.kind == ScriptAction::kStep && action.numbers.empty()) action.numbers.push_back(1);
     if (action.kind == ScriptAction::kZoom && count == 2)

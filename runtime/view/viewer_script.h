@@ -20,7 +20,11 @@
 //                          the start or reset-statistics, as JSON (tests, benchmarks)
 //   record PATH FRAMES     the next FRAMES frames to a movie or a folder of PNG frames (as
 //                          render's output), waiting for them
-//   save-preset PATH       every setting and the camera, as `render --preset` reads
+//   tf V:O [V:O ...]       a store's opacity points (value:opacity), as the editor's
+//   colormap NAME          the transfer function's colours: viridis, cool-warm, grayscale
+//   tf-file PATH           a transfer function file, as `render --tf` reads
+//   save-preset PATH       every setting, the transfer function and the camera, as
+//                          `render --preset` reads
 //   load-preset PATH
 //   quit
 #pragma once
@@ -28,6 +32,8 @@
 #include <string>
 #include <string_view>
 #include <vector>
+
+#include "formats/transfer_function.h"
 
 namespace kinvis {
 
@@ -53,15 +59,19 @@ struct ScriptAction {
     kReport,
     kResetStatistics,
     kRecord,
+    kTransfer,
+    kColormap,
+    kTransferFile,
     kSavePreset,
     kLoadPreset,
     kQuit
   };
   Kind kind = kQuit;
-  std::vector<std::string> words;  // the arguments as written
-  std::vector<float> numbers;      // the numeric arguments, checked
-  int width = 0, height = 0;       // screenshot WxH; 0: the window's
-  int line = 0;                    // in the file, for messages
+  std::vector<std::string> words;                       // the arguments as written
+  std::vector<float> numbers;                           // the numeric arguments, checked
+  std::vector<TransferFunction::OpacityPoint> opacity;  // tf's points, checked
+  int width = 0, height = 0;                            // screenshot WxH; 0: the window's
+  int line = 0;                                         // in the file, for messages
 };
 
 // The actions of a script; an InputError naming `where` and the line for anything it cannot

@@ -3,6 +3,7 @@
 // a rule's effect on the motion, a store, and the one-line contract without a display.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -38,6 +39,15 @@ testing::CommandResult view(const ScratchDir& dir, const std::string& script,
                     kinvisExecutable() +
                     " view --plain --size 640x360 --output-warmup 0.2 --script script.txt " +
                     arguments + " 2>&1");
+}
+
+// `kinvis preprocess --generate SHAPE_AND_OPTIONS -o store`.
+::testing::AssertionResult generateStore(const std::string& shapeAndOptions,
+                                         const std::string& store) {
+  const auto made = runCommand(kinvisExecutable() + " preprocess --generate " + shapeAndOptions +
+                               " -o " + shellQuote(store) + " -q 2>&1");
+  if (made.exitCode == 0) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << made.output;
 }
 
 nlohmann::json readJson(const std::string& path) {
@@ -145,10 +155,7 @@ TEST(View, TheBudgetReachesTheNewCountAndFlockingAlignsTheMotion) {
 TEST(View, AStoreStreamsItsParticlesOverTheTorus) {
   ScratchDir dir(scratchName("view"));
   const std::string store = dir.file("torus.kvs");
-  const auto made =
-      runCommand(kinvisExecutable() + " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
-                 shellQuote(store) + " -q 2>&1");
-  ASSERT_EQ(made.exitCode, 0) << made.output;
+  ASSERT_TRUE(generateStore("torus --dims 48 40 32 --type u8", store));
   const auto result = view(dir,
                            "wait 4\n"
                            "screenshot torus.png\n"
@@ -162,6 +169,61 @@ TEST(View, AStoreStreamsItsParticlesOverTheTorus) {
   const nlohmann::json report = readJson(dir.file("report.json"));
   EXPECT_EQ(report["particles"], 3000);
   EXPECT_GT(report["cache"]["loads"].get<int>(), 0);
+}
+
+// The transfer-function editor's actions on a CT-like head: the store's own function shows the
+// bone; one opaque on soft tissue (-100 to 150 HU) in grayscale moves the particles there and
+// recolours the volume, and the preset the viewer saves carries the function, so `render
+// --preset` gives the viewer's frame after the particles were seeded again on it.
+TEST(View, ATransferFunctionSetInTheViewerIsKeptInItsPresetAndRenderReproducesIt) {
+  ScratchDir dir(scratchName("view"));
+  const std::string store = dir.file("head.kvs");
+  // A ParaView preset file of two, opaque above 300 HU: the editor's "Load function".
+  testing::writeFile(dir.file("bone.json"),
+                     R"([{"Name": "Air", "RGBPoints": [-1000, 0, 0, 0, 0, 1, 1, 1]},
+                         {"Name": "Bone", "Points": [300, 0, 0.5, 0, 600, 1, 0.5, 0],
+                          "RGBPoints": [300, 1, 0.9, 0.8, 600, 1, 1, 1]}])");
+  ASSERT_TRUE(generateStore("head --dims 64 64 56 --type i16", store));
+  const auto result = view(dir,
+                           "wait 2\n"
+                           "screenshot bone.png\n"
+                           "tf -100:0 -50:1 100:1 150:0\n"
+                           "colormap grayscale\n"
+                           "reset\n"
+                           "wait 5\n"
+                           "screenshot tissue.png\n"
+                           "save-preset tissue.json\n"
+                           "tf-file bone.json:Bone\n"
+                           "save-preset bone-preset.json\n"
+                           "quit\n",
+                           shellQuote(store) + " --reproducible --particles 2000");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const nlohmann::json preset = readJson(dir.file("tissue.json"));
+  const nlohmann::json& transfer = preset["kinvis"]["transfer_function"];
+  EXPECT_EQ(transfer["name"], "grayscale");
+  ASSERT_EQ(transfer["opacity"].size(), 4u);
+  EXPECT_EQ(transfer["opacity"][1], nlohmann::json::array({-50.0, 1.0}));
+  // Grey where the bone was warm: the volume took the new colours.
+  auto warmth = [](const Image& image) {
+    double warm = 0;
+    for (std::size_t i = 0; i < image.rgba.size(); i += 4)
+      warm += std::max(0, image.rgba[i] - image.rgba[i + 2]);
+    return warm;
+  };
+  const Image bone = readPng(dir.file("bone.png")), tissue = readPng(dir.file("tissue.png"));
+  EXPECT_GT(coveredShare(tissue), 0.05);
+  EXPECT_LT(warmth(tissue), 0.5 * warmth(bone));
+
+  const auto render = runCommand(kinvisExecutable() + " render --plain --reproducible --preset " +
+                                 shellQuote(dir.file("tissue.json")) + " --frames 6 -o " +
+                                 shellQuote(dir.file("frames")) + " 2>&1");
+  ASSERT_EQ(render.exitCode, 0) << render.output;
+  EXPECT_EQ(readPng(dir.file("frames/frame_00005.png")).rgba, tissue.rgba);
+
+  const nlohmann::json bonePreset = readJson(dir.file("bone-preset.json"));
+  EXPECT_EQ(bonePreset["kinvis"]["transfer_function"]["name"], "Bone");
+  EXPECT_EQ(bonePreset["kinvis"]["transfer_function"]["opacity"][0],
+            nlohmann::json::array({300.0, 0.0}));
 }
 
 TEST(View, ScriptMistakesAndExistingFilesAreOneLine) {

@@ -10,6 +10,7 @@
 
 #include "base/error.h"
 #include "formats/store_transfer.h"
+#include "runtime/bricks/volume_sampler.h"
 #include "tests/support/ball_store.h"
 
 namespace kinvis {
@@ -234,8 +235,9 @@ TEST(StoreScene, WithAnIsosurfaceContextEveryParticleIsOnTheSurfaceShown) {
 
 // Issue 12: render --tf sees a store through another transfer function. The head phantom
 // preprocessed with its default (the bone opaque) and seen through one opaque on soft tissue:
-// every brick's opacity is the new function of its scalar, the index's bounds follow, and
-// the bricks the store did not keep (air and table only) are counted as unshown.
+// the cache's index bounds follow the new function, every sample's opacity is the function of
+// its scalar (issue 14: derived as it samples), and the bricks the store did not keep (air and
+// table only) are counted as unshown.
 TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept) {
   testing::ScratchDir dir("override");
   const std::string store = writeHeadStore(dir, 96);
@@ -243,18 +245,33 @@ TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept)
   TransferFunction tissue;
   tissue.opacity = {{-300, 0}, {-200, 1}, {200, 1}, {300, 0}};
   const auto own = store::StoreReader::open(store);
-  const auto seen = store::withTransferFunction(store::StoreReader::open(store), tissue);
-  EXPECT_EQ(TransferFunction::fromJson(seen->metadata().transferFunction, "seen").opacity.size(),
-            4u);
-  const std::vector<store::BrickRecord> records = seen->readIndex(0, 0, seen->indexRows(0));
+  BrickCache cache(*own, 256 << 20, store);
+  const std::vector<store::BrickRecord> stored = cache.storedBricks(0);
+  cache.setTransferFunction(std::make_shared<const TransferFunction>(tissue));
+  ASSERT_NE(cache.transferFunction(), nullptr);
+  const std::vector<store::BrickRecord> records = cache.storedBricks(0);
   ASSERT_FALSE(records.empty());
-  store::BrickFields fields;
-  for (const store::BrickRecord& record : records) {
+  ASSERT_EQ(records.size(), stored.size());
+  for (const store::BrickRecord& record : records)
     EXPECT_EQ(record.opacityMax, float(tissue.maxOpacityOver(record.scalarMin, record.scalarMax)));
-    ASSERT_EQ(seen->readBrick(0, record, fields), store::ChunkStatus::kOk);
-    for (std::size_t i = 0; i < fields.scalar.size(); i += 97)
-      ASSERT_EQ(fields.opacity[i], float(tissue.opacityAt(fields.scalar[i])));
+  VolumeSampler sampler(cache);
+  const store::LevelGeometry& level0 = own->metadata().levels[0];
+  std::size_t sampled = 0;
+  for (int i = 0; i < 400; ++i) {
+    Vec3d world;
+    for (int a = 0; a < 3; ++a)
+      world[a] = level0.origin[a] + level0.spacing[a] * double(level0.dims[a] - 1) *
+                                        ((i * (a + 3) * 37 % 101) / 100.0);
+    const VolumeSample s = sampler.sampleLoaded(world, 0);
+    if (s.level != 0 || s.empty) continue;
+    ++sampled;
+    ASSERT_EQ(s.opacity, float(tissue.opacityAt(s.scalar)));
   }
+  EXPECT_GT(sampled, 100u);
+  // Null goes back to the store's own bounds.
+  cache.setTransferFunction(nullptr);
+  const std::vector<store::BrickRecord> back = cache.storedBricks(0);
+  for (std::size_t r = 0; r < back.size(); ++r) ASSERT_EQ(back[r].opacityMax, stored[r].opacityMax);
   EXPECT_GT(store::unshownOpaqueBricks(*own, 0, tissue), 0u);
   // The scene through it seeds on the tissue: particles where the store's own function is
   // transparent.
@@ -265,6 +282,7 @@ TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept)
   EXPECT_GT(scene.unshownOpaqueBricks(), 0u);
   const TransferFunction ownFunction =
       TransferFunction::fromJson(own->metadata().transferFunction, "own");
+  EXPECT_EQ(scene.transferFunction().opacity.size(), 4u);
   std::size_t hiddenByOwn = 0;
   for (float value : scene.system().particles().scalar)
     if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++hiddenByOwn;
@@ -275,6 +293,50 @@ TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept)
   for (float value : plain.system().particles().scalar)
     if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++plainHidden;
   EXPECT_LT(plainHidden, 100u);
+}
+
+// Issue 14: the viewer's editor changes the function of a scene already running: nothing is
+// read again, the particles where it is transparent are reborn where it is opaque within a
+// second's frames, and volume rendering's voxels follow. A function opaque nowhere is refused
+// and changes nothing.
+TEST(StoreScene, ATransferFunctionSetWhileRunningMovesTheParticlesToWhatItMakesOpaque) {
+  testing::ScratchDir dir("live");
+  const std::string store = writeHeadStore(dir, 96);
+  RenderSettings s;
+  s.output.particles = 1000;
+  s.context.mode = VolumeContext::kVolumeRendering;
+  StoreScene scene(store, s, VolumeParticleSystem::Io::kSync);
+  const TransferFunction own = scene.transferFunction();
+  TransferFunction tissue;
+  tissue.opacity = {{-300, 0}, {-200, 1}, {200, 1}, {300, 0}};
+  auto share = [&](const TransferFunction& f) {
+    std::size_t in = 0;
+    for (float value : scene.system().particles().scalar)
+      if (f.opacityAt(value) > 0) ++in;
+    return double(in) / double(scene.system().particles().size());
+  };
+  EXPECT_LT(share(tissue), 0.2);
+  ASSERT_TRUE(scene.volume());
+  const std::vector<std::array<std::uint8_t, 4>> before = scene.volume()->voxels;
+  const std::uint64_t loads = scene.cache().statistics().loads;
+
+  TransferFunction nowhere;
+  nowhere.opacity = {{1e9, 0}, {2e9, 1}};
+  EXPECT_THROW(scene.setTransferFunction(nowhere), UsageError);
+  EXPECT_EQ(scene.transferFunction().opacity.size(), own.opacity.size());
+  EXPECT_EQ(scene.volume()->voxels, before);
+
+  scene.setTransferFunction(tissue);
+  EXPECT_EQ(scene.transferFunction().opacity.size(), 4u);
+  EXPECT_NE(scene.volume()->voxels, before);
+  // Frames of 1/30 s: a second's worth.
+  ParticleAnimation animation(scene.system(), scene.settings(), scene.animation().framing(),
+                              std::nullopt);
+  for (int frame = 0; frame < 30; ++frame) animation.advanceFrame();
+  EXPECT_GT(share(tissue), 0.9);
+  // Only bricks of the new surfaces the cache did not hold were read.
+  EXPECT_LE(scene.cache().statistics().loads - loads,
+            scene.cache().storedBricks(scene.system().level()).size());
 }
 
 TEST(StoreScene, AFileThatIsNoStoreIsAnInputError) {

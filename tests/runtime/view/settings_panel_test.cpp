@@ -6,21 +6,15 @@
 #include <string>
 #include <vector>
 
+#include "tests/support/imgui_headless.h"
+
 namespace kinvis {
 namespace {
 
-// Dear ImGui without a window or GL: a context, a built font atlas and one frame.
+// One frame of Dear ImGui without a window or GL, a tall window open in it.
 class ImGuiFrame {
  public:
   ImGuiFrame() {
-    ImGui::CreateContext();
-    ImGuiIO& io = ImGui::GetIO();
-    io.IniFilename = nullptr;
-    io.DisplaySize = ImVec2(1280, 4000);
-    io.DeltaTime = 1.0f / 60;
-    unsigned char* pixels = nullptr;
-    int width = 0, height = 0;
-    io.Fonts->GetTexDataAsRGBA32(&pixels, &width, &height);
     ImGui::NewFrame();
     ImGui::SetNextWindowSize(ImVec2(600, 3800));
     ImGui::Begin("panel");
@@ -28,8 +22,10 @@ class ImGuiFrame {
   ~ImGuiFrame() {
     ImGui::End();
     ImGui::Render();
-    ImGui::DestroyContext();
   }
+
+ private:
+  testing::HeadlessImGui context_{ImVec2(1280, 4000)};
 };
 
 TEST(SettingsPanel, ListsEverySettingOfTheTableInItsOrder) {

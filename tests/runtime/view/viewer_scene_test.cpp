@@ -10,6 +10,7 @@
 
 #include "base/error.h"
 #include "runtime/bricks/brick_cache.h"
+#include "runtime/particles/volume_particles.h"
 #include "runtime/surface/mesh_curvature.h"
 #include "runtime/surface/procedural_mesh.h"
 #include "tests/support/ball_store.h"
@@ -185,6 +186,73 @@ TEST_F(ViewerSceneStore, FramesNeverWaitForSlowBrickReads) {
   if (waitedLoads > 0) {
     EXPECT_GE(waited, 0.19);
   }
+}
+
+// The transfer-function editor's effect: the ball's own function (u16) is opaque from about
+// 28000 up, so the particles sit where the ball's edge crosses that; one opaque only on the
+// edge's lower values, 3000 to 18000 (a shell just outside), moves them there within a
+// second of frames and changes what is drawn.
+TEST_F(ViewerSceneStore, ATransferFunctionMovesTheParticlesToWhatItMakesOpaque) {
+  for (const char* mode : {"volume", "isosurface"}) {
+    SCOPED_TRACE(mode);
+    RenderSettings settings = smallFrame();
+    applySettingText(settings, "output.particles", "2000");
+    applySettingText(settings, "context.mode", mode);
+    ViewerScene scene(storePath(), settings, std::nullopt, /*reproducible=*/true);
+    EXPECT_FALSE(scene.transfer());
+    const std::size_t ownPoints = scene.shownTransfer().opacity.size();
+    TransferFunction inner = scene.shownTransfer();
+    inner.opacity = {{3000, 0}, {6000, 1}, {15000, 1}, {18000, 0}};
+    auto innerShare = [&] {
+      const auto& scalar = scene.volumeSystem()->particles().scalar;
+      std::size_t in = 0;
+      for (float value : scalar)
+        if (value > 2500 && value < 18500) ++in;
+      return double(in) / double(scalar.size());
+    };
+    EXPECT_LT(innerShare(), 0.3);
+    const int version = scene.surfaceVersion();
+    const std::string description = scene.description();
+    scene.setTransferFunction(inner);
+    EXPECT_GT(scene.surfaceVersion(), version);
+    ASSERT_TRUE(scene.transfer());
+    EXPECT_EQ(scene.shownTransfer().opacity.size(), 4u);
+    EXPECT_EQ(scene.ownTransfer().opacity.size(), ownPoints);
+    for (int frame = 0; frame < 30; ++frame) scene.advanceFrame();
+    EXPECT_GT(innerShare(), 0.9);
+    EXPECT_EQ(scene.volumeSystem()->particles().size(), 2000u);
+    if (std::string(mode) == "isosurface") {
+      EXPECT_NE(scene.description(), description);
+    }
+    // A function opaque nowhere changes nothing.
+    TransferFunction nowhere;
+    nowhere.opacity = {{1e6, 0}, {2e6, 1}};
+    EXPECT_THROW(scene.setTransferFunction(nowhere), UsageError);
+    EXPECT_EQ(scene.shownTransfer().opacity.front().value, 3000);
+    scene.advanceFrame();
+  }
+}
+
+TEST_F(ViewerSceneStore, TheHistogramIsOfACoarseLevelNeverOfLevelZero) {
+  ViewerScene scene(storePath(), smallFrame(), std::nullopt, /*reproducible=*/true);
+  const ViewerScene::Histogram& histogram = scene.histogram();
+  EXPECT_GE(histogram.level, 1);
+  EXPECT_EQ(histogram.counts.size(), 128u);
+  std::uint64_t total = 0;
+  for (std::uint64_t count : histogram.counts) total += count;
+  // Level 1 of the 64³ ball is 32³: every voxel of its stored bricks, once.
+  EXPECT_GT(total, 1000u);
+  EXPECT_LE(total, 32u * 32u * 32u);
+  EXPECT_EQ(&scene.histogram(), &histogram);  // read once
+  const store::StoreMetadata& meta = scene.cache()->metadata();
+  EXPECT_EQ(histogram.low, meta.valueMin);
+  EXPECT_EQ(histogram.high, meta.valueMax);
+  // The ball's inside (255) and outside (0) are the two largest bins.
+  EXPECT_GT(histogram.counts.back(), histogram.counts[64]);
+
+  ViewerScene mesh("", smallFrame(), std::nullopt, false);
+  EXPECT_THROW(mesh.histogram(), UsageError);
+  EXPECT_THROW(mesh.setTransferFunction(TransferFunction::defaultForRange(0, 1)), UsageError);
 }
 
 }  // namespace

@@ -40,6 +40,19 @@ TEST(ViewerScript, ReadsEveryAction) {
   EXPECT_EQ(actions[10].line, 13);
 }
 
+TEST(ViewerScript, TransferFunctionActionsCarryTheirPoints) {
+  const auto actions =
+      parseViewerScript("tf -100:0 50:1\ncolormap grayscale\ntf-file skin.json\n", "demo.txt");
+  ASSERT_EQ(actions.size(), 3u);
+  EXPECT_EQ(actions[0].kind, ScriptAction::kTransfer);
+  ASSERT_EQ(actions[0].opacity.size(), 2u);
+  EXPECT_EQ(actions[0].opacity[0].value, -100);
+  EXPECT_EQ(actions[0].opacity[1].opacity, 1);
+  EXPECT_EQ(actions[1].kind, ScriptAction::kColormap);
+  EXPECT_EQ(actions[2].kind, ScriptAction::kTransferFile);
+  EXPECT_EQ(actions[2].words[0], "skin.json");
+}
+
 TEST(ViewerScript, EachMistakeNamesTheFileAndLine) {
   struct Case {
     const char* text;
@@ -55,6 +68,11 @@ TEST(ViewerScript, EachMistakeNamesTheFileAndLine) {
       {"screenshot a.png 10x10\n", "is not WxH"},
       {"view sideways\n", "'sideways' is not a view"},
       {"set output.seed\n", "set takes 2 arguments, not 1"},
+      {"tf 5\n", "demo.txt:1: '5' is not VALUE:OPACITY"},
+      {"tf 5:0 4:1\n", "the values are not in increasing order"},
+      {"tf 5:2\n", "the opacity is not within 0 to 1"},
+      {"colormap jet\n", "demo.txt:1: colormap: no colormap 'jet'"},
+      {"tf-file\n", "tf-file takes 1 argument, not 0"},
   };
   for (const Case& c : cases) {
     const std::string message =
