@@ -96,8 +96,8 @@ class Viewer {
  public:
   Viewer(const ViewCommand& command, WindowContext& window, ViewerScene& scene)
       : command_(command), window_(window), scene_(scene) {
-    width_ = window_.framebufferWidth();
-    height_ = window_.framebufferHeight();
+    width_ = askedWidth_ = window_.framebufferWidth();
+    height_ = askedHeight_ = window_.framebufferHeight();
     camera_ = scene_.settings().camera;
     initialCamera_ = camera_;
     scene_.setView(camera_, width_, height_);
@@ -179,6 +179,8 @@ class Viewer {
     if (w <= 0 || h <= 0 || (w == width_ && h == height_)) return;
     width_ = w;
     height_ = h;
+    askedWidth_ = w;  // the user's drag, or what was asked, arrived
+    askedHeight_ = h;
     renderer_->resize(w, h);
     scene_.setView(camera_, w, h);
   }
@@ -197,6 +199,12 @@ class Viewer {
     return explicitCamera(settings, scene_.framing());
   }
   void applySettings(RenderSettings settings, bool reseed = false) {
+    // The frame is the window's: a size set in the panel, a script or a preset resizes it.
+    if (settings.output.width != askedWidth_ || settings.output.height != askedHeight_) {
+      askedWidth_ = settings.output.width;
+      askedHeight_ = settings.output.height;
+      window_.resize(askedWidth_, askedHeight_);
+    }
     settings.output.width = width_;
     settings.output.height = height_;
     scene_.apply(settings, reseed);
@@ -205,8 +213,7 @@ class Viewer {
     scene_.setView(camera_, width_, height_);
   }
   void setSetting(const std::string& key, const std::string& text) {
-    RenderSettings settings = scene_.settings();
-    settings.camera = camera_;
+    RenderSettings settings = presetSettings();
     applySettingText(settings, key, text);
     applySettings(settings);
   }
@@ -360,8 +367,8 @@ class Viewer {
   RenderSettings presetSettings() const {
     RenderSettings settings = scene_.settings();
     settings.camera = camera_;
-    settings.output.width = width_;
-    settings.output.height = height_;
+    settings.output.width = askedWidth_;
+    settings.output.height = askedHeight_;
     return settings;
   }
   // A store seen through another transfer function, from the next frame.
@@ -788,6 +795,7 @@ class Viewer {
   ViewerScene& scene_;
   std::unique_ptr<Renderer> renderer_;
   int width_ = 0, height_ = 0, surfaceVersion_ = 0;
+  int askedWidth_ = 0, askedHeight_ = 0;  // the window size last asked for (or given)
   CameraSettings camera_, initialCamera_;
   bool paused_ = false, stepOnce_ = false, showHelp_ = false;
   float speed_ = 1;

@@ -172,6 +172,43 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   camera_ = baseCamera_;
 }
 
+void ParticleAnimation::changeSettings(const RenderSettings& wanted) {
+  const RenderSettings before = settings_;
+  const ScalarRange range = colorRules_.scalar.range;
+  settings_ = wanted;
+  const OutputSettings& out = settings_.output;
+  dt_ = 1.0f / (out.fps * static_cast<float>(std::max(out.stepsPerFrame, 1)));
+  colorRules_ = settings_.color;
+  colorRules_.contrast.surfaceColor = {settings_.surface.color[0], settings_.surface.color[1],
+                                       settings_.surface.color[2]};
+  if (settings_.colorAutoRange) {
+    const bool same = before.colorAutoRange && before.colorScalar == settings_.colorScalar;
+    colorRules_.scalar.range = range;
+    rangePending_ = rangePending_ || !same;
+  }
+  baseCamera_ = framingCamera(settings_, framing_);
+  if (settings_.particles.pixelDiameter <= 0)
+    settings_.particles.pixelDiameter = autoPixelDiameter(out.height);
+  if (settings_.output.tailFrames <= 0) settings_.output.tailFrames = before.output.tailFrames;
+  const std::size_t n = colors_.size();
+  const auto tail = static_cast<std::size_t>(std::max(settings_.output.tailFrames, 2));
+  if (settings_.particles.shape == ParticleShape::kPoints) {
+    history_.clear();
+    tail_.clear();
+    historyGeneration_.clear();
+  } else if (history_.size() != n * tail) {
+    // A new length: every trail starts again where its particle is (a generation no slot has).
+    history_.assign(n * tail, Vec3f{});
+    tail_.assign(n * tail, Vec3f{});
+    historyGeneration_.assign(n, UINT32_MAX);
+    historyHead_ = historyFilled_ = 0;
+  }
+  if (frame_ < 0) return;
+  updateCamera();
+  updateAppearance();
+  if (!history_.empty() && historyFilled_ == 0) recordHistory();
+}
+
 void ParticleAnimation::step() {
   system_->advance(dt_, StepView{camera_.position});
   // The system moved particles between slots: move their colours and trails with them.

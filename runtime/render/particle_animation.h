@@ -86,6 +86,12 @@ class ParticleAnimation {
   // A viewer's camera and window size from now on (the particles' colours, history and state
   // stay); a render never calls this.
   void setView(const CameraSettings& camera, int width, int height);
+  // A viewer's change of settings in place: colours, shapes, sizes, lighting, the surface, the
+  // frame rate, the camera and tails, from the next frame (the colours at once). The particles'
+  // colour range is kept unless the scalar coloured by or the automatic range changed (then
+  // taken from the particles), and their trails unless the shape or the tail length did.
+  // Automatic disc sizes and tails (0) are resolved as the constructor does.
+  void changeSettings(const RenderSettings& settings);
   // The system's slots changed (KineticSystem::resize): `from` as it returned. Colours and
   // trails follow the particles that stayed; new ones start theirs.
   void followResize(std::span<const std::int64_t> from);

@@ -33,13 +33,15 @@ ImU32 toColor(const std::array<double, 3>& rgb, int alpha = 255) {
 
 }  // namespace
 
-std::span<const std::string_view> transferColormaps() { return kColormaps; }
+std::span<const std::string_view> transferColormaps() {
+  return kColormaps;
+}
 
 TransferFunction withColormap(TransferFunction function, std::string_view colormap, double low,
                               double high) {
   if (std::find(std::begin(kColormaps), std::end(kColormaps), colormap) == std::end(kColormaps))
-    throw UsageError("no colormap \"" + std::string(colormap) + "\"", "the colormaps are " +
-                                                                          colormapList());
+    throw UsageError("no colormap \"" + std::string(colormap) + "\"",
+                     "the colormaps are " + colormapList());
   if (!function.opacity.empty() && function.opacity.back().value > function.opacity.front().value) {
     low = function.opacity.front().value;
     high = function.opacity.back().value;
@@ -94,7 +96,8 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
                          ImGuiButtonFlags_MouseButtonLeft | ImGuiButtonFlags_MouseButtonRight);
   const bool hovered = ImGui::IsItemHovered();
   const auto xOf = [&](double value) {
-    return origin.x + static_cast<float>((std::clamp(value, low, high) - low) / (high - low)) * width;
+    return origin.x +
+           static_cast<float>((std::clamp(value, low, high) - low) / (high - low)) * width;
   };
   const auto yOf = [&](double opacity) {
     return origin.y + (1 - static_cast<float>(std::clamp(opacity, 0.0, 1.0))) * height;
@@ -152,7 +155,8 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
   }
 
   ImDrawList* list = ImGui::GetWindowDrawList();
-  list->AddRectFilled(origin, ImVec2(origin.x + width, origin.y + height), IM_COL32(24, 26, 30, 255));
+  list->AddRectFilled(origin, ImVec2(origin.x + width, origin.y + height),
+                      IM_COL32(24, 26, 30, 255));
   // The histogram, log counts, grey bars.
   std::uint64_t most = 0;
   for (std::uint64_t count : counts) most = std::max(most, count);
@@ -162,9 +166,10 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
     for (std::size_t b = 0; b < counts.size(); ++b) {
       if (counts[b] == 0) continue;
       const auto share = static_cast<float>(std::log1p(static_cast<double>(counts[b])) / top);
-      list->AddRectFilled(ImVec2(origin.x + bar * static_cast<float>(b), origin.y + height * (1 - share)),
-                          ImVec2(origin.x + bar * static_cast<float>(b + 1), origin.y + height),
-                          IM_COL32(90, 94, 102, 255));
+      list->AddRectFilled(
+          ImVec2(origin.x + bar * static_cast<float>(b), origin.y + height * (1 - share)),
+          ImVec2(origin.x + bar * static_cast<float>(b + 1), origin.y + height),
+          IM_COL32(90, 94, 102, 255));
     }
   }
   // The opacity curve, held at its end values beyond the first and last points.
@@ -178,8 +183,7 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
     for (std::size_t i = 0; i < points.size(); ++i) {
       const bool active = static_cast<int>(i) == dragging_ || static_cast<int>(i) == near;
       list->AddCircleFilled(ImVec2(xOf(points[i].value), yOf(points[i].opacity)),
-                            active ? 6.0f : 4.5f,
-                            toColor(function.colorAt(points[i].value)));
+                            active ? 6.0f : 4.5f, toColor(function.colorAt(points[i].value)));
       list->AddCircle(ImVec2(xOf(points[i].value), yOf(points[i].opacity)), active ? 6.0f : 4.5f,
                       IM_COL32(255, 255, 255, 255));
     }
@@ -197,9 +201,10 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
   constexpr int kSegments = 96;
   for (int s = 0; s < kSegments; ++s) {
     const double value = low + (high - low) * (s + 0.5) / kSegments;
-    list->AddRectFilled(ImVec2(strip.x + width * static_cast<float>(s) / kSegments, strip.y),
-                        ImVec2(strip.x + width * static_cast<float>(s + 1) / kSegments, strip.y + 10),
-                        toColor(function.colorAt(value)));
+    list->AddRectFilled(
+        ImVec2(strip.x + width * static_cast<float>(s) / kSegments, strip.y),
+        ImVec2(strip.x + width * static_cast<float>(s + 1) / kSegments, strip.y + 10),
+        toColor(function.colorAt(value)));
   }
   ImGui::Dummy(ImVec2(width, 12));
   ImGui::TextDisabled("values of level %d's stored bricks, %.5g to %.5g (log counts)", level, low,
@@ -211,7 +216,8 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
   ImGui::SetNextItemWidth(150);
   if (ImGui::Combo("colormap", &colormap_, names.data(), static_cast<int>(names.size())) &&
       colormap_ > 0) {
-    function = withColormap(function, kColormaps[static_cast<std::size_t>(colormap_ - 1)], low, high);
+    function =
+        withColormap(function, kColormaps[static_cast<std::size_t>(colormap_ - 1)], low, high);
     changed = true;
   }
   // A file: a ParaView JSON preset (FILE or FILE:NAME) or a kinvis point list.

@@ -175,11 +175,18 @@ bool ViewerScene::apply(const RenderSettings& wanted, bool reseed) {
     const std::size_t difference = now > target ? now - target : target - now;
     budgetStep_ = std::max<std::size_t>(1, (difference + kBudgetFrames - 1) / kBudgetFrames);
   }
-  const CameraSettings camera = settings_.camera;
-  const int width = settings_.output.width, height = settings_.output.height;
-  makeAnimation();
-  animation_->advanceFrame();
-  animation_->setView(camera, width, height);
+  // In place: the same animation, its colours, trails and frame count going on.
+  RenderSettings shown = settings_;
+  if (isStore_)
+    shown.surface.visible =
+        settings_.context.mode == VolumeContext::kIsosurface && settings_.surface.visible;
+  if (isStore_)
+    store_->scene->system().setRules(settings_.rules);
+  else
+    meshSystem_->setRules(settings_.rules);
+  animation_->changeSettings(shown);
+  settings_.output.tailFrames = animation_->settings().output.tailFrames;
+  settings_.particles.pixelDiameter = animation_->settings().particles.pixelDiameter;
   return false;
 }
 

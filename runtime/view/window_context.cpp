@@ -8,6 +8,7 @@
 #include <backends/imgui_impl_opengl3.h>
 #include <imgui.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -197,6 +198,10 @@ bool WindowContext::shouldClose() const {
 void WindowContext::requestClose() {
   glfwSetWindowShouldClose(state_->window, GLFW_TRUE);
 }
+void WindowContext::resize(int width, int height) {
+  glfwSetWindowSize(state_->window, std::max(width, 1), std::max(height, 1));
+}
+
 void WindowContext::setTitle(const std::string& title) {
   glfwSetWindowTitle(state_->window, title.c_str());
 }

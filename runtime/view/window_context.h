@@ -70,6 +70,9 @@ class WindowContext {
   bool shouldClose() const;
   void requestClose();
   void setTitle(const std::string& title);
+  // Asks for a window of this size (output.width and output.height set in the panel, a script
+  // or a preset); the framebuffer follows from the next frame.
+  void resize(int width, int height);
 
   int framebufferWidth() const;
   int framebufferHeight() const;

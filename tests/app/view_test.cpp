@@ -226,6 +226,25 @@ TEST(View, ATransferFunctionSetInTheViewerIsKeptInItsPresetAndRenderReproducesIt
             nlohmann::json::array({300.0, 0.0}));
 }
 
+// The frame size in the panel (or a script, or a preset) is the window's: setting it resizes the
+// window, and the picture follows.
+TEST(View, SettingTheFrameSizeResizesTheWindow) {
+  ScratchDir dir(scratchName("view"));
+  const auto result = view(dir,
+                           "set output.width 800\n"
+                           "set output.height 450\n"
+                           "wait 3\n"
+                           "screenshot shot.png\n"
+                           "report report.json\n"
+                           "quit\n");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const Image shot = readPng(dir.file("shot.png"));
+  EXPECT_EQ(shot.width, 800);
+  EXPECT_EQ(shot.height, 450);
+  EXPECT_EQ(readJson(dir.file("report.json"))["window"], nlohmann::json::array({800, 450}));
+  EXPECT_GT(coveredShare(shot), 0.1);
+}
+
 TEST(View, ScriptMistakesAndExistingFilesAreOneLine) {
   ScratchDir dir(scratchName("view"));
   auto result = view(dir, "wait 1\nspin 30\n");

@@ -74,6 +74,42 @@ TEST(ViewerScene, ARuleChangesInPlaceAndTheSeedStartsAgain) {
   EXPECT_EQ(scene.animation().frameIndex(), 0);
 }
 
+// A slider dragged over the panel changes a setting every frame: the animation goes on (its
+// frame count, colours and trails), it is not made again; a new tail length starts the
+// trails again.
+TEST(ViewerScene, AnInPlaceChangeKeepsTheTrailsAndTheFrameCount) {
+  RenderSettings settings = smallFrame();
+  applySettingText(settings, "particles.shape", "trails");
+  ViewerScene scene("", settings, std::nullopt, false);
+  for (int i = 0; i < 8; ++i) scene.advanceFrame();
+  auto trailLength = [&] {
+    const ParticleFrame& frame = scene.animation().scene().particles;
+    double sum = 0;
+    for (std::size_t i = 0; i < frame.positions.size(); ++i)
+      sum += length(frame.tail[i * frame.tailLength + frame.tailLength - 1] - frame.positions[i]);
+    return sum / static_cast<double>(frame.positions.size());
+  };
+  const double trails = trailLength();
+  EXPECT_GT(trails, 0);
+  RenderSettings brighter = scene.settings();
+  applySettingText(brighter, "flock.enabled", "on");
+  applySettingText(brighter, "background", "0.2,0.2,0.2");
+  EXPECT_FALSE(scene.apply(brighter));
+  EXPECT_EQ(scene.animation().frameIndex(), 8);
+  EXPECT_EQ(trailLength(), trails);
+  EXPECT_FLOAT_EQ(scene.animation().scene().background[0], 0.2f);
+  scene.advanceFrame();
+  EXPECT_EQ(scene.animation().frameIndex(), 9);
+
+  RenderSettings longer = scene.settings();
+  longer.output.tailFrames = scene.settings().output.tailFrames + 5;
+  EXPECT_FALSE(scene.apply(longer));
+  EXPECT_EQ(scene.animation().settings().output.tailFrames, longer.output.tailFrames);
+  EXPECT_EQ(trailLength(), 0);  // started again where each particle is
+  scene.advanceFrame();
+  EXPECT_GT(trailLength(), 0);
+}
+
 TEST(ViewerScene, TheBudgetIsReachedGraduallyWithoutSeedingAgain) {
   RenderSettings settings = smallFrame();
   applySettingText(settings, "output.particles", "2000");
