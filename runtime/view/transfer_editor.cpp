@@ -207,11 +207,17 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
         toColor(function.colorAt(value)));
   }
   ImGui::Dummy(ImVec2(width, 12));
-  ImGui::TextDisabled("values of level %d's stored bricks, %.5g to %.5g (log counts)", level, low,
-                      high);
+  ImGui::TextDisabled("%.5g to %.5g, log counts of level %d", low, high, level);
+  if (ImGui::IsItemHovered())
+    ImGui::SetTooltip("the histogram of the values in level %d's stored bricks", level);
 
   // Colormaps.
-  std::vector<const char*> names{"(the function's own)"};
+  // The combo shows the colormap the function's colours came from (its name), also when a
+  // script or a preset chose it.
+  colormap_ = 0;
+  for (std::size_t m = 0; m < std::size(kColormaps); ++m)
+    if (function.name == kColormaps[m]) colormap_ = static_cast<int>(m + 1);
+  std::vector<const char*> names{"(its own)"};
   for (std::string_view name : kColormaps) names.push_back(name.data());
   ImGui::SetNextItemWidth(150);
   if (ImGui::Combo("colormap", &colormap_, names.data(), static_cast<int>(names.size())) &&
@@ -227,7 +233,6 @@ bool TransferEditor::draw(TransferFunction& function, std::span<const std::uint6
   if (ImGui::Button("Load function") && path_[0] != '\0') {
     try {
       function = readTransferFunction(path_);
-      colormap_ = 0;
       status_ = "loaded " + std::string(path_) +
                 (function.ignored.empty() ? "" : "; not used: " + function.ignored);
       changed = true;
