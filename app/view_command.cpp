@@ -339,6 +339,13 @@ class Viewer {
                        {"bytes_read", stats.bytesRead},
                        {"resident", stats.residentBytes}};
       json["measured_bytes_read"] = stats.bytesRead - std::min(stats.bytesRead, bytesAtReset_);
+      // The share of particles where the transfer function shown is opaque (on a surface).
+      const VolumeParticles& p = scene_.volumeSystem()->particles();
+      std::size_t opaque = 0;
+      for (std::size_t i = 0; i < p.size(); ++i)
+        if (p.level[i] >= 0 && p.opacity[i] > 0) ++opaque;
+      json["opaque_share"] =
+          p.size() > 0 ? static_cast<double>(opaque) / static_cast<double>(p.size()) : 0.0;
     }
     writeFileAtomically(path, json.dump(2) + "\n");
   }

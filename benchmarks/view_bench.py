@@ -15,9 +15,15 @@ per run, several runs per case, medians of the runs. Cases:
     99th percentile of the viewer's frame time there is the issue's "while bricks stream"
     figure.
 
+  * --transfer: the transfer-function editor's cost on a generated CT-like head store
+    (256x256x224 i16): after warm-up the script sets a function opaque on soft tissue instead
+    of the store's own (bone) and reports the time it took to apply (the report's transfer_ms,
+    uploads included) and, 30 frames (one second of animation) later, the share of particles
+    where the new function is opaque; with no context, an isosurface and volume rendering.
+
     benchmarks/view_bench.py [--runs 3] [--particles 10000,100000,1000000] [--store-size 1024]
                              [--store-particles 10000,100000] [--dir DIR] [--skip-store]
-                             [--skip-ball]
+                             [--skip-ball] [--transfer]
 
 Prints Markdown tables for benchmarks/README.md and the machine.
 """
@@ -89,6 +95,43 @@ def make_store(directory, size):
     return path
 
 
+def transfer_table(directory, runs, work):
+    head = os.path.join(directory, "head-256x256x224-i16.kvs")
+    if not os.path.exists(head):
+        os.makedirs(directory, exist_ok=True)
+        subprocess.run([KINVIS, "preprocess", "--generate", "head", "--dims", "256", "256",
+                        "224", "--type", "i16", "-o", head, "-q"], check=True)
+    script = os.path.join(work, "transfer.script")
+    first = os.path.join(work, "transfer-1.json")
+    report = os.path.join(work, "transfer-30.json")
+    with open(script, "w") as f:
+        f.write(f"wait 10\ntf -100:0 -50:1 100:1 150:0\nwait 1\nreport {first}\nwait 29\n"
+                f"report {report}\nquit\n")
+    print()
+    print("| context | particles | apply (median) | opaque share 1 frame after | 30 frames after "
+          "| runs |")
+    print("|---|---|---|---|---|---|")
+    for context in ("none", "isosurface", "volume"):
+        results = []
+        for _ in range(runs):
+            for path in (first, report):
+                if os.path.exists(path):
+                    os.remove(path)
+            subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", KINVIS, "view",
+                            head, "--context-mode", context, "--size", SIZE, "--script", script,
+                            "-q"], check=True, capture_output=True, text=True)
+            with open(first) as f:
+                one = json.load(f)
+            with open(report) as f:
+                results.append(json.load(f))
+            results[-1]["opaque_share_1"] = one["opaque_share"]
+        print(f"| {context} | {results[0]['particles']} | "
+              f"{statistics.median(r['transfer_ms'] for r in results):.1f} ms | "
+              f"{statistics.median(r['opaque_share_1'] for r in results):.3f} | "
+              f"{statistics.median(r['opaque_share'] for r in results):.3f} | "
+              + ", ".join("%.1f" % r["transfer_ms"] for r in results) + " |", flush=True)
+
+
 def each(runs):
     return ", ".join("%.1f" % r["frame_ms"]["median"] for r in runs)
 
@@ -107,11 +150,16 @@ def main():
     parser.add_argument("--dir", default=os.path.join(ROOT, "build", "bench-stores"))
     parser.add_argument("--skip-store", action="store_true")
     parser.add_argument("--skip-ball", action="store_true")
+    parser.add_argument("--transfer", action="store_true",
+                        help="only the transfer-function editor's table")
     args = parser.parse_args()
     budgets = [int(p) for p in args.particles.split(",")]
     print(f"machine: {machine()}")
     with tempfile.TemporaryDirectory() as work:
         print(f"viewer's OpenGL: {view([], 1000, work)['renderer']}")
+        if args.transfer:
+            transfer_table(args.dir, args.runs, work)
+            return
         print()
         print("| data | particles | viewer frame (median) | p99 | simulate | draw | render frame | runs |")
         print("|---|---|---|---|---|---|---|---|")
