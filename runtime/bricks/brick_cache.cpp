@@ -263,9 +263,19 @@ std::size_t BrickCache::requestInOrder(std::span<const Address> bricks) {
   return queued;
 }
 
-void BrickCache::waitForLoads() {
+void BrickCache::waitForLoads(const Interrupter* interrupter) {
   std::unique_lock lock(mutex_);
-  idle_.wait(lock, [&] { return pending_.empty(); });
+  if (!interrupter) {
+    idle_.wait(lock, [&] { return pending_.empty(); });
+    return;
+  }
+  while (!idle_.wait_for(lock, std::chrono::milliseconds(50), [&] { return pending_.empty(); })) {
+    if (!interrupter->interrupted()) continue;
+    for (const auto& [level, record] : queue_) pending_.erase(keyOf(level, record.key));
+    queue_.clear();
+    lock.unlock();
+    interrupter->throwIfInterrupted(storeName_);
+  }
 }
 
 void BrickCache::readerLoop() {

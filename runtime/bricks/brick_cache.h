@@ -27,6 +27,7 @@
 #include <utility>
 #include <vector>
 
+#include "base/interrupt.h"
 #include "base/vec.h"
 #include "formats/store.h"
 #include "formats/transfer_function.h"
@@ -99,8 +100,9 @@ class BrickCache {
     Index3 brick;
   };
   std::size_t requestInOrder(std::span<const Address> bricks);
-  // Waits until no load is queued or in flight.
-  void waitForLoads();
+  // Waits until no load is queued or in flight; with `interrupter`, asks it every 50 ms and
+  // throws CancelledError (the queued loads dropped, those in flight finishing) when it says so.
+  void waitForLoads(const Interrupter* interrupter = nullptr);
 
   // Whether `brick` of `level` is stored (not empty), from the index read at construction.
   bool stored(int level, Index3 brick) const;

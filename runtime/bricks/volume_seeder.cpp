@@ -58,7 +58,8 @@ void VolumeSeeder::release() {
   holding_ = false;
 }
 
-std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int maxTries) {
+std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int maxTries,
+                                        bool request) {
   if (empty()) return std::nullopt;
   const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
   const int b = cache_.metadata().brickSize;
@@ -89,7 +90,7 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
     if (!fields && holding_ && !wait) {
       fields = held_[index].get();
       if (!fields) {
-        cache_.request(level_, c.brick);
+        if (request) cache_.request(level_, c.brick);
         continue;
       }
     }
@@ -97,7 +98,7 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
     if (!fields) {
       held = wait ? cache_.get(level_, c.brick) : cache_.find(level_, c.brick);
       if (!held) {
-        if (!wait) cache_.request(level_, c.brick);
+        if (!wait && request) cache_.request(level_, c.brick);
         continue;
       }
       fields = held.get();

@@ -34,7 +34,9 @@ class VolumeSeeder {
   // without, a candidate in a brick that is not resident is rejected (and the brick
   // requested), so the draw never waits on I/O but favours resident bricks. Null when the
   // level holds no opacity at all, or when `maxTries` candidates in a row were rejected.
-  std::optional<Vec3d> draw(CounterRandom& random, bool wait = true, int maxTries = kMaxTries);
+  // `request` false: a candidate brick that is not resident is only rejected, not requested.
+  std::optional<Vec3d> draw(CounterRandom& random, bool wait = true, int maxTries = kMaxTries,
+                            bool request = true);
 
   // Takes hold of the candidate bricks that are resident now (BrickCache::peek), so that
   // draws without waiting read them without the cache's lock until release(); draws then

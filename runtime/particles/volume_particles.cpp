@@ -86,7 +86,8 @@ int VolumeParticleSystem::autoLevel(const BrickCache& cache) {
 VolumeParticleSystem::~VolumeParticleSystem() = default;
 
 VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rules,
-                                           std::size_t count, std::uint64_t seed, Io io)
+                                           std::size_t count, std::uint64_t seed, Io io,
+                                           const Interrupter* interrupter)
     : cache_(cache),
       meta_(cache.metadata()),
       rules_(rules),
@@ -135,27 +136,47 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
                       for (std::size_t i = range.begin(); i < range.end(); ++i)
                         place(i, kPlacementStream, true);
                     });
+  const std::string where = "seeding particles";
+  if (interrupter) interrupter->throwIfInterrupted(where);
   VolumeStepStatistics ignored;
   sampleFields(ignored);
   requestBricks(ignored);
-  cache_.waitForLoads();
+  cache_.waitForLoads(interrupter);
   sampleFields(ignored);
   // The coarse level blurs: a seed it found opaque may be transparent at the fine level. Those
-  // are placed again from the fine level itself, loading what they need (still before any
-  // frame).
+  // are placed again from the fine level itself (still before any frame). Where every opaque
+  // brick of the level fits what the budget holds beside the pinned level, a draw loads what it
+  // needs, each brick once. Where they do not, loading on every try would evict the bricks
+  // loaded a moment before, for every particle in turn (issue 15: 16 minutes without finishing
+  // on a working set ten times the budget): draws then take resident bricks only.
+  std::size_t opaque = 0;
+  for (const store::BrickRecord& record : cache_.storedBricks(level_))
+    if (record.opacityMax > 0) ++opaque;
+  const bool fits = opaque <= requestLimit_;
+  if (!fits) seeder_.holdResident();
   bool replaced = false;
-  for (std::size_t i = 0; i < count; ++i) {
-    if (p.level[i] == level_ && p.opacity[i] > 0) continue;
-    CounterRandom random(seed_, (kPlacementStream << 32) | p.id[i], 1);
-    if (const auto where = seeder_.draw(random)) {
-      p.position[i] = {static_cast<float>(where->x), static_cast<float>(where->y),
-                       static_cast<float>(where->z)};
-      replaced = true;
+  try {
+    for (std::size_t i = 0; i < count; ++i) {
+      if (interrupter && i % 1024 == 0) interrupter->throwIfInterrupted(where);
+      if (p.level[i] == level_ && p.opacity[i] > 0) continue;
+      CounterRandom random(seed_, (kPlacementStream << 32) | p.id[i], 1);
+      // (Not requesting what they miss: the bricks wanted are the particles', requested next.)
+      const auto drawn =
+          fits ? seeder_.draw(random) : seeder_.draw(random, false, kResidentTries, false);
+      if (drawn) {
+        p.position[i] = {static_cast<float>(drawn->x), static_cast<float>(drawn->y),
+                         static_cast<float>(drawn->z)};
+        replaced = true;
+      }
     }
+  } catch (...) {
+    seeder_.release();
+    throw;
   }
+  seeder_.release();
   if (replaced) {
     requestBricks(ignored);
-    cache_.waitForLoads();
+    cache_.waitForLoads(interrupter);
     sampleFields(ignored);
   }
   std::vector<float> gradients, curvatures;
@@ -425,13 +446,14 @@ void VolumeParticleSystem::placeNearIsosurface(std::size_t i) {
   }
 }
 
-void VolumeParticleSystem::keepToIsosurface(float value) {
+void VolumeParticleSystem::keepToIsosurface(float value, const Interrupter* interrupter) {
   fixedTarget_ = value;
   const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level_)];
   voxelSpacing_ =
       static_cast<float>(std::min({geometry.spacing.x, geometry.spacing.y, geometry.spacing.z}));
   VolumeParticles& p = particles_;
   for (std::size_t i = 0; i < p.size(); ++i) {
+    if (interrupter && i % 1024 == 0) interrupter->throwIfInterrupted("placing particles");
     placeNearIsosurface(i);
     p.target[i] = std::isnan(value) ? p.scalar[i] : value;
   }

@@ -22,6 +22,7 @@
 #include <span>
 #include <vector>
 
+#include "base/interrupt.h"
 #include "base/vec.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/bricks/volume_sampler.h"
@@ -76,8 +77,15 @@ class VolumeParticleSystem final : public KineticSystem {
   // `cache` must outlive the system. The particles are seeded with density proportional to
   // opacity × |g| (VolumeSeeder::Weight::kOpacityGradient: on the boundaries inside the opaque
   // regions); throws InputError when the store holds no opacity at all.
+  // Seeding never thrashes the cache: where the level's opaque bricks outnumber what the budget
+  // holds, particles the coarse seeding put outside the fine bricks it fetched are placed again
+  // in resident bricks only (those no resident brick takes sample a coarser level until
+  // rebirth finds them a place), so seeding reads at most two budgets' worth of bricks.
+  // `interrupter` (null: never) is asked between its stages and while it waits for bricks:
+  // CancelledError unwinds it.
   VolumeParticleSystem(BrickCache& cache, const RuleSet& rules, std::size_t count,
-                       std::uint64_t seed, Io io = Io::kAsync);
+                       std::uint64_t seed, Io io = Io::kAsync,
+                       const Interrupter* interrupter = nullptr);
   ~VolumeParticleSystem();
 
   void setRules(const RuleSet& rules) override;
@@ -93,7 +101,7 @@ class VolumeParticleSystem final : public KineticSystem {
   // spacings (by |s - value| / |g|) are placed again, up to kIsosurfaceTries times, now and at
   // each rebirth, so none floats where the shown surface is not. NaN goes back to each
   // particle's own birth value (the default).
-  void keepToIsosurface(float value);
+  void keepToIsosurface(float value, const Interrupter* interrupter = nullptr);
   float isosurfaceKept() const { return fixedTarget_; }
   static constexpr float kIsosurfaceBand = 2;
   static constexpr int kIsosurfaceTries = 16;

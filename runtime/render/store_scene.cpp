@@ -78,7 +78,7 @@ void StoreScene::seed(int count) {
   system_.reset();
   system_ = std::make_unique<VolumeParticleSystem>(
       *cache_, settings_.rules, static_cast<std::size_t>(std::max(count, 1)),
-      static_cast<std::uint64_t>(settings_.output.seed), io_);
+      static_cast<std::uint64_t>(settings_.output.seed), io_, interrupter_);
 }
 
 void StoreScene::makeContext() {
@@ -101,7 +101,7 @@ void StoreScene::makeContext() {
       iso = *middle;
     }
     // The particles keep to the surface shown, and none is left where it does not reach.
-    system_->keepToIsosurface(iso);
+    system_->keepToIsosurface(iso, interrupter_);
     isosurface_ = extractIsosurface(dense, iso);
     char text[160];
     std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)",

@@ -7,9 +7,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <memory>
+#include <thread>
 
+#include "base/error.h"
+#include "base/interrupt.h"
 #include "formats/store.h"
 #include "runtime/bricks/brick_cache.h"
 #include "tests/support/ball_store.h"
@@ -123,6 +128,59 @@ TEST_F(VolumeParticlesTest, UnderASmallBudgetParticlesFallBackAndTheBudgetHolds)
   EXPECT_GT(fine, 0u);
   EXPECT_GT(cache.statistics().evictions, 0u);
   EXPECT_LE(cache.statistics().peakResidentBytes, budget);
+}
+
+// Issue 15: a working set ten times the budget is seeded without thrashing the cache. Loading
+// on every rejected try evicted the brick loaded a moment before, particle after particle (16
+// minutes without finishing on a 512³ store under 64 MiB); seeding now reads at most what two
+// rounds of requests bring in, and every particle has a place to sample.
+TEST_F(VolumeParticlesTest, SeedingAWorkingSetTenTimesTheBudgetReadsAtMostTwoBudgets) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  std::size_t opaque = 0;
+  for (const store::BrickRecord& record : probe.storedBricks(0))
+    if (record.opacityMax > 0) ++opaque;
+  // The pinned coarsest brick and a tenth of the fine opaque ones.
+  const std::uint64_t slots = std::max<std::size_t>(opaque / 10, 2);
+  ASSERT_GE(opaque, 10 * slots - 10);
+  BrickCache cache(*reader, (1 + slots) * probe.brickBytes(), "ball.kvs");
+  for (VolumeParticleSystem::Io io :
+       {VolumeParticleSystem::Io::kAsync, VolumeParticleSystem::Io::kSync}) {
+    const std::uint64_t loads = cache.statistics().loads;
+    VolumeParticleSystem system(cache, allRules(), 20000, 3, io);
+    EXPECT_LE(cache.statistics().loads - loads, 2 * slots + 2);
+    const VolumeParticles& p = system.particles();
+    std::size_t placed = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      if (p.level[i] >= 0 && p.opacity[i] > 0) ++placed;
+    EXPECT_GT(placed, p.size() * 9 / 10);
+    system.step(1.0f / 60);
+  }
+}
+
+// And it can be cancelled while it waits for bricks: with every read taking 100 ms, the first
+// round of loads alone would take seconds; a cancel 150 ms in ends it at once.
+TEST_F(VolumeParticlesTest, SeedingThatWaitsForSlowReadsIsCancelledPromptly) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  cache.setReadLatencyForTests(std::chrono::milliseconds(100));
+  CancelFlag cancel;
+  std::thread canceller([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(150));
+    cancel.cancel();
+  });
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_THROW(
+      VolumeParticleSystem(cache, allRules(), 5000, 3, VolumeParticleSystem::Io::kSync, &cancel),
+      CancelledError);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  canceller.join();
+  EXPECT_LT(seconds, 1.0);
+  // What it had not waited for was dropped: the cache is idle after the loads in flight.
+  cache.setReadLatencyForTests({});
+  cache.waitForLoads();
+  EXPECT_LT(cache.statistics().loads, cache.storedBricks(0).size());
 }
 
 TEST_F(VolumeParticlesTest, TheAutomaticLevelIsTheFinestWhoseBricksFitHalfTheBudget) {
