@@ -102,7 +102,8 @@ int runBench(const BenchCommand& command) {
   std::vector<double> frameSeconds, simulateSeconds, drawSeconds, bytesPerFrame;
   // The phases of each frame's last step.
   std::vector<double> sampleSeconds, neighborSeconds, moveSeconds, lifetimeSeconds;
-  std::uint64_t fineSamples = 0, coarserSamples = 0;
+  std::uint64_t fineSamples = 0, coarserSamples = 0, wantedSamples = 0, sampled = 0;
+  std::vector<std::uint64_t> levelSamples(meta.levels.size(), 0);
   const BrickCacheStatistics before = cache.statistics();
   BrickCacheStatistics last = before;
   progress.beginStage("measure", static_cast<std::uint64_t>(out.frames), "frames");
@@ -122,6 +123,11 @@ int runBench(const BenchCommand& command) {
     lifetimeSeconds.push_back(step.lifetimeSeconds);
     fineSamples += step.fineSamples;
     coarserSamples += step.coarserSamples;
+    wantedSamples += step.wantedSamples;
+    for (std::size_t l = 0; l < step.levelSamples.size() && l < levelSamples.size(); ++l) {
+      levelSamples[l] += step.levelSamples[l];
+      sampled += step.levelSamples[l];
+    }
     progress.advance(1);
   }
   progress.endStage();
@@ -162,6 +168,11 @@ int runBench(const BenchCommand& command) {
       fineSamples + coarserSamples > 0
           ? static_cast<double>(fineSamples) / static_cast<double>(fineSamples + coarserSamples)
           : 0.0;
+  // Issue 15: the share of samples at the level the view wants there, and the levels in use
+  // (samples per level, finest first, over the measured frames' last steps).
+  result["wanted_level_share"] =
+      sampled > 0 ? static_cast<double>(wantedSamples) / static_cast<double>(sampled) : 0.0;
+  result["level_samples"] = levelSamples;
   result["cache_budget_bytes"] = budget;
   result["peak_resident_bytes"] = after.peakResidentBytes;
   result["peak_rss_bytes"] = peakRss;

@@ -447,7 +447,7 @@ Subcommand addBench(CLI::App& app, CommonFlags& common) {
   state->settings = std::make_unique<SettingFlags>(
       command, benchDefaults(),
       std::set<std::string_view>{"output.particles", "output.frames", "output.seed", "volume.level",
-                                 "cache.budget"});
+                                 "volume.lod_pixel_error", "cache.budget"});
   return {command, [state, &common] {
             BenchCommand& parsed = state->command;
             appendFrameSize(state->size, parsed.settings);

@@ -193,6 +193,7 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
         {"fine_level", system.level()},
         {"fine_samples", static_cast<std::int64_t>(step.fineSamples)},
         {"coarser_samples", static_cast<std::int64_t>(step.coarserSamples)},
+        {"wanted_level_samples", static_cast<std::int64_t>(step.wantedSamples)},
         {"lost_particles", static_cast<std::int64_t>(step.lostParticles)},
         {"failed_bricks_total", static_cast<std::int64_t>(reported.size())}};
     stats.line(statisticsLine(frame, before, after, particles));

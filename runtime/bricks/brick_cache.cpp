@@ -369,7 +369,7 @@ std::vector<std::string> BrickCache::failures() const {
 }
 
 void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease) {
-  if (evictionsNow == evictionsAtLastRelease) return;
+  if (evictionsNow < evictionsAtLastRelease + kReleaseEvictions) return;
   evictionsAtLastRelease = evictionsNow;
   malloc_trim(0);
 }

@@ -195,11 +195,15 @@ class BrickCache {
   std::vector<std::thread> readers_;  // last: started after everything else exists
 };
 
-// After a frame in which the cache evicted bricks, hands the heap's free memory back to the
+// After frames in which the cache evicted bricks, hands the heap's free memory back to the
 // system (malloc_trim). Bricks are six arrays of 128-384 KiB that come and go by the thousand;
 // glibc serves them from a heap whose freed holes it keeps, which would let the RSS grow past
 // the cache budget while bricks are being replaced. A fixed mmap threshold would avoid that
 // too, but makes llvmpipe's per-frame allocations fault their pages in every frame.
+// It runs once kReleaseEvictions bricks were evicted since the last time, not after every
+// frame with one: malloc_trim walks the whole heap (about 70 ms with a 1 GiB cache), and a view
+// whose working set fits the budget still replaces a few bricks a frame at its edges.
+inline constexpr std::uint64_t kReleaseEvictions = 32;
 void releaseEvictedMemory(std::uint64_t evictionsNow, std::uint64_t& evictionsAtLastRelease);
 
 }  // namespace kinvis

@@ -26,6 +26,9 @@ struct StepStatistics {
 // facing density bias.
 struct StepView {
   Vec3f eye{0, 0, 10};
+  // Pixels a unit of world length spans at distance 1 from the eye (the frame's height over
+  // 2 tan(fov / 2)); 0 when there is no frame (a volume's level of detail then follows no view).
+  float focalPixels = 0;
 };
 
 // The particles now, one entry per slot in every span; valid until the next step.

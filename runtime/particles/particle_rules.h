@@ -96,8 +96,14 @@ struct VolumeRule {
   // motion, besides where they are.
   float lookAheadSeconds = 0.5f;
   // The finest level the particles sample; -1 picks the finest whose opaque bricks fit half
-  // the cache budget (VolumeParticleSystem::autoLevel).
+  // the cache budget (VolumeParticleSystem::autoLevel) for seeding, and lets the view choose
+  // finer levels where the camera is near (lodPixelError).
   int level = -1;
+  // Issue 15, level of detail from the view: a particle samples the coarsest level whose voxel
+  // projects to at most this many pixels where it is (never finer than `level` when that is
+  // given, 0 otherwise), as far as the cache budget holds the bricks: nearest the camera first,
+  // the rest a level coarser in turn. 0 turns it off (one level everywhere).
+  float lodPixelError = 1.0f;
 };
 
 struct RuleSet {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <numbers>
 #include <unordered_map>
+#include <unordered_set>
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -29,6 +30,13 @@ constexpr int kResidentTries = 32;
 constexpr std::uint32_t kLookAheadStride = 4;
 
 constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
+// A brick of a level as one key: the level in the top byte (as BrickCache's).
+constexpr int kLevelShift = 56;
+constexpr float kKeepResident = 0.8f;
+constexpr std::uint64_t kBrickMask = (std::uint64_t{1} << kLevelShift) - 1;
+std::uint64_t levelKey(int level, std::uint64_t brickKey) {
+  return (static_cast<std::uint64_t>(level) << kLevelShift) | brickKey;
+}
 constexpr std::uint32_t kEmptySlot = ~std::uint32_t{0}, kMissingSlot = kEmptySlot - 1;
 
 Vec3d toDouble(Vec3f v) {
@@ -68,6 +76,12 @@ struct VolumeParticleSystem::Resolved {
   std::unordered_map<std::uint64_t, std::uint32_t> missing;    // fine bricks wanted -> particles
   std::unordered_map<std::uint64_t, std::uint32_t> lookAhead;  // fine bricks ahead -> particles
   std::vector<std::uint64_t> aheadKey;                         // per particle of this step's turn
+  // Level of detail (issue 15), per particle: the level the view wants there, and the level
+  // the budget gives (the wanted one or coarser); both level_ without a view.
+  std::vector<std::int8_t> wanted, assigned;
+  std::vector<std::uint64_t> lodKey;                       // per particle, at its assigned level
+  std::unordered_map<std::uint64_t, float> brickDistance;  // brick -> nearest particle's distance
+  std::unordered_set<std::uint64_t> kept;  // levelKey of the bricks the budget keeps
   struct Scratch {
     std::vector<Vec3f> zeros;
   };
@@ -103,6 +117,9 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
       resolved_(std::make_unique<Resolved>()) {
   KINVIS_CHECK(count > 0);
   KINVIS_CHECK(count < (std::size_t{1} << 32));
+  for (const store::LevelGeometry& geometry : meta_.levels)
+    levelVoxel_.push_back(
+        static_cast<float>(std::min({geometry.spacing.x, geometry.spacing.y, geometry.spacing.z})));
   // Requests no more than the budget holds besides the pinned level: more would only evict
   // bricks loaded a moment before (under a budget too small for the particles' working set,
   // the most crowded bricks are the ones kept).
@@ -197,6 +214,7 @@ VolumeParticleSystem::VolumeParticleSystem(BrickCache& cache, const RuleSet& rul
 void VolumeParticleSystem::transferChanged() {
   seeder_.rebuild();
   coarseSeeder_.rebuild();
+  if (lodSeeder_) lodSeeder_->rebuild();
 }
 
 void VolumeParticleSystem::setRules(const RuleSet& rules) {
@@ -257,13 +275,21 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
   VolumeParticles& p = particles_;
   CounterRandom random(seed_, (stream << 32) | p.id[i], p.generation[i]);
   std::optional<Vec3d> where;
-  if (!initial && !seeder_.empty()) {
+  if (!initial && lodActive_) {
+    // With the level of detail from the view, births go where the bricks the view chose are
+    // resident (the finest first), never requesting a brick of a level it did not choose:
+    // that would evict the bricks it did.
+    if (lodSeeder_ && !lodSeeder_->empty())
+      where = lodSeeder_->draw(random, false, kResidentTries, false);
+    if (!where && !seeder_.empty()) where = seeder_.draw(random, false, kResidentTries, false);
+  } else if (!initial && !seeder_.empty()) {
     where = io_ == Io::kSync ? seeder_.draw(random) : seeder_.draw(random, false, kResidentTries);
   }
   if (!where && !coarseSeeder_.empty()) where = coarseSeeder_.draw(random);
   // Streaming, a step never waits for a brick (issue 14: a viewer's frame would stall): a
   // particle no resident brick took is placed again at a later step.
-  if (!where && !seeder_.empty() && (initial || io_ == Io::kSync)) where = seeder_.draw(random);
+  if (!where && !seeder_.empty() && (initial || (io_ == Io::kSync && !lodActive_)))
+    where = seeder_.draw(random);
   if (!where) where = toDouble((boundsMin_ + boundsMax_) * 0.5f);  // reported lost next step
   p.position[i] = {static_cast<float>(where->x), static_cast<float>(where->y),
                    static_cast<float>(where->z)};
@@ -295,33 +321,132 @@ void VolumeParticleSystem::keepSample(std::size_t i, const VolumeSample& s) {
   p.direction[i] = s.direction;
 }
 
-void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
+void VolumeParticleSystem::assignLevels(const StepView* view) {
+  const VolumeParticles& p = particles_;
+  Resolved& r = *resolved_;
+  const std::size_t n = p.size();
+  r.wanted.assign(n, static_cast<std::int8_t>(level_));
+  r.assigned.assign(n, static_cast<std::int8_t>(level_));
+  r.kept.clear();
+  const float error = rules_.volume.lodPixelError;
+  lodActive_ = view && view->focalPixels > 0 && error > 0;
+  if (!lodActive_) return;
+  const int levels = static_cast<int>(meta_.levels.size());
+  const int coarsest = levels - 1;
+  const int finest = rules_.volume.level >= 0 ? level_ : 0;
+  if (!lodSeeder_ && finest < level_)
+    lodSeeder_.emplace(cache_, finest, VolumeSeeder::Weight::kOpacityGradient);
+  const Vec3f eye = view->eye;
+  // The view's wish: the coarsest level whose voxel spans at most `error` pixels there.
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const float reach = error * length(p.position[i] - eye) / view->focalPixels;
+      int level = finest;
+      while (level < coarsest && levelVoxel_[static_cast<std::size_t>(level + 1)] <= reach) ++level;
+      r.wanted[i] = r.assigned[i] = static_cast<std::int8_t>(level);
+    }
+  });
+  // The budget, level by level from the finest: the bricks nearest the camera keep their level
+  // while the slots beside the pinned level last; the particles of the others move a level
+  // coarser, where they compete again. So the bricks wanted always fit, and none is requested
+  // only to evict another the next step.
+  const int b = meta_.brickSize;
+  std::size_t used = 0;
+  // A tenth of the slots stays free for the bricks particles are heading for and are reborn in.
+  const std::size_t slots = requestLimit_ - requestLimit_ / 10;
+  r.lodKey.resize(n);
+  for (int level = finest; level < coarsest; ++level) {
+    const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+          for (std::size_t i = range.begin(); i < range.end(); ++i) {
+            r.lodKey[i] = kNoBrick;
+            if (r.assigned[i] != level) continue;
+            if (const auto cell = locateInLevel(geometry, b, toDouble(p.position[i]), true))
+              r.lodKey[i] = store::brickKey(cell->brick, geometry.bricks);
+          }
+        });
+    r.brickDistance.clear();
+    std::uint64_t lastKey = kNoBrick;
+    float* lastDistance = nullptr;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint64_t key = r.lodKey[i];
+      if (key == kNoBrick) continue;
+      const float distance = length(p.position[i] - eye);
+      if (key != lastKey) {
+        lastDistance = &r.brickDistance.try_emplace(key, distance).first->second;
+        lastKey = key;
+      }
+      *lastDistance = std::min(*lastDistance, distance);
+    }
+    std::vector<std::pair<float, std::uint64_t>> nearest;
+    nearest.reserve(r.brickDistance.size());
+    for (const auto& [key, distance] : r.brickDistance) {
+      const Index3 brick = store::brickFromKey(key, geometry.bricks);
+      if (!cache_.stored(level, brick)) continue;  // an empty brick takes no room
+      // A resident brick counts as a fifth nearer: bricks at about the same distance do not
+      // swap places (and get read again) as the particles in them move.
+      nearest.emplace_back(cache_.peek(level, brick) ? kKeepResident * distance : distance, key);
+    }
+    std::sort(nearest.begin(), nearest.end());
+    std::unordered_set<std::uint64_t> coarser;
+    for (const auto& [distance, key] : nearest) {
+      if (used < slots) {
+        ++used;
+        r.kept.insert(levelKey(level, key));
+      } else {
+        coarser.insert(key);
+      }
+    }
+    if (coarser.empty()) continue;
+    for (std::size_t i = 0; i < n; ++i)
+      if (r.lodKey[i] != kNoBrick && coarser.count(r.lodKey[i]))
+        r.assigned[i] = static_cast<std::int8_t>(level + 1);
+  }
+  // Where the view chose level_ everywhere, everything goes on as with one level (births
+  // included): the level of detail changes nothing it need not.
+  lodActive_ = std::any_of(r.assigned.begin(), r.assigned.end(),
+                           [&](std::int8_t level) { return level != level_; });
+  if (!lodActive_) r.kept.clear();
+}
+
+void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepView* view) {
   VolumeParticles& p = particles_;
   Resolved& r = *resolved_;
   const std::size_t n = p.size();
   const int levels = static_cast<int>(meta_.levels.size());
   const int b = meta_.brickSize;
+  assignLevels(view);
   r.held.clear();
   r.missing.clear();
   r.pending.resize(n);
   for (std::size_t i = 0; i < n; ++i) r.pending[i] = static_cast<std::uint32_t>(i);
   std::fill(p.level.begin(), p.level.end(), std::int8_t{-1});
   std::fill(r.fields.begin(), r.fields.end(), nullptr);
+  int first = level_;
+  for (std::int8_t level : r.assigned) first = std::min<int>(first, level);
   // Level by level from the finest: each distinct brick is looked up once (particles are kept
   // in grid order, so runs of them share one), and the particles whose brick is not resident
-  // go on to the next coarser level, which clamps (STORE.md: its domain differs slightly).
-  for (int level = level_; level < levels && !r.pending.empty(); ++level) {
+  // go on to the next coarser level, which clamps (STORE.md: its domain differs slightly). A
+  // particle starts at the level assigned to it.
+  constexpr std::uint64_t kLater = kNoBrick - 1;  // not yet: its level is coarser
+  for (int level = first; level < levels && !r.pending.empty(); ++level) {
     const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
-    const bool clamp = level > level_;
     r.key.resize(r.pending.size());
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, r.pending.size(), kParticleGrain),
-        [&](const auto& range) {
-          for (std::size_t k = range.begin(); k < range.end(); ++k) {
-            const auto cell = locateInLevel(geometry, b, toDouble(p.position[r.pending[k]]), clamp);
-            r.key[k] = cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
-          }
-        });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, r.pending.size(), kParticleGrain),
+                      [&](const auto& range) {
+                        for (std::size_t k = range.begin(); k < range.end(); ++k) {
+                          const std::uint32_t i = r.pending[k];
+                          if (r.assigned[i] > level) {
+                            r.key[k] = kLater;
+                            continue;
+                          }
+                          const auto cell = locateInLevel(geometry, b, toDouble(p.position[i]),
+                                                          level > r.assigned[i]);
+                          r.key[k] =
+                              cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
+                        }
+                      });
     r.slotOfBrick.clear();
     r.nextPending.clear();
     std::uint64_t lastKey = kNoBrick;
@@ -329,6 +454,10 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
     for (std::size_t k = 0; k < r.pending.size(); ++k) {
       const std::uint32_t i = r.pending[k];
       const std::uint64_t key = r.key[k];
+      if (key == kLater) {
+        r.nextPending.push_back(i);
+        continue;
+      }
       if (key == kNoBrick) continue;  // outside the volume: level -1
       if (key != lastKey) {
         auto [it, inserted] = r.slotOfBrick.try_emplace(key, kMissingSlot);
@@ -346,7 +475,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
       }
       if (lastSlot == kMissingSlot) {
         r.nextPending.push_back(i);
-        if (level == level_) ++r.missing[key];
+        if (level == r.assigned[i]) ++r.missing[levelKey(level, key)];
         continue;
       }
       p.level[i] = static_cast<std::int8_t>(level);
@@ -362,7 +491,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
       const int level = p.level[i];
       if (level >= 0 && r.fields[i]) {
         const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)], b,
-                                        toDouble(p.position[i]), level > level_);
+                                        toDouble(p.position[i]), level > r.assigned[i]);
         KINVIS_DCHECK(cell.has_value());
         if (cell) {
           s = sampleBrick(*r.fields[i], b, *cell);
@@ -373,11 +502,15 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
       keepSample(i, s);
     }
   });
+  stats.levelSamples.assign(static_cast<std::size_t>(levels), 0);
   for (std::size_t i = 0; i < n; ++i) {
-    if (p.level[i] == level_)
+    if (p.level[i] < 0) continue;
+    ++stats.levelSamples[static_cast<std::size_t>(p.level[i])];
+    if (p.level[i] == r.assigned[i])
       ++stats.fineSamples;
-    else if (p.level[i] > level_)
+    else if (p.level[i] > r.assigned[i])
       ++stats.coarserSamples;
+    if (p.level[i] == r.wanted[i]) ++stats.wantedSamples;
   }
   // The fields are copied out: let go of the bricks, so that one the cache evicts meanwhile
   // is freed now rather than held past the budget until the next step.
@@ -387,29 +520,35 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats) {
 void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   VolumeParticles& p = particles_;
   Resolved& r = *resolved_;
-  const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level_)];
   const int b = meta_.brickSize;
-  // Where a share of the particles will be lookAheadSeconds from now, in turn.
+  // Where a share of the particles will be lookAheadSeconds from now, in turn, at the level
+  // assigned to them.
   r.lookAhead.clear();
   const float ahead = std::max(rules_.volume.lookAheadSeconds, 0.0f);
   if (ahead > 0) {
     const auto turn = static_cast<std::uint32_t>(stepCount_ % kLookAheadStride);
     r.aheadKey.resize(p.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain),
-                      [&](const auto& range) {
-                        for (std::size_t i = range.begin(); i < range.end(); ++i) {
-                          r.aheadKey[i] = kNoBrick;
-                          if (p.id[i] % kLookAheadStride != turn) continue;
-                          const Vec3f there = p.position[i] + p.velocity[i] * ahead;
-                          if (const auto cell = locateInLevel(geometry, b, toDouble(there), false))
-                            r.aheadKey[i] = store::brickKey(cell->brick, geometry.bricks);
-                        }
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain), [&](const auto& range) {
+          for (std::size_t i = range.begin(); i < range.end(); ++i) {
+            r.aheadKey[i] = kNoBrick;
+            if (p.id[i] % kLookAheadStride != turn) continue;
+            const int level = r.assigned[i];
+            const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
+            const Vec3f there = p.position[i] + p.velocity[i] * ahead;
+            if (const auto cell = locateInLevel(geometry, b, toDouble(there), false))
+              r.aheadKey[i] = levelKey(level, store::brickKey(cell->brick, geometry.bricks));
+          }
+        });
     std::uint64_t lastKey = kNoBrick;
     for (std::uint64_t key : r.aheadKey) {
       if (key == kNoBrick || key == lastKey) continue;
       lastKey = key;
-      if (!r.missing.count(key)) ++r.lookAhead[key];
+      // With levels from the view, only what the budget keeps (or the pinned level): another
+      // brick would evict one it keeps.
+      const bool allowed = !lodActive_ || r.kept.count(key) ||
+                           static_cast<int>(key >> kLevelShift) == coarsestLevel();
+      if (allowed && !r.missing.count(key)) ++r.lookAhead[key];
     }
   }
   // The bricks particles are in, most crowded first; then those they are heading for. Ties
@@ -427,8 +566,12 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   std::vector<BrickCache::Address> addresses;
   for (const auto* counts : {&r.missing, &r.lookAhead})
     for (const auto& [particles, key] : ordered(*counts))
-      if (addresses.size() < requestLimit_)
-        addresses.push_back({level_, store::brickFromKey(key, geometry.bricks)});
+      if (addresses.size() < requestLimit_) {
+        const int level = static_cast<int>(key >> kLevelShift);
+        addresses.push_back(
+            {level, store::brickFromKey(key & kBrickMask,
+                                        meta_.levels[static_cast<std::size_t>(level)].bricks)});
+      }
   stats.bricksRequested = cache_.requestInOrder(addresses);
 }
 
@@ -508,14 +651,14 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   const RuleSet& rules = rules_;
 
   // The fields where the particles are, and the bricks they need next.
-  sampleFields(stats);
+  sampleFields(stats, &view);
   requestBricks(stats);
   if (io_ == Io::kSync && !resolved_->missing.empty()) {
     cache_.waitForLoads();
     const std::size_t requested = stats.bricksRequested;
     stats = {};
     stats.bricksRequested = requested;
-    sampleFields(stats);
+    sampleFields(stats, &view);
   }
   stats.sampleSeconds = secondsSince(start);
 
@@ -610,6 +753,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   const int candidates = rule.enabled && needNeighbors ? std::max(rule.candidates, 1) : 1;
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
   if (io_ == Io::kAsync) seeder_.holdResident();
+  if (lodActive_ && lodSeeder_) lodSeeder_->holdResident();
   const LifetimeCounts counts = applyLifetimes(
       p.age, p.deathAge, reportedDensity_,
       {.deaths = rule.enabled,
@@ -618,6 +762,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
        .fadeTime = std::max(rule.fadeTime, 0.0f)},
       [&](std::size_t i) { rebirth(i, candidates, meanReported, eye, needNeighbors); });
   seeder_.release();
+  if (lodSeeder_) lodSeeder_->release();
   stats.deathsStarted += counts.deathsStarted;
   stats.births = counts.births;
   stats.lifetimeSeconds = secondsSince(start) - moveDone;

@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -63,8 +64,12 @@ struct VolumeParticles {
 
 // What a step saw of the store, besides StepStatistics.
 struct VolumeStepStatistics : StepStatistics {
-  std::size_t fineSamples = 0;      // particles that sampled the system's finest level
-  std::size_t coarserSamples = 0;   // particles that fell back to a coarser level
+  std::size_t fineSamples = 0;     // particles that sampled the level assigned to them
+  std::size_t coarserSamples = 0;  // particles that fell back to a coarser level
+  // Issue 15: particles that sampled the level the view wants where they are (the budget may
+  // assign a coarser one), and the particles that sampled each level, finest first.
+  std::size_t wantedSamples = 0;
+  std::vector<std::size_t> levelSamples;
   std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
   std::size_t bricksRequested = 0;  // bricks queued for the reader threads this step
   double sampleSeconds = 0;         // looking bricks up and sampling them
@@ -139,7 +144,10 @@ class VolumeParticleSystem final : public KineticSystem {
   struct Resolved;
   void updateScales();
   void estimateSpacing();
-  void sampleFields(VolumeStepStatistics& stats);
+  // The level each particle is to sample (Resolved::wanted, ::assigned), from the view.
+  void assignLevels(const StepView* view);
+  int coarsestLevel() const { return static_cast<int>(meta_.levels.size()) - 1; }
+  void sampleFields(VolumeStepStatistics& stats, const StepView* view = nullptr);
   void requestBricks(VolumeStepStatistics& stats);
   void sampleOne(std::size_t i);
   // Writes a sample's fields into slot i (all but the level).
@@ -163,11 +171,16 @@ class VolumeParticleSystem final : public KineticSystem {
       0;                 // bricks a step may queue: what the budget holds beyond the pinned level
   VolumeSeeder seeder_;  // at level_
   VolumeSeeder coarseSeeder_;  // at the pinned coarsest level: never waits
+  // Issue 15: whether the last step's levels came from the view, and the births' seeder at the
+  // finest level the view may choose (when finer than level_).
+  bool lodActive_ = false;
+  std::optional<VolumeSeeder> lodSeeder_;
   std::uint64_t stepCount_ = 0;
   Vec3f boundsMin_, boundsMax_;
   float spacing_ = 1;
   float fixedTarget_ = std::numeric_limits<float>::quiet_NaN();
-  float voxelSpacing_ = 1;  // the smallest of level_'s spacings
+  float voxelSpacing_ = 1;         // the smallest of level_'s spacings
+  std::vector<float> levelVoxel_;  // per level, the smallest of its spacings
   ParticleScales scales_;
   float medianGradient_ = 1, medianCurvature_ = 1;
   VolumeParticles particles_;

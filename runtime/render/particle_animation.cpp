@@ -210,7 +210,9 @@ void ParticleAnimation::changeSettings(const RenderSettings& wanted) {
 }
 
 void ParticleAnimation::step() {
-  system_->advance(dt_, StepView{camera_.position});
+  const float focal = static_cast<float>(settings_.output.height) /
+                      (2 * std::tan(0.5f * camera_.verticalFovRadians));
+  system_->advance(dt_, StepView{camera_.position, focal});
   // The system moved particles between slots: move their colours and trails with them.
   const std::span<const std::uint32_t> order = system_->reordered();
   if (order.empty()) return;

@@ -147,6 +147,12 @@ std::span<const Setting> settingsTable() {
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(rules.volume.level),
        "level"},
+      {{"volume.lod_pixel_error",
+        "level of detail: the coarsest level whose voxel is at most this on screen; 0: one level",
+        "pixels", 0, 64},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.lodPixelError),
+       "lod-pixel-error"},
       // §3.5.
       // color.source folds the scalar's choice into the source: "curvature" and "gradient" are
       // both the scalar source, of |k1| or of the gradient magnitude |g| (volumes only).

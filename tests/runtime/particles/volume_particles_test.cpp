@@ -183,6 +183,88 @@ TEST_F(VolumeParticlesTest, SeedingThatWaitsForSlowReadsIsCancelledPromptly) {
   EXPECT_LT(cache.statistics().loads, cache.storedBricks(0).size());
 }
 
+// Issue 15, detail from the view: a camera just in front of the ball (z = -5) with a focal
+// length of 20 pixels (a voxel of level L, about 2^L wide, spans 2^L / d * 20 pixels at
+// distance d): the near side (z < 20, d < 25) wants level 0, the far side (z > 44, d > 49)
+// level 1, and each samples it.
+TEST_F(VolumeParticlesTest, TheLevelFollowsTheViewNearFineFarCoarse) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  RuleSet rules = allRules();
+  rules.volume.level = -1;
+  VolumeParticleSystem system(cache, rules, 4000, 9, VolumeParticleSystem::Io::kSync);
+  EXPECT_EQ(system.level(), 0);  // everything fits: seeding is at level 0
+  const StepView view{{31.5f, 31.5f, -5}, 20};
+  VolumeStepStatistics stats;
+  for (int s = 0; s < 5; ++s) stats = system.step(1.0f / 60, view);
+  const VolumeParticles& p = system.particles();
+  std::size_t nearFine = 0, nearCount = 0, farCoarse = 0, farCount = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.level[i] < 0) continue;
+    if (p.position[i].z < 20) {
+      ++nearCount;
+      if (p.level[i] == 0) ++nearFine;
+    } else if (p.position[i].z > 44) {
+      ++farCount;
+      if (p.level[i] == 1) ++farCoarse;
+    }
+  }
+  ASSERT_GT(nearCount, 100u);
+  ASSERT_GT(farCount, 100u);
+  EXPECT_GT(nearFine, nearCount * 95 / 100);
+  EXPECT_GT(farCoarse, farCount * 95 / 100);
+  ASSERT_EQ(stats.levelSamples.size(), 3u);
+  EXPECT_GT(stats.levelSamples[0], 0u);
+  EXPECT_GT(stats.levelSamples[1], 0u);
+  EXPECT_GT(stats.wantedSamples, p.size() * 95 / 100);
+  // With the level of detail off, one level everywhere.
+  rules.volume.lodPixelError = 0;
+  system.setRules(rules);
+  stats = system.step(1.0f / 60, view);
+  EXPECT_EQ(stats.levelSamples[1], 0u);
+  EXPECT_EQ(stats.levelSamples[2], 0u);
+}
+
+// The budget goes to the bricks nearest the camera at their wanted level first: under a budget
+// of a few bricks, the particles sampling level 0 are the near ones, the rest sample coarser
+// levels, the budget holds every step, and once the camera stays the bricks stop changing.
+TEST_F(VolumeParticlesTest, UnderTheBudgetTheNearestBricksKeepTheirLevel) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  const std::uint64_t budget = 7 * probe.brickBytes();  // the pinned brick and six more
+  BrickCache cache(*reader, budget, "ball.kvs");
+  RuleSet rules = allRules();
+  rules.volume.level = -1;
+  VolumeParticleSystem system(cache, rules, 4000, 9, VolumeParticleSystem::Io::kSync);
+  const StepView view{{31.5f, 31.5f, -5}, 1000};  // wants level 0 everywhere
+  for (int s = 0; s < 10; ++s) {
+    system.step(1.0f / 60, view);
+    ASSERT_LE(cache.statistics().residentBytes, budget);
+  }
+  const std::uint64_t loads = cache.statistics().loads;
+  VolumeStepStatistics stats;
+  for (int s = 0; s < 20; ++s) stats = system.step(1.0f / 60, view);
+  const VolumeParticles& p = system.particles();
+  double fineDepth = 0, coarseDepth = 0;
+  std::size_t fine = 0, coarse = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.level[i] == 0) {
+      fineDepth += p.position[i].z;
+      ++fine;
+    } else if (p.level[i] > 0) {
+      coarseDepth += p.position[i].z;
+      ++coarse;
+    }
+  }
+  ASSERT_GT(fine, 100u);
+  ASSERT_GT(coarse, 100u);
+  EXPECT_LT(fineDepth / fine + 5, coarseDepth / coarse);
+  EXPECT_LT(stats.wantedSamples, p.size());  // the budget could not give everyone level 0
+  // The assignment fits the budget: little is read once the camera stays (particles still
+  // move between bricks at the edges of what is kept).
+  EXPECT_LT(cache.statistics().loads - loads, 20u);
+}
+
 TEST_F(VolumeParticlesTest, TheAutomaticLevelIsTheFinestWhoseBricksFitHalfTheBudget) {
   const auto reader = store::StoreReader::open(storePath());
   BrickCache large(*reader, std::uint64_t{1} << 30, "ball.kvs");
