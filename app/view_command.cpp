@@ -330,6 +330,10 @@ class Viewer {
         {"window", {width_, height_}},
         {"renderer", window_.rendererName()},
         {"level", scene_.volumeSystem() ? scene_.volumeSystem()->level() : -1},
+        {"level_samples", scene_.volumeSystem() ? scene_.volumeSystem()->lastStep().levelSamples
+                                                : std::vector<std::size_t>{}},
+        {"wanted_level_samples",
+         scene_.volumeSystem() ? scene_.volumeSystem()->lastStep().wantedSamples : 0},
         {"transfer_ms", transferMs_}};
     if (BrickCache* cache = scene_.cache()) {
       const BrickCacheStatistics stats = cache->statistics();
@@ -775,7 +779,27 @@ class Viewer {
     ImGui::Text("%zu particles%s", scene_.animation().system().state().position.size(),
                 paused_ ? " (paused)" : "");
     if (const VolumeParticleSystem* system = scene_.volumeSystem()) {
-      ImGui::Text("level %d; resident %.0f of %.0f MiB", system->level(), residentMiB_, budgetMiB_);
+      ImGui::Text("resident %.0f of %.0f MiB", residentMiB_, budgetMiB_);
+      // The levels sampled (issue 15: chosen from the view within the budget).
+      const VolumeStepStatistics& step = system->lastStep();
+      std::size_t sampled = 0;
+      for (std::size_t count : step.levelSamples) sampled += count;
+      std::string levels = "levels";
+      for (std::size_t l = 0; l < step.levelSamples.size() && sampled > 0; ++l) {
+        if (step.levelSamples[l] == 0) continue;
+        char part[32];
+        std::snprintf(
+            part, sizeof part, " %zu: %.0f%%", l,
+            100.0 * static_cast<double>(step.levelSamples[l]) / static_cast<double>(sampled));
+        levels += part;
+      }
+      ImGui::TextUnformatted(levels.c_str());
+      if (sampled > 0 && ImGui::IsItemHovered())
+        ImGui::SetTooltip(
+            "particles sampling each level; %.1f %% at the level the view wants "
+            "(--lod-pixel-error), seeded on level %d",
+            100.0 * static_cast<double>(step.wantedSamples) / static_cast<double>(sampled),
+            system->level());
       std::snprintf(overlay, sizeof overlay, "cache hits %.1f %%",
                     static_cast<double>(hitHistory_.last()));
       hitHistory_.plot("##hits", overlay);
