@@ -15,6 +15,7 @@ VolumeSeeder::VolumeSeeder(BrickCache& cache, int level, Weight weight)
 
 void VolumeSeeder::rebuild() {
   KINVIS_CHECK(!holding_);
+  focusing_ = false;
   BrickCache& cache = cache_;
   const int level = level_;
   const Weight weight = weight_;
@@ -64,11 +65,12 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
   const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
   const int b = cache_.metadata().brickSize;
   for (int attempt = 0; attempt < maxTries; ++attempt) {
-    const double target =
-        (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * cumulative_.back();
-    const auto it = std::upper_bound(cumulative_.begin(), cumulative_.end(), target);
-    const auto index = static_cast<std::size_t>(std::min<std::ptrdiff_t>(
-        it - cumulative_.begin(), static_cast<std::ptrdiff_t>(bricks_.size()) - 1));
+    const std::vector<double>& sums = focusing_ ? focusCumulative_ : cumulative_;
+    const double target = (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * sums.back();
+    const auto it = std::upper_bound(sums.begin(), sums.end(), target);
+    const auto pick = static_cast<std::size_t>(
+        std::min<std::ptrdiff_t>(it - sums.begin(), static_cast<std::ptrdiff_t>(sums.size()) - 1));
+    const std::size_t index = focusing_ ? focusIndex_[pick] : pick;
     const Candidate& c = bricks_[index];
     // A point of the brick's domain, and its cell in this brick (not the neighbour's, which
     // shares the domain's last plane).

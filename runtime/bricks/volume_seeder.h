@@ -48,6 +48,32 @@ class VolumeSeeder {
   // BrickCache::setTransferFunction changed which bricks are opaque.
   void rebuild();
 
+  // Draws from now on take only the candidate bricks whose world box `keep(low, high)` accepts
+  // (issue 15: those the camera sees), until unfocus(); when it accepts none, draws go on over
+  // every brick. Not while draws run.
+  template <typename Keep>
+  void focus(Keep&& keep) {
+    focusIndex_.clear();
+    focusCumulative_.clear();
+    const store::LevelGeometry& geometry =
+        cache_.metadata().levels[static_cast<std::size_t>(level_)];
+    double sum = 0;
+    for (std::size_t c = 0; c < bricks_.size(); ++c) {
+      Vec3f low, high;
+      for (int a = 0; a < 3; ++a) {
+        low[a] = static_cast<float>(geometry.origin[a] + geometry.spacing[a] * bricks_[c].low[a]);
+        high[a] = static_cast<float>(
+            geometry.origin[a] + geometry.spacing[a] * (bricks_[c].low[a] + bricks_[c].extent[a]));
+      }
+      if (!keep(low, high)) continue;
+      sum += cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+      focusIndex_.push_back(c);
+      focusCumulative_.push_back(sum);
+    }
+    focusing_ = !focusIndex_.empty() && focusCumulative_.back() > 0;
+  }
+  void unfocus() { focusing_ = false; }
+
   static constexpr int kMaxTries = 1000;
   bool empty() const { return cumulative_.empty() || cumulative_.back() <= 0; }
 
@@ -66,6 +92,10 @@ class VolumeSeeder {
   std::vector<std::shared_ptr<const store::BrickFields>> held_;  // per candidate, or empty
   bool holding_ = false;
   std::vector<double> cumulative_;  // running sum of weightMax × domain volume
+  // focus(): the candidates kept, and the running sum of their weights.
+  bool focusing_ = false;
+  std::vector<std::size_t> focusIndex_;
+  std::vector<double> focusCumulative_;
 };
 
 }  // namespace kinvis

@@ -3,6 +3,7 @@
 // ParticleAnimation (runtime/particle_animation.h) works through this alone.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -27,8 +28,41 @@ struct StepStatistics {
 struct StepView {
   Vec3f eye{0, 0, 10};
   // Pixels a unit of world length spans at distance 1 from the eye (the frame's height over
-  // 2 tan(fov / 2)); 0 when there is no frame (a volume's level of detail then follows no view).
+  // 2 tan(fov / 2)); 0 when there is no frame (a volume's level of detail and view weighting
+  // then follow no view).
   float focalPixels = 0;
+  // The frustum: unit view direction and up (orthogonal to it), tan of half the vertical field
+  // of view, width over height.
+  Vec3f forward{0, 0, -1}, up{0, 1, 0};
+  float tanHalfFov = 0.36397f, aspect = 1;
+  // Whether `point` is inside the frustum widened by `margin` (a share of its half-extents).
+  bool sees(Vec3f point, float margin = 0) const {
+    const Vec3f d = point - eye;
+    const float depth = dot(d, forward);
+    if (!(depth > 0)) return false;
+    const Vec3f right = cross(forward, up);
+    const float h = depth * tanHalfFov * (1 + margin);
+    return std::abs(dot(d, up)) <= h && std::abs(dot(d, right)) <= h * aspect;
+  }
+  // Whether the box [low, high] may reach into that widened frustum: false only when all its
+  // corners lie beyond one of the frustum's side planes or behind the eye.
+  bool mayContain(Vec3f low, Vec3f high, float margin = 0) const {
+    const Vec3f right = cross(forward, up);
+    const float t = tanHalfFov * (1 + margin), tx = t * aspect;
+    bool behind = true, above = true, below = true, leftOf = true, rightOf = true;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Vec3f q{corner & 1 ? high.x : low.x, corner & 2 ? high.y : low.y,
+                    corner & 4 ? high.z : low.z};
+      const Vec3f d = q - eye;
+      const float depth = dot(d, forward), y = dot(d, up), x = dot(d, right);
+      behind = behind && depth <= 0;
+      above = above && y > depth * t;
+      below = below && y < -depth * t;
+      rightOf = rightOf && x > depth * tx;
+      leftOf = leftOf && x < -depth * tx;
+    }
+    return !(behind || above || below || leftOf || rightOf);
+  }
 };
 
 // The particles now, one entry per slot in every span; valid until the next step.

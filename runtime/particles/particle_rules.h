@@ -104,6 +104,13 @@ struct VolumeRule {
   // given, 0 otherwise), as far as the cache budget holds the bricks: nearest the camera first,
   // the rest a level coarser in turn. 0 turns it off (one level everywhere).
   float lodPixelError = 1.0f;
+  // Issue 15, particles where they are seen: the density the density rule compares is per
+  // screen area, the density times ((its distance / the particles' mean distance)²) raised to
+  // this weight, so far particles die first and rebirths prefer near places; a particle out of
+  // view (the frustum widened by a tenth) past its minimum age fades out and is reborn in view
+  // (a rebirth tries up to 16 places a candidate there), unless the last rebirths found no
+  // place in view. 0: density per world area and no view, as on meshes.
+  float viewWeight = 1.0f;
 };
 
 struct RuleSet {

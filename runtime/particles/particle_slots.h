@@ -39,7 +39,9 @@ enum ParticleStream : std::uint64_t {
   kWanderStream = 1,
   kPlacementStream = 2,
   kRebirthStream = 16,
-  kIsosurfaceStream = 64
+  kIsosurfaceStream = 64,
+  // A volume rebirth's t-th try at a place in view for candidate c: kInViewStream + 256 t + c.
+  kInViewStream = 128
 };
 
 // A struct of arrays lists its fields once, as an X-macro of (type, name), and declares its

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <unordered_map>
 #include <unordered_set>
@@ -33,6 +34,10 @@ constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
 // A brick of a level as one key: the level in the top byte (as BrickCache's).
 constexpr int kLevelShift = 56;
 constexpr float kKeepResident = 0.8f;
+// View weighting (rules.volume.viewWeight): the frustum's margin as a share of its
+// half-extents, and a rebirth's tries at a place in view.
+constexpr float kViewMargin = 0.1f;
+constexpr int kInViewTries = 16;
 constexpr std::uint64_t kBrickMask = (std::uint64_t{1} << kLevelShift) - 1;
 std::uint64_t levelKey(int level, std::uint64_t brickKey) {
   return (static_cast<std::uint64_t>(level) << kLevelShift) | brickKey;
@@ -613,7 +618,18 @@ float VolumeParticleSystem::reportedDivisor(std::size_t i, Vec3f eye) const {
     return std::abs(dot(p.normal[i], normalize(eye - p.position[i])));
   });
   const float b = rules_.volume.opacityBias;
-  return divisor * std::max(1 - b + b * std::clamp(p.opacity[i], 0.0f, 1.0f), 0.05f);
+  return divisor * std::max(1 - b + b * std::clamp(p.opacity[i], 0.0f, 1.0f), 0.05f) *
+         viewDivisor(p.position[i]);
+}
+
+float VolumeParticleSystem::viewDivisor(Vec3f point) const {
+  if (!seenView_) return 1;
+  // Density per screen area: particles a world spacing h apart at distance d are h f / d
+  // pixels apart, so per pixel they are (d / mean)² as dense as at the mean distance: the
+  // divisor (mean / d)² reports a far particle denser, a near one sparser.
+  const float d = std::max(length(point - seenView_->eye), 1e-6f);
+  const float factor = std::clamp((meanDistance_ / d) * (meanDistance_ / d), 0.05f, 20.0f);
+  return std::pow(factor, rules_.volume.viewWeight);
 }
 
 void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye,
@@ -625,7 +641,16 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
       candidates, meanDensity,
       [&](int c) {
         place(i, kRebirthStream + static_cast<std::uint64_t>(c), false);
+        // Particles where they are seen: a few more tries at a place in view.
+        for (int t = 1;
+             seenView_ && t < kInViewTries && !seenView_->sees(p.position[i], kViewMargin); ++t)
+          place(i,
+                kInViewStream + 256 * static_cast<std::uint64_t>(t) + static_cast<std::uint64_t>(c),
+                false);
         sampleOne(i);
+        // Off screen only where no candidate is in view.
+        if (seenView_ && !seenView_->sees(p.position[i], kViewMargin))
+          return std::numeric_limits<float>::max();
         return gridBuilt ? densityAt(p.position[i]) / reportedDivisor(i, eye) : 0.0f;
       },
       [&] { best = p.position[i]; });
@@ -634,6 +659,11 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
     sampleOne(i);
   }
   placeNearIsosurface(i);
+  if (seenView_) {
+    rebirths_.fetch_add(1, std::memory_order_relaxed);
+    if (seenView_->sees(p.position[i], kViewMargin))
+      rebirthsInView_.fetch_add(1, std::memory_order_relaxed);
+  }
   p.target[i] = std::isnan(fixedTarget_) ? p.scalar[i] : fixedTarget_;
   CounterRandom random(seed_, (kRebirthStream << 32) | p.id[i], p.generation[i] + 1000003);
   p.velocity[i] = randomTangent(p.gradient[i], random) * scales_.speed;
@@ -735,9 +765,34 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
     }
   }
 
-  // Density lifetimes (§3.4), on the densities measured at the start of the step.
+  // Particles where they are seen (rules.volume.viewWeight): one off screen past its minimum
+  // age fades out, to be born again in view, unless the last rebirths found no place in view
+  // (the camera looks where there is nothing to show: the particles then stay).
+  seenView_.reset();
+  if (view.focalPixels > 0 && rules.volume.viewWeight > 0 && n > 0) {
+    double sum = 0;
+    for (std::size_t i = 0; i < n; ++i) sum += length(p.position[i] - view.eye);
+    meanDistance_ = static_cast<float>(sum / static_cast<double>(n));
+    if (meanDistance_ > 0) seenView_ = view;
+  }
+  if (seenView_ && (lastRebirths_ == 0 || lastRebirthsInView_ > 0)) {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (p.deathAge[i] >= 0 || p.age[i] < rules.density.minAge ||
+          seenView_->sees(p.position[i], kViewMargin))
+        continue;
+      p.deathAge[i] = p.age[i];
+      ++stats.deathsStarted;
+      ++stats.offViewDeaths;
+    }
+  }
+  rebirths_ = 0;
+  rebirthsInView_ = 0;
+
+  // Density lifetimes (§3.4), on the densities measured at the start of the step; with a view,
+  // per screen area and higher off screen (rules.volume.viewWeight).
   const DensityRule& rule = rules.density;
   const Vec3f eye = view.eye;
+
   const float meanReported = reportDensities(
       p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
   stats.meanDensity = meanReported;
@@ -752,6 +807,15 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // particles above fade and are reborn even while the density rule is off.
   const int candidates = rule.enabled && needNeighbors ? std::max(rule.candidates, 1) : 1;
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
+  if (seenView_) {
+    // Births where the camera looks: only the bricks whose boxes reach into the view.
+    const auto seen = [&](Vec3f low, Vec3f high) {
+      return seenView_->mayContain(low, high, kViewMargin);
+    };
+    seeder_.focus(seen);
+    coarseSeeder_.focus(seen);
+    if (lodSeeder_) lodSeeder_->focus(seen);
+  }
   if (io_ == Io::kAsync) seeder_.holdResident();
   if (lodActive_ && lodSeeder_) lodSeeder_->holdResident();
   const LifetimeCounts counts = applyLifetimes(
@@ -763,6 +827,12 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
       [&](std::size_t i) { rebirth(i, candidates, meanReported, eye, needNeighbors); });
   seeder_.release();
   if (lodSeeder_) lodSeeder_->release();
+  seeder_.unfocus();
+  coarseSeeder_.unfocus();
+  if (lodSeeder_) lodSeeder_->unfocus();
+  lastRebirths_ = rebirths_.load();
+  lastRebirthsInView_ = rebirthsInView_.load();
+  stats.birthsInView = lastRebirthsInView_;
   stats.deathsStarted += counts.deathsStarted;
   stats.births = counts.births;
   stats.lifetimeSeconds = secondsSince(start) - moveDone;

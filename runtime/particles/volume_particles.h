@@ -16,6 +16,7 @@
 // The number of particle slots never changes; births and deaths fade, as on meshes.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -71,6 +72,8 @@ struct VolumeStepStatistics : StepStatistics {
   std::size_t wantedSamples = 0;
   std::vector<std::size_t> levelSamples;
   std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
+  std::size_t offViewDeaths = 0;    // deaths started off screen, to be reborn in view
+  std::size_t birthsInView = 0;     // of the births under a view, those placed in it
   std::size_t bricksRequested = 0;  // bricks queued for the reader threads this step
   double sampleSeconds = 0;         // looking bricks up and sampling them
 };
@@ -155,6 +158,8 @@ class VolumeParticleSystem final : public KineticSystem {
   void place(std::size_t i, std::uint64_t stream, bool initial);
   float densityAt(Vec3f point) const;
   float reportedDivisor(std::size_t i, Vec3f eye) const;
+  // The view's share of the reported density's divisor at `point` (1 without a view).
+  float viewDivisor(Vec3f point) const;
   void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye, bool gridBuilt);
   // Whether slot i (sampled) is too far from the isosurface kept to; false when none is.
   bool offIsosurface(std::size_t i) const;
@@ -174,6 +179,13 @@ class VolumeParticleSystem final : public KineticSystem {
   // Issue 15: whether the last step's levels came from the view, and the births' seeder at the
   // finest level the view may choose (when finer than level_).
   bool lodActive_ = false;
+  // The view this step's lifetimes weigh by (none: rules.volume.viewWeight 0, or no frame),
+  // and the particles' mean distance from its eye.
+  std::optional<StepView> seenView_;
+  float meanDistance_ = 1;
+  // This step's rebirths under a view, and those in view; the last step's.
+  std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0};
+  std::size_t lastRebirths_ = 0, lastRebirthsInView_ = 0;
   std::optional<VolumeSeeder> lodSeeder_;
   std::uint64_t stepCount_ = 0;
   Vec3f boundsMin_, boundsMax_;

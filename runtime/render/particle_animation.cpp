@@ -210,9 +210,15 @@ void ParticleAnimation::changeSettings(const RenderSettings& wanted) {
 }
 
 void ParticleAnimation::step() {
-  const float focal = static_cast<float>(settings_.output.height) /
-                      (2 * std::tan(0.5f * camera_.verticalFovRadians));
-  system_->advance(dt_, StepView{camera_.position, focal});
+  StepView view;
+  view.eye = camera_.position;
+  view.tanHalfFov = std::tan(0.5f * camera_.verticalFovRadians);
+  view.focalPixels = static_cast<float>(settings_.output.height) / (2 * view.tanHalfFov);
+  view.forward = camera_.viewDirection();
+  view.up = normalize(cross(cross(view.forward, camera_.up), view.forward));
+  view.aspect =
+      static_cast<float>(settings_.output.width) / static_cast<float>(settings_.output.height);
+  system_->advance(dt_, view);
   // The system moved particles between slots: move their colours and trails with them.
   const std::span<const std::uint32_t> order = system_->reordered();
   if (order.empty()) return;

@@ -153,6 +153,12 @@ std::span<const Setting> settingsTable() {
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(rules.volume.lodPixelError),
        "lod-pixel-error"},
+      {{"volume.view_weight",
+        "particles where they are seen: density per screen area, dying off screen; 0: per world "
+        "area",
+        "", 0, 1},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.viewWeight)},
       // §3.5.
       // color.source folds the scalar's choice into the source: "curvature" and "gradient" are
       // both the scalar source, of |k1| or of the gradient magnitude |g| (volumes only).

@@ -265,6 +265,51 @@ TEST_F(VolumeParticlesTest, UnderTheBudgetTheNearestBricksKeepTheirLevel) {
   EXPECT_LT(cache.statistics().loads - loads, 20u);
 }
 
+// Issue 15, particles where they are seen: a camera close to the ball's front, whose frustum
+// holds a few per cent of its surface. With the view's weight, particles off screen die and are
+// reborn in view, so the count in view grows several times over what world-area density
+// leaves there, and the rebirths land in view.
+TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
+  const auto reader = store::StoreReader::open(storePath());
+  StepView view;
+  view.eye = {31.5f, 31.5f, -5};
+  view.forward = {0, 0, 1};
+  view.up = {0, 1, 0};
+  view.tanHalfFov = 0.15f;
+  view.aspect = 1;
+  view.focalPixels = 360 / (2 * view.tanHalfFov);
+  auto inView = [&](const VolumeParticles& p, float margin) {
+    std::size_t count = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      if (p.level[i] >= 0 && view.sees(p.position[i], margin)) ++count;
+    return count;
+  };
+  std::size_t seen[2] = {0, 0};
+  for (int weighted = 0; weighted < 2; ++weighted) {
+    BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+    RuleSet rules = allRules();
+    rules.volume.viewWeight = weighted ? 1.0f : 0.0f;
+    VolumeParticleSystem system(cache, rules, 3000, 11, VolumeParticleSystem::Io::kSync);
+    const std::size_t before = inView(system.particles(), 0);
+    std::size_t births = 0, birthsInView = 0;
+    for (int s = 0; s < 180; ++s) {
+      const VolumeStepStatistics stats = system.step(1.0f / 60, view);
+      births += stats.births;
+      birthsInView += stats.birthsInView;
+    }
+    seen[weighted] = inView(system.particles(), 0);
+    if (!weighted) {
+      EXPECT_LT(seen[0], 2 * before + 50);  // world-area density: about as many as at the start
+      EXPECT_EQ(birthsInView, 0u);          // (not counted without the view's weight)
+      continue;
+    }
+    // Born in view (the frustum widened by a tenth); they move out of it again as they flow.
+    ASSERT_GT(births, 300u);
+    EXPECT_GT(birthsInView, births * 9 / 10);
+  }
+  EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
+}
+
 TEST_F(VolumeParticlesTest, TheAutomaticLevelIsTheFinestWhoseBricksFitHalfTheBudget) {
   const auto reader = store::StoreReader::open(storePath());
   BrickCache large(*reader, std::uint64_t{1} << 30, "ball.kvs");
