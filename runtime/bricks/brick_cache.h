@@ -134,10 +134,18 @@ class BrickCache {
   // "<store>: level L brick (x, y, z): checksum mismatch" (or "corrupt chunk").
   std::vector<std::string> failures() const;
 
- private:
+  // A brick of a level as one key: the level in the top byte, the brick key (store::brickKey)
+  // below it.
+  static constexpr int kLevelShift = 56;
   static std::uint64_t keyOf(int level, std::uint64_t brickKey) {
-    return (static_cast<std::uint64_t>(level) << 56) | brickKey;
+    return (static_cast<std::uint64_t>(level) << kLevelShift) | brickKey;
   }
+  static int levelOfKey(std::uint64_t key) { return static_cast<int>(key >> kLevelShift); }
+  static std::uint64_t brickKeyOf(std::uint64_t key) {
+    return key & ((std::uint64_t{1} << kLevelShift) - 1);
+  }
+
+ private:
   struct Resident {
     std::shared_ptr<const store::BrickFields> fields;
     std::list<std::uint64_t>::iterator recency;  // into recency_; end() when pinned

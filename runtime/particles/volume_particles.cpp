@@ -31,16 +31,14 @@ constexpr int kResidentTries = 32;
 constexpr std::uint32_t kLookAheadStride = 4;
 
 constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
-// A brick of a level as one key: the level in the top byte (as BrickCache's).
-constexpr int kLevelShift = 56;
 constexpr float kKeepResident = 0.8f;
 // View weighting (rules.volume.viewWeight): the frustum's margin as a share of its
 // half-extents, and a rebirth's tries at a place in view.
 constexpr float kViewMargin = 0.1f;
 constexpr int kInViewTries = 16;
-constexpr std::uint64_t kBrickMask = (std::uint64_t{1} << kLevelShift) - 1;
+// A brick of a level as one key, as the cache keys them.
 std::uint64_t levelKey(int level, std::uint64_t brickKey) {
-  return (static_cast<std::uint64_t>(level) << kLevelShift) | brickKey;
+  return BrickCache::keyOf(level, brickKey);
 }
 constexpr std::uint32_t kEmptySlot = ~std::uint32_t{0}, kMissingSlot = kEmptySlot - 1;
 
@@ -498,11 +496,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
         const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)], b,
                                         toDouble(p.position[i]), level > r.assigned[i]);
         KINVIS_DCHECK(cell.has_value());
-        if (cell) {
-          s = sampleBrick(*r.fields[i], b, *cell);
-          // Through another transfer function: the opacity of the interpolated scalar.
-          if (transfer) s.opacity = static_cast<float>(transfer->opacityAt(s.scalar));
-        }
+        if (cell) s = sampleBrick(*r.fields[i], b, *cell, transfer);
       }
       keepSample(i, s);
     }
@@ -551,8 +545,8 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
       lastKey = key;
       // With levels from the view, only what the budget keeps (or the pinned level): another
       // brick would evict one it keeps.
-      const bool allowed = !lodActive_ || r.kept.count(key) ||
-                           static_cast<int>(key >> kLevelShift) == coarsestLevel();
+      const bool allowed =
+          !lodActive_ || r.kept.count(key) || BrickCache::levelOfKey(key) == coarsestLevel();
       if (allowed && !r.missing.count(key)) ++r.lookAhead[key];
     }
   }
@@ -572,9 +566,9 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   for (const auto* counts : {&r.missing, &r.lookAhead})
     for (const auto& [particles, key] : ordered(*counts))
       if (addresses.size() < requestLimit_) {
-        const int level = static_cast<int>(key >> kLevelShift);
+        const int level = BrickCache::levelOfKey(key);
         addresses.push_back(
-            {level, store::brickFromKey(key & kBrickMask,
+            {level, store::brickFromKey(BrickCache::brickKeyOf(key),
                                         meta_.levels[static_cast<std::size_t>(level)].bricks)});
       }
   stats.bricksRequested = cache_.requestInOrder(addresses);
@@ -596,9 +590,7 @@ void VolumeParticleSystem::placeNearIsosurface(std::size_t i) {
 
 void VolumeParticleSystem::keepToIsosurface(float value, const Interrupter* interrupter) {
   fixedTarget_ = value;
-  const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level_)];
-  voxelSpacing_ =
-      static_cast<float>(std::min({geometry.spacing.x, geometry.spacing.y, geometry.spacing.z}));
+  voxelSpacing_ = levelVoxel_[static_cast<std::size_t>(level_)];
   VolumeParticles& p = particles_;
   for (std::size_t i = 0; i < p.size(); ++i) {
     if (interrupter && i % 1024 == 0) interrupter->throwIfInterrupted("placing particles");
@@ -629,7 +621,9 @@ float VolumeParticleSystem::viewDivisor(Vec3f point) const {
   // divisor (mean / d)² reports a far particle denser, a near one sparser.
   const float d = std::max(length(point - seenView_->eye), 1e-6f);
   const float factor = std::clamp((meanDistance_ / d) * (meanDistance_ / d), 0.05f, 20.0f);
-  return std::pow(factor, rules_.volume.viewWeight);
+  // (pow on every particle of every step is not free; at the default weight it is the factor.)
+  const float weight = rules_.volume.viewWeight;
+  return weight == 1 ? factor : std::pow(factor, weight);
 }
 
 void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye,
@@ -789,10 +783,9 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   rebirthsInView_ = 0;
 
   // Density lifetimes (§3.4), on the densities measured at the start of the step; with a view,
-  // per screen area and higher off screen (rules.volume.viewWeight).
+  // per screen area (rules.volume.viewWeight).
   const DensityRule& rule = rules.density;
   const Vec3f eye = view.eye;
-
   const float meanReported = reportDensities(
       p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
   stats.meanDensity = meanReported;

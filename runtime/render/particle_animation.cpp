@@ -135,11 +135,8 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
                                      Framing framing, std::optional<ScalarRange> colorRange)
     : system_(&system), settings_(settings), framing_(std::move(framing)) {
   const OutputSettings& out = settings_.output;
-  dt_ = 1.0f / (out.fps * static_cast<float>(std::max(out.stepsPerFrame, 1)));
   const std::size_t n = system_->state().position.size();
-  colorRules_ = settings_.color;
-  colorRules_.contrast.surfaceColor = {settings_.surface.color[0], settings_.surface.color[1],
-                                       settings_.surface.color[2]};
+  takeStepAndColors();
   if (settings_.colorAutoRange) {
     if (colorRange)
       colorRules_.scalar.range = *colorRange;
@@ -172,15 +169,20 @@ ParticleAnimation::ParticleAnimation(KineticSystem& system, const RenderSettings
   camera_ = baseCamera_;
 }
 
-void ParticleAnimation::changeSettings(const RenderSettings& wanted) {
-  const RenderSettings before = settings_;
-  const ScalarRange range = colorRules_.scalar.range;
-  settings_ = wanted;
+void ParticleAnimation::takeStepAndColors() {
   const OutputSettings& out = settings_.output;
   dt_ = 1.0f / (out.fps * static_cast<float>(std::max(out.stepsPerFrame, 1)));
   colorRules_ = settings_.color;
   colorRules_.contrast.surfaceColor = {settings_.surface.color[0], settings_.surface.color[1],
                                        settings_.surface.color[2]};
+}
+
+void ParticleAnimation::changeSettings(const RenderSettings& wanted) {
+  const RenderSettings before = settings_;
+  const ScalarRange range = colorRules_.scalar.range;
+  settings_ = wanted;
+  const OutputSettings& out = settings_.output;
+  takeStepAndColors();
   if (settings_.colorAutoRange) {
     const bool same = before.colorAutoRange && before.colorScalar == settings_.colorScalar;
     colorRules_.scalar.range = range;

@@ -110,6 +110,8 @@ class ParticleAnimation {
 
  private:
   void step();
+  // dt_ and colorRules_ (the surface colour filled in, not the range) from settings_.
+  void takeStepAndColors();
   void updateCamera();
   void updateAppearance();
   void recordHistory();

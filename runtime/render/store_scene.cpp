@@ -28,7 +28,6 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
                        VolumeParticleSystem::Io io, const Interrupter* interrupter,
                        const TransferFunction* transfer)
     : settings_(settings),
-      path_(path),
       io_(io),
       interrupter_(interrupter),
       reader_(store::StoreReader::open(path)) {
@@ -82,6 +81,11 @@ void StoreScene::seed(int count) {
 }
 
 void StoreScene::makeContext() {
+  // Shading normals do not change with the transfer function: moved into the first texture,
+  // then from each texture into the next.
+  std::vector<std::array<std::uint8_t, 4>> normals =
+      volume_ ? std::move(volume_->normals)
+              : (dense_ ? std::move(dense_->normals) : decltype(normals){});
   isosurface_.reset();
   volume_.reset();
   contextDescription_ = "no context";
@@ -115,7 +119,7 @@ void StoreScene::makeContext() {
     texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
                        static_cast<float>(dense.spacing.z)};
     texture.voxels = volumeColors(dense, transfer_);
-    texture.normals = dense.normals;
+    texture.normals = std::move(normals);
     texture.opacityScale = wanted.opacityScale;
     contextDescription_ = "volume rendering of level " + std::to_string(dense.level);
   }

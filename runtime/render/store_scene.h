@@ -74,7 +74,6 @@ class StoreScene {
   void makeContext();
 
   RenderSettings settings_;
-  std::string path_;
   VolumeParticleSystem::Io io_;
   const Interrupter* interrupter_;
   Vec3f up_{0, 0, 1};

@@ -15,6 +15,28 @@
 
 namespace kinvis {
 
+namespace {
+
+// Calls visit(from, to) for each sample `brick` owns (store::ownedSampleCounts: the shared
+// planes belong to one brick), with its index in the brick's b³ arrays and in the level's
+// dense arrays, x fastest.
+template <typename Visit>
+void forEachOwnedSample(const store::LevelGeometry& geometry, int b, Index3 brick, Visit&& visit) {
+  const std::int64_t stride = b - 1;
+  const Index3 count = store::ownedSampleCounts(geometry, b, brick);
+  for (std::int64_t z = 0; z < count[2]; ++z)
+    for (std::int64_t y = 0; y < count[1]; ++y) {
+      const auto row = static_cast<std::size_t>(
+          stride * brick.x +
+          geometry.dims.x * ((stride * brick.y + y) + geometry.dims.y * (stride * brick.z + z)));
+      const auto first = static_cast<std::size_t>(b * (y + b * z));
+      for (std::int64_t x = 0; x < count[0]; ++x)
+        visit(first + static_cast<std::size_t>(x), row + static_cast<std::size_t>(x));
+    }
+}
+
+}  // namespace
+
 std::uint64_t denseLevelBytes(Index3 dims, bool withNormals) {
   const std::uint64_t perVoxel = sizeof(float) + sizeof(std::uint8_t) + (withNormals ? 4 : 0);
   return static_cast<std::uint64_t>(dims.x) * static_cast<std::uint64_t>(dims.y) *
@@ -56,7 +78,6 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
     }
   }
   const int b = meta.brickSize;
-  const std::int64_t stride = b - 1;
   std::mutex failuresMutex;
   tbb::parallel_for(std::size_t{0}, records.size(), [&](std::size_t r) {
     const store::BrickRecord& record = records[r];
@@ -69,31 +90,23 @@ DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std
       return;
     }
     // Each brick writes the samples it owns, so no voxel is written twice.
-    const Index3 count = store::ownedSampleCounts(geometry, b, brick);
-    for (std::int64_t z = 0; z < count[2]; ++z)
-      for (std::int64_t y = 0; y < count[1]; ++y)
-        for (std::int64_t x = 0; x < count[0]; ++x) {
-          const std::size_t from = static_cast<std::size_t>(x + b * (y + b * z));
-          const auto to = static_cast<std::size_t>(
-              (stride * brick.x + x) +
-              geometry.dims.x *
-                  ((stride * brick.y + y) + geometry.dims.y * (stride * brick.z + z)));
-          dense.scalar[to] = fields.scalar[from];
-          dense.opacity[to] = static_cast<std::uint8_t>(
-              std::lround(std::clamp(fields.opacity[from], 0.0f, 1.0f) * 255));
-          if (withNormals) {
-            const Vec3f g = fields.gradient[from];
-            const float magnitude = length(g);
-            if (magnitude > 0) {
-              auto& packed = dense.normals[to];
-              for (int a = 0; a < 3; ++a)
-                packed[static_cast<std::size_t>(a)] =
-                    static_cast<std::uint8_t>(std::lround((1 - g[a] / magnitude) * 127.5f));
-              packed[3] = static_cast<std::uint8_t>(
-                  std::lround(std::min(magnitude / dense.gradientReference, 1.0f) * 255));
-            }
-          }
+    forEachOwnedSample(geometry, b, brick, [&](std::size_t from, std::size_t to) {
+      dense.scalar[to] = fields.scalar[from];
+      dense.opacity[to] = static_cast<std::uint8_t>(
+          std::lround(std::clamp(fields.opacity[from], 0.0f, 1.0f) * 255));
+      if (withNormals) {
+        const Vec3f g = fields.gradient[from];
+        const float magnitude = length(g);
+        if (magnitude > 0) {
+          auto& packed = dense.normals[to];
+          for (int a = 0; a < 3; ++a)
+            packed[static_cast<std::size_t>(a)] =
+                static_cast<std::uint8_t>(std::lround((1 - g[a] / magnitude) * 127.5f));
+          packed[3] = static_cast<std::uint8_t>(
+              std::lround(std::min(magnitude / dense.gradientReference, 1.0f) * 255));
         }
+      }
+    });
   });
   std::sort(dense.failures.begin(), dense.failures.end());
   return dense;
@@ -105,23 +118,14 @@ void remapOpacity(DenseLevel& level, std::span<const store::BrickRecord> stored,
   KINVIS_CHECK(level.dims.x == geometry.dims.x && level.dims.y == geometry.dims.y &&
                level.dims.z == geometry.dims.z);
   std::fill(level.opacity.begin(), level.opacity.end(), std::uint8_t{0});
-  const std::int64_t stride = brickSize - 1;
   tbb::parallel_for(std::size_t{0}, stored.size(), [&](std::size_t r) {
     const Index3 brick = store::brickFromKey(stored[r].key, geometry.bricks);
-    const Index3 count = store::ownedSampleCounts(geometry, brickSize, brick);
-    for (std::int64_t z = 0; z < count[2]; ++z)
-      for (std::int64_t y = 0; y < count[1]; ++y) {
-        const auto row = static_cast<std::size_t>(
-            stride * brick.x +
-            geometry.dims.x * ((stride * brick.y + y) + geometry.dims.y * (stride * brick.z + z)));
-        for (std::int64_t x = 0; x < count[0]; ++x) {
-          const std::size_t to = row + static_cast<std::size_t>(x);
-          // As the stored opacity is packed (readDenseLevel): through a float.
-          const auto opacity = static_cast<float>(transfer.opacityAt(level.scalar[to]));
-          level.opacity[to] =
-              static_cast<std::uint8_t>(std::lround(std::clamp(opacity, 0.0f, 1.0f) * 255));
-        }
-      }
+    forEachOwnedSample(geometry, brickSize, brick, [&](std::size_t, std::size_t to) {
+      // As the stored opacity is packed (readDenseLevel): through a float.
+      const auto opacity = static_cast<float>(transfer.opacityAt(level.scalar[to]));
+      level.opacity[to] =
+          static_cast<std::uint8_t>(std::lround(std::clamp(opacity, 0.0f, 1.0f) * 255));
+    });
   });
 }
 

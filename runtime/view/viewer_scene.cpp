@@ -211,24 +211,29 @@ void ViewerScene::setView(const CameraSettings& camera, int width, int height) {
   animation_->setView(camera, width, height);
 }
 
+StoreScene& ViewerScene::storeScene(const char* what) const {
+  if (!isStore_)
+    throw UsageError(std::string("a mesh has no ") + what + ": only a store has a scalar");
+  return *store_->scene;
+}
+
 const TransferFunction& ViewerScene::shownTransfer() const {
-  if (!isStore_) throw UsageError("a mesh has no transfer function: only a store has a scalar");
-  return store_->scene->transferFunction();
+  return storeScene("transfer function").transferFunction();
 }
 
 TransferFunction ViewerScene::ownTransfer() const {
-  if (!isStore_) throw UsageError("a mesh has no transfer function: only a store has a scalar");
-  return TransferFunction::fromJson(store_->scene->metadata().transferFunction, input_);
+  return TransferFunction::fromJson(storeScene("transfer function").metadata().transferFunction,
+                                    input_);
 }
 
 void ViewerScene::setTransferFunction(const TransferFunction& transfer) {
-  if (!isStore_) throw UsageError("a mesh has no transfer function: only a store has a scalar");
+  StoreScene& scene = storeScene("transfer function");
   // The store's scene may seed its particles again (an isosurface that follows them), so the
   // animation over them goes first and is made again after, at the same framing.
   Framing framing = animation_->framing();
   animation_.reset();
   try {
-    store_->scene->setTransferFunction(transfer);
+    scene.setTransferFunction(transfer);
   } catch (...) {
     makeAnimation(std::move(framing));
     animation_->setView(settings_.camera, settings_.output.width, settings_.output.height);
@@ -236,16 +241,15 @@ void ViewerScene::setTransferFunction(const TransferFunction& transfer) {
   }
   transfer_ = transfer;
   ++surfaceVersion_;
-  for (const std::string& failure : store_->scene->contextFailures()) reported_.push_back(failure);
+  for (const std::string& failure : scene.contextFailures()) reported_.push_back(failure);
   makeAnimation(std::move(framing));
   animation_->advanceFrame();
   animation_->setView(settings_.camera, settings_.output.width, settings_.output.height);
 }
 
 const ViewerScene::Histogram& ViewerScene::histogram() {
-  if (!isStore_) throw UsageError("a mesh has no histogram of values: only a store has a scalar");
+  const store::StoreReader& reader = storeScene("histogram of values").reader();
   if (histogram_) return *histogram_;
-  const store::StoreReader& reader = store_->scene->reader();
   const auto& levels = reader.metadata().levels;
   int level = static_cast<int>(levels.size()) - 1;
   for (int l = level; l >= (levels.size() > 1 ? 1 : 0); --l) {

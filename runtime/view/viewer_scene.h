@@ -23,6 +23,7 @@
 namespace kinvis {
 
 class BrickCache;
+class StoreScene;
 class VolumeParticleSystem;
 
 // What a click on the surface shows.
@@ -117,6 +118,8 @@ class ViewerScene {
 
  private:
   void build();
+  // The store's scene; UsageError naming `what` a mesh lacks.
+  StoreScene& storeScene(const char* what) const;
   // A new animation over the particles as they are, at `framing` (default: the current
   // animation's, else the store's).
   void makeAnimation(std::optional<Framing> framing = std::nullopt);
