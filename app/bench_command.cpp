@@ -6,7 +6,10 @@
 // benchmarks/volume_bench.py runs the matrix and writes benchmarks/README.md's figures.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <limits>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -21,6 +24,7 @@
 #include "formats/store.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
+#include "runtime/render/camera_path.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
@@ -37,6 +41,66 @@ double percentile(std::vector<double> values, double p) {
   const auto low = static_cast<std::size_t>(at);
   const std::size_t high = std::min(low + 1, values.size() - 1);
   return values[low] + (at - static_cast<double>(low)) * (values[high] - values[low]);
+}
+
+// Issue 15's fly-in: from `overview` (resolved) down to the particle nearest its eye, turning
+// to look along that surface's normal, to the distance where level 1's voxels span two pixels
+// (so that level 0 is wanted over the frame), over the first four fifths of `frames`, the rest
+// held. The zoom is even in the logarithm of the distance, eased in and out, and the point
+// looked at moves towards the region as the distance shrinks, so the region keeps its place on
+// screen as it grows.
+CameraPath flyInPath(const ParticleAnimation& animation, const VolumeParticleSystem& system,
+                     const store::StoreMetadata& meta, const RenderSettings& settings, int frames) {
+  const CameraSettings overview = animation.resolvedCamera(settings.camera);
+  const Camera camera = animation.camera();
+  const VolumeParticles& p = system.particles();
+  Vec3f region = overview.target, normal = normalize(camera.position - overview.target);
+  float nearest = std::numeric_limits<float>::max();
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.level[i] < 0 || !(p.opacity[i] > 0) || !(length(p.normal[i]) > 0)) continue;
+    const float distance = length(p.position[i] - camera.position);
+    if (distance < nearest) {
+      nearest = distance;
+      region = p.position[i];
+      normal = p.normal[i] * (dot(p.normal[i], camera.position - p.position[i]) < 0 ? -1.0f : 1.0f);
+    }
+  }
+  // The normal as an azimuth and elevation about the run's up axis (viewBasis inverted), the
+  // azimuth taken the short way round from the overview's.
+  const Vec3f up = upAxis(settings.camera.up, animation.framing().up);
+  const Vec3f right = std::abs(up.x) > 0.5f ? Vec3f{0, 1, 0} : Vec3f{1, 0, 0};
+  const Vec3f front = cross(right, up);
+  constexpr float kDegrees = 180 / std::numbers::pi_v<float>;
+  const float elevation = std::asin(std::clamp(dot(normal, up), -1.0f, 1.0f)) * kDegrees;
+  float azimuth = std::atan2(dot(normal, right), dot(normal, front)) * kDegrees;
+  azimuth += 360 * std::round((overview.azimuthDegrees - azimuth) / 360);
+  const float tanHalf = std::tan(0.5f * camera.verticalFovRadians);
+  const float focal = static_cast<float>(settings.output.height) / (2 * tanHalf);
+  const float error =
+      settings.rules.volume.lodPixelError > 0 ? settings.rules.volume.lodPixelError : 1;
+  float end = overview.distance / 20;
+  if (meta.levels.size() > 1) {
+    const auto& spacing = meta.levels[1].spacing;
+    const auto voxel = static_cast<float>(std::min({spacing.x, spacing.y, spacing.z}));
+    end = 0.5f * voxel * focal / error;
+  }
+  end = std::min(end, overview.distance);
+  const int flying = std::max(1, frames * 4 / 5);
+  std::vector<CameraPath::Keyframe> keys;
+  for (int k = 0; k <= flying; ++k) {
+    const double u = static_cast<double>(k) / flying;
+    const auto eased = static_cast<float>(u * u * (3 - 2 * u));
+    CameraSettings c = overview;
+    c.distance = static_cast<float>(overview.distance * std::pow(end / overview.distance, eased));
+    const float share =
+        overview.distance > end ? (c.distance - end) / (overview.distance - end) : 0;
+    c.target = region + (overview.target - region) * share;
+    c.azimuthDegrees = overview.azimuthDegrees + (azimuth - overview.azimuthDegrees) * eased;
+    c.elevationDegrees =
+        overview.elevationDegrees + (elevation - overview.elevationDegrees) * eased;
+    keys.push_back({static_cast<double>(k), c});
+  }
+  return CameraPath(std::move(keys), CameraPath::Interpolation::kLinear, "--fly-in");
 }
 
 }  // namespace
@@ -58,8 +122,12 @@ RenderSettings benchDefaults() {
 
 int runBench(const BenchCommand& command) {
   if (command.warmupFrames < 0) throw UsageError("--warmup-frames must not be negative");
+  if (command.flyIn && !command.cameraPathPath.empty())
+    throw UsageError("--fly-in and --camera-path both give the camera's path: choose one");
   const RenderSettings settings =
       resolveSettings(benchDefaults(), command.preset, command.settings);
+  std::optional<CameraPath> path;
+  if (!command.cameraPathPath.empty()) path = CameraPath::read(command.cameraPathPath, settings);
   const OutputSettings& out = settings.output;
   CommandProgress progress(command.progressStyle);
   const auto startup = std::chrono::steady_clock::now();
@@ -98,8 +166,15 @@ int runBench(const BenchCommand& command) {
     progress.advance(1);
   }
   progress.endStage();
+  if (command.flyIn) path = flyInPath(animation, system, meta, settings, out.frames);
+  if (path) animation.setCameraPath(*path);
 
   std::vector<double> frameSeconds, simulateSeconds, drawSeconds, bytesPerFrame;
+  // Per frame (issue 15): of the particles in view, the share at (or finer than) the level the
+  // view wants and the share at level 0; the frame's hit rate and the resident bytes after it.
+  std::vector<double> visibleWanted, visibleFinest, frameHitRate, residentBytes;
+  std::vector<std::uint64_t> visibleCounts;
+  std::vector<std::vector<std::size_t>> visibleLevels, keptBricks;
   // The phases of each frame's last step.
   std::vector<double> sampleSeconds, neighborSeconds, moveSeconds, lifetimeSeconds;
   std::uint64_t fineSamples = 0, coarserSamples = 0, wantedSamples = 0, sampled = 0;
@@ -115,8 +190,18 @@ int runBench(const BenchCommand& command) {
     drawSeconds.push_back(draw);
     const BrickCacheStatistics now = cache.statistics();
     bytesPerFrame.push_back(static_cast<double>(now.bytesRead - last.bytesRead));
+    frameHitRate.push_back(hitRate(now.hits - last.hits, now.misses - last.misses));
+    residentBytes.push_back(static_cast<double>(now.residentBytes));
     last = now;
     const VolumeStepStatistics& step = system.lastStep();
+    const auto visible = static_cast<double>(std::max<std::size_t>(step.visibleParticles, 1));
+    visibleCounts.push_back(step.visibleParticles);
+    visibleLevels.push_back(step.visibleLevelSamples);
+    keptBricks.push_back(step.keptBricks);
+    visibleWanted.push_back(static_cast<double>(step.visibleWantedSamples) / visible);
+    visibleFinest.push_back(step.visibleLevelSamples.empty()
+                                ? 0.0
+                                : static_cast<double>(step.visibleLevelSamples[0]) / visible);
     sampleSeconds.push_back(step.sampleSeconds);
     neighborSeconds.push_back(step.gridSeconds);
     moveSeconds.push_back(step.moveSeconds);
@@ -151,6 +236,8 @@ int runBench(const BenchCommand& command) {
   result["frame_ms_median"] = 1e3 * percentile(frameSeconds, 50);
   result["frame_ms_p10"] = 1e3 * percentile(frameSeconds, 10);
   result["frame_ms_p90"] = 1e3 * percentile(frameSeconds, 90);
+  result["frame_ms_p99"] = 1e3 * percentile(frameSeconds, 99);
+  result["camera"] = command.flyIn ? "fly-in" : path ? command.cameraPathPath : "static";
   result["simulate_ms_median"] = 1e3 * percentile(simulateSeconds, 50);
   result["draw_ms_median"] = 1e3 * percentile(drawSeconds, 50);
   result["step_phases_ms_median"] = {{"sample", 1e3 * percentile(sampleSeconds, 50)},
@@ -177,6 +264,18 @@ int runBench(const BenchCommand& command) {
   result["peak_resident_bytes"] = after.peakResidentBytes;
   result["peak_rss_bytes"] = peakRss;
   result["rss_over_budget_bytes"] = static_cast<double>(peakRss) - static_cast<double>(budget);
+  result["visible_level0_share_last"] = visibleFinest.empty() ? 0.0 : visibleFinest.back();
+  std::vector<double> frameMs;
+  for (double seconds : frameSeconds) frameMs.push_back(1e3 * seconds);
+  result["per_frame"] = {{"frame_ms", frameMs},
+                         {"visible_particles", visibleCounts},
+                         {"visible_wanted_share", visibleWanted},
+                         {"visible_level0_share", visibleFinest},
+                         {"visible_level_samples", visibleLevels},
+                         {"kept_bricks", keptBricks},
+                         {"bytes_read", bytesPerFrame},
+                         {"hit_rate", frameHitRate},
+                         {"resident_bytes", residentBytes}};
   if (command.json) {
     std::printf("%s\n", result.dump().c_str());
   } else {

@@ -13,6 +13,7 @@
 #include "formats/transfer_function.h"
 #include "preprocess/preprocess.h"
 #include "preprocess/procedural.h"
+#include "runtime/render/camera_path.h"
 #include "runtime/render/render_settings.h"
 
 namespace kinvis::app {
@@ -77,13 +78,17 @@ struct RenderCommand {
   // Stores only: a transfer function file (as preprocess --tf) to see the store through
   // instead of its own; recorded in the preset written beside the output.
   std::string transferFunctionPath;
+  // Issue 15: a camera path file (runtime/render/camera_path.h), recorded in the preset
+  // written beside the output.
+  std::string cameraPathPath;
 };
 int runRender(const RenderCommand& command);
 
 // What a preset written beside an output holds: every setting, and the input and transfer
 // function it was made from (render_command.cpp).
 std::string presetFileText(const RenderSettings& settings, const std::string& input,
-                           const std::optional<TransferFunction>& transfer);
+                           const std::optional<TransferFunction>& transfer,
+                           const std::optional<CameraPath>& cameraPath = std::nullopt);
 // The preset file's text, at most 16 MiB; InputError when it cannot be read.
 std::string readPresetFile(const std::string& path);
 
@@ -121,6 +126,11 @@ struct BenchCommand {
   // and output.height, output.seed, volume.level, cache.budget.
   std::vector<std::pair<std::string, std::string>> settings;
   int warmupFrames = 60;  // simulated and drawn first, not measured
+  // Issue 15: the camera follows this path (runtime/render/camera_path.h) over the measured
+  // frames, or with flyIn a built-in one from the overview of the whole store down to a
+  // region of its surface seen at level 0.
+  std::string cameraPathPath;
+  bool flyIn = false;
   bool json = false;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
 };

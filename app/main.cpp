@@ -340,6 +340,9 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   ren->add_flag("--turntable", state->turntable,
                 "Orbit the camera: --turntable for one full turn, --turntable=N for N turns");
+  ren->add_option("--camera-path", render.cameraPathPath,
+                  "Move the camera along the keyframes of this JSON file (frame, then any "
+                  "camera.* keys: azimuth, elevation, distance, target, fov, roll)");
   ren->add_flag("--force", render.force, "Replace an existing output and preset file");
   ren->add_option("--stats", render.statsPath,
                   "Stores: write per-frame brick cache statistics to FILE (JSON lines)");
@@ -439,6 +442,11 @@ Subcommand addBench(CLI::App& app, CommonFlags& common) {
   command->add_option("--warmup-frames", bench.warmupFrames, "Frames run before measuring")
       ->capture_default_str();
   command->add_option("--size", state->size, "Frame size WxH (default 640x360)");
+  command->add_option("--camera-path", bench.cameraPathPath,
+                      "The camera follows this keyframe file over the measured frames");
+  command->add_flag("--fly-in", bench.flyIn,
+                    "The camera flies from the overview down to a region of the surface at "
+                    "level 0 over the measured frames (the last fifth held)");
   command->add_flag("--json", bench.json, "The result as one JSON object on stdout");
   command->add_flag("--plain", common.plain, "Plain progress lines");
   command->add_flag("-q,--quiet", common.quiet, "No progress output");

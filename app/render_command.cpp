@@ -3,7 +3,6 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <optional>
 #include <set>
 #include <string>
@@ -18,6 +17,7 @@
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "base/progress.h"
+#include "base/text_file.h"
 #include "formats/file_fingerprint.h"
 #include "formats/mesh_reader.h"
 #include "formats/movie_writer.h"
@@ -91,8 +91,8 @@ void renderFrames(ParticleAnimation& animation, Renderer& renderer, FrameSink& s
 
 // Particles on a mesh (or the built-in ball); returns what the summary line says of the input,
 // and fills in the automatic settings (particle count and size) as they were resolved.
-std::string renderMesh(const RenderCommand& command, RenderSettings& settings, FrameSink& sink,
-                       Progress& progress) {
+std::string renderMesh(const RenderCommand& command, RenderSettings& settings,
+                       const std::optional<CameraPath>& path, FrameSink& sink, Progress& progress) {
   TriangleMesh triangles = command.input.empty() ? distortedBall() : readMesh(command.input);
   MeshRepairReport report;
   const SurfaceMesh mesh = [&] {
@@ -121,6 +121,7 @@ std::string renderMesh(const RenderCommand& command, RenderSettings& settings, F
   ParticleAnimation animation(system, settings, framingOf(mesh), curvatureRange(curvature));
   settings.output.tailFrames = animation.settings().output.tailFrames;
   settings.particles.pixelDiameter = animation.settings().particles.pixelDiameter;
+  if (path) animation.setCameraPath(*path);
   renderFrames(animation, renderer, sink, progress, out.frames, [](int) {});
   return std::to_string(mesh.faceCount()) + " faces";
 }
@@ -149,7 +150,8 @@ class StatsFile {
 
 // Particles on the surfaces inside a store, streaming its bricks through the cache.
 std::string renderStore(const RenderCommand& command, RenderSettings& settings,
-                        const std::optional<TransferFunction>& transfer, FrameSink& sink,
+                        const std::optional<TransferFunction>& transfer,
+                        const std::optional<CameraPath>& path, FrameSink& sink,
                         Progress& progress) {
   StatsFile stats(command.statsPath, command.force);
   StoreScene scene(
@@ -183,6 +185,7 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
   BrickCacheStatistics before;
   before.levelHits.assign(meta.levels.size(), 0);
   std::uint64_t evictionsReleased = 0;
+  if (path) scene.animation().setCameraPath(*path);
   renderFrames(scene.animation(), renderer, sink, progress, out.frames, [&](int frame) {
     const BrickCacheStatistics after = cache.statistics();
     releaseEvictedMemory(after.evictions, evictionsReleased);
@@ -224,15 +227,7 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
 }  // namespace
 
 std::string readPresetFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw InputError("cannot open the preset file", path);
-  const auto size = static_cast<std::streamoff>(in.tellg());
-  if (size > (std::streamoff{1} << 24)) throw InputError("the preset file is over 16 MiB", path);
-  std::string text(static_cast<std::size_t>(size), '\0');
-  in.seekg(0);
-  in.read(text.data(), size);
-  if (!in) throw InputError("cannot read the preset file", path);
-  return text;
+  return readTextFile(path, "preset");
 }
 
 RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
@@ -259,7 +254,8 @@ RenderSettings resolveSettings(RenderSettings base, const std::string& preset,
 // The preset file written beside an output: the settings, and what they were rendered from, so
 // that `--preset FILE` alone renders the same input (kinvis.input; "" is the built-in ball).
 std::string presetFileText(const RenderSettings& settings, const std::string& input,
-                           const std::optional<TransferFunction>& transfer) {
+                           const std::optional<TransferFunction>& transfer,
+                           const std::optional<CameraPath>& cameraPath) {
   nlohmann::ordered_json file = nlohmann::ordered_json::parse(presetJson(settings));
   nlohmann::ordered_json kinvis = {{"version", KINVIS_VERSION_STRING}, {"input", ""}};
   if (!input.empty()) {
@@ -268,6 +264,7 @@ std::string presetFileText(const RenderSettings& settings, const std::string& in
   }
   // The function itself, not its file's name: the preset reproduces the run without it.
   if (transfer) kinvis["transfer_function"] = nlohmann::ordered_json::parse(transfer->toJson());
+  if (cameraPath) kinvis["camera_path"] = nlohmann::ordered_json::parse(cameraPath->toJson());
   file["kinvis"] = kinvis;
   return file.dump(2) + "\n";
 }
@@ -359,11 +356,19 @@ int runRender(const RenderCommand& request) {
   if (transfer && !transfer->ignored.empty())
     progress.note("note: " + command.transferFunctionPath + ": not used: " + transfer->ignored);
 
+  // --camera-path FILE, or the path the --preset FILE records.
+  std::optional<CameraPath> cameraPath;
+  if (!command.cameraPathPath.empty())
+    cameraPath = CameraPath::read(command.cameraPathPath, settings);
+  else if (recorded.is_object() && recorded.contains("camera_path"))
+    cameraPath = CameraPath::fromJson(recorded["camera_path"].dump(), settings, command.preset);
+
   // Open the output first, so a bad path fails before any work.
   std::unique_ptr<FrameSink> sink = openFrameSink(command.output, out.fps, command.force);
-  const std::string input = store ? renderStore(command, settings, transfer, *sink, progress)
-                                  : renderMesh(command, settings, *sink, progress);
-  writeFileAtomically(presetPath, presetFileText(settings, command.input, transfer));
+  const std::string input =
+      store ? renderStore(command, settings, transfer, cameraPath, *sink, progress)
+            : renderMesh(command, settings, cameraPath, *sink, progress);
+  writeFileAtomically(presetPath, presetFileText(settings, command.input, transfer, cameraPath));
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();

@@ -107,7 +107,7 @@ Vec3f sampleGradient(const store::BrickFields& f, int brickSize, const BrickCell
 
 VolumeSampler::VolumeSampler(BrickCache& cache) : cache_(cache), meta_(cache.metadata()) {}
 
-VolumeSample VolumeSampler::sample(Vec3d world, int finest) {
+VolumeSample VolumeSampler::sample(Vec3d world, int finest, bool request) {
   const int levels = static_cast<int>(meta_.levels.size());
   KINVIS_CHECK(finest >= 0 && finest < levels);
   for (int level = finest; level < levels; ++level) {
@@ -115,9 +115,12 @@ VolumeSample VolumeSampler::sample(Vec3d world, int finest) {
                                     world, level != finest);
     if (!cell) return {};
     if (!cache_.stored(level, cell->brick)) return emptyAt(level);
-    if (const auto fields = cache_.find(level, cell->brick))
+    // Without requesting, the bricks are only looked at (BrickCache::peek): neither counted as
+    // hits or misses nor marked used, as the caller chose its bricks by other means.
+    if (const auto fields =
+            request ? cache_.find(level, cell->brick) : cache_.peek(level, cell->brick))
       return fromBrick(*fields, meta_.brickSize, *cell, level, cache_.transferFunction());
-    cache_.request(level, cell->brick);
+    if (request) cache_.request(level, cell->brick);
   }
   return {};
 }

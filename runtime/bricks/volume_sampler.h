@@ -58,8 +58,10 @@ class VolumeSampler {
   // Never waits: the sample from level `finest` if its brick is resident; otherwise that brick
   // is requested and the finest coarser level whose brick is resident answers. Coarser levels
   // clamp the position into their slightly different domains (STORE.md); level `finest`
-  // does not, so a position outside the volume gives level -1.
-  VolumeSample sample(Vec3d world, int finest = 0);
+  // does not, so a position outside the volume gives level -1. `request` false: a brick that
+  // is not resident is not requested either (a budget that chose its bricks keeps them), and
+  // the bricks are only peeked at, not counted as hits or misses.
+  VolumeSample sample(Vec3d world, int finest = 0, bool request = true);
 
   // The sample from `level` itself, loading its brick on this thread if needed (for tests
   // and for work that may wait). Level -1 when outside that level or when the brick failed.

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -96,6 +97,11 @@ class KineticSystem {
   // any birth does), and the spacing follows the count. Returns, for each slot, the slot it
   // was before, or -1 for a new particle.
   virtual std::vector<std::int64_t> resize(std::size_t count) = 0;
+  // Issue 15: the view expected about half a second ahead (a camera path's coming frames, or
+  // a viewer's motion carried on), from the next step until another call; nullopt when the
+  // camera is still. A system that streams its data fetches what that view will want early;
+  // the others ignore it.
+  virtual void expectView(const std::optional<StepView>& view) { (void)view; }
 };
 
 }  // namespace kinvis

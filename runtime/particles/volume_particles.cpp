@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <numbers>
+#include <queue>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -36,6 +39,14 @@ constexpr float kKeepResident = 0.8f;
 // half-extents, and a rebirth's tries at a place in view.
 constexpr float kViewMargin = 0.1f;
 constexpr int kInViewTries = 16;
+// What a view sees (markSeen): the screen's tiles, in pixels; how much deeper than the nearest
+// particle of its tile a particle may be and still be in front: a tenth deeper, or three tiles'
+// widths (a surface slanted at 70 degrees spans that much depth over a tile); how much farther
+// the level of detail takes a particle it does not see to be (two levels coarser).
+constexpr float kSeenTilePixels = 16;
+constexpr float kFrontDepth = 1.1f;
+constexpr float kSlantTiles = 3;
+constexpr float kUnseenDistance = 4;
 // A brick of a level as one key, as the cache keys them.
 std::uint64_t levelKey(int level, std::uint64_t brickKey) {
   return BrickCache::keyOf(level, brickKey);
@@ -82,8 +93,28 @@ struct VolumeParticleSystem::Resolved {
   // Level of detail (issue 15), per particle: the level the view wants there, and the level
   // the budget gives (the wanted one or coarser); both level_ without a view.
   std::vector<std::int8_t> wanted, assigned;
-  std::vector<std::uint64_t> lodKey;                       // per particle, at its assigned level
-  std::unordered_map<std::uint64_t, float> brickDistance;  // brick -> nearest particle's distance
+  // The budget's refinement (assignLevels), per particle: the level budgeted for (the view's
+  // wish, or the view ahead's where finer), the pixels a unit of length spans there, and its
+  // brick key at each level; the bricks split; the bricks kept, in the order kept.
+  std::vector<std::int8_t> budgeted;
+  std::vector<float> pixelsPerUnit;
+  // markSeen's: per particle, whether the view (and the view ahead) sees it, its screen tile
+  // (-1 off screen) and depth; per tile, the nearest depth.
+  std::vector<std::uint8_t> seen, seenAhead;
+  std::vector<int> tile;
+  std::vector<float> depth;
+  std::vector<std::uint64_t> levelKeys;  // [particle * levels + level]
+  struct Node {
+    int level;
+    std::uint64_t key;
+    float pixels;  // what keeping it is worth: the largest voxel of the level above on screen
+                   // at a particle in it, in pixels
+    std::vector<int> children;
+    bool stored;
+  };
+  std::vector<Node> nodes;
+  std::unordered_map<std::uint64_t, int> nodeOf;  // levelKey -> node
+  std::vector<std::uint64_t> keptOrder;
   std::unordered_set<std::uint64_t> kept;  // levelKey of the bricks the budget keeps
   struct Scratch {
     std::vector<Vec3f> zeros;
@@ -305,7 +336,10 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
 void VolumeParticleSystem::sampleOne(std::size_t i) {
   VolumeParticles& p = particles_;
   VolumeSampler sampler(cache_);
-  const VolumeSample s = sampler.sample(toDouble(p.position[i]), level_);
+  // With levels from the view, from the finest level the births draw from, requesting
+  // nothing: a brick the budget did not choose would evict one it did.
+  const VolumeSample s = lodActive_ ? sampler.sample(toDouble(p.position[i]), lodFinest(), false)
+                                    : sampler.sample(toDouble(p.position[i]), level_);
   p.level[i] = static_cast<std::int8_t>(s.level);
   keepSample(i, s);
 }
@@ -324,6 +358,69 @@ void VolumeParticleSystem::keepSample(std::size_t i, const VolumeSample& s) {
   p.direction[i] = s.direction;
 }
 
+void VolumeParticleSystem::markSeen(const StepView& view, Sight& sight,
+                                    std::vector<std::uint8_t>& seen) const {
+  const VolumeParticles& p = particles_;
+  Resolved& r = *resolved_;
+  const std::size_t n = p.size();
+  // The screen in tiles of about kSeenTilePixels; per particle in the frustum its tile and
+  // depth, per tile the depth of the nearest particle.
+  sight.view = view;
+  const float height = view.focalPixels * 2 * view.tanHalfFov;
+  sight.rows = std::clamp(static_cast<int>(height / kSeenTilePixels), 1, 256);
+  sight.columns = std::clamp(static_cast<int>(height * view.aspect / kSeenTilePixels), 1, 256);
+  r.tile.resize(n);
+  r.depth.resize(n);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      float depth = 0;
+      r.tile[i] = sight.tileOf(p.position[i], depth);
+      r.depth[i] = depth;
+    }
+  });
+  sight.front.assign(static_cast<std::size_t>(sight.rows * sight.columns),
+                     std::numeric_limits<float>::max());
+  for (std::size_t i = 0; i < n; ++i)
+    if (r.tile[i] >= 0) {
+      float& front = sight.front[static_cast<std::size_t>(r.tile[i])];
+      front = std::min(front, r.depth[i]);
+    }
+  seen.resize(n);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i)
+      seen[i] =
+          r.tile[i] >= 0 &&
+          r.depth[i] <= sight.deepestInFront(sight.front[static_cast<std::size_t>(r.tile[i])]);
+  });
+}
+
+int VolumeParticleSystem::Sight::tileOf(Vec3f point, float& depth) const {
+  if (!view.sees(point)) return -1;
+  const Vec3f d = point - view.eye;
+  depth = dot(d, view.forward);
+  const float y = dot(d, view.up) / (depth * view.tanHalfFov);  // -1 .. 1
+  const float x = dot(d, cross(view.forward, view.up)) / (depth * view.tanHalfFov * view.aspect);
+  const int row = std::clamp(static_cast<int>((y + 1) * 0.5f * rows), 0, rows - 1);
+  const int column = std::clamp(static_cast<int>((x + 1) * 0.5f * columns), 0, columns - 1);
+  return row * columns + column;
+}
+
+bool VolumeParticleSystem::Sight::hidden(Vec3f point) const {
+  float depth = 0;
+  const int tile = tileOf(point, depth);
+  return tile >= 0 && depth > deepestInFront(front[static_cast<std::size_t>(tile)]);
+}
+
+float VolumeParticleSystem::Sight::deepestInFront(float nearest) const {
+  // A surface slanted at 70 degrees spans about three tiles' widths of depth over a tile.
+  const float tileWidth = nearest * 2 * view.tanHalfFov / static_cast<float>(rows);
+  return nearest + std::max((kFrontDepth - 1) * nearest, kSlantTiles * tileWidth);
+}
+
+bool VolumeParticleSystem::inSight(Vec3f point) const {
+  return seenView_->sees(point, kViewMargin);
+}
+
 void VolumeParticleSystem::assignLevels(const StepView* view) {
   const VolumeParticles& p = particles_;
   Resolved& r = *resolved_;
@@ -331,86 +428,179 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   r.wanted.assign(n, static_cast<std::int8_t>(level_));
   r.assigned.assign(n, static_cast<std::int8_t>(level_));
   r.kept.clear();
+  r.keptOrder.clear();
   const float error = rules_.volume.lodPixelError;
   lodActive_ = view && view->focalPixels > 0 && error > 0;
   if (!lodActive_) return;
   const int levels = static_cast<int>(meta_.levels.size());
   const int coarsest = levels - 1;
-  const int finest = rules_.volume.level >= 0 ? level_ : 0;
+  const int finest = lodFinest();
   if (!lodSeeder_ && finest < level_)
     lodSeeder_.emplace(cache_, finest, VolumeSeeder::Weight::kOpacityGradient);
-  const Vec3f eye = view->eye;
-  // The view's wish: the coarsest level whose voxel spans at most `error` pixels there.
+  // The view's wish at each particle: the coarsest level whose voxel spans at most `error`
+  // pixels there. With a view expected ahead, the finer of that and its wish where it will see
+  // the particle, so the bricks it will want are read before the camera gets there.
+  const StepView* ahead = aheadView_ && aheadView_->focalPixels > 0 ? &*aheadView_ : nullptr;
+  auto levelFor = [&](float distance, float focalPixels) {
+    const float reach = error * distance / focalPixels;
+    int level = finest;
+    while (level < coarsest && levelVoxel_[static_cast<std::size_t>(level + 1)] <= reach) ++level;
+    return static_cast<std::int8_t>(level);
+  };
+  // Per particle: the level budgeted for, and the pixels a unit of length spans there (the
+  // larger of the two views').
+  // What a view sees: particles in its frustum and in front in their part of the screen.
+  // Those it does not (off screen, or behind a nearer surface) count as kUnseenDistance times
+  // as far, so the budget goes first to the surfaces in front.
+  markSeen(*view, sight_, r.seen);
+  sightStep_ = stepCount_;
+  if (ahead) markSeen(*ahead, sightAhead_, r.seenAhead);
+  r.budgeted.resize(n);
+  r.pixelsPerUnit.resize(n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
-      const float reach = error * length(p.position[i] - eye) / view->focalPixels;
-      int level = finest;
-      while (level < coarsest && levelVoxel_[static_cast<std::size_t>(level + 1)] <= reach) ++level;
-      r.wanted[i] = r.assigned[i] = static_cast<std::int8_t>(level);
+      const float distance =
+          std::max(length(p.position[i] - view->eye), 1e-6f) * (r.seen[i] ? 1.0f : kUnseenDistance);
+      r.wanted[i] = r.budgeted[i] = levelFor(distance, view->focalPixels);
+      r.pixelsPerUnit[i] = view->focalPixels / distance;
+      if (!ahead || !r.seenAhead[i]) continue;
+      const float there = std::max(length(p.position[i] - ahead->eye), 1e-6f);
+      r.budgeted[i] = std::min(r.budgeted[i], levelFor(there, ahead->focalPixels));
+      r.pixelsPerUnit[i] = std::max(r.pixelsPerUnit[i], ahead->focalPixels / there);
     }
   });
-  // The budget, level by level from the finest: the bricks nearest the camera keep their level
-  // while the slots beside the pinned level last; the particles of the others move a level
-  // coarser, where they compete again. So the bricks wanted always fit, and none is requested
-  // only to evict another the next step.
+  // Each particle's brick at every level.
   const int b = meta_.brickSize;
-  std::size_t used = 0;
-  // A tenth of the slots stays free for the bricks particles are heading for and are reborn in.
+  r.levelKeys.resize(n * static_cast<std::size_t>(levels));
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    for (std::size_t i = range.begin(); i < range.end(); ++i)
+      for (int level = 0; level < levels; ++level) {
+        const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
+        const auto cell = level < finest
+                              ? std::nullopt
+                              : locateInLevel(geometry, b, toDouble(p.position[i]), level > finest);
+        r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)] =
+            cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
+      }
+  });
+  auto keyAt = [&](std::uint32_t i, int level) {
+    return r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)];
+  };
+  // The budget, as a refinement from the coarsest level (pinned, free) down: of the bricks one
+  // level finer than a kept one, that some particle wants, the one whose particles gain most
+  // (the voxel of the level above at its nearest particle, in pixels) is kept first, while
+  // the slots beside the pinned level last. So every particle gets the finest level the
+  // budget allows where it is, the budget goes where the view shows most detail, and the
+  // bricks wanted always fit: none is requested only to evict another the next step. A coarser
+  // brick stays kept under a finer one, so that its particles fall back to it while the finer
+  // ones load. A resident brick
+  // counts as a fifth larger on screen: bricks of about the same size do not swap places (and
+  // get read again) as the particles in them move. A tenth of the slots stays free for the
+  // bricks particles are heading for and are reborn in.
   const std::size_t slots = requestLimit_ - requestLimit_ / 10;
-  r.lodKey.resize(n);
-  for (int level = finest; level < coarsest; ++level) {
+  // The bricks as a tree: a node per stored brick some particle wants at least its level
+  // of, its children the nodes of the next finer level below it.
+  r.nodes.clear();
+  r.nodeOf.clear();
+  for (int level = coarsest; level >= finest; --level) {
     const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
-          for (std::size_t i = range.begin(); i < range.end(); ++i) {
-            r.lodKey[i] = kNoBrick;
-            if (r.assigned[i] != level) continue;
-            if (const auto cell = locateInLevel(geometry, b, toDouble(p.position[i]), true))
-              r.lodKey[i] = store::brickKey(cell->brick, geometry.bricks);
-          }
-        });
-    r.brickDistance.clear();
+    const float voxelAbove =
+        level < coarsest ? levelVoxel_[static_cast<std::size_t>(level + 1)] : 0.0f;
     std::uint64_t lastKey = kNoBrick;
-    float* lastDistance = nullptr;
+    int parent = -1, current = -1;
     for (std::size_t i = 0; i < n; ++i) {
-      const std::uint64_t key = r.lodKey[i];
+      if (r.budgeted[i] > level) continue;
+      const auto id = static_cast<std::uint32_t>(i);
+      const std::uint64_t key = keyAt(id, level);
       if (key == kNoBrick) continue;
-      const float distance = length(p.position[i] - eye);
       if (key != lastKey) {
-        lastDistance = &r.brickDistance.try_emplace(key, distance).first->second;
         lastKey = key;
+        parent = -1;
+        if (level < coarsest) {
+          const auto up = r.nodeOf.find(levelKey(level + 1, keyAt(id, level + 1)));
+          if (up != r.nodeOf.end()) parent = up->second;
+        }
+        const auto [it, inserted] =
+            r.nodeOf.try_emplace(levelKey(level, key), static_cast<int>(r.nodes.size()));
+        if (inserted) {
+          const bool stored = cache_.stored(level, store::brickFromKey(key, geometry.bricks));
+          if (parent >= 0) r.nodes[static_cast<std::size_t>(parent)].children.push_back(it->second);
+          r.nodes.push_back({level, key, 0, {}, stored});
+        }
+        current = it->second;
       }
-      *lastDistance = std::min(*lastDistance, distance);
+      // Keeping the brick is worth the detail this particle gains over the level above.
+      float& pixels = r.nodes[static_cast<std::size_t>(current)].pixels;
+      pixels = std::max(pixels, r.pixelsPerUnit[i] * voxelAbove);
     }
-    std::vector<std::pair<float, std::uint64_t>> nearest;
-    nearest.reserve(r.brickDistance.size());
-    for (const auto& [key, distance] : r.brickDistance) {
-      const Index3 brick = store::brickFromKey(key, geometry.bricks);
-      if (!cache_.stored(level, brick)) continue;  // an empty brick takes no room
-      // A resident brick counts as a fifth nearer: bricks at about the same distance do not
-      // swap places (and get read again) as the particles in them move.
-      nearest.emplace_back(cache_.peek(level, brick) ? kKeepResident * distance : distance, key);
-    }
-    std::sort(nearest.begin(), nearest.end());
-    std::unordered_set<std::uint64_t> coarser;
-    for (const auto& [distance, key] : nearest) {
-      if (used < slots) {
-        ++used;
-        r.kept.insert(levelKey(level, key));
-      } else {
-        coarser.insert(key);
-      }
-    }
-    if (coarser.empty()) continue;
-    for (std::size_t i = 0; i < n; ++i)
-      if (r.lodKey[i] != kNoBrick && coarser.count(r.lodKey[i]))
-        r.assigned[i] = static_cast<std::int8_t>(level + 1);
   }
+  struct Queued {
+    float pixels;
+    int node;
+    bool operator<(const Queued& other) const {
+      return pixels != other.pixels ? pixels < other.pixels : node > other.node;
+    }
+  };
+  std::priority_queue<Queued> queue;
+  auto push = [&](int index) {
+    const Resolved::Node& node = r.nodes[static_cast<std::size_t>(index)];
+    float pixels = node.pixels;
+    if (cache_.peek(node.level,
+                    store::brickFromKey(node.key,
+                                        meta_.levels[static_cast<std::size_t>(node.level)].bricks)))
+      pixels /= kKeepResident;
+    queue.push({pixels, index});
+  };
+  for (std::size_t k = 0; k < r.nodes.size() && r.nodes[k].level == coarsest; ++k)
+    for (int child : r.nodes[k].children) push(child);
+  std::size_t used = 0;
+  while (!queue.empty()) {
+    const Resolved::Node& node = r.nodes[static_cast<std::size_t>(queue.top().node)];
+    queue.pop();
+    if (node.stored) {
+      if (used >= slots) continue;  // its particles stay at the level above
+      ++used;
+      r.keptOrder.push_back(levelKey(node.level, node.key));
+    }
+    // (An empty brick takes no room: its particles sample it, find nothing and are reborn.)
+    r.kept.insert(levelKey(node.level, node.key));
+    if (node.stored)
+      for (int child : node.children) push(child);
+  }
+  // Each particle at the finest level down to which its chain of bricks is kept (consecutive
+  // particles in grid order mostly share a chain; the levels' bricks do not quite nest, as
+  // their domains differ slightly, so the whole chain is compared).
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
+    const auto row = static_cast<std::size_t>(levels);
+    int lastLimit = -1, lastLevel = coarsest;
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const auto id = static_cast<std::uint32_t>(i);
+      const int limit = std::max<int>(r.budgeted[i], finest);
+      const bool same =
+          i > range.begin() && limit == lastLimit &&
+          std::equal(r.levelKeys.begin() + static_cast<std::ptrdiff_t>(i * row),
+                     r.levelKeys.begin() + static_cast<std::ptrdiff_t>((i + 1) * row),
+                     r.levelKeys.begin() + static_cast<std::ptrdiff_t>((i - 1) * row));
+      if (!same) {
+        lastLimit = limit;
+        lastLevel = coarsest;
+        while (lastLevel > limit && r.kept.count(levelKey(lastLevel - 1, keyAt(id, lastLevel - 1))))
+          --lastLevel;
+      }
+      r.assigned[i] = static_cast<std::int8_t>(lastLevel);
+    }
+  });
+  // The particles sample the level the view wants now where the budget gave it (the finer
+  // level budgeted for the view ahead only prefetches).
+  for (std::size_t i = 0; i < n; ++i) r.assigned[i] = std::max(r.assigned[i], r.wanted[i]);
   // Where the view chose level_ everywhere, everything goes on as with one level (births
   // included): the level of detail changes nothing it need not.
   lodActive_ = std::any_of(r.assigned.begin(), r.assigned.end(),
                            [&](std::int8_t level) { return level != level_; });
-  if (!lodActive_) r.kept.clear();
+  if (!lodActive_) {
+    r.kept.clear();
+    r.keptOrder.clear();
+  }
 }
 
 void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepView* view) {
@@ -502,6 +692,11 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
     }
   });
   stats.levelSamples.assign(static_cast<std::size_t>(levels), 0);
+  if (lodActive_) {
+    stats.keptBricks.assign(static_cast<std::size_t>(levels), 0);
+    for (std::uint64_t key : r.keptOrder)
+      ++stats.keptBricks[static_cast<std::size_t>(BrickCache::levelOfKey(key))];
+  }
   for (std::size_t i = 0; i < n; ++i) {
     if (p.level[i] < 0) continue;
     ++stats.levelSamples[static_cast<std::size_t>(p.level[i])];
@@ -509,7 +704,20 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
       ++stats.fineSamples;
     else if (p.level[i] > r.assigned[i])
       ++stats.coarserSamples;
-    if (p.level[i] == r.wanted[i]) ++stats.wantedSamples;
+    if (p.level[i] <= r.wanted[i]) ++stats.wantedSamples;
+  }
+  if (view && view->focalPixels > 0) {
+    stats.visibleLevelSamples.assign(static_cast<std::size_t>(levels), 0);
+    if (sightStep_ != stepCount_ || r.seen.size() != n) {
+      markSeen(*view, sight_, r.seen);
+      sightStep_ = stepCount_;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      if (p.level[i] < 0 || !r.seen[i]) continue;
+      ++stats.visibleParticles;
+      ++stats.visibleLevelSamples[static_cast<std::size_t>(p.level[i])];
+      if (p.level[i] <= r.wanted[i]) ++stats.visibleWantedSamples;
+    }
   }
   // The fields are copied out: let go of the bricks, so that one the cache evicts meanwhile
   // is freed now rather than held past the budget until the next step.
@@ -563,14 +771,19 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
     return list;
   };
   std::vector<BrickCache::Address> addresses;
-  for (const auto* counts : {&r.missing, &r.lookAhead})
-    for (const auto& [particles, key] : ordered(*counts))
-      if (addresses.size() < requestLimit_) {
-        const int level = BrickCache::levelOfKey(key);
-        addresses.push_back(
-            {level, store::brickFromKey(BrickCache::brickKeyOf(key),
-                                        meta_.levels[static_cast<std::size_t>(level)].bricks)});
-      }
+  auto add = [&](std::uint64_t key) {
+    if (addresses.size() >= requestLimit_) return;
+    const int level = BrickCache::levelOfKey(key);
+    addresses.push_back(
+        {level, store::brickFromKey(BrickCache::brickKeyOf(key),
+                                    meta_.levels[static_cast<std::size_t>(level)].bricks)});
+  };
+  // The bricks particles are in; those the budget keeps, coarse before fine (resident ones
+  // marked used, so that eviction keeps them; among them those the view expected ahead will
+  // want); those particles are heading for.
+  for (const auto& [particles, key] : ordered(r.missing)) add(key);
+  for (std::uint64_t key : r.keptOrder) add(key);
+  for (const auto& [particles, key] : ordered(r.lookAhead)) add(key);
   stats.bricksRequested = cache_.requestInOrder(addresses);
 }
 
@@ -636,15 +849,13 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
       [&](int c) {
         place(i, kRebirthStream + static_cast<std::uint64_t>(c), false);
         // Particles where they are seen: a few more tries at a place in view.
-        for (int t = 1;
-             seenView_ && t < kInViewTries && !seenView_->sees(p.position[i], kViewMargin); ++t)
+        for (int t = 1; seenView_ && t < kInViewTries && !inSight(p.position[i]); ++t)
           place(i,
                 kInViewStream + 256 * static_cast<std::uint64_t>(t) + static_cast<std::uint64_t>(c),
                 false);
         sampleOne(i);
         // Off screen only where no candidate is in view.
-        if (seenView_ && !seenView_->sees(p.position[i], kViewMargin))
-          return std::numeric_limits<float>::max();
+        if (seenView_ && !inSight(p.position[i])) return std::numeric_limits<float>::max();
         return gridBuilt ? densityAt(p.position[i]) / reportedDivisor(i, eye) : 0.0f;
       },
       [&] { best = p.position[i]; });
@@ -655,8 +866,7 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
   placeNearIsosurface(i);
   if (seenView_) {
     rebirths_.fetch_add(1, std::memory_order_relaxed);
-    if (seenView_->sees(p.position[i], kViewMargin))
-      rebirthsInView_.fetch_add(1, std::memory_order_relaxed);
+    if (inSight(p.position[i])) rebirthsInView_.fetch_add(1, std::memory_order_relaxed);
   }
   p.target[i] = std::isnan(fixedTarget_) ? p.scalar[i] : fixedTarget_;
   CounterRandom random(seed_, (kRebirthStream << 32) | p.id[i], p.generation[i] + 1000003);
@@ -771,9 +981,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   }
   if (seenView_ && (lastRebirths_ == 0 || lastRebirthsInView_ > 0)) {
     for (std::size_t i = 0; i < n; ++i) {
-      if (p.deathAge[i] >= 0 || p.age[i] < rules.density.minAge ||
-          seenView_->sees(p.position[i], kViewMargin))
-        continue;
+      if (p.deathAge[i] >= 0 || p.age[i] < rules.density.minAge || inSight(p.position[i])) continue;
       p.deathAge[i] = p.age[i];
       ++stats.deathsStarted;
       ++stats.offViewDeaths;

@@ -67,10 +67,17 @@ struct VolumeParticles {
 struct VolumeStepStatistics : StepStatistics {
   std::size_t fineSamples = 0;     // particles that sampled the level assigned to them
   std::size_t coarserSamples = 0;  // particles that fell back to a coarser level
-  // Issue 15: particles that sampled the level the view wants where they are (the budget may
-  // assign a coarser one), and the particles that sampled each level, finest first.
+  // Issue 15: particles that sampled the level the view wants where they are or a finer one
+  // (the budget may assign a coarser one; a prefetch for the view expected ahead a finer one),
+  // and the particles that sampled each level, finest first.
   std::size_t wantedSamples = 0;
   std::vector<std::size_t> levelSamples;
+  // The bricks the budget keeps for the view, per level (empty without a view).
+  std::vector<std::size_t> keptBricks;
+  // The same for the particles the view sees (in its frustum, and in front: not behind a
+  // nearer surface in their part of the screen); all zero without a view.
+  std::size_t visibleParticles = 0, visibleWantedSamples = 0;
+  std::vector<std::size_t> visibleLevelSamples;
   std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
   std::size_t offViewDeaths = 0;    // deaths started off screen, to be reborn in view
   std::size_t birthsInView = 0;     // of the births under a view, those placed in it
@@ -130,6 +137,11 @@ class VolumeParticleSystem final : public KineticSystem {
   // As MeshParticleSystem::reordered.
   std::span<const std::uint32_t> reordered() const override { return slotOrder_.reordered(); }
   void advance(float dt, const StepView& view) override { lastStep_ = step(dt, view); }
+  // With a level of detail from the view: the bricks the expected view will want at the
+  // particles it sees compete for the budget beside those of the view now (each brick at the
+  // finer of the two levels, nearer to either eye first), so they are read before the camera
+  // gets there.
+  void expectView(const std::optional<StepView>& view) override { aheadView_ = view; }
   ParticleState state() const override;
   // What the last advance() saw.
   const VolumeStepStatistics& lastStep() const { return lastStep_; }
@@ -147,9 +159,32 @@ class VolumeParticleSystem final : public KineticSystem {
   struct Resolved;
   void updateScales();
   void estimateSpacing();
+  // What a view sees of the particles: its screen in tiles, and per tile the depth of the
+  // nearest particle; a point more than a tenth deeper than that lies behind a nearer
+  // surface.
+  struct Sight {
+    StepView view;
+    int rows = 0, columns = 0;
+    std::vector<float> front;
+    // The point's tile and depth, or -1 outside the frustum.
+    int tileOf(Vec3f point, float& depth) const;
+    bool hidden(Vec3f point) const;
+    // The deepest a point may be in a tile whose nearest particle is at depth `nearest` and
+    // still be in front.
+    float deepestInFront(float nearest) const;
+  };
+  // `sight` of `view` from the particles now, and whether it sees each: in its frustum and in
+  // front.
+  void markSeen(const StepView& view, Sight& sight, std::vector<std::uint8_t>& seen) const;
+  // Whether the view lifetimes weigh by sees `point`: in its frustum widened by the margin.
+  // (Not yet whether a nearer surface hides it: retiring hidden particles for rebirth in
+  // front made the lifetimes eight times as slow on a 25 GiB store.)
+  bool inSight(Vec3f point) const;
   // The level each particle is to sample (Resolved::wanted, ::assigned), from the view.
   void assignLevels(const StepView* view);
   int coarsestLevel() const { return static_cast<int>(meta_.levels.size()) - 1; }
+  // The finest level the view may choose: level 0, or the level rules.volume.level forces.
+  int lodFinest() const { return rules_.volume.level >= 0 ? level_ : 0; }
   void sampleFields(VolumeStepStatistics& stats, const StepView* view = nullptr);
   void requestBricks(VolumeStepStatistics& stats);
   void sampleOne(std::size_t i);
@@ -182,6 +217,10 @@ class VolumeParticleSystem final : public KineticSystem {
   // The view this step's lifetimes weigh by (none: rules.volume.viewWeight 0, or no frame),
   // and the particles' mean distance from its eye.
   std::optional<StepView> seenView_;
+  std::optional<StepView> aheadView_;  // expectView's
+  // This step's sight of the view and of the view ahead, and the step it was taken at.
+  Sight sight_, sightAhead_;
+  std::uint64_t sightStep_ = ~std::uint64_t{0};
   float meanDistance_ = 1;
   // This step's rebirths under a view, and those in view; the last step's.
   std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0};

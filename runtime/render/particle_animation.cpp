@@ -211,15 +211,65 @@ void ParticleAnimation::changeSettings(const RenderSettings& wanted) {
   if (!history_.empty() && historyFilled_ == 0) recordHistory();
 }
 
-void ParticleAnimation::step() {
+StepView ParticleAnimation::stepView(const Camera& camera) const {
   StepView view;
-  view.eye = camera_.position;
-  view.tanHalfFov = std::tan(0.5f * camera_.verticalFovRadians);
+  view.eye = camera.position;
+  view.tanHalfFov = std::tan(0.5f * camera.verticalFovRadians);
   view.focalPixels = static_cast<float>(settings_.output.height) / (2 * view.tanHalfFov);
-  view.forward = camera_.viewDirection();
-  view.up = normalize(cross(cross(view.forward, camera_.up), view.forward));
+  view.forward = camera.viewDirection();
+  view.up = normalize(cross(cross(view.forward, camera.up), view.forward));
   view.aspect =
       static_cast<float>(settings_.output.width) / static_cast<float>(settings_.output.height);
+  return view;
+}
+
+CameraSettings ParticleAnimation::resolvedCamera(const CameraSettings& camera) const {
+  if (camera.distance > 0) return camera;
+  RenderSettings settings = settings_;
+  settings.camera = camera;
+  const Camera framed = framingCamera(settings, framing_);
+  CameraSettings resolved = camera;
+  resolved.distance = std::max(length(framed.position - framed.target), 1e-6f);
+  resolved.target = framed.target;
+  return resolved;
+}
+
+void ParticleAnimation::setCameraPath(CameraPath path) {
+  path.resolve([&](const CameraSettings& camera) { return resolvedCamera(camera); });
+  path_ = std::move(path);
+  pathStart_ = frame_ + 1;
+  settingsNow_.reset();
+  settingsBefore_.reset();
+  updateCamera();
+}
+
+std::optional<Camera> ParticleAnimation::aheadCamera() const {
+  const double frames = kPrefetchSeconds * settings_.output.fps;
+  RenderSettings settings = settings_;
+  if (path_) {
+    const double now = std::max(frame_ - pathStart_, 0);
+    if (now >= path_->lastFrame()) return std::nullopt;
+    settings.camera = path_->at(now + frames);
+    return framingCamera(settings, framing_);
+  }
+  if (settings_.camera.turntableTurns != 0) {
+    const float turn = settings_.camera.turntableTurns * 2 * std::numbers::pi_v<float>;
+    Camera camera = baseCamera_;
+    camera.orbit(turn * static_cast<float>(std::max(frame_, 0) + frames) /
+                 static_cast<float>(settings_.output.frames));
+    return camera;
+  }
+  if (!settingsNow_ || !settingsBefore_ || sameCamera(*settingsNow_, *settingsBefore_))
+    return std::nullopt;
+  settings.camera =
+      extrapolateCamera(resolvedCamera(*settingsBefore_), resolvedCamera(*settingsNow_), frames);
+  return framingCamera(settings, framing_);
+}
+
+void ParticleAnimation::step() {
+  const StepView view = stepView(camera_);
+  const std::optional<Camera> ahead = aheadCamera();
+  system_->expectView(ahead ? std::optional<StepView>(stepView(*ahead)) : std::nullopt);
   system_->advance(dt_, view);
   // The system moved particles between slots: move their colours and trails with them.
   const std::span<const std::uint32_t> order = system_->reordered();
@@ -247,6 +297,12 @@ void ParticleAnimation::warmUp() {
 
 void ParticleAnimation::updateCamera() {
   const OutputSettings& out = settings_.output;
+  if (path_) {
+    RenderSettings settings = settings_;
+    settings.camera = path_->at(std::max(frame_ - pathStart_, 0));
+    camera_ = framingCamera(settings, framing_);
+    return;
+  }
   camera_ = baseCamera_;
   if (settings_.camera.turntableTurns != 0) {
     const float turn = settings_.camera.turntableTurns * 2 * std::numbers::pi_v<float>;
@@ -295,6 +351,11 @@ void ParticleAnimation::advanceFrame() {
     for (int s = 0; s < std::max(settings_.output.stepsPerFrame, 1); ++s) step();
   ++frame_;
   updateCamera();
+  if (!path_) {
+    // The motion a viewer's camera made over the last frame, carried on for prefetching.
+    settingsBefore_ = settingsNow_;
+    settingsNow_ = settings_.camera;
+  }
   updateAppearance();
   if (!history_.empty()) recordHistory();
 }

@@ -11,6 +11,7 @@
 
 #include "runtime/particles/kinetic_system.h"
 #include "runtime/render/camera.h"
+#include "runtime/render/camera_path.h"
 #include "runtime/render/frame_scene.h"
 #include "runtime/render/particle_color.h"
 #include "runtime/render/render_settings.h"
@@ -95,6 +96,16 @@ class ParticleAnimation {
   // The system's slots changed (KineticSystem::resize): `from` as it returned. Colours and
   // trails follow the particles that stayed; new ones start theirs.
   void followResize(std::span<const std::int64_t> from);
+  // Issue 15: the camera follows `path` from the next frame on, the k-th frame after this call
+  // at the path's frame k (its
+  // keyframes that frame the data resolved against this animation's framing). A system that
+  // streams is told each step where the path's camera will be kPrefetchSeconds later; without
+  // a path, where the camera's motion over the last frame carries it by then.
+  void setCameraPath(CameraPath path);
+  const std::optional<CameraPath>& cameraPath() const { return path_; }
+  static constexpr double kPrefetchSeconds = 0.5;
+  // settings.camera with the distance and target the framing gives where camera.distance is 0.
+  CameraSettings resolvedCamera(const CameraSettings& camera) const;
   // The framing the camera fits (camera.distance 0) and a viewer's fit and views start from.
   const Framing& framing() const { return framing_; }
 
@@ -113,6 +124,10 @@ class ParticleAnimation {
   // dt_ and colorRules_ (the surface colour filled in, not the range) from settings_.
   void takeStepAndColors();
   void updateCamera();
+  // What a step sees from `camera` at the settings' frame size.
+  StepView stepView(const Camera& camera) const;
+  // The camera kPrefetchSeconds ahead, or nullopt when it is still.
+  std::optional<Camera> aheadCamera() const;
   void updateAppearance();
   void recordHistory();
   std::span<const float> colorScalar(const ParticleState& state) const;
@@ -124,6 +139,10 @@ class ParticleAnimation {
   bool rangePending_ = false;  // colorRules_.scalar.range still to be taken from the particles
   Camera camera_;
   Camera baseCamera_;
+  std::optional<CameraPath> path_;
+  int pathStart_ = 0;  // the animation's frame at the path's frame 0
+  // Without a path: the camera's settings at this frame and at the one before.
+  std::optional<CameraSettings> settingsNow_, settingsBefore_;
   float dt_ = 1.0f / 60;
   int frame_ = -1;  // no frame simulated yet
   std::vector<Rgba> colors_;

@@ -89,6 +89,39 @@ TEST(Render, TheSameSeedGivesTheSameFramesAndThePresetReproducesThem) {
   EXPECT_EQ(a, testing::readFile(dir.file("d/frame_00001.png")));
 }
 
+// Issue 15: --camera-path moves the camera along its keyframes (here a zoom to a tenth of the
+// framed distance), the preset written beside the output records the path, so the preset alone
+// renders the same frames, and a bad path file is one line naming it.
+TEST(Render, ACameraPathMovesTheCameraAndThePresetRecordsIt) {
+  ScratchDir dir(scratchName("render"));
+  const std::string path = dir.file("path.json");
+  testing::writeFile(path, R"({"interpolation": "linear", "keyframes": [
+      {"frame": 0}, {"frame": 2, "distance": 0.4, "target": [0, 0, 0]}]})");
+  const std::string common = "--frames 3 --seed 3 ";
+  const auto moved = runCommand(
+      render(common + "--camera-path " + shellQuote(path) + " -o " + shellQuote(dir.file("a"))));
+  ASSERT_EQ(moved.exitCode, 0) << moved.output;
+  ASSERT_EQ(runCommand(render(common + "-o " + shellQuote(dir.file("b")))).exitCode, 0);
+  const std::string zoomed = testing::readFile(dir.file("a/frame_00002.png"));
+  EXPECT_NE(zoomed, testing::readFile(dir.file("b/frame_00002.png")));
+  const nlohmann::json preset = nlohmann::json::parse(testing::readFile(dir.file("a.preset.json")));
+  ASSERT_TRUE(preset["kinvis"].contains("camera_path")) << preset.dump();
+  EXPECT_EQ(preset["kinvis"]["camera_path"]["keyframes"].size(), 2u);
+  const auto again = runCommand(kinvisExecutable() + " render --plain --preset " +
+                                shellQuote(dir.file("a.preset.json")) + " -o " +
+                                shellQuote(dir.file("c")) + " 2>&1");
+  ASSERT_EQ(again.exitCode, 0) << again.output;
+  EXPECT_EQ(zoomed, testing::readFile(dir.file("c/frame_00002.png")));
+
+  testing::writeFile(path, R"({"keyframes": [{"frame": 3}, {"frame": 1}]})");
+  const auto bad = runCommand(
+      render(common + "--camera-path " + shellQuote(path) + " -o " + shellQuote(dir.file("d"))));
+  EXPECT_NE(bad.exitCode, 0);
+  EXPECT_NE(bad.output.find(path), std::string::npos) << bad.output;
+  EXPECT_NE(bad.output.find("frames must increase"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(dir.file("d")));
+}
+
 // Issue 12: "--preset a.preset.json reproduces a's run exactly", the input included.
 TEST(Render, TheWrittenPresetRecordsItsInputAndWarnsWhenItChanged) {
   const std::string cow = testing::cgalDataFile("meshes/cow.off");

@@ -266,5 +266,48 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
   EXPECT_EQ(noInput.exitCode, 2) << noInput.output;
 }
 
+// Issue 15's benchmark in small: --fly-in from the overview of a generated torus (which, at
+// 64x36 pixels, wants levels 1 and 2) down to its surface seen at level 0. Per frame the figures
+// come as arrays; the particles in view go from none at level 0 to most, nearly all sample the
+// level the view wants or a finer one throughout, and the budget holds.
+TEST(VolumeBench, AFlyInBringsTheViewToLevelZeroWithinTheBudget) {
+  testing::ScratchDir dir(testing::scratchName("volume-bench"));
+  const std::string store = dir.file("torus.kvs");
+  const auto made =
+      testing::runCommand(testing::kinvisExecutable() +
+                          " preprocess --generate torus --dims 192 192 160 --type u8 -o " +
+                          testing::shellQuote(store) + " -q 2>&1");
+  ASSERT_EQ(made.exitCode, 0) << made.output;
+  const std::string common = " bench " + testing::shellQuote(store) +
+                             " --particles 3000 --frames 20 --warmup-frames 4 --size 64x36 "
+                             "--cache-budget 64M --json -q";
+  const auto result = testing::runCommand(testing::kinvisExecutable() + common + " --fly-in");
+  ASSERT_EQ(result.exitCode, 0) << result.output;
+  const nlohmann::json figures = nlohmann::json::parse(result.output);
+  EXPECT_EQ(figures["camera"], "fly-in");
+  const nlohmann::json& frames = figures["per_frame"];
+  for (const char* key : {"frame_ms", "visible_particles", "visible_wanted_share",
+                          "visible_level0_share", "bytes_read", "hit_rate", "resident_bytes"})
+    EXPECT_EQ(frames[key].size(), 20u) << key;
+  const std::vector<double> level0 = frames["visible_level0_share"];
+  EXPECT_LT(level0.front(), 0.1);
+  EXPECT_GT(level0.back(), 0.4);
+  EXPECT_EQ(figures["visible_level0_share_last"].get<double>(), level0.back());
+  double wanted = 0;
+  for (double share : frames["visible_wanted_share"]) wanted += share / 20;
+  EXPECT_GT(wanted, 0.9);
+  for (double resident : frames["resident_bytes"])
+    EXPECT_LE(resident, figures["cache_budget_bytes"].get<double>());
+  // The overview alone stays where it was.
+  const auto still = testing::runCommand(testing::kinvisExecutable() + common);
+  ASSERT_EQ(still.exitCode, 0) << still.output;
+  const nlohmann::json overview = nlohmann::json::parse(still.output);
+  EXPECT_EQ(overview["camera"], "static");
+  EXPECT_LT(overview["visible_level0_share_last"].get<double>(), 0.1);
+  const auto both = testing::runCommand(testing::kinvisExecutable() + common +
+                                        " --fly-in --camera-path x.json 2>&1");
+  EXPECT_EQ(both.exitCode, 2) << both.output;
+}
+
 }  // namespace
 }  // namespace kinvis

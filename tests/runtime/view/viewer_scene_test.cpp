@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "base/error.h"
+#include "formats/store.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
 #include "runtime/surface/mesh_curvature.h"
@@ -183,9 +184,10 @@ namespace {
 class ViewerSceneStore : public testing::BallStoreSuite {};
 
 // The longest advanceFrame of at least `frames` frames and three latencies' time, with every
-// brick read taking `latency` from the first, and how many bricks were read meanwhile.
+// brick read taking `latency` from the first, and how many bricks were read meanwhile. With
+// `orbit`, the camera turns that many degrees about the data a frame (a user dragging).
 std::pair<double, std::uint64_t> slowestFrame(ViewerScene& scene, int frames,
-                                              std::chrono::milliseconds latency) {
+                                              std::chrono::milliseconds latency, float orbit = 0) {
   using Clock = std::chrono::steady_clock;
   BrickCache& cache = *scene.cache();
   cache.setReadLatencyForTests(latency);
@@ -193,6 +195,11 @@ std::pair<double, std::uint64_t> slowestFrame(ViewerScene& scene, int frames,
   double slowest = 0;
   const auto begin = Clock::now();
   for (int i = 0; i < frames || Clock::now() - begin < 3 * latency; ++i) {
+    if (orbit != 0) {
+      CameraSettings camera = scene.settings().camera;
+      camera.azimuthDegrees += orbit;
+      scene.setView(camera, scene.settings().output.width, scene.settings().output.height);
+    }
     const auto start = Clock::now();
     scene.animation().advanceFrame();
     slowest = std::max(slowest, std::chrono::duration<double>(Clock::now() - start).count());
@@ -203,8 +210,9 @@ std::pair<double, std::uint64_t> slowestFrame(ViewerScene& scene, int frames,
 }
 
 TEST_F(ViewerSceneStore, FramesNeverWaitForSlowBrickReads) {
-  // A cache too small for the particles' bricks, so they stream all the time, and reads that
-  // take 200 ms each: a frame that waited on one would take that long.
+  // A cache too small for the particles' bricks and a camera turning about the ball, so they
+  // stream all the time, and reads that take 200 ms each: a frame that waited on one would
+  // take that long.
   RenderSettings settings = smallFrame();
   applySettingText(settings, "output.particles", "3000");
   applySettingText(settings, "cache.budget", "3M");
@@ -212,7 +220,7 @@ TEST_F(ViewerSceneStore, FramesNeverWaitForSlowBrickReads) {
   applySettingText(settings, "context.mode", "none");
   constexpr auto kLatency = std::chrono::milliseconds(200);
   ViewerScene streaming(storePath(), settings, std::nullopt, /*reproducible=*/false);
-  const auto [slowest, loads] = slowestFrame(streaming, 40, kLatency);
+  const auto [slowest, loads] = slowestFrame(streaming, 40, kLatency, 9);
   EXPECT_GT(loads, 0u) << "no brick streamed: the test measured nothing";
   EXPECT_LT(slowest, 0.1) << "a frame waited " << slowest << " s for bricks";
 
@@ -222,6 +230,61 @@ TEST_F(ViewerSceneStore, FramesNeverWaitForSlowBrickReads) {
   if (waitedLoads > 0) {
     EXPECT_GE(waited, 0.19);
   }
+}
+
+// Issue 15: with every brick read taking 20 ms, a camera that turns about the ball for 15
+// frames and then stops: no frame waits, and once the camera is still the share of the
+// particles in view that sample the level the view wants there comes back above 95 % within
+// 30 frames (the bricks the view wants are read in turn while the frames go on; measured: 6 to
+// 14 frames, 4 to 8 bricks read, the slowest frame 3 ms).
+TEST_F(ViewerSceneStore, TheWantedLevelComesBackSoonAfterTheCameraStops) {
+  RenderSettings settings = smallFrame();
+  applySettingText(settings, "output.particles", "3000");
+  // Room for forty bricks: the view's level 0 where it looks, coarser behind.
+  {
+    const auto reader = store::StoreReader::open(storePath());
+    const BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs");
+    applySettingText(settings, "cache.budget", std::to_string(40 * probe.brickBytes()));
+  }
+  applySettingText(settings, "context.mode", "none");
+  ViewerScene scene(storePath(), settings, std::nullopt, /*reproducible=*/false);
+  BrickCache& cache = *scene.cache();
+  const std::uint64_t loadsBefore = cache.statistics().loads;
+  cache.setReadLatencyForTests(std::chrono::milliseconds(20));
+  auto wantedShare = [&] {
+    const VolumeStepStatistics& step = scene.volumeSystem()->lastStep();
+    return step.visibleParticles > 0 ? static_cast<double>(step.visibleWantedSamples) /
+                                           static_cast<double>(step.visibleParticles)
+                                     : 0.0;
+  };
+  double slowest = 0;
+  auto frame = [&] {
+    const auto start = std::chrono::steady_clock::now();
+    scene.animation().advanceFrame();
+    slowest = std::max(
+        slowest, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  };
+  // Nearer than the framing, so the view wants level 0 where it looks.
+  CameraSettings camera = scene.settings().camera;
+  camera.distance = 60;
+  camera.target = {31.5f, 31.5f, 31.5f};
+  for (int f = 0; f < 15; ++f) {
+    camera.azimuthDegrees += 12;
+    scene.setView(camera, settings.output.width, settings.output.height);
+    frame();
+  }
+  const double whileTurning = wantedShare();
+  int recovered = -1;
+  for (int f = 0; f < 60 && recovered < 0; ++f) {
+    frame();
+    if (wantedShare() >= 0.95) recovered = f + 1;
+  }
+  cache.setReadLatencyForTests({});
+  EXPECT_GT(cache.statistics().loads, loadsBefore) << "nothing was read: the test measured nothing";
+  EXPECT_LT(slowest, 0.1) << "a frame waited " << slowest << " s for bricks";
+  ASSERT_GT(recovered, 0) << "still " << wantedShare() << " after 60 frames (" << whileTurning
+                          << " while turning)";
+  EXPECT_LE(recovered, 30) << "while turning: " << whileTurning;
 }
 
 // The transfer-function editor's effect: the ball's own function (u16) is opaque from about
