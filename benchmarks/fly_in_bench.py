@@ -12,6 +12,7 @@ run's level-0 share and frame time against frame as an SVG (benchmarks/fly_in.sv
 
     benchmarks/fly_in_bench.py [--store build/bench-stores/torus-2048x2048x1600-f32.kvs]
                                [--runs 3] [--frames 60] [--warmup 30] [--particles 100000]
+                               [--budget 1G] [--svg benchmarks/fly_in.svg]
 
 The store is made by benchmarks/volume_bench.py (its largest case) when missing. Targets: the
 fly-in's median frame time within 1.2x of the overview's and its 99th percentile within 2x; at
@@ -34,7 +35,8 @@ STORE = os.path.join(ROOT, "build", "bench-stores", "torus-2048x2048x1600-f32.kv
 
 def bench(store, fly_in, args):
     command = [KINVIS, "bench", store, "--particles", str(args.particles), "--frames",
-               str(args.frames), "--warmup-frames", str(args.warmup), "--json", "-q"]
+               str(args.frames), "--warmup-frames", str(args.warmup), "--cache-budget", args.budget,
+               "--json", "-q"]
     if fly_in:
         command.append("--fly-in")
     out = subprocess.run(command, check=True, capture_output=True, text=True)
@@ -91,6 +93,7 @@ def main():
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--warmup", type=int, default=30)
     parser.add_argument("--particles", type=int, default=100000)
+    parser.add_argument("--budget", default="1G", help="the cache budget (kinvis bench --cache-budget)")
     parser.add_argument("--svg", default=os.path.join(ROOT, "benchmarks", "fly_in.svg"))
     args = parser.parse_args()
     if not os.path.exists(args.store) and args.store == STORE:
