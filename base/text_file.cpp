@@ -7,8 +7,7 @@
 
 namespace kinvis {
 
-std::string readTextFile(const std::string& path, std::string_view what,
-                         std::uint64_t limitBytes) {
+std::string readTextFile(const std::string& path, std::string_view what, std::uint64_t limitBytes) {
   const std::string name(what);
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw InputError("cannot open the " + name + " file", path);

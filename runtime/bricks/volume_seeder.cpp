@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "base/check.h"
 
@@ -40,17 +41,94 @@ void VolumeSeeder::rebuild() {
       volume *= c.extent[a];
     }
     if (!(volume > 0)) continue;
+    c.volume = volume;
+    // (The pinned coarsest level, which places the first seeds, keeps the index's bound.)
     if (level == static_cast<int>(meta.levels.size()) - 1) c.pinned = cache.get(level, c.brick);
-    sum += volume * c.weightMax;
+    sum += c.envelope ? c.envelope->cumulative.back() : volume * c.weightMax;
     bricks_.push_back(c);
     cumulative_.push_back(sum);
   }
 }
 
+VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
+                                                const store::BrickFields& fields) const {
+  const int b = cache_.metadata().brickSize;
+  const TransferFunction* transfer = cache_.transferFunction();
+  Envelope e;
+  Index3 cells;
+  for (int a = 0; a < 3; ++a) {
+    cells[a] = static_cast<std::int64_t>(std::ceil(c.extent[a] - 1e-9));
+    e.blocks[a] = std::max<std::int64_t>((cells[a] + kSubBlock - 1) / kSubBlock, 1);
+  }
+  const auto count = static_cast<std::size_t>(e.blocks.x * e.blocks.y * e.blocks.z);
+  e.bound.assign(count, 0);
+  e.cumulative.resize(count);
+  // Per block its voxels' scalar (or stored opacity) range and largest |g|: the corners of
+  // every cell in it, so the bound holds for the trilinear samples inside.
+  double sum = 0;
+  for (std::int64_t z = 0; z < e.blocks.z; ++z)
+    for (std::int64_t y = 0; y < e.blocks.y; ++y)
+      for (std::int64_t x = 0; x < e.blocks.x; ++x) {
+        const Index3 block{x, y, z};
+        Index3 from, to;
+        double blockVolume = 1;
+        for (int a = 0; a < 3; ++a) {
+          from[a] = block[a] * kSubBlock;
+          to[a] = std::min<std::int64_t>(from[a] + kSubBlock, cells[a]);  // last corner plane
+          blockVolume *=
+              std::min(static_cast<double>(to[a]), c.extent[a]) - static_cast<double>(from[a]);
+        }
+        float low = std::numeric_limits<float>::max(), high = -low, opacity = 0, gradient = 0;
+        for (std::int64_t k = from.z; k <= to.z; ++k)
+          for (std::int64_t j = from.y; j <= to.y; ++j)
+            for (std::int64_t i = from.x; i <= to.x; ++i) {
+              const auto v = static_cast<std::size_t>((k * b + j) * b + i);
+              low = std::min(low, fields.scalar[v]);
+              high = std::max(high, fields.scalar[v]);
+              if (!transfer) opacity = std::max(opacity, fields.opacity[v]);
+              if (weight_ == Weight::kOpacityGradient)
+                gradient = std::max(gradient, dot(fields.gradient[v], fields.gradient[v]));
+            }
+        if (transfer) opacity = static_cast<float>(transfer->maxOpacityOver(low, high));
+        float bound = opacity;
+        if (weight_ == Weight::kOpacityGradient) bound *= std::sqrt(gradient);
+        const std::size_t index = static_cast<std::size_t>((z * e.blocks.y + y) * e.blocks.x + x);
+        e.bound[index] = bound;
+        sum += static_cast<double>(bound) * std::max(blockVolume, 0.0);
+        e.cumulative[index] = sum;
+      }
+  return e;
+}
+
+void VolumeSeeder::refreshSums() {
+  double sum = 0;
+  for (std::size_t c = 0; c < bricks_.size(); ++c) {
+    const Candidate& candidate = bricks_[c];
+    sum += candidate.envelope ? candidate.envelope->cumulative.back()
+                              : candidate.volume * candidate.weightMax;
+    cumulative_[c] = sum;
+  }
+  if (!focusing_ && focusIndex_.empty()) return;
+  double focused = 0;
+  for (std::size_t k = 0; k < focusIndex_.size(); ++k) {
+    const std::size_t c = focusIndex_[k];
+    focused += cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+    focusCumulative_[k] = focused;
+  }
+  if (!focusIndex_.empty()) focusing_ = focusing_ && focused > 0;
+}
+
 void VolumeSeeder::holdResident() {
   held_.resize(bricks_.size());
-  for (std::size_t c = 0; c < bricks_.size(); ++c)
+  int computed = 0;
+  for (std::size_t c = 0; c < bricks_.size(); ++c) {
     held_[c] = bricks_[c].pinned ? nullptr : cache_.peek(level_, bricks_[c].brick);
+    if (held_[c] && !bricks_[c].envelope && computed < kEnvelopesPerHold) {
+      bricks_[c].envelope = std::make_shared<const Envelope>(envelopeOf(bricks_[c], *held_[c]));
+      ++computed;
+    }
+  }
+  if (computed > 0) refreshSums();
   holding_ = true;
 }
 
@@ -72,20 +150,39 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
         std::min<std::ptrdiff_t>(it - sums.begin(), static_cast<std::ptrdiff_t>(sums.size()) - 1));
     const std::size_t index = focusing_ ? focusIndex_[pick] : pick;
     const Candidate& c = bricks_[index];
-    // A point of the brick's domain, and its cell in this brick (not the neighbour's, which
-    // shares the domain's last plane).
+    // The region drawn in: the block its envelope picks (by bound × volume), or the whole
+    // domain, in voxels from the brick's corner.
+    Vec3d from{0, 0, 0}, size = c.extent;
+    float bound = c.weightMax;
+    if (c.envelope) {
+      const Envelope& e = *c.envelope;
+      const double at =
+          (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * e.cumulative.back();
+      const auto k = static_cast<std::size_t>(std::min<std::ptrdiff_t>(
+          std::upper_bound(e.cumulative.begin(), e.cumulative.end(), at) - e.cumulative.begin(),
+          static_cast<std::ptrdiff_t>(e.cumulative.size()) - 1));
+      const Index3 block{static_cast<std::int64_t>(k) % e.blocks.x,
+                         (static_cast<std::int64_t>(k) / e.blocks.x) % e.blocks.y,
+                         static_cast<std::int64_t>(k) / (e.blocks.x * e.blocks.y)};
+      for (int a = 0; a < 3; ++a) {
+        from[a] = static_cast<double>(block[a] * kSubBlock);
+        size[a] = std::min(from[a] + kSubBlock, c.extent[a]) - from[a];
+      }
+      bound = e.bound[k];
+    }
+    // A point of the region, and its cell in this brick (not the neighbour's, which shares
+    // the domain's last plane).
     Vec3d world;
     BrickCell cell;
     cell.brick = c.brick;
     for (int a = 0; a < 3; ++a) {
-      const double v =
-          c.low[a] + c.extent[a] * (static_cast<double>(random.next() >> 11) * 0x1.0p-53);
-      world[a] = geometry.origin[a] + geometry.spacing[a] * v;
-      const double local = v - c.low[a];
+      const double local =
+          from[a] + size[a] * (static_cast<double>(random.next() >> 11) * 0x1.0p-53);
+      world[a] = geometry.origin[a] + geometry.spacing[a] * (c.low[a] + local);
       cell.i0[a] = std::min(static_cast<int>(std::floor(local)), b - 2);
       cell.t[a] = static_cast<float>(local - cell.i0[a]);
     }
-    const float accept = random.uniform() * c.weightMax;
+    const float accept = random.uniform() * bound;
     // A pinned brick is read through a plain pointer: copying its shared pointer on every
     // try would make the threads that rebirth particles contend for one reference count.
     const store::BrickFields* fields = c.pinned.get();

@@ -3,7 +3,9 @@
 // are chosen from the store's brick index, weighted by their largest opacity and their extent,
 // so empty space is never scanned (empty bricks are not even in the index); inside a brick a
 // point is kept with probability opacity / the brick's largest opacity (rejection), which
-// makes the overall density proportional to the interpolated opacity.
+// makes the overall density proportional to the interpolated opacity. Once a brick has been
+// resident its envelope is exact to blocks of kSubBlock cells (issue 15), so a thin band in a
+// brick is drawn from in the blocks it crosses rather than found by chance in the whole brick.
 #pragma once
 
 #include <cstdint>
@@ -75,16 +77,33 @@ class VolumeSeeder {
   void unfocus() { focusing_ = false; }
 
   static constexpr int kMaxTries = 1000;
+  // Issue 15: a resident brick's envelope is exact to kSubBlock cells: per block of that many
+  // cells a side, a bound on the weight there (the transfer function's largest opacity over
+  // the block's range of scalars, times its largest |g|), computed once per brick. Draws pick a
+  // block by its bound times its volume and reject against that bound, so on a thin band only
+  // the blocks it crosses are tried. At most kEnvelopesPerHold are computed per holdResident().
+  static constexpr int kSubBlock = 4;
+  static constexpr int kEnvelopesPerHold = 64;
   bool empty() const { return cumulative_.empty() || cumulative_.back() <= 0; }
 
  private:
+  struct Envelope {
+    Index3 blocks;                   // per axis
+    std::vector<float> bound;        // per block, x fastest
+    std::vector<double> cumulative;  // running sum of bound × the block's volume
+  };
   struct Candidate {
     Index3 brick;
     Vec3d low, extent;  // the brick's domain in voxel coordinates
     float weightMax;    // a bound on the weight in the brick
+    double volume = 0;  // of the domain, voxels
     // The brick's fields when its level is the pinned coarsest: read without the cache.
     std::shared_ptr<const store::BrickFields> pinned;
+    std::shared_ptr<const Envelope> envelope;  // once computed
   };
+  Envelope envelopeOf(const Candidate& c, const store::BrickFields& fields) const;
+  // cumulative_ (and focusCumulative_) from the candidates' envelopes or bounds.
+  void refreshSums();
   BrickCache& cache_;
   int level_;
   Weight weight_;

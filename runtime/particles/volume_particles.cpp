@@ -864,6 +864,7 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
     sampleOne(i);
   }
   placeNearIsosurface(i);
+  if (p.level[i] < 0 || !(p.opacity[i] > 0)) lostBirths_.fetch_add(1, std::memory_order_relaxed);
   if (seenView_) {
     rebirths_.fetch_add(1, std::memory_order_relaxed);
     if (inSight(p.position[i])) rebirthsInView_.fetch_add(1, std::memory_order_relaxed);
@@ -989,6 +990,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   }
   rebirths_ = 0;
   rebirthsInView_ = 0;
+  lostBirths_ = 0;
 
   // Density lifetimes (§3.4), on the densities measured at the start of the step; with a view,
   // per screen area (rules.volume.viewWeight).
@@ -1034,6 +1036,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   lastRebirths_ = rebirths_.load();
   lastRebirthsInView_ = rebirthsInView_.load();
   stats.birthsInView = lastRebirthsInView_;
+  stats.lostBirths = lostBirths_.load();
   stats.deathsStarted += counts.deathsStarted;
   stats.births = counts.births;
   stats.lifetimeSeconds = secondsSince(start) - moveDone;

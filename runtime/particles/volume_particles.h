@@ -79,6 +79,7 @@ struct VolumeStepStatistics : StepStatistics {
   std::size_t visibleParticles = 0, visibleWantedSamples = 0;
   std::vector<std::size_t> visibleLevelSamples;
   std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
+  std::size_t lostBirths = 0;       // births that found no opaque place (lost again next step)
   std::size_t offViewDeaths = 0;    // deaths started off screen, to be reborn in view
   std::size_t birthsInView = 0;     // of the births under a view, those placed in it
   std::size_t bricksRequested = 0;  // bricks queued for the reader threads this step
@@ -223,7 +224,7 @@ class VolumeParticleSystem final : public KineticSystem {
   std::uint64_t sightStep_ = ~std::uint64_t{0};
   float meanDistance_ = 1;
   // This step's rebirths under a view, and those in view; the last step's.
-  std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0};
+  std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0}, lostBirths_{0};
   std::size_t lastRebirths_ = 0, lastRebirthsInView_ = 0;
   std::optional<VolumeSeeder> lodSeeder_;
   std::uint64_t stepCount_ = 0;

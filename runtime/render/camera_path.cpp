@@ -18,8 +18,14 @@ constexpr std::size_t kValues = 8;
 using Values = std::array<double, kValues>;
 
 Values valuesOf(const CameraSettings& c) {
-  return {c.azimuthDegrees, c.elevationDegrees, c.rollDegrees, c.fovDegrees,
-          std::log(static_cast<double>(c.distance)), c.target[0], c.target[1], c.target[2]};
+  return {c.azimuthDegrees,
+          c.elevationDegrees,
+          c.rollDegrees,
+          c.fovDegrees,
+          std::log(static_cast<double>(c.distance)),
+          c.target[0],
+          c.target[1],
+          c.target[2]};
 }
 
 CameraSettings cameraOf(const Values& v, CameraSettings c) {

@@ -66,34 +66,45 @@ TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
   ASSERT_GT(total, 0);
 
   const int draws = 20000;
-  std::map<std::uint64_t, int> observed;
-  for (int i = 0; i < draws; ++i) {
-    CounterRandom random(3, 0, static_cast<std::uint64_t>(i));
-    const auto p = seeder.draw(random);
-    ASSERT_TRUE(p.has_value()) << "draw " << i;
-    const VolumeSample at = sampler.sampleLoaded(*p, 0);
-    ASSERT_EQ(at.level, 0) << "draw " << i << " outside the volume";
-    ASSERT_FALSE(at.empty) << "draw " << i << " in an empty brick";
-    ASSERT_GT(at.opacity, 0) << "draw " << i;
-    const auto cell = locateInLevel(level, b, *p, false);
-    ASSERT_TRUE(cell.has_value());
-    ++observed[store::brickKey(cell->brick, level.bricks)];
-    // The same counter gives the same position.
-    CounterRandom again(3, 0, static_cast<std::uint64_t>(i));
-    ASSERT_EQ(seeder.draw(again), p);
+  // Issue 15: once the bricks are held resident, their envelopes exact to blocks of cells
+  // take over (a second pass); the density must not change.
+  for (const bool envelopes : {false, true}) {
+    SCOPED_TRACE(envelopes ? "envelopes" : "bounds");
+    if (envelopes) {
+      seeder.holdResident();  // (two calls: at most kEnvelopesPerHold each)
+      seeder.release();
+      seeder.holdResident();
+    }
+    std::map<std::uint64_t, int> observed;
+    for (int i = 0; i < draws; ++i) {
+      CounterRandom random(3, 0, static_cast<std::uint64_t>(i));
+      const auto p = seeder.draw(random, !envelopes);
+      ASSERT_TRUE(p.has_value()) << "draw " << i;
+      const VolumeSample at = sampler.sampleLoaded(*p, 0);
+      ASSERT_EQ(at.level, 0) << "draw " << i << " outside the volume";
+      ASSERT_FALSE(at.empty) << "draw " << i << " in an empty brick";
+      ASSERT_GT(at.opacity, 0) << "draw " << i;
+      const auto cell = locateInLevel(level, b, *p, false);
+      ASSERT_TRUE(cell.has_value());
+      ++observed[store::brickKey(cell->brick, level.bricks)];
+      // The same counter gives the same position.
+      CounterRandom again(3, 0, static_cast<std::uint64_t>(i));
+      ASSERT_EQ(seeder.draw(again, !envelopes), p);
+    }
+    // Total variation distance between the seeds' and the opacity's distributions over bricks.
+    // Sampling noise alone gives about 0.02 with this many draws and bricks.
+    double distance = 0;
+    for (const auto& [key, integral] : expected) {
+      const auto it = observed.find(key);
+      const double share = it == observed.end() ? 0.0 : it->second / static_cast<double>(draws);
+      distance += std::abs(share - integral / total);
+    }
+    distance /= 2;
+    std::printf("seeds vs opacity over %zu bricks: total variation %.4f\n", expected.size(),
+                distance);
+    EXPECT_LT(distance, 0.05);
   }
-  // Total variation distance between the seeds' and the opacity's distributions over bricks.
-  // Sampling noise alone gives about 0.02 with this many draws and bricks.
-  double distance = 0;
-  for (const auto& [key, integral] : expected) {
-    const auto it = observed.find(key);
-    const double share = it == observed.end() ? 0.0 : it->second / static_cast<double>(draws);
-    distance += std::abs(share - integral / total);
-  }
-  distance /= 2;
-  std::printf("seeds vs opacity over %zu bricks: total variation %.4f\n", expected.size(),
-              distance);
-  EXPECT_LT(distance, 0.05);
+  seeder.release();
 }
 
 }  // namespace

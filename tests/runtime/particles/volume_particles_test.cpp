@@ -18,6 +18,7 @@
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "formats/store.h"
+#include "formats/transfer_function.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/bricks/volume_sampler.h"
 #include "tests/support/ball_store.h"
@@ -266,12 +267,49 @@ TEST_F(VolumeParticlesTest, UnderTheBudgetTheNearestBricksKeepTheirLevel) {
   }
   ASSERT_GT(count[1], 100u);
   ASSERT_GT(count[2], 100u);
-  if (count[0] > 20) EXPECT_LT(depth[0] / count[0], depth[1] / count[1]);
+  if (count[0] > 20) {
+    EXPECT_LT(depth[0] / count[0], depth[1] / count[1]);
+  }
   EXPECT_LT(depth[1] / count[1] + 5, depth[2] / count[2]);
   EXPECT_LT(stats.wantedSamples, p.size());  // the budget could not give everyone level 0
   // The assignment fits the budget: little is read once the camera stays (particles still
   // move between bricks at the edges of what is kept).
   EXPECT_LT(cache.statistics().loads - loads, 20u);
+}
+
+// Issue 15, rebirth that always finds a place: seen through a transfer function opaque only in
+// a band of values one level-0 voxel thick, sampled at level 1 (where the band is half a voxel
+// thick), the births that find no opaque place stay below 0.05 % of the particles a step.
+TEST_F(VolumeParticlesTest, RebirthFindsAPlaceOnAThinBand) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  RuleSet rules = allRules();
+  rules.volume.level = 1;
+  constexpr std::size_t kCount = 4000;
+  float value = 0, gradient = 0;
+  {
+    const VolumeParticleSystem probe(cache, rules, kCount, 5, VolumeParticleSystem::Io::kSync);
+    std::vector<float> targets(probe.particles().target.begin(), probe.particles().target.end());
+    std::nth_element(targets.begin(), targets.begin() + static_cast<std::ptrdiff_t>(kCount / 2),
+                     targets.end());
+    value = targets[kCount / 2];
+    gradient = probe.medianGradient();
+  }
+  auto band = std::make_shared<TransferFunction>();
+  const double half = 0.5 * gradient;  // half a voxel of level 0 either side (spacing 1)
+  band->opacity = {{0, 0}, {value - half, 0}, {value, 1}, {value + half, 0}, {70000, 0}};
+  cache.setTransferFunction(band);
+  VolumeParticleSystem system(cache, rules, kCount, 5, VolumeParticleSystem::Io::kAsync);
+  std::size_t births = 0, lost = 0;
+  constexpr int kSteps = 120;
+  for (int s = 0; s < kSteps; ++s) {
+    const VolumeStepStatistics stats = system.step(1.0f / 60);
+    births += stats.births;
+    lost += stats.lostBirths;
+  }
+  EXPECT_GT(births, kCount / 10) << "hardly any rebirth: the test measured nothing";
+  EXPECT_LT(static_cast<double>(lost) / kSteps, 0.0005 * kCount)
+      << lost << " of " << births << " births lost over " << kSteps << " steps";
 }
 
 // Issue 15, no seam between levels: where a particle crosses from a region sampled at level 0
