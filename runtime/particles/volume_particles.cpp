@@ -448,10 +448,9 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
     return static_cast<std::int8_t>(level);
   };
   // Per particle: the level budgeted for, and the pixels a unit of length spans there (the
-  // larger of the two views').
-  // What a view sees: particles in its frustum and in front in their part of the screen.
-  // Those it does not (off screen, or behind a nearer surface) count as kUnseenDistance times
-  // as far, so the budget goes first to the surfaces in front.
+  // larger of the two views'). Particles a view does not see (off screen, or behind a nearer
+  // surface in their part of the screen) count as kUnseenDistance times as far, so the budget
+  // goes first to the surfaces in front.
   markSeen(*view, sight_, r.seen);
   sightStep_ = stepCount_;
   if (ahead) markSeen(*ahead, sightAhead_, r.seenAhead);
@@ -493,13 +492,12 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   // budget allows where it is, the budget goes where the view shows most detail, and the
   // bricks wanted always fit: none is requested only to evict another the next step. A coarser
   // brick stays kept under a finer one, so that its particles fall back to it while the finer
-  // ones load. A resident brick
-  // counts as a fifth larger on screen: bricks of about the same size do not swap places (and
-  // get read again) as the particles in them move. A tenth of the slots stays free for the
-  // bricks particles are heading for and are reborn in.
+  // ones load. A resident brick counts as a fifth larger on screen: bricks of about the same
+  // size do not swap places (and get read again) as the particles in them move. A tenth of the
+  // slots stays free for the bricks particles are heading for and are reborn in.
   const std::size_t slots = requestLimit_ - requestLimit_ / 10;
-  // The bricks as a tree: a node per stored brick some particle wants at least its level
-  // of, its children the nodes of the next finer level below it.
+  // The bricks as a tree: a node per brick some particle wants at least its level of (an
+  // empty one too: it costs nothing), its children the nodes of the next finer level below.
   r.nodes.clear();
   r.nodeOf.clear();
   for (int level = coarsest; level >= finest; --level) {

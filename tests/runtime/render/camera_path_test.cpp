@@ -145,8 +145,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "\"linear\" or \"spline\""},
         BadPath{"top-level key", R"({"frames": [], "keyframes": [{"frame": 0}]})",
                 "unknown key \"frames\""}),
-    [](const ::testing::TestParamInfo<BadPath>& info) {
-      std::string name = info.param.name;
+    [](const ::testing::TestParamInfo<BadPath>& test) {
+      std::string name = test.param.name;
       for (char& c : name)
         if (c == ' ' || c == '-') c = '_';
       return name;
