@@ -107,7 +107,9 @@ TEST(Render, ACameraPathMovesTheCameraAndThePresetRecordsIt) {
   const nlohmann::json preset = nlohmann::json::parse(testing::readFile(dir.file("a.preset.json")));
   ASSERT_TRUE(preset["kinvis"].contains("camera_path")) << preset.dump();
   EXPECT_EQ(preset["kinvis"]["camera_path"]["keyframes"].size(), 2u);
-  const auto again = runCommand(kinvisExecutable() + " render --plain --preset " +
+  // (Quiet: under LeakSanitizer this run's exit check crashed in the sanitizer's own thread
+  // tracer when it printed its progress, from this test only; see the session note.)
+  const auto again = runCommand(kinvisExecutable() + " render -q --preset " +
                                 shellQuote(dir.file("a.preset.json")) + " -o " +
                                 shellQuote(dir.file("c")) + " 2>&1");
   ASSERT_EQ(again.exitCode, 0) << again.output;
