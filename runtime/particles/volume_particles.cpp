@@ -405,12 +405,6 @@ int VolumeParticleSystem::Sight::tileOf(Vec3f point, float& depth) const {
   return row * columns + column;
 }
 
-bool VolumeParticleSystem::Sight::hidden(Vec3f point) const {
-  float depth = 0;
-  const int tile = tileOf(point, depth);
-  return tile >= 0 && depth > deepestInFront(front[static_cast<std::size_t>(tile)]);
-}
-
 float VolumeParticleSystem::Sight::deepestInFront(float nearest) const {
   // A surface slanted at 70 degrees spans about three tiles' widths of depth over a tile.
   const float tileWidth = nearest * 2 * view.tanHalfFov / static_cast<float>(rows);
@@ -505,7 +499,7 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
     const float voxelAbove =
         level < coarsest ? levelVoxel_[static_cast<std::size_t>(level + 1)] : 0.0f;
     std::uint64_t lastKey = kNoBrick;
-    int parent = -1, current = -1;
+    int current = -1;
     for (std::size_t i = 0; i < n; ++i) {
       if (r.budgeted[i] > level) continue;
       const auto id = static_cast<std::uint32_t>(i);
@@ -513,16 +507,16 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
       if (key == kNoBrick) continue;
       if (key != lastKey) {
         lastKey = key;
-        parent = -1;
-        if (level < coarsest) {
-          const auto up = r.nodeOf.find(levelKey(level + 1, keyAt(id, level + 1)));
-          if (up != r.nodeOf.end()) parent = up->second;
-        }
         const auto [it, inserted] =
             r.nodeOf.try_emplace(levelKey(level, key), static_cast<int>(r.nodes.size()));
         if (inserted) {
+          // Its parent: the brick of the level above that this particle is in.
+          if (level < coarsest) {
+            const auto up = r.nodeOf.find(levelKey(level + 1, keyAt(id, level + 1)));
+            if (up != r.nodeOf.end())
+              r.nodes[static_cast<std::size_t>(up->second)].children.push_back(it->second);
+          }
           const bool stored = cache_.stored(level, store::brickFromKey(key, geometry.bricks));
-          if (parent >= 0) r.nodes[static_cast<std::size_t>(parent)].children.push_back(it->second);
           r.nodes.push_back({level, key, 0, {}, stored});
         }
         current = it->second;

@@ -161,7 +161,7 @@ class VolumeParticleSystem final : public KineticSystem {
   void updateScales();
   void estimateSpacing();
   // What a view sees of the particles: its screen in tiles, and per tile the depth of the
-  // nearest particle; a point more than a tenth deeper than that lies behind a nearer
+  // nearest particle; a particle more than a tenth deeper than that lies behind a nearer
   // surface.
   struct Sight {
     StepView view;
@@ -169,7 +169,6 @@ class VolumeParticleSystem final : public KineticSystem {
     std::vector<float> front;
     // The point's tile and depth, or -1 outside the frustum.
     int tileOf(Vec3f point, float& depth) const;
-    bool hidden(Vec3f point) const;
     // The deepest a point may be in a tile whose nearest particle is at depth `nearest` and
     // still be in front.
     float deepestInFront(float nearest) const;
