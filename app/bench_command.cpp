@@ -44,9 +44,10 @@ double percentile(std::vector<double> values, double p) {
 }
 
 // Issue 15's fly-in: from `overview` (resolved) down to the particle nearest its eye, turning
-// to look along that surface's normal, to the distance where level 1's voxels span two pixels
-// (so that level 0 is wanted over the frame), over the first four fifths of `frames`, the rest
-// held. The zoom is even in the logarithm of the distance, eased in and out, and the point
+// to look along that surface's normal, to the distance where level 0's voxels span two pixels
+// at the pixel error (so that level 0 is wanted on whatever is in view up to twice as far as
+// the region, as on a curved surface's flanks), over the first four fifths of `frames`, the
+// rest held. The zoom is even in the logarithm of the distance, eased in and out, and the point
 // looked at moves towards the region as the distance shrinks, so the region keeps its place on
 // screen as it grows.
 CameraPath flyInPath(const ParticleAnimation& animation, const VolumeParticleSystem& system,
@@ -78,13 +79,9 @@ CameraPath flyInPath(const ParticleAnimation& animation, const VolumeParticleSys
   const float focal = static_cast<float>(settings.output.height) / (2 * tanHalf);
   const float error =
       settings.rules.volume.lodPixelError > 0 ? settings.rules.volume.lodPixelError : 1;
-  float end = overview.distance / 20;
-  if (meta.levels.size() > 1) {
-    const auto& spacing = meta.levels[1].spacing;
-    const auto voxel = static_cast<float>(std::min({spacing.x, spacing.y, spacing.z}));
-    end = 0.5f * voxel * focal / error;
-  }
-  end = std::min(end, overview.distance);
+  const auto& spacing = meta.levels[0].spacing;
+  const auto voxel = static_cast<float>(std::min({spacing.x, spacing.y, spacing.z}));
+  const float end = std::min(0.5f * voxel * focal / error, overview.distance);
   const int flying = std::max(1, frames * 4 / 5);
   std::vector<CameraPath::Keyframe> keys;
   for (int k = 0; k <= flying; ++k) {
@@ -174,6 +171,7 @@ int runBench(const BenchCommand& command) {
   // view wants and the share at level 0; the frame's hit rate and the resident bytes after it.
   std::vector<double> visibleWanted, visibleFinest, frameHitRate, residentBytes;
   std::vector<std::uint64_t> visibleCounts;
+  std::vector<std::uint64_t> births, birthsInView, offViewDeaths;
   std::vector<std::vector<std::size_t>> visibleLevels, keptBricks;
   // The phases of each frame's last step.
   std::vector<double> sampleSeconds, neighborSeconds, moveSeconds, lifetimeSeconds;
@@ -196,6 +194,9 @@ int runBench(const BenchCommand& command) {
     const VolumeStepStatistics& step = system.lastStep();
     const auto visible = static_cast<double>(std::max<std::size_t>(step.visibleParticles, 1));
     visibleCounts.push_back(step.visibleParticles);
+    births.push_back(step.births);
+    birthsInView.push_back(step.birthsInView);
+    offViewDeaths.push_back(step.offViewDeaths);
     visibleLevels.push_back(step.visibleLevelSamples);
     keptBricks.push_back(step.keptBricks);
     visibleWanted.push_back(static_cast<double>(step.visibleWantedSamples) / visible);
@@ -269,6 +270,9 @@ int runBench(const BenchCommand& command) {
   for (double seconds : frameSeconds) frameMs.push_back(1e3 * seconds);
   result["per_frame"] = {{"frame_ms", frameMs},
                          {"visible_particles", visibleCounts},
+                         {"births", births},
+                         {"births_in_view", birthsInView},
+                         {"off_view_deaths", offViewDeaths},
                          {"visible_wanted_share", visibleWanted},
                          {"visible_level0_share", visibleFinest},
                          {"visible_level_samples", visibleLevels},

@@ -2,7 +2,7 @@
 """The fly-in against the static overview (issue 15's benchmark).
 
 Runs `kinvis bench STORE` with the static overview and with `--fly-in` (from the overview of the
-whole store down to a region of its surface, where level 1's voxels span two pixels, over four
+whole store down to a region of its surface, where level 0's voxels span two pixels, over four
 fifths of the measured frames, the last fifth held), several times each, one process per run, in
 turn so that the machine's drift falls on both alike. Reports per case the medians of the frame
 time's median and 99th percentile, and of the fly-in's last frame: the share of the particles in
@@ -33,8 +33,8 @@ KINVIS = os.path.join(ROOT, "build", "app", "kinvis")
 STORE = os.path.join(ROOT, "build", "bench-stores", "torus-2048x2048x1600-f32.kvs")
 
 
-def bench(store, fly_in, args):
-    command = [KINVIS, "bench", store, "--particles", str(args.particles), "--frames",
+def bench(kinvis, store, fly_in, args):
+    command = [kinvis, "bench", store, "--particles", str(args.particles), "--frames",
                str(args.frames), "--warmup-frames", str(args.warmup), "--cache-budget", args.budget,
                "--json", "-q"]
     if fly_in:
@@ -94,38 +94,50 @@ def main():
     parser.add_argument("--warmup", type=int, default=30)
     parser.add_argument("--particles", type=int, default=100000)
     parser.add_argument("--budget", default="1G", help="the cache budget (kinvis bench --cache-budget)")
+    parser.add_argument("--kinvis", action="append",
+                        help="a kinvis executable to run (repeat for several builds, run in turn; "
+                             "default build/app/kinvis); the plot shows the last")
     parser.add_argument("--svg", default=os.path.join(ROOT, "benchmarks", "fly_in.svg"))
     args = parser.parse_args()
     if not os.path.exists(args.store) and args.store == STORE:
         from volume_bench import make_store  # makes the generated torus store (6-8 minutes)
         make_store(os.path.dirname(STORE), "2048x2048x1600:f32")
-    runs = {"overview": [], "fly-in": []}
+    builds = args.kinvis or [KINVIS]
+    cases = [(build, camera) for build in builds for camera in ("overview", "fly-in")]
+    runs = {case: [] for case in cases}
     for r in range(args.runs):
-        for name in runs:
-            print(f"run {r + 1}/{args.runs}: {name}", file=sys.stderr, flush=True)
-            runs[name].append(bench(args.store, name == "fly-in", args))
-    med = lambda name, f: statistics.median(f(run) for run in runs[name])
+        for case in cases:
+            print(f"run {r + 1}/{args.runs}: {case[0]} {case[1]}", file=sys.stderr, flush=True)
+            runs[case].append(bench(case[0], args.store, case[1] == "fly-in", args))
+    med = lambda case, f: statistics.median(f(run) for run in runs[case])
+    # The held frames (the last fifth): the share of the particles in view at level 0 over them.
+    held = lambda r, key: statistics.median(r["per_frame"][key][len(r["per_frame"][key]) * 4 // 5:])
     print(f"machine: {machine()}")
-    print("| camera | frame median | frame p99 | in view at level 0 (last frame) | in view at "
-          "the wanted level (last frame) | MB read per frame | hit rate | peak RSS | budget |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for name in runs:
-        each = ", ".join(f"{r['frame_ms_median']:.1f}" for r in runs[name])
-        print(f"| {name} | {med(name, lambda r: r['frame_ms_median']):.1f} ms ({each}) "
-              f"| {med(name, lambda r: r['frame_ms_p99']):.1f} ms "
-              f"| {100 * med(name, lambda r: r['per_frame']['visible_level0_share'][-1]):.1f} % "
-              f"| {100 * med(name, lambda r: r['per_frame']['visible_wanted_share'][-1]):.1f} % "
-              f"| {med(name, lambda r: r['bytes_read_per_frame_mean']) / 1e6:.2f} "
-              f"| {med(name, lambda r: r['hit_rate']):.3f} "
-              f"| {med(name, lambda r: r['peak_rss_bytes']) / 2**20:.0f} MiB "
-              f"| {runs[name][0]['cache_budget_bytes'] / 2**20:.0f} MiB |")
-    ratio = med("fly-in", lambda r: r["frame_ms_median"]) / med("overview", lambda r: r["frame_ms_median"])
-    p99 = med("fly-in", lambda r: r["frame_ms_p99"]) / med("overview", lambda r: r["frame_ms_median"])
-    level0 = med("fly-in", lambda r: r["per_frame"]["visible_level0_share"][-1])
-    print(f"\nfly-in median / overview median: {ratio:.2f} (target <= 1.2); fly-in p99 / overview "
-          f"median: {p99:.2f} (target <= 2); in view at level 0 at the end: {100 * level0:.1f} % "
-          f"(target >= 95 %)")
-    fly = sorted(runs["fly-in"], key=lambda r: r["frame_ms_median"])[len(runs["fly-in"]) // 2]
+    print("| build | camera | frame median | frame p99 | in view at level 0 (last frame; median "
+          "of the held frames) | in view at the wanted level (last frame) | MB read per frame | "
+          "hit rate | peak RSS | budget |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for case in cases:
+        each = ", ".join(f"{r['frame_ms_median']:.1f}" for r in runs[case])
+        print(f"| {case[0]} | {case[1]} | {med(case, lambda r: r['frame_ms_median']):.1f} ms ({each}) "
+              f"| {med(case, lambda r: r['frame_ms_p99']):.1f} ms "
+              f"| {100 * med(case, lambda r: r['per_frame']['visible_level0_share'][-1]):.1f} %; "
+              f"{100 * med(case, lambda r: held(r, 'visible_level0_share')):.1f} % "
+              f"| {100 * med(case, lambda r: r['per_frame']['visible_wanted_share'][-1]):.1f} % "
+              f"| {med(case, lambda r: r['bytes_read_per_frame_mean']) / 1e6:.2f} "
+              f"| {med(case, lambda r: r['hit_rate']):.3f} "
+              f"| {med(case, lambda r: r['peak_rss_bytes']) / 2**20:.0f} MiB "
+              f"| {runs[case][0]['cache_budget_bytes'] / 2**20:.0f} MiB |")
+    for build in builds:
+        overview, fly_in = (build, "overview"), (build, "fly-in")
+        ratio = med(fly_in, lambda r: r["frame_ms_median"]) / med(overview, lambda r: r["frame_ms_median"])
+        p99 = med(fly_in, lambda r: r["frame_ms_p99"]) / med(overview, lambda r: r["frame_ms_median"])
+        level0 = med(fly_in, lambda r: r["per_frame"]["visible_level0_share"][-1])
+        print(f"\n{build}: fly-in median / overview median: {ratio:.2f} (target <= 1.2); fly-in p99 / "
+              f"overview median: {p99:.2f} (target <= 2); in view at level 0 at the end: "
+              f"{100 * level0:.1f} % (target >= 95 %)")
+    last = runs[(builds[-1], "fly-in")]
+    fly = sorted(last, key=lambda r: r["frame_ms_median"])[len(last) // 2]
     svg_plot(fly, args.svg)
     print(f"plot: {args.svg}")
 

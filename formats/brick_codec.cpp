@@ -6,6 +6,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -333,6 +334,70 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
       break;
   }
   return ChunkStatus::kOk;
+}
+
+ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
+                        const BrickRecord& record, const StoreMetadata& meta, int level,
+                        PackedBrick& packed) {
+  const std::size_t count =
+      static_cast<std::size_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
+  if (field == Field::kScalar) {
+    // The scalar is kept as float: decode it as BrickFields does.
+    BrickFields scalar;
+    scalar.scalar = std::move(packed.scalar);
+    const ChunkStatus status = decodeField(field, chunk, record, meta, level, scalar);
+    packed.scalar = std::move(scalar.scalar);
+    return status;
+  }
+  const std::size_t expected =
+      count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
+  thread_local std::vector<unsigned char> raw;
+  if (!bloscDecompress(chunk, expected, raw)) return ChunkStatus::kCorrupt;
+  // The stored bytes are little-endian, as this machine is: copied as they are.
+  const auto copyInto = [&](auto& values) {
+    values.resize(count);
+    static_assert(std::endian::native == std::endian::little);
+    std::memcpy(values.data(), raw.data(), expected);
+  };
+  switch (field) {
+    case Field::kGradient:
+      copyInto(packed.gradient);
+      packed.gradientStep = record.gradientScale / 32767.0f;
+      break;
+    case Field::kCurvature:
+      copyInto(packed.curvature);
+      packed.curvatureInverse =
+          static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);
+      break;
+    case Field::kDirection:
+      copyInto(packed.direction);
+      break;
+    case Field::kOpacity:
+      copyInto(packed.opacity);
+      break;
+    case Field::kScalar:
+      break;
+  }
+  return ChunkStatus::kOk;
+}
+
+BrickFields unpack(const PackedBrick& packed) {
+  BrickFields fields;
+  const std::size_t count = packed.scalar.size();
+  fields.scalar = packed.scalar;
+  fields.gradient.resize(count);
+  fields.k1.resize(count);
+  fields.k2.resize(count);
+  fields.direction.resize(count);
+  fields.opacity.resize(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    fields.gradient[i] = packed.gradientAt(i);
+    fields.k1[i] = packed.k1At(i);
+    fields.k2[i] = packed.k2At(i);
+    fields.direction[i] = packed.directionAt(i);
+    fields.opacity[i] = packed.opacityAt(i);
+  }
+  return fields;
 }
 
 }  // namespace kinvis::store

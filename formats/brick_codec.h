@@ -37,6 +37,14 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
                         const BrickRecord& record, const StoreMetadata& meta, int level,
                         BrickFields& fields);
 
+// The same keeping the stored encodings (the scalar decoded to float as above).
+ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
+                        const BrickRecord& record, const StoreMetadata& meta, int level,
+                        PackedBrick& packed);
+
+// Every sample of a packed brick decoded: equal to what the BrickFields decoding gives.
+BrickFields unpack(const PackedBrick& packed);
+
 std::uint32_t crc32Of(std::span<const unsigned char> bytes);
 
 // Blosc with the store's settings; `typeSize` is the shuffle element size.

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <cstring>
 #include <memory>
 #include <optional>
 #include <string>
@@ -169,6 +170,57 @@ struct BrickFields {
   std::vector<float> opacity;    // [0, 1]
 };
 
+// IEEE 754 binary16 to float, exact for every value (NaNs keep their payload's top bits).
+inline float halfToFloatInline(std::uint16_t half) {
+  const std::uint32_t sign = static_cast<std::uint32_t>(half & 0x8000u) << 16;
+  const std::uint32_t magnitude = half & 0x7fffu;
+  // Exponent and mantissa moved to float's places read as the value times 2^-112, exactly
+  // (the half's subnormals become float subnormals); infinities and NaNs get float's all-ones
+  // exponent instead.
+  std::uint32_t bits = magnitude << 13;
+  float value;
+  std::memcpy(&value, &bits, sizeof value);
+  value *= 0x1p112f;
+  std::memcpy(&bits, &value, sizeof bits);
+  if (magnitude >= 0x7c00u) bits = 0x7f800000u | (magnitude << 13);
+  bits |= sign;
+  std::memcpy(&value, &bits, sizeof value);
+  return value;
+}
+
+// A brick's fields in the store's own encodings (STORE.md, "Encodings and error bounds"),
+// decoded sample by sample where they are read, with the same float32 arithmetic as
+// BrickFields' decoding, so each decoded sample equals BrickFields' bit for bit: what the
+// runtime's brick cache keeps, 18 bytes a sample (the scalar stays float) against BrickFields'
+// 40, so a budget holds more than twice the bricks.
+struct PackedBrick {
+  std::vector<float> scalar;
+  std::vector<std::array<std::int16_t, 3>> gradient;
+  float gradientStep = 0;                               // gradient_scale / 32767
+  std::vector<std::array<std::uint16_t, 2>> curvature;  // binary16 k1·L, k2·L
+  float curvatureInverse = 0;                           // 1 / L
+  std::vector<std::array<std::int8_t, 3>> direction;    // · 1/127
+  std::vector<std::uint8_t> opacity;                    // · 1/255
+
+  Vec3f gradientAt(std::size_t i) const {
+    const auto& g = gradient[i];
+    return {g[0] * gradientStep, g[1] * gradientStep, g[2] * gradientStep};
+  }
+  float k1At(std::size_t i) const { return halfToFloatInline(curvature[i][0]) * curvatureInverse; }
+  float k2At(std::size_t i) const { return halfToFloatInline(curvature[i][1]) * curvatureInverse; }
+  Vec3f directionAt(std::size_t i) const {
+    const auto& d = direction[i];
+    return {d[0] / 127.0f, d[1] / 127.0f, d[2] / 127.0f};
+  }
+  float opacityAt(std::size_t i) const { return opacity[i] / 255.0f; }
+  // The bytes its arrays hold.
+  std::uint64_t bytes() const {
+    return scalar.capacity() * sizeof(float) + gradient.capacity() * sizeof(gradient[0]) +
+           curvature.capacity() * sizeof(curvature[0]) +
+           direction.capacity() * sizeof(direction[0]) + opacity.capacity();
+  }
+};
+
 enum class ChunkStatus { kOk, kEmpty, kChecksumMismatch, kCorrupt };
 
 class StoreReader {
@@ -191,6 +243,9 @@ class StoreReader {
   virtual std::vector<unsigned char> readChunk(int level, Field field, Index3 brick) const = 0;
   // Reads, verifies and decodes all fields of a stored brick.
   virtual ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const = 0;
+  // The same, keeping the stored encodings (PackedBrick).
+  virtual ChunkStatus readPackedBrick(int level, const BrickRecord& record,
+                                      PackedBrick& out) const = 0;
   // Verifies one field's checksum and that it decompresses.
   virtual ChunkStatus verifyChunk(int level, const BrickRecord& record, Field field) const = 0;
 };

@@ -713,6 +713,16 @@ class Hdf5StoreReader final : public StoreReader {
   }
 
   ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+    return readBrickInto(level, record, out);
+  }
+  ChunkStatus readPackedBrick(int level, const BrickRecord& record,
+                              PackedBrick& out) const override {
+    return readBrickInto(level, record, out);
+  }
+
+ private:
+  template <typename Fields>
+  ChunkStatus readBrickInto(int level, const BrickRecord& record, Fields& out) const {
     const Index3 brick =
         brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
     for (Field field : kAllFields) {
@@ -727,7 +737,6 @@ class Hdf5StoreReader final : public StoreReader {
     return ChunkStatus::kOk;
   }
 
- private:
   struct Level {
     std::array<Handle, kFieldCount> fields;
     Handle index, empty;

@@ -14,11 +14,9 @@
 namespace kinvis {
 namespace {
 
-// Bytes the decoded fields hold (their arrays' capacities): what residency costs.
-std::uint64_t bytesOf(const store::BrickFields& f) {
-  return f.scalar.capacity() * sizeof(float) + f.gradient.capacity() * sizeof(Vec3f) +
-         f.k1.capacity() * sizeof(float) + f.k2.capacity() * sizeof(float) +
-         f.direction.capacity() * sizeof(Vec3f) + f.opacity.capacity() * sizeof(float);
+// Bytes the packed fields hold (their arrays' capacities): what residency costs.
+std::uint64_t bytesOf(const store::PackedBrick& f) {
+  return f.bytes();
 }
 
 std::string mebibytes(std::uint64_t bytes) {
@@ -30,16 +28,16 @@ std::string mebibytes(std::uint64_t bytes) {
 struct BrickCache::Recycler {
   static constexpr std::size_t kLimit = 16;  // bricks kept for reuse at the most
   std::mutex mutex;
-  std::vector<std::unique_ptr<store::BrickFields>> spare;
+  std::vector<std::unique_ptr<store::PackedBrick>> spare;
 
-  std::unique_ptr<store::BrickFields> take() {
+  std::unique_ptr<store::PackedBrick> take() {
     std::lock_guard lock(mutex);
-    if (spare.empty()) return std::make_unique<store::BrickFields>();
-    std::unique_ptr<store::BrickFields> fields = std::move(spare.back());
+    if (spare.empty()) return std::make_unique<store::PackedBrick>();
+    std::unique_ptr<store::PackedBrick> fields = std::move(spare.back());
     spare.pop_back();
     return fields;
   }
-  void give(std::unique_ptr<store::BrickFields> fields) {
+  void give(std::unique_ptr<store::PackedBrick> fields) {
     std::lock_guard lock(mutex);
     if (spare.size() < kLimit) spare.push_back(std::move(fields));
   }
@@ -86,7 +84,8 @@ BrickCache::BrickCache(const store::StoreReader& reader, std::uint64_t budgetByt
   const store::StoreMetadata& meta = reader.metadata();
   KINVIS_CHECK(!meta.levels.empty());
   const auto samples = static_cast<std::uint64_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
-  brickBytes_ = samples * (4 * sizeof(float) + 2 * sizeof(Vec3f));
+  brickBytes_ = samples * (sizeof(float) + 3 * sizeof(std::int16_t) + 2 * sizeof(std::uint16_t) +
+                           3 * sizeof(std::int8_t) + sizeof(std::uint8_t));
   index_.resize(meta.levels.size());
   for (std::size_t level = 0; level < meta.levels.size(); ++level) {
     const int l = static_cast<int>(level);
@@ -131,7 +130,7 @@ std::uint64_t BrickCache::addressKey(int level, Index3 brick, std::uint64_t* bri
   return keyOf(level, *brickKey);
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::touch(std::uint64_t key, int level) {
+std::shared_ptr<const store::PackedBrick> BrickCache::touch(std::uint64_t key, int level) {
   const auto it = resident_.find(key);
   if (it == resident_.end()) return nullptr;
   ++stats_.hits;
@@ -175,7 +174,7 @@ std::vector<store::BrickRecord> BrickCache::storedBricks(int level) const {
   return records;
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 brick) {
+std::shared_ptr<const store::PackedBrick> BrickCache::get(int level, Index3 brick) {
   if (auto fields = find(level, brick)) return fields;  // counts the hit or the miss
   std::uint64_t brickKey = 0;
   const std::uint64_t key = addressKey(level, brick, &brickKey);
@@ -199,7 +198,7 @@ std::shared_ptr<const store::BrickFields> BrickCache::get(int level, Index3 bric
   return load(lock, level, record->second);
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::find(int level, Index3 brick) {
+std::shared_ptr<const store::PackedBrick> BrickCache::find(int level, Index3 brick) {
   std::uint64_t brickKey = 0;
   const std::uint64_t key = addressKey(level, brick, &brickKey);
   std::lock_guard lock(mutex_);
@@ -208,7 +207,7 @@ std::shared_ptr<const store::BrickFields> BrickCache::find(int level, Index3 bri
   return nullptr;
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::peek(int level, Index3 brick) const {
+std::shared_ptr<const store::PackedBrick> BrickCache::peek(int level, Index3 brick) const {
   std::uint64_t brickKey = 0;
   const std::uint64_t key = addressKey(level, brick, &brickKey);
   std::lock_guard lock(mutex_);
@@ -289,7 +288,7 @@ void BrickCache::readerLoop() {
   }
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::load(std::unique_lock<std::mutex>& lock,
+std::shared_ptr<const store::PackedBrick> BrickCache::load(std::unique_lock<std::mutex>& lock,
                                                            int level,
                                                            const store::BrickRecord& record) {
   lock.unlock();
@@ -302,25 +301,25 @@ std::shared_ptr<const store::BrickFields> BrickCache::load(std::unique_lock<std:
   return admitted;
 }
 
-std::shared_ptr<store::BrickFields> BrickCache::read(int level, const store::BrickRecord& record,
+std::shared_ptr<store::PackedBrick> BrickCache::read(int level, const store::BrickRecord& record,
                                                      store::ChunkStatus& status) const {
-  std::unique_ptr<store::BrickFields> fields = recycler_->take();
+  std::unique_ptr<store::PackedBrick> fields = recycler_->take();
   if (const auto latency = readLatency_.load(); latency.count() > 0)
     std::this_thread::sleep_for(latency);
-  status = reader_.readBrick(level, record, *fields);
+  status = reader_.readPackedBrick(level, record, *fields);
   if (status != store::ChunkStatus::kOk) {
     recycler_->give(std::move(fields));
     return nullptr;
   }
   // When the last holder lets go, the arrays go back to the recycler for the next load.
-  return std::shared_ptr<store::BrickFields>(
-      fields.release(), [recycler = recycler_](store::BrickFields* done) {
-        recycler->give(std::unique_ptr<store::BrickFields>(done));
+  return std::shared_ptr<store::PackedBrick>(
+      fields.release(), [recycler = recycler_](store::PackedBrick* done) {
+        recycler->give(std::unique_ptr<store::PackedBrick>(done));
       });
 }
 
-std::shared_ptr<const store::BrickFields> BrickCache::admit(
-    int level, const store::BrickRecord& record, std::shared_ptr<store::BrickFields> fields,
+std::shared_ptr<const store::PackedBrick> BrickCache::admit(
+    int level, const store::BrickRecord& record, std::shared_ptr<store::PackedBrick> fields,
     store::ChunkStatus status, bool pin) {
   ++stats_.loads;
   for (std::uint32_t bytes : record.bytes) stats_.bytesRead += bytes;
@@ -333,7 +332,7 @@ std::shared_ptr<const store::BrickFields> BrickCache::admit(
     failures_.push_back(brickFailureLine(storeName_, level, brick, status));
     return nullptr;
   }
-  std::shared_ptr<const store::BrickFields> kept = std::move(fields);
+  std::shared_ptr<const store::PackedBrick> kept = std::move(fields);
   if (resident_.count(key)) return resident_.at(key).fields;  // loaded twice: keep the first
   const std::uint64_t bytes = bytesOf(*kept);
   if (!pin && !makeRoom(bytes)) return kept;  // used once, not kept

@@ -1,8 +1,10 @@
-// The decoded bricks of a store that a volume's particles sample, held within a byte budget
-// (issue 4: the brick cache). Resident bricks are evicted by recency (least recently used
-// first) and the budget is never exceeded; the coarsest level is pinned, so a sample always
-// has some level to fall back to. A brick whose chunks fail their checksum (or do not decode)
-// is reported once, by store, level and brick, and from then on treated as missing.
+// The bricks of a store that a volume's particles sample, held within a byte budget (issue 4:
+// the brick cache), each in the store's own encodings (store::PackedBrick, decoded where a
+// sample reads it: 18 bytes a voxel rather than 40 as floats). Resident bricks are evicted by
+// recency (least recently used first) and the budget is never exceeded; the coarsest level is
+// pinned, so a sample always has some level to fall back to. A brick whose chunks fail their
+// checksum (or do not decode) is reported once, by store, level and brick, and from then on treated
+// as missing.
 //
 // Two ways in: get() loads a missing brick on the calling thread; find() never waits, and
 // request() queues a load for the cache's reader threads, which read and decode bricks in
@@ -77,17 +79,17 @@ class BrickCache {
   BrickCache(const BrickCache&) = delete;
   BrickCache& operator=(const BrickCache&) = delete;
 
-  // The decoded fields of `brick` of `level`, loading it if it is not resident (and evicting
+  // The fields of `brick` of `level`, loading it if it is not resident (and evicting
   // the least recently used bricks to make room); null when the store does not hold it (an
   // empty brick: opacity zero everywhere) or when it failed to load. A brick too large for
   // what the pinned level leaves of the budget is returned without being kept.
-  std::shared_ptr<const store::BrickFields> get(int level, Index3 brick);
+  std::shared_ptr<const store::PackedBrick> get(int level, Index3 brick);
 
   // The brick's fields if it is resident (it counts as used), null otherwise; never loads.
-  std::shared_ptr<const store::BrickFields> find(int level, Index3 brick);
+  std::shared_ptr<const store::PackedBrick> find(int level, Index3 brick);
   // The same without counting a hit or a miss and without marking it used: for looking over
   // what is resident (e.g. where rebirths may go) rather than for sampling.
-  std::shared_ptr<const store::BrickFields> peek(int level, Index3 brick) const;
+  std::shared_ptr<const store::PackedBrick> peek(int level, Index3 brick) const;
   // Queues a load of the brick for the reader threads, unless it is resident, already queued,
   // empty or failed. Returns at once. Requests are served first come, first served.
   void request(int level, Index3 brick);
@@ -122,7 +124,7 @@ class BrickCache {
   // The function set, or null for the store's own.
   const TransferFunction* transferFunction() const { return transfer_.get(); }
 
-  // Bytes one resident brick takes: its decoded fields.
+  // Bytes one resident brick takes: its packed fields.
   std::uint64_t brickBytes() const { return brickBytes_; }
   std::uint64_t budgetBytes() const { return budgetBytes_; }
 
@@ -147,23 +149,23 @@ class BrickCache {
 
  private:
   struct Resident {
-    std::shared_ptr<const store::BrickFields> fields;
+    std::shared_ptr<const store::PackedBrick> fields;
     std::list<std::uint64_t>::iterator recency;  // into recency_; end() when pinned
   };
   std::uint64_t addressKey(int level, Index3 brick, std::uint64_t* brickKey) const;
   // A resident brick's fields, marked as used; null when not resident. With mutex_ held.
-  std::shared_ptr<const store::BrickFields> touch(std::uint64_t key, int level);
+  std::shared_ptr<const store::PackedBrick> touch(std::uint64_t key, int level);
   // Reads and decodes a brick (without mutex_: reads may run in parallel).
-  std::shared_ptr<store::BrickFields> read(int level, const store::BrickRecord& record,
+  std::shared_ptr<store::PackedBrick> read(int level, const store::BrickRecord& record,
                                            store::ChunkStatus& status) const;
   // Reads a pending brick with `lock` (on mutex_) released, then admits it and marks it no
   // longer pending.
-  std::shared_ptr<const store::BrickFields> load(std::unique_lock<std::mutex>& lock, int level,
+  std::shared_ptr<const store::PackedBrick> load(std::unique_lock<std::mutex>& lock, int level,
                                                  const store::BrickRecord& record);
   // Records a finished read: keeps the brick (evicting to make room) or reports the failure.
   // Returns the fields, null on failure. With mutex_ held.
-  std::shared_ptr<const store::BrickFields> admit(int level, const store::BrickRecord& record,
-                                                  std::shared_ptr<store::BrickFields> fields,
+  std::shared_ptr<const store::PackedBrick> admit(int level, const store::BrickRecord& record,
+                                                  std::shared_ptr<store::PackedBrick> fields,
                                                   store::ChunkStatus status, bool pin);
   // Evicts least recently used bricks until `bytes` more fit the budget; false when they
   // cannot. With mutex_ held.

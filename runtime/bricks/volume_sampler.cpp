@@ -48,14 +48,15 @@ Corners cornersOf(int b, const BrickCell& c) {
           {0, 1, x, x + 1, xy, xy + 1, xy + x, xy + x + 1}};
 }
 
-// The trilinear blend of one field at a cell: along x, then y, then z.
-template <typename T>
-T trilinear(const std::vector<T>& values, const Corners& k, const BrickCell& c) {
-  const T* v = values.data() + k.first;
-  const T x00 = lerp(v[k.offset[0]], v[k.offset[1]], c.t[0]),
-          x10 = lerp(v[k.offset[2]], v[k.offset[3]], c.t[0]);
-  const T x01 = lerp(v[k.offset[4]], v[k.offset[5]], c.t[0]),
-          x11 = lerp(v[k.offset[6]], v[k.offset[7]], c.t[0]);
+// The trilinear blend of one field at a cell, its samples decoded by `at`: along x, then y,
+// then z.
+template <typename At>
+auto trilinear(At at, const Corners& k, const BrickCell& c) {
+  const std::size_t v = k.first;
+  const auto x00 = lerp(at(v + k.offset[0]), at(v + k.offset[1]), c.t[0]),
+             x10 = lerp(at(v + k.offset[2]), at(v + k.offset[3]), c.t[0]);
+  const auto x01 = lerp(at(v + k.offset[4]), at(v + k.offset[5]), c.t[0]),
+             x11 = lerp(at(v + k.offset[6]), at(v + k.offset[7]), c.t[0]);
   return lerp(lerp(x00, x10, c.t[1]), lerp(x01, x11, c.t[1]), c.t[2]);
 }
 
@@ -66,7 +67,7 @@ VolumeSample emptyAt(int level) {
   return s;
 }
 
-VolumeSample fromBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
+VolumeSample fromBrick(const store::PackedBrick& fields, int brickSize, const BrickCell& cell,
                        int level, const TransferFunction* transfer) {
   VolumeSample s = sampleBrick(fields, brickSize, cell, transfer);
   s.level = level;
@@ -75,34 +76,36 @@ VolumeSample fromBrick(const store::BrickFields& fields, int brickSize, const Br
 
 }  // namespace
 
-VolumeSample sampleBrick(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
+VolumeSample sampleBrick(const store::PackedBrick& f, int brickSize, const BrickCell& cell) {
   const Corners corners = cornersOf(brickSize, cell);
   VolumeSample s;
-  s.scalar = trilinear(f.scalar, corners, cell);
-  s.gradient = trilinear(f.gradient, corners, cell);
-  s.k1 = trilinear(f.k1, corners, cell);
-  s.k2 = trilinear(f.k2, corners, cell);
-  s.direction = trilinear(f.direction, corners, cell);
-  s.opacity = trilinear(f.opacity, corners, cell);
+  s.scalar = trilinear([&](std::size_t i) { return f.scalar[i]; }, corners, cell);
+  s.gradient = trilinear([&](std::size_t i) { return f.gradientAt(i); }, corners, cell);
+  s.k1 = trilinear([&](std::size_t i) { return f.k1At(i); }, corners, cell);
+  s.k2 = trilinear([&](std::size_t i) { return f.k2At(i); }, corners, cell);
+  s.direction = trilinear([&](std::size_t i) { return f.directionAt(i); }, corners, cell);
+  s.opacity = trilinear([&](std::size_t i) { return f.opacityAt(i); }, corners, cell);
   return s;
 }
 
-VolumeSample sampleBrick(const store::BrickFields& f, int brickSize, const BrickCell& cell,
+VolumeSample sampleBrick(const store::PackedBrick& f, int brickSize, const BrickCell& cell,
                          const TransferFunction* transfer) {
   VolumeSample s = sampleBrick(f, brickSize, cell);
   if (transfer) s.opacity = static_cast<float>(transfer->opacityAt(s.scalar));
   return s;
 }
 
-float sampleOpacity(const store::BrickFields& f, int brickSize, const BrickCell& cell,
+float sampleOpacity(const store::PackedBrick& f, int brickSize, const BrickCell& cell,
                     const TransferFunction* transfer) {
   const Corners corners = cornersOf(brickSize, cell);
-  return transfer ? static_cast<float>(transfer->opacityAt(trilinear(f.scalar, corners, cell)))
-                  : trilinear(f.opacity, corners, cell);
+  return transfer ? static_cast<float>(transfer->opacityAt(
+                        trilinear([&](std::size_t i) { return f.scalar[i]; }, corners, cell)))
+                  : trilinear([&](std::size_t i) { return f.opacityAt(i); }, corners, cell);
 }
 
-Vec3f sampleGradient(const store::BrickFields& f, int brickSize, const BrickCell& cell) {
-  return trilinear(f.gradient, cornersOf(brickSize, cell), cell);
+Vec3f sampleGradient(const store::PackedBrick& f, int brickSize, const BrickCell& cell) {
+  return trilinear([&](std::size_t i) { return f.gradientAt(i); }, cornersOf(brickSize, cell),
+                   cell);
 }
 
 VolumeSampler::VolumeSampler(BrickCache& cache) : cache_(cache), meta_(cache.metadata()) {}

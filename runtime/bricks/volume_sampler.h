@@ -40,16 +40,17 @@ struct BrickCell {
 std::optional<BrickCell> locateInLevel(const store::LevelGeometry& level, int brickSize,
                                        Vec3d world, bool clamp);
 
-// The trilinear sample of a decoded brick at a cell. With `transfer` the opacity is the
-// function of the interpolated scalar (BrickCache::setTransferFunction); without, the stored
-// opacity interpolated.
-VolumeSample sampleBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
-VolumeSample sampleBrick(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
+// The trilinear sample of a brick at a cell, each corner decoded as store::BrickFields would
+// hold it (so the sample equals the one of the decoded floats, bit for bit). With `transfer` the
+// opacity is the function of the interpolated scalar (BrickCache::setTransferFunction); without,
+// the stored opacity interpolated.
+VolumeSample sampleBrick(const store::PackedBrick& fields, int brickSize, const BrickCell& cell);
+VolumeSample sampleBrick(const store::PackedBrick& fields, int brickSize, const BrickCell& cell,
                          const TransferFunction* transfer);
 // The same for the opacity and the gradient alone (seeding reads nothing else).
-float sampleOpacity(const store::BrickFields& fields, int brickSize, const BrickCell& cell,
+float sampleOpacity(const store::PackedBrick& fields, int brickSize, const BrickCell& cell,
                     const TransferFunction* transfer = nullptr);
-Vec3f sampleGradient(const store::BrickFields& fields, int brickSize, const BrickCell& cell);
+Vec3f sampleGradient(const store::PackedBrick& fields, int brickSize, const BrickCell& cell);
 
 class VolumeSampler {
  public:

@@ -51,7 +51,7 @@ void VolumeSeeder::rebuild() {
 }
 
 VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
-                                                const store::BrickFields& fields) const {
+                                                const store::PackedBrick& fields) const {
   const int b = cache_.metadata().brickSize;
   const TransferFunction* transfer = cache_.transferFunction();
   Envelope e;
@@ -85,9 +85,11 @@ VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
               const auto v = static_cast<std::size_t>((k * b + j) * b + i);
               low = std::min(low, fields.scalar[v]);
               high = std::max(high, fields.scalar[v]);
-              if (!transfer) opacity = std::max(opacity, fields.opacity[v]);
-              if (weight_ == Weight::kOpacityGradient)
-                gradient = std::max(gradient, dot(fields.gradient[v], fields.gradient[v]));
+              if (!transfer) opacity = std::max(opacity, fields.opacityAt(v));
+              if (weight_ == Weight::kOpacityGradient) {
+                const Vec3f g = fields.gradientAt(v);
+                gradient = std::max(gradient, dot(g, g));
+              }
             }
         if (transfer) opacity = static_cast<float>(transfer->maxOpacityOver(low, high));
         float bound = opacity;
@@ -185,7 +187,7 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
     const float accept = random.uniform() * bound;
     // A pinned brick is read through a plain pointer: copying its shared pointer on every
     // try would make the threads that rebirth particles contend for one reference count.
-    const store::BrickFields* fields = c.pinned.get();
+    const store::PackedBrick* fields = c.pinned.get();
     if (!fields && holding_ && !wait) {
       fields = held_[index].get();
       if (!fields) {
@@ -193,7 +195,7 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
         continue;
       }
     }
-    std::shared_ptr<const store::BrickFields> held;
+    std::shared_ptr<const store::PackedBrick> held;
     if (!fields) {
       held = wait ? cache_.get(level_, c.brick) : cache_.find(level_, c.brick);
       if (!held) {

@@ -98,17 +98,17 @@ class VolumeSeeder {
     float weightMax;    // a bound on the weight in the brick
     double volume = 0;  // of the domain, voxels
     // The brick's fields when its level is the pinned coarsest: read without the cache.
-    std::shared_ptr<const store::BrickFields> pinned;
+    std::shared_ptr<const store::PackedBrick> pinned;
     std::shared_ptr<const Envelope> envelope;  // once computed
   };
-  Envelope envelopeOf(const Candidate& c, const store::BrickFields& fields) const;
+  Envelope envelopeOf(const Candidate& c, const store::PackedBrick& fields) const;
   // cumulative_ (and focusCumulative_) from the candidates' envelopes or bounds.
   void refreshSums();
   BrickCache& cache_;
   int level_;
   Weight weight_;
   std::vector<Candidate> bricks_;
-  std::vector<std::shared_ptr<const store::BrickFields>> held_;  // per candidate, or empty
+  std::vector<std::shared_ptr<const store::PackedBrick>> held_;  // per candidate, or empty
   bool holding_ = false;
   std::vector<double> cumulative_;  // running sum of weightMax × domain volume
   // focus(): the candidates kept, and the running sum of their weights.

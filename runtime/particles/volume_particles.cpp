@@ -83,9 +83,9 @@ Vec3f randomTangent(Vec3f n, CounterRandom& random) {
 // (shared pointers, so an eviction meanwhile frees nothing under a sampling thread).
 struct VolumeParticleSystem::Resolved {
   std::vector<std::uint64_t> key;                 // per pending particle, at the level looked at
-  std::vector<const store::BrickFields*> fields;  // per particle; null: empty or none
+  std::vector<const store::PackedBrick*> fields;  // per particle; null: empty or none
   std::vector<std::uint32_t> pending, nextPending;
-  std::vector<std::shared_ptr<const store::BrickFields>> held;
+  std::vector<std::shared_ptr<const store::PackedBrick>> held;
   std::unordered_map<std::uint64_t, std::uint32_t> slotOfBrick;
   std::unordered_map<std::uint64_t, std::uint32_t> missing;    // fine bricks wanted -> particles
   std::unordered_map<std::uint64_t, std::uint32_t> lookAhead;  // fine bricks ahead -> particles

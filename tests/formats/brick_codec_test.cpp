@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -601,6 +602,21 @@ TEST(HalfFloat, EveryHalfRoundTripsExactly) {
       continue;
     }
     ASSERT_EQ(floatToHalf(value), half) << bits;
+  }
+}
+
+// The header's inline conversion (what a packed brick's samples use) against the library's,
+// on every one of the 65536 halves: the same bits, NaNs staying NaNs of the same sign.
+TEST(HalfFloat, TheInlineConversionEqualsTheLibrarysForEveryHalf) {
+  for (std::uint32_t bits = 0; bits <= 0xFFFF; ++bits) {
+    const auto half = static_cast<std::uint16_t>(bits);
+    const float expected = halfToFloat(half), got = halfToFloatInline(half);
+    if (std::isnan(expected)) {
+      ASSERT_TRUE(std::isnan(got)) << bits;
+      ASSERT_EQ(std::signbit(got), std::signbit(expected)) << bits;
+      continue;
+    }
+    ASSERT_EQ(std::bit_cast<std::uint32_t>(got), std::bit_cast<std::uint32_t>(expected)) << bits;
   }
 }
 

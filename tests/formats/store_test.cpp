@@ -285,6 +285,19 @@ TEST_F(StoreRoundTrip, ReadBrickGivesTheEncodedValues) {
         ASSERT_NEAR(got.direction[i].y, original.direction[i].y, 1.0 / 250);
         ASSERT_NEAR(got.opacity[i], original.opacity[i], 1.0 / 500);
       }
+      // Kept in the stored encodings, each sample decodes to the same floats, bit for bit,
+      // in less than half the bytes.
+      PackedBrick packed;
+      ASSERT_EQ(reader->readPackedBrick(level, encoded.record, packed), ChunkStatus::kOk);
+      const BrickFields unpacked = unpack(packed);
+      EXPECT_EQ(unpacked.scalar, got.scalar);
+      EXPECT_EQ(unpacked.gradient, got.gradient);
+      EXPECT_EQ(unpacked.k1, got.k1);
+      EXPECT_EQ(unpacked.k2, got.k2);
+      EXPECT_EQ(unpacked.direction, got.direction);
+      EXPECT_EQ(unpacked.opacity, got.opacity);
+      const auto samples = got.scalar.size();
+      EXPECT_LE(packed.bytes(), samples * 18 + 64);
     }
   }
 }
@@ -338,6 +351,9 @@ TEST(StoreDamage, FlippedByteIsAChecksumMismatchOfThatChunkOnly) {
   EXPECT_EQ(reader->readBrick(level, victim.record, fields), ChunkStatus::kChecksumMismatch);
   const auto& neighbour = std::next(expected.stored[1].begin(), 1)->second;
   EXPECT_EQ(reader->readBrick(level, neighbour.record, fields), ChunkStatus::kOk);
+  PackedBrick packed;
+  EXPECT_EQ(reader->readPackedBrick(level, victim.record, packed), ChunkStatus::kChecksumMismatch);
+  EXPECT_EQ(reader->readPackedBrick(level, neighbour.record, packed), ChunkStatus::kOk);
 
   Progress quiet(ProgressStyle::kQuiet);
   const VerifyReport report = verifyStore(*reader, quiet);

@@ -240,6 +240,20 @@ Outcome storeFile(const std::uint8_t* data, std::size_t size) {
           std::fprintf(stderr, "fuzz: a brick's fields differ in size\n");
           std::abort();
         }
+        // The packed form the runtime's cache keeps, every sample decoded.
+        PackedBrick packed;
+        if (reader->readPackedBrick(level, record, packed) != ChunkStatus::kOk) {
+          std::fprintf(stderr, "fuzz: a brick read as floats fails read packed\n");
+          std::abort();
+        }
+        const std::size_t count = packed.scalar.size();
+        if (packed.gradient.size() != count || packed.curvature.size() != count ||
+            packed.direction.size() != count || packed.opacity.size() != count) {
+          std::fprintf(stderr, "fuzz: a packed brick's fields differ in size\n");
+          std::abort();
+        }
+        for (std::size_t i = 0; i < count; ++i)
+          sum += packed.gradientAt(i).y + packed.k1At(i) + packed.directionAt(i).z;
         volatile float sink = sum;
         (void)sink;
       }

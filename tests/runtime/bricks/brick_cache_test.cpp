@@ -16,6 +16,7 @@
 
 #include "base/error.h"
 #include "base/random.h"
+#include "formats/brick_codec.h"
 #include "formats/store.h"
 #include "tests/support/ball_store.h"
 #include "tests/support/test_support.h"
@@ -33,7 +34,9 @@ class BrickCacheTest : public testing::BallStoreSuite {
   static std::unique_ptr<StoreReader> open() { return StoreReader::open(storePath()); }
 };
 
-bool sameFields(const BrickFields& a, const BrickFields& b) {
+// A resident (packed) brick against the floats readBrick decodes: every sample, bit for bit.
+bool sameFields(const store::PackedBrick& packed, const BrickFields& b) {
+  const BrickFields a = store::unpack(packed);
   return a.scalar == b.scalar && a.gradient == b.gradient && a.k1 == b.k1 && a.k2 == b.k2 &&
          a.direction == b.direction && a.opacity == b.opacity;
 }
@@ -188,7 +191,7 @@ TEST_F(BrickCacheTest, ConcurrentUseReturnsTheStoresBricksWithinTheBudget) {
         const auto pick = std::min(static_cast<std::size_t>(random.uniform() * storedOnes.size()),
                                    storedOnes.size() - 1);
         const Address& a = storedOnes[pick];
-        std::shared_ptr<const BrickFields> fields;
+        std::shared_ptr<const store::PackedBrick> fields;
         const float what = random.uniform();
         if (what < 0.4f) {
           fields = cache.get(a.level, a.brick);
@@ -305,7 +308,8 @@ TEST_F(BrickCacheTest, StatisticsLinesCountOneIntervalEach) {
 
 // A reader whose one brick fails its checksum, as a flipped byte on disk makes it
 // (formats/store_test.cpp checks that a flipped byte gives exactly this status).
-// A reader that passes everything on to a real one; doubles below change readBrick.
+// A reader that passes everything on to a real one; doubles below change readPackedBrick (what
+// the cache reads).
 class ForwardingReader : public StoreReader {
  public:
   explicit ForwardingReader(const StoreReader& real) : real_(real) {}
@@ -329,6 +333,10 @@ class ForwardingReader : public StoreReader {
   ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
     return real_.readBrick(level, record, out);
   }
+  ChunkStatus readPackedBrick(int level, const BrickRecord& record,
+                              store::PackedBrick& out) const override {
+    return real_.readPackedBrick(level, record, out);
+  }
   ChunkStatus verifyChunk(int level, const BrickRecord& record, store::Field field) const override {
     return real_.verifyChunk(level, record, field);
   }
@@ -341,9 +349,10 @@ class OneBadBrick final : public ForwardingReader {
  public:
   OneBadBrick(const StoreReader& real, int level, std::uint64_t key)
       : ForwardingReader(real), level_(level), key_(key) {}
-  ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+  ChunkStatus readPackedBrick(int level, const BrickRecord& record,
+                              store::PackedBrick& out) const override {
     if (level == level_ && record.key == key_) return ChunkStatus::kChecksumMismatch;
-    return ForwardingReader::readBrick(level, record, out);
+    return ForwardingReader::readPackedBrick(level, record, out);
   }
 
  private:
@@ -356,7 +365,8 @@ class OneBadBrick final : public ForwardingReader {
 class GatedReader final : public ForwardingReader {
  public:
   using ForwardingReader::ForwardingReader;
-  ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
+  ChunkStatus readPackedBrick(int level, const BrickRecord& record,
+                              store::PackedBrick& out) const override {
     if (level == 0) {
       std::unique_lock lock(mutex_);
       order_.push_back(record.key);
@@ -365,7 +375,7 @@ class GatedReader final : public ForwardingReader {
         gate_.wait(lock, [&] { return open_; });
       }
     }
-    return ForwardingReader::readBrick(level, record, out);
+    return ForwardingReader::readPackedBrick(level, record, out);
   }
   void waitForFirstRead() {
     std::unique_lock lock(mutex_);

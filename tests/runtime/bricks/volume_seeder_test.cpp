@@ -22,7 +22,7 @@ using VolumeSeederTest = testing::BallStoreSuite;
 
 // The integral of the trilinear opacity over a brick's domain in voxel units: per cell of
 // the domain, the mean of its eight corners (exact for a trilinear function).
-double opacityIntegral(const store::BrickFields& f, int b, const Index3& cells) {
+double opacityIntegral(const store::PackedBrick& f, int b, const Index3& cells) {
   double sum = 0;
   for (std::int64_t z = 0; z < cells.z; ++z)
     for (std::int64_t y = 0; y < cells.y; ++y)
@@ -32,7 +32,7 @@ double opacityIntegral(const store::BrickFields& f, int b, const Index3& cells) 
           for (int dy = 0; dy < 2; ++dy)
             for (int dx = 0; dx < 2; ++dx)
               corners +=
-                  f.opacity[static_cast<std::size_t>((x + dx) + b * ((y + dy) + b * (z + dz)))];
+                  f.opacityAt(static_cast<std::size_t>((x + dx) + b * ((y + dy) + b * (z + dz))));
         sum += corners / 8;
       }
   return sum;
