@@ -111,6 +111,15 @@ struct VolumeRule {
   // (a rebirth tries up to 16 places a candidate there), unless the last rebirths found no
   // place in view. 0: density per world area and no view, as on meshes.
   float viewWeight = 1.0f;
+  // Issue 15, surfaces facing the camera: under a view, a particle on a back face (a surface
+  // the view's rays leave rather than enter, behind the front of a solid, seen only through
+  // the gaps between the front's particles) reports its density 1 / this times as high, so it
+  // dies first and rebirths go elsewhere: at a tenth, a ball's far hemisphere keeps about a
+  // third of the share it has without (VolumeParticlesTest.BackFacesLose…). The weight comes
+  // in over facings from -0.2 to 0 (the cosine between the surface's normal and the way to
+  // the eye), so silhouettes keep their particles. Which side of an isosurface is the front
+  // is learnt from the particles the view sees in front. 1: no preference.
+  float backFaceWeight = 0.1f;
 };
 
 struct RuleSet {

@@ -47,6 +47,9 @@ constexpr float kSeenTilePixels = 16;
 constexpr float kFrontDepth = 1.1f;
 constexpr float kSlantTiles = 3;
 constexpr float kUnseenDistance = 4;
+// Facings (the cosine between a particle's normal and the way to the eye) over which the back
+// face weight comes in, from -kBackFaceRamp (full) to 0 (none).
+constexpr float kBackFaceRamp = 0.2f;
 // A brick of a level as one key, as the cache keys them.
 std::uint64_t levelKey(int level, std::uint64_t brickKey) {
   return BrickCache::keyOf(level, brickKey);
@@ -394,6 +397,21 @@ void VolumeParticleSystem::markSeen(const StepView& view, Sight& sight,
   });
 }
 
+void VolumeParticleSystem::learnFrontSide(const StepView& view,
+                                          const std::vector<std::uint8_t>& seen) {
+  // An isosurface has no outside of its own: the side the view's rays enter (a solid's front)
+  // is the one the particles seen in front show, by majority, with their normals -g / |g|.
+  const VolumeParticles& p = particles_;
+  std::int64_t towards = 0, away = 0;
+  for (std::size_t i = 0; i < p.size() && i < seen.size(); ++i) {
+    if (!seen[i] || p.level[i] < 0) continue;
+    const float facing = dot(p.normal[i], view.eye - p.position[i]);
+    towards += facing > 0;
+    away += facing < 0;
+  }
+  if (towards + away >= 16) frontSide_ = towards >= away ? 1 : -1;
+}
+
 int VolumeParticleSystem::Sight::tileOf(Vec3f point, float& depth) const {
   if (!view.sees(point)) return -1;
   const Vec3f d = point - view.eye;
@@ -411,8 +429,49 @@ float VolumeParticleSystem::Sight::deepestInFront(float nearest) const {
   return nearest + std::max((kFrontDepth - 1) * nearest, kSlantTiles * tileWidth);
 }
 
+bool VolumeParticleSystem::Sight::inFront(Vec3f point) const {
+  float depth = 0;
+  const int tile = tileOf(point, depth);
+  return tile >= 0 && depth <= deepestInFront(front[static_cast<std::size_t>(tile)]);
+}
+
+bool VolumeParticleSystem::Sight::mayBeInFront(Vec3f low, Vec3f high) const {
+  const Vec3f right = cross(view.forward, view.up);
+  float nearest = std::numeric_limits<float>::max();
+  float x0 = 1, x1 = -1, y0 = 1, y1 = -1;
+  for (int corner = 0; corner < 8; ++corner) {
+    const Vec3f q{corner & 1 ? high.x : low.x, corner & 2 ? high.y : low.y,
+                  corner & 4 ? high.z : low.z};
+    const Vec3f d = q - view.eye;
+    const float depth = dot(d, view.forward);
+    if (!(depth > 0)) return true;  // reaches behind the eye: it may hold anything
+    nearest = std::min(nearest, depth);
+    const float y = dot(d, view.up) / (depth * view.tanHalfFov);
+    const float x = dot(d, right) / (depth * view.tanHalfFov * view.aspect);
+    x0 = std::min(x0, x);
+    x1 = std::max(x1, x);
+    y0 = std::min(y0, y);
+    y1 = std::max(y1, y);
+  }
+  // The box's corners span the tiles between their projections (a box's projection lies
+  // within its corners'); its nearest depth is its nearest corner's.
+  auto cell = [](float v, int count) {
+    return std::clamp(static_cast<int>((v + 1) * 0.5f * static_cast<float>(count)), 0, count - 1);
+  };
+  if (x1 < -1 || x0 > 1 || y1 < -1 || y0 > 1) return true;  // in the margin, if anywhere
+  for (int row = cell(y0, rows); row <= cell(y1, rows); ++row)
+    for (int column = cell(x0, columns); column <= cell(x1, columns); ++column)
+      if (nearest <= deepestInFront(front[static_cast<std::size_t>(row * columns + column)]))
+        return true;
+  return false;
+}
+
 bool VolumeParticleSystem::inSight(Vec3f point) const {
-  return seenView_->sees(point, kViewMargin);
+  if (!seenView_->sees(point, kViewMargin)) return false;
+  // In front, where the sight of this step is known (a point off the unwidened screen counts
+  // as in front: the margin is for what comes into view).
+  if (sightStep_ != stepCount_ || sight_.front.empty() || !sight_.view.sees(point)) return true;
+  return sight_.inFront(point);
 }
 
 void VolumeParticleSystem::assignLevels(const StepView* view) {
@@ -446,6 +505,7 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   // surface in their part of the screen) count as kUnseenDistance times as far, so the budget
   // goes first to the surfaces in front.
   markSeen(*view, sight_, r.seen);
+  learnFrontSide(*view, r.seen);
   sightStep_ = stepCount_;
   if (ahead) markSeen(*ahead, sightAhead_, r.seenAhead);
   r.budgeted.resize(n);
@@ -702,6 +762,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
     stats.visibleLevelSamples.assign(static_cast<std::size_t>(levels), 0);
     if (sightStep_ != stepCount_ || r.seen.size() != n) {
       markSeen(*view, sight_, r.seen);
+      learnFrontSide(*view, r.seen);
       sightStep_ = stepCount_;
     }
     for (std::size_t i = 0; i < n; ++i) {
@@ -816,7 +877,20 @@ float VolumeParticleSystem::reportedDivisor(std::size_t i, Vec3f eye) const {
   });
   const float b = rules_.volume.opacityBias;
   return divisor * std::max(1 - b + b * std::clamp(p.opacity[i], 0.0f, 1.0f), 0.05f) *
-         viewDivisor(p.position[i]);
+         viewDivisor(p.position[i]) * faceDivisor(i);
+}
+
+float VolumeParticleSystem::faceDivisor(std::size_t i) const {
+  const float weight = std::clamp(rules_.volume.backFaceWeight, 0.0f, 1.0f);
+  if (!seenView_ || weight == 1 || frontSide_ == 0) return 1;
+  const VolumeParticles& p = particles_;
+  const Vec3f toEye = seenView_->eye - p.position[i];
+  const float distance = length(toEye);
+  if (!(distance > 0)) return 1;
+  const float facing = static_cast<float>(frontSide_) * dot(p.normal[i], toEye) / distance;
+  // Full weight from facing 0 up (silhouettes included), `weight` from -0.2 down.
+  const float front = std::clamp(facing / kBackFaceRamp + 1, 0.0f, 1.0f);
+  return std::max(weight + (1 - weight) * front, 0.05f);
 }
 
 float VolumeParticleSystem::viewDivisor(Vec3f point) const {
@@ -972,9 +1046,14 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
     meanDistance_ = static_cast<float>(sum / static_cast<double>(n));
     if (meanDistance_ > 0) seenView_ = view;
   }
+  // Hidden particles (in the frustum, behind a nearer surface in their tile) go the same way,
+  // while the last rebirths found places in front for most of them.
   if (seenView_ && (lastRebirths_ == 0 || lastRebirthsInView_ > 0)) {
+    const bool retireHidden = lastRebirths_ == 0 || 2 * lastRebirthsInView_ >= lastRebirths_;
     for (std::size_t i = 0; i < n; ++i) {
-      if (p.deathAge[i] >= 0 || p.age[i] < rules.density.minAge || inSight(p.position[i])) continue;
+      if (p.deathAge[i] >= 0 || p.age[i] < rules.density.minAge) continue;
+      if (seenView_->sees(p.position[i], kViewMargin) && (!retireHidden || inSight(p.position[i])))
+        continue;
       p.deathAge[i] = p.age[i];
       ++stats.deathsStarted;
       ++stats.offViewDeaths;
@@ -1004,8 +1083,10 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
   if (seenView_) {
     // Births where the camera looks: only the bricks whose boxes reach into the view.
+    const bool sighted = sightStep_ == stepCount_ && !sight_.front.empty();
     const auto seen = [&](Vec3f low, Vec3f high) {
-      return seenView_->mayContain(low, high, kViewMargin);
+      return seenView_->mayContain(low, high, kViewMargin) &&
+             (!sighted || sight_.mayBeInFront(low, high));
     };
     seeder_.focus(seen);
     coarseSeeder_.focus(seen);

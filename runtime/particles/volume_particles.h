@@ -172,14 +172,23 @@ class VolumeParticleSystem final : public KineticSystem {
     // The deepest a point may be in a tile whose nearest particle is at depth `nearest` and
     // still be in front.
     float deepestInFront(float nearest) const;
+    // Whether `point` is in the frustum and in front in its tile (a tile without particles
+    // has nothing in front).
+    bool inFront(Vec3f point) const;
+    // Whether some of the box may be in front: false only when the whole box lies behind the
+    // front of every tile it covers.
+    bool mayBeInFront(Vec3f low, Vec3f high) const;
   };
   // `sight` of `view` from the particles now, and whether it sees each: in its frustum and in
   // front.
   void markSeen(const StepView& view, Sight& sight, std::vector<std::uint8_t>& seen) const;
-  // Whether the view lifetimes weigh by sees `point`: in its frustum widened by the margin.
-  // (Not yet whether a nearer surface hides it: retiring hidden particles for rebirth in
-  // front made the lifetimes eight times as slow on a 25 GiB store.)
+  // Whether the view lifetimes weigh by sees `point`: in its frustum widened by the margin,
+  // and, where this step's sight of the particles is known, in front in its tile.
   bool inSight(Vec3f point) const;
+  // Which side of the isosurfaces faces the view (frontSide_) from the particles it sees.
+  void learnFrontSide(const StepView& view, const std::vector<std::uint8_t>& seen);
+  // The back face weight's divisor of particle i's reported density (rules.volume.backFaceWeight).
+  float faceDivisor(std::size_t i) const;
   // The level each particle is to sample (Resolved::wanted, ::assigned), from the view.
   void assignLevels(const StepView* view);
   int coarsestLevel() const { return static_cast<int>(meta_.levels.size()) - 1; }
@@ -220,6 +229,9 @@ class VolumeParticleSystem final : public KineticSystem {
   std::optional<StepView> aheadView_;  // expectView's
   // This step's sight of the view and of the view ahead, and the step it was taken at.
   Sight sight_, sightAhead_;
+  // +1 where the normals -g / |g| of the surfaces seen in front point towards the eye, -1
+  // where away, 0 before any view has seen enough particles.
+  int frontSide_ = 0;
   std::uint64_t sightStep_ = ~std::uint64_t{0};
   float meanDistance_ = 1;
   // This step's rebirths under a view, and those in view; the last step's.

@@ -159,6 +159,12 @@ std::span<const Setting> settingsTable() {
         "", 0, 1},
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(rules.volume.viewWeight)},
+      {{"volume.back_face_weight",
+        "density kept on back faces (behind a solid's front) against the front's, under a view; "
+        "1: no preference",
+        "", 0, 1},
+       SettingGroup::kVolume,
+       KINVIS_SETTING_FIELD(rules.volume.backFaceWeight)},
       // §3.5.
       // color.source folds the scalar's choice into the source: "curvature" and "gradient" are
       // both the scalar source, of |k1| or of the gradient magnitude |g| (volumes only).

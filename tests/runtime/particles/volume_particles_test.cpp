@@ -390,6 +390,67 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
   EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
 }
 
+// Issue 15, particles where they are seen: the whole ball in view, from -z. Per world area the
+// far hemisphere, hidden behind the near one, holds nearly half the particles; with the view's
+// weight its particles are retired and reborn in front (measured: 8 % left, after 8 s), and
+// the back face weight (a tenth, the default) takes most of the rest (0.6 %), while the
+// silhouette keeps its share (11 % per world area, 15-16 % with the view). The facing is
+// measured with the ball's own normal, whatever side the system learnt to be the front.
+TEST_F(VolumeParticlesTest, BackFacesLoseTheirParticlesAndSilhouettesKeepTheirs) {
+  const auto reader = store::StoreReader::open(storePath());
+  const store::LevelGeometry& level = reader->metadata().levels[0];
+  Vec3f centre;
+  for (int a = 0; a < 3; ++a)
+    centre[a] = static_cast<float>(level.origin[a] +
+                                   0.5 * level.spacing[a] * static_cast<double>(level.dims[a] - 1));
+  StepView view;
+  view.eye = centre + Vec3f{0, 0, -150};
+  view.forward = {0, 0, 1};
+  view.up = {0, 1, 0};
+  view.tanHalfFov = 0.3f;
+  view.aspect = 1;
+  view.focalPixels = 360 / (2 * view.tanHalfFov);
+  struct Shares {
+    double back = 0, silhouette = 0;
+  };
+  auto sharesOf = [&](const VolumeParticles& p) {
+    std::size_t back = 0, silhouette = 0, counted = 0;
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      if (p.level[i] < 0 || p.deathAge[i] >= 0) continue;
+      const Vec3f outward = normalize(p.position[i] - centre);
+      const float facing = dot(outward, normalize(view.eye - p.position[i]));
+      ++counted;
+      back += facing < -0.2f;
+      silhouette += std::abs(facing) < 0.1f;
+    }
+    return Shares{
+        static_cast<double>(back) / static_cast<double>(std::max<std::size_t>(counted, 1)),
+        static_cast<double>(silhouette) / static_cast<double>(std::max<std::size_t>(counted, 1))};
+  };
+  // Without the view's weight (density per world area); with it, hidden particles reborn in
+  // front but no back face weight; with both (the defaults).
+  Shares shares[3];
+  for (int run = 0; run < 3; ++run) {
+    BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+    RuleSet rules = allRules();
+    rules.volume.viewWeight = run == 0 ? 0.0f : 1.0f;
+    rules.volume.backFaceWeight = run == 2 ? 0.1f : 1.0f;
+    VolumeParticleSystem system(cache, rules, 3000, 11, VolumeParticleSystem::Io::kSync);
+    for (int s = 0; s < 480; ++s) system.step(1.0f / 60, view);
+    shares[run] = sharesOf(system.particles());
+  }
+  EXPECT_GT(shares[0].back, 0.3) << "per world area the far hemisphere keeps its share";
+  EXPECT_LT(shares[1].back, 0.25 * shares[0].back)
+      << shares[0].back << " on the far hemisphere per world area, " << shares[1].back
+      << " with the view's weight";
+  EXPECT_LT(shares[2].back, 0.5 * shares[1].back)
+      << shares[1].back << " without the back face weight, " << shares[2].back << " with";
+  for (int run = 1; run < 3; ++run)
+    EXPECT_GT(shares[run].silhouette, 0.8 * shares[0].silhouette)
+        << shares[0].silhouette << " at the silhouette per world area, " << shares[run].silhouette
+        << " in run " << run;
+}
+
 TEST_F(VolumeParticlesTest, TheAutomaticLevelIsTheFinestWhoseBricksFitHalfTheBudget) {
   const auto reader = store::StoreReader::open(storePath());
   BrickCache large(*reader, std::uint64_t{1} << 30, "ball.kvs");
