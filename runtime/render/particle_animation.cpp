@@ -244,25 +244,30 @@ void ParticleAnimation::setCameraPath(CameraPath path) {
 }
 
 std::optional<Camera> ParticleAnimation::aheadCamera() const {
-  const double frames = kPrefetchSeconds * settings_.output.fps;
+  // The horizon grows with how long the motion has lasted (one frame more each frame), up to
+  // kPrefetchSeconds: the start of a motion does not ask for half a second's bricks at once
+  // (on the 25 GiB torus the first frames of a fly-in read 30-60 MB each without it).
+  const double full = kPrefetchSeconds * settings_.output.fps;
+  auto horizon = [&](double moving) { return std::min(full, moving + 1); };
   RenderSettings settings = settings_;
   if (path_) {
     const double now = std::max(frame_ - pathStart_, 0);
     if (now >= path_->lastFrame()) return std::nullopt;
-    settings.camera = path_->at(now + frames);
+    settings.camera = path_->at(now + horizon(now));
     return framingCamera(settings, framing_);
   }
   if (settings_.camera.turntableTurns != 0) {
     const float turn = settings_.camera.turntableTurns * 2 * std::numbers::pi_v<float>;
+    const double now = std::max(frame_, 0);
     Camera camera = baseCamera_;
-    camera.orbit(turn * static_cast<float>(std::max(frame_, 0) + frames) /
+    camera.orbit(turn * static_cast<float>(now + horizon(now)) /
                  static_cast<float>(settings_.output.frames));
     return camera;
   }
   if (!settingsNow_ || !settingsBefore_ || sameCamera(*settingsNow_, *settingsBefore_))
     return std::nullopt;
-  settings.camera =
-      extrapolateCamera(resolvedCamera(*settingsBefore_), resolvedCamera(*settingsNow_), frames);
+  settings.camera = extrapolateCamera(resolvedCamera(*settingsBefore_),
+                                      resolvedCamera(*settingsNow_), horizon(movingFrames_));
   return framingCamera(settings, framing_);
 }
 
@@ -355,6 +360,8 @@ void ParticleAnimation::advanceFrame() {
     // The motion a viewer's camera made over the last frame, carried on for prefetching.
     settingsBefore_ = settingsNow_;
     settingsNow_ = settings_.camera;
+    const bool moved = settingsBefore_ && !sameCamera(*settingsNow_, *settingsBefore_);
+    movingFrames_ = moved ? movingFrames_ + 1 : 0;
   }
   updateAppearance();
   if (!history_.empty()) recordHistory();

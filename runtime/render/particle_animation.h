@@ -99,8 +99,9 @@ class ParticleAnimation {
   // Issue 15: the camera follows `path` from the next frame on, the k-th frame after this call
   // at the path's frame k (its
   // keyframes that frame the data resolved against this animation's framing). A system that
-  // streams is told each step where the path's camera will be kPrefetchSeconds later; without
-  // a path, where the camera's motion over the last frame carries it by then.
+  // streams is told each step where the path's camera will be kPrefetchSeconds later (a
+  // horizon that grows a frame a frame from the motion's start up to that); without a path,
+  // where the camera's motion over the last frame carries it by then.
   void setCameraPath(CameraPath path);
   const std::optional<CameraPath>& cameraPath() const { return path_; }
   static constexpr double kPrefetchSeconds = 0.5;
@@ -143,6 +144,8 @@ class ParticleAnimation {
   int pathStart_ = 0;  // the animation's frame at the path's frame 0
   // Without a path: the camera's settings at this frame and at the one before.
   std::optional<CameraSettings> settingsNow_, settingsBefore_;
+  // Frames in a row over which the viewer's camera has moved (0: still), for the horizon.
+  int movingFrames_ = 0;
   float dt_ = 1.0f / 60;
   int frame_ = -1;  // no frame simulated yet
   std::vector<Rgba> colors_;
