@@ -196,6 +196,30 @@ T loadValue(const unsigned char* raw, std::size_t index) {
   return value;
 }
 
+// The stored scalar samples as floats; false for a type a store does not keep.
+bool decodeScalar(ScalarType type, const unsigned char* raw, std::size_t count,
+                  std::vector<float>& out) {
+  switch (type) {
+    case ScalarType::kU8:
+      decodeScalarAs<std::uint8_t>(raw, count, out);
+      return true;
+    case ScalarType::kI8:
+      decodeScalarAs<std::int8_t>(raw, count, out);
+      return true;
+    case ScalarType::kU16:
+      decodeScalarAs<std::uint16_t>(raw, count, out);
+      return true;
+    case ScalarType::kI16:
+      decodeScalarAs<std::int16_t>(raw, count, out);
+      return true;
+    case ScalarType::kF32:
+      decodeScalarAs<float>(raw, count, out);
+      return true;
+    default:
+      return false;
+  }
+}
+
 // Curvatures beyond 1000 per smallest voxel edge are numerical noise from a vanishing gradient.
 constexpr float kMaxScaledCurvature = 1000.0f;
 
@@ -283,25 +307,7 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
   const unsigned char* data = raw.data();
   switch (field) {
     case Field::kScalar:
-      switch (meta.scalarType) {
-        case ScalarType::kU8:
-          decodeScalarAs<std::uint8_t>(data, count, fields.scalar);
-          break;
-        case ScalarType::kI8:
-          decodeScalarAs<std::int8_t>(data, count, fields.scalar);
-          break;
-        case ScalarType::kU16:
-          decodeScalarAs<std::uint16_t>(data, count, fields.scalar);
-          break;
-        case ScalarType::kI16:
-          decodeScalarAs<std::int16_t>(data, count, fields.scalar);
-          break;
-        case ScalarType::kF32:
-          decodeScalarAs<float>(data, count, fields.scalar);
-          break;
-        default:
-          return ChunkStatus::kCorrupt;
-      }
+      if (!decodeScalar(meta.scalarType, data, count, fields.scalar)) return ChunkStatus::kCorrupt;
       break;
     case Field::kGradient: {
       fields.gradient.resize(count);
@@ -341,14 +347,6 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
                         PackedBrick& packed) {
   const std::size_t count =
       static_cast<std::size_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
-  if (field == Field::kScalar) {
-    // The scalar is kept as float: decode it as BrickFields does.
-    BrickFields scalar;
-    scalar.scalar = std::move(packed.scalar);
-    const ChunkStatus status = decodeField(field, chunk, record, meta, level, scalar);
-    packed.scalar = std::move(scalar.scalar);
-    return status;
-  }
   const std::size_t expected =
       count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
   thread_local std::vector<unsigned char> raw;
@@ -360,6 +358,10 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
     std::memcpy(values.data(), raw.data(), expected);
   };
   switch (field) {
+    case Field::kScalar:  // kept as float, decoded as BrickFields' is
+      if (!decodeScalar(meta.scalarType, raw.data(), count, packed.scalar))
+        return ChunkStatus::kCorrupt;
+      break;
     case Field::kGradient:
       copyInto(packed.gradient);
       packed.gradientStep = record.gradientScale / 32767.0f;
@@ -374,8 +376,6 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
       break;
     case Field::kOpacity:
       copyInto(packed.opacity);
-      break;
-    case Field::kScalar:
       break;
   }
   return ChunkStatus::kOk;

@@ -168,6 +168,7 @@ struct BrickFields {
   std::vector<float> k1, k2;     // world units (1/length)
   std::vector<Vec3f> direction;  // unit, or zero where undefined
   std::vector<float> opacity;    // [0, 1]
+  bool operator==(const BrickFields&) const = default;
 };
 
 // IEEE 754 binary16 to float, exact for every value (NaNs keep their payload's top bits).

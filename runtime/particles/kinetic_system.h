@@ -45,6 +45,17 @@ struct StepView {
     const float h = depth * tanHalfFov * (1 + margin);
     return std::abs(dot(d, up)) <= h && std::abs(dot(d, right)) <= h * aspect;
   }
+  // Where `point` falls on the screen: x right and y up, -1 … 1 across the frustum, and its
+  // depth along `forward` (x and y are meaningless where depth <= 0).
+  struct ScreenPoint {
+    float x = 0, y = 0, depth = 0;
+  };
+  ScreenPoint project(Vec3f point) const {
+    const Vec3f d = point - eye;
+    const float depth = dot(d, forward);
+    return {dot(d, cross(forward, up)) / (depth * tanHalfFov * aspect),
+            dot(d, up) / (depth * tanHalfFov), depth};
+  }
   // Whether the box [low, high] may reach into that widened frustum: false only when all its
   // corners lie beyond one of the frustum's side planes or behind the eye.
   bool mayContain(Vec3f low, Vec3f high, float margin = 0) const {

@@ -397,6 +397,12 @@ void VolumeParticleSystem::markSeen(const StepView& view, Sight& sight,
   });
 }
 
+void VolumeParticleSystem::seeNow(const StepView& view) {
+  markSeen(view, sight_, resolved_->seen);
+  learnFrontSide(view, resolved_->seen);
+  sightStep_ = stepCount_;
+}
+
 void VolumeParticleSystem::learnFrontSide(const StepView& view,
                                           const std::vector<std::uint8_t>& seen) {
   // An isosurface has no outside of its own: the side the view's rays enter (a solid's front)
@@ -412,15 +418,20 @@ void VolumeParticleSystem::learnFrontSide(const StepView& view,
   if (towards + away >= 16) frontSide_ = towards >= away ? 1 : -1;
 }
 
+namespace {
+
+// The tile row (or column) of a screen coordinate v in -1 … 1, of `count` across.
+int tileAlong(float v, int count) {
+  return std::clamp(static_cast<int>((v + 1) * 0.5f * static_cast<float>(count)), 0, count - 1);
+}
+
+}  // namespace
+
 int VolumeParticleSystem::Sight::tileOf(Vec3f point, float& depth) const {
   if (!view.sees(point)) return -1;
-  const Vec3f d = point - view.eye;
-  depth = dot(d, view.forward);
-  const float y = dot(d, view.up) / (depth * view.tanHalfFov);  // -1 .. 1
-  const float x = dot(d, cross(view.forward, view.up)) / (depth * view.tanHalfFov * view.aspect);
-  const int row = std::clamp(static_cast<int>((y + 1) * 0.5f * rows), 0, rows - 1);
-  const int column = std::clamp(static_cast<int>((x + 1) * 0.5f * columns), 0, columns - 1);
-  return row * columns + column;
+  const StepView::ScreenPoint screen = view.project(point);
+  depth = screen.depth;
+  return tileAlong(screen.y, rows) * columns + tileAlong(screen.x, columns);
 }
 
 float VolumeParticleSystem::Sight::deepestInFront(float nearest) const {
@@ -436,31 +447,23 @@ bool VolumeParticleSystem::Sight::inFront(Vec3f point) const {
 }
 
 bool VolumeParticleSystem::Sight::mayBeInFront(Vec3f low, Vec3f high) const {
-  const Vec3f right = cross(view.forward, view.up);
   float nearest = std::numeric_limits<float>::max();
   float x0 = 1, x1 = -1, y0 = 1, y1 = -1;
   for (int corner = 0; corner < 8; ++corner) {
-    const Vec3f q{corner & 1 ? high.x : low.x, corner & 2 ? high.y : low.y,
-                  corner & 4 ? high.z : low.z};
-    const Vec3f d = q - view.eye;
-    const float depth = dot(d, view.forward);
-    if (!(depth > 0)) return true;  // reaches behind the eye: it may hold anything
-    nearest = std::min(nearest, depth);
-    const float y = dot(d, view.up) / (depth * view.tanHalfFov);
-    const float x = dot(d, right) / (depth * view.tanHalfFov * view.aspect);
-    x0 = std::min(x0, x);
-    x1 = std::max(x1, x);
-    y0 = std::min(y0, y);
-    y1 = std::max(y1, y);
+    const StepView::ScreenPoint screen = view.project(
+        {corner & 1 ? high.x : low.x, corner & 2 ? high.y : low.y, corner & 4 ? high.z : low.z});
+    if (!(screen.depth > 0)) return true;  // reaches behind the eye: it may hold anything
+    nearest = std::min(nearest, screen.depth);
+    x0 = std::min(x0, screen.x);
+    x1 = std::max(x1, screen.x);
+    y0 = std::min(y0, screen.y);
+    y1 = std::max(y1, screen.y);
   }
   // The box's corners span the tiles between their projections (a box's projection lies
   // within its corners'); its nearest depth is its nearest corner's.
-  auto cell = [](float v, int count) {
-    return std::clamp(static_cast<int>((v + 1) * 0.5f * static_cast<float>(count)), 0, count - 1);
-  };
   if (x1 < -1 || x0 > 1 || y1 < -1 || y0 > 1) return true;  // in the margin, if anywhere
-  for (int row = cell(y0, rows); row <= cell(y1, rows); ++row)
-    for (int column = cell(x0, columns); column <= cell(x1, columns); ++column)
+  for (int row = tileAlong(y0, rows); row <= tileAlong(y1, rows); ++row)
+    for (int column = tileAlong(x0, columns); column <= tileAlong(x1, columns); ++column)
       if (nearest <= deepestInFront(front[static_cast<std::size_t>(row * columns + column)]))
         return true;
   return false;
@@ -470,7 +473,7 @@ bool VolumeParticleSystem::inSight(Vec3f point) const {
   if (!seenView_->sees(point, kViewMargin)) return false;
   // In front, where the sight of this step is known (a point off the unwidened screen counts
   // as in front: the margin is for what comes into view).
-  if (sightStep_ != stepCount_ || sight_.front.empty() || !sight_.view.sees(point)) return true;
+  if (!sightKnown() || !sight_.view.sees(point)) return true;
   return sight_.inFront(point);
 }
 
@@ -504,9 +507,7 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   // larger of the two views'). Particles a view does not see (off screen, or behind a nearer
   // surface in their part of the screen) count as kUnseenDistance times as far, so the budget
   // goes first to the surfaces in front.
-  markSeen(*view, sight_, r.seen);
-  learnFrontSide(*view, r.seen);
-  sightStep_ = stepCount_;
+  seeNow(*view);
   if (ahead) markSeen(*ahead, sightAhead_, r.seenAhead);
   r.budgeted.resize(n);
   r.pixelsPerUnit.resize(n);
@@ -760,11 +761,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
   }
   if (view && view->focalPixels > 0) {
     stats.visibleLevelSamples.assign(static_cast<std::size_t>(levels), 0);
-    if (sightStep_ != stepCount_ || r.seen.size() != n) {
-      markSeen(*view, sight_, r.seen);
-      learnFrontSide(*view, r.seen);
-      sightStep_ = stepCount_;
-    }
+    if (!sightKnown() || r.seen.size() != n) seeNow(*view);
     for (std::size_t i = 0; i < n; ++i) {
       if (p.level[i] < 0 || !r.seen[i]) continue;
       ++stats.visibleParticles;
@@ -1083,7 +1080,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
   if (seenView_) {
     // Births where the camera looks: only the bricks whose boxes reach into the view.
-    const bool sighted = sightStep_ == stepCount_ && !sight_.front.empty();
+    const bool sighted = sightKnown();
     const auto seen = [&](Vec3f low, Vec3f high) {
       return seenView_->mayContain(low, high, kViewMargin) &&
              (!sighted || sight_.mayBeInFront(low, high));

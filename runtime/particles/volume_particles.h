@@ -187,6 +187,10 @@ class VolumeParticleSystem final : public KineticSystem {
   bool inSight(Vec3f point) const;
   // Which side of the isosurfaces faces the view (frontSide_) from the particles it sees.
   void learnFrontSide(const StepView& view, const std::vector<std::uint8_t>& seen);
+  // sight_ and the particles' seen flags of this step from `view`, and the front side.
+  void seeNow(const StepView& view);
+  // Whether sight_ is this step's.
+  bool sightKnown() const { return sightStep_ == stepCount_ && !sight_.front.empty(); }
   // The back face weight's divisor of particle i's reported density (rules.volume.backFaceWeight).
   float faceDivisor(std::size_t i) const;
   // The level each particle is to sample (Resolved::wanted, ::assigned), from the view.

@@ -289,13 +289,7 @@ TEST_F(StoreRoundTrip, ReadBrickGivesTheEncodedValues) {
       // in less than half the bytes.
       PackedBrick packed;
       ASSERT_EQ(reader->readPackedBrick(level, encoded.record, packed), ChunkStatus::kOk);
-      const BrickFields unpacked = unpack(packed);
-      EXPECT_EQ(unpacked.scalar, got.scalar);
-      EXPECT_EQ(unpacked.gradient, got.gradient);
-      EXPECT_EQ(unpacked.k1, got.k1);
-      EXPECT_EQ(unpacked.k2, got.k2);
-      EXPECT_EQ(unpacked.direction, got.direction);
-      EXPECT_EQ(unpacked.opacity, got.opacity);
+      EXPECT_TRUE(unpack(packed) == got);
       const auto samples = got.scalar.size();
       EXPECT_LE(packed.bytes(), samples * 18 + 64);
     }

@@ -36,9 +36,7 @@ class BrickCacheTest : public testing::BallStoreSuite {
 
 // A resident (packed) brick against the floats readBrick decodes: every sample, bit for bit.
 bool sameFields(const store::PackedBrick& packed, const BrickFields& b) {
-  const BrickFields a = store::unpack(packed);
-  return a.scalar == b.scalar && a.gradient == b.gradient && a.k1 == b.k1 && a.k2 == b.k2 &&
-         a.direction == b.direction && a.opacity == b.opacity;
+  return store::unpack(packed) == b;
 }
 
 struct Address {
