@@ -136,11 +136,7 @@ int runBench(const BenchCommand& command) {
   ParticleAnimation& animation = scene.animation();
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
-  if (scene.isosurface()) {
-    const Isosurface& surface = *scene.isosurface();
-    renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
-  }
-  if (scene.volume()) renderer.setVolume(*scene.volume());
+  uploadContext(scene, renderer, {.whole = true});
   const double startupSeconds = secondsSince(startup);
   const std::uint64_t budget = cache.budgetBytes();
 
@@ -151,6 +147,10 @@ int runBench(const BenchCommand& command) {
     const auto start = std::chrono::steady_clock::now();
     animation.advanceFrame();
     const double simulated = secondsSince(start);
+    // The context's windows as the view moves: built on a thread of their own, uploaded here
+    // (timed with the draw).
+    const ContextChange change = scene.updateContext(animation.camera(), out.height);
+    if (change) uploadContext(scene, renderer, change);
     renderer.render(animation.scene(), image);
     // Part of the frame's cost when bricks are being replaced, so it is timed with the draw.
     releaseEvictedMemory(cache.statistics().evictions, evictionsReleased);
@@ -238,6 +238,7 @@ int runBench(const BenchCommand& command) {
   result["frame_ms_p10"] = 1e3 * percentile(frameSeconds, 10);
   result["frame_ms_p90"] = 1e3 * percentile(frameSeconds, 90);
   result["frame_ms_p99"] = 1e3 * percentile(frameSeconds, 99);
+  result["context"] = scene.contextDescription();
   result["camera"] = command.flyIn ? "fly-in" : path ? command.cameraPathPath : "static";
   result["simulate_ms_median"] = 1e3 * percentile(simulateSeconds, 50);
   result["draw_ms_median"] = 1e3 * percentile(drawSeconds, 50);

@@ -16,6 +16,12 @@
 #include "runtime/render/camera_path.h"
 #include "runtime/render/render_settings.h"
 
+namespace kinvis {
+class StoreScene;
+class Renderer;
+struct ContextChange;
+}  // namespace kinvis
+
 namespace kinvis::app {
 
 // How kinvis spells an option a library message names as {name} (base/error.h): "force" ->
@@ -83,6 +89,10 @@ struct RenderCommand {
   std::string cameraPathPath;
 };
 int runRender(const RenderCommand& command);
+
+// A store's context (isosurface or volume) into a renderer, as much of it as `change` says
+// changed (issue 15: the windows follow the view).
+void uploadContext(const StoreScene& scene, Renderer& renderer, const ContextChange& change);
 
 // What a preset written beside an output holds: every setting, and the input and transfer
 // function it was made from (render_command.cpp).

@@ -455,7 +455,8 @@ Subcommand addBench(CLI::App& app, CommonFlags& common) {
   state->settings = std::make_unique<SettingFlags>(
       command, benchDefaults(),
       std::set<std::string_view>{"output.particles", "output.frames", "output.seed", "volume.level",
-                                 "volume.lod_pixel_error", "cache.budget"});
+                                 "volume.lod_pixel_error", "cache.budget", "context.mode",
+                                 "context.budget"});
   return {command, [state, &common] {
             BenchCommand& parsed = state->command;
             appendFrameSize(state->size, parsed.settings);

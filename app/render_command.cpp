@@ -70,16 +70,19 @@ void checkMemory(const RenderSettings& settings) {
                         {}, "use fewer --particles, a smaller --size or points instead of trails");
 }
 
-// The frame loop both inputs share; `afterFrame` runs after each frame is written.
-template <typename AfterFrame>
+// The frame loop both inputs share; `beforeDraw` runs after each frame's step, before it is
+// drawn, `afterFrame` after it is written.
+template <typename BeforeDraw, typename AfterFrame>
 void renderFrames(ParticleAnimation& animation, Renderer& renderer, FrameSink& sink,
-                  Progress& progress, int frames, AfterFrame&& afterFrame) {
+                  Progress& progress, int frames, BeforeDraw&& beforeDraw,
+                  AfterFrame&& afterFrame) {
   animation.warmUp();
   Image image;
   progress.beginStage("render", static_cast<std::uint64_t>(frames), "frames");
   for (int frame = 0; frame < frames; ++frame) {
     progress.throwIfCancelled("render");
     animation.advanceFrame();
+    beforeDraw();
     renderer.render(animation.scene(), image);
     sink.write(image);
     afterFrame(frame);
@@ -122,7 +125,8 @@ std::string renderMesh(const RenderCommand& command, RenderSettings& settings,
   settings.output.tailFrames = animation.settings().output.tailFrames;
   settings.particles.pixelDiameter = animation.settings().particles.pixelDiameter;
   if (path) animation.setCameraPath(*path);
-  renderFrames(animation, renderer, sink, progress, out.frames, [](int) {});
+  renderFrames(
+      animation, renderer, sink, progress, out.frames, [] {}, [](int) {});
   return std::to_string(mesh.faceCount()) + " faces";
 }
 
@@ -171,11 +175,7 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
 
   HeadlessContext context;
   Renderer renderer(out.width, out.height);
-  if (scene.isosurface()) {
-    const Isosurface& surface = *scene.isosurface();
-    renderer.setSurface(surface.mesh.positions, surface.normals, surface.mesh.triangles);
-  }
-  if (scene.volume()) renderer.setVolume(*scene.volume());
+  uploadContext(scene, renderer, {.whole = true});
   // A bad brick is reported once, though the context and the cache may both read it.
   std::set<std::string> reported;
   for (const std::string& failure : scene.contextFailures())
@@ -186,7 +186,12 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
   before.levelHits.assign(meta.levels.size(), 0);
   std::uint64_t evictionsReleased = 0;
   if (path) scene.animation().setCameraPath(*path);
-  renderFrames(scene.animation(), renderer, sink, progress, out.frames, [&](int frame) {
+  auto followView = [&] {
+    const ContextChange change =
+        scene.updateContext(scene.animation().camera(), out.height, /*wait=*/true);
+    if (change) uploadContext(scene, renderer, change);
+  };
+  renderFrames(scene.animation(), renderer, sink, progress, out.frames, followView, [&](int frame) {
     const BrickCacheStatistics after = cache.statistics();
     releaseEvictedMemory(after.evictions, evictionsReleased);
     for (const std::string& failure : cache.failures())
@@ -225,6 +230,17 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
 }
 
 }  // namespace
+
+void uploadContext(const StoreScene& scene, Renderer& renderer, const ContextChange& change) {
+  if (const auto& surface = scene.isosurface())
+    renderer.setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
+  if (const auto& volume = scene.volume()) {
+    if (change.whole)
+      renderer.setVolume(*volume);
+    else
+      renderer.setVolumeWindows(*volume);
+  }
+}
 
 std::string readPresetFile(const std::string& path) {
   return readTextFile(path, "preset");

@@ -247,6 +247,15 @@ class Viewer {
     const auto start = Clock::now();
     scene_.advanceFrame();
     simulateMs_ = millisecondsSince(start);
+    // Issue 15: the context's windows as they follow the view (the whole when it changed).
+    if (scene_.surfaceVersion() != surfaceVersion_) {
+      uploadSurface();
+    } else if (scene_.windowsVersion() != windowsVersion_) {
+      if (const Isosurface* surface = scene_.isosurface())
+        renderer_->setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
+      if (const VolumeTexture* volume = scene_.volume()) renderer_->setVolumeWindows(*volume);
+    }
+    windowsVersion_ = scene_.windowsVersion();
   }
   void pick(float x, float y) {
     const double scale = window_.pixelScale();
@@ -825,7 +834,7 @@ class Viewer {
   WindowContext& window_;
   ViewerScene& scene_;
   std::unique_ptr<Renderer> renderer_;
-  int width_ = 0, height_ = 0, surfaceVersion_ = 0;
+  int width_ = 0, height_ = 0, surfaceVersion_ = 0, windowsVersion_ = 0;
   int askedWidth_ = 0, askedHeight_ = 0;  // the window size last asked for (or given)
   CameraSettings camera_, initialCamera_;
   bool paused_ = false, stepOnce_ = false, showHelp_ = false;

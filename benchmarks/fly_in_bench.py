@@ -12,7 +12,8 @@ run's level-0 share and frame time against frame as an SVG (benchmarks/fly_in.sv
 
     benchmarks/fly_in_bench.py [--store build/bench-stores/torus-2048x2048x1600-f32.kvs]
                                [--runs 3] [--frames 60] [--warmup 30] [--particles 100000]
-                               [--budget 1G] [--svg benchmarks/fly_in.svg]
+                               [--budget 1G] [--context none|volume|isosurface]
+                               [--svg benchmarks/fly_in.svg]
 
 The store is made by benchmarks/volume_bench.py (its largest case) when missing. Targets: the
 fly-in's median frame time within 1.2x of the overview's and its 99th percentile within 2x; at
@@ -25,6 +26,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 
 from bench_common import machine  # benchmarks/, beside this script
 
@@ -37,6 +39,12 @@ def bench(kinvis, store, fly_in, args):
     command = [kinvis, "bench", store, "--particles", str(args.particles), "--frames",
                str(args.frames), "--warmup-frames", str(args.warmup), "--cache-budget", args.budget,
                "--json", "-q"]
+    if args.context != "none":
+        # As a preset, which builds from before bench had --context-mode read too.
+        preset = os.path.join(tempfile.gettempdir(), f"kinvis-fly-in-{args.context}.json")
+        with open(preset, "w") as file:
+            json.dump({"context": {"mode": args.context}}, file)
+        command += ["--preset", preset]
     if fly_in:
         command.append("--fly-in")
     out = subprocess.run(command, check=True, capture_output=True, text=True)
@@ -94,6 +102,8 @@ def main():
     parser.add_argument("--warmup", type=int, default=30)
     parser.add_argument("--particles", type=int, default=100000)
     parser.add_argument("--budget", default="1G", help="the cache budget (kinvis bench --cache-budget)")
+    parser.add_argument("--context", default="none", choices=["none", "volume", "isosurface"],
+                        help="what bench draws around the particles (kinvis bench --context-mode)")
     parser.add_argument("--kinvis", action="append",
                         help="a kinvis executable to run (repeat for several builds, run in turn; "
                              "default build/app/kinvis); the plot shows the last")
@@ -113,13 +123,14 @@ def main():
     # The held frames (the last fifth): the share of the particles in view at level 0 over them.
     held = lambda r, key: statistics.median(r["per_frame"][key][len(r["per_frame"][key]) * 4 // 5:])
     print(f"machine: {machine()}")
-    print("| build | camera | frame median | frame p99 | in view at level 0 (last frame; median "
+    print("| build | camera | frame median | draw median | frame p99 | in view at level 0 (last frame; median "
           "of the held frames) | in view at the wanted level (last frame) | MB read per frame | "
           "hit rate | peak RSS | budget |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for case in cases:
         each = ", ".join(f"{r['frame_ms_median']:.1f}" for r in runs[case])
         print(f"| {case[0]} | {case[1]} | {med(case, lambda r: r['frame_ms_median']):.1f} ms ({each}) "
+              f"| {med(case, lambda r: r['draw_ms_median']):.1f} ms "
               f"| {med(case, lambda r: r['frame_ms_p99']):.1f} ms "
               f"| {100 * med(case, lambda r: r['per_frame']['visible_level0_share'][-1]):.1f} %; "
               f"{100 * med(case, lambda r: held(r, 'visible_level0_share')):.1f} % "
@@ -136,6 +147,9 @@ def main():
         print(f"\n{build}: fly-in median / overview median: {ratio:.2f} (target <= 1.2); fly-in p99 / "
               f"overview median: {p99:.2f} (target <= 2); in view at level 0 at the end: "
               f"{100 * level0:.1f} % (target >= 95 %)")
+        context = runs[fly_in][0].get("context")
+        if context:
+            print(f"{build}: context at the end of the fly-in: {context}")
     last = runs[(builds[-1], "fly-in")]
     fly = sorted(last, key=lambda r: r["frame_ms_median"])[len(last) // 2]
     svg_plot(fly, args.svg)

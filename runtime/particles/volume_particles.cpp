@@ -427,6 +427,20 @@ int tileAlong(float v, int count) {
 
 }  // namespace
 
+std::optional<Vec3f> VolumeParticleSystem::viewFocus() const {
+  const Sight& sight = sight_;
+  std::vector<float> depths;
+  for (int row = sight.rows / 3; row < sight.rows - sight.rows / 3; ++row)
+    for (int column = sight.columns / 3; column < sight.columns - sight.columns / 3; ++column) {
+      const float depth = sight.front[static_cast<std::size_t>(row * sight.columns + column)];
+      if (depth < std::numeric_limits<float>::max()) depths.push_back(depth);
+    }
+  if (depths.empty()) return std::nullopt;
+  auto middle = depths.begin() + static_cast<std::ptrdiff_t>(depths.size() / 2);
+  std::nth_element(depths.begin(), middle, depths.end());
+  return sight.view.eye + sight.view.forward * *middle;
+}
+
 int VolumeParticleSystem::Sight::tileOf(Vec3f point, float& depth) const {
   if (!view.sees(point)) return -1;
   const StepView::ScreenPoint screen = view.project(point);

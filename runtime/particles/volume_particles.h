@@ -147,7 +147,11 @@ class VolumeParticleSystem final : public KineticSystem {
   // What the last advance() saw.
   const VolumeStepStatistics& lastStep() const { return lastStep_; }
 
-  int level() const { return level_; }            // the finest level sampled
+  int level() const { return level_; }  // the finest level sampled
+  // Issue 15: the point the last step's view looks at on the surfaces it sees: along its axis,
+  // at the median depth of the nearest particles in the tiles of the middle third of the
+  // screen each way; nullopt before a view has seen particles there.
+  std::optional<Vec3f> viewFocus() const;
   Vec3f boundsMin() const { return boundsMin_; }  // the volume's world domain
   Vec3f boundsMax() const { return boundsMax_; }
   float spacing() const override { return spacing_; }  // h, world units, estimated

@@ -116,8 +116,27 @@ struct VolumeTexture {
   // The opacity of a voxel spacing's length of a voxel of stored opacity a is a; a march step
   // of length s takes 1 - (1 - a)^(scale * s / spacing).
   float opacityScale = 1;
+  // The length that spacing is: 0, this texture's smallest voxel spacing; a store's context
+  // gives its level 0's, so that a surface looks as opaque whichever level draws it.
+  float opacitySpacing = 0;
   // March steps per voxel spacing.
   float stepsPerVoxel = 1;
+
+  // Issue 15: windows of finer levels around where the view looks (finest first), stacked
+  // along z in one texture of windowDims: window w's voxel (i, j, k) is texel
+  // (i, j, zOffset + k), at origin + spacing * (i, j, k). A march sample within a window's
+  // voxels (the finest that holds it) is taken from it, and the march there steps by its
+  // spacing / stepsPerVoxel; opacity per length stays the whole volume's.
+  static constexpr int kMaxWindows = 6;
+  struct Window {
+    Index3 dims;
+    std::int64_t zOffset = 0;
+    Vec3f origin, spacing;
+  };
+  std::vector<Window> windows;
+  Index3 windowDims;
+  std::vector<std::array<std::uint8_t, 4>> windowVoxels;
+  std::vector<std::array<std::uint8_t, 4>> windowNormals;  // empty, or as normals
 };
 
 struct FrameScene {

@@ -1,6 +1,8 @@
 #include "runtime/render/store_scene.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 
 #include "base/error.h"
@@ -30,6 +32,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
     : settings_(settings),
       io_(io),
       interrupter_(interrupter),
+      path_(path),
       reader_(store::StoreReader::open(path)) {
   const store::StoreMetadata& meta = reader_->metadata();
   cache_ = std::make_unique<BrickCache>(*reader_, settings.cache.budget.bytes, path);
@@ -56,14 +59,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   if (interrupter) interrupter->throwIfInterrupted(path);
 
   const VolumeContext& wanted = settings.context;
-  if (wanted.mode != VolumeContext::kNone) {
-    const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
-    const int level =
-        contextLevel(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded);
-    dense_ = readDenseLevel(*reader_, level, path, shaded);
-    contextFailures_ = dense_->failures;
-  }
-  makeContext();
+  if (wanted.mode == VolumeContext::kIsosurface) chooseIsoValue();
   framing = framingOf(system_->particles().position, up_);
   RenderSettings shown = settings_;
   // A volume's context is drawn from the store, not from a mesh's surface settings.
@@ -71,6 +67,15 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   animation_ = std::make_unique<ParticleAnimation>(*system_, shown, framing, std::nullopt);
   settings_.output.tailFrames = animation_->settings().output.tailFrames;
   settings_.particles.pixelDiameter = animation_->settings().particles.pixelDiameter;
+  // The first context: the finest level that fits whole, as no view has seen the particles
+  // yet (updateContext adds windows where the view wants them).
+  if (wanted.mode != VolumeContext::kNone) {
+    const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
+    adopt(build(
+        planContext(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded, nullptr),
+        false));
+    pending_ = {};
+  }
 }
 
 void StoreScene::seed(int count) {
@@ -80,52 +85,208 @@ void StoreScene::seed(int count) {
       static_cast<std::uint64_t>(settings_.output.seed), io_, interrupter_);
 }
 
-void StoreScene::makeContext() {
-  // Shading normals do not change with the transfer function: moved into the first texture,
-  // then from each texture into the next.
-  std::vector<std::array<std::uint8_t, 4>> normals =
-      volume_ ? std::move(volume_->normals)
-              : (dense_ ? std::move(dense_->normals) : decltype(normals){});
-  isosurface_.reset();
-  volume_.reset();
-  contextDescription_ = "no context";
-  if (!dense_) return;
+void StoreScene::chooseIsoValue() {
   const VolumeContext& wanted = settings_.context;
-  DenseLevel& dense = *dense_;
-  if (cache_->transferFunction())
-    remapOpacity(dense, cache_->storedBricks(dense.level),
-                 reader_->metadata().levels[static_cast<std::size_t>(dense.level)],
-                 reader_->metadata().brickSize, transfer_);
+  isoValue_ = wanted.isoValue;
+  if (wanted.isoAuto) {
+    std::vector<float> targets(system_->particles().target);
+    auto middle = targets.begin() + static_cast<std::ptrdiff_t>(targets.size() / 2);
+    std::nth_element(targets.begin(), middle, targets.end());
+    isoValue_ = *middle;
+  }
+  // The particles keep to the surface shown, and none is left where it does not reach.
+  system_->keepToIsosurface(isoValue_, interrupter_);
+}
+
+StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const {
+  const VolumeContext& wanted = settings_.context;
+  const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
+  const store::StoreMetadata& meta = reader_->metadata();
+  const bool remap = cache_->transferFunction() != nullptr;
+  Build built;
+  built.plan = plan;
+  // A piece read (or the one given, made again through the transfer function).
+  auto make = [&](const LevelBox& box, const PiecePtr& before) {
+    auto piece = std::make_shared<Piece>();
+    piece->dense = before ? before->dense : readDenseBox(*reader_, box, path_, shaded);
+    DenseLevel& dense = piece->dense;
+    if (!before)
+      built.failures.insert(built.failures.end(), dense.failures.begin(), dense.failures.end());
+    if (remap)
+      remapOpacity(dense, reader_->readIndex(box.level, 0, reader_->indexRows(box.level)),
+                   meta.levels[static_cast<std::size_t>(box.level)], meta.brickSize, transfer_);
+    if (wanted.mode == VolumeContext::kIsosurface)
+      piece->surface = extractIsosurface(dense, isoValue_);
+    return PiecePtr(std::move(piece));
+  };
+  auto boxOf = [](const DenseLevel& dense) {
+    return LevelBox{
+        dense.level,
+        dense.lo,
+        {dense.lo.x + dense.dims.x, dense.lo.y + dense.dims.y, dense.lo.z + dense.dims.z}};
+  };
+  const LevelBox wholeBox{
+      plan.wholeLevel, {}, meta.levels[static_cast<std::size_t>(plan.wholeLevel)].dims};
+  const bool keepWhole = whole_ && boxOf(whole_->dense) == wholeBox;
+  built.wholeChanged = !keepWhole || remake;
+  built.whole = keepWhole && !remake ? whole_ : make(wholeBox, keepWhole ? whole_ : nullptr);
+  for (const LevelBox& box : plan.windows) {
+    PiecePtr before;
+    for (const PiecePtr& window : windows_)
+      if (boxOf(window->dense) == box) before = window;
+    built.windows.push_back(before && !remake ? before : make(box, before));
+  }
+
+  std::vector<WorldBox> domains;
+  for (const PiecePtr& window : built.windows) domains.push_back(window->dense.domain());
   if (wanted.mode == VolumeContext::kIsosurface) {
-    float iso = wanted.isoValue;
-    if (wanted.isoAuto) {
-      std::vector<float> targets(system_->particles().target);
-      auto middle = targets.begin() + static_cast<std::ptrdiff_t>(targets.size() / 2);
-      std::nth_element(targets.begin(), middle, targets.end());
-      iso = *middle;
-    }
-    // The particles keep to the surface shown, and none is left where it does not reach.
-    system_->keepToIsosurface(iso, interrupter_);
-    isosurface_ = extractIsosurface(dense, iso);
+    // Each point from the finest piece that holds it; a coarser piece goes on one of its own
+    // voxels under a finer one's edge, so the two overlap rather than leave a crack where
+    // their surfaces differ.
+    auto cutsFor = [&](std::size_t finer, const DenseLevel& coarse) {
+      std::vector<WorldBox> cuts(domains.begin(),
+                                 domains.begin() + static_cast<std::ptrdiff_t>(finer));
+      for (WorldBox& cut : cuts)
+        for (int a = 0; a < 3; ++a) {
+          const auto overlap = static_cast<float>(coarse.spacing[a]);
+          cut.min[a] += overlap;
+          cut.max[a] = std::max(cut.max[a] - overlap, cut.min[a]);
+        }
+      return cuts;
+    };
+    std::vector<Isosurface> pieces;
+    for (std::size_t w = 0; w < built.windows.size(); ++w)
+      pieces.push_back(clipIsosurface(built.windows[w]->surface, &domains[w],
+                                      cutsFor(w, built.windows[w]->dense)));
+    pieces.push_back(
+        clipIsosurface(built.whole->surface, nullptr, cutsFor(domains.size(), built.whole->dense)));
+    built.isosurface = joinIsosurfaces(pieces);
+    return built;
+  }
+  VolumeTexture& texture = built.volume.emplace();
+  auto floats = [](Vec3d v) {
+    return Vec3f{static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)};
+  };
+  if (built.wholeChanged) {
+    const DenseLevel& dense = built.whole->dense;
+    texture.dims = dense.dims;
+    texture.origin = floats(dense.origin);
+    texture.spacing = floats(dense.spacing);
+    texture.voxels = volumeColors(dense, transfer_);
+    texture.normals = dense.normals;
+    texture.opacityScale = wanted.opacityScale;
+    const Vec3d fine = meta.levels[0].spacing;
+    texture.opacitySpacing = static_cast<float>(std::min({fine.x, fine.y, fine.z}));
+  }
+  // The windows stacked along z.
+  for (const PiecePtr& window : built.windows) {
+    const DenseLevel& dense = window->dense;
+    texture.windows.push_back(
+        {dense.dims, texture.windowDims.z, floats(dense.origin), floats(dense.spacing)});
+    texture.windowDims.x = std::max(texture.windowDims.x, dense.dims.x);
+    texture.windowDims.y = std::max(texture.windowDims.y, dense.dims.y);
+    texture.windowDims.z += dense.dims.z;
+  }
+  const auto texels = static_cast<std::size_t>(texture.windowDims.volume());
+  texture.windowVoxels.assign(texels, {0, 0, 0, 0});
+  if (shaded) texture.windowNormals.assign(texels, {128, 128, 128, 0});
+  for (std::size_t w = 0; w < built.windows.size(); ++w) {
+    const DenseLevel& dense = built.windows[w]->dense;
+    const std::vector<std::array<std::uint8_t, 4>> colors = volumeColors(dense, transfer_);
+    const Index3 d = texture.windowDims;
+    for (std::int64_t z = 0; z < dense.dims.z; ++z)
+      for (std::int64_t y = 0; y < dense.dims.y; ++y) {
+        const auto from = static_cast<std::size_t>(dense.dims.x * (y + dense.dims.y * z));
+        const auto to =
+            static_cast<std::size_t>(d.x * (y + d.y * (texture.windows[w].zOffset + z)));
+        const auto n = static_cast<std::ptrdiff_t>(dense.dims.x);
+        std::copy_n(colors.begin() + static_cast<std::ptrdiff_t>(from), n,
+                    texture.windowVoxels.begin() + static_cast<std::ptrdiff_t>(to));
+        if (shaded)
+          std::copy_n(dense.normals.begin() + static_cast<std::ptrdiff_t>(from), n,
+                      texture.windowNormals.begin() + static_cast<std::ptrdiff_t>(to));
+      }
+  }
+  return built;
+}
+
+ContextChange StoreScene::adopt(Build built) {
+  const VolumeContext& wanted = settings_.context;
+  ContextChange change{built.wholeChanged, true};
+  plan_ = std::move(built.plan);
+  whole_ = std::move(built.whole);
+  windows_ = std::move(built.windows);
+  contextFailures_.insert(contextFailures_.end(), built.failures.begin(), built.failures.end());
+  std::string windows;
+  if (!plan_.windows.empty()) {
+    windows = ", windows of level " + std::to_string(plan_.windows.front().level);
+    if (plan_.windows.size() > 1) windows += " to " + std::to_string(plan_.windows.back().level);
+    const Index3 d = plan_.windows.front().dims();
+    windows +=
+        " (" + std::to_string(d.x) + "x" + std::to_string(d.y) + "x" + std::to_string(d.z) + ")";
+  }
+  if (wanted.mode == VolumeContext::kIsosurface) {
+    isosurface_ = std::move(built.isosurface);
     char text[160];
-    std::snprintf(text, sizeof text, "isosurface %g of level %d (%zu triangles)",
-                  static_cast<double>(iso), dense.level, isosurface_->mesh.triangles.size());
+    std::snprintf(text, sizeof text, "isosurface %g of level %d%s (%zu triangles)",
+                  static_cast<double>(isoValue_), plan_.wholeLevel, windows.c_str(),
+                  isosurface_->mesh.triangles.size());
     contextDescription_ = text;
   } else {
-    VolumeTexture& texture = volume_.emplace();
-    texture.dims = dense.dims;
-    texture.origin = {static_cast<float>(dense.origin.x), static_cast<float>(dense.origin.y),
-                      static_cast<float>(dense.origin.z)};
-    texture.spacing = {static_cast<float>(dense.spacing.x), static_cast<float>(dense.spacing.y),
-                       static_cast<float>(dense.spacing.z)};
-    texture.voxels = volumeColors(dense, transfer_);
-    texture.normals = std::move(normals);
-    texture.opacityScale = wanted.opacityScale;
-    contextDescription_ = "volume rendering of level " + std::to_string(dense.level);
+    VolumeTexture& texture = *built.volume;
+    if (!built.wholeChanged) {
+      // The whole level as shown, with the new windows.
+      VolumeTexture& shown = *volume_;
+      shown.windows = std::move(texture.windows);
+      shown.windowDims = texture.windowDims;
+      shown.windowVoxels = std::move(texture.windowVoxels);
+      shown.windowNormals = std::move(texture.windowNormals);
+    } else {
+      volume_ = std::move(texture);
+    }
+    contextDescription_ = "volume rendering of level " + std::to_string(plan_.wholeLevel) + windows;
   }
+  pending_.whole = pending_.whole || change.whole;
+  pending_.windows = pending_.windows || change.windows;
+  return change;
+}
+
+ContextChange StoreScene::updateContext(const Camera& camera, int height, bool wait) {
+  const VolumeContext& wanted = settings_.context;
+  if (wanted.mode == VolumeContext::kNone) return {};
+  wait = wait || io_ == VolumeParticleSystem::Io::kSync;
+  if (building_.valid() &&
+      (wait || building_.wait_for(std::chrono::seconds(0)) == std::future_status::ready))
+    adopt(building_.get());
+  // Where the view looks: on the surfaces its particles show at the middle of the screen, or
+  // before they show any there, the camera's target.
+  const Vec3f point = system_->viewFocus().value_or(camera.target);
+  const float depth = dot(point - camera.position, camera.viewDirection());
+  const float focal = static_cast<float>(height) / (2 * std::tan(0.5f * camera.verticalFovRadians));
+  const ContextFocus focus{{point.x, point.y, point.z},
+                           depth > 0 ? focal / depth : camera.pixelsPerUnitAtTarget(height),
+                           settings_.rules.volume.lodPixelError};
+  const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
+  const ContextPlan plan =
+      planContext(reader_->metadata(), static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded,
+                  focus.pixelError > 0 ? &focus : nullptr);
+  if (plan != plan_ && !building_.valid()) {
+    if (wait) {
+      adopt(build(plan, false));
+    } else {
+      buildingPlan_ = plan;
+      building_ = std::async(std::launch::async, [this, plan] { return build(plan, false); });
+    }
+  }
+  const ContextChange change = pending_;
+  pending_ = {};
+  return change;
 }
 
 void StoreScene::setTransferFunction(const TransferFunction& transfer) {
+  // A build under way reads the transfer function: it ends first (what it made is shown, then
+  // made again through the new function).
+  if (building_.valid()) adopt(building_.get());
   const std::shared_ptr<const TransferFunction> before =
       cache_->transferFunction() ? std::make_shared<const TransferFunction>(transfer_) : nullptr;
   cache_->setTransferFunction(std::make_shared<const TransferFunction>(transfer));
@@ -144,12 +305,13 @@ void StoreScene::setTransferFunction(const TransferFunction& transfer) {
     Framing framing = animation_->framing();
     animation_.reset();
     seed(static_cast<int>(system_->particles().size()));
-    makeContext();
+    chooseIsoValue();
+    adopt(build(plan_, true));
     animation_ =
         std::make_unique<ParticleAnimation>(*system_, shown, std::move(framing), std::nullopt);
     return;
   }
-  makeContext();
+  if (settings_.context.mode != VolumeContext::kNone) adopt(build(plan_, true));
 }
 
 }  // namespace kinvis

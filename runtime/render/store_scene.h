@@ -4,6 +4,7 @@
 // store (an isosurface or the voxels of volume rendering), and the animation over them.
 #pragma once
 
+#include <future>
 #include <memory>
 #include <optional>
 #include <string>
@@ -14,12 +15,20 @@
 #include "formats/transfer_function.h"
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
+#include "runtime/render/camera.h"
 #include "runtime/render/frame_scene.h"
 #include "runtime/render/particle_animation.h"
 #include "runtime/render/render_settings.h"
 #include "runtime/render/volume_context.h"
 
 namespace kinvis {
+
+// What StoreScene::updateContext changed since the last call.
+struct ContextChange {
+  bool whole = false;    // everything: upload the isosurface or the volume again
+  bool windows = false;  // the windows alone: the isosurface, or the volume's windows
+  explicit operator bool() const { return whole || windows; }
+};
 
 class StoreScene {
  public:
@@ -59,31 +68,73 @@ class StoreScene {
   const VolumeParticleSystem& system() const { return *system_; }
   ParticleAnimation& animation() { return *animation_; }
 
-  // The context, made from the store's finest level that fits settings.context.budget: one of
-  // them, or neither with context.mode none.
+  // The context: an isosurface or the voxels of volume rendering, or neither with context.mode
+  // none. Made from the store's finest level that fits settings.context.budget; where level 0
+  // does not fit, from a coarse level of the whole and windows of finer levels around where
+  // the view looks (planContext), which updateContext moves with the view.
   const std::optional<Isosurface>& isosurface() const { return isosurface_; }
   const std::optional<VolumeTexture>& volume() const { return volume_; }
-  // "isosurface 2.9 of level 0 (1234 triangles)", "volume rendering of level 1", "no context".
+  // Issue 15: the context for the view of `camera` on a frame `height` pixels tall. When its
+  // plan (from the point the camera looks at) differs from the one shown, the windows it
+  // needs are read and made, the whole level and the windows that stay kept: at once with
+  // Io::kSync or `wait` (a render, whose frames should not show a context still coarse), else
+  // on a thread of their own while frames go on, shown from the first call after they are
+  // ready (one such build at a time; the latest plan is built next). Returns what changed
+  // since the last call, for the renderer to upload.
+  ContextChange updateContext(const Camera& camera, int height, bool wait = false);
+  // The plan shown, and whether a build is under way.
+  const ContextPlan& contextPlan() const { return plan_; }
+  bool contextBuilding() const { return building_.valid(); }
+  // "isosurface 2.9 of level 0 (1234 triangles)", "volume rendering of level 1", with the
+  // windows' levels, or "no context".
   const std::string& contextDescription() const { return contextDescription_; }
   // Bricks the context could not read, as BrickCache reports them.
   const std::vector<std::string>& contextFailures() const { return contextFailures_; }
 
  private:
+  // One level or window of the context as read (and seen through the transfer function), with
+  // its unclipped isosurface in that mode.
+  struct Piece {
+    DenseLevel dense;
+    Isosurface surface;
+  };
+  using PiecePtr = std::shared_ptr<const Piece>;
+  struct Build {
+    ContextPlan plan;
+    PiecePtr whole;
+    std::vector<PiecePtr> windows;
+    bool wholeChanged = false;
+    std::optional<Isosurface> isosurface;
+    std::optional<VolumeTexture> volume;
+    std::vector<std::string> failures;
+  };
+
   void seed(int count);
-  // The context from dense_ through transfer_ (and the isosurface value the particles keep).
-  void makeContext();
+  // The isosurface value (settings or the median of the particles' birth scalars), and the
+  // particles kept to it.
+  void chooseIsoValue();
+  // Reads and makes what `plan` needs, reusing the pieces shown (made again with `remake`).
+  // Touches no member the frames use, so it runs on a thread of its own.
+  Build build(const ContextPlan& plan, bool remake) const;
+  ContextChange adopt(Build built);
 
   RenderSettings settings_;
   VolumeParticleSystem::Io io_;
   const Interrupter* interrupter_;
+  std::string path_;
   Vec3f up_{0, 0, 1};
   std::unique_ptr<store::StoreReader> reader_;
   TransferFunction transfer_;
-  // The context level read from the store (scalar and opacity; the normals move to volume_).
-  std::optional<DenseLevel> dense_;
   std::uint64_t unshownOpaqueBricks_ = 0;
   std::unique_ptr<BrickCache> cache_;
   std::unique_ptr<VolumeParticleSystem> system_;
+  float isoValue_ = 0;
+  ContextPlan plan_;
+  PiecePtr whole_;
+  std::vector<PiecePtr> windows_;
+  std::future<Build> building_;
+  ContextPlan buildingPlan_;
+  ContextChange pending_;
   std::optional<Isosurface> isosurface_;
   std::optional<VolumeTexture> volume_;
   std::string contextDescription_ = "no context";

@@ -1,6 +1,8 @@
-// What a volume's particles are drawn against (issue 4, "context"): one level of the store read
-// whole into memory, the finest that fits a budget, and what is made of it: an isosurface mesh
-// (OpenVDB's volumeToMesh) or the RGBA voxels direct volume rendering ray-marches through.
+// What a volume's particles are drawn against (issue 4, "context"): levels of the store read
+// into memory within a budget, and what is made of them: an isosurface mesh (OpenVDB's
+// volumeToMesh) or the RGBA voxels direct volume rendering ray-marches through. Issue 15: where
+// the whole volume's finest level does not fit, the context is one coarse level of the whole
+// and windows of finer levels around where the view looks (planContext).
 #pragma once
 
 #include <array>
@@ -13,15 +15,34 @@
 #include "formats/mesh.h"
 #include "formats/store.h"
 #include "formats/transfer_function.h"
+#include "runtime/render/frame_scene.h"
 
 namespace kinvis {
 
-// One level's scalar and opacity as dense arrays, x fastest.
+// A box of one level's voxels: [lo, hi) on each axis.
+struct LevelBox {
+  int level = 0;
+  Index3 lo, hi;
+  Index3 dims() const { return {hi.x - lo.x, hi.y - lo.y, hi.z - lo.z}; }
+  bool operator==(const LevelBox&) const = default;
+};
+
+// An axis-aligned box in world units, bounds included.
+struct WorldBox {
+  Vec3f min, max;
+  bool contains(Vec3f p) const {
+    return p.x >= min.x && p.y >= min.y && p.z >= min.z && p.x <= max.x && p.y <= max.y &&
+           p.z <= max.z;
+  }
+};
+
+// One level's scalar and opacity as dense arrays, x fastest: the whole level, or a box of it.
 struct DenseLevel {
   int level = 0;
-  Index3 dims;
-  Vec3d origin, spacing;
-  std::vector<float> scalar;          // empty bricks hold the data's minimum
+  Index3 lo;                  // the first voxel's index in its level (0 for the whole level)
+  Index3 dims;                // voxels held
+  Vec3d origin, spacing;      // the first voxel's world position; the level's spacing
+  std::vector<float> scalar;  // empty bricks hold the data's minimum
   std::vector<std::uint8_t> opacity;  // 255 × the stored opacity; 0 in empty bricks
   // Read only when asked (volume rendering's shading): per voxel the unit normal -g/|g| as
   // bytes (n + 1) × 127.5, and the gradient's strength |g| / gradientReference as a byte
@@ -38,6 +59,8 @@ struct DenseLevel {
     return static_cast<std::size_t>(dims.x) * static_cast<std::size_t>(dims.y) *
            static_cast<std::size_t>(dims.z);
   }
+  // From the first voxel's centre to the last's: where samples interpolate within it.
+  WorldBox domain() const;
 };
 
 // Bytes a DenseLevel of `dims` holds (with its normals or without), and the finest level
@@ -50,6 +73,38 @@ int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
 // names the store in failures.
 DenseLevel readDenseLevel(const store::StoreReader& reader, int level, const std::string& storeName,
                           bool withNormals = false);
+// The same for the voxels of `box` alone, reading the bricks it meets.
+DenseLevel readDenseBox(const store::StoreReader& reader, const LevelBox& box,
+                        const std::string& storeName, bool withNormals = false);
+
+// Issue 15, the context follows the view. What the context is made of: the whole volume at
+// `wholeLevel`, and `windows` (finest first), a clipmap around the point the view looks at:
+// each window `side` voxels of its level along each axis (fewer where the level is smaller),
+// centred there (snapped to a quarter of the side, so that small moves keep it), the finest at
+// the level the view wants there (the coarsest whose voxel spans at most the pixel error, as
+// the particles choose theirs), each next one level coarser and so twice as wide, up to the
+// level below the whole's. A point is drawn from the finest window
+// that holds it, else from the whole.
+struct ContextPlan {
+  int wholeLevel = 0;
+  std::vector<LevelBox> windows;
+  bool operator==(const ContextPlan&) const = default;
+};
+// Where the view looks: a world point, the pixels a unit of length spans there, the pixel error.
+struct ContextFocus {
+  Vec3d point;
+  double pixelsPerUnit = 0;
+  double pixelError = 1;
+};
+// Without a focus, where level 0 fits `budgetBytes` whole, or where the finest level that fits
+// whole (contextLevel) is as fine as the view wants where it looks: that level, no windows.
+// Otherwise the whole takes the finest level that fits half the budget and the windows share
+// what it leaves, as wide as that allows (at least kMinWindowSide voxels: fewer windows, the
+// coarsest dropped, where more would be narrower; at most kMaxWindows).
+inline constexpr int kMaxWindows = VolumeTexture::kMaxWindows;
+inline constexpr int kMinWindowSide = 32;
+ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
+                        bool withNormals, const ContextFocus* focus);
 
 // The level's opacity through `transfer` instead of the store's own: in each of `stored` (the
 // level's stored bricks) the function of each owned sample's scalar, zero elsewhere (bricks
@@ -64,6 +119,13 @@ struct Isosurface {
   std::vector<Vec3f> normals;
 };
 Isosurface extractIsosurface(const DenseLevel& level, float isoValue);
+// The part of `surface` inside `inside` (everywhere when null) and outside every box of
+// `outside`, triangles cut exactly at the boxes' planes (the new vertices' positions and normals
+// interpolated along the cut edges), so pieces of surfaces cut along the same planes meet there.
+Isosurface clipIsosurface(const Isosurface& surface, const WorldBox* inside,
+                          std::span<const WorldBox> outside);
+// The pieces as one mesh.
+Isosurface joinIsosurfaces(std::span<const Isosurface> pieces);
 
 // The voxels of direct volume rendering: RGB from the transfer function's colour of the
 // scalar, alpha the stored opacity, 4 bytes a voxel, x fastest.

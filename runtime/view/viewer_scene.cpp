@@ -202,6 +202,12 @@ void ViewerScene::advanceFrame() {
   }
   if (system.state().position.size() == target) budgetStep_ = 0;
   animation_->advanceFrame();
+  if (isStore_) {
+    const ContextChange change =
+        store_->scene->updateContext(animation_->camera(), settings_.output.height);
+    if (change.whole) ++surfaceVersion_;
+    if (change.windows) ++windowsVersion_;
+  }
 }
 
 void ViewerScene::setView(const CameraSettings& camera, int width, int height) {

@@ -106,6 +106,8 @@ class ViewerScene {
   const Isosurface* isosurface() const;
   const VolumeTexture* volume() const;
   int surfaceVersion() const { return surfaceVersion_; }
+  // Changes when a store's context windows alone do (they follow the view, issue 15).
+  int windowsVersion() const { return windowsVersion_; }
 
   // Stores only (null for meshes).
   BrickCache* cache();
@@ -131,6 +133,7 @@ class ViewerScene {
   const Interrupter* interrupter_;
   bool isStore_ = false;
   int surfaceVersion_ = 0;
+  int windowsVersion_ = 0;
   std::unique_ptr<SurfaceMesh> mesh_;
   std::unique_ptr<VertexCurvature> curvature_;
   std::optional<ScalarRange> meshRange_;

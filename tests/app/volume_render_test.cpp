@@ -149,6 +149,56 @@ TEST(VolumeRender, ATransferFunctionGivenToRenderIsUsedRecordedAndReproduced) {
       << mesh.output;
 }
 
+// Issue 15, the context follows the view: close to a generated torus's surface, with a context
+// budget that holds only level 1 whole, the middle of the picture shows what level 0 would
+// (a window of level 0 around where the view looks, and of level 1 with volume rendering,
+// whose shading normals leave level 2 whole): within a few levels
+// of a render with room for level 0 whole, where level 1 whole is several times further off.
+// Both modes; the particles are too small to show.
+TEST(VolumeRender, TheContextShowsLevelZeroWhereTheViewLooksWithinItsBudget) {
+  ScratchDir dir(scratchName("context-windows"));
+  const std::string store = dir.file("torus.kvs");
+  const auto made = runCommand(kinvisExecutable() +
+                               " preprocess --generate torus --dims 160 160 128 --type f32 -o " +
+                               shellQuote(store) + " -q 2>&1");
+  ASSERT_EQ(made.exitCode, 0) << made.output;
+  // The outer equator, from 80 units off.
+  const std::string view =
+      " --frames 1 --size 160x120 --particles 2000 --particles-pixel-size 0.01 --reproducible "
+      "--camera-target 79.5,26,63.5 --camera-distance 80 --camera-azimuth 10 --camera-elevation "
+      "15 ";
+  // Mean difference over the middle fifth of the picture, each way.
+  auto middleDifference = [](const Image& a, const Image& b) {
+    double sum = 0;
+    int n = 0;
+    for (int y = a.height * 2 / 5; y < a.height * 3 / 5; ++y)
+      for (int x = a.width * 2 / 5; x < a.width * 3 / 5; ++x, ++n)
+        for (int c = 0; c < 3; ++c) sum += std::abs(a.pixel(x, y)[c] - b.pixel(x, y)[c]);
+    return sum / (3.0 * n);
+  };
+  for (const char* mode : {"volume", "isosurface"}) {
+    SCOPED_TRACE(mode);
+    auto render = [&](const std::string& name, const std::string& options) {
+      const std::string png = dir.file(std::string(mode) + "-" + name + ".png");
+      const auto result =
+          runCommand(kinvisExecutable() + " render " + shellQuote(store) + " -o " +
+                     shellQuote(png) + view + "--context-mode " + mode + " " + options + " 2>&1");
+      EXPECT_EQ(result.exitCode, 0) << result.output;
+      return std::pair{readPng(png), result.output};
+    };
+    const auto [fine, fineText] = render("fine", "--context-budget 64");
+    const auto [windows, windowsText] = render("windows", "--context-budget 4");
+    const auto [coarse, coarseText] = render("coarse", "--context-budget 4 --lod-pixel-error 0");
+    EXPECT_NE(fineText.find("of level 0"), std::string::npos) << fineText;
+    EXPECT_EQ(fineText.find("windows of"), std::string::npos) << fineText;
+    EXPECT_NE(windowsText.find(", windows of level 0"), std::string::npos) << windowsText;
+    EXPECT_NE(coarseText.find("of level 1"), std::string::npos) << coarseText;
+    const double windowed = middleDifference(windows, fine), alone = middleDifference(coarse, fine);
+    EXPECT_LT(windowed, 4) << "level 1 alone: " << alone;
+    EXPECT_GT(alone, 3 * windowed) << "windows: " << windowed;
+  }
+}
+
 TEST(VolumeRender, AFlippedByteInOneBrickIsReportedOnceAndTheRenderCompletes) {
   ScratchDir dir(scratchName("volume-render"));
   const std::string store = preprocessSkull(dir);

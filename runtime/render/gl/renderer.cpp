@@ -160,7 +160,18 @@ struct Renderer::State {
   Texture volumeNormals;
   bool hasVolume = false, volumeShaded = false;
   Vec3f volumeMin, volumeMax, volumeTextureScale, volumeTextureOffset;
-  float volumeStep = 1, volumeOpacityExponent = 1;
+  float volumeStep = 1, volumeOpacityExponent = 1, volumeSpacing = 1, volumeOpacityScale = 1,
+        volumeStepsPerVoxel = 1;
+  // The windows of finer levels (VolumeTexture::windows), as the shader's uniform arrays.
+  Texture windowVoxels;
+  Texture windowNormals;
+  int windowCount = 0;
+  std::vector<Vec3f> windowMin, windowMax, windowScale, windowOffset;
+  std::vector<float> windowStep, windowExponent, windowBlend;
+  std::vector<Vec3f> windowBlendMin, windowBlendMax, windowSpacing;
+  Texture windowOccupancy;
+  std::vector<std::array<int, 3>> windowBlocks;
+  std::vector<int> windowBlockZ;
 
   VertexArray surfaceArray;
   Buffer surfacePositions, surfaceNormals, surfaceIndices;
@@ -181,6 +192,7 @@ struct Renderer::State {
   void drawPoints(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
   void drawTails(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
   void drawVolume(const FrameScene& scene);
+  void uploadOccupancy(const VolumeTexture& volume);
 };
 
 void Renderer::State::createTargets(int requestedSamples) {
@@ -386,6 +398,21 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
               volumeTextureOffset.z);
   glUniform1f(program.uniform("stepLength"), volumeStep);
   glUniform1f(program.uniform("opacityExponent"), volumeOpacityExponent);
+  glUniform1i(program.uniform("windowCount"), windowCount);
+  if (windowCount > 0) {
+    glUniform3fv(program.uniform("windowMin"), windowCount, &windowMin[0].x);
+    glUniform3fv(program.uniform("windowMax"), windowCount, &windowMax[0].x);
+    glUniform3fv(program.uniform("windowScale"), windowCount, &windowScale[0].x);
+    glUniform3fv(program.uniform("windowOffset"), windowCount, &windowOffset[0].x);
+    glUniform1fv(program.uniform("windowStep"), windowCount, windowStep.data());
+    glUniform1fv(program.uniform("windowExponent"), windowCount, windowExponent.data());
+    glUniform3fv(program.uniform("windowBlendMin"), windowCount, &windowBlendMin[0].x);
+    glUniform3fv(program.uniform("windowBlendMax"), windowCount, &windowBlendMax[0].x);
+    glUniform1fv(program.uniform("windowBlend"), windowCount, windowBlend.data());
+    glUniform3fv(program.uniform("windowSpacing"), windowCount, &windowSpacing[0].x);
+    glUniform3iv(program.uniform("windowBlocks"), windowCount, windowBlocks[0].data());
+    glUniform1iv(program.uniform("windowBlockZ"), windowCount, windowBlockZ.data());
+  }
   // Lit with the surface's terms and light (the context stands for the surface).
   const SurfaceStyle& style = scene.surface;
   glUniform1i(program.uniform("shaded"), volumeShaded ? 1 : 0);
@@ -394,15 +421,16 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
   const Vec3f light = unitOrHeadlight(style.light.towardLight);
   glUniform3f(program.uniform("towardLightView"), light.x, light.y, light.z);
   glUniform3fv(program.uniform("lightColor"), 1, style.light.color.data());
-  glActiveTexture(GL_TEXTURE0);
-  glBindTexture(GL_TEXTURE_3D, volumeVoxels.id);
-  glUniform1i(program.uniform("voxels"), 0);
-  glActiveTexture(GL_TEXTURE1);
-  glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
-  glUniform1i(program.uniform("sceneDepth"), 1);
-  glActiveTexture(GL_TEXTURE2);
-  glBindTexture(GL_TEXTURE_3D, volumeNormals.id);
-  glUniform1i(program.uniform("normals"), 2);
+  // The textures, a unit each in this order (sceneDepth the one 2D texture).
+  const std::pair<const char*, GLuint> textures[] = {
+      {"voxels", volumeVoxels.id},         {"sceneDepth", sceneDepth.id},
+      {"normals", volumeNormals.id},       {"windowVoxels", windowVoxels.id},
+      {"windowNormals", windowNormals.id}, {"windowOccupancy", windowOccupancy.id}};
+  for (GLint unit = 0; const auto& [name, id] : textures) {
+    glActiveTexture(static_cast<GLenum>(GL_TEXTURE0 + unit));
+    glBindTexture(unit == 1 ? GL_TEXTURE_2D : GL_TEXTURE_3D, id);
+    glUniform1i(program.uniform(name), unit++);
+  }
 
   glDisable(GL_DEPTH_TEST);
   glEnable(GL_BLEND);
@@ -411,9 +439,10 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glDisable(GL_BLEND);
   glEnable(GL_DEPTH_TEST);
-  glBindTexture(GL_TEXTURE_2D, 0);
-  glActiveTexture(GL_TEXTURE0);
-  glBindTexture(GL_TEXTURE_3D, 0);
+  for (GLint unit = static_cast<GLint>(std::size(textures)) - 1; unit >= 0; --unit) {
+    glActiveTexture(static_cast<GLenum>(GL_TEXTURE0 + unit));
+    glBindTexture(unit == 1 ? GL_TEXTURE_2D : GL_TEXTURE_3D, 0);
+  }
 }
 
 Renderer::Renderer(int width, int height, int msaaSamples) : state_(std::make_unique<State>()) {
@@ -462,38 +491,56 @@ void Renderer::clearSurface() {
   state_->surfaceIndexCount = 0;
 }
 
+namespace {
+
+// Uploads `texels` (dims, RGBA8) into `texture`, trilinear, clamped at the edges; without
+// texels, one that lights nothing ({128, 128, 128, 0}: no normal, no weight).
+void uploadVolumeTexture(const Texture& texture, Index3 dims,
+                         const std::vector<std::array<std::uint8_t, 4>>& texels) {
+  static constexpr std::array<std::uint8_t, 4> kNoNormal{128, 128, 128, 0};
+  const bool single = texels.empty();
+  glBindTexture(GL_TEXTURE_3D, texture.id);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA8, single ? 1 : static_cast<GLsizei>(dims.x),
+               single ? 1 : static_cast<GLsizei>(dims.y), single ? 1 : static_cast<GLsizei>(dims.z),
+               0, GL_RGBA, GL_UNSIGNED_BYTE, single ? kNoNormal.data() : texels.front().data());
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  for (GLenum wrap : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
+    glTexParameteri(GL_TEXTURE_3D, wrap, GL_CLAMP_TO_EDGE);
+  glBindTexture(GL_TEXTURE_3D, 0);
+}
+
+void checkTextureSize(Index3 dims, const char* what) {
+  GLint maxSize = 0;
+  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &maxSize);
+  if (dims.x > maxSize || dims.y > maxSize || dims.z > maxSize)
+    throw GraphicsError("a " + std::to_string(dims.x) + "x" + std::to_string(dims.y) + "x" +
+                            std::to_string(dims.z) + " " + what +
+                            " exceeds the driver's largest 3D texture (" + std::to_string(maxSize) +
+                            " voxels a side)",
+                        {}, "lower context.budget so a coarser level is used");
+}
+
+}  // namespace
+
+// Cells a side of the blocks whose largest opacity lets the march skip empty space in windows
+// (the shader's kBlockVoxels).
+constexpr std::int64_t kOccupancyBlock = 8;
+
+// Within this many of a window's voxels of its faces, its samples fade into the next coarser
+// level's (the shader's windowBlend).
+constexpr float kWindowBlendVoxels = 4;
+
 void Renderer::setVolume(const VolumeTexture& volume) {
   State& s = *state_;
   KINVIS_CHECK(volume.dims.x >= 2 && volume.dims.y >= 2 && volume.dims.z >= 2);
   KINVIS_CHECK_EQ(volume.voxels.size(),
                   static_cast<std::size_t>(volume.dims.x * volume.dims.y * volume.dims.z));
-  GLint maxSize = 0;
-  glGetIntegerv(GL_MAX_3D_TEXTURE_SIZE, &maxSize);
-  if (volume.dims.x > maxSize || volume.dims.y > maxSize || volume.dims.z > maxSize)
-    throw GraphicsError("a " + std::to_string(volume.dims.x) + "x" + std::to_string(volume.dims.y) +
-                            "x" + std::to_string(volume.dims.z) +
-                            " volume exceeds the driver's largest 3D texture (" +
-                            std::to_string(maxSize) + " voxels a side)",
-                        {}, "lower context.budget so a coarser level is used");
+  checkTextureSize(volume.dims, "volume");
   KINVIS_CHECK(volume.normals.empty() || volume.normals.size() == volume.voxels.size());
-  const std::array<std::uint8_t, 4> noNormal{128, 128, 128, 0};
-  auto upload = [&](const Texture& texture, const std::array<std::uint8_t, 4>* data) {
-    glBindTexture(GL_TEXTURE_3D, texture.id);
-    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-    // Without normals, one texel that lights nothing.
-    const bool single = data == &noNormal;
-    glTexImage3D(GL_TEXTURE_3D, 0, GL_RGBA8, single ? 1 : static_cast<GLsizei>(volume.dims.x),
-                 single ? 1 : static_cast<GLsizei>(volume.dims.y),
-                 single ? 1 : static_cast<GLsizei>(volume.dims.z), 0, GL_RGBA, GL_UNSIGNED_BYTE,
-                 data);
-    glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
-    glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
-    for (GLenum wrap : {GL_TEXTURE_WRAP_S, GL_TEXTURE_WRAP_T, GL_TEXTURE_WRAP_R})
-      glTexParameteri(GL_TEXTURE_3D, wrap, GL_CLAMP_TO_EDGE);
-  };
-  upload(s.volumeVoxels, volume.voxels.data());
-  upload(s.volumeNormals, volume.normals.empty() ? &noNormal : volume.normals.data());
-  glBindTexture(GL_TEXTURE_3D, 0);
+  uploadVolumeTexture(s.volumeVoxels, volume.dims, volume.voxels);
+  uploadVolumeTexture(s.volumeNormals, volume.dims, volume.normals);
   throwOnGlError("uploading the volume");
   s.volumeShaded = !volume.normals.empty();
   float smallest = volume.spacing.x;
@@ -507,13 +554,134 @@ void Renderer::setVolume(const VolumeTexture& volume) {
     s.volumeTextureOffset[a] = 0.5f / dims - volume.origin[a] * s.volumeTextureScale[a];
     smallest = std::min(smallest, volume.spacing[a]);
   }
-  s.volumeStep = smallest / std::max(volume.stepsPerVoxel, 0.01f);
-  s.volumeOpacityExponent = volume.opacityScale * s.volumeStep / smallest;
+  s.volumeSpacing = volume.opacitySpacing > 0 ? volume.opacitySpacing : smallest;
+  s.volumeOpacityScale = volume.opacityScale;
+  s.volumeStepsPerVoxel = std::max(volume.stepsPerVoxel, 0.01f);
+  s.volumeStep = smallest / s.volumeStepsPerVoxel;
+  s.volumeOpacityExponent = volume.opacityScale * s.volumeStep / s.volumeSpacing;
   s.hasVolume = true;
+  setVolumeWindows(volume);
+}
+
+void Renderer::setVolumeWindows(const VolumeTexture& volume) {
+  State& s = *state_;
+  const std::size_t count = volume.windows.size();
+  KINVIS_CHECK(count <= static_cast<std::size_t>(VolumeTexture::kMaxWindows));
+  s.windowCount = 0;
+  s.windowMin.assign(count, {});
+  s.windowMax.assign(count, {});
+  s.windowScale.assign(count, {});
+  s.windowOffset.assign(count, {});
+  s.windowStep.assign(count, 0);
+  s.windowExponent.assign(count, 0);
+  s.windowBlend.assign(count, 0);
+  s.windowBlendMin.assign(count, {});
+  s.windowBlendMax.assign(count, {});
+  s.windowSpacing.assign(count, {});
+  s.windowBlocks.assign(count, {});
+  s.windowBlockZ.assign(count, 0);
+  if (count == 0) return;
+  KINVIS_CHECK_EQ(volume.windowVoxels.size(), static_cast<std::size_t>(volume.windowDims.volume()));
+  KINVIS_CHECK(volume.windowNormals.empty() ||
+               volume.windowNormals.size() == volume.windowVoxels.size());
+  checkTextureSize(volume.windowDims, "set of context windows");
+  uploadVolumeTexture(s.windowVoxels, volume.windowDims, volume.windowVoxels);
+  uploadVolumeTexture(s.windowNormals, volume.windowDims, volume.windowNormals);
+  throwOnGlError("uploading the volume's windows");
+  for (std::size_t w = 0; w < count; ++w) {
+    const VolumeTexture::Window& window = volume.windows[w];
+    KINVIS_CHECK(window.dims.x >= 2 && window.dims.y >= 2 && window.dims.z >= 2);
+    KINVIS_CHECK(window.dims.x <= volume.windowDims.x && window.dims.y <= volume.windowDims.y &&
+                 window.zOffset + window.dims.z <= volume.windowDims.z);
+    float smallest = window.spacing.x;
+    for (int a = 0; a < 3; ++a) {
+      s.windowMin[w][a] = window.origin[a];
+      s.windowMax[w][a] =
+          window.origin[a] + window.spacing[a] * static_cast<float>(window.dims[a] - 1);
+      // Texel i (of the window, zOffset + i along z) at texture coordinate (i + 0.5) / dims.
+      const auto dims = static_cast<float>(volume.windowDims[a]);
+      const float first = a == 2 ? static_cast<float>(window.zOffset) : 0.0f;
+      s.windowScale[w][a] = 1 / (window.spacing[a] * dims);
+      s.windowOffset[w][a] = (first + 0.5f) / dims - window.origin[a] * s.windowScale[w][a];
+      smallest = std::min(smallest, window.spacing[a]);
+      // A face on the volume's own face has nothing coarser beyond it to blend into.
+      constexpr float kFar = 1e30f;
+      const float slack = 0.5f * window.spacing[a];
+      s.windowBlendMin[w][a] =
+          s.windowMin[w][a] <= s.volumeMin[a] + slack ? -kFar : s.windowMin[w][a];
+      s.windowBlendMax[w][a] =
+          s.windowMax[w][a] >= s.volumeMax[a] - slack ? kFar : s.windowMax[w][a];
+    }
+    s.windowBlend[w] = kWindowBlendVoxels * smallest;
+    s.windowSpacing[w] = window.spacing;
+    s.windowStep[w] = smallest / s.volumeStepsPerVoxel;
+    // Opacity per length as the whole's: the exponent for this step's length.
+    s.windowExponent[w] = s.volumeOpacityScale * s.windowStep[w] / s.volumeSpacing;
+  }
+  s.uploadOccupancy(volume);
+  s.windowCount = static_cast<int>(count);
+}
+
+void Renderer::State::uploadOccupancy(const VolumeTexture& volume) {
+  // Per block of kOccupancyBlock cells of each window, the largest opacity of its voxels: a
+  // sample between voxel centres i·B and (i + 1)·B interpolates only those.
+  const std::size_t count = volume.windows.size();
+  std::array<std::int64_t, 3> stacked{0, 0, 0};
+  for (std::size_t w = 0; w < count; ++w) {
+    const VolumeTexture::Window& window = volume.windows[w];
+    for (int a = 0; a < 3; ++a)
+      windowBlocks[w][static_cast<std::size_t>(a)] = static_cast<int>(
+          std::max<std::int64_t>(1, (window.dims[a] - 1 + kOccupancyBlock - 1) / kOccupancyBlock));
+    windowBlockZ[w] = static_cast<int>(stacked[2]);
+    stacked[0] = std::max<std::int64_t>(stacked[0], windowBlocks[w][0]);
+    stacked[1] = std::max<std::int64_t>(stacked[1], windowBlocks[w][1]);
+    stacked[2] += windowBlocks[w][2];
+  }
+  std::vector<std::uint8_t> occupancy(
+      static_cast<std::size_t>(stacked[0] * stacked[1] * stacked[2]), 0);
+  const Index3 d = volume.windowDims;
+  for (std::size_t w = 0; w < count; ++w) {
+    const VolumeTexture::Window& window = volume.windows[w];
+    for (std::int64_t z = 0; z < window.dims.z; ++z)
+      for (std::int64_t y = 0; y < window.dims.y; ++y)
+        for (std::int64_t x = 0; x < window.dims.x; ++x) {
+          const std::uint8_t alpha = volume.windowVoxels[static_cast<std::size_t>(
+              x + d.x * (y + d.y * (window.zOffset + z)))][3];
+          if (alpha == 0) continue;
+          // The blocks whose cells this voxel is a corner of: one, or two along an axis where
+          // it lies on a boundary between blocks.
+          std::array<std::int64_t, 3> first, last;
+          const std::int64_t at[3] = {x, y, z};
+          for (int a = 0; a < 3; ++a) {
+            const auto ua = static_cast<std::size_t>(a);
+            const std::int64_t blocks = windowBlocks[w][ua];
+            last[ua] = std::min(at[a] / kOccupancyBlock, blocks - 1);
+            first[ua] =
+                at[a] % kOccupancyBlock == 0 && at[a] > 0 ? at[a] / kOccupancyBlock - 1 : last[ua];
+          }
+          for (std::int64_t bz = first[2]; bz <= last[2]; ++bz)
+            for (std::int64_t by = first[1]; by <= last[1]; ++by)
+              for (std::int64_t bx = first[0]; bx <= last[0]; ++bx) {
+                std::uint8_t& cell = occupancy[static_cast<std::size_t>(
+                    bx + stacked[0] * (by + stacked[1] * (bz + windowBlockZ[w])))];
+                cell = std::max(cell, alpha);
+              }
+        }
+  }
+  glBindTexture(GL_TEXTURE_3D, windowOccupancy.id);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage3D(GL_TEXTURE_3D, 0, GL_R8, static_cast<GLsizei>(stacked[0]),
+               static_cast<GLsizei>(stacked[1]), static_cast<GLsizei>(stacked[2]), 0, GL_RED,
+               GL_UNSIGNED_BYTE, occupancy.data());
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glBindTexture(GL_TEXTURE_3D, 0);
+  throwOnGlError("uploading the volume's windows");
 }
 
 void Renderer::clearVolume() {
   state_->hasVolume = false;
+  state_->windowCount = 0;
 }
 
 void Renderer::resize(int width, int height) {

@@ -42,6 +42,8 @@ class Renderer {
   // particles (composited by depth). Throws GraphicsError when they exceed the driver's 3D
   // texture size or memory.
   void setVolume(const VolumeTexture& volume);
+  // The volume's windows alone (its whole level as uploaded before), as they follow the view.
+  void setVolumeWindows(const VolumeTexture& volume);
   void clearVolume();
 
   // Renders one frame into `image` (resized to width x height; RGBA8, top row first, alpha 255).

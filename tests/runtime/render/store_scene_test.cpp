@@ -11,6 +11,7 @@
 #include "base/error.h"
 #include "formats/store_transfer.h"
 #include "runtime/bricks/volume_sampler.h"
+#include "runtime/surface/procedural_mesh.h"
 #include "tests/support/ball_store.h"
 
 namespace kinvis {
@@ -84,6 +85,139 @@ TEST_F(StoreSceneTest, TheVolumeContextIsTheFinestLevelThatFitsItsBudget) {
   ASSERT_TRUE(flat.volume().has_value());
   EXPECT_TRUE(flat.volume()->normals.empty());
   EXPECT_EQ(flat.volume()->voxels, volume.voxels);
+}
+
+// Issue 15: a window of a level holds the level's own voxels, wherever it lies against the
+// bricks (edges inside bricks and on their shared planes).
+TEST_F(StoreSceneTest, ADenseBoxHoldsTheLevelsOwnVoxels) {
+  const auto reader = store::StoreReader::open(storePath());
+  for (int level : {0, 1}) {
+    const DenseLevel whole = readDenseLevel(*reader, level, "ball.kvs", true);
+    const Index3 d = whole.dims;
+    for (const LevelBox& box : {LevelBox{level, {5, 7, 9}, {d.x - 3, d.y / 2 + 1, d.z}},
+                                LevelBox{level, {0, 0, 0}, {2, 3, 4}},
+                                LevelBox{level, {d.x / 3, 0, d.z / 2}, {d.x, d.y, d.z / 2 + 2}}}) {
+      SCOPED_TRACE(::testing::Message()
+                   << "level " << level << " from " << box.lo << " to " << box.hi);
+      const DenseLevel part = readDenseBox(*reader, box, "ball.kvs", true);
+      ASSERT_EQ(part.dims, box.dims());
+      EXPECT_EQ(part.gradientReference, whole.gradientReference);
+      for (int a = 0; a < 3; ++a)
+        EXPECT_DOUBLE_EQ(part.origin[a], whole.origin[a] + whole.spacing[a] * double(box.lo[a]));
+      std::size_t differing = 0;
+      for (std::int64_t z = 0; z < part.dims.z; ++z)
+        for (std::int64_t y = 0; y < part.dims.y; ++y)
+          for (std::int64_t x = 0; x < part.dims.x; ++x) {
+            const auto from = static_cast<std::size_t>(
+                (x + box.lo.x) + d.x * ((y + box.lo.y) + d.y * (z + box.lo.z)));
+            const auto to = static_cast<std::size_t>(x + part.dims.x * (y + part.dims.y * z));
+            if (part.scalar[to] != whole.scalar[from] || part.opacity[to] != whole.opacity[from] ||
+                part.normals[to] != whole.normals[from])
+              ++differing;
+          }
+      EXPECT_EQ(differing, 0u);
+    }
+  }
+}
+
+// The plan for a view: nothing but the finest level that fits without a focus or where that is
+// fine enough; otherwise a clipmap from the wanted level, nested, within the budget.
+TEST(ContextPlan, WindowsFromTheWantedLevelNestedAroundTheFocusWithinTheBudget) {
+  store::StoreMetadata meta;
+  meta.brickSize = 32;
+  Index3 dims{1024, 1024, 800};
+  for (int level = 0; level < 6; ++level) {
+    store::LevelGeometry geometry;
+    geometry.dims = dims;
+    geometry.spacing = {double(1 << level), double(1 << level), double(1 << level)};
+    meta.levels.push_back(geometry);
+    dims = {(dims.x + 1) / 2, (dims.y + 1) / 2, (dims.z + 1) / 2};
+  }
+  const std::uint64_t budget = std::uint64_t{256} << 20;
+  const int full = contextLevel(meta, budget);
+  EXPECT_EQ(full, 2);  // 256x256x200 voxels of 5 bytes
+  EXPECT_EQ(planContext(meta, budget, false, nullptr), (ContextPlan{full, {}}));
+  // Far off: a level-2 voxel (4 units) spans under a pixel, so level 2 whole is enough.
+  ContextFocus focus{{300, 400, 500}, 0.2, 1};
+  EXPECT_EQ(planContext(meta, budget, false, &focus), (ContextPlan{full, {}}));
+  // Near: a level-0 voxel spans 2 pixels, level 1's 4: windows of levels 0 to whole - 1.
+  focus.pixelsPerUnit = 2;
+  const ContextPlan plan = planContext(meta, budget, false, &focus);
+  EXPECT_EQ(plan.wholeLevel, contextLevel(meta, budget / 2));
+  ASSERT_EQ(plan.windows.size(), static_cast<std::size_t>(plan.wholeLevel));
+  std::uint64_t bytes = denseLevelBytes(meta.levels[std::size_t(plan.wholeLevel)].dims);
+  for (std::size_t w = 0; w < plan.windows.size(); ++w) {
+    const LevelBox& box = plan.windows[w];
+    EXPECT_EQ(box.level, int(w));
+    bytes += denseLevelBytes(box.dims());
+    const double spacing = meta.levels[std::size_t(box.level)].spacing.x;
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_GE(box.dims()[a], kMinWindowSide);
+      EXPECT_GE(box.lo[a], 0);
+      EXPECT_LE(box.hi[a], meta.levels[std::size_t(box.level)].dims[a]);
+      // Around the focus, within a quarter of the side (the snapping grid).
+      const double centre = 0.5 * double(box.lo[a] + box.hi[a]) * spacing;
+      EXPECT_LE(std::abs(centre - focus.point[a]), 0.25 * double(box.dims()[a]) * spacing);
+    }
+    // Each window inside the next coarser one.
+    if (w + 1 < plan.windows.size()) {
+      const LevelBox& outer = plan.windows[w + 1];
+      for (int a = 0; a < 3; ++a) {
+        EXPECT_GE(double(box.lo[a]), 2.0 * double(outer.lo[a]));
+        EXPECT_LE(double(box.hi[a]), 2.0 * double(outer.hi[a]));
+      }
+    }
+  }
+  EXPECT_LE(bytes, budget);
+  EXPECT_GT(bytes, budget * 3 / 4) << "the budget is used";
+  // A small move keeps the plan; a move by a window's width changes the finest window.
+  ContextFocus moved = focus;
+  moved.point.x += 3;
+  EXPECT_EQ(planContext(meta, budget, false, &moved), plan);
+  moved.point.x += double(plan.windows[0].dims().x);
+  EXPECT_NE(planContext(meta, budget, false, &moved).windows[0], plan.windows[0]);
+  // Level 0 fits whole: it alone.
+  EXPECT_EQ(planContext(meta, std::uint64_t{8} << 30, false, &focus), (ContextPlan{0, {}}));
+}
+
+// Clipping keeps each part of a surface once: the part inside a box and the part outside it
+// make up the whole area, every new vertex on one of the box's planes, and a box holding the
+// whole surface keeps all of it.
+TEST(ContextPlan, ClippingASurfaceByABoxSplitsItWithoutLoss) {
+  Isosurface sphere;
+  sphere.mesh = geodesicSphere(1.0f, 12);
+  for (const Vec3f& p : sphere.mesh.positions) sphere.normals.push_back(normalize(p));
+  auto area = [](const Isosurface& s) {
+    double sum = 0;
+    for (const auto& t : s.mesh.triangles) {
+      const auto& p = s.mesh.positions;
+      sum += 0.5 * double(length(cross(p[t[1]] - p[t[0]], p[t[2]] - p[t[0]])));
+    }
+    return sum;
+  };
+  const WorldBox box{{-0.3f, -2, 0.2f}, {0.5f, 0.4f, 2}};
+  const Isosurface inside = clipIsosurface(sphere, &box, {});
+  const Isosurface outside = clipIsosurface(sphere, nullptr, std::span(&box, 1));
+  const double whole = area(sphere);
+  EXPECT_GT(area(inside), 0.05 * whole);
+  EXPECT_GT(area(outside), 0.5 * whole);
+  EXPECT_NEAR(area(inside) + area(outside), whole, 1e-4 * whole);
+  // Inside holds no point outside the box (bar rounding), outside none strictly within it.
+  const WorldBox grown{box.min - Vec3f{1e-5f, 1e-5f, 1e-5f}, box.max + Vec3f{1e-5f, 1e-5f, 1e-5f}};
+  for (const Vec3f& p : inside.mesh.positions) EXPECT_TRUE(grown.contains(p)) << p;
+  const WorldBox shrunk{box.min + Vec3f{1e-5f, 1e-5f, 1e-5f}, box.max - Vec3f{1e-5f, 1e-5f, 1e-5f}};
+  for (const auto& t : outside.mesh.triangles) {
+    const auto& p = outside.mesh.positions;
+    EXPECT_FALSE(shrunk.contains((p[t[0]] + p[t[1]] + p[t[2]]) * (1.0f / 3))) << p[t[0]];
+  }
+  EXPECT_EQ(inside.normals.size(), inside.mesh.positions.size());
+  const WorldBox all{{-2, -2, -2}, {2, 2, 2}};
+  const Isosurface kept = clipIsosurface(sphere, &all, {});
+  EXPECT_EQ(kept.mesh.triangles.size(), sphere.mesh.triangles.size());
+  EXPECT_EQ(kept.mesh.positions.size(), sphere.mesh.positions.size());
+  EXPECT_NEAR(area(kept), whole, 1e-6 * whole);
+  const Isosurface pieces[] = {inside, outside};
+  EXPECT_NEAR(area(joinIsosurfaces(pieces)), whole, 1e-4 * whole);
 }
 
 // The camera's up is the data's (+z for a volume) unless camera.up says otherwise; azimuth and

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -285,6 +286,46 @@ TEST_F(ViewerSceneStore, TheWantedLevelComesBackSoonAfterTheCameraStops) {
   ASSERT_GT(recovered, 0) << "still " << wantedShare() << " after 60 frames (" << whileTurning
                           << " while turning)";
   EXPECT_LE(recovered, 30) << "while turning: " << whileTurning;
+}
+
+// Issue 15, the context follows the view: with a context budget that holds level 1 whole but
+// not level 0, a camera brought close to the ball gets windows of level 0 around where it
+// looks, built on a thread of their own while the frames go on and shown within 120 frames;
+// a camera that moves on along the surface moves them.
+TEST_F(ViewerSceneStore, TheContextWindowsFollowTheViewWithoutWaiting) {
+  RenderSettings settings = smallFrame();
+  applySettingText(settings, "output.particles", "3000");
+  applySettingText(settings, "context.budget", "1");
+  ViewerScene scene(storePath(), settings, std::nullopt, /*reproducible=*/false);
+  EXPECT_EQ(scene.description().find("windows of"), std::string::npos);
+  CameraSettings camera = scene.settings().camera;
+  camera.distance = 40;
+  camera.target = {31.5f, 31.5f, 31.5f};
+  scene.setView(camera, settings.output.width, settings.output.height);
+  const int windowsBefore = scene.windowsVersion();
+  auto framesUntil = [&](auto&& done) {
+    for (int f = 0; f < 120; ++f) {
+      scene.advanceFrame();
+      if (done()) return f + 1;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return -1;
+  };
+  const int shown = framesUntil([&] { return scene.windowsVersion() != windowsBefore; });
+  ASSERT_GT(shown, 0) << "no windows after 120 frames";
+  const VolumeTexture* volume = scene.volume();
+  ASSERT_NE(volume, nullptr);
+  ASSERT_FALSE(volume->windows.empty());
+  EXPECT_EQ(volume->windows.front().spacing.x, 1.0f) << "level 0";
+  const Vec3f first = volume->windows.front().origin;
+  // Along the surface, a window's width on.
+  camera.azimuthDegrees += 90;
+  scene.setView(camera, settings.output.width, settings.output.height);
+  const int moved = framesUntil([&] {
+    const VolumeTexture* now = scene.volume();
+    return now && !now->windows.empty() && !(now->windows.front().origin == first);
+  });
+  EXPECT_GT(moved, 0) << "the window stayed where it was";
 }
 
 // The transfer-function editor's effect: the ball's own function (u16) is opaque from about

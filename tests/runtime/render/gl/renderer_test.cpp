@@ -375,3 +375,129 @@ TEST_F(RendererTest, AMillionParticlesRender) {
 
 }  // namespace
 }  // namespace kinvis
+
+namespace kinvis {
+namespace {
+
+// Issue 15: a volume's windows of finer levels. `n` voxels a side over [lo, hi]³, of colour
+// `rgb` and opacity 0.8 in a slab |z| < 0.15 of the ball of radius 0.9, clear elsewhere, so a
+// ray from the front meets it at z = 0.
+struct VoxelCube {
+  Index3 dims;
+  Vec3f origin, spacing;
+  std::vector<std::array<std::uint8_t, 4>> voxels;
+};
+VoxelCube ballOf(int n, float lo, float hi, std::array<std::uint8_t, 3> rgb) {
+  VoxelCube cube;
+  cube.dims = {n, n, n};
+  const float step = (hi - lo) / static_cast<float>(n - 1);
+  cube.origin = {lo, lo, lo};
+  cube.spacing = {step, step, step};
+  for (int z = 0; z < n; ++z)
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x) {
+        const Vec3f p = cube.origin + Vec3f{float(x), float(y), float(z)} * step;
+        const bool in = length(p) < 0.9f && std::abs(p.z) < 0.15f;
+        cube.voxels.push_back({rgb[0], rgb[1], rgb[2], std::uint8_t(in ? 204 : 0)});
+      }
+  return cube;
+}
+VolumeTexture wholeOf(const VoxelCube& cube) {
+  VolumeTexture volume;
+  volume.dims = cube.dims;
+  volume.origin = cube.origin;
+  volume.spacing = cube.spacing;
+  volume.voxels = cube.voxels;
+  volume.opacityScale = 1;
+  return volume;
+}
+// The cubes as windows (finest first), stacked along z.
+void addWindows(VolumeTexture& volume, const std::vector<VoxelCube>& cubes) {
+  for (const VoxelCube& cube : cubes) {
+    volume.windows.push_back({cube.dims, volume.windowDims.z, cube.origin, cube.spacing});
+    volume.windowDims.x = std::max(volume.windowDims.x, cube.dims.x);
+    volume.windowDims.y = std::max(volume.windowDims.y, cube.dims.y);
+    volume.windowDims.z += cube.dims.z;
+  }
+  const Index3 d = volume.windowDims;
+  volume.windowVoxels.assign(static_cast<std::size_t>(d.volume()), {0, 0, 0, 0});
+  for (std::size_t w = 0; w < cubes.size(); ++w)
+    for (std::int64_t z = 0; z < cubes[w].dims.z; ++z)
+      for (std::int64_t y = 0; y < cubes[w].dims.y; ++y)
+        for (std::int64_t x = 0; x < cubes[w].dims.x; ++x)
+          volume.windowVoxels[static_cast<std::size_t>(
+              x + d.x * (y + d.y * (volume.windows[w].zOffset + z)))] =
+              cubes[w].voxels[static_cast<std::size_t>(x + cubes[w].dims.x *
+                                                               (y + cubes[w].dims.y * z))];
+}
+
+class VolumeWindowsTest : public testing::GlTest {
+ protected:
+  Image render(const VolumeTexture& volume) {
+    Renderer renderer(kWidth, kHeight);
+    renderer.setVolume(volume);
+    Camera camera;
+    camera.position = {0, 0, 4};
+    camera.target = {0, 0, 0};
+    camera.fitToBounds({-1, -1, -1}, {1, 1, 1}, float(kWidth) / float(kHeight), 1.0f);
+    camera_ = camera;
+    FrameScene scene = testing::sceneFor(camera);
+    scene.surface.visible = false;
+    scene.background = {0, 0, 0};
+    return renderer.render(scene);
+  }
+  // The pixel the ray through the world point (x, y, 0) meets.
+  Pixel at(const Image& image, float x, float y) const {
+    const auto pixel = camera_.projectToPixel({x, y, 0}, kWidth, kHeight);
+    EXPECT_TRUE(pixel);
+    return image.pixel(static_cast<int>(pixel->x), static_cast<int>(pixel->y));
+  }
+  Camera camera_;
+};
+
+// Each ray takes its samples from the finest window that holds them: the middle from the
+// finest window (green), a ring about it from the next (blue), the rest from the whole (red),
+// windows of different sizes stacked in one texture.
+TEST_F(VolumeWindowsTest, EachSampleComesFromTheFinestWindowHoldingIt) {
+  VolumeTexture volume = wholeOf(ballOf(17, -1, 1, {255, 0, 0}));
+  // Windows of 33 and 17 voxels a side: their faces fade into what is coarser over 4 voxels
+  // (1/16 and 1/4 of the world unit), so the points looked at lie clear of that.
+  addWindows(volume,
+             {ballOf(33, -0.25f, 0.25f, {0, 255, 0}), ballOf(17, -0.6f, 0.6f, {0, 0, 255})});
+  const Image image = render(volume);
+  const Pixel middle = at(image, 0, 0), ring = at(image, 0.3f, 0), outside = at(image, 0.75f, 0);
+  EXPECT_GT(middle[1], 2 * std::max(middle[0], middle[2]))
+      << int(middle[0]) << " " << int(middle[1]) << " " << int(middle[2]);
+  EXPECT_GT(ring[2], 2 * std::max(ring[0], ring[1]))
+      << int(ring[0]) << " " << int(ring[1]) << " " << int(ring[2]);
+  EXPECT_GT(outside[0], 2 * std::max(outside[1], outside[2]))
+      << int(outside[0]) << " " << int(outside[1]) << " " << int(outside[2]);
+  // Without the windows the whole is red throughout.
+  const Image plain = render(wholeOf(ballOf(17, -1, 1, {255, 0, 0})));
+  const Pixel before = at(plain, 0, 0);
+  EXPECT_GT(before[0], 2 * std::max(before[1], before[2]));
+}
+
+// A window holding the whole's own voxels draws the same picture: the windows' march (by
+// segments, skipping empty blocks) composites as the whole's does.
+TEST_F(VolumeWindowsTest, AWindowOfTheWholesOwnVoxelsChangesNothingVisible) {
+  const VoxelCube cube = ballOf(33, -1, 1, {230, 120, 40});
+  const Image plain = render(wholeOf(cube));
+  VolumeTexture volume = wholeOf(cube);
+  addWindows(volume, {cube});
+  const Image windowed = render(volume);
+  int worst = 0;
+  double sum = 0;
+  for (int y = 0; y < kHeight; ++y)
+    for (int x = 0; x < kWidth; ++x) {
+      const int difference = maxChannelDifference(plain.pixel(x, y), windowed.pixel(x, y));
+      worst = std::max(worst, difference);
+      sum += difference;
+    }
+  EXPECT_LE(worst, 6);
+  EXPECT_LE(sum / (kWidth * kHeight), 0.5);
+  EXPECT_GT(luminance(plain.pixel(kWidth / 2, kHeight / 2)), 60);  // something was drawn
+}
+
+}  // namespace
+}  // namespace kinvis
