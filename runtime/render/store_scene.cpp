@@ -274,7 +274,6 @@ ContextChange StoreScene::updateContext(const Camera& camera, int height, bool w
     if (wait) {
       adopt(build(plan, false));
     } else {
-      buildingPlan_ = plan;
       building_ = std::async(std::launch::async, [this, plan] { return build(plan, false); });
     }
   }

@@ -75,16 +75,16 @@ class StoreScene {
   const std::optional<Isosurface>& isosurface() const { return isosurface_; }
   const std::optional<VolumeTexture>& volume() const { return volume_; }
   // Issue 15: the context for the view of `camera` on a frame `height` pixels tall. When its
-  // plan (from the point the camera looks at) differs from the one shown, the windows it
+  // plan (planContext, about the surface the particles show at the middle of the screen, or
+  // the camera's target before they show any) differs from the one shown, the windows it
   // needs are read and made, the whole level and the windows that stay kept: at once with
   // Io::kSync or `wait` (a render, whose frames should not show a context still coarse), else
   // on a thread of their own while frames go on, shown from the first call after they are
-  // ready (one such build at a time; the latest plan is built next). Returns what changed
-  // since the last call, for the renderer to upload.
+  // ready (one build at a time; then the plan of the view at that call). Returns what
+  // changed since the last call, for the renderer to upload.
   ContextChange updateContext(const Camera& camera, int height, bool wait = false);
-  // The plan shown, and whether a build is under way.
+  // The plan shown.
   const ContextPlan& contextPlan() const { return plan_; }
-  bool contextBuilding() const { return building_.valid(); }
   // "isosurface 2.9 of level 0 (1234 triangles)", "volume rendering of level 1", with the
   // windows' levels, or "no context".
   const std::string& contextDescription() const { return contextDescription_; }
@@ -133,7 +133,6 @@ class StoreScene {
   PiecePtr whole_;
   std::vector<PiecePtr> windows_;
   std::future<Build> building_;
-  ContextPlan buildingPlan_;
   ContextChange pending_;
   std::optional<Isosurface> isosurface_;
   std::optional<VolumeTexture> volume_;
