@@ -267,9 +267,12 @@ ContextChange StoreScene::updateContext(const Camera& camera, int height, bool w
                            depth > 0 ? focal / depth : camera.pixelsPerUnitAtTarget(height),
                            settings_.rules.volume.lodPixelError};
   const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
+  // A volume's window voxels are also its texels: RGBA, and the normals when shaded.
+  const std::uint64_t texels =
+      wanted.mode == VolumeContext::kVolumeRendering ? (shaded ? 8 : 4) : 0;
   const ContextPlan plan =
       planContext(reader_->metadata(), static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded,
-                  focus.pixelError > 0 ? &focus : nullptr);
+                  focus.pixelError > 0 ? &focus : nullptr, texels);
   if (plan != plan_ && !building_.valid()) {
     if (wait) {
       adopt(build(plan, false));

@@ -214,7 +214,8 @@ Isosurface extractIsosurface(const DenseLevel& level, float isoValue) {
 }
 
 ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
-                        bool withNormals, const ContextFocus* focus) {
+                        bool withNormals, const ContextFocus* focus,
+                        std::uint64_t shownBytesPerVoxel) {
   ContextPlan plan;
   plan.wholeLevel = contextLevel(meta, budgetBytes, withNormals);
   if (!focus || plan.wholeLevel == 0 || !(focus->pixelsPerUnit > 0) || !(focus->pixelError > 0))
@@ -236,7 +237,7 @@ ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBy
   plan.wholeLevel = whole;
   const std::uint64_t wholeBytes = denseLevelBytes(level(whole).dims, withNormals);
   const std::uint64_t left = budgetBytes > wholeBytes ? budgetBytes - wholeBytes : 0;
-  const std::uint64_t perVoxel = denseLevelBytes({1, 1, 1}, withNormals);
+  const std::uint64_t perVoxel = denseLevelBytes({1, 1, 1}, withNormals) + shownBytesPerVoxel;
   int count = std::min(whole - finest, kMaxWindows);
   std::int64_t side = 0;
   for (;; --count) {

@@ -100,11 +100,14 @@ struct ContextFocus {
 // whole (contextLevel) is as fine as the view wants where it looks: that level, no windows.
 // Otherwise the whole takes the finest level that fits half the budget and the windows share
 // what it leaves, as wide as that allows (at least kMinWindowSide voxels: fewer windows, the
-// coarsest dropped, where more would be narrower; at most kMaxWindows).
+// coarsest dropped, where more would be narrower; at most kMaxWindows), each voxel of a window
+// counting its dense level's bytes and `shownBytesPerVoxel` (what showing it takes: the volume
+// rendering's texels).
 inline constexpr int kMaxWindows = VolumeTexture::kMaxWindows;
 inline constexpr int kMinWindowSide = 32;
 ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
-                        bool withNormals, const ContextFocus* focus);
+                        bool withNormals, const ContextFocus* focus,
+                        std::uint64_t shownBytesPerVoxel = 0);
 
 // The level's opacity through `transfer` instead of the store's own: in each of `stored` (the
 // level's stored bricks) the function of each owned sample's scalar, zero elsewhere (bricks

@@ -170,6 +170,14 @@ TEST(ContextPlan, WindowsFromTheWantedLevelNestedAroundTheFocusWithinTheBudget) 
   }
   EXPECT_LE(bytes, budget);
   EXPECT_GT(bytes, budget * 3 / 4) << "the budget is used";
+  // Where showing a window takes bytes of its own (a volume's texels), its voxels count them.
+  const ContextPlan shown = planContext(meta, budget, false, &focus, 4);
+  ASSERT_EQ(shown.windows.size(), plan.windows.size());
+  std::uint64_t shownBytes = denseLevelBytes(meta.levels[std::size_t(shown.wholeLevel)].dims);
+  for (const LevelBox& box : shown.windows)
+    shownBytes += denseLevelBytes(box.dims()) + 4 * std::uint64_t(box.dims().volume());
+  EXPECT_LE(shownBytes, budget);
+  EXPECT_LT(shown.windows[0].dims().x, plan.windows[0].dims().x);
   // A small move keeps the plan; a move by a window's width changes the finest window.
   ContextFocus moved = focus;
   moved.point.x += 3;
