@@ -70,10 +70,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   // The first context: the finest level that fits whole, as no view has seen the particles
   // yet (updateContext adds windows where the view wants them).
   if (wanted.mode != VolumeContext::kNone) {
-    const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
-    adopt(build(
-        planContext(meta, static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded, nullptr),
-        false));
+    adopt(build(planFor(nullptr), false));
     pending_ = {};
   }
 }
@@ -98,9 +95,22 @@ void StoreScene::chooseIsoValue() {
   system_->keepToIsosurface(isoValue_, interrupter_);
 }
 
+bool StoreScene::contextShaded() const {
+  return settings_.context.mode == VolumeContext::kVolumeRendering && settings_.context.shaded;
+}
+
+ContextPlan StoreScene::planFor(const ContextFocus* focus) const {
+  const VolumeContext& wanted = settings_.context;
+  // A volume's window voxels are also its texels: RGBA, and the normals when shaded.
+  const std::uint64_t texels =
+      wanted.mode == VolumeContext::kVolumeRendering ? (contextShaded() ? 8 : 4) : 0;
+  return planContext(reader_->metadata(), static_cast<std::uint64_t>(wanted.budgetMiB) << 20,
+                     contextShaded(), focus, texels);
+}
+
 StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const {
   const VolumeContext& wanted = settings_.context;
-  const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
+  const bool shaded = contextShaded();
   const store::StoreMetadata& meta = reader_->metadata();
   const bool remap = cache_->transferFunction() != nullptr;
   Build built;
@@ -119,21 +129,15 @@ StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const 
       piece->surface = extractIsosurface(dense, isoValue_);
     return PiecePtr(std::move(piece));
   };
-  auto boxOf = [](const DenseLevel& dense) {
-    return LevelBox{
-        dense.level,
-        dense.lo,
-        {dense.lo.x + dense.dims.x, dense.lo.y + dense.dims.y, dense.lo.z + dense.dims.z}};
-  };
   const LevelBox wholeBox{
       plan.wholeLevel, {}, meta.levels[static_cast<std::size_t>(plan.wholeLevel)].dims};
-  const bool keepWhole = whole_ && boxOf(whole_->dense) == wholeBox;
+  const bool keepWhole = whole_ && whole_->dense.box() == wholeBox;
   built.wholeChanged = !keepWhole || remake;
   built.whole = keepWhole && !remake ? whole_ : make(wholeBox, keepWhole ? whole_ : nullptr);
   for (const LevelBox& box : plan.windows) {
     PiecePtr before;
     for (const PiecePtr& window : windows_)
-      if (boxOf(window->dense) == box) before = window;
+      if (window->dense.box() == box) before = window;
     built.windows.push_back(before && !remake ? before : make(box, before));
   }
 
@@ -210,9 +214,10 @@ StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const 
   return built;
 }
 
-ContextChange StoreScene::adopt(Build built) {
+void StoreScene::adopt(Build built) {
   const VolumeContext& wanted = settings_.context;
-  ContextChange change{built.wholeChanged, true};
+  pending_.whole = pending_.whole || built.wholeChanged;
+  pending_.windows = true;
   plan_ = std::move(built.plan);
   whole_ = std::move(built.whole);
   windows_ = std::move(built.windows);
@@ -246,9 +251,6 @@ ContextChange StoreScene::adopt(Build built) {
     }
     contextDescription_ = "volume rendering of level " + std::to_string(plan_.wholeLevel) + windows;
   }
-  pending_.whole = pending_.whole || change.whole;
-  pending_.windows = pending_.windows || change.windows;
-  return change;
 }
 
 ContextChange StoreScene::updateContext(const Camera& camera, int height, bool wait) {
@@ -266,13 +268,7 @@ ContextChange StoreScene::updateContext(const Camera& camera, int height, bool w
   const ContextFocus focus{{point.x, point.y, point.z},
                            depth > 0 ? focal / depth : camera.pixelsPerUnitAtTarget(height),
                            settings_.rules.volume.lodPixelError};
-  const bool shaded = wanted.mode == VolumeContext::kVolumeRendering && wanted.shaded;
-  // A volume's window voxels are also its texels: RGBA, and the normals when shaded.
-  const std::uint64_t texels =
-      wanted.mode == VolumeContext::kVolumeRendering ? (shaded ? 8 : 4) : 0;
-  const ContextPlan plan =
-      planContext(reader_->metadata(), static_cast<std::uint64_t>(wanted.budgetMiB) << 20, shaded,
-                  focus.pixelError > 0 ? &focus : nullptr, texels);
+  const ContextPlan plan = planFor(focus.pixelError > 0 ? &focus : nullptr);
   if (plan != plan_ && !building_.valid()) {
     if (wait) {
       adopt(build(plan, false));

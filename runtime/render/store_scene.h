@@ -116,7 +116,12 @@ class StoreScene {
   // Reads and makes what `plan` needs, reusing the pieces shown (made again with `remake`).
   // Touches no member the frames use, so it runs on a thread of its own.
   Build build(const ContextPlan& plan, bool remake) const;
-  ContextChange adopt(Build built);
+  // Shows what a build made, and notes in pending_ what changed.
+  void adopt(Build built);
+  // Whether volume rendering is lit, and so reads normals; the plan for `focus` (planContext
+  // within settings.context.budget, a window's texels counted).
+  bool contextShaded() const;
+  ContextPlan planFor(const ContextFocus* focus) const;
 
   RenderSettings settings_;
   VolumeParticleSystem::Io io_;

@@ -61,6 +61,8 @@ struct DenseLevel {
   }
   // From the first voxel's centre to the last's: where samples interpolate within it.
   WorldBox domain() const;
+  // The voxels held, as a box of the level's.
+  LevelBox box() const { return {level, lo, {lo.x + dims.x, lo.y + dims.y, lo.z + dims.z}}; }
 };
 
 // Bytes a DenseLevel of `dims` holds (with its normals or without), and the finest level
