@@ -261,11 +261,24 @@ std::optional<std::uint64_t> plyTypeSize(std::string_view type) {
 // in an ascii file at least one character and a separator per property.
 // "end_header" must be a line of its own: glued to the line before it (or followed by more on
 // its line) assimp 5.2's PLY reader never finds the end of the header and loops forever.
-std::size_t findPlyHeaderEnd(std::string_view prefix) {
+// assimp 5.2 knows the elements below by name; of any other it reads the count from the start
+// of the name (PLY::Element::ParseElement does not step past a name it does not know), so
+// "element camera 1" has no instances to it and its data is read as the next element's, and
+// "element 3333...x 4" asks for billions (a fuzzer's input allocated until it was stopped).
+bool assimpKnowsPlyElement(std::string_view name) {
+  return name == "vertex" || name == "face" || name == "tristrips" || name == "edge" ||
+         name == "material" || name == "TextureFile";
+}
+
+// The line must end, too: a file ending in "end_header" without one made assimp 5.2 read at the
+// end of the file forever when a line before it began with "end_header" (CI's fuzz campaign).
+// Only where prefix is the whole file is its end the file's.
+std::size_t findPlyHeaderEnd(std::string_view prefix, bool wholeFile) {
   for (std::size_t at = prefix.find("\nend_header"); at != std::string_view::npos;
        at = prefix.find("\nend_header", at + 1)) {
     std::string_view rest = prefix.substr(at + 11);
     const std::size_t lineEnd = std::min(rest.find('\n'), rest.size());
+    if (lineEnd == rest.size() && wholeFile) continue;
     rest = rest.substr(0, lineEnd);
     if (rest.find_first_not_of(" \t\r") == std::string_view::npos) return at + 1;
   }
@@ -273,7 +286,7 @@ std::size_t findPlyHeaderEnd(std::string_view prefix) {
 }
 
 void checkPlyHeader(const std::string& where, std::string_view prefix, std::uint64_t fileSize) {
-  const std::size_t headerEnd = findPlyHeaderEnd(prefix);
+  const std::size_t headerEnd = findPlyHeaderEnd(prefix, prefix.size() == fileSize);
   if (prefix.substr(0, 3) != "ply" || (prefix.size() > 3 && prefix[3] != '\n' && prefix[3] != '\r'))
     throw InputError("not a PLY file: it does not start with the line \"ply\"", where,
                      "check the file is a PLY mesh, or give it its real extension");
@@ -292,6 +305,7 @@ void checkPlyHeader(const std::string& where, std::string_view prefix, std::uint
   std::uint64_t needed = 0;
   std::uint64_t count = 0, elementBytes = 0, elementProperties = 0;
   std::string declared;
+  std::string unread;  // the first element with instances that assimp would not read
   auto closeElement = [&] {
     const std::uint64_t perElement = binary ? elementBytes : 2 * elementProperties;
     if (count > 0 && perElement > 0) needed += count * perElement - (binary ? 0 : 1);
@@ -314,6 +328,22 @@ void checkPlyHeader(const std::string& where, std::string_view prefix, std::uint
         throw InputError("not a valid PLY file: element \"" + name + "\" has no count", where,
                          kTruncatedHint);
       if (*parsed > kMaxMeshElements) throwTooLarge(where, *parsed, ("\"" + name + "\"").c_str());
+      if (!name.empty() && std::isdigit(static_cast<unsigned char>(name[0])))
+        throw InputError("not a valid PLY file: an element's name starts with a digit (\"" +
+                             name.substr(0, 24) + (name.size() > 24 ? "...\")" : "\")"),
+                         where, kTruncatedHint);
+      const bool known = assimpKnowsPlyElement(name);
+      if (known && *parsed > 0 && !unread.empty())
+        throw InputError("cannot read this PLY file: its element \"" + unread +
+                             "\" comes before \"" + name +
+                             "\", and the PLY reader (assimp 5.2) skips the data of elements "
+                             "it does not know, so it would read \"" +
+                             unread + "\" as \"" + name + "\"",
+                         where,
+                         "write the vertex and face elements first (re-export the mesh), or "
+                         "remove the \"" +
+                             unread + "\" element");
+      if (!known && *parsed > 0 && unread.empty()) unread = name;
       count = *parsed;
       declared += (declared.empty() ? "" : ", ") + std::to_string(count) + " " + name;
     } else if (keyword == "property") {

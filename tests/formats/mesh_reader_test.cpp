@@ -226,6 +226,14 @@ void PrintTo(const CubeCase& c, std::ostream* out) {
   *out << c.name;
 }
 
+// An element assimp does not know after the ones it reads (a scanner's range grid) is fine.
+std::string cubePlyWithTrailingElement() {
+  std::string text = cubePlyAscii();
+  text.replace(text.find("end_header\n"), 11,
+               "element range_grid 2\nproperty list uchar int vertex_indices\nend_header\n");
+  return text + "1 0\n0\n";
+}
+
 const CubeCase kCubes[] = {
     {"obj", "cube.obj", cubeObj},
     {"off", "cube.off", cubeOff},
@@ -233,6 +241,7 @@ const CubeCase kCubes[] = {
     {"off_one_line_header", "cube.off", cubeOffOneLineHeader},
     {"off_headerless", "cube.off", cubeOffHeaderless},
     {"ply_ascii", "cube.ply", cubePlyAscii},
+    {"ply_trailing_unknown_element", "cube.ply", cubePlyWithTrailingElement},
     {"ply_binary", "cube.ply", cubePlyBinary},
     {"ply_binary_big_endian", "cube.ply", cubePlyBinaryBigEndian},
     {"stl_ascii", "cube.stl", cubeStlAscii},
@@ -369,6 +378,26 @@ const std::vector<BadMeshCase>& badMeshCases() {
        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
        "property float z\nend_header 0 0 0\n1 0 0\n0 1 0\n",
        {"no \"end_header\" line of its own"}},
+      // CI's fuzz campaign: assimp 5.2 read at the end of this file forever.
+      {"ply_ending_in_end_header_without_a_line_end",
+       "unended.ply",
+       "ply\nformat ascii 1.0\nend_headerx\nend_header",
+       {"no \"end_header\" line of its own"}},
+      // CI's fuzz campaign: assimp 5.2 reads the count of an element it does not know from
+      // the start of its name, here billions (tests/fuzz/regressions/mesh_ply).
+      {"ply_element_name_starting_with_digits",
+       "digits.ply",
+       "ply\nformat ascii 1.0\nelement 33333333333333333333vertex 3\nproperty float x\n"
+       "property float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
+       {"element's name starts with a digit", "\"33333333333333333333vert...\""}},
+      // assimp 5.2 reads no instances of an element it does not know, so the camera's line
+      // would become the first vertex and the last vertex the face.
+      {"ply_unknown_element_before_the_vertices",
+       "camera.ply",
+       "ply\nformat ascii 1.0\nelement camera 1\nproperty float a\nelement vertex 3\n"
+       "property float x\nproperty float y\nproperty float z\nelement face 1\n"
+       "property list uchar int vertex_indices\nend_header\n9\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+       {"element \"camera\" comes before \"vertex\"", "remove the \"camera\" element"}},
       {"ply_point_cloud",
        "cloud.ply",
        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
