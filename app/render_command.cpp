@@ -203,8 +203,17 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
         {"coarser_samples", static_cast<std::int64_t>(step.coarserSamples)},
         {"wanted_level_samples", static_cast<std::int64_t>(step.wantedSamples)},
         {"lost_particles", static_cast<std::int64_t>(step.lostParticles)},
-        {"failed_bricks_total", static_cast<std::int64_t>(reported.size())}};
-    stats.line(statisticsLine(frame, before, after, particles));
+        {"failed_bricks_total", static_cast<std::int64_t>(reported.size())},
+        // Issue 15: what the view sees (all zero without levels from the view) and where the
+        // births went, as bench reports them.
+        {"visible_particles", static_cast<std::int64_t>(step.visibleParticles)},
+        {"visible_wanted_samples", static_cast<std::int64_t>(step.visibleWantedSamples)},
+        {"lost_births", static_cast<std::int64_t>(step.lostBirths)},
+        {"off_view_deaths", static_cast<std::int64_t>(step.offViewDeaths)},
+        {"births_in_view", static_cast<std::int64_t>(step.birthsInView)}};
+    const StatisticsList lists[] = {{"level_samples", step.levelSamples},
+                                    {"visible_level_samples", step.visibleLevelSamples}};
+    stats.line(statisticsLine(frame, before, after, particles, lists));
     before = after;
   });
   stats.finish();

@@ -52,7 +52,8 @@ std::string brickFailureLine(const std::string& storeName, int level, Index3 bri
 
 std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
                            const BrickCacheStatistics& after,
-                           std::span<const std::pair<std::string_view, std::int64_t>> extra) {
+                           std::span<const std::pair<std::string_view, std::int64_t>> extra,
+                           std::span<const StatisticsList> lists) {
   KINVIS_CHECK_EQ(before.levelHits.size(), after.levelHits.size());
   const std::uint64_t hits = after.hits - before.hits, misses = after.misses - before.misses;
   nlohmann::ordered_json line;
@@ -71,6 +72,8 @@ std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& befor
     levelHits[l] = after.levelHits[l] - before.levelHits[l];
   line["level_hits"] = levelHits;
   for (const auto& [key, value] : extra) line[std::string(key)] = value;
+  for (const auto& [key, values] : lists)
+    line[std::string(key)] = std::vector<std::uint64_t>(values.begin(), values.end());
   return line.dump();
 }
 

@@ -51,11 +51,13 @@ struct BrickCacheStatistics {
 // typically one frame's worth, and the state after it:
 // {"frame":F,"hits":…,"misses":…,"hit_rate":…,"loads":…,"bytes_read":…,"evictions":…,
 //  "failed_bricks":…,"resident_bytes":…,"peak_resident_bytes":…,"level_hits":[…]}
-// then the caller's `extra` fields in their order. hit_rate is hitRate() over the interval.
-// No newline.
+// then the caller's `extra` fields in their order, then its `lists` (arrays of counts). hit_rate
+// is hitRate() over the interval. No newline.
+using StatisticsList = std::pair<std::string_view, std::span<const std::size_t>>;
 std::string statisticsLine(std::int64_t frame, const BrickCacheStatistics& before,
                            const BrickCacheStatistics& after,
-                           std::span<const std::pair<std::string_view, std::int64_t>> extra = {});
+                           std::span<const std::pair<std::string_view, std::int64_t>> extra = {},
+                           std::span<const StatisticsList> lists = {});
 
 // How a brick that failed to load is reported, once:
 // "<store>: level L brick (x, y, z): checksum mismatch" (or "corrupt chunk").

@@ -95,6 +95,21 @@ TEST(VolumeRender, CgalSkullGoesThroughPreprocessAndRenderToAMovieAndGoldenFrame
     EXPECT_EQ(line["fine_samples"], 3000) << line.dump();
     EXPECT_LT(line["lost_particles"].get<int>(), 60) << line.dump();
     EXPECT_EQ(line["failed_bricks"], 0) << line.dump();
+    // What the view sees, per level: the skull fills the frame, so most of the particles, all
+    // at the level the view wants (level 0 fits the budget); every particle sampled a level.
+    const auto sum = [](const nlohmann::json& counts) {
+      std::int64_t total = 0;
+      for (const auto& count : counts) total += count.get<std::int64_t>();
+      return total;
+    };
+    EXPECT_EQ(sum(line["level_samples"]), 3000) << line.dump();
+    const auto visible = line["visible_particles"].get<std::int64_t>();
+    EXPECT_GT(visible, 1500) << line.dump();
+    EXPECT_LE(visible, 3000) << line.dump();
+    EXPECT_EQ(sum(line["visible_level_samples"]), visible) << line.dump();
+    EXPECT_EQ(line["visible_level_samples"][0], visible) << line.dump();
+    EXPECT_EQ(line["visible_wanted_samples"], visible) << line.dump();
+    EXPECT_LE(line["lost_births"].get<int>(), 2) << line.dump();  // of 3000: rebirth finds places
     if (frame > 0) {
       EXPECT_EQ(line["hit_rate"], 1.0) << line.dump();
     }

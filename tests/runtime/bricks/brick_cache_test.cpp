@@ -299,6 +299,14 @@ TEST_F(BrickCacheTest, StatisticsLinesCountOneIntervalEach) {
   EXPECT_EQ(json["evictions"], 0);
   EXPECT_EQ(json["resident_bytes"].get<std::uint64_t>(), end.residentBytes);
   EXPECT_EQ(json["level_hits"], (nlohmann::json{0, 1, 0}));
+  // The caller's counts and lists follow, in their order.
+  const std::pair<std::string_view, std::int64_t> counts[] = {{"particles", 5}};
+  const std::size_t levels[] = {3, 0, 2};
+  const StatisticsList lists[] = {{"level_samples", levels}};
+  const auto extended = nlohmann::ordered_json::parse(statisticsLine(7, start, end, counts, lists));
+  EXPECT_EQ(extended["particles"], 5);
+  EXPECT_EQ(extended["level_samples"], (nlohmann::json{3, 0, 2}));
+  EXPECT_EQ(std::prev(extended.end()).key(), "level_samples");
   // An interval with no access reads as a perfect hit rate, not a division by zero.
   EXPECT_DOUBLE_EQ(nlohmann::json::parse(statisticsLine(8, end, end))["hit_rate"].get<double>(),
                    1.0);
