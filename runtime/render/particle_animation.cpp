@@ -96,14 +96,16 @@ float autoPixelDiameter(int height) {
 }
 
 AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera& camera,
-                                   double surfaceArea) {
+                                   double surfaceArea, DensityPer per) {
   const OutputSettings& out = settings.output;
   AutoParticles result;
   result.pixelDiameter = autoPixelDiameter(out.height);
   const float diameter = settings.particles.pixelDiameter > 0 ? settings.particles.pixelDiameter
                                                               : result.pixelDiameter;
   const double scale = camera.pixelsPerUnitAtTarget(out.height);
-  const double projected = 0.25 * surfaceArea * scale * scale;
+  double projected = 0.25 * surfaceArea * scale * scale;
+  if (per == DensityPer::kScreenArea)
+    projected = std::min(projected, static_cast<double>(out.width) * out.height);
   // What one particle covers: its disc, and its tail (kAutoTailDiscs discs long, a comet's
   // narrowing from the disc's width to nothing, a trail's of the line's width), counted at half
   // weight since it fades.
@@ -121,10 +123,10 @@ AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera&
 }
 
 RenderSettings withAutoParticles(RenderSettings settings, const Framing& framing,
-                                 double surfaceArea) {
+                                 double surfaceArea, DensityPer per) {
   if (settings.output.particles > 0 && settings.particles.pixelDiameter > 0) return settings;
   const AutoParticles automatic =
-      autoParticleDefaults(settings, framingCamera(settings, framing), surfaceArea);
+      autoParticleDefaults(settings, framingCamera(settings, framing), surfaceArea, per);
   if (settings.particles.pixelDiameter <= 0)
     settings.particles.pixelDiameter = automatic.pixelDiameter;
   if (settings.output.particles <= 0) settings.output.particles = automatic.count;

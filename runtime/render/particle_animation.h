@@ -51,20 +51,24 @@ Camera framingCamera(const RenderSettings& settings, const Framing& framing);
 // the automatic tail: comets and trails get fewer particles): the surface's projected area
 // taken as a quarter of its area (Cauchy's formula, exact on average for convex bodies) at the
 // camera's distance, half of the particles facing the camera. Clamped to [kFewest, kMost].
+// Where the particles keep a density per screen area (a volume's, rules.volume.viewWeight > 0),
+// only the surface on screen counts: its projected area at most the frame's, so a camera
+// close to a large surface does not take the most particles for what lies off screen.
 struct AutoParticles {
   static constexpr double kCoveredShare = 0.15;
   static constexpr int kFewest = 200, kMost = 200000;
   int count = 0;
   float pixelDiameter = 0;
 };
+enum class DensityPer { kWorldArea, kScreenArea };
 AutoParticles autoParticleDefaults(const RenderSettings& settings, const Camera& camera,
-                                   double surfaceArea);
+                                   double surfaceArea, DensityPer per = DensityPer::kWorldArea);
 // The automatic disc diameter for a frame `height` pixels tall.
 float autoPixelDiameter(int height);
 // `settings` with output.particles and particles.pixel_size filled in where they are 0 (auto),
 // for a surface of `surfaceArea` (world units²) framed by `framing`.
 RenderSettings withAutoParticles(RenderSettings settings, const Framing& framing,
-                                 double surfaceArea);
+                                 double surfaceArea, DensityPer per = DensityPer::kWorldArea);
 
 // The 2-98 % percentiles of |k1| over the vertices: the colour range of a mesh.
 ScalarRange curvatureRange(const VertexCurvature& curvature);

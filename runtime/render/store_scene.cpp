@@ -51,7 +51,8 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   // The surfaces' area, as the seeding's spacing estimate gives it: N particles, h apart.
   const double spacing = system_->spacing();
   settings_ = withAutoParticles(
-      settings, framing, static_cast<double>(system_->particles().size()) * spacing * spacing);
+      settings, framing, static_cast<double>(system_->particles().size()) * spacing * spacing,
+      settings.rules.volume.viewWeight > 0 ? DensityPer::kScreenArea : DensityPer::kWorldArea);
   if (settings_.output.particles != static_cast<int>(system_->particles().size())) {
     if (interrupter) interrupter->throwIfInterrupted(path);
     seed(settings_.output.particles);

@@ -52,6 +52,27 @@ TEST(AutoParticles, ASphereGetsTheCountThatCoversItsShareOfTheScreen) {
   EXPECT_NEAR(r * scale, 360 / 1.15, 360 * 0.05);
 }
 
+// Where the density is per screen area, a surface filling the frame and more gets the count
+// that covers the frame's share, not what its whole area would take at that scale; framed
+// whole, the two agree.
+TEST(AutoParticles, PerScreenAreaOnlyTheFrameCounts) {
+  const float r = 2;
+  const RenderSettings settings = atSize(1280, 720);
+  const Framing framing = sphereFraming(r);
+  const Camera framed = framingCamera(settings, framing);
+  const double area = 4 * std::numbers::pi * r * r;
+  EXPECT_EQ(autoParticleDefaults(settings, framed, area, DensityPer::kScreenArea).count,
+            autoParticleDefaults(settings, framed, area, DensityPer::kWorldArea).count);
+  // Ten times closer: a hundred times the pixels per unit.
+  Camera close = framed;
+  close.position = framed.target + (framed.position - framed.target) * 0.1f;
+  const AutoParticles world = autoParticleDefaults(settings, close, area, DensityPer::kWorldArea);
+  const AutoParticles screen = autoParticleDefaults(settings, close, area, DensityPer::kScreenArea);
+  EXPECT_EQ(world.count, AutoParticles::kMost);
+  const double disc = std::numbers::pi * 0.25 * std::pow(screen.pixelDiameter, 2);
+  EXPECT_NEAR(screen.count, 2 * AutoParticles::kCoveredShare * 1280 * 720 / disc, 1.0);
+}
+
 TEST(AutoParticles, TheCountIsTheSameAtAnyFrameSizeAndTheDiscFollowsTheHeight) {
   const Framing framing = sphereFraming(1);
   const double area = 4 * std::numbers::pi;
