@@ -38,6 +38,8 @@ inline constexpr std::uint64_t kReorderInterval = 16;
 enum ParticleStream : std::uint64_t {
   kWanderStream = 1,
   kPlacementStream = 2,
+  // How much past its minimum age a volume particle off screen waits to retire, per life.
+  kRetireStream = 3,
   kRebirthStream = 16,
   kIsosurfaceStream = 64,
   // A volume rebirth's t-th try at a place in view for candidate c: kInViewStream + 256 t + c.

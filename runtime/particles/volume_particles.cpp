@@ -1062,9 +1062,15 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   if (seenView_ && (lastRebirths_ == 0 || lastRebirthsInView_ > 0)) {
     const bool retireHidden = lastRebirths_ == 0 || 2 * lastRebirthsInView_ >= lastRebirths_;
     for (std::size_t i = 0; i < n; ++i) {
-      if (p.deathAge[i] >= 0 || p.age[i] < rules.density.minAge) continue;
+      // Unseen, a particle need not live its minimum age; each life waits its own share of it,
+      // a half to one and a half, so particles born together (after the camera moved) do not
+      // retire together again: with one age for all a close-up pulsed, up to two thirds of the
+      // particles fading at once, every minimum age and fade.
+      if (p.deathAge[i] >= 0 || p.age[i] < 0.5f * rules.density.minAge) continue;
       if (seenView_->sees(p.position[i], kViewMargin) && (!retireHidden || inSight(p.position[i])))
         continue;
+      CounterRandom wait(seed_, kRetireStream, (std::uint64_t{p.id[i]} << 32) | p.generation[i]);
+      if (p.age[i] < rules.density.minAge * (0.5f + wait.uniform())) continue;
       p.deathAge[i] = p.age[i];
       ++stats.deathsStarted;
       ++stats.offViewDeaths;

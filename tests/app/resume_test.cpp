@@ -187,7 +187,11 @@ class Resume : public ::testing::Test {
     }
     EXPECT_FALSE(fs::exists(store + ".partial")) << "the partial store was not moved into place";
     EXPECT_FALSE(fs::exists(store + ".partial.old")) << "the salvaged store was left behind";
+    expectSameAsReference(store);
+  }
 
+  // `store` verifies and holds the uninterrupted run's bricks, key for key and crc for crc.
+  static void expectSameAsReference(const std::string& store) {
     const auto verified = runCommand(kinvisExecutable() + " info --verify " + shellQuote(store));
     EXPECT_EQ(verified.exitCode, 0) << verified.output;
 
@@ -319,7 +323,15 @@ TEST_F(Resume, SigkillAtRandomMomentsAlwaysResumesToTheUninterruptedStore) {
       ASSERT_TRUE(fs::exists(store));
       continue;
     }
-    EXPECT_FALSE(fs::exists(store)) << "a killed run left a file under the final name";
+    if (fs::exists(store)) {
+      // The kill came after the finished store was renamed into place, while the process
+      // ended (round 5 here, one run in four): what is under the final name is then the whole
+      // store, never part of one.
+      EXPECT_FALSE(fs::exists(store + ".partial")) << "the store is in place and partial too";
+      expectSameAsReference(store);
+      if (HasFailure()) break;
+      continue;
+    }
     resumeAndCompare(store, /*mustKeepTiles=*/false);
     if (HasFailure()) break;
   }

@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <numeric>
 #include <thread>
 
 #include "base/error.h"
@@ -388,6 +389,47 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
     EXPECT_GT(birthsInView, births * 9 / 10);
   }
   EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
+}
+
+// The same close-up: the particles off screen retire together once, when the camera comes
+// (all past their minimum age), but their successors, born together, must not retire together
+// again. With one age for every life the waves came back every minimum age and fade (measured:
+// 2015 of the 3000 at once, the count in view swinging from 418 to 1339, mean 715); with an
+// age of its own per life, 108 at most and 647 to 787, mean 723.
+TEST_F(VolumeParticlesTest, RetirementsOffScreenDoNotComeInWaves) {
+  const auto reader = store::StoreReader::open(storePath());
+  StepView view;
+  view.eye = {31.5f, 31.5f, -5};
+  view.forward = {0, 0, 1};
+  view.up = {0, 1, 0};
+  view.tanHalfFov = 0.15f;
+  view.aspect = 1;
+  view.focalPixels = 360 / (2 * view.tanHalfFov);
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  RuleSet rules = allRules();
+  rules.volume.viewWeight = 1;
+  constexpr std::size_t kParticles = 3000;
+  VolumeParticleSystem system(cache, rules, kParticles, 11, VolumeParticleSystem::Io::kSync);
+  std::size_t firstRetired = 0, laterWave = 0;
+  std::vector<std::size_t> inView;
+  for (int s = 0; s < 240; ++s) {
+    const VolumeStepStatistics stats = system.step(1.0f / 60, view);
+    if (s < 60)
+      firstRetired += stats.offViewDeaths;
+    else
+      laterWave = std::max(laterWave, stats.offViewDeaths);
+    if (s >= 90) inView.push_back(stats.visibleParticles);
+  }
+  EXPECT_GT(firstRetired, kParticles / 2) << "the first second retires most of what is unseen";
+  EXPECT_LT(laterWave, kParticles / 20);
+  const auto [low, high] = std::minmax_element(inView.begin(), inView.end());
+  RecordProperty("later_wave", std::to_string(laterWave));
+  RecordProperty("in_view", std::to_string(*low) + " to " + std::to_string(*high) + ", mean " +
+                                std::to_string(std::accumulate(inView.begin(), inView.end(), 0.0) /
+                                               static_cast<double>(inView.size())));
+  EXPECT_GT(*low, 0u);
+  EXPECT_LT(static_cast<double>(*high - *low), 0.25 * static_cast<double>(*high))
+      << *low << " to " << *high << " in view";
 }
 
 // Issue 15, particles where they are seen: the whole ball in view, from -z. Per world area the
