@@ -21,15 +21,16 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 # "LeakSanitizer has encountered a fatal error", exit 1: the fresh clone's run of 540a20b, in
 # VolumeRender.TheContextShowsLevelZero..., whose own checks had passed). The flag stops it
 # (Mudlet/Mudlet#9809 and #9930 traced it); both stages below pass with it, no new leak reported.
+asan="detect_leaks=1:allocator_may_return_null=1:intercept_tls_get_addr=0"
 if [ $# -gt 0 ]; then
-  export ASAN_OPTIONS="detect_leaks=1:allocator_may_return_null=1:intercept_tls_get_addr=0"
+  export ASAN_OPTIONS="$asan"
   exec ctest --test-dir build-asan --output-on-failure -j"$(nproc)" "$@"
 fi
 # The readers' suites with the slow unwinder, which the HDF5 plugin entry of lsan.supp needs.
-ASAN_OPTIONS="detect_leaks=1:fast_unwind_on_malloc=0:allocator_may_return_null=1:intercept_tls_get_addr=0" \
+ASAN_OPTIONS="$asan:fast_unwind_on_malloc=0" \
   ctest --test-dir build-asan --output-on-failure -j"$(nproc)" -R '^(base|formats|preprocess|fuzz)\.'
 # The whole program end to end (the app suite runs the ASan-built kinvis) with the fast one:
 # the slow unwinder deadlocks inside llvmpipe, whose JIT registers its frames with libgcc's
 # unwinder while holding the lock the unwinder takes.
-ASAN_OPTIONS="detect_leaks=1:allocator_may_return_null=1:intercept_tls_get_addr=0" \
+ASAN_OPTIONS="$asan" \
   ctest --test-dir build-asan --output-on-failure -j"$(nproc)" -R '^app\.'

@@ -346,12 +346,9 @@ TEST_F(VolumeParticlesTest, TheIsosurfaceKeptMovesLessThanAFineVoxelBetweenLevel
   EXPECT_LT(jumps[jumps.size() / 2], 0.5f);
 }
 
-// Issue 15, particles where they are seen: a camera close to the ball's front, whose frustum
-// holds a few per cent of its surface. With the view's weight, particles off screen die and are
-// reborn in view, so the count in view grows several times over what world-area density
-// leaves there, and the rebirths land in view.
-TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
-  const auto reader = store::StoreReader::open(storePath());
+// A camera close to the ball's front, 360 px square, whose frustum holds a few per cent of its
+// surface.
+StepView closeUpOfTheBallsFront() {
   StepView view;
   view.eye = {31.5f, 31.5f, -5};
   view.forward = {0, 0, 1};
@@ -359,6 +356,16 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
   view.tanHalfFov = 0.15f;
   view.aspect = 1;
   view.focalPixels = 360 / (2 * view.tanHalfFov);
+  return view;
+}
+
+// Issue 15, particles where they are seen: a camera close to the ball's front, whose frustum
+// holds a few per cent of its surface. With the view's weight, particles off screen die and are
+// reborn in view, so the count in view grows several times over what world-area density
+// leaves there, and the rebirths land in view.
+TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
+  const auto reader = store::StoreReader::open(storePath());
+  const StepView view = closeUpOfTheBallsFront();
   auto inView = [&](const VolumeParticles& p, float margin) {
     std::size_t count = 0;
     for (std::size_t i = 0; i < p.size(); ++i)
@@ -391,20 +398,14 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
   EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
 }
 
-// The same close-up: the particles off screen retire together once, when the camera comes
-// (all past their minimum age), but their successors, born together, must not retire together
-// again. With one age for every life the waves came back every minimum age and fade (measured:
-// 2015 of the 3000 at once, the count in view swinging from 418 to 1339, mean 715); with an
-// age of its own per life, 108 at most and 647 to 787, mean 723.
+// The same close-up: most particles off screen retire within the first second, and then the
+// particles born in their place, together, must not retire together again. With one age for every
+// life the waves came back every minimum age and fade (measured: 2015 of the 3000 at once, the
+// count in view swinging from 418 to 1339, mean 715); with an age of its own per life, 108 at most
+// and 647 to 787, mean 723.
 TEST_F(VolumeParticlesTest, RetirementsOffScreenDoNotComeInWaves) {
   const auto reader = store::StoreReader::open(storePath());
-  StepView view;
-  view.eye = {31.5f, 31.5f, -5};
-  view.forward = {0, 0, 1};
-  view.up = {0, 1, 0};
-  view.tanHalfFov = 0.15f;
-  view.aspect = 1;
-  view.focalPixels = 360 / (2 * view.tanHalfFov);
+  const StepView view = closeUpOfTheBallsFront();
   BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
   RuleSet rules = allRules();
   rules.volume.viewWeight = 1;
