@@ -185,6 +185,10 @@ std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int ma
       cell.t[a] = static_cast<float>(local - cell.i0[a]);
     }
     const float accept = random.uniform() * bound;
+    if (focusing_ && focusPrefer_ && 2 * attempt < maxTries &&
+        !focusPrefer_({static_cast<float>(world.x), static_cast<float>(world.y),
+                       static_cast<float>(world.z)}))
+      continue;
     // A pinned brick is read through a plain pointer: copying its shared pointer on every
     // try would make the threads that rebirth particles contend for one reference count.
     const store::PackedBrick* fields = c.pinned.get();

@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -52,9 +53,14 @@ class VolumeSeeder {
 
   // Draws from now on take only the candidate bricks whose world box `keep(low, high)` accepts
   // (issue 15: those the camera sees), until unfocus(); when it accepts none, draws go on over
-  // every brick. Not while draws run.
+  // every brick. With `prefer`, the first half of a draw's tries also rejects the points it
+  // does not accept (before looking at the brick): a point the camera shows, where the box
+  // test takes the whole brick; the later tries take any point of the bricks kept, so a draw
+  // still finds a place where `prefer` accepts none. `prefer` is called from the drawing
+  // threads. Not while draws run.
   template <typename Keep>
-  void focus(Keep&& keep) {
+  void focus(Keep&& keep, std::function<bool(Vec3f)> prefer = {}) {
+    focusPrefer_ = std::move(prefer);
     focusIndex_.clear();
     focusCumulative_.clear();
     const store::LevelGeometry& geometry =
@@ -74,7 +80,10 @@ class VolumeSeeder {
     }
     focusing_ = !focusIndex_.empty() && focusCumulative_.back() > 0;
   }
-  void unfocus() { focusing_ = false; }
+  void unfocus() {
+    focusing_ = false;
+    focusPrefer_ = {};
+  }
 
   static constexpr int kMaxTries = 1000;
   // Issue 15: a resident brick's envelope is exact to kSubBlock cells: per block of that many
@@ -115,6 +124,7 @@ class VolumeSeeder {
   bool focusing_ = false;
   std::vector<std::size_t> focusIndex_;
   std::vector<double> focusCumulative_;
+  std::function<bool(Vec3f)> focusPrefer_;
 };
 
 }  // namespace kinvis

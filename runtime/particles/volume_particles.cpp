@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <limits>
 #include <numbers>
 #include <queue>
@@ -14,6 +15,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include "base/check.h"
 #include "base/error.h"
@@ -39,6 +41,11 @@ constexpr float kKeepResident = 0.8f;
 // half-extents, and a rebirth's tries at a place in view.
 constexpr float kViewMargin = 0.1f;
 constexpr int kInViewTries = 16;
+// Rounds of rebirths the first view's seeding may take for a particle it does not see.
+constexpr int kViewSeedRounds = 4;
+// How many times the particles a view's widened frustum holds per world area its seeding
+// puts on screen, at most.
+constexpr float kViewSeedConcentration = 4;
 // What a view sees (markSeen): the screen's tiles, in pixels; how much deeper than the nearest
 // particle of its tile a particle may be and still be in front: a tenth deeper, or three tiles'
 // widths (a surface slanted at 70 degrees spans that much depth over a tile); how much farther
@@ -483,6 +490,11 @@ bool VolumeParticleSystem::Sight::mayBeInFront(Vec3f low, Vec3f high) const {
   return false;
 }
 
+bool VolumeParticleSystem::onScreen(Vec3f point) const {
+  if (!seenView_->sees(point)) return false;
+  return !sightKnown() || sight_.inFront(point);
+}
+
 bool VolumeParticleSystem::inSight(Vec3f point) const {
   if (!seenView_->sees(point, kViewMargin)) return false;
   // In front, where the sight of this step is known (a point off the unwidened screen counts
@@ -925,8 +937,9 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
       candidates, meanDensity,
       [&](int c) {
         place(i, kRebirthStream + static_cast<std::uint64_t>(c), false);
-        // Particles where they are seen: a few more tries at a place in view.
-        for (int t = 1; seenView_ && t < kInViewTries && !inSight(p.position[i]); ++t)
+        // Particles where they are seen: a few more tries at a place on screen (the margin
+        // keeps those about to come into view; births go where the frame shows them).
+        for (int t = 1; seenView_ && t < kInViewTries && !onScreen(p.position[i]); ++t)
           place(i,
                 kInViewStream + 256 * static_cast<std::uint64_t>(t) + static_cast<std::uint64_t>(c),
                 false);
@@ -950,6 +963,32 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
   CounterRandom random(seed_, (kRebirthStream << 32) | p.id[i], p.generation[i] + 1000003);
   p.velocity[i] = randomTangent(p.gradient[i], random) * scales_.speed;
   p.density[i] = gridBuilt ? densityAt(p.position[i]) : 1;
+}
+
+void VolumeParticleSystem::focusSeedersOnView() {
+  if (seenView_) {
+    // Births where the camera looks: only the bricks whose boxes reach into the view.
+    const bool sighted = sightKnown();
+    const auto seen = [&](Vec3f low, Vec3f high) {
+      return seenView_->mayContain(low, high, kViewMargin) &&
+             (!sighted || sight_.mayBeInFront(low, high));
+    };
+    // Within them, points the frame shows first.
+    const auto shown = [this](Vec3f point) { return onScreen(point); };
+    seeder_.focus(seen, shown);
+    coarseSeeder_.focus(seen, shown);
+    if (lodSeeder_) lodSeeder_->focus(seen, shown);
+  }
+  if (io_ == Io::kAsync) seeder_.holdResident();
+  if (lodActive_ && lodSeeder_) lodSeeder_->holdResident();
+}
+
+void VolumeParticleSystem::unfocusSeeders() {
+  seeder_.release();
+  if (lodSeeder_) lodSeeder_->release();
+  seeder_.unfocus();
+  coarseSeeder_.unfocus();
+  if (lodSeeder_) lodSeeder_->unfocus();
 }
 
 VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) {
@@ -1057,6 +1096,51 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
     meanDistance_ = static_cast<float>(sum / static_cast<double>(n));
     if (meanDistance_ > 0) seenView_ = view;
   }
+  // Seeding weighted by the view: at the first step a view sees, particles it does not show
+  // (off screen, or behind a nearer surface in their tile) have never been shown; they are
+  // placed again at once on screen, as a rebirth under the view places them, rather than
+  // retiring over the next seconds; until kViewSeedConcentration times as many are on screen
+  // as the widened frustum held per world area (a view of a few per cent of a surface would
+  // otherwise take every particle, and the crowd would spread off screen and retire in a
+  // wave). A small view of large bricks takes several rebirths' tries per place found, and
+  // what is in front is known only roughly from particles seeded per world area (a screen
+  // tile none of them reached has nothing in front): up to kViewSeedRounds rounds, each seeing
+  // the particles as the last placed them, while a round still finds places for a tenth of
+  // those it tries. Which particles move is decided in slot order, so the result does not
+  // depend on the threads.
+  if (seenView_ && !viewSeeded_) {
+    viewSeeded_ = true;
+    std::size_t framed = 0;
+    for (std::size_t i = 0; i < n; ++i) framed += seenView_->sees(p.position[i], kViewMargin);
+    const std::size_t wanted =
+        std::min(n, static_cast<std::size_t>(kViewSeedConcentration * static_cast<float>(framed)));
+    std::vector<std::uint32_t> unseen;
+    std::vector<std::uint8_t> moved(n, 0);
+    for (int round = 0; round < kViewSeedRounds; ++round) {
+      if (round > 0) seeNow(*seenView_);
+      unseen.clear();
+      for (std::size_t i = 0; i < n; ++i)
+        if (!onScreen(p.position[i])) unseen.push_back(static_cast<std::uint32_t>(i));
+      const std::size_t shown = n - unseen.size();
+      if (shown >= wanted) break;
+      unseen.resize(std::min(unseen.size(), wanted - shown));
+      focusSeedersOnView();
+      const std::size_t found = tbb::parallel_reduce(
+          tbb::blocked_range<std::size_t>(0, unseen.size(), 256), std::size_t{0},
+          [&](const auto& range, std::size_t count) {
+            for (std::size_t k = range.begin(); k < range.end(); ++k) {
+              rebirth(unseen[k], 1, 0, view.eye, false);
+              moved[unseen[k]] = 1;
+              count += onScreen(p.position[unseen[k]]);
+            }
+            return count;
+          },
+          std::plus<>());
+      unfocusSeeders();
+      if (found * 10 < unseen.size()) break;
+    }
+    stats.seededForView = static_cast<std::size_t>(std::count(moved.begin(), moved.end(), 1));
+  }
   // Hidden particles (in the frustum, behind a nearer surface in their tile) go the same way,
   // while the last rebirths found places in front for most of them.
   if (seenView_ && (lastRebirths_ == 0 || lastRebirthsInView_ > 0)) {
@@ -1098,19 +1182,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // particles above fade and are reborn even while the density rule is off.
   const int candidates = rule.enabled && needNeighbors ? std::max(rule.candidates, 1) : 1;
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
-  if (seenView_) {
-    // Births where the camera looks: only the bricks whose boxes reach into the view.
-    const bool sighted = sightKnown();
-    const auto seen = [&](Vec3f low, Vec3f high) {
-      return seenView_->mayContain(low, high, kViewMargin) &&
-             (!sighted || sight_.mayBeInFront(low, high));
-    };
-    seeder_.focus(seen);
-    coarseSeeder_.focus(seen);
-    if (lodSeeder_) lodSeeder_->focus(seen);
-  }
-  if (io_ == Io::kAsync) seeder_.holdResident();
-  if (lodActive_ && lodSeeder_) lodSeeder_->holdResident();
+  focusSeedersOnView();
   const LifetimeCounts counts = applyLifetimes(
       p.age, p.deathAge, reportedDensity_,
       {.deaths = rule.enabled,
@@ -1118,11 +1190,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
        .deathThreshold = rule.deathFactor * meanReported,
        .fadeTime = std::max(rule.fadeTime, 0.0f)},
       [&](std::size_t i) { rebirth(i, candidates, meanReported, eye, needNeighbors); });
-  seeder_.release();
-  if (lodSeeder_) lodSeeder_->release();
-  seeder_.unfocus();
-  coarseSeeder_.unfocus();
-  if (lodSeeder_) lodSeeder_->unfocus();
+  unfocusSeeders();
   lastRebirths_ = rebirths_.load();
   lastRebirthsInView_ = rebirthsInView_.load();
   stats.birthsInView = lastRebirthsInView_;

@@ -78,10 +78,13 @@ struct VolumeStepStatistics : StepStatistics {
   // nearer surface in their part of the screen); all zero without a view.
   std::size_t visibleParticles = 0, visibleWantedSamples = 0;
   std::vector<std::size_t> visibleLevelSamples;
-  std::size_t lostParticles = 0;    // outside the volume or in a transparent region: reborn
-  std::size_t lostBirths = 0;       // births that found no opaque place (lost again next step)
-  std::size_t offViewDeaths = 0;    // deaths started off screen, to be reborn in view
-  std::size_t birthsInView = 0;     // of the births under a view, those placed in it
+  std::size_t lostParticles = 0;  // outside the volume or in a transparent region: reborn
+  std::size_t lostBirths = 0;     // births that found no opaque place (lost again next step)
+  std::size_t offViewDeaths = 0;  // deaths started off screen, to be reborn in view
+  std::size_t birthsInView = 0;   // of the births under a view, those placed in it
+  // At the first step a view sees (rules.volume.viewWeight > 0): the particles it did not see,
+  // placed again where it looks.
+  std::size_t seededForView = 0;
   std::size_t bricksRequested = 0;  // bricks queued for the reader threads this step
   double sampleSeconds = 0;         // looking bricks up and sampling them
 };
@@ -189,6 +192,9 @@ class VolumeParticleSystem final : public KineticSystem {
   // Whether the view lifetimes weigh by sees `point`: in its frustum widened by the margin,
   // and, where this step's sight of the particles is known, in front in its tile.
   bool inSight(Vec3f point) const;
+  // Whether the view lifetimes weigh by shows `point`: on its screen (no margin), and in
+  // front in its tile where this step's sight is known.
+  bool onScreen(Vec3f point) const;
   // Which side of the isosurfaces faces the view (frontSide_) from the particles it sees.
   void learnFrontSide(const StepView& view, const std::vector<std::uint8_t>& seen);
   // sight_ and the particles' seen flags of this step from `view`, and the front side.
@@ -213,6 +219,10 @@ class VolumeParticleSystem final : public KineticSystem {
   // The view's share of the reported density's divisor at `point` (1 without a view).
   float viewDivisor(Vec3f point) const;
   void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye, bool gridBuilt);
+  // The seeders' draws for births: focused on the bricks the view sees (when there is one),
+  // and held to the resident bricks while streaming; unfocusSeeders() undoes both.
+  void focusSeedersOnView();
+  void unfocusSeeders();
   // Whether slot i (sampled) is too far from the isosurface kept to; false when none is.
   bool offIsosurface(std::size_t i) const;
   // Places slot i again until it is near the isosurface kept to (or out of tries).
@@ -241,6 +251,8 @@ class VolumeParticleSystem final : public KineticSystem {
   // where away, 0 before any view has seen enough particles.
   int frontSide_ = 0;
   std::uint64_t sightStep_ = ~std::uint64_t{0};
+  // Whether a view has seen the particles: the first placed those it did not see again.
+  bool viewSeeded_ = false;
   float meanDistance_ = 1;
   // This step's rebirths under a view, and those in view; the last step's.
   std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0}, lostBirths_{0};

@@ -154,8 +154,8 @@ std::span<const Setting> settingsTable() {
        KINVIS_SETTING_FIELD(rules.volume.lodPixelError),
        "lod-pixel-error"},
       {{"volume.view_weight",
-        "particles where they are seen: density per screen area, dying off screen; 0: per world "
-        "area",
+        "particles where they are seen: seeded in the first view, density per screen area, "
+        "dying off screen; 0: per world area",
         "", 0, 1},
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(rules.volume.viewWeight)},

@@ -198,6 +198,9 @@ TEST_F(VolumeParticlesTest, TheLevelFollowsTheViewNearFineFarCoarse) {
   BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
   RuleSet rules = allRules();
   rules.volume.level = -1;
+  // Particles wherever they were seeded, the far side's kept (the view's weight would place
+  // the hidden ones again in front at the first step).
+  rules.volume.viewWeight = 0;
   VolumeParticleSystem system(cache, rules, 4000, 9, VolumeParticleSystem::Io::kSync);
   EXPECT_EQ(system.level(), 0);  // everything fits: seeding is at level 0
   // 200 pixels of focal length at an error of 10 pixels want what 20 pixels at 1 want, with
@@ -398,19 +401,77 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
   EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
 }
 
-// The same close-up: most particles off screen retire within the first second, and then the
-// particles born in their place, together, must not retire together again. With one age for every
-// life the waves came back every minimum age and fade (measured: 2015 of the 3000 at once, the
-// count in view swinging from 418 to 1339, mean 715); with an age of its own per life, 108 at most
-// and 647 to 787, mean 723.
+// Issue 15, seeding weighted by the view: the first step a view sees places particles it does
+// not show again on screen, before any frame shows them. In the close-up a few per cent of the
+// ball's surface is in view, and per world area as few of the particles are (about 270 of 3000
+// in view, 390 in the frustum widened by its margin of a tenth). With the view's weight the
+// first step moves up to four times the latter onto the screen, every one of them inside the
+// widened frustum, and in the first frames the count in view is already near what the
+// lifetimes keep there later (measured: at least 593 in the first 10 steps and 467 in the first
+// second, against a later mean of 748; without the seeding it started at the 270 and took a
+// second to rise; with every particle moved on screen the crowd spread off it and fell to 221).
+TEST_F(VolumeParticlesTest, TheFirstViewSeedsWhereItLooks) {
+  const auto reader = store::StoreReader::open(storePath());
+  const StepView view = closeUpOfTheBallsFront();
+  constexpr std::size_t kParticles = 3000;
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  RuleSet rules = allRules();
+  rules.volume.viewWeight = 1;
+  VolumeParticleSystem system(cache, rules, kParticles, 11, VolumeParticleSystem::Io::kSync);
+  const VolumeParticles& p = system.particles();
+  std::size_t framed = 0;
+  for (const Vec3f& position : p.position) framed += view.sees(position, 0.1f);
+  std::vector<std::uint32_t> generations(kParticles);  // by id
+  for (std::size_t i = 0; i < p.size(); ++i) generations[p.id[i]] = p.generation[i];
+  const VolumeStepStatistics first = system.step(1.0f / 60, view);
+  EXPECT_LT(framed, kParticles / 5);
+  EXPECT_GT(first.seededForView, 2 * framed);
+  EXPECT_LT(first.seededForView, kParticles * 9 / 10) << "the view holds fewer than all";
+  std::size_t moved = 0, movedOutside = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.generation[i] == generations[p.id[i]]) continue;
+    ++moved;
+    movedOutside += !view.sees(p.position[i], 0.1f);
+  }
+  EXPECT_EQ(moved, first.seededForView);
+  EXPECT_EQ(movedOutside, 0u) << "of " << moved << " placed for the view";
+  std::size_t firstFrames = kParticles, firstSecond = kParticles, later = 0, seededLater = 0;
+  for (int s = 1; s < 180; ++s) {
+    const VolumeStepStatistics stats = system.step(1.0f / 60, view);
+    seededLater += stats.seededForView;
+    if (s < 10) firstFrames = std::min(firstFrames, stats.visibleParticles);
+    if (s < 60) firstSecond = std::min(firstSecond, stats.visibleParticles);
+    if (s >= 120) later += stats.visibleParticles;
+  }
+  const double steady = static_cast<double>(later) / 60;
+  RecordProperty("in_view", "first frames at least " + std::to_string(firstFrames) +
+                                ", first second at least " + std::to_string(firstSecond) +
+                                ", later mean " + std::to_string(steady));
+  EXPECT_EQ(seededLater, 0u) << "placed once: later the lifetimes place them";
+  EXPECT_GT(static_cast<double>(firstFrames), 0.7 * steady)
+      << firstFrames << " in view in the first frames, " << steady << " later";
+  EXPECT_GT(static_cast<double>(firstSecond), 0.5 * steady)
+      << firstSecond << " in view in the first second, " << steady << " later";
+}
+
+// The close-up after a view of the ball's back: most particles, off screen now, retire within
+// the first second, and then the particles born in their place, together, must not retire
+// together again. With one age for every life the waves came back every minimum age and fade
+// (measured without the view's seeding, which a first view of the front now does: 2015 of the
+// 3000 at once, the count in view swinging from 418 to 1339, mean 715); with an age of its own
+// per life, 108 at most and 647 to 787, mean 723.
 TEST_F(VolumeParticlesTest, RetirementsOffScreenDoNotComeInWaves) {
   const auto reader = store::StoreReader::open(storePath());
   const StepView view = closeUpOfTheBallsFront();
+  StepView back = view;
+  back.eye.z = 68;
+  back.forward = {0, 0, -1};
   BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
   RuleSet rules = allRules();
   rules.volume.viewWeight = 1;
   constexpr std::size_t kParticles = 3000;
   VolumeParticleSystem system(cache, rules, kParticles, 11, VolumeParticleSystem::Io::kSync);
+  for (int s = 0; s < 30; ++s) system.step(1.0f / 60, back);
   std::size_t firstRetired = 0, laterWave = 0;
   std::vector<std::size_t> inView;
   for (int s = 0; s < 240; ++s) {
