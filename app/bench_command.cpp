@@ -239,6 +239,8 @@ int runBench(const BenchCommand& command) {
   result["frame_ms_p90"] = 1e3 * percentile(frameSeconds, 90);
   result["frame_ms_p99"] = 1e3 * percentile(frameSeconds, 99);
   result["context"] = scene.contextDescription();
+  result["context_peak_bytes"] = scene.peakContextBytes();
+  result["context_budget_bytes"] = std::uint64_t(scene.settings().context.budgetMiB) << 20;
   result["camera"] = command.flyIn ? "fly-in" : path ? command.cameraPathPath : "static";
   result["simulate_ms_median"] = 1e3 * percentile(simulateSeconds, 50);
   result["draw_ms_median"] = 1e3 * percentile(drawSeconds, 50);

@@ -92,7 +92,7 @@ int runRender(const RenderCommand& command);
 
 // A store's context (isosurface or volume) into a renderer, as much of it as `change` says
 // changed (issue 15: the windows follow the view).
-void uploadContext(const StoreScene& scene, Renderer& renderer, const ContextChange& change);
+void uploadContext(StoreScene& scene, Renderer& renderer, const ContextChange& change);
 
 // What a preset written beside an output holds: every setting, and the input and transfer
 // function it was made from (render_command.cpp).

@@ -227,11 +227,17 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
                  reported.size() == 1 ? "was" : "were", command.input.c_str(),
                  reported.size() == 1 ? "it" : "them");
   const BrickCacheStatistics total = cache.statistics();
-  char text[320];
+  // What the context held at most, against its budget, where it has one to show.
+  std::string shown = scene.contextDescription();
+  if (scene.settings().context.mode != VolumeContext::kNone)
+    shown +=
+        " (peak " + formatBytes(static_cast<double>(scene.peakContextBytes())) + " of " +
+        formatBytes(static_cast<double>(std::uint64_t(scene.settings().context.budgetMiB) << 20)) +
+        ")";
+  char text[400];
   std::snprintf(text, sizeof text,
                 "level %d of %zu, %s; cache: %.1f%% hits, %s read, peak %s of %s", system.level(),
-                meta.levels.size(), scene.contextDescription().c_str(),
-                100.0 * hitRate(total.hits, total.misses),
+                meta.levels.size(), shown.c_str(), 100.0 * hitRate(total.hits, total.misses),
                 formatBytes(static_cast<double>(total.bytesRead)).c_str(),
                 formatBytes(static_cast<double>(total.peakResidentBytes)).c_str(),
                 formatBytes(static_cast<double>(cache.budgetBytes())).c_str());
@@ -240,7 +246,7 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
 
 }  // namespace
 
-void uploadContext(const StoreScene& scene, Renderer& renderer, const ContextChange& change) {
+void uploadContext(StoreScene& scene, Renderer& renderer, const ContextChange& change) {
   if (const auto& surface = scene.isosurface())
     renderer.setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
   if (const auto& volume = scene.volume()) {
@@ -249,6 +255,8 @@ void uploadContext(const StoreScene& scene, Renderer& renderer, const ContextCha
     else
       renderer.setVolumeWindows(*volume);
   }
+  // The renderer has its copy: the host's go (issue 15: the context's memory within its budget).
+  scene.contextUploaded();
 }
 
 std::string readPresetFile(const std::string& path) {

@@ -150,8 +150,10 @@ class Viewer {
  private:
   ViewFrame frame() const { return {scene_.framing().up, width_, height_}; }
 
-  // The scene's surface and volume into `renderer` (the window's, or a screenshot's).
-  void uploadSurface(Renderer& renderer) const {
+  // The scene's surface and volume into `renderer` (the window's, or a screenshot's); a
+  // store's context is held on the host only while it is uploaded.
+  void uploadSurface(Renderer& renderer) {
+    scene_.restoreContext();
     if (scene_.mesh())
       renderer.setSurface(*scene_.mesh());
     else if (const Isosurface* surface = scene_.isosurface())
@@ -162,6 +164,7 @@ class Viewer {
       renderer.setVolume(*volume);
     else
       renderer.clearVolume();
+    scene_.contextUploaded();
   }
   void uploadSurface() {
     uploadSurface(*renderer_);
@@ -254,6 +257,7 @@ class Viewer {
       if (const Isosurface* surface = scene_.isosurface())
         renderer_->setSurface(surface->mesh.positions, surface->normals, surface->mesh.triangles);
       if (const VolumeTexture* volume = scene_.volume()) renderer_->setVolumeWindows(*volume);
+      scene_.contextUploaded();
     }
     windowsVersion_ = scene_.windowsVersion();
   }

@@ -230,8 +230,9 @@ std::span<const Setting> settingsTable() {
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(context.isoValue)},
       {{"context.budget",
-        "memory for the context's levels (3D textures or isosurface grids): the finest level that "
-        "fits whole, or a coarser one and finer windows around where the view looks",
+        "memory for all the context holds (its levels read, their 3D textures or isosurfaces, "
+        "the driver's copy, the windows being remade): the finest level that fits whole, or a "
+        "coarser one and finer windows around where the view looks",
         "MiB", 1, 65536},
        SettingGroup::kVolume,
        KINVIS_SETTING_FIELD(context.budgetMiB)},

@@ -70,7 +70,7 @@ struct VolumeContext {
   Mode mode = kVolumeRendering;
   bool isoAuto = true;  // the median of the particles' birth scalars
   float isoValue = 0;
-  int budgetMiB = 256;        // the finest level whose samples fit this is used
+  int budgetMiB = 512;        // all the context holds (planContext)
   float opacityScale = 0.1f;  // opacity per level-0 voxel spacing, times the transfer function's
   bool shaded = true;         // volume rendering lit with the store's gradient
 };

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include <malloc.h>
+
 #include "base/error.h"
 
 #include "formats/store_transfer.h"
@@ -20,6 +22,27 @@ Vec3f upAxisOfStore(const store::StoreMetadata& meta) {
   Vec3f up;
   up[axis[1] - 'x'] = axis[0] == '-' ? -1.0f : 1.0f;
   return up;
+}
+
+std::uint64_t meshBytes(const Isosurface& surface) {
+  return surface.mesh.positions.size() * sizeof(Vec3f) + surface.normals.size() * sizeof(Vec3f) +
+         surface.mesh.triangles.size() * sizeof(surface.mesh.triangles[0]);
+}
+
+std::uint64_t denseBytes(const DenseLevel& dense) {
+  return dense.scalar.size() * sizeof(float) + dense.opacity.size() +
+         dense.normals.size() * sizeof(dense.normals[0]);
+}
+
+// The host copies a texture holds.
+std::uint64_t hostBytes(const VolumeTexture& texture) {
+  return sizeof(texture.voxels[0]) * (texture.voxels.size() + texture.normals.size() +
+                                      texture.windowVoxels.size() + texture.windowNormals.size());
+}
+
+template <typename T>
+void release(std::vector<T>& values) {
+  std::vector<T>().swap(values);
 }
 
 }  // namespace
@@ -72,6 +95,14 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   // yet (updateContext adds windows where the view wants them).
   if (wanted.mode != VolumeContext::kNone) {
     adopt(build(planFor(nullptr), false));
+    // An isosurface's meshes are known once made: where they hold more than guessed, a
+    // coarser level (its bytes per voxel only grow, so this ends).
+    for (int again = 0; again < 3; ++again) {
+      const ContextPlan plan = planFor(nullptr);
+      if (plan == plan_) break;
+      if (interrupter) interrupter->throwIfInterrupted(path);
+      adopt(build(plan, false));
+    }
     pending_ = {};
   }
 }
@@ -100,13 +131,154 @@ bool StoreScene::contextShaded() const {
   return settings_.context.mode == VolumeContext::kVolumeRendering && settings_.context.shaded;
 }
 
-ContextPlan StoreScene::planFor(const ContextFocus* focus) const {
+ContextCosts StoreScene::contextCosts() const {
   const VolumeContext& wanted = settings_.context;
-  // A volume's window voxels are also its texels: RGBA, and the normals when shaded.
-  const std::uint64_t texels =
-      wanted.mode == VolumeContext::kVolumeRendering ? (contextShaded() ? 8 : 4) : 0;
-  return planContext(reader_->metadata(), static_cast<std::uint64_t>(wanted.budgetMiB) << 20,
-                     contextShaded(), focus, texels);
+  if (wanted.mode == VolumeContext::kVolumeRendering) {
+    // RGBA texels, and the normals when shaded: in the driver, and on the host until uploaded.
+    const double texels = contextShaded() ? 8 : 4;
+    return {texels, texels};
+  }
+  // The pieces' meshes and the driver's copy of the joined one; the cut and joined mesh.
+  if (wanted.mode == VolumeContext::kIsosurface)
+    return {2 * meshBytesPerVoxel_, 2 * meshBytesPerVoxel_};
+  return {};
+}
+
+ContextPlan StoreScene::planFor(const ContextFocus* focus) const {
+  return planContext(reader_->metadata(),
+                     static_cast<std::uint64_t>(settings_.context.budgetMiB) << 20, contextShaded(),
+                     focus, contextCosts());
+}
+
+std::uint64_t StoreScene::piecesBytes() const {
+  std::uint64_t bytes = 0;
+  auto add = [&](const PiecePtr& piece) {
+    if (piece) bytes += denseBytes(piece->dense) + meshBytes(piece->surface);
+  };
+  add(whole_);
+  for (const PiecePtr& window : windows_) add(window);
+  return bytes;
+}
+
+std::uint64_t StoreScene::contextBytes() const {
+  std::uint64_t bytes = piecesBytes() + uploadedBytes_;
+  if (isosurface_) bytes += meshBytes(*isosurface_);
+  if (volume_) bytes += hostBytes(*volume_);
+  return bytes;
+}
+
+void StoreScene::contextUploaded() {
+  // The pieces a build replaced and the host copies freed here leave holes in the heap that
+  // glibc keeps (their arrays are large, but the mmap threshold has grown past them by now):
+  // handed back, so the process holds what the context does (measured on the 25 GiB torus's
+  // fly-in at a 256 MiB context budget: 323 MiB more than without a context before, 231 MiB
+  // counted).
+  const bool released = (isosurface_ && !wholeReleased_) || (volume_ && !windowsReleased_);
+  if (isosurface_) {
+    uploadedBytes_ = meshBytes(*isosurface_);
+    release(isosurface_->mesh.positions);
+    release(isosurface_->mesh.triangles);
+    release(isosurface_->normals);
+    wholeReleased_ = windowsReleased_ = true;
+  }
+  if (volume_) {
+    VolumeTexture& texture = *volume_;
+    const std::uint64_t texel = contextShaded() ? 8 : 4;
+    uploadedBytes_ =
+        texel * static_cast<std::uint64_t>(texture.dims.volume() + texture.windowDims.volume());
+    release(texture.voxels);
+    release(texture.normals);
+    release(texture.windowVoxels);
+    release(texture.windowNormals);
+    wholeReleased_ = windowsReleased_ = true;
+  }
+  if (released) malloc_trim(0);
+}
+
+void StoreScene::restoreContext() {
+  if (!wholeReleased_ && !windowsReleased_) return;
+  if (isosurface_) isosurface_ = joinPieces(whole_, windows_);
+  if (volume_) volume_ = textureOf(whole_, windows_, true);
+  wholeReleased_ = windowsReleased_ = false;
+  peakContextBytes_ = std::max(peakContextBytes_, contextBytes());
+}
+
+Isosurface StoreScene::joinPieces(const PiecePtr& whole,
+                                  const std::vector<PiecePtr>& windows) const {
+  std::vector<WorldBox> domains;
+  for (const PiecePtr& window : windows) domains.push_back(window->dense.domain());
+  // Each point from the finest piece that holds it; a coarser piece goes on one of its own
+  // voxels under a finer one's edge, so the two overlap rather than leave a crack where
+  // their surfaces differ.
+  auto cutsFor = [&](std::size_t finer, const DenseLevel& coarse) {
+    std::vector<WorldBox> cuts(domains.begin(),
+                               domains.begin() + static_cast<std::ptrdiff_t>(finer));
+    for (WorldBox& cut : cuts)
+      for (int a = 0; a < 3; ++a) {
+        const auto overlap = static_cast<float>(coarse.spacing[a]);
+        cut.min[a] += overlap;
+        cut.max[a] = std::max(cut.max[a] - overlap, cut.min[a]);
+      }
+    return cuts;
+  };
+  std::vector<Isosurface> pieces;
+  for (std::size_t w = 0; w < windows.size(); ++w)
+    pieces.push_back(
+        clipIsosurface(windows[w]->surface, &domains[w], cutsFor(w, windows[w]->dense)));
+  pieces.push_back(clipIsosurface(whole->surface, nullptr, cutsFor(domains.size(), whole->dense)));
+  return joinIsosurfaces(pieces);
+}
+
+VolumeTexture StoreScene::textureOf(const PiecePtr& whole, const std::vector<PiecePtr>& windows,
+                                    bool withWhole) const {
+  const bool shaded = contextShaded();
+  VolumeTexture texture;
+  auto floats = [](Vec3d v) {
+    return Vec3f{static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)};
+  };
+  {
+    const DenseLevel& dense = whole->dense;
+    texture.dims = dense.dims;
+    texture.origin = floats(dense.origin);
+    texture.spacing = floats(dense.spacing);
+    if (withWhole) {
+      texture.voxels = volumeColors(dense, transfer_);
+      texture.normals = dense.normals;
+    }
+    texture.opacityScale = settings_.context.opacityScale;
+    const Vec3d fine = reader_->metadata().levels[0].spacing;
+    texture.opacitySpacing = static_cast<float>(std::min({fine.x, fine.y, fine.z}));
+  }
+  // The windows stacked along z.
+  for (const PiecePtr& window : windows) {
+    const DenseLevel& dense = window->dense;
+    texture.windows.push_back(
+        {dense.dims, texture.windowDims.z, floats(dense.origin), floats(dense.spacing)});
+    texture.windowDims.x = std::max(texture.windowDims.x, dense.dims.x);
+    texture.windowDims.y = std::max(texture.windowDims.y, dense.dims.y);
+    texture.windowDims.z += dense.dims.z;
+  }
+  const auto texels = static_cast<std::size_t>(texture.windowDims.volume());
+  texture.windowVoxels.assign(texels, {0, 0, 0, 0});
+  if (shaded) texture.windowNormals.assign(texels, {128, 128, 128, 0});
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    const DenseLevel& dense = windows[w]->dense;
+    const std::vector<std::array<std::uint8_t, 4>> colors = volumeColors(dense, transfer_);
+    const Index3 d = texture.windowDims;
+    for (std::int64_t z = 0; z < dense.dims.z; ++z)
+      for (std::int64_t y = 0; y < dense.dims.y; ++y) {
+        const auto from = static_cast<std::size_t>(dense.dims.x * (y + dense.dims.y * z));
+        const auto to =
+            static_cast<std::size_t>(d.x * (y + d.y * (texture.windows[w].zOffset + z)));
+        const auto n = static_cast<std::ptrdiff_t>(dense.dims.x);
+        std::copy_n(colors.begin() + static_cast<std::ptrdiff_t>(from), n,
+                    texture.windowVoxels.begin() + static_cast<std::ptrdiff_t>(to));
+        if (shaded)
+          std::copy_n(dense.normals.begin() + static_cast<std::ptrdiff_t>(from), n,
+                      texture.windowNormals.begin() + static_cast<std::ptrdiff_t>(to));
+      }
+  }
+  return texture;
 }
 
 StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const {
@@ -128,6 +300,7 @@ StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const 
                    meta.levels[static_cast<std::size_t>(box.level)], meta.brickSize, transfer_);
     if (wanted.mode == VolumeContext::kIsosurface)
       piece->surface = extractIsosurface(dense, isoValue_);
+    built.newBytes += denseBytes(piece->dense) + meshBytes(piece->surface);
     return PiecePtr(std::move(piece));
   };
   const LevelBox wholeBox{
@@ -141,82 +314,20 @@ StoreScene::Build StoreScene::build(const ContextPlan& plan, bool remake) const 
       if (window->dense.box() == box) before = window;
     built.windows.push_back(before && !remake ? before : make(box, before));
   }
-
-  std::vector<WorldBox> domains;
-  for (const PiecePtr& window : built.windows) domains.push_back(window->dense.domain());
   if (wanted.mode == VolumeContext::kIsosurface) {
-    // Each point from the finest piece that holds it; a coarser piece goes on one of its own
-    // voxels under a finer one's edge, so the two overlap rather than leave a crack where
-    // their surfaces differ.
-    auto cutsFor = [&](std::size_t finer, const DenseLevel& coarse) {
-      std::vector<WorldBox> cuts(domains.begin(),
-                                 domains.begin() + static_cast<std::ptrdiff_t>(finer));
-      for (WorldBox& cut : cuts)
-        for (int a = 0; a < 3; ++a) {
-          const auto overlap = static_cast<float>(coarse.spacing[a]);
-          cut.min[a] += overlap;
-          cut.max[a] = std::max(cut.max[a] - overlap, cut.min[a]);
-        }
-      return cuts;
-    };
-    std::vector<Isosurface> pieces;
-    for (std::size_t w = 0; w < built.windows.size(); ++w)
-      pieces.push_back(clipIsosurface(built.windows[w]->surface, &domains[w],
-                                      cutsFor(w, built.windows[w]->dense)));
-    pieces.push_back(
-        clipIsosurface(built.whole->surface, nullptr, cutsFor(domains.size(), built.whole->dense)));
-    built.isosurface = joinIsosurfaces(pieces);
-    return built;
-  }
-  VolumeTexture& texture = built.volume.emplace();
-  auto floats = [](Vec3d v) {
-    return Vec3f{static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)};
-  };
-  if (built.wholeChanged) {
-    const DenseLevel& dense = built.whole->dense;
-    texture.dims = dense.dims;
-    texture.origin = floats(dense.origin);
-    texture.spacing = floats(dense.spacing);
-    texture.voxels = volumeColors(dense, transfer_);
-    texture.normals = dense.normals;
-    texture.opacityScale = wanted.opacityScale;
-    const Vec3d fine = meta.levels[0].spacing;
-    texture.opacitySpacing = static_cast<float>(std::min({fine.x, fine.y, fine.z}));
-  }
-  // The windows stacked along z.
-  for (const PiecePtr& window : built.windows) {
-    const DenseLevel& dense = window->dense;
-    texture.windows.push_back(
-        {dense.dims, texture.windowDims.z, floats(dense.origin), floats(dense.spacing)});
-    texture.windowDims.x = std::max(texture.windowDims.x, dense.dims.x);
-    texture.windowDims.y = std::max(texture.windowDims.y, dense.dims.y);
-    texture.windowDims.z += dense.dims.z;
-  }
-  const auto texels = static_cast<std::size_t>(texture.windowDims.volume());
-  texture.windowVoxels.assign(texels, {0, 0, 0, 0});
-  if (shaded) texture.windowNormals.assign(texels, {128, 128, 128, 0});
-  for (std::size_t w = 0; w < built.windows.size(); ++w) {
-    const DenseLevel& dense = built.windows[w]->dense;
-    const std::vector<std::array<std::uint8_t, 4>> colors = volumeColors(dense, transfer_);
-    const Index3 d = texture.windowDims;
-    for (std::int64_t z = 0; z < dense.dims.z; ++z)
-      for (std::int64_t y = 0; y < dense.dims.y; ++y) {
-        const auto from = static_cast<std::size_t>(dense.dims.x * (y + dense.dims.y * z));
-        const auto to =
-            static_cast<std::size_t>(d.x * (y + d.y * (texture.windows[w].zOffset + z)));
-        const auto n = static_cast<std::ptrdiff_t>(dense.dims.x);
-        std::copy_n(colors.begin() + static_cast<std::ptrdiff_t>(from), n,
-                    texture.windowVoxels.begin() + static_cast<std::ptrdiff_t>(to));
-        if (shaded)
-          std::copy_n(dense.normals.begin() + static_cast<std::ptrdiff_t>(from), n,
-                      texture.windowNormals.begin() + static_cast<std::ptrdiff_t>(to));
-      }
+    built.isosurface = joinPieces(built.whole, built.windows);
+    built.newBytes += meshBytes(*built.isosurface);
+  } else {
+    built.volume = textureOf(built.whole, built.windows, built.wholeChanged);
+    built.newBytes += hostBytes(*built.volume);
   }
   return built;
 }
 
 void StoreScene::adopt(Build built) {
   const VolumeContext& wanted = settings_.context;
+  // The new pieces were made beside the old.
+  peakContextBytes_ = std::max(peakContextBytes_, contextBytes() + built.newBytes);
   pending_.whole = pending_.whole || built.wholeChanged;
   pending_.windows = true;
   plan_ = std::move(built.plan);
@@ -233,6 +344,21 @@ void StoreScene::adopt(Build built) {
   }
   if (wanted.mode == VolumeContext::kIsosurface) {
     isosurface_ = std::move(built.isosurface);
+    wholeReleased_ = windowsReleased_ = false;
+    // The meshes' bytes per voxel over the pieces shown, the most seen so far (so plans only
+    // grow coarser with what is learnt, and settle).
+    std::uint64_t voxels = 0, bytes = 0;
+    auto learn = [&](const PiecePtr& piece) {
+      voxels += piece->dense.voxelCount();
+      bytes += meshBytes(piece->surface);
+    };
+    learn(whole_);
+    for (const PiecePtr& window : windows_) learn(window);
+    if (voxels > 0) {
+      const double measured = static_cast<double>(bytes) / static_cast<double>(voxels);
+      meshBytesPerVoxel_ = meshMeasured_ ? std::max(meshBytesPerVoxel_, measured) : measured;
+    }
+    meshMeasured_ = true;
     char text[160];
     std::snprintf(text, sizeof text, "isosurface %g of level %d%s (%zu triangles)",
                   static_cast<double>(isoValue_), plan_.wholeLevel, windows.c_str(),
@@ -247,8 +373,10 @@ void StoreScene::adopt(Build built) {
       shown.windowDims = texture.windowDims;
       shown.windowVoxels = std::move(texture.windowVoxels);
       shown.windowNormals = std::move(texture.windowNormals);
+      windowsReleased_ = false;
     } else {
       volume_ = std::move(texture);
+      wholeReleased_ = windowsReleased_ = false;
     }
     contextDescription_ = "volume rendering of level " + std::to_string(plan_.wholeLevel) + windows;
   }

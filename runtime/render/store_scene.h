@@ -85,6 +85,24 @@ class StoreScene {
   ContextChange updateContext(const Camera& camera, int height, bool wait = false);
   // The plan shown.
   const ContextPlan& contextPlan() const { return plan_; }
+  // Issue 15, the budget holds all the context holds. The renderer has uploaded what
+  // isosurface() and volume() hold: their host copies are released (the driver has its own),
+  // until restoreContext() makes them again from the levels kept, for another renderer (a
+  // viewer's screenshot). A build's new context comes with host copies again.
+  void contextUploaded();
+  void restoreContext();
+  // What the context holds now and the most it has held, in bytes: the levels and windows read,
+  // their isosurfaces, the host copies of what is shown, and the copy the renderer was given
+  // (its textures or its mesh), counted once uploaded; the most includes a build's new pieces
+  // beside the old ones. Within settings.context.budget but where its coarsest level alone
+  // does not fit.
+  std::uint64_t contextBytes() const;
+  std::uint64_t peakContextBytes() const { return peakContextBytes_; }
+  // What a voxel of the context costs beside its dense level (planContext): the volume
+  // rendering's texels (4 bytes, 8 shaded), or the isosurface's meshes at the bytes per voxel
+  // the last build measured (kMeshBytesPerVoxelGuess before one has).
+  ContextCosts contextCosts() const;
+  static constexpr double kMeshBytesPerVoxelGuess = 4;
   // "isosurface 2.9 of level 0 (1234 triangles)", "volume rendering of level 1", with the
   // windows' levels, or "no context".
   const std::string& contextDescription() const { return contextDescription_; }
@@ -107,6 +125,7 @@ class StoreScene {
     std::optional<Isosurface> isosurface;
     std::optional<VolumeTexture> volume;
     std::vector<std::string> failures;
+    std::uint64_t newBytes = 0;  // the pieces it read and the host copies it made
   };
 
   void seed(int count);
@@ -118,6 +137,13 @@ class StoreScene {
   Build build(const ContextPlan& plan, bool remake) const;
   // Shows what a build made, and notes in pending_ what changed.
   void adopt(Build built);
+  // The isosurface of `whole` and `windows` cut and joined; the volume's texture of them (the
+  // whole level's voxels only `withWhole`).
+  Isosurface joinPieces(const PiecePtr& whole, const std::vector<PiecePtr>& windows) const;
+  VolumeTexture textureOf(const PiecePtr& whole, const std::vector<PiecePtr>& windows,
+                          bool withWhole) const;
+  // The bytes the pieces shown hold, and what the renderer holds of them once uploaded.
+  std::uint64_t piecesBytes() const;
   // Whether volume rendering is lit, and so reads normals; the plan for `focus` (planContext
   // within settings.context.budget, a window's texels counted).
   bool contextShaded() const;
@@ -141,6 +167,13 @@ class StoreScene {
   ContextChange pending_;
   std::optional<Isosurface> isosurface_;
   std::optional<VolumeTexture> volume_;
+  // Whether the host copies of the whole level's texels (or of the isosurface) and of the
+  // windows' texels are released (contextUploaded), and what the renderer was given.
+  bool wholeReleased_ = false, windowsReleased_ = false;
+  std::uint64_t uploadedBytes_ = 0;
+  std::uint64_t peakContextBytes_ = 0;
+  double meshBytesPerVoxel_ = kMeshBytesPerVoxelGuess;
+  bool meshMeasured_ = false;
   std::string contextDescription_ = "no context";
   std::vector<std::string> contextFailures_;
   std::unique_ptr<ParticleAnimation> animation_;

@@ -60,13 +60,41 @@ std::uint64_t denseLevelBytes(Index3 dims, bool withNormals) {
          static_cast<std::uint64_t>(dims.z) * perVoxel;
 }
 
-int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes, bool withNormals) {
+namespace {
+
+std::uint64_t voxelsBytes(Index3 dims, double perVoxel) {
+  return static_cast<std::uint64_t>(std::ceil(static_cast<double>(dims.volume()) * perVoxel));
+}
+
+}  // namespace
+
+std::uint64_t contextWholeBytes(Index3 dims, bool withNormals, const ContextCosts& costs) {
+  return denseLevelBytes(dims, withNormals) +
+         voxelsBytes(dims, costs.shownPerVoxel + costs.madePerVoxel);
+}
+
+std::uint64_t contextWindowBytes(Index3 dims, bool withNormals, const ContextCosts& costs) {
+  return 2 * denseLevelBytes(dims, withNormals) +
+         voxelsBytes(dims, costs.shownPerVoxel + costs.madePerVoxel);
+}
+
+int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes, bool withNormals,
+                 const ContextCosts& costs) {
   const int levels = static_cast<int>(meta.levels.size());
   for (int level = 0; level < levels; ++level)
-    if (denseLevelBytes(meta.levels[static_cast<std::size_t>(level)].dims, withNormals) <=
+    if (contextWholeBytes(meta.levels[static_cast<std::size_t>(level)].dims, withNormals, costs) <=
         budgetBytes)
       return level;
   return levels - 1;
+}
+
+std::uint64_t contextPlanBytes(const store::StoreMetadata& meta, const ContextPlan& plan,
+                               bool withNormals, const ContextCosts& costs) {
+  std::uint64_t bytes = contextWholeBytes(
+      meta.levels[static_cast<std::size_t>(plan.wholeLevel)].dims, withNormals, costs);
+  for (const LevelBox& box : plan.windows)
+    bytes += contextWindowBytes(box.dims(), withNormals, costs);
+  return bytes;
 }
 
 WorldBox DenseLevel::domain() const {
@@ -214,10 +242,9 @@ Isosurface extractIsosurface(const DenseLevel& level, float isoValue) {
 }
 
 ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
-                        bool withNormals, const ContextFocus* focus,
-                        std::uint64_t shownBytesPerVoxel) {
+                        bool withNormals, const ContextFocus* focus, const ContextCosts& costs) {
   ContextPlan plan;
-  plan.wholeLevel = contextLevel(meta, budgetBytes, withNormals);
+  plan.wholeLevel = contextLevel(meta, budgetBytes, withNormals, costs);
   if (!focus || plan.wholeLevel == 0 || !(focus->pixelsPerUnit > 0) || !(focus->pixelError > 0))
     return plan;
   auto level = [&](int l) -> const store::LevelGeometry& {
@@ -233,15 +260,16 @@ ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBy
   while (finest < plan.wholeLevel && voxel(finest + 1) <= reach) ++finest;
   // The finest level that fits whole is fine enough where the view looks.
   if (finest >= plan.wholeLevel) return plan;
-  const int whole = contextLevel(meta, budgetBytes / 2, withNormals);
+  const int whole = contextLevel(meta, budgetBytes / 2, withNormals, costs);
   plan.wholeLevel = whole;
-  const std::uint64_t wholeBytes = denseLevelBytes(level(whole).dims, withNormals);
+  const std::uint64_t wholeBytes = contextWholeBytes(level(whole).dims, withNormals, costs);
   const std::uint64_t left = budgetBytes > wholeBytes ? budgetBytes - wholeBytes : 0;
-  const std::uint64_t perVoxel = denseLevelBytes({1, 1, 1}, withNormals) + shownBytesPerVoxel;
+  const double perVoxel = 2.0 * static_cast<double>(denseLevelBytes({1, 1, 1}, withNormals)) +
+                          costs.shownPerVoxel + costs.madePerVoxel;
   int count = std::min(whole - finest, kMaxWindows);
   std::int64_t side = 0;
   for (;; --count) {
-    const auto voxels = static_cast<double>(left / perVoxel / static_cast<std::uint64_t>(count));
+    const double voxels = static_cast<double>(left) / perVoxel / count;
     side = static_cast<std::int64_t>(std::cbrt(voxels)) / 4 * 4;
     if (side >= kMinWindowSide || count == 1) break;
   }

@@ -65,11 +65,25 @@ struct DenseLevel {
   LevelBox box() const { return {level, lo, {lo.x + dims.x, lo.y + dims.y, lo.z + dims.z}}; }
 };
 
-// Bytes a DenseLevel of `dims` holds (with its normals or without), and the finest level
-// whose DenseLevel fits `budgetBytes` (the coarsest when none does).
+// Bytes a DenseLevel of `dims` holds (with its normals or without).
 std::uint64_t denseLevelBytes(Index3 dims, bool withNormals = false);
+
+// Issue 15, the budget holds all the context holds. What a voxel of the context costs beside
+// its dense level: `shown`, held as long as it is shown (a volume's texels, in the driver; an
+// isosurface's meshes, its piece's and the driver's copy of the one drawn); `made`, held
+// while it is made and uploaded (a volume's texels before the driver has them, released once
+// it has; an isosurface's cut and joined mesh). A window also counts its dense level twice: a
+// build reads new windows while the old ones are shown.
+struct ContextCosts {
+  double shownPerVoxel = 0;
+  double madePerVoxel = 0;
+};
+// The most bytes the whole level of `dims`, or a window of `dims`, takes at any time.
+std::uint64_t contextWholeBytes(Index3 dims, bool withNormals, const ContextCosts& costs);
+std::uint64_t contextWindowBytes(Index3 dims, bool withNormals, const ContextCosts& costs);
+// The finest level whose contextWholeBytes fit `budgetBytes` (the coarsest when none does).
 int contextLevel(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
-                 bool withNormals = false);
+                 bool withNormals = false, const ContextCosts& costs = {});
 
 // Reads every stored brick of `level` (in parallel), with the normals when asked. `storeName`
 // names the store in failures.
@@ -102,14 +116,17 @@ struct ContextFocus {
 // whole (contextLevel) is as fine as the view wants where it looks: that level, no windows.
 // Otherwise the whole takes the finest level that fits half the budget and the windows share
 // what it leaves, as wide as that allows (at least kMinWindowSide voxels: fewer windows, the
-// coarsest dropped, where more would be narrower; at most kMaxWindows), each voxel of a window
-// counting its dense level's bytes and `shownBytesPerVoxel` (what showing it takes: the volume
-// rendering's texels).
+// coarsest dropped, where more would be narrower; at most kMaxWindows). Every voxel counts
+// what `costs` says besides its dense level (contextWholeBytes, contextWindowBytes), so the
+// plan's sum is the most the context holds, a build's new windows beside the old included.
 inline constexpr int kMaxWindows = VolumeTexture::kMaxWindows;
 inline constexpr int kMinWindowSide = 32;
 ContextPlan planContext(const store::StoreMetadata& meta, std::uint64_t budgetBytes,
                         bool withNormals, const ContextFocus* focus,
-                        std::uint64_t shownBytesPerVoxel = 0);
+                        const ContextCosts& costs = {});
+// The most bytes `plan` takes: its whole level's and its windows'.
+std::uint64_t contextPlanBytes(const store::StoreMetadata& meta, const ContextPlan& plan,
+                               bool withNormals, const ContextCosts& costs);
 
 // The level's opacity through `transfer` instead of the store's own: in each of `stored` (the
 // level's stored bricks) the function of each owned sample's scalar, zero elsewhere (bricks

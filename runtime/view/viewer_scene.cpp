@@ -341,6 +341,12 @@ const VolumeTexture* ViewerScene::volume() const {
   if (!isStore_ || !store_->scene->volume()) return nullptr;
   return &*store_->scene->volume();
 }
+void ViewerScene::contextUploaded() {
+  if (isStore_) store_->scene->contextUploaded();
+}
+void ViewerScene::restoreContext() {
+  if (isStore_) store_->scene->restoreContext();
+}
 BrickCache* ViewerScene::cache() {
   return isStore_ ? &store_->scene->cache() : nullptr;
 }

@@ -108,6 +108,10 @@ class ViewerScene {
   int surfaceVersion() const { return surfaceVersion_; }
   // Changes when a store's context windows alone do (they follow the view, issue 15).
   int windowsVersion() const { return windowsVersion_; }
+  // A store's context: the renderer has what isosurface() and volume() hold, so their host
+  // copies go; restoreContext() makes them again for another renderer (StoreScene's).
+  void contextUploaded();
+  void restoreContext();
 
   // Stores only (null for meshes).
   BrickCache* cache();

@@ -165,9 +165,10 @@ TEST(VolumeRender, ATransferFunctionGivenToRenderIsUsedRecordedAndReproduced) {
 }
 
 // Issue 15, the context follows the view: close to a generated torus's surface, with a context
-// budget that holds only level 1 whole, the middle of the picture shows what level 0 would
-// (a window of level 0 around where the view looks, and of level 1 with volume rendering,
-// whose shading normals leave level 2 whole): within a few levels
+// budget (16 MiB, all the context holds counted) that holds level 1 whole but not level 0, the
+// middle of the picture shows what level 0 would (a window of level 0 around where the view
+// looks, and of level 1 with volume rendering, whose texels and shading normals leave level 2
+// whole): within a few levels
 // of a render with room for level 0 whole, where level 1 whole is several times further off.
 // Both modes; the particles are too small to show.
 TEST(VolumeRender, TheContextShowsLevelZeroWhereTheViewLooksWithinItsBudget) {
@@ -201,9 +202,9 @@ TEST(VolumeRender, TheContextShowsLevelZeroWhereTheViewLooksWithinItsBudget) {
       EXPECT_EQ(result.exitCode, 0) << result.output;
       return std::pair{readPng(png), result.output};
     };
-    const auto [fine, fineText] = render("fine", "--context-budget 64");
-    const auto [windows, windowsText] = render("windows", "--context-budget 4");
-    const auto [coarse, coarseText] = render("coarse", "--context-budget 4 --lod-pixel-error 0");
+    const auto [fine, fineText] = render("fine", "--context-budget 128");
+    const auto [windows, windowsText] = render("windows", "--context-budget 16");
+    const auto [coarse, coarseText] = render("coarse", "--context-budget 16 --lod-pixel-error 0");
     EXPECT_NE(fineText.find("of level 0"), std::string::npos) << fineText;
     EXPECT_EQ(fineText.find("windows of"), std::string::npos) << fineText;
     EXPECT_NE(windowsText.find(", windows of level 0"), std::string::npos) << windowsText;

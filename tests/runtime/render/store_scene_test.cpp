@@ -87,6 +87,71 @@ TEST_F(StoreSceneTest, TheVolumeContextIsTheFinestLevelThatFitsItsBudget) {
   EXPECT_EQ(flat.volume()->voxels, volume.voxels);
 }
 
+// Issue 15, the budget holds all the context holds: under a context budget level 0 does not fit
+// (4 MiB: level 0 of the 64³ ball takes 6.5 MiB shaded with its texels), the context is a
+// coarser whole and a window of level 0 where the view looks. As the camera visits six sides
+// of the ball, the window is read and made again each time (the old one shown meanwhile, the
+// renderer's copy counted once uploaded), and what the context holds never exceeds the budget
+// in either mode, though it uses most of it. Once uploaded, the host copies go; they come back
+// for another renderer.
+TEST_F(StoreSceneTest, TheContextHoldsAtMostItsBudgetWhileItsWindowsFollowTheView) {
+  for (const VolumeContext::Mode mode :
+       {VolumeContext::kVolumeRendering, VolumeContext::kIsosurface}) {
+    SCOPED_TRACE(mode == VolumeContext::kIsosurface ? "isosurface" : "volume rendering");
+    RenderSettings s = settings(mode);
+    s.context.budgetMiB = mode == VolumeContext::kIsosurface ? 2 : 4;
+    const std::uint64_t budget = std::uint64_t(s.context.budgetMiB) << 20;
+    StoreScene scene(storePath(), s, VolumeParticleSystem::Io::kSync);
+    scene.contextUploaded();
+    EXPECT_LE(scene.contextBytes(), budget);
+    const Vec3f centre{31.5f, 31.5f, 31.5f};
+    std::vector<ContextPlan> plans;
+    for (int side = 0; side < 6; ++side) {
+      // The camera 10 voxels off the ball's surface (radius 19), looking at its centre.
+      CameraSettings view;
+      view.azimuthDegrees = 90.0f * float(side % 4);
+      view.elevationDegrees = side < 4 ? 0.0f : side == 4 ? 80.0f : -80.0f;
+      view.target = centre;
+      view.distance = 29;
+      scene.animation().setView(view, 960, 720);
+      view.target = centre - scene.animation().camera().viewDirection() * 19;
+      view.distance = 10;
+      scene.animation().setView(view, 960, 720);
+      // A frame's steps, so the particles see where the view looks.
+      scene.animation().advanceFrame();
+      scene.animation().advanceFrame();
+      const ContextChange change =
+          scene.updateContext(scene.animation().camera(), 720, /*wait=*/true);
+      if (change) scene.contextUploaded();
+      plans.push_back(scene.contextPlan());
+      ASSERT_FALSE(scene.contextPlan().windows.empty()) << "side " << side;
+      EXPECT_EQ(scene.contextPlan().windows[0].level, 0);
+      EXPECT_LE(scene.contextBytes(), budget) << "side " << side;
+    }
+    std::size_t changes = 0;
+    for (std::size_t k = 1; k < plans.size(); ++k) changes += plans[k] != plans[k - 1];
+    EXPECT_GE(changes, 4u) << "the window follows the view";
+    RecordProperty(mode == VolumeContext::kIsosurface ? "isosurface_peak" : "volume_peak",
+                   std::to_string(scene.peakContextBytes()));
+    EXPECT_LE(scene.peakContextBytes(), budget);
+    EXPECT_GT(scene.peakContextBytes(), budget / 2) << "the budget is used";
+    if (mode == VolumeContext::kVolumeRendering) {
+      EXPECT_TRUE(scene.volume()->voxels.empty());
+      EXPECT_TRUE(scene.volume()->windowVoxels.empty());
+      scene.restoreContext();
+      const VolumeTexture& texture = *scene.volume();
+      EXPECT_EQ(texture.voxels.size(), static_cast<std::size_t>(texture.dims.volume()));
+      EXPECT_EQ(texture.windowVoxels.size(), static_cast<std::size_t>(texture.windowDims.volume()));
+      EXPECT_EQ(texture.normals.size(), texture.voxels.size());
+    } else {
+      EXPECT_TRUE(scene.isosurface()->mesh.triangles.empty());
+      scene.restoreContext();
+      EXPECT_GT(scene.isosurface()->mesh.triangles.size(), 1000u);
+    }
+    EXPECT_LE(scene.peakContextBytes(), budget);
+  }
+}
+
 // Issue 15: a window of a level holds the level's own voxels, wherever it lies against the
 // bricks (edges inside bricks and on their shared planes).
 TEST_F(StoreSceneTest, ADenseBoxHoldsTheLevelsOwnVoxels) {
@@ -149,7 +214,8 @@ TEST(ContextPlan, WindowsFromTheWantedLevelNestedAroundTheFocusWithinTheBudget) 
   for (std::size_t w = 0; w < plan.windows.size(); ++w) {
     const LevelBox& box = plan.windows[w];
     EXPECT_EQ(box.level, int(w));
-    bytes += denseLevelBytes(box.dims());
+    // A window's dense level twice: a build reads the new beside the old.
+    bytes += 2 * denseLevelBytes(box.dims());
     const double spacing = meta.levels[std::size_t(box.level)].spacing.x;
     for (int a = 0; a < 3; ++a) {
       EXPECT_GE(box.dims()[a], kMinWindowSide);
@@ -168,15 +234,24 @@ TEST(ContextPlan, WindowsFromTheWantedLevelNestedAroundTheFocusWithinTheBudget) 
       }
     }
   }
+  EXPECT_EQ(bytes, contextPlanBytes(meta, plan, false, {}));
   EXPECT_LE(bytes, budget);
   EXPECT_GT(bytes, budget * 3 / 4) << "the budget is used";
-  // Where showing a window takes bytes of its own (a volume's texels), its voxels count them.
-  const ContextPlan shown = planContext(meta, budget, false, &focus, 4);
-  ASSERT_EQ(shown.windows.size(), plan.windows.size());
-  std::uint64_t shownBytes = denseLevelBytes(meta.levels[std::size_t(shown.wholeLevel)].dims);
+  // Where showing and making a level take bytes of their own (a volume's texels, in the driver
+  // and on the host until uploaded), its voxels count them, the whole's too.
+  const ContextCosts texels{4, 4};
+  const ContextPlan shown = planContext(meta, budget, false, &focus, texels);
+  EXPECT_GT(shown.wholeLevel, plan.wholeLevel);  // its texels make the whole coarser
+  ASSERT_FALSE(shown.windows.empty());
+  EXPECT_EQ(shown.windows[0].level, 0);
+  std::uint64_t shownBytes =
+      denseLevelBytes(meta.levels[std::size_t(shown.wholeLevel)].dims) +
+      8 * std::uint64_t(meta.levels[std::size_t(shown.wholeLevel)].dims.volume());
   for (const LevelBox& box : shown.windows)
-    shownBytes += denseLevelBytes(box.dims()) + 4 * std::uint64_t(box.dims().volume());
+    shownBytes += 2 * denseLevelBytes(box.dims()) + 8 * std::uint64_t(box.dims().volume());
+  EXPECT_EQ(shownBytes, contextPlanBytes(meta, shown, false, texels));
   EXPECT_LE(shownBytes, budget);
+  EXPECT_GT(shownBytes, budget * 3 / 4) << "the budget is used";
   EXPECT_LT(shown.windows[0].dims().x, plan.windows[0].dims().x);
   // A small move keeps the plan; a move by a window's width changes the finest window.
   ContextFocus moved = focus;

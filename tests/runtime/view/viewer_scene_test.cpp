@@ -281,6 +281,8 @@ TEST_F(ViewerSceneStore, TheWantedLevelComesBackSoonAfterTheCameraStops) {
     if (wantedShare() >= 0.95) recovered = f + 1;
   }
   cache.setReadLatencyForTests({});
+  // Reads still under way count (a share back within a frame or two leaves some in flight).
+  cache.waitForLoads();
   EXPECT_GT(cache.statistics().loads, loadsBefore) << "nothing was read: the test measured nothing";
   EXPECT_LT(slowest, 0.1) << "a frame waited " << slowest << " s for bricks";
   ASSERT_GT(recovered, 0) << "still " << wantedShare() << " after 60 frames (" << whileTurning
@@ -288,14 +290,14 @@ TEST_F(ViewerSceneStore, TheWantedLevelComesBackSoonAfterTheCameraStops) {
   EXPECT_LE(recovered, 30) << "while turning: " << whileTurning;
 }
 
-// Issue 15, the context follows the view: with a context budget that holds level 1 whole but
-// not level 0, a camera brought close to the ball gets windows of level 0 around where it
+// Issue 15, the context follows the view: with a context budget (4 MiB) that holds level 1
+// whole but not level 0, a camera brought close to the ball gets windows of level 0 around where it
 // looks, built on a thread of their own while the frames go on and shown within 120 frames;
 // a camera that moves on along the surface moves them.
 TEST_F(ViewerSceneStore, TheContextWindowsFollowTheViewWithoutWaiting) {
   RenderSettings settings = smallFrame();
   applySettingText(settings, "output.particles", "3000");
-  applySettingText(settings, "context.budget", "1");
+  applySettingText(settings, "context.budget", "4");
   ViewerScene scene(storePath(), settings, std::nullopt, /*reproducible=*/false);
   EXPECT_EQ(scene.description().find("windows of"), std::string::npos);
   CameraSettings camera = scene.settings().camera;
