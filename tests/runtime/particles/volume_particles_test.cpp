@@ -401,6 +401,65 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
   EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
 }
 
+// Issue 15, zooming in: from a view of the whole ball (its disc about an eighth of the 360-pixel
+// square screen) to one whose screen its surface fills, in the same run. Per world area the
+// close view keeps the few particles its part of the surface holds (measured: 451 of 3000 on
+// the near side in its frustum); with the view's weight zooming in concentrates the budget on
+// what fills the screen (1526, half the budget), so the particles per screen pixel fall by
+// half as much (the budget caps them: the far view's density over the whole close screen
+// would take eight times the particles).
+TEST_F(VolumeParticlesTest, ZoomingInConcentratesTheBudgetOnWhatFillsTheScreen) {
+  const auto reader = store::StoreReader::open(storePath());
+  StepView far;
+  far.eye = {31.5f, 31.5f, -150};
+  far.forward = {0, 0, 1};
+  far.up = {0, 1, 0};
+  far.tanHalfFov = 0.3f;
+  far.aspect = 1;
+  far.focalPixels = 360 / (2 * far.tanHalfFov);
+  StepView near = far;
+  near.eye.z = -5;
+  // Pixels the ball covers: its disc where it is smaller than the screen, else the screen.
+  const float radius = 0.3f * 64, centreDepth = 31.5f;
+  auto covered = [&](const StepView& view) {
+    const float depth = centreDepth - view.eye.z;
+    const float disc = radius / depth * view.focalPixels;
+    return std::min(3.14159265f * disc * disc, 360.0f * 360.0f);
+  };
+  double perPixel[2][2] = {}, inView[2][2] = {};  // [weighted][near]
+  for (int weighted = 0; weighted < 2; ++weighted) {
+    BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+    RuleSet rules = allRules();
+    rules.volume.viewWeight = weighted ? 1.0f : 0.0f;
+    VolumeParticleSystem system(cache, rules, 3000, 5, VolumeParticleSystem::Io::kSync);
+    for (int close = 0; close < 2; ++close) {
+      const StepView& view = close ? near : far;
+      std::size_t sum = 0;
+      for (int s = 0; s < 240; ++s) {
+        system.step(1.0f / 60, view);
+        if (s < 180) continue;
+        // On the near side (the far side shows through where no near particle is in front).
+        const VolumeParticles& p = system.particles();
+        for (std::size_t i = 0; i < p.size(); ++i)
+          sum += p.level[i] >= 0 && p.position[i].z < centreDepth && view.sees(p.position[i]);
+      }
+      inView[weighted][close] = static_cast<double>(sum) / 60;
+      perPixel[weighted][close] = inView[weighted][close] / covered(view);
+    }
+  }
+  RecordProperty("in_view", "per world area " + std::to_string(inView[0][0]) + " far, " +
+                                std::to_string(inView[0][1]) + " near; per screen area " +
+                                std::to_string(inView[1][0]) + " far, " +
+                                std::to_string(inView[1][1]) + " near");
+  const double zoomedWorld = perPixel[0][1] / perPixel[0][0];
+  const double zoomedScreen = perPixel[1][1] / perPixel[1][0];
+  EXPECT_LT(zoomedWorld, 0.1) << "per world area the density on screen falls";
+  EXPECT_GT(zoomedScreen, 1.5 * zoomedWorld);
+  EXPECT_GT(inView[1][1], 0.4 * 3000) << "the close view holds a large share of the budget";
+  EXPECT_GT(inView[1][1], 2.5 * inView[0][1])
+      << inView[0][1] << " in the close view per world area";
+}
+
 // Issue 15, seeding weighted by the view: the first step a view sees places particles it does
 // not show again on screen, before any frame shows them. In the close-up a few per cent of the
 // ball's surface is in view, and per world area as few of the particles are (about 270 of 3000
