@@ -349,17 +349,21 @@ TEST_F(VolumeParticlesTest, TheIsosurfaceKeptMovesLessThanAFineVoxelBetweenLevel
   EXPECT_LT(jumps[jumps.size() / 2], 0.5f);
 }
 
-// A camera close to the ball's front, 360 px square, whose frustum holds a few per cent of its
-// surface.
-StepView closeUpOfTheBallsFront() {
+// A 360-pixel square view along +z through the ball's centre, from `eyeZ`.
+StepView viewOfTheBallAlongZ(float eyeZ, float tanHalfFov) {
   StepView view;
-  view.eye = {31.5f, 31.5f, -5};
+  view.eye = {31.5f, 31.5f, eyeZ};
   view.forward = {0, 0, 1};
   view.up = {0, 1, 0};
-  view.tanHalfFov = 0.15f;
+  view.tanHalfFov = tanHalfFov;
   view.aspect = 1;
   view.focalPixels = 360 / (2 * view.tanHalfFov);
   return view;
+}
+
+// A camera close to the ball's front, whose frustum holds a few per cent of its surface.
+StepView closeUpOfTheBallsFront() {
+  return viewOfTheBallAlongZ(-5, 0.15f);
 }
 
 // Issue 15, particles where they are seen: a camera close to the ball's front, whose frustum
@@ -410,15 +414,7 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
 // would take eight times the particles).
 TEST_F(VolumeParticlesTest, ZoomingInConcentratesTheBudgetOnWhatFillsTheScreen) {
   const auto reader = store::StoreReader::open(storePath());
-  StepView far;
-  far.eye = {31.5f, 31.5f, -150};
-  far.forward = {0, 0, 1};
-  far.up = {0, 1, 0};
-  far.tanHalfFov = 0.3f;
-  far.aspect = 1;
-  far.focalPixels = 360 / (2 * far.tanHalfFov);
-  StepView near = far;
-  near.eye.z = -5;
+  const StepView far = viewOfTheBallAlongZ(-150, 0.3f), near = viewOfTheBallAlongZ(-5, 0.3f);
   // Pixels the ball covers: its disc where it is smaller than the screen, else the screen.
   const float radius = 0.3f * 64, centreDepth = 31.5f;
   auto covered = [&](const StepView& view) {
