@@ -159,6 +159,7 @@ TEST(View, AStoreStreamsItsParticlesOverTheTorus) {
   const auto result = view(dir,
                            "wait 4\n"
                            "screenshot torus.png\n"
+                           "screenshot half.png 320x180\n"
                            "report report.json\n"
                            "quit\n",
                            shellQuote(store) + " --reproducible --particles 3000");
@@ -166,6 +167,11 @@ TEST(View, AStoreStreamsItsParticlesOverTheTorus) {
   const Image shot = readPng(dir.file("torus.png"));
   EXPECT_GT(coveredShare(shot), 0.05);
   EXPECT_TRUE(testing::matchesGolden(shot, "view_torus"));
+  // Another size is drawn by a renderer of its own, which the context (its host copies dropped
+  // once the window's renderer had it, issue 15) is made again for: the same picture, smaller.
+  const Image half = readPng(dir.file("half.png"));
+  ASSERT_EQ(half.width, 320);
+  EXPECT_NEAR(coveredShare(half), coveredShare(shot), 0.03);
   const nlohmann::json report = readJson(dir.file("report.json"));
   EXPECT_EQ(report["particles"], 3000);
   EXPECT_GT(report["cache"]["loads"].get<int>(), 0);
