@@ -311,16 +311,32 @@ void checkPlyHeader(const std::string& where, std::string_view prefix, std::uint
     if (count > 0 && perElement > 0) needed += count * perElement - (binary ? 0 : 1);
     count = elementBytes = elementProperties = 0;
   };
+  bool inElement = false, first = true;
   while (std::getline(lines, line)) {
     std::istringstream words(line);
     std::string keyword;
     words >> keyword;
+    const bool magic = first;
+    first = false;
+    // assimp 5.2 takes a header line it does not know for a property of no element and
+    // corrupts its heap (found by fuzzing): only the lines the format has are read on.
+    if (magic || keyword.empty() || keyword == "comment" || keyword == "obj_info") continue;
+    if (keyword != "format" && keyword != "element" && keyword != "property")
+      throw InputError("not a valid PLY file: an unknown header line \"" + line.substr(0, 32) +
+                           (line.size() > 32 ? "...\"" : "\""),
+                       where,
+                       "a PLY header holds only format, comment, obj_info, element and property "
+                       "lines before end_header");
+    if (keyword == "property" && !inElement)
+      throw InputError("not a valid PLY file: a property before any element", where,
+                       kTruncatedHint);
     if (keyword == "format") {
       std::string format;
       words >> format;
       binary = format != "ascii";
     } else if (keyword == "element") {
       closeElement();
+      inElement = true;
       std::string name, countText;
       words >> name >> countText;
       const std::optional<std::uint64_t> parsed = parseCount(countText);

@@ -390,6 +390,18 @@ const std::vector<BadMeshCase>& badMeshCases() {
        "ply\nformat ascii 1.0\nelement 33333333333333333333vertex 3\nproperty float x\n"
        "property float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
        {"element's name starts with a digit", "\"33333333333333333333vert...\""}},
+      // The fresh clone's fuzz run: assimp 5.2 takes a header line it does not know for a
+      // property of no element and corrupts its heap (tests/fuzz/regressions/mesh_ply).
+      {"ply_unknown_header_line",
+       "misspelt.ply",
+       "ply\nformat ascii 1.0\nelemnt vertex 3\nproperty float x\nproperty float y\n"
+       "property float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
+       {"unknown header line \"elemnt vertex 3\"", "only format, comment, obj_info, element"}},
+      {"ply_property_before_any_element",
+       "orphan.ply",
+       "ply\nformat ascii 1.0\nproperty float x\nelement vertex 3\nproperty float x\n"
+       "property float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
+       {"a property before any element"}},
       // assimp 5.2 reads no instances of an element it does not know, so the camera's line
       // would become the first vertex and the last vertex the face.
       {"ply_unknown_element_before_the_vertices",
