@@ -173,13 +173,13 @@ void StoreScene::contextUploaded() {
   // handed back, so the process holds what the context does (measured on the 25 GiB torus's
   // fly-in at a 256 MiB context budget: 323 MiB more than without a context before, 231 MiB
   // counted).
-  const bool released = (isosurface_ && !wholeReleased_) || (volume_ && !windowsReleased_);
+  const bool held =
+      (isosurface_ && meshBytes(*isosurface_) > 0) || (volume_ && hostBytes(*volume_) > 0);
   if (isosurface_) {
     uploadedBytes_ = meshBytes(*isosurface_);
     release(isosurface_->mesh.positions);
     release(isosurface_->mesh.triangles);
     release(isosurface_->normals);
-    wholeReleased_ = windowsReleased_ = true;
   }
   if (volume_) {
     VolumeTexture& texture = *volume_;
@@ -190,16 +190,18 @@ void StoreScene::contextUploaded() {
     release(texture.normals);
     release(texture.windowVoxels);
     release(texture.windowNormals);
-    wholeReleased_ = windowsReleased_ = true;
   }
-  if (released) malloc_trim(0);
+  if (held) malloc_trim(0);
 }
 
 void StoreScene::restoreContext() {
-  if (!wholeReleased_ && !windowsReleased_) return;
-  if (isosurface_) isosurface_ = joinPieces(whole_, windows_);
-  if (volume_) volume_ = textureOf(whole_, windows_, true);
-  wholeReleased_ = windowsReleased_ = false;
+  // What contextUploaded released (an isosurface without triangles is joined again: cheap).
+  if (isosurface_ && isosurface_->mesh.triangles.empty())
+    isosurface_ = joinPieces(whole_, windows_);
+  if (volume_ &&
+      (volume_->voxels.size() != static_cast<std::size_t>(volume_->dims.volume()) ||
+       volume_->windowVoxels.size() != static_cast<std::size_t>(volume_->windowDims.volume())))
+    volume_ = textureOf(whole_, windows_, true);
   peakContextBytes_ = std::max(peakContextBytes_, contextBytes());
 }
 
@@ -344,7 +346,6 @@ void StoreScene::adopt(Build built) {
   }
   if (wanted.mode == VolumeContext::kIsosurface) {
     isosurface_ = std::move(built.isosurface);
-    wholeReleased_ = windowsReleased_ = false;
     // The meshes' bytes per voxel over the pieces shown, the most seen so far (so plans only
     // grow coarser with what is learnt, and settle).
     std::uint64_t voxels = 0, bytes = 0;
@@ -373,10 +374,8 @@ void StoreScene::adopt(Build built) {
       shown.windowDims = texture.windowDims;
       shown.windowVoxels = std::move(texture.windowVoxels);
       shown.windowNormals = std::move(texture.windowNormals);
-      windowsReleased_ = false;
     } else {
       volume_ = std::move(texture);
-      wholeReleased_ = windowsReleased_ = false;
     }
     contextDescription_ = "volume rendering of level " + std::to_string(plan_.wholeLevel) + windows;
   }

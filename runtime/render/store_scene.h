@@ -167,9 +167,7 @@ class StoreScene {
   ContextChange pending_;
   std::optional<Isosurface> isosurface_;
   std::optional<VolumeTexture> volume_;
-  // Whether the host copies of the whole level's texels (or of the isosurface) and of the
-  // windows' texels are released (contextUploaded), and what the renderer was given.
-  bool wholeReleased_ = false, windowsReleased_ = false;
+  // What the renderer was given (contextUploaded).
   std::uint64_t uploadedBytes_ = 0;
   std::uint64_t peakContextBytes_ = 0;
   double meshBytesPerVoxel_ = kMeshBytesPerVoxelGuess;
