@@ -102,21 +102,6 @@ CameraPath flyInPath(const ParticleAnimation& animation, const VolumeParticleSys
 
 }  // namespace
 
-RenderSettings benchDefaults() {
-  RenderSettings settings;
-  settings.output.particles = 100000;
-  settings.output.frames = 60;
-  settings.output.width = 640;
-  settings.output.height = 360;
-  settings.surface.visible = false;
-  settings.context.mode = VolumeContext::kNone;
-  // A fixed workload: discs of 4 px, as before render's sizes followed the frame (issue 12),
-  // so the figures stay comparable.
-  settings.particles.pixelDiameter = 4;
-  settings.output.tailFrames = 8;
-  return settings;
-}
-
 int runBench(const BenchCommand& command) {
   if (command.warmupFrames < 0) throw UsageError("--warmup-frames must not be negative");
   if (command.flyIn && !command.cameraPathPath.empty())

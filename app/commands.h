@@ -124,11 +124,6 @@ struct ViewCommand {
 };
 int runView(const ViewCommand& command);
 
-// The workload `kinvis bench` measures unless told otherwise: 100 000 particles, 60 measured
-// frames at 640x360, discs of 4 px (tails of 8 frames), the particles alone (no surface, no
-// context: what the budget pays for).
-RenderSettings benchDefaults();
-
 struct BenchCommand {
   std::string store;
   std::string preset;  // as RenderCommand's, applied over benchDefaults()

@@ -35,18 +35,32 @@ __attribute__((target("avx,f16c"))) void floatsToHalvesF16c(const float* in, std
   }
 }
 
-void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
+// Batch binary16 -> float with F16C: exact, as the conversion in software is.
+__attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::uint16_t* in, float* out,
+                                                            std::size_t count) {
+  std::size_t i = 0;
+  for (; i + 8 <= count; i += 8)
+    _mm256_storeu_ps(out + i,
+                     _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(in + i))));
+  for (; i < count; ++i) out[i] = _cvtsh_ss(in[i]);
+}
+
+bool cpuHasF16c() {
 #if defined(__clang__)
   // Clang 14 knows no "f16c" feature string: CPUID leaf 1, ECX bit 29.
-  static const bool hasF16c = [] {
+  static const bool has = [] {
     unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
     return __get_cpuid(1, &eax, &ebx, &ecx, &edx) != 0 && (ecx & (1u << 29)) != 0 &&
            __builtin_cpu_supports("avx");
   }();
 #else
-  static const bool hasF16c = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
+  static const bool has = __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx");
 #endif
-  if (hasF16c) {
+  return has;
+}
+
+void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
+  if (cpuHasF16c()) {
     floatsToHalvesF16c(in, out, count);
     return;
   }
@@ -54,6 +68,15 @@ void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
 }
 
 }  // namespace
+
+void halvesToFloats(std::span<const std::uint16_t> in, std::span<float> out) {
+  KINVIS_CHECK(out.size() == in.size());
+  if (cpuHasF16c()) {
+    halvesToFloatsF16c(in.data(), out.data(), in.size());
+    return;
+  }
+  for (std::size_t i = 0; i < in.size(); ++i) out[i] = halfToFloat(in[i]);
+}
 
 // IEEE binary16 with round-to-nearest-even conversions: GCC's _Float16; clang 14 (the fuzz
 // preset) has it only as __fp16 on x86-64.
@@ -179,13 +202,37 @@ void encodeScalar(ScalarType type, std::span<const float> values, std::vector<un
   }
 }
 
-template <typename T>
-void decodeScalarAs(const unsigned char* raw, std::size_t count, std::vector<float>& out) {
-  out.resize(count);
+// sink(i, value) for every stored scalar sample as float; false for a type a store does not
+// keep.
+template <typename T, typename Sink>
+void forEachScalarAs(const unsigned char* raw, std::size_t count, Sink sink) {
   for (std::size_t i = 0; i < count; ++i) {
     T stored;
     std::memcpy(&stored, raw + i * sizeof(T), sizeof(T));
-    out[i] = static_cast<float>(stored);
+    sink(i, static_cast<float>(stored));
+  }
+}
+
+template <typename Sink>
+bool forEachScalar(ScalarType type, const unsigned char* raw, std::size_t count, Sink sink) {
+  switch (type) {
+    case ScalarType::kU8:
+      forEachScalarAs<std::uint8_t>(raw, count, sink);
+      return true;
+    case ScalarType::kI8:
+      forEachScalarAs<std::int8_t>(raw, count, sink);
+      return true;
+    case ScalarType::kU16:
+      forEachScalarAs<std::uint16_t>(raw, count, sink);
+      return true;
+    case ScalarType::kI16:
+      forEachScalarAs<std::int16_t>(raw, count, sink);
+      return true;
+    case ScalarType::kF32:
+      forEachScalarAs<float>(raw, count, sink);
+      return true;
+    default:
+      return false;
   }
 }
 
@@ -199,25 +246,9 @@ T loadValue(const unsigned char* raw, std::size_t index) {
 // The stored scalar samples as floats; false for a type a store does not keep.
 bool decodeScalar(ScalarType type, const unsigned char* raw, std::size_t count,
                   std::vector<float>& out) {
-  switch (type) {
-    case ScalarType::kU8:
-      decodeScalarAs<std::uint8_t>(raw, count, out);
-      return true;
-    case ScalarType::kI8:
-      decodeScalarAs<std::int8_t>(raw, count, out);
-      return true;
-    case ScalarType::kU16:
-      decodeScalarAs<std::uint16_t>(raw, count, out);
-      return true;
-    case ScalarType::kI16:
-      decodeScalarAs<std::int16_t>(raw, count, out);
-      return true;
-    case ScalarType::kF32:
-      decodeScalarAs<float>(raw, count, out);
-      return true;
-    default:
-      return false;
-  }
+  out.resize(count);
+  float* values = out.data();
+  return forEachScalar(type, raw, count, [values](std::size_t i, float v) { values[i] = v; });
 }
 
 // Curvatures beyond 1000 per smallest voxel edge are numerical noise from a vanishing gradient.
@@ -322,9 +353,17 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
       fields.k2.resize(count);
       const auto inverse =
           static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);
+      // The halves converted in one batch (F16C where the CPU has it: issue 16, converting
+      // them one by one in software was half of `info --verify`'s time), then split and scaled.
+      thread_local std::vector<std::uint16_t> halves;
+      thread_local std::vector<float> scaled;
+      halves.resize(2 * count);
+      scaled.resize(2 * count);
+      std::memcpy(halves.data(), data, halves.size() * sizeof(std::uint16_t));
+      halvesToFloats(halves, scaled);
       for (std::size_t i = 0; i < count; ++i) {
-        fields.k1[i] = halfToFloat(loadValue<std::uint16_t>(data, i * 2)) * inverse;
-        fields.k2[i] = halfToFloat(loadValue<std::uint16_t>(data, i * 2 + 1)) * inverse;
+        fields.k1[i] = scaled[2 * i] * inverse;
+        fields.k2[i] = scaled[2 * i + 1] * inverse;
       }
       break;
     }
@@ -351,31 +390,35 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
       count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
   thread_local std::vector<unsigned char> raw;
   if (!bloscDecompress(chunk, expected, raw)) return ChunkStatus::kCorrupt;
-  // The stored bytes are little-endian, as this machine is: copied as they are.
-  const auto copyInto = [&](auto& values) {
-    values.resize(count);
-    static_assert(std::endian::native == std::endian::little);
-    std::memcpy(values.data(), raw.data(), expected);
-  };
+  // Each field's values go into their place in every sample (PackedSample); the stored bytes
+  // are little-endian, as this machine is, and are copied as they are.
+  static_assert(std::endian::native == std::endian::little);
+  if (packed.samples.size() != count) packed.samples.resize(count);
+  PackedSample* out = packed.samples.data();
+  const unsigned char* data = raw.data();
   switch (field) {
     case Field::kScalar:  // kept as float, decoded as BrickFields' is
-      if (!decodeScalar(meta.scalarType, raw.data(), count, packed.scalar))
+      if (!forEachScalar(meta.scalarType, data, count,
+                         [out](std::size_t i, float value) { out[i].setScalar(value); }))
         return ChunkStatus::kCorrupt;
       break;
     case Field::kGradient:
-      copyInto(packed.gradient);
+      for (std::size_t i = 0; i < count; ++i)
+        std::memcpy(out[i].gradient, data + i * sizeof out->gradient, sizeof out->gradient);
       packed.gradientStep = record.gradientScale / 32767.0f;
       break;
     case Field::kCurvature:
-      copyInto(packed.curvature);
+      for (std::size_t i = 0; i < count; ++i)
+        std::memcpy(out[i].curvature, data + i * sizeof out->curvature, sizeof out->curvature);
       packed.curvatureInverse =
           static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);
       break;
     case Field::kDirection:
-      copyInto(packed.direction);
+      for (std::size_t i = 0; i < count; ++i)
+        std::memcpy(out[i].direction, data + i * sizeof out->direction, sizeof out->direction);
       break;
     case Field::kOpacity:
-      copyInto(packed.opacity);
+      for (std::size_t i = 0; i < count; ++i) out[i].opacity = data[i];
       break;
   }
   return ChunkStatus::kOk;
@@ -383,8 +426,9 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
 
 BrickFields unpack(const PackedBrick& packed) {
   BrickFields fields;
-  const std::size_t count = packed.scalar.size();
-  fields.scalar = packed.scalar;
+  const std::size_t count = packed.size();
+  fields.scalar.reserve(count);
+  for (const PackedSample& sample : packed.samples) fields.scalar.push_back(sample.scalar());
   fields.gradient.resize(count);
   fields.k1.resize(count);
   fields.k2.resize(count);

@@ -189,37 +189,55 @@ inline float halfToFloatInline(std::uint16_t half) {
   return value;
 }
 
-// A brick's fields in the store's own encodings (STORE.md, "Encodings and error bounds"),
-// decoded sample by sample where they are read, with the same float32 arithmetic as
-// BrickFields' decoding, so each decoded sample equals BrickFields' bit for bit: what the
-// runtime's brick cache keeps, 18 bytes a sample (the scalar stays float) against BrickFields'
-// 40, so a budget holds more than twice the bricks.
-struct PackedBrick {
-  std::vector<float> scalar;
-  std::vector<std::array<std::int16_t, 3>> gradient;
-  float gradientStep = 0;                               // gradient_scale / 32767
-  std::vector<std::array<std::uint16_t, 2>> curvature;  // binary16 k1·L, k2·L
-  float curvatureInverse = 0;                           // 1 / L
-  std::vector<std::array<std::int8_t, 3>> direction;    // · 1/127
-  std::vector<std::uint8_t> opacity;                    // · 1/255
+// One sample of a brick in the store's own encodings (STORE.md, "Encodings and error bounds"),
+// every field side by side: 18 bytes, so the two samples a trilinear cell reads along x are 36
+// consecutive bytes and a cell's eight corners four such runs (issue 16: one array per field
+// cost five times the cache lines). The scalar stays float, kept as its bytes so that the
+// record needs no padding.
+struct PackedSample {
+  std::uint16_t scalarBits[2];
+  std::int16_t gradient[3];
+  std::uint16_t curvature[2];  // binary16 k1·L, k2·L
+  std::int8_t direction[3];    // · 1/127
+  std::uint8_t opacity;        // · 1/255
 
+  float scalar() const {
+    float value;
+    std::memcpy(&value, scalarBits, sizeof value);
+    return value;
+  }
+  void setScalar(float value) { std::memcpy(scalarBits, &value, sizeof value); }
+};
+static_assert(sizeof(PackedSample) == 18);
+
+// A brick's samples as PackedSample, x fastest, decoded sample by sample where they are read,
+// with the same float32 arithmetic as BrickFields' decoding, so each decoded sample equals
+// BrickFields' bit for bit: what the runtime's brick cache keeps, 18 bytes a sample against
+// BrickFields' 40, so a budget holds more than twice the bricks.
+struct PackedBrick {
+  std::vector<PackedSample> samples;
+  float gradientStep = 0;      // gradient_scale / 32767
+  float curvatureInverse = 0;  // 1 / L
+
+  std::size_t size() const { return samples.size(); }
+  float scalarAt(std::size_t i) const { return samples[i].scalar(); }
   Vec3f gradientAt(std::size_t i) const {
-    const auto& g = gradient[i];
+    const std::int16_t* g = samples[i].gradient;
     return {g[0] * gradientStep, g[1] * gradientStep, g[2] * gradientStep};
   }
-  float k1At(std::size_t i) const { return halfToFloatInline(curvature[i][0]) * curvatureInverse; }
-  float k2At(std::size_t i) const { return halfToFloatInline(curvature[i][1]) * curvatureInverse; }
+  float k1At(std::size_t i) const {
+    return halfToFloatInline(samples[i].curvature[0]) * curvatureInverse;
+  }
+  float k2At(std::size_t i) const {
+    return halfToFloatInline(samples[i].curvature[1]) * curvatureInverse;
+  }
   Vec3f directionAt(std::size_t i) const {
-    const auto& d = direction[i];
+    const std::int8_t* d = samples[i].direction;
     return {d[0] / 127.0f, d[1] / 127.0f, d[2] / 127.0f};
   }
-  float opacityAt(std::size_t i) const { return opacity[i] / 255.0f; }
+  float opacityAt(std::size_t i) const { return samples[i].opacity / 255.0f; }
   // The bytes its arrays hold.
-  std::uint64_t bytes() const {
-    return scalar.capacity() * sizeof(float) + gradient.capacity() * sizeof(gradient[0]) +
-           curvature.capacity() * sizeof(curvature[0]) +
-           direction.capacity() * sizeof(direction[0]) + opacity.capacity();
-  }
+  std::uint64_t bytes() const { return samples.capacity() * sizeof(PackedSample); }
 };
 
 enum class ChunkStatus { kOk, kEmpty, kChecksumMismatch, kCorrupt };

@@ -1,5 +1,6 @@
 #include "formats/store_inspect.h"
 
+#include <tbb/parallel_for.h>
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -12,7 +13,10 @@ namespace kinvis::store {
 
 namespace {
 constexpr std::int64_t kBatchRows = 4096;
-}
+// Bricks whose chunks are verified in parallel before the next piece starts.
+constexpr std::size_t kVerifyPiece = 64;
+constexpr std::size_t kFields = kFieldCount;
+}  // namespace
 
 const char* chunkStatusName(ChunkStatus status) {
   switch (status) {
@@ -112,9 +116,27 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
     };
     const std::int64_t rows = reader.indexRows(level);
     for (std::int64_t row = 0; row < rows; row += kBatchRows) {
-      for (const BrickRecord& record :
-           reader.readIndex(level, row, std::min(kBatchRows, rows - row))) {
-        progress.throwIfCancelled("verify");
+      const std::vector<BrickRecord> records =
+          reader.readIndex(level, row, std::min(kBatchRows, rows - row));
+      // Each piece's chunks read, checked and decoded on all cores (issue 16: one at a time,
+      // decoding took most of the time; reads take turns under the HDF5 lock), then taken in
+      // order, so the report does not depend on the threads.
+      std::vector<ChunkStatus> statuses;
+      std::size_t pieceStart = 0;
+      for (std::size_t k = 0; k < records.size(); ++k) {
+        if (k == pieceStart + statuses.size() / kFields) {
+          progress.throwIfCancelled("verify");
+          pieceStart = k;
+          const std::size_t piece = std::min(kVerifyPiece, records.size() - k);
+          statuses.assign(piece * kFields, ChunkStatus::kOk);
+          tbb::parallel_for(std::size_t{0}, piece * kFields, [&](std::size_t c) {
+            if (progress.cancelled()) return;
+            statuses[c] = reader.verifyChunk(level, records[pieceStart + c / kFields],
+                                             kAllFields[c % kFields]);
+          });
+          progress.throwIfCancelled("verify");
+        }
+        const BrickRecord& record = records[k];
         indexSum.add(record);
         consumeRuns(record.key);
         if (record.key != expectedKey && report.structural.size() < 20)
@@ -122,8 +144,10 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
                                       std::to_string(record.key) + " where " +
                                       std::to_string(expectedKey) + " was expected");
         expectedKey = record.key + 1;
-        for (Field field : kAllFields) {
-          const ChunkStatus status = reader.verifyChunk(level, record, field);
+        for (int f = 0; f < kFieldCount; ++f) {
+          const Field field = kAllFields[static_cast<std::size_t>(f)];
+          const ChunkStatus status =
+              statuses[(k - pieceStart) * kFields + static_cast<std::size_t>(f)];
           ++report.chunksChecked;
           if (status != ChunkStatus::kOk) {
             ++report.problemCount;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "base/check.h"
 
@@ -16,10 +17,12 @@ std::optional<BrickCell> locateInLevel(const store::LevelGeometry& level, int br
     const auto last = static_cast<double>(level.dims[a] - 1);
     if (clamp) v = std::clamp(v, 0.0, last);
     if (!(v >= 0 && v <= last)) return std::nullopt;  // also NaN
-    const std::int64_t brick =
-        std::min(static_cast<std::int64_t>(std::floor(v / stride)), level.bricks[a] - 1);
-    const double local = v - stride * static_cast<double>(brick);  // in [0, b - 1]
-    const int i0 = std::min(static_cast<int>(std::floor(local)), brickSize - 2);
+    // v >= 0, so truncation is floor (and needs no libm call).
+    const std::int64_t brick = std::min(static_cast<std::int64_t>(v / stride), level.bricks[a] - 1);
+    // In [0, b - 1] but for rounding: v / stride may round up to the next brick's first
+    // sample when v lies an ulp below it, which leaves `local` a hair below zero.
+    const double local = v - stride * static_cast<double>(brick);
+    const int i0 = std::clamp(static_cast<int>(local), 0, brickSize - 2);
     cell.brick[a] = brick;
     cell.i0[a] = i0;
     cell.t[a] = static_cast<float>(local - i0);
@@ -27,37 +30,137 @@ std::optional<BrickCell> locateInLevel(const store::LevelGeometry& level, int br
   return cell;
 }
 
-namespace {
-
-template <typename T>
-T lerp(T a, T b, float t) {
-  return a * (1 - t) + b * t;
+BrickKeyLocator::BrickKeyLocator(const store::LevelGeometry& level, int brickSize)
+    : level_(&level), brickSize_(brickSize) {
+  stride_ = static_cast<float>(brickSize - 1);
+  inverseStride_ = 1 / stride_;
+  // What float rounding can move a voxel coordinate by, with room to spare: a few ulps of the
+  // largest coordinate and of the largest world position in the level's box, in voxels.
+  double largest = 0;
+  for (int a = 0; a < 3; ++a) {
+    origin_[a] = static_cast<float>(level.origin[a]);
+    inverseSpacing_[a] = static_cast<float>(1 / level.spacing[a]);
+    last_[a] = static_cast<float>(level.dims[a] - 1);
+    bricks_[a] = level.bricks[a];
+    const double far =
+        std::abs(level.origin[a]) + std::abs(level.spacing[a]) * static_cast<double>(level.dims[a]);
+    largest = std::max({largest, far / level.spacing[a], static_cast<double>(level.dims[a])});
+  }
+  margin_ = static_cast<float>(64 * 0x1p-24 * largest + 1e-3);
 }
 
-// A cell's eight corners as offsets from its first sample, x fastest: computed once for all
-// the fields a sample reads.
+std::uint64_t BrickKeyLocator::exactKey(Vec3f world, bool clamp) const {
+  const auto cell = locateInLevel(*level_, brickSize_, {world.x, world.y, world.z}, clamp);
+  return cell ? store::brickKey(cell->brick, level_->bricks) : kNoBrickKey;
+}
+
+namespace {
+
+// A cell's eight corners as offsets from its first sample, x fastest, and their trilinear
+// weights: each field is then one weighted sum over the same eight samples.
 struct Corners {
   std::size_t first;
   std::size_t offset[8];
+  float weight[8];
 };
 
 Corners cornersOf(int b, const BrickCell& c) {
   const auto x = static_cast<std::size_t>(b), xy = x * x;
+  const float x1 = c.t[0], x0 = 1 - x1, y1 = c.t[1], y0 = 1 - y1, z1 = c.t[2], z0 = 1 - z1;
+  const float w00 = y0 * z0, w10 = y1 * z0, w01 = y0 * z1, w11 = y1 * z1;
   return {static_cast<std::size_t>(c.i0[0]) +
               x * (static_cast<std::size_t>(c.i0[1]) + x * static_cast<std::size_t>(c.i0[2])),
-          {0, 1, x, x + 1, xy, xy + 1, xy + x, xy + x + 1}};
+          {0, 1, x, x + 1, xy, xy + 1, xy + x, xy + x + 1},
+          {x0 * w00, x1 * w00, x0 * w10, x1 * w10, x0 * w01, x1 * w01, x0 * w11, x1 * w11}};
 }
 
-// The trilinear blend of one field at a cell, its samples decoded by `at`: along x, then y,
-// then z.
-template <typename At>
-auto trilinear(At at, const Corners& k, const BrickCell& c) {
-  const std::size_t v = k.first;
-  const auto x00 = lerp(at(v + k.offset[0]), at(v + k.offset[1]), c.t[0]),
-             x10 = lerp(at(v + k.offset[2]), at(v + k.offset[3]), c.t[0]);
-  const auto x01 = lerp(at(v + k.offset[4]), at(v + k.offset[5]), c.t[0]),
-             x11 = lerp(at(v + k.offset[6]), at(v + k.offset[7]), c.t[0]);
-  return lerp(lerp(x00, x10, c.t[1]), lerp(x01, x11, c.t[1]), c.t[2]);
+// binary16 to float: with the F16C instruction in the functions compiled for it (the cast then
+// becomes vcvtph2ps), by bit arithmetic otherwise; both exact, so both give the same floats.
+// Clang 14 (the fuzz preset) has no _Float16 on x86-64 and would call a runtime it lacks.
+#if defined(__clang__) || defined(__SANITIZE_THREAD__)
+constexpr bool kHaveF16cPath = false;
+#else
+constexpr bool kHaveF16cPath = true;
+#endif
+template <bool kF16c>
+inline float halfToFloatFor(std::uint16_t bits) {
+#if !defined(__clang__) && !defined(__SANITIZE_THREAD__)
+  if constexpr (kF16c) {
+    _Float16 half;
+    std::memcpy(&half, &bits, sizeof half);
+    return static_cast<float>(half);
+  }
+#endif
+  return store::halfToFloatInline(bits);
+}
+
+bool cpuHasF16c() {
+  static const bool has =
+      kHaveF16cPath && __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx2");
+  return has;
+}
+
+// Every field at a cell: one pass over its eight samples (each PackedSample holds them all),
+// each field the weighted sum of its stored values, scaled to its units once at the end.
+template <bool kF16c>
+inline VolumeSample sampleCell(const store::PackedBrick& f, int brickSize, const BrickCell& cell,
+                               const TransferFunction* transfer) {
+  const Corners k = cornersOf(brickSize, cell);
+  float scalar = 0, opacity = 0, k1 = 0, k2 = 0;
+  float g[3] = {0, 0, 0}, d[3] = {0, 0, 0};
+  for (int corner = 0; corner < 8; ++corner) {
+    const store::PackedSample& s = f.samples[k.first + k.offset[corner]];
+    const float w = k.weight[corner];
+    scalar += w * s.scalar();
+    for (int a = 0; a < 3; ++a) {
+      g[a] += w * static_cast<float>(s.gradient[a]);
+      d[a] += w * static_cast<float>(s.direction[a]);
+    }
+    k1 += w * halfToFloatFor<kF16c>(s.curvature[0]);
+    k2 += w * halfToFloatFor<kF16c>(s.curvature[1]);
+    opacity += w * static_cast<float>(s.opacity);
+  }
+  VolumeSample out;
+  out.scalar = scalar;
+  out.gradient = Vec3f{g[0], g[1], g[2]} * f.gradientStep;
+  out.k1 = k1 * f.curvatureInverse;
+  out.k2 = k2 * f.curvatureInverse;
+  out.direction = Vec3f{d[0], d[1], d[2]} * (1 / 127.0f);
+  out.opacity = transfer ? static_cast<float>(transfer->opacityAt(scalar)) : opacity * (1 / 255.0f);
+  return out;
+}
+
+// out[i] = sample(i) for the cells of stored bricks, an empty sample elsewhere; each cell's
+// corners prefetched kAhead cells ahead (prefetchCell), as they are rarely in any cache.
+template <typename Sample>
+inline void sampleEach(std::span<const store::PackedBrick* const> fields,
+                       std::span<const BrickCell> cells, int brickSize, std::span<VolumeSample> out,
+                       Sample sample) {
+  constexpr std::size_t kAhead = 8;
+  const std::size_t n = fields.size();
+  for (std::size_t i = 0; i < std::min(kAhead, n); ++i)
+    if (fields[i]) prefetchCell(*fields[i], brickSize, cells[i]);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i + kAhead < n && fields[i + kAhead])
+      prefetchCell(*fields[i + kAhead], brickSize, cells[i + kAhead]);
+    out[i] = fields[i] ? sample(i) : VolumeSample{};
+  }
+}
+
+__attribute__((target("avx2,f16c"))) void sampleCellsF16c(
+    std::span<const store::PackedBrick* const> fields, std::span<const BrickCell> cells,
+    int brickSize, const TransferFunction* transfer, std::span<VolumeSample> out) {
+  sampleEach(fields, cells, brickSize, out, [&](std::size_t i) {
+    return sampleCell<true>(*fields[i], brickSize, cells[i], transfer);
+  });
+}
+
+void sampleCellsPlain(std::span<const store::PackedBrick* const> fields,
+                      std::span<const BrickCell> cells, int brickSize,
+                      const TransferFunction* transfer, std::span<VolumeSample> out) {
+  sampleEach(fields, cells, brickSize, out, [&](std::size_t i) {
+    return sampleCell<false>(*fields[i], brickSize, cells[i], transfer);
+  });
 }
 
 VolumeSample emptyAt(int level) {
@@ -77,35 +180,53 @@ VolumeSample fromBrick(const store::PackedBrick& fields, int brickSize, const Br
 }  // namespace
 
 VolumeSample sampleBrick(const store::PackedBrick& f, int brickSize, const BrickCell& cell) {
-  const Corners corners = cornersOf(brickSize, cell);
-  VolumeSample s;
-  s.scalar = trilinear([&](std::size_t i) { return f.scalar[i]; }, corners, cell);
-  s.gradient = trilinear([&](std::size_t i) { return f.gradientAt(i); }, corners, cell);
-  s.k1 = trilinear([&](std::size_t i) { return f.k1At(i); }, corners, cell);
-  s.k2 = trilinear([&](std::size_t i) { return f.k2At(i); }, corners, cell);
-  s.direction = trilinear([&](std::size_t i) { return f.directionAt(i); }, corners, cell);
-  s.opacity = trilinear([&](std::size_t i) { return f.opacityAt(i); }, corners, cell);
-  return s;
+  return sampleBrick(f, brickSize, cell, nullptr);
 }
 
 VolumeSample sampleBrick(const store::PackedBrick& f, int brickSize, const BrickCell& cell,
                          const TransferFunction* transfer) {
-  VolumeSample s = sampleBrick(f, brickSize, cell);
-  if (transfer) s.opacity = static_cast<float>(transfer->opacityAt(s.scalar));
+  VolumeSample s;
+  const store::PackedBrick* const fields[] = {&f};
+  sampleBricks(fields, {&cell, 1}, brickSize, transfer, {&s, 1});
   return s;
+}
+
+void sampleBricks(std::span<const store::PackedBrick* const> fields,
+                  std::span<const BrickCell> cells, int brickSize, const TransferFunction* transfer,
+                  std::span<VolumeSample> out) {
+  KINVIS_CHECK(cells.size() == fields.size() && out.size() == fields.size());
+  if (cpuHasF16c())
+    sampleCellsF16c(fields, cells, brickSize, transfer, out);
+  else
+    sampleCellsPlain(fields, cells, brickSize, transfer, out);
+}
+
+void sampleBricksWithoutF16c(std::span<const store::PackedBrick* const> fields,
+                             std::span<const BrickCell> cells, int brickSize,
+                             const TransferFunction* transfer, std::span<VolumeSample> out) {
+  KINVIS_CHECK(cells.size() == fields.size() && out.size() == fields.size());
+  sampleCellsPlain(fields, cells, brickSize, transfer, out);
 }
 
 float sampleOpacity(const store::PackedBrick& f, int brickSize, const BrickCell& cell,
                     const TransferFunction* transfer) {
-  const Corners corners = cornersOf(brickSize, cell);
-  return transfer ? static_cast<float>(transfer->opacityAt(
-                        trilinear([&](std::size_t i) { return f.scalar[i]; }, corners, cell)))
-                  : trilinear([&](std::size_t i) { return f.opacityAt(i); }, corners, cell);
+  const Corners k = cornersOf(brickSize, cell);
+  float sum = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const store::PackedSample& s = f.samples[k.first + k.offset[corner]];
+    sum += k.weight[corner] * (transfer ? s.scalar() : static_cast<float>(s.opacity));
+  }
+  return transfer ? static_cast<float>(transfer->opacityAt(sum)) : sum * (1 / 255.0f);
 }
 
 Vec3f sampleGradient(const store::PackedBrick& f, int brickSize, const BrickCell& cell) {
-  return trilinear([&](std::size_t i) { return f.gradientAt(i); }, cornersOf(brickSize, cell),
-                   cell);
+  const Corners k = cornersOf(brickSize, cell);
+  float g[3] = {0, 0, 0};
+  for (int corner = 0; corner < 8; ++corner) {
+    const store::PackedSample& s = f.samples[k.first + k.offset[corner]];
+    for (int a = 0; a < 3; ++a) g[a] += k.weight[corner] * static_cast<float>(s.gradient[a]);
+  }
+  return Vec3f{g[0], g[1], g[2]} * f.gradientStep;
 }
 
 VolumeSampler::VolumeSampler(BrickCache& cache) : cache_(cache), meta_(cache.metadata()) {}

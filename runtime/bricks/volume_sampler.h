@@ -8,6 +8,7 @@
 #pragma once
 
 #include <optional>
+#include <span>
 
 #include "base/vec.h"
 #include "formats/store.h"
@@ -40,13 +41,75 @@ struct BrickCell {
 std::optional<BrickCell> locateInLevel(const store::LevelGeometry& level, int brickSize,
                                        Vec3d world, bool clamp);
 
-// The trilinear sample of a brick at a cell, each corner decoded as store::BrickFields would
-// hold it (so the sample equals the one of the decoded floats, bit for bit). With `transfer` the
-// opacity is the function of the interpolated scalar (BrickCache::setTransferFunction); without,
-// the stored opacity interpolated.
+// locateInLevel's brick, as store::brickKey, for float positions many times over (issue 16: a
+// step asks it of every particle at every level): computed in float with the reciprocals of
+// the spacing and the stride, and by locateInLevel itself where float rounding could tell
+// another brick (within a margin of a brick's border, of the domain's edges, or outside).
+// Returns exactly what locateInLevel's brick gives, or kNoBrickKey where it gives none.
+inline constexpr std::uint64_t kNoBrickKey = ~std::uint64_t{0};
+class BrickKeyLocator {
+ public:
+  BrickKeyLocator(const store::LevelGeometry& level, int brickSize);
+  std::uint64_t keyOf(Vec3f world, bool clamp) const {
+    std::int64_t brick[3];
+    for (int a = 0; a < 3; ++a) {
+      const float v = (world[a] - origin_[a]) * inverseSpacing_[a];
+      if (!(v >= margin_ && v <= last_[a] - margin_)) return exactKey(world, clamp);
+      const auto k = std::min(static_cast<std::int64_t>(v * inverseStride_), bricks_[a] - 1);
+      // Near a border between bricks rounding could tell the neighbour: exactly there. (The
+      // last brick reaches the domain's edge, which the test above keeps away from.)
+      const float within = v - static_cast<float>(k) * stride_;
+      if (!(within >= margin_) || (k < bricks_[a] - 1 && !(within <= stride_ - margin_)))
+        return exactKey(world, clamp);
+      brick[a] = k;
+    }
+    return store::brickKey({brick[0], brick[1], brick[2]}, {bricks_[0], bricks_[1], bricks_[2]});
+  }
+
+ private:
+  std::uint64_t exactKey(Vec3f world, bool clamp) const;
+  const store::LevelGeometry* level_;
+  int brickSize_;
+  float origin_[3], inverseSpacing_[3], last_[3];
+  std::int64_t bricks_[3];
+  float stride_, inverseStride_, margin_;
+};
+
+// The trilinear sample of a brick at a cell: each field the sum of its eight corners' stored
+// values weighted by the cell's trilinear weights, then scaled to its units (STORE.md's
+// encodings), so a sample reads each corner's PackedSample once. Equal to interpolating the
+// decoded floats (BrickFields) within float rounding. With `transfer` the opacity is the
+// function of the interpolated scalar (BrickCache::setTransferFunction); without, the stored
+// opacity interpolated. Halves are converted with F16C where the CPU has it (the same floats).
 VolumeSample sampleBrick(const store::PackedBrick& fields, int brickSize, const BrickCell& cell);
 VolumeSample sampleBrick(const store::PackedBrick& fields, int brickSize, const BrickCell& cell,
                          const TransferFunction* transfer);
+// The same for many cells: out[i] is fields[i] sampled at cells[i], or an empty sample where
+// fields[i] is null. Equal to sampleBrick's, bit for bit.
+void sampleBricks(std::span<const store::PackedBrick* const> fields,
+                  std::span<const BrickCell> cells, int brickSize, const TransferFunction* transfer,
+                  std::span<VolumeSample> out);
+// sampleBricks as on a CPU without F16C (halves converted by bit arithmetic): for tests, which
+// check that both give the same floats.
+void sampleBricksWithoutF16c(std::span<const store::PackedBrick* const> fields,
+                             std::span<const BrickCell> cells, int brickSize,
+                             const TransferFunction* transfer, std::span<VolumeSample> out);
+// Asks the memory system for a cell's eight corners ahead of sampling them: their four runs of
+// two samples along x, each 36 bytes that may straddle two cache lines. A batch that calls this
+// a few particles ahead of sampleBrick overlaps the cache misses that otherwise stall each
+// sample in turn (most particles' corners are not in any cache: issue 16).
+inline void prefetchCell(const store::PackedBrick& fields, int brickSize, const BrickCell& cell) {
+  const auto x = static_cast<std::size_t>(brickSize), xy = x * x;
+  const store::PackedSample* first =
+      fields.samples.data() + static_cast<std::size_t>(cell.i0[0]) +
+      x * (static_cast<std::size_t>(cell.i0[1]) + x * static_cast<std::size_t>(cell.i0[2]));
+  for (const std::size_t row : {std::size_t{0}, x, xy, xy + x}) {
+    const auto* bytes = reinterpret_cast<const char*>(first + row);
+    __builtin_prefetch(bytes);
+    __builtin_prefetch(bytes + 2 * sizeof(store::PackedSample) - 1);
+  }
+}
+
 // The same for the opacity and the gradient alone (seeding reads nothing else).
 float sampleOpacity(const store::PackedBrick& fields, int brickSize, const BrickCell& cell,
                     const TransferFunction* transfer = nullptr);

@@ -83,8 +83,8 @@ VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
           for (std::int64_t j = from.y; j <= to.y; ++j)
             for (std::int64_t i = from.x; i <= to.x; ++i) {
               const auto v = static_cast<std::size_t>((k * b + j) * b + i);
-              low = std::min(low, fields.scalar[v]);
-              high = std::max(high, fields.scalar[v]);
+              low = std::min(low, fields.scalarAt(v));
+              high = std::max(high, fields.scalarAt(v));
               if (!transfer) opacity = std::max(opacity, fields.opacityAt(v));
               if (weight_ == Weight::kOpacityGradient) {
                 const Vec3f g = fields.gradientAt(v);

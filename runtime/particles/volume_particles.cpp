@@ -94,6 +94,7 @@ Vec3f randomTangent(Vec3f n, CounterRandom& random) {
 struct VolumeParticleSystem::Resolved {
   std::vector<std::uint64_t> key;                 // per pending particle, at the level looked at
   std::vector<const store::PackedBrick*> fields;  // per particle; null: empty or none
+  std::vector<BrickCell> cells;                   // per particle, in the brick it samples
   std::vector<std::uint32_t> pending, nextPending;
   std::vector<std::shared_ptr<const store::PackedBrick>> held;
   std::unordered_map<std::uint64_t, std::uint32_t> slotOfBrick;
@@ -128,6 +129,7 @@ struct VolumeParticleSystem::Resolved {
   std::unordered_set<std::uint64_t> kept;  // levelKey of the bricks the budget keeps
   struct Scratch {
     std::vector<Vec3f> zeros;
+    std::vector<VolumeSample> samples;
   };
   tbb::enumerable_thread_specific<Scratch> perThread;
 };
@@ -552,16 +554,16 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   // Each particle's brick at every level.
   const int b = meta_.brickSize;
   r.levelKeys.resize(n * static_cast<std::size_t>(levels));
+  std::vector<BrickKeyLocator> locators;
+  for (const store::LevelGeometry& geometry : meta_.levels) locators.emplace_back(geometry, b);
+  static_assert(kNoBrick == kNoBrickKey);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i)
-      for (int level = 0; level < levels; ++level) {
-        const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
-        const auto cell = level < finest
-                              ? std::nullopt
-                              : locateInLevel(geometry, b, toDouble(p.position[i]), level > finest);
+      for (int level = 0; level < levels; ++level)
         r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)] =
-            cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
-      }
+            level < finest
+                ? kNoBrick
+                : locators[static_cast<std::size_t>(level)].keyOf(p.position[i], level > finest);
   });
   auto keyAt = [&](std::uint32_t i, int level) {
     return r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)];
@@ -692,6 +694,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
   r.held.clear();
   r.missing.clear();
   r.pending.resize(n);
+  r.cells.resize(n);
   for (std::size_t i = 0; i < n; ++i) r.pending[i] = static_cast<std::uint32_t>(i);
   std::fill(p.level.begin(), p.level.end(), std::int8_t{-1});
   std::fill(r.fields.begin(), r.fields.end(), nullptr);
@@ -715,6 +718,7 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
                           }
                           const auto cell = locateInLevel(geometry, b, toDouble(p.position[i]),
                                                           level > r.assigned[i]);
+                          if (cell) r.cells[i] = *cell;  // kept for the level it samples
                           r.key[k] =
                               cell ? store::brickKey(cell->brick, geometry.bricks) : kNoBrick;
                         }
@@ -758,17 +762,12 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
 
   const TransferFunction* transfer = cache_.transferFunction();
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i) {
-      VolumeSample s;
-      const int level = p.level[i];
-      if (level >= 0 && r.fields[i]) {
-        const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)], b,
-                                        toDouble(p.position[i]), level > r.assigned[i]);
-        KINVIS_DCHECK(cell.has_value());
-        if (cell) s = sampleBrick(*r.fields[i], b, *cell, transfer);
-      }
-      keepSample(i, s);
-    }
+    std::vector<VolumeSample>& samples = r.perThread.local().samples;
+    samples.resize(range.size());
+    const std::size_t begin = range.begin();
+    sampleBricks(std::span(r.fields).subspan(begin, range.size()),
+                 std::span(r.cells).subspan(begin, range.size()), b, transfer, samples);
+    for (std::size_t i = begin; i < range.end(); ++i) keepSample(i, samples[i - begin]);
   });
   stats.levelSamples.assign(static_cast<std::size_t>(levels), 0);
   if (lodActive_) {
@@ -1145,20 +1144,29 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // while the last rebirths found places in front for most of them.
   if (seenView_ && (lastRebirths_ == 0 || lastRebirthsInView_ > 0)) {
     const bool retireHidden = lastRebirths_ == 0 || 2 * lastRebirthsInView_ >= lastRebirths_;
-    for (std::size_t i = 0; i < n; ++i) {
-      // Unseen, a particle need not live its minimum age; each life waits its own share of it,
-      // a half to one and a half, so particles born together (after the camera moved) do not
-      // retire together again: with one age for all a close-up pulsed, up to two thirds of the
-      // particles fading at once, every minimum age and fade.
-      if (p.deathAge[i] >= 0 || p.age[i] < 0.5f * rules.density.minAge) continue;
-      if (seenView_->sees(p.position[i], kViewMargin) && (!retireHidden || inSight(p.position[i])))
-        continue;
-      CounterRandom wait(seed_, kRetireStream, (std::uint64_t{p.id[i]} << 32) | p.generation[i]);
-      if (p.age[i] < rules.density.minAge * (0.5f + wait.uniform())) continue;
-      p.deathAge[i] = p.age[i];
-      ++stats.deathsStarted;
-      ++stats.offViewDeaths;
-    }
+    const std::size_t retired = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, kParticleGrain), std::size_t{0},
+        [&](const auto& range, std::size_t count) {
+          for (std::size_t i = range.begin(); i < range.end(); ++i) {
+            // Unseen, a particle need not live its minimum age; each life waits its own share
+            // of it, a half to one and a half, so particles born together (after the camera
+            // moved) do not retire together again: with one age for all a close-up pulsed, up
+            // to two thirds of the particles fading at once, every minimum age and fade.
+            if (p.deathAge[i] >= 0 || p.age[i] < 0.5f * rules.density.minAge) continue;
+            if (seenView_->sees(p.position[i], kViewMargin) &&
+                (!retireHidden || inSight(p.position[i])))
+              continue;
+            CounterRandom wait(seed_, kRetireStream,
+                               (std::uint64_t{p.id[i]} << 32) | p.generation[i]);
+            if (p.age[i] < rules.density.minAge * (0.5f + wait.uniform())) continue;
+            p.deathAge[i] = p.age[i];
+            ++count;
+          }
+          return count;
+        },
+        std::plus<>());
+    stats.deathsStarted += retired;
+    stats.offViewDeaths += retired;
   }
   rebirths_ = 0;
   rebirthsInView_ = 0;

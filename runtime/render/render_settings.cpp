@@ -800,4 +800,19 @@ Vec3f upAxis(CameraSettings::Up up, Vec3f dataUp) {
   return dataUp;
 }
 
+RenderSettings benchDefaults() {
+  RenderSettings settings;
+  settings.output.particles = 100000;
+  settings.output.frames = 60;
+  settings.output.width = 640;
+  settings.output.height = 360;
+  settings.surface.visible = false;
+  settings.context.mode = VolumeContext::kNone;
+  // A fixed workload: discs of 4 px, as before render's sizes followed the frame (issue 12),
+  // so the figures stay comparable.
+  settings.particles.pixelDiameter = 4;
+  settings.output.tailFrames = 8;
+  return settings;
+}
+
 }  // namespace kinvis

@@ -158,6 +158,11 @@ struct Setting {
 
 // Every setting, in the order of --help and of a panel.
 std::span<const Setting> settingsTable();
+
+// The workload `kinvis bench` (and benchmarks/volume_step_bench.cpp) measures unless told
+// otherwise: 100 000 particles, 60 measured frames at 640x360, discs of 4 px (tails of 8
+// frames), the particles alone (no surface, no context: what the budget pays for).
+RenderSettings benchDefaults();
 // The row of `key`, or null.
 const Setting* findSetting(std::string_view key);
 

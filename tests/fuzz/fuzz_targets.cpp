@@ -246,10 +246,9 @@ Outcome storeFile(const std::uint8_t* data, std::size_t size) {
           std::fprintf(stderr, "fuzz: a brick read as floats fails read packed\n");
           std::abort();
         }
-        const std::size_t count = packed.scalar.size();
-        if (packed.gradient.size() != count || packed.curvature.size() != count ||
-            packed.direction.size() != count || packed.opacity.size() != count) {
-          std::fprintf(stderr, "fuzz: a packed brick's fields differ in size\n");
+        const std::size_t count = packed.size();
+        if (count != fields.scalar.size()) {
+          std::fprintf(stderr, "fuzz: a packed brick's samples differ in number from its floats\n");
           std::abort();
         }
         for (std::size_t i = 0; i < count; ++i)

@@ -249,21 +249,21 @@ TEST_F(BrickCacheTest, AnEvictedBricksArraysAreReusedForTheNextLoad) {
   BrickCache probe(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
   // Room for the pinned level and one brick.
   BrickCache cache(*reader, probe.statistics().residentBytes + probe.brickBytes(), "ball.kvs", 1);
-  const float* first = nullptr;
+  const store::PackedSample* first = nullptr;
   {
     const auto fields = cache.get(0, store::brickFromKey(records[0].key, bricks));
     ASSERT_NE(fields, nullptr);
-    first = fields->scalar.data();
+    first = fields->samples.data();
   }
   // Loading the second evicts the first, which nobody holds, so its arrays are kept; the
   // third load (evicting the second, still held here) decodes into them.
   const auto second = cache.get(0, store::brickFromKey(records[1].key, bricks));
   ASSERT_NE(second, nullptr);
-  EXPECT_NE(second->scalar.data(), first);
+  EXPECT_NE(second->samples.data(), first);
   EXPECT_EQ(cache.find(0, store::brickFromKey(records[0].key, bricks)), nullptr);
   const auto third = cache.get(0, store::brickFromKey(records[2].key, bricks));
   ASSERT_NE(third, nullptr);
-  EXPECT_EQ(third->scalar.data(), first);
+  EXPECT_EQ(third->samples.data(), first);
   BrickFields direct;
   ASSERT_EQ(reader->readBrick(0, records[2], direct), ChunkStatus::kOk);
   EXPECT_TRUE(sameFields(*third, direct));
