@@ -45,6 +45,8 @@ __attribute__((target("avx,f16c"))) void halvesToFloatsF16c(const std::uint16_t*
   for (; i < count; ++i) out[i] = _cvtsh_ss(in[i]);
 }
 
+}  // namespace
+
 bool cpuHasF16c() {
 #if defined(__clang__)
   // Clang 14 knows no "f16c" feature string: CPUID leaf 1, ECX bit 29.
@@ -58,6 +60,8 @@ bool cpuHasF16c() {
 #endif
   return has;
 }
+
+namespace {
 
 void floatsToHalves(const float* in, std::uint16_t* out, std::size_t count) {
   if (cpuHasF16c()) {

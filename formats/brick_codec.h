@@ -57,6 +57,8 @@ bool bloscDecompress(std::span<const unsigned char> compressed, std::size_t expe
 // IEEE 754 binary16 conversion (round to nearest even).
 std::uint16_t floatToHalf(float value);
 float halfToFloat(std::uint16_t bits);
+// Whether the CPU has F16C (and AVX), the half <-> float conversions in hardware.
+bool cpuHasF16c();
 // halfToFloat of every element, with F16C where the CPU has it (the same floats).
 void halvesToFloats(std::span<const std::uint16_t> in, std::span<float> out);
 

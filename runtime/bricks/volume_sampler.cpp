@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "base/check.h"
+#include "formats/brick_codec.h"
 
 namespace kinvis {
 
@@ -94,10 +95,9 @@ inline float halfToFloatFor(std::uint16_t bits) {
   return store::halfToFloatInline(bits);
 }
 
-bool cpuHasF16c() {
-  static const bool has =
-      kHaveF16cPath && __builtin_cpu_supports("f16c") && __builtin_cpu_supports("avx2");
-  return has;
+bool useF16cPath() {
+  static const bool use = kHaveF16cPath && store::cpuHasF16c() && __builtin_cpu_supports("avx2");
+  return use;
 }
 
 // Every field at a cell: one pass over its eight samples (each PackedSample holds them all),
@@ -195,7 +195,7 @@ void sampleBricks(std::span<const store::PackedBrick* const> fields,
                   std::span<const BrickCell> cells, int brickSize, const TransferFunction* transfer,
                   std::span<VolumeSample> out) {
   KINVIS_CHECK(cells.size() == fields.size() && out.size() == fields.size());
-  if (cpuHasF16c())
+  if (useF16cPath())
     sampleCellsF16c(fields, cells, brickSize, transfer, out);
   else
     sampleCellsPlain(fields, cells, brickSize, transfer, out);
