@@ -87,6 +87,8 @@ struct RenderCommand {
   // Issue 15: a camera path file (runtime/render/camera_path.h), recorded in the preset
   // written beside the output.
   std::string cameraPathPath;
+  // Issue 16: the next frame's step runs while one is drawn (the same frames either way).
+  bool overlap = true;
 };
 int runRender(const RenderCommand& command);
 

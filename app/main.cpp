@@ -352,6 +352,9 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
   ren->add_flag("--reproducible", render.reproducible,
                 "Stores: each step waits for the bricks it asks for, so every run gives the same "
                 "frames (when they fit the cache)");
+  ren->add_flag("!--no-overlap", render.overlap,
+                "Simulate each frame after the last was drawn (by default the next frame's step "
+                "runs while one is drawn and written; the frames are the same)");
   ren->add_flag("--plain", common.plain, "Plain progress lines");
   ren->add_flag("-q,--quiet", common.quiet, "No progress output");
   state->settings = std::make_unique<SettingFlags>(ren, RenderSettings{});

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <future>
 #include <optional>
 #include <set>
 #include <string>
@@ -71,22 +72,44 @@ void checkMemory(const RenderSettings& settings) {
 }
 
 // The frame loop both inputs share; `beforeDraw` runs after each frame's step, before it is
-// drawn, `afterFrame` after it is written.
-template <typename BeforeDraw, typename AfterFrame>
+// drawn, `afterStep` after the step too, before the next one starts (it may read the step's
+// statistics). With `overlap` (issue 16) the next frame's step runs on another thread while
+// this frame is drawn and written: the renderer draws a snapshot of the particles
+// (FrameSnapshot), so the frames are the same as without it, byte for byte.
+template <typename BeforeDraw, typename AfterStep>
 void renderFrames(ParticleAnimation& animation, Renderer& renderer, FrameSink& sink,
-                  Progress& progress, int frames, BeforeDraw&& beforeDraw,
-                  AfterFrame&& afterFrame) {
+                  Progress& progress, int frames, bool overlap, BeforeDraw&& beforeDraw,
+                  AfterStep&& afterStep) {
   animation.warmUp();
   Image image;
+  FrameSnapshot snapshot;
   progress.beginStage("render", static_cast<std::uint64_t>(frames), "frames");
-  for (int frame = 0; frame < frames; ++frame) {
+  if (frames > 0) {
     progress.throwIfCancelled("render");
     animation.advanceFrame();
     beforeDraw();
-    renderer.render(animation.scene(), image);
-    sink.write(image);
-    afterFrame(frame);
+  }
+  for (int frame = 0; frame < frames; ++frame) {
+    afterStep(frame);
+    const bool last = frame + 1 == frames;
+    if (!overlap) {
+      renderer.render(animation.scene(), image);
+      sink.write(image);
+    } else {
+      snapshot.take(animation.scene());
+      // Joined before anything else touches the animation, also when drawing or writing
+      // throws (the future's destructor waits).
+      std::future<void> next;
+      if (!last) next = std::async(std::launch::async, [&] { animation.advanceFrame(); });
+      renderer.render(snapshot.scene(), image);
+      sink.write(image);
+      if (next.valid()) next.get();
+    }
     progress.advance(1);
+    if (last) break;
+    progress.throwIfCancelled("render");
+    if (!overlap) animation.advanceFrame();
+    beforeDraw();
   }
   progress.endStage();
   sink.finish();
@@ -126,7 +149,7 @@ std::string renderMesh(const RenderCommand& command, RenderSettings& settings,
   settings.particles.pixelDiameter = animation.settings().particles.pixelDiameter;
   if (path) animation.setCameraPath(*path);
   renderFrames(
-      animation, renderer, sink, progress, out.frames, [] {}, [](int) {});
+      animation, renderer, sink, progress, out.frames, command.overlap, [] {}, [](int) {});
   return std::to_string(mesh.faceCount()) + " faces";
 }
 
@@ -191,31 +214,33 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
         scene.updateContext(scene.animation().camera(), out.height, /*wait=*/true);
     if (change) uploadContext(scene, renderer, change);
   };
-  renderFrames(scene.animation(), renderer, sink, progress, out.frames, followView, [&](int frame) {
-    const BrickCacheStatistics after = cache.statistics();
-    releaseEvictedMemory(after.evictions, evictionsReleased);
-    for (const std::string& failure : cache.failures())
-      if (reported.insert(failure).second) progress.note(failure);
-    const VolumeStepStatistics& step = system.lastStep();
-    const std::pair<std::string_view, std::int64_t> particles[] = {
-        {"fine_level", system.level()},
-        {"fine_samples", static_cast<std::int64_t>(step.fineSamples)},
-        {"coarser_samples", static_cast<std::int64_t>(step.coarserSamples)},
-        {"wanted_level_samples", static_cast<std::int64_t>(step.wantedSamples)},
-        {"lost_particles", static_cast<std::int64_t>(step.lostParticles)},
-        {"failed_bricks_total", static_cast<std::int64_t>(reported.size())},
-        // Issue 15: what the view sees (all zero without levels from the view) and where the
-        // births went, as bench reports them.
-        {"visible_particles", static_cast<std::int64_t>(step.visibleParticles)},
-        {"visible_wanted_samples", static_cast<std::int64_t>(step.visibleWantedSamples)},
-        {"lost_births", static_cast<std::int64_t>(step.lostBirths)},
-        {"off_view_deaths", static_cast<std::int64_t>(step.offViewDeaths)},
-        {"births_in_view", static_cast<std::int64_t>(step.birthsInView)}};
-    const StatisticsList lists[] = {{"level_samples", step.levelSamples},
-                                    {"visible_level_samples", step.visibleLevelSamples}};
-    stats.line(statisticsLine(frame, before, after, particles, lists));
-    before = after;
-  });
+  renderFrames(
+      scene.animation(), renderer, sink, progress, out.frames, command.overlap, followView,
+      [&](int frame) {
+        const BrickCacheStatistics after = cache.statistics();
+        releaseEvictedMemory(after.evictions, evictionsReleased);
+        for (const std::string& failure : cache.failures())
+          if (reported.insert(failure).second) progress.note(failure);
+        const VolumeStepStatistics& step = system.lastStep();
+        const std::pair<std::string_view, std::int64_t> particles[] = {
+            {"fine_level", system.level()},
+            {"fine_samples", static_cast<std::int64_t>(step.fineSamples)},
+            {"coarser_samples", static_cast<std::int64_t>(step.coarserSamples)},
+            {"wanted_level_samples", static_cast<std::int64_t>(step.wantedSamples)},
+            {"lost_particles", static_cast<std::int64_t>(step.lostParticles)},
+            {"failed_bricks_total", static_cast<std::int64_t>(reported.size())},
+            // Issue 15: what the view sees (all zero without levels from the view) and where the
+            // births went, as bench reports them.
+            {"visible_particles", static_cast<std::int64_t>(step.visibleParticles)},
+            {"visible_wanted_samples", static_cast<std::int64_t>(step.visibleWantedSamples)},
+            {"lost_births", static_cast<std::int64_t>(step.lostBirths)},
+            {"off_view_deaths", static_cast<std::int64_t>(step.offViewDeaths)},
+            {"births_in_view", static_cast<std::int64_t>(step.birthsInView)}};
+        const StatisticsList lists[] = {{"level_samples", step.levelSamples},
+                                        {"visible_level_samples", step.visibleLevelSamples}};
+        stats.line(statisticsLine(frame, before, after, particles, lists));
+        before = after;
+      });
   stats.finish();
   // Issue 13: a render that met damaged bricks says so even with -q (the frames are complete,
   // drawn from coarser levels there, so the exit code stays 0).

@@ -149,4 +149,34 @@ struct FrameScene {
   ParticleFrame particles;
 };
 
+// A scene that owns its particle arrays: a copy of one whose spans point into a simulation's,
+// so that the simulation can go on to the next frame while this one is drawn (issue 16).
+class FrameSnapshot {
+ public:
+  FrameSnapshot() = default;
+  explicit FrameSnapshot(const FrameScene& scene) { take(scene); }
+  // Copies `scene`, its arrays into this snapshot's own (reusing their memory).
+  void take(const FrameScene& scene) {
+    scene_ = scene;
+    ParticleFrame& p = scene_.particles;
+    p.positions = copy(p.positions, positions_);
+    p.normals = copy(p.normals, normals_);
+    p.colors = copy(p.colors, colors_);
+    p.sizes = copy(p.sizes, sizes_);
+    p.tail = copy(p.tail, tail_);
+  }
+  const FrameScene& scene() const { return scene_; }
+
+ private:
+  template <typename T>
+  static std::span<const T> copy(std::span<const T> from, std::vector<T>& to) {
+    to.assign(from.begin(), from.end());
+    return to;
+  }
+  FrameScene scene_;
+  std::vector<Vec3f> positions_, normals_, tail_;
+  std::vector<Rgba> colors_;
+  std::vector<float> sizes_;
+};
+
 }  // namespace kinvis

@@ -89,6 +89,21 @@ TEST(Render, TheSameSeedGivesTheSameFramesAndThePresetReproducesThem) {
   EXPECT_EQ(a, testing::readFile(dir.file("d/frame_00001.png")));
 }
 
+// Issue 16: a mesh's frames with the next step running while one is drawn equal those of a
+// render that steps only after drawing, byte for byte (comets: their tails are copied too).
+TEST(Render, OverlappingTheStepWithTheDrawGivesTheSameFrames) {
+  ScratchDir dir(scratchName("render"));
+  const std::string common = "--frames 4 --preset flock --particles-shape comets --seed 2 ";
+  ASSERT_EQ(runCommand(render(common + "-o " + shellQuote(dir.file("a")))).exitCode, 0);
+  ASSERT_EQ(runCommand(render(common + "--no-overlap -o " + shellQuote(dir.file("b")))).exitCode,
+            0);
+  for (int frame = 0; frame < 4; ++frame) {
+    const std::string name = "/frame_0000" + std::to_string(frame) + ".png";
+    EXPECT_EQ(testing::readFile(dir.file("a") + name), testing::readFile(dir.file("b") + name))
+        << name;
+  }
+}
+
 // Issue 15: --camera-path moves the camera along its keyframes (here a zoom to a tenth of the
 // framed distance), the preset written beside the output records the path, so the preset alone
 // renders the same frames, and a bad path file is one line naming it.

@@ -164,6 +164,29 @@ TEST(VolumeRender, ATransferFunctionGivenToRenderIsUsedRecordedAndReproduced) {
       << mesh.output;
 }
 
+// Issue 16: the next frame's step runs while a frame is drawn and written, the renderer drawing
+// a snapshot of the particles; every frame is the same, byte for byte, as a render that steps
+// only after drawing (with the volume rendered context and trails, whose tails are copied too).
+TEST(VolumeRender, OverlappingTheStepWithTheDrawGivesTheSameFrames) {
+  ScratchDir dir(scratchName("overlap"));
+  const std::string store = preprocessSkull(dir);
+  if (store.empty()) GTEST_SKIP() << "CGAL sample data not installed (libcgal-demo)";
+  const std::string look = "--context-mode volume --particles-shape trails --output-tail-frames 4";
+  const auto overlapped = runCommand(renderStore(store, look + " -o " + shellQuote(dir.file("a"))));
+  ASSERT_EQ(overlapped.exitCode, 0) << overlapped.output;
+  const auto serial =
+      runCommand(renderStore(store, look + " --no-overlap -o " + shellQuote(dir.file("b"))));
+  ASSERT_EQ(serial.exitCode, 0) << serial.output;
+  int frames = 0;
+  for (const auto& entry : fs::directory_iterator(dir.file("a"))) {
+    const std::string name = entry.path().filename().string();
+    EXPECT_EQ(testing::readFile(entry.path().string()), testing::readFile(dir.file("b/" + name)))
+        << name;
+    ++frames;
+  }
+  EXPECT_EQ(frames, 6);
+}
+
 // Issue 15, the context follows the view: close to a generated torus's surface, with a context
 // budget (16 MiB, all the context holds counted) that holds level 1 whole but not level 0, the
 // middle of the picture shows what level 0 would (a window of level 0 around where the view
