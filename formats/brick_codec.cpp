@@ -6,6 +6,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -385,46 +386,67 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
   return ChunkStatus::kOk;
 }
 
-ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
-                        const BrickRecord& record, const StoreMetadata& meta, int level,
-                        PackedBrick& packed) {
+namespace {
+
+// Every sample's fields from the five decompressed fields (`raw`, in kAllFields order), in one
+// pass that writes each PackedSample once; the scalar stored as T.
+template <typename T>
+void interleave(const std::array<const unsigned char*, kFieldCount>& raw, std::size_t count,
+                PackedSample* out) {
+  for (std::size_t i = 0; i < count; ++i) {
+    PackedSample& s = out[i];
+    T stored;
+    std::memcpy(&stored, raw[0] + i * sizeof(T), sizeof(T));
+    s.setScalar(static_cast<float>(stored));
+    std::memcpy(s.gradient, raw[1] + i * sizeof s.gradient, sizeof s.gradient);
+    std::memcpy(s.curvature, raw[2] + i * sizeof s.curvature, sizeof s.curvature);
+    std::memcpy(s.direction, raw[3] + i * sizeof s.direction, sizeof s.direction);
+    s.opacity = raw[4][i];
+  }
+}
+
+}  // namespace
+
+ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kFieldCount> chunks,
+                              const BrickRecord& record, const StoreMetadata& meta, int level,
+                              PackedBrick& packed) {
   const std::size_t count =
       static_cast<std::size_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
-  const std::size_t expected =
-      count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
-  thread_local std::vector<unsigned char> raw;
-  if (!bloscDecompress(chunk, expected, raw)) return ChunkStatus::kCorrupt;
-  // Each field's values go into their place in every sample (PackedSample); the stored bytes
-  // are little-endian, as this machine is, and are copied as they are.
+  thread_local std::array<std::vector<unsigned char>, kFieldCount> raws;
+  std::array<const unsigned char*, kFieldCount> raw{};
+  for (std::size_t f = 0; f < kFieldCount; ++f) {
+    const Field field = kAllFields[f];
+    const std::size_t expected =
+        count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
+    if (!bloscDecompress(chunks[f], expected, raws[f])) return ChunkStatus::kCorrupt;
+    raw[f] = raws[f].data();
+  }
+  // The stored bytes are little-endian, as this machine is, and are copied as they are.
   static_assert(std::endian::native == std::endian::little);
   if (packed.samples.size() != count) packed.samples.resize(count);
   PackedSample* out = packed.samples.data();
-  const unsigned char* data = raw.data();
-  switch (field) {
-    case Field::kScalar:  // kept as float, decoded as BrickFields' is
-      if (!forEachScalar(meta.scalarType, data, count,
-                         [out](std::size_t i, float value) { out[i].setScalar(value); }))
-        return ChunkStatus::kCorrupt;
+  switch (meta.scalarType) {
+    case ScalarType::kU8:
+      interleave<std::uint8_t>(raw, count, out);
       break;
-    case Field::kGradient:
-      for (std::size_t i = 0; i < count; ++i)
-        std::memcpy(out[i].gradient, data + i * sizeof out->gradient, sizeof out->gradient);
-      packed.gradientStep = record.gradientScale / 32767.0f;
+    case ScalarType::kI8:
+      interleave<std::int8_t>(raw, count, out);
       break;
-    case Field::kCurvature:
-      for (std::size_t i = 0; i < count; ++i)
-        std::memcpy(out[i].curvature, data + i * sizeof out->curvature, sizeof out->curvature);
-      packed.curvatureInverse =
-          static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);
+    case ScalarType::kU16:
+      interleave<std::uint16_t>(raw, count, out);
       break;
-    case Field::kDirection:
-      for (std::size_t i = 0; i < count; ++i)
-        std::memcpy(out[i].direction, data + i * sizeof out->direction, sizeof out->direction);
+    case ScalarType::kI16:
+      interleave<std::int16_t>(raw, count, out);
       break;
-    case Field::kOpacity:
-      for (std::size_t i = 0; i < count; ++i) out[i].opacity = data[i];
+    case ScalarType::kF32:
+      interleave<float>(raw, count, out);
       break;
+    default:
+      return ChunkStatus::kCorrupt;
   }
+  packed.gradientStep = record.gradientScale / 32767.0f;
+  packed.curvatureInverse =
+      static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);
   return ChunkStatus::kOk;
 }
 

@@ -37,10 +37,12 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
                         const BrickRecord& record, const StoreMetadata& meta, int level,
                         BrickFields& fields);
 
-// The same keeping the stored encodings (the scalar decoded to float as above).
-ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
-                        const BrickRecord& record, const StoreMetadata& meta, int level,
-                        PackedBrick& packed);
+// A brick's five chunks (in kAllFields order) into a PackedBrick, keeping the stored encodings
+// (the scalar decoded to float as above): decompressed, then interleaved in one pass. Returns
+// kCorrupt when a chunk is not a valid Blosc buffer of the expected size.
+ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kFieldCount> chunks,
+                              const BrickRecord& record, const StoreMetadata& meta, int level,
+                              PackedBrick& packed);
 
 // Every sample of a packed brick decoded: equal to what the BrickFields decoding gives.
 BrickFields unpack(const PackedBrick& packed);

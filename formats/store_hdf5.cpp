@@ -717,7 +717,20 @@ class Hdf5StoreReader final : public StoreReader {
   }
   ChunkStatus readPackedBrick(int level, const BrickRecord& record,
                               PackedBrick& out) const override {
-    return readBrickInto(level, record, out);
+    // Every chunk read and checked first, then decoded together (decodePackedBrick writes each
+    // sample once).
+    const Index3 brick =
+        brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    thread_local std::array<std::vector<unsigned char>, kFieldCount> chunks;
+    for (Field field : kAllFields) {
+      const int f = static_cast<int>(field);
+      auto& chunk = chunks[static_cast<std::size_t>(f)];
+      chunk = readChunk(level, field, brick);
+      if (chunk.empty()) return ChunkStatus::kCorrupt;
+      if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
+        return ChunkStatus::kChecksumMismatch;
+    }
+    return decodePackedBrick(chunks, record, meta_, level, out);
   }
 
  private:
