@@ -386,27 +386,6 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
   return ChunkStatus::kOk;
 }
 
-namespace {
-
-// Every sample's fields from the five decompressed fields (`raw`, in kAllFields order), in one
-// pass that writes each PackedSample once; the scalar stored as T.
-template <typename T>
-void interleave(const std::array<const unsigned char*, kFieldCount>& raw, std::size_t count,
-                PackedSample* out) {
-  for (std::size_t i = 0; i < count; ++i) {
-    PackedSample& s = out[i];
-    T stored;
-    std::memcpy(&stored, raw[0] + i * sizeof(T), sizeof(T));
-    s.setScalar(static_cast<float>(stored));
-    std::memcpy(s.gradient, raw[1] + i * sizeof s.gradient, sizeof s.gradient);
-    std::memcpy(s.curvature, raw[2] + i * sizeof s.curvature, sizeof s.curvature);
-    std::memcpy(s.direction, raw[3] + i * sizeof s.direction, sizeof s.direction);
-    s.opacity = raw[4][i];
-  }
-}
-
-}  // namespace
-
 ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kFieldCount> chunks,
                               const BrickRecord& record, const StoreMetadata& meta, int level,
                               PackedBrick& packed) {
@@ -425,25 +404,16 @@ ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kField
   static_assert(std::endian::native == std::endian::little);
   if (packed.samples.size() != count) packed.samples.resize(count);
   PackedSample* out = packed.samples.data();
-  switch (meta.scalarType) {
-    case ScalarType::kU8:
-      interleave<std::uint8_t>(raw, count, out);
-      break;
-    case ScalarType::kI8:
-      interleave<std::int8_t>(raw, count, out);
-      break;
-    case ScalarType::kU16:
-      interleave<std::uint16_t>(raw, count, out);
-      break;
-    case ScalarType::kI16:
-      interleave<std::int16_t>(raw, count, out);
-      break;
-    case ScalarType::kF32:
-      interleave<float>(raw, count, out);
-      break;
-    default:
-      return ChunkStatus::kCorrupt;
-  }
+  // One pass writing each sample once, its scalar given by the stored type's decoding.
+  const bool known = forEachScalar(meta.scalarType, raw[0], count, [&](std::size_t i, float value) {
+    PackedSample& s = out[i];
+    s.setScalar(value);
+    std::memcpy(s.gradient, raw[1] + i * sizeof s.gradient, sizeof s.gradient);
+    std::memcpy(s.curvature, raw[2] + i * sizeof s.curvature, sizeof s.curvature);
+    std::memcpy(s.direction, raw[3] + i * sizeof s.direction, sizeof s.direction);
+    s.opacity = raw[4][i];
+  });
+  if (!known) return ChunkStatus::kCorrupt;
   packed.gradientStep = record.gradientScale / 32767.0f;
   packed.curvatureInverse =
       static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);

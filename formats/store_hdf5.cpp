@@ -703,17 +703,24 @@ class Hdf5StoreReader final : public StoreReader {
   ChunkStatus verifyChunk(int level, const BrickRecord& record, Field field) const override {
     const Index3 brick =
         brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
-    const auto chunk = readChunk(level, field, brick);
-    if (chunk.empty()) return ChunkStatus::kCorrupt;
-    const int f = static_cast<int>(field);
-    if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
-      return ChunkStatus::kChecksumMismatch;
+    std::vector<unsigned char> chunk;
+    if (const ChunkStatus status = readCheckedChunk(level, record, brick, field, chunk);
+        status != ChunkStatus::kOk)
+      return status;
     BrickFields scratch;
     return decodeField(field, chunk, record, meta_, level, scratch);
   }
 
   ChunkStatus readBrick(int level, const BrickRecord& record, BrickFields& out) const override {
-    return readBrickInto(level, record, out);
+    const Index3 brick =
+        brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+    std::vector<unsigned char> chunk;
+    for (Field field : kAllFields) {
+      ChunkStatus status = readCheckedChunk(level, record, brick, field, chunk);
+      if (status == ChunkStatus::kOk) status = decodeField(field, chunk, record, meta_, level, out);
+      if (status != ChunkStatus::kOk) return status;
+    }
+    return ChunkStatus::kOk;
   }
   ChunkStatus readPackedBrick(int level, const BrickRecord& record,
                               PackedBrick& out) const override {
@@ -722,31 +729,24 @@ class Hdf5StoreReader final : public StoreReader {
     const Index3 brick =
         brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
     thread_local std::array<std::vector<unsigned char>, kFieldCount> chunks;
-    for (Field field : kAllFields) {
-      const int f = static_cast<int>(field);
-      auto& chunk = chunks[static_cast<std::size_t>(f)];
-      chunk = readChunk(level, field, brick);
-      if (chunk.empty()) return ChunkStatus::kCorrupt;
-      if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
-        return ChunkStatus::kChecksumMismatch;
-    }
+    for (Field field : kAllFields)
+      if (const ChunkStatus status = readCheckedChunk(level, record, brick, field,
+                                                      chunks[static_cast<std::size_t>(field)]);
+          status != ChunkStatus::kOk)
+        return status;
     return decodePackedBrick(chunks, record, meta_, level, out);
   }
 
  private:
-  template <typename Fields>
-  ChunkStatus readBrickInto(int level, const BrickRecord& record, Fields& out) const {
-    const Index3 brick =
-        brickFromKey(record.key, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
-    for (Field field : kAllFields) {
-      const auto chunk = readChunk(level, field, brick);
-      if (chunk.empty()) return ChunkStatus::kCorrupt;
-      const int f = static_cast<int>(field);
-      if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
-        return ChunkStatus::kChecksumMismatch;
-      const ChunkStatus status = decodeField(field, chunk, record, meta_, level, out);
-      if (status != ChunkStatus::kOk) return status;
-    }
+  // One field's stored bytes of a brick into `chunk`, checked against the index record:
+  // kCorrupt when there are none, kChecksumMismatch when their size or CRC differ.
+  ChunkStatus readCheckedChunk(int level, const BrickRecord& record, Index3 brick, Field field,
+                               std::vector<unsigned char>& chunk) const {
+    chunk = readChunk(level, field, brick);
+    if (chunk.empty()) return ChunkStatus::kCorrupt;
+    const int f = static_cast<int>(field);
+    if (chunk.size() != record.bytes[f] || crc32Of(chunk) != record.crc32[f])
+      return ChunkStatus::kChecksumMismatch;
     return ChunkStatus::kOk;
   }
 

@@ -122,41 +122,39 @@ VerifyReport verifyStore(const StoreReader& reader, Progress& progress) {
       // decoding took most of the time; reads take turns under the HDF5 lock), then taken in
       // order, so the report does not depend on the threads.
       std::vector<ChunkStatus> statuses;
-      std::size_t pieceStart = 0;
-      for (std::size_t k = 0; k < records.size(); ++k) {
-        if (k == pieceStart + statuses.size() / kFields) {
-          progress.throwIfCancelled("verify");
-          pieceStart = k;
-          const std::size_t piece = std::min(kVerifyPiece, records.size() - k);
-          statuses.assign(piece * kFields, ChunkStatus::kOk);
-          tbb::parallel_for(std::size_t{0}, piece * kFields, [&](std::size_t c) {
-            if (progress.cancelled()) return;
-            statuses[c] = reader.verifyChunk(level, records[pieceStart + c / kFields],
-                                             kAllFields[c % kFields]);
-          });
-          progress.throwIfCancelled("verify");
-        }
-        const BrickRecord& record = records[k];
-        indexSum.add(record);
-        consumeRuns(record.key);
-        if (record.key != expectedKey && report.structural.size() < 20)
-          report.structural.push_back("level " + std::to_string(level) + ": brick key " +
-                                      std::to_string(record.key) + " where " +
-                                      std::to_string(expectedKey) + " was expected");
-        expectedKey = record.key + 1;
-        for (int f = 0; f < kFieldCount; ++f) {
-          const Field field = kAllFields[static_cast<std::size_t>(f)];
-          const ChunkStatus status =
-              statuses[(k - pieceStart) * kFields + static_cast<std::size_t>(f)];
-          ++report.chunksChecked;
-          if (status != ChunkStatus::kOk) {
-            ++report.problemCount;
-            if (report.problems.size() < 100)
-              report.problems.push_back(
-                  {level, brickFromKey(record.key, geometry.bricks), field, status});
+      for (std::size_t first = 0; first < records.size(); first += kVerifyPiece) {
+        progress.throwIfCancelled("verify");
+        const std::size_t end = std::min(first + kVerifyPiece, records.size());
+        statuses.assign((end - first) * kFields, ChunkStatus::kOk);
+        tbb::parallel_for(std::size_t{0}, statuses.size(), [&](std::size_t c) {
+          if (progress.cancelled()) return;
+          statuses[c] =
+              reader.verifyChunk(level, records[first + c / kFields], kAllFields[c % kFields]);
+        });
+        progress.throwIfCancelled("verify");
+        for (std::size_t k = first; k < end; ++k) {
+          const BrickRecord& record = records[k];
+          indexSum.add(record);
+          consumeRuns(record.key);
+          if (record.key != expectedKey && report.structural.size() < 20)
+            report.structural.push_back("level " + std::to_string(level) + ": brick key " +
+                                        std::to_string(record.key) + " where " +
+                                        std::to_string(expectedKey) + " was expected");
+          expectedKey = record.key + 1;
+          for (int f = 0; f < kFieldCount; ++f) {
+            const Field field = kAllFields[static_cast<std::size_t>(f)];
+            const ChunkStatus status =
+                statuses[(k - first) * kFields + static_cast<std::size_t>(f)];
+            ++report.chunksChecked;
+            if (status != ChunkStatus::kOk) {
+              ++report.problemCount;
+              if (report.problems.size() < 100)
+                report.problems.push_back(
+                    {level, brickFromKey(record.key, geometry.bricks), field, status});
+            }
           }
+          progress.advance(kFieldCount);
         }
-        progress.advance(kFieldCount);
       }
     }
     consumeRuns(totalBricks + 1);

@@ -130,27 +130,18 @@ inline VolumeSample sampleCell(const store::PackedBrick& f, int brickSize, const
   return out;
 }
 
-// out[i] = sample(i) for the cells of stored bricks, an empty sample elsewhere; each cell's
-// corners prefetched kAhead cells ahead (prefetchCell), as they are rarely in any cache.
+// out[i] = sample(i) for the cells of stored bricks, an empty sample elsewhere. (Prefetching
+// each cell's corners 8 to 32 cells ahead changed nothing measurable: benchmarks/README.md.)
 template <typename Sample>
 inline void sampleEach(std::span<const store::PackedBrick* const> fields,
-                       std::span<const BrickCell> cells, int brickSize, std::span<VolumeSample> out,
-                       Sample sample) {
-  constexpr std::size_t kAhead = 8;
-  const std::size_t n = fields.size();
-  for (std::size_t i = 0; i < std::min(kAhead, n); ++i)
-    if (fields[i]) prefetchCell(*fields[i], brickSize, cells[i]);
-  for (std::size_t i = 0; i < n; ++i) {
-    if (i + kAhead < n && fields[i + kAhead])
-      prefetchCell(*fields[i + kAhead], brickSize, cells[i + kAhead]);
-    out[i] = fields[i] ? sample(i) : VolumeSample{};
-  }
+                       std::span<VolumeSample> out, Sample sample) {
+  for (std::size_t i = 0; i < fields.size(); ++i) out[i] = fields[i] ? sample(i) : VolumeSample{};
 }
 
 __attribute__((target("avx2,f16c"))) void sampleCellsF16c(
     std::span<const store::PackedBrick* const> fields, std::span<const BrickCell> cells,
     int brickSize, const TransferFunction* transfer, std::span<VolumeSample> out) {
-  sampleEach(fields, cells, brickSize, out, [&](std::size_t i) {
+  sampleEach(fields, out, [&](std::size_t i) {
     return sampleCell<true>(*fields[i], brickSize, cells[i], transfer);
   });
 }
@@ -158,7 +149,7 @@ __attribute__((target("avx2,f16c"))) void sampleCellsF16c(
 void sampleCellsPlain(std::span<const store::PackedBrick* const> fields,
                       std::span<const BrickCell> cells, int brickSize,
                       const TransferFunction* transfer, std::span<VolumeSample> out) {
-  sampleEach(fields, cells, brickSize, out, [&](std::size_t i) {
+  sampleEach(fields, out, [&](std::size_t i) {
     return sampleCell<false>(*fields[i], brickSize, cells[i], transfer);
   });
 }

@@ -94,22 +94,6 @@ void sampleBricks(std::span<const store::PackedBrick* const> fields,
 void sampleBricksWithoutF16c(std::span<const store::PackedBrick* const> fields,
                              std::span<const BrickCell> cells, int brickSize,
                              const TransferFunction* transfer, std::span<VolumeSample> out);
-// Asks the memory system for a cell's eight corners ahead of sampling them: their four runs of
-// two samples along x, each 36 bytes that may straddle two cache lines. A batch that calls this
-// a few particles ahead of sampleBrick overlaps the cache misses that otherwise stall each
-// sample in turn (most particles' corners are not in any cache: issue 16).
-inline void prefetchCell(const store::PackedBrick& fields, int brickSize, const BrickCell& cell) {
-  const auto x = static_cast<std::size_t>(brickSize), xy = x * x;
-  const store::PackedSample* first =
-      fields.samples.data() + static_cast<std::size_t>(cell.i0[0]) +
-      x * (static_cast<std::size_t>(cell.i0[1]) + x * static_cast<std::size_t>(cell.i0[2]));
-  for (const std::size_t row : {std::size_t{0}, x, xy, xy + x}) {
-    const auto* bytes = reinterpret_cast<const char*>(first + row);
-    __builtin_prefetch(bytes);
-    __builtin_prefetch(bytes + 2 * sizeof(store::PackedSample) - 1);
-  }
-}
-
 // The same for the opacity and the gradient alone (seeding reads nothing else).
 float sampleOpacity(const store::PackedBrick& fields, int brickSize, const BrickCell& cell,
                     const TransferFunction* transfer = nullptr);

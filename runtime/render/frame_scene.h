@@ -154,7 +154,9 @@ struct FrameScene {
 class FrameSnapshot {
  public:
   FrameSnapshot() = default;
-  explicit FrameSnapshot(const FrameScene& scene) { take(scene); }
+  // Not copied: a copy's spans would point into this one's arrays.
+  FrameSnapshot(const FrameSnapshot&) = delete;
+  FrameSnapshot& operator=(const FrameSnapshot&) = delete;
   // Copies `scene`, its arrays into this snapshot's own (reusing their memory).
   void take(const FrameScene& scene) {
     scene_ = scene;
