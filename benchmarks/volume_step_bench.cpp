@@ -49,7 +49,7 @@ void volumeFrameBenchmark(benchmark::State& state) {
                    VolumeParticleSystem::Io::kAsync);
   ParticleAnimation& animation = scene.animation();
   for (int f = 0; f < kWarmUpFrames; ++f) animation.advanceFrame();
-  double sample = 0, neighbors = 0, move = 0, lifetimes = 0;
+  double sample = 0, neighbors = 0, move = 0, lifetimes = 0, births = 0;
   for (auto _ : state) {
     animation.advanceFrame();
     const VolumeStepStatistics& step = scene.system().lastStep();
@@ -57,6 +57,7 @@ void volumeFrameBenchmark(benchmark::State& state) {
     neighbors += step.gridSeconds;
     move += step.moveSeconds;
     lifetimes += step.lifetimeSeconds;
+    births += static_cast<double>(step.births);
   }
   const double perFrame =
       1000.0 / static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
@@ -64,6 +65,7 @@ void volumeFrameBenchmark(benchmark::State& state) {
   state.counters["neighbors_ms"] = neighbors * perFrame;
   state.counters["move_ms"] = move * perFrame;
   state.counters["lifetimes_ms"] = lifetimes * perFrame;
+  state.counters["births"] = births * perFrame / 1000.0;
   state.counters["particles"] = static_cast<double>(scene.system().particles().size());
   state.counters["threads"] = static_cast<double>(state.range(1));
 }

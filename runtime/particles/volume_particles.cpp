@@ -125,6 +125,21 @@ struct VolumeParticleSystem::Resolved {
   };
   std::vector<Node> nodes;
   std::unordered_map<std::uint64_t, int> nodeOf;  // levelKey -> node
+  // The bricks the particles are in at each level, per piece of the particles, in the order
+  // of their first particle there: the brick key, that particle and the most pixels a
+  // particle in the brick gains; and where each key is in the piece's list.
+  struct BrickOfPiece {
+    std::uint64_t key;
+    std::uint32_t first;
+    float pixels;
+  };
+  struct PieceLevel {
+    std::vector<BrickOfPiece> bricks;
+    std::unordered_map<std::uint64_t, std::uint32_t> indexOf;
+    std::uint64_t lastKey;  // the brick of the piece's last particle at the level
+    std::uint32_t current;  // and its place in `bricks`
+  };
+  std::vector<std::vector<PieceLevel>> pieces;  // [piece][level]
   std::vector<std::uint64_t> keptOrder;
   std::unordered_set<std::uint64_t> kept;  // levelKey of the bricks the budget keeps
   struct Scratch {
@@ -583,37 +598,61 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   // empty one too: it costs nothing), its children the nodes of the next finer level below.
   r.nodes.clear();
   r.nodeOf.clear();
+  // The bricks the particles are in at each level are found in one parallel pass, in pieces
+  // of the particles, and the nodes made from them level by level in order: the same nodes in
+  // the same order as a pass over the particles one by one (a brick's node is made at its
+  // first particle), the pixels maxima in any order.
+  const std::size_t pieceSize = std::max<std::size_t>(kParticleGrain, (n + 63) / 64);
+  r.pieces.resize((n + pieceSize - 1) / pieceSize);
+  tbb::parallel_for(std::size_t{0}, r.pieces.size(), [&](std::size_t piece) {
+    std::vector<Resolved::PieceLevel>& parts = r.pieces[piece];
+    parts.resize(static_cast<std::size_t>(levels));
+    for (Resolved::PieceLevel& part : parts) {
+      part.bricks.clear();
+      part.indexOf.clear();
+      part.lastKey = kNoBrick;
+      part.current = 0;
+    }
+    for (std::size_t i = piece * pieceSize; i < std::min(n, (piece + 1) * pieceSize); ++i) {
+      const auto id = static_cast<std::uint32_t>(i);
+      for (int level = std::max<int>(r.budgeted[i], finest); level <= coarsest; ++level) {
+        const std::uint64_t key = keyAt(id, level);
+        if (key == kNoBrick) continue;
+        Resolved::PieceLevel& part = parts[static_cast<std::size_t>(level)];
+        if (key != part.lastKey) {
+          part.lastKey = key;
+          const auto [it, inserted] =
+              part.indexOf.try_emplace(key, static_cast<std::uint32_t>(part.bricks.size()));
+          if (inserted) part.bricks.push_back({key, id, 0.0f});
+          part.current = it->second;
+        }
+        // Keeping the brick is worth the detail this particle gains over the level above.
+        const float voxelAbove =
+            level < coarsest ? levelVoxel_[static_cast<std::size_t>(level + 1)] : 0.0f;
+        float& pixels = part.bricks[part.current].pixels;
+        pixels = std::max(pixels, r.pixelsPerUnit[i] * voxelAbove);
+      }
+    }
+  });
   for (int level = coarsest; level >= finest; --level) {
     const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
-    const float voxelAbove =
-        level < coarsest ? levelVoxel_[static_cast<std::size_t>(level + 1)] : 0.0f;
-    std::uint64_t lastKey = kNoBrick;
-    int current = -1;
-    for (std::size_t i = 0; i < n; ++i) {
-      if (r.budgeted[i] > level) continue;
-      const auto id = static_cast<std::uint32_t>(i);
-      const std::uint64_t key = keyAt(id, level);
-      if (key == kNoBrick) continue;
-      if (key != lastKey) {
-        lastKey = key;
+    for (const std::vector<Resolved::PieceLevel>& parts : r.pieces)
+      for (const Resolved::BrickOfPiece& brick : parts[static_cast<std::size_t>(level)].bricks) {
         const auto [it, inserted] =
-            r.nodeOf.try_emplace(levelKey(level, key), static_cast<int>(r.nodes.size()));
+            r.nodeOf.try_emplace(levelKey(level, brick.key), static_cast<int>(r.nodes.size()));
         if (inserted) {
-          // Its parent: the brick of the level above that this particle is in.
+          // Its parent: the brick of the level above that its first particle is in.
           if (level < coarsest) {
-            const auto up = r.nodeOf.find(levelKey(level + 1, keyAt(id, level + 1)));
+            const auto up = r.nodeOf.find(levelKey(level + 1, keyAt(brick.first, level + 1)));
             if (up != r.nodeOf.end())
               r.nodes[static_cast<std::size_t>(up->second)].children.push_back(it->second);
           }
-          const bool stored = cache_.stored(level, store::brickFromKey(key, geometry.bricks));
-          r.nodes.push_back({level, key, 0, {}, stored});
+          const bool stored = cache_.stored(level, store::brickFromKey(brick.key, geometry.bricks));
+          r.nodes.push_back({level, brick.key, 0, {}, stored});
         }
-        current = it->second;
+        float& pixels = r.nodes[static_cast<std::size_t>(it->second)].pixels;
+        pixels = std::max(pixels, brick.pixels);
       }
-      // Keeping the brick is worth the detail this particle gains over the level above.
-      float& pixels = r.nodes[static_cast<std::size_t>(current)].pixels;
-      pixels = std::max(pixels, r.pixelsPerUnit[i] * voxelAbove);
-    }
   }
   struct Queued {
     float pixels;

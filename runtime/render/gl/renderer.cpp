@@ -146,8 +146,11 @@ int sizeModeIndex(ParticleSizeMode mode) {
 struct Renderer::State {
   int width = 0, height = 0, samples = 0;
 
+  // Surfaces and tails are drawn multisampled, then resolved, colour and depth, into the
+  // single-sample target, where the discs and the volume are drawn (issue 16): a disc's edge
+  // is faded in its shader, so multisampling it only multiplied the software renderer's work.
   Framebuffer multisampleTarget, resolveTarget, depthTarget;
-  Renderbuffer multisampleColor, multisampleDepth, resolveColor;
+  Renderbuffer multisampleColor, multisampleDepth, resolveColor, resolveDepth;
   Texture sceneDepth;  // the frame's depth, resolved, for the volume pass
 
   ShaderProgram surfaceProgram{"surface.vert.glsl", "surface.frag.glsl"};
@@ -221,6 +224,9 @@ void Renderer::State::createTargets(int requestedSamples) {
   glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, width, height);
   glBindFramebuffer(GL_FRAMEBUFFER, resolveTarget.id);
   glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, resolveColor.id);
+  glBindRenderbuffer(GL_RENDERBUFFER, resolveDepth.id);
+  glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, width, height);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, resolveDepth.id);
   const GLenum resolveStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
 
   glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
@@ -366,11 +372,11 @@ void Renderer::State::drawTails(const FrameScene& scene,
 }
 
 void Renderer::State::drawVolume(const FrameScene& scene) {
-  // The depth of what is drawn so far, one sample a pixel.
-  glBindFramebuffer(GL_READ_FRAMEBUFFER, multisampleTarget.id);
+  // The depth of what is drawn so far, as a texture the march reads.
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, resolveTarget.id);
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, depthTarget.id);
   glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
-  glBindFramebuffer(GL_FRAMEBUFFER, multisampleTarget.id);
+  glBindFramebuffer(GL_FRAMEBUFFER, resolveTarget.id);
 
   const ShaderProgram& program = volumeProgram;
   glUseProgram(program.id());
@@ -722,7 +728,11 @@ void Renderer::draw(const FrameScene& scene) {
   }
   const std::array<float, 9> normalFromWorld = normalMatrix(scene.view);
 
-  glBindFramebuffer(GL_FRAMEBUFFER, s.multisampleTarget.id);
+  // The surface and the tails, whose edges only multisampling smooths, multisampled; then
+  // the discs, which fade their own edges, and the volume in one sample a pixel.
+  const bool drawSurface = scene.surface.visible && s.surfaceIndexCount > 0;
+  const bool multisampled = s.samples > 0 && (drawSurface || drawTails);
+  glBindFramebuffer(GL_FRAMEBUFFER, multisampled ? s.multisampleTarget.id : s.resolveTarget.id);
   glViewport(0, 0, s.width, s.height);
   glClearColor(scene.background[0], scene.background[1], scene.background[2], 1.0f);
   glDepthMask(GL_TRUE);
@@ -730,20 +740,37 @@ void Renderer::draw(const FrameScene& scene) {
   glEnable(GL_DEPTH_TEST);
   glDisable(GL_CULL_FACE);  // two-sided: the back of an open mesh is drawn and lit too
 
-  if (scene.surface.visible && s.surfaceIndexCount > 0) s.drawSurface(scene, normalFromWorld);
+  if (drawSurface) s.drawSurface(scene, normalFromWorld);
 
-  if (count > 0) {
-    s.uploadParticles(particles, drawTails);
-    // Particles test against the surface but do not write depth: their soft edges then blend
-    // over one another instead of cutting square holes in particles drawn later.
+  // Particles test against the surface but do not write depth: their soft edges then blend
+  // over one another instead of cutting square holes in particles drawn later.
+  auto blendParticles = [] {
     glEnable(GL_BLEND);
     glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
     glDepthMask(GL_FALSE);
     glDepthFunc(GL_LEQUAL);
-    if (drawTails) s.drawTails(scene, normalFromWorld);
-    if (particles.style.shape != ParticleShape::kTrails) s.drawPoints(scene, normalFromWorld);
+  };
+  auto stopBlending = [] {
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
+  };
+  if (count > 0) s.uploadParticles(particles, drawTails);
+  if (drawTails) {
+    blendParticles();
+    s.drawTails(scene, normalFromWorld);
+    stopBlending();
+  }
+  if (multisampled) {
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, s.multisampleTarget.id);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.resolveTarget.id);
+    glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height,
+                      GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+    glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
+  }
+  if (count > 0 && particles.style.shape != ParticleShape::kTrails) {
+    blendParticles();
+    s.drawPoints(scene, normalFromWorld);
+    stopBlending();
   }
   if (s.hasVolume) {
     // The heads' depth, so the march stops at them: a depth-only pass of the discs.
@@ -756,11 +783,6 @@ void Renderer::draw(const FrameScene& scene) {
     s.drawVolume(scene);
   }
   glBindVertexArray(0);
-
-  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.multisampleTarget.id);
-  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.resolveTarget.id);
-  glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height, GL_COLOR_BUFFER_BIT,
-                    GL_NEAREST);
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
   throwOnGlError("rendering a frame");
 }
@@ -778,7 +800,7 @@ void Renderer::present(int windowWidth, int windowHeight) {
 std::optional<float> Renderer::depthAt(int x, int y) {
   State& s = *state_;
   if (x < 0 || y < 0 || x >= s.width || y >= s.height) return std::nullopt;
-  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.multisampleTarget.id);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, s.resolveTarget.id);
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.depthTarget.id);
   glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height, GL_DEPTH_BUFFER_BIT,
                     GL_NEAREST);

@@ -1,6 +1,9 @@
-// Draws a FrameScene (runtime/frame_scene.h) into an offscreen multisampled framebuffer and
-// reads the picture back: the surface with two-sided Phong shading, then the particles as lit
-// soft discs, comets or trails, depth-tested against the surface and blended by their alpha.
+// Draws a FrameScene (runtime/frame_scene.h) offscreen and reads the picture back: the surface
+// with two-sided Phong shading, then the particles as lit soft discs, comets or trails,
+// depth-tested against the surface and blended by their alpha. The surface and the tails are
+// multisampled; the discs, which fade their own edges, and the volume are drawn after the
+// multisampled image is resolved, one sample a pixel (issue 16: on the software renderer that
+// made a frame of 100 000 discs four times cheaper).
 // Needs a current OpenGL 3.3+ core context (HeadlessContext, or a window's) for its whole life.
 #pragma once
 
@@ -20,9 +23,9 @@ namespace kinvis {
 
 class Renderer {
  public:
-  // A width x height target with `msaaSamples` samples per pixel (clamped to what the driver
-  // allows; 0 or 1 means no multisampling). Throws GraphicsError when the framebuffer cannot be
-  // made, e.g. a size beyond GL_MAX_RENDERBUFFER_SIZE.
+  // A width x height target with `msaaSamples` samples per pixel for the surface and tails
+  // (clamped to what the driver allows; 0 or 1 means no multisampling). Throws GraphicsError when
+  // the framebuffer cannot be made, e.g. a size beyond GL_MAX_RENDERBUFFER_SIZE.
   Renderer(int width, int height, int msaaSamples = 4);
   ~Renderer();
   Renderer(const Renderer&) = delete;
