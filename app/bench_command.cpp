@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <future>
 #include <limits>
 #include <numbers>
 #include <string>
@@ -25,6 +26,7 @@
 #include "runtime/bricks/brick_cache.h"
 #include "runtime/particles/volume_particles.h"
 #include "runtime/render/camera_path.h"
+#include "runtime/render/frame_scene.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
@@ -127,24 +129,56 @@ int runBench(const BenchCommand& command) {
 
   Image image;
   std::uint64_t evictionsReleased = 0;
-  auto frame = [&](double* simulate, double* draw) {
+  // One frame: its step, then its draw. With overlap the step is the next frame's, run on
+  // another thread while this one (stepped before) is drawn from a snapshot of the particles,
+  // so the frames are the ones a serial run draws, and a frame's time is its wall time.
+  // `readStep` runs while the frame's step is the last one, before the next starts.
+  FrameSnapshot snapshot;
+  bool stepped = false;  // the animation holds a frame not drawn yet
+  double pendingSimulate = 0;
+  // `overlapNext` false: no step is left running (the last frame, or before the camera's path
+  // is set).
+  auto frame = [&](double* simulate, double* draw, double* wall, bool overlapNext,
+                   const auto& readStep) {
     progress.throwIfCancelled("bench");
     const auto start = std::chrono::steady_clock::now();
-    animation.advanceFrame();
-    const double simulated = secondsSince(start);
+    if (!stepped) {
+      animation.advanceFrame();
+      pendingSimulate = secondsSince(start);
+    }
+    const double simulated = pendingSimulate;
+    readStep();
+    const auto afterStep = std::chrono::steady_clock::now();
     // The context's windows as the view moves: built on a thread of their own, uploaded here
     // (timed with the draw).
     const ContextChange change = scene.updateContext(animation.camera(), out.height);
     if (change) uploadContext(scene, renderer, change);
-    renderer.render(animation.scene(), image);
+    if (!command.overlap || !overlapNext) {
+      renderer.render(animation.scene(), image);
+      stepped = false;
+    } else {
+      snapshot.take(animation.scene());
+      // Joined before anything else touches the animation, also when drawing throws (the
+      // future's destructor waits).
+      std::future<void> next = std::async(std::launch::async, [&] {
+        const auto stepStart = std::chrono::steady_clock::now();
+        animation.advanceFrame();
+        pendingSimulate = secondsSince(stepStart);
+      });
+      renderer.render(snapshot.scene(), image);
+      next.get();
+      stepped = true;
+    }
     // Part of the frame's cost when bricks are being replaced, so it is timed with the draw.
     releaseEvictedMemory(cache.statistics().evictions, evictionsReleased);
     if (simulate) *simulate = simulated;
-    if (draw) *draw = secondsSince(start) - simulated;
+    if (draw) *draw = secondsSince(afterStep);
+    if (wall) *wall = secondsSince(start);
   };
+  const auto noStep = [] {};
   progress.beginStage("warm-up", static_cast<std::uint64_t>(command.warmupFrames), "frames");
   for (int f = 0; f < command.warmupFrames; ++f) {
-    frame(nullptr, nullptr);
+    frame(nullptr, nullptr, nullptr, f + 1 < command.warmupFrames, noStep);
     progress.advance(1);
   }
   progress.endStage();
@@ -166,39 +200,42 @@ int runBench(const BenchCommand& command) {
   BrickCacheStatistics last = before;
   progress.beginStage("measure", static_cast<std::uint64_t>(out.frames), "frames");
   for (int f = 0; f < out.frames; ++f) {
-    double simulate = 0, draw = 0;
-    frame(&simulate, &draw);
-    frameSeconds.push_back(simulate + draw);
+    // The frame's step's statistics, read before the next step starts.
+    const auto readStep = [&] {
+      const BrickCacheStatistics now = cache.statistics();
+      bytesPerFrame.push_back(static_cast<double>(now.bytesRead - last.bytesRead));
+      frameHitRate.push_back(hitRate(now.hits - last.hits, now.misses - last.misses));
+      residentBytes.push_back(static_cast<double>(now.residentBytes));
+      last = now;
+      const VolumeStepStatistics& step = system.lastStep();
+      const auto visible = static_cast<double>(std::max<std::size_t>(step.visibleParticles, 1));
+      visibleCounts.push_back(step.visibleParticles);
+      births.push_back(step.births);
+      birthsInView.push_back(step.birthsInView);
+      offViewDeaths.push_back(step.offViewDeaths);
+      visibleLevels.push_back(step.visibleLevelSamples);
+      keptBricks.push_back(step.keptBricks);
+      visibleWanted.push_back(static_cast<double>(step.visibleWantedSamples) / visible);
+      visibleFinest.push_back(step.visibleLevelSamples.empty()
+                                  ? 0.0
+                                  : static_cast<double>(step.visibleLevelSamples[0]) / visible);
+      sampleSeconds.push_back(step.sampleSeconds);
+      neighborSeconds.push_back(step.gridSeconds);
+      moveSeconds.push_back(step.moveSeconds);
+      lifetimeSeconds.push_back(step.lifetimeSeconds);
+      fineSamples += step.fineSamples;
+      coarserSamples += step.coarserSamples;
+      wantedSamples += step.wantedSamples;
+      for (std::size_t l = 0; l < step.levelSamples.size() && l < levelSamples.size(); ++l) {
+        levelSamples[l] += step.levelSamples[l];
+        sampled += step.levelSamples[l];
+      }
+    };
+    double simulate = 0, draw = 0, wall = 0;
+    frame(&simulate, &draw, &wall, f + 1 < out.frames, readStep);
+    frameSeconds.push_back(wall);
     simulateSeconds.push_back(simulate);
     drawSeconds.push_back(draw);
-    const BrickCacheStatistics now = cache.statistics();
-    bytesPerFrame.push_back(static_cast<double>(now.bytesRead - last.bytesRead));
-    frameHitRate.push_back(hitRate(now.hits - last.hits, now.misses - last.misses));
-    residentBytes.push_back(static_cast<double>(now.residentBytes));
-    last = now;
-    const VolumeStepStatistics& step = system.lastStep();
-    const auto visible = static_cast<double>(std::max<std::size_t>(step.visibleParticles, 1));
-    visibleCounts.push_back(step.visibleParticles);
-    births.push_back(step.births);
-    birthsInView.push_back(step.birthsInView);
-    offViewDeaths.push_back(step.offViewDeaths);
-    visibleLevels.push_back(step.visibleLevelSamples);
-    keptBricks.push_back(step.keptBricks);
-    visibleWanted.push_back(static_cast<double>(step.visibleWantedSamples) / visible);
-    visibleFinest.push_back(step.visibleLevelSamples.empty()
-                                ? 0.0
-                                : static_cast<double>(step.visibleLevelSamples[0]) / visible);
-    sampleSeconds.push_back(step.sampleSeconds);
-    neighborSeconds.push_back(step.gridSeconds);
-    moveSeconds.push_back(step.moveSeconds);
-    lifetimeSeconds.push_back(step.lifetimeSeconds);
-    fineSamples += step.fineSamples;
-    coarserSamples += step.coarserSamples;
-    wantedSamples += step.wantedSamples;
-    for (std::size_t l = 0; l < step.levelSamples.size() && l < levelSamples.size(); ++l) {
-      levelSamples[l] += step.levelSamples[l];
-      sampled += step.levelSamples[l];
-    }
     progress.advance(1);
   }
   progress.endStage();
@@ -227,6 +264,7 @@ int runBench(const BenchCommand& command) {
   result["context_peak_bytes"] = scene.peakContextBytes();
   result["context_budget_bytes"] = std::uint64_t(scene.settings().context.budgetMiB) << 20;
   result["camera"] = command.flyIn ? "fly-in" : path ? command.cameraPathPath : "static";
+  result["overlap"] = command.overlap;
   result["simulate_ms_median"] = 1e3 * percentile(simulateSeconds, 50);
   result["draw_ms_median"] = 1e3 * percentile(drawSeconds, 50);
   result["step_phases_ms_median"] = {{"sample", 1e3 * percentile(sampleSeconds, 50)},

@@ -138,6 +138,11 @@ struct BenchCommand {
   // region of its surface seen at level 0.
   std::string cameraPathPath;
   bool flyIn = false;
+  // Issue 16: the next frame's step runs while a frame is drawn, as `render` does; a frame's
+  // time is then its wall time, not the sum of its step and its draw. Off by default: on two
+  // cores the two thread pools (TBB's and the software renderer's) then share the cores, and
+  // a frame took longer (benchmarks/README.md).
+  bool overlap = false;
   bool json = false;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
 };

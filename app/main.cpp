@@ -450,6 +450,9 @@ Subcommand addBench(CLI::App& app, CommonFlags& common) {
   command->add_flag("--fly-in", bench.flyIn,
                     "The camera flies from the overview down to a region of the surface at "
                     "level 0 over the measured frames (the last fifth held)");
+  command->add_flag("--overlap", bench.overlap,
+                    "Run the next frame's step while a frame is drawn, as render does, and count a "
+                    "frame's wall time (by default each frame is stepped, then drawn)");
   command->add_flag("--json", bench.json, "The result as one JSON object on stdout");
   command->add_flag("--plain", common.plain, "Plain progress lines");
   command->add_flag("-q,--quiet", common.quiet, "No progress output");

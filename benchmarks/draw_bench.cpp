@@ -90,7 +90,11 @@ BENCHMARK(drawBenchmark)
     ->ArgNames({"particles", "msaa", "px"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
-BENCHMARK(readBackBenchmark)->Arg(4)->ArgNames({"msaa"})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(readBackBenchmark)
+    ->Arg(4)
+    ->ArgNames({"msaa"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace kinvis

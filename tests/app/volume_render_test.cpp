@@ -355,6 +355,39 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
   EXPECT_EQ(noInput.exitCode, 2) << noInput.output;
 }
 
+// Issue 16: with --overlap the next frame's step runs while a frame is drawn, from a snapshot
+// of the particles, so the frames measured are the ones stepping and drawing in turn measure:
+// the same births, deaths and particles in view, frame by frame (a tiny store is resident from
+// the start, so the runs do not depend on when bricks arrive). A frame then counts its wall
+// time, so the step and the draw may each take as long as the frame.
+TEST(VolumeBench, OverlapMeasuresTheFramesSteppingAndDrawingInTurnMeasure) {
+  testing::ScratchDir dir(testing::scratchName("volume-bench"));
+  const std::string store = dir.file("torus.kvs");
+  const auto made = testing::runCommand(
+      testing::kinvisExecutable() + " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
+      testing::shellQuote(store) + " -q 2>&1");
+  ASSERT_EQ(made.exitCode, 0) << made.output;
+  auto bench = [&](const std::string& flags) {
+    const auto result = testing::runCommand(
+        testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
+        " --particles 2000 --frames 6 --warmup-frames 3 --size 64x48 --json -q" + flags);
+    EXPECT_EQ(result.exitCode, 0) << result.output;
+    return nlohmann::json::parse(result.output);
+  };
+  const nlohmann::json inTurn = bench(""), overlapped = bench(" --overlap");
+  EXPECT_EQ(inTurn["overlap"], false);
+  EXPECT_EQ(overlapped["overlap"], true);
+  for (const char* key : {"births", "births_in_view", "off_view_deaths", "visible_particles"}) {
+    EXPECT_EQ(overlapped["per_frame"][key], inTurn["per_frame"][key]) << key;
+    EXPECT_EQ(overlapped["per_frame"][key].size(), 6u) << key;
+  }
+  double births = 0;
+  for (double b : inTurn["per_frame"]["births"]) births += b;
+  EXPECT_GT(births, 0) << "frames where nothing happens would compare nothing";
+  const std::vector<double> frames = overlapped["per_frame"]["frame_ms"];
+  for (double ms : frames) EXPECT_GT(ms, 0);
+}
+
 // Issue 15's benchmark in small: --fly-in from the overview of a generated torus (which, at
 // 64x36 pixels, wants levels 1 and 2) down to its surface seen at level 0. Per frame the figures
 // come as arrays; the particles in view go from none at level 0 to most, nearly all sample the
