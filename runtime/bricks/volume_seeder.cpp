@@ -21,6 +21,7 @@ void VolumeSeeder::rebuild() {
   const int level = level_;
   const Weight weight = weight_;
   bricks_.clear();
+  candidateOf_.clear();
   cumulative_.clear();
   const store::StoreMetadata& meta = cache.metadata();
   const store::LevelGeometry& geometry = meta.levels[static_cast<std::size_t>(level)];
@@ -45,6 +46,7 @@ void VolumeSeeder::rebuild() {
     // (The pinned coarsest level, which places the first seeds, keeps the index's bound.)
     if (level == static_cast<int>(meta.levels.size()) - 1) c.pinned = cache.get(level, c.brick);
     sum += c.envelope ? c.envelope->cumulative.back() : volume * c.weightMax;
+    candidateOf_.emplace(record.key, bricks_.size());
     bricks_.push_back(c);
     cumulative_.push_back(sum);
   }
@@ -132,6 +134,15 @@ void VolumeSeeder::holdResident() {
   }
   if (computed > 0) refreshSums();
   holding_ = true;
+}
+
+const store::PackedBrick* VolumeSeeder::held(Index3 brick) const {
+  if (!holding_) return nullptr;
+  const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
+  const auto it = candidateOf_.find(store::brickKey(brick, geometry.bricks));
+  if (it == candidateOf_.end()) return nullptr;
+  const Candidate& c = bricks_[it->second];
+  return c.pinned ? c.pinned.get() : held_[it->second].get();
 }
 
 void VolumeSeeder::release() {

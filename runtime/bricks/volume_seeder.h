@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <functional>
 #include <optional>
+#include <unordered_map>
 #include <vector>
 
 #include "base/random.h"
@@ -46,6 +47,12 @@ class VolumeSeeder {
   // request and reject the others. For a burst of draws from many threads (rebirths).
   void holdResident();
   void release();
+  // While held (holdResident), the fields of `brick` of this seeder's level when it is a
+  // candidate held resident (or the pinned level's), else null: for sampling the places drawn
+  // without the cache's lock, which threads rebirthing particles at once contend for. Many
+  // threads may ask at once.
+  const store::PackedBrick* held(Index3 brick) const;
+  int level() const { return level_; }
 
   // Takes the candidate bricks and their weights from the cache's index again: after
   // BrickCache::setTransferFunction changed which bricks are opaque.
@@ -117,6 +124,7 @@ class VolumeSeeder {
   int level_;
   Weight weight_;
   std::vector<Candidate> bricks_;
+  std::unordered_map<std::uint64_t, std::size_t> candidateOf_;   // brick key -> bricks_ index
   std::vector<std::shared_ptr<const store::PackedBrick>> held_;  // per candidate, or empty
   bool holding_ = false;
   std::vector<double> cumulative_;  // running sum of weightMax × domain volume

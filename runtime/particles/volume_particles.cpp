@@ -362,6 +362,25 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
 
 void VolumeParticleSystem::sampleOne(std::size_t i) {
   VolumeParticles& p = particles_;
+  if (lodActive_) {
+    // During rebirths the seeder drawing at the finest level holds its resident bricks: the
+    // place drawn is sampled from its brick there without the cache's lock (the same sample
+    // the sampler's peek would give).
+    const int level = lodFinest();
+    const VolumeSeeder* seeder = lodSeeder_ ? &*lodSeeder_ : &seeder_;
+    if (seeder->level() == level) {
+      const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)],
+                                      meta_.brickSize, toDouble(p.position[i]), false);
+      if (cell)
+        if (const store::PackedBrick* fields = seeder->held(cell->brick)) {
+          VolumeSample s = sampleBrick(*fields, meta_.brickSize, *cell, cache_.transferFunction());
+          s.level = level;
+          p.level[i] = static_cast<std::int8_t>(level);
+          keepSample(i, s);
+          return;
+        }
+    }
+  }
   VolumeSampler sampler(cache_);
   // With levels from the view, from the finest level the births draw from, requesting
   // nothing: a brick the budget did not choose would evict one it did.

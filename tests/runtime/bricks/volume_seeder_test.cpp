@@ -8,6 +8,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <vector>
 
 #include "base/random.h"
 #include "formats/store.h"
@@ -105,6 +106,46 @@ TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
     EXPECT_LT(distance, 0.05);
   }
   seeder.release();
+}
+
+// Issue 16: while held, a candidate brick that is resident is read through the seeder without
+// the cache's lock: the cache's own fields, for every resident candidate; nothing for a brick
+// that is not resident, not a candidate (no opacity), or once released.
+TEST_F(VolumeSeederTest, HeldBricksAreTheCachesResidentOnesWhileHeld) {
+  const auto reader = store::StoreReader::open(storePath());
+  const store::StoreMetadata& meta = reader->metadata();
+  const store::LevelGeometry& level = meta.levels[0];
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  VolumeSeeder seeder(cache, 0);
+  const std::vector<store::BrickRecord> stored = cache.storedBricks(0);
+  ASSERT_GT(stored.size(), 2u);
+  // Half the stored bricks resident.
+  for (std::size_t k = 0; k < stored.size(); k += 2)
+    ASSERT_NE(cache.get(0, store::brickFromKey(stored[k].key, level.bricks)), nullptr);
+  EXPECT_EQ(seeder.held(store::brickFromKey(stored[0].key, level.bricks)), nullptr)
+      << "nothing before holdResident";
+  seeder.holdResident();
+  int residentCandidates = 0;
+  for (std::size_t k = 0; k < stored.size(); ++k) {
+    const Index3 brick = store::brickFromKey(stored[k].key, level.bricks);
+    const auto resident = cache.peek(0, brick);
+    const bool candidate = stored[k].opacityMax > 0;
+    EXPECT_EQ(seeder.held(brick), candidate && resident ? resident.get() : nullptr) << k;
+    residentCandidates += candidate && resident;
+  }
+  EXPECT_GT(residentCandidates, 0);
+  // A brick the index does not hold (empty space).
+  int empty = 0;
+  for (std::int64_t z = 0; z < level.bricks.z; ++z)
+    for (std::int64_t y = 0; y < level.bricks.y; ++y)
+      for (std::int64_t x = 0; x < level.bricks.x; ++x)
+        if (!cache.stored(0, {x, y, z})) {
+          EXPECT_EQ(seeder.held({x, y, z}), nullptr);
+          ++empty;
+        }
+  EXPECT_GT(empty, 0) << "the ball store has empty bricks";
+  seeder.release();
+  EXPECT_EQ(seeder.held(store::brickFromKey(stored[0].key, level.bricks)), nullptr);
 }
 
 }  // namespace
