@@ -47,12 +47,16 @@ sort_library_crashes() {
   for crash in "$findings"/crash-*; do
     [ -e "$crash" ] || continue
     report=$(build-fuzz/tests/fuzz/fuzz_"$target" "$crash" 2>&1 || true)
-    # The stack past libc and the sanitizer's interceptors. The crash is the library's own when
+    # The stack past libc and the sanitizer's interceptors (which ASan may also print as the
+    # plain libc name, e.g. `in memmove (fuzz_vdb+0x…)`, a frame of the fuzz binary: an
+    # overflow in LZ4 under Blosc under OpenVDB showed so). The crash is the library's own when
     # its first frame is in a shared library (the library, or one it calls on a damaged file's
     # word, as OpenVDB calls Blosc and zlib) and, walking out, the library comes before any
     # frame of kinvis's own code (the fuzz binary).
     frames=$(grep -E '^ +#[0-9]+ ' <<<"$report" |
-      grep -v -E '__interceptor_|__sanitizer|__asan|libstdc\+\+|libc\.so|sysdeps|string/' || true)
+      grep -v -E '__interceptor_|__sanitizer|__asan|libstdc\+\+|libc\.so|sysdeps|string/' |
+      grep -v -E ' in (memmove|memcpy|memset|memcmp|bcmp|strlen|strnlen|strcpy|strncpy|strcmp|strncmp) \(' ||
+      true)
     if awk -v lib="$library" -v own="fuzz_$target" '
         NR == 1 && !/\.so/ {exit 1}
         index($0, own) {exit 1}

@@ -314,14 +314,19 @@ TEST(VolumeRender, ABrokenStoreIsOneLineAndExitCodeThree) {
 namespace kinvis {
 namespace {
 
-TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
-  testing::ScratchDir dir(testing::scratchName("volume-bench"));
-  const std::string store = dir.file("torus.kvs");
-  // A procedural volume bricked as it is computed: no raw file is written.
+// A procedural torus of 48×40×32 u8 voxels bricked into `store` as it is computed (no raw file
+// is written).
+void generateSmallTorus(const std::string& store) {
   const auto made = testing::runCommand(
       testing::kinvisExecutable() + " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
       testing::shellQuote(store) + " -q 2>&1");
   ASSERT_EQ(made.exitCode, 0) << made.output;
+}
+
+TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
+  testing::ScratchDir dir(testing::scratchName("volume-bench"));
+  const std::string store = dir.file("torus.kvs");
+  ASSERT_NO_FATAL_FAILURE(generateSmallTorus(store));
   EXPECT_EQ(std::distance(fs::directory_iterator(dir.path()), fs::directory_iterator()), 1)
       << "only the store";
   {
@@ -363,10 +368,7 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
 TEST(VolumeBench, OverlapMeasuresTheFramesSteppingAndDrawingInTurnMeasure) {
   testing::ScratchDir dir(testing::scratchName("volume-bench"));
   const std::string store = dir.file("torus.kvs");
-  const auto made = testing::runCommand(
-      testing::kinvisExecutable() + " preprocess --generate torus --dims 48 40 32 --type u8 -o " +
-      testing::shellQuote(store) + " -q 2>&1");
-  ASSERT_EQ(made.exitCode, 0) << made.output;
+  ASSERT_NO_FATAL_FAILURE(generateSmallTorus(store));
   auto bench = [&](const std::string& flags) {
     const auto result = testing::runCommand(
         testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
