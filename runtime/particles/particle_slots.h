@@ -299,23 +299,14 @@ inline Vec3f headingInPlane(Vec3f normal, float angle) {
   return t1 * std::cos(angle) + t2 * std::sin(angle);
 }
 
-// normalizer × Σ (1 - d²/R²)² over the grid's particles within R = `radius` of `point`
-// (`radius` is the grid's). The neighbour cells' particles are tested without a branch, those
-// beyond the radius adding zero (which leaves the sum as it was): a third or so of them are
-// inside, a branch on it mispredicted as often as not.
+// normalizer × Σ (1 - d²/R²)² over the grid's particles within R = `radius` of `point`.
 inline float kernelDensityAt(const NeighborGrid& grid, Vec3f point, float radius,
                              float normalizer) {
   const float inverseR2 = 1.0f / (radius * radius);
-  const float r2 = grid.radius() * grid.radius();
-  const std::span<const float> x = grid.sortedX(), y = grid.sortedY(), z = grid.sortedZ();
   float sum = 0;
-  grid.forEachCandidate(point, [&](std::uint32_t begin, std::uint32_t end) {
-    for (std::uint32_t k = begin; k < end; ++k) {
-      const Vec3f offset = point - Vec3f{x[k], y[k], z[k]};
-      const float d2 = dot(offset, offset);
-      const float w = 1 - d2 * inverseR2;
-      sum += d2 <= r2 ? w * w : 0.0f;
-    }
+  grid.forEachNeighbor(point, [&](std::uint32_t, Vec3f, float d2) {
+    const float w = 1 - d2 * inverseR2;
+    sum += w * w;
   });
   return sum * normalizer;
 }
