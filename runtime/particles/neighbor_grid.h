@@ -51,6 +51,22 @@ class NeighborGrid {
         point, [&](std::uint32_t k, Vec3f offset, float d2) { visit(sorted_[k], offset, d2); });
   }
 
+  // The grid-order entries [first, last) of the cell `point` lies in (adjacent: one cell's
+  // particles are), empty when the cell holds none or the point lies outside the grid's box. A
+  // look-up of one cell, for estimates cheaper than a query of its 27.
+  void cellEntries(Vec3f point, std::uint32_t& first, std::uint32_t& last) const {
+    first = last = 0;
+    if (sortedCells_.empty()) return;
+    std::int64_t c[3];
+    for (int a = 0; a < 3; ++a) {
+      const float v = (point[a] - origin_[a]) * inverseCell_;
+      if (!(v >= 0 && v <= static_cast<float>(cells_[a]))) return;  // also NaN
+      c[a] = std::min(static_cast<std::int64_t>(v), cells_[a] - 1);
+    }
+    const std::uint64_t cell = cellNumber(c);
+    if (cell != kNoBrick) cellRange(cell, first, last);
+  }
+
   // The particles in grid order: the same cell's particles are adjacent. Looping over queries
   // in this order, and reading per-particle data copied into it, keeps a neighbour pass in
   // cache; slot order would make every query a cache miss.

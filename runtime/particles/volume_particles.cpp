@@ -29,6 +29,8 @@ namespace {
 
 // Steps between two re-estimates of the particle spacing from the measured density.
 constexpr std::uint64_t kSpacingInterval = 64;
+// Steps after the first view's seeding whose measured density sets h all the way.
+constexpr int kRespaceRounds = 3;
 // Candidates a rebirth tries in the fine level's resident bricks before it takes the coarsest
 // level's seeding (which never waits) instead.
 constexpr int kResidentTries = 32;
@@ -296,7 +298,7 @@ std::vector<std::int64_t> VolumeParticleSystem::resize(std::size_t count) {
   updateScales();
   // Born as any rebirth is, from what is resident when streaming (never waiting).
   if (io_ == Io::kAsync) seeder_.holdResident();
-  for (std::size_t i = before; i < count; ++i) rebirth(i, 1, 1.0f, {}, false);
+  for (std::size_t i = before; i < count; ++i) rebirth(i, 1, 1.0f, false);
   seeder_.release();
   return from;
 }
@@ -949,6 +951,15 @@ float VolumeParticleSystem::densityAt(Vec3f point) const {
   return kernelDensityAt(grid_, point, scales_.radius, scales_.densityNormalizer);
 }
 
+float VolumeParticleSystem::cellDensity(Vec3f point) const {
+  std::uint32_t first, last;
+  grid_.cellEntries(point, first, last);
+  if (first == last) return 0;
+  float sum = 0;
+  for (std::uint32_t k = first; k < last; ++k) sum += reportedDensity_[grid_.particleAt(k)];
+  return sum / static_cast<float>(last - first);
+}
+
 float VolumeParticleSystem::reportedDivisor(std::size_t i, Vec3f eye) const {
   const VolumeParticles& p = particles_;
   // An isosurface has no outside as a mesh does: either side facing the viewer counts.
@@ -985,7 +996,7 @@ float VolumeParticleSystem::viewDivisor(Vec3f point) const {
   return weight == 1 ? factor : std::pow(factor, weight);
 }
 
-void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye,
+void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDensity,
                                    bool gridBuilt) {
   VolumeParticles& p = particles_;
   ++p.generation[i];
@@ -1003,7 +1014,8 @@ void VolumeParticleSystem::rebirth(std::size_t i, int candidates, float meanDens
         sampleOne(i);
         // Off screen only where no candidate is in view.
         if (seenView_ && !inSight(p.position[i])) return std::numeric_limits<float>::max();
-        return gridBuilt ? densityAt(p.position[i]) / reportedDivisor(i, eye) : 0.0f;
+        if (p.level[i] < 0 || !(p.opacity[i] > 0)) return std::numeric_limits<float>::max();
+        return gridBuilt ? cellDensity(p.position[i]) : 0.0f;
       },
       [&] { best = p.position[i]; });
   if (!holdsBest) {
@@ -1165,8 +1177,10 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   // the particles as the last placed them, while a round still finds places for a tenth of
   // those it tries. Which particles move is decided in slot order, so the result does not
   // depend on the threads.
-  if (seenView_ && !viewSeeded_) {
+  const bool seededNow = seenView_ && !viewSeeded_;
+  if (seededNow) {
     viewSeeded_ = true;
+    respaceRounds_ = kRespaceRounds;
     std::size_t framed = 0;
     for (std::size_t i = 0; i < n; ++i) framed += seenView_->sees(p.position[i], kViewMargin);
     const std::size_t wanted =
@@ -1186,7 +1200,7 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
           tbb::blocked_range<std::size_t>(0, unseen.size(), 256), std::size_t{0},
           [&](const auto& range, std::size_t count) {
             for (std::size_t k = range.begin(); k < range.end(); ++k) {
-              rebirth(unseen[k], 1, 0, view.eye, false);
+              rebirth(unseen[k], 1, 0, false);
               moved[unseen[k]] = 1;
               count += onScreen(p.position[unseen[k]]);
             }
@@ -1237,25 +1251,36 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   const float meanReported = reportDensities(
       p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
   stats.meanDensity = meanReported;
-  if (needNeighbors && stepCount_ % kSpacingInterval == 0) {
+  if (needNeighbors && (stepCount_ % kSpacingInterval == 0 || (respaceRounds_ > 0 && !seededNow))) {
     // The surfaces the particles settle on differ from the first guess: move h halfway (in
-    // the logarithm) towards what the measured density says.
+    // the logarithm) towards what the measured density says. After the first view's seeding
+    // (which crowds the particles on screen up to kViewSeedConcentration times), most of the
+    // way on each of the next kRespaceRounds steps: otherwise every neighbourhood held several
+    // times the particles the radius means (neighbour sums and births as many times as
+    // costly) for the seconds the halfway moves took. The measured density grows as h² on one
+    // surface and up to h³ where the particles spread over a band of isosurfaces thicker than
+    // the radius: h × density^-0.4 lies between, and three rounds settle it (tested).
+    // (The densities of the seeding step itself were measured before it.)
+    const bool respace = respaceRounds_ > 0 && !seededNow;
     const double mean = deterministicSum(p.density) / static_cast<double>(n);
     if (mean > 1e-3)
-      spacing_ = static_cast<float>(spacing_ * std::pow(std::clamp(mean, 0.25, 4.0), -0.25));
+      spacing_ =
+          static_cast<float>(respace ? spacing_ * std::pow(std::clamp(mean, 1 / 16.0, 16.0), -0.4)
+                                     : spacing_ * std::pow(std::clamp(mean, 0.25, 4.0), -0.25));
+    if (respace) --respaceRounds_;
   }
   // Without a grid this step there is no density to compare rebirth positions by. The lost
   // particles above fade and are reborn even while the density rule is off.
   const int candidates = rule.enabled && needNeighbors ? std::max(rule.candidates, 1) : 1;
   // Rebirths draw from the resident fine bricks without taking the cache's lock on each try.
   focusSeedersOnView();
-  const LifetimeCounts counts = applyLifetimes(
-      p.age, p.deathAge, reportedDensity_,
-      {.deaths = rule.enabled,
-       .minAge = rule.minAge,
-       .deathThreshold = rule.deathFactor * meanReported,
-       .fadeTime = std::max(rule.fadeTime, 0.0f)},
-      [&](std::size_t i) { rebirth(i, candidates, meanReported, eye, needNeighbors); });
+  const LifetimeCounts counts =
+      applyLifetimes(p.age, p.deathAge, reportedDensity_,
+                     {.deaths = rule.enabled,
+                      .minAge = rule.minAge,
+                      .deathThreshold = rule.deathFactor * meanReported,
+                      .fadeTime = std::max(rule.fadeTime, 0.0f)},
+                     [&](std::size_t i) { rebirth(i, candidates, meanReported, needNeighbors); });
   unfocusSeeders();
   lastRebirths_ = rebirths_.load();
   lastRebirthsInView_ = rebirthsInView_.load();

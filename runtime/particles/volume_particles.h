@@ -215,10 +215,16 @@ class VolumeParticleSystem final : public KineticSystem {
   void keepSample(std::size_t i, const VolumeSample& s);
   void place(std::size_t i, std::uint64_t stream, bool initial);
   float densityAt(Vec3f point) const;
+  // A rebirth candidate's density, to compare with the mean reported one: the mean reported
+  // density (this step's, reportedDensity_) of the particles in the grid cell `point` lies in,
+  // zero in an empty cell. One cell's look-up instead of a kernel sum over 27 cells, the
+  // candidates' largest cost (benchmarks/README.md); the born particle's own density is then
+  // the kernel sum.
+  float cellDensity(Vec3f point) const;
   float reportedDivisor(std::size_t i, Vec3f eye) const;
   // The view's share of the reported density's divisor at `point` (1 without a view).
   float viewDivisor(Vec3f point) const;
-  void rebirth(std::size_t i, int candidates, float meanDensity, Vec3f eye, bool gridBuilt);
+  void rebirth(std::size_t i, int candidates, float meanDensity, bool gridBuilt);
   // The seeders' draws for births: focused on the bricks the view sees (when there is one),
   // and held to the resident bricks while streaming; unfocusSeeders() undoes both.
   void focusSeedersOnView();
@@ -253,6 +259,7 @@ class VolumeParticleSystem final : public KineticSystem {
   std::uint64_t sightStep_ = ~std::uint64_t{0};
   // Whether a view has seen the particles: the first placed those it did not see again.
   bool viewSeeded_ = false;
+  int respaceRounds_ = 0;  // steps left whose density sets h all the way (step())
   float meanDistance_ = 1;
   // This step's rebirths under a view, and those in view; the last step's.
   std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0}, lostBirths_{0};

@@ -15,6 +15,7 @@
 #include <memory>
 #include <numeric>
 #include <thread>
+#include <vector>
 
 #include "base/error.h"
 #include "base/interrupt.h"
@@ -316,6 +317,51 @@ TEST_F(VolumeParticlesTest, RebirthFindsAPlaceOnAThinBand) {
       << lost << " of " << births << " births lost over " << kSteps << " steps";
 }
 
+// §3.4, "reborn where sparse": each birth takes the first of its candidates whose grid cell is
+// sparser than the mean (VolumeParticleSystem::cellDensity), so born particles' densities (the
+// kernel sum where they are placed) are lower against the step's mean than those of births
+// placed by the seeder alone (one candidate), which lands them where the opacity draws
+// particles anyway. Measured on the ball, short lives: 1.03 against 1.16 times the mean, the
+// same 1.03 as with each candidate's kernel sum (which made the births' phase 1.5 times as long
+// on the 512³ torus: benchmarks/README.md).
+TEST_F(VolumeParticlesTest, BirthsLandWhereTheSurfaceIsSparse) {
+  const auto reader = store::StoreReader::open(storePath());
+  double ratio[2] = {0, 0};
+  for (int candidates : {1, 8}) {
+    BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+    RuleSet rules = allRules();
+    rules.density.candidates = candidates;
+    rules.density.minAge = 0.25f;  // short lives: many births to measure
+    rules.density.fadeTime = 0.05f;
+    rules.density.deathFactor = 1.25f;
+    VolumeParticleSystem system(cache, rules, 3000, 7, VolumeParticleSystem::Io::kSync);
+    const VolumeParticles& p = system.particles();
+    double born = 0, everyone = 0;
+    std::size_t births = 0;
+    for (int s = 0; s < 240; ++s) {
+      system.step(1.0f / 60);
+      if (s < 60) continue;  // the first lives' densities settle
+      double all = 0, newborn = 0;
+      std::size_t count = 0;
+      for (std::size_t i = 0; i < p.size(); ++i) {
+        all += p.density[i];
+        if (p.age[i] == 0 && p.level[i] >= 0) {
+          newborn += p.density[i];
+          ++count;
+        }
+      }
+      if (count == 0) continue;
+      born += newborn / static_cast<double>(count);
+      everyone += all / static_cast<double>(p.size());
+      births += count;
+    }
+    ASSERT_GT(births, 500u) << "hardly any rebirth: the test measured nothing";
+    ratio[candidates == 8] = born / everyone;
+  }
+  EXPECT_GT(ratio[0], 1.0) << "one candidate: births where the particles gather";
+  EXPECT_LT(ratio[1], 0.95 * ratio[0]) << "sparsest of 8: " << ratio[1] << ", one: " << ratio[0];
+}
+
 // Issue 15, no seam between levels: where a particle crosses from a region sampled at level 0
 // into one at level 1 (or back), the isosurface its pull keeps it to moves by at most one voxel
 // of the finer level. For particles seeded on the ball's surfaces, the point the pull converges
@@ -403,6 +449,37 @@ TEST_F(VolumeParticlesTest, ParticlesGatherWhereTheCameraLooks) {
     EXPECT_GT(birthsInView, births * 9 / 10);
   }
   EXPECT_GT(seen[1], 3 * seen[0]) << seen[0] << " in view unweighted, " << seen[1] << " weighted";
+}
+
+// The neighbourhood keeps the size its radius means (neighborRadius mean spacings, where a
+// uniform density reads 1) after the first view crowds the particles on screen: the seeding
+// puts up to four times as many there (measured: a mean of 5.8), and the next three steps set
+// the spacing h from the density they measure (0.71, then 0.98). Moving h halfway every 64 steps
+// took seconds, with several times the neighbours to sum meanwhile.
+TEST_F(VolumeParticlesTest, TheSpacingFollowsTheFirstViewsCrowd) {
+  const auto reader = store::StoreReader::open(storePath());
+  BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs");
+  VolumeParticleSystem system(cache, allRules(), 3000, 11, VolumeParticleSystem::Io::kSync);
+  const StepView view = closeUpOfTheBallsFront();
+  const VolumeParticles& p = system.particles();
+  auto meanDensity = [&] {
+    double sum = 0;
+    for (float d : p.density) sum += d;
+    return sum / static_cast<double>(p.size());
+  };
+  const float before = system.spacing();
+  std::vector<double> means;
+  for (int s = 0; s < 6; ++s) {
+    system.step(1.0f / 60, view);
+    means.push_back(meanDensity());
+  }
+  // Step 0 seeds (its densities measured before); step 1 measures the crowd; then the new h.
+  EXPECT_GT(means[1], 1.8) << "the view crowded nothing: the test measured nothing";
+  EXPECT_LT(system.spacing(), 0.8f * before);
+  for (int s = 3; s < 6; ++s) {
+    EXPECT_GT(means[static_cast<std::size_t>(s)], 0.6) << "step " << s;
+    EXPECT_LT(means[static_cast<std::size_t>(s)], 1.4) << "step " << s;
+  }
 }
 
 // Issue 15, zooming in: from a view of the whole ball (its disc about an eighth of the 360-pixel
