@@ -426,13 +426,24 @@ void VolumeParticleSystem::markSeen(const StepView& view, Sight& sight,
       r.depth[i] = depth;
     }
   });
-  sight.front.assign(static_cast<std::size_t>(sight.rows * sight.columns),
-                     std::numeric_limits<float>::max());
-  for (std::size_t i = 0; i < n; ++i)
-    if (r.tile[i] >= 0) {
-      float& front = sight.front[static_cast<std::size_t>(r.tile[i])];
-      front = std::min(front, r.depth[i]);
-    }
+  // Per tile the nearest depth: per piece of the particles, then the pieces' minima (a minimum
+  // in any order is the same).
+  const auto tiles = static_cast<std::size_t>(sight.rows * sight.columns);
+  sight.front = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, 16 * kParticleGrain),
+      std::vector<float>(tiles, std::numeric_limits<float>::max()),
+      [&](const auto& range, std::vector<float> front) {
+        for (std::size_t i = range.begin(); i < range.end(); ++i)
+          if (r.tile[i] >= 0) {
+            float& nearest = front[static_cast<std::size_t>(r.tile[i])];
+            nearest = std::min(nearest, r.depth[i]);
+          }
+        return front;
+      },
+      [](std::vector<float> a, const std::vector<float>& b) {
+        for (std::size_t t = 0; t < a.size(); ++t) a[t] = std::min(a[t], b[t]);
+        return a;
+      });
   seen.resize(n);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i)
@@ -453,13 +464,22 @@ void VolumeParticleSystem::learnFrontSide(const StepView& view,
   // An isosurface has no outside of its own: the side the view's rays enter (a solid's front)
   // is the one the particles seen in front show, by majority, with their normals -g / |g|.
   const VolumeParticles& p = particles_;
-  std::int64_t towards = 0, away = 0;
-  for (std::size_t i = 0; i < p.size() && i < seen.size(); ++i) {
-    if (!seen[i] || p.level[i] < 0) continue;
-    const float facing = dot(p.normal[i], view.eye - p.position[i]);
-    towards += facing > 0;
-    away += facing < 0;
-  }
+  using Votes = std::pair<std::int64_t, std::int64_t>;  // towards, away
+  const auto [towards, away] = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, std::min(p.size(), seen.size()), kParticleGrain),
+      Votes{0, 0},
+      [&](const auto& range, Votes votes) {
+        for (std::size_t i = range.begin(); i < range.end(); ++i) {
+          if (!seen[i] || p.level[i] < 0) continue;
+          const float facing = dot(p.normal[i], view.eye - p.position[i]);
+          votes.first += facing > 0;
+          votes.second += facing < 0;
+        }
+        return votes;
+      },
+      [](Votes a, Votes b) {
+        return Votes{a.first + b.first, a.second + b.second};
+      });
   if (towards + away >= 16) frontSide_ = towards >= away ? 1 : -1;
 }
 
@@ -587,19 +607,22 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
       r.pixelsPerUnit[i] = std::max(r.pixelsPerUnit[i], ahead->focalPixels / there);
     }
   });
-  // Each particle's brick at every level.
+  // Each particle's brick at every level it may be given: from the finer of its budgeted level
+  // and the finest, up (the finer ones are never looked at).
   const int b = meta_.brickSize;
   r.levelKeys.resize(n * static_cast<std::size_t>(levels));
   std::vector<BrickKeyLocator> locators;
   for (const store::LevelGeometry& geometry : meta_.levels) locators.emplace_back(geometry, b);
   static_assert(kNoBrick == kNoBrickKey);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i)
+    for (std::size_t i = range.begin(); i < range.end(); ++i) {
+      const int from = std::max<int>(r.budgeted[i], finest);
       for (int level = 0; level < levels; ++level)
         r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)] =
-            level < finest
+            level < from
                 ? kNoBrick
                 : locators[static_cast<std::size_t>(level)].keyOf(p.position[i], level > finest);
+    }
   });
   auto keyAt = [&](std::uint32_t i, int level) {
     return r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)];
