@@ -37,7 +37,8 @@ constexpr int kResidentTries = 32;
 // The look-ahead pass covers one particle in this many per step, in turn.
 constexpr std::uint32_t kLookAheadStride = 4;
 
-constexpr std::uint64_t kNoBrick = ~std::uint64_t{0};
+// No brick: a particle outside a level's domain (the brick key locators' own marker).
+constexpr std::uint64_t kNoBrick = kNoBrickKey;
 constexpr float kKeepResident = 0.8f;
 // View weighting (rules.volume.viewWeight): the frustum's margin as a share of its
 // half-extents, and a rebirth's tries at a place in view.
@@ -364,12 +365,13 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
 
 void VolumeParticleSystem::sampleOne(std::size_t i) {
   VolumeParticles& p = particles_;
-  if (lodActive_) {
-    // During rebirths the seeder drawing at the finest level holds its resident bricks: the
-    // place drawn is sampled from its brick there without the cache's lock (the same sample
-    // the sampler's peek would give).
-    const int level = lodFinest();
-    const VolumeSeeder* seeder = lodSeeder_ ? &*lodSeeder_ : &seeder_;
+  {
+    // During rebirths the seeder drawing at the level sampled (the finest one with the level
+    // of detail) holds its resident bricks: the place drawn is sampled from its brick there
+    // without the cache's lock, which the threads rebirthing particles contend for (the same
+    // sample the sampler would give; not marked used, as the step's own look-up marks it).
+    const int level = lodActive_ ? lodFinest() : level_;
+    const VolumeSeeder* seeder = lodActive_ && lodSeeder_ ? &*lodSeeder_ : &seeder_;
     if (seeder->level() == level) {
       const auto cell = locateInLevel(meta_.levels[static_cast<std::size_t>(level)],
                                       meta_.brickSize, toDouble(p.position[i]), false);
@@ -613,7 +615,6 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   r.levelKeys.resize(n * static_cast<std::size_t>(levels));
   std::vector<BrickKeyLocator> locators;
   for (const store::LevelGeometry& geometry : meta_.levels) locators.emplace_back(geometry, b);
-  static_assert(kNoBrick == kNoBrickKey);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       const int from = std::max<int>(r.budgeted[i], finest);
