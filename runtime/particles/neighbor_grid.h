@@ -57,12 +57,12 @@ class NeighborGrid {
   void cellEntries(Vec3f point, std::uint32_t& first, std::uint32_t& last) const {
     first = last = 0;
     if (sortedCells_.empty()) return;
-    std::int64_t c[3];
     for (int a = 0; a < 3; ++a) {
       const float v = (point[a] - origin_[a]) * inverseCell_;
       if (!(v >= 0 && v <= static_cast<float>(cells_[a]))) return;  // also NaN
-      c[a] = std::min(static_cast<std::int64_t>(v), cells_[a] - 1);
     }
+    std::int64_t c[3];
+    cellCoordinates(point, c);  // the cell the build put such a point in
     const std::uint64_t cell = cellNumber(c);
     if (cell != kNoBrick) cellRange(cell, first, last);
   }

@@ -29,7 +29,7 @@ namespace {
 
 // Steps between two re-estimates of the particle spacing from the measured density.
 constexpr std::uint64_t kSpacingInterval = 64;
-// Steps after the first view's seeding whose measured density sets h all the way.
+// Steps after the first view's seeding whose measured density sets h most of the way (step()).
 constexpr int kRespaceRounds = 3;
 // Candidates a rebirth tries in the fine level's resident bricks before it takes the coarsest
 // level's seeding (which never waits) instead.
@@ -1275,7 +1275,9 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
   const float meanReported = reportDensities(
       p.density, [&](std::size_t i) { return reportedDivisor(i, eye); }, reportedDensity_);
   stats.meanDensity = meanReported;
-  if (needNeighbors && (stepCount_ % kSpacingInterval == 0 || (respaceRounds_ > 0 && !seededNow))) {
+  // (The densities of the seeding step itself were measured before it.)
+  const bool respace = respaceRounds_ > 0 && !seededNow;
+  if (needNeighbors && (stepCount_ % kSpacingInterval == 0 || respace)) {
     // The surfaces the particles settle on differ from the first guess: move h halfway (in
     // the logarithm) towards what the measured density says. After the first view's seeding
     // (which crowds the particles on screen up to kViewSeedConcentration times), most of the
@@ -1284,8 +1286,6 @@ VolumeStepStatistics VolumeParticleSystem::step(float dt, const StepView& view) 
     // costly) for the seconds the halfway moves took. The measured density grows as h² on one
     // surface and up to h³ where the particles spread over a band of isosurfaces thicker than
     // the radius: h × density^-0.4 lies between, and three rounds settle it (tested).
-    // (The densities of the seeding step itself were measured before it.)
-    const bool respace = respaceRounds_ > 0 && !seededNow;
     const double mean = deterministicSum(p.density) / static_cast<double>(n);
     if (mean > 1e-3)
       spacing_ =

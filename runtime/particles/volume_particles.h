@@ -259,7 +259,7 @@ class VolumeParticleSystem final : public KineticSystem {
   std::uint64_t sightStep_ = ~std::uint64_t{0};
   // Whether a view has seen the particles: the first placed those it did not see again.
   bool viewSeeded_ = false;
-  int respaceRounds_ = 0;  // steps left whose density sets h all the way (step())
+  int respaceRounds_ = 0;  // steps left whose density sets h most of the way (step())
   float meanDistance_ = 1;
   // This step's rebirths under a view, and those in view; the last step's.
   std::atomic<std::size_t> rebirths_{0}, rebirthsInView_{0}, lostBirths_{0};
