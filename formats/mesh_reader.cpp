@@ -4,24 +4,27 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 #include <assimp/DefaultLogger.hpp>
+#include <assimp/IOStream.hpp>
+#include <assimp/IOSystem.hpp>
 #include <assimp/Importer.hpp>
 #include <assimp/Logger.hpp>
 
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
-#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <memory>
 #include <mutex>
 #include <optional>
-#include <sstream>
 #include <string_view>
 
 #include "base/check.h"
 #include "base/error.h"
 #include "base/isolated_worker.h"
+#include "formats/mesh_input_errors.h"
+#include "formats/ply_layout.h"
 
 namespace kinvis {
 namespace {
@@ -81,30 +84,10 @@ std::string readPrefix(const fs::path& path, std::size_t maxBytes) {
   return bytes;
 }
 
-constexpr const char* kTruncatedHint =
-    "the file looks truncated or corrupt; re-export or re-download it";
-
-[[noreturn]] void throwTooLarge(const std::string& where, std::uint64_t count, const char* what) {
-  throw InputError(
-      "declares " + std::to_string(count) + " " + what + ", more than the 2^31 " + "kinvis reads",
-      where, "the count is corrupt, or the mesh must be split or decimated");
-}
-
-[[noreturn]] void throwTruncated(const std::string& where, const std::string& declared,
-                                 std::uint64_t needed, std::uint64_t available) {
-  throw InputError("truncated: the header declares " + declared + ", which need at least " +
-                       std::to_string(needed) + " bytes, but only " + std::to_string(available) +
-                       " follow it",
-                   where, kTruncatedHint);
-}
-
-std::optional<std::uint64_t> parseCount(std::optional<std::string_view> token) {
-  if (!token) return std::nullopt;
-  std::uint64_t value = 0;
-  const auto [end, error] = std::from_chars(token->data(), token->data() + token->size(), value);
-  if (error != std::errc() || end != token->data() + token->size()) return std::nullopt;
-  return value;
-}
+using mesh_input::kTruncatedHint;
+using mesh_input::parseCount;
+using mesh_input::throwTooLarge;
+using mesh_input::throwTruncated;
 
 std::vector<std::string_view> splitWords(std::string_view line) {
   std::vector<std::string_view> words;
@@ -246,139 +229,6 @@ std::string prepareOff(const std::string& where, std::string_view bytes) {
   return text;
 }
 
-std::optional<std::uint64_t> plyTypeSize(std::string_view type) {
-  if (type == "char" || type == "uchar" || type == "int8" || type == "uint8") return 1;
-  if (type == "short" || type == "ushort" || type == "int16" || type == "uint16") return 2;
-  if (type == "int" || type == "uint" || type == "int32" || type == "uint32" || type == "float" ||
-      type == "float32")
-    return 4;
-  if (type == "double" || type == "float64") return 8;
-  return std::nullopt;
-}
-
-// PLY: the header ends at "end_header". Every element declares its count; in a binary file an
-// element takes at least the sizes of its scalar properties plus one count per list property,
-// in an ascii file at least one character and a separator per property.
-// "end_header" must be a line of its own: glued to the line before it (or followed by more on
-// its line) assimp 5.2's PLY reader never finds the end of the header and loops forever.
-// assimp 5.2 knows the elements below by name; of any other it reads the count from the start
-// of the name (PLY::Element::ParseElement does not step past a name it does not know), so
-// "element camera 1" has no instances to it and its data is read as the next element's, and
-// "element 3333...x 4" asks for billions (a fuzzer's input allocated until it was stopped).
-bool assimpKnowsPlyElement(std::string_view name) {
-  return name == "vertex" || name == "face" || name == "tristrips" || name == "edge" ||
-         name == "material" || name == "TextureFile";
-}
-
-// The line must end, too: a file ending in "end_header" without one made assimp 5.2 read at the
-// end of the file forever when a line before it began with "end_header" (CI's fuzz campaign).
-// Only where prefix is the whole file is its end the file's.
-std::size_t findPlyHeaderEnd(std::string_view prefix, bool wholeFile) {
-  for (std::size_t at = prefix.find("\nend_header"); at != std::string_view::npos;
-       at = prefix.find("\nend_header", at + 1)) {
-    std::string_view rest = prefix.substr(at + 11);
-    const std::size_t lineEnd = std::min(rest.find('\n'), rest.size());
-    if (lineEnd == rest.size() && wholeFile) continue;
-    rest = rest.substr(0, lineEnd);
-    if (rest.find_first_not_of(" \t\r") == std::string_view::npos) return at + 1;
-  }
-  return std::string_view::npos;
-}
-
-void checkPlyHeader(const std::string& where, std::string_view prefix, std::uint64_t fileSize) {
-  const std::size_t headerEnd = findPlyHeaderEnd(prefix, prefix.size() == fileSize);
-  if (prefix.substr(0, 3) != "ply" || (prefix.size() > 3 && prefix[3] != '\n' && prefix[3] != '\r'))
-    throw InputError("not a PLY file: it does not start with the line \"ply\"", where,
-                     "check the file is a PLY mesh, or give it its real extension");
-  if (headerEnd == std::string_view::npos)
-    throw InputError(
-        std::string("not a valid PLY file: no \"end_header\" line") +
-            (prefix.find("end_header") != std::string_view::npos ? " of its own" : "") +
-            " in its first " + std::to_string(prefix.size()) + " bytes",
-        where, kTruncatedHint);
-  std::size_t bodyBegin = prefix.find('\n', headerEnd);
-  bodyBegin = bodyBegin == std::string_view::npos ? prefix.size() : bodyBegin + 1;
-
-  std::istringstream lines{std::string(prefix.substr(0, headerEnd))};
-  std::string line;
-  bool binary = false;
-  std::uint64_t needed = 0;
-  std::uint64_t count = 0, elementBytes = 0, elementProperties = 0;
-  std::string declared;
-  std::string unread;  // the first element with instances that assimp would not read
-  auto closeElement = [&] {
-    const std::uint64_t perElement = binary ? elementBytes : 2 * elementProperties;
-    if (count > 0 && perElement > 0) needed += count * perElement - (binary ? 0 : 1);
-    count = elementBytes = elementProperties = 0;
-  };
-  bool inElement = false, first = true;
-  while (std::getline(lines, line)) {
-    std::istringstream words(line);
-    std::string keyword;
-    words >> keyword;
-    const bool magic = first;
-    first = false;
-    // assimp 5.2 takes a header line it does not know for a property of no element and
-    // corrupts its heap (found by fuzzing): only the lines the format has are read on.
-    if (magic || keyword.empty() || keyword == "comment" || keyword == "obj_info") continue;
-    if (keyword != "format" && keyword != "element" && keyword != "property")
-      throw InputError("not a valid PLY file: an unknown header line \"" + line.substr(0, 32) +
-                           (line.size() > 32 ? "...\"" : "\""),
-                       where,
-                       "a PLY header holds only format, comment, obj_info, element and property "
-                       "lines before end_header");
-    if (keyword == "property" && !inElement)
-      throw InputError("not a valid PLY file: a property before any element", where,
-                       kTruncatedHint);
-    if (keyword == "format") {
-      std::string format;
-      words >> format;
-      binary = format != "ascii";
-    } else if (keyword == "element") {
-      closeElement();
-      inElement = true;
-      std::string name, countText;
-      words >> name >> countText;
-      const std::optional<std::uint64_t> parsed = parseCount(countText);
-      if (!parsed)
-        throw InputError("not a valid PLY file: element \"" + name + "\" has no count", where,
-                         kTruncatedHint);
-      if (*parsed > kMaxMeshElements) throwTooLarge(where, *parsed, ("\"" + name + "\"").c_str());
-      if (!name.empty() && std::isdigit(static_cast<unsigned char>(name[0])))
-        throw InputError("not a valid PLY file: an element's name starts with a digit (\"" +
-                             name.substr(0, 24) + (name.size() > 24 ? "...\")" : "\")"),
-                         where, kTruncatedHint);
-      const bool known = assimpKnowsPlyElement(name);
-      if (known && *parsed > 0 && !unread.empty())
-        throw InputError("cannot read this PLY file: its element \"" + unread +
-                             "\" comes before \"" + name +
-                             "\", and the PLY reader (assimp 5.2) skips the data of elements "
-                             "it does not know, so it would read \"" +
-                             unread + "\" as \"" + name + "\"",
-                         where,
-                         "write the vertex and face elements first (re-export the mesh), or "
-                         "remove the \"" +
-                             unread + "\" element");
-      if (!known && *parsed > 0 && unread.empty()) unread = name;
-      count = *parsed;
-      declared += (declared.empty() ? "" : ", ") + std::to_string(count) + " " + name;
-    } else if (keyword == "property") {
-      std::string type;
-      words >> type;
-      if (type == "list") words >> type;  // the count type; the entries may be none
-      const std::optional<std::uint64_t> size = plyTypeSize(type);
-      if (!size)
-        throw InputError("not a valid PLY file: unknown property type \"" + type + "\"", where,
-                         "PLY types are char, uchar, short, ushort, int, uint, float, double");
-      elementBytes += *size;
-      ++elementProperties;
-    }
-  }
-  closeElement();
-  const std::uint64_t available = fileSize - std::min<std::uint64_t>(bodyBegin, fileSize);
-  if (available < needed) throwTruncated(where, declared, needed, available);
-}
-
 bool startsWithSolid(std::string_view bytes) {
   const std::size_t first = bytes.find_first_not_of(" \t\r\n");
   return first != std::string_view::npos && bytes.substr(first, 5) == "solid";
@@ -433,6 +283,94 @@ void checkStlHeader(const std::string& where, const fs::path& path, std::string_
                      where, kTruncatedHint);
   }
 }
+
+// A PLY file as assimp should read it, the bytes checkPlyData checked (formats/ply_layout.h).
+// assimp 5.2's binary reader takes the data to begin where its read of the "end_header" line
+// stopped, one past the first '\r' or '\n', dropping one more byte where that is a line feed
+// (for "\r\n"): so after "end_header\n" it drops the first data byte whenever that is 0x0A, one
+// binary file in 256, and reads every value shifted by a byte. Here the header's last line is
+// "end_header\r\n" whatever the file's is, followed by the data from its first byte. Its ascii
+// reader reads a last line without a line end on into what an earlier, longer line left in its
+// buffer ("3 0 1 2" after "3 100 101 102" became corners 0 1 201): an ascii file gets a line
+// feed at its end where it has none.
+class PlyAsChecked final : public Assimp::IOSystem {
+ public:
+  PlyAsChecked(const fs::path& path, const PlyLayout& layout) : path_(path.string()) {
+    if (layout.encoding != PlyEncoding::kAscii) {
+      std::ifstream in(path, std::ios::binary);
+      head_.resize(static_cast<std::size_t>(layout.headerEnd));
+      in.read(head_.data(), static_cast<std::streamsize>(head_.size()));
+      head_ += "end_header\r\n";
+      from_ = layout.dataBegin;
+    } else if (!layout.endsWithLineFeed) {
+      tail_ = "\n";
+    }
+    size_ = head_.size() + (layout.fileSize - from_) + tail_.size();
+  }
+
+  bool Exists(const char* file) const override { return path_ == file; }
+  char getOsSeparator() const override { return '/'; }
+  Assimp::IOStream* Open(const char* file, const char* mode) override {
+    if (path_ != file || std::string_view(mode).find_first_of("wa+") != std::string_view::npos)
+      return nullptr;
+    auto stream = std::make_unique<Stream>(*this);
+    return stream->in.is_open() ? stream.release() : nullptr;
+  }
+  void Close(Assimp::IOStream* file) override { delete file; }
+
+ private:
+  struct Stream final : Assimp::IOStream {
+    explicit Stream(const PlyAsChecked& owner) : file(owner), in(owner.path_, std::ios::binary) {}
+    std::size_t Read(void* buffer, std::size_t size, std::size_t count) override {
+      if (size == 0 || count == 0) return 0;
+      std::size_t bytes = std::min(size * count, file.size_ - position);
+      const std::size_t total = bytes;
+      char* out = static_cast<char*>(buffer);
+      const std::size_t headSize = file.head_.size(), fileEnd = file.size_ - file.tail_.size();
+      if (position < headSize && bytes > 0) {
+        const std::size_t n = std::min(bytes, headSize - position);
+        std::memcpy(out, file.head_.data() + position, n);
+        position += n, out += n, bytes -= n;
+      }
+      if (position < fileEnd && bytes > 0) {
+        const std::size_t n = std::min(bytes, fileEnd - position);
+        in.clear();
+        in.seekg(static_cast<std::streamoff>(file.from_ + (position - headSize)));
+        in.read(out, static_cast<std::streamsize>(n));
+        const auto got = static_cast<std::size_t>(in.gcount());
+        position += got;
+        if (got < n) return (total - bytes + got) / size;
+        out += n, bytes -= n;
+      }
+      if (bytes > 0) {
+        std::memcpy(out, file.tail_.data() + (position - fileEnd), bytes);
+        position += bytes;
+      }
+      return total / size;
+    }
+    std::size_t Write(const void*, std::size_t, std::size_t) override { return 0; }
+    aiReturn Seek(std::size_t offset, aiOrigin origin) override {
+      const std::size_t base = origin == aiOrigin_SET   ? 0
+                               : origin == aiOrigin_CUR ? position
+                                                        : file.size_;
+      if (offset > file.size_ - base) return aiReturn_FAILURE;
+      position = base + offset;
+      return aiReturn_SUCCESS;
+    }
+    std::size_t Tell() const override { return position; }
+    std::size_t FileSize() const override { return file.size_; }
+    void Flush() override {}
+
+    const PlyAsChecked& file;
+    std::ifstream in;
+    std::size_t position = 0;
+  };
+
+  std::string path_;
+  std::string head_, tail_;  // before and after the file's bytes from from_ on
+  std::uint64_t from_ = 0;
+  std::size_t size_ = 0;
+};
 
 // Collects what assimp logs while one file is read, so nothing reaches stdout or stderr and the
 // errors it logs while patching bad data can fail the read.
@@ -621,12 +559,14 @@ TriangleMesh readMeshInProcess(const fs::path& path) {
 
   constexpr std::size_t kHeaderBytes = 64 * 1024;
   std::string offText;
+  std::optional<PlyLayout> ply;
   switch (format->format) {
     case MeshFormat::kOff:
       offText = prepareOff(where, readPrefix(path, fileSize));
       break;
     case MeshFormat::kPly:
-      checkPlyHeader(where, readPrefix(path, kHeaderBytes), fileSize);
+      ply = checkPlyHeader(where, path, fileSize);
+      checkPlyData(where, path, *ply);
       break;
     case MeshFormat::kStl:
       checkStlHeader(where, path, readPrefix(path, kHeaderBytes), fileSize);
@@ -645,6 +585,7 @@ TriangleMesh readMeshInProcess(const fs::path& path) {
                               aiPrimitiveType_POINT | aiPrimitiveType_LINE);
   // No post-processing yet: the file's own data is checked first (checkImportedScene), so that
   // an error names a vertex as the file numbers it.
+  if (ply) importer.SetIOHandler(new PlyAsChecked(path, *ply));
   const aiScene* scene =
       offText.empty() ? importer.ReadFile(path.string(), 0)
                       : importer.ReadFileFromMemory(offText.data(), offText.size(), 0, "off");

@@ -14,11 +14,14 @@
 // Before assimp sees a file, the reader checks the counts its header declares (PLY, binary
 // STL) against the file's size and that an ascii STL ends with "endsolid", so a truncated or
 // corrupt file is an InputError rather than a huge allocation, a read past the end or a
-// silently shortened mesh. OFF files are checked line by line and handed to assimp as plain
-// coordinates and corners, since its OFF reader mis-reads the comments and blank lines the
-// format allows (it reads faces of at most 9 corners; a larger one is refused). While assimp
-// reads, its log is captured, never printed, and an error it logs while patching the data
-// (e.g. an STL facet with four vertices) fails the read.
+// silently shortened mesh. A PLY file's data is read once more before assimp reads it, to
+// check that every list holds the entries its count declares, every line the values of its
+// element, and that every instance is there (formats/ply_layout.h); assimp then reads it as
+// checked, past two bugs of its own (mesh_reader.cpp, PlyAsChecked). OFF files are checked line by
+// line and handed to assimp as plain coordinates and corners, since its OFF reader mis-reads the
+// comments and blank lines the format allows (it reads faces of at most 9 corners; a larger one is
+// refused). While assimp reads, its log is captured, never printed, and an error it logs while
+// patching the data (e.g. an STL facet with four vertices) fails the read.
 #pragma once
 
 #include <filesystem>

@@ -106,6 +106,14 @@ std::string plyHeader(const std::string& format, std::size_t vertices, std::size
          std::to_string(faces) + "\nproperty list uchar int vertex_indices\nend_header\n";
 }
 
+// Three vertices and one face whose corner list is counted by `countType`.
+std::string plyHeaderWithList(const std::string& format, const std::string& countType) {
+  return "ply\nformat " + format +
+         " 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+         "element face 1\nproperty list " +
+         countType + " int vertex_indices\nend_header\n";
+}
+
 std::string cubePlyAscii() {
   std::string text = plyHeader("ascii", 8, 6);
   for (int v = 0; v < 8; ++v) text += coordinates(v) + "\n";
@@ -234,6 +242,23 @@ std::string cubePlyWithTrailingElement() {
   return text + "1 0\n0\n";
 }
 
+// Windows line ends, and no line end after the last face.
+std::string cubePlyAsciiCrlf() {
+  std::string text;
+  for (char c : cubePlyAscii()) text += c == '\n' ? std::string("\r\n") : std::string(1, c);
+  return text;
+}
+std::string cubePlyAsciiUnended() {
+  std::string text = cubePlyAscii();
+  text.pop_back();
+  return text;
+}
+std::string cubePlyBinaryCrlfHeader() {
+  std::string bytes = cubePlyBinary();
+  bytes.replace(bytes.find("end_header\n"), 11, "end_header\r\n");
+  return bytes;
+}
+
 const CubeCase kCubes[] = {
     {"obj", "cube.obj", cubeObj},
     {"off", "cube.off", cubeOff},
@@ -244,6 +269,9 @@ const CubeCase kCubes[] = {
     {"ply_trailing_unknown_element", "cube.ply", cubePlyWithTrailingElement},
     {"ply_binary", "cube.ply", cubePlyBinary},
     {"ply_binary_big_endian", "cube.ply", cubePlyBinaryBigEndian},
+    {"ply_ascii_crlf", "cube.ply", cubePlyAsciiCrlf},
+    {"ply_ascii_unended", "cube.ply", cubePlyAsciiUnended},
+    {"ply_binary_crlf_header", "cube.ply", cubePlyBinaryCrlfHeader},
     {"stl_ascii", "cube.stl", cubeStlAscii},
     {"stl_binary", "cube.stl", cubeStlBinary},
     {"upper_case_extension", "CUBE.OFF", cubeOff},
@@ -271,6 +299,52 @@ TEST_P(MeshReaderCube, ReadsEightCornersAndTwelveTriangles) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Formats, MeshReaderCube, ::testing::ValuesIn(kCubes), NameOfCase());
+
+// assimp 5.2 drops the first byte of a binary PLY's data after "end_header\n" when it is a line
+// feed (it takes it for the second half of "\r\n"), which is so for one binary file in 256.
+TEST(MeshReader, ReadsABinaryPlyWhoseDataBeginsWithALineFeedByte) {
+  ScratchDir scratch(scratchName("mesh"));
+  std::uint32_t bits = 0x3f80000au;  // 1 + 10 ulp: its first byte, little endian, is 0x0A
+  float x0;
+  std::memcpy(&x0, &bits, sizeof x0);
+  const std::array<std::array<float, 3>, 4> corners = {
+      {{x0, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 1, 1}}};
+  std::string bytes = plyHeader("binary_little_endian", 4, 4);
+  for (const auto& p : corners)
+    for (float c : p) appendLittleEndian(bytes, c);
+  for (const auto& f : {std::array<int, 3>{0, 2, 1}, {0, 1, 3}, {0, 3, 2}, {1, 2, 3}}) {
+    bytes += static_cast<char>(3);
+    for (int i : f) appendLittleEndian(bytes, static_cast<std::int32_t>(i));
+  }
+  ASSERT_EQ(bytes[bytes.find("end_header\n") + 11], '\n');
+  const std::string path = scratch.file("tetrahedron.ply");
+  writeFile(path, bytes);
+  const TriangleMesh mesh = readMesh(path);
+  ASSERT_EQ(mesh.positions.size(), 4u);
+  ASSERT_EQ(mesh.triangles.size(), 4u);
+  std::set<std::array<float, 3>> read;
+  for (const Vec3f& p : mesh.positions) read.insert({p.x, p.y, p.z});
+  EXPECT_EQ(read, (std::set<std::array<float, 3>>(corners.begin(), corners.end())));
+}
+
+// assimp 5.2 reads an ascii PLY's last line, when no line end follows it, on into what a
+// longer line before it left in its buffer: "3 0 1 20" after "3 100 101 120" read as corners
+// 0, 1 and 201 (here a vertex too, so nothing else would notice).
+TEST(MeshReader, ReadsAnAsciiPlysLastLineWithoutALineEnd) {
+  ScratchDir scratch(scratchName("mesh"));
+  std::string text = plyHeader("ascii", 300, 2);
+  for (int v = 0; v < 300; ++v)
+    text += std::to_string(v % 20) + " " + std::to_string(v / 20) + " 0\n";
+  text += "3 100 101 120\n3 0 1 20";
+  const std::string path = scratch.file("grid.ply");
+  writeFile(path, text);
+  const TriangleMesh mesh = readMesh(path);
+  ASSERT_EQ(mesh.triangles.size(), 2u);
+  std::set<std::array<float, 3>> last;
+  for (std::uint32_t corner : mesh.triangles[1])
+    last.insert({mesh.positions[corner].x, mesh.positions[corner].y, mesh.positions[corner].z});
+  EXPECT_EQ(last, (std::set<std::array<float, 3>>{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}));
+}
 
 TEST(MeshReader, SupportedExtensions) {
   EXPECT_EQ(supportedMeshExtensions(), (std::vector<std::string>{".obj", ".off", ".ply", ".stl"}));
@@ -421,6 +495,56 @@ const std::vector<BadMeshCase>& badMeshCases() {
        "huge.ply",
        plyHeader("binary_little_endian", 3000000000u, 1),
        {"3000000000", "2^31"}},
+      // assimp 5.2 allocates a list as long as its count says before it reads an entry: a
+      // fuzzer's 300000000 on a line of four took gigabytes (tests/fuzz/regressions/mesh_ply).
+      {"ply_ascii_list_longer_than_its_line",
+       "long.ply",
+       plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 1 0\n300000000 0 1 2\n",
+       {"corrupt PLY data", "face 0 (line 14)", "300000000 entries", "line ends after 3"}},
+      {"ply_ascii_list_one_short",
+       "short.ply",
+       plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n",
+       {"face 0 (line 14) declares 4 entries in \"vertex_indices\"", "ends after 3"}},
+      {"ply_ascii_negative_count",
+       "negative.ply",
+       plyHeaderWithList("ascii", "int") + "0 0 0\n1 0 0\n0 1 0\n-5 0 1 2\n",
+       {"face 0 (line 13) has a negative count (-5)"}},
+      {"ply_binary_list_longer_than_the_file",
+       "long.ply",
+       plyHeader("binary_little_endian", 3, 1) + std::string(36, '\0') + "\xff" +
+           std::string(12, '\0'),
+       {"face 0 (at byte 223) declares 255 entries", "1020 bytes", "only 12 bytes follow"}},
+      {"ply_binary_negative_count",
+       "negative.ply",
+       plyHeaderWithList("binary_little_endian", "char") + std::string(36, '\0') + "\xff" +
+           std::string(12, '\0'),
+       {"face 0", "negative count (-1)"}},
+      // assimp 5.2 reads on past the end of the line, into the bytes of an earlier one.
+      {"ply_ascii_short_vertex",
+       "short.ply",
+       plyHeader("ascii", 3, 1) + "0 0 0\n1 0\n0 1 0\n3 0 1 2\n",
+       {"vertex 1 (line 12) ends before its \"z\""}},
+      {"ply_ascii_word_for_a_corner",
+       "word.ply",
+       plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 1 0\n3 0 one 2\n",
+       {"face 0 (line 14) holds \"one\" where its \"vertex_indices\" should be a number"}},
+      {"ply_ascii_word_for_a_coordinate",
+       "word.ply",
+       plyHeader("ascii", 3, 1) + "0 0 0\n1 zero 0\n0 1 0\n3 0 1 2\n",
+       {"vertex 1 (line 12) holds \"zero\" where its \"y\" should be a number"}},
+      // assimp 5.2 reads its last line again for each instance past the end.
+      {"ply_ascii_data_ends_early",
+       "early.ply",
+       plyHeader("ascii", 3, 2) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+       {"truncated", "ends before face 1 of the 2"}},
+      {"ply_unknown_format",
+       "format.ply",
+       "ply\nformat binary_middle_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n0",
+       {"unknown format \"binary_middle_endian\""}},
+      {"ply_list_counted_by_a_float",
+       "float.ply",
+       plyHeaderWithList("ascii", "float") + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+       {"a list counted by a \"float\""}},
       {"ply_index_out_of_range",
        "range.ply",
        plyHeader("ascii", 3, 1) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n",
