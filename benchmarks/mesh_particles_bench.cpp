@@ -88,7 +88,9 @@ void stepBenchmark(benchmark::State& state) {
   state.counters["particles"] = static_cast<double>(count);
 }
 
-void frameBenchmark(benchmark::State& state) {
+constexpr const char* kAntialiasingNames[] = {"msaa", "fxaa", "off"};
+
+void frame(benchmark::State& state, Antialiasing antialiasing) {
   static std::unique_ptr<HeadlessContext> context;
   if (!context) context = std::make_unique<HeadlessContext>();
   RenderSettings settings;
@@ -97,6 +99,7 @@ void frameBenchmark(benchmark::State& state) {
   settings.output.particles = static_cast<int>(state.range(0));
   settings.particles.pixelDiameter = 4;  // the workload before sizes followed the frame
   settings.rules = rulesFor(kAll);
+  settings.surface.antialiasing = antialiasing;
   Renderer renderer(1280, 720);
   renderer.setSurface(ball().mesh);
   MeshParticleSystem system(ball().mesh, &ball().curvature, settings.rules,
@@ -115,7 +118,18 @@ void frameBenchmark(benchmark::State& state) {
   state.counters["frames/s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["particles"] = static_cast<double>(settings.output.particles);
-  state.SetLabel(context->info().renderer);
+  state.SetLabel(
+      context->info().renderer + ", " +
+      std::string(kAntialiasingNames[static_cast<int>(renderer.antialiasing(antialiasing))]));
+}
+
+// Argument: particles; the surface anti-aliased as by default.
+void frameBenchmark(benchmark::State& state) {
+  frame(state, Antialiasing::kMultisample);
+}
+// Arguments: particles, anti-aliasing (0 msaa, 1 fxaa, 2 off).
+void frameAntialiasingBenchmark(benchmark::State& state) {
+  frame(state, static_cast<Antialiasing>(state.range(1)));
 }
 
 BENCHMARK(stepBenchmark)
@@ -130,6 +144,11 @@ BENCHMARK(frameBenchmark)
     ->Arg(100000)
     ->Arg(300000)
     ->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(frameAntialiasingBenchmark)
+    ->ArgsProduct({{1000, 100000}, {0, 1, 2}})
+    ->ArgNames({"particles", "aa"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

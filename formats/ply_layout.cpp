@@ -60,9 +60,13 @@ bool isSigned(PlyType type) {
   return type == PlyType::kInt8 || type == PlyType::kInt16 || type == PlyType::kInt32;
 }
 
-bool isReal(PlyType type) { return type == PlyType::kFloat32 || type == PlyType::kFloat64; }
+bool isReal(PlyType type) {
+  return type == PlyType::kFloat32 || type == PlyType::kFloat64;
+}
 
-bool isLineEnd(int c) { return c == '\r' || c == '\n' || c == '\0' || c == '\f'; }
+bool isLineEnd(int c) {
+  return c == '\r' || c == '\n' || c == '\0' || c == '\f';
+}
 
 // assimp 5.2 knows the elements below by name; of any other it reads the count from the start
 // of the name (PLY::Element::ParseElement does not step past a name it does not know), so
@@ -98,7 +102,10 @@ class DataReader {
   // Bytes [begin, end) of the file, then a line feed where `lineFeedAtEnd`.
   DataReader(const std::string& where, const std::filesystem::path& path, std::uint64_t begin,
              std::uint64_t end, bool lineFeedAtEnd)
-      : where_(where), in_(path, std::ios::binary), offset_(begin), end_(end),
+      : where_(where),
+        in_(path, std::ios::binary),
+        offset_(begin),
+        end_(end),
         lineFeedAtEnd_(lineFeedAtEnd) {
     in_.seekg(static_cast<std::streamoff>(begin));
     if (!in_) throw InputError("cannot be read past its header", where_, kTruncatedHint);
@@ -235,7 +242,8 @@ struct LineCursor {
     if (signedType && (at(position) == '-' || at(position) == '+'))
       *negative = text[position++] == '-';
     std::uint32_t value = 0;
-    while (digitAt(position)) value = value * 10 + static_cast<std::uint32_t>(text[position++] - '0');
+    while (digitAt(position))
+      value = value * 10 + static_cast<std::uint32_t>(text[position++] - '0');
     return *negative ? 0u - value : value;
   }
   // strtoul10_64: false where it throws (no digit) or overflows (it then reads nothing).
@@ -351,7 +359,8 @@ std::int64_t binaryInteger(DataReader& reader, PlyType type, bool bigEndian) {
   std::uint64_t value = 0;
   for (std::size_t i = 0; i < size; ++i)
     value |= std::uint64_t{bytes[bigEndian ? size - 1 - i : i]} << (8 * i);
-  if (isSigned(type) && (value >> (8 * size - 1)) != 0) return static_cast<std::int64_t>(value) - (std::int64_t{1} << (8 * size));
+  if (isSigned(type) && (value >> (8 * size - 1)) != 0)
+    return static_cast<std::int64_t>(value) - (std::int64_t{1} << (8 * size));
   return static_cast<std::int64_t>(value);
 }
 
@@ -365,7 +374,8 @@ void checkBinary(const std::string& where, const PlyLayout& layout, DataReader& 
       for (const PlyProperty& p : element.properties) instanceBytes += sizeOf(p.type);
       const std::uint64_t bytes = instanceBytes * element.count;
       if (reader.remaining() < bytes)
-        throwDataEnds(where, element, reader.remaining() / std::max<std::uint64_t>(instanceBytes, 1));
+        throwDataEnds(where, element,
+                      reader.remaining() / std::max<std::uint64_t>(instanceBytes, 1));
       reader.skip(bytes);
       continue;
     }
@@ -379,8 +389,8 @@ void checkBinary(const std::string& where, const PlyLayout& layout, DataReader& 
           continue;
         }
         const std::int64_t count = binaryInteger(reader, first, bigEndian);
-        const std::string instance = instanceName(element, index) + " (at byte " +
-                                     std::to_string(instanceBegin) + ")";
+        const std::string instance =
+            instanceName(element, index) + " (at byte " + std::to_string(instanceBegin) + ")";
         if (count < 0)
           throwCorrupt(where, instance + " has a negative count (" + std::to_string(count) +
                                   ") for its list \"" + property.name + "\"");
@@ -434,7 +444,10 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
   layout.linesBegin = std::min<std::uint64_t>(lineEnd + 1, layout.dataBegin);
   layout.linesBeginNumber =
       1 + static_cast<std::uint64_t>(
-              std::count(prefix.begin(), prefix.begin() + static_cast<std::ptrdiff_t>(std::min<std::uint64_t>(layout.linesBegin, prefix.size())), '\n'));
+              std::count(prefix.begin(),
+                         prefix.begin() + static_cast<std::ptrdiff_t>(std::min<std::uint64_t>(
+                                              layout.linesBegin, prefix.size())),
+                         '\n'));
 
   std::istringstream lines{std::string(prefix.substr(0, headerEnd))};
   std::string line;

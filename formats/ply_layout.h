@@ -51,7 +51,7 @@ struct PlyLayout {
   PlyEncoding encoding = PlyEncoding::kAscii;
   std::vector<PlyElement> elements;
   std::uint64_t fileSize = 0;
-  std::uint64_t headerEnd = 0;  // where the "end_header" line begins
+  std::uint64_t headerEnd = 0;   // where the "end_header" line begins
   bool endsWithLineFeed = true;  // the file's last byte is '\n'
   // Binary data begins past the line feed that ends the "end_header" line.
   std::uint64_t dataBegin = 0;

@@ -36,10 +36,21 @@ struct PhongTerms {
   float shininess = 32.0f;
 };
 
+// How the edges of the surface and of the tails are smoothed (a disc fades its own edge). On
+// the software renderer (llvmpipe, 2 cores) a 1280x720 frame of a mesh and 1000 particles
+// takes 27 ms multisampled, 21 with FXAA and 10 with neither (benchmarks/README.md): FXAA's
+// edges are visibly more stepped than four samples', so multisampling stays the default.
+enum class Antialiasing {
+  kMultisample,  // the renderer's samples a pixel (4)
+  kFxaa,         // one sample a pixel, then FXAA (shaders/fxaa.frag.glsl) over the image
+  kOff,
+};
+
 struct SurfaceStyle {
   // When false nothing of the surface is drawn, not even into the depth buffer: particles on
   // the far side then show through.
   bool visible = true;
+  Antialiasing antialiasing = Antialiasing::kMultisample;
   Rgb color{0.72f, 0.72f, 0.70f};
   PhongTerms lighting;
   DirectionalLight light;

@@ -285,6 +285,11 @@ std::span<const Setting> settingsTable() {
       {{"surface.enabled", "draw the Phong-shaded surface under the particles"},
        SettingGroup::kAppearance,
        KINVIS_SETTING_FIELD(surface.visible)},
+      {{"surface.antialiasing",
+        "smoothing of the surface's and the tails' edges: msaa (4 samples a pixel), fxaa (one "
+        "sample, then FXAA: cheaper on a software renderer, more stepped) or off (cheapest)"},
+       SettingGroup::kAppearance,
+       KINVIS_SETTING_ENUM(surface.antialiasing, "msaa", "fxaa", "off")},
       {{"surface.color", "surface colour (linear RGB)", "", 0, 1},
        SettingGroup::kAppearance,
        KINVIS_SETTING_FIELD(surface.color)},

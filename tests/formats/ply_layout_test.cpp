@@ -121,12 +121,13 @@ TEST(PlyLayout, BinaryCountsAreReadInTheFilesByteOrderAndSign) {
   const std::string path = scratch.file("t.ply");
   const std::string vertices(36, '\0'), corners(12, '\0'), cameras(8, '\0');
   // 0x0003 big endian: three corners.
-  const PlyLayout good = layoutOf(path, triangleHeader("binary_big_endian", "short") +
-                                            vertices + std::string("\0\3", 2) + corners + cameras);
+  const PlyLayout good = layoutOf(path, triangleHeader("binary_big_endian", "short") + vertices +
+                                            std::string("\0\3", 2) + corners + cameras);
   EXPECT_NO_THROW(checkPlyData(path, path, good));
   // Read little endian, the same bytes count 768 corners.
-  const PlyLayout swapped = layoutOf(path, triangleHeader("binary_little_endian", "short") +
-                                               vertices + std::string("\0\3", 2) + corners + cameras);
+  const PlyLayout swapped =
+      layoutOf(path, triangleHeader("binary_little_endian", "short") + vertices +
+                         std::string("\0\3", 2) + corners + cameras);
   EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, swapped); },
                                {"face 0", "declares 768 entries", "3072 bytes", "only 20"}));
   const PlyLayout negative = layoutOf(path, triangleHeader("binary_big_endian", "short") +
@@ -135,8 +136,7 @@ TEST(PlyLayout, BinaryCountsAreReadInTheFilesByteOrderAndSign) {
                                {"face 0", "negative count (-2)"}));
   // The cameras' 8 bytes are missing.
   const PlyLayout cut = layoutOf(path, triangleHeader("binary_big_endian", "short") + vertices +
-                                           std::string("\0\3", 2) + corners +
-                                           std::string(4, '\0'));
+                                           std::string("\0\3", 2) + corners + std::string(4, '\0'));
   EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, cut); },
                                {"truncated", "ends before camera 1 of the 2"}));
 }

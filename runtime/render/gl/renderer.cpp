@@ -152,11 +152,16 @@ struct Renderer::State {
   Framebuffer multisampleTarget, resolveTarget, depthTarget;
   Renderbuffer multisampleColor, multisampleDepth, resolveColor, resolveDepth;
   Texture sceneDepth;  // the frame's depth, resolved, for the volume pass
+  // FXAA: the surface and tails drawn one sample a pixel into surfaceColor (with the resolve
+  // target's depth), then filtered into the resolve target.
+  Framebuffer surfaceTarget;
+  Texture surfaceColor;
 
   ShaderProgram surfaceProgram{"surface.vert.glsl", "surface.frag.glsl"};
   ShaderProgram pointProgram{"particle.vert.glsl", "particle.frag.glsl"};
   ShaderProgram tailProgram{"tail.vert.glsl", "tail.frag.glsl"};
   ShaderProgram volumeProgram{"volume.vert.glsl", "volume.frag.glsl"};
+  ShaderProgram fxaaProgram{"fullscreen.vert.glsl", "fxaa.frag.glsl"};
 
   VertexArray volumeArray;
   Texture volumeVoxels;
@@ -195,6 +200,7 @@ struct Renderer::State {
   void drawPoints(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
   void drawTails(const FrameScene& scene, const std::array<float, 9>& normalFromWorld);
   void drawVolume(const FrameScene& scene);
+  void filterSurface();
   void uploadOccupancy(const VolumeTexture& volume);
 };
 
@@ -229,6 +235,18 @@ void Renderer::State::createTargets(int requestedSamples) {
   glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, resolveDepth.id);
   const GLenum resolveStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
 
+  glBindTexture(GL_TEXTURE_2D, surfaceColor.id);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, width, height, 0, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  glBindTexture(GL_TEXTURE_2D, 0);
+  glBindFramebuffer(GL_FRAMEBUFFER, surfaceTarget.id);
+  glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, surfaceColor.id, 0);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, resolveDepth.id);
+  const GLenum surfaceStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+
   glBindTexture(GL_TEXTURE_2D, sceneDepth.id);
   glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT24, width, height, 0, GL_DEPTH_COMPONENT,
                GL_UNSIGNED_INT, nullptr);
@@ -244,7 +262,8 @@ void Renderer::State::createTargets(int requestedSamples) {
   if (depthStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " depth texture");
-  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE)
+  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE ||
+      surfaceStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " RGBA8 framebuffer with " +
                         std::to_string(samples) + " samples");
@@ -451,6 +470,24 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
   }
 }
 
+// The image drawn into surfaceColor, through FXAA into the bound resolve target; depth as it is.
+void Renderer::State::filterSurface() {
+  const ShaderProgram& program = fxaaProgram;
+  glUseProgram(program.id());
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, surfaceColor.id);
+  glUniform1i(program.uniform("colour"), 0);
+  glUniform2f(program.uniform("texelSize"), 1.0f / static_cast<float>(width),
+              1.0f / static_cast<float>(height));
+  glDisable(GL_DEPTH_TEST);
+  glDepthMask(GL_FALSE);
+  glBindVertexArray(volumeArray.id);
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  glDepthMask(GL_TRUE);
+  glEnable(GL_DEPTH_TEST);
+  glBindTexture(GL_TEXTURE_2D, 0);
+}
+
 Renderer::Renderer(int width, int height, int msaaSamples) : state_(std::make_unique<State>()) {
   KINVIS_CHECK(width > 0 && height > 0);
   state_->width = width;
@@ -469,6 +506,11 @@ int Renderer::height() const {
 }
 int Renderer::samples() const {
   return state_->samples;
+}
+
+Antialiasing Renderer::antialiasing(Antialiasing requested) const {
+  if (requested == Antialiasing::kMultisample && state_->samples == 0) return Antialiasing::kOff;
+  return requested;
 }
 
 void Renderer::setSurface(const SurfaceMesh& mesh) {
@@ -728,11 +770,16 @@ void Renderer::draw(const FrameScene& scene) {
   }
   const std::array<float, 9> normalFromWorld = normalMatrix(scene.view);
 
-  // The surface and the tails, whose edges only multisampling smooths, multisampled; then
+  // The surface and the tails, whose edges need smoothing, multisampled or through FXAA; then
   // the discs, which fade their own edges, and the volume in one sample a pixel.
   const bool drawSurface = scene.surface.visible && s.surfaceIndexCount > 0;
-  const bool multisampled = s.samples > 0 && (drawSurface || drawTails);
-  glBindFramebuffer(GL_FRAMEBUFFER, multisampled ? s.multisampleTarget.id : s.resolveTarget.id);
+  const Antialiasing antialiasing = this->antialiasing(scene.surface.antialiasing);
+  const bool multisampled =
+      antialiasing == Antialiasing::kMultisample && (drawSurface || drawTails);
+  const bool filtered = antialiasing == Antialiasing::kFxaa && (drawSurface || drawTails);
+  glBindFramebuffer(GL_FRAMEBUFFER, multisampled ? s.multisampleTarget.id
+                                    : filtered   ? s.surfaceTarget.id
+                                                 : s.resolveTarget.id);
   glViewport(0, 0, s.width, s.height);
   glClearColor(scene.background[0], scene.background[1], scene.background[2], 1.0f);
   glDepthMask(GL_TRUE);
@@ -766,6 +813,10 @@ void Renderer::draw(const FrameScene& scene) {
     glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height,
                       GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT, GL_NEAREST);
     glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
+  }
+  if (filtered) {
+    glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
+    s.filterSurface();
   }
   if (count > 0 && particles.style.shape != ParticleShape::kTrails) {
     blendParticles();

@@ -1,9 +1,10 @@
 // Draws a FrameScene (runtime/frame_scene.h) offscreen and reads the picture back: the surface
 // with two-sided Phong shading, then the particles as lit soft discs, comets or trails,
 // depth-tested against the surface and blended by their alpha. The surface and the tails are
-// multisampled; the discs, which fade their own edges, and the volume are drawn after the
-// multisampled image is resolved, one sample a pixel (issue 16: on the software renderer that
-// made a frame of 100 000 discs four times cheaper).
+// anti-aliased as the frame's SurfaceStyle::antialiasing says: multisampled and resolved (the
+// default), drawn one sample a pixel and smoothed by FXAA, or neither; the discs, which
+// fade their own edges, and the volume are drawn after that, one sample a pixel (issue 16: on
+// the software renderer that made a frame of 100 000 discs four times cheaper).
 // Needs a current OpenGL 3.3+ core context (HeadlessContext, or a window's) for its whole life.
 #pragma once
 
@@ -34,6 +35,8 @@ class Renderer {
   int width() const;
   int height() const;
   int samples() const;  // what the framebuffer got, after clamping
+  // What a frame asking for `requested` gets: kMultisample without samples is kOff.
+  Antialiasing antialiasing(Antialiasing requested) const;
 
   // Uploads the mesh once; frames then draw it without copying. Replaces any earlier surface.
   void setSurface(const SurfaceMesh& mesh);

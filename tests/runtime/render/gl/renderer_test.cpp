@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -335,6 +336,78 @@ TEST_F(RendererTest, SampleCountIsClampedToTheDriver) {
   none.setSurface(unitSphere());
   const Image image = none.render(sceneFor(frontCamera(32, 32), 32, 32));
   EXPECT_NE(image.pixel(16, 16), image.pixel(0, 0));
+}
+
+// A uniformly white sphere on black: what anti-aliasing leaves between the two is its work.
+std::function<void(FrameScene&)> flatWhite(Antialiasing antialiasing) {
+  return [antialiasing](FrameScene& scene) {
+    scene.background = {0, 0, 0};
+    scene.surface.color = {1, 1, 1};
+    scene.surface.lighting = {1, 0, 0, 1};
+    scene.surface.antialiasing = antialiasing;
+  };
+}
+std::size_t greyPixels(const Image& image) {
+  std::size_t count = 0;
+  for (std::size_t i = 0; i < image.rgba.size(); i += 4)
+    if (image.rgba[i] > 24 && image.rgba[i] < 232) ++count;
+  return count;
+}
+
+TEST_F(RendererTest, MultisamplingAndFxaaSmoothTheSilhouetteThatOffLeavesHard) {
+  const Image off = renderSurfaceOnly(flatWhite(Antialiasing::kOff));
+  const Image msaa = renderSurfaceOnly(flatWhite(Antialiasing::kMultisample));
+  const Image fxaa = renderSurfaceOnly(flatWhite(Antialiasing::kFxaa));
+  ASSERT_EQ(at(off, project({0, 0, 1})), (Pixel{255, 255, 255, 255}));
+  EXPECT_EQ(greyPixels(off), 0u);
+  // The silhouette is about 250 pixels around.
+  EXPECT_GT(greyPixels(msaa), 100u);
+  EXPECT_GT(greyPixels(fxaa), 100u);
+  // Inside and outside it every pixel is left as it was: FXAA changes only pixels that have
+  // both the surface and the background within two of them.
+  std::size_t changed = 0, changedFarFromTheEdge = 0;
+  for (int y = 0; y < kHeight; ++y)
+    for (int x = 0; x < kWidth; ++x) {
+      if (fxaa.pixel(x, y) == off.pixel(x, y)) continue;
+      ++changed;
+      bool surface = false, background = false;
+      for (int dy = -2; dy <= 2; ++dy)
+        for (int dx = -2; dx <= 2; ++dx) {
+          const int u = std::clamp(x + dx, 0, kWidth - 1), v = std::clamp(y + dy, 0, kHeight - 1);
+          (off.pixel(u, v)[0] == 0 ? background : surface) = true;
+        }
+      if (!(surface && background)) ++changedFarFromTheEdge;
+    }
+  EXPECT_GT(changed, 100u);
+  EXPECT_EQ(changedFarFromTheEdge, 0u);
+}
+
+// The discs are drawn after FXAA: their own soft edge is not filtered again.
+TEST_F(RendererTest, FxaaLeavesTheDiscsAsTheyAre) {
+  ParticleArrays particles;
+  particles.positions = {{0, 0, 1}};
+  particles.normals = {{0, 0, 1}};
+  particles.colors = {kOrange};
+  ParticleStyle style;
+  style.pixelDiameter = 9;
+  const Image off = render(particles, style, flatWhite(Antialiasing::kOff));
+  const Image fxaa = render(particles, style, flatWhite(Antialiasing::kFxaa));
+  const PixelPoint head = project({0, 0, 1});
+  ASSERT_TRUE(isOrange(at(fxaa, head)));
+  for (int dy = -8; dy <= 8; ++dy)
+    for (int dx = -8; dx <= 8; ++dx) {
+      const PixelPoint p{head.x + static_cast<float>(dx), head.y + static_cast<float>(dy), 0};
+      EXPECT_EQ(at(fxaa, p), at(off, p)) << dx << ", " << dy;
+    }
+}
+
+TEST_F(RendererTest, MultisamplingWithoutSamplesIsNoAntialiasing) {
+  EXPECT_EQ(renderer().antialiasing(Antialiasing::kMultisample), Antialiasing::kMultisample);
+  EXPECT_EQ(renderer().antialiasing(Antialiasing::kFxaa), Antialiasing::kFxaa);
+  EXPECT_EQ(renderer().antialiasing(Antialiasing::kOff), Antialiasing::kOff);
+  const Renderer single(32, 32, 0);
+  EXPECT_EQ(single.antialiasing(Antialiasing::kMultisample), Antialiasing::kOff);
+  EXPECT_EQ(single.antialiasing(Antialiasing::kFxaa), Antialiasing::kFxaa);
 }
 
 TEST_F(RendererTest, OversizedFrameIsAGraphicsError) {
