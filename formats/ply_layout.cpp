@@ -23,14 +23,14 @@ struct TypeName {
   std::string_view name;
   PlyType type;
 };
-// The names assimp 5.2 reads (PLY::Property::ParseDataType, exact tokens), bar its "double64".
+// The names assimp 5.2 reads (PLY::Property::ParseDataType, exact tokens).
 constexpr TypeName kTypeNames[] = {
-    {"char", PlyType::kInt8},      {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
-    {"uint8", PlyType::kUint8},    {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
-    {"ushort", PlyType::kUint16},  {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
-    {"int32", PlyType::kInt32},    {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
-    {"float", PlyType::kFloat32},  {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
-    {"float64", PlyType::kFloat64}};
+    {"char", PlyType::kInt8},       {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
+    {"uint8", PlyType::kUint8},     {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
+    {"ushort", PlyType::kUint16},   {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
+    {"int32", PlyType::kInt32},     {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
+    {"float", PlyType::kFloat32},   {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
+    {"float64", PlyType::kFloat64}, {"double64", PlyType::kFloat64}};
 
 std::optional<PlyType> plyType(std::string_view name) {
   for (const TypeName& t : kTypeNames)
@@ -193,15 +193,24 @@ std::string instanceName(const PlyElement& element, std::uint64_t index) {
 // assimp 5.2's IOStreamBuffer::getNextLine: a line end where the line would begin is passed
 // over through the next line feed (so "\r\n", and one empty line, are skipped); the line runs
 // to the next '\r', '\n', '\0' or '\f', which ends it.
+// Where that line end is not a line feed ("\r\r\n", '\0', '\f'), assimp looks for the line
+// feed without minding the end of its 1 MiB buffer, so such a line is refused.
 class AsciiLines {
  public:
-  AsciiLines(DataReader& reader, std::uint64_t firstLineNumber)
-      : reader_(reader), lineFeeds_(firstLineNumber - 1) {}
+  AsciiLines(const std::string& where, DataReader& reader, std::uint64_t firstLineNumber)
+      : where_(where), reader_(reader), lineFeeds_(firstLineNumber - 1) {}
 
   bool next(std::string& line) {
     line.clear();
     int c = reader_.peek();
     if (c < 0) return false;
+    if (c != '\n' && isLineEnd(c))
+      throwCorrupt(where_, "line " + std::to_string(lineFeeds_ + 1) + " holds a line end (" +
+                               (c == '\r'   ? "\\r\\r"
+                                : c == '\f' ? "\\f"
+                                            : "\\0") +
+                               ") the PLY reader (assimp 5.2) may read past its buffer for; "
+                               "convert the file's line ends to \\n or \\r\\n");
     if (isLineEnd(c)) {
       do c = get();
       while (c >= 0 && c != '\n');
@@ -219,6 +228,7 @@ class AsciiLines {
     if (c == '\n') ++lineFeeds_;
     return c;
   }
+  const std::string& where_;
   DataReader& reader_;
   std::uint64_t lineFeeds_;
   std::uint64_t number_ = 0;
@@ -236,15 +246,25 @@ struct LineCursor {
     while (at(position) == ' ' || at(position) == '\t') ++position;
     return position < text.size();
   }
-  // strtoul10, or strtol10 where `signedType`, as assimp converts it to unsigned int.
-  std::uint32_t integer(bool signedType, bool* negative) {
+  enum class Read { kNumber, kNoNumber, kTooLarge };
+  // strtoul10, or strtol10 where `signedType`, as assimp converts it to unsigned int; kNoNumber
+  // where no digit follows the sign (assimp reads 0), kTooLarge where the digits exceed 32 bits
+  // (assimp wraps them).
+  Read integer(bool signedType, std::uint32_t* value, bool* negative) {
     *negative = false;
     if (signedType && (at(position) == '-' || at(position) == '+'))
       *negative = text[position++] == '-';
-    std::uint32_t value = 0;
-    while (digitAt(position))
-      value = value * 10 + static_cast<std::uint32_t>(text[position++] - '0');
-    return *negative ? 0u - value : value;
+    if (!digitAt(position)) return Read::kNoNumber;
+    std::uint64_t digits = 0;
+    bool wraps = false;
+    while (digitAt(position)) {
+      digits = digits * 10 + static_cast<std::uint64_t>(text[position++] - '0');
+      wraps = wraps || digits > 0xffffffffu;
+      digits &= 0xffffffffu;
+    }
+    *value = static_cast<std::uint32_t>(digits);
+    if (*negative) *value = 0u - *value;
+    return wraps ? Read::kTooLarge : Read::kNumber;
   }
   // strtoul10_64: false where it throws (no digit) or overflows (it then reads nothing).
   bool digits64() {
@@ -288,13 +308,12 @@ struct LineCursor {
     }
     return true;
   }
-  // One value of `type`; false where there is no number (assimp would read 0, or throw).
-  bool value(PlyType type) {
-    const std::size_t begin = position;
-    if (isReal(type)) return real();
+  // One value of `type`.
+  Read value(PlyType type) {
+    if (isReal(type)) return real() ? Read::kNumber : Read::kNoNumber;
+    std::uint32_t ignored;
     bool negative;
-    integer(isSigned(type), &negative);
-    return position > begin;
+    return integer(isSigned(type), &ignored, &negative);
   }
 };
 
@@ -303,11 +322,18 @@ void checkAsciiInstance(const std::string& where, const PlyElement& element, std
   const std::string instance =
       instanceName(element, index) + " (line " + std::to_string(lineNumber) + ")";
   LineCursor cursor{line};
-  const auto notANumber = [&](const PlyProperty& property, std::size_t begin) {
+  // Throws for a value that did not read as a number of its type.
+  const auto check = [&](LineCursor::Read read, const PlyProperty& property, std::size_t begin) {
+    if (read == LineCursor::Read::kNumber) return;
     std::size_t end = begin;
     while (end < line.size() && end - begin < 24 && line[end] != ' ' && line[end] != '\t') ++end;
-    throwCorrupt(where, instance + " holds \"" + std::string(line.substr(begin, end - begin)) +
-                            "\" where its \"" + property.name + "\" should be a number");
+    std::string shown;
+    for (const char c : line.substr(begin, end - begin))
+      shown += std::isprint(static_cast<unsigned char>(c)) ? std::string(1, c) : std::string("?");
+    throwCorrupt(
+        where, instance + " holds \"" + shown + "\" where its \"" + property.name +
+                   (read == LineCursor::Read::kTooLarge ? "\" should be a number of at most 32 bits"
+                                                        : "\" should be a number"));
   };
   for (const PlyProperty& property : element.properties) {
     // assimp would read on past the end of the line, into the bytes of a longer line before it.
@@ -315,12 +341,12 @@ void checkAsciiInstance(const std::string& where, const PlyElement& element, std
       throwCorrupt(where, instance + " ends before its \"" + property.name + "\"");
     const std::size_t begin = cursor.position;
     if (!property.list) {
-      if (!cursor.value(property.type)) notANumber(property, begin);
+      check(cursor.value(property.type), property, begin);
       continue;
     }
+    std::uint32_t count = 0;
     bool negative;
-    const std::uint32_t count = cursor.integer(isSigned(property.countType), &negative);
-    if (cursor.position == begin) notANumber(property, begin);
+    check(cursor.integer(isSigned(property.countType), &count, &negative), property, begin);
     if (negative && count != 0)
       throwCorrupt(where, instance + " has a negative count (-" + std::to_string(0u - count) +
                               ") for its list \"" + property.name + "\"");
@@ -331,17 +357,18 @@ void checkAsciiInstance(const std::string& where, const PlyElement& element, std
                                 property.name + "\", but its line ends after " +
                                 std::to_string(entry));
       const std::size_t entryBegin = cursor.position;
-      if (!cursor.value(property.type)) notANumber(property, entryBegin);
+      check(cursor.value(property.type), property, entryBegin);
     }
   }
 }
 
 void checkAscii(const std::string& where, const PlyLayout& layout, DataReader& reader,
                 std::uint64_t firstLineNumber) {
-  AsciiLines lines(reader, firstLineNumber);
+  AsciiLines lines(where, reader, firstLineNumber);
   std::string line;
   for (const PlyElement& element : layout.elements) {
-    const bool read = element.readByAssimp && !element.properties.empty();
+    if (!element.readByAssimp) continue;  // assimp reads none of its instances
+    const bool read = !element.properties.empty();
     for (std::uint64_t index = 0; index < element.count; ++index) {
       if (!lines.next(line)) throwDataEnds(where, element, index);
       if (read) checkAsciiInstance(where, element, index, lines.number(), line);
@@ -367,6 +394,7 @@ std::int64_t binaryInteger(DataReader& reader, PlyType type, bool bigEndian) {
 void checkBinary(const std::string& where, const PlyLayout& layout, DataReader& reader) {
   const bool bigEndian = layout.encoding == PlyEncoding::kBinaryBigEndian;
   for (const PlyElement& element : layout.elements) {
+    if (!element.readByAssimp) continue;  // assimp reads none of its instances
     const bool hasList = std::any_of(element.properties.begin(), element.properties.end(),
                                      [](const PlyProperty& p) { return p.list; });
     if (!hasList) {
@@ -438,7 +466,11 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
   layout.headerEnd = headerEnd;
   layout.endsWithLineFeed = last == '\n';
   const std::size_t lineFeed = prefix.find('\n', headerEnd);
-  layout.dataBegin = lineFeed == std::string_view::npos ? prefix.size() : lineFeed + 1;
+  if (lineFeed == std::string_view::npos)
+    throw InputError("not a PLY file kinvis reads: its header runs past the first " +
+                         std::to_string(prefix.size()) + " bytes",
+                     where, "a PLY header of more than 64 KiB is not supported");
+  layout.dataBegin = lineFeed + 1;
   std::size_t lineEnd = headerEnd + 10;
   while (lineEnd < prefix.size() && !isLineEnd(prefix[lineEnd])) ++lineEnd;
   layout.linesBegin = std::min<std::uint64_t>(lineEnd + 1, layout.dataBegin);
@@ -454,6 +486,7 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
   std::string declared;
   std::string unread;  // the first element with instances that assimp would not read
   bool first = true;
+  bool commentInElement = false;
   while (std::getline(lines, line)) {
     std::istringstream words(line);
     std::string keyword;
@@ -462,7 +495,11 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
     first = false;
     // assimp 5.2 takes a header line it does not know for a property of no element and
     // corrupts its heap (found by fuzzing): only the lines the format has are read on.
-    if (magic || keyword.empty() || keyword == "comment" || keyword == "obj_info") continue;
+    if (magic || keyword.empty()) continue;
+    if (keyword == "comment" || keyword == "obj_info") {
+      commentInElement = !layout.elements.empty();
+      continue;
+    }
     if (keyword != "format" && keyword != "element" && keyword != "property")
       throw InputError("not a valid PLY file: an unknown header line \"" + line.substr(0, 32) +
                            (line.size() > 32 ? "...\"" : "\""),
@@ -472,6 +509,15 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
     if (keyword == "property" && layout.elements.empty())
       throw InputError("not a valid PLY file: a property before any element", where,
                        kTruncatedHint);
+    // assimp 5.2 ends an element's properties at a comment line: it would drop those after it.
+    if (keyword == "property" && commentInElement)
+      throw InputError(
+          "cannot read this PLY file: a comment line among the properties of "
+          "element \"" +
+              layout.elements.back().name +
+              "\", after which the PLY reader (assimp 5.2) drops them",
+          where, "move the comment above the element's line");
+    if (keyword == "element") commentInElement = false;
     if (keyword == "format") {
       std::string format;
       words >> format;

@@ -40,8 +40,8 @@ struct PlyElement {
   std::uint64_t count = 0;
   std::vector<PlyProperty> properties;
   // assimp reads the instances of the elements it knows by name (vertex, face, tristrips,
-  // edge, material, TextureFile); in an ascii file it passes over one line per instance of any
-  // other.
+  // edge, material, TextureFile) and none of any other's: it reads their count from the start
+  // of the name (0), so the data checks pass them by.
   bool readByAssimp = false;
 };
 

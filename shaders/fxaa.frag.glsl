@@ -44,7 +44,8 @@ void main() {
   vec2 uv = gl_FragCoord.xy * texelSize;
   vec4 near = texture(colour, uv - 0.5 * along * texelSize) +
               texture(colour, uv + 0.5 * along * texelSize);
-  float shortest = min(abs(along.x), abs(along.y)) * kSharpness;
+  // Not 0 along an axis: there the far samples go kSpanMax pixels along it.
+  float shortest = max(min(abs(along.x), abs(along.y)) * kSharpness, 1e-6);
   vec2 farAlong = clamp(along / shortest, -kSpanMax, kSpanMax);
   vec4 far = texture(colour, uv - farAlong * texelSize) + texture(colour, uv + farAlong * texelSize);
   vec4 four = 0.25 * (near + far);

@@ -537,6 +537,12 @@ const std::vector<BadMeshCase>& badMeshCases() {
        "early.ply",
        plyHeader("ascii", 3, 2) + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
        {"truncated", "ends before face 1 of the 2"}},
+      // assimp 5.2 ends an element's properties at a comment: y and z would be dropped.
+      {"ply_comment_among_properties",
+       "comment.ply",
+       "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\ncomment the rest\n"
+       "property float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
+       {"a comment line among the properties of element \"vertex\"", "move the comment"}},
       {"ply_unknown_format",
        "format.ply",
        "ply\nformat binary_middle_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n0",

@@ -84,18 +84,71 @@ TEST(PlyLayout, AsciiLinesBeginPastTheEndHeaderLinesFirstLineEnd) {
   EXPECT_NO_THROW(checkPlyData("crlf.ply", scratch.file("crlf.ply"), crlf));
 }
 
-// assimp passes over one line per instance of an element it does not know, whatever it holds.
-TEST(PlyLayout, TheLinesOfAnElementAssimpSkipsMayHoldAnything) {
+// assimp reads none of the instances of an element it does not know (its count, read from
+// the start of its name, is 0), so their data is not checked.
+TEST(PlyLayout, AnElementAssimpDoesNotKnowIsNotRead) {
   ScratchDir scratch(scratchName("ply"));
   const std::string path = scratch.file("t.ply");
   const PlyLayout layout =
       layoutOf(path, triangleHeader("ascii") + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\nfront\nleft side\n");
   EXPECT_NO_THROW(checkPlyData(path, path, layout));
-  // ... but there must be a line for each.
   const PlyLayout cutShort =
       layoutOf(path, triangleHeader("ascii") + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\nfront\n");
-  EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, cutShort); },
-                               {"ends before camera 1 of the 2"}));
+  EXPECT_NO_THROW(checkPlyData(path, path, cutShort));
+  const std::string header = triangleHeader("binary_little_endian");
+  const PlyLayout binary = layoutOf(path, header + std::string(36, '\0') + "\3" +
+                                              std::string(12, '\0') + "\xff\xff\xff\xff" + "!!!!");
+  EXPECT_NO_THROW(checkPlyData(path, path, binary));
+}
+
+// assimp looks for the line feed after a '\r', '\0' or '\f' that begins a line without minding
+// the end of its buffer.
+TEST(PlyLayout, ALineBeginningWithAnotherLineEndIsRefused) {
+  ScratchDir scratch(scratchName("ply"));
+  const std::string path = scratch.file("t.ply");
+  const PlyLayout doubled =
+      layoutOf(path, triangleHeader("ascii") + "0 0 0\r\r\n1 0 0\n0 1 0\n3 0 1 2\n5\n6\n");
+  EXPECT_TRUE(
+      throwsInputError([&] { checkPlyData(path, path, doubled); },
+                       {"line 13 holds a line end (\\r\\r)", "convert the file's line ends"}));
+  const PlyLayout nul = layoutOf(path, triangleHeader("ascii") + "0 0 0\n" + std::string(1, '\0') +
+                                           "\n1 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_TRUE(
+      throwsInputError([&] { checkPlyData(path, path, nul); }, {"line 14 holds a line end (\\0)"}));
+}
+
+TEST(PlyLayout, AHeaderLongerThanWhatIsReadIsRefused) {
+  ScratchDir scratch(scratchName("ply"));
+  const std::string path = scratch.file("t.ply");
+  std::string header = triangleHeader("ascii");
+  const std::string comment = "comment " + std::string(90, 'x') + "\n";
+  while (header.size() < 64 * 1024 - comment.size()) header.insert(4, comment);
+  // "end_header" ends exactly at 64 KiB, its line feed just past it.
+  header.insert(4, "comment " + std::string(64 * 1024 + 1 - 9 - header.size(), 'y') + "\n");
+  ASSERT_EQ(header.size(), 64u * 1024 + 1);
+  writeFile(path, header + "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_TRUE(throwsInputError([&] { checkPlyHeader(path, path, header.size() + 26); },
+                               {"header runs past the first 65536 bytes"}));
+}
+
+TEST(PlyLayout, NumbersBeyond32BitsAndBareSignsAreRefused) {
+  ScratchDir scratch(scratchName("ply"));
+  const std::string path = scratch.file("t.ply");
+  const PlyLayout wraps =
+      layoutOf(path, triangleHeader("ascii") + "0 0 0\n1 0 0\n0 1 0\n4294967299 0 1 2\n5\n6\n");
+  EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, wraps); },
+                               {"face 0 (line 16) holds \"4294967299\"", "at most 32 bits"}));
+  const PlyLayout sign =
+      layoutOf(path, triangleHeader("ascii", "char") + "0 0 0\n1 0 0\n0 1 0\n3 0 - 2\n5\n6\n");
+  EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, sign); },
+                               {"face 0 (line 16) holds \"-\" where its \"vertex_indices\""}));
+  // What assimp reads of a double, by either name.
+  const std::string header =
+      "ply\nformat ascii 1.0\nelement vertex 1\nproperty double64 x\n"
+      "property float64 y\nend_header\n";
+  const PlyLayout doubles = layoutOf(path, header + "1e300 -2.5\n");
+  EXPECT_EQ(doubles.elements[0].properties[0].type, PlyType::kFloat64);
+  EXPECT_NO_THROW(checkPlyData(path, path, doubles));
 }
 
 TEST(PlyLayout, AsciiValuesAreReadAsAssimpReadsThem) {
@@ -134,11 +187,11 @@ TEST(PlyLayout, BinaryCountsAreReadInTheFilesByteOrderAndSign) {
                                                 vertices + "\xff\xfe" + corners + cameras);
   EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, negative); },
                                {"face 0", "negative count (-2)"}));
-  // The cameras' 8 bytes are missing.
+  // The last corner is missing (the cameras, which assimp does not read, are not either).
   const PlyLayout cut = layoutOf(path, triangleHeader("binary_big_endian", "short") + vertices +
-                                           std::string("\0\3", 2) + corners + std::string(4, '\0'));
+                                           std::string("\0\3", 2) + std::string(8, '\0'));
   EXPECT_TRUE(throwsInputError([&] { checkPlyData(path, path, cut); },
-                               {"truncated", "ends before camera 1 of the 2"}));
+                               {"face 0", "declares 3 entries", "only 8 bytes follow"}));
 }
 
 }  // namespace

@@ -160,10 +160,10 @@ struct Renderer::State {
   ShaderProgram surfaceProgram{"surface.vert.glsl", "surface.frag.glsl"};
   ShaderProgram pointProgram{"particle.vert.glsl", "particle.frag.glsl"};
   ShaderProgram tailProgram{"tail.vert.glsl", "tail.frag.glsl"};
-  ShaderProgram volumeProgram{"volume.vert.glsl", "volume.frag.glsl"};
+  ShaderProgram volumeProgram{"fullscreen.vert.glsl", "volume.frag.glsl"};
   ShaderProgram fxaaProgram{"fullscreen.vert.glsl", "fxaa.frag.glsl"};
 
-  VertexArray volumeArray;
+  VertexArray fullscreenArray;
   Texture volumeVoxels;
   Texture volumeNormals;
   bool hasVolume = false, volumeShaded = false;
@@ -262,8 +262,10 @@ void Renderer::State::createTargets(int requestedSamples) {
   if (depthStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " depth texture");
-  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE ||
-      surfaceStatus != GL_FRAMEBUFFER_COMPLETE)
+  if (surfaceStatus != GL_FRAMEBUFFER_COMPLETE)
+    throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
+                        std::to_string(height) + " RGBA8 texture target for FXAA");
+  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " RGBA8 framebuffer with " +
                         std::to_string(samples) + " samples");
@@ -460,7 +462,7 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
   glDisable(GL_DEPTH_TEST);
   glEnable(GL_BLEND);
   glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA);  // premultiplied, over the frame
-  glBindVertexArray(volumeArray.id);
+  glBindVertexArray(fullscreenArray.id);
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glDisable(GL_BLEND);
   glEnable(GL_DEPTH_TEST);
@@ -480,8 +482,9 @@ void Renderer::State::filterSurface() {
   glUniform2f(program.uniform("texelSize"), 1.0f / static_cast<float>(width),
               1.0f / static_cast<float>(height));
   glDisable(GL_DEPTH_TEST);
+  glDisable(GL_BLEND);
   glDepthMask(GL_FALSE);
-  glBindVertexArray(volumeArray.id);
+  glBindVertexArray(fullscreenArray.id);
   glDrawArrays(GL_TRIANGLES, 0, 3);
   glDepthMask(GL_TRUE);
   glEnable(GL_DEPTH_TEST);

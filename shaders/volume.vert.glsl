@@ -1,7 +1,0 @@
-#version 330 core
-// One triangle over the whole viewport for the volume's ray-marching pass (volume.frag.glsl).
-
-void main() {
-  vec2 corner = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
-  gl_Position = vec4(corner * 2.0 - 1.0, 0.0, 1.0);
-}
