@@ -21,47 +21,25 @@ using mesh_input::throwTruncated;
 
 struct TypeName {
   std::string_view name;
-  PlyType type;
+  ScalarType type;
 };
 // The names assimp 5.2 reads (PLY::Property::ParseDataType, exact tokens).
 constexpr TypeName kTypeNames[] = {
-    {"char", PlyType::kInt8},       {"int8", PlyType::kInt8},       {"uchar", PlyType::kUint8},
-    {"uint8", PlyType::kUint8},     {"short", PlyType::kInt16},     {"int16", PlyType::kInt16},
-    {"ushort", PlyType::kUint16},   {"uint16", PlyType::kUint16},   {"int", PlyType::kInt32},
-    {"int32", PlyType::kInt32},     {"uint", PlyType::kUint32},     {"uint32", PlyType::kUint32},
-    {"float", PlyType::kFloat32},   {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
-    {"float64", PlyType::kFloat64}, {"double64", PlyType::kFloat64}};
+    {"char", ScalarType::kI8},     {"int8", ScalarType::kI8},     {"uchar", ScalarType::kU8},
+    {"uint8", ScalarType::kU8},    {"short", ScalarType::kI16},   {"int16", ScalarType::kI16},
+    {"ushort", ScalarType::kU16},  {"uint16", ScalarType::kU16},  {"int", ScalarType::kI32},
+    {"int32", ScalarType::kI32},   {"uint", ScalarType::kU32},    {"uint32", ScalarType::kU32},
+    {"float", ScalarType::kF32},   {"float32", ScalarType::kF32}, {"double", ScalarType::kF64},
+    {"float64", ScalarType::kF64}, {"double64", ScalarType::kF64}};
 
-std::optional<PlyType> plyType(std::string_view name) {
+std::optional<ScalarType> plyType(std::string_view name) {
   for (const TypeName& t : kTypeNames)
     if (t.name == name) return t.type;
   return std::nullopt;
 }
 
-std::uint64_t sizeOf(PlyType type) {
-  switch (type) {
-    case PlyType::kInt8:
-    case PlyType::kUint8:
-      return 1;
-    case PlyType::kInt16:
-    case PlyType::kUint16:
-      return 2;
-    case PlyType::kInt32:
-    case PlyType::kUint32:
-    case PlyType::kFloat32:
-      return 4;
-    case PlyType::kFloat64:
-      return 8;
-  }
-  return 0;
-}
-
-bool isSigned(PlyType type) {
-  return type == PlyType::kInt8 || type == PlyType::kInt16 || type == PlyType::kInt32;
-}
-
-bool isReal(PlyType type) {
-  return type == PlyType::kFloat32 || type == PlyType::kFloat64;
+bool isSigned(ScalarType type) {
+  return type == ScalarType::kI8 || type == ScalarType::kI16 || type == ScalarType::kI32;
 }
 
 bool isLineEnd(int c) {
@@ -309,8 +287,8 @@ struct LineCursor {
     return true;
   }
   // One value of `type`.
-  Read value(PlyType type) {
-    if (isReal(type)) return real() ? Read::kNumber : Read::kNoNumber;
+  Read value(ScalarType type) {
+    if (isFloatType(type)) return real() ? Read::kNumber : Read::kNoNumber;
     std::uint32_t ignored;
     bool negative;
     return integer(isSigned(type), &ignored, &negative);
@@ -379,9 +357,9 @@ void checkAscii(const std::string& where, const PlyLayout& layout, DataReader& r
 // ---------------------------------------------------------------------------------------------
 // Binary: every element's instances in turn, each property's bytes in the file's byte order.
 
-std::int64_t binaryInteger(DataReader& reader, PlyType type, bool bigEndian) {
+std::int64_t binaryInteger(DataReader& reader, ScalarType type, bool bigEndian) {
   unsigned char bytes[8] = {};
-  const std::size_t size = static_cast<std::size_t>(sizeOf(type));
+  const std::size_t size = scalarTypeSize(type);
   reader.read(reinterpret_cast<char*>(bytes), size);
   std::uint64_t value = 0;
   for (std::size_t i = 0; i < size; ++i)
@@ -399,7 +377,7 @@ void checkBinary(const std::string& where, const PlyLayout& layout, DataReader& 
                                      [](const PlyProperty& p) { return p.list; });
     if (!hasList) {
       std::uint64_t instanceBytes = 0;
-      for (const PlyProperty& p : element.properties) instanceBytes += sizeOf(p.type);
+      for (const PlyProperty& p : element.properties) instanceBytes += scalarTypeSize(p.type);
       const std::uint64_t bytes = instanceBytes * element.count;
       if (reader.remaining() < bytes)
         throwDataEnds(where, element,
@@ -410,10 +388,10 @@ void checkBinary(const std::string& where, const PlyLayout& layout, DataReader& 
     for (std::uint64_t index = 0; index < element.count; ++index) {
       const std::uint64_t instanceBegin = reader.offset();
       for (const PlyProperty& property : element.properties) {
-        const PlyType first = property.list ? property.countType : property.type;
-        if (reader.remaining() < sizeOf(first)) throwDataEnds(where, element, index);
+        const ScalarType first = property.list ? property.countType : property.type;
+        if (reader.remaining() < scalarTypeSize(first)) throwDataEnds(where, element, index);
         if (!property.list) {
-          reader.skip(sizeOf(first));
+          reader.skip(scalarTypeSize(first));
           continue;
         }
         const std::int64_t count = binaryInteger(reader, first, bigEndian);
@@ -422,7 +400,8 @@ void checkBinary(const std::string& where, const PlyLayout& layout, DataReader& 
         if (count < 0)
           throwCorrupt(where, instance + " has a negative count (" + std::to_string(count) +
                                   ") for its list \"" + property.name + "\"");
-        const std::uint64_t bytes = static_cast<std::uint64_t>(count) * sizeOf(property.type);
+        const std::uint64_t bytes =
+            static_cast<std::uint64_t>(count) * scalarTypeSize(property.type);
         if (reader.remaining() < bytes)
           throwCorrupt(where, instance + " declares " + std::to_string(count) + " entries in \"" +
                                   property.name + "\" (" + std::to_string(bytes) +
@@ -563,14 +542,14 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
       if (type == "list") {
         property.list = true;
         words >> type;
-        const std::optional<PlyType> countType = plyType(type);
-        if (countType && isReal(*countType))
+        const std::optional<ScalarType> countType = plyType(type);
+        if (countType && isFloatType(*countType))
           throw InputError("not a valid PLY file: a list counted by a \"" + type + "\"", where,
                            "a list's count is of an integer type (uchar, ushort, uint, ...)");
         if (countType) property.countType = *countType;
         if (countType) words >> type;
       }
-      const std::optional<PlyType> valueType = plyType(type);
+      const std::optional<ScalarType> valueType = plyType(type);
       if (!valueType)
         throw InputError("not a valid PLY file: unknown property type \"" + type + "\"", where,
                          "PLY types are char, uchar, short, ushort, int, uint, float, double");
@@ -588,7 +567,7 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
   for (const PlyElement& element : layout.elements) {
     std::uint64_t bytes = 0;
     for (const PlyProperty& p : element.properties)
-      bytes += binary ? sizeOf(p.list ? p.countType : p.type) : 2;
+      bytes += binary ? scalarTypeSize(p.list ? p.countType : p.type) : 2;
     if (element.count > 0 && bytes > 0) needed += element.count * bytes - (binary ? 0 : 1);
   }
   const std::uint64_t available = fileSize - std::min<std::uint64_t>(layout.dataBegin, fileSize);

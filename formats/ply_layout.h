@@ -15,24 +15,15 @@
 #include <string_view>
 #include <vector>
 
-namespace kinvis {
+#include "formats/volume.h"
 
-enum class PlyType : std::uint8_t {
-  kInt8,
-  kUint8,
-  kInt16,
-  kUint16,
-  kInt32,
-  kUint32,
-  kFloat32,
-  kFloat64
-};
+namespace kinvis {
 
 struct PlyProperty {
   std::string name;
   bool list = false;
-  PlyType countType = PlyType::kUint8;  // a list's
-  PlyType type = PlyType::kFloat32;     // a scalar's, or a list entry's
+  ScalarType countType = ScalarType::kU8;  // a list's
+  ScalarType type = ScalarType::kF32;      // a scalar's, or a list entry's
 };
 
 struct PlyElement {

@@ -48,12 +48,12 @@ TEST(PlyLayout, ReadsTheElementsAndTheirPropertiesInOrder) {
   ASSERT_EQ(layout.elements[0].properties.size(), 3u);
   EXPECT_EQ(layout.elements[0].properties[2].name, "z");
   EXPECT_FALSE(layout.elements[0].properties[2].list);
-  EXPECT_EQ(layout.elements[0].properties[2].type, PlyType::kFloat32);
+  EXPECT_EQ(layout.elements[0].properties[2].type, ScalarType::kF32);
   ASSERT_EQ(layout.elements[1].properties.size(), 1u);
   const PlyProperty& corners = layout.elements[1].properties[0];
   EXPECT_TRUE(corners.list);
-  EXPECT_EQ(corners.countType, PlyType::kUint16);
-  EXPECT_EQ(corners.type, PlyType::kInt32);
+  EXPECT_EQ(corners.countType, ScalarType::kU16);
+  EXPECT_EQ(corners.type, ScalarType::kI32);
   EXPECT_EQ(corners.name, "vertex_indices");
   EXPECT_TRUE(layout.elements[0].readByAssimp);
   EXPECT_TRUE(layout.elements[1].readByAssimp);
@@ -147,7 +147,7 @@ TEST(PlyLayout, NumbersBeyond32BitsAndBareSignsAreRefused) {
       "ply\nformat ascii 1.0\nelement vertex 1\nproperty double64 x\n"
       "property float64 y\nend_header\n";
   const PlyLayout doubles = layoutOf(path, header + "1e300 -2.5\n");
-  EXPECT_EQ(doubles.elements[0].properties[0].type, PlyType::kFloat64);
+  EXPECT_EQ(doubles.elements[0].properties[0].type, ScalarType::kF64);
   EXPECT_NO_THROW(checkPlyData(path, path, doubles));
 }
 
