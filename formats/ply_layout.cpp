@@ -522,6 +522,12 @@ PlyLayout checkPlyHeader(const std::string& where, const std::filesystem::path& 
                              name.substr(0, 24) + (name.size() > 24 ? "...\")" : "\")"),
                          where, kTruncatedHint);
       const bool known = assimpKnowsPlyElement(name);
+      // assimp 5.2 reads a second vertex (or face, ...) element into the arrays it sized for
+      // the first and corrupts its heap (found by fuzzing).
+      if (known && std::any_of(layout.elements.begin(), layout.elements.end(),
+                               [&](const PlyElement& e) { return e.name == name; }))
+        throw InputError("not a valid PLY file: it declares the element \"" + name + "\" twice",
+                         where, kTruncatedHint);
       if (known && *parsed > 0 && !unread.empty())
         throw InputError("cannot read this PLY file: its element \"" + unread +
                              "\" comes before \"" + name +

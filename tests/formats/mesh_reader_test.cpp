@@ -543,6 +543,13 @@ const std::vector<BadMeshCase>& badMeshCases() {
        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\ncomment the rest\n"
        "property float y\nproperty float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
        {"a comment line among the properties of element \"vertex\"", "move the comment"}},
+      // assimp 5.2 corrupts its heap on the second (tests/fuzz/regressions/mesh_ply).
+      {"ply_two_vertex_elements",
+       "twice.ply",
+       "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nelement vertex 3\n"
+       "property float x\nproperty float y\nproperty float z\nend_header\n0\n1\n0 0 0\n1 0 0\n"
+       "0 1 0\n",
+       {"declares the element \"vertex\" twice"}},
       {"ply_unknown_format",
        "format.ply",
        "ply\nformat binary_middle_endian 1.0\nelement vertex 1\nproperty float x\nend_header\n0",
