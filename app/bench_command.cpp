@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include <tbb/global_control.h>
+#include <tbb/info.h>
 #include <nlohmann/json.hpp>
 
 #include "app/commands.h"
@@ -265,6 +267,10 @@ int runBench(const BenchCommand& command) {
   result["context_budget_bytes"] = std::uint64_t(scene.settings().context.budgetMiB) << 20;
   result["camera"] = command.flyIn ? "fly-in" : path ? command.cameraPathPath : "static";
   result["overlap"] = command.overlap;
+  // The threads the run's parallel work may use: `--threads` or every core, whichever is less.
+  result["threads"] =
+      std::min(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism),
+               static_cast<std::size_t>(std::max(tbb::info::default_concurrency(), 1)));
   result["simulate_ms_median"] = 1e3 * percentile(simulateSeconds, 50);
   result["draw_ms_median"] = 1e3 * percentile(drawSeconds, 50);
   result["step_phases_ms_median"] = {{"sample", 1e3 * percentile(sampleSeconds, 50)},

@@ -2,6 +2,7 @@
 // subcommands themselves are in app/*_command.cpp. Each subcommand has one function here that
 // declares its flags and returns what turns the parsed flags into its command and runs it.
 #include <malloc.h>
+#include <stdlib.h>
 
 #include <algorithm>
 #include <cctype>
@@ -16,6 +17,7 @@
 #include <sstream>
 #include <string_view>
 
+#include <tbb/global_control.h>
 #include <CLI/CLI.hpp>
 
 #include "app/commands.h"
@@ -40,11 +42,22 @@ Index3 parseSize(const std::string& text) {
 // The flags every subcommand reads the same way.
 struct CommonFlags {
   bool quiet = false, plain = false;
+  int threads = 0;  // --threads: 0 leaves every core to TBB and llvmpipe
   ProgressStyle style() const {
     if (quiet) return ProgressStyle::kQuiet;
     return plain ? ProgressStyle::kPlain : ProgressStyle::kAuto;
   }
 };
+
+// --threads N for the subcommands that compute on several cores.
+void addThreadsFlag(CLI::App* command, CommonFlags& common) {
+  command
+      ->add_option("--threads", common.threads,
+                   "Compute on at most N threads (the parallel work, and the software "
+                   "renderer's unless LP_NUM_THREADS is set); default: every core")
+      ->check(CLI::Range(1, 4096))
+      ->type_name("N");
+}
 
 // A subcommand: its CLI11 node, and what runs it once the command line is parsed.
 struct Subcommand {
@@ -201,6 +214,7 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
   pre->add_flag("--json", preprocess.json, "Progress and result as JSON lines on stdout");
   pre->add_flag("--plain", common.plain, "Plain progress lines even on a terminal");
   pre->add_flag("-q,--quiet", common.quiet, "No progress output");
+  addThreadsFlag(pre, common);
   pre->add_option("--stop-after-tiles", preprocess.options.stopAfterTiles,
                   "Testing: stop as if interrupted after N tiles")
       ->group("");
@@ -267,6 +281,7 @@ Subcommand addInfo(CLI::App& app, CommonFlags& common) {
   command->add_flag("--json", info->json, "One JSON object on stdout");
   command->add_flag("--verify", info->verify, "Verify every chunk's checksum and decoding");
   command->add_flag("--plain", common.plain, "Plain progress lines");
+  addThreadsFlag(command, common);
   return {command, [info, &common] {
             info->progressStyle = CommonFlags{false, common.plain}.style();
             return runInfo(*info);
@@ -357,6 +372,7 @@ Subcommand addRender(CLI::App& app, CommonFlags& common) {
                 "runs while one is drawn and written; the frames are the same)");
   ren->add_flag("--plain", common.plain, "Plain progress lines");
   ren->add_flag("-q,--quiet", common.quiet, "No progress output");
+  addThreadsFlag(ren, common);
   state->settings = std::make_unique<SettingFlags>(ren, RenderSettings{});
   return {ren, [state, ren, &common] {
             RenderCommand& parsed = state->command;
@@ -419,6 +435,7 @@ Subcommand addView(CLI::App& app, CommonFlags& common) {
   command->add_flag("--force", view.force, "Screenshots and presets may replace existing files");
   command->add_flag("--plain", common.plain, "Plain progress lines");
   command->add_flag("-q,--quiet", common.quiet, "No progress output");
+  addThreadsFlag(command, common);
   state->settings = std::make_unique<SettingFlags>(command, RenderSettings{});
   return {command, [state, &common] {
             ViewCommand& parsed = state->command;
@@ -456,6 +473,7 @@ Subcommand addBench(CLI::App& app, CommonFlags& common) {
   command->add_flag("--json", bench.json, "The result as one JSON object on stdout");
   command->add_flag("--plain", common.plain, "Plain progress lines");
   command->add_flag("-q,--quiet", common.quiet, "No progress output");
+  addThreadsFlag(command, common);
   // The workload's own settings, from the one table, with the benchmark's defaults; the rest
   // come from --preset.
   state->settings = std::make_unique<SettingFlags>(
@@ -607,6 +625,14 @@ int run(int argc, char** argv) {
     return static_cast<int>(ExitCode::kUsage);
   }
   installInterruptHandlers();
+  // --threads: TBB's workers for the whole run, and llvmpipe's rasteriser threads, which Mesa
+  // reads from the environment when a context is made (a value the user set stays).
+  std::optional<tbb::global_control> threadLimit;
+  if (common.threads > 0) {
+    threadLimit.emplace(tbb::global_control::max_allowed_parallelism,
+                        static_cast<std::size_t>(common.threads));
+    setenv("LP_NUM_THREADS", std::to_string(common.threads).c_str(), 0);
+  }
   for (const Subcommand& subcommand : subcommands)
     if (subcommand.command->parsed()) return subcommand.run();
   return static_cast<int>(ExitCode::kUsage);

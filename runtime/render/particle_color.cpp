@@ -186,11 +186,24 @@ float labDistance(Lab p, Lab q) {
       std::sqrt((p.l - q.l) * (p.l - q.l) + (p.a - q.a) * (p.a - q.a) + (p.b - q.b) * (p.b - q.b)));
 }
 
+// labDistance(rgbToLab(c), surface) >= wanted for c in [0, 1]³, mostly from L* alone: ΔE is
+// at least |ΔL*|, and L* needs only the luminance (one cube root of three; the contrast rule
+// tests every particle's colour every frame, and most differ from the surface in lightness).
+bool labContrasts(Vec3f c, Lab surface, float wanted) {
+  const double r = srgbToLinearFast(c.x), g = srgbToLinearFast(c.y), b = srgbToLinearFast(c.z);
+  const double fy = labF((0.2126 * r + 0.7152 * g + 0.0722 * b) / kWhite[1]);
+  const double l = 116.0 * fy - 16.0;
+  if (std::abs(l - surface.l) >= wanted) return true;
+  const double fx = labF((0.4124 * r + 0.3576 * g + 0.1805 * b) / kWhite[0]);
+  const double fz = labF((0.0193 * r + 0.1192 * g + 0.9505 * b) / kWhite[2]);
+  return labDistance({l, 500.0 * (fx - fy), 200.0 * (fy - fz)}, surface) >= wanted;
+}
+
 // SurfaceContrastRule with the surface's Lab computed once per frame, not once per particle.
 Vec3f keepContrast(Vec3f color, Lab surface, float minDeltaE) {
   // White and black differ from any surface by at least 50 in L*, so the target is reached.
   const float wanted = std::clamp(minDeltaE, 0.0f, 50.0f);
-  auto contrasts = [&](Vec3f c) { return labDistance(rgbToLab(clamp01(c)), surface) >= wanted; };
+  auto contrasts = [&](Vec3f c) { return labContrasts(clamp01(c), surface, wanted); };
   if (contrasts(color)) return color;
   const Vec3f target = surface.l < 50.0 ? Vec3f{1, 1, 1} : Vec3f{0, 0, 0};
   // Bisection for the least mix that contrasts: 16 halvings leave it within 2^-16 above.

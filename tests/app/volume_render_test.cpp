@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -388,6 +389,41 @@ TEST(VolumeBench, OverlapMeasuresTheFramesSteppingAndDrawingInTurnMeasure) {
   EXPECT_GT(births, 0) << "frames where nothing happens would compare nothing";
   const std::vector<double> frames = overlapped["per_frame"]["frame_ms"];
   for (double ms : frames) EXPECT_GT(ms, 0);
+}
+
+// Issue 16's figures at 1 and 2 threads: --threads N limits the run's parallel work (and
+// llvmpipe's threads), the JSON says the limit, and the frames do not depend on it: the same
+// births, deaths and particles in view, frame by frame, on one thread as on every core.
+TEST(VolumeBench, ThreadsLimitTheRunAndChangeNoFrame) {
+  testing::ScratchDir dir(testing::scratchName("volume-bench"));
+  const std::string store = dir.file("torus.kvs");
+  ASSERT_NO_FATAL_FAILURE(generateSmallTorus(store));
+  auto bench = [&](const std::string& flags) {
+    const auto result = testing::runCommand(
+        testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
+        " --particles 3000 --frames 6 --warmup-frames 3 --size 64x48 --json -q" + flags);
+    EXPECT_EQ(result.exitCode, 0) << result.output;
+    return nlohmann::json::parse(result.output);
+  };
+  const nlohmann::json one = bench(" --threads 1"), three = bench(" --threads 3"), all = bench("");
+  EXPECT_EQ(one["threads"], 1);
+  EXPECT_EQ(three["threads"], std::min(3u, std::max(1u, std::thread::hardware_concurrency())));
+  EXPECT_GE(all["threads"].get<int>(), 1);
+  for (const char* key : {"births", "births_in_view", "off_view_deaths", "visible_particles"}) {
+    EXPECT_EQ(one["per_frame"][key], all["per_frame"][key]) << key;
+    EXPECT_EQ(three["per_frame"][key], all["per_frame"][key]) << key;
+  }
+  double births = 0;
+  for (double b : all["per_frame"]["births"]) births += b;
+  EXPECT_GT(births, 0) << "frames where nothing happens would compare nothing";
+  for (const char* bad : {"0", "-2", "many"}) {
+    const auto refused =
+        testing::runCommand(testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
+                            " --threads " + bad + " -q 2>&1");
+    EXPECT_EQ(refused.exitCode, 2) << bad;
+    EXPECT_NE(refused.output.find("--threads"), std::string::npos) << refused.output;
+    EXPECT_EQ(std::count(refused.output.begin(), refused.output.end(), '\n'), 1) << refused.output;
+  }
 }
 
 // Issue 15's benchmark in small: --fly-in from the overview of a generated torus (which, at
