@@ -130,18 +130,43 @@ inline VolumeSample sampleCell(const store::PackedBrick& f, int brickSize, const
   return out;
 }
 
-// out[i] = sample(i) for the cells of stored bricks, an empty sample elsewhere. (Prefetching
-// each cell's corners 8 to 32 cells ahead changed nothing measurable: benchmarks/README.md.)
+// The cache lines of a cell's eight samples: per row of two (x, x + 1) its first and last
+// byte, which may lie in two lines. Always inlined: GCC 12 otherwise finds the function free
+// of side effects and drops its calls, prefetches and all (the first try at prefetching here,
+// in an earlier session, measured nothing for that reason).
+[[gnu::always_inline]] inline void prefetchCorners(const store::PackedBrick& f, int brickSize,
+                                                   const BrickCell& cell) {
+  const Corners k = cornersOf(brickSize, cell);
+  const store::PackedSample* first = f.samples.data() + k.first;
+  for (int corner = 0; corner < 8; corner += 2) {
+    const char* row = reinterpret_cast<const char*>(first + k.offset[corner]);
+    __builtin_prefetch(row);
+    __builtin_prefetch(row + 2 * sizeof(store::PackedSample) - 1);
+  }
+}
+
+// Cells this far ahead have their samples' lines fetched while a cell is summed: each cell's
+// six or so lines are in memory no other particle near it reads, so without it the loop waits
+// on memory cell by cell (benchmarks/README.md: 180 -> 51 ns a sample on a 1024³ store).
+constexpr std::size_t kPrefetchAhead = 8;
+
+// out[i] = sample(i) for the cells of stored bricks, an empty sample elsewhere.
 template <typename Sample>
 inline void sampleEach(std::span<const store::PackedBrick* const> fields,
-                       std::span<VolumeSample> out, Sample sample) {
-  for (std::size_t i = 0; i < fields.size(); ++i) out[i] = fields[i] ? sample(i) : VolumeSample{};
+                       std::span<const BrickCell> cells, int brickSize, std::span<VolumeSample> out,
+                       Sample sample) {
+  for (std::size_t i = 0; i < fields.size(); ++i) {
+    const std::size_t ahead = i + kPrefetchAhead;
+    if (ahead < fields.size() && fields[ahead])
+      prefetchCorners(*fields[ahead], brickSize, cells[ahead]);
+    out[i] = fields[i] ? sample(i) : VolumeSample{};
+  }
 }
 
 __attribute__((target("avx2,f16c"))) void sampleCellsF16c(
     std::span<const store::PackedBrick* const> fields, std::span<const BrickCell> cells,
     int brickSize, const TransferFunction* transfer, std::span<VolumeSample> out) {
-  sampleEach(fields, out, [&](std::size_t i) {
+  sampleEach(fields, cells, brickSize, out, [&](std::size_t i) {
     return sampleCell<true>(*fields[i], brickSize, cells[i], transfer);
   });
 }
@@ -149,7 +174,7 @@ __attribute__((target("avx2,f16c"))) void sampleCellsF16c(
 void sampleCellsPlain(std::span<const store::PackedBrick* const> fields,
                       std::span<const BrickCell> cells, int brickSize,
                       const TransferFunction* transfer, std::span<VolumeSample> out) {
-  sampleEach(fields, out, [&](std::size_t i) {
+  sampleEach(fields, cells, brickSize, out, [&](std::size_t i) {
     return sampleCell<false>(*fields[i], brickSize, cells[i], transfer);
   });
 }
