@@ -130,21 +130,6 @@ inline VolumeSample sampleCell(const store::PackedBrick& f, int brickSize, const
   return out;
 }
 
-// The cache lines of a cell's eight samples: per row of two (x, x + 1) its first and last
-// byte, which may lie in two lines. Always inlined: GCC 12 otherwise finds the function free
-// of side effects and drops its calls, prefetches and all (the first try at prefetching here,
-// in an earlier session, measured nothing for that reason).
-[[gnu::always_inline]] inline void prefetchCorners(const store::PackedBrick& f, int brickSize,
-                                                   const BrickCell& cell) {
-  const Corners k = cornersOf(brickSize, cell);
-  const store::PackedSample* first = f.samples.data() + k.first;
-  for (int corner = 0; corner < 8; corner += 2) {
-    const char* row = reinterpret_cast<const char*>(first + k.offset[corner]);
-    __builtin_prefetch(row);
-    __builtin_prefetch(row + 2 * sizeof(store::PackedSample) - 1);
-  }
-}
-
 // Cells this far ahead have their samples' lines fetched while a cell is summed: each cell's
 // six or so lines are in memory no other particle near it reads, so without it the loop waits
 // on memory cell by cell (benchmarks/README.md: 180 -> 51 ns a sample on a 1024³ store).
@@ -158,7 +143,7 @@ inline void sampleEach(std::span<const store::PackedBrick* const> fields,
   for (std::size_t i = 0; i < fields.size(); ++i) {
     const std::size_t ahead = i + kPrefetchAhead;
     if (ahead < fields.size() && fields[ahead])
-      prefetchCorners(*fields[ahead], brickSize, cells[ahead]);
+      prefetchCell(*fields[ahead], brickSize, cells[ahead]);
     out[i] = fields[i] ? sample(i) : VolumeSample{};
   }
 }
