@@ -132,7 +132,7 @@ inline VolumeSample sampleCell(const store::PackedBrick& f, int brickSize, const
 
 // Cells this far ahead have their samples' lines fetched while a cell is summed: each cell's
 // six or so lines are in memory no other particle near it reads, so without it the loop waits
-// on memory cell by cell (benchmarks/README.md: 180 -> 51 ns a sample on a 1024³ store).
+// on memory cell by cell (benchmarks/README.md: 178 -> 49 ns a sample on a 1024³ store).
 constexpr std::size_t kPrefetchAhead = 8;
 
 // out[i] = sample(i) for the cells of stored bricks, an empty sample elsewhere.

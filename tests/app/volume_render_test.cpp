@@ -361,6 +361,27 @@ TEST(VolumeBench, AGeneratedStoreIsBenchmarkedWithItsFiguresInOneJsonObject) {
   EXPECT_EQ(noInput.exitCode, 2) << noInput.output;
 }
 
+// `kinvis bench STORE` on a tiny frame, its --json result: `particles` and 6 measured frames
+// after 3, then `flags`.
+nlohmann::json benchSmall(const std::string& store, int particles, const std::string& flags) {
+  const auto result = testing::runCommand(
+      testing::kinvisExecutable() + " bench " + testing::shellQuote(store) + " --particles " +
+      std::to_string(particles) + " --frames 6 --warmup-frames 3 --size 64x48 --json -q" + flags);
+  EXPECT_EQ(result.exitCode, 0) << result.output;
+  return nlohmann::json::parse(result.output);
+}
+
+// The per-frame counts two runs of benchSmall must share, and that there is something to compare.
+void expectTheSameFrames(const nlohmann::json& a, const nlohmann::json& b) {
+  for (const char* key : {"births", "births_in_view", "off_view_deaths", "visible_particles"}) {
+    EXPECT_EQ(a["per_frame"][key], b["per_frame"][key]) << key;
+    EXPECT_EQ(a["per_frame"][key].size(), 6u) << key;
+  }
+  double births = 0;
+  for (double n : a["per_frame"]["births"]) births += n;
+  EXPECT_GT(births, 0) << "frames where nothing happens would compare nothing";
+}
+
 // Issue 16: with --overlap the next frame's step runs while a frame is drawn, from a snapshot
 // of the particles, so the frames measured are the ones stepping and drawing in turn measure:
 // the same births, deaths and particles in view, frame by frame (a tiny store is resident from
@@ -370,23 +391,11 @@ TEST(VolumeBench, OverlapMeasuresTheFramesSteppingAndDrawingInTurnMeasure) {
   testing::ScratchDir dir(testing::scratchName("volume-bench"));
   const std::string store = dir.file("torus.kvs");
   ASSERT_NO_FATAL_FAILURE(generateSmallTorus(store));
-  auto bench = [&](const std::string& flags) {
-    const auto result = testing::runCommand(
-        testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
-        " --particles 2000 --frames 6 --warmup-frames 3 --size 64x48 --json -q" + flags);
-    EXPECT_EQ(result.exitCode, 0) << result.output;
-    return nlohmann::json::parse(result.output);
-  };
-  const nlohmann::json inTurn = bench(""), overlapped = bench(" --overlap");
+  const nlohmann::json inTurn = benchSmall(store, 2000, ""),
+                       overlapped = benchSmall(store, 2000, " --overlap");
   EXPECT_EQ(inTurn["overlap"], false);
   EXPECT_EQ(overlapped["overlap"], true);
-  for (const char* key : {"births", "births_in_view", "off_view_deaths", "visible_particles"}) {
-    EXPECT_EQ(overlapped["per_frame"][key], inTurn["per_frame"][key]) << key;
-    EXPECT_EQ(overlapped["per_frame"][key].size(), 6u) << key;
-  }
-  double births = 0;
-  for (double b : inTurn["per_frame"]["births"]) births += b;
-  EXPECT_GT(births, 0) << "frames where nothing happens would compare nothing";
+  expectTheSameFrames(inTurn, overlapped);
   const std::vector<double> frames = overlapped["per_frame"]["frame_ms"];
   for (double ms : frames) EXPECT_GT(ms, 0);
 }
@@ -398,24 +407,14 @@ TEST(VolumeBench, ThreadsLimitTheRunAndChangeNoFrame) {
   testing::ScratchDir dir(testing::scratchName("volume-bench"));
   const std::string store = dir.file("torus.kvs");
   ASSERT_NO_FATAL_FAILURE(generateSmallTorus(store));
-  auto bench = [&](const std::string& flags) {
-    const auto result = testing::runCommand(
-        testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
-        " --particles 3000 --frames 6 --warmup-frames 3 --size 64x48 --json -q" + flags);
-    EXPECT_EQ(result.exitCode, 0) << result.output;
-    return nlohmann::json::parse(result.output);
-  };
-  const nlohmann::json one = bench(" --threads 1"), three = bench(" --threads 3"), all = bench("");
+  const nlohmann::json one = benchSmall(store, 3000, " --threads 1"),
+                       three = benchSmall(store, 3000, " --threads 3"),
+                       all = benchSmall(store, 3000, "");
   EXPECT_EQ(one["threads"], 1);
   EXPECT_EQ(three["threads"], std::min(3u, std::max(1u, std::thread::hardware_concurrency())));
   EXPECT_GE(all["threads"].get<int>(), 1);
-  for (const char* key : {"births", "births_in_view", "off_view_deaths", "visible_particles"}) {
-    EXPECT_EQ(one["per_frame"][key], all["per_frame"][key]) << key;
-    EXPECT_EQ(three["per_frame"][key], all["per_frame"][key]) << key;
-  }
-  double births = 0;
-  for (double b : all["per_frame"]["births"]) births += b;
-  EXPECT_GT(births, 0) << "frames where nothing happens would compare nothing";
+  expectTheSameFrames(all, one);
+  expectTheSameFrames(all, three);
   for (const char* bad : {"0", "-2", "many"}) {
     const auto refused =
         testing::runCommand(testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +

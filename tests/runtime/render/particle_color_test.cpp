@@ -348,6 +348,30 @@ TEST(SurfaceContrast, EveryColourWrittenContrasts) {
   }
 }
 
+// The rule decides most colours from L* alone (ΔE >= |ΔL*|): it must leave a colour alone
+// exactly when the full CIE76 distance says it contrasts, over the colour cube, for light, dark
+// and saturated surfaces and several thresholds.
+TEST(SurfaceContrast, LeavesAColourAloneExactlyWhenItsFullDeltaEContrasts) {
+  int alone = 0, moved = 0;
+  for (const Vec3f surface : {Vec3f{0.8f, 0.8f, 0.8f}, Vec3f{0.5f, 0.5f, 0.5f},
+                              Vec3f{0.1f, 0.05f, 0.05f}, Vec3f{0.2f, 0.5f, 0.9f}})
+    for (const float minDeltaE : {10.0f, 20.0f, 40.0f}) {
+      SurfaceContrastRule rule;
+      rule.surfaceColor = surface;
+      rule.minDeltaE = minDeltaE;
+      for (int r = 0; r <= 16; ++r)
+        for (int g = 0; g <= 16; ++g)
+          for (int b = 0; b <= 16; ++b) {
+            const Vec3f c{r / 16.0f, g / 16.0f, b / 16.0f};
+            const bool contrasts = contrastsWith(c, surface, minDeltaE);
+            EXPECT_EQ(keepContrast(c, rule) == c, contrasts) << c.x << " " << c.y << " " << c.z;
+            ++(contrasts ? alone : moved);
+          }
+    }
+  EXPECT_GT(alone, 1000);
+  EXPECT_GT(moved, 1000);
+}
+
 // ---------------------------------------------------------------------------------------------
 // The whole pipeline.
 
