@@ -70,14 +70,33 @@ float srgbToLinearFast(float c) {
   return table[i] + (table[i + 1] - table[i]) * (x - static_cast<float>(i));
 }
 
+// rgbToLab in its steps, for the contrast rule, which often needs L* alone: the linear
+// channels, labF of each of X, Y, Z over the white point's, and L*a*b* from those.
+struct LinearRgb {
+  double r, g, b;
+};
+LinearRgb linearRgb(Vec3f rgb) {
+  return {srgbToLinearFast(rgb.x), srgbToLinearFast(rgb.y), srgbToLinearFast(rgb.z)};
+}
+double labFx(LinearRgb c) {
+  return labF((0.4124 * c.r + 0.3576 * c.g + 0.1805 * c.b) / kWhite[0]);
+}
+double labFy(LinearRgb c) {
+  return labF((0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b) / kWhite[1]);
+}
+double labFz(LinearRgb c) {
+  return labF((0.0193 * c.r + 0.1192 * c.g + 0.9505 * c.b) / kWhite[2]);
+}
+double lightnessOf(double fy) {
+  return 116.0 * fy - 16.0;
+}
+Lab labOf(double fx, double fy, double fz) {
+  return {lightnessOf(fy), 500.0 * (fx - fy), 200.0 * (fy - fz)};
+}
+
 Lab rgbToLab(Vec3f rgb) {
-  const double r = srgbToLinearFast(rgb.x), g = srgbToLinearFast(rgb.y),
-               b = srgbToLinearFast(rgb.z);
-  const double x = 0.4124 * r + 0.3576 * g + 0.1805 * b;
-  const double y = 0.2126 * r + 0.7152 * g + 0.0722 * b;
-  const double z = 0.0193 * r + 0.1192 * g + 0.9505 * b;
-  const double fx = labF(x / kWhite[0]), fy = labF(y / kWhite[1]), fz = labF(z / kWhite[2]);
-  return {116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)};
+  const LinearRgb c = linearRgb(rgb);
+  return labOf(labFx(c), labFy(c), labFz(c));
 }
 
 Vec3f labToRgb(Lab lab) {
@@ -189,14 +208,11 @@ float labDistance(Lab p, Lab q) {
 // labDistance(rgbToLab(c), surface) >= wanted for c in [0, 1]³, mostly from L* alone: ΔE is
 // at least |ΔL*|, and L* needs only the luminance (one cube root of three; the contrast rule
 // tests every particle's colour every frame, and most differ from the surface in lightness).
-bool labContrasts(Vec3f c, Lab surface, float wanted) {
-  const double r = srgbToLinearFast(c.x), g = srgbToLinearFast(c.y), b = srgbToLinearFast(c.z);
-  const double fy = labF((0.2126 * r + 0.7152 * g + 0.0722 * b) / kWhite[1]);
-  const double l = 116.0 * fy - 16.0;
-  if (std::abs(l - surface.l) >= wanted) return true;
-  const double fx = labF((0.4124 * r + 0.3576 * g + 0.1805 * b) / kWhite[0]);
-  const double fz = labF((0.0193 * r + 0.1192 * g + 0.9505 * b) / kWhite[2]);
-  return labDistance({l, 500.0 * (fx - fy), 200.0 * (fy - fz)}, surface) >= wanted;
+bool labContrasts(Vec3f rgb, Lab surface, float wanted) {
+  const LinearRgb c = linearRgb(rgb);
+  const double fy = labFy(c);
+  if (std::abs(lightnessOf(fy) - surface.l) >= wanted) return true;
+  return labDistance(labOf(labFx(c), fy, labFz(c)), surface) >= wanted;
 }
 
 // SurfaceContrastRule with the surface's Lab computed once per frame, not once per particle.
