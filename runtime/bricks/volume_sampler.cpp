@@ -130,6 +130,20 @@ inline VolumeSample sampleCell(const store::PackedBrick& f, int brickSize, const
   return out;
 }
 
+// Fetches the cache lines of a cell's eight samples: per row of two (x, x + 1) its first and
+// last byte, which may lie in two lines. Always inlined: GCC 12 finds such a function free of
+// side effects and drops its calls, prefetches and all.
+[[gnu::always_inline]] inline void prefetchCell(const store::PackedBrick& f, int brickSize,
+                                                const BrickCell& cell) {
+  const Corners k = cornersOf(brickSize, cell);
+  const store::PackedSample* first = f.samples.data() + k.first;
+  for (int corner = 0; corner < 8; corner += 2) {
+    const char* row = reinterpret_cast<const char*>(first + k.offset[corner]);
+    __builtin_prefetch(row);
+    __builtin_prefetch(row + 2 * sizeof(store::PackedSample) - 1);
+  }
+}
+
 // Cells this far ahead have their samples' lines fetched while a cell is summed: each cell's
 // six or so lines are in memory no other particle near it reads, so without it the loop waits
 // on memory cell by cell (benchmarks/README.md: 178 -> 49 ns a sample on a 1024³ store).

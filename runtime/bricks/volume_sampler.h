@@ -75,24 +75,6 @@ class BrickKeyLocator {
   float stride_, inverseStride_, margin_;
 };
 
-// Fetches the cache lines of the cell's eight samples (per row of two, x and x + 1, its first
-// and last byte, which may lie in two lines), for a sample there a little later: loops over
-// many cells, each in memory no other reads, wait on memory cell by cell otherwise. Always
-// inlined: GCC 12 finds such a function free of side effects and drops its calls, prefetches
-// and all.
-[[gnu::always_inline]] inline void prefetchCell(const store::PackedBrick& f, int brickSize,
-                                                const BrickCell& cell) {
-  const auto x = static_cast<std::size_t>(brickSize), xy = x * x;
-  const store::PackedSample* first =
-      f.samples.data() + static_cast<std::size_t>(cell.i0[0]) +
-      x * (static_cast<std::size_t>(cell.i0[1]) + x * static_cast<std::size_t>(cell.i0[2]));
-  for (const std::size_t row : {std::size_t{0}, x, xy, xy + x}) {
-    const char* bytes = reinterpret_cast<const char*>(first + row);
-    __builtin_prefetch(bytes);
-    __builtin_prefetch(bytes + 2 * sizeof(store::PackedSample) - 1);
-  }
-}
-
 // The trilinear sample of a brick at a cell: each field the sum of its eight corners' stored
 // values weighted by the cell's trilinear weights, then scaled to its units (STORE.md's
 // encodings), so a sample reads each corner's PackedSample once. Equal to interpolating the
