@@ -81,18 +81,33 @@ VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
               std::min(static_cast<double>(to[a]), c.extent[a]) - static_cast<double>(from[a]);
         }
         float low = std::numeric_limits<float>::max(), high = -low, opacity = 0, gradient = 0;
+        // The trapezoid rule over the block's cells (exact for a trilinear weight): a corner
+        // voxel counts 1/2 along each axis it ends.
+        double trapezoid = 0;
+        const auto end = [&](int a, std::int64_t i) {
+          return from[a] < to[a] && (i == from[a] || i == to[a]) ? 0.5 : 1.0;
+        };
         for (std::int64_t k = from.z; k <= to.z; ++k)
           for (std::int64_t j = from.y; j <= to.y; ++j)
             for (std::int64_t i = from.x; i <= to.x; ++i) {
               const auto v = static_cast<std::size_t>((k * b + j) * b + i);
-              low = std::min(low, fields.scalarAt(v));
-              high = std::max(high, fields.scalarAt(v));
-              if (!transfer) opacity = std::max(opacity, fields.opacityAt(v));
+              const float scalar = fields.scalarAt(v);
+              low = std::min(low, scalar);
+              high = std::max(high, scalar);
+              const float here =
+                  transfer ? static_cast<float>(transfer->opacityAt(scalar)) : fields.opacityAt(v);
+              if (!transfer) opacity = std::max(opacity, here);
+              float weight = here;
               if (weight_ == Weight::kOpacityGradient) {
                 const Vec3f g = fields.gradientAt(v);
                 gradient = std::max(gradient, dot(g, g));
+                weight *= std::sqrt(dot(g, g));
               }
+              trapezoid += weight * end(0, i) * end(1, j) * end(2, k);
             }
+        double cellsInBlock = 1;
+        for (int a = 0; a < 3; ++a) cellsInBlock *= std::max<std::int64_t>(to[a] - from[a], 1);
+        e.mass += trapezoid / cellsInBlock * std::max(blockVolume, 0.0);
         if (transfer) opacity = static_cast<float>(transfer->maxOpacityOver(low, high));
         float bound = opacity;
         if (weight_ == Weight::kOpacityGradient) bound *= std::sqrt(gradient);
@@ -133,7 +148,34 @@ void VolumeSeeder::holdResident() {
     }
   }
   if (computed > 0) refreshSums();
+  heldIndex_.clear();
+  heldCumulative_.clear();
+  // The share by the weight's estimated integral (the envelope's mass; a brick without one, by
+  // its bound), since draws reject against the bounds: the bricks whose bounds are looser do
+  // not get more of the births.
+  double held = 0, heldMass = 0, allMass = 0;
+  const auto take = [&](std::size_t c) {
+    const Candidate& candidate = bricks_[c];
+    const double w = cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+    const double mass = candidate.envelope ? candidate.envelope->mass : w;
+    allMass += mass;
+    if (!candidate.pinned && !held_[c]) return;
+    held += w;
+    heldMass += mass;
+    heldIndex_.push_back(c);
+    heldCumulative_.push_back(held);
+  };
+  if (focusing_)
+    for (std::size_t c : focusIndex_) take(c);
+  else
+    for (std::size_t c = 0; c < bricks_.size(); ++c) take(c);
+  heldShare_ = allMass > 0 ? heldMass / allMass : 0.0;
   holding_ = true;
+}
+
+std::optional<Vec3d> VolumeSeeder::drawHeld(CounterRandom& random, int maxTries) {
+  if (!holding_ || heldCumulative_.empty() || !(heldCumulative_.back() > 0)) return std::nullopt;
+  return drawAmong(random, heldCumulative_, &heldIndex_, false, maxTries, false);
 }
 
 const store::PackedBrick* VolumeSeeder::held(Index3 brick) const {
@@ -147,21 +189,30 @@ const store::PackedBrick* VolumeSeeder::held(Index3 brick) const {
 
 void VolumeSeeder::release() {
   held_.clear();
+  heldIndex_.clear();
+  heldCumulative_.clear();
+  heldShare_ = 0;
   holding_ = false;
 }
 
 std::optional<Vec3d> VolumeSeeder::draw(CounterRandom& random, bool wait, int maxTries,
                                         bool request) {
   if (empty()) return std::nullopt;
+  return focusing_ ? drawAmong(random, focusCumulative_, &focusIndex_, wait, maxTries, request)
+                   : drawAmong(random, cumulative_, nullptr, wait, maxTries, request);
+}
+
+std::optional<Vec3d> VolumeSeeder::drawAmong(CounterRandom& random, const std::vector<double>& sums,
+                                             const std::vector<std::size_t>* indices, bool wait,
+                                             int maxTries, bool request) {
   const store::LevelGeometry& geometry = cache_.metadata().levels[static_cast<std::size_t>(level_)];
   const int b = cache_.metadata().brickSize;
   for (int attempt = 0; attempt < maxTries; ++attempt) {
-    const std::vector<double>& sums = focusing_ ? focusCumulative_ : cumulative_;
     const double target = (static_cast<double>(random.next() >> 11) * 0x1.0p-53) * sums.back();
     const auto it = std::upper_bound(sums.begin(), sums.end(), target);
     const auto pick = static_cast<std::size_t>(
         std::min<std::ptrdiff_t>(it - sums.begin(), static_cast<std::ptrdiff_t>(sums.size()) - 1));
-    const std::size_t index = focusing_ ? focusIndex_[pick] : pick;
+    const std::size_t index = indices ? (*indices)[pick] : pick;
     const Candidate& c = bricks_[index];
     // The region drawn in: the block its envelope picks (by bound × volume), or the whole
     // domain, in voxels from the brick's corner.

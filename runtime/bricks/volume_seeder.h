@@ -52,6 +52,15 @@ class VolumeSeeder {
   // without the cache's lock, which threads rebirthing particles at once contend for. Many
   // threads may ask at once.
   const store::PackedBrick* held(Index3 brick) const;
+  // While held, for draws that may take resident bricks only (issue 16: on a 1024³ store a
+  // ninth of the weight the view chose at the finest level was resident, and drawing every
+  // birth among those bricks crowded births there while most tries failed on the others).
+  // heldShare() is the held (or pinned) candidates' share of the weight (of the focused ones
+  // when focusing), by its integral where a brick's envelope is known; drawHeld draws among those
+  // candidates only, by their weight, with draw()'s tries. A caller takes drawHeld with probability
+  // heldShare() and a coarser seeder otherwise. Null and 0 when not held.
+  double heldShare() const { return heldShare_; }
+  std::optional<Vec3d> drawHeld(CounterRandom& random, int maxTries = kMaxTries);
   int level() const { return level_; }
 
   // Takes the candidate bricks and their weights from the cache's index again: after
@@ -107,6 +116,7 @@ class VolumeSeeder {
     Index3 blocks;                   // per axis
     std::vector<float> bound;        // per block, x fastest
     std::vector<double> cumulative;  // running sum of bound × the block's volume
+    double mass = 0;                 // the weight's integral over the domain, by the trapezoid rule
   };
   struct Candidate {
     Index3 brick;
@@ -118,6 +128,11 @@ class VolumeSeeder {
     std::shared_ptr<const Envelope> envelope;  // once computed
   };
   Envelope envelopeOf(const Candidate& c, const store::PackedBrick& fields) const;
+  // draw()'s tries over the candidates `indices` maps the running sums `sums` to (all
+  // candidates when null).
+  std::optional<Vec3d> drawAmong(CounterRandom& random, const std::vector<double>& sums,
+                                 const std::vector<std::size_t>* indices, bool wait, int maxTries,
+                                 bool request);
   // cumulative_ (and focusCumulative_) from the candidates' envelopes or bounds.
   void refreshSums();
   BrickCache& cache_;
@@ -133,6 +148,11 @@ class VolumeSeeder {
   std::vector<std::size_t> focusIndex_;
   std::vector<double> focusCumulative_;
   std::function<bool(Vec3f)> focusPrefer_;
+  // While held: the held or pinned candidates (among the focused ones when focusing), the
+  // running sum of their weights, and their share of the weight.
+  std::vector<std::size_t> heldIndex_;
+  std::vector<double> heldCumulative_;
+  double heldShare_ = 0;
 };
 
 }  // namespace kinvis

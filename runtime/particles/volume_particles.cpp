@@ -342,9 +342,11 @@ void VolumeParticleSystem::place(std::size_t i, std::uint64_t stream, bool initi
   if (!initial && lodActive_) {
     // With the level of detail from the view, births go where the bricks the view chose are
     // resident (the finest first), never requesting a brick of a level it did not choose:
-    // that would evict the bricks it did.
-    if (lodSeeder_ && !lodSeeder_->empty())
-      where = lodSeeder_->draw(random, false, kResidentTries, false);
+    // that would evict the bricks it did. The finest level takes only its resident bricks'
+    // share of the births, the coarser levels the rest: drawing every birth among them
+    // crowded births into the few resident while fine bricks stream in (issue 16).
+    if (lodSeeder_ && !lodSeeder_->empty() && random.uniform() < lodSeeder_->heldShare())
+      where = lodSeeder_->drawHeld(random, kResidentTries);
     if (!where && !seeder_.empty()) where = seeder_.draw(random, false, kResidentTries, false);
   } else if (!initial && !seeder_.empty()) {
     where = io_ == Io::kSync ? seeder_.draw(random) : seeder_.draw(random, false, kResidentTries);

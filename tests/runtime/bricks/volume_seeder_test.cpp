@@ -39,11 +39,23 @@ double opacityIntegral(const store::PackedBrick& f, int b, const Index3& cells) 
   return sum;
 }
 
+// The opacity's integral over level 0's brick `brick`, read from `cache`.
+double brickOpacityIntegral(BrickCache& cache, const store::LevelGeometry& level, int b,
+                            Index3 brick) {
+  const int s = b - 1;
+  Index3 cells;
+  for (int a = 0; a < 3; ++a)
+    cells[a] = std::max<std::int64_t>(
+        std::min<std::int64_t>(s * brick[a] + s, level.dims[a] - 1) - s * brick[a], 0);
+  const auto fields = cache.get(0, brick);
+  return fields ? opacityIntegral(*fields, b, cells) : -1;
+}
+
 TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
   const auto reader = store::StoreReader::open(storePath());
   const store::StoreMetadata& meta = reader->metadata();
   const store::LevelGeometry& level = meta.levels[0];
-  const int b = meta.brickSize, s = b - 1;
+  const int b = meta.brickSize;
   BrickCache cache(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
   VolumeSampler sampler(cache);
   VolumeSeeder seeder(cache, 0);
@@ -53,14 +65,9 @@ TEST_F(VolumeSeederTest, SeedsFollowTheOpacityAndNeverLandInEmptySpace) {
   std::map<std::uint64_t, double> expected;
   double total = 0;
   for (const store::BrickRecord& r : cache.storedBricks(0)) {
-    const Index3 brick = store::brickFromKey(r.key, level.bricks);
-    Index3 cells;
-    for (int a = 0; a < 3; ++a)
-      cells[a] = std::max<std::int64_t>(
-          std::min<std::int64_t>(s * brick[a] + s, level.dims[a] - 1) - s * brick[a], 0);
-    const auto fields = cache.get(0, brick);
-    ASSERT_NE(fields, nullptr);
-    const double integral = opacityIntegral(*fields, b, cells);
+    const double integral =
+        brickOpacityIntegral(cache, level, b, store::brickFromKey(r.key, level.bricks));
+    ASSERT_GE(integral, 0) << "brick " << r.key << " not read";
     expected[r.key] = integral;
     total += integral;
   }
@@ -146,6 +153,95 @@ TEST_F(VolumeSeederTest, HeldBricksAreTheCachesResidentOnesWhileHeld) {
   EXPECT_GT(empty, 0) << "the ball store has empty bricks";
   seeder.release();
   EXPECT_EQ(seeder.held(store::brickFromKey(stored[0].key, level.bricks)), nullptr);
+}
+
+// Issue 16: with a third of the bricks resident, drawHeld lands only in those and follows the
+// opacity over them, and heldShare() is their share of the opacity's integral; everything
+// resident is a share of 1, released 0.
+TEST_F(VolumeSeederTest, DrawsAmongTheHeldBricksFollowTheOpacityThereAndTheirShare) {
+  const auto reader = store::StoreReader::open(storePath());
+  const store::StoreMetadata& meta = reader->metadata();
+  const store::LevelGeometry& level = meta.levels[0];
+  const int b = meta.brickSize;
+  ASSERT_GT(meta.levels.size(), 1u) << "level 0 must not be the pinned coarsest";
+  // The opacity's integral per candidate brick, from a cache holding everything.
+  std::map<std::uint64_t, double> integral;
+  std::uint64_t pinnedBytes = 0, brickBytes = 0;
+  {
+    BrickCache all(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+    brickBytes = all.brickBytes();
+    pinnedBytes = brickBytes * all.storedBricks(static_cast<int>(meta.levels.size()) - 1).size();
+    for (const store::BrickRecord& r : all.storedBricks(0)) {
+      if (!(r.opacityMax > 0)) continue;
+      integral[r.key] =
+          brickOpacityIntegral(all, level, b, store::brickFromKey(r.key, level.bricks));
+      ASSERT_GE(integral[r.key], 0) << "brick " << r.key << " not read";
+    }
+  }
+  ASSERT_GT(integral.size(), 6u);
+  // A budget of a third of them beside the pinned level: each loaded in turn and held (its
+  // envelope computed), so that the last third loaded stays resident.
+  const std::size_t third = integral.size() / 3;
+  BrickCache cache(*reader, pinnedBytes + brickBytes * third, "ball.kvs", 1);
+  VolumeSeeder seeder(cache, 0);
+  EXPECT_EQ(seeder.heldShare(), 0) << "nothing held yet";
+  for (const auto& [key, ignored] : integral) {
+    ASSERT_NE(cache.get(0, store::brickFromKey(key, level.bricks)), nullptr);
+    seeder.holdResident();
+    seeder.release();
+  }
+  std::map<std::uint64_t, bool> resident;
+  double heldTotal = 0, total = 0;
+  for (const auto& [key, value] : integral) {
+    resident[key] = cache.peek(0, store::brickFromKey(key, level.bricks)) != nullptr;
+    total += value;
+    if (resident[key]) heldTotal += value;
+  }
+  ASSERT_GT(heldTotal, 0);
+  ASSERT_LT(heldTotal, total);
+
+  // The held share: their share of the opacity's integral (the envelopes' trapezoid rule is
+  // exact for the stored, trilinear opacity).
+  seeder.holdResident();
+  std::printf("held share %.5f, of the opacity's integral %.5f\n", seeder.heldShare(),
+              heldTotal / total);
+  EXPECT_NEAR(seeder.heldShare(), heldTotal / total, 1e-4);
+
+  const int draws = 20000;
+  std::map<std::uint64_t, int> observed;
+  for (int i = 0; i < draws; ++i) {
+    CounterRandom random(7, 0, static_cast<std::uint64_t>(i));
+    const auto p = seeder.drawHeld(random);
+    ASSERT_TRUE(p.has_value()) << "draw " << i;
+    const auto cell = locateInLevel(level, b, *p, false);
+    ASSERT_TRUE(cell.has_value());
+    const std::uint64_t key = store::brickKey(cell->brick, level.bricks);
+    ASSERT_TRUE(resident.at(key)) << "draw " << i << " outside the held bricks";
+    ++observed[key];
+  }
+  double distance = 0;
+  for (const auto& [key, isResident] : resident) {
+    if (!isResident) continue;
+    const auto it = observed.find(key);
+    const double drawn = it == observed.end() ? 0.0 : it->second / static_cast<double>(draws);
+    distance += std::abs(drawn - integral.at(key) / heldTotal);
+  }
+  distance /= 2;
+  std::printf("held draws vs opacity over the held bricks: total variation %.4f\n", distance);
+  EXPECT_LT(distance, 0.05);
+  seeder.release();
+  EXPECT_EQ(seeder.heldShare(), 0);
+  CounterRandom random(7, 0, 0);
+  EXPECT_FALSE(seeder.drawHeld(random).has_value()) << "released";
+
+  // Everything resident: a share of 1.
+  BrickCache roomy(*reader, std::uint64_t{1} << 30, "ball.kvs", 1);
+  VolumeSeeder everything(roomy, 0);
+  for (const auto& [key, ignored] : integral)
+    ASSERT_NE(roomy.get(0, store::brickFromKey(key, level.bricks)), nullptr);
+  everything.holdResident();
+  EXPECT_DOUBLE_EQ(everything.heldShare(), 1);
+  everything.release();
 }
 
 }  // namespace
