@@ -4,6 +4,9 @@
 #include <cmath>
 #include <limits>
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include "base/check.h"
 
 namespace kinvis {
@@ -65,6 +68,28 @@ VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
   const auto count = static_cast<std::size_t>(e.blocks.x * e.blocks.y * e.blocks.z);
   e.bound.assign(count, 0);
   e.cumulative.resize(count);
+  // Per voxel of the domain (its cells' corners) what the blocks read: the scalar, the weight
+  // (the opacity, times |g| when weighted by it) and |g|², each decoded once although the
+  // blocks' corner planes overlap.
+  const std::size_t voxels = static_cast<std::size_t>(b) * b * b;
+  std::vector<float> scalars(voxels), weights(voxels), opacities(voxels), gradients2(voxels);
+  for (std::int64_t k = 0; k <= cells.z; ++k)
+    for (std::int64_t j = 0; j <= cells.y; ++j)
+      for (std::int64_t i = 0; i <= cells.x; ++i) {
+        const auto v = static_cast<std::size_t>((k * b + j) * b + i);
+        const float scalar = fields.scalarAt(v);
+        scalars[v] = scalar;
+        const float here =
+            transfer ? static_cast<float>(transfer->opacityAt(scalar)) : fields.opacityAt(v);
+        opacities[v] = here;
+        float weight = here;
+        if (weight_ == Weight::kOpacityGradient) {
+          const Vec3f g = fields.gradientAt(v);
+          gradients2[v] = dot(g, g);
+          weight *= std::sqrt(dot(g, g));
+        }
+        weights[v] = weight;
+      }
   // Per block its voxels' scalar (or stored opacity) range and largest |g|: the corners of
   // every cell in it, so the bound holds for the trilinear samples inside.
   double sum = 0;
@@ -91,19 +116,11 @@ VolumeSeeder::Envelope VolumeSeeder::envelopeOf(const Candidate& c,
           for (std::int64_t j = from.y; j <= to.y; ++j)
             for (std::int64_t i = from.x; i <= to.x; ++i) {
               const auto v = static_cast<std::size_t>((k * b + j) * b + i);
-              const float scalar = fields.scalarAt(v);
-              low = std::min(low, scalar);
-              high = std::max(high, scalar);
-              const float here =
-                  transfer ? static_cast<float>(transfer->opacityAt(scalar)) : fields.opacityAt(v);
-              if (!transfer) opacity = std::max(opacity, here);
-              float weight = here;
-              if (weight_ == Weight::kOpacityGradient) {
-                const Vec3f g = fields.gradientAt(v);
-                gradient = std::max(gradient, dot(g, g));
-                weight *= std::sqrt(dot(g, g));
-              }
-              trapezoid += weight * end(0, i) * end(1, j) * end(2, k);
+              low = std::min(low, scalars[v]);
+              high = std::max(high, scalars[v]);
+              if (!transfer) opacity = std::max(opacity, opacities[v]);
+              if (weight_ == Weight::kOpacityGradient) gradient = std::max(gradient, gradients2[v]);
+              trapezoid += weights[v] * end(0, i) * end(1, j) * end(2, k);
             }
         double cellsInBlock = 1;
         for (int a = 0; a < 3; ++a) cellsInBlock *= std::max<std::int64_t>(to[a] - from[a], 1);
@@ -139,15 +156,21 @@ void VolumeSeeder::refreshSums() {
 
 void VolumeSeeder::holdResident() {
   held_.resize(bricks_.size());
-  int computed = 0;
+  std::vector<std::size_t> missing;  // held, without an envelope yet
   for (std::size_t c = 0; c < bricks_.size(); ++c) {
     held_[c] = bricks_[c].pinned ? nullptr : cache_.peek(level_, bricks_[c].brick);
-    if (held_[c] && !bricks_[c].envelope && computed < kEnvelopesPerHold) {
-      bricks_[c].envelope = std::make_shared<const Envelope>(envelopeOf(bricks_[c], *held_[c]));
-      ++computed;
-    }
+    if (held_[c] && !bricks_[c].envelope && missing.size() < kEnvelopesPerHold)
+      missing.push_back(c);
   }
-  if (computed > 0) refreshSums();
+  // Each brick's envelope on its own (a third of a millisecond each on the 1024³ torus, about
+  // ten a step while bricks stream in), in parallel.
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, missing.size(), 1), [&](const auto& range) {
+    for (std::size_t k = range.begin(); k < range.end(); ++k) {
+      Candidate& c = bricks_[missing[k]];
+      c.envelope = std::make_shared<const Envelope>(envelopeOf(c, *held_[missing[k]]));
+    }
+  });
+  if (!missing.empty()) refreshSums();
   heldIndex_.clear();
   heldCumulative_.clear();
   // The share by the weight's estimated integral (the envelope's mass; a brick without one, by
