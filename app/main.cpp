@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 #include <cstring>
 #include <exception>
@@ -55,7 +56,17 @@ void addThreadsFlag(CLI::App* command, CommonFlags& common) {
       ->add_option("--threads", common.threads,
                    "Compute on at most N threads (the parallel work, and the software "
                    "renderer's unless LP_NUM_THREADS is set); default: every core")
-      ->check(CLI::Range(1, 4096))
+      ->check(CLI::Validator(
+          [](std::string& value) -> std::string {
+            int n = 0;
+            const char* end = value.data() + value.size();
+            const auto [stop, error] = std::from_chars(value.data(), end, n);
+            if (error != std::errc{} || stop != end)
+              return "'" + value + "' is not a whole number of threads";
+            if (n < 1 || n > 4096) return "must be 1 to 4096 threads, not " + value;
+            return {};
+          },
+          "1 to 4096", "threads"))
       ->type_name("N");
 }
 

@@ -415,12 +415,17 @@ TEST(VolumeBench, ThreadsLimitTheRunAndChangeNoFrame) {
   EXPECT_GE(all["threads"].get<int>(), 1);
   expectTheSameFrames(all, one);
   expectTheSameFrames(all, three);
-  for (const char* bad : {"0", "-2", "many"}) {
+  for (const auto& [bad, why] :
+       std::vector<std::pair<std::string, std::string>>{{"0", "must be 1 to 4096 threads, not 0"},
+                                                        {"-2", "must be 1 to 4096 threads, not -2"},
+                                                        {"many", "'many' is not a whole number"},
+                                                        {"2x", "'2x' is not a whole number"}}) {
     const auto refused =
         testing::runCommand(testing::kinvisExecutable() + " bench " + testing::shellQuote(store) +
                             " --threads " + bad + " -q 2>&1");
     EXPECT_EQ(refused.exitCode, 2) << bad;
     EXPECT_NE(refused.output.find("--threads"), std::string::npos) << refused.output;
+    EXPECT_NE(refused.output.find(why), std::string::npos) << refused.output;
     EXPECT_EQ(std::count(refused.output.begin(), refused.output.end(), '\n'), 1) << refused.output;
   }
 }
