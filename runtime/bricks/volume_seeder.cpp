@@ -155,13 +155,22 @@ void VolumeSeeder::refreshSums() {
 }
 
 void VolumeSeeder::holdResident() {
-  held_.resize(bricks_.size());
+  held_.assign(bricks_.size(), nullptr);
   std::vector<std::size_t> missing;  // held, without an envelope yet
-  for (std::size_t c = 0; c < bricks_.size(); ++c) {
-    held_[c] = bricks_[c].pinned ? nullptr : cache_.peek(level_, bricks_[c].brick);
+  // When focusing, the focused candidates only: draws take no others, and a place sampled in
+  // one that is not held is sampled through the cache instead (the same sample). Looking each
+  // candidate up in the cache costs a few hundred nanoseconds, and a 1024³ torus's finest level
+  // has about ten thousand, a third of them in view.
+  const auto peekAt = [&](std::size_t c) {
+    if (bricks_[c].pinned) return;
+    held_[c] = cache_.peek(level_, bricks_[c].brick);
     if (held_[c] && !bricks_[c].envelope && missing.size() < kEnvelopesPerHold)
       missing.push_back(c);
-  }
+  };
+  if (focusing_)
+    for (std::size_t c : focusIndex_) peekAt(c);
+  else
+    for (std::size_t c = 0; c < bricks_.size(); ++c) peekAt(c);
   // Each brick's envelope on its own (a third of a millisecond each on the 1024³ torus, about
   // ten a step while bricks stream in), in parallel.
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, missing.size(), 1), [&](const auto& range) {

@@ -42,15 +42,16 @@ class VolumeSeeder {
   std::optional<Vec3d> draw(CounterRandom& random, bool wait = true, int maxTries = kMaxTries,
                             bool request = true);
 
-  // Takes hold of the candidate bricks that are resident now (BrickCache::peek), so that
-  // draws without waiting read them without the cache's lock until release(); draws then
-  // request and reject the others. For a burst of draws from many threads (rebirths).
+  // Takes hold of the candidate bricks that are resident now (BrickCache::peek; of the
+  // focused ones when focusing), so that draws without waiting read them without the cache's
+  // lock until release(); draws then request and reject the others. For a burst of draws
+  // from many threads (rebirths). Focus first.
   void holdResident();
   void release();
   // While held (holdResident), the fields of `brick` of this seeder's level when it is a
-  // candidate held resident (or the pinned level's), else null: for sampling the places drawn
-  // without the cache's lock, which threads rebirthing particles at once contend for. Many
-  // threads may ask at once.
+  // candidate held resident (focused, when focusing; or the pinned level's), else null: for
+  // sampling the places drawn without the cache's lock, which threads rebirthing particles at once
+  // contend for. Many threads may ask at once.
   const store::PackedBrick* held(Index3 brick) const;
   // While held, for draws that may take resident bricks only (issue 16: on a 1024³ store a
   // ninth of the weight the view chose at the finest level was resident, and drawing every
