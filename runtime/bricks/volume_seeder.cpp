@@ -148,7 +148,7 @@ void VolumeSeeder::refreshSums() {
   double focused = 0;
   for (std::size_t k = 0; k < focusIndex_.size(); ++k) {
     const std::size_t c = focusIndex_[k];
-    focused += cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+    focused += weightOf(c);
     focusCumulative_[k] = focused;
   }
   if (!focusIndex_.empty()) focusing_ = focusing_ && focused > 0;
@@ -167,10 +167,7 @@ void VolumeSeeder::holdResident() {
     if (held_[c] && !bricks_[c].envelope && missing.size() < kEnvelopesPerHold)
       missing.push_back(c);
   };
-  if (focusing_)
-    for (std::size_t c : focusIndex_) peekAt(c);
-  else
-    for (std::size_t c = 0; c < bricks_.size(); ++c) peekAt(c);
+  forEachInScope(peekAt);
   // Each brick's envelope on its own (a third of a millisecond each on the 1024³ torus, about
   // ten a step while bricks stream in), in parallel.
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, missing.size(), 1), [&](const auto& range) {
@@ -188,7 +185,7 @@ void VolumeSeeder::holdResident() {
   double held = 0, heldMass = 0, allMass = 0;
   const auto take = [&](std::size_t c) {
     const Candidate& candidate = bricks_[c];
-    const double w = cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+    const double w = weightOf(c);
     const double mass = candidate.envelope ? candidate.envelope->mass : w;
     allMass += mass;
     if (!candidate.pinned && !held_[c]) return;
@@ -197,10 +194,7 @@ void VolumeSeeder::holdResident() {
     heldIndex_.push_back(c);
     heldCumulative_.push_back(held);
   };
-  if (focusing_)
-    for (std::size_t c : focusIndex_) take(c);
-  else
-    for (std::size_t c = 0; c < bricks_.size(); ++c) take(c);
+  forEachInScope(take);
   heldShare_ = allMass > 0 ? heldMass / allMass : 0.0;
   holding_ = true;
 }

@@ -91,7 +91,7 @@ class VolumeSeeder {
             geometry.origin[a] + geometry.spacing[a] * (bricks_[c].low[a] + bricks_[c].extent[a]));
       }
       if (!keep(low, high)) continue;
-      sum += cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+      sum += weightOf(c);
       focusIndex_.push_back(c);
       focusCumulative_.push_back(sum);
     }
@@ -136,6 +136,18 @@ class VolumeSeeder {
                                  bool request);
   // cumulative_ (and focusCumulative_) from the candidates' envelopes or bounds.
   void refreshSums();
+  // Candidate c's weight in the running sums: its envelope's, or bound × volume.
+  double weightOf(std::size_t c) const {
+    return cumulative_[c] - (c > 0 ? cumulative_[c - 1] : 0.0);
+  }
+  // visit(c) for the focused candidates when focusing, else for every one.
+  template <typename Visit>
+  void forEachInScope(Visit&& visit) const {
+    if (focusing_)
+      for (std::size_t c : focusIndex_) visit(c);
+    else
+      for (std::size_t c = 0; c < bricks_.size(); ++c) visit(c);
+  }
   BrickCache& cache_;
   int level_;
   Weight weight_;
