@@ -57,7 +57,10 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
     cells_[a] = std::clamp<std::int64_t>(
         static_cast<std::int64_t>(std::floor((hi[a] - lo[a]) * inverseCell_)) + 1, 1,
         std::int64_t{1} << 21);
-  for (int a = 0; a < 3; ++a) bricks_[a] = (cells_[a] + kBrickMask) >> kBrickBits;
+  for (int a = 0; a < 3; ++a) {
+    lastCell_[a] = static_cast<float>(cells_[a] - 1);
+    bricks_[a] = (cells_[a] + kBrickMask) >> kBrickBits;
+  }
   const std::size_t n = positions.size();
   cellOfParticle_.resize(n);
   bucketOfParticle_.resize(n);
@@ -68,11 +71,16 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const auto& range) {
     CollectedKeys::PerThread& local = collected.perThread.local();
     if (local.recent.empty()) local.recent.assign(CollectedKeys::kRecent, kNoBrick);
+    std::uint64_t lastKey = kNoBrick;
     for (std::size_t i = range.begin(); i < range.end(); ++i) {
       std::int64_t c[3];
       cellCoordinates(positions[i], c);
       const std::uint64_t key = brickKey(c);
       cellOfParticle_[i] = (key << kBrickCellBits) + placeInBrick(c);
+      // Neighbours in slot order mostly share a brick (the slots are in grid order every few
+      // steps): that repeat costs one comparison.
+      if (key == lastKey) continue;
+      lastKey = key;
       std::uint64_t& recent = local.recent[(key * 0x9E3779B97F4A7C15ull) >> 52];
       if (recent == key) continue;
       recent = key;
@@ -117,7 +125,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
       static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()),
       tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
   const std::size_t parts =
-      std::clamp<std::size_t>(std::min(threads, positions.size() >> 16), 1, 64);
+      std::clamp<std::size_t>(std::min(threads, positions.size() >> 15), 1, 64);
   const std::uint64_t partBuckets = (buckets + parts - 1) / parts;
   auto bucketsOfPart = [&](std::size_t part) {
     const std::uint64_t begin = std::min<std::uint64_t>(part * partBuckets, buckets);

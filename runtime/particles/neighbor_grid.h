@@ -97,11 +97,13 @@ class NeighborGrid {
   // The cell coordinates of a point, relative to the box's first cell, clamped to the box (a
   // point outside it then queries a superset of its true neighbour cells, which the distance
   // test filters).
+  // Clamped in float, then truncated: the same cells as flooring and clamping the integer
+  // (below 0 both give 0, and the last cell's index is exact in float), without a floor
+  // (a branchy sequence on baseline x86-64) and safe for NaN (std::max(0, NaN) is 0).
   void cellCoordinates(Vec3f p, std::int64_t c[3]) const {
     for (int a = 0; a < 3; ++a)
-      c[a] = std::clamp<std::int64_t>(
-          static_cast<std::int64_t>(std::floor((p[a] - origin_[a]) * inverseCell_)), 0,
-          cells_[a] - 1);
+      c[a] = static_cast<std::int32_t>(
+          std::min(std::max(0.0f, (p[a] - origin_[a]) * inverseCell_), lastCell_[a]));
   }
   static constexpr int kBrickBits = 4;  // bricks of 16³ cells
   static constexpr int kBrickCellBits = 3 * kBrickBits;
@@ -151,6 +153,7 @@ class NeighborGrid {
   float radius_ = 1, inverseCell_ = 1;
   Vec3f origin_;
   std::int64_t cells_[3] = {1, 1, 1};
+  float lastCell_[3] = {0, 0, 0};       // cells_ - 1, exact in float (cells_ <= 2^21)
   std::int64_t bricks_[3] = {1, 1, 1};  // cells_ / 16, rounded up
   // The occupied bricks: keys in ascending order, and the table rankOfBrick probes.
   std::vector<std::uint64_t> brickKeys_;
