@@ -9,8 +9,6 @@
 #include <limits>
 #include <numbers>
 #include <queue>
-#include <unordered_map>
-#include <unordered_set>
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -19,6 +17,7 @@
 
 #include "base/check.h"
 #include "base/error.h"
+#include "base/key_table.h"
 #include "base/random.h"
 #include "base/timing.h"
 #include "runtime/bricks/volume_sampler.h"
@@ -100,10 +99,10 @@ struct VolumeParticleSystem::Resolved {
   std::vector<BrickCell> cells;                   // per particle, in the brick it samples
   std::vector<std::uint32_t> pending, nextPending;
   std::vector<std::shared_ptr<const store::PackedBrick>> held;
-  std::unordered_map<std::uint64_t, std::uint32_t> slotOfBrick;
-  std::unordered_map<std::uint64_t, std::uint32_t> missing;    // fine bricks wanted -> particles
-  std::unordered_map<std::uint64_t, std::uint32_t> lookAhead;  // fine bricks ahead -> particles
-  std::vector<std::uint64_t> aheadKey;                         // per particle of this step's turn
+  KeyTable<std::uint32_t> slotOfBrick;
+  KeyTable<std::uint32_t> missing;      // fine bricks wanted -> particles
+  KeyTable<std::uint32_t> lookAhead;    // fine bricks ahead -> particles
+  std::vector<std::uint64_t> aheadKey;  // per particle of this step's turn
   // Level of detail (issue 15), per particle: the level the view wants there, and the level
   // the budget gives (the wanted one or coarser); both level_ without a view.
   std::vector<std::int8_t> wanted, assigned;
@@ -127,7 +126,7 @@ struct VolumeParticleSystem::Resolved {
     bool stored;
   };
   std::vector<Node> nodes;
-  std::unordered_map<std::uint64_t, int> nodeOf;  // levelKey -> node
+  KeyTable<int> nodeOf;  // levelKey -> node
   // The bricks the particles are in at each level, per piece of the particles, in the order
   // of their first particle there: the brick key, that particle and the most pixels a
   // particle in the brick gains; and where each key is in the piece's list.
@@ -138,13 +137,13 @@ struct VolumeParticleSystem::Resolved {
   };
   struct PieceLevel {
     std::vector<BrickOfPiece> bricks;
-    std::unordered_map<std::uint64_t, std::uint32_t> indexOf;
+    KeyTable<std::uint32_t> indexOf;
     std::uint64_t lastKey;  // the brick of the piece's last particle at the level
     std::uint32_t current;  // and its place in `bricks`
   };
   std::vector<std::vector<PieceLevel>> pieces;  // [piece][level]
   std::vector<std::uint64_t> keptOrder;
-  std::unordered_set<std::uint64_t> kept;  // levelKey of the bricks the budget keeps
+  KeyTable<bool> kept;  // levelKey of the bricks the budget keeps
   struct Scratch {
     std::vector<Vec3f> zeros;
     std::vector<VolumeSample> samples;
@@ -668,10 +667,10 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
         Resolved::PieceLevel& part = parts[static_cast<std::size_t>(level)];
         if (key != part.lastKey) {
           part.lastKey = key;
-          const auto [it, inserted] =
-              part.indexOf.try_emplace(key, static_cast<std::uint32_t>(part.bricks.size()));
+          const auto [index, inserted] =
+              part.indexOf.tryEmplace(key, static_cast<std::uint32_t>(part.bricks.size()));
           if (inserted) part.bricks.push_back({key, id, 0.0f});
-          part.current = it->second;
+          part.current = index;
         }
         // Keeping the brick is worth the detail this particle gains over the level above.
         const float voxelAbove =
@@ -685,19 +684,19 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
     const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
     for (const std::vector<Resolved::PieceLevel>& parts : r.pieces)
       for (const Resolved::BrickOfPiece& brick : parts[static_cast<std::size_t>(level)].bricks) {
-        const auto [it, inserted] =
-            r.nodeOf.try_emplace(levelKey(level, brick.key), static_cast<int>(r.nodes.size()));
+        const auto [found, inserted] =
+            r.nodeOf.tryEmplace(levelKey(level, brick.key), static_cast<int>(r.nodes.size()));
+        const int node = found;
         if (inserted) {
           // Its parent: the brick of the level above that its first particle is in.
           if (level < coarsest) {
-            const auto up = r.nodeOf.find(levelKey(level + 1, keyAt(brick.first, level + 1)));
-            if (up != r.nodeOf.end())
-              r.nodes[static_cast<std::size_t>(up->second)].children.push_back(it->second);
+            if (const int* up = r.nodeOf.find(levelKey(level + 1, keyAt(brick.first, level + 1))))
+              r.nodes[static_cast<std::size_t>(*up)].children.push_back(node);
           }
           const bool stored = cache_.stored(level, store::brickFromKey(brick.key, geometry.bricks));
           r.nodes.push_back({level, brick.key, 0, {}, stored});
         }
-        float& pixels = r.nodes[static_cast<std::size_t>(it->second)].pixels;
+        float& pixels = r.nodes[static_cast<std::size_t>(node)].pixels;
         pixels = std::max(pixels, brick.pixels);
       }
   }
@@ -730,7 +729,7 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
       r.keptOrder.push_back(levelKey(node.level, node.key));
     }
     // (An empty brick takes no room: its particles sample it, find nothing and are reborn.)
-    r.kept.insert(levelKey(node.level, node.key));
+    r.kept.tryEmplace(levelKey(node.level, node.key), true);
     if (node.stored)
       for (int child : node.children) push(child);
   }
@@ -751,7 +750,8 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
       if (!same) {
         lastLimit = limit;
         lastLevel = coarsest;
-        while (lastLevel > limit && r.kept.count(levelKey(lastLevel - 1, keyAt(id, lastLevel - 1))))
+        while (lastLevel > limit &&
+               r.kept.contains(levelKey(lastLevel - 1, keyAt(id, lastLevel - 1))))
           --lastLevel;
       }
       r.assigned[i] = static_cast<std::int8_t>(lastLevel);
@@ -822,18 +822,18 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
       }
       if (key == kNoBrick) continue;  // outside the volume: level -1
       if (key != lastKey) {
-        auto [it, inserted] = r.slotOfBrick.try_emplace(key, kMissingSlot);
+        auto [slot, inserted] = r.slotOfBrick.tryEmplace(key, kMissingSlot);
         if (inserted) {
           const Index3 brick = store::brickFromKey(key, geometry.bricks);
           if (!cache_.stored(level, brick)) {
-            it->second = kEmptySlot;
+            slot = kEmptySlot;
           } else if (auto fields = cache_.find(level, brick)) {
-            it->second = static_cast<std::uint32_t>(r.held.size());
+            slot = static_cast<std::uint32_t>(r.held.size());
             r.held.push_back(std::move(fields));
           }
         }
         lastKey = key;
-        lastSlot = it->second;
+        lastSlot = slot;
       }
       if (lastSlot == kMissingSlot) {
         r.nextPending.push_back(i);
@@ -915,17 +915,18 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
       // With levels from the view, only what the budget keeps (or the pinned level): another
       // brick would evict one it keeps.
       const bool allowed =
-          !lodActive_ || r.kept.count(key) || BrickCache::levelOfKey(key) == coarsestLevel();
-      if (allowed && !r.missing.count(key)) ++r.lookAhead[key];
+          !lodActive_ || r.kept.contains(key) || BrickCache::levelOfKey(key) == coarsestLevel();
+      if (allowed && !r.missing.contains(key)) ++r.lookAhead[key];
     }
   }
   // The bricks particles are in, most crowded first; then those they are heading for. Ties
   // by key, so the order does not depend on hashing.
   using Wanted = std::pair<std::uint32_t, std::uint64_t>;  // particles, key
-  auto ordered = [](const std::unordered_map<std::uint64_t, std::uint32_t>& counts) {
+  auto ordered = [](const KeyTable<std::uint32_t>& counts) {
     std::vector<Wanted> list;
     list.reserve(counts.size());
-    for (const auto& [key, particles] : counts) list.emplace_back(particles, key);
+    counts.forEach(
+        [&](std::uint64_t key, std::uint32_t particles) { list.emplace_back(particles, key); });
     std::sort(list.begin(), list.end(), [](const Wanted& x, const Wanted& y) {
       return x.first != y.first ? x.first > y.first : x.second < y.second;
     });
