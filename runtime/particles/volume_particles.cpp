@@ -610,22 +610,12 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
       r.pixelsPerUnit[i] = std::max(r.pixelsPerUnit[i], ahead->focalPixels / there);
     }
   });
-  // Each particle's brick at every level it may be given: from the finer of its budgeted level
-  // and the finest, up (the finer ones are never looked at).
+  // Each particle's brick at every level it may be given, from the finer of its budgeted level
+  // and the finest up (the finer ones are never looked at), found in the pass below.
   const int b = meta_.brickSize;
   r.levelKeys.resize(n * static_cast<std::size_t>(levels));
   std::vector<BrickKeyLocator> locators;
   for (const store::LevelGeometry& geometry : meta_.levels) locators.emplace_back(geometry, b);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kParticleGrain), [&](const auto& range) {
-    for (std::size_t i = range.begin(); i < range.end(); ++i) {
-      const int from = std::max<int>(r.budgeted[i], finest);
-      for (int level = 0; level < levels; ++level)
-        r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)] =
-            level < from
-                ? kNoBrick
-                : locators[static_cast<std::size_t>(level)].keyOf(p.position[i], level > finest);
-    }
-  });
   auto keyAt = [&](std::uint32_t i, int level) {
     return r.levelKeys[i * static_cast<std::size_t>(levels) + static_cast<std::size_t>(level)];
   };
@@ -644,10 +634,10 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
   // empty one too: it costs nothing), its children the nodes of the next finer level below.
   r.nodes.clear();
   r.nodeOf.clear();
-  // The bricks the particles are in at each level are found in one parallel pass, in pieces
-  // of the particles, and the nodes made from them level by level in order: the same nodes in
-  // the same order as a pass over the particles one by one (a brick's node is made at its
-  // first particle), the pixels maxima in any order.
+  // The bricks the particles are in at each level (their keys, too) are found in one parallel
+  // pass, in pieces of the particles, and the nodes made from them level by level in order:
+  // the same nodes in the same order as a pass over the particles one by one (a brick's node
+  // is made at its first particle), the pixels maxima in any order.
   const std::size_t pieceSize = std::max<std::size_t>(kParticleGrain, (n + 63) / 64);
   r.pieces.resize((n + pieceSize - 1) / pieceSize);
   tbb::parallel_for(std::size_t{0}, r.pieces.size(), [&](std::size_t piece) {
@@ -661,8 +651,13 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
     }
     for (std::size_t i = piece * pieceSize; i < std::min(n, (piece + 1) * pieceSize); ++i) {
       const auto id = static_cast<std::uint32_t>(i);
-      for (int level = std::max<int>(r.budgeted[i], finest); level <= coarsest; ++level) {
-        const std::uint64_t key = keyAt(id, level);
+      const int from = std::max<int>(r.budgeted[i], finest);
+      std::uint64_t* keys = r.levelKeys.data() + i * static_cast<std::size_t>(levels);
+      std::fill(keys, keys + from, kNoBrick);
+      for (int level = from; level <= coarsest; ++level) {
+        const std::uint64_t key =
+            locators[static_cast<std::size_t>(level)].keyOf(p.position[i], level > finest);
+        keys[level] = key;
         if (key == kNoBrick) continue;
         Resolved::PieceLevel& part = parts[static_cast<std::size_t>(level)];
         if (key != part.lastKey) {
