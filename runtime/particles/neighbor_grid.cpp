@@ -120,7 +120,7 @@ void NeighborGrid::build(std::span<const Vec3f> positions, float radius) {
   // a range of buckets, scans every particle (in slot order) and counts and places only those
   // of its own buckets. Scanning the buckets is cheap next to placing particles, and no two
   // parts write the same entry. One part per thread that may run, and none for fewer than
-  // 64k particles: each part costs a scan of them all.
+  // 32k particles: each part costs a scan of them all (400 KB of bucket numbers at 100k).
   const auto threads = std::min<std::size_t>(
       static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()),
       tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));

@@ -96,10 +96,9 @@ class NeighborGrid {
   }
   // The cell coordinates of a point, relative to the box's first cell, clamped to the box (a
   // point outside it then queries a superset of its true neighbour cells, which the distance
-  // test filters).
-  // Clamped in float, then truncated: the same cells as flooring and clamping the integer
-  // (below 0 both give 0, and the last cell's index is exact in float), without a floor
-  // (a branchy sequence on baseline x86-64) and safe for NaN (std::max(0, NaN) is 0).
+  // test filters). Clamped in float, then truncated: the same cells as flooring and clamping
+  // the integer (below 0 both give 0, and the last cell's index is exact in float), without a
+  // floor (a branchy sequence on baseline x86-64) and safe for NaN (std::max(0, NaN) is 0).
   void cellCoordinates(Vec3f p, std::int64_t c[3]) const {
     for (int a = 0; a < 3; ++a)
       c[a] = static_cast<std::int32_t>(
