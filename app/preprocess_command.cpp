@@ -70,6 +70,8 @@ int runPreprocess(PreprocessCommand& command) {
                                        {"voxels_per_second", rate},
                                        {"tiles_resumed", report.tilesResumed},
                                        {"bricks_per_tile", report.bricksPerTile},
+                                       {"threads", report.threads},
+                                       {"modelled_bytes", report.modelledBytes},
                                        {"peak_rss_bytes", report.peakRssBytes}}
                             .dump()
                             .c_str());

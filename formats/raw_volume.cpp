@@ -169,6 +169,11 @@ constexpr bool kHostLittle = std::endian::native == std::endian::little;
 
 class RawFileVolume final : public VolumeSource {
  public:
+  // Rows read at once: up to 1 MiB without gaps, 256 KiB with them (a tile narrower than the
+  // volume: its rows' gaps are read too, a few percent of a call's cost, instead of a system
+  // call a row). Each reading thread keeps a buffer that large (or one row, if longer).
+  static constexpr BoxRunLimits kRunLimits{kRawReadBufferBytes, std::uint64_t(256) << 10};
+
   // Takes ownership of `fd`.
   RawFileVolume(RawLayout layout, int fd, std::string where)
       : layout_(std::move(layout)), fd_(fd), where_(std::move(where)) {
@@ -182,25 +187,24 @@ class RawFileVolume final : public VolumeSource {
     const Index3 dims = layout_.info.dims;
     checkBoxInside(begin, count, dims);
     const std::size_t typeSize = scalarTypeSize(layout_.info.type);
-    // Merge rows into one contiguous run where the box spans whole rows or planes.
-    std::int64_t runVoxels = count.x, rowsPerRun = 1, runsPerZ = count.y;
-    if (count.x == dims.x) {
-      rowsPerRun = count.y;
-      runVoxels = count.x * count.y;
-      runsPerZ = 1;
-    }
     thread_local std::vector<unsigned char> buffer;
-    buffer.resize(static_cast<std::size_t>(runVoxels) * typeSize);
-    float* target = out;
-    for (std::int64_t z = 0; z < count.z; ++z) {
-      for (std::int64_t run = 0; run < runsPerZ; ++run) {
-        const std::int64_t y = begin.y + run * rowsPerRun;
-        const std::uint64_t voxelIndex =
-            (static_cast<std::uint64_t>(begin.z + z) * dims.y + y) * dims.x + begin.x;
-        readExactly(buffer.data(), buffer.size(), layout_.offset + voxelIndex * typeSize);
-        const std::size_t bad = convert(layout_.info.type, buffer.data(), runVoxels, swap_, target);
-        if (bad != static_cast<std::size_t>(runVoxels)) {
-          const std::uint64_t at = voxelIndex + bad;
+    forEachBoxRun(dims, begin, count, typeSize, kRunLimits, [&](const BoxRun& run) {
+      buffer.resize(static_cast<std::size_t>(run.spanVoxels()) * typeSize);
+      readExactly(buffer.data(), buffer.size(),
+                  layout_.offset + static_cast<std::uint64_t>(run.fileVoxel) * typeSize);
+      // A run without gaps converts at once; one with gaps, row by row, skipping them.
+      const bool whole = run.gapFree();
+      const std::int64_t pieces = whole ? 1 : run.rows;
+      const std::int64_t voxels = whole ? run.rows * run.rowVoxels : run.rowVoxels;
+      for (std::int64_t piece = 0; piece < pieces; ++piece) {
+        const std::int64_t fileVoxel = run.fileVoxel + piece * run.pitch;
+        float* target = out + run.boxVoxel + piece * run.rowVoxels;
+        const std::size_t bad =
+            convert(layout_.info.type,
+                    buffer.data() + static_cast<std::size_t>(piece * run.pitch) * typeSize,
+                    static_cast<std::size_t>(voxels), swap_, target);
+        if (bad != static_cast<std::size_t>(voxels)) {
+          const std::uint64_t at = static_cast<std::uint64_t>(fileVoxel) + bad;
           const auto nx = static_cast<std::uint64_t>(dims.x),
                      ny = static_cast<std::uint64_t>(dims.y);
           throwNonFiniteVoxel(
@@ -209,9 +213,8 @@ class RawFileVolume final : public VolumeSource {
                static_cast<std::int64_t>(at / nx / ny)},
               where_);
         }
-        target += runVoxels;
       }
-    }
+    });
   }
 
  private:

@@ -6,6 +6,7 @@
 // to a temporary raw file.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -49,6 +50,56 @@ void validateGeometry(Index3 dims, Vec3d spacing, Vec3d origin, const std::strin
 
 // The invariant of VolumeSource::read: the box [begin, begin + count) lies inside `dims`.
 void checkBoxInside(Index3 begin, Index3 count, Index3 dims);
+// The rows of the box [begin, begin + count) of a volume stored x fastest (a raw file), in
+// groups that one read or write can move: a run is `rows` consecutive rows of the box whose
+// starts lie `pitch` voxels apart in the file. A box as wide as the volume has no gaps between
+// its rows, and its runs span up to `gapFree` bytes of the file (whole planes once a plane
+// fits); a narrower box's runs also cover the gaps between its rows, up to `gapped` bytes (0:
+// one row a run). Either way a run holds at least one row. On virtual machines a system call
+// costs about a microsecond and copying a kilobyte from the page cache far less, so reading a
+// tile's rows with their gaps, a few calls in all, is many times faster than a call a row.
+struct BoxRunLimits {
+  std::uint64_t gapFree = 0, gapped = 0;  // bytes
+};
+struct BoxRun {
+  std::int64_t fileVoxel = 0;  // the first row's first voxel, counted in the file
+  std::int64_t boxVoxel = 0;   // and in the box
+  std::int64_t rows = 0;
+  std::int64_t rowVoxels = 0;  // count.x
+  std::int64_t pitch = 0;      // the volume's width
+  bool gapFree() const { return rowVoxels == pitch || rows == 1; }
+  // The voxels of the file from the run's first voxel to its last.
+  std::int64_t spanVoxels() const { return (rows - 1) * pitch + rowVoxels; }
+};
+template <typename Visit>
+void forEachBoxRun(Index3 dims, Index3 begin, Index3 count, std::size_t voxelBytes,
+                   BoxRunLimits limits, Visit&& visit) {
+  if (count.x <= 0 || count.y <= 0 || count.z <= 0) return;
+  const bool fullWidth = count.x == dims.x;
+  const std::uint64_t limit = (fullWidth ? limits.gapFree : limits.gapped) / voxelBytes;
+  const auto width = static_cast<std::uint64_t>(dims.x);
+  std::int64_t rowsPerRun = 1, planesPerRun = 1;
+  if (limit >= static_cast<std::uint64_t>(count.x))
+    rowsPerRun = static_cast<std::int64_t>(
+        std::min<std::uint64_t>(static_cast<std::uint64_t>(count.y),
+                                (limit - static_cast<std::uint64_t>(count.x)) / width + 1));
+  if (fullWidth && count.y == dims.y && rowsPerRun == count.y)
+    planesPerRun = static_cast<std::int64_t>(
+        std::clamp<std::uint64_t>(limit / (width * static_cast<std::uint64_t>(dims.y)), 1,
+                                  static_cast<std::uint64_t>(count.z)));
+  BoxRun run;
+  run.rowVoxels = count.x;
+  run.pitch = dims.x;
+  for (std::int64_t z = 0; z < count.z; z += planesPerRun)
+    for (std::int64_t y = 0; y < count.y; y += rowsPerRun) {
+      run.fileVoxel = ((begin.z + z) * dims.y + begin.y + y) * dims.x + begin.x;
+      run.boxVoxel = (z * count.y + y) * count.x;
+      run.rows = planesPerRun > 1 ? std::min(planesPerRun, count.z - z) * count.y
+                                  : std::min(rowsPerRun, count.y - y);
+      visit(static_cast<const BoxRun&>(run));
+    }
+}
+
 // Throws the InputError every reader gives for a NaN or infinite voxel.
 [[noreturn]] void throwNonFiniteVoxel(float value, Index3 voxel, const std::string& where);
 // Calls throwNonFiniteVoxel for the first non-finite value of a box read at `begin`.
@@ -84,6 +135,10 @@ struct RawLayout {
   // What to check when the size is wrong (e.g. the raw options); empty means the header.
   std::string sizeHint;
 };
+
+// What a raw-layout volume's reads hold per thread, at most (or one row of the file, if longer):
+// memory models count it.
+inline constexpr std::uint64_t kRawReadBufferBytes = std::uint64_t(1) << 20;
 
 // Opens a raw-layout volume. Gzip data and standard input are spooled into `spoolDir`
 // (a temporary file, removed when the source is destroyed).

@@ -16,9 +16,10 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
-#include <tbb/info.h>
+#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_pipeline.h>
+#include <tbb/task_arena.h>
 #include <nlohmann/json.hpp>
 
 #include "base/check.h"
@@ -59,8 +60,20 @@ struct TileWork {
   Index3 regionBegin, regionDims;
   std::vector<float> raw;
   std::vector<BrickOutcome> bricks;
-  std::vector<float> coarse;
+  std::vector<float> coarse;  // the tile's share of the next coarser level
+  Index3 coarseBegin, coarseCount;
   float valueMin = 0, valueMax = 0;
+};
+
+// The next coarser level's voxels that one brick row (all the tiles of one brick y and z)
+// owns, gathered tile by tile in the pipeline's ordered stage and written once the row is
+// complete: as wide as the level, so its planes go out in one write each, where a tile
+// narrower than the volume would write each of its rows separately (a system call a row).
+struct CoarseRow {
+  std::vector<float> values;
+  Index3 begin, count;      // the rows the buffer holds (x: the whole level)
+  std::int64_t xBegin = 0;  // x range filled so far
+  std::int64_t xEnd = 0;
 };
 
 // One worker's buffers for the brick it is computing: the brick's voxels with their halo and
@@ -132,6 +145,7 @@ struct LevelJob {
   std::int64_t tileBricks = 1;
   VolumeSource* input = nullptr;
   ScratchVolume* coarser = nullptr;  // next level's scalar, or null at the coarsest
+  CoarseRow coarseRow;
   store::StoreWriter* writer = nullptr;
   Progress* progress = nullptr;
   std::string outputPath;  // for messages
@@ -270,12 +284,52 @@ void computeTile(const LevelJob& job, TileWork& work,
       begin[axis] = low;
       count[axis] = high - low;
     }
+    work.coarseBegin = begin;
+    work.coarseCount = count;
     if (count.volume() > 0) {
       work.coarse.resize(static_cast<std::size_t>(count.volume()));
       downsampleBox(raw, level.dims, begin, count, work.coarse);
-      job.coarser->write(begin, count, work.coarse.data());
     }
   }
+}
+
+// Writes what the coarse row holds to the scratch file and empties it.
+void flushCoarseRow(LevelJob& job) {
+  CoarseRow& row = job.coarseRow;
+  if (!job.coarser || row.xEnd <= row.xBegin) return;
+  const Index3 count{row.xEnd - row.xBegin, row.count.y, row.count.z};
+  if (row.xBegin == 0 && row.xEnd == row.count.x) {
+    job.coarser->write(row.begin, row.count, row.values.data());
+  } else {
+    // A row cut short (a stop, or a run resumed within a row): only the part filled.
+    std::vector<float> part(static_cast<std::size_t>(count.volume()));
+    for (std::int64_t r = 0; r < count.y * count.z; ++r)
+      std::copy_n(row.values.data() + r * row.count.x + row.xBegin, count.x,
+                  part.data() + r * count.x);
+    job.coarser->write({row.xBegin, row.begin.y, row.begin.z}, count, part.data());
+  }
+  row.xBegin = row.xEnd = 0;
+}
+
+// Adds a tile's coarse voxels to the row (in tile order: the ordered stage calls it).
+void addToCoarseRow(LevelJob& job, const TileWork& work) {
+  if (!job.coarser || work.coarseCount.volume() <= 0) return;
+  CoarseRow& row = job.coarseRow;
+  const Index3 dims = job.coarser->info().dims;
+  const bool sameRow = row.xEnd > row.xBegin && row.begin.y == work.coarseBegin.y &&
+                       row.begin.z == work.coarseBegin.z && row.xEnd == work.coarseBegin.x;
+  if (!sameRow) {
+    flushCoarseRow(job);
+    row.begin = {0, work.coarseBegin.y, work.coarseBegin.z};
+    row.count = {dims.x, work.coarseCount.y, work.coarseCount.z};
+    row.values.resize(static_cast<std::size_t>(row.count.volume()));
+    row.xBegin = row.xEnd = work.coarseBegin.x;
+  }
+  const Index3 count = work.coarseCount;
+  for (std::int64_t r = 0; r < count.y * count.z; ++r)
+    std::copy_n(work.coarse.data() + r * count.x, count.x,
+                row.values.data() + r * row.count.x + work.coarseBegin.x);
+  row.xEnd = work.coarseBegin.x + count.x;
 }
 
 void writeTile(LevelJob& job, TileWork& work) {
@@ -309,11 +363,15 @@ void writeTile(LevelJob& job, TileWork& work) {
     }
   }
   flushRun();
+  addToCoarseRow(job, work);
   job.tilesWritten = work.tile.index + 1;
-  // Each commit flushes HDF5 twice, which costs milliseconds; once a second bounds both that
-  // cost and the work a killed run has to redo.
+  // A commit promises the coarse voxels of every tile before it, so it comes at the end of a
+  // brick row, once the row's coarse voxels are written. Each commit flushes HDF5 twice, which
+  // costs milliseconds; once a second bounds both that cost and the work a killed run redoes.
+  const bool rowEnds = work.tile.firstBrick.x + work.tile.brickCount == level.bricks.x;
+  if (rowEnds) flushCoarseRow(job);
   const auto now = std::chrono::steady_clock::now();
-  if (now - job.lastCommit >= kCommitInterval) {
+  if (rowEnds && now - job.lastCommit >= kCommitInterval) {
     job.writer->commit(job.level, job.tilesWritten);
     job.lastCommit = now;
   }
@@ -362,18 +420,22 @@ void runLevel(LevelJob& job) {
           tbb::make_filter<TileWork*, void>(tbb::filter_mode::serial_in_order,
                                             [&](TileWork* work) { writeTile(job, *work); }));
   // Everything written is committed at the end of a level and on a clean stop.
+  flushCoarseRow(job);
   job.writer->commit(job.level, job.tilesWritten);
   if (stopped) throw CancelledError(job.outputPath, kResumeHint);
 }
 
 // The values of the whole input, for the default transfer function and the recorded range.
-ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, Progress& progress,
-                          const std::string& outputPath) {
+ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, int threads,
+                          Progress& progress, const std::string& outputPath) {
   const Index3 dims = source.info().dims;
-  // Boxes of whole rows, as many as fit a quarter of the budget per thread.
+  // Boxes of whole rows, each thread's in half of its share of the budget (its reads' buffers
+  // in the rest).
   const std::int64_t rowBytes = dims.x * 4;
   const std::int64_t rowsPerBox = std::clamp<std::int64_t>(
-      static_cast<std::int64_t>(budgetBytes / 8) / std::max<std::int64_t>(rowBytes, 1), 1, dims.y);
+      static_cast<std::int64_t>(budgetBytes / (2 * static_cast<std::uint64_t>(threads))) /
+          std::max<std::int64_t>(rowBytes, 1),
+      1, dims.y);
   const std::int64_t boxesPerZ = (dims.y + rowsPerBox - 1) / rowsPerBox;
   const std::int64_t boxes = boxesPerZ * dims.z;
   progress.beginStage("scan", static_cast<std::uint64_t>(dims.volume()));
@@ -403,6 +465,26 @@ ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, Progr
   }
   progress.endStage();
   return histogram;
+}
+
+// The tile width, in bricks, of the interrupted run a resume would continue (from the
+// parameters its partial store records), or 0 when there is none to read.
+std::int64_t interruptedTileBricks(const Paths& paths) {
+  for (const std::string& path : {paths.salvaged, paths.partial}) {
+    std::error_code error;
+    if (!std::filesystem::exists(path, error)) continue;
+    try {
+      const auto reader = store::StoreReader::openInterrupted(path);
+      const auto parameters = nlohmann::json::parse(reader->metadata().parameters);
+      const auto width = parameters.find("tile_bricks");
+      if (width != parameters.end() && width->is_number_integer())
+        return std::max<std::int64_t>(0, width->get<std::int64_t>());
+    } catch (const std::exception&) {
+      // Unreadable: the resume itself says so, and starts over.
+    }
+    return 0;
+  }
+  return 0;
 }
 
 void removeQuietly(const std::string& path) {
@@ -447,21 +529,51 @@ void checkOutput(const PreprocessOptions& options, const Paths& paths) {
 
 }  // namespace
 
-std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens, int threads) {
+PipelineBytes pipelineBytes(int brickSize, std::int64_t levelWidth) {
   const std::uint64_t b = static_cast<std::uint64_t>(brickSize);
   const std::uint64_t stride = b - 1;
   const std::uint64_t side = b + 2 * kHalo;
-  const std::uint64_t regionBytes =
-      side * side * (static_cast<std::uint64_t>(bricksAlongX) * stride + 1 + 2 * kHalo) * 4;
-  const std::uint64_t encodedBytes = static_cast<std::uint64_t>(bricksAlongX) * b * b * b * 16;
-  const std::uint64_t coarseBytes =
-      (b / 2 + 1) * (b / 2 + 1) * (static_cast<std::uint64_t>(bricksAlongX) * stride / 2 + 2) * 4;
-  // raw, smoothed, a copy of it and nine derivative arrays
-  const std::uint64_t perToken = 12 * regionBytes + encodedBytes + coarseBytes;
-  // Per worker: a BrickFields (40 bytes a sample) and encoder/decoder buffers (~10).
-  const std::uint64_t perThread = b * b * b * 50;
-  return static_cast<std::uint64_t>(tokens) * perToken +
-         static_cast<std::uint64_t>(threads) * perThread;
+  const std::uint64_t coarseSide = b / 2 + 1;
+  PipelineBytes bytes;
+  // A tile's voxels with their halo, its encoded bricks (at most 18 bytes a sample: Blosc
+  // grows no buffer by more than its header) and its share of the next level, per brick of
+  // its width; the region's two ends of halo and the coarse share's rounding once a tile.
+  bytes.perTileBrick =
+      side * side * stride * 4 + b * b * b * 18 + coarseSide * coarseSide * stride / 2 * 4;
+  bytes.perTile = side * side * (1 + 2 * kHalo) * 4 + coarseSide * coarseSide * 2 * 4;
+  // A worker computes one brick at a time in a box with its halo: raw, smoothed, the
+  // smoothing's scratch and nine derivatives; then a BrickFields (40 bytes a sample) and the
+  // encoder's buffers (about 10). Any thread may read a tile, through a raw file's buffer.
+  bytes.perThread = 12 * side * side * side * 4 + 50 * b * b * b + kRawReadBufferBytes;
+  // The coarse row the ordered stage gathers, as wide as the level.
+  bytes.fixed = coarseSide * coarseSide * (static_cast<std::uint64_t>(levelWidth) / 2 + 1) * 4;
+  return bytes;
+}
+
+PipelinePlan planPipeline(int brickSize, std::int64_t levelWidth, std::int64_t bricksAlongX,
+                          std::uint64_t budget, int threads, std::int64_t tileBricks) {
+  const PipelineBytes bytes = pipelineBytes(brickSize, levelWidth);
+  const std::int64_t narrowest = tileBricks > 0 ? tileBricks : 1;
+  const std::uint64_t oneWorker = bytes.total(narrowest, kTokens, 1);
+  PipelinePlan plan;
+  if (oneWorker > budget) return plan;  // not even one worker on the narrowest tiles
+  plan.threads = static_cast<int>(std::clamp<std::uint64_t>(
+      (budget - oneWorker) / bytes.perThread + 1, 1, static_cast<std::uint64_t>(threads)));
+  if (tileBricks > 0) {
+    plan.tileBricks = tileBricks;
+    plan.bytes = bytes.total(tileBricks, kTokens, plan.threads);
+    return plan;
+  }
+  const std::uint64_t withThreads = bytes.total(1, kTokens, plan.threads);
+  const std::uint64_t widest =
+      std::clamp<std::uint64_t>((budget - withThreads) / (kTokens * bytes.perTileBrick) + 1, 1,
+                                static_cast<std::uint64_t>(bricksAlongX));
+  // As many tiles a row as the widest that fits needs, and all of them about as wide.
+  const std::int64_t tilesPerRow =
+      (bricksAlongX + static_cast<std::int64_t>(widest) - 1) / static_cast<std::int64_t>(widest);
+  plan.tileBricks = (bricksAlongX + tilesPerRow - 1) / tilesPerRow;
+  plan.bytes = bytes.total(plan.tileBricks, kTokens, plan.threads);
+  return plan;
 }
 
 PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions& options,
@@ -490,21 +602,40 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
                     "); a store of a mostly opaque volume is larger than its input");
   }
 
-  // Pick the tile width: the widest that fits the memory budget.
-  const int threads = tbb::info::default_concurrency();
+  // The tile width and the workers: the widest tiles that fit the memory budget with every
+  // worker TBB allows (--threads included), or fewer workers where even tiles one brick wide
+  // do not fit with all of them.
+  const int threads = static_cast<int>(std::min<std::size_t>(
+      static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()),
+      tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)));
   const auto levels = store::levelPyramid(info, options.brickSize);
   const std::uint64_t budget =
       static_cast<std::uint64_t>(double(options.memoryLimit) * kBudgetShare);
-  std::int64_t tileBricks = levels[0].bricks.x;
-  while (tileBricks > 1 && pipelineBytes(options.brickSize, tileBricks, kTokens, threads) > budget)
-    tileBricks = std::max<std::int64_t>(1, tileBricks * 3 / 4);
-  if (pipelineBytes(options.brickSize, 1, kTokens, threads) > budget)
+  // A resumed run cuts its tiles as the interrupted one did: its progress counts them.
+  const std::int64_t resumedTileBricks = options.resume ? interruptedTileBricks(paths) : 0;
+  const PipelinePlan plan = planPipeline(options.brickSize, levels[0].dims.x, levels[0].bricks.x,
+                                         budget, threads, resumedTileBricks);
+  if (plan.threads == 0) {
+    const std::int64_t narrowest = std::max<std::int64_t>(resumedTileBricks, 1);
+    const double needed =
+        double(pipelineBytes(options.brickSize, levels[0].dims.x).total(narrowest, kTokens, 1)) /
+        kBudgetShare;
+    if (resumedTileBricks > 0)
+      throw ResourceError("{memory_limit} " + formatBytes(double(options.memoryLimit)) +
+                              " is too small to resume a run that cut tiles of " +
+                              std::to_string(resumedTileBricks) + " bricks",
+                          paths.partial, "allow at least " + formatBytes(needed) + " to resume it");
     throw ResourceError("{memory_limit} " + formatBytes(double(options.memoryLimit)) +
                             " is too small for {brick_size} " + std::to_string(options.brickSize),
-                        info.description,
-                        "allow at least " + formatBytes(double(pipelineBytes(options.brickSize, 1,
-                                                                             kTokens, threads)) /
-                                                        kBudgetShare));
+                        info.description, "allow at least " + formatBytes(needed));
+  }
+  if (plan.threads < threads)
+    progress.note("{memory_limit} " + formatBytes(double(options.memoryLimit)) +
+                  " leaves room for " + std::to_string(plan.threads) + " of " +
+                  std::to_string(threads) + " threads; a larger limit uses them all");
+  std::int64_t tileBricks = plan.tileBricks;
+  // Every parallel stage runs in an arena of the plan's workers.
+  tbb::task_arena arena(plan.threads);
 
   store::StoreMetadata meta;
   meta.source = info;
@@ -520,7 +651,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   bool rangeKnown = false;
   std::optional<TransferFunction> chosen = options.transfer;
   if (!chosen) {
-    const ValueHistogram histogram = scanValues(source, budget, progress, options.outputPath);
+    const ValueHistogram histogram = arena.execute(
+        [&] { return scanValues(source, budget, plan.threads, progress, options.outputPath); });
     valueMin = histogram.min();
     valueMax = histogram.max();
     const DefaultTransfer automatic = TransferFunction::defaultForHistogram(histogram);
@@ -552,6 +684,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   report.levels = static_cast<int>(levels.size());
   report.voxels = voxels;
   report.bricksPerTile = static_cast<int>(tileBricks);
+  report.threads = plan.threads;
+  report.modelledBytes = plan.bytes;
 
   std::vector<store::LevelProgress> done(levels.size());
   std::unique_ptr<store::StoreWriter> writer;
@@ -644,7 +778,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         progress.beginStage("level " + std::to_string(l),
                             static_cast<std::uint64_t>(tiles - done[l].tilesDone) *
                                 static_cast<std::uint64_t>(tileBricks) * stride * stride * stride);
-        runLevel(job);
+        arena.execute([&] { runLevel(job); });
         progress.endStage();
         if (l == 0) {
           levelZeroMin = job.valueMin;

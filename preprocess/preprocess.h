@@ -44,12 +44,34 @@ struct PreprocessReport {
   double seconds = 0;
   std::int64_t tilesResumed = 0;
   int bricksPerTile = 0;
+  int threads = 0;                  // the workers the memory limit left room for
+  std::uint64_t modelledBytes = 0;  // what the memory model says the pipeline holds at most
   std::uint64_t peakRssBytes = 0;
 };
 
-// Bytes the pipeline holds at once for a tile of `bricksAlongX` bricks (all tokens), used to
-// pick the tile width under --memory-limit.
-std::uint64_t pipelineBytes(int brickSize, std::int64_t bricksAlongX, int tokens, int threads);
+// The memory model behind --memory-limit: what the pipeline holds at once, for tiles in flight
+// (`tokens` of them), workers and the level (`levelWidth` voxels wide).
+struct PipelineBytes {
+  std::uint64_t perTileBrick = 0, perTile = 0, perThread = 0, fixed = 0;
+  std::uint64_t total(std::int64_t tileBricks, int tokens, int threads) const {
+    return static_cast<std::uint64_t>(tokens) *
+               (perTile + static_cast<std::uint64_t>(tileBricks) * perTileBrick) +
+           static_cast<std::uint64_t>(threads) * perThread + fixed;
+  }
+};
+PipelineBytes pipelineBytes(int brickSize, std::int64_t levelWidth);
+
+// The tile width and worker count for a budget: the widest tiles (up to `bricksAlongX`) that
+// fit with `threads` workers, split evenly along a row, or tiles of `tileBricks` when it is
+// positive (a resumed run's); fewer workers when the narrowest tiles do not fit with all of
+// them; threads 0 when they do not fit with one.
+struct PipelinePlan {
+  int threads = 0;
+  std::int64_t tileBricks = 0;
+  std::uint64_t bytes = 0;  // the model's total for the plan
+};
+PipelinePlan planPipeline(int brickSize, std::int64_t levelWidth, std::int64_t bricksAlongX,
+                          std::uint64_t budget, int threads, std::int64_t tileBricks = 0);
 
 PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions& options,
                                   Progress& progress);

@@ -4,7 +4,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <vector>
 
 #include "base/check.h"
 #include "base/error.h"
@@ -44,58 +46,59 @@ void ScratchVolume::discard() {
 
 namespace {
 
-// Calls visit(fileVoxel, boxVoxel, voxels) for each run of the box that is contiguous in the
-// file: rows merge into planes when the box spans the full width, planes into one run when it
-// also spans the full height. A tile then costs a few system calls rather than one per row,
-// and system calls are expensive on virtual machines.
-template <typename Visit>
-void forEachRun(Index3 dims, Index3 begin, Index3 count, Visit&& visit) {
-  std::int64_t rowsPerRun = 1, planesPerRun = 1;
-  if (count.x == dims.x) {
-    rowsPerRun = count.y;
-    if (count.y == dims.y) planesPerRun = count.z;
-  }
-  for (std::int64_t z = 0; z < count.z; z += planesPerRun)
-    for (std::int64_t y = 0; y < count.y; y += rowsPerRun)
-      visit(((begin.z + z) * dims.y + (begin.y + y)) * dims.x + begin.x,
-            (z * count.y + y) * count.x, count.x * rowsPerRun * planesPerRun);
-}
+// Reads without gaps go straight into the box, whole planes at once where the box spans them;
+// reads with gaps go through a buffer of at most 256 KiB. Writes cannot cover gaps (other tiles
+// write there), so a narrower box is written a row at a time.
+constexpr std::uint64_t kUnlimited = ~std::uint64_t{0};
+constexpr BoxRunLimits kReadLimits{kUnlimited, std::uint64_t(256) << 10};
+constexpr BoxRunLimits kWriteLimits{kUnlimited, 0};
 
 }  // namespace
 
+void ScratchVolume::readBytes(char* target, std::size_t bytes, std::uint64_t offset) const {
+  while (bytes > 0) {
+    const ssize_t got = ::pread(fd_, target, bytes, static_cast<off_t>(offset));
+    if (got <= 0) {
+      if (got < 0 && errno == EINTR) continue;
+      throw InputError("cannot read a scratch file", path_);
+    }
+    target += got, bytes -= static_cast<std::size_t>(got),
+        offset += static_cast<std::uint64_t>(got);
+  }
+}
+
 void ScratchVolume::read(Index3 begin, Index3 count, float* out) {
-  forEachRun(info_.dims, begin, count,
-             [&](std::int64_t fileVoxel, std::int64_t boxVoxel, std::int64_t voxels) {
-               auto* target = reinterpret_cast<char*>(out + boxVoxel);
-               std::size_t left = static_cast<std::size_t>(voxels) * 4;
-               auto at = static_cast<off_t>(fileVoxel * 4);
-               while (left > 0) {
-                 const ssize_t got = ::pread(fd_, target, left, at);
-                 if (got <= 0) {
-                   if (got < 0 && errno == EINTR) continue;
-                   throw InputError("cannot read a scratch file", path_);
-                 }
-                 target += got, left -= static_cast<std::size_t>(got), at += got;
-               }
-             });
+  thread_local std::vector<float> buffer;
+  forEachBoxRun(info_.dims, begin, count, sizeof(float), kReadLimits, [&](const BoxRun& run) {
+    const auto at = static_cast<std::uint64_t>(run.fileVoxel) * sizeof(float);
+    if (run.gapFree()) {
+      readBytes(reinterpret_cast<char*>(out + run.boxVoxel),
+                static_cast<std::size_t>(run.rows * run.rowVoxels) * sizeof(float), at);
+      return;
+    }
+    buffer.resize(static_cast<std::size_t>(run.spanVoxels()));
+    readBytes(reinterpret_cast<char*>(buffer.data()), buffer.size() * sizeof(float), at);
+    for (std::int64_t row = 0; row < run.rows; ++row)
+      std::copy_n(buffer.data() + row * run.pitch, run.rowVoxels,
+                  out + run.boxVoxel + row * run.rowVoxels);
+  });
 }
 
 void ScratchVolume::write(Index3 begin, Index3 count, const float* values) {
-  forEachRun(info_.dims, begin, count,
-             [&](std::int64_t fileVoxel, std::int64_t boxVoxel, std::int64_t voxels) {
-               const auto* source = reinterpret_cast<const char*>(values + boxVoxel);
-               std::size_t left = static_cast<std::size_t>(voxels) * 4;
-               auto at = static_cast<off_t>(fileVoxel * 4);
-               while (left > 0) {
-                 const ssize_t put = ::pwrite(fd_, source, left, at);
-                 if (put <= 0) {
-                   if (put < 0 && errno == EINTR) continue;
-                   throw ResourceError("cannot write a scratch file: " + systemErrorText(errno),
-                                       path_, "is the disk full?");
-                 }
-                 source += put, left -= static_cast<std::size_t>(put), at += put;
-               }
-             });
+  forEachBoxRun(info_.dims, begin, count, sizeof(float), kWriteLimits, [&](const BoxRun& run) {
+    const auto* source = reinterpret_cast<const char*>(values + run.boxVoxel);
+    std::size_t left = static_cast<std::size_t>(run.rows * run.rowVoxels) * sizeof(float);
+    auto at = static_cast<off_t>(run.fileVoxel * static_cast<std::int64_t>(sizeof(float)));
+    while (left > 0) {
+      const ssize_t put = ::pwrite(fd_, source, left, at);
+      if (put <= 0) {
+        if (put < 0 && errno == EINTR) continue;
+        throw ResourceError("cannot write a scratch file: " + systemErrorText(errno), path_,
+                            "is the disk full?");
+      }
+      source += put, left -= static_cast<std::size_t>(put), at += put;
+    }
+  });
 }
 
 }  // namespace kinvis

@@ -3,6 +3,7 @@
 // (pwrite) from several threads at once.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include "formats/volume.h"
@@ -25,6 +26,7 @@ class ScratchVolume final : public VolumeSource {
   void discard();
 
  private:
+  void readBytes(char* target, std::size_t bytes, std::uint64_t offset) const;
   std::string path_;
   VolumeInfo info_;
   int fd_ = -1;

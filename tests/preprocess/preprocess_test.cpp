@@ -308,6 +308,80 @@ TEST(Preprocess, TooSmallMemoryLimitIsAResourceError) {
   EXPECT_FALSE(std::filesystem::exists(options.outputPath + ".partial"));
 }
 
+// Both stores hold the same bricks, key by key, to the checksum (below).
+void expectSameBricks(const std::string& expectedPath, const std::string& actualPath);
+
+// The memory model's plan: the widest tiles that fit, split evenly along a row, every worker
+// that fits, and never more than the budget.
+TEST(PipelinePlan, TheWidestEvenTilesAndTheWorkersThatFitTheBudget) {
+  const int brick = 32;
+  const std::int64_t width = 1024, bricks = 33;  // a 1024-wide level: 33 bricks of 31 voxels
+  const PipelineBytes bytes = pipelineBytes(brick, width);
+  constexpr int kTokens = 3;
+  // Ample: whole rows, all workers.
+  PipelinePlan plan = planPipeline(brick, width, bricks, std::uint64_t(1) << 32, 16);
+  EXPECT_EQ(plan.tileBricks, bricks);
+  EXPECT_EQ(plan.threads, 16);
+  EXPECT_EQ(plan.bytes, bytes.total(bricks, kTokens, 16));
+  // Room for 20 bricks a tile with two workers: two tiles a row, of 17 and 16, not 20 and 13.
+  const std::uint64_t twenty = bytes.total(20, kTokens, 2);
+  plan = planPipeline(brick, width, bricks, twenty, 2);
+  EXPECT_EQ(plan.tileBricks, 17);
+  EXPECT_EQ(plan.threads, 2);
+  EXPECT_LE(plan.bytes, twenty);
+  // Room for tiles one brick wide with three workers, but not for a fourth worker nor for a
+  // second brick a tile: three workers of eight.
+  const std::uint64_t three =
+      bytes.total(1, kTokens, 3) + std::min(bytes.perThread, kTokens * bytes.perTileBrick) - 1;
+  plan = planPipeline(brick, width, bricks, three, 8);
+  EXPECT_EQ(plan.threads, 3);
+  EXPECT_EQ(plan.tileBricks, 1);
+  // No room for one worker on one brick: no plan.
+  EXPECT_EQ(planPipeline(brick, width, bricks, bytes.total(1, kTokens, 1) - 1, 2).threads, 0);
+  // A resumed run's tiles, kept whatever else would fit, with the workers that fit beside them.
+  plan = planPipeline(brick, width, bricks, std::uint64_t(1) << 32, 2, 5);
+  EXPECT_EQ(plan.tileBricks, 5);
+  EXPECT_EQ(plan.threads, 2);
+  EXPECT_EQ(planPipeline(brick, width, bricks, bytes.total(4, kTokens, 1), 2, 5).threads, 0);
+  // Over many budgets: within the budget, and one more tile a row would have been no wider
+  // than needed (the split is the fewest tiles that fit).
+  for (std::uint64_t budget = bytes.total(1, kTokens, 2); budget < bytes.total(40, kTokens, 2);
+       budget += 100'000) {
+    plan = planPipeline(brick, width, bricks, budget, 2);
+    ASSERT_EQ(plan.threads, 2);
+    EXPECT_LE(plan.bytes, budget);
+    const std::int64_t tilesPerRow = (bricks + plan.tileBricks - 1) / plan.tileBricks;
+    if (tilesPerRow > 1) {
+      const std::int64_t fewer = (bricks + tilesPerRow - 2) / (tilesPerRow - 1);
+      EXPECT_GT(bytes.total(fewer, kTokens, 2), budget) << "budget " << budget;
+    }
+  }
+}
+
+// The memory limit cuts the work into tiles of one brick (the coarse level gathered from five
+// tiles a row) or of whole rows; the store is the same either way.
+TEST(Preprocess, TheStoreDoesNotDependOnTheTileWidth) {
+  ScratchDir dir("tile-width");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kBlobs;
+  params.dims = {150, 70, 64};
+  ProceduralVolume volume(params);
+  Progress quiet(ProgressStyle::kQuiet);
+  PreprocessOptions wide;
+  wide.outputPath = dir.file("wide.kvs");
+  const PreprocessReport wideReport = preprocessVolume(volume, wide, quiet);
+  EXPECT_EQ(wideReport.bricksPerTile, 5);
+  PreprocessOptions narrow = wide;
+  narrow.outputPath = dir.file("narrow.kvs");
+  // Tiles one brick wide, with one worker: the model's total for them, and less room than a
+  // second worker or brick would need.
+  narrow.memoryLimit = pipelineBytes(32, 150).total(1, 3, 1) * 4 / 3 + (1 << 20);
+  const PreprocessReport narrowReport = preprocessVolume(volume, narrow, quiet);
+  EXPECT_EQ(narrowReport.bricksPerTile, 1);
+  EXPECT_EQ(narrowReport.threads, 1);
+  expectSameBricks(wide.outputPath, narrow.outputPath);
+}
+
 std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
   std::vector<store::BrickRecord> records;
   for (std::size_t level = 0; level < reader.metadata().levels.size(); ++level) {
@@ -439,6 +513,47 @@ TEST(Preprocess, ResumeAfterInterruptionEqualsAnUninterruptedRun) {
   const PreprocessReport report = preprocessVolume(volume, interrupted, quiet);
   EXPECT_EQ(report.tilesResumed, 16);
 
+  expectSameBricks(reference.outputPath, interrupted.outputPath);
+}
+
+// A resume under another memory limit cuts its tiles as the interrupted run did (its progress
+// counts those tiles) and gives the same store; under a limit too small for them it says so
+// and keeps the interrupted run's work.
+TEST(Preprocess, AResumeUnderAnotherMemoryLimitKeepsTheInterruptedRunsTiles) {
+  ScratchDir dir("resume-limit");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kBlobs;
+  params.dims = {130, 100, 90};
+  ProceduralVolume volume(params);
+  Progress quiet(ProgressStyle::kQuiet);
+  PreprocessOptions reference;
+  reference.outputPath = dir.file("reference.kvs");
+  EXPECT_EQ(preprocessVolume(volume, reference, quiet).bricksPerTile, 5);
+
+  PreprocessOptions interrupted = reference;
+  interrupted.outputPath = dir.file("resumed.kvs");
+  interrupted.memoryLimit = 24 << 20;  // two tiles a row, of 3 and 2 bricks
+  interrupted.stopAfterTiles = 7;
+  EXPECT_THROW(preprocessVolume(volume, interrupted, quiet), CancelledError);
+  interrupted.stopAfterTiles = -1;
+  interrupted.resume = true;
+
+  interrupted.memoryLimit = pipelineBytes(32, 130).total(1, 3, 1) * 4 / 3 + (1 << 20);
+  try {
+    preprocessVolume(volume, interrupted, quiet);
+    FAIL() << "resumed with tiles the limit has no room for";
+  } catch (const ResourceError& error) {
+    EXPECT_NE(
+        std::string(error.what()).find("too small to resume a run that cut tiles of 3 bricks"),
+        std::string::npos)
+        << error.what();
+  }
+  EXPECT_TRUE(std::filesystem::exists(interrupted.outputPath + ".partial"));
+
+  interrupted.memoryLimit = reference.memoryLimit;
+  const PreprocessReport report = preprocessVolume(volume, interrupted, quiet);
+  EXPECT_EQ(report.bricksPerTile, 3);
+  EXPECT_EQ(report.tilesResumed, 7);
   expectSameBricks(reference.outputPath, interrupted.outputPath);
 }
 
