@@ -63,16 +63,17 @@ TEST(BoxRuns, CoverEveryRowOnceWithinTheirLimits) {
     Index3 begin, count;
     for (int axis = 0; axis < 3; ++axis) {
       begin[axis] = std::uniform_int_distribution<std::int64_t>(0, dims[axis] - 1)(random);
-      count[axis] = std::uniform_int_distribution<std::int64_t>(1, dims[axis] - begin[axis])(random);
+      count[axis] =
+          std::uniform_int_distribution<std::int64_t>(1, dims[axis] - begin[axis])(random);
     }
     if (trial % 3 == 0) begin.x = 0, count.x = dims.x;  // whole rows
     if (trial % 6 == 0) begin.y = 0, count.y = dims.y;  // whole planes
     for (const BoxRunLimits& limit : limits)
       for (std::size_t bytes : {1, 2, 8}) {
-        SCOPED_TRACE(::testing::Message() << "box at " << begin.x << "," << begin.y << ","
-                                          << begin.z << " of " << count.x << "x" << count.y
-                                          << "x" << count.z << ", limits " << limit.gapFree
-                                          << "/" << limit.gapped << ", " << bytes << " bytes");
+        SCOPED_TRACE(::testing::Message()
+                     << "box at " << begin.x << "," << begin.y << "," << begin.z << " of "
+                     << count.x << "x" << count.y << "x" << count.z << ", limits " << limit.gapFree
+                     << "/" << limit.gapped << ", " << bytes << " bytes");
         expectEveryRowOnce(dims, begin, count, rowsOfRuns(dims, begin, count, bytes, limit));
       }
   }

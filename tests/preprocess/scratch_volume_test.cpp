@@ -52,8 +52,8 @@ TEST(ScratchVolume, BoxesOfEveryWidthReadBackWhatWasWritten) {
         for (std::int64_t y = 0; y < count.y; ++y)
           for (std::int64_t x = 0; x < count.x; ++x, ++i)
             mismatches += box[static_cast<std::size_t>(i)] != expected[at(x, y, z)];
-      EXPECT_EQ(mismatches, 0) << "box at " << begin.x << "," << begin.y << "," << begin.z
-                               << " of " << count.x << "x" << count.y << "x" << count.z;
+      EXPECT_EQ(mismatches, 0) << "box at " << begin.x << "," << begin.y << "," << begin.z << " of "
+                               << count.x << "x" << count.y << "x" << count.z;
     }
   }
   std::vector<float> whole(expected.size());
