@@ -6,6 +6,7 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "base/error.h"
@@ -55,17 +56,22 @@ void expectEveryRowOnce(Index3 dims, Index3 begin, Index3 count, const std::vect
     }
 }
 
+// A box of `dims` at random: its first voxel and its size along each axis.
+std::pair<Index3, Index3> randomBox(Index3 dims, std::mt19937& random) {
+  Index3 begin, count;
+  for (int axis = 0; axis < 3; ++axis) {
+    begin[axis] = std::uniform_int_distribution<std::int64_t>(0, dims[axis] - 1)(random);
+    count[axis] = std::uniform_int_distribution<std::int64_t>(1, dims[axis] - begin[axis])(random);
+  }
+  return {begin, count};
+}
+
 TEST(BoxRuns, CoverEveryRowOnceWithinTheirLimits) {
   std::mt19937 random(7);
   const Index3 dims{37, 23, 11};
   const BoxRunLimits limits[] = {{0, 0}, {1, 1}, {400, 300}, {4096, 1024}, {~0ull, ~0ull}};
   for (int trial = 0; trial < 300; ++trial) {
-    Index3 begin, count;
-    for (int axis = 0; axis < 3; ++axis) {
-      begin[axis] = std::uniform_int_distribution<std::int64_t>(0, dims[axis] - 1)(random);
-      count[axis] =
-          std::uniform_int_distribution<std::int64_t>(1, dims[axis] - begin[axis])(random);
-    }
+    auto [begin, count] = randomBox(dims, random);
     if (trial % 3 == 0) begin.x = 0, count.x = dims.x;  // whole rows
     if (trial % 6 == 0) begin.y = 0, count.y = dims.y;  // whole planes
     for (const BoxRunLimits& limit : limits)
@@ -137,12 +143,7 @@ TEST(RawFileVolume, BoxesOfEveryWidthEqualTheFilesVoxels) {
       layout.endian = endian;
       const auto volume = openRawVolume(layout, dir.path().string());
       for (int trial = 0; trial < 40; ++trial) {
-        Index3 begin, count;
-        for (int axis = 0; axis < 3; ++axis) {
-          begin[axis] = std::uniform_int_distribution<std::int64_t>(0, dims[axis] - 1)(random);
-          count[axis] =
-              std::uniform_int_distribution<std::int64_t>(1, dims[axis] - begin[axis])(random);
-        }
+        auto [begin, count] = randomBox(dims, random);
         if (trial % 4 == 0) begin.x = 0, count.x = dims.x;
         std::vector<float> box(static_cast<std::size_t>(count.volume()));
         volume->read(begin, count, box.data());
