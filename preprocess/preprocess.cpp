@@ -197,8 +197,7 @@ ScalarRegion brickBox(const ScalarRegion& tile, Index3 brick, std::int64_t strid
   return {{first, tile.begin.y, tile.begin.z}, dims, buffer};
 }
 
-void computeTile(const LevelJob& job, TileWork& work,
-                 tbb::enumerable_thread_specific<BrickScratch>& scratch) {
+void computeTile(const LevelJob& job, TileWork& work, std::vector<BrickScratch>& scratch) {
   const store::StoreMetadata& meta = *job.meta;
   const store::LevelGeometry& level = meta.levels[static_cast<std::size_t>(job.level)];
   const int brickSize = meta.brickSize;
@@ -256,7 +255,10 @@ void computeTile(const LevelJob& job, TileWork& work,
       if (outcome.empty) return;
       const Index3 brick{work.tile.firstBrick.x + i, work.tile.firstBrick.y,
                          work.tile.firstBrick.z};
-      BrickScratch& local = scratch.local();
+      // By the worker's slot in the arena, not by thread: over a run different threads of
+      // TBB's pool can take a slot, and only as many sets as slots are in the memory model.
+      BrickScratch& local =
+          scratch[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
       const ScalarRegion box = brickBox(raw, brick, stride, level.dims.x, local.raw);
       ScalarRegion smoothed = box;
       if (job.fieldParams->smooth) {
@@ -301,12 +303,11 @@ void flushCoarseRow(LevelJob& job) {
   if (row.xBegin == 0 && row.xEnd == row.count.x) {
     job.coarser->write(row.begin, row.count, row.values.data());
   } else {
-    // A row cut short (a stop, or a run resumed within a row): only the part filled.
-    std::vector<float> part(static_cast<std::size_t>(count.volume()));
-    for (std::int64_t r = 0; r < count.y * count.z; ++r)
-      std::copy_n(row.values.data() + r * row.count.x + row.xBegin, count.x,
-                  part.data() + r * count.x);
-    job.coarser->write({row.xBegin, row.begin.y, row.begin.z}, count, part.data());
+    // A row cut short (a stop, or a run resumed within a row): the part filled, a row a write.
+    for (std::int64_t z = 0; z < count.z; ++z)
+      for (std::int64_t y = 0; y < count.y; ++y)
+        job.coarser->write({row.xBegin, row.begin.y + y, row.begin.z + z}, {count.x, 1, 1},
+                           row.values.data() + (z * count.y + y) * row.count.x + row.xBegin);
   }
   row.xBegin = row.xEnd = 0;
 }
@@ -367,7 +368,8 @@ void writeTile(LevelJob& job, TileWork& work) {
   job.tilesWritten = work.tile.index + 1;
   // A commit promises the coarse voxels of every tile before it, so it comes at the end of a
   // brick row, once the row's coarse voxels are written. Each commit flushes HDF5 twice, which
-  // costs milliseconds; once a second bounds both that cost and the work a killed run redoes.
+  // costs milliseconds: at most one a second bounds that cost, and a killed run redoes the
+  // work since the last commit, about a second or one brick row, whichever is longer.
   const bool rowEnds = work.tile.firstBrick.x + work.tile.brickCount == level.bricks.x;
   if (rowEnds) flushCoarseRow(job);
   const auto now = std::chrono::steady_clock::now();
@@ -388,7 +390,8 @@ void runLevel(LevelJob& job) {
   const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
   const std::int64_t tiles = tileCount(level, job.tileBricks);
   std::vector<TileWork> pool(kTokens);
-  tbb::enumerable_thread_specific<BrickScratch> scratch;
+  std::vector<BrickScratch> scratch(
+      static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()));
   std::int64_t nextTile = job.firstTile;
   bool stopped = false;
   tbb::parallel_pipeline(
@@ -468,13 +471,16 @@ ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, int t
 }
 
 // The tile width, in bricks, of the interrupted run a resume would continue (from the
-// parameters its partial store records), or 0 when there is none to read.
-std::int64_t interruptedTileBricks(const Paths& paths) {
+// parameters its partial store records), or 0 when there is none to read or it was made of
+// another volume or brick size (the resume then refuses it, saying so).
+std::int64_t interruptedTileBricks(const Paths& paths, Index3 dims, int brickSize) {
   for (const std::string& path : {paths.salvaged, paths.partial}) {
     std::error_code error;
     if (!std::filesystem::exists(path, error)) continue;
     try {
       const auto reader = store::StoreReader::openInterrupted(path);
+      if (!(reader->metadata().source.dims == dims) || reader->metadata().brickSize != brickSize)
+        return 0;
       const auto parameters = nlohmann::json::parse(reader->metadata().parameters);
       const auto width = parameters.find("tile_bricks");
       if (width != parameters.end() && width->is_number_integer())
@@ -543,8 +549,10 @@ PipelineBytes pipelineBytes(int brickSize, std::int64_t levelWidth) {
   bytes.perTile = side * side * (1 + 2 * kHalo) * 4 + coarseSide * coarseSide * 2 * 4;
   // A worker computes one brick at a time in a box with its halo: raw, smoothed, the
   // smoothing's scratch and nine derivatives; then a BrickFields (40 bytes a sample) and the
-  // encoder's buffers (about 10). Any thread may read a tile, through a raw file's buffer.
-  bytes.perThread = 12 * side * side * side * 4 + 50 * b * b * b + kRawReadBufferBytes;
+  // encoder's buffers (about 10). Any thread may read a tile, through a raw file's buffer and
+  // a scratch file's (256 KiB).
+  bytes.perThread = 12 * side * side * side * 4 + 50 * b * b * b + kRawReadBufferBytes +
+                    (std::uint64_t(256) << 10);
   // The coarse row the ordered stage gathers, as wide as the level.
   bytes.fixed = coarseSide * coarseSide * (static_cast<std::uint64_t>(levelWidth) / 2 + 1) * 4;
   return bytes;
@@ -612,7 +620,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   const std::uint64_t budget =
       static_cast<std::uint64_t>(double(options.memoryLimit) * kBudgetShare);
   // A resumed run cuts its tiles as the interrupted one did: its progress counts them.
-  const std::int64_t resumedTileBricks = options.resume ? interruptedTileBricks(paths) : 0;
+  const std::int64_t resumedTileBricks =
+      options.resume ? interruptedTileBricks(paths, info.dims, options.brickSize) : 0;
   const PipelinePlan plan = planPipeline(options.brickSize, levels[0].dims.x, levels[0].bricks.x,
                                          budget, threads, resumedTileBricks);
   if (plan.threads == 0) {

@@ -299,7 +299,10 @@ TEST_F(Resume, AnUnreadablePartialStoreIsStartedOverSayingSo) {
 // Issue 13's fault injection: SIGKILL at moments spread over a whole run (from its first
 // milliseconds to its last), and in half the rounds SIGKILL again during the --resume that
 // salvages it; the --resume after that always finishes into a store equal to an
-// uninterrupted run's, brick for brick. The moments are drawn from a fixed seed.
+// uninterrupted run's, brick for brick. The moments are drawn from a fixed seed. Rounds 1 and
+// 4 run under a memory limit that cuts tiles narrower than a brick row (commits then come only
+// at the ends of rows, after the row's coarse voxels are written), and their resumes, under
+// the default limit, keep those tiles.
 TEST_F(Resume, SigkillAtRandomMomentsAlwaysResumesToTheUninterruptedStore) {
   std::mt19937 random(13);
   std::uniform_real_distribution<double> moment(0.0, 1.0);
@@ -312,7 +315,9 @@ TEST_F(Resume, SigkillAtRandomMomentsAlwaysResumesToTheUninterruptedStore) {
     // kill before anything is committed and the last ones near the end.
     const double first = (round + moment(random)) / kRounds * referenceSeconds_;
     moments += (moments.empty() ? "" : " ") + std::to_string(first);
-    const bool killed = killAfter(store, {"-q"}, first);
+    std::vector<std::string> extra = {"-q"};
+    if (round % 3 == 1) extra.insert(extra.end(), {"--threads", "2", "--memory-limit", "24M"});
+    const bool killed = killAfter(store, extra, first);
     if (round % 2 == 1 && killed && (fs::exists(store + ".partial"))) {
       const double second = moment(random) * referenceSeconds_ * 0.5;
       moments += "+" + std::to_string(second);

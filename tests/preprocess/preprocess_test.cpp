@@ -11,6 +11,8 @@
 #include <cstdio>
 #include <filesystem>
 
+#include <tbb/global_control.h>
+
 #include "base/error.h"
 #include "base/interrupt.h"
 #include "formats/store.h"
@@ -521,6 +523,9 @@ TEST(Preprocess, ResumeAfterInterruptionEqualsAnUninterruptedRun) {
 // and keeps the interrupted run's work.
 TEST(Preprocess, AResumeUnderAnotherMemoryLimitKeepsTheInterruptedRunsTiles) {
   ScratchDir dir("resume-limit");
+  // One worker whatever the machine, so that the limits below give the same tiles everywhere.
+  tbb::global_control oneWorker(tbb::global_control::max_allowed_parallelism, 1);
+  const PipelineBytes bytes = pipelineBytes(32, 130);
   ProceduralParams params;
   params.shape = ProceduralShape::kBlobs;
   params.dims = {130, 100, 90};
@@ -532,13 +537,14 @@ TEST(Preprocess, AResumeUnderAnotherMemoryLimitKeepsTheInterruptedRunsTiles) {
 
   PreprocessOptions interrupted = reference;
   interrupted.outputPath = dir.file("resumed.kvs");
-  interrupted.memoryLimit = 24 << 20;  // two tiles a row, of 3 and 2 bricks
+  // Room for tiles of 3 bricks but not 4: two tiles a row (of 3 and 2).
+  interrupted.memoryLimit = (bytes.total(3, 3, 1) + bytes.perTileBrick) * 4 / 3;
   interrupted.stopAfterTiles = 7;
   EXPECT_THROW(preprocessVolume(volume, interrupted, quiet), CancelledError);
   interrupted.stopAfterTiles = -1;
   interrupted.resume = true;
 
-  interrupted.memoryLimit = pipelineBytes(32, 130).total(1, 3, 1) * 4 / 3 + (1 << 20);
+  interrupted.memoryLimit = bytes.total(1, 3, 1) * 4 / 3 + (1 << 20);
   try {
     preprocessVolume(volume, interrupted, quiet);
     FAIL() << "resumed with tiles the limit has no room for";

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "tests/support/test_support.h"
+#include "tests/support/volume_bytes.h"
 
 namespace kinvis {
 namespace {
@@ -26,12 +27,7 @@ TEST(ScratchVolume, BoxesOfEveryWidthReadBackWhatWasWritten) {
   std::mt19937 random(3);
   float next = 1;
   for (int trial = 0; trial < 200; ++trial) {
-    Index3 begin, count;
-    for (int axis = 0; axis < 3; ++axis) {
-      begin[axis] = std::uniform_int_distribution<std::int64_t>(0, info.dims[axis] - 1)(random);
-      count[axis] =
-          std::uniform_int_distribution<std::int64_t>(1, info.dims[axis] - begin[axis])(random);
-    }
+    auto [begin, count] = testing::randomBox(info.dims, random);
     if (trial % 4 == 0) begin.x = 0, count.x = info.dims.x;
     if (trial % 8 == 0) begin.y = 0, count.y = info.dims.y;
     std::vector<float> box(static_cast<std::size_t>(count.volume()));
@@ -39,7 +35,7 @@ TEST(ScratchVolume, BoxesOfEveryWidthReadBackWhatWasWritten) {
       return static_cast<std::size_t>(((begin.z + z) * info.dims.y + begin.y + y) * info.dims.x +
                                       begin.x + x);
     };
-    if (trial % 2 == 0) {
+    if (std::bernoulli_distribution(0.5)(random)) {
       for (std::int64_t z = 0, i = 0; z < count.z; ++z)
         for (std::int64_t y = 0; y < count.y; ++y)
           for (std::int64_t x = 0; x < count.x; ++x, ++i)

@@ -178,4 +178,13 @@ void PrintTo(const MalformedFileCase& c, std::ostream* out) {
   return ::testing::AssertionFailure() << "did not throw";
 }
 
+std::pair<Index3, Index3> randomBox(Index3 dims, std::mt19937& random) {
+  Index3 begin, count;
+  for (int axis = 0; axis < 3; ++axis) {
+    begin[axis] = std::uniform_int_distribution<std::int64_t>(0, dims[axis] - 1)(random);
+    count[axis] = std::uniform_int_distribution<std::int64_t>(1, dims[axis] - begin[axis])(random);
+  }
+  return {begin, count};
+}
+
 }  // namespace kinvis::testing

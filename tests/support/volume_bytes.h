@@ -11,7 +11,9 @@
 #include <cstdint>
 #include <functional>
 #include <ostream>
+#include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "formats/volume.h"
@@ -39,6 +41,10 @@ std::vector<float> readAllVoxels(VolumeSource& volume);
 // times, all at once: for checking that a thread-safe source gives each of them the same.
 std::vector<std::vector<float>> readAllVoxelsConcurrently(VolumeSource& volume, int threadCount,
                                                           int repeats);
+
+// A box of a volume of `dims` drawn at random: its first voxel and its size, at least 1 along
+// each axis.
+std::pair<Index3, Index3> randomBox(Index3 dims, std::mt19937& random);
 
 // Passes when every voxel of `volume` equals `expected`; the failure names the first that
 // differs.
