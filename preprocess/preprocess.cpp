@@ -642,7 +642,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     progress.note("{memory_limit} " + formatBytes(double(options.memoryLimit)) +
                   " leaves room for " + std::to_string(plan.threads) + " of " +
                   std::to_string(threads) + " threads; a larger limit uses them all");
-  std::int64_t tileBricks = plan.tileBricks;
+  const std::int64_t tileBricks = plan.tileBricks;
   // Every parallel stage runs in an arena of the plan's workers.
   tbb::task_arena arena(plan.threads);
 
