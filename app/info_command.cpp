@@ -11,16 +11,20 @@ namespace kinvis::app {
 
 namespace {
 
-const char* encodingOf(store::Field field, ScalarType scalar) {
+const char* encodingOf(store::Field field, const store::StoreMetadata& meta) {
+  const bool version1 = meta.formatVersion == 1;
   switch (field) {
     case store::Field::kScalar:
-      return scalar == ScalarType::kF32 ? "float32" : "source integer type (coarse levels rounded)";
+      if (meta.scalarType != ScalarType::kF32) return "source integer type (coarse levels rounded)";
+      return version1 ? "float32" : "uint16 over the brick's scalar_min..scalar_max";
     case store::Field::kGradient:
-      return "3 x int16, x gradient_scale/32767 per brick";
+      return version1 ? "3 x int16, x gradient_scale/32767 per brick"
+                      : "3 x int16 in [-2047, 2047], x gradient_scale/2047 per brick";
     case store::Field::kCurvature:
       return "2 x float16 (k1, k2) x curvature_length";
     case store::Field::kDirection:
-      return "3 x int8 snorm (/127), zero = undefined";
+      return version1 ? "3 x int8 snorm (/127), zero = undefined"
+                      : "2 x int8 octahedral (z >= 0), (-128, -128) = undefined";
     case store::Field::kOpacity:
       return "uint8 (/255)";
   }
@@ -48,10 +52,10 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
   }
   nlohmann::json fields;
   for (store::Field field : store::kAllFields)
-    fields[store::fieldName(field)] = encodingOf(field, meta.scalarType);
+    fields[store::fieldName(field)] = encodingOf(field, meta);
   return {
       {"store", summary.path},
-      {"format_version", store::kFormatVersion},
+      {"format_version", meta.formatVersion},
       {"kinvis_version", meta.kinvisVersion},
       {"source", meta.source.description},
       {"source_type", std::string(scalarTypeName(meta.source.type))},
@@ -78,7 +82,7 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
 void printText(const store::StoreSummary& summary, const store::StoreMetadata& meta) {
   const auto& s = meta.source;
   std::printf("store        %s (kinvis store format %d, written by kinvis %s)\n",
-              summary.path.c_str(), store::kFormatVersion, meta.kinvisVersion.c_str());
+              summary.path.c_str(), meta.formatVersion, meta.kinvisVersion.c_str());
   std::printf("source       %s (%s)\n", s.description.c_str(),
               std::string(scalarTypeName(s.type)).c_str());
   std::printf("dimensions   %lld x %lld x %lld voxels\n", static_cast<long long>(s.dims.x),
@@ -112,7 +116,7 @@ void printText(const store::StoreSummary& summary, const store::StoreMetadata& m
   }
   std::printf("fields\n");
   for (store::Field field : store::kAllFields)
-    std::printf("  %-10s %s\n", store::fieldName(field), encodingOf(field, meta.scalarType));
+    std::printf("  %-10s %s\n", store::fieldName(field), encodingOf(field, meta));
   std::printf(
       "size         %s on disk, %s of compressed chunks (%.2fx), %.3f bytes per source voxel\n",
       formatBytes(double(summary.fileBytes)).c_str(),

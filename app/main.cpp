@@ -181,6 +181,7 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
     std::vector<double> spacing, origin, range;
     std::string type, endian = "little", memoryLimit = "2G", compressor = "lz4", generateShape;
     bool noSmooth = false;
+    std::string derivedFields = "visible";
   };
   auto state = std::make_shared<State>();
   PreprocessCommand& preprocess = state->command;
@@ -220,6 +221,11 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
       ->check(CLI::Range(0, 9))
       ->capture_default_str();
   pre->add_flag("--no-smooth", state->noSmooth, "Differentiate the raw data without pre-smoothing");
+  pre->add_option("--derived-fields", state->derivedFields,
+                  "Where bricks keep gradient, curvature and direction: near values the transfer "
+                  "function shows (small), or everywhere (to view through other functions)")
+      ->check(CLI::IsMember({"visible", "everywhere"}))
+      ->capture_default_str();
   pre->add_flag("--force", preprocess.options.force, "Replace an existing store");
   pre->add_flag("--resume", preprocess.options.resume, "Continue an interrupted run");
   pre->add_flag("--json", preprocess.json, "Progress and result as JSON lines on stdout");
@@ -280,6 +286,7 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
             for (int code = 0; code < 6; ++code)
               if (s.compressor == names[code]) parsed.options.compression.compressor = code;
             parsed.options.fields.smooth = !s.noSmooth;
+            parsed.options.fields.derivedEverywhere = s.derivedFields == "everywhere";
             parsed.progressStyle = common.style();
             return runPreprocess(parsed);
           }};

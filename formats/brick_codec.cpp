@@ -185,6 +185,15 @@ void encodeScalarAs(std::span<const float> values, std::vector<unsigned char>& r
   }
 }
 
+// Float scalars from format version 2: uint16 over the brick's range [low, high].
+void encodeScalarOverRange(std::span<const float> values, float low, float high,
+                           std::vector<unsigned char>& raw) {
+  raw.resize(values.size() * sizeof(std::uint16_t));
+  const float toStored = high > low ? 65535.0f / (high - low) : 0.0f;
+  quantizeInto(values, reinterpret_cast<std::uint16_t*>(raw.data()),
+               [=](float v) { return std::clamp((v - low) * toStored, 0.0f, 65535.0f); });
+}
+
 void encodeScalar(ScalarType type, std::span<const float> values, std::vector<unsigned char>& raw) {
   switch (type) {
     case ScalarType::kU8:
@@ -248,12 +257,57 @@ T loadValue(const unsigned char* raw, std::size_t index) {
   return value;
 }
 
-// The stored scalar samples as floats; false for a type a store does not keep.
-bool decodeScalar(ScalarType type, const unsigned char* raw, std::size_t count,
-                  std::vector<float>& out) {
-  out.resize(count);
-  float* values = out.data();
-  return forEachScalar(type, raw, count, [values](std::size_t i, float v) { values[i] = v; });
+// sink(i, value) for every scalar sample of a brick as the store's encoding decodes it (float
+// scalars from version 2 over the brick's range); false for a type a store does not keep.
+template <typename Sink>
+bool forEachStoredScalar(const StoreMetadata& meta, const BrickRecord& record,
+                         const unsigned char* raw, std::size_t count, Sink sink) {
+  if (scalarFileType(meta) != meta.scalarType) {
+    const float low = record.scalarMin, step = (record.scalarMax - record.scalarMin) / 65535.0f;
+    forEachScalarAs<std::uint16_t>(
+        raw, count, [&](std::size_t i, float stored) { sink(i, low + stored * step); });
+    return true;
+  }
+  return forEachScalar(meta.scalarType, raw, count, sink);
+}
+
+// Octahedral directions (format version 2): a line's orientation with z >= 0, divided by its
+// 1-norm, is a point (x, y) of the diamond |x| + |y| <= 1, stored rotated to fill the square as
+// u = x + y, v = x - y, each times 127 in an int8; (-128, -128) means undefined.
+constexpr std::int8_t kUndefinedOctahedral = -128;
+
+// Directions (x0 y0 z0 x1 ...) to octahedral pairs; loops without branches, so they vectorise.
+KINVIS_CLONE_FOR_AVX2 void encodeOctahedral(std::span<const float> xyz, std::int8_t* out) {
+  const std::size_t count = xyz.size() / 3;
+  for (std::size_t i = 0; i < count; ++i) {
+    const float dx = xyz[3 * i], dy = xyz[3 * i + 1], dz = xyz[3 * i + 2];
+    const float norm = std::abs(dx) + std::abs(dy) + std::abs(dz);
+    const bool defined = norm > 0;
+    const float scale = (dz < 0 ? -127.0f : 127.0f) / (defined ? norm : 1.0f);
+    const float u = std::clamp((dx + dy) * scale, -127.0f, 127.0f);
+    const float v = std::clamp((dx - dy) * scale, -127.0f, 127.0f);
+    out[2 * i] =
+        defined ? static_cast<std::int8_t>(roundHalfAwayFromZero(u)) : kUndefinedOctahedral;
+    out[2 * i + 1] =
+        defined ? static_cast<std::int8_t>(roundHalfAwayFromZero(v)) : kUndefinedOctahedral;
+  }
+}
+
+// Octahedral pairs to directions as kinvis keeps them in memory, 3 x int8 times 1/127 (the
+// PackedSample form, and so what BrickFields decode to): the unit vector, rounded; undefined
+// gives zeros.
+KINVIS_CLONE_FOR_AVX2 void octahedralToComponents(const std::int8_t* in, std::size_t count,
+                                                  std::int8_t* out) {
+  for (std::size_t i = 0; i < count; ++i) {
+    const float u = in[2 * i], v = in[2 * i + 1];
+    const bool defined = (u != kUndefinedOctahedral) | (v != kUndefinedOctahedral);
+    const float x = (u + v) * 0.5f, y = (u - v) * 0.5f;
+    const float z = 127 - std::max(std::abs(u), std::abs(v));
+    const float toStored = defined ? 127 / std::sqrt(x * x + y * y + z * z) : 0.0f;
+    out[3 * i] = static_cast<std::int8_t>(roundHalfAwayFromZero(x * toStored));
+    out[3 * i + 1] = static_cast<std::int8_t>(roundHalfAwayFromZero(y * toStored));
+    out[3 * i + 2] = static_cast<std::int8_t>(roundHalfAwayFromZero(z * toStored));
+  }
 }
 
 // Curvatures beyond 1000 per smallest voxel edge are numerical noise from a vanishing gradient.
@@ -288,14 +342,18 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
     record.crc32[index] = crc32Of(encoded.chunks[index]);
   };
 
-  encodeScalar(meta.scalarType, fields.scalar, raw);
-  finishField(Field::kScalar, scalarTypeSize(meta.scalarType));
+  if (scalarFileType(meta) != meta.scalarType)
+    encodeScalarOverRange(fields.scalar, record.scalarMin, record.scalarMax, raw);
+  else
+    encodeScalar(meta.scalarType, fields.scalar, raw);
+  finishField(Field::kScalar, scalarTypeSize(scalarFileType(meta)));
 
   const std::span<const float> gradient = componentsOf(fields.gradient);
   const float gradientScale = maxMagnitudeOf(gradient);
   record.gradientScale = gradientScale;
   raw.resize(count * 3 * sizeof(std::int16_t));
-  const float toStored = gradientScale > 0 ? 32767.0f / gradientScale : 0.0f;
+  const float toStored =
+      gradientScale > 0 ? gradientLevels(meta.formatVersion) / gradientScale : 0.0f;
   quantizeInto(gradient, reinterpret_cast<std::int16_t*>(raw.data()),
                [=](float g) { return g * toStored; });
   finishField(Field::kGradient, sizeof(std::int16_t));
@@ -314,9 +372,14 @@ EncodedBrick encodeBrick(const BrickFields& fields, Index3 brick, const StoreMet
   }
   finishField(Field::kCurvature, sizeof(std::uint16_t));
 
-  raw.resize(count * 3);
-  quantizeInto(componentsOf(fields.direction), reinterpret_cast<std::int8_t*>(raw.data()),
-               [](float d) { return std::clamp(d, -1.0f, 1.0f) * 127.0f; });
+  raw.resize(count *
+             static_cast<std::size_t>(fieldComponents(Field::kDirection, meta.formatVersion)));
+  if (meta.formatVersion >= 2) {
+    encodeOctahedral(componentsOf(fields.direction), reinterpret_cast<std::int8_t*>(raw.data()));
+  } else {
+    quantizeInto(componentsOf(fields.direction), reinterpret_cast<std::int8_t*>(raw.data()),
+                 [](float d) { return std::clamp(d, -1.0f, 1.0f) * 127.0f; });
+  }
   finishField(Field::kDirection, 1);
 
   raw.resize(count);
@@ -336,18 +399,24 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
                         BrickFields& fields) {
   const std::size_t count =
       static_cast<std::size_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
-  const std::size_t expected =
-      count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
+  const int version = meta.formatVersion;
+  const std::size_t expected = count * static_cast<std::size_t>(fieldComponents(field, version)) *
+                               fieldComponentBytes(field, meta);
   thread_local std::vector<unsigned char> raw;
   if (!bloscDecompress(chunk, expected, raw)) return ChunkStatus::kCorrupt;
   const unsigned char* data = raw.data();
   switch (field) {
-    case Field::kScalar:
-      if (!decodeScalar(meta.scalarType, data, count, fields.scalar)) return ChunkStatus::kCorrupt;
+    case Field::kScalar: {
+      fields.scalar.resize(count);
+      float* values = fields.scalar.data();
+      if (!forEachStoredScalar(meta, record, data, count,
+                               [values](std::size_t i, float v) { values[i] = v; }))
+        return ChunkStatus::kCorrupt;
       break;
+    }
     case Field::kGradient: {
       fields.gradient.resize(count);
-      const float scale = record.gradientScale / 32767.0f;
+      const float scale = record.gradientScale / gradientLevels(version);
       for (std::size_t i = 0; i < count; ++i)
         for (int axis = 0; axis < 3; ++axis)
           fields.gradient[i][axis] = loadValue<std::int16_t>(data, i * 3 + axis) * scale;
@@ -372,12 +441,20 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
       }
       break;
     }
-    case Field::kDirection:
+    case Field::kDirection: {
       fields.direction.resize(count);
+      thread_local std::vector<std::int8_t> components;
+      components.resize(3 * count);
+      if (version >= 2)
+        octahedralToComponents(reinterpret_cast<const std::int8_t*>(data), count,
+                               components.data());
+      else
+        std::memcpy(components.data(), data, components.size());
       for (std::size_t i = 0; i < count; ++i)
         for (int axis = 0; axis < 3; ++axis)
-          fields.direction[i][axis] = loadValue<std::int8_t>(data, i * 3 + axis) / 127.0f;
+          fields.direction[i][axis] = components[3 * i + static_cast<std::size_t>(axis)] / 127.0f;
       break;
+    }
     case Field::kOpacity:
       fields.opacity.resize(count);
       for (std::size_t i = 0; i < count; ++i) fields.opacity[i] = data[i] / 255.0f;
@@ -396,7 +473,8 @@ ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kField
   for (std::size_t f = 0; f < kFieldCount; ++f) {
     const Field field = kAllFields[f];
     const std::size_t expected =
-        count * fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
+        count * static_cast<std::size_t>(fieldComponents(field, meta.formatVersion)) *
+        fieldComponentBytes(field, meta);
     if (!bloscDecompress(chunks[f], expected, raws[f])) return ChunkStatus::kCorrupt;
     raw[f] = raws[f].data();
   }
@@ -405,16 +483,24 @@ ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kField
   if (packed.samples.size() != count) packed.samples.resize(count);
   PackedSample* out = packed.samples.data();
   // One pass writing each sample once, its scalar given by the stored type's decoding.
-  const bool known = forEachScalar(meta.scalarType, raw[0], count, [&](std::size_t i, float value) {
-    PackedSample& s = out[i];
-    s.setScalar(value);
-    std::memcpy(s.gradient, raw[1] + i * sizeof s.gradient, sizeof s.gradient);
-    std::memcpy(s.curvature, raw[2] + i * sizeof s.curvature, sizeof s.curvature);
-    std::memcpy(s.direction, raw[3] + i * sizeof s.direction, sizeof s.direction);
-    s.opacity = raw[4][i];
-  });
+  const auto* directions = reinterpret_cast<const std::int8_t*>(raw[3]);
+  if (meta.formatVersion >= 2) {
+    thread_local std::vector<std::int8_t> components;
+    components.resize(3 * count);
+    octahedralToComponents(directions, count, components.data());
+    directions = components.data();
+  }
+  const bool known =
+      forEachStoredScalar(meta, record, raw[0], count, [&](std::size_t i, float value) {
+        PackedSample& s = out[i];
+        s.setScalar(value);
+        std::memcpy(s.gradient, raw[1] + i * sizeof s.gradient, sizeof s.gradient);
+        std::memcpy(s.curvature, raw[2] + i * sizeof s.curvature, sizeof s.curvature);
+        std::memcpy(s.direction, directions + i * sizeof s.direction, sizeof s.direction);
+        s.opacity = raw[4][i];
+      });
   if (!known) return ChunkStatus::kCorrupt;
-  packed.gradientStep = record.gradientScale / 32767.0f;
+  packed.gradientStep = record.gradientScale / gradientLevels(meta.formatVersion);
   packed.curvatureInverse =
       static_cast<float>(1.0 / meta.levels[static_cast<std::size_t>(level)].curvatureLength);
   return ChunkStatus::kOk;

@@ -15,15 +15,25 @@ const char* fieldName(Field field) {
   return kNames[static_cast<int>(field)];
 }
 
-int fieldComponents(Field field) {
+int fieldComponents(Field field, int version) {
+  if (field == Field::kDirection && version >= 2) return 2;
   static const int kComponents[] = {1, 3, 2, 3, 1};
   return kComponents[static_cast<int>(field)];
 }
 
-std::size_t fieldComponentBytes(Field field, ScalarType storedScalar) {
+ScalarType scalarFileType(const StoreMetadata& meta) {
+  if (meta.formatVersion >= 2 && meta.scalarType == ScalarType::kF32) return ScalarType::kU16;
+  return meta.scalarType;
+}
+
+float gradientLevels(int version) {
+  return version >= 2 ? 2047.0f : 32767.0f;
+}
+
+std::size_t fieldComponentBytes(Field field, const StoreMetadata& meta) {
   switch (field) {
     case Field::kScalar:
-      return scalarTypeSize(storedScalar);
+      return scalarTypeSize(scalarFileType(meta));
     case Field::kGradient:
       return 2;
     case Field::kCurvature:

@@ -16,7 +16,9 @@
 
 namespace kinvis::store {
 
-inline constexpr int kFormatVersion = 1;
+// The version kinvis writes, and the oldest it still reads (formats/STORE.md, "Versioning").
+inline constexpr int kFormatVersion = 2;
+inline constexpr int kOldestFormatVersion = 1;
 inline constexpr const char* kFormatName = "kinvis-store";
 
 enum class Field : int { kScalar = 0, kGradient, kCurvature, kDirection, kOpacity };
@@ -24,9 +26,17 @@ inline constexpr int kFieldCount = 5;
 inline constexpr std::array<Field, kFieldCount> kAllFields = {
     Field::kScalar, Field::kGradient, Field::kCurvature, Field::kDirection, Field::kOpacity};
 const char* fieldName(Field field);
-int fieldComponents(Field field);
-// Bytes of one stored component of `field` (the scalar's depends on the level's scalar type).
-std::size_t fieldComponentBytes(Field field, ScalarType storedScalar);
+// Stored components of `field` in a store of format `version` (the direction: 3 in version 1,
+// 2 octahedral from version 2).
+int fieldComponents(Field field, int version);
+struct StoreMetadata;
+// The type of the scalar dataset's elements: the scalar type, except float scalars from format
+// version 2, which are kept as uint16 over each brick's value range.
+ScalarType scalarFileType(const StoreMetadata& meta);
+// Bytes of one stored component of `field`.
+std::size_t fieldComponentBytes(Field field, const StoreMetadata& meta);
+// Stored gradient components run over [-levels, levels]: 32767 in version 1, 2047 from 2.
+float gradientLevels(int version);
 
 // The scalar type a store keeps for a source type: 8- and 16-bit integers and f32 as they are,
 // everything else as f32.
@@ -69,7 +79,7 @@ struct BrickRecord {
   std::uint64_t key = 0;
   float scalarMin = 0, scalarMax = 0;
   float opacityMax = 0;
-  float gradientScale = 0;                         // gradient = stored / 32767 * gradientScale
+  float gradientScale = 0;  // gradient = stored / gradientLevels(version) * gradientScale
   std::array<std::uint32_t, kFieldCount> bytes{};  // compressed chunk sizes
   std::array<std::uint32_t, kFieldCount> crc32{};  // CRC-32 (zlib) of the compressed chunks
 };
@@ -101,7 +111,6 @@ class RecordChecksum {
   std::uint32_t crc_ = 0;
 };
 
-struct StoreMetadata;
 // CRC-32 of the store's descriptive attributes (STORE.md, "Checksums").
 std::uint32_t metadataChecksum(const StoreMetadata& meta);
 
@@ -110,6 +119,7 @@ std::uint32_t metadataChecksum(const StoreMetadata& meta);
 bool hasStoreSignature(const std::string& path);
 
 struct StoreMetadata {
+  int formatVersion = kFormatVersion;
   VolumeInfo source;  // dims, spacing and origin of level 0; type of the input
   ScalarType scalarType = ScalarType::kF32;  // as stored
   int brickSize = 32;
@@ -216,7 +226,7 @@ static_assert(sizeof(PackedSample) == 18);
 // BrickFields' 40, so a budget holds more than twice the bricks.
 struct PackedBrick {
   std::vector<PackedSample> samples;
-  float gradientStep = 0;      // gradient_scale / 32767
+  float gradientStep = 0;      // gradient_scale / gradientLevels(version)
   float curvatureInverse = 0;  // 1 / L
 
   std::size_t size() const { return samples.size(); }

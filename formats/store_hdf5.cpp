@@ -277,7 +277,8 @@ std::vector<hsize_t> chunkOffset(Index3 brick, int brickSize, Field field) {
   std::vector<hsize_t> offset = {static_cast<hsize_t>(brick.z * brickSize),
                                  static_cast<hsize_t>(brick.y * brickSize),
                                  static_cast<hsize_t>(brick.x * brickSize)};
-  if (fieldComponents(field) > 1) offset.push_back(0);
+  // Every field but the scalar and the opacity has a component axis, in every version.
+  if (field != Field::kScalar && field != Field::kOpacity) offset.push_back(0);
   return offset;
 }
 
@@ -442,7 +443,7 @@ class Hdf5StoreWriter final : public StoreWriter {
   void writeRootAttributes() {
     const hid_t root = file_.get();
     writeStringAttribute(root, "format", kFormatName);
-    writeIntAttribute(root, "format_version", kFormatVersion);
+    writeIntAttribute(root, "format_version", meta_.formatVersion);
     writeStringAttribute(root, "kinvis_version", meta_.kinvisVersion);
     writeStringAttribute(root, "source", meta_.source.description);
     writeStringAttribute(root, "source_type", std::string(scalarTypeName(meta_.source.type)));
@@ -476,7 +477,7 @@ class Hdf5StoreWriter final : public StoreWriter {
     Level& target = levels_[static_cast<std::size_t>(level)];
     const auto b = static_cast<hsize_t>(meta_.brickSize);
     for (Field field : kAllFields) {
-      const int components = fieldComponents(field);
+      const int components = fieldComponents(field, meta_.formatVersion);
       std::vector<hsize_t> dims = {static_cast<hsize_t>(geometry.bricks.z) * b,
                                    static_cast<hsize_t>(geometry.bricks.y) * b,
                                    static_cast<hsize_t>(geometry.bricks.x) * b};
@@ -489,7 +490,7 @@ class Hdf5StoreWriter final : public StoreWriter {
       Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
       H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data());
       H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER);
-      const std::size_t componentBytes = fieldComponentBytes(field, meta_.scalarType);
+      const std::size_t componentBytes = fieldComponentBytes(field, meta_);
       // The standard cd_values of the Blosc filter: filter revision, Blosc format version,
       // type size, chunk bytes, clevel, shuffle, compressor.
       const unsigned cdValues[7] = {
@@ -504,10 +505,10 @@ class Hdf5StoreWriter final : public StoreWriter {
             "cannot set the Blosc filter");
       Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
       H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0);
-      target.fields[static_cast<int>(field)] =
-          Handle(H5Dcreate2(group.get(), fieldName(field), fileTypeOfField(field, meta_.scalarType),
-                            space.get(), H5P_DEFAULT, dcpl.get(), dapl.get()),
-                 H5Dclose);
+      target.fields[static_cast<int>(field)] = Handle(
+          H5Dcreate2(group.get(), fieldName(field), fileTypeOfField(field, scalarFileType(meta_)),
+                     space.get(), H5P_DEFAULT, dcpl.get(), dapl.get()),
+          H5Dclose);
       if (!target.fields[static_cast<int>(field)].valid())
         throw OutputError(std::string("cannot create dataset ") + fieldName(field), path_);
     }
@@ -784,11 +785,13 @@ class Hdf5StoreReader final : public StoreReader {
     if (H5Aexists(file_.get(), "format") <= 0 || root.string("format") != kFormatName)
       throw InputError("not a kinvis store (no 'format' attribute of \"kinvis-store\")", path_);
     const std::int64_t version = root.integer("format_version");
-    if (version != kFormatVersion)
+    if (version < kOldestFormatVersion || version > kFormatVersion)
       throw InputError("store format version " + std::to_string(version) +
-                           " is not supported (this kinvis reads version " +
+                           " is not supported (this kinvis reads versions " +
+                           std::to_string(kOldestFormatVersion) + " to " +
                            std::to_string(kFormatVersion) + ")",
                        path_, "preprocess the volume again with this kinvis");
+    meta_.formatVersion = static_cast<int>(version);
     meta_.kinvisVersion = root.string("kinvis_version");
     meta_.source.description = root.string("source");
     const auto sourceType = parseScalarType(root.string("source_type"));
@@ -901,7 +904,7 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       oldMeta.compression.compressor != meta_.compression.compressor ||
       oldMeta.compression.level != meta_.compression.level ||
       oldMeta.compression.shuffle != meta_.compression.shuffle ||
-      oldMeta.scalarType != meta_.scalarType)
+      oldMeta.scalarType != meta_.scalarType || oldMeta.formatVersion != meta_.formatVersion)
     throw InputError("the interrupted store was made with other settings", interruptedPath,
                      "run again with the same options, or without {resume}");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {

@@ -43,7 +43,8 @@ StoreSummary summarizeStore(const StoreReader& reader, const std::string& path) 
   const auto samples = static_cast<std::uint64_t>(meta.brickSize) * meta.brickSize * meta.brickSize;
   std::uint64_t bytesPerSample = 0;
   for (Field field : kAllFields)
-    bytesPerSample += fieldComponents(field) * fieldComponentBytes(field, meta.scalarType);
+    bytesPerSample += static_cast<std::uint64_t>(fieldComponents(field, meta.formatVersion)) *
+                      fieldComponentBytes(field, meta);
   for (std::size_t l = 0; l < meta.levels.size(); ++l) {
     const int level = static_cast<int>(l);
     LevelSummary levelSummary;

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <span>
 #include <sstream>
@@ -258,6 +259,27 @@ double TransferFunction::maxOpacityOver(double low, double high) const {
   for (const OpacityPoint& point : opacity)
     if (point.value >= low && point.value <= high) most = std::max(most, point.opacity);
   return most;
+}
+
+std::vector<std::array<double, 2>> TransferFunction::nonZeroIntervals() const {
+  KINVIS_CHECK(!opacity.empty());
+  constexpr double kInfinity = std::numeric_limits<double>::infinity();
+  std::vector<std::array<double, 2>> intervals;
+  auto add = [&](double low, double high) {
+    if (!intervals.empty() && intervals.back()[1] >= low)
+      intervals.back()[1] = std::max(intervals.back()[1], high);
+    else
+      intervals.push_back({low, high});
+  };
+  if (opacity.front().opacity > 0) add(-kInfinity, opacity.front().value);
+  // A segment with a non-zero end is non-zero everywhere but possibly at the other end, so its
+  // closure is all of it; a step (two points at one value) is covered by its neighbours.
+  for (std::size_t i = 0; i + 1 < opacity.size(); ++i)
+    if ((opacity[i].opacity > 0 || opacity[i + 1].opacity > 0) &&
+        opacity[i].value < opacity[i + 1].value)
+      add(opacity[i].value, opacity[i + 1].value);
+  if (opacity.back().opacity > 0) add(opacity.back().value, kInfinity);
+  return intervals;
 }
 
 std::array<double, 3> TransferFunction::colorAt(double value) const {

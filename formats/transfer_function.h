@@ -30,6 +30,11 @@ struct TransferFunction {
   double opacityAt(double value) const;
   // The largest opacity over the values [low, high]: at an end or at a point between.
   double maxOpacityOver(double low, double high) const;
+  // Where the opacity is not zero, as closed intervals [low, high] in increasing order, apart
+  // and not touching (the closures of its parts, merged; ends may be infinite). [a, b] meets one
+  // of them whenever maxOpacityOver(a, b) > 0, and only then, but where it only touches an end
+  // or is a single value where the opacity falls to zero between non-zero stretches.
+  std::vector<std::array<double, 2>> nonZeroIntervals() const;
   // Linear between the colour points, the same way; white when there are none.
   std::array<double, 3> colorAt(double value) const;
   // The default over a data range: opacity ramps linearly from 0 at the lowest 5 % of the range

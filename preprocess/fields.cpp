@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <initializer_list>
+#include <limits>
 
 #include <nlohmann/json.hpp>
 
@@ -12,11 +13,13 @@
 namespace kinvis {
 
 std::string FieldParams::toJson() const {
-  return nlohmann::json{{"smooth", smooth ? "binomial [1 2 1]/4 per axis" : "none"},
-                        {"derivatives", "fourth-order central differences"},
-                        {"gradient_epsilon", gradientEpsilon},
-                        {"umbilic_tolerance", umbilicTolerance},
-                        {"flat_tolerance", flatTolerance}}
+  return nlohmann::json{
+      {"smooth", smooth ? "binomial [1 2 1]/4 per axis" : "none"},
+      {"derivatives", "fourth-order central differences"},
+      {"gradient_epsilon", gradientEpsilon},
+      {"umbilic_tolerance", umbilicTolerance},
+      {"flat_tolerance", flatTolerance},
+      {"derived_fields", derivedEverywhere ? "everywhere" : "near visible values"}}
       .dump();
 }
 
@@ -262,6 +265,10 @@ void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d sp
 
 OpacityLookup::OpacityLookup(const TransferFunction& transfer, ScalarType storedType)
     : transfer_(&transfer) {
+  // Rounded outwards to floats, so that a float value in an interval is never outside it.
+  for (const auto& [low, high] : transfer.nonZeroIntervals())
+    nonZero_.push_back({std::nextafter(static_cast<float>(low), -INFINITY),
+                        std::nextafter(static_cast<float>(high), INFINITY)});
   double lowest = 0, highest = 0;
   switch (storedType) {
     case ScalarType::kU8:
@@ -380,6 +387,69 @@ void OpacityLookup::toUnitRange(std::span<const float> values, float* out) const
     out[i] = table_[static_cast<std::size_t>(indices[i])] * (1.0f / 255.0f);
 }
 
+namespace {
+
+// The smallest and largest of each sample's three neighbours along one axis (`step` apart in
+// the arrays), for the samples [begin, end) of every line: one pass of a separable 3 x 3 x 3
+// minimum and maximum.
+void neighbourRange(std::vector<float>& low, std::vector<float>& high, std::vector<float>& lowOut,
+                    std::vector<float>& highOut, std::size_t step) {
+  lowOut = low;
+  highOut = high;
+  for (std::size_t i = step; i + step < low.size(); ++i) {
+    lowOut[i] = std::min({low[i - step], low[i], low[i + step]});
+    highOut[i] = std::max({high[i - step], high[i], high[i + step]});
+  }
+  low.swap(lowOut);
+  high.swap(highOut);
+}
+
+// Zeroes the derived fields of the samples no visible cell reads (computeBrickFields).
+void clearUnreadDerivedFields(const ScalarRegion& raw, Index3 brick,
+                              const store::LevelGeometry& level, int brickSize,
+                              const OpacityLookup& opacity, store::BrickFields& out) {
+  // The brick's samples with a ring of one more around them, each the level voxel it is
+  // (clamped to the level, as replicated samples are), valued as stored.
+  const std::int64_t b = brickSize, e = b + 2, stride = brickSize - 1;
+  const Index3 n = level.dims;
+  thread_local std::vector<float> low, high, lowOut, highOut;
+  low.resize(static_cast<std::size_t>(e * e * e));
+  float everyLow = std::numeric_limits<float>::max(), everyHigh = -everyLow;
+  std::size_t at = 0;
+  for (std::int64_t k = 0; k < e; ++k) {
+    const std::int64_t z = std::clamp(brick.z * stride + k - 1, std::int64_t{0}, n.z - 1);
+    for (std::int64_t j = 0; j < e; ++j) {
+      const std::int64_t y = std::clamp(brick.y * stride + j - 1, std::int64_t{0}, n.y - 1);
+      for (std::int64_t i = 0; i < e; ++i, ++at) {
+        const std::int64_t x = std::clamp(brick.x * stride + i - 1, std::int64_t{0}, n.x - 1);
+        const float value = opacity.asStored(raw.at(x, y, z));
+        low[at] = value;
+        everyLow = std::min(everyLow, value);
+        everyHigh = std::max(everyHigh, value);
+      }
+    }
+  }
+  // Nothing to clear when every value is inside one interval where the opacity is not zero.
+  if (opacity.nonZeroAroundAll(everyLow, everyHigh)) return;
+  high = low;
+  const auto line = static_cast<std::size_t>(e);
+  neighbourRange(low, high, lowOut, highOut, 1);
+  neighbourRange(low, high, lowOut, highOut, line);
+  neighbourRange(low, high, lowOut, highOut, line * line);
+  std::size_t sample = 0;
+  for (std::int64_t k = 1; k <= b; ++k)
+    for (std::int64_t j = 1; j <= b; ++j)
+      for (std::int64_t i = 1; i <= b; ++i, ++sample) {
+        const auto v = static_cast<std::size_t>((k * e + j) * e + i);
+        if (opacity.nonZeroSomewhereIn(low[v], high[v])) continue;
+        out.gradient[sample] = Vec3f{};
+        out.k1[sample] = out.k2[sample] = 0;
+        out.direction[sample] = Vec3f{};
+      }
+}
+
+}  // namespace
+
 void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives, Index3 brick,
                         const store::LevelGeometry& level, int brickSize,
                         const OpacityLookup& opacity, double valueRange, const FieldParams& params,
@@ -442,6 +512,8 @@ void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivat
       }
     }
   }
+  if (!params.derivedEverywhere)
+    clearUnreadDerivedFields(raw, brick, level, brickSize, opacity, out);
 }
 
 }  // namespace kinvis

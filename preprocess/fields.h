@@ -29,6 +29,10 @@ struct FieldParams {
   double umbilicTolerance = 0.05;
   // ... or where the surface is flat: max(|k1|, |k2|) * spacing < flatTolerance.
   double flatTolerance = 1e-3;
+  // The gradient, curvatures and direction at every sample of a stored brick, instead of only
+  // near values the transfer function makes visible (computeBrickFields): for viewing the store
+  // through other functions that show what its own leaves transparent.
+  bool derivedEverywhere = false;
 
   std::string toJson() const;
 };
@@ -118,6 +122,26 @@ class OpacityLookup {
     const std::size_t first = indexOf(low), last = indexOf(high);
     return visibleBefore_[last + 1] - visibleBefore_[first] > 0;
   }
+  // A value as the store keeps it: rounded and clamped for integer types, itself for float.
+  float asStored(float value) const {
+    if (table_.empty()) return value;
+    return static_cast<float>(static_cast<std::int64_t>(indexOf(value)) +
+                              static_cast<std::int64_t>(lowest_));
+  }
+  // Whether the function is non-zero anywhere in [low, high] (or only touches it at an end of
+  // where it is): before quantisation, so at least wherever the stored opacity is non-zero.
+  bool nonZeroSomewhereIn(float low, float high) const {
+    for (const auto& [from, to] : nonZero_)
+      if (low <= to && high >= from) return true;
+    return false;
+  }
+  // Whether [low, high] lies inside one of those intervals, so that every range within it
+  // meets one.
+  bool nonZeroAroundAll(float low, float high) const {
+    for (const auto& [from, to] : nonZero_)
+      if (low >= from && high <= to) return true;
+    return false;
+  }
 
  private:
   // The table entry of the value as the store will keep it: clamped, then rounded half away
@@ -128,13 +152,18 @@ class OpacityLookup {
                                     static_cast<std::int32_t>(lowest_));
   }
   const TransferFunction* transfer_;
+  std::vector<std::array<float, 2>> nonZero_;  // nonZeroIntervals(), widened to floats
   std::vector<std::uint8_t> table_;
   std::vector<std::uint32_t> visibleBefore_;  // visible values below each table index
   float lowest_ = 0, highest_ = 0;
 };
 
 // Fills one brick's fields from the region's derivatives and raw scalar (which also gives the
-// opacity). Samples outside the level replicate its border voxels.
+// opacity). Samples outside the level replicate its border voxels. The gradient, curvatures
+// and direction are zero at samples whose 3 x 3 x 3 neighbourhood of voxels (within the level)
+// has no value where the opacity is non-zero: no cell with such a sample as a corner can be
+// visible, so nothing reads them (formats/STORE.md, "Where the derived fields are kept"), and
+// zeros compress to almost nothing.
 void computeBrickFields(const ScalarRegion& raw, const DerivativeRegion& derivatives, Index3 brick,
                         const store::LevelGeometry& level, int brickSize,
                         const OpacityLookup& opacity, double valueRange, const FieldParams& params,

@@ -70,13 +70,18 @@ foreach(target kinvis_app_tests)
 endforeach()
 
 # The spec's Python example (formats/STORE.md), run with Debian's python3 (h5py, hdf5plugin)
-# on the checked-in version-1 fixture.
+# on the checked-in fixtures of versions 1 and 2.
 if(EXISTS /usr/bin/python3)
   add_test(NAME formats.StoreSpecPythonExample
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/store_example.py
                    ${CMAKE_CURRENT_SOURCE_DIR}/data/store-v1-torus.kvs 29 19 11)
   set_tests_properties(formats.StoreSpecPythonExample PROPERTIES
                        PASS_REGULAR_EXPRESSION "k1, k2 +0\\.371338, 0\\.106689")
+  add_test(NAME formats.StoreSpecPythonExampleVersion2
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/store_example.py
+                   ${CMAKE_CURRENT_SOURCE_DIR}/data/store-v2-torus-f32.kvs 29 19 11)
+  set_tests_properties(formats.StoreSpecPythonExampleVersion2 PROPERTIES
+                       PASS_REGULAR_EXPRESSION "k1, k2 +0\\.371094, 0\\.103394")
 endif()
 
 # The folders' layering (runtime/README.md), checked on every include.

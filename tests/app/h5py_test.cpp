@@ -138,7 +138,9 @@ TEST_F(H5pyInterop, SlicedBricksDecodeToWhatStoreReaderReads) {
       SCOPED_TRACE(name);
       const nlohmann::json& layout = described.at("layout").at(name);
       std::vector<int> chunk = {b, b, b};
-      if (store::fieldComponents(field) > 1) chunk.push_back(store::fieldComponents(field));
+      const int components = store::fieldComponents(field, store::kFormatVersion);
+      if (field != store::Field::kScalar && field != store::Field::kOpacity)
+        chunk.push_back(components);
       EXPECT_EQ(layout.at("chunks").get<std::vector<int>>(), chunk) << "one brick per chunk";
 
       const std::vector<float> expected = flatten(fields, field);

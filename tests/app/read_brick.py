@@ -28,6 +28,25 @@ def fail(message):
     sys.exit(2)
 
 
+def round_half_away(x):
+    whole = np.trunc(x)
+    fraction = x - whole
+    return whole + (fraction >= 0.5) - (fraction <= -0.5)
+
+
+def octahedral_as_kept(stored):
+    """Version 2's octahedral (u, v) int8 pairs as kinvis keeps directions in memory: the unit
+    vector rounded to 3 x int8, times 1/127; (-128, -128) is undefined, zero."""
+    u = stored[..., 0].astype(np.float32)
+    v = stored[..., 1].astype(np.float32)
+    x, y = (u + v) * np.float32(0.5), (u - v) * np.float32(0.5)
+    z = np.float32(127) - np.maximum(np.abs(u), np.abs(v))
+    defined = (u != -128) | (v != -128)
+    to_stored = np.where(defined, np.float32(127) / np.sqrt(x * x + y * y + z * z), np.float32(0))
+    kept = np.stack([round_half_away(c * to_stored) for c in (x, y, z)], axis=-1)
+    return kept.astype(np.float32) / np.float32(127)
+
+
 def main(argv):
     if len(argv) != 7:
         fail("usage: read_brick.py STORE LEVEL BX BY BZ PREFIX")
@@ -36,8 +55,9 @@ def main(argv):
     with h5py.File(store, "r") as f:
         if text(f.attrs["format"]) != "kinvis-store":
             fail("format attribute is %r" % text(f.attrs["format"]))
-        if int(f.attrs["format_version"]) != 1:
-            fail("format_version is %d" % int(f.attrs["format_version"]))
+        version = int(f.attrs["format_version"])
+        if version not in (1, 2):
+            fail("format_version is %d" % version)
         b = int(f.attrs["brick_size"])
         group = f["levels/%d" % level]
         nbx, nby, nbz = (int(v) for v in group.attrs["bricks"])
@@ -58,13 +78,21 @@ def main(argv):
         vectors = window + (slice(None),)
 
         # Plain h5py slicing: HDF5 reads the one chunk and Blosc decompresses it.
+        scalar = group["scalar"][window].astype(np.float32)
+        if version >= 2 and text(f.attrs["scalar_type"]) == "f32":
+            # uint16 over the brick's [scalar_min, scalar_max]
+            low, high = np.float32(record["scalar_min"]), np.float32(record["scalar_max"])
+            scalar = low + scalar * ((high - low) / np.float32(65535))
+        levels = np.float32(2047 if version >= 2 else 32767)
+        direction = group["direction"][vectors]
+        direction = (octahedral_as_kept(direction) if version >= 2
+                     else direction.astype(np.float32) / np.float32(127))
         decoded = {
-            "scalar": group["scalar"][window].astype(np.float32),
-            "gradient": group["gradient"][vectors].astype(np.float32)
-            * (gradient_scale / np.float32(32767)),
+            "scalar": scalar,
+            "gradient": group["gradient"][vectors].astype(np.float32) * (gradient_scale / levels),
             "curvature": group["curvature"][vectors].astype(np.float32)
             / np.float32(curvature_length),
-            "direction": group["direction"][vectors].astype(np.float32) / np.float32(127),
+            "direction": direction,
             "opacity": group["opacity"][window].astype(np.float32) / np.float32(255),
         }
 

@@ -22,8 +22,10 @@ namespace {
 
 // A store with one level that is exactly one brick, so the codec sees the same metadata it
 // sees in a real store.
-StoreMetadata oneBrickStore(int brickSize, ScalarType scalarType, double curvatureLength = 1.0) {
+StoreMetadata oneBrickStore(int brickSize, ScalarType scalarType, double curvatureLength = 1.0,
+                            int version = kFormatVersion) {
   StoreMetadata meta;
+  meta.formatVersion = version;
   meta.source.dims = {brickSize, brickSize, brickSize};
   meta.source.type = scalarType;
   meta.scalarType = scalarType;
@@ -94,38 +96,75 @@ const ScalarCase kScalarCases[] = {
 
 class BrickCodecScalar : public ::testing::TestWithParam<ScalarCase> {};
 
+// STORE.md, float scalars from version 2: uint16 over the brick's range [low, high], within
+// (high - low) (1/131070 + 2^-20) + 2^-22 max(|low|, |high|) (float32 arithmetic).
+double floatScalarBound(double low, double high) {
+  return (high - low) * (1.0 / 131070 + std::ldexp(1.0, -20)) +
+         std::ldexp(1.0, -22) * std::max(std::abs(low), std::abs(high));
+}
+
 // STORE.md: integer types keep integer values exactly and round others to nearest, clamped to
-// the type's range; f32 keeps every float.
+// the type's range; f32 keeps every float in version 1, and comes within floatScalarBound from
+// version 2.
 TEST_P(BrickCodecScalar, RoundTripsWithinTheStatedBound) {
-  const ScalarCase& c = GetParam();
-  const StoreMetadata meta = oneBrickStore(8, c.type);
-  const std::size_t count = samplesOf(meta);
-  BrickFields fields = zeroFields(count);
-  std::mt19937 rng(7);
-  const bool integral = c.type != ScalarType::kF32;
-  std::uniform_real_distribution<double> anywhere(integral ? c.lowest : -1e6,
-                                                  integral ? c.highest : 1e6);
-  for (std::size_t i = 0; i < count; ++i) {
-    double value = anywhere(rng);
-    if (integral && i % 2 == 0) value = std::round(value);  // half exact integers
-    fields.scalar[i] = static_cast<float>(value);
-  }
-  // The type's end points themselves, and the values next to a tie.
-  fields.scalar[1] = static_cast<float>(c.lowest);
-  fields.scalar[3] = static_cast<float>(c.highest);
-  const BrickFields decoded = roundTrip(fields, meta);
-  ASSERT_EQ(decoded.scalar.size(), count);
-  for (std::size_t i = 0; i < count; ++i) {
-    const float original = fields.scalar[i];
-    if (!integral) {
-      ASSERT_EQ(decoded.scalar[i], original) << i;
-    } else if (original == std::round(original)) {
-      ASSERT_EQ(decoded.scalar[i], original) << i;
-    } else {
-      ASSERT_LE(std::abs(decoded.scalar[i] - original), 0.5f) << i << ": " << original;
-      ASSERT_EQ(decoded.scalar[i], std::round(decoded.scalar[i]));
+  for (int version : {1, 2}) {
+    SCOPED_TRACE(version);
+    const ScalarCase& c = GetParam();
+    const StoreMetadata meta = oneBrickStore(8, c.type, 1.0, version);
+    const std::size_t count = samplesOf(meta);
+    BrickFields fields = zeroFields(count);
+    std::mt19937 rng(7);
+    const bool integral = c.type != ScalarType::kF32;
+    std::uniform_real_distribution<double> anywhere(integral ? c.lowest : -1e6,
+                                                    integral ? c.highest : 1e6);
+    for (std::size_t i = 0; i < count; ++i) {
+      double value = anywhere(rng);
+      if (integral && i % 2 == 0) value = std::round(value);  // half exact integers
+      fields.scalar[i] = static_cast<float>(value);
+    }
+    // The type's end points themselves, and the values next to a tie.
+    fields.scalar[1] = static_cast<float>(c.lowest);
+    fields.scalar[3] = static_cast<float>(c.highest);
+    const BrickFields decoded = roundTrip(fields, meta);
+    ASSERT_EQ(decoded.scalar.size(), count);
+    const auto [low, high] = std::minmax_element(fields.scalar.begin(), fields.scalar.end());
+    const double bound = floatScalarBound(*low, *high);
+    double worst = 0;
+    for (std::size_t i = 0; i < count; ++i) {
+      const float original = fields.scalar[i];
+      if (!integral && version == 1) {
+        ASSERT_EQ(decoded.scalar[i], original) << i;
+      } else if (!integral) {
+        worst = std::max(worst, std::abs(double(decoded.scalar[i]) - original));
+        ASSERT_LE(std::abs(double(decoded.scalar[i]) - original), bound) << i << ": " << original;
+        ASSERT_GE(decoded.scalar[i], *low);
+      } else if (original == std::round(original)) {
+        ASSERT_EQ(decoded.scalar[i], original) << i;
+      } else {
+        ASSERT_LE(std::abs(decoded.scalar[i] - original), 0.5f) << i << ": " << original;
+        ASSERT_EQ(decoded.scalar[i], std::round(decoded.scalar[i]));
+      }
+    }
+    // Random values come close to half a step: the bound is not loose.
+    if (!integral && version >= 2) {
+      EXPECT_GT(worst, 0.9 * (*high - *low) / 131070);
     }
   }
+}
+
+TEST(BrickCodecScalar, FloatBricksOfOneValueAndNarrowRangesFarFromZero) {
+  const StoreMetadata meta = oneBrickStore(8, ScalarType::kF32);
+  BrickFields fields = zeroFields(samplesOf(meta));
+  std::fill(fields.scalar.begin(), fields.scalar.end(), -3.25f);
+  BrickFields decoded = roundTrip(fields, meta);
+  for (float v : decoded.scalar) ASSERT_EQ(v, -3.25f);
+  // A range of 1 at 1000: the float32 arithmetic, not the step, bounds the error.
+  for (std::size_t i = 0; i < fields.scalar.size(); ++i)
+    fields.scalar[i] = 1000.0f + static_cast<float>(i % 97) / 96;
+  decoded = roundTrip(fields, meta);
+  for (std::size_t i = 0; i < fields.scalar.size(); ++i)
+    ASSERT_LE(std::abs(double(decoded.scalar[i]) - fields.scalar[i]), floatScalarBound(1000, 1001))
+        << i;
 }
 
 // STORE.md: writers round half away from zero (kinvis 0.1.0 since the faster codec; readers
@@ -189,37 +228,40 @@ INSTANTIATE_TEST_SUITE_P(Types, BrickCodecScalar, ::testing::ValuesIn(kScalarCas
 
 // --- gradient -----------------------------------------------------------------------------
 
-// STORE.md: |g' - g| <= gradient_scale * (1/65534 + 2^-22) per component; the 2^-22 is float32
-// arithmetic in the quantiser and the decoder, measured at up to 1 % of the 1/65534 term.
-double gradientBound(float gradientScale) {
-  return gradientScale * (1.0 / 65534 + std::ldexp(1.0, -22));
+// STORE.md: |g' - g| <= gradient_scale * (1/(2 levels) + 2^-22) per component, levels 2047
+// (32767 in version 1); the 2^-22 is float32 arithmetic in the quantiser and the decoder.
+double gradientBound(float gradientScale, int version = kFormatVersion) {
+  return gradientScale * (0.5 / gradientLevels(version) + std::ldexp(1.0, -22));
 }
 
 class BrickCodecGradient : public ::testing::TestWithParam<float> {};
 
 TEST_P(BrickCodecGradient, RandomRoundTripsWithinTheStatedBound) {
-  const float magnitude = GetParam();
-  const StoreMetadata meta = oneBrickStore(16, ScalarType::kU16);
-  const std::size_t count = samplesOf(meta);
-  BrickFields fields = zeroFields(count);
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<float> component(-magnitude, magnitude);
-  for (auto& g : fields.gradient) g = {component(rng), component(rng), component(rng)};
-  float expectedScale = 0;
-  for (const Vec3f& g : fields.gradient)
-    expectedScale = std::max({expectedScale, std::abs(g.x), std::abs(g.y), std::abs(g.z)});
-  EncodedBrick encoded;
-  const BrickFields decoded = roundTrip(fields, meta, &encoded);
-  EXPECT_EQ(encoded.record.gradientScale, expectedScale);
-  const double bound = gradientBound(expectedScale);
-  double worst = 0;
-  for (std::size_t i = 0; i < count; ++i)
-    for (int axis = 0; axis < 3; ++axis)
-      worst =
-          std::max(worst, std::abs(double(decoded.gradient[i][axis]) - fields.gradient[i][axis]));
-  EXPECT_LE(worst, bound);
-  // The bound is tight: random data comes within 1 % of the quantisation step's half.
-  EXPECT_GT(worst, 0.99 * expectedScale / 65534);
+  for (int version : {1, 2}) {
+    SCOPED_TRACE(version);
+    const float magnitude = GetParam();
+    const StoreMetadata meta = oneBrickStore(16, ScalarType::kU16, 1.0, version);
+    const std::size_t count = samplesOf(meta);
+    BrickFields fields = zeroFields(count);
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> component(-magnitude, magnitude);
+    for (auto& g : fields.gradient) g = {component(rng), component(rng), component(rng)};
+    float expectedScale = 0;
+    for (const Vec3f& g : fields.gradient)
+      expectedScale = std::max({expectedScale, std::abs(g.x), std::abs(g.y), std::abs(g.z)});
+    EncodedBrick encoded;
+    const BrickFields decoded = roundTrip(fields, meta, &encoded);
+    EXPECT_EQ(encoded.record.gradientScale, expectedScale);
+    const double bound = gradientBound(expectedScale, version);
+    double worst = 0;
+    for (std::size_t i = 0; i < count; ++i)
+      for (int axis = 0; axis < 3; ++axis)
+        worst =
+            std::max(worst, std::abs(double(decoded.gradient[i][axis]) - fields.gradient[i][axis]));
+    EXPECT_LE(worst, bound);
+    // The bound is tight: random data comes within 1 % of the quantisation step's half.
+    EXPECT_GT(worst, 0.99 * expectedScale * 0.5 / gradientLevels(version));
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Magnitudes, BrickCodecGradient, ::testing::Values(1e-6f, 1.0f, 3.7e4f));
@@ -240,7 +282,7 @@ TEST(BrickCodecGradient, AnalyticFieldAndZeroGradient) {
     for (int axis = 0; axis < 3; ++axis)
       ASSERT_LE(std::abs(decoded.gradient[i][axis] - fields.gradient[i][axis]),
                 gradientBound(14.0f));
-  // The largest component is stored as +-32767 and so comes back (almost) exactly.
+  // The largest component is stored as +-2047 and so comes back (almost) exactly.
   EXPECT_NEAR(decoded.gradient[7].x, 14.0f, 14.0f * std::ldexp(1.0f, -23));
 
   // An all-zero gradient has scale 0 and decodes to zero, not NaN.
@@ -322,35 +364,48 @@ TEST(BrickCodecCurvature, SphereCurvatureIsKeptToFloat16Precision) {
 
 // --- direction ----------------------------------------------------------------------------
 
-// STORE.md: |d'_i - d_i| <= 1/254 (+ 2^-23) per component, so the angle between d and d' is
-// at most asin(sqrt(3) * (1/254 + 2^-23)) = 0.00682 rad (0.391 degrees); zero stays zero.
+// STORE.md, version 1: |d'_i - d_i| <= 1/254 (+ 2^-23) per component, so the angle between d
+// and d' is at most asin(sqrt(3) * (1/254 + 2^-23)) = 0.00682 rad (0.391 degrees). From
+// version 2 (octahedral, then kept in memory as 3 x int8): the line's angle at most 0.0150 rad
+// (0.86 degrees; 0.01485 measured over 4 M random directions). Zero stays zero.
 constexpr double kDirectionComponentBound = 1.0 / 254 + 1.0 / (1 << 23);
 const double kDirectionAngleBound = std::asin(std::sqrt(3.0) * kDirectionComponentBound);
+constexpr double kOctahedralAngleBound = 0.0150;
 
 TEST(BrickCodecDirection, UnitVectorsRoundTripWithinTheAngleBound) {
-  const StoreMetadata meta = oneBrickStore(16, ScalarType::kI16);
-  const std::size_t count = samplesOf(meta);
-  BrickFields fields = zeroFields(count);
-  std::mt19937 rng(17);
-  for (std::size_t i = 0; i < count; ++i)
-    fields.direction[i] = i % 5 == 0 ? Vec3f{0, 0, 0} : randomUnit(rng);
-  const BrickFields decoded = roundTrip(fields, meta);
-  double worstAngle = 0;
-  for (std::size_t i = 0; i < count; ++i) {
-    const Vec3f d = fields.direction[i], got = decoded.direction[i];
-    if (i % 5 == 0) {
-      ASSERT_EQ(got, (Vec3f{0, 0, 0})) << "undefined must stay zero";
-      continue;
+  for (int version : {1, 2}) {
+    SCOPED_TRACE(version);
+    const StoreMetadata meta = oneBrickStore(64, ScalarType::kI16, 1.0, version);
+    const std::size_t count = samplesOf(meta);
+    BrickFields fields = zeroFields(count);
+    std::mt19937 rng(17);
+    for (std::size_t i = 0; i < count; ++i)
+      fields.direction[i] = i % 5 == 0 ? Vec3f{0, 0, 0} : randomUnit(rng);
+    const BrickFields decoded = roundTrip(fields, meta);
+    double worstAngle = 0;
+    for (std::size_t i = 0; i < count; ++i) {
+      const Vec3f d = fields.direction[i], got = decoded.direction[i];
+      if (i % 5 == 0) {
+        ASSERT_EQ(got, (Vec3f{0, 0, 0})) << "undefined must stay zero";
+        continue;
+      }
+      ASSERT_FALSE(got == (Vec3f{0, 0, 0})) << "a defined direction must never decode to zero";
+      if (version == 1) {
+        for (int axis = 0; axis < 3; ++axis)
+          ASSERT_LE(std::abs(double(got[axis]) - d[axis]), kDirectionComponentBound) << i;
+      }
+      // A line: d and -d are the same direction (version 2 keeps the one with z >= 0).
+      const Vec3d a{d.x, d.y, d.z}, b{got.x, got.y, got.z};
+      const double angle = std::atan2(length(cross(a, b)), std::abs(dot(a, b)));
+      worstAngle = std::max(worstAngle, angle);
+      if (version >= 2) {
+        ASSERT_GE(got.z, 0.0f);
+      }
     }
-    ASSERT_FALSE(got == (Vec3f{0, 0, 0})) << "a defined direction must never decode to zero";
-    for (int axis = 0; axis < 3; ++axis)
-      ASSERT_LE(std::abs(double(got[axis]) - d[axis]), kDirectionComponentBound) << i;
-    const Vec3d a{d.x, d.y, d.z}, b{got.x, got.y, got.z};
-    const double angle = std::atan2(length(cross(a, b)), dot(a, b));
-    worstAngle = std::max(worstAngle, angle);
+    const double bound = version == 1 ? kDirectionAngleBound : kOctahedralAngleBound;
+    EXPECT_LE(worstAngle, bound);
+    EXPECT_GT(worstAngle, 0.5 * bound);
   }
-  EXPECT_LE(worstAngle, kDirectionAngleBound);
-  EXPECT_GT(worstAngle, 0.5 * kDirectionAngleBound);
 }
 
 TEST(BrickCodecDirection, AxisDirectionsAreExact) {
@@ -463,9 +518,10 @@ TEST(BrickCodecRecord, DescribesEveryChunk) {
     EXPECT_EQ(encoded.record.crc32[static_cast<int>(field)], referenceCrc32(chunk));
     // STORE.md: each chunk is one Blosc buffer: header byte 3 is the type size, bytes 4..7 the
     // uncompressed size and bytes 12..15 the compressed size, little-endian.
-    const std::size_t componentBytes = fieldComponentBytes(field, meta.scalarType);
+    const std::size_t componentBytes = fieldComponentBytes(field, meta);
     EXPECT_EQ(chunk[3], componentBytes);
-    EXPECT_EQ(littleEndian32(chunk, 4), count * fieldComponents(field) * componentBytes);
+    EXPECT_EQ(littleEndian32(chunk, 4),
+              count * fieldComponents(field, meta.formatVersion) * componentBytes);
     EXPECT_EQ(littleEndian32(chunk, 12), chunk.size());
   }
 }

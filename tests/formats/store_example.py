@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reads one brick of a kinvis store (format version 1) with h5py alone.
+"""Reads one brick of a kinvis store (format version 2, or 1) with h5py alone.
 
 This is the example of formats/STORE.md ("Reading a brick from Python"), kept runnable:
 
@@ -33,8 +33,8 @@ def open_store(path):
     if text(store.attrs.get("format", b"")) != "kinvis-store":
         raise SystemExit(f"{path}: not a kinvis store")
     version = int(store.attrs["format_version"])
-    if version != 1:
-        raise SystemExit(f"{path}: store format version {version}; this reader knows version 1")
+    if version not in (1, 2):
+        raise SystemExit(f"{path}: store format version {version}; this reader knows 1 and 2")
     if int(store.attrs["complete"]) != 1:
         raise SystemExit(f"{path}: incomplete store (its preprocessing was interrupted)")
     return store
@@ -102,25 +102,47 @@ def check_crc(level, row, brick, brick_size):
             raise SystemExit(f"{name}: CRC-32 {zlib.crc32(chunk):08x}, index says {row['crc32'][number]:08x}")
 
 
-def decode_brick(level, row, brick, brick_size):
-    """The five fields as float32 arrays indexed [z, y, x(, component)], decoded exactly as
-    kinvis's reader decodes them (float32 arithmetic throughout)."""
+def octahedral(stored):
+    """Version 2's directions: (u, v) int8 pairs; the line's orientation with z >= 0 is
+    (x, y, z) = ((u + v) / 2, (u - v) / 2, 127 - max(|u|, |v|)), normalised. (-128, -128) means
+    undefined (zero). kinvis then keeps it rounded to 3 x int8 / 127, within 0.004 more."""
+    u = stored[..., 0].astype(np.float32)
+    v = stored[..., 1].astype(np.float32)
+    d = np.stack([(u + v) * np.float32(0.5), (u - v) * np.float32(0.5),
+                  np.float32(127) - np.maximum(np.abs(u), np.abs(v))], axis=-1)
+    undefined = (u == -128) & (v == -128)
+    d[undefined] = 0
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    return d / np.where(norm > 0, norm, np.float32(1))
+
+
+def decode_brick(level, row, brick, brick_size, version, float_scalar):
+    """The five fields as float32 arrays indexed [z, y, x(, component)], decoded as kinvis's
+    reader decodes them (float32 arithmetic throughout)."""
     where = chunk_slices(brick, brick_size)
-    scale = np.float32(row["gradient_scale"]) / np.float32(32767)
+    levels = np.float32(2047 if version >= 2 else 32767)  # the gradient's stored range
+    scale = np.float32(row["gradient_scale"]) / levels
     inverse_length = np.float32(1.0 / float(level.attrs["curvature_length"]))
     curvature = level["curvature"][where].astype(np.float32) * inverse_length
+    scalar = level["scalar"][where].astype(np.float32)
+    if version >= 2 and float_scalar:  # uint16 over the brick's [scalar_min, scalar_max]
+        low, high = np.float32(row["scalar_min"]), np.float32(row["scalar_max"])
+        scalar = low + scalar * ((high - low) / np.float32(65535))
+    direction = level["direction"][where]
     return {
-        "scalar": level["scalar"][where].astype(np.float32),
+        "scalar": scalar,
         "gradient": level["gradient"][where].astype(np.float32) * scale,
         "k1": curvature[..., 0],
         "k2": curvature[..., 1],
-        "direction": level["direction"][where].astype(np.float32) / np.float32(127),
+        "direction": (octahedral(direction) if version >= 2
+                      else direction.astype(np.float32) / np.float32(127)),
         "opacity": level["opacity"][where].astype(np.float32) / np.float32(255),
     }
 
 
-def check_shared_planes(level, fields, brick, brick_size):
-    """A brick's last sample plane along an axis is its stored neighbour's first plane."""
+def check_shared_planes(level, fields, brick, brick_size, version, float_scalar):
+    """A brick's last sample plane along an axis is its stored neighbour's first plane (for
+    version 2's float scalars, within the two bricks' quantisation steps)."""
     bricks = level.attrs["bricks"]
     for axis in range(3):  # x, y, z
         neighbour = brick.copy()
@@ -130,11 +152,14 @@ def check_shared_planes(level, fields, brick, brick_size):
         row = index_row(level, brick_key(neighbour, bricks))
         if row is None:
             continue
-        other = decode_brick(level, row, neighbour, brick_size)["scalar"]
+        other = decode_brick(level, row, neighbour, brick_size, version, float_scalar)["scalar"]
         array_axis = 2 - axis  # arrays are z, y, x
         last = np.take(fields["scalar"], brick_size - 1, axis=array_axis)
         first = np.take(other, 0, axis=array_axis)
-        if not np.array_equal(last, first):
+        tolerance = 0.0
+        if version >= 2 and float_scalar:
+            tolerance = (np.ptp(fields["scalar"]) + np.ptp(other)) / 131070 * 1.01 + 1e-6 * np.abs(first).max()
+        if not np.all(np.abs(last - first) <= tolerance):
             raise SystemExit(f"brick {tuple(brick)} and {tuple(neighbour)} differ on their shared plane")
 
 
@@ -156,6 +181,8 @@ def main(argv):
     if len(argv) not in (2, 5):
         raise SystemExit("usage: store_example.py STORE.kvs [X Y Z]")
     store = open_store(argv[1])
+    version = int(store.attrs["format_version"])
+    float_scalar = text(store.attrs["scalar_type"]) == "f32"
     brick_size = int(store.attrs["brick_size"])
     level = store["levels/0"]
     for number in range(int(store.attrs["level_count"])):
@@ -179,13 +206,15 @@ def main(argv):
         print("the brick is empty: opacity 0 everywhere in it, nothing stored")
         return 0
     check_crc(level, row, brick, brick_size)
-    fields = decode_brick(level, row, brick, brick_size)
-    if not (fields["scalar"].min() == row["scalar_min"] and fields["scalar"].max() == row["scalar_max"]):
-        # Level 0 stores the source values exactly, so the index's range is the brick's.
+    fields = decode_brick(level, row, brick, brick_size, version, float_scalar)
+    exact = version == 1 or not float_scalar  # level 0 then stores the source values exactly
+    low, high = fields["scalar"].min(), fields["scalar"].max()
+    if not (low == row["scalar_min"] and (high == row["scalar_max"] or not exact
+                                          and abs(high - row["scalar_max"]) <= 1e-6 * abs(high))):
         raise SystemExit("scalar_min/scalar_max do not match the brick's level-0 values")
     if fields["opacity"].max() != np.float32(row["opacity_max"]):
         raise SystemExit("opacity_max does not match the brick")
-    check_shared_planes(level, fields, brick, brick_size)
+    check_shared_planes(level, fields, brick, brick_size, version, float_scalar)
 
     # Directions are a line field (d and -d are the same), so take the nearest sample's.
     nearest = np.minimum(np.round(local).astype(np.int64), brick_size - 1)
@@ -196,7 +225,7 @@ def main(argv):
     print(f"gradient  {trilinear(fields['gradient'], local)}")
     print(f"k1, k2    {trilinear(fields['k1'], local):.6g}, {trilinear(fields['k2'], local):.6g}")
     print(f"direction {direction} at the nearest sample (defined at {defined.sum()} of"
-          f" {defined.size} samples; zero = undefined)")
+          f" {defined.size} samples; zero = undefined, or not kept: --derived-fields)")
     print(f"opacity   {trilinear(fields['opacity'], local):.6g}")
     return 0
 

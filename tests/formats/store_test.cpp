@@ -277,12 +277,12 @@ TEST_F(StoreRoundTrip, ReadBrickGivesTheEncodedValues) {
       const BrickFields original = fieldsOf(meta, level, encoded.brick);
       EXPECT_EQ(got.scalar, original.scalar);  // integers below 65536: exact
       for (std::size_t i = 0; i < got.scalar.size(); i += 37) {
-        ASSERT_NEAR(got.gradient[i].x, original.gradient[i].x,
-                    encoded.record.gradientScale / 30000);
-        ASSERT_NEAR(got.gradient[i].z, original.gradient[i].z,
-                    encoded.record.gradientScale / 30000);
+        // STORE.md's bounds of version 2: half of 1/2047 of the scale, and the octahedral
+        // direction's 0.0150 rad.
+        ASSERT_NEAR(got.gradient[i].x, original.gradient[i].x, encoded.record.gradientScale / 4000);
+        ASSERT_NEAR(got.gradient[i].z, original.gradient[i].z, encoded.record.gradientScale / 4000);
         ASSERT_NEAR(got.k1[i], original.k1[i], 1e-3 * std::abs(original.k1[i]));
-        ASSERT_NEAR(got.direction[i].y, original.direction[i].y, 1.0 / 250);
+        ASSERT_NEAR(got.direction[i].y, original.direction[i].y, 0.015);
         ASSERT_NEAR(got.opacity[i], original.opacity[i], 1.0 / 500);
       }
       // Kept in the stored encodings, each sample decodes to the same floats, bit for bit,
@@ -603,13 +603,13 @@ TEST(StoreErrors, Hdf5FileWithoutFormatAttribute) {
   EXPECT_TRUE(contains(openError(path), "not a kinvis store"));
 }
 
-TEST(StoreErrors, FormatVersion2SaysWhichVersionIsSupported) {
+TEST(StoreErrors, FormatVersion3SaysWhichVersionsAreSupported) {
   ScratchDir directory("store-errors-version");
   const std::string path = directory.file("future.kvs");
-  writeHdf5File(path, "kinvis-store", 2);
+  writeHdf5File(path, "kinvis-store", 3);
   const std::string message = openError(path);
-  EXPECT_TRUE(contains(message, "store format version 2 is not supported"));
-  EXPECT_TRUE(contains(message, "this kinvis reads version 1"));
+  EXPECT_TRUE(contains(message, "store format version 3 is not supported"));
+  EXPECT_TRUE(contains(message, "this kinvis reads versions 1 to 2"));
   EXPECT_TRUE(contains(message, "preprocess the volume again"));
 }
 

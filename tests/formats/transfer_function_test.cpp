@@ -61,6 +61,50 @@ TEST(TransferFunction, RepeatedValueIsAStepContinuousFromTheRight) {
   EXPECT_DOUBLE_EQ(function.opacityAt(1.5), 0.9);
 }
 
+// nonZeroIntervals against maxOpacityOver on random functions with steps, zero stretches and
+// non-zero ends: a range meets an interval exactly when the function is non-zero somewhere in
+// it, except for ranges that only touch an interval's end and single values (where it may be
+// zero between two non-zero stretches).
+TEST(TransferFunction, NonZeroIntervalsAreWhereTheOpacityIsNotZero) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> value(0, 20), pick(0, 2), points(1, 7);
+  int checked = 0, met = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    TransferFunction f;
+    const int count = points(rng);
+    std::vector<double> values;
+    for (int i = 0; i < count; ++i) values.push_back(value(rng));
+    std::sort(values.begin(), values.end());
+    for (double v : values) f.opacity.push_back({v, pick(rng) == 0 ? 0.0 : 0.5 * pick(rng)});
+    const auto intervals = f.nonZeroIntervals();
+    for (std::size_t i = 0; i < intervals.size(); ++i) {
+      ASSERT_LE(intervals[i][0], intervals[i][1]);
+      if (i > 0) {
+        ASSERT_LT(intervals[i - 1][1], intervals[i][0]) << "apart, not touching";
+      }
+    }
+    for (double low = -1.5; low < 22; low += 0.5)
+      for (double high = low; high < 22; high += 0.5) {
+        bool meets = false, touchesOnly = false;
+        for (const auto& [from, to] : intervals) {
+          meets = meets || (low <= to && high >= from);
+          touchesOnly = touchesOnly || high == from || low == to;
+        }
+        const bool nonZero = f.maxOpacityOver(low, high) > 0;
+        if (nonZero) {
+          ASSERT_TRUE(meets) << "trial " << trial << " [" << low << ", " << high << "]";
+        }
+        if (meets && !touchesOnly && low < high) {
+          ASSERT_TRUE(nonZero) << "trial " << trial << " [" << low << ", " << high << "]";
+        }
+        ++checked;
+        met += meets;
+      }
+  }
+  EXPECT_GT(met, checked / 10);
+  EXPECT_LT(met, checked);
+}
+
 TEST(TransferFunction, DefaultForRangeRampsFromFivePercentToTheTop) {
   const TransferFunction function = TransferFunction::defaultForRange(100.0, 300.0);
   EXPECT_DOUBLE_EQ(function.opacityAt(100.0), 0.0);  // the background is transparent

@@ -111,6 +111,8 @@ TEST_P(AnalyticVolumes, FieldsMatchTheExactIsosurfaceGeometry) {
   ProceduralVolume volume(params);
   PreprocessOptions options;
   options.outputPath = dir.file("store.kvs");
+  // The band compared reaches values the default function leaves transparent.
+  options.fields.derivedEverywhere = true;
   Progress quiet(ProgressStyle::kQuiet);
   preprocessVolume(volume, options, quiet);
   const auto reader = store::StoreReader::open(options.outputPath);
@@ -383,6 +385,89 @@ TEST(Preprocess, TheStoreDoesNotDependOnTheTileWidth) {
   EXPECT_EQ(narrowReport.threads, 1);
   expectSameBricks(wide.outputPath, narrow.outputPath);
 }
+
+// formats/STORE.md, "Where the derived fields are kept": the gradient, curvatures and
+// direction are kept wherever a cell that can be visible reads them (every corner of every cell
+// with a corner of non-zero opacity has them as a store that keeps them everywhere has them),
+// and cleared elsewhere, which makes the store smaller.
+class DerivedFieldsKept : public ::testing::TestWithParam<ScalarType> {};
+
+TEST_P(DerivedFieldsKept, WhereverACellThatCanBeVisibleReadsThem) {
+  ScratchDir dir("derived-fields");
+  ProceduralParams params;
+  params.shape = ProceduralShape::kBlobs;
+  params.dims = {70, 60, 50};
+  params.type = GetParam();
+  ProceduralVolume volume(params);
+  Progress quiet(ProgressStyle::kQuiet);
+  PreprocessOptions visible;
+  visible.outputPath = dir.file("visible.kvs");
+  visible.brickSize = 16;
+  preprocessVolume(volume, visible, quiet);
+  PreprocessOptions everywhere = visible;
+  everywhere.outputPath = dir.file("everywhere.kvs");
+  everywhere.fields.derivedEverywhere = true;
+  preprocessVolume(volume, everywhere, quiet);
+  const auto kept = store::StoreReader::open(visible.outputPath);
+  const auto all = store::StoreReader::open(everywhere.outputPath);
+  const int b = kept->metadata().brickSize;
+  std::int64_t read = 0, cleared = 0;
+  for (int level = 0; level < static_cast<int>(kept->metadata().levels.size()); ++level) {
+    const auto keptRows = kept->readIndex(level, 0, kept->indexRows(level));
+    const auto allRows = all->readIndex(level, 0, all->indexRows(level));
+    ASSERT_EQ(keptRows.size(), allRows.size()) << "the same bricks are stored";
+    for (std::size_t r = 0; r < keptRows.size(); ++r) {
+      ASSERT_EQ(keptRows[r].key, allRows[r].key);
+      store::BrickFields a, e;
+      ASSERT_EQ(kept->readBrick(level, keptRows[r], a), store::ChunkStatus::kOk);
+      ASSERT_EQ(all->readBrick(level, allRows[r], e), store::ChunkStatus::kOk);
+      ASSERT_EQ(a.scalar, e.scalar);
+      ASSERT_EQ(a.opacity, e.opacity);
+      // The samples a cell with a corner of non-zero opacity reads.
+      std::vector<char> readByVisible(a.scalar.size(), 0);
+      auto at = [b](int i, int j, int k) { return static_cast<std::size_t>((k * b + j) * b + i); };
+      for (int k = 0; k + 1 < b; ++k)
+        for (int j = 0; j + 1 < b; ++j)
+          for (int i = 0; i + 1 < b; ++i) {
+            bool visibleCell = false;
+            for (int c = 0; c < 8; ++c)
+              visibleCell =
+                  visibleCell || a.opacity[at(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2))] > 0;
+            if (!visibleCell) continue;
+            for (int c = 0; c < 8; ++c)
+              readByVisible[at(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2))] = 1;
+          }
+      // Each brick's gradient has its own scale: the two agree within both steps.
+      const double gradientTolerance =
+          (keptRows[r].gradientScale + allRows[r].gradientScale) * (0.5 / 2047 + 1e-6);
+      for (std::size_t s = 0; s < a.scalar.size(); ++s) {
+        const bool zero =
+            a.gradient[s] == Vec3f{} && a.k1[s] == 0 && a.k2[s] == 0 && a.direction[s] == Vec3f{};
+        if (!readByVisible[s] && zero) {
+          cleared += !(e.gradient[s] == Vec3f{});
+          continue;
+        }
+        ++read;
+        ASSERT_EQ(a.k1[s], e.k1[s])
+            << "level " << level << " key " << keptRows[r].key << " sample " << s;
+        ASSERT_EQ(a.k2[s], e.k2[s]);
+        ASSERT_EQ(a.direction[s], e.direction[s]);
+        for (int axis = 0; axis < 3; ++axis)
+          ASSERT_NEAR(a.gradient[s][axis], e.gradient[s][axis], gradientTolerance);
+      }
+    }
+  }
+  EXPECT_GT(read, 1000);
+  EXPECT_GT(cleared, read / 4) << "blobs leave much of their bricks transparent";
+  EXPECT_LT(std::filesystem::file_size(visible.outputPath),
+            std::filesystem::file_size(everywhere.outputPath));
+}
+
+INSTANTIATE_TEST_SUITE_P(Types, DerivedFieldsKept,
+                         ::testing::Values(ScalarType::kU16, ScalarType::kF32),
+                         [](const ::testing::TestParamInfo<ScalarType>& type) {
+                           return std::string(scalarTypeName(type.param));
+                         });
 
 std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {
   std::vector<store::BrickRecord> records;

@@ -18,8 +18,9 @@ namespace kinvis::testing {
 // Debian's libtbb, which ThreadSanitizer cannot see into, and the brick cache's suite is its
 // ThreadSanitizer check.
 // Other sizes make other balls (the fuzz seed is 16^3 in 8^3 bricks).
+// `derivedEverywhere`: preprocess --derived-fields everywhere.
 inline void writeBallStore(const std::string& path, Index3 dims = {64, 64, 64}, int brickSize = 16,
-                           double radius = 0.3) {
+                           double radius = 0.3, bool derivedEverywhere = false) {
   ProceduralParams params;
   params.shape = ProceduralShape::kSphere;
   params.dims = dims;
@@ -28,6 +29,7 @@ inline void writeBallStore(const std::string& path, Index3 dims = {64, 64, 64}, 
   PreprocessOptions options;
   options.outputPath = path;
   options.brickSize = brickSize;
+  options.fields.derivedEverywhere = derivedEverywhere;
   Progress quiet(ProgressStyle::kQuiet);
   tbb::task_arena(1).execute([&] { preprocessVolume(volume, options, quiet); });
 }

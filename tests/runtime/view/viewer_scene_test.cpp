@@ -333,14 +333,18 @@ TEST_F(ViewerSceneStore, TheContextWindowsFollowTheViewWithoutWaiting) {
 // The transfer-function editor's effect: the ball's own function (u16) is opaque from about
 // 28000 up, so the particles sit where the ball's edge crosses that; one opaque only on the
 // edge's lower values, 3000 to 18000 (a shell just outside), moves them there within a
-// second of frames and changes what is drawn.
+// second of frames and changes what is drawn. The store keeps its derived fields everywhere
+// (by default they are kept only near what its own function shows).
 TEST_F(ViewerSceneStore, ATransferFunctionMovesTheParticlesToWhatItMakesOpaque) {
+  testing::ScratchDir directory("viewer-transfer");
+  const std::string path = directory.file("ball-everywhere.kvs");
+  testing::writeBallStore(path, {64, 64, 64}, 16, 0.3, /*derivedEverywhere=*/true);
   for (const char* mode : {"volume", "isosurface"}) {
     SCOPED_TRACE(mode);
     RenderSettings settings = smallFrame();
     applySettingText(settings, "output.particles", "2000");
     applySettingText(settings, "context.mode", mode);
-    ViewerScene scene(storePath(), settings, std::nullopt, /*reproducible=*/true);
+    ViewerScene scene(path, settings, std::nullopt, /*reproducible=*/true);
     EXPECT_FALSE(scene.transfer());
     const std::size_t ownPoints = scene.shownTransfer().opacity.size();
     TransferFunction inner = scene.shownTransfer();
