@@ -84,23 +84,31 @@ class H5pyInterop : public ::testing::Test {
     if (python_.empty())
       GTEST_SKIP() << "no python3 with h5py, hdf5plugin and numpy (Debian python3-h5py, "
                       "python3-hdf5plugin)";
-    const std::string raw = dir_.file("torus.raw");
+    writeTorusStore("u16", store_);
+  }
+
+  void writeTorusStore(const std::string& type, const std::string& store) {
+    const std::string raw = dir_.file("torus-" + type + ".raw");
     const auto generated =
-        runCommand(kinvisExecutable() +
-                   " generate --shape torus --size 80x70x60 --type u16 -q -o " + shellQuote(raw));
+        runCommand(kinvisExecutable() + " generate --shape torus --size 80x70x60 --type " + type +
+                   " -q -o " + shellQuote(raw));
     ASSERT_EQ(generated.exitCode, 0) << generated.output;
-    const auto preprocessed = runCommand(kinvisExecutable() + " preprocess " + shellQuote(raw) +
-                                         " --dims 80 70 60 --type u16 -q -o " + shellQuote(store_));
+    const auto preprocessed =
+        runCommand(kinvisExecutable() + " preprocess " + shellQuote(raw) +
+                   " --dims 80 70 60 --type " + type + " -q -o " + shellQuote(store));
     ASSERT_EQ(preprocessed.exitCode, 0) << preprocessed.output;
   }
+
+  // read_brick.py's decoding of the middle stored brick of every level against StoreReader's.
+  void expectTheScriptReadsWhatStoreReaderReads(const std::string& store);
 
   testing::ScratchDir dir_{"h5py"};
   std::string store_ = dir_.file("torus.kvs");
   std::string python_;
 };
 
-TEST_F(H5pyInterop, SlicedBricksDecodeToWhatStoreReaderReads) {
-  const auto reader = store::StoreReader::open(store_);
+void H5pyInterop::expectTheScriptReadsWhatStoreReaderReads(const std::string& storePath) {
+  const auto reader = store::StoreReader::open(storePath);
   const store::StoreMetadata& meta = reader->metadata();
   const std::string script = std::string(KINVIS_SOURCE_DIR) + "/tests/app/read_brick.py";
   const int b = meta.brickSize;
@@ -115,7 +123,7 @@ TEST_F(H5pyInterop, SlicedBricksDecodeToWhatStoreReaderReads) {
     ASSERT_EQ(reader->readBrick(level, record, fields), store::ChunkStatus::kOk);
 
     const std::string prefix = dir_.file("level" + std::to_string(level));
-    const auto read = runCommand(python_ + " " + shellQuote(script) + " " + shellQuote(store_) +
+    const auto read = runCommand(python_ + " " + shellQuote(script) + " " + shellQuote(storePath) +
                                  " " + std::to_string(level) + " " + std::to_string(brick.x) + " " +
                                  std::to_string(brick.y) + " " + std::to_string(brick.z) + " " +
                                  shellQuote(prefix));
@@ -155,12 +163,26 @@ TEST_F(H5pyInterop, SlicedBricksDecodeToWhatStoreReaderReads) {
       for (float value : expected) anyNonZero = anyNonZero || value != 0.0f;
       EXPECT_TRUE(anyNonZero) << "a brick of zeros compares nothing";
     }
+    // Version 2 keeps u16 scalars, and f32 ones, as uint16.
     const std::string dtypes[] = {"<u2", "<i2", "<f2", "|i1", "|u1"};
     for (store::Field field : store::kAllFields)
       EXPECT_EQ(described.at("layout").at(store::fieldName(field)).at("dtype"),
                 dtypes[static_cast<int>(field)])
           << store::fieldName(field);
   }
+}
+
+TEST_F(H5pyInterop, SlicedBricksDecodeToWhatStoreReaderReads) {
+  expectTheScriptReadsWhatStoreReaderReads(store_);
+}
+
+// A float source: its scalar is uint16 over each brick's range (format version 2).
+TEST_F(H5pyInterop, SlicedBricksOfAFloatStoreDecodeToWhatStoreReaderReads) {
+  if (python_.empty()) GTEST_SKIP();
+  const std::string store = dir_.file("torus-f32.kvs");
+  writeTorusStore("f32", store);
+  ASSERT_EQ(store::StoreReader::open(store)->metadata().scalarType, ScalarType::kF32);
+  expectTheScriptReadsWhatStoreReaderReads(store);
 }
 
 TEST_F(H5pyInterop, Hdf5ToolsReadTheStore) {
