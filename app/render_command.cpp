@@ -190,6 +190,12 @@ std::string renderStore(const RenderCommand& command, RenderSettings& settings,
                   std::to_string(scene.unshownOpaqueBricks()) + " bricks of " + command.input +
                   " that its own made transparent, so they were not stored and cannot be shown; "
                   "preprocess again with this --tf to see them");
+  if (scene.showsWithoutDerivedFields())
+    progress.note("warning: the transfer function makes values opaque that " + command.input +
+                  "'s own leaves transparent, and the store keeps gradient, curvature and "
+                  "direction only near what its own shows, so no particles live there; "
+                  "preprocess again with this --tf, or with --derived-fields everywhere, to "
+                  "see them");
   settings = scene.settings();
   const OutputSettings& out = settings.output;
   const store::StoreMetadata& meta = scene.metadata();

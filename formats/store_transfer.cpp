@@ -1,5 +1,8 @@
 #include "formats/store_transfer.h"
 
+#include <algorithm>
+#include <nlohmann/json.hpp>
+
 namespace kinvis::store {
 
 std::uint64_t unshownOpaqueBricks(const StoreReader& store, int level,
@@ -8,6 +11,26 @@ std::uint64_t unshownOpaqueBricks(const StoreReader& store, int level,
   for (const EmptyRun& run : store.readEmptyRuns(level))
     if (transfer.maxOpacityOver(run.scalarMin, run.scalarMax) > 0) count += run.count;
   return count;
+}
+
+bool showsWithoutDerivedFields(const StoreMetadata& meta, const TransferFunction& transfer) {
+  const auto parameters = nlohmann::json::parse(meta.parameters, nullptr, false);
+  // Version 1, and --derived-fields everywhere, keep them at every sample.
+  if (!parameters.is_object() || parameters.value("derived_fields", "") != "near visible values")
+    return false;
+  const auto own =
+      TransferFunction::fromJson(meta.transferFunction, "the store").nonZeroIntervals();
+  for (auto [low, high] : transfer.nonZeroIntervals()) {
+    // Only the data's values matter.
+    low = std::max(low, meta.valueMin);
+    high = std::min(high, meta.valueMax);
+    if (low > high) continue;
+    const bool inside = std::any_of(own.begin(), own.end(), [&](const auto& interval) {
+      return interval[0] <= low && high <= interval[1];
+    });
+    if (!inside) return true;
+  }
+  return false;
 }
 
 }  // namespace kinvis::store

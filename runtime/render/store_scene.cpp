@@ -61,6 +61,7 @@ StoreScene::StoreScene(const std::string& path, const RenderSettings& settings,
   cache_ = std::make_unique<BrickCache>(*reader_, settings.cache.budget.bytes, path);
   if (transfer) {
     unshownOpaqueBricks_ = store::unshownOpaqueBricks(*reader_, 0, *transfer);
+    showsWithoutDerivedFields_ = store::showsWithoutDerivedFields(meta, *transfer);
     transfer_ = *transfer;
     cache_->setTransferFunction(std::make_shared<const TransferFunction>(transfer_));
   } else {
@@ -425,6 +426,7 @@ void StoreScene::setTransferFunction(const TransferFunction& transfer) {
   }
   transfer_ = transfer;
   unshownOpaqueBricks_ = store::unshownOpaqueBricks(*reader_, 0, transfer_);
+  showsWithoutDerivedFields_ = store::showsWithoutDerivedFields(reader_->metadata(), transfer_);
   if (settings_.context.mode == VolumeContext::kIsosurface && settings_.context.isoAuto) {
     // The isosurface shown is where the particles are born: seeded again on the same cache.
     const RenderSettings shown = animation_->settings();

@@ -49,6 +49,8 @@ class StoreScene {
   // With a transfer function given: the bricks of the finest level it would make opaque that
   // the store did not keep (0 without one).
   std::uint64_t unshownOpaqueBricks() const { return unshownOpaqueBricks_; }
+  // Whether the transfer function shows values where the store kept no derived fields.
+  bool showsWithoutDerivedFields() const { return showsWithoutDerivedFields_; }
   // The transfer function the store is seen through: the one given or set, else the store's
   // own.
   const TransferFunction& transferFunction() const { return transfer_; }
@@ -157,6 +159,7 @@ class StoreScene {
   std::unique_ptr<store::StoreReader> reader_;
   TransferFunction transfer_;
   std::uint64_t unshownOpaqueBricks_ = 0;
+  bool showsWithoutDerivedFields_ = false;
   std::unique_ptr<BrickCache> cache_;
   std::unique_ptr<VolumeParticleSystem> system_;
   float isoValue_ = 0;

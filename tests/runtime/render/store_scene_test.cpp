@@ -510,6 +510,19 @@ TEST(StoreScene, AnotherTransferFunctionRemapsEveryBrickAndCountsWhatWasNotKept)
   for (float value : plain.system().particles().scalar)
     if (ownFunction.opacityAt(value) == 0 && tissue.opacityAt(value) > 0) ++plainHidden;
   EXPECT_LT(plainHidden, 100u);
+  // The store keeps its derived fields only near the bone (format version 2's default): the
+  // tissue has none, which render warns about; the store's own function, and one opaque on
+  // less of the bone, show only where they are kept.
+  EXPECT_TRUE(scene.showsWithoutDerivedFields());
+  EXPECT_FALSE(plain.showsWithoutDerivedFields());
+  EXPECT_FALSE(store::showsWithoutDerivedFields(own->metadata(), ownFunction));
+  TransferFunction denseBone = ownFunction;
+  for (auto& point : denseBone.opacity) point.value += 200;
+  EXPECT_FALSE(store::showsWithoutDerivedFields(own->metadata(), denseBone));
+  // A version-1 store keeps them everywhere.
+  const auto version1 =
+      store::StoreReader::open(std::string(KINVIS_SOURCE_DIR) + "/tests/data/store-v1-torus.kvs");
+  EXPECT_FALSE(store::showsWithoutDerivedFields(version1->metadata(), tissue));
 }
 
 // Issue 14: the viewer's editor changes the function of a scene already running: nothing is
