@@ -760,6 +760,13 @@ class Viewer {
     }
     if (ImGui::IsItemHovered())
       ImGui::SetTooltip("the transfer function the store was preprocessed with");
+    bool withoutFields = false;
+    guarded([&] { withoutFields = scene_.showsWithoutDerivedFields(); });
+    if (withoutFields)
+      ImGui::TextWrapped(
+          "No particles where this shows what the store's own function hides: the store keeps "
+          "gradient, curvature and direction only near what its own shows (preprocess with "
+          "--derived-fields everywhere to explore).");
     constexpr double kDragApplyMs = 250;
     if (transferPending_ &&
         (!transferEditor_.dragging() || millisecondsSince(transferApplied_) > kDragApplyMs)) {

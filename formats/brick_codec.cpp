@@ -185,13 +185,16 @@ void encodeScalarAs(std::span<const float> values, std::vector<unsigned char>& r
   }
 }
 
-// Float scalars from format version 2: uint16 over the brick's range [low, high].
+// Float scalars from format version 2: uint16 over the brick's range [low, high], in double
+// arithmetic, so that no range of floats (wider than the largest float, or narrower than its
+// smallest step) overflows.
 void encodeScalarOverRange(std::span<const float> values, float low, float high,
                            std::vector<unsigned char>& raw) {
   raw.resize(values.size() * sizeof(std::uint16_t));
-  const float toStored = high > low ? 65535.0f / (high - low) : 0.0f;
-  quantizeInto(values, reinterpret_cast<std::uint16_t*>(raw.data()),
-               [=](float v) { return std::clamp((v - low) * toStored, 0.0f, 65535.0f); });
+  const double from = low, toStored = high > low ? 65535.0 / (double(high) - from) : 0.0;
+  quantizeInto(values, reinterpret_cast<std::uint16_t*>(raw.data()), [=](float v) {
+    return static_cast<float>(std::clamp((double(v) - from) * toStored, 0.0, 65535.0));
+  });
 }
 
 void encodeScalar(ScalarType type, std::span<const float> values, std::vector<unsigned char>& raw) {
@@ -263,9 +266,11 @@ template <typename Sink>
 bool forEachStoredScalar(const StoreMetadata& meta, const BrickRecord& record,
                          const unsigned char* raw, std::size_t count, Sink sink) {
   if (scalarFileType(meta) != meta.scalarType) {
-    const float low = record.scalarMin, step = (record.scalarMax - record.scalarMin) / 65535.0f;
-    forEachScalarAs<std::uint16_t>(
-        raw, count, [&](std::size_t i, float stored) { sink(i, low + stored * step); });
+    const double low = record.scalarMin,
+                 step = (double(record.scalarMax) - double(record.scalarMin)) / 65535.0;
+    forEachScalarAs<std::uint16_t>(raw, count, [&](std::size_t i, float stored) {
+      sink(i, static_cast<float>(low + stored * step));
+    });
     return true;
   }
   return forEachScalar(meta.scalarType, raw, count, sink);
@@ -273,7 +278,8 @@ bool forEachStoredScalar(const StoreMetadata& meta, const BrickRecord& record,
 
 // Octahedral directions (format version 2): a line's orientation with z >= 0, divided by its
 // 1-norm, is a point (x, y) of the diamond |x| + |y| <= 1, stored rotated to fill the square as
-// u = x + y, v = x - y, each times 127 in an int8; (-128, -128) means undefined.
+// u = x + y, v = x - y, each times 127 in an int8; (-128, -128) means undefined (and is read
+// so wherever either is -128, which no defined direction stores).
 constexpr std::int8_t kUndefinedOctahedral = -128;
 
 // Directions (x0 y0 z0 x1 ...) to octahedral pairs; loops without branches, so they vectorise.
@@ -300,7 +306,7 @@ KINVIS_CLONE_FOR_AVX2 void octahedralToComponents(const std::int8_t* in, std::si
                                                   std::int8_t* out) {
   for (std::size_t i = 0; i < count; ++i) {
     const float u = in[2 * i], v = in[2 * i + 1];
-    const bool defined = (u != kUndefinedOctahedral) | (v != kUndefinedOctahedral);
+    const bool defined = (u != kUndefinedOctahedral) & (v != kUndefinedOctahedral);
     const float x = (u + v) * 0.5f, y = (u - v) * 0.5f;
     const float z = 127 - std::max(std::abs(u), std::abs(v));
     const float toStored = defined ? 127 / std::sqrt(x * x + y * y + z * z) : 0.0f;

@@ -898,13 +898,18 @@ class Hdf5StoreReader final : public StoreReader {
 std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interruptedPath) {
   Hdf5StoreReader old(interruptedPath, true);
   const StoreMetadata& oldMeta = old.metadata();
+  if (oldMeta.formatVersion != meta_.formatVersion)
+    throw InputError("the interrupted store is of format version " +
+                         std::to_string(oldMeta.formatVersion) + ", and this kinvis writes " +
+                         std::to_string(meta_.formatVersion),
+                     interruptedPath, "run again with {force} instead of {resume} to start over");
   if (oldMeta.levels.size() != meta_.levels.size() || oldMeta.brickSize != meta_.brickSize ||
       !(oldMeta.source.dims == meta_.source.dims) || oldMeta.parameters != meta_.parameters ||
       oldMeta.transferFunction != meta_.transferFunction ||
       oldMeta.compression.compressor != meta_.compression.compressor ||
       oldMeta.compression.level != meta_.compression.level ||
       oldMeta.compression.shuffle != meta_.compression.shuffle ||
-      oldMeta.scalarType != meta_.scalarType || oldMeta.formatVersion != meta_.formatVersion)
+      oldMeta.scalarType != meta_.scalarType)
     throw InputError("the interrupted store was made with other settings", interruptedPath,
                      "run again with the same options, or without {resume}");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {

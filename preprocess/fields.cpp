@@ -263,12 +263,25 @@ void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d sp
   mixed(1, 2, 8);  // hyz
 }
 
-OpacityLookup::OpacityLookup(const TransferFunction& transfer, ScalarType storedType)
+OpacityLookup::OpacityLookup(const TransferFunction& transfer, ScalarType storedType,
+                             double floatMargin)
     : transfer_(&transfer) {
-  // Rounded outwards to floats, so that a float value in an interval is never outside it.
-  for (const auto& [low, high] : transfer.nonZeroIntervals())
-    nonZero_.push_back({std::nextafter(static_cast<float>(low), -INFINITY),
-                        std::nextafter(static_cast<float>(high), INFINITY)});
+  // Widened by the margin for float types (with float32's rounding of the decoded value) and
+  // rounded outwards to floats, so that a value in an interval is never outside it.
+  const bool floating = storedType == ScalarType::kF32;
+  auto toFloat = [](double value, float towards) {
+    const float rounded = std::abs(value) > double(std::numeric_limits<float>::max())
+                              ? (value > 0 ? INFINITY : -INFINITY)
+                              : static_cast<float>(value);
+    return std::nextafter(rounded, towards);
+  };
+  for (auto [low, high] : transfer.nonZeroIntervals()) {
+    if (floating) {
+      low -= floatMargin + std::ldexp(std::abs(low), -21);
+      high += floatMargin + std::ldexp(std::abs(high), -21);
+    }
+    nonZero_.push_back({toFloat(low, -INFINITY), toFloat(high, INFINITY)});
+  }
   double lowest = 0, highest = 0;
   switch (storedType) {
     case ScalarType::kU8:
@@ -436,11 +449,16 @@ void clearUnreadDerivedFields(const ScalarRegion& raw, Index3 brick,
   neighbourRange(low, high, lowOut, highOut, 1);
   neighbourRange(low, high, lowOut, highOut, line);
   neighbourRange(low, high, lowOut, highOut, line * line);
+  // A sample beyond the level's end replicates its last voxel, so it takes that voxel's range.
+  const Index3 last{n.x - 1 - brick.x * stride, n.y - 1 - brick.y * stride,
+                    n.z - 1 - brick.z * stride};
   std::size_t sample = 0;
-  for (std::int64_t k = 1; k <= b; ++k)
-    for (std::int64_t j = 1; j <= b; ++j)
-      for (std::int64_t i = 1; i <= b; ++i, ++sample) {
-        const auto v = static_cast<std::size_t>((k * e + j) * e + i);
+  for (std::int64_t k = 0; k < b; ++k)
+    for (std::int64_t j = 0; j < b; ++j)
+      for (std::int64_t i = 0; i < b; ++i, ++sample) {
+        const auto v =
+            static_cast<std::size_t>(((std::min(k, last.z) + 1) * e + std::min(j, last.y) + 1) * e +
+                                     std::min(i, last.x) + 1);
         if (opacity.nonZeroSomewhereIn(low[v], high[v])) continue;
         out.gradient[sample] = Vec3f{};
         out.k1[sample] = out.k2[sample] = 0;

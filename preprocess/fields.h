@@ -107,7 +107,9 @@ void computeDerivatives(const ScalarRegion& smoothed, Index3 levelDims, Vec3d sp
 // types it evaluates the transfer function.
 class OpacityLookup {
  public:
-  OpacityLookup(const TransferFunction& transfer, ScalarType storedType);
+  // `floatMargin`: for float types, how far the store's quantisation of the scalar may move a
+  // value (nonZeroSomewhereIn then answers for values that far outside, too).
+  OpacityLookup(const TransferFunction& transfer, ScalarType storedType, double floatMargin = 0);
   std::uint8_t operator()(float value) const {
     if (table_.empty())
       return store::quantizeOpacity(static_cast<float>(transfer_->opacityAt(value)));

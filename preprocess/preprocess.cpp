@@ -682,7 +682,9 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   meta.valueMin = valueMin;
   meta.valueMax = valueMax;
   meta.transferFunction = transfer.toJson();
-  const OpacityLookup opacityLookup(transfer, meta.scalarType);
+  // A float scalar is kept to within a 65535th of its brick's range (STORE.md), at most the
+  // data's, so the derived fields are kept for values that far beyond what is visible too.
+  const OpacityLookup opacityLookup(transfer, meta.scalarType, (valueMax - valueMin) / 65535);
   nlohmann::json parameters = nlohmann::json::parse(options.fields.toJson());
   parameters["downsample"] = "cubic B-spline [1 3 3 1]/8 per axis, coarse voxel j at fine 2j+1/2";
   parameters["tile_bricks"] = tileBricks;

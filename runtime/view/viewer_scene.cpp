@@ -232,6 +232,10 @@ TransferFunction ViewerScene::ownTransfer() const {
                                     input_);
 }
 
+bool ViewerScene::showsWithoutDerivedFields() const {
+  return storeScene("transfer function").showsWithoutDerivedFields();
+}
+
 void ViewerScene::setTransferFunction(const TransferFunction& transfer) {
   StoreScene& scene = storeScene("transfer function");
   // The store's scene may seed its particles again (an isosurface that follows them), so the

@@ -83,6 +83,9 @@ class ViewerScene {
   const TransferFunction& shownTransfer() const;
   // Stores: the function the store was preprocessed with.
   TransferFunction ownTransfer() const;
+  // Stores: whether the function shown makes values opaque where the store kept no gradient,
+  // curvature or direction (StoreScene::showsWithoutDerivedFields): no particles live there.
+  bool showsWithoutDerivedFields() const;
   // Stores: sees the store through `transfer` from the next frame on, reading nothing again
   // (StoreScene::setTransferFunction); the surface or volume changes (surfaceVersion) and the
   // animation starts again on the particles as they are. UsageError for a mesh, or for a

@@ -36,12 +36,12 @@ def round_half_away(x):
 
 def octahedral_as_kept(stored):
     """Version 2's octahedral (u, v) int8 pairs as kinvis keeps directions in memory: the unit
-    vector rounded to 3 x int8, times 1/127; (-128, -128) is undefined, zero."""
+    vector rounded to 3 x int8, times 1/127; -128 in either is undefined, zero."""
     u = stored[..., 0].astype(np.float32)
     v = stored[..., 1].astype(np.float32)
     x, y = (u + v) * np.float32(0.5), (u - v) * np.float32(0.5)
     z = np.float32(127) - np.maximum(np.abs(u), np.abs(v))
-    defined = (u != -128) | (v != -128)
+    defined = (u != -128) & (v != -128)
     to_stored = np.where(defined, np.float32(127) / np.sqrt(x * x + y * y + z * z), np.float32(0))
     kept = np.stack([round_half_away(c * to_stored) for c in (x, y, z)], axis=-1)
     return kept.astype(np.float32) / np.float32(127)
@@ -80,9 +80,9 @@ def main(argv):
         # Plain h5py slicing: HDF5 reads the one chunk and Blosc decompresses it.
         scalar = group["scalar"][window].astype(np.float32)
         if version >= 2 and text(f.attrs["scalar_type"]) == "f32":
-            # uint16 over the brick's [scalar_min, scalar_max]
-            low, high = np.float32(record["scalar_min"]), np.float32(record["scalar_max"])
-            scalar = low + scalar * ((high - low) / np.float32(65535))
+            # uint16 over the brick's [scalar_min, scalar_max], in double, then float32
+            low, high = np.float64(record["scalar_min"]), np.float64(record["scalar_max"])
+            scalar = (low + scalar.astype(np.float64) * ((high - low) / 65535)).astype(np.float32)
         levels = np.float32(2047 if version >= 2 else 32767)
         direction = group["direction"][vectors]
         direction = (octahedral_as_kept(direction) if version >= 2

@@ -74,6 +74,7 @@ struct RealDataCase {
   const char* name;
   const char* file;  // in CGAL's data
   const char* sourceType;
+  double maxBytesPerVoxel;  // issue 17's target for the CT (format version 2); 0: none
 };
 void PrintTo(const RealDataCase& c, std::ostream* out) {
   *out << c.file;
@@ -122,11 +123,37 @@ TEST_P(RealData, PreprocessesVerifiesAndReportsTheFilesGeometry) {
   EXPECT_DOUBLE_EQ(info.at("value_range").at(1).get<double>(), inr.high);
   EXPECT_GT(info.at("levels").at(0).at("bricks_stored").get<std::int64_t>(), 0)
       << "the default transfer function shows nothing of " << c.file;
+  EXPECT_EQ(info.at("format_version").get<int>(), 2);
+  if (c.maxBytesPerVoxel > 0) {
+    EXPECT_LT(info.at("stored_bytes_per_voxel").get<double>(), c.maxBytesPerVoxel);
+  }
+}
+
+// `info` says which format a store is, and describes its fields in that format's encodings.
+TEST(StoreFixtures, InfoReportsEachFormatVersionAndItsEncodings) {
+  const struct {
+    const char* file;
+    int version;
+    const char* direction;
+  } fixtures[] = {
+      {"store-v1-torus.kvs", 1, "3 x int8 snorm (/127), zero = undefined"},
+      {"store-v2-torus-f32.kvs", 2, "2 x int8 octahedral (z >= 0), (-128, -128) = undefined"}};
+  for (const auto& fixture : fixtures) {
+    SCOPED_TRACE(fixture.file);
+    const std::string store = std::string(KINVIS_SOURCE_DIR) + "/tests/data/" + fixture.file;
+    const auto described = runCommand("(" + kinvisExecutable() + " info --json " +
+                                      shellQuote(store) + " 2>/dev/null)");
+    ASSERT_EQ(described.exitCode, 0) << described.output;
+    const nlohmann::json info = nlohmann::json::parse(described.output, nullptr, false);
+    ASSERT_FALSE(info.is_discarded()) << described.output;
+    EXPECT_EQ(info.at("format_version").get<int>(), fixture.version);
+    EXPECT_EQ(info.at("fields").at("direction").get<std::string>(), fixture.direction);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Cgal, RealData,
-                         ::testing::Values(RealDataCase{"Skull", "images/skull_2.9.inr", "f32"},
-                                           RealDataCase{"Liver", "images/liver.inr.gz", "u8"}),
+                         ::testing::Values(RealDataCase{"Skull", "images/skull_2.9.inr", "f32", 6},
+                                           RealDataCase{"Liver", "images/liver.inr.gz", "u8", 0}),
                          [](const auto& testCase) { return std::string(testCase.param.name); });
 
 }  // namespace

@@ -13,6 +13,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "formats/store.h"
@@ -138,6 +139,7 @@ TEST_P(BrickCodecScalar, RoundTripsWithinTheStatedBound) {
         worst = std::max(worst, std::abs(double(decoded.scalar[i]) - original));
         ASSERT_LE(std::abs(double(decoded.scalar[i]) - original), bound) << i << ": " << original;
         ASSERT_GE(decoded.scalar[i], *low);
+        ASSERT_LE(decoded.scalar[i], *high + (*high - *low) * 0x1p-20 + 0x1p-22 * std::abs(*high));
       } else if (original == std::round(original)) {
         ASSERT_EQ(decoded.scalar[i], original) << i;
       } else {
@@ -165,6 +167,22 @@ TEST(BrickCodecScalar, FloatBricksOfOneValueAndNarrowRangesFarFromZero) {
   for (std::size_t i = 0; i < fields.scalar.size(); ++i)
     ASSERT_LE(std::abs(double(decoded.scalar[i]) - fields.scalar[i]), floatScalarBound(1000, 1001))
         << i;
+  // Ranges wider than the largest float and narrower than its smallest normal step: no
+  // infinity or NaN on the way (the arithmetic is float64).
+  const float huge = std::numeric_limits<float>::max();
+  const float tiny = std::numeric_limits<float>::denorm_min();
+  for (const auto& [low, high] :
+       {std::pair{-huge, huge}, std::pair{1e-38f, 1e-38f + 64 * tiny}, std::pair{-tiny, tiny}}) {
+    SCOPED_TRACE(::testing::Message() << low << " .. " << high);
+    for (std::size_t i = 0; i < fields.scalar.size(); ++i)
+      fields.scalar[i] = i % 3 == 0 ? low : i % 3 == 1 ? high : low / 2 + high / 2;
+    decoded = roundTrip(fields, meta);
+    for (std::size_t i = 0; i < fields.scalar.size(); ++i) {
+      ASSERT_TRUE(std::isfinite(decoded.scalar[i])) << i;
+      ASSERT_LE(std::abs(double(decoded.scalar[i]) - fields.scalar[i]), floatScalarBound(low, high))
+          << i;
+    }
+  }
 }
 
 // STORE.md: writers round half away from zero (kinvis 0.1.0 since the faster codec; readers
@@ -414,10 +432,17 @@ TEST(BrickCodecDirection, AxisDirectionsAreExact) {
   fields.direction[0] = {1, 0, 0};
   fields.direction[1] = {0, -1, 0};
   fields.direction[2] = {0, 0, 1.5f};  // out of range: clamped to 1
+  fields.direction[3] = {0, 0, -1};    // a line: version 2 keeps the orientation with z >= 0
+  fields.direction[4] = {0.6f, -0.8f, 0};
   const BrickFields decoded = roundTrip(fields, meta);
   EXPECT_EQ(decoded.direction[0], (Vec3f{1, 0, 0}));
   EXPECT_EQ(decoded.direction[1], (Vec3f{0, -1, 0}));
   EXPECT_EQ(decoded.direction[2], (Vec3f{0, 0, 1}));
+  EXPECT_EQ(decoded.direction[3], (Vec3f{0, 0, 1}));
+  const Vec3f d = decoded.direction[4];
+  EXPECT_EQ(d.z, 0.0f);
+  EXPECT_LE(std::acos(std::min(1.0f, std::abs(dot(normalize(d), Vec3f{0.6f, -0.8f, 0})))),
+            kOctahedralAngleBound);
 }
 
 // --- opacity ------------------------------------------------------------------------------

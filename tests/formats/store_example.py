@@ -105,12 +105,12 @@ def check_crc(level, row, brick, brick_size):
 def octahedral(stored):
     """Version 2's directions: (u, v) int8 pairs; the line's orientation with z >= 0 is
     (x, y, z) = ((u + v) / 2, (u - v) / 2, 127 - max(|u|, |v|)), normalised. (-128, -128) means
-    undefined (zero). kinvis then keeps it rounded to 3 x int8 / 127, within 0.004 more."""
+    undefined (zero; so does -128 in either). kinvis then keeps it rounded to 3 x int8 / 127."""
     u = stored[..., 0].astype(np.float32)
     v = stored[..., 1].astype(np.float32)
     d = np.stack([(u + v) * np.float32(0.5), (u - v) * np.float32(0.5),
                   np.float32(127) - np.maximum(np.abs(u), np.abs(v))], axis=-1)
-    undefined = (u == -128) & (v == -128)
+    undefined = (u == -128) | (v == -128)
     d[undefined] = 0
     norm = np.linalg.norm(d, axis=-1, keepdims=True)
     return d / np.where(norm > 0, norm, np.float32(1))
@@ -125,9 +125,9 @@ def decode_brick(level, row, brick, brick_size, version, float_scalar):
     inverse_length = np.float32(1.0 / float(level.attrs["curvature_length"]))
     curvature = level["curvature"][where].astype(np.float32) * inverse_length
     scalar = level["scalar"][where].astype(np.float32)
-    if version >= 2 and float_scalar:  # uint16 over the brick's [scalar_min, scalar_max]
-        low, high = np.float32(row["scalar_min"]), np.float32(row["scalar_max"])
-        scalar = low + scalar * ((high - low) / np.float32(65535))
+    if version >= 2 and float_scalar:  # uint16 over [scalar_min, scalar_max], in double
+        low, high = np.float64(row["scalar_min"]), np.float64(row["scalar_max"])
+        scalar = (low + scalar.astype(np.float64) * ((high - low) / 65535)).astype(np.float32)
     direction = level["direction"][where]
     return {
         "scalar": scalar,
@@ -138,6 +138,12 @@ def decode_brick(level, row, brick, brick_size, version, float_scalar):
                       else direction.astype(np.float32) / np.float32(127)),
         "opacity": level["opacity"][where].astype(np.float32) / np.float32(255),
     }
+
+
+def float_bound(values):
+    """STORE.md's bound on a version-2 float scalar, over the brick's range."""
+    low, high = float(values.min()), float(values.max())
+    return (high - low) * (1 / 131070 + 2 ** -20) + 2 ** -22 * max(abs(low), abs(high))
 
 
 def check_shared_planes(level, fields, brick, brick_size, version, float_scalar):
@@ -157,8 +163,8 @@ def check_shared_planes(level, fields, brick, brick_size, version, float_scalar)
         last = np.take(fields["scalar"], brick_size - 1, axis=array_axis)
         first = np.take(other, 0, axis=array_axis)
         tolerance = 0.0
-        if version >= 2 and float_scalar:
-            tolerance = (np.ptp(fields["scalar"]) + np.ptp(other)) / 131070 * 1.01 + 1e-6 * np.abs(first).max()
+        if version >= 2 and float_scalar:  # each within its bound of the value they share
+            tolerance = sum(float_bound(a) for a in (fields["scalar"], other))
         if not np.all(np.abs(last - first) <= tolerance):
             raise SystemExit(f"brick {tuple(brick)} and {tuple(neighbour)} differ on their shared plane")
 
@@ -209,8 +215,8 @@ def main(argv):
     fields = decode_brick(level, row, brick, brick_size, version, float_scalar)
     exact = version == 1 or not float_scalar  # level 0 then stores the source values exactly
     low, high = fields["scalar"].min(), fields["scalar"].max()
-    if not (low == row["scalar_min"] and (high == row["scalar_max"] or not exact
-                                          and abs(high - row["scalar_max"]) <= 1e-6 * abs(high))):
+    if not (low == row["scalar_min"] and (high == row["scalar_max"] or not exact and
+                                          abs(high - row["scalar_max"]) <= float_bound(fields["scalar"]))):
         raise SystemExit("scalar_min/scalar_max do not match the brick's level-0 values")
     if fields["opacity"].max() != np.float32(row["opacity_max"]):
         raise SystemExit("opacity_max does not match the brick")

@@ -130,7 +130,8 @@ TEST_F(StoreFixtureV2, DirectionsAreUnitLinesAndThePackedFormAgrees) {
       }
       for (float scalar : fields.scalar) {
         ASSERT_GE(scalar, record.scalarMin);
-        ASSERT_LE(scalar, record.scalarMax * (1 + 1e-6f));
+        ASSERT_LE(scalar, record.scalarMax + (record.scalarMax - record.scalarMin) * 0x1p-20f +
+                              0x1p-22f * std::abs(record.scalarMax));
       }
     }
   EXPECT_GT(defined, 1000);

@@ -132,10 +132,12 @@ std::string binaryStl() {
   return bytes;
 }
 
-// A 16^3 sphere in 8^3 bricks: two levels, a few kilobytes, so that mutations stay fast.
-std::string smallStore(const ScratchDir& dir) {
-  const std::string path = dir.file("sphere.kvs");
-  testing::writeBallStore(path, {16, 16, 16}, 8, 0.35);
+// A 16^3 sphere in 8^3 bricks: two levels, a few kilobytes, so that mutations stay fast. The
+// checked-in seed-sphere is format version 1 (kept: its reading is still fuzzed); these are
+// version 2, with a u16 scalar and a float one (uint16 over each brick's range).
+std::string smallStore(const ScratchDir& dir, ScalarType type) {
+  const std::string path = dir.file("sphere-" + std::string(scalarTypeName(type)) + ".kvs");
+  testing::writeBallStore(path, {16, 16, 16}, 8, 0.35, false, type);
   return readFile(path);
 }
 
@@ -192,7 +194,8 @@ std::map<std::string, std::map<std::string, std::string>> makeSeeds(const Scratc
       "vertex 0 0 1\nendloop\nendfacet\nendsolid t\n";
   seeds["mesh_stl"]["seed-binary"] = binaryStl();
 
-  seeds["store"]["seed-sphere"] = smallStore(dir);
+  seeds["store"]["seed-sphere-v2"] = smallStore(dir, ScalarType::kU16);
+  seeds["store"]["seed-sphere-v2-f32"] = smallStore(dir, ScalarType::kF32);
   return seeds;
 }
 

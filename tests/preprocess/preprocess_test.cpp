@@ -390,19 +390,36 @@ TEST(Preprocess, TheStoreDoesNotDependOnTheTileWidth) {
 // direction are kept wherever a cell that can be visible reads them (every corner of every cell
 // with a corner of non-zero opacity has them as a store that keeps them everywhere has them),
 // and cleared elsewhere, which makes the store smaller.
-class DerivedFieldsKept : public ::testing::TestWithParam<ScalarType> {};
+struct DerivedCase {
+  const char* name;
+  ScalarType type;
+  bool band;  // a function opaque on two bands of values with steps, instead of the default
+};
+void PrintTo(const DerivedCase& c, std::ostream* out) {
+  *out << c.name;
+}
+
+class DerivedFieldsKept : public ::testing::TestWithParam<DerivedCase> {};
 
 TEST_P(DerivedFieldsKept, WhereverACellThatCanBeVisibleReadsThem) {
   ScratchDir dir("derived-fields");
   ProceduralParams params;
   params.shape = ProceduralShape::kBlobs;
   params.dims = {70, 60, 50};
-  params.type = GetParam();
+  params.type = GetParam().type;
   ProceduralVolume volume(params);
   Progress quiet(ProgressStyle::kQuiet);
   PreprocessOptions visible;
   visible.outputPath = dir.file("visible.kvs");
   visible.brickSize = 16;
+  if (GetParam().band) {
+    // Fractions of the blobs' peak: a ramp up and down, a zero stretch, then a step up and down.
+    const double peak = volume.peakValue();
+    TransferFunction bands;
+    bands.opacity = {{0.30 * peak, 0},   {0.35 * peak, 1},   {0.40 * peak, 0}, {0.60 * peak, 0},
+                     {0.60 * peak, 0.8}, {0.70 * peak, 0.8}, {0.70 * peak, 0}};
+    visible.transfer = bands;
+  }
   preprocessVolume(volume, visible, quiet);
   PreprocessOptions everywhere = visible;
   everywhere.outputPath = dir.file("everywhere.kvs");
@@ -411,8 +428,9 @@ TEST_P(DerivedFieldsKept, WhereverACellThatCanBeVisibleReadsThem) {
   const auto kept = store::StoreReader::open(visible.outputPath);
   const auto all = store::StoreReader::open(everywhere.outputPath);
   const int b = kept->metadata().brickSize;
-  std::int64_t read = 0, cleared = 0;
+  std::int64_t read = 0, cleared = 0, replicated = 0;
   for (int level = 0; level < static_cast<int>(kept->metadata().levels.size()); ++level) {
+    const store::LevelGeometry& geometry = kept->metadata().levels[static_cast<std::size_t>(level)];
     const auto keptRows = kept->readIndex(level, 0, kept->indexRows(level));
     const auto allRows = all->readIndex(level, 0, all->indexRows(level));
     ASSERT_EQ(keptRows.size(), allRows.size()) << "the same bricks are stored";
@@ -437,6 +455,25 @@ TEST_P(DerivedFieldsKept, WhereverACellThatCanBeVisibleReadsThem) {
             for (int c = 0; c < 8; ++c)
               readByVisible[at(i + (c & 1), j + (c >> 1 & 1), k + (c >> 2))] = 1;
           }
+      // A sample beyond the level's end replicates the last voxel along that axis, in every
+      // field.
+      const Index3 brick = store::brickFromKey(keptRows[r].key, geometry.bricks);
+      for (int k = 0; k < b; ++k)
+        for (int j = 0; j < b; ++j)
+          for (int i = 0; i < b; ++i) {
+            const Index3 voxel{brick.x * (b - 1) + i, brick.y * (b - 1) + j, brick.z * (b - 1) + k};
+            Index3 source{i, j, k};
+            for (int axis = 0; axis < 3; ++axis)
+              source[axis] -= std::max<std::int64_t>(0, voxel[axis] - (geometry.dims[axis] - 1));
+            if (source == Index3{i, j, k}) continue;
+            ++replicated;
+            const std::size_t s = at(i, j, k),
+                              from = at(static_cast<int>(source.x), static_cast<int>(source.y),
+                                        static_cast<int>(source.z));
+            ASSERT_EQ(a.gradient[s], a.gradient[from]) << "sample " << s;
+            ASSERT_EQ(a.direction[s], a.direction[from]) << "sample " << s;
+            ASSERT_EQ(a.k1[s], a.k1[from]) << "sample " << s;
+          }
       // Each brick's gradient has its own scale: the two agree within both steps.
       const double gradientTolerance =
           (keptRows[r].gradientScale + allRows[r].gradientScale) * (0.5 / 2047 + 1e-6);
@@ -458,15 +495,19 @@ TEST_P(DerivedFieldsKept, WhereverACellThatCanBeVisibleReadsThem) {
     }
   }
   EXPECT_GT(read, 1000);
+  EXPECT_GT(replicated, 1000);
   EXPECT_GT(cleared, read / 4) << "blobs leave much of their bricks transparent";
   EXPECT_LT(std::filesystem::file_size(visible.outputPath),
             std::filesystem::file_size(everywhere.outputPath));
 }
 
-INSTANTIATE_TEST_SUITE_P(Types, DerivedFieldsKept,
-                         ::testing::Values(ScalarType::kU16, ScalarType::kF32),
-                         [](const ::testing::TestParamInfo<ScalarType>& type) {
-                           return std::string(scalarTypeName(type.param));
+const DerivedCase kDerivedCases[] = {{"u16", ScalarType::kU16, false},
+                                     {"f32", ScalarType::kF32, false},
+                                     {"i16_bands", ScalarType::kI16, true},
+                                     {"f32_bands", ScalarType::kF32, true}};
+INSTANTIATE_TEST_SUITE_P(Cases, DerivedFieldsKept, ::testing::ValuesIn(kDerivedCases),
+                         [](const ::testing::TestParamInfo<DerivedCase>& c) {
+                           return std::string(c.param.name);
                          });
 
 std::vector<store::BrickRecord> allRecords(const store::StoreReader& reader) {

@@ -20,8 +20,10 @@ namespace kinvis::testing {
 // Other sizes make other balls (the fuzz seed is 16^3 in 8^3 bricks).
 // `derivedEverywhere`: preprocess --derived-fields everywhere.
 inline void writeBallStore(const std::string& path, Index3 dims = {64, 64, 64}, int brickSize = 16,
-                           double radius = 0.3, bool derivedEverywhere = false) {
+                           double radius = 0.3, bool derivedEverywhere = false,
+                           ScalarType type = ScalarType::kU16) {
   ProceduralParams params;
+  params.type = type;
   params.shape = ProceduralShape::kSphere;
   params.dims = dims;
   params.radius = radius;

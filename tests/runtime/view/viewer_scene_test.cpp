@@ -330,6 +330,21 @@ TEST_F(ViewerSceneStore, TheContextWindowsFollowTheViewWithoutWaiting) {
   EXPECT_GT(moved, 0) << "the window stayed where it was";
 }
 
+// The default store keeps its derived fields only near what its own function shows: the viewer
+// says so when a function shows more (the shell below the ball's edge), and not for its own.
+TEST_F(ViewerSceneStore, SaysWhenAFunctionShowsWhatTheStoreKeptNoFieldsFor) {
+  RenderSettings settings = smallFrame();
+  applySettingText(settings, "output.particles", "500");
+  ViewerScene scene(storePath(), settings, std::nullopt, /*reproducible=*/true);
+  EXPECT_FALSE(scene.showsWithoutDerivedFields());
+  TransferFunction shell = scene.shownTransfer();
+  shell.opacity = {{3000, 0}, {6000, 1}, {15000, 1}, {18000, 0}};
+  scene.setTransferFunction(shell);
+  EXPECT_TRUE(scene.showsWithoutDerivedFields());
+  scene.setTransferFunction(scene.ownTransfer());
+  EXPECT_FALSE(scene.showsWithoutDerivedFields());
+}
+
 // The transfer-function editor's effect: the ball's own function (u16) is opaque from about
 // 28000 up, so the particles sit where the ball's edge crosses that; one opaque only on the
 // edge's lower values, 3000 to 18000 (a shell just outside), moves them there within a
@@ -360,6 +375,7 @@ TEST_F(ViewerSceneStore, ATransferFunctionMovesTheParticlesToWhatItMakesOpaque) 
     const int version = scene.surfaceVersion();
     const std::string description = scene.description();
     scene.setTransferFunction(inner);
+    EXPECT_FALSE(scene.showsWithoutDerivedFields()) << "this store keeps them everywhere";
     EXPECT_GT(scene.surfaceVersion(), version);
     ASSERT_TRUE(scene.transfer());
     EXPECT_EQ(scene.shownTransfer().opacity.size(), 4u);
