@@ -1,4 +1,5 @@
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 #include <nlohmann/json.hpp>
@@ -32,9 +33,31 @@ void checkOutputIsNotInput(const PreprocessCommand& command) {
     throw OutputError("the output is the input file", output, "choose another name for the store");
 }
 
+// The processes an MPI launcher (Open MPI's mpirun, MPICH's Hydra) or Slurm's srun started
+// this one among, from the environment they set (srun's step, not a batch job's allocation);
+// 1 when none did.
+long launchedProcesses() {
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "SLURM_STEP_NUM_TASKS"})
+    if (const char* value = std::getenv(name)) return std::max(1L, std::atol(value));
+  return 1;
+}
+
+// Issue 17: preprocessing runs in one process. Started N times by mpirun or srun, every copy
+// would write the same store at once; refused, by every copy, before any of them writes.
+void checkOneProcess(const PreprocessCommand& command) {
+  const long processes = launchedProcesses();
+  if (processes > 1)
+    throw UsageError("preprocess was started as " + std::to_string(processes) +
+                         " processes (mpirun or srun), and every one would write " +
+                         command.options.outputPath,
+                     "run it as one process: it uses every core of its machine; preprocessing "
+                     "across machines is not built yet");
+}
+
 }  // namespace
 
 int runPreprocess(PreprocessCommand& command) {
+  checkOneProcess(command);
   checkOutputIsNotInput(command);
   if (!command.transferFunctionPath.empty())
     command.options.transfer = readTransferFunction(command.transferFunctionPath);

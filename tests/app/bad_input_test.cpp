@@ -6,6 +6,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <cctype>
 #include <chrono>
 #include <cmath>
@@ -407,6 +408,31 @@ INSTANTIATE_TEST_SUITE_P(Cases, BadInput, ::testing::ValuesIn(kCases),
 
 // Issue 13: as root, --force once replaced the device node /dev/full with a store. A special
 // file is never replaced, by preprocess or by render.
+// Issue 17: started as several processes by an MPI launcher or srun, preprocess refuses in every
+// one of them before writing anything (each would write the same store).
+TEST(BadInvocation, PreprocessUnderSeveralProcessesRefusesAndWritesNothing) {
+  const ScratchDir scratch("bad-invocation-mpi");
+  writeFile(scratch.file("a.raw"), std::string(1000, '\0'));
+  for (const char* launcher : {"OMPI_COMM_WORLD_SIZE=2", "PMI_SIZE=3", "SLURM_STEP_NUM_TASKS=4"}) {
+    SCOPED_TRACE(launcher);
+    const auto run = testing::runCommand(
+        std::string("env ") + launcher + " " + kinvisExecutable() + " preprocess " +
+        scratch.file("a.raw") + " --dims 10 10 10 --type u8 -o " + scratch.file("a.kvs") + " 2>&1");
+    EXPECT_EQ(run.exitCode, static_cast<int>(ExitCode::kUsage)) << run.output;
+    EXPECT_NE(run.output.find("processes (mpirun or srun)"), std::string::npos) << run.output;
+    EXPECT_EQ(std::count(run.output.begin(), run.output.end(), '\n'), 1) << run.output;
+    EXPECT_FALSE(fs::exists(scratch.file("a.kvs")));
+    EXPECT_FALSE(fs::exists(scratch.file("a.kvs.partial")));
+  }
+  // One process of one (a single-rank mpirun; a batch job's allocation of eight tasks, in
+  // which the script runs once) preprocesses as usual.
+  const auto single =
+      testing::runCommand("env OMPI_COMM_WORLD_SIZE=1 SLURM_NTASKS=8 " + kinvisExecutable() +
+                          " preprocess " + scratch.file("a.raw") +
+                          " --dims 10 10 10 --type u8 -q -o " + scratch.file("a.kvs") + " 2>&1");
+  EXPECT_EQ(single.exitCode, 0) << single.output;
+}
+
 TEST(BadOutput, ForceNeverReplacesADeviceNode) {
   if (!fs::exists("/dev/full")) GTEST_SKIP() << "no /dev/full here";
   const ScratchDir scratch("bad-output-device");
