@@ -20,13 +20,13 @@ bool showsWithoutDerivedFields(const StoreMetadata& meta, const TransferFunction
     return false;
   const auto own =
       TransferFunction::fromJson(meta.transferFunction, "the store").nonZeroIntervals();
-  for (auto [low, high] : transfer.nonZeroIntervals()) {
-    // Only the data's values matter.
-    low = std::max(low, meta.valueMin);
-    high = std::min(high, meta.valueMax);
+  for (const auto& interval : transfer.nonZeroIntervals()) {
+    // Only the data's values matter. (Plain variables: clang 14 cannot capture bindings.)
+    const double low = std::max(interval[0], meta.valueMin);
+    const double high = std::min(interval[1], meta.valueMax);
     if (low > high) continue;
-    const bool inside = std::any_of(own.begin(), own.end(), [&](const auto& interval) {
-      return interval[0] <= low && high <= interval[1];
+    const bool inside = std::any_of(own.begin(), own.end(), [&](const auto& kept) {
+      return kept[0] <= low && high <= kept[1];
     });
     if (!inside) return true;
   }
