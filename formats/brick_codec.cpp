@@ -316,6 +316,18 @@ KINVIS_CLONE_FOR_AVX2 void octahedralToComponents(const std::int8_t* in, std::si
   }
 }
 
+// A brick's stored directions (`raw`, decompressed) as 3 x int8 per sample, the form both
+// decodings read: version 1's bytes themselves, version 2's converted into a per-thread buffer.
+const std::int8_t* directionComponents(const StoreMetadata& meta, const unsigned char* raw,
+                                       std::size_t count) {
+  const auto* stored = reinterpret_cast<const std::int8_t*>(raw);
+  if (meta.formatVersion < 2) return stored;
+  thread_local std::vector<std::int8_t> components;
+  components.resize(3 * count);
+  octahedralToComponents(stored, count, components.data());
+  return components.data();
+}
+
 // Curvatures beyond 1000 per smallest voxel edge are numerical noise from a vanishing gradient.
 constexpr float kMaxScaledCurvature = 1000.0f;
 
@@ -449,13 +461,7 @@ ChunkStatus decodeField(Field field, std::span<const unsigned char> chunk,
     }
     case Field::kDirection: {
       fields.direction.resize(count);
-      thread_local std::vector<std::int8_t> components;
-      components.resize(3 * count);
-      if (version >= 2)
-        octahedralToComponents(reinterpret_cast<const std::int8_t*>(data), count,
-                               components.data());
-      else
-        std::memcpy(components.data(), data, components.size());
+      const std::int8_t* components = directionComponents(meta, data, count);
       for (std::size_t i = 0; i < count; ++i)
         for (int axis = 0; axis < 3; ++axis)
           fields.direction[i][axis] = components[3 * i + static_cast<std::size_t>(axis)] / 127.0f;
@@ -489,13 +495,7 @@ ChunkStatus decodePackedBrick(std::span<const std::vector<unsigned char>, kField
   if (packed.samples.size() != count) packed.samples.resize(count);
   PackedSample* out = packed.samples.data();
   // One pass writing each sample once, its scalar given by the stored type's decoding.
-  const auto* directions = reinterpret_cast<const std::int8_t*>(raw[3]);
-  if (meta.formatVersion >= 2) {
-    thread_local std::vector<std::int8_t> components;
-    components.resize(3 * count);
-    octahedralToComponents(directions, count, components.data());
-    directions = components.data();
-  }
+  const std::int8_t* directions = directionComponents(meta, raw[3], count);
   const bool known =
       forEachStoredScalar(meta, record, raw[0], count, [&](std::size_t i, float value) {
         PackedSample& s = out[i];

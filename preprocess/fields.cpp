@@ -402,9 +402,9 @@ void OpacityLookup::toUnitRange(std::span<const float> values, float* out) const
 
 namespace {
 
-// The smallest and largest of each sample's three neighbours along one axis (`step` apart in
-// the arrays), for the samples [begin, end) of every line: one pass of a separable 3 x 3 x 3
-// minimum and maximum.
+// The smallest and largest of each element's three neighbours along one axis (`step` apart in
+// the arrays; elements within `step` of either end keep their own): one pass of a separable
+// 3 x 3 x 3 minimum and maximum.
 void neighbourRange(std::vector<float>& low, std::vector<float>& high, std::vector<float>& lowOut,
                     std::vector<float>& highOut, std::size_t step) {
   lowOut = low;
