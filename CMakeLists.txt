@@ -34,6 +34,9 @@ find_package(nlohmann_json CONFIG REQUIRED)
 find_package(OpenVDB REQUIRED COMPONENTS openvdb)
 find_package(assimp CONFIG REQUIRED)
 find_package(PNG REQUIRED)
+# Open MPI (Debian's libopenmpi-dev), optional: `mpirun -n N kinvis preprocess` splits the
+# work between processes (app/mpi_ranks.cpp); without it preprocessing runs as one process.
+find_package(MPI COMPONENTS C)
 # OpenGL through libepoxy; headless contexts through EGL (Mesa's surfaceless platform).
 pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
 pkg_check_modules(EGL REQUIRED IMPORTED_TARGET egl)

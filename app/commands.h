@@ -45,6 +45,7 @@ struct PreprocessCommand {
   std::string transferFunctionPath;
   ProgressStyle progressStyle = ProgressStyle::kAuto;
   bool json = false;
+  bool killWhenStopped = false;  // testing: --stop-after-tiles ends in SIGKILL
 };
 int runPreprocess(PreprocessCommand& command);
 

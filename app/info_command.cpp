@@ -66,6 +66,7 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
       {"up_axis", meta.source.upAxis},
       {"value_range", {meta.valueMin, meta.valueMax}},
       {"brick_size", meta.brickSize},
+      {"partitions", nlohmann::json::parse(store::partitionsToJson(meta.partitions))},
       {"levels", levels},
       {"fields", fields},
       {"file_bytes", summary.fileBytes},
@@ -94,6 +95,14 @@ void printText(const store::StoreSummary& summary, const store::StoreMetadata& m
   std::printf("value range  %g .. %g\n", meta.valueMin, meta.valueMax);
   std::printf("bricks       %d^3 samples, stride %d (one shared plane between neighbours)\n",
               meta.brickSize, meta.brickSize - 1);
+  if (!meta.partitions.empty()) {
+    std::printf("partitions   %zu files beside the store (written by as many processes):\n",
+                meta.partitions.size());
+    for (const store::Partition& partition : meta.partitions)
+      std::printf("  %s: level %d, brick keys %llu .. %llu\n", partition.file.c_str(),
+                  partition.level, static_cast<unsigned long long>(partition.firstKey),
+                  static_cast<unsigned long long>(partition.endKey - 1));
+  }
   std::printf("levels       %zu\n", summary.levels.size());
   std::printf("  %-5s %-20s %-14s %10s %10s %12s %7s\n", "level", "dims", "bricks", "stored",
               "empty", "bytes", "ratio");
@@ -118,8 +127,9 @@ void printText(const store::StoreSummary& summary, const store::StoreMetadata& m
   for (store::Field field : store::kAllFields)
     std::printf("  %-10s %s\n", store::fieldName(field), encodingOf(field, meta));
   std::printf(
-      "size         %s on disk, %s of compressed chunks (%.2fx), %.3f bytes per source voxel\n",
+      "size         %s on disk%s, %s of compressed chunks (%.2fx), %.3f bytes per source voxel\n",
       formatBytes(double(summary.fileBytes)).c_str(),
+      meta.partitions.empty() ? "" : " (with the partitions)",
       formatBytes(double(summary.storedBytes)).c_str(),
       summary.storedBytes ? double(summary.uncompressedBytes) / double(summary.storedBytes) : 0.0,
       double(summary.fileBytes) / double(s.dims.volume()));

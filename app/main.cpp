@@ -235,6 +235,12 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
   pre->add_option("--stop-after-tiles", preprocess.options.stopAfterTiles,
                   "Testing: stop as if interrupted after N tiles")
       ->group("");
+  pre->add_option("--stop-rank", preprocess.options.stopRank,
+                  "Testing: only this rank of a partitioned run stops")
+      ->group("");
+  pre->add_flag("--stop-by-kill", preprocess.killWhenStopped,
+                "Testing: the stopped process kills itself (SIGKILL)")
+      ->group("");
   return {pre, [state, &common] {
             State& s = *state;
             PreprocessCommand& parsed = s.command;
@@ -620,6 +626,7 @@ int run(int argc, char** argv) {
       "  kinvis generate --size 512x512x512 -o - | kinvis preprocess - --dims 512 512 512 "
       "--type u16 -o s.kvs\n"
       "  kinvis preprocess --generate torus --dims 2560 2560 2048 --type u16 -o huge.kvs\n"
+      "  mpirun -n 8 kinvis preprocess ct.raw --dims 4096 4096 2048 --type u16 -o /shared/ct.kvs\n"
       "  kinvis info blobs.kvs --verify\n"
       "  kinvis render -o ball.mp4\n"
       "  kinvis render bunny.off --preset flock --turntable -o bunny.mp4\n"

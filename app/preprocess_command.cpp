@@ -1,10 +1,17 @@
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 
 #include <nlohmann/json.hpp>
 
+#include <optional>
+#include <thread>
+
+#include <tbb/global_control.h>
+
 #include "app/commands.h"
+#include "app/mpi_ranks.h"
 #include "base/error.h"
 #include "formats/transfer_function.h"
 #include "preprocess/procedural.h"
@@ -33,16 +40,7 @@ void checkOutputIsNotInput(const PreprocessCommand& command) {
     throw OutputError("the output is the input file", output, "choose another name for the store");
 }
 
-// The processes an MPI launcher (Open MPI's mpirun, MPICH's Hydra) or Slurm's srun started
-// this one among, from the environment they set (srun's step, not a batch job's allocation);
-// 1 when none did.
-long launchedProcesses() {
-  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "SLURM_STEP_NUM_TASKS"})
-    if (const char* value = std::getenv(name)) return std::max(1L, std::atol(value));
-  return 1;
-}
-
-// Issue 17: preprocessing runs in one process. Started N times by mpirun or srun, every copy
+// Issue 17: started N times by mpirun or srun in a kinvis built without MPI, every copy
 // would write the same store at once; refused, by every copy, before any of them writes.
 void checkOneProcess(const PreprocessCommand& command) {
   const long processes = launchedProcesses();
@@ -50,15 +48,32 @@ void checkOneProcess(const PreprocessCommand& command) {
     throw UsageError("preprocess was started as " + std::to_string(processes) +
                          " processes (mpirun or srun), and every one would write " +
                          command.options.outputPath,
-                     "run it as one process: it uses every core of its machine; preprocessing "
-                     "across machines is not built yet");
+                     "this kinvis is built without MPI: run it as one process, or build kinvis "
+                     "with Open MPI (libopenmpi-dev) to split the work between processes");
 }
 
-}  // namespace
+// Several ranks on one machine share its cores: unless --threads says otherwise, each takes
+// its share of them, not all.
+std::optional<tbb::global_control> shareCores(Progress& progress) {
+  const char* local = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE");
+  const long sharing = local ? std::atol(local) : 1;
+  const auto cores = static_cast<long>(std::max(1u, std::thread::hardware_concurrency()));
+  const auto allowed = static_cast<long>(
+      tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+  if (sharing <= 1 || allowed < cores) return std::nullopt;
+  const long share = std::max(1L, cores / sharing);
+  progress.note(std::to_string(sharing) + " processes share this machine's " +
+                std::to_string(cores) + " cores: " + std::to_string(share) +
+                " threads each ({threads} chooses)");
+  return std::optional<tbb::global_control>(
+      std::in_place, tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(share));
+}
 
-int runPreprocess(PreprocessCommand& command) {
-  checkOneProcess(command);
+int preprocess(PreprocessCommand& command, ProcessRanks* ranks) {
   checkOutputIsNotInput(command);
+  if (ranks && command.volume.input == "-")
+    throw UsageError("several processes cannot share standard input: each reads the volume",
+                     "give the volume as a file");
   if (!command.transferFunctionPath.empty())
     command.options.transfer = readTransferFunction(command.transferFunctionPath);
   const auto folder = std::filesystem::path(command.options.outputPath).parent_path();
@@ -75,11 +90,26 @@ int runPreprocess(PreprocessCommand& command) {
   const std::unique_ptr<VolumeSource> source =
       command.generated ? std::make_unique<ProceduralVolume>(*command.generated)
                         : openVolume(command.volume);
-  CommandProgress progress(command.json ? ProgressStyle::kJson : command.progressStyle);
+  // Only rank 0 reports; the others say only what fails.
+  const bool quiet = ranks && ranks->rank() != 0;
+  CommandProgress progress(quiet          ? ProgressStyle::kQuiet
+                           : command.json ? ProgressStyle::kJson
+                                          : command.progressStyle);
   if (command.options.transfer && !command.options.transfer->ignored.empty())
     progress.note("note: " + command.transferFunctionPath +
                   ": not used: " + command.options.transfer->ignored);
-  const PreprocessReport report = preprocessVolume(*source, command.options, progress);
+  const std::optional<tbb::global_control> threads =
+      ranks ? shareCores(progress) : std::optional<tbb::global_control>();
+  command.options.ranks = ranks;
+  PreprocessReport report;
+  try {
+    report = preprocessVolume(*source, command.options, progress);
+  } catch (const CancelledError&) {
+    // Testing: a process killed where the run stopped, as by the OOM killer or a node failing.
+    if (command.killWhenStopped) std::raise(SIGKILL);
+    throw;
+  }
+  if (quiet) return 0;
   const double rate = report.seconds > 0 ? double(report.voxels) / report.seconds : 0.0;
   if (command.json) {
     std::printf("%s\n", nlohmann::json{{"event", "done"},
@@ -94,6 +124,7 @@ int runPreprocess(PreprocessCommand& command) {
                                        {"tiles_resumed", report.tilesResumed},
                                        {"bricks_per_tile", report.bricksPerTile},
                                        {"threads", report.threads},
+                                       {"processes", ranks ? ranks->size() : 1},
                                        {"modelled_bytes", report.modelledBytes},
                                        {"peak_rss_bytes", report.peakRssBytes}}
                             .dump()
@@ -109,6 +140,36 @@ int runPreprocess(PreprocessCommand& command) {
                  formatBytes(double(report.peakRssBytes)).c_str());
   }
   return 0;
+}
+
+}  // namespace
+
+int runPreprocess(PreprocessCommand& command) {
+  const std::unique_ptr<ProcessRanks> ranks = startRanks();
+  if (!ranks) {
+    checkOneProcess(command);
+    return preprocess(command, nullptr);
+  }
+  // A rank that fails says why, naming itself, and ends the whole job: the others would wait
+  // for it for ever. What the ranks committed stays for --resume.
+  auto say = [&](const std::string& line, ExitCode code) {
+    std::fprintf(stderr, "kinvis (rank %d of %d): %s\n", ranks->rank(), ranks->size(),
+                 line.c_str());
+    std::fflush(stderr);
+    return static_cast<int>(code);
+  };
+  int code = 0;
+  try {
+    return preprocess(command, ranks.get());
+  } catch (const Error& error) {
+    code = say(error.message(commandLineFlag), error.code());
+  } catch (const std::bad_alloc&) {
+    code =
+        say("out of memory (try a smaller --memory-limit or --brick-size)", ExitCode::kResources);
+  } catch (const std::exception& error) {
+    code = say(std::string("internal error: ") + error.what(), ExitCode::kInternal);
+  }
+  ranks->abort(code);
 }
 
 }  // namespace kinvis::app

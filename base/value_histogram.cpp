@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "base/check.h"
@@ -63,6 +64,28 @@ void ValueHistogram::merge(const ValueHistogram& other) {
     bins_[static_cast<std::size_t>(b)] += other.bins_[static_cast<std::size_t>(b)];
   count_ += other.count_;
   nans_ += other.nans_;
+}
+
+std::vector<std::uint64_t> ValueHistogram::words() const {
+  std::vector<std::uint64_t> words(bins_);
+  std::uint32_t low, high;
+  std::memcpy(&low, &min_, sizeof low);
+  std::memcpy(&high, &max_, sizeof high);
+  words.insert(words.end(), {count_, nans_, low, high});
+  return words;
+}
+
+ValueHistogram ValueHistogram::fromWords(std::span<const std::uint64_t> words) {
+  KINVIS_CHECK(words.size() == static_cast<std::size_t>(kWords));
+  ValueHistogram histogram;
+  std::copy_n(words.begin(), kBins, histogram.bins_.begin());
+  histogram.count_ = words[kBins];
+  histogram.nans_ = words[kBins + 1];
+  const auto low = static_cast<std::uint32_t>(words[kBins + 2]);
+  const auto high = static_cast<std::uint32_t>(words[kBins + 3]);
+  std::memcpy(&histogram.min_, &low, sizeof low);
+  std::memcpy(&histogram.max_, &high, sizeof high);
+  return histogram;
 }
 
 double ValueHistogram::quantile(double q) const {

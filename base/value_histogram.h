@@ -19,6 +19,10 @@ class ValueHistogram {
   // NaNs are not counted (nanCount() says how many there were).
   void add(std::span<const float> values);
   void merge(const ValueHistogram& other);
+  // The histogram as kWords 64-bit words and back, to send it between processes.
+  static constexpr int kWords = kBins + 4;
+  std::vector<std::uint64_t> words() const;
+  static ValueHistogram fromWords(std::span<const std::uint64_t> words);
 
   std::uint64_t count() const { return count_; }
   std::uint64_t nanCount() const { return nans_; }

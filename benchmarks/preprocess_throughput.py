@@ -15,38 +15,15 @@ ratio to the first limit's, the tile width and workers the memory model chose, t
 bytes and the measured peak above what a 16³ job peaks at), and the machine it ran on.
 """
 import argparse
-import hashlib
 import json
 import os
 import statistics
 import subprocess
 import sys
-import time
 
-from bench_common import machine  # benchmarks/, beside this script
+from bench_common import brick_digest, machine, sequential_read_seconds  # benchmarks/
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def brick_digest(store):
-    """SHA-256 over every level's (key, crc32[5]) rows, in order."""
-    import h5py  # Debian python3-h5py
-
-    digest = hashlib.sha256()
-    with h5py.File(store, "r") as f:
-        for level in range(int(f.attrs["level_count"])):
-            index = f[f"levels/{level}/index"][...]
-            digest.update(index["key"].tobytes())
-            digest.update(index["crc32"].tobytes())
-    return digest.hexdigest()[:16]
-
-
-def sequential_read_seconds(path):
-    start = time.perf_counter()
-    with open(path, "rb", buffering=0) as f:
-        while f.read(16 << 20):
-            pass
-    return time.perf_counter() - start
 
 
 def run_preprocess(kinvis, raw, n, store, limit):

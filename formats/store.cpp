@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <cstring>
 #include <fstream>
+#include <stdexcept>
 #include <string_view>
+
+#include <nlohmann/json.hpp>
 
 #include "base/check.h"
 #include "formats/store.h"
@@ -141,9 +144,39 @@ std::uint32_t metadataChecksum(const StoreMetadata& meta) {
   };
   std::string text;
   for (const auto& [name, value] : attributes) ((text += name) += '=') += value + '\n';
+  // Format version 3's, only where present, so the sums of versions 1 and 2 are unchanged.
+  if (!meta.partitions.empty()) text += "partitions=" + partitionsToJson(meta.partitions) + '\n';
+  if (meta.partitionIndex >= 0) text += "partition=" + std::to_string(meta.partitionIndex) + '\n';
   return static_cast<std::uint32_t>(crc32(crc32(0, nullptr, 0),
                                           reinterpret_cast<const Bytef*>(text.data()),
                                           static_cast<uInt>(text.size())));
+}
+
+std::string partitionsToJson(const std::vector<Partition>& partitions) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const Partition& partition : partitions)
+    list.push_back({{"file", partition.file},
+                    {"level", partition.level},
+                    {"first_key", partition.firstKey},
+                    {"end_key", partition.endKey},
+                    {"index_crc32", partition.indexCrc32}});
+  return list.dump();
+}
+
+std::vector<Partition> partitionsFromJson(const std::string& json) {
+  std::vector<Partition> partitions;
+  const nlohmann::json list = nlohmann::json::parse(json);
+  if (!list.is_array()) throw std::invalid_argument("not a list");
+  for (const nlohmann::json& entry : list) {
+    Partition partition;
+    partition.file = entry.at("file").get<std::string>();
+    partition.level = entry.at("level").get<int>();
+    partition.firstKey = entry.at("first_key").get<std::uint64_t>();
+    partition.endKey = entry.at("end_key").get<std::uint64_t>();
+    partition.indexCrc32 = entry.at("index_crc32").get<std::uint32_t>();
+    partitions.push_back(std::move(partition));
+  }
+  return partitions;
 }
 
 bool hasStoreSignature(const std::string& path) {

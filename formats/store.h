@@ -19,6 +19,10 @@ namespace kinvis::store {
 // The version kinvis writes, and the oldest it still reads (formats/STORE.md, "Versioning").
 inline constexpr int kFormatVersion = 2;
 inline constexpr int kOldestFormatVersion = 1;
+// The version of a store written by several processes (`mpirun kinvis preprocess`): version 2's
+// encodings, with a level's bricks in partition files beside the store (STORE.md, "Partitioned
+// stores"). The newest version kinvis reads.
+inline constexpr int kPartitionedFormatVersion = 3;
 inline constexpr const char* kFormatName = "kinvis-store";
 
 enum class Field : int { kScalar = 0, kGradient, kCurvature, kDirection, kOpacity };
@@ -118,8 +122,26 @@ std::uint32_t metadataChecksum(const StoreMetadata& meta);
 // how `render` and `view` tell a store from a mesh before opening either.
 bool hasStoreSignature(const std::string& path);
 
+// One partition of a partitioned store (format version 3): the bricks of keys
+// [firstKey, endKey) of a level are in the file named `file`, in the store's folder.
+struct Partition {
+  std::string file;  // a file name, without a folder
+  int level = 0;
+  std::uint64_t firstKey = 0, endKey = 0;
+  // The CRC-32 of the partition's index rows of the level (its `index_crc32`), which ties the
+  // file to this store: a partition of another run is refused.
+  std::uint32_t indexCrc32 = 0;
+};
+std::string partitionsToJson(const std::vector<Partition>& partitions);
+// Throws std::exception for text that is not such a list.
+std::vector<Partition> partitionsFromJson(const std::string& json);
+
 struct StoreMetadata {
   int formatVersion = kFormatVersion;
+  // A partitioned store's partitions (empty in every other store), and in a partition file,
+  // which partition it is (-1 in a store).
+  std::vector<Partition> partitions;
+  int partitionIndex = -1;
   VolumeInfo source;  // dims, spacing and origin of level 0; type of the input
   ScalarType scalarType = ScalarType::kF32;  // as stored
   int brickSize = 32;
@@ -158,6 +180,8 @@ class StoreWriter {
   static std::unique_ptr<StoreWriter> create(const std::string& path, const StoreMetadata& meta);
   virtual ~StoreWriter() = default;
   virtual void writeBrick(int level, const EncodedBrick& brick) = 0;
+  // The index row of a brick whose chunks are in a partition (a partitioned level).
+  virtual void appendBrickRecord(int level, const BrickRecord& record) = 0;
   // Runs are stored as given, in key order; callers merge neighbours.
   virtual void appendEmptyRun(int level, const EmptyRun& run) = 0;
   // Makes everything written so far durable and records `tilesDone` for `level`.
@@ -166,6 +190,9 @@ class StoreWriter {
   // Copies the committed bricks of an interrupted store (opened read-only) into this one and
   // returns how far it got; work after the last commit is dropped.
   virtual std::vector<LevelProgress> salvage(const std::string& interruptedPath) = 0;
+  // Replaces the partitions the store lists (their checksums, once they are complete), for
+  // finish() to record.
+  virtual void recordPartitions(const std::vector<Partition>& partitions) = 0;
   // Records the data's value range, marks the store complete and closes it.
   virtual void finish(double valueMin, double valueMax) = 0;
 };
@@ -256,7 +283,8 @@ class StoreReader {
  public:
   // Opens a complete store; throws InputError for anything that is not one.
   static std::unique_ptr<StoreReader> open(const std::string& path);
-  // Opens a store whose writer may have been killed (for --resume), read-only.
+  // Opens a store whose writer may have been killed (for --resume), read-only; also a
+  // partition file.
   static std::unique_ptr<StoreReader> openInterrupted(const std::string& path);
   virtual ~StoreReader() = default;
   virtual const StoreMetadata& metadata() const = 0;

@@ -268,6 +268,11 @@ struct AttributeReader {
   }
 };
 
+bool isPartitioned(const StoreMetadata& meta, int level) {
+  return std::any_of(meta.partitions.begin(), meta.partitions.end(),
+                     [level](const Partition& partition) { return partition.level == level; });
+}
+
 std::string levelGroupName(int level) {
   return "/levels/" + std::to_string(level);
 }
@@ -349,6 +354,7 @@ class Hdf5StoreWriter final : public StoreWriter {
 
   void writeBrick(int level, const EncodedBrick& brick) override {
     Hdf5Lock lock(hdf5Mutex());
+    KINVIS_CHECK(!isPartitioned(meta_, level));
     Level& target = levels_.at(static_cast<std::size_t>(level));
     for (Field field : kAllFields) {
       const auto& chunk = brick.chunks[static_cast<int>(field)];
@@ -358,6 +364,11 @@ class Hdf5StoreWriter final : public StoreWriter {
             "cannot write a brick");
     }
     target.pendingIndex.push_back(brick.record);
+  }
+
+  void appendBrickRecord(int level, const BrickRecord& record) override {
+    KINVIS_CHECK(isPartitioned(meta_, level));
+    levels_.at(static_cast<std::size_t>(level)).pendingIndex.push_back(record);
   }
 
   void appendEmptyRun(int level, const EmptyRun& run) override {
@@ -391,6 +402,11 @@ class Hdf5StoreWriter final : public StoreWriter {
 
   std::vector<LevelProgress> salvage(const std::string& interruptedPath) override;
 
+  void recordPartitions(const std::vector<Partition>& partitions) override {
+    KINVIS_CHECK(partitions.size() == meta_.partitions.size());
+    meta_.partitions = partitions;
+  }
+
   void finish(double valueMin, double valueMax) override {
     Hdf5Lock lock(hdf5Mutex());
     for (std::size_t level = 0; level < levels_.size(); ++level)
@@ -415,6 +431,10 @@ class Hdf5StoreWriter final : public StoreWriter {
     check(H5Awrite(rangeAttribute.get(), H5T_NATIVE_DOUBLE, range), "cannot record the range");
     // Issue 13: the index rows' own fields and the JSON attributes had no checksum, so a
     // changed gradient_scale or a "parameters" of "{" passed info --verify.
+    if (!meta_.partitions.empty()) {
+      check(H5Adelete(file.get(), "partitions"), "cannot record the partitions");
+      writeStringAttribute(file.get(), "partitions", partitionsToJson(meta_.partitions));
+    }
     writeIntAttribute(file.get(), "metadata_crc32", metadataChecksum(meta_));
     for (std::size_t level = 0; level < levels_.size(); ++level) {
       const std::string name = levelGroupName(static_cast<int>(level));
@@ -460,6 +480,9 @@ class Hdf5StoreWriter final : public StoreWriter {
     writeStringAttribute(root, "parameters", meta_.parameters);
     meta_.compressionJson = metadataJsonOfCompression(meta_.compression);
     writeStringAttribute(root, "compression", meta_.compressionJson);
+    if (!meta_.partitions.empty())
+      writeStringAttribute(root, "partitions", partitionsToJson(meta_.partitions));
+    if (meta_.partitionIndex >= 0) writeIntAttribute(root, "partition", meta_.partitionIndex);
     writeIntAttribute(root, "complete", 0);
   }
 
@@ -476,7 +499,9 @@ class Hdf5StoreWriter final : public StoreWriter {
                         &geometry.curvatureLength, 0);
     Level& target = levels_[static_cast<std::size_t>(level)];
     const auto b = static_cast<hsize_t>(meta_.brickSize);
+    // A partitioned level's chunks are in its partition files.
     for (Field field : kAllFields) {
+      if (isPartitioned(meta_, level)) break;
       const int components = fieldComponents(field, meta_.formatVersion);
       std::vector<hsize_t> dims = {static_cast<hsize_t>(geometry.bricks.z) * b,
                                    static_cast<hsize_t>(geometry.bricks.y) * b,
@@ -690,6 +715,15 @@ class Hdf5StoreReader final : public StoreReader {
   }
 
   std::vector<unsigned char> readChunk(int level, Field field, Index3 brick) const override {
+    if (const auto& partitions = levelAt(level).partitions; !partitions.empty()) {
+      const std::uint64_t key =
+          brickKey(brick, meta_.levels.at(static_cast<std::size_t>(level)).bricks);
+      const auto after = std::upper_bound(
+          partitions.begin(), partitions.end(), key,
+          [](std::uint64_t k, const PartitionFile& partition) { return k < partition.firstKey; });
+      if (after == partitions.begin() || key >= std::prev(after)->endKey) return {};
+      return std::prev(after)->reader->readChunk(level, field, brick);
+    }
     Hdf5Lock lock(hdf5Mutex());
     const hid_t set = levelAt(level).fields[static_cast<int>(field)].get();
     const auto offset = chunkOffset(brick, meta_.brickSize, field);
@@ -751,9 +785,14 @@ class Hdf5StoreReader final : public StoreReader {
     return ChunkStatus::kOk;
   }
 
+  struct PartitionFile {
+    std::uint64_t firstKey = 0, endKey = 0;
+    std::shared_ptr<const Hdf5StoreReader> reader;
+  };
   struct Level {
-    std::array<Handle, kFieldCount> fields;
+    std::array<Handle, kFieldCount> fields;  // absent in a partitioned level
     Handle index, empty;
+    std::vector<PartitionFile> partitions;  // in key order
   };
 
   const Level& levelAt(int level) const {
@@ -785,11 +824,11 @@ class Hdf5StoreReader final : public StoreReader {
     if (H5Aexists(file_.get(), "format") <= 0 || root.string("format") != kFormatName)
       throw InputError("not a kinvis store (no 'format' attribute of \"kinvis-store\")", path_);
     const std::int64_t version = root.integer("format_version");
-    if (version < kOldestFormatVersion || version > kFormatVersion)
+    if (version < kOldestFormatVersion || version > kPartitionedFormatVersion)
       throw InputError("store format version " + std::to_string(version) +
                            " is not supported (this kinvis reads versions " +
                            std::to_string(kOldestFormatVersion) + " to " +
-                           std::to_string(kFormatVersion) + ")",
+                           std::to_string(kPartitionedFormatVersion) + ")",
                        path_, "preprocess the volume again with this kinvis");
     meta_.formatVersion = static_cast<int>(version);
     meta_.kinvisVersion = root.string("kinvis_version");
@@ -824,6 +863,16 @@ class Hdf5StoreReader final : public StoreReader {
       meta_.compression.shuffle = compression.value("shuffle", true);
     }
     complete_ = root.integer("complete") == 1;
+    if (version >= kPartitionedFormatVersion && H5Aexists(file_.get(), "partitions") > 0) {
+      try {
+        meta_.partitions = partitionsFromJson(root.string("partitions"));
+      } catch (const std::exception&) {
+        throw InputError("the partitions attribute is not a list of partitions", path_,
+                         "the store is damaged; preprocess the volume again");
+      }
+    }
+    if (version >= kPartitionedFormatVersion && H5Aexists(file_.get(), "partition") > 0)
+      meta_.partitionIndex = static_cast<int>(root.integer("partition"));
     auto optionalCrc = [](hid_t object, const AttributeReader& reader,
                           const char* name) -> std::optional<std::uint32_t> {
       if (H5Aexists(object, name) <= 0) return std::nullopt;
@@ -867,6 +916,7 @@ class Hdf5StoreReader final : public StoreReader {
       Handle dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
       H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0);
       for (Field field : kAllFields) {
+        if (isPartitioned(meta_, static_cast<int>(level))) break;  // in the partition files
         opened.fields[static_cast<int>(field)] =
             Handle(H5Dopen2(group.get(), fieldName(field), dapl.get()), H5Dclose);
         if (!opened.fields[static_cast<int>(field)].valid())
@@ -885,6 +935,49 @@ class Hdf5StoreReader final : public StoreReader {
       throw InputError("cannot read the progress table", path_);
     for (std::int64_t level = 0; level < levelCount; ++level)
       progress_.push_back({values[level * 3], values[level * 3 + 1], values[level * 3 + 2]});
+    if (complete_) openPartitions();
+  }
+
+  // A partitioned level's chunks are read from its partition files, which lie beside the store:
+  // each is checked to be the complete partition the store lists, made with the same settings.
+  void openPartitions() {
+    const std::filesystem::path folder = std::filesystem::path(path_).parent_path();
+    for (std::size_t p = 0; p < meta_.partitions.size(); ++p) {
+      const Partition& partition = meta_.partitions[p];
+      auto fail = [&](const std::string& problem, const std::string& hint) {
+        throw InputError("partition " + std::to_string(p) + " (" + partition.file + "): " + problem,
+                         path_, hint);
+      };
+      const std::string damaged = "the store is damaged; preprocess the volume again";
+      if (partition.level < 0 || partition.level >= static_cast<int>(levels_.size()) ||
+          partition.file.empty() || partition.file.find('/') != std::string::npos)
+        fail("not a file name of one of the store's levels", damaged);
+      const Index3 grid = meta_.levels[static_cast<std::size_t>(partition.level)].bricks;
+      if (partition.firstKey >= partition.endKey ||
+          partition.endKey > static_cast<std::uint64_t>(grid.volume()))
+        fail("its keys are outside the level's bricks", damaged);
+      std::shared_ptr<const Hdf5StoreReader> reader;
+      try {
+        reader = std::make_shared<const Hdf5StoreReader>((folder / partition.file).string(), false);
+      } catch (const InputError& error) {
+        fail(error.problem(), "a partitioned store's partition files must lie beside it");
+      }
+      const StoreMetadata& part = reader->metadata();
+      if (part.partitionIndex != static_cast<int>(p) || !reader->complete())
+        fail("the file is not this store's complete partition " + std::to_string(p),
+             "preprocess the volume again");
+      if (part.formatVersion != meta_.formatVersion || part.brickSize != meta_.brickSize ||
+          part.levels.size() != meta_.levels.size() || !(part.source.dims == meta_.source.dims) ||
+          part.scalarType != meta_.scalarType || part.parameters != meta_.parameters ||
+          part.transferFunction != meta_.transferFunction ||
+          part.indexCrc32[static_cast<std::size_t>(partition.level)] != partition.indexCrc32)
+        fail("the file belongs to another store or another run (its settings or bricks differ)",
+             "preprocess the volume again");
+      Level& level = levels_[static_cast<std::size_t>(partition.level)];
+      if (!level.partitions.empty() && level.partitions.back().endKey > partition.firstKey)
+        fail("its keys overlap, or come before, the previous partition's", damaged);
+      level.partitions.push_back({partition.firstKey, partition.endKey, std::move(reader)});
+    }
   }
 
   std::string path_;
@@ -909,7 +1002,8 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       oldMeta.compression.compressor != meta_.compression.compressor ||
       oldMeta.compression.level != meta_.compression.level ||
       oldMeta.compression.shuffle != meta_.compression.shuffle ||
-      oldMeta.scalarType != meta_.scalarType)
+      oldMeta.scalarType != meta_.scalarType || oldMeta.partitionIndex != meta_.partitionIndex ||
+      partitionsToJson(oldMeta.partitions) != partitionsToJson(meta_.partitions))
     throw InputError("the interrupted store was made with other settings", interruptedPath,
                      "run again with the same options, or without {resume}");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {
@@ -919,6 +1013,10 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       const auto records =
           old.readIndex(static_cast<int>(level), row, std::min(kBatch, done.indexRows - row));
       for (const BrickRecord& record : records) {
+        if (isPartitioned(meta_, static_cast<int>(level))) {
+          appendBrickRecord(static_cast<int>(level), record);
+          continue;
+        }
         EncodedBrick brick;
         brick.brick = brickFromKey(record.key, meta_.levels[level].bricks);
         brick.record = record;
@@ -951,6 +1049,12 @@ std::unique_ptr<StoreWriter> StoreWriter::create(const std::string& path,
 
 std::unique_ptr<StoreReader> StoreReader::open(const std::string& path) {
   auto reader = std::make_unique<Hdf5StoreReader>(path, false);
+  if (const int partition = reader->metadata().partitionIndex; partition >= 0)
+    throw InputError("this file is partition " + std::to_string(partition) +
+                         " of a partitioned store, not a store by itself",
+                     path,
+                     "open the store it belongs to: the file named without \".part-" +
+                         std::to_string(partition) + "\"");
   if (!reader->complete())
     throw InputError("the store is incomplete (its preprocessing was interrupted)", path,
                      "finish it with kinvis preprocess {resume}");

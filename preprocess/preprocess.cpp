@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <memory>
@@ -31,6 +32,7 @@
 #include "formats/brick_codec.h"
 #include "formats/store_inspect.h"
 #include "preprocess/downsample.h"
+#include "preprocess/ranks.h"
 #include "preprocess/scratch_volume.h"
 
 namespace kinvis {
@@ -95,19 +97,23 @@ struct Paths {
   std::string scratchBase;
 };
 
-Paths pathsFor(const PreprocessOptions& options) {
+Paths pathsFor(const std::string& output, const std::string& tempDir) {
   Paths paths;
-  paths.output = options.outputPath;
-  paths.partial = options.outputPath + ".partial";
-  paths.salvaged = options.outputPath + ".partial.old";
-  if (options.tempDir.empty()) {
+  paths.output = output;
+  paths.partial = output + ".partial";
+  paths.salvaged = output + ".partial.old";
+  if (tempDir.empty()) {
     paths.scratchBase = paths.partial;
   } else {
     paths.scratchBase =
-        (std::filesystem::path(options.tempDir) / std::filesystem::path(paths.partial).filename())
-            .string();
+        (std::filesystem::path(tempDir) / std::filesystem::path(paths.partial).filename()).string();
   }
   return paths;
+}
+
+// The file of partition `rank` of a partitioned store, beside the store (STORE.md).
+std::string partitionName(const std::string& output, int rank) {
+  return output + ".part-" + std::to_string(rank);
 }
 
 std::int64_t tileCount(const store::LevelGeometry& level, std::int64_t tileBricks) {
@@ -150,6 +156,7 @@ struct LevelJob {
   Progress* progress = nullptr;
   std::string outputPath;  // for messages
   std::int64_t firstTile = 0;
+  std::int64_t endTile = 0;          // the tiles [firstTile, endTile) are this run's
   std::int64_t stopAfterTiles = -1;  // absolute committed-tile budget across the run
   std::int64_t* tilesStarted = nullptr;
   std::int64_t tilesWritten = 0;  // of this level, in order
@@ -388,7 +395,7 @@ void writeTile(LevelJob& job, TileWork& work) {
 
 void runLevel(LevelJob& job) {
   const store::LevelGeometry& level = job.meta->levels[static_cast<std::size_t>(job.level)];
-  const std::int64_t tiles = tileCount(level, job.tileBricks);
+  const std::int64_t tiles = job.endTile;
   std::vector<TileWork> pool(kTokens);
   std::vector<BrickScratch> scratch(
       static_cast<std::size_t>(tbb::this_task_arena::max_concurrency()));
@@ -429,8 +436,10 @@ void runLevel(LevelJob& job) {
 }
 
 // The values of the whole input, for the default transfer function and the recorded range.
+// In a partitioned run each rank scans a share of the boxes, and every rank gets the merged
+// histogram: the same counts as one process's.
 ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, int threads,
-                          Progress& progress, const std::string& outputPath) {
+                          Progress& progress, const std::string& outputPath, Ranks* ranks) {
   const Index3 dims = source.info().dims;
   // Boxes of whole rows, each thread's in half of its share of the budget (its reads' buffers
   // in the rest).
@@ -440,14 +449,19 @@ ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, int t
           std::max<std::int64_t>(rowBytes, 1),
       1, dims.y);
   const std::int64_t boxesPerZ = (dims.y + rowsPerBox - 1) / rowsPerBox;
-  const std::int64_t boxes = boxesPerZ * dims.z;
-  progress.beginStage("scan", static_cast<std::uint64_t>(dims.volume()));
+  const std::int64_t allBoxes = boxesPerZ * dims.z;
+  const std::int64_t rankCount = ranks ? ranks->size() : 1, rank = ranks ? ranks->rank() : 0;
+  const std::int64_t firstBox = allBoxes * rank / rankCount;
+  const std::int64_t boxes = allBoxes * (rank + 1) / rankCount - firstBox;
+  progress.beginStage("scan", static_cast<std::uint64_t>(dims.volume() * boxes /
+                                                         std::max<std::int64_t>(allBoxes, 1)));
   struct Local {
     std::vector<float> buffer;
     ValueHistogram histogram;
   };
   auto scanBox = [&](std::int64_t box, Local& local) {
     if (progress.cancelled()) throw CancelledError(outputPath);
+    box += firstBox;
     const std::int64_t z = box / boxesPerZ, y = box % boxesPerZ * rowsPerBox;
     const Index3 count{dims.x, std::min(rowsPerBox, dims.y - y), 1};
     local.buffer.resize(static_cast<std::size_t>(count.volume()));
@@ -467,6 +481,13 @@ ValueHistogram scanValues(VolumeSource& source, std::uint64_t budgetBytes, int t
     histogram = std::move(local.histogram);
   }
   progress.endStage();
+  if (rankCount > 1) {
+    const std::vector<std::uint64_t> all = ranks->allGather(histogram.words());
+    histogram = ValueHistogram();
+    for (std::int64_t r = 0; r < rankCount; ++r)
+      histogram.merge(ValueHistogram::fromWords(std::span(all).subspan(
+          static_cast<std::size_t>(r * ValueHistogram::kWords), ValueHistogram::kWords)));
+  }
   return histogram;
 }
 
@@ -493,9 +514,121 @@ std::int64_t interruptedTileBricks(const Paths& paths, Index3 dims, int brickSiz
   return 0;
 }
 
+// Floats as unsigned integers in the same order (for a minimum over ranks), and back.
+std::uint64_t orderedBits(float value) {
+  std::uint32_t bits;
+  std::memcpy(&bits, &value, sizeof bits);
+  return (bits & 0x80000000u) ? ~bits : bits | 0x80000000u;
+}
+float floatOfBits(std::uint64_t ordered) {
+  auto bits = static_cast<std::uint32_t>(ordered);
+  bits = (bits & 0x80000000u) ? bits & 0x7fffffffu : ~bits;
+  float value;
+  std::memcpy(&value, &bits, sizeof value);
+  return value;
+}
+
+std::vector<std::uint64_t> gathered(Ranks& ranks, std::uint64_t value) {
+  return ranks.allGather(std::span(&value, 1));
+}
+std::uint64_t maxOverRanks(Ranks& ranks, std::uint64_t value) {
+  const auto all = gathered(ranks, value);
+  return *std::max_element(all.begin(), all.end());
+}
+std::uint64_t minOverRanks(Ranks& ranks, std::uint64_t value) {
+  const auto all = gathered(ranks, value);
+  return *std::min_element(all.begin(), all.end());
+}
+
 void removeQuietly(const std::string& path) {
   std::error_code ignored;
   std::filesystem::remove(path, ignored);
+}
+
+// The partial store a run writes into: a fresh one, or with --resume a fresh one that the
+// committed work of the interrupted run's is first copied into; `done` says how far each level
+// got then.
+std::unique_ptr<store::StoreWriter> openWriter(const Paths& paths, const store::StoreMetadata& meta,
+                                               bool resume, Progress& progress,
+                                               std::vector<store::LevelProgress>& done) {
+  done.assign(meta.levels.size(), store::LevelProgress{});
+  bool salvage =
+      resume && (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged));
+  if (resume && !salvage)
+    progress.note("nothing to resume for " + paths.output + "; starting from the beginning");
+  // Issue 13: killed within moments of starting, a run leaves a partial store that HDF5
+  // cannot open (48 bytes of superblock, nothing committed). There is nothing in it to
+  // salvage, so the run starts over, saying so, instead of failing on every --resume.
+  if (salvage) {
+    const std::string& interrupted =
+        std::filesystem::exists(paths.salvaged) ? paths.salvaged : paths.partial;
+    try {
+      store::StoreReader::openInterrupted(interrupted);
+    } catch (const InputError& error) {
+      progress.note("the interrupted run's partial store cannot be read (" + error.problem() +
+                    "), so nothing can be salvaged; starting from the beginning");
+      salvage = false;
+    }
+  }
+  if (salvage) {
+    // The interrupted file is read, never written: its committed bricks are copied into a
+    // fresh partial store. A crash during the copy leaves .partial.old for the next try.
+    if (!std::filesystem::exists(paths.salvaged))
+      std::filesystem::rename(paths.partial, paths.salvaged);
+    removeQuietly(paths.partial);
+    auto writer = store::StoreWriter::create(paths.partial, meta);
+    done = writer->salvage(paths.salvaged);
+    removeQuietly(paths.salvaged);
+    return writer;
+  }
+  if (!resume &&
+      (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged)))
+    progress.note("replacing the partial store of an interrupted run ({force})");
+  removeQuietly(paths.partial);
+  removeQuietly(paths.salvaged);
+  return store::StoreWriter::create(paths.partial, meta);
+}
+
+// Rank 0 of a partitioned run, once every partition is complete: the level's index rows and
+// empty runs copied from the partitions into the store, partition after partition (so in key
+// order), unless an interrupted run's store has them already (`merged`); returns the partitions
+// with their index checksums, which tie them to the store.
+std::vector<store::Partition> mergePartitions(store::StoreWriter& writer,
+                                              std::vector<store::Partition> partitions,
+                                              const std::vector<std::string>& files, int level,
+                                              std::int64_t tiles, bool merged) {
+  for (std::size_t p = 0; p < partitions.size(); ++p) {
+    const auto part = store::StoreReader::openInterrupted(files[p]);
+    partitions[p].indexCrc32 =
+        part->metadata().indexCrc32[static_cast<std::size_t>(level)].value_or(0);
+    if (merged) continue;
+    const std::int64_t rows = part->indexRows(level);
+    constexpr std::int64_t kBatch = 4096;
+    for (std::int64_t row = 0; row < rows; row += kBatch)
+      for (const store::BrickRecord& record :
+           part->readIndex(level, row, std::min(kBatch, rows - row)))
+        writer.appendBrickRecord(level, record);
+    for (const store::EmptyRun& run : part->readEmptyRuns(level)) writer.appendEmptyRun(level, run);
+  }
+  if (!merged) writer.commit(level, tiles);
+  return partitions;
+}
+
+// The partitions, from number `first` on, of a partitioned store that --force replaced with one
+// of fewer partitions (or none), once the new store is in place: files of the store's name and
+// ".part-<p>" that are such partitions, and nothing else, are removed.
+void removeStalePartitions(const std::string& output, int first) {
+  for (int p = first;; ++p) {
+    const std::string file = partitionName(output, p);
+    std::error_code error;
+    if (!std::filesystem::is_regular_file(file, error)) return;
+    try {
+      if (store::StoreReader::openInterrupted(file)->metadata().partitionIndex != p) return;
+    } catch (const InputError&) {
+      return;
+    }
+    removeQuietly(file);
+  }
 }
 
 // Fails early, with the output's name, when the output cannot be written.
@@ -591,8 +724,19 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   const std::uint64_t voxels = validateVolumeInfo(info, info.description);
   if (options.brickSize < 8 || options.brickSize > 256)
     throw UsageError("{brick_size} must be between 8 and 256");
-  const Paths paths = pathsFor(options);
+  const Paths paths = pathsFor(options.outputPath, options.tempDir);
   checkOutput(options, paths);
+  // Issue 17: run as several processes, each writes level 0's bricks of a range of brick rows
+  // into a partition file of its own; rank 0 then writes the store itself (the master file:
+  // the tables of every level, the coarse levels' bricks) and renames everything into place.
+  Ranks* const ranks = options.ranks && options.ranks->size() > 1 ? options.ranks : nullptr;
+  const int rank = ranks ? ranks->rank() : 0;
+  const int rankCount = ranks ? ranks->size() : 1;
+  std::optional<Paths> partPaths;
+  if (ranks) {
+    partPaths = pathsFor(partitionName(options.outputPath, rank), options.tempDir);
+    checkOutput(options, *partPaths);
+  }
   // Issue 13: say before the work, not when the disk fills, that the store may not fit. A
   // store's size depends on how much of the volume is opaque (its bricks of air are not
   // stored), so this warns instead of refusing; a full disk still stops the run cleanly.
@@ -620,10 +764,23 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   const std::uint64_t budget =
       static_cast<std::uint64_t>(double(options.memoryLimit) * kBudgetShare);
   // A resumed run cuts its tiles as the interrupted one did: its progress counts them.
-  const std::int64_t resumedTileBricks =
-      options.resume ? interruptedTileBricks(paths, info.dims, options.brickSize) : 0;
-  const PipelinePlan plan = planPipeline(options.brickSize, levels[0].dims.x, levels[0].bricks.x,
-                                         budget, threads, resumedTileBricks);
+  std::int64_t resumedTileBricks =
+      options.resume
+          ? interruptedTileBricks(partPaths ? *partPaths : paths, info.dims, options.brickSize)
+          : 0;
+  if (ranks) resumedTileBricks = static_cast<std::int64_t>(maxOverRanks(*ranks, resumedTileBricks));
+  PipelinePlan plan = planPipeline(options.brickSize, levels[0].dims.x, levels[0].bricks.x, budget,
+                                   threads, resumedTileBricks);
+  // Every rank cuts the same tiles (they are in the store's parameters): the narrowest any
+  // rank's memory and threads allow.
+  if (ranks) {
+    const auto narrowest = static_cast<std::int64_t>(
+        minOverRanks(*ranks, plan.threads > 0 ? static_cast<std::uint64_t>(plan.tileBricks)
+                                              : std::numeric_limits<std::uint64_t>::max()));
+    if (plan.threads > 0 && narrowest < plan.tileBricks)
+      plan = planPipeline(options.brickSize, levels[0].dims.x, levels[0].bricks.x, budget, threads,
+                          narrowest);
+  }
   if (plan.threads == 0) {
     const std::int64_t narrowest = std::max<std::int64_t>(resumedTileBricks, 1);
     const double needed =
@@ -643,6 +800,16 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
                   " leaves room for " + std::to_string(plan.threads) + " of " +
                   std::to_string(threads) + " threads; a larger limit uses them all");
   const std::int64_t tileBricks = plan.tileBricks;
+  // Ranks take whole brick rows of level 0: rank r the rows [R r / N, R (r + 1) / N).
+  const std::int64_t brickRows = levels[0].bricks.y * levels[0].bricks.z;
+  if (brickRows < rankCount)
+    throw UsageError("level 0 has " + std::to_string(brickRows) + " brick rows, fewer than the " +
+                         std::to_string(rankCount) + " processes started",
+                     "start at most " + std::to_string(brickRows) +
+                         " (each takes whole rows of bricks), or use a smaller {brick_size}");
+  const std::int64_t tilesPerRow = tileCount(levels[0], tileBricks) / brickRows;
+  const std::int64_t rankFirstTile = brickRows * rank / rankCount * tilesPerRow;
+  const std::int64_t rankEndTile = brickRows * (rank + 1) / rankCount * tilesPerRow;
   // Every parallel stage runs in an arena of the plan's workers.
   tbb::task_arena arena(plan.threads);
 
@@ -660,8 +827,9 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   bool rangeKnown = false;
   std::optional<TransferFunction> chosen = options.transfer;
   if (!chosen) {
-    const ValueHistogram histogram = arena.execute(
-        [&] { return scanValues(source, budget, plan.threads, progress, options.outputPath); });
+    const ValueHistogram histogram = arena.execute([&] {
+      return scanValues(source, budget, plan.threads, progress, options.outputPath, ranks);
+    });
     valueMin = histogram.min();
     valueMax = histogram.max();
     const DefaultTransfer automatic = TransferFunction::defaultForHistogram(histogram);
@@ -698,75 +866,97 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   report.threads = plan.threads;
   report.modelledBytes = plan.bytes;
 
-  std::vector<store::LevelProgress> done(levels.size());
-  std::unique_ptr<store::StoreWriter> writer;
-  bool salvage = options.resume && (std::filesystem::exists(paths.partial) ||
-                                    std::filesystem::exists(paths.salvaged));
-  if (options.resume && !salvage)
-    progress.note("nothing to resume for " + paths.output + "; starting from the beginning");
-  // Issue 13: killed within moments of starting, a run leaves a partial store that HDF5
-  // cannot open (48 bytes of superblock, nothing committed). There is nothing in it to
-  // salvage, so the run starts over, saying so, instead of failing on every --resume.
-  if (salvage) {
-    const std::string& interrupted =
-        std::filesystem::exists(paths.salvaged) ? paths.salvaged : paths.partial;
-    try {
-      store::StoreReader::openInterrupted(interrupted);
-    } catch (const InputError& error) {
-      progress.note("the interrupted run's partial store cannot be read (" + error.problem() +
-                    "), so nothing can be salvaged; starting from the beginning");
-      salvage = false;
-    }
+  // The store's writer (in a partitioned run the master file's, rank 0's alone) and, in a
+  // partitioned run, this rank's partition's.
+  std::vector<store::LevelProgress> done(levels.size()), partDone(levels.size());
+  std::unique_ptr<store::StoreWriter> writer, partWriter;
+  std::vector<store::Partition> partitions;
+  std::vector<std::string> partitionPartials;
+  for (int r = 0; ranks && r < rankCount; ++r) {
+    const auto bricksX = static_cast<std::uint64_t>(levels[0].bricks.x);
+    partitions.push_back(
+        {std::filesystem::path(partitionName(options.outputPath, r)).filename().string(), 0,
+         static_cast<std::uint64_t>(brickRows * r / rankCount) * bricksX,
+         static_cast<std::uint64_t>(brickRows * (r + 1) / rankCount) * bricksX, 0});
+    partitionPartials.push_back(
+        pathsFor(partitionName(options.outputPath, r), options.tempDir).partial);
   }
-  if (salvage) {
-    // The interrupted file is read, never written: its committed bricks are copied into a
-    // fresh partial store. A crash during the copy leaves .partial.old for the next try.
-    if (!std::filesystem::exists(paths.salvaged))
-      std::filesystem::rename(paths.partial, paths.salvaged);
-    removeQuietly(paths.partial);
-    writer = store::StoreWriter::create(paths.partial, meta);
-    done = writer->salvage(paths.salvaged);
-    removeQuietly(paths.salvaged);
+  if (rank == 0) {
+    store::StoreMetadata storeMeta = meta;
+    if (ranks) {
+      storeMeta.formatVersion = store::kPartitionedFormatVersion;
+      storeMeta.partitions = partitions;  // their checksums are known once they are complete
+    }
+    writer = openWriter(paths, storeMeta, options.resume, progress, done);
     for (const auto& level : done) report.tilesResumed += level.tilesDone;
+  }
+  if (ranks) {
+    store::StoreMetadata partMeta = meta;
+    partMeta.formatVersion = store::kPartitionedFormatVersion;
+    partMeta.partitionIndex = rank;
+    partWriter = openWriter(*partPaths, partMeta, options.resume, progress, partDone);
+    // The merged level 0 in the store counts its tiles again: only the partition's count.
+    if (rank == 0) report.tilesResumed -= done[0].tilesDone;
+    report.tilesResumed += std::max<std::int64_t>(0, partDone[0].tilesDone - rankFirstTile);
+    // Every rank's, for rank 0 to report.
+    std::int64_t resumed = 0;
+    for (std::uint64_t tiles : gathered(*ranks, static_cast<std::uint64_t>(report.tilesResumed)))
+      resumed += static_cast<std::int64_t>(tiles);
+    report.tilesResumed = resumed;
+  }
+  if (report.tilesResumed > 0)
     progress.note("resuming: " + std::to_string(report.tilesResumed) +
                   " committed tiles recovered");
-  } else {
-    if (!options.resume &&
-        (std::filesystem::exists(paths.partial) || std::filesystem::exists(paths.salvaged)))
-      progress.note("replacing the partial store of an interrupted run ({force})");
-    removeQuietly(paths.partial);
-    removeQuietly(paths.salvaged);
-    writer = store::StoreWriter::create(paths.partial, meta);
-  }
 
   std::int64_t tilesStarted = 0;
   float levelZeroMin = std::numeric_limits<float>::infinity(), levelZeroMax = -levelZeroMin;
   bool levelZeroSeen = false;
+  // The value range the store records: without a scan, the one the data showed (resumed runs
+  // keep the transfer function's, since part of level 0 was not seen again).
+  auto recordedRange = [&]() -> std::pair<double, double> {
+    if (!options.valueRange && options.transfer && levelZeroSeen)
+      return {levelZeroMin, levelZeroMax};
+    return {valueMin, valueMax};
+  };
+  auto levelInfo = [&](std::size_t l) {
+    VolumeInfo scratchInfo;
+    scratchInfo.dims = levels[l].dims;
+    scratchInfo.spacing = levels[l].spacing;
+    scratchInfo.origin = levels[l].origin;
+    scratchInfo.description = "level " + std::to_string(l);
+    return scratchInfo;
+  };
   try {
     std::unique_ptr<ScratchVolume> input;
     for (std::size_t l = 0; l < levels.size(); ++l) {
       const int level = static_cast<int>(l);
       const std::int64_t tiles = tileCount(levels[l], tileBricks);
-      const bool levelDone = done[l].tilesDone >= tiles;
+      // A partitioned run splits level 0 between its ranks; rank 0 does the coarser levels.
+      const bool split = ranks && l == 0;
+      const std::int64_t firstTile =
+          split ? std::max(rankFirstTile, partDone[0].tilesDone) : done[l].tilesDone;
+      const std::int64_t endTile = split ? rankEndTile : tiles;
+      const bool levelDone = firstTile >= endTile;
+      const bool hasCoarser = l + 1 < levels.size();
       std::unique_ptr<ScratchVolume> coarser;
-      if (!levelDone && l + 1 < levels.size()) {
-        VolumeInfo coarseInfo;
-        coarseInfo.dims = levels[l + 1].dims;
-        coarseInfo.spacing = levels[l + 1].spacing;
-        coarseInfo.origin = levels[l + 1].origin;
-        coarseInfo.description = "level " + std::to_string(l + 1);
-        coarser = std::make_unique<ScratchVolume>(paths.scratch(level + 1), coarseInfo,
+      if (split) {
+        // Every rank writes its share of level 1's scratch file, which rank 0 creates (or, when
+        // any rank resumes, reopens) first.
+        const auto started = maxOverRanks(*ranks, firstTile > rankFirstTile ? 1 : 0) > 0;
+        const auto allDone = minOverRanks(*ranks, levelDone ? 1 : 0) > 0;
+        if (hasCoarser && rank == 0 &&
+            (!allDone || done[1].tilesDone < tileCount(levels[1], tileBricks)))
+          coarser = std::make_unique<ScratchVolume>(paths.scratch(1), levelInfo(1), started);
+        ranks->barrier();
+        if (hasCoarser && rank != 0 && !levelDone)
+          coarser = std::make_unique<ScratchVolume>(paths.scratch(1), levelInfo(1), true);
+      } else if (!levelDone && hasCoarser) {
+        coarser = std::make_unique<ScratchVolume>(paths.scratch(level + 1), levelInfo(l + 1),
                                                   done[l].tilesDone > 0);
       }
       if (!levelDone) {
-        if (l > 0 && !input) {
-          VolumeInfo levelInfo;
-          levelInfo.dims = levels[l].dims;
-          levelInfo.spacing = levels[l].spacing;
-          levelInfo.origin = levels[l].origin;
-          levelInfo.description = "level " + std::to_string(l);
-          input = std::make_unique<ScratchVolume>(paths.scratch(level), levelInfo, true);
-        }
+        if (l > 0 && !input)
+          input = std::make_unique<ScratchVolume>(paths.scratch(level), levelInfo(l), true);
         LevelJob job;
         job.level = level;
         job.meta = &meta;
@@ -776,37 +966,61 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         job.tileBricks = tileBricks;
         job.input = l == 0 ? &source : input.get();
         job.coarser = coarser.get();
-        job.writer = writer.get();
+        job.writer = split ? partWriter.get() : writer.get();
         job.progress = &progress;
         job.outputPath = options.outputPath;
-        job.firstTile = done[l].tilesDone;
-        job.stopAfterTiles = options.stopAfterTiles;
-        job.tilesWritten = done[l].tilesDone;
+        job.firstTile = firstTile;
+        job.endTile = endTile;
+        job.stopAfterTiles =
+            options.stopRank < 0 || options.stopRank == rank ? options.stopAfterTiles : -1;
+        job.tilesWritten = firstTile;
         job.tilesStarted = &tilesStarted;
         job.report = &report;
         job.findValueRange = l == 0 && !options.valueRange && options.transfer;
         const std::uint64_t stride = static_cast<std::uint64_t>(options.brickSize - 1);
         progress.beginStage("level " + std::to_string(l),
-                            static_cast<std::uint64_t>(tiles - done[l].tilesDone) *
+                            static_cast<std::uint64_t>(endTile - firstTile) *
                                 static_cast<std::uint64_t>(tileBricks) * stride * stride * stride);
         arena.execute([&] { runLevel(job); });
         progress.endStage();
         if (l == 0) {
           levelZeroMin = job.valueMin;
           levelZeroMax = job.valueMax;
-          levelZeroSeen = done[0].tilesDone == 0;
+          levelZeroSeen = (split ? partDone[0].tilesDone : done[0].tilesDone) == 0;
         }
+      }
+      if (split) {
+        // Every rank's share of level 0 is in: the values the ranks saw, the partitions
+        // completed, and rank 0 alone goes on.
+        levelZeroSeen = minOverRanks(*ranks, levelZeroSeen ? 1 : 0) > 0;
+        levelZeroMin = floatOfBits(minOverRanks(*ranks, orderedBits(levelZeroMin)));
+        levelZeroMax = floatOfBits(maxOverRanks(*ranks, orderedBits(levelZeroMax)));
+        const auto [low, high] = recordedRange();
+        partWriter->finish(low, high);
+        partWriter.reset();
+        ranks->barrier();
+        if (rank != 0) {
+          report.seconds =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+          report.peakRssBytes = peakRssBytes();
+          return report;
+        }
+        partitions = mergePartitions(*writer, partitions, partitionPartials, 0, tiles,
+                                     done[0].tilesDone >= tiles);
+        writer->recordPartitions(partitions);
       }
       if (input) input->discard();
       input = std::move(coarser);
     }
   } catch (const CancelledError&) {
     writer.reset();
+    partWriter.reset();
     progress.abandonStage();
     // What a resume reuses stays, and the user is told what it is.
-    std::string kept = paths.partial;
+    std::string kept = rank == 0 ? paths.partial : std::string();
+    if (partPaths) kept += (kept.empty() ? "" : ", ") + partPaths->partial;
     std::uint64_t scratchBytes = 0;
-    for (std::size_t l = 1; l < levels.size(); ++l) {
+    for (std::size_t l = 1; l < levels.size() && rank == 0; ++l) {
       std::error_code error;
       const std::string scratch = paths.scratch(static_cast<int>(l));
       if (!std::filesystem::exists(scratch, error)) continue;
@@ -820,28 +1034,38 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     throw;
   } catch (...) {
     writer.reset();
+    partWriter.reset();
     progress.abandonStage();
-    removeQuietly(paths.partial);
-    for (std::size_t l = 1; l < levels.size(); ++l)
-      removeQuietly(paths.scratch(static_cast<int>(l)));
+    // A partitioned run's files are shared by its ranks, which another rank's failure stops
+    // at any point: they stay, for --resume (which checks them) or --force.
+    if (!ranks) {
+      removeQuietly(paths.partial);
+      for (std::size_t l = 1; l < levels.size(); ++l)
+        removeQuietly(paths.scratch(static_cast<int>(l)));
+    }
     throw;
   }
 
-  // Without a scan, the recorded range is the one the data showed (resumed runs keep the
-  // transfer function's, since part of level 0 was not seen again).
-  if (!options.valueRange && options.transfer && levelZeroSeen) {
-    valueMin = levelZeroMin;
-    valueMax = levelZeroMax;
-  }
-  writer->finish(valueMin, valueMax);
+  const auto [recordedMin, recordedMax] = recordedRange();
+  writer->finish(recordedMin, recordedMax);
   writer.reset();
+  // The partitions first, so that a store under its final name always has its partitions.
+  for (std::size_t p = 0; p < partitions.size(); ++p) {
+    const std::string file = partitionName(options.outputPath, static_cast<int>(p));
+    std::error_code error;
+    std::filesystem::rename(partitionPartials[p], file, error);
+    if (error)
+      throw OutputError("cannot move a finished partition into place: " + error.message(), file);
+  }
   std::error_code error;
   std::filesystem::rename(paths.partial, paths.output, error);
   if (error)
     throw OutputError("cannot move the finished store into place: " + error.message(),
                       paths.output);
-  if (report.tilesResumed > 0) {
-    // Count what the store holds, salvaged bricks included, not only this run's.
+  removeStalePartitions(options.outputPath, rankCount > 1 ? rankCount : 0);
+  if (report.tilesResumed > 0 || ranks) {
+    // Count what the store holds, salvaged bricks and other ranks' included, not only this
+    // run's.
     const auto reader = store::StoreReader::open(paths.output);
     const store::StoreSummary summary = store::summarizeStore(*reader, paths.output);
     report.bricksStored = report.bricksEmpty = 0;
@@ -854,7 +1078,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   // A transfer function that makes nothing opaque gives a store with no surface at all.
   if (report.bricksStored == 0) {
     char range[96];
-    std::snprintf(range, sizeof range, "[%g, %g]", valueMin, valueMax);
+    std::snprintf(range, sizeof range, "[%g, %g]", recordedMin, recordedMax);
     progress.note("warning: the transfer function makes no voxel opaque in the data's range " +
                   std::string(range) + ": " + paths.output +
                   " has no surface for particles (give opacity to values in that range)");

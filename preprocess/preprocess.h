@@ -20,6 +20,8 @@
 
 namespace kinvis {
 
+class Ranks;
+
 struct PreprocessOptions {
   std::string outputPath;
   bool force = false;   // replace an existing store
@@ -32,8 +34,12 @@ struct PreprocessOptions {
   store::Compression compression;
   // Where scratch files go; empty means beside the output.
   std::string tempDir;
-  // For tests of interruption: stop (as if killed) after this many committed tiles.
+  // For tests of interruption: stop (as if killed) after this many committed tiles; in a
+  // partitioned run only rank `stopRank` does, or every rank when it is negative.
   std::int64_t stopAfterTiles = -1;
+  int stopRank = -1;
+  // The processes the run is split across (`mpirun`; preprocess/ranks.h), or null for one.
+  Ranks* ranks = nullptr;
 };
 
 struct PreprocessReport {

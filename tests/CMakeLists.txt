@@ -63,6 +63,10 @@ foreach(target IN LISTS KINVIS_FUZZ_TARGETS)
   set_tests_properties(fuzz.${target}.Replay PROPERTIES TIMEOUT 300)
 endforeach()
 kinvis_test_binary(app kinvis_preprocess kinvis_formats HDF5::HDF5 nlohmann_json::nlohmann_json)
+# The partitioned runs (app/partitioned_test.cpp) start kinvis under Open MPI's mpirun.
+if(MPI_C_FOUND AND MPIEXEC_EXECUTABLE AND TARGET kinvis_app_tests)
+  target_compile_definitions(kinvis_app_tests PRIVATE KINVIS_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+endif()
 foreach(target kinvis_app_tests)
   if(TARGET ${target})
     add_dependencies(${target} kinvis)
@@ -82,6 +86,17 @@ if(EXISTS /usr/bin/python3)
                    ${CMAKE_CURRENT_SOURCE_DIR}/data/store-v2-torus-f32.kvs 29 19 11)
   set_tests_properties(formats.StoreSpecPythonExampleVersion2 PROPERTIES
                        PASS_REGULAR_EXPRESSION "k1, k2 +0\\.371094, 0\\.103394")
+  # Version 3: the brick is in the second partition file (1/r = 0.2137, 1/(R + r) = 0.0610).
+  add_test(NAME formats.StoreSpecPythonExampleVersion3
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/store_example.py
+                   ${CMAKE_CURRENT_SOURCE_DIR}/data/store-v3-partitioned/torus.kvs 35.9 19.5 19.5)
+  set_tests_properties(formats.StoreSpecPythonExampleVersion3 PROPERTIES
+                       PASS_REGULAR_EXPRESSION "k1, k2 +0\\.212708, 0\\.0608459")
+  # The example in formats/STORE.md is the script, character for character.
+  add_test(NAME formats.StoreSpecPythonExampleIsTheSpecs
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/spec_example_matches.py
+                   ${PROJECT_SOURCE_DIR}/formats/STORE.md
+                   ${CMAKE_CURRENT_SOURCE_DIR}/formats/store_example.py)
 endif()
 
 # The folders' layering (runtime/README.md), checked on every include.

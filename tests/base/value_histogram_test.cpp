@@ -7,6 +7,8 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <span>
+#include <utility>
 #include <vector>
 
 namespace kinvis {
@@ -51,6 +53,34 @@ TEST(ValueHistogram, NaNsAreCountedApart) {
   h.add(std::vector<float>{1, nan, 2, nan});
   EXPECT_EQ(h.count(), 2u);
   EXPECT_EQ(h.nanCount(), 2u);
+}
+
+// What a partitioned run's ranks send each other: the words give back the same histogram, and
+// merging the ranks' shares gives the whole's (an empty share included).
+TEST(ValueHistogram, WordsRoundTripAndSharesMergeToTheWhole) {
+  std::mt19937 random(7);
+  std::normal_distribution<float> values(-40, 300);
+  std::vector<float> all(5000);
+  for (float& v : all) v = values(random);
+  all[17] = std::numeric_limits<float>::quiet_NaN();
+  ValueHistogram whole;
+  whole.add(all);
+  ValueHistogram merged;
+  const std::pair<std::size_t, std::size_t> shares[] = {{0, 1234}, {1234, 1234}, {1234, 5000}};
+  for (const auto& [begin, end] : shares) {
+    ValueHistogram share;
+    share.add(std::span(all).subspan(begin, end - begin));
+    const std::vector<std::uint64_t> words = share.words();
+    ASSERT_EQ(words.size(), static_cast<std::size_t>(ValueHistogram::kWords));
+    const ValueHistogram back = ValueHistogram::fromWords(words);
+    EXPECT_EQ(back.words(), words);
+    EXPECT_EQ(back.min(), share.min());
+    EXPECT_EQ(back.max(), share.max());
+    merged.merge(back);
+  }
+  EXPECT_EQ(merged.words(), whole.words());
+  EXPECT_EQ(merged.nanCount(), 1u);
+  EXPECT_EQ(merged.min(), whole.min());
 }
 
 // Two well-separated Gaussians of equal spread and weight: Otsu splits in the gap between them,

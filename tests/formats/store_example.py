@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
-"""Reads one brick of a kinvis store (format version 2, or 1) with h5py alone.
+"""Reads one brick of a kinvis store (format version 3, 2 or 1) with h5py alone.
 
 This is the example of formats/STORE.md ("Reading a brick from Python"), kept runnable:
 
     python3 tests/formats/store_example.py STORE.kvs [X Y Z]
 
-It opens the store, finds the level-0 brick that holds the world position (X, Y, Z) (default:
+It opens the store, finds the level-0 brick (in a partitioned store, version 3, in the partition
+file that holds it) that holds the world position (X, Y, Z) (default:
 the centre of the first stored brick), reads and decodes its five fields, checks the CRC-32
 of every raw chunk against the index, checks that the brick's last sample planes equal its
 stored neighbours' first ones, and prints the trilinear value of every field at the position.
@@ -13,6 +14,8 @@ It exits non-zero, with a message, when the store does not follow the specificat
 
 Needs numpy, h5py and hdf5plugin (which registers the Blosc filter, id 32001, with HDF5).
 """
+import json
+import os
 import sys
 import zlib
 
@@ -33,8 +36,8 @@ def open_store(path):
     if text(store.attrs.get("format", b"")) != "kinvis-store":
         raise SystemExit(f"{path}: not a kinvis store")
     version = int(store.attrs["format_version"])
-    if version not in (1, 2):
-        raise SystemExit(f"{path}: store format version {version}; this reader knows 1 and 2")
+    if version not in (1, 2, 3):
+        raise SystemExit(f"{path}: store format version {version}; this reader knows 1 to 3")
     if int(store.attrs["complete"]) != 1:
         raise SystemExit(f"{path}: incomplete store (its preprocessing was interrupted)")
     return store
@@ -68,6 +71,27 @@ def index_row(level, key):
     return None
 
 
+PARTITION_FILES = {}
+
+
+def chunk_group(store, number, key):
+    """The group whose datasets hold brick `key` of level `number`: the level's own, or in a
+    partitioned store (version 3) that level's group in the partition file, beside the store,
+    whose key range [first_key, end_key) holds the key."""
+    if "partitions" not in store.attrs:
+        return store[f"levels/{number}"]
+    for index, partition in enumerate(json.loads(text(store.attrs["partitions"]))):
+        if partition["level"] == number and partition["first_key"] <= key < partition["end_key"]:
+            name = os.path.join(os.path.dirname(store.filename), partition["file"])
+            if name not in PARTITION_FILES:
+                PARTITION_FILES[name] = h5py.File(name, "r")
+            part = PARTITION_FILES[name]
+            if int(part.attrs["partition"]) != index or int(part.attrs["complete"]) != 1:
+                raise SystemExit(f"{name}: not the store's complete partition {index}")
+            return part[f"levels/{number}"]
+    raise SystemExit(f"brick key {key} of level {number} is in none of the store's partitions")
+
+
 def check_coverage(level):
     """Stored keys and empty runs together cover every brick of the level exactly once."""
     total = int(np.prod(level.attrs["bricks"]))
@@ -88,9 +112,9 @@ def chunk_slices(brick, brick_size):
                  for b in (brick[2], brick[1], brick[0]))
 
 
-def check_crc(level, row, brick, brick_size):
+def check_crc(data, row, brick, brick_size):
     for number, name in enumerate(FIELDS):
-        dataset = level[name]
+        dataset = data[name]
         offset = tuple(int(b) * brick_size for b in (brick[2], brick[1], brick[0]))
         offset += (0,) * (dataset.ndim - 3)  # the component axis of vector fields
         filter_mask, chunk = dataset.id.read_direct_chunk(offset)
@@ -116,27 +140,27 @@ def octahedral(stored):
     return d / np.where(norm > 0, norm, np.float32(1))
 
 
-def decode_brick(level, row, brick, brick_size, version, float_scalar):
+def decode_brick(level, data, row, brick, brick_size, version, float_scalar):
     """The five fields as float32 arrays indexed [z, y, x(, component)], decoded as kinvis's
-    reader decodes them (float32 arithmetic throughout)."""
+    reader decodes them (float32 arithmetic throughout); `data` holds the chunks."""
     where = chunk_slices(brick, brick_size)
     levels = np.float32(2047 if version >= 2 else 32767)  # the gradient's stored range
     scale = np.float32(row["gradient_scale"]) / levels
     inverse_length = np.float32(1.0 / float(level.attrs["curvature_length"]))
-    curvature = level["curvature"][where].astype(np.float32) * inverse_length
-    scalar = level["scalar"][where].astype(np.float32)
+    curvature = data["curvature"][where].astype(np.float32) * inverse_length
+    scalar = data["scalar"][where].astype(np.float32)
     if version >= 2 and float_scalar:  # uint16 over [scalar_min, scalar_max], in double
         low, high = np.float64(row["scalar_min"]), np.float64(row["scalar_max"])
         scalar = (low + scalar.astype(np.float64) * ((high - low) / 65535)).astype(np.float32)
-    direction = level["direction"][where]
+    direction = data["direction"][where]
     return {
         "scalar": scalar,
-        "gradient": level["gradient"][where].astype(np.float32) * scale,
+        "gradient": data["gradient"][where].astype(np.float32) * scale,
         "k1": curvature[..., 0],
         "k2": curvature[..., 1],
         "direction": (octahedral(direction) if version >= 2
                       else direction.astype(np.float32) / np.float32(127)),
-        "opacity": level["opacity"][where].astype(np.float32) / np.float32(255),
+        "opacity": data["opacity"][where].astype(np.float32) / np.float32(255),
     }
 
 
@@ -146,7 +170,7 @@ def float_bound(values):
     return (high - low) * (1 / 131070 + 2 ** -20) + 2 ** -22 * max(abs(low), abs(high))
 
 
-def check_shared_planes(level, fields, brick, brick_size, version, float_scalar):
+def check_shared_planes(store, level, fields, brick, brick_size, version, float_scalar):
     """A brick's last sample plane along an axis is its stored neighbour's first plane (for
     version 2's float scalars, within the two bricks' quantisation steps)."""
     bricks = level.attrs["bricks"]
@@ -155,10 +179,12 @@ def check_shared_planes(level, fields, brick, brick_size, version, float_scalar)
         neighbour[axis] += 1
         if neighbour[axis] >= bricks[axis]:
             continue
-        row = index_row(level, brick_key(neighbour, bricks))
+        key = brick_key(neighbour, bricks)
+        row = index_row(level, key)
         if row is None:
             continue
-        other = decode_brick(level, row, neighbour, brick_size, version, float_scalar)["scalar"]
+        other = decode_brick(level, chunk_group(store, 0, key), row, neighbour, brick_size,
+                             version, float_scalar)["scalar"]
         array_axis = 2 - axis  # arrays are z, y, x
         last = np.take(fields["scalar"], brick_size - 1, axis=array_axis)
         first = np.take(other, 0, axis=array_axis)
@@ -211,8 +237,9 @@ def main(argv):
     if row is None:
         print("the brick is empty: opacity 0 everywhere in it, nothing stored")
         return 0
-    check_crc(level, row, brick, brick_size)
-    fields = decode_brick(level, row, brick, brick_size, version, float_scalar)
+    data = chunk_group(store, 0, key)
+    check_crc(data, row, brick, brick_size)
+    fields = decode_brick(level, data, row, brick, brick_size, version, float_scalar)
     exact = version == 1 or not float_scalar  # level 0 then stores the source values exactly
     low, high = fields["scalar"].min(), fields["scalar"].max()
     if not (low == row["scalar_min"] and (high == row["scalar_max"] or not exact and
@@ -220,7 +247,7 @@ def main(argv):
         raise SystemExit("scalar_min/scalar_max do not match the brick's level-0 values")
     if fields["opacity"].max() != np.float32(row["opacity_max"]):
         raise SystemExit("opacity_max does not match the brick")
-    check_shared_planes(level, fields, brick, brick_size, version, float_scalar)
+    check_shared_planes(store, level, fields, brick, brick_size, version, float_scalar)
 
     # Directions are a line field (d and -d are the same), so take the nearest sample's.
     nearest = np.minimum(np.round(local).astype(np.int64), brick_size - 1)

@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -603,13 +604,13 @@ TEST(StoreErrors, Hdf5FileWithoutFormatAttribute) {
   EXPECT_TRUE(contains(openError(path), "not a kinvis store"));
 }
 
-TEST(StoreErrors, FormatVersion3SaysWhichVersionsAreSupported) {
+TEST(StoreErrors, FormatVersion4SaysWhichVersionsAreSupported) {
   ScratchDir directory("store-errors-version");
   const std::string path = directory.file("future.kvs");
-  writeHdf5File(path, "kinvis-store", 3);
+  writeHdf5File(path, "kinvis-store", 4);
   const std::string message = openError(path);
-  EXPECT_TRUE(contains(message, "store format version 3 is not supported"));
-  EXPECT_TRUE(contains(message, "this kinvis reads versions 1 to 2"));
+  EXPECT_TRUE(contains(message, "store format version 4 is not supported"));
+  EXPECT_TRUE(contains(message, "this kinvis reads versions 1 to 3"));
   EXPECT_TRUE(contains(message, "preprocess the volume again"));
 }
 
@@ -621,6 +622,159 @@ TEST(StoreErrors, CreateOnAnExistingPathIsAnOutputError) {
   EXPECT_EQ(testing::readFile(path), "precious");
   EXPECT_THROW(StoreWriter::create(directory.file("no-folder/x.kvs"), handMadeMetadata()),
                OutputError);
+}
+
+// --- partitioned stores (format version 3) ---------------------------------------------------
+
+// The hand-made store written as a partitioned run writes it: level 0's bricks of each key
+// range in a partition file of its own (beside the store, named as listed), the tables of
+// every level and the coarse levels' bricks in the store. `partitions` may list hostile entries:
+// the files are written for the ranges of the well-formed list `files` and `ranges`.
+Expected writePartitionedStore(const std::string& folder, std::vector<Partition> listed,
+                               const std::vector<std::pair<std::uint64_t, std::uint64_t>>& ranges,
+                               const std::vector<std::string>& files) {
+  Expected expected;
+  expected.meta = handMadeMetadata();
+  expected.meta.formatVersion = kPartitionedFormatVersion;
+  const StoreMetadata& meta = expected.meta;
+  expected.stored.resize(meta.levels.size());
+  expected.empty.resize(meta.levels.size());
+  auto writeLevel = [&](StoreWriter& writer, int level, std::uint64_t first, std::uint64_t end,
+                        bool chunks) {
+    const Index3 bricks = meta.levels[static_cast<std::size_t>(level)].bricks;
+    for (std::uint64_t key = first; key < end; ++key) {
+      const Index3 brick = brickFromKey(key, bricks);
+      if (isStored(level, key)) {
+        EncodedBrick encoded = encodeBrick(fieldsOf(meta, level, brick), brick, meta, level);
+        if (chunks)
+          writer.writeBrick(level, encoded);
+        else
+          writer.appendBrickRecord(level, encoded.record);
+        expected.stored[static_cast<std::size_t>(level)][key] = std::move(encoded);
+      } else {
+        writer.appendEmptyRun(level, {key, 1, float(key), float(key) + 0.5f});
+        if (!chunks) expected.empty[static_cast<std::size_t>(level)].push_back(key);
+      }
+    }
+    writer.commit(level, static_cast<std::int64_t>(end));
+  };
+  for (std::size_t p = 0; p < ranges.size(); ++p) {
+    StoreMetadata partMeta = meta;
+    partMeta.partitionIndex = static_cast<int>(p);
+    auto part = StoreWriter::create(folder + "/" + files[p], partMeta);
+    writeLevel(*part, 0, ranges[p].first, ranges[p].second, true);
+    part->finish(-5, 1234.5);
+    listed[p].indexCrc32 =
+        *StoreReader::openInterrupted(folder + "/" + files[p])->metadata().indexCrc32[0];
+  }
+  StoreMetadata storeMeta = meta;
+  storeMeta.partitions = listed;
+  auto writer = StoreWriter::create(folder + "/store.kvs", storeMeta);
+  for (const auto& [first, end] : ranges) writeLevel(*writer, 0, first, end, false);
+  for (int level = 1; level < static_cast<int>(meta.levels.size()); ++level)
+    writeLevel(
+        *writer, level, 0,
+        static_cast<std::uint64_t>(meta.levels[static_cast<std::size_t>(level)].bricks.volume()),
+        true);
+  writer->recordPartitions(listed);
+  writer->finish(-5, 1234.5);
+  return expected;
+}
+
+struct PartitionLayout {
+  std::vector<Partition> listed;
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> ranges;
+  std::vector<std::string> files;
+};
+
+// Level 0 of the hand-made store (6 x 5 x 3 = 90 bricks) in three partitions.
+PartitionLayout threePartitions() {
+  PartitionLayout layout;
+  layout.ranges = {{0, 30}, {30, 48}, {48, 90}};
+  for (std::size_t p = 0; p < layout.ranges.size(); ++p) {
+    layout.files.push_back("store.kvs.part-" + std::to_string(p));
+    layout.listed.push_back(
+        {layout.files.back(), 0, layout.ranges[p].first, layout.ranges[p].second, 0});
+  }
+  return layout;
+}
+
+TEST(StorePartitioned, ChunksAreReadFromTheirPartitionsAndTheRestAsInAnyStore) {
+  ScratchDir directory("store-partitioned");
+  const PartitionLayout layout = threePartitions();
+  ASSERT_EQ(handMadeMetadata().levels[0].bricks.volume(), 90);
+  const Expected expected =
+      writePartitionedStore(directory.path().string(), layout.listed, layout.ranges, layout.files);
+  const auto reader = StoreReader::open(directory.file("store.kvs"));
+  EXPECT_EQ(reader->metadata().formatVersion, 3);
+  ASSERT_EQ(reader->metadata().partitions.size(), 3u);
+  for (int level = 0; level < static_cast<int>(expected.stored.size()); ++level) {
+    const auto& stored = expected.stored[static_cast<std::size_t>(level)];
+    const auto rows = reader->readIndex(level, 0, reader->indexRows(level));
+    ASSERT_EQ(rows.size(), stored.size()) << "level " << level;
+    for (const BrickRecord& row : rows) {
+      const EncodedBrick& want = stored.at(row.key);
+      expectSameRecord(row, want.record);
+      for (Field field : kAllFields)
+        EXPECT_EQ(reader->readChunk(level, field, want.brick), want.chunks[static_cast<int>(field)])
+            << "level " << level << " key " << row.key << " " << fieldName(field);
+    }
+  }
+  Progress quiet(ProgressStyle::kQuiet);
+  const VerifyReport report = verifyStore(*reader, quiet);
+  EXPECT_EQ(report.problemCount, 0);
+  EXPECT_TRUE(report.structural.empty());
+  EXPECT_EQ(reader->metadata().metadataCrc32, metadataChecksum(reader->metadata()));
+}
+
+// The partitions attribute is input like any other: a file outside the store's folder, keys
+// outside the level or overlapping, a level the store lacks, or text that is not a list are
+// refused when the store opens, naming the entry.
+TEST(StorePartitioned, HostilePartitionEntriesAreRefused) {
+  struct Case {
+    const char* name;
+    std::function<void(PartitionLayout&)> change;
+    const char* message;
+  };
+  const Case cases[] = {
+      {"parent folder", [](PartitionLayout& l) { l.listed[1].file = "../store.kvs.part-1"; },
+       "partition 1 (../store.kvs.part-1): not a file name"},
+      {"absolute", [](PartitionLayout& l) { l.listed[0].file = "/etc/passwd"; },
+       "partition 0 (/etc/passwd): not a file name"},
+      {"beyond the level", [](PartitionLayout& l) { l.listed[2].endKey = 91; },
+       "partition 2 (store.kvs.part-2): its keys are outside the level's bricks"},
+      {"empty range", [](PartitionLayout& l) { l.listed[1].endKey = 30; },
+       "its keys are outside the level's bricks"},
+      {"overlapping", [](PartitionLayout& l) { l.listed[1].firstKey = 29; },
+       "partition 1 (store.kvs.part-1): its keys overlap"},
+      {"no such level", [](PartitionLayout& l) { l.listed[0].level = 9; },
+       "partition 0 (store.kvs.part-0): not a file name of one of the store's levels"},
+      {"another number", [](PartitionLayout& l) { std::swap(l.listed[0].file, l.listed[1].file); },
+       "partition 0 (store.kvs.part-1): the file is not this store's complete partition 0"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    ScratchDir directory(std::string("store-partitioned-hostile"));
+    PartitionLayout layout = threePartitions();
+    PartitionLayout hostile = layout;
+    c.change(hostile);
+    writePartitionedStore(directory.path().string(), hostile.listed, layout.ranges, layout.files);
+    const std::string message = openError(directory.file("store.kvs"));
+    EXPECT_TRUE(contains(message, c.message)) << message;
+  }
+  ScratchDir directory("store-partitioned-text");
+  const PartitionLayout layout = threePartitions();
+  writePartitionedStore(directory.path().string(), layout.listed, layout.ranges, layout.files);
+  {
+    Hdf5Lock lock(hdf5Mutex());
+    const hid_t file = H5Fopen(directory.file("store.kvs").c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    H5Adelete(file, "partitions");
+    writeStringAttribute(file, "partitions", R"({"file": "store.kvs.part-0"})");
+    H5Fclose(file);
+  }
+  EXPECT_TRUE(contains(openError(directory.file("store.kvs")),
+                       "the partitions attribute is not a list of partitions"));
 }
 
 // --- interrupted writes -------------------------------------------------------------------
