@@ -53,7 +53,7 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
   nlohmann::json fields;
   for (store::Field field : store::kAllFields)
     fields[store::fieldName(field)] = encodingOf(field, meta);
-  return {
+  nlohmann::json json = {
       {"store", summary.path},
       {"format_version", meta.formatVersion},
       {"kinvis_version", meta.kinvisVersion},
@@ -66,7 +66,6 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
       {"up_axis", meta.source.upAxis},
       {"value_range", {meta.valueMin, meta.valueMax}},
       {"brick_size", meta.brickSize},
-      {"partitions", nlohmann::json::parse(store::partitionsToJson(meta.partitions))},
       {"levels", levels},
       {"fields", fields},
       {"file_bytes", summary.fileBytes},
@@ -78,6 +77,9 @@ nlohmann::json toJson(const store::StoreSummary& summary, const store::StoreMeta
       {"stored_bytes_per_voxel", double(summary.fileBytes) / double(meta.source.dims.volume())},
       {"transfer_function", nlohmann::json::parse(meta.transferFunction, nullptr, false)},
       {"parameters", nlohmann::json::parse(meta.parameters, nullptr, false)}};
+  if (!meta.partitions.empty())
+    json["partitions"] = nlohmann::json::parse(store::partitionsToJson(meta.partitions));
+  return json;
 }
 
 void printText(const store::StoreSummary& summary, const store::StoreMetadata& meta) {

@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "base/vec.h"
@@ -142,6 +143,9 @@ struct StoreMetadata {
   // which partition it is (-1 in a store).
   std::vector<Partition> partitions;
   int partitionIndex = -1;
+  // In a partition file written since its `partition_keys` attribute: the keys [first, end) of
+  // level 0 it holds, which a resume compares (a run split another way holds other bricks).
+  std::pair<std::uint64_t, std::uint64_t> partitionKeys{0, 0};
   VolumeInfo source;  // dims, spacing and origin of level 0; type of the input
   ScalarType scalarType = ScalarType::kF32;  // as stored
   int brickSize = 32;

@@ -268,6 +268,15 @@ struct AttributeReader {
   }
 };
 
+// The same files, levels and key ranges (the checksums are known only once a run has finished).
+bool samePartitionLayout(const std::vector<Partition>& a, const std::vector<Partition>& b) {
+  return std::equal(a.begin(), a.end(), b.begin(), b.end(),
+                    [](const Partition& x, const Partition& y) {
+                      return x.file == y.file && x.level == y.level && x.firstKey == y.firstKey &&
+                             x.endKey == y.endKey;
+                    });
+}
+
 bool isPartitioned(const StoreMetadata& meta, int level) {
   return std::any_of(meta.partitions.begin(), meta.partitions.end(),
                      [level](const Partition& partition) { return partition.level == level; });
@@ -482,7 +491,12 @@ class Hdf5StoreWriter final : public StoreWriter {
     writeStringAttribute(root, "compression", meta_.compressionJson);
     if (!meta_.partitions.empty())
       writeStringAttribute(root, "partitions", partitionsToJson(meta_.partitions));
-    if (meta_.partitionIndex >= 0) writeIntAttribute(root, "partition", meta_.partitionIndex);
+    if (meta_.partitionIndex >= 0) {
+      writeIntAttribute(root, "partition", meta_.partitionIndex);
+      const std::int64_t keys[2] = {static_cast<std::int64_t>(meta_.partitionKeys.first),
+                                    static_cast<std::int64_t>(meta_.partitionKeys.second)};
+      writeArrayAttribute(root, "partition_keys", H5T_STD_I64LE, H5T_NATIVE_INT64, keys, 2);
+    }
     writeIntAttribute(root, "complete", 0);
   }
 
@@ -595,7 +609,10 @@ class Hdf5StoreWriter final : public StoreWriter {
 
 class Hdf5StoreReader final : public StoreReader {
  public:
-  Hdf5StoreReader(const std::string& path, bool interrupted) : path_(path) {
+  // An interrupted store, or a store read only for its metadata and tables (`interrupted`), and a
+  // partition (`asPartition`) do not open partitions of their own.
+  Hdf5StoreReader(const std::string& path, bool interrupted, bool asPartition = false)
+      : path_(path), openItsPartitions_(!interrupted && !asPartition) {
     Hdf5Lock lock(hdf5Mutex());
     initializeHdf5();
     if (!std::filesystem::exists(path)) throw InputError("no such file", path);
@@ -873,6 +890,11 @@ class Hdf5StoreReader final : public StoreReader {
     }
     if (version >= kPartitionedFormatVersion && H5Aexists(file_.get(), "partition") > 0)
       meta_.partitionIndex = static_cast<int>(root.integer("partition"));
+    if (version >= kPartitionedFormatVersion && H5Aexists(file_.get(), "partition_keys") > 0) {
+      const auto keys = root.array<std::int64_t>("partition_keys", H5T_NATIVE_INT64, 2);
+      meta_.partitionKeys = {static_cast<std::uint64_t>(keys[0]),
+                             static_cast<std::uint64_t>(keys[1])};
+    }
     auto optionalCrc = [](hid_t object, const AttributeReader& reader,
                           const char* name) -> std::optional<std::uint32_t> {
       if (H5Aexists(object, name) <= 0) return std::nullopt;
@@ -935,7 +957,7 @@ class Hdf5StoreReader final : public StoreReader {
       throw InputError("cannot read the progress table", path_);
     for (std::int64_t level = 0; level < levelCount; ++level)
       progress_.push_back({values[level * 3], values[level * 3 + 1], values[level * 3 + 2]});
-    if (complete_) openPartitions();
+    if (complete_ && openItsPartitions_) openPartitions();
   }
 
   // A partitioned level's chunks are read from its partition files, which lie beside the store:
@@ -958,11 +980,14 @@ class Hdf5StoreReader final : public StoreReader {
         fail("its keys are outside the level's bricks", damaged);
       std::shared_ptr<const Hdf5StoreReader> reader;
       try {
-        reader = std::make_shared<const Hdf5StoreReader>((folder / partition.file).string(), false);
+        reader = std::make_shared<const Hdf5StoreReader>((folder / partition.file).string(), false,
+                                                         true);
       } catch (const InputError& error) {
         fail(error.problem(), "a partitioned store's partition files must lie beside it");
       }
       const StoreMetadata& part = reader->metadata();
+      if (!part.partitions.empty())
+        fail("the file lists partitions of its own", "preprocess the volume again");
       if (part.partitionIndex != static_cast<int>(p) || !reader->complete())
         fail("the file is not this store's complete partition " + std::to_string(p),
              "preprocess the volume again");
@@ -981,6 +1006,7 @@ class Hdf5StoreReader final : public StoreReader {
   }
 
   std::string path_;
+  bool openItsPartitions_ = true;
   Handle file_;
   StoreMetadata meta_;
   bool complete_ = false;
@@ -1003,7 +1029,8 @@ std::vector<LevelProgress> Hdf5StoreWriter::salvage(const std::string& interrupt
       oldMeta.compression.level != meta_.compression.level ||
       oldMeta.compression.shuffle != meta_.compression.shuffle ||
       oldMeta.scalarType != meta_.scalarType || oldMeta.partitionIndex != meta_.partitionIndex ||
-      partitionsToJson(oldMeta.partitions) != partitionsToJson(meta_.partitions))
+      oldMeta.partitionKeys != meta_.partitionKeys ||
+      !samePartitionLayout(oldMeta.partitions, meta_.partitions))
     throw InputError("the interrupted store was made with other settings", interruptedPath,
                      "run again with the same options, or without {resume}");
   for (std::size_t level = 0; level < meta_.levels.size(); ++level) {

@@ -39,9 +39,11 @@ StoreSummary summarizeStore(const StoreReader& reader, const std::string& path) 
   std::error_code error;
   summary.fileBytes = std::filesystem::file_size(path, error);
   // A partitioned store's bytes are mostly in its partition files, beside it.
-  for (const Partition& partition : meta.partitions)
-    summary.fileBytes += std::filesystem::file_size(
+  for (const Partition& partition : meta.partitions) {
+    const auto bytes = std::filesystem::file_size(
         std::filesystem::path(path).parent_path() / partition.file, error);
+    if (!error) summary.fileBytes += bytes;
+  }
   summary.sourceBytes =
       static_cast<std::uint64_t>(meta.source.dims.volume()) * scalarTypeSize(meta.source.type);
   const auto samples = static_cast<std::uint64_t>(meta.brickSize) * meta.brickSize * meta.brickSize;

@@ -602,13 +602,26 @@ std::vector<store::Partition> mergePartitions(store::StoreWriter& writer,
     partitions[p].indexCrc32 =
         part->metadata().indexCrc32[static_cast<std::size_t>(level)].value_or(0);
     if (merged) continue;
+    // Checked, so that a partition of a run split another way can never enter the store.
+    auto outside = [&](std::uint64_t first, std::uint64_t end) {
+      if (first < partitions[p].firstKey || end > partitions[p].endKey)
+        throw InputError("the partition holds bricks outside its keys " +
+                             std::to_string(partitions[p].firstKey) + " .. " +
+                             std::to_string(partitions[p].endKey - 1),
+                         files[p], "run again with {force}");
+    };
     const std::int64_t rows = part->indexRows(level);
     constexpr std::int64_t kBatch = 4096;
     for (std::int64_t row = 0; row < rows; row += kBatch)
       for (const store::BrickRecord& record :
-           part->readIndex(level, row, std::min(kBatch, rows - row)))
+           part->readIndex(level, row, std::min(kBatch, rows - row))) {
+        outside(record.key, record.key + 1);
         writer.appendBrickRecord(level, record);
-    for (const store::EmptyRun& run : part->readEmptyRuns(level)) writer.appendEmptyRun(level, run);
+      }
+    for (const store::EmptyRun& run : part->readEmptyRuns(level)) {
+      outside(run.firstKey, run.firstKey + run.count);
+      writer.appendEmptyRun(level, run);
+    }
   }
   if (!merged) writer.commit(level, tiles);
   return partitions;
@@ -735,6 +748,13 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   std::optional<Paths> partPaths;
   if (ranks) {
     partPaths = pathsFor(partitionName(options.outputPath, rank), options.tempDir);
+    // A run stopped between moving its partitions into place and moving the store: without a
+    // store of that name, --resume takes such a partition back as its partial one.
+    std::error_code error;
+    if (options.resume && !std::filesystem::exists(paths.output, error) &&
+        std::filesystem::exists(partPaths->output, error) &&
+        !std::filesystem::exists(partPaths->partial, error))
+      std::filesystem::rename(partPaths->output, partPaths->partial, error);
     checkOutput(options, *partPaths);
   }
   // Issue 13: say before the work, not when the disk fills, that the store may not fit. A
@@ -768,6 +788,9 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
       options.resume
           ? interruptedTileBricks(partPaths ? *partPaths : paths, info.dims, options.brickSize)
           : 0;
+  if (ranks && rank == 0 && options.resume)
+    resumedTileBricks =
+        std::max(resumedTileBricks, interruptedTileBricks(paths, info.dims, options.brickSize));
   if (ranks) resumedTileBricks = static_cast<std::int64_t>(maxOverRanks(*ranks, resumedTileBricks));
   PipelinePlan plan = planPipeline(options.brickSize, levels[0].dims.x, levels[0].bricks.x, budget,
                                    threads, resumedTileBricks);
@@ -827,8 +850,12 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   bool rangeKnown = false;
   std::optional<TransferFunction> chosen = options.transfer;
   if (!chosen) {
+    // Every rank cuts the scan's boxes the same way (their size depends on the threads).
+    const int scanThreads =
+        ranks ? static_cast<int>(minOverRanks(*ranks, static_cast<std::uint64_t>(plan.threads)))
+              : plan.threads;
     const ValueHistogram histogram = arena.execute([&] {
-      return scanValues(source, budget, plan.threads, progress, options.outputPath, ranks);
+      return scanValues(source, budget, scanThreads, progress, options.outputPath, ranks);
     });
     valueMin = histogram.min();
     valueMax = histogram.max();
@@ -894,6 +921,8 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
     store::StoreMetadata partMeta = meta;
     partMeta.formatVersion = store::kPartitionedFormatVersion;
     partMeta.partitionIndex = rank;
+    partMeta.partitionKeys = {partitions[static_cast<std::size_t>(rank)].firstKey,
+                              partitions[static_cast<std::size_t>(rank)].endKey};
     partWriter = openWriter(*partPaths, partMeta, options.resume, progress, partDone);
     // The merged level 0 in the store counts its tiles again: only the partition's count.
     if (rank == 0) report.tilesResumed -= done[0].tilesDone;
@@ -998,7 +1027,15 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
         const auto [low, high] = recordedRange();
         partWriter->finish(low, high);
         partWriter.reset();
+        // The scratch file's writes reach rank 0 through the file system: every other rank
+        // closes it before the barrier and rank 0 opens it again after (close-to-open, as NFS
+        // keeps it).
+        if (rank != 0) coarser.reset();
         ranks->barrier();
+        if (rank == 0 && coarser) {
+          coarser.reset();
+          coarser = std::make_unique<ScratchVolume>(paths.scratch(1), levelInfo(1), true);
+        }
         if (rank != 0) {
           report.seconds =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -1062,7 +1099,7 @@ PreprocessReport preprocessVolume(VolumeSource& source, const PreprocessOptions&
   if (error)
     throw OutputError("cannot move the finished store into place: " + error.message(),
                       paths.output);
-  removeStalePartitions(options.outputPath, rankCount > 1 ? rankCount : 0);
+  if (options.force) removeStalePartitions(options.outputPath, rankCount > 1 ? rankCount : 0);
   if (report.tilesResumed > 0 || ranks) {
     // Count what the store holds, salvaged bricks and other ranks' included, not only this
     // run's.

@@ -219,6 +219,35 @@ TEST_F(Partitioned, AFailingRankSaysWhyAndEndsTheJob) {
   expectSameStore(serial_, store);
 }
 
+// --resume continues only a run split the same way: the partitions of a 3-rank run hold other
+// key ranges than 2 ranks would take, so 2 ranks refuse them, and 3 finish the job.
+TEST_F(Partitioned, ResumeWithAnotherNumberOfRanksIsRefused) {
+  const std::string store = dir_->file("renumbered.kvs");
+  const auto stopped = runCommand(mpirunLine(
+      3, input() + " -q -o " + shellQuote(store) + " --stop-after-tiles 2 --stop-rank 1"));
+  ASSERT_EQ(stopped.exitCode, static_cast<int>(ExitCode::kCancelled)) << stopped.output;
+  const auto two = runCommand(mpirunLine(2, input() + " -q --resume -o " + shellQuote(store)));
+  EXPECT_EQ(two.exitCode, static_cast<int>(ExitCode::kBadInput)) << two.output;
+  EXPECT_NE(two.output.find("made with other settings"), std::string::npos) << two.output;
+  EXPECT_FALSE(fs::exists(store));
+  const auto three = runCommand(mpirunLine(3, input() + " -q --resume -o " + shellQuote(store)));
+  ASSERT_EQ(three.exitCode, 0) << three.output;
+  expectSameStore(serial_, store);
+}
+
+// Stopped after the partitions were moved into place and before the store was: --resume takes
+// them back and finishes (the store's partial file is complete; its partitions' checksums are
+// recorded).
+TEST_F(Partitioned, ResumeAfterThePartitionsWereMovedIntoPlace) {
+  const std::string store = dir_->file("moved.kvs");
+  ASSERT_EQ(runCommand(mpirunLine(2, input() + " -q -o " + shellQuote(store))).exitCode, 0);
+  fs::rename(store, store + ".partial");
+  const auto resumed = runCommand(mpirunLine(2, input() + " -q --resume -o " + shellQuote(store)));
+  ASSERT_EQ(resumed.exitCode, 0) << resumed.output;
+  EXPECT_FALSE(fs::exists(store + ".part-0.partial"));
+  expectSameStore(serial_, store);
+}
+
 TEST_F(Partitioned, PartitionFilesAreCheckedWhenTheStoreOpens) {
   const std::string two = dir_->file("checked.kvs"), three = dir_->file("other.kvs");
   ASSERT_EQ(runCommand(mpirunLine(2, input() + " -q -o " + shellQuote(two))).exitCode, 0);
@@ -260,13 +289,14 @@ TEST_F(Partitioned, ForceLeavesNoStalePartitions) {
   EXPECT_TRUE(fs::exists(store + ".part-1"));
   EXPECT_FALSE(fs::exists(store + ".part-2"));
   expectSameStore(serial_, store);
-  testing::writeFile(store + ".part-2", "not a partition");
+  // A store whose partition is lost (here: another file in its place) is still a store that
+  // --force may replace.
+  testing::writeFile(store + ".part-1", "not a partition");
   const auto serial = runCommand(kinvisExecutable() + " preprocess " + input() + " -q --force -o " +
                                  shellQuote(store));
   ASSERT_EQ(serial.exitCode, 0) << serial.output;
   EXPECT_FALSE(fs::exists(store + ".part-0"));
-  EXPECT_FALSE(fs::exists(store + ".part-1"));
-  EXPECT_EQ(testing::readFile(store + ".part-2"), "not a partition");
+  EXPECT_EQ(testing::readFile(store + ".part-1"), "not a partition");
   EXPECT_EQ(store::StoreReader::open(store)->metadata().formatVersion, store::kFormatVersion);
 }
 

@@ -749,6 +749,8 @@ TEST(StorePartitioned, HostilePartitionEntriesAreRefused) {
        "partition 1 (store.kvs.part-1): its keys overlap"},
       {"no such level", [](PartitionLayout& l) { l.listed[0].level = 9; },
        "partition 0 (store.kvs.part-0): not a file name of one of the store's levels"},
+      {"itself", [](PartitionLayout& l) { l.listed[0].file = "store.kvs"; },
+       "partition 0 (store.kvs): the file lists partitions of its own"},
       {"another number", [](PartitionLayout& l) { std::swap(l.listed[0].file, l.listed[1].file); },
        "partition 0 (store.kvs.part-1): the file is not this store's complete partition 0"},
   };
