@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "base/error.h"
 #include "base/progress.h"
 #include "formats/open_volume.h"
 #include "formats/transfer_function.h"
@@ -27,6 +28,14 @@ namespace kinvis::app {
 // How kinvis spells an option a library message names as {name} (base/error.h): "force" ->
 // "--force", "cache.budget" -> "--cache-budget", "temp_dir" -> "--temp-dir".
 std::string commandLineFlag(std::string_view option);
+// The one line and the exit code for the exception being handled (call it in a catch block):
+// an Error's message, running out of memory, or another std::exception as an internal error;
+// anything else is thrown on.
+struct FailureLine {
+  std::string text;
+  ExitCode code = ExitCode::kInternal;
+};
+FailureLine currentFailure();
 
 // A job's progress as the command line shows it: its style, the process's SIGINT and SIGTERM as
 // its interrupter, and options spelled as flags.

@@ -672,20 +672,26 @@ std::string commandLineFlag(std::string_view option) {
   return flag;
 }
 
+FailureLine currentFailure() {
+  try {
+    throw;
+  } catch (const Error& error) {
+    return {error.message(commandLineFlag), error.code()};
+  } catch (const std::bad_alloc&) {
+    return {"out of memory (try a smaller --memory-limit or --brick-size)", ExitCode::kResources};
+  } catch (const std::exception& error) {
+    return {std::string("internal error: ") + error.what(), ExitCode::kInternal};
+  }
+}
+
 }  // namespace kinvis::app
 
 int main(int argc, char** argv) {
-  using kinvis::ExitCode;
   try {
     return kinvis::app::run(argc, argv);
-  } catch (const kinvis::Error& error) {
-    std::fprintf(stderr, "kinvis: %s\n", error.message(kinvis::app::commandLineFlag).c_str());
-    return static_cast<int>(error.code());
-  } catch (const std::bad_alloc&) {
-    std::fprintf(stderr, "kinvis: out of memory (try a smaller --memory-limit or --brick-size)\n");
-    return static_cast<int>(ExitCode::kResources);
-  } catch (const std::exception& error) {
-    std::fprintf(stderr, "kinvis: internal error: %s\n", error.what());
-    return static_cast<int>(ExitCode::kInternal);
+  } catch (const std::exception&) {
+    const kinvis::app::FailureLine failure = kinvis::app::currentFailure();
+    std::fprintf(stderr, "kinvis: %s\n", failure.text.c_str());
+    return static_cast<int>(failure.code);
   }
 }

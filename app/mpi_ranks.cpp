@@ -122,17 +122,10 @@ std::unique_ptr<ProcessRanks> startRanks() {
   return ranks;
 }
 
-bool builtWithMpi() {
-  return true;
-}
-
 #else
 
 std::unique_ptr<ProcessRanks> startRanks() {
   return nullptr;
-}
-bool builtWithMpi() {
-  return false;
 }
 
 #endif

@@ -32,7 +32,4 @@ class ProcessRanks : public Ranks {
 // the result is destroyed); otherwise, or in a build without MPI, null.
 std::unique_ptr<ProcessRanks> startRanks();
 
-// Whether this kinvis was built with MPI.
-bool builtWithMpi();
-
 }  // namespace kinvis::app

@@ -152,24 +152,16 @@ int runPreprocess(PreprocessCommand& command) {
   }
   // A rank that fails says why, naming itself, and ends the whole job: the others would wait
   // for it for ever. What the ranks committed stays for --resume.
-  auto say = [&](const std::string& line, ExitCode code) {
-    std::fprintf(stderr, "kinvis (rank %d of %d): %s\n", ranks->rank(), ranks->size(),
-                 line.c_str());
-    std::fflush(stderr);
-    return static_cast<int>(code);
-  };
-  int code = 0;
+  FailureLine failure;
   try {
     return preprocess(command, ranks.get());
-  } catch (const Error& error) {
-    code = say(error.message(commandLineFlag), error.code());
-  } catch (const std::bad_alloc&) {
-    code =
-        say("out of memory (try a smaller --memory-limit or --brick-size)", ExitCode::kResources);
-  } catch (const std::exception& error) {
-    code = say(std::string("internal error: ") + error.what(), ExitCode::kInternal);
+  } catch (const std::exception&) {
+    failure = currentFailure();
   }
-  ranks->abort(code);
+  std::fprintf(stderr, "kinvis (rank %d of %d): %s\n", ranks->rank(), ranks->size(),
+               failure.text.c_str());
+  std::fflush(stderr);
+  ranks->abort(static_cast<int>(failure.code));
 }
 
 }  // namespace kinvis::app
