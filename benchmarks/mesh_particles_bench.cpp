@@ -8,12 +8,14 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <future>
 #include <memory>
 #include <string>
 
 #include <tbb/info.h>
 
 #include "runtime/particles/mesh_particles.h"
+#include "runtime/render/frame_scene.h"
 #include "runtime/render/gl/headless_context.h"
 #include "runtime/render/gl/renderer.h"
 #include "runtime/render/particle_animation.h"
@@ -90,7 +92,9 @@ void stepBenchmark(benchmark::State& state) {
 
 constexpr const char* kAntialiasingNames[] = {"msaa", "fxaa", "off"};
 
-void frame(benchmark::State& state, Antialiasing antialiasing) {
+// With `overlap` the next frame's step runs on another thread while a snapshot of this one is
+// drawn, as `kinvis render` does by default; without it the frame steps, then draws.
+void frame(benchmark::State& state, Antialiasing antialiasing, bool overlap = false) {
   static std::unique_ptr<HeadlessContext> context;
   if (!context) context = std::make_unique<HeadlessContext>();
   RenderSettings settings;
@@ -110,9 +114,17 @@ void frame(benchmark::State& state, Antialiasing antialiasing) {
   Image image;
   animation.advanceFrame();
   renderer.render(animation.scene(), image);
+  FrameSnapshot snapshot;
   for (auto _ : state) {
-    animation.advanceFrame();
-    renderer.render(animation.scene(), image);
+    if (!overlap) {
+      animation.advanceFrame();
+      renderer.render(animation.scene(), image);
+      continue;
+    }
+    snapshot.take(animation.scene());
+    std::future<void> next = std::async(std::launch::async, [&] { animation.advanceFrame(); });
+    renderer.render(snapshot.scene(), image);
+    next.get();
   }
   if (!particlesValid(system, ball().mesh)) state.SkipWithError("a particle left its face");
   state.counters["frames/s"] =
@@ -126,6 +138,10 @@ void frame(benchmark::State& state, Antialiasing antialiasing) {
 // Argument: particles; the surface anti-aliased as by default.
 void frameBenchmark(benchmark::State& state) {
   frame(state, Antialiasing::kMultisample);
+}
+// Argument: particles; the next frame stepped while this one is drawn.
+void frameOverlapBenchmark(benchmark::State& state) {
+  frame(state, Antialiasing::kMultisample, true);
 }
 // Arguments: particles, anti-aliasing (0 msaa, 1 fxaa, 2 off).
 void frameAntialiasingBenchmark(benchmark::State& state) {
@@ -143,6 +159,12 @@ BENCHMARK(frameBenchmark)
     ->Arg(30000)
     ->Arg(100000)
     ->Arg(300000)
+    ->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(frameOverlapBenchmark)
+    ->Arg(1000)
+    ->Arg(100000)
     ->Arg(1000000)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();

@@ -24,6 +24,7 @@ using Rgba = std::array<float, 4>;  // alpha 1 is opaque
 struct DirectionalLight {
   Vec3f towardLight{0.35f, 0.5f, 0.8f};
   Rgb color{1, 1, 1};
+  bool operator==(const DirectionalLight&) const = default;
 };
 
 // Phong terms, each a weight on the light's colour: ambient + diffuse * max(n.l, 0) +
@@ -34,6 +35,7 @@ struct PhongTerms {
   float diffuse = 0.75f;
   float specular = 0.25f;
   float shininess = 32.0f;
+  bool operator==(const PhongTerms&) const = default;
 };
 
 // How the edges of the surface and of the tails are smoothed (a disc fades its own edge). On
@@ -54,6 +56,7 @@ struct SurfaceStyle {
   Rgb color{0.72f, 0.72f, 0.70f};
   PhongTerms lighting;
   DirectionalLight light;
+  bool operator==(const SurfaceStyle&) const = default;
 };
 
 // Heads are GL points: a disc is at most the driver's largest point size (255 pixels on

@@ -156,6 +156,23 @@ struct Renderer::State {
   // target's depth), then filtered into the resolve target.
   Framebuffer surfaceTarget;
   Texture surfaceColor;
+  // The surface's pixels, colour and depth, as the last frame without tails left them after
+  // its surface pass (resolved or filtered): a frame that would draw the same surface (the
+  // same SurfacePass) copies them instead of drawing it again. Kept once two frames in a row
+  // had the same pass, so that a moving camera pays no copy; `surfaceGeneration` changes with
+  // the mesh and the targets, so neither matches an older pass.
+  struct SurfacePass {
+    std::array<float, 16> view, projection;
+    Rgb background;
+    SurfaceStyle style;
+    std::uint64_t generation = 0;
+    bool operator==(const SurfacePass&) const = default;
+  };
+  Framebuffer cachedSurfaceTarget;
+  Renderbuffer cachedSurfaceColor, cachedSurfaceDepth;
+  std::optional<SurfacePass> cachedSurface, lastSurface;
+  std::uint64_t surfaceGeneration = 0;
+  bool reusedSurface = false;
 
   ShaderProgram surfaceProgram{"surface.vert.glsl", "surface.frag.glsl"};
   ShaderProgram pointProgram{"particle.vert.glsl", "particle.frag.glsl"};
@@ -235,6 +252,18 @@ void Renderer::State::createTargets(int requestedSamples) {
   glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, resolveDepth.id);
   const GLenum resolveStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
 
+  glBindRenderbuffer(GL_RENDERBUFFER, cachedSurfaceColor.id);
+  glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, width, height);
+  glBindFramebuffer(GL_FRAMEBUFFER, cachedSurfaceTarget.id);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER,
+                            cachedSurfaceColor.id);
+  glBindRenderbuffer(GL_RENDERBUFFER, cachedSurfaceDepth.id);
+  glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, width, height);
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER,
+                            cachedSurfaceDepth.id);
+  const GLenum cacheStatus = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+  ++surfaceGeneration;
+
   glBindTexture(GL_TEXTURE_2D, surfaceColor.id);
   glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, width, height, 0, GL_RGBA, GL_UNSIGNED_BYTE, nullptr);
   glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
@@ -265,7 +294,8 @@ void Renderer::State::createTargets(int requestedSamples) {
   if (surfaceStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " RGBA8 texture target for FXAA");
-  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE)
+  if (drawStatus != GL_FRAMEBUFFER_COMPLETE || resolveStatus != GL_FRAMEBUFFER_COMPLETE ||
+      cacheStatus != GL_FRAMEBUFFER_COMPLETE)
     throw GraphicsError("the driver cannot make a " + std::to_string(width) + "x" +
                         std::to_string(height) + " RGBA8 framebuffer with " +
                         std::to_string(samples) + " samples");
@@ -507,6 +537,10 @@ int Renderer::width() const {
 int Renderer::height() const {
   return state_->height;
 }
+bool Renderer::reusedSurface() const {
+  return state_->reusedSurface;
+}
+
 int Renderer::samples() const {
   return state_->samples;
 }
@@ -535,11 +569,13 @@ void Renderer::setSurface(std::span<const Vec3f> positions, std::span<const Vec3
                triangles.data(), GL_STATIC_DRAW);
   glBindVertexArray(0);
   s.surfaceIndexCount = static_cast<GLsizei>(triangles.size() * 3);
+  ++s.surfaceGeneration;
   throwOnGlError("uploading the surface mesh");
 }
 
 void Renderer::clearSurface() {
   state_->surfaceIndexCount = 0;
+  ++state_->surfaceGeneration;
 }
 
 namespace {
@@ -780,17 +816,39 @@ void Renderer::draw(const FrameScene& scene) {
   const bool multisampled =
       antialiasing == Antialiasing::kMultisample && (drawSurface || drawTails);
   const bool filtered = antialiasing == Antialiasing::kFxaa && (drawSurface || drawTails);
-  glBindFramebuffer(GL_FRAMEBUFFER, multisampled ? s.multisampleTarget.id
-                                    : filtered   ? s.surfaceTarget.id
-                                                 : s.resolveTarget.id);
+  // Without tails the surface pass draws the surface alone, which a still camera sees again.
+  std::optional<State::SurfacePass> pass;
+  if (drawSurface && !drawTails)
+    pass = State::SurfacePass{scene.view.m, scene.projection.m, scene.background, scene.surface,
+                              s.surfaceGeneration};
+  const bool reuseSurface = pass && pass == s.cachedSurface;
+  s.reusedSurface = reuseSurface;
+  auto copyTarget = [&](const Framebuffer& from, const Framebuffer& to) {
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, from.id);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, to.id);
+    glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height,
+                      GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+  };
+  glBindFramebuffer(GL_FRAMEBUFFER, reuseSurface   ? s.resolveTarget.id
+                                    : multisampled ? s.multisampleTarget.id
+                                    : filtered     ? s.surfaceTarget.id
+                                                   : s.resolveTarget.id);
   glViewport(0, 0, s.width, s.height);
-  glClearColor(scene.background[0], scene.background[1], scene.background[2], 1.0f);
-  glDepthMask(GL_TRUE);
-  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
   glEnable(GL_DEPTH_TEST);
   glDisable(GL_CULL_FACE);  // two-sided: the back of an open mesh is drawn and lit too
-
-  if (drawSurface) s.drawSurface(scene, normalFromWorld);
+  if (reuseSurface) {
+    copyTarget(s.cachedSurfaceTarget, s.resolveTarget);
+    glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
+    // The state the surface pass leaves.
+    glDisable(GL_BLEND);
+    glDepthMask(GL_TRUE);
+    glDepthFunc(GL_LESS);
+  } else {
+    glClearColor(scene.background[0], scene.background[1], scene.background[2], 1.0f);
+    glDepthMask(GL_TRUE);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    if (drawSurface) s.drawSurface(scene, normalFromWorld);
+  }
 
   // Particles test against the surface but do not write depth: their soft edges then blend
   // over one another instead of cutting square holes in particles drawn later.
@@ -810,17 +868,20 @@ void Renderer::draw(const FrameScene& scene) {
     s.drawTails(scene, normalFromWorld);
     stopBlending();
   }
-  if (multisampled) {
-    glBindFramebuffer(GL_READ_FRAMEBUFFER, s.multisampleTarget.id);
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, s.resolveTarget.id);
-    glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height,
-                      GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+  if (multisampled && !reuseSurface) {
+    copyTarget(s.multisampleTarget, s.resolveTarget);
     glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
   }
-  if (filtered) {
+  if (filtered && !reuseSurface) {
     glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
     s.filterSurface();
   }
+  if (pass && !reuseSurface && pass == s.lastSurface) {
+    copyTarget(s.resolveTarget, s.cachedSurfaceTarget);
+    glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
+    s.cachedSurface = pass;
+  }
+  s.lastSurface = pass;
   if (count > 0 && particles.style.shape != ParticleShape::kTrails) {
     blendParticles();
     s.drawPoints(scene, normalFromWorld);

@@ -70,6 +70,11 @@ class Renderer {
   std::optional<float> depthAt(int x, int y);
   // A new target size, keeping the surface, the volume and the sample count.
   void resize(int width, int height);
+  // Whether the last frame copied the surface's pixels kept from an earlier one instead of
+  // drawing it: a frame without tails whose camera, background, surface style, mesh and size
+  // are those of the frame before it (a still view) draws the surface once and then reuses it.
+  // The frames are the same, byte for byte.
+  bool reusedSurface() const;
 
  private:
   struct State;

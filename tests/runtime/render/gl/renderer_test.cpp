@@ -401,6 +401,85 @@ TEST_F(RendererTest, FxaaLeavesTheDiscsAsTheyAre) {
     }
 }
 
+// A still view draws the surface once and copies it afterwards (issue 16): the frames are the
+// ones a renderer drawing everything afresh makes, byte for byte, in every anti-aliasing mode;
+// anything the surface's pixels depend on changing draws it again.
+TEST_F(RendererTest, AStillViewReusesTheSurfaceAndChangesNoPixel) {
+  ParticleArrays first, second;
+  first.add({0, 0, 1}, {0, 0, 1}, kOrange);
+  first.add({0.3f, 0.2f, 0.93f}, {0.3f, 0.2f, 0.93f}, {0.2f, 0.4f, 1, 1});
+  second.add({-0.2f, 0.1f, 0.97f}, {-0.2f, 0.1f, 0.97f}, kOrange);
+  ParticleStyle style;
+  style.pixelDiameter = 7;
+  auto fresh = [&](const FrameScene& scene) {
+    Renderer other(kWidth, kHeight);
+    other.setSurface(unitSphere());
+    const Image image = other.render(scene);
+    EXPECT_FALSE(other.reusedSurface());
+    return image;
+  };
+  for (Antialiasing antialiasing :
+       {Antialiasing::kMultisample, Antialiasing::kFxaa, Antialiasing::kOff}) {
+    SCOPED_TRACE(static_cast<int>(antialiasing));
+    Renderer renderer(kWidth, kHeight);
+    renderer.setSurface(unitSphere());
+    FrameScene scene = this->scene();
+    scene.surface.antialiasing = antialiasing;
+    scene.particles = first.frame(style);
+    renderer.render(scene);
+    EXPECT_FALSE(renderer.reusedSurface());
+    renderer.render(scene);  // the same pass twice: kept now
+    EXPECT_FALSE(renderer.reusedSurface());
+    scene.particles = second.frame(style);
+    const Image reused = renderer.render(scene);
+    EXPECT_TRUE(renderer.reusedSurface());
+    EXPECT_EQ(reused.rgba, fresh(scene).rgba);
+    EXPECT_GT(redPixels(reused), 10u);  // the particle is there
+
+    // The camera moves: drawn again, and as a fresh renderer draws it.
+    Camera moved = camera();
+    moved.position = {0.4f, 0.8f, 2.9f};
+    FrameScene turned = scene;
+    turned.view = moved.viewMatrix();
+    const Image afterTurn = renderer.render(turned);
+    EXPECT_FALSE(renderer.reusedSurface());
+    EXPECT_EQ(afterTurn.rgba, fresh(turned).rgba);
+    EXPECT_NE(afterTurn.rgba, reused.rgba);
+
+    // Back to the kept view: its pixels are still the ones kept.
+    renderer.render(scene);
+    EXPECT_TRUE(renderer.reusedSurface());
+
+    // The surface's colour, the background, a new mesh or size: drawn again.
+    FrameScene recoloured = scene;
+    recoloured.surface.color = {0.9f, 0.3f, 0.3f};
+    EXPECT_EQ(renderer.render(recoloured).rgba, fresh(recoloured).rgba);
+    EXPECT_FALSE(renderer.reusedSurface());
+    FrameScene background = scene;
+    background.background = {0.5f, 0.5f, 0.5f};
+    renderer.render(background);
+    EXPECT_FALSE(renderer.reusedSurface());
+    renderer.render(scene);
+    renderer.setSurface(SurfaceMesh::build(geodesicSphere(0.8f, 6)));
+    renderer.render(scene);
+    EXPECT_FALSE(renderer.reusedSurface());
+    renderer.resize(kWidth + 2, kHeight);
+    renderer.render(scene);
+    EXPECT_FALSE(renderer.reusedSurface());
+  }
+}
+
+// Tails are drawn with the surface, so a frame with tails draws the surface every time.
+TEST_F(RendererTest, FramesWithTailsDrawTheSurfaceEachTime) {
+  ParticleArrays comet = movingParticle(6, 0.02f);
+  ParticleStyle style;
+  style.shape = ParticleShape::kComets;
+  for (int frame = 0; frame < 3; ++frame) {
+    render(comet, style);
+    EXPECT_FALSE(renderer().reusedSurface());
+  }
+}
+
 TEST_F(RendererTest, MultisamplingWithoutSamplesIsNoAntialiasing) {
   EXPECT_EQ(renderer().antialiasing(Antialiasing::kMultisample), Antialiasing::kMultisample);
   EXPECT_EQ(renderer().antialiasing(Antialiasing::kFxaa), Antialiasing::kFxaa);
