@@ -205,7 +205,6 @@ KINVIS_CLONE_FOR_AVX512 void sumCell(
 struct NeighborSums::Scratch {
   std::vector<float> vx, vy, vz;
   tbb::enumerable_thread_specific<Candidates> candidates;
-  tbb::enumerable_thread_specific<std::vector<std::pair<std::uint32_t, std::uint32_t>>> ranges;
 };
 
 NeighborSums::NeighborSums() : scratch_(std::make_unique<Scratch>()) {}
@@ -237,7 +236,8 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> velo
       scratch.vy.data(),     scratch.vz.data(),     grid.sortedSlots().data(), n};
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& range) {
     Candidates& candidates = scratch.candidates.local();
-    auto& ranges = scratch.ranges.local();
+    // A neighbourhood is at most its 27 cells as ranges of their own (rows merge into fewer).
+    std::pair<std::uint32_t, std::uint32_t> ranges[27];
     std::size_t k = range.begin();
     while (k < range.end()) {
       // A run of entries of one cell shares the 27-cell neighbourhood.
@@ -245,11 +245,13 @@ void NeighborSums::compute(const NeighborGrid& grid, std::span<const Vec3f> velo
       std::size_t runEnd = k + 1;
       while (runEnd < range.end() && grid.sortedCell(static_cast<std::uint32_t>(runEnd)) == cell)
         ++runEnd;
-      ranges.clear();
-      grid.forEachCandidate(
-          grid.sortedPosition(static_cast<std::uint32_t>(k)),
-          [&](std::uint32_t begin, std::uint32_t end) { ranges.emplace_back(begin, end); });
-      sumCell(source, ranges, k, runEnd, sumParams, candidates, out);
+      std::size_t count = 0;
+      grid.forEachCandidate(grid.sortedPosition(static_cast<std::uint32_t>(k)),
+                            [&](std::uint32_t begin, std::uint32_t end) {
+                              KINVIS_DCHECK(count < std::size(ranges));
+                              ranges[count++] = {begin, end};
+                            });
+      sumCell(source, {ranges, count}, k, runEnd, sumParams, candidates, out);
       k = runEnd;
     }
   });
