@@ -23,7 +23,7 @@ per run, several runs per case, medians of the runs. Cases:
 
     benchmarks/view_bench.py [--runs 3] [--particles 10000,100000,1000000] [--store-size 1024]
                              [--store-particles 10000,100000] [--dir DIR] [--skip-store]
-                             [--skip-ball] [--transfer]
+                             [--skip-ball] [--transfer] [--kinvis PATH]
 
 Prints Markdown tables for benchmarks/README.md and the machine.
 """
@@ -141,6 +141,7 @@ def median_of(runs, key, field="median"):
 
 
 def main():
+    global KINVIS
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=3)
@@ -152,7 +153,10 @@ def main():
     parser.add_argument("--skip-ball", action="store_true")
     parser.add_argument("--transfer", action="store_true",
                         help="only the transfer-function editor's table")
+    parser.add_argument("--kinvis", default=KINVIS,
+                        help="the kinvis executable to measure (another build's, for before/after)")
     args = parser.parse_args()
+    KINVIS = args.kinvis
     budgets = [int(p) for p in args.particles.split(",")]
     print(f"machine: {machine()}")
     with tempfile.TemporaryDirectory() as work:
