@@ -615,10 +615,10 @@ std::string versionText() {
 }
 
 int run(int argc, char** argv) {
-  // Frames allocate and free megabytes a frame (llvmpipe's buffers for the particles, the
-  // snapshots): with glibc's default the freed top of the heap, once past its threshold, goes
-  // back to the system every frame and faults its pages in again the next. The viewer at
-  // 100 000 particles spent half of its frame so in some runs (benchmarks/README.md, tenth
+  // Frames allocate and free megabytes each (llvmpipe's new storage for the particle buffers):
+  // with glibc's default the freed top of the heap, once past its threshold, can go back to
+  // the system every frame and fault its pages in again the next. The viewer at 100 000
+  // particles spent more than half of its frame so in some runs (benchmarks/README.md, tenth
   // session). Up to 64 MiB free is kept; the cache's evictions still hand memory back
   // (releaseEvictedMemory), and preprocess sets its own thresholds.
   mallopt(M_TRIM_THRESHOLD, 64 << 20);
