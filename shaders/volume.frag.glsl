@@ -48,6 +48,10 @@ uniform int windowBlockZ[kMaxWindows];
 uniform sampler3D windowOccupancy;
 uniform sampler3D windowVoxels;
 uniform sampler3D windowNormals;
+// The whole volume's empty space, as the windows': per block of its cells, from boxMin.
+uniform vec3 wholeSpacing;
+uniform ivec3 wholeBlocks;
+uniform sampler3D wholeOccupancy;
 
 out vec4 fragmentColor;
 
@@ -79,11 +83,28 @@ vec3 shade(vec3 color, vec4 encoded, vec3 direction, vec3 towardLight, vec3 half
 }
 
 // The whole volume's samples from t on while before `end`, at its step, composited front to
-// back into `sum`; where it stopped.
-float marchWhole(float t, float end, vec3 direction, vec3 towardLight, vec3 halfway,
-                 inout vec4 sum) {
-  for (; t < end; t += stepLength) {
-    vec3 at = (eye + direction * t) * textureScale + textureOffset;
+// back into `sum`; where it stopped. A sample in an empty block moves on to the first sample
+// past where the ray leaves the block: the samples stay where a march taking each would take
+// them (landing on the block's face instead would line up every ray's samples on the faces,
+// which shows as stripes).
+float marchWhole(float t, float end, vec3 direction, vec3 inverse, vec3 towardLight,
+                 vec3 halfway, inout vec4 sum) {
+  ivec3 lastBlock = wholeBlocks - 1;
+  float next = t;
+  for (; t < end; t = next) {
+    next = t + stepLength;
+    vec3 world = eye + direction * t;
+    ivec3 block = clamp(ivec3(floor((world - boxMin) / wholeSpacing / kBlockVoxels)), ivec3(0),
+                        lastBlock);
+    if (texelFetch(wholeOccupancy, block, 0).r == 0.0) {
+      vec3 low = boxMin + vec3(block) * kBlockVoxels * wholeSpacing;
+      vec3 high = low + kBlockVoxels * wholeSpacing;
+      vec3 leave = max((low - world) * inverse, (high - world) * inverse);
+      float skipped = max(min(min(leave.x, leave.y), leave.z), 0.0);
+      next = t + max(ceil(skipped / stepLength), 1.0) * stepLength;
+      continue;
+    }
+    vec3 at = world * textureScale + textureOffset;
     vec4 voxel = texture(voxels, at);
     float alpha = 1.0 - pow(1.0 - min(voxel.a, 0.9999), opacityExponent);
     if (alpha <= 0.0) continue;
@@ -121,7 +142,7 @@ void main() {
   vec4 sum = vec4(0.0);
   if (windowCount == 0) {
     // The whole volume alone.
-    marchWhole(tEnter + 0.5 * stepLength, tLeave, direction, towardLight, halfway, sum);
+    marchWhole(tEnter + 0.5 * stepLength, tLeave, direction, inverse, towardLight, halfway, sum);
     fragmentColor = sum;
     return;
   }
@@ -151,7 +172,7 @@ void main() {
       if ((window < 0 || w < window) && windowIn[w] > t) end = min(end, windowIn[w]);
     end = max(end, t + 0.001 * stepLength);  // each segment takes at least one sample
     if (window < 0) {
-      t = marchWhole(t, end, direction, towardLight, halfway, sum);
+      t = marchWhole(t, end, direction, inverse, towardLight, halfway, sum);
       continue;
     }
     // Within the window: its parameters, and the next coarser piece at the segment's middle

@@ -195,6 +195,10 @@ struct Renderer::State {
   std::vector<float> windowStep, windowExponent, windowBlend;
   std::vector<Vec3f> windowBlendMin, windowBlendMax, windowSpacing;
   Texture windowOccupancy;
+  // The same for the whole volume, in a texture of its own.
+  Texture wholeOccupancy;
+  std::array<int, 3> wholeBlocks{1, 1, 1};
+  Vec3f wholeSpacing;
   std::vector<std::array<int, 3>> windowBlocks;
   std::vector<int> windowBlockZ;
 
@@ -219,6 +223,7 @@ struct Renderer::State {
   void drawVolume(const FrameScene& scene);
   void filterSurface();
   void uploadOccupancy(const VolumeTexture& volume);
+  void uploadWholeOccupancy(const VolumeTexture& volume);
 };
 
 void Renderer::State::createTargets(int requestedSamples) {
@@ -455,6 +460,8 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
               volumeTextureOffset.z);
   glUniform1f(program.uniform("stepLength"), volumeStep);
   glUniform1f(program.uniform("opacityExponent"), volumeOpacityExponent);
+  glUniform3f(program.uniform("wholeSpacing"), wholeSpacing.x, wholeSpacing.y, wholeSpacing.z);
+  glUniform3i(program.uniform("wholeBlocks"), wholeBlocks[0], wholeBlocks[1], wholeBlocks[2]);
   glUniform1i(program.uniform("windowCount"), windowCount);
   if (windowCount > 0) {
     glUniform3fv(program.uniform("windowMin"), windowCount, &windowMin[0].x);
@@ -480,9 +487,10 @@ void Renderer::State::drawVolume(const FrameScene& scene) {
   glUniform3fv(program.uniform("lightColor"), 1, style.light.color.data());
   // The textures, a unit each in this order (sceneDepth the one 2D texture).
   const std::pair<const char*, GLuint> textures[] = {
-      {"voxels", volumeVoxels.id},         {"sceneDepth", sceneDepth.id},
-      {"normals", volumeNormals.id},       {"windowVoxels", windowVoxels.id},
-      {"windowNormals", windowNormals.id}, {"windowOccupancy", windowOccupancy.id}};
+      {"voxels", volumeVoxels.id},          {"sceneDepth", sceneDepth.id},
+      {"normals", volumeNormals.id},        {"windowVoxels", windowVoxels.id},
+      {"windowNormals", windowNormals.id},  {"windowOccupancy", windowOccupancy.id},
+      {"wholeOccupancy", wholeOccupancy.id}};
   for (GLint unit = 0; const auto& [name, id] : textures) {
     glActiveTexture(static_cast<GLenum>(GL_TEXTURE0 + unit));
     glBindTexture(unit == 1 ? GL_TEXTURE_2D : GL_TEXTURE_3D, id);
@@ -646,6 +654,7 @@ void Renderer::setVolume(const VolumeTexture& volume) {
   s.volumeStepsPerVoxel = std::max(volume.stepsPerVoxel, 0.01f);
   s.volumeStep = smallest / s.volumeStepsPerVoxel;
   s.volumeOpacityExponent = volume.opacityScale * s.volumeStep / s.volumeSpacing;
+  s.uploadWholeOccupancy(volume);
   s.hasVolume = true;
   setVolumeWindows(volume);
 }
@@ -709,16 +718,66 @@ void Renderer::setVolumeWindows(const VolumeTexture& volume) {
   s.windowCount = static_cast<int>(count);
 }
 
+namespace {
+
+// Blocks of kOccupancyBlock cells over `dims` voxels (at least one along an axis).
+std::array<int, 3> occupancyBlocks(Index3 dims) {
+  std::array<int, 3> blocks;
+  for (int a = 0; a < 3; ++a)
+    blocks[static_cast<std::size_t>(a)] = static_cast<int>(
+        std::max<std::int64_t>(1, (dims[a] - 1 + kOccupancyBlock - 1) / kOccupancyBlock));
+  return blocks;
+}
+
+// Per block of `blocks`, the largest opacity of the voxels at its cells' corners, into
+// `cellAt(bx, by, bz)`: a sample between voxel centres i·B and (i + 1)·B interpolates only
+// those, so it is transparent wherever its block's value is 0.
+template <typename AlphaAt, typename CellAt>
+void markOccupancy(Index3 dims, const std::array<int, 3>& blocks, AlphaAt&& alphaAt,
+                   CellAt&& cellAt) {
+  for (std::int64_t z = 0; z < dims.z; ++z)
+    for (std::int64_t y = 0; y < dims.y; ++y)
+      for (std::int64_t x = 0; x < dims.x; ++x) {
+        const std::uint8_t alpha = alphaAt(x, y, z);
+        if (alpha == 0) continue;
+        // The blocks whose cells this voxel is a corner of: one, or two along an axis where
+        // it lies on a boundary between blocks.
+        std::array<std::int64_t, 3> first, last;
+        const std::int64_t at[3] = {x, y, z};
+        for (int a = 0; a < 3; ++a) {
+          const auto ua = static_cast<std::size_t>(a);
+          last[ua] = std::min<std::int64_t>(at[a] / kOccupancyBlock, blocks[ua] - 1);
+          first[ua] =
+              at[a] % kOccupancyBlock == 0 && at[a] > 0 ? at[a] / kOccupancyBlock - 1 : last[ua];
+        }
+        for (std::int64_t bz = first[2]; bz <= last[2]; ++bz)
+          for (std::int64_t by = first[1]; by <= last[1]; ++by)
+            for (std::int64_t bx = first[0]; bx <= last[0]; ++bx) {
+              std::uint8_t& cell = cellAt(bx, by, bz);
+              cell = std::max(cell, alpha);
+            }
+      }
+}
+
+void uploadOccupancyTexture(const Texture& texture, std::int64_t x, std::int64_t y, std::int64_t z,
+                            const std::vector<std::uint8_t>& occupancy) {
+  glBindTexture(GL_TEXTURE_3D, texture.id);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage3D(GL_TEXTURE_3D, 0, GL_R8, static_cast<GLsizei>(x), static_cast<GLsizei>(y),
+               static_cast<GLsizei>(z), 0, GL_RED, GL_UNSIGNED_BYTE, occupancy.data());
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glBindTexture(GL_TEXTURE_3D, 0);
+}
+
+}  // namespace
+
 void Renderer::State::uploadOccupancy(const VolumeTexture& volume) {
-  // Per block of kOccupancyBlock cells of each window, the largest opacity of its voxels: a
-  // sample between voxel centres i·B and (i + 1)·B interpolates only those.
+  // The windows' blocks, stacked along z as the windows are.
   const std::size_t count = volume.windows.size();
   std::array<std::int64_t, 3> stacked{0, 0, 0};
   for (std::size_t w = 0; w < count; ++w) {
-    const VolumeTexture::Window& window = volume.windows[w];
-    for (int a = 0; a < 3; ++a)
-      windowBlocks[w][static_cast<std::size_t>(a)] = static_cast<int>(
-          std::max<std::int64_t>(1, (window.dims[a] - 1 + kOccupancyBlock - 1) / kOccupancyBlock));
+    windowBlocks[w] = occupancyBlocks(volume.windows[w].dims);
     windowBlockZ[w] = static_cast<int>(stacked[2]);
     stacked[0] = std::max<std::int64_t>(stacked[0], windowBlocks[w][0]);
     stacked[1] = std::max<std::int64_t>(stacked[1], windowBlocks[w][1]);
@@ -729,41 +788,36 @@ void Renderer::State::uploadOccupancy(const VolumeTexture& volume) {
   const Index3 d = volume.windowDims;
   for (std::size_t w = 0; w < count; ++w) {
     const VolumeTexture::Window& window = volume.windows[w];
-    for (std::int64_t z = 0; z < window.dims.z; ++z)
-      for (std::int64_t y = 0; y < window.dims.y; ++y)
-        for (std::int64_t x = 0; x < window.dims.x; ++x) {
-          const std::uint8_t alpha = volume.windowVoxels[static_cast<std::size_t>(
+    markOccupancy(
+        window.dims, windowBlocks[w],
+        [&](std::int64_t x, std::int64_t y, std::int64_t z) {
+          return volume.windowVoxels[static_cast<std::size_t>(
               x + d.x * (y + d.y * (window.zOffset + z)))][3];
-          if (alpha == 0) continue;
-          // The blocks whose cells this voxel is a corner of: one, or two along an axis where
-          // it lies on a boundary between blocks.
-          std::array<std::int64_t, 3> first, last;
-          const std::int64_t at[3] = {x, y, z};
-          for (int a = 0; a < 3; ++a) {
-            const auto ua = static_cast<std::size_t>(a);
-            const std::int64_t blocks = windowBlocks[w][ua];
-            last[ua] = std::min(at[a] / kOccupancyBlock, blocks - 1);
-            first[ua] =
-                at[a] % kOccupancyBlock == 0 && at[a] > 0 ? at[a] / kOccupancyBlock - 1 : last[ua];
-          }
-          for (std::int64_t bz = first[2]; bz <= last[2]; ++bz)
-            for (std::int64_t by = first[1]; by <= last[1]; ++by)
-              for (std::int64_t bx = first[0]; bx <= last[0]; ++bx) {
-                std::uint8_t& cell = occupancy[static_cast<std::size_t>(
-                    bx + stacked[0] * (by + stacked[1] * (bz + windowBlockZ[w])))];
-                cell = std::max(cell, alpha);
-              }
-        }
+        },
+        [&](std::int64_t bx, std::int64_t by, std::int64_t bz) -> std::uint8_t& {
+          return occupancy[static_cast<std::size_t>(
+              bx + stacked[0] * (by + stacked[1] * (bz + windowBlockZ[w])))];
+        });
   }
-  glBindTexture(GL_TEXTURE_3D, windowOccupancy.id);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTexImage3D(GL_TEXTURE_3D, 0, GL_R8, static_cast<GLsizei>(stacked[0]),
-               static_cast<GLsizei>(stacked[1]), static_cast<GLsizei>(stacked[2]), 0, GL_RED,
-               GL_UNSIGNED_BYTE, occupancy.data());
-  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-  glTexParameteri(GL_TEXTURE_3D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  glBindTexture(GL_TEXTURE_3D, 0);
+  uploadOccupancyTexture(windowOccupancy, stacked[0], stacked[1], stacked[2], occupancy);
   throwOnGlError("uploading the volume's windows");
+}
+
+void Renderer::State::uploadWholeOccupancy(const VolumeTexture& volume) {
+  wholeBlocks = occupancyBlocks(volume.dims);
+  wholeSpacing = volume.spacing;
+  const std::array<std::int64_t, 3> b{wholeBlocks[0], wholeBlocks[1], wholeBlocks[2]};
+  std::vector<std::uint8_t> occupancy(static_cast<std::size_t>(b[0] * b[1] * b[2]), 0);
+  const Index3 d = volume.dims;
+  markOccupancy(
+      d, wholeBlocks,
+      [&](std::int64_t x, std::int64_t y, std::int64_t z) {
+        return volume.voxels[static_cast<std::size_t>(x + d.x * (y + d.y * z))][3];
+      },
+      [&](std::int64_t bx, std::int64_t by, std::int64_t bz) -> std::uint8_t& {
+        return occupancy[static_cast<std::size_t>(bx + b[0] * (by + b[1] * bz))];
+      });
+  uploadOccupancyTexture(wholeOccupancy, b[0], b[1], b[2], occupancy);
 }
 
 void Renderer::clearVolume() {

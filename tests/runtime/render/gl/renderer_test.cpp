@@ -651,5 +651,72 @@ TEST_F(VolumeWindowsTest, AWindowOfTheWholesOwnVoxelsChangesNothingVisible) {
   EXPECT_GT(luminance(plain.pixel(kWidth / 2, kHeight / 2)), 60);  // something was drawn
 }
 
+// The march skips blocks of the whole volume where every voxel is clear: the colour it draws
+// is the one a march taking every sample gets (here on the CPU, trilinear, front to back).
+// The feature is two faint slabs along the ray, many samples deep each, so where the samples
+// fall matters little; the nearer begins a few voxels past an empty block, and the empty
+// blocks between them are skipped too, so a skip that goes too far shows.
+TEST_F(VolumeWindowsTest, SkippingTheWholesEmptyBlocksDrawsWhatEverySampleDraws) {
+  VoxelCube cube;
+  const int n = 65;
+  cube.dims = {n, n, n};
+  const float step = 2.0f / static_cast<float>(n - 1);
+  cube.origin = {-1, -1, -1};
+  cube.spacing = {step, step, step};
+  for (int z = 0; z < n; ++z)
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x) {
+        const Vec3f p = cube.origin + Vec3f{float(x), float(y), float(z)} * step;
+        const bool in =
+            p.x * p.x + p.y * p.y < 0.25f && ((z >= 44 && z <= 52) || (z >= 16 && z <= 28));
+        cube.voxels.push_back({200, 60, 30, std::uint8_t(in ? 13 : 0)});
+      }
+  const Image image = render(wholeOf(cube));
+  // The CPU's march along the ray through the frame's centre pixel.
+  const float px = kWidth / 2 + 0.5f, py = kHeight / 2 + 0.5f;
+  const Vec3f eye = camera_.position;
+  Vec3f direction;
+  {
+    // The pixel's ray, from two points it projects to: the target and a point behind it.
+    const Vec3f forward = normalize(camera_.target - eye);
+    direction = forward;
+    const auto centre = camera_.projectToPixel(camera_.target, kWidth, kHeight);
+    ASSERT_TRUE(centre);
+    ASSERT_NEAR(centre->x, px, 0.6f);
+    ASSERT_NEAR(centre->y, py, 0.6f);
+  }
+  auto voxel = [&](int x, int y, int z, int c) {
+    x = std::clamp(x, 0, n - 1), y = std::clamp(y, 0, n - 1), z = std::clamp(z, 0, n - 1);
+    return cube.voxels[static_cast<std::size_t>(x + n * (y + n * z))][c] / 255.0f;
+  };
+  auto sample = [&](Vec3f world, int c) {
+    const Vec3f cell = (world - cube.origin) / step;
+    const int x = static_cast<int>(std::floor(cell.x)), y = static_cast<int>(std::floor(cell.y)),
+              z = static_cast<int>(std::floor(cell.z));
+    const float fx = cell.x - x, fy = cell.y - y, fz = cell.z - z;
+    float sum = 0;
+    for (int k = 0; k < 8; ++k) {
+      const int dx = k & 1, dy = (k >> 1) & 1, dz = k >> 2;
+      sum += voxel(x + dx, y + dy, z + dz, c) * (dx ? fx : 1 - fx) * (dy ? fy : 1 - fy) *
+             (dz ? fz : 1 - fz);
+    }
+    return sum;
+  };
+  float colour[3] = {0, 0, 0}, alpha = 0;
+  const float tEnter = (eye.z - 1) / -direction.z, tLeave = (eye.z + 1) / -direction.z;
+  for (float t = tEnter + 0.5f * step; t < tLeave; t += step) {
+    const Vec3f world = eye + direction * t;
+    const float a = 1 - std::pow(1 - std::min(sample(world, 3), 0.9999f), 1.0f);
+    for (int c = 0; c < 3; ++c) colour[c] += (1 - alpha) * a * sample(world, c);
+    alpha += (1 - alpha) * a;
+  }
+  const Pixel drawn = image.pixel(kWidth / 2, kHeight / 2);
+  ASSERT_GT(alpha, 0.3f);  // the feature is there, not faint
+  for (int c = 0; c < 3; ++c)
+    EXPECT_NEAR(drawn[static_cast<std::size_t>(c)], 255 * colour[c], 4) << "channel " << c;
+  // Outside the feature every block along the ray is empty: nothing is drawn.
+  EXPECT_EQ(at(image, 0.8f, 0.0f), (Pixel{0, 0, 0, 255}));
+}
+
 }  // namespace
 }  // namespace kinvis
