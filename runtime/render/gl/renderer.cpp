@@ -545,12 +545,11 @@ int Renderer::width() const {
 int Renderer::height() const {
   return state_->height;
 }
-bool Renderer::reusedSurface() const {
-  return state_->reusedSurface;
-}
-
 int Renderer::samples() const {
   return state_->samples;
+}
+bool Renderer::reusedSurface() const {
+  return state_->reusedSurface;
 }
 
 Antialiasing Renderer::antialiasing(Antialiasing requested) const {
