@@ -66,6 +66,20 @@ vec4 normalAt(int w, vec3 world) {
   return texture(windowNormals, world * windowScale[w] + windowOffset[w]);
 }
 
+// The block of kBlockVoxels³ cells that `world` lies in, of voxels from `origin` at `spacing`,
+// clamped to [0, last]; and how far along the ray (1 / direction: `inverse`) `world` is from
+// leaving it.
+ivec3 blockAt(vec3 world, vec3 origin, vec3 spacing, ivec3 last) {
+  vec3 cell = (world - origin) / spacing;
+  return clamp(ivec3(floor(cell / kBlockVoxels)), ivec3(0), last);
+}
+float blockExit(vec3 world, vec3 origin, vec3 spacing, ivec3 block, vec3 inverse) {
+  vec3 low = origin + vec3(block) * kBlockVoxels * spacing;
+  vec3 high = low + kBlockVoxels * spacing;
+  vec3 leave = max((low - world) * inverse, (high - world) * inverse);
+  return max(min(min(leave.x, leave.y), leave.z), 0.0);
+}
+
 // The sample's colour lit with the store's gradient (`encoded`), two-sided.
 vec3 shade(vec3 color, vec4 encoded, vec3 direction, vec3 towardLight, vec3 halfway) {
   vec3 normal = encoded.rgb * 2.0 - 1.0;
@@ -94,13 +108,9 @@ float marchWhole(float t, float end, vec3 direction, vec3 inverse, vec3 towardLi
   for (; t < end; t = next) {
     next = t + stepLength;
     vec3 world = eye + direction * t;
-    ivec3 block = clamp(ivec3(floor((world - boxMin) / wholeSpacing / kBlockVoxels)), ivec3(0),
-                        lastBlock);
+    ivec3 block = blockAt(world, boxMin, wholeSpacing, lastBlock);
     if (texelFetch(wholeOccupancy, block, 0).r == 0.0) {
-      vec3 low = boxMin + vec3(block) * kBlockVoxels * wholeSpacing;
-      vec3 high = low + kBlockVoxels * wholeSpacing;
-      vec3 leave = max((low - world) * inverse, (high - world) * inverse);
-      float skipped = max(min(min(leave.x, leave.y), leave.z), 0.0);
+      float skipped = blockExit(world, boxMin, wholeSpacing, block, inverse);
       next = t + max(ceil(skipped / stepLength), 1.0) * stepLength;
       continue;
     }
@@ -195,14 +205,10 @@ void main() {
       vec3 inside = min(world - blendMin, blendMax - world);
       float weight = clamp(min(min(inside.x, inside.y), inside.z) / blend, 0.0, 1.0);
       if (weight >= 1.0) {
-        vec3 cell = (world - origin) / spacing;
-        ivec3 block = clamp(ivec3(floor(cell / kBlockVoxels)), ivec3(0), blocks);
+        ivec3 block = blockAt(world, origin, spacing, blocks);
         if (texelFetch(windowOccupancy, block + ivec3(0, 0, blockZ), 0).r == 0.0) {
           // Empty: on to where the ray leaves the block.
-          vec3 low = origin + vec3(block) * kBlockVoxels * spacing;
-          vec3 high = low + kBlockVoxels * spacing;
-          vec3 leave = max((low - world) * inverse, (high - world) * inverse);
-          next = t + max(min(min(leave.x, leave.y), leave.z), 0.0) + 0.01 * step;
+          next = t + blockExit(world, origin, spacing, block, inverse) + 0.01 * step;
           continue;
         }
       }

@@ -865,27 +865,27 @@ void Renderer::draw(const FrameScene& scene) {
   // The surface and the tails, whose edges need smoothing, multisampled or through FXAA; then
   // the discs, which fade their own edges, and the volume in one sample a pixel.
   const bool drawSurface = scene.surface.visible && s.surfaceIndexCount > 0;
-  const Antialiasing antialiasing = this->antialiasing(scene.surface.antialiasing);
-  const bool multisampled =
-      antialiasing == Antialiasing::kMultisample && (drawSurface || drawTails);
-  const bool filtered = antialiasing == Antialiasing::kFxaa && (drawSurface || drawTails);
-  // Without tails the surface pass draws the surface alone, which a still camera sees again.
+  // Without tails the surface pass draws the surface alone, which a still camera sees again:
+  // then its kept pixels are copied and nothing is multisampled or filtered.
   std::optional<State::SurfacePass> pass;
   if (drawSurface && !drawTails)
     pass = State::SurfacePass{scene.view.m, scene.projection.m, scene.background, scene.surface,
                               s.surfaceGeneration};
   const bool reuseSurface = pass && pass == s.cachedSurface;
   s.reusedSurface = reuseSurface;
+  const Antialiasing antialiasing = this->antialiasing(scene.surface.antialiasing);
+  const bool smoothed = !reuseSurface && (drawSurface || drawTails);
+  const bool multisampled = smoothed && antialiasing == Antialiasing::kMultisample;
+  const bool filtered = smoothed && antialiasing == Antialiasing::kFxaa;
   auto copyTarget = [&](const Framebuffer& from, const Framebuffer& to) {
     glBindFramebuffer(GL_READ_FRAMEBUFFER, from.id);
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, to.id);
     glBlitFramebuffer(0, 0, s.width, s.height, 0, 0, s.width, s.height,
                       GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT, GL_NEAREST);
   };
-  glBindFramebuffer(GL_FRAMEBUFFER, reuseSurface   ? s.resolveTarget.id
-                                    : multisampled ? s.multisampleTarget.id
-                                    : filtered     ? s.surfaceTarget.id
-                                                   : s.resolveTarget.id);
+  glBindFramebuffer(GL_FRAMEBUFFER, multisampled ? s.multisampleTarget.id
+                                    : filtered   ? s.surfaceTarget.id
+                                                 : s.resolveTarget.id);
   glViewport(0, 0, s.width, s.height);
   glEnable(GL_DEPTH_TEST);
   glDisable(GL_CULL_FACE);  // two-sided: the back of an open mesh is drawn and lit too
@@ -921,11 +921,11 @@ void Renderer::draw(const FrameScene& scene) {
     s.drawTails(scene, normalFromWorld);
     stopBlending();
   }
-  if (multisampled && !reuseSurface) {
+  if (multisampled) {
     copyTarget(s.multisampleTarget, s.resolveTarget);
     glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
   }
-  if (filtered && !reuseSurface) {
+  if (filtered) {
     glBindFramebuffer(GL_FRAMEBUFFER, s.resolveTarget.id);
     s.filterSurface();
   }
