@@ -48,6 +48,64 @@ BrickKeyLocator::BrickKeyLocator(const store::LevelGeometry& level, int brickSiz
     largest = std::max({largest, far / level.spacing[a], static_cast<double>(level.dims[a])});
   }
   margin_ = static_cast<float>(64 * 0x1p-24 * largest + 1e-3);
+  const std::int64_t keys = bricks_[0] * bricks_[1] * bricks_[2];
+  keysFit32_ = keys > 0 && keys < (std::int64_t{1} << 31);
+  for (int a = 0; a < 3; ++a)
+    lastBrick_[a] = static_cast<std::int32_t>(std::min<std::int64_t>(bricks_[a], 1 << 30) - 1);
+}
+
+void BrickKeyLocator::keysOf(std::span<const Vec3f> world, bool clamp,
+                             std::span<std::uint64_t> out) const {
+  KINVIS_CHECK_EQ(world.size(), out.size());
+  if (!keysFit32_) {
+    for (std::size_t i = 0; i < world.size(); ++i) out[i] = keyOf(world[i], clamp);
+    return;
+  }
+  // keyOf's fast path without its early returns, so that the loop vectorises: a lane whose
+  // position keyOf would hand to locateInLevel is marked and done so afterwards. Within the
+  // margins v lies in [0, last], so the clamped v is v, and its brick number, below 2^30, is
+  // the same in 32 bits; the clamp only keeps the conversion defined for the marked lanes.
+  constexpr std::size_t kBlock = 256;
+  float coordinates[3][kBlock];
+  std::int32_t keys[kBlock], fast[kBlock];
+  const std::int32_t bricksX = static_cast<std::int32_t>(bricks_[0]);
+  const std::int32_t bricksY = static_cast<std::int32_t>(bricks_[1]);
+  for (std::size_t begin = 0; begin < world.size(); begin += kBlock) {
+    const std::size_t count = std::min(kBlock, world.size() - begin);
+    const Vec3f* w = world.data() + begin;
+    for (std::size_t j = 0; j < count; ++j) {
+      coordinates[0][j] = w[j].x;
+      coordinates[1][j] = w[j].y;
+      coordinates[2][j] = w[j].z;
+    }
+    for (std::size_t j = 0; j < count; ++j) {
+      keys[j] = 0;
+      fast[j] = 1;
+    }
+    // Axis by axis (z first, for the key's order): its brick number and whether keyOf's fast
+    // path takes it, as selects and masks.
+    for (int a = 2; a >= 0; --a) {
+      const float origin = origin_[a], inverseSpacing = inverseSpacing_[a], last = last_[a];
+      const float high = last - margin_, low = margin_, inner = stride_ - margin_;
+      const float stride = stride_, inverseStride = inverseStride_;
+      const std::int32_t lastBrick = lastBrick_[a];
+      const std::int32_t scale = a == 2 ? 0 : (a == 1 ? bricksY : bricksX);
+      const float* c = coordinates[a];
+      for (std::size_t j = 0; j < count; ++j) {
+        const float v = (c[j] - origin) * inverseSpacing;
+        const float clamped = std::min(std::max(0.0f, v), last);
+        const std::int32_t k =
+            std::min(static_cast<std::int32_t>(clamped * inverseStride), lastBrick);
+        const float within = v - static_cast<float>(k) * stride;
+        const bool ok =
+            (v >= low) & (v <= high) & (within >= low) & ((k >= lastBrick) | (within <= inner));
+        fast[j] &= static_cast<std::int32_t>(ok);
+        keys[j] = keys[j] * scale + k;
+      }
+    }
+    for (std::size_t j = 0; j < count; ++j)
+      out[begin + j] = fast[j] ? static_cast<std::uint64_t>(keys[j]) : exactKey(w[j], clamp);
+  }
 }
 
 std::uint64_t BrickKeyLocator::exactKey(Vec3f world, bool clamp) const {

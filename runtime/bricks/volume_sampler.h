@@ -65,6 +65,9 @@ class BrickKeyLocator {
     }
     return store::brickKey({brick[0], brick[1], brick[2]}, {bricks_[0], bricks_[1], bricks_[2]});
   }
+  // keyOf of each of `world` into `out` (as many): the same keys, the fast path computed for
+  // many positions at once in 32-bit lanes the compiler vectorises.
+  void keysOf(std::span<const Vec3f> world, bool clamp, std::span<std::uint64_t> out) const;
 
  private:
   std::uint64_t exactKey(Vec3f world, bool clamp) const;
@@ -72,6 +75,8 @@ class BrickKeyLocator {
   int brickSize_;
   float origin_[3], inverseSpacing_[3], last_[3];
   std::int64_t bricks_[3];
+  std::int32_t lastBrick_[3];  // bricks_ - 1, for the 32-bit lanes
+  bool keysFit32_ = false;     // every key of the level is below 2^31
   float stride_, inverseStride_, margin_;
 };
 

@@ -100,9 +100,10 @@ struct VolumeParticleSystem::Resolved {
   std::vector<std::uint32_t> pending, nextPending;
   std::vector<std::shared_ptr<const store::PackedBrick>> held;
   KeyTable<std::uint32_t> slotOfBrick;
-  KeyTable<std::uint32_t> missing;      // fine bricks wanted -> particles
-  KeyTable<std::uint32_t> lookAhead;    // fine bricks ahead -> particles
-  std::vector<std::uint64_t> aheadKey;  // per particle of this step's turn
+  KeyTable<std::uint32_t> missing;    // fine bricks wanted -> particles
+  KeyTable<std::uint32_t> lookAhead;  // fine bricks ahead -> particles
+  // Per piece of the particles, the keys of this step's turn where they change.
+  std::vector<std::vector<std::uint64_t>> aheadKeys;
   // Level of detail (issue 15), per particle: the level the view wants there, and the level
   // the budget gives (the wanted one or coarser); both level_ without a view.
   std::vector<std::int8_t> wanted, assigned;
@@ -147,6 +148,7 @@ struct VolumeParticleSystem::Resolved {
   struct Scratch {
     std::vector<Vec3f> zeros;
     std::vector<VolumeSample> samples;
+    std::vector<std::uint64_t> keys;  // a piece's keys at one level
   };
   tbb::enumerable_thread_specific<Scratch> perThread;
 };
@@ -649,30 +651,49 @@ void VolumeParticleSystem::assignLevels(const StepView* view) {
       part.lastKey = kNoBrick;
       part.current = 0;
     }
-    for (std::size_t i = piece * pieceSize; i < std::min(n, (piece + 1) * pieceSize); ++i) {
-      const auto id = static_cast<std::uint32_t>(i);
-      const int from = std::max<int>(r.budgeted[i], finest);
-      std::uint64_t* keys = r.levelKeys.data() + i * static_cast<std::size_t>(levels);
-      std::fill(keys, keys + from, kNoBrick);
-      for (int level = from; level <= coarsest; ++level) {
+    const std::size_t begin = piece * pieceSize, end = std::min(n, begin + pieceSize);
+    int pieceFrom = coarsest;
+    for (std::size_t i = begin; i < end; ++i)
+      pieceFrom = std::min(pieceFrom, std::max<int>(r.budgeted[i], finest));
+    const auto row = static_cast<std::size_t>(levels);
+    for (std::size_t i = begin; i < end; ++i)
+      std::fill_n(r.levelKeys.data() + i * row, pieceFrom, kNoBrick);
+    std::vector<std::uint64_t>& pieceKeys = r.perThread.local().keys;
+    pieceKeys.resize(end - begin);
+    // Level by level, each level's keys of the whole piece at once (the particles of a level
+    // in order, as a pass particle by particle would meet them).
+    for (int level = pieceFrom; level <= coarsest; ++level) {
+      locators[static_cast<std::size_t>(level)].keysOf(
+          std::span(p.position).subspan(begin, end - begin), level > finest, pieceKeys);
+      Resolved::PieceLevel& part = parts[static_cast<std::size_t>(level)];
+      // Keeping a brick is worth the detail its particles gain over the level above: the
+      // largest over a run of particles in one brick is kept in a register and added to the
+      // brick's on a change (a maximum in any order is the same).
+      const float voxelAbove =
+          level < coarsest ? levelVoxel_[static_cast<std::size_t>(level + 1)] : 0.0f;
+      float runPixels = 0;
+      const auto endRun = [&] {
+        if (part.lastKey == kNoBrick) return;
+        float& pixels = part.bricks[part.current].pixels;
+        pixels = std::max(pixels, runPixels);
+      };
+      for (std::size_t i = begin; i < end; ++i) {
         const std::uint64_t key =
-            locators[static_cast<std::size_t>(level)].keyOf(p.position[i], level > finest);
-        keys[level] = key;
+            level >= std::max<int>(r.budgeted[i], finest) ? pieceKeys[i - begin] : kNoBrick;
+        r.levelKeys[i * row + static_cast<std::size_t>(level)] = key;
         if (key == kNoBrick) continue;
-        Resolved::PieceLevel& part = parts[static_cast<std::size_t>(level)];
         if (key != part.lastKey) {
+          endRun();
+          runPixels = 0;
           part.lastKey = key;
           const auto [index, inserted] =
               part.indexOf.tryEmplace(key, static_cast<std::uint32_t>(part.bricks.size()));
-          if (inserted) part.bricks.push_back({key, id, 0.0f});
+          if (inserted) part.bricks.push_back({key, static_cast<std::uint32_t>(i), 0.0f});
           part.current = index;
         }
-        // Keeping the brick is worth the detail this particle gains over the level above.
-        const float voxelAbove =
-            level < coarsest ? levelVoxel_[static_cast<std::size_t>(level + 1)] : 0.0f;
-        float& pixels = part.bricks[part.current].pixels;
-        pixels = std::max(pixels, r.pixelsPerUnit[i] * voxelAbove);
+        runPixels = std::max(runPixels, r.pixelsPerUnit[i] * voxelAbove);
       }
+      endRun();
     }
   });
   for (int level = coarsest; level >= finest; --level) {
@@ -890,29 +911,36 @@ void VolumeParticleSystem::requestBricks(VolumeStepStatistics& stats) {
   const float ahead = std::max(rules_.volume.lookAheadSeconds, 0.0f);
   if (ahead > 0) {
     const auto turn = static_cast<std::uint32_t>(stepCount_ % kLookAheadStride);
-    r.aheadKey.resize(p.size());
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, p.size(), kParticleGrain), [&](const auto& range) {
-          for (std::size_t i = range.begin(); i < range.end(); ++i) {
-            r.aheadKey[i] = kNoBrick;
-            if (p.id[i] % kLookAheadStride != turn) continue;
-            const int level = r.assigned[i];
-            const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
-            const Vec3f there = p.position[i] + p.velocity[i] * ahead;
-            if (const auto cell = locateInLevel(geometry, b, toDouble(there), false))
-              r.aheadKey[i] = levelKey(level, store::brickKey(cell->brick, geometry.bricks));
-          }
-        });
+    // In pieces, each piece's keys as a list without repeats in a row: the pass over them
+    // in order below meets the same keys, and most particles are not of this turn.
+    const std::size_t pieceSize = std::max<std::size_t>(kParticleGrain, (p.size() + 63) / 64);
+    r.aheadKeys.resize((p.size() + pieceSize - 1) / pieceSize);
+    tbb::parallel_for(std::size_t{0}, r.aheadKeys.size(), [&](std::size_t piece) {
+      std::vector<std::uint64_t>& keys = r.aheadKeys[piece];
+      keys.clear();
+      const std::size_t end = std::min(p.size(), (piece + 1) * pieceSize);
+      for (std::size_t i = piece * pieceSize; i < end; ++i) {
+        if (p.id[i] % kLookAheadStride != turn) continue;
+        const int level = r.assigned[i];
+        const store::LevelGeometry& geometry = meta_.levels[static_cast<std::size_t>(level)];
+        const Vec3f there = p.position[i] + p.velocity[i] * ahead;
+        const auto cell = locateInLevel(geometry, b, toDouble(there), false);
+        if (!cell) continue;
+        const std::uint64_t key = levelKey(level, store::brickKey(cell->brick, geometry.bricks));
+        if (keys.empty() || keys.back() != key) keys.push_back(key);
+      }
+    });
     std::uint64_t lastKey = kNoBrick;
-    for (std::uint64_t key : r.aheadKey) {
-      if (key == kNoBrick || key == lastKey) continue;
-      lastKey = key;
-      // With levels from the view, only what the budget keeps (or the pinned level): another
-      // brick would evict one it keeps.
-      const bool allowed =
-          !lodActive_ || r.kept.contains(key) || BrickCache::levelOfKey(key) == coarsestLevel();
-      if (allowed && !r.missing.contains(key)) ++r.lookAhead[key];
-    }
+    for (const std::vector<std::uint64_t>& keys : r.aheadKeys)
+      for (std::uint64_t key : keys) {
+        if (key == lastKey) continue;
+        lastKey = key;
+        // With levels from the view, only what the budget keeps (or the pinned level): another
+        // brick would evict one it keeps.
+        const bool allowed =
+            !lodActive_ || r.kept.contains(key) || BrickCache::levelOfKey(key) == coarsestLevel();
+        if (allowed && !r.missing.contains(key)) ++r.lookAhead[key];
+      }
   }
   // The bricks particles are in, most crowded first; then those they are heading for. Ties
   // by key, so the order does not depend on hashing.

@@ -206,22 +206,44 @@ float labDistance(Lab p, Lab q) {
 }
 
 // labDistance(rgbToLab(c), surface) >= wanted for c in [0, 1]³, mostly from L* alone: ΔE is
-// at least |ΔL*|, and L* needs only the luminance (one cube root of three; the contrast rule
-// tests every particle's colour every frame, and most differ from the surface in lightness).
-bool labContrasts(Vec3f rgb, Lab surface, float wanted) {
-  const LinearRgb c = linearRgb(rgb);
-  const double fy = labFy(c);
-  if (std::abs(lightnessOf(fy) - surface.l) >= wanted) return true;
-  return labDistance(labOf(labFx(c), fy, labFz(c)), surface) >= wanted;
-}
+// at least |ΔL*|, and L* needs only the luminance Y (the contrast rule tests every particle's
+// colour every frame, and most differ from the surface in lightness). L* rises with Y, so
+// |ΔL*| >= wanted where Y lies above the Y of L* = surface + wanted or below that of L* =
+// surface - wanted, found once per surface: a colour's Y is compared with those, and only one
+// within kYGuard of either (where rounding could tell otherwise) or between them takes the
+// cube roots, so every answer is the one the cube roots give. (The guard is far above the
+// rounding of L*(Y), and above the step of 4e-5 in L*, 4e-8 in Y, where labF's two pieces
+// meet.)
+struct ContrastTest {
+  static constexpr double kYGuard = 1e-6;
+  Lab surface;
+  float wanted;
+  double yLow, yHigh;
+
+  ContrastTest(Lab surfaceLab, float wantedDeltaE) : surface(surfaceLab), wanted(wantedDeltaE) {
+    const auto yOf = [](double lightness) {
+      return kWhite[1] * labFInverse((lightness + 16) / 116);
+    };
+    yLow = yOf(surface.l - wanted);
+    yHigh = yOf(surface.l + wanted);
+  }
+  bool operator()(Vec3f rgb) const {
+    const LinearRgb c = linearRgb(rgb);
+    const double y = (0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b) / kWhite[1];
+    if (y > yHigh + kYGuard || y < yLow - kYGuard) return true;
+    const double fy = labFy(c);
+    if (!(y > yLow + kYGuard && y < yHigh - kYGuard) &&
+        std::abs(lightnessOf(fy) - surface.l) >= wanted)
+      return true;
+    return labDistance(labOf(labFx(c), fy, labFz(c)), surface) >= wanted;
+  }
+};
 
 // SurfaceContrastRule with the surface's Lab computed once per frame, not once per particle.
-Vec3f keepContrast(Vec3f color, Lab surface, float minDeltaE) {
-  // White and black differ from any surface by at least 50 in L*, so the target is reached.
-  const float wanted = std::clamp(minDeltaE, 0.0f, 50.0f);
-  auto contrasts = [&](Vec3f c) { return labContrasts(clamp01(c), surface, wanted); };
+Vec3f keepContrast(Vec3f color, const ContrastTest& test) {
+  auto contrasts = [&](Vec3f c) { return test(clamp01(c)); };
   if (contrasts(color)) return color;
-  const Vec3f target = surface.l < 50.0 ? Vec3f{1, 1, 1} : Vec3f{0, 0, 0};
+  const Vec3f target = test.surface.l < 50.0 ? Vec3f{1, 1, 1} : Vec3f{0, 0, 0};
   // Bisection for the least mix that contrasts: 16 halvings leave it within 2^-16 above.
   float lo = 0.0f, hi = 1.0f;
   for (int iteration = 0; iteration < 16; ++iteration) {
@@ -232,6 +254,11 @@ Vec3f keepContrast(Vec3f color, Lab surface, float minDeltaE) {
       lo = t;
   }
   return mix(color, target, hi);
+}
+
+// White and black differ from any surface by at least 50 in L*, so the target is reached.
+float contrastWanted(float minDeltaE) {
+  return std::clamp(minDeltaE, 0.0f, 50.0f);
 }
 
 constexpr float kWarmHue = 30.0f;
@@ -249,7 +276,7 @@ struct PreparedRules {
   bool scalarSource, velocitySource, gooch, viewHue, contrast;
   float smoothingWeight;  // 1: take the new colour
   Vec3f toLight, toEyeOrthographic;
-  Lab surface;
+  ContrastTest contrastTest;
 };
 
 void colorRange(const PreparedRules& p, std::span<std::array<float, 4>> colors, std::size_t begin,
@@ -273,7 +300,7 @@ void colorRange(const PreparedRules& p, std::span<std::array<float, 4>> colors, 
     const bool justBorn = !in.ages.empty() && in.ages[i] <= in.dt;
     if (p.smoothingWeight < 1.0f && !justBorn)
       c = mix(Vec3f{out[0], out[1], out[2]}, c, p.smoothingWeight);
-    if (p.contrast) c = keepContrast(c, p.surface, rules.contrast.minDeltaE);
+    if (p.contrast) c = keepContrast(c, p.contrastTest);
     out[0] = c.x;
     out[1] = c.y;
     out[2] = c.z;
@@ -393,7 +420,8 @@ bool contrastsWith(Vec3f color, Vec3f surfaceColor, float minDeltaE) {
 }
 
 Vec3f keepContrast(Vec3f color, const SurfaceContrastRule& rule) {
-  return keepContrast(color, rgbToLab(clamp01(rule.surfaceColor)), rule.minDeltaE);
+  return keepContrast(
+      color, ContrastTest(rgbToLab(clamp01(rule.surfaceColor)), contrastWanted(rule.minDeltaE)));
 }
 
 void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
@@ -418,7 +446,8 @@ void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
                              : 1.0f,
       .toLight = normalize(inputs.toLight),
       .toEyeOrthographic = -normalize(inputs.viewDirection),
-      .surface = rgbToLab(clamp01(rules.contrast.surfaceColor)),
+      .contrastTest = ContrastTest(rgbToLab(clamp01(rules.contrast.surfaceColor)),
+                                   contrastWanted(rules.contrast.minDeltaE)),
   };
   // A rule that is on needs its input; a missing one is a bug in the caller.
   if (prepared.velocitySource || prepared.viewHue) KINVIS_CHECK_EQ(inputs.velocities.size(), n);

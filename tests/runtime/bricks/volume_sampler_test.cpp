@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -230,7 +231,8 @@ TEST_F(VolumeSamplerTest, TheBatchSamplerEqualsTheReferenceAcrossBrickBordersAtE
 
 // Issue 16: the float brick keys a step computes for every particle at every level are
 // locateInLevel's, on positions anywhere, a hair from brick borders and the domain's edges, and
-// outside, clamped and not, on levels far from the origin where float rounding is coarse.
+// outside (NaN too), clamped and not, on levels far from the origin where float rounding is
+// coarse; one at a time (keyOf) and many at once (keysOf, in blocks that do not divide them).
 TEST(BrickKeyLocator, GivesLocateInLevelsBrickEverywhere) {
   struct Case {
     store::LevelGeometry level;
@@ -253,6 +255,8 @@ TEST(BrickKeyLocator, GivesLocateInLevelsBrickEverywhere) {
   for (const Case& c : cases) {
     const BrickKeyLocator locator(c.level, c.brickSize);
     const double stride = c.brickSize - 1;
+    std::vector<Vec3f> all;
+    std::vector<std::uint64_t> expectedKeys[2];
     for (int i = 0; i < 200000; ++i) {
       Vec3d v;  // voxel coordinates, then world
       for (int a = 0; a < 3; ++a) {
@@ -288,7 +292,26 @@ TEST(BrickKeyLocator, GivesLocateInLevelsBrickEverywhere) {
         ASSERT_EQ(locator.keyOf(world, clamp), expected)
             << "case dims " << c.level.dims.x << " sample " << i << " clamp " << clamp << " at "
             << world;
+        expectedKeys[clamp].push_back(expected);
       }
+      all.push_back(world);
+    }
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (const Vec3f odd : {Vec3f{nan, 0, 0}, Vec3f{0, nan, 0}, Vec3f{1e30f, 1e30f, 1e30f},
+                            Vec3f{-1e30f, 0, 0}, Vec3f{0, 0, -1e30f}}) {
+      all.push_back(odd);
+      for (const bool clamp : {false, true}) {
+        const auto cell = locateInLevel(c.level, c.brickSize, {odd.x, odd.y, odd.z}, clamp);
+        expectedKeys[clamp].push_back(cell ? store::brickKey(cell->brick, c.level.bricks)
+                                           : kNoBrickKey);
+      }
+    }
+    std::vector<std::uint64_t> keys(all.size());
+    for (const bool clamp : {false, true}) {
+      locator.keysOf(all, clamp, keys);
+      for (std::size_t i = 0; i < all.size(); ++i)
+        ASSERT_EQ(keys[i], expectedKeys[clamp][i]) << "case dims " << c.level.dims.x << " keysOf "
+                                                   << i << " clamp " << clamp << " at " << all[i];
     }
   }
 }

@@ -348,9 +348,11 @@ TEST(SurfaceContrast, EveryColourWrittenContrasts) {
   }
 }
 
-// The rule decides most colours from L* alone (ΔE >= |ΔL*|): it must leave a colour alone
-// exactly when the full CIE76 distance says it contrasts, over the colour cube, for light, dark
-// and saturated surfaces and several thresholds.
+// The rule decides most colours from L* alone (ΔE >= |ΔL*|), and most of those from their
+// luminance against the luminances where |ΔL*| is the threshold: it must leave a colour alone
+// exactly when the full CIE76 distance says it contrasts, over the colour cube and on greys a
+// float ulp apart across those luminances, for light, dark and saturated surfaces and several
+// thresholds.
 TEST(SurfaceContrast, LeavesAColourAloneExactlyWhenItsFullDeltaEContrasts) {
   int alone = 0, moved = 0;
   for (const Vec3f surface : {Vec3f{0.8f, 0.8f, 0.8f}, Vec3f{0.5f, 0.5f, 0.5f},
@@ -367,6 +369,25 @@ TEST(SurfaceContrast, LeavesAColourAloneExactlyWhenItsFullDeltaEContrasts) {
             EXPECT_EQ(keepContrast(c, rule) == c, contrasts) << c.x << " " << c.y << " " << c.z;
             ++(contrasts ? alone : moved);
           }
+      // The greys where ΔE crosses the threshold, found by bisection from black and from white
+      // towards the surface's grey level, and the 64 floats on each side of each.
+      const float level = 0.2126f * surface.x + 0.7152f * surface.y + 0.0722f * surface.z;
+      for (const float end : {0.0f, 1.0f}) {
+        if (!contrastsWith({end, end, end}, surface, minDeltaE)) continue;
+        float far = end, near = level;  // contrasts at far, not (or less) towards near
+        for (int i = 0; i < 40; ++i) {
+          const float mid = 0.5f * (far + near);
+          (contrastsWith({mid, mid, mid}, surface, minDeltaE) ? far : near) = mid;
+        }
+        float g = far;
+        for (int i = 0; i < 64; ++i) g = std::nextafter(g, near);
+        for (int i = 0; i < 128; ++i, g = std::nextafter(g, far)) {
+          const Vec3f c{g, g, g};
+          const bool contrasts = contrastsWith(c, surface, minDeltaE);
+          EXPECT_EQ(keepContrast(c, rule) == c, contrasts) << "grey " << g;
+          ++(contrasts ? alone : moved);
+        }
+      }
     }
   EXPECT_GT(alone, 1000);
   EXPECT_GT(moved, 1000);
