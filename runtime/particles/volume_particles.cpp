@@ -871,30 +871,59 @@ void VolumeParticleSystem::sampleFields(VolumeStepStatistics& stats, const StepV
                  std::span(r.cells).subspan(begin, range.size()), b, transfer, samples);
     for (std::size_t i = begin; i < range.end(); ++i) keepSample(i, samples[i - begin]);
   });
-  stats.levelSamples.assign(static_cast<std::size_t>(levels), 0);
   if (lodActive_) {
     stats.keptBricks.assign(static_cast<std::size_t>(levels), 0);
     for (std::uint64_t key : r.keptOrder)
       ++stats.keptBricks[static_cast<std::size_t>(BrickCache::levelOfKey(key))];
   }
-  for (std::size_t i = 0; i < n; ++i) {
-    if (p.level[i] < 0) continue;
-    ++stats.levelSamples[static_cast<std::size_t>(p.level[i])];
-    if (p.level[i] == r.assigned[i])
-      ++stats.fineSamples;
-    else if (p.level[i] > r.assigned[i])
-      ++stats.coarserSamples;
-    if (p.level[i] <= r.wanted[i]) ++stats.wantedSamples;
-  }
-  if (view && view->focalPixels > 0) {
-    stats.visibleLevelSamples.assign(static_cast<std::size_t>(levels), 0);
-    if (!sightKnown() || r.seen.size() != n) seeNow(*view);
-    for (std::size_t i = 0; i < n; ++i) {
-      if (p.level[i] < 0 || !r.seen[i]) continue;
-      ++stats.visibleParticles;
-      ++stats.visibleLevelSamples[static_cast<std::size_t>(p.level[i])];
-      if (p.level[i] <= r.wanted[i]) ++stats.visibleWantedSamples;
-    }
+  // The counts, in parallel (sums of counts in any order are the same).
+  const bool viewed = view && view->focalPixels > 0;
+  if (viewed && (!sightKnown() || r.seen.size() != n)) seeNow(*view);
+  struct Counts {
+    std::vector<std::size_t> level, visibleLevel;
+    std::size_t fine = 0, coarser = 0, wanted = 0, visible = 0, visibleWanted = 0;
+  };
+  const auto levelCount = static_cast<std::size_t>(levels);
+  const Counts empty{std::vector<std::size_t>(levelCount, 0),
+                     std::vector<std::size_t>(levelCount, 0)};
+  const Counts counts = tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, kParticleGrain), empty,
+      [&](const auto& range, Counts c) {
+        for (std::size_t i = range.begin(); i < range.end(); ++i) {
+          const int level = p.level[i];
+          if (level < 0) continue;
+          ++c.level[static_cast<std::size_t>(level)];
+          c.fine += level == r.assigned[i];
+          c.coarser += level > r.assigned[i];
+          const bool wanted = level <= r.wanted[i];
+          c.wanted += wanted;
+          if (!viewed || !r.seen[i]) continue;
+          ++c.visible;
+          ++c.visibleLevel[static_cast<std::size_t>(level)];
+          c.visibleWanted += wanted;
+        }
+        return c;
+      },
+      [](Counts a, const Counts& other) {
+        for (std::size_t l = 0; l < a.level.size(); ++l) {
+          a.level[l] += other.level[l];
+          a.visibleLevel[l] += other.visibleLevel[l];
+        }
+        a.fine += other.fine;
+        a.coarser += other.coarser;
+        a.wanted += other.wanted;
+        a.visible += other.visible;
+        a.visibleWanted += other.visibleWanted;
+        return a;
+      });
+  stats.levelSamples = counts.level;
+  stats.fineSamples = counts.fine;
+  stats.coarserSamples = counts.coarser;
+  stats.wantedSamples = counts.wanted;
+  if (viewed) {
+    stats.visibleLevelSamples = counts.visibleLevel;
+    stats.visibleParticles = counts.visible;
+    stats.visibleWantedSamples = counts.visibleWanted;
   }
   // The fields are copied out: let go of the bricks, so that one the cache evicts meanwhile
   // is freed now rather than held past the budget until the next step.
