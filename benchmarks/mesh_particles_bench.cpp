@@ -4,6 +4,7 @@
 // barycentrics and the set's speed, or the run reports an error instead of a time.
 #include <benchmark/benchmark.h>
 
+#include <malloc.h>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -178,6 +179,10 @@ BENCHMARK(frameAntialiasingBenchmark)
 }  // namespace kinvis
 
 int main(int argc, char** argv) {
+  // As kinvis itself does (app/main.cpp): without it, the frames' freed llvmpipe buffers can go
+  // back to the system every frame and be faulted in again, and the frame benchmarks at 100 000
+  // particles came out at 47 or 113 ms from one run to the next.
+  mallopt(M_TRIM_THRESHOLD, 64 << 20);
   benchmark::Initialize(&argc, argv);
   std::printf("machine: %d TBB threads; LP_NUM_THREADS=%s\n", tbb::info::default_concurrency(),
               std::getenv("LP_NUM_THREADS") ? std::getenv("LP_NUM_THREADS") : "(unset)");
