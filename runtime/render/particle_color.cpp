@@ -81,8 +81,12 @@ LinearRgb linearRgb(Vec3f rgb) {
 double labFx(LinearRgb c) {
   return labF((0.4124 * c.r + 0.3576 * c.g + 0.1805 * c.b) / kWhite[0]);
 }
+// Y over the white point's.
+double relativeLuminance(LinearRgb c) {
+  return (0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b) / kWhite[1];
+}
 double labFy(LinearRgb c) {
-  return labF((0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b) / kWhite[1]);
+  return labF(relativeLuminance(c));
 }
 double labFz(LinearRgb c) {
   return labF((0.0193 * c.r + 0.1192 * c.g + 0.9505 * c.b) / kWhite[2]);
@@ -220,7 +224,11 @@ struct ContrastTest {
   float wanted;
   double yLow, yHigh;
 
-  ContrastTest(Lab surfaceLab, float wantedDeltaE) : surface(surfaceLab), wanted(wantedDeltaE) {
+  // White and black differ from any surface by at least 50 in L*, so the bisection's target
+  // always contrasts: the threshold is clamped to that.
+  explicit ContrastTest(const SurfaceContrastRule& rule)
+      : surface(rgbToLab(clamp01(rule.surfaceColor))),
+        wanted(std::clamp(rule.minDeltaE, 0.0f, 50.0f)) {
     const auto yOf = [](double lightness) {
       return kWhite[1] * labFInverse((lightness + 16) / 116);
     };
@@ -229,7 +237,7 @@ struct ContrastTest {
   }
   bool operator()(Vec3f rgb) const {
     const LinearRgb c = linearRgb(rgb);
-    const double y = (0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b) / kWhite[1];
+    const double y = relativeLuminance(c);
     if (y > yHigh + kYGuard || y < yLow - kYGuard) return true;
     const double fy = labFy(c);
     if (!(y > yLow + kYGuard && y < yHigh - kYGuard) &&
@@ -254,11 +262,6 @@ Vec3f keepContrast(Vec3f color, const ContrastTest& test) {
       lo = t;
   }
   return mix(color, target, hi);
-}
-
-// White and black differ from any surface by at least 50 in L*, so the target is reached.
-float contrastWanted(float minDeltaE) {
-  return std::clamp(minDeltaE, 0.0f, 50.0f);
 }
 
 constexpr float kWarmHue = 30.0f;
@@ -420,8 +423,7 @@ bool contrastsWith(Vec3f color, Vec3f surfaceColor, float minDeltaE) {
 }
 
 Vec3f keepContrast(Vec3f color, const SurfaceContrastRule& rule) {
-  return keepContrast(
-      color, ContrastTest(rgbToLab(clamp01(rule.surfaceColor)), contrastWanted(rule.minDeltaE)));
+  return keepContrast(color, ContrastTest(rule));
 }
 
 void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
@@ -446,8 +448,7 @@ void computeParticleColors(const ColorRules& rules, const ColorInputs& inputs,
                              : 1.0f,
       .toLight = normalize(inputs.toLight),
       .toEyeOrthographic = -normalize(inputs.viewDirection),
-      .contrastTest = ContrastTest(rgbToLab(clamp01(rules.contrast.surfaceColor)),
-                                   contrastWanted(rules.contrast.minDeltaE)),
+      .contrastTest = ContrastTest(rules.contrast),
   };
   // A rule that is on needs its input; a missing one is a bug in the caller.
   if (prepared.velocitySource || prepared.viewHue) KINVIS_CHECK_EQ(inputs.velocities.size(), n);
