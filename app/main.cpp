@@ -205,6 +205,8 @@ Subcommand addPreprocess(CLI::App& app, CommonFlags& common) {
       ->check(CLI::IsMember({"little", "big"}));
   pre->add_option("--header-bytes", preprocess.volume.raw.headerBytes, "Raw input: bytes to skip");
   pre->add_option("--grid", preprocess.volume.gridName, "OpenVDB input: grid name");
+  pre->add_option("--volume-index", preprocess.volume.volumeIndex,
+                  "NIfTI input: which volume of a series (a 4-D file) to read, from 0 (default 0)");
   pre->add_option("--tf", preprocess.transferFunctionPath,
                   "Transfer function: ParaView JSON preset or 'value opacity' lines");
   pre->add_option("--range", state->range, "Data range MIN MAX to record (else the scanned one)")

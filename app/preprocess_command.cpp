@@ -95,6 +95,8 @@ int preprocess(PreprocessCommand& command, ProcessRanks* ranks) {
   CommandProgress progress(quiet          ? ProgressStyle::kQuiet
                            : command.json ? ProgressStyle::kJson
                                           : command.progressStyle);
+  for (const std::string& note : source->info().notes)
+    progress.note("note: " + source->info().description + ": " + note);
   if (command.options.transfer && !command.options.transfer->ignored.empty())
     progress.note("note: " + command.transferFunctionPath +
                   ": not used: " + command.options.transfer->ignored);

@@ -9,6 +9,7 @@
 #include "formats/inr.h"
 #include "formats/isolated_volume.h"
 #include "formats/metaimage.h"
+#include "formats/nifti.h"
 #include "formats/nrrd.h"
 #include "formats/vdb_volume.h"
 
@@ -16,7 +17,7 @@ namespace kinvis {
 
 const char* supportedVolumeFormats() {
   return "raw ({dims}, {type}), NRRD (.nrrd, .nhdr), MetaImage (.mhd, .mha), INR (.inr, "
-         ".inr.gz), OpenVDB (.vdb), HDF5 (file.h5:/dataset)";
+         ".inr.gz), NIfTI (.nii, .nii.gz, .hdr / .img), OpenVDB (.vdb), HDF5 (file.h5:/dataset)";
 }
 
 namespace {
@@ -87,8 +88,8 @@ std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
 }  // namespace
 
 bool looksLikeVolumeFile(const std::string& path) {
-  for (const char* extension : {".nrrd", ".nhdr", ".mhd", ".mha", ".inr", ".inr.gz", ".vdb", ".h5",
-                                ".hdf5", ".he5", ".raw"})
+  for (const char* extension : {".nrrd", ".nhdr", ".mhd", ".mha", ".inr", ".inr.gz", ".nii",
+                                ".nii.gz", ".hdr", ".vdb", ".h5", ".hdf5", ".he5", ".raw"})
     if (endsWith(path, extension)) return true;
   std::string file, dataset;
   return splitHdf5Spec(path, file, dataset);
@@ -114,6 +115,15 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
     return std::make_unique<GeometryOverride>(openHdf5Isolated(file, dataset), request.spacing,
                                               request.origin);
   if (!std::filesystem::exists(input)) throw InputError("no such file", input);
+  const bool nifti = endsWith(input, ".nii") || endsWith(input, ".nii.gz") ||
+                     endsWith(input, ".hdr") || endsWith(input, ".img");
+  if (request.volumeIndex && !nifti)
+    throw UsageError("{volume_index} chooses a volume of a NIfTI series; " + input +
+                     " is not a NIfTI file");
+  if (nifti)
+    return std::make_unique<GeometryOverride>(
+        openNiftiVolume(input, request.volumeIndex, request.spoolDir), request.spacing,
+        request.origin);
 
   std::optional<RawLayout> layout;
   if (endsWith(input, ".nrrd") || endsWith(input, ".nhdr"))

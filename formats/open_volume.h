@@ -20,14 +20,16 @@ struct VolumeRequest {
   // A file, "-" for standard input, or "file.h5:/path/to/dataset".
   std::string input;
   RawOptions raw;
-  std::string gridName;  // OpenVDB grid
+  std::string gridName;                     // OpenVDB grid
+  std::optional<std::int64_t> volumeIndex;  // NIfTI: which volume of a series (default 0)
   // Override the file's geometry (and give it to raw input).
   std::optional<Vec3d> spacing, origin;
   std::string spoolDir;  // for gzip data and standard input
 };
 
 // Formats: raw (with --dims and --type; also from standard input), NRRD (.nrrd, .nhdr),
-// MetaImage (.mhd, .mha), INR (.inr, .inr.gz), OpenVDB (.vdb), HDF5 (file.h5:/dataset).
+// MetaImage (.mhd, .mha), INR (.inr, .inr.gz), NIfTI (.nii, .nii.gz, .hdr / .img), OpenVDB
+// (.vdb), HDF5 (file.h5:/dataset).
 // Throws InputError for an unknown format or a bad file, UsageError for missing raw options.
 // OpenVDB and HDF5 read in a child process (formats/isolated_volume.h), so a file that crashes
 // them or makes them loop is an InputError too; the other readers are kinvis's own.

@@ -38,6 +38,9 @@ struct VolumeInfo {
   // says (NRRD's anatomical "space" with its directions, MetaImage's AnatomicalOrientation);
   // empty when it does not. A render's camera stands on it (camera.up auto).
   std::string upAxis;
+  // What a user should know about how the file was read (an oblique orientation dropped, one
+  // volume of a series chosen), a line each; the command that opened it prints them.
+  std::vector<std::string> notes;
 };
 
 // Checks dims, spacing and the byte size for overflow and absurd values; throws InputError

@@ -30,6 +30,7 @@
 #include "base/min_max.h"
 #include "base/value_histogram.h"
 #include "formats/brick_codec.h"
+#include "formats/oriented_volume.h"
 #include "formats/store_inspect.h"
 #include "preprocess/downsample.h"
 #include "preprocess/ranks.h"
@@ -695,10 +696,10 @@ PipelineBytes pipelineBytes(int brickSize, std::int64_t levelWidth) {
   bytes.perTile = side * side * (1 + 2 * kHalo) * 4 + coarseSide * coarseSide * 2 * 4;
   // A worker computes one brick at a time in a box with its halo: raw, smoothed, the
   // smoothing's scratch and nine derivatives; then a BrickFields (40 bytes a sample) and the
-  // encoder's buffers (about 10). Any thread may read a tile, through a raw file's buffer and
-  // a scratch file's (256 KiB).
+  // encoder's buffers (about 10). Any thread may read a tile, through a raw file's buffer, a
+  // reoriented file's (NIfTI's axes turned to the world's) and a scratch file's (256 KiB).
   bytes.perThread = 12 * side * side * side * 4 + 50 * b * b * b + kRawReadBufferBytes +
-                    (std::uint64_t(256) << 10);
+                    kOrientBufferBytes + (std::uint64_t(256) << 10);
   // The coarse row the ordered stage gathers, as wide as the level.
   bytes.fixed = coarseSide * coarseSide * (static_cast<std::uint64_t>(levelWidth) / 2 + 1) * 4;
   return bytes;

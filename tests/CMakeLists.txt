@@ -97,6 +97,11 @@ if(EXISTS /usr/bin/python3)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/spec_example_matches.py
                    ${PROJECT_SOURCE_DIR}/formats/STORE.md
                    ${CMAKE_CURRENT_SOURCE_DIR}/formats/store_example.py)
+  # The NIfTI reader against nibabel on nibabel's sample files (Debian python3-nibabel).
+  add_test(NAME formats.NiftiMatchesNibabel
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/nifti_matches_nibabel.py
+                   $<TARGET_FILE:kinvis> ${CMAKE_CURRENT_BINARY_DIR}/nifti-nibabel)
+  set_tests_properties(formats.NiftiMatchesNibabel PROPERTIES TIMEOUT 300)
 endif()
 
 # The folders' layering (runtime/README.md), checked on every include.

@@ -151,6 +151,41 @@ TEST(StoreFixtures, InfoReportsEachFormatVersionAndItsEncodings) {
   }
 }
 
+// nibabel's sample series (Debian python3-nibabel), oblique by 9°: preprocess says both, reads
+// the volume asked for, and refuses one the file does not have or a volume index for a format
+// without series. (tests/formats/nifti_matches_nibabel.py compares the voxels with nibabel's.)
+TEST(NiftiInput, PreprocessSaysWhatItReadOfAnObliqueSeries) {
+  const std::string series = "/usr/lib/python3/dist-packages/nibabel/tests/data/example4d.nii.gz";
+  const testing::ScratchDir dir("real-data-nifti");
+  const std::string store = dir.file("series.kvs");
+  const std::string preprocess = kinvisExecutable() + " preprocess " + shellQuote(series) + " -o " +
+                                 shellQuote(store) + " --plain";
+  const auto first = runCommand(preprocess);
+  ASSERT_EQ(first.exitCode, 0) << first.output;
+  EXPECT_NE(first.output.find("example4d.nii.gz: a series of 2 volumes: volume 0 is read "
+                              "(--volume-index chooses another)"),
+            std::string::npos)
+      << first.output;
+  EXPECT_NE(first.output.find("the sform is oblique (up to 9.3°"), std::string::npos)
+      << first.output;
+  const auto second = runCommand(preprocess + " --force --volume-index 1");
+  EXPECT_EQ(second.exitCode, 0) << second.output;
+  EXPECT_NE(second.output.find("volume 1 is read"), std::string::npos) << second.output;
+
+  const auto missing = runCommand(preprocess + " --force --volume-index 2");
+  EXPECT_EQ(missing.exitCode, 2) << missing.output;
+  EXPECT_NE(missing.output.find("has 2 volumes; there is no volume 2"), std::string::npos)
+      << missing.output;
+  const std::string inr = testing::cgalDataFile("images/skull_2.9.inr");
+  if (!inr.empty()) {
+    const auto notNifti =
+        runCommand(kinvisExecutable() + " preprocess " + shellQuote(inr) + " -o " +
+                   shellQuote(dir.file("inr.kvs")) + " --volume-index 0");
+    EXPECT_EQ(notNifti.exitCode, 2) << notNifti.output;
+    EXPECT_NE(notNifti.output.find("is not a NIfTI file"), std::string::npos) << notNifti.output;
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Cgal, RealData,
                          ::testing::Values(RealDataCase{"Skull", "images/skull_2.9.inr", "f32", 6},
                                            RealDataCase{"Liver", "images/liver.inr.gz", "u8", 0}),

@@ -170,6 +170,31 @@ std::map<std::string, std::map<std::string, std::string>> makeSeeds(const Scratc
   seeds["inr"]["seed-f32"] = inrFile("TYPE=float\nPIXSIZE=32 bits\n", voxels(ScalarType::kF32, n));
   seeds["inr_gz"]["seed-u16"] = gzipBytes(inrU16);
 
+  // NIfTI: a flipped, permuted sform over u16 (the oriented reads), a NIfTI-2 series of two
+  // f32 volumes with a slope (the value map), both byte orders.
+  testing::NiftiFields sform;
+  sform.dim = {3, 8, 6, 4, 1, 1, 1, 1};
+  sform.datatype = 512;
+  sform.bitpix = 16;
+  sform.sformCode = 1;
+  sform.srow = {{{0, -1, 0, 5}, {0.5, 0, 0, 0}, {0, 0, 2, -3}}};
+  const std::string niftiU16 = testing::niftiHeader(sform) + voxels(ScalarType::kU16, n);
+  seeds["nifti"]["seed-sform-u16"] = niftiU16;
+  testing::NiftiFields series;
+  series.version = 2;
+  series.endian = Endian::kBig;
+  series.dim = {4, 8, 6, 4, 2, 1, 1, 1};
+  series.datatype = 16;
+  series.bitpix = 32;
+  series.slope = 2;
+  series.intercept = -1;
+  series.qformCode = 1;
+  series.quatern = {0, 0, 0.70710678, 1, 2, 3};
+  series.pixdim = {-1, 0.5, 1, 2, 0, 0, 0, 0};
+  seeds["nifti"]["seed-v2-series-f32"] =
+      testing::niftiHeader(series) + voxels(ScalarType::kF32, 2 * n, Endian::kBig);
+  seeds["nifti_gz"]["seed-sform-u16"] = gzipBytes(niftiU16);
+
   seeds["hdf5_volume"]["seed-contiguous-u16"] = hdf5File(dir, H5T_STD_U16LE, false);
   seeds["hdf5_volume"]["seed-chunked-deflate-f32"] = hdf5File(dir, H5T_IEEE_F32LE, true);
 

@@ -169,6 +169,12 @@ Outcome inr(const std::uint8_t* data, std::size_t size) {
 Outcome inrGzip(const std::uint8_t* data, std::size_t size) {
   return volumeFile(data, size, "input.inr.gz");
 }
+Outcome nifti(const std::uint8_t* data, std::size_t size) {
+  return volumeFile(data, size, "input.nii");
+}
+Outcome niftiGzip(const std::uint8_t* data, std::size_t size) {
+  return volumeFile(data, size, "input.nii.gz");
+}
 Outcome hdf5Volume(const std::uint8_t* data, std::size_t size) {
   return volumeFile(data, size, "input.h5", ":/volume");
 }
@@ -269,6 +275,8 @@ const std::vector<Target>& targets() {
       {"metaimage", "MetaImage .mha (data LOCAL, raw or zlib)", metaImage},
       {"inr", "INR (.inr)", inr},
       {"inr_gz", "INR in a gzip stream (.inr.gz)", inrGzip},
+      {"nifti", "NIfTI-1 or -2 (.nii)", nifti},
+      {"nifti_gz", "NIfTI in a gzip stream (.nii.gz)", niftiGzip},
       {"hdf5_volume", "an HDF5 file's /volume dataset", hdf5Volume},
       {"vdb", "an OpenVDB file's first scalar grid", vdb},
       {"mesh_obj", "an OBJ mesh", meshObj},

@@ -187,4 +187,86 @@ std::pair<Index3, Index3> randomBox(Index3 dims, std::mt19937& random) {
   return {begin, count};
 }
 
+namespace {
+
+class Writer {
+ public:
+  Writer(std::size_t size, Endian endian) : bytes_(size, '\0'), endian_(endian) {}
+  template <typename T>
+  void put(std::size_t offset, T value) {
+    char raw[sizeof(T)];
+    std::memcpy(raw, &value, sizeof raw);
+    if ((endian_ == Endian::kBig) == (std::endian::native == std::endian::little))
+      for (std::size_t i = 0; i < sizeof raw / 2; ++i) std::swap(raw[i], raw[sizeof raw - 1 - i]);
+    std::memcpy(bytes_.data() + offset, raw, sizeof raw);
+  }
+  void text(std::size_t offset, const std::string& text) {
+    std::memcpy(bytes_.data() + offset, text.data(), text.size());
+  }
+  std::string bytes() const { return bytes_; }
+
+ private:
+  std::string bytes_;
+  Endian endian_;
+};
+
+}  // namespace
+
+std::string niftiHeader(const NiftiFields& f) {
+  const bool one = f.version == 1;
+  const std::size_t size = one ? 348 : 540;
+  Writer w(size, f.endian);
+  w.put<std::int32_t>(0, static_cast<std::int32_t>(size));
+  if (one) {
+    for (int i = 0; i < 8; ++i)
+      w.put<std::int16_t>(40 + 2 * static_cast<std::size_t>(i),
+                          static_cast<std::int16_t>(f.dim[static_cast<std::size_t>(i)]));
+    w.put<std::int16_t>(70, static_cast<std::int16_t>(f.datatype));
+    w.put<std::int16_t>(72, static_cast<std::int16_t>(f.bitpix));
+    for (int i = 0; i < 8; ++i)
+      w.put<float>(76 + 4 * static_cast<std::size_t>(i),
+                   static_cast<float>(f.pixdim[static_cast<std::size_t>(i)]));
+    w.put<float>(108, static_cast<float>(f.voxOffset < 0 ? (f.pair ? 0 : 352) : f.voxOffset));
+    w.put<float>(112, static_cast<float>(f.slope));
+    w.put<float>(116, static_cast<float>(f.intercept));
+    w.put<std::int16_t>(252, static_cast<std::int16_t>(f.qformCode));
+    w.put<std::int16_t>(254, static_cast<std::int16_t>(f.sformCode));
+    for (int i = 0; i < 6; ++i)
+      w.put<float>(256 + 4 * static_cast<std::size_t>(i),
+                   static_cast<float>(f.quatern[static_cast<std::size_t>(i)]));
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c)
+        w.put<float>(
+            280 + 16 * static_cast<std::size_t>(r) + 4 * static_cast<std::size_t>(c),
+            static_cast<float>(f.srow[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)]));
+    w.text(344, std::string(f.pair ? "ni1" : "n+1") + '\0');
+  } else {
+    w.text(4, std::string(f.pair ? "ni2" : "n+2") + '\0' + "\r\n\032\n");
+    w.put<std::int16_t>(12, static_cast<std::int16_t>(f.datatype));
+    w.put<std::int16_t>(14, static_cast<std::int16_t>(f.bitpix));
+    for (int i = 0; i < 8; ++i)
+      w.put<std::int64_t>(16 + 8 * static_cast<std::size_t>(i), f.dim[static_cast<std::size_t>(i)]);
+    for (int i = 0; i < 8; ++i)
+      w.put<double>(104 + 8 * static_cast<std::size_t>(i), f.pixdim[static_cast<std::size_t>(i)]);
+    w.put<std::int64_t>(
+        168, static_cast<std::int64_t>(f.voxOffset < 0 ? (f.pair ? 0 : 544) : f.voxOffset));
+    w.put<double>(176, f.slope);
+    w.put<double>(184, f.intercept);
+    w.put<std::int32_t>(344, f.qformCode);
+    w.put<std::int32_t>(348, f.sformCode);
+    for (int i = 0; i < 6; ++i)
+      w.put<double>(352 + 8 * static_cast<std::size_t>(i), f.quatern[static_cast<std::size_t>(i)]);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c)
+        w.put<double>(400 + 32 * static_cast<std::size_t>(r) + 8 * static_cast<std::size_t>(c),
+                      f.srow[static_cast<std::size_t>(r)][static_cast<std::size_t>(c)]);
+  }
+  std::string header = w.bytes();
+  if (f.pair) return header;
+  header += std::string(4, '\0');  // no extensions
+  if (f.voxOffset > static_cast<double>(header.size()))
+    header.append(static_cast<std::size_t>(f.voxOffset) - header.size(), '\0');
+  return header;
+}
+
 }  // namespace kinvis::testing

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -49,6 +50,26 @@ std::pair<Index3, Index3> randomBox(Index3 dims, std::mt19937& random);
 // Passes when every voxel of `volume` equals `expected`; the failure names the first that
 // differs.
 ::testing::AssertionResult voxelsEqual(VolumeSource& volume, const std::vector<double>& expected);
+
+// A NIfTI header written field by field at the offsets of the NIfTI-1 and NIfTI-2 standards
+// (nifti1.h, nifti2.h), independently of the reader. The defaults: a little-endian
+// single-file NIfTI-1 of 3 × 4 × 5 u8 voxels without an affine.
+struct NiftiFields {
+  int version = 1;
+  Endian endian = Endian::kLittle;
+  bool pair = false;  // "ni1" / "ni2" magic, voxels in a .img
+  std::array<std::int64_t, 8> dim{3, 3, 4, 5, 1, 1, 1, 1};
+  int datatype = 2, bitpix = 8;
+  std::array<double, 8> pixdim{1, 1, 1, 1, 0, 0, 0, 0};
+  double voxOffset = -1;  // -1: right after the header (and its 4 extension bytes)
+  double slope = 0, intercept = 0;
+  int qformCode = 0, sformCode = 0;
+  std::array<double, 6> quatern{};  // b, c, d, qoffset x, y, z
+  std::array<std::array<double, 4>, 3> srow{};
+};
+
+// The header, and for a single file its four extension bytes, padded to vox_offset.
+std::string niftiHeader(const NiftiFields& fields);
 
 // A file that a reader must refuse: its bytes, and part of the InputError message it gives
 // besides the file name.
