@@ -34,6 +34,7 @@ find_package(nlohmann_json CONFIG REQUIRED)
 find_package(OpenVDB REQUIRED COMPONENTS openvdb)
 find_package(assimp CONFIG REQUIRED)
 find_package(PNG REQUIRED)
+find_package(TIFF REQUIRED)
 # Open MPI (Debian's libopenmpi-dev), optional: `mpirun -n N kinvis preprocess` splits the
 # work between processes (app/mpi_ranks.cpp); without it preprocessing runs as one process.
 find_package(MPI COMPONENTS C)

@@ -11,13 +11,15 @@
 #include "formats/metaimage.h"
 #include "formats/nifti.h"
 #include "formats/nrrd.h"
+#include "formats/tiff_volume.h"
 #include "formats/vdb_volume.h"
 
 namespace kinvis {
 
 const char* supportedVolumeFormats() {
   return "raw ({dims}, {type}), NRRD (.nrrd, .nhdr), MetaImage (.mhd, .mha), INR (.inr, "
-         ".inr.gz), NIfTI (.nii, .nii.gz, .hdr / .img), OpenVDB (.vdb), HDF5 (file.h5:/dataset)";
+         ".inr.gz), NIfTI (.nii, .nii.gz, .hdr / .img), TIFF stacks (.tif, .tiff, a folder of "
+         "slices), OpenVDB (.vdb), HDF5 (file.h5:/dataset)";
 }
 
 namespace {
@@ -88,8 +90,9 @@ std::unique_ptr<VolumeSource> openRaw(const VolumeRequest& request) {
 }  // namespace
 
 bool looksLikeVolumeFile(const std::string& path) {
-  for (const char* extension : {".nrrd", ".nhdr", ".mhd", ".mha", ".inr", ".inr.gz", ".nii",
-                                ".nii.gz", ".hdr", ".vdb", ".h5", ".hdf5", ".he5", ".raw"})
+  for (const char* extension :
+       {".nrrd", ".nhdr", ".mhd", ".mha", ".inr", ".inr.gz", ".nii", ".nii.gz", ".hdr", ".tif",
+        ".tiff", ".vdb", ".h5", ".hdf5", ".he5", ".raw"})
     if (endsWith(path, extension)) return true;
   std::string file, dataset;
   return splitHdf5Spec(path, file, dataset);
@@ -124,6 +127,9 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
     return std::make_unique<GeometryOverride>(
         openNiftiVolume(input, request.volumeIndex, request.spoolDir), request.spacing,
         request.origin);
+  if (endsWith(input, ".tif") || endsWith(input, ".tiff") || std::filesystem::is_directory(input))
+    return std::make_unique<GeometryOverride>(openTiffVolume(input, request.spoolDir),
+                                              request.spacing, request.origin);
 
   std::optional<RawLayout> layout;
   if (endsWith(input, ".nrrd") || endsWith(input, ".nhdr"))

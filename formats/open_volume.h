@@ -28,8 +28,8 @@ struct VolumeRequest {
 };
 
 // Formats: raw (with --dims and --type; also from standard input), NRRD (.nrrd, .nhdr),
-// MetaImage (.mhd, .mha), INR (.inr, .inr.gz), NIfTI (.nii, .nii.gz, .hdr / .img), OpenVDB
-// (.vdb), HDF5 (file.h5:/dataset).
+// MetaImage (.mhd, .mha), INR (.inr, .inr.gz), NIfTI (.nii, .nii.gz, .hdr / .img), TIFF stacks
+// (.tif, .tiff, or a folder of slices), OpenVDB (.vdb), HDF5 (file.h5:/dataset).
 // Throws InputError for an unknown format or a bad file, UsageError for missing raw options.
 // OpenVDB and HDF5 read in a child process (formats/isolated_volume.h), so a file that crashes
 // them or makes them loop is an InputError too; the other readers are kinvis's own.

@@ -500,6 +500,20 @@ std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::
   return std::make_unique<RawFileVolume>(layout, fd, where);
 }
 
+std::unique_ptr<VolumeSource> spoolVolume(const VolumeInfo& info, const VoxelStream& readSome,
+                                          const std::string& spoolDir) {
+  const std::string& where = info.description;
+  const std::uint64_t voxels = validateVolumeInfo(info, where);
+  RawLayout layout;
+  layout.info = info;
+  layout.dataPath = where;
+  layout.endian = kHostLittle ? Endian::kLittle : Endian::kBig;
+  layout.exactSize = true;
+  const int fd = spool(readSome, voxels * scalarTypeSize(info.type), true, where, spoolDir,
+                       "the file is damaged");
+  return std::make_unique<RawFileVolume>(layout, fd, where);
+}
+
 MemoryVolume::MemoryVolume(VolumeInfo info, std::vector<float> voxels)
     : info_(std::move(info)), voxels_(std::move(voxels)) {
   KINVIS_CHECK_EQ(static_cast<std::int64_t>(voxels_.size()), info_.dims.volume());

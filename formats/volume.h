@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -146,6 +147,14 @@ inline constexpr std::uint64_t kRawReadBufferBytes = std::uint64_t(1) << 20;
 // Opens a raw-layout volume. Gzip data and standard input are spooled into `spoolDir`
 // (a temporary file, removed when the source is destroyed).
 std::unique_ptr<VolumeSource> openRawVolume(const RawLayout& layout, const std::string& spoolDir);
+
+// A volume whose voxels (x fastest, `info.type` in the host's byte order) a decoder produces
+// in order, `readSome(data, bytes)` filling up to `bytes` and returning how many (0 at the
+// end): they are spooled into `spoolDir` first, then read at random like a raw file. Too few
+// or too many bytes are an InputError naming `info.description`.
+using VoxelStream = std::function<long(unsigned char* data, std::size_t bytes)>;
+std::unique_ptr<VolumeSource> spoolVolume(const VolumeInfo& info, const VoxelStream& readSome,
+                                          const std::string& spoolDir);
 
 // A volume held in memory (tests, small coarse levels).
 class MemoryVolume final : public VolumeSource {

@@ -102,6 +102,11 @@ if(EXISTS /usr/bin/python3)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/nifti_matches_nibabel.py
                    $<TARGET_FILE:kinvis> ${CMAKE_CURRENT_BINARY_DIR}/nifti-nibabel)
   set_tests_properties(formats.NiftiMatchesNibabel PROPERTIES TIMEOUT 300)
+  # TIFF stacks written by tifffile and tiffcp (Debian python3-tifffile, libtiff-tools).
+  add_test(NAME formats.TiffMatchesTifffile
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/tiff_matches_tifffile.py
+                   $<TARGET_FILE:kinvis> ${CMAKE_CURRENT_BINARY_DIR}/tiff-tifffile)
+  set_tests_properties(formats.TiffMatchesTifffile PROPERTIES TIMEOUT 300)
 endif()
 
 # The folders' layering (runtime/README.md), checked on every include.

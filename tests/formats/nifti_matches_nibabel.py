@@ -8,15 +8,13 @@ lengths) and origin (its offset); `kinvis preprocess` of the NIfTI file and of t
 must give stores whose every brick is equal, whose geometry is nibabel's, and whose up axis is
 +z (superior). Usage: nifti_matches_nibabel.py KINVIS SCRATCH_FOLDER
 """
-import json
 import os
-import subprocess
 import sys
 
-import h5py
-import hdf5plugin  # noqa: F401  (the Blosc filter the stores' chunks use)
 import nibabel
 import numpy as np
+
+from store_interop import info, preprocess_raw, run, store_differences
 
 DATA = os.path.join(os.path.dirname(nibabel.__file__), "tests", "data")
 # (file, volume of a series or None); anatomical.nii is big-endian LAS with qform and sform,
@@ -31,23 +29,6 @@ CASES = [
     ("reoriented_anat_moved.nii", None),
     ("standard.nii.gz", None),
 ]
-KINVIS_TYPES = {"uint8": "u8", "int8": "i8", "uint16": "u16", "int16": "i16",
-                "uint32": "u32", "int32": "i32", "float32": "f32", "float64": "f64"}
-
-
-def run(args):
-    done = subprocess.run(args, capture_output=True, text=True)
-    if done.returncode != 0:
-        sys.exit("failed (%d): %s\n%s" % (done.returncode, " ".join(args), done.stderr))
-    return done
-
-
-def datasets(path):
-    found = {}
-    with h5py.File(path, "r") as f:
-        f["levels"].visititems(
-            lambda name, item: found.__setitem__(name, item[()]) if isinstance(item, h5py.Dataset) else None)
-    return found
 
 
 def main():
@@ -60,38 +41,26 @@ def main():
         data = np.asanyarray(image.dataobj)
         if data.ndim == 4:
             data = data[..., 0 if volume is None else volume]
-        data = data.astype(data.dtype.newbyteorder("<"))
         spacing = np.linalg.norm(image.affine[:3, :3], axis=0)
         origin = image.affine[:3, 3]
-        raw = os.path.join(scratch, "nibabel.raw")
-        with open(raw, "wb") as out:
-            out.write(data.tobytes(order="F"))  # x fastest
         from_nifti = os.path.join(scratch, "nifti.kvs")
         from_raw = os.path.join(scratch, "raw.kvs")
         command = [kinvis, "preprocess", os.path.join(DATA, name), "-o", from_nifti, "--force", "-q"]
         if volume is not None:
             command += ["--volume-index", str(volume)]
         run(command)
-        run([kinvis, "preprocess", raw, "-o", from_raw, "--force", "-q",
-             "--dims", *[str(n) for n in data.shape], "--type", KINVIS_TYPES[data.dtype.name],
-             "--spacing", *[repr(float(s)) for s in spacing],
-             "--origin", *[repr(float(o)) for o in origin]])
-        info = json.loads(run([kinvis, "info", from_nifti, "--json"]).stdout)
-        level0 = info["levels"][0]
+        preprocess_raw(kinvis, data, os.path.join(scratch, "nibabel.raw"), from_raw, spacing, origin)
+        described = info(kinvis, from_nifti)
+        level0 = described["levels"][0]
         if level0["dims"] != list(data.shape):
             failures.append("%s: dims %s, nibabel %s" % (label, level0["dims"], list(data.shape)))
         if not np.allclose(level0["spacing"], spacing, rtol=1e-6, atol=0):
             failures.append("%s: spacing %s, nibabel %s" % (label, level0["spacing"], spacing))
         if not np.allclose(level0["origin"], origin, rtol=0, atol=1e-4):
             failures.append("%s: origin %s, nibabel %s" % (label, level0["origin"], origin))
-        if info.get("up_axis") != "+z":
-            failures.append("%s: up axis %r, not +z" % (label, info.get("up_axis")))
-        a, b = datasets(from_nifti), datasets(from_raw)
-        if sorted(a) != sorted(b):
-            failures.append("%s: datasets %s against %s" % (label, sorted(a), sorted(b)))
-        for key in sorted(set(a) & set(b)):
-            if a[key].shape != b[key].shape or a[key].tobytes() != b[key].tobytes():
-                failures.append("%s: %s differs from nibabel's voxels as raw" % (label, key))
+        if described.get("up_axis") != "+z":
+            failures.append("%s: up axis %r, not +z" % (label, described.get("up_axis")))
+        failures += store_differences(label, from_nifti, from_raw)
         print("%s: %s %s, spacing %s, origin %s: %s" % (
             label, list(data.shape), data.dtype.name, np.round(spacing, 4).tolist(),
             np.round(origin, 4).tolist(), "equal" if not failures else "see below"))

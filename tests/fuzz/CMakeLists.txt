@@ -1,7 +1,7 @@
 # The fuzz targets (README.md). In the normal build: the replay of tests/fuzz/corpus and
 # tests/fuzz/regressions and the seed tests (tests/CMakeLists.txt). With KINVIS_FUZZ (the
 # `fuzz` preset, clang): one libFuzzer executable per target, all built by `--target fuzz`.
-set(KINVIS_FUZZ_TARGETS raw nrrd metaimage inr inr_gz nifti nifti_gz hdf5_volume vdb mesh_obj
+set(KINVIS_FUZZ_TARGETS raw nrrd metaimage inr inr_gz nifti nifti_gz tiff hdf5_volume vdb mesh_obj
     mesh_off mesh_ply mesh_stl store)
 set(KINVIS_FUZZ_TARGETS ${KINVIS_FUZZ_TARGETS} PARENT_SCOPE)
 

@@ -36,6 +36,50 @@ std::string voxels(ScalarType type, std::int64_t count, Endian endian = Endian::
   return encodeVoxels(sampleValues(type, count), type, endian);
 }
 
+// A baseline TIFF of `pages` uncompressed little-endian u16 pages of 8 × 6 (each page's IFD
+// after its pixels), written by hand: the seeds' only TIFF writer.
+std::string tiffStack(int pages) {
+  std::string file("II*\0\0\0\0\0", 8);
+  const auto put32 = [&](std::size_t at, std::uint32_t value) {
+    for (int b = 0; b < 4; ++b)
+      file[at + static_cast<std::size_t>(b)] = static_cast<char>(value >> (8 * b));
+  };
+  const auto append16 = [&](std::uint16_t value) {
+    file += static_cast<char>(value & 0xff);
+    file += static_cast<char>(value >> 8);
+  };
+  const auto append32 = [&](std::uint32_t value) {
+    append16(static_cast<std::uint16_t>(value & 0xffff));
+    append16(static_cast<std::uint16_t>(value >> 16));
+  };
+  std::size_t link = 4;  // where the offset of the next IFD goes
+  for (int page = 0; page < pages; ++page) {
+    const auto pixels = static_cast<std::uint32_t>(file.size());
+    file += encodeVoxels(sampleValues(ScalarType::kU16, 48), ScalarType::kU16, Endian::kLittle);
+    put32(link, static_cast<std::uint32_t>(file.size()));
+    // ImageWidth, ImageLength, BitsPerSample, Compression (none), Photometric (min is black),
+    // StripOffsets, SamplesPerPixel, RowsPerStrip, StripByteCounts.
+    const std::uint32_t entries[][3] = {{256, 4, 8}, {257, 4, 6}, {258, 3, 16},
+                                        {259, 3, 1}, {262, 3, 1}, {273, 4, pixels},
+                                        {277, 3, 1}, {278, 4, 6}, {279, 4, 96}};
+    append16(static_cast<std::uint16_t>(std::size(entries)));
+    for (const auto& [tag, type, value] : entries) {
+      append16(static_cast<std::uint16_t>(tag));
+      append16(static_cast<std::uint16_t>(type));
+      append32(1);
+      if (type == 3) {
+        append16(static_cast<std::uint16_t>(value));
+        append16(0);
+      } else {
+        append32(value);
+      }
+    }
+    link = file.size();
+    append32(0);
+  }
+  return file;
+}
+
 std::string nrrdHeader(const std::string& type, const std::string& encoding,
                        const std::string& more = {}) {
   return "NRRD0004\ntype: " + type + "\ndimension: 3\nsizes: 8 6 4\nencoding: " + encoding +
@@ -194,6 +238,8 @@ std::map<std::string, std::map<std::string, std::string>> makeSeeds(const Scratc
   seeds["nifti"]["seed-v2-series-f32"] =
       testing::niftiHeader(series) + voxels(ScalarType::kF32, 2 * n, Endian::kBig);
   seeds["nifti_gz"]["seed-sform-u16"] = gzipBytes(niftiU16);
+
+  seeds["tiff"]["seed-u16-pages"] = tiffStack(4);
 
   seeds["hdf5_volume"]["seed-contiguous-u16"] = hdf5File(dir, H5T_STD_U16LE, false);
   seeds["hdf5_volume"]["seed-chunked-deflate-f32"] = hdf5File(dir, H5T_IEEE_F32LE, true);

@@ -175,6 +175,9 @@ Outcome nifti(const std::uint8_t* data, std::size_t size) {
 Outcome niftiGzip(const std::uint8_t* data, std::size_t size) {
   return volumeFile(data, size, "input.nii.gz");
 }
+Outcome tiff(const std::uint8_t* data, std::size_t size) {
+  return volumeFile(data, size, "input.tif");
+}
 Outcome hdf5Volume(const std::uint8_t* data, std::size_t size) {
   return volumeFile(data, size, "input.h5", ":/volume");
 }
@@ -277,6 +280,7 @@ const std::vector<Target>& targets() {
       {"inr_gz", "INR in a gzip stream (.inr.gz)", inrGzip},
       {"nifti", "NIfTI-1 or -2 (.nii)", nifti},
       {"nifti_gz", "NIfTI in a gzip stream (.nii.gz)", niftiGzip},
+      {"tiff", "a multi-page TIFF stack (.tif) through libtiff", tiff},
       {"hdf5_volume", "an HDF5 file's /volume dataset", hdf5Volume},
       {"vdb", "an OpenVDB file's first scalar grid", vdb},
       {"mesh_obj", "an OBJ mesh", meshObj},
