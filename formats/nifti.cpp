@@ -81,7 +81,9 @@ std::string formatReal(double value) {
   return text;
 }
 
-ScalarType niftiType(int datatype, int bitpix, const std::string& path) {
+// The voxel type by datatype alone: bitpix, which some old writers get wrong, is ignored, as
+// nibabel and nifti1_io ignore it.
+ScalarType niftiType(int datatype, const std::string& path) {
   ScalarType type;
   switch (datatype) {
     case 2:
@@ -130,11 +132,6 @@ ScalarType niftiType(int datatype, int bitpix, const std::string& path) {
     default:
       throw InputError("unknown datatype " + std::to_string(datatype), path);
   }
-  if (bitpix != static_cast<int>(8 * scalarTypeSize(type)))
-    throw InputError("bitpix " + std::to_string(bitpix) + " does not match datatype " +
-                         std::to_string(datatype) + " (" +
-                         std::to_string(8 * scalarTypeSize(type)) + " bits)",
-                     path);
   return type;
 }
 
@@ -266,8 +263,7 @@ NiftiHeader readNiftiHeader(const std::string& path) {
   }
 
   const int datatype = header.version == 1 ? h.at<std::int16_t>(70) : h.at<std::int16_t>(12);
-  const int bitpix = header.version == 1 ? h.at<std::int16_t>(72) : h.at<std::int16_t>(14);
-  header.type = niftiType(datatype, bitpix, headerPath);
+  header.type = niftiType(datatype, headerPath);
 
   double pixdim[8];
   for (int i = 0; i < 8; ++i)
@@ -308,12 +304,18 @@ NiftiHeader readNiftiHeader(const std::string& path) {
     }
   } else if (qformCode > 0) {
     header.affine = NiftiHeader::Affine::kQform;
-    const Vec3d voxel{std::abs(pixdim[1]), std::abs(pixdim[2]), std::abs(pixdim[3])};
+    // A zero or unknown voxel size taken as 1, as nifti1_io takes it.
+    Vec3d voxel;
+    for (int a = 0; a < 3; ++a) {
+      const double step = std::abs(pixdim[a + 1]);
+      voxel[a] = std::isfinite(step) && step > 0 ? step : 1.0;
+    }
     header.columns = qformColumns(real(256, 352), real(260, 360), real(264, 368), pixdim[0], voxel);
     header.offset = {real(268, 376), real(272, 384), real(276, 392)};
   } else {
     for (int a = 0; a < 3; ++a) {
-      // Method 1 of nifti1.h: the voxel sizes alone (a zero or unknown one taken as 1).
+      // Method 1 of nifti1.h: the voxel sizes alone (a zero or unknown one taken as 1), with
+      // x as stored (nibabel's fallback flips x and centres the origin, as Analyze did).
       const double s = std::abs(pixdim[a + 1]);
       header.columns[static_cast<std::size_t>(a)][a] = std::isfinite(s) && s > 0 ? s : 1.0;
     }

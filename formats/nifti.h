@@ -17,7 +17,9 @@ namespace kinvis {
 // byte order, where they start, the value map (scl_slope, scl_inter; identity when the slope
 // is 0 or not finite, as nibabel reads it) and the affine from voxel indices to the scanner's
 // right-anterior-superior world: the sform where sform_code > 0, else the qform where
-// qform_code > 0, else none (voxel axes as world axes, pixdim the spacing).
+// qform_code > 0, else none (voxel axes as world axes, pixdim the spacing: the standard's method
+// 1; nibabel's fallback instead flips x and centres the origin, as Analyze did). The voxel type
+// is datatype's; bitpix is not checked (nibabel and nifti1_io ignore it too).
 struct NiftiHeader {
   int version = 1;  // 1 or 2
   Endian endian = Endian::kLittle;

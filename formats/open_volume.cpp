@@ -108,6 +108,11 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
                          " describes its own dimensions and type: {dims}, {type} and "
                          "{header_bytes} are for raw input only",
                      "leave them out");
+  const bool nifti = endsWith(input, ".nii") || endsWith(input, ".nii.gz") ||
+                     endsWith(input, ".hdr") || endsWith(input, ".img");
+  if (request.volumeIndex && (!nifti || request.raw.dims))
+    throw UsageError("{volume_index} chooses a volume of a NIfTI series; " + input +
+                     " is not a NIfTI file");
   if (input == "-" || request.raw.dims) return openRaw(request);
   if (request.raw.type && !described)
     throw UsageError("raw input needs {dims} X Y Z and {type}",
@@ -118,18 +123,14 @@ std::unique_ptr<VolumeSource> openVolume(const VolumeRequest& request) {
     return std::make_unique<GeometryOverride>(openHdf5Isolated(file, dataset), request.spacing,
                                               request.origin);
   if (!std::filesystem::exists(input)) throw InputError("no such file", input);
-  const bool nifti = endsWith(input, ".nii") || endsWith(input, ".nii.gz") ||
-                     endsWith(input, ".hdr") || endsWith(input, ".img");
-  if (request.volumeIndex && !nifti)
-    throw UsageError("{volume_index} chooses a volume of a NIfTI series; " + input +
-                     " is not a NIfTI file");
   if (nifti)
     return std::make_unique<GeometryOverride>(
         openNiftiVolume(input, request.volumeIndex, request.spoolDir), request.spacing,
         request.origin);
   if (endsWith(input, ".tif") || endsWith(input, ".tiff") || std::filesystem::is_directory(input))
-    return std::make_unique<GeometryOverride>(openTiffVolume(input, request.spoolDir),
-                                              request.spacing, request.origin);
+    return std::make_unique<GeometryOverride>(
+        openTiffVolume(input, request.spoolDir, request.spacing.has_value()), request.spacing,
+        request.origin);
 
   std::optional<RawLayout> layout;
   if (endsWith(input, ".nrrd") || endsWith(input, ".nhdr"))

@@ -104,7 +104,7 @@ class OrientedVolume final : public VolumeSource {
     const std::int64_t plane = count.x * count.y;
     const std::int64_t planes = std::clamp<std::int64_t>(
         static_cast<std::int64_t>(kOrientBufferBytes / sizeof(float)) / plane, 1, count.z);
-    thread_local std::vector<float> buffer;
+    std::vector<float> buffer;  // per read: one volume may wrap another
     for (std::int64_t z0 = 0; z0 < count.z; z0 += planes) {
       const Index3 part{count.x, count.y, std::min(planes, count.z - z0)};
       const Index3 partBegin{begin.x, begin.y, begin.z + z0};

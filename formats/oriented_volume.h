@@ -23,7 +23,9 @@ struct AxisFrame {
 
 // What an affine from voxel indices to world coordinates (world = columns · index + offset)
 // comes to in its nearest axis-aligned frame: each file axis assigned to the world axis it runs
-// most nearly along (the largest component first, as nibabel's io_orientation assigns them),
+// most nearly along (the largest component of all first, then the largest left; nibabel's
+// io_orientation takes the file axes in order after removing shear, which chooses otherwise
+// only for axes over about 30° oblique),
 // the spacing the columns' lengths, the origin the world position of the corner voxel that
 // becomes index 0. Exact for an affine without rotation; for an oblique one, the rotation to
 // the nearest frame is dropped and `obliqueDegrees` says how large it was at most.
@@ -46,8 +48,8 @@ std::string axisCodes(const AxisFrame& frame);
 // Reads `file` through `frame`, voxel v becoming scale · v + shift (in double, then float;
 // a voxel that leaves float's range is an InputError). `info` describes the result (dims
 // along the world axes, its geometry and type). Returns `file` itself when the frame is the
-// identity and the map is too, with `info` in place of its own. Reads hold a buffer of at most
-// kOrientBufferBytes per thread (or one plane of the box, if larger).
+// identity and the map is too, with `info` in place of its own. Each read holds a buffer of at
+// most kOrientBufferBytes (or one plane of the box, if larger) while it runs.
 inline constexpr std::uint64_t kOrientBufferBytes = std::uint64_t(1) << 20;
 std::unique_ptr<VolumeSource> orientVolume(std::unique_ptr<VolumeSource> file,
                                            const AxisFrame& frame, double scale, double shift,

@@ -4,9 +4,9 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdarg>
 #include <cstdio>
-#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -76,11 +76,18 @@ SliceFormat sliceFormat(TIFF* tiff, const std::string& where) {
   TIFFGetFieldDefaulted(tiff, TIFFTAG_SAMPLESPERPIXEL, &samples);
   TIFFGetFieldDefaulted(tiff, TIFFTAG_BITSPERSAMPLE, &bits);
   TIFFGetFieldDefaulted(tiff, TIFFTAG_SAMPLEFORMAT, &sampleFormat);
+  std::uint32_t depth = 1;
+  if (TIFFGetField(tiff, TIFFTAG_IMAGEDEPTH, &depth) && depth > 1)
+    throw InputError("a page " + std::to_string(depth) +
+                         " voxels deep (SGI's ImageDepth) is not supported; kinvis reads a "
+                         "slice a page",
+                     where);
   if (samples != 1)
     throw InputError(std::to_string(samples) +
                          " samples per pixel (colour or channels); kinvis reads greyscale "
                          "slices, one sample a pixel",
-                     where, "save one channel as its own stack (Fiji: Image > Color > Split Channels)");
+                     where,
+                     "save one channel as its own stack (Fiji: Image > Color > Split Channels)");
   if (TIFFGetField(tiff, TIFFTAG_PHOTOMETRIC, &photometric) && photometric == PHOTOMETRIC_PALETTE)
     throw InputError("a palette (indexed colour) image; kinvis reads greyscale values", where);
   const bool isFloat = sampleFormat == SAMPLEFORMAT_IEEEFP;
@@ -89,11 +96,16 @@ SliceFormat sliceFormat(TIFF* tiff, const std::string& where) {
     throw InputError("sample format " + std::to_string(sampleFormat) +
                          " (complex or undefined) is not supported",
                      where);
-  if (isFloat && bits == 32) format.type = ScalarType::kF32;
-  else if (isFloat && bits == 64) format.type = ScalarType::kF64;
-  else if (!isFloat && bits == 8) format.type = isSigned ? ScalarType::kI8 : ScalarType::kU8;
-  else if (!isFloat && bits == 16) format.type = isSigned ? ScalarType::kI16 : ScalarType::kU16;
-  else if (!isFloat && bits == 32) format.type = isSigned ? ScalarType::kI32 : ScalarType::kU32;
+  if (isFloat && bits == 32)
+    format.type = ScalarType::kF32;
+  else if (isFloat && bits == 64)
+    format.type = ScalarType::kF64;
+  else if (!isFloat && bits == 8)
+    format.type = isSigned ? ScalarType::kI8 : ScalarType::kU8;
+  else if (!isFloat && bits == 16)
+    format.type = isSigned ? ScalarType::kI16 : ScalarType::kU16;
+  else if (!isFloat && bits == 32)
+    format.type = isSigned ? ScalarType::kI32 : ScalarType::kU32;
   else
     throw InputError(std::to_string(bits) + "-bit " + (isFloat ? "float" : "integer") +
                          " samples are not supported (8, 16 or 32-bit integers, 32 or 64-bit "
@@ -127,10 +139,12 @@ class SliceBands {
                        static_cast<double>(kMaxBandBytes)))
       fail(("a row" + std::string(tiled_ ? " of tiles" : "") + " of " +
             std::to_string(static_cast<std::uint64_t>(bandBytes)) +
-            " bytes, more than kinvis decodes at once (256 MiB)").c_str());
+            " bytes, more than kinvis decodes at once (256 MiB)")
+               .c_str());
     band_.resize(rowBytes_ * bandRows_);
-    if (tiled_) tile_.resize(std::max<std::size_t>(static_cast<std::size_t>(TIFFTileSize(tiff)),
-                                                   std::size_t{tileWidth_} * tileHeight_ * voxelBytes));
+    if (tiled_)
+      tile_.resize(std::max<std::size_t>(static_cast<std::size_t>(TIFFTileSize(tiff)),
+                                         std::size_t{tileWidth_} * tileHeight_ * voxelBytes));
   }
 
   // The next band's bytes (rows top to bottom); empty once the slice has been read.
@@ -156,8 +170,8 @@ class SliceBands {
 
  private:
   [[noreturn]] void fail(const char* what) const {
-    throw InputError(std::string(what) + (lastTiffError.empty() ? std::string() : ": " + lastTiffError),
-                     where_);
+    throw InputError(
+        std::string(what) + (lastTiffError.empty() ? std::string() : ": " + lastTiffError), where_);
   }
 
   TIFF* tiff_;
@@ -194,7 +208,8 @@ std::map<std::string, std::string> imageJKeys(TIFF* tiff) {
 bool naturalLess(const std::string& a, const std::string& b) {
   std::size_t i = 0, j = 0;
   while (i < a.size() && j < b.size()) {
-    if (std::isdigit(static_cast<unsigned char>(a[i])) && std::isdigit(static_cast<unsigned char>(b[j]))) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) &&
+        std::isdigit(static_cast<unsigned char>(b[j]))) {
       std::size_t ei = i, ej = j;
       while (ei < a.size() && std::isdigit(static_cast<unsigned char>(a[ei]))) ++ei;
       while (ej < b.size() && std::isdigit(static_cast<unsigned char>(b[ej]))) ++ej;
@@ -229,11 +244,11 @@ std::vector<std::string> tiffSliceFiles(const std::string& folder) {
   return files;
 }
 
-std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std::string& spoolDir) {
+std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std::string& spoolDir,
+                                             bool spacingGiven) {
   const bool folder = std::filesystem::is_directory(path);
   const std::vector<std::string> files = folder ? tiffSliceFiles(path) : std::vector{path};
-  if (files.empty())
-    throw InputError("the folder holds no .tif or .tiff slices", path);
+  if (files.empty()) throw InputError("the folder holds no .tif or .tiff slices", path);
 
   // First the tags of every slice (cheap): the volume's size and type before any is decoded.
   VolumeInfo info;
@@ -247,6 +262,9 @@ std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std:
     int page = 0;
     do {
       const std::string where = pageName(file, page, !folder);
+      if (folder && page > 0)
+        throw InputError("a slice file of a folder has several pages", file,
+                         "give the multi-page file itself, not its folder");
       const SliceFormat format = sliceFormat(tiff.get(), where);
       if (slices == 0) {
         first = format;
@@ -264,16 +282,22 @@ std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std:
       }
       ++slices;
       ++page;
-      if (folder && page > 1)
-        throw InputError("a slice file of a folder has several pages", file,
-                         "give the multi-page file itself, not its folder");
       lastTiffError.clear();
     } while (TIFFReadDirectory(tiff.get()));
     // The chain of pages ends where a damaged one cannot be read: never a stack cut short.
     if (!lastTiffError.empty())
-      throw InputError("page " + std::to_string(page + 1) + " cannot be read (" + lastTiffError +
-                           ")",
-                       file);
+      throw InputError(
+          "page " + std::to_string(page + 1) + " cannot be read (" + lastTiffError + ")", file);
+  }
+  // ImageJ writes a stack over 4 GB as one page directory with the other slices' bytes after
+  // it, which libtiff does not see as pages: never read such a file as one slice.
+  if (const auto it = imageJ.find("images"); it != imageJ.end() && !folder) {
+    const auto images = header_text::parseInteger(it->second);
+    if (images && *images != slices)
+      throw InputError("ImageJ's metadata says " + it->second + " images, the file has " +
+                           std::to_string(slices) + " page" + (slices == 1 ? "" : "s") +
+                           " (ImageJ stores a stack over 4 GB so, which kinvis does not read)",
+                       path, "save the stack as BigTIFF, or as a folder of slices");
   }
   info.dims = {first.width, first.height, slices};
   info.type = first.type;
@@ -285,18 +309,20 @@ std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std:
   if (!imageJ.empty()) {
     // ImageJ keeps x and y as pixels per unit, z as the spacing itself.
     for (int a = 0; a < 2; ++a)
-      if (resolution[a] > 0 && std::isfinite(1 / resolution[a])) info.spacing[a] = 1 / resolution[a];
+      if (resolution[a] > 0 && std::isfinite(1 / resolution[a]))
+        info.spacing[a] = 1 / resolution[a];
     if (const auto it = imageJ.find("spacing"); it != imageJ.end()) {
       const auto z = header_text::parseFiniteReal(it->second);
       if (!z || !(*z > 0))
-        throw InputError("ImageJ's spacing " + header_text::quote(it->second) +
-                             " is not a positive number",
-                         path);
+        throw InputError(
+            "ImageJ's spacing " + header_text::quote(it->second) + " is not a positive number",
+            path);
       info.spacing.z = *z;
     }
-  } else {
-    info.notes.push_back("the file gives no voxel size (ImageJ's metadata): 1 × 1 × 1 is used "
-                         "({spacing} sets it)");
+  } else if (!spacingGiven) {
+    info.notes.push_back(
+        "the file gives no voxel size (ImageJ's metadata): 1 × 1 × 1 is used "
+        "({spacing} sets it)");
   }
   validateVolumeInfo(info, path);
 

@@ -19,8 +19,10 @@ std::vector<std::string> tiffSliceFiles(const std::string& folder);
 // of 8, 16 or 32-bit integers, signed or not, or 32 or 64-bit floats, stripped or tiled, any
 // compression libtiff decodes. The voxel size comes from ImageJ's metadata (x and y from the
 // resolution, z from its `spacing=`), else it is 1 and a note says so. Slices are decoded in
-// order once, into a spool file in `spoolDir`, then read at random. Throws InputError naming
-// the file (and page) for anything it cannot read.
-std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std::string& spoolDir);
+// order once, into a spool file in `spoolDir`, then read at random. `spacingGiven`: the caller
+// sets the voxel size (no note when the file has none). Throws InputError naming the file (and
+// page) for anything it cannot read.
+std::unique_ptr<VolumeSource> openTiffVolume(const std::string& path, const std::string& spoolDir,
+                                             bool spacingGiven = false);
 
 }  // namespace kinvis

@@ -176,6 +176,11 @@ TEST(NiftiInput, PreprocessSaysWhatItReadOfAnObliqueSeries) {
   EXPECT_EQ(missing.exitCode, 2) << missing.output;
   EXPECT_NE(missing.output.find("has 2 volumes; there is no volume 2"), std::string::npos)
       << missing.output;
+  const auto raw =
+      runCommand(kinvisExecutable() + " preprocess " + shellQuote(series) + ".raw -o " +
+                 shellQuote(dir.file("raw.kvs")) + " --dims 2 2 2 --type u8 --volume-index 0");
+  EXPECT_EQ(raw.exitCode, 2) << raw.output;
+  EXPECT_NE(raw.output.find("is not a NIfTI file"), std::string::npos) << raw.output;
   const std::string inr = testing::cgalDataFile("images/skull_2.9.inr");
   if (!inr.empty()) {
     const auto notNifti =

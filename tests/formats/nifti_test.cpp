@@ -259,6 +259,21 @@ TEST(NiftiValues, TheSlopeAndInterceptMapEveryVoxelToFloat) {
   EXPECT_TRUE(voxelsEqual(*volume, expected));
 }
 
+TEST(NiftiValues, TheTypeIsDatatypesWhateverBitpixSaysAndAZeroVoxelSizeIsOne) {
+  ScratchDir scratch(scratchName("nifti"));
+  const std::vector<double> values = sampleValues(ScalarType::kI16, kDims.volume());
+  NiftiFields f = fieldsFor(ScalarType::kI16);
+  f.bitpix = 8;  // wrong, as some old writers leave it: nibabel and nifti1_io go by datatype
+  f.qformCode = 1;
+  f.pixdim = {1, 0, 2, 3, 0, 0, 0, 0};  // the x size unknown
+  const std::string path =
+      writeNifti(scratch, "old.nii", f, encodeVoxels(values, ScalarType::kI16, Endian::kLittle));
+  const auto volume = openNiftiVolume(path, std::nullopt, scratch.path().string());
+  EXPECT_EQ(volume->info().type, ScalarType::kI16);
+  EXPECT_EQ(volume->info().spacing, (Vec3d{1, 2, 3}));
+  EXPECT_TRUE(voxelsEqual(*volume, values));
+}
+
 TEST(NiftiValues, ASlopeOfZeroOrNotANumberLeavesTheValuesAlone) {
   ScratchDir scratch(scratchName("nifti"));
   const std::vector<double> values = sampleValues(ScalarType::kU16, kDims.volume());
@@ -419,8 +434,6 @@ const MalformedFileCase kMalformed[] = {
      }),
      "64-bit integer"},
     {"UnknownDatatype", withFields([](NiftiFields& f) { f.datatype = 3; }), "unknown datatype 3"},
-    {"BitpixMismatch", withFields([](NiftiFields& f) { f.bitpix = 16; }),
-     "bitpix 16 does not match datatype 2"},
     {"VoxOffsetInsideTheHeader", withFields([](NiftiFields& f) { f.voxOffset = 100; }),
      "vox_offset 100"},
     {"FractionalVoxOffset", withFields([](NiftiFields& f) { f.voxOffset = 352.5; }),

@@ -53,6 +53,10 @@ def main():
         tifffile.imwrite(path("slices/z%d.tif" % (z + 1)), u8[z])
     cases.append(("u8 folder of slices", path("slices"), u8, (1, 1, 1)))
 
+    given = run([kinvis, "preprocess", path("tiled.tiff"), "-o", path("given.kvs"), "--force",
+                 "--plain", "--spacing", "2", "2", "3"])
+    if "voxel size" in given.stderr or info(kinvis, path("given.kvs"))["spacing"] != [2, 2, 3]:
+        failures.append("--spacing: %s" % given.stderr)
     for label, source, voxels, spacing in cases:
         from_tiff, from_raw = path("tiff.kvs"), path("raw.kvs")
         done = run([kinvis, "preprocess", source, "-o", from_tiff, "--force", "--plain"])
@@ -84,6 +88,13 @@ def main():
     with open(path("imagej.tif"), "rb") as whole, open(path("cut.tif"), "wb") as cut:
         cut.write(whole.read()[: os.path.getsize(path("imagej.tif")) * 2 // 3])
     refused.append(("cut short", path("cut.tif"), "cut.tif"))
+    with open(path("imagej.tif"), "rb") as whole:
+        content = whole.read()
+    assert content.count(b"images=24") == 1
+    with open(path("images.tif"), "wb") as out:  # as ImageJ's own files over 4 GB look
+        out.write(content.replace(b"images=24", b"images=99"))
+    refused.append(("ImageJ's images beyond its pages", path("images.tif"),
+                    "ImageJ's metadata says 99 images, the file has 24 pages"))
     os.makedirs(path("empty"))
     refused.append(("a folder without slices", path("empty"), "holds no .tif or .tiff slices"))
     for label, source, expected in refused:

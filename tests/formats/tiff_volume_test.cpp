@@ -21,8 +21,8 @@ using testing::writeFile;
 
 TEST(TiffSliceFiles, ListsAFoldersSlicesInTheirNamesNaturalOrder) {
   ScratchDir scratch(scratchName("tiff"));
-  for (const char* name : {"z10.tif", "z2.tif", "z1.TIF", "z02b.tiff", "z002.tif", "notes.txt",
-                           ".z3.tif", "a.tif"})
+  for (const char* name :
+       {"z10.tif", "z2.tif", "z1.TIF", "z02b.tiff", "z002.tif", "notes.txt", ".z3.tif", "a.tif"})
     writeFile(scratch.file(name), "x");
   std::filesystem::create_directory(scratch.file("z4.tif"));  // a folder, not a slice
   std::vector<std::string> names;
@@ -38,21 +38,21 @@ TEST(TiffSliceFiles, ListsAFoldersSlicesInTheirNamesNaturalOrder) {
 TEST(TiffVolume, RefusesWhatIsNotATiffStack) {
   ScratchDir scratch(scratchName("tiff"));
   writeFile(scratch.file("random.tif"), testing::randomBytes(4096, 11));
-  EXPECT_TRUE(throwsInputError(
-      [&] { openTiffVolume(scratch.file("random.tif"), scratch.path().string()); },
-      {"random.tif", "not a TIFF file libtiff can read"}));
+  EXPECT_TRUE(
+      throwsInputError([&] { openTiffVolume(scratch.file("random.tif"), scratch.path().string()); },
+                       {"random.tif", "not a TIFF file libtiff can read"}));
   writeFile(scratch.file("empty.tif"), "");
-  EXPECT_TRUE(throwsInputError(
-      [&] { openTiffVolume(scratch.file("empty.tif"), scratch.path().string()); },
-      {"empty.tif", "not a TIFF file"}));
+  EXPECT_TRUE(
+      throwsInputError([&] { openTiffVolume(scratch.file("empty.tif"), scratch.path().string()); },
+                       {"empty.tif", "not a TIFF file"}));
   std::filesystem::create_directory(scratch.file("none"));
-  EXPECT_TRUE(throwsInputError(
-      [&] { openTiffVolume(scratch.file("none"), scratch.path().string()); },
-      {"none", "holds no .tif or .tiff slices"}));
+  EXPECT_TRUE(
+      throwsInputError([&] { openTiffVolume(scratch.file("none"), scratch.path().string()); },
+                       {"none", "holds no .tif or .tiff slices"}));
   std::filesystem::create_directory(scratch.file("bad"));
   writeFile(scratch.file("bad/s1.tif"), std::string("II*\0", 4) + testing::randomBytes(200, 12));
-  EXPECT_TRUE(throwsInputError([&] { openTiffVolume(scratch.file("bad"), scratch.path().string()); },
-                               {"s1.tif"}));
+  EXPECT_TRUE(throwsInputError(
+      [&] { openTiffVolume(scratch.file("bad"), scratch.path().string()); }, {"s1.tif"}));
 }
 
 }  // namespace
