@@ -100,22 +100,29 @@ class OrientedVolume final : public VolumeSource {
   void read(Index3 begin, Index3 count, float* out) override {
     checkBoxInside(begin, count, info_.dims);
     if (count.x <= 0 || count.y <= 0 || count.z <= 0) return;
-    // Whole planes of the box at a time (world z), as many as the buffer holds.
-    const std::int64_t plane = count.x * count.y;
-    const std::int64_t planes = std::clamp<std::int64_t>(
-        static_cast<std::int64_t>(kOrientBufferBytes / sizeof(float)) / plane, 1, count.z);
+    // Slabs of the box across the world axis the file's z runs along, as thick as the buffer
+    // holds: each slab is whole planes of the file, so its reads are contiguous runs whatever
+    // the permutation (slabs across world z read a thin range of every file row when world z
+    // is the file's x: 3.4 times slower on a 384³ volume).
+    int c = 0;
+    while (frame_.axis[static_cast<std::size_t>(c)] != 2) ++c;
+    const std::int64_t across = count.volume() / count[c];
+    const std::int64_t thickness = std::clamp<std::int64_t>(
+        static_cast<std::int64_t>(kOrientBufferBytes / sizeof(float)) / across, 1, count[c]);
+    const bool mapped = scale_ != 1 || shift_ != 0;
     std::vector<float> buffer;  // per read: one volume may wrap another
-    for (std::int64_t z0 = 0; z0 < count.z; z0 += planes) {
-      const Index3 part{count.x, count.y, std::min(planes, count.z - z0)};
-      const Index3 partBegin{begin.x, begin.y, begin.z + z0};
-      // The same box in the file's axes.
+    for (std::int64_t from0 = 0; from0 < count[c]; from0 += thickness) {
+      Index3 part = count, offset{0, 0, 0};  // the slab, and where it starts in the box
+      part[c] = std::min(thickness, count[c] - from0);
+      offset[c] = from0;
+      // The same slab in the file's axes.
       Index3 fileBegin, fileCount;
       for (int w = 0; w < 3; ++w) {
         const int a = frame_.axis[static_cast<std::size_t>(w)];
+        const std::int64_t first = begin[w] + offset[w];
         fileCount[a] = part[w];
-        fileBegin[a] = frame_.flip[static_cast<std::size_t>(w)]
-                           ? info_.dims[w] - (partBegin[w] + part[w])
-                           : partBegin[w];
+        fileBegin[a] =
+            frame_.flip[static_cast<std::size_t>(w)] ? info_.dims[w] - (first + part[w]) : first;
       }
       buffer.resize(static_cast<std::size_t>(part.volume()));
       file_->read(fileBegin, fileCount, buffer.data());
@@ -128,19 +135,22 @@ class OrientedVolume final : public VolumeSource {
         step[w] = frame_.flip[wi] ? -stride : stride;
         if (frame_.flip[wi]) start += (part[w] - 1) * stride;
       }
-      float* target = out + z0 * plane;
       for (std::int64_t z = 0; z < part.z; ++z)
         for (std::int64_t y = 0; y < part.y; ++y) {
           const float* from = buffer.data() + start + z * step[2] + y * step[1];
-          float* row = target + (z * part.y + y) * part.x;
-          if (scale_ == 1 && shift_ == 0) {
+          float* row = out + ((offset.z + z) * count.y + offset.y + y) * count.x + offset.x;
+          if (!mapped) {
             for (std::int64_t x = 0; x < part.x; ++x) row[x] = from[x * step[0]];
-          } else {
-            for (std::int64_t x = 0; x < part.x; ++x)
-              row[x] = static_cast<float>(scale_ * static_cast<double>(from[x * step[0]]) + shift_);
+            continue;
+          }
+          for (std::int64_t x = 0; x < part.x; ++x) {
+            row[x] = static_cast<float>(scale_ * static_cast<double>(from[x * step[0]]) + shift_);
+            if (!std::isfinite(row[x]))
+              throwNonFiniteVoxel(
+                  row[x], {begin.x + offset.x + x, begin.y + offset.y + y, begin.z + offset.z + z},
+                  info_.description);
           }
         }
-      if (scale_ != 1 || shift_ != 0) checkFiniteBox(target, partBegin, part, info_.description);
     }
   }
 
